@@ -1,0 +1,112 @@
+"""Closed-loop maps of the admittance problem.
+
+Two constructions, kept independent on purpose so that each can check the other:
+
+* :func:`nominal_maps` writes ``T_z1w2`` and ``T_z2w2`` directly from
+  equation (15) (the nominal loop, ``w1 = 0``, in which the observer error is
+  zero and the residual ``f`` vanishes, so ``Q`` plays no part);
+* :func:`closed_loop` interconnects the plant (6), the desired model (7) and
+  *any* LTI controller with inputs ``[y; w2]`` and output ``u`` (for example
+  the complete controller (11)), giving the map ``[w1; w2] -> [z1; z2]``.
+
+Equation (15) as printed checks out: with ``w1 = 0`` and ``x_hat(0) = x(0)``,
+``u = F x + F_d x_d + F_w2 w2``, which gives the realization below on the
+state ``[x; x_d]``.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numpy.typing import ArrayLike
+
+from ._lti import SS
+from .problem import AdmittanceProblem, as_matrix
+
+__all__ = ["nominal_maps", "closed_loop", "subsystem"]
+
+
+def nominal_maps(problem: AdmittanceProblem, F: ArrayLike, Fd: ArrayLike, Fw2: ArrayLike) -> tuple[SS, SS]:
+    """``T_z1w2`` and ``T_z2w2`` of equation (15) on the state ``[x; x_d]``.
+
+    Parameters
+    ----------
+    problem
+        The design problem.
+    F : (m, n) array
+        State-feedback gain of the nominal controller (13).
+    Fd : (m, n) array
+        Feed-forward gain on the desired state ``x_d``.
+    Fw2 : (m, q2) array
+        Feed-forward gain on the interaction force ``w2``.
+
+    Returns
+    -------
+    (T_z1w2, T_z2w2) : tuple of SS
+    """
+    P, Dm = problem.plant, problem.desired
+    n, m, q2 = P.n, P.m, P.q2
+    F = as_matrix("F", F, (m, n))
+    Fd = as_matrix("Fd", Fd, (m, n))
+    Fw2 = as_matrix("Fw2", Fw2, (m, q2))
+    Acl = np.block([[P.A + P.B3 @ F, P.B3 @ Fd], [np.zeros((n, n)), Dm.Ad]])
+    Bcl = np.vstack([P.B2 + P.B3 @ Fw2, Dm.Bd])
+    C_z1 = np.hstack([P.C1 + P.D13 @ F, -P.C1 + P.D13 @ Fd])
+    C_z2 = np.hstack([P.Cd, np.zeros((q2, n))])
+    return SS(Acl, Bcl, C_z1, P.D13 @ Fw2), SS(Acl, Bcl, C_z2, np.zeros((q2, q2)))
+
+
+def closed_loop(problem: AdmittanceProblem, controller: SS) -> SS:
+    """Closed loop of plant (6), desired model (7) and an LTI controller.
+
+    Parameters
+    ----------
+    problem
+        The design problem.
+    controller
+        Realization with inputs ``[y; w2]`` (``p + q2``) and output ``u`` (``m``).
+
+    Returns
+    -------
+    SS
+        The map ``[w1; w2] -> [z1; z2]`` on the state ``[x; x_d; x_k]``, where
+        ``z1 = C1 (x - x_d) + D13 u`` (9) and ``z2 = Cd x`` (10).
+    """
+    P, Dm = problem.plant, problem.desired
+    n, m, p, q1, q2 = P.n, P.m, P.p, P.q1, P.q2
+    Ak, Bk, Ck, Dk = controller
+    nk = Ak.shape[0]
+    if Bk.shape[1] != p + q2 or Ck.shape[0] != m:
+        raise ValueError(
+            f"controller must have {p + q2} inputs [y; w2] and {m} outputs u; found {Bk.shape[1]} "
+            f"inputs and {Ck.shape[0]} outputs"
+        )
+    Bky, Bkw = Bk[:, :p], Bk[:, p:]
+    Dky, Dkw = Dk[:, :p], Dk[:, p:]
+    Z = np.zeros
+    A = np.block(
+        [
+            [P.A + P.B3 @ Dky @ P.C3, Z((n, n)), P.B3 @ Ck],
+            [Z((n, n)), Dm.Ad, Z((n, nk))],
+            [Bky @ P.C3, Z((nk, n)), Ak],
+        ]
+    )
+    B = np.block(
+        [
+            [P.B1 + P.B3 @ Dky @ P.D31, P.B2 + P.B3 @ Dkw],
+            [Z((n, q1)), Dm.Bd],
+            [Bky @ P.D31, Bkw],
+        ]
+    )
+    C = np.block(
+        [
+            [P.C1 + P.D13 @ Dky @ P.C3, -P.C1, P.D13 @ Ck],
+            [P.Cd, Z((q2, n)), Z((q2, nk))],
+        ]
+    )
+    D = np.block([[P.D13 @ Dky @ P.D31, P.D13 @ Dkw], [Z((q2, q1)), Z((q2, q2))]])
+    return SS(A, B, C, D)
+
+
+def subsystem(G: SS, outputs: slice | list[int], inputs: slice | list[int]) -> SS:
+    """The map from the selected inputs to the selected outputs of ``G`` (same states)."""
+    return SS(G.A, G.B[:, inputs], G.C[outputs, :], G.D[outputs, :][:, inputs])

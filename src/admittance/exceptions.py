@@ -1,0 +1,84 @@
+"""Exceptions raised by :mod:`admittance`.
+
+Errors are split by kind, following SciPy and python-control: bad input is a
+:class:`ValueError` subclass, a numerical failure a
+:class:`numpy.linalg.LinAlgError` subclass. Every message says what was
+expected, what was found and what to try. The CLI turns any
+:class:`AdmittanceError` into one ``error:`` line on stderr and exit code 2.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+__all__ = [
+    "AdmittanceError",
+    "InvalidInputError",
+    "ConfigError",
+    "AssumptionError",
+    "UnstableSystemError",
+    "InfeasibleError",
+    "NumericalError",
+    "RiccatiError",
+    "VerificationError",
+]
+
+
+class AdmittanceError(Exception):
+    """Base class of every error this package raises on purpose."""
+
+
+class InvalidInputError(AdmittanceError, ValueError):
+    """Input data of the wrong shape, type or value."""
+
+
+class ConfigError(InvalidInputError):
+    """A configuration file that cannot be read or does not validate.
+
+    Parameters
+    ----------
+    message
+        What is wrong and what to do.
+    key
+        Dotted name of the offending key (``"plant.inertia"``), if any.
+    """
+
+    def __init__(self, message: str, key: str | None = None) -> None:
+        super().__init__(message)
+        self.key = key
+
+
+class AssumptionError(InvalidInputError):
+    """A standing assumption of the method (Assumption 1, 2, 3, R1 > 0, R3 > 0) fails.
+
+    Parameters
+    ----------
+    message
+        Names the assumption and the evidence.
+    assumption
+        Short name of the assumption (``"Assumption 1"``, ``"R1 > 0"``, ...).
+    """
+
+    def __init__(self, message: str, assumption: str) -> None:
+        super().__init__(message)
+        self.assumption = assumption
+
+
+class UnstableSystemError(InvalidInputError):
+    """A stable system was required (for example by an H2 or H-infinity norm)."""
+
+
+class InfeasibleError(AdmittanceError, ValueError):
+    """A design problem has no solution for the data given (gamma too small, ...)."""
+
+
+class NumericalError(AdmittanceError, np.linalg.LinAlgError):
+    """A numerical computation failed or produced a result that fails its checks."""
+
+
+class RiccatiError(NumericalError):
+    """A Riccati equation has no acceptable (stabilizing, accurate) solution."""
+
+
+class VerificationError(NumericalError):
+    """A synthesis result failed its verification on the closed loop."""

@@ -1,0 +1,499 @@
+"""Problem model: the generalized plant (6), (9), (10) and the desired admittance (7).
+
+The paper (Xu, Chen, Tan, Zou, *Robust Admittance Control with Complementary
+Passivity*) writes the controlled system as
+
+.. math::
+
+    \\dot x = A x + B_1 w_1 + B_2 w_2 + B_3 u, \\qquad y = C_3 x + D_{31} w_1   \\quad (6)
+
+    \\dot x_d = A_d x_d + B_d w_2, \\qquad y_d = C_d x_d                      \\quad (7)
+
+    z_1 = C_1 (x - x_d) + D_{13} u \\quad (9), \\qquad z_2 = C_d x \\quad (10)
+
+with ``w1`` the unknown disturbance and noise, ``w2`` the measured interaction
+force, ``u`` the control input, ``y`` the measurement, ``z1`` the tracking and
+effort output and ``z2`` the output that must be passive with ``w2``.
+
+This module holds the matrices (math names, as in the paper) and the builders
+that make them from physical parameters (descriptive names). Shapes are checked
+once, here, with messages that name the matrix and its expected shape.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from .exceptions import InvalidInputError
+
+__all__ = [
+    "GeneralizedPlant",
+    "DesiredAdmittance",
+    "AdmittanceProblem",
+    "joint_problem",
+    "joints_problem",
+    "state_space_problem",
+]
+
+Matrix = NDArray[np.float64]
+
+
+def as_matrix(name: str, value: ArrayLike, shape: tuple[int | None, int | None]) -> Matrix:
+    """Return ``value`` as a finite 2-D float array of the given shape.
+
+    ``None`` in ``shape`` accepts any size along that axis. A scalar or 1-D
+    input is accepted only where it is unambiguous (a 1x1 matrix from a scalar).
+
+    Raises
+    ------
+    InvalidInputError
+        Naming the matrix, the expected and the found shape, or the first
+        non-finite entry.
+    """
+    try:
+        arr = np.array(value, dtype=float)
+    except (TypeError, ValueError) as exc:
+        raise InvalidInputError(f"{name} must be a real matrix of numbers: {exc}") from None
+    if arr.ndim == 0:
+        arr = arr.reshape(1, 1)
+    elif arr.ndim == 1:
+        # A flat list is a row if a single row is expected, a column if a single column is.
+        if shape[0] == 1:
+            arr = arr.reshape(1, -1)
+        elif shape[1] == 1:
+            arr = arr.reshape(-1, 1)
+        else:
+            raise InvalidInputError(
+                f"{name} must be a 2-D matrix (a list of rows); found a flat list of length {arr.size}"
+            )
+    elif arr.ndim != 2:
+        raise InvalidInputError(f"{name} must be a 2-D matrix; found an array with {arr.ndim} dimensions")
+    expected = tuple("any" if s is None else s for s in shape)
+    if any(s is not None and s != a for s, a in zip(shape, arr.shape)):
+        raise InvalidInputError(
+            f"{name} has the wrong shape: expected ({expected[0]}, {expected[1]}) but found {arr.shape}"
+        )
+    if not np.all(np.isfinite(arr)):
+        i, j = np.argwhere(~np.isfinite(arr))[0]
+        raise InvalidInputError(f"{name}[{i}, {j}] is {arr[i, j]}; every entry must be finite")
+    return arr
+
+
+def _freeze(arr: Matrix) -> Matrix:
+    arr = np.array(arr, dtype=float)
+    arr.setflags(write=False)
+    return arr
+
+
+@dataclass(frozen=True)
+class GeneralizedPlant:
+    """The generalized plant of equations (6), (9) and (10).
+
+    Parameters
+    ----------
+    A : (n, n) array
+        State matrix.
+    B1 : (n, q1) array
+        Input matrix of the unknown disturbance and noise ``w1``.
+    B2 : (n, q2) array
+        Input matrix of the measured interaction force ``w2``.
+    B3 : (n, m) array
+        Input matrix of the control input ``u``.
+    C1 : (q3, n) array
+        Tracking-error weight in ``z1 = C1 (x - x_d) + D13 u`` (9).
+    D13 : (q3, m) array
+        Control-effort weight in ``z1``.
+    C3 : (p, n) array
+        Measurement matrix, ``y = C3 x + D31 w1``.
+    D31 : (p, q1) array
+        Noise feed-through of the measurement.
+    Cd : (q2, n) array
+        Passivity output ``z2 = Cd x`` (10); square with ``w2``.
+
+    Notes
+    -----
+    The paper's example has ``z1`` without a direct ``w1`` term (``D11 = 0``)
+    and ``y`` without a ``u`` term (``D33 = 0``); the model keeps that structure.
+    """
+
+    A: Matrix
+    B1: Matrix
+    B2: Matrix
+    B3: Matrix
+    C1: Matrix
+    D13: Matrix
+    C3: Matrix
+    D31: Matrix
+    Cd: Matrix
+
+    def __post_init__(self) -> None:
+        A = as_matrix("A", self.A, (None, None))
+        n = A.shape[0]
+        if A.shape != (n, n):
+            raise InvalidInputError(f"A must be square: expected ({n}, {n}) but found {A.shape}")
+        if n == 0:
+            raise InvalidInputError("A is empty: the plant needs at least one state")
+        B1 = as_matrix("B1", self.B1, (n, None))
+        B2 = as_matrix("B2", self.B2, (n, None))
+        B3 = as_matrix("B3", self.B3, (n, None))
+        C1 = as_matrix("C1", self.C1, (None, n))
+        D13 = as_matrix("D13", self.D13, (C1.shape[0], B3.shape[1]))
+        C3 = as_matrix("C3", self.C3, (None, n))
+        D31 = as_matrix("D31", self.D31, (C3.shape[0], B1.shape[1]))
+        Cd = as_matrix("Cd", self.Cd, (B2.shape[1], n))
+        for name, mat in (("B1", B1), ("B2", B2), ("B3", B3), ("C1", C1), ("C3", C3)):
+            if 0 in mat.shape:
+                raise InvalidInputError(f"{name} is empty (shape {mat.shape}); every channel needs a signal")
+        for name, mat in dict(A=A, B1=B1, B2=B2, B3=B3, C1=C1, D13=D13, C3=C3, D31=D31, Cd=Cd).items():
+            object.__setattr__(self, name, _freeze(mat))
+
+    @property
+    def n(self) -> int:
+        """Number of plant states."""
+        return self.A.shape[0]
+
+    @property
+    def m(self) -> int:
+        """Number of control inputs ``u``."""
+        return self.B3.shape[1]
+
+    @property
+    def p(self) -> int:
+        """Number of measurements ``y``."""
+        return self.C3.shape[0]
+
+    @property
+    def q1(self) -> int:
+        """Number of disturbance inputs ``w1``."""
+        return self.B1.shape[1]
+
+    @property
+    def q2(self) -> int:
+        """Number of interaction inputs ``w2`` (and of passivity outputs ``z2``)."""
+        return self.B2.shape[1]
+
+    @property
+    def q3(self) -> int:
+        """Number of performance outputs ``z1``."""
+        return self.C1.shape[0]
+
+    @property
+    def R1(self) -> Matrix:
+        """``R1 = D13' D13``, which must be positive definite."""
+        return self.D13.T @ self.D13
+
+    @property
+    def R3(self) -> Matrix:
+        """``R3 = D31 D31'``, which must be positive definite."""
+        return self.D31 @ self.D31.T
+
+    def matrices(self) -> dict[str, Matrix]:
+        """The plant's matrices by their paper names, in the paper's order."""
+        return {k: getattr(self, k) for k in ("A", "B1", "B2", "B3", "C1", "D13", "C3", "D31", "Cd")}
+
+
+@dataclass(frozen=True)
+class DesiredAdmittance:
+    """The desired admittance model (7): ``x_d' = Ad x_d + Bd w2``, ``y_d = Cd x_d``.
+
+    Parameters
+    ----------
+    Ad : (n, n) array
+        Must be Hurwitz (Assumption 2).
+    Bd : (n, q2) array
+    Cd : (q2, n) array
+        The same output map as the plant's ``Cd``: ``z2 = Cd x`` tracks ``y_d``.
+    """
+
+    Ad: Matrix
+    Bd: Matrix
+    Cd: Matrix
+
+    def __post_init__(self) -> None:
+        Ad = as_matrix("Ad", self.Ad, (None, None))
+        n = Ad.shape[0]
+        if Ad.shape != (n, n):
+            raise InvalidInputError(f"Ad must be square: expected ({n}, {n}) but found {Ad.shape}")
+        Bd = as_matrix("Bd", self.Bd, (n, None))
+        Cd = as_matrix("Cd", self.Cd, (Bd.shape[1], n))
+        for name, mat in dict(Ad=Ad, Bd=Bd, Cd=Cd).items():
+            object.__setattr__(self, name, _freeze(mat))
+
+    def matrices(self) -> dict[str, Matrix]:
+        """The model's matrices by their paper names."""
+        return {"Ad": self.Ad, "Bd": self.Bd, "Cd": self.Cd}
+
+
+@dataclass(frozen=True)
+class AdmittanceProblem:
+    """A complete design problem: generalized plant, desired admittance and design options.
+
+    Parameters
+    ----------
+    plant
+        The generalized plant (6), (9), (10).
+    desired
+        The desired admittance (7); its state has the plant's dimension ``n``
+        because ``z1`` weights ``x - x_d``.
+    gamma
+        H-infinity bound for the robustification controller, or ``"optimal"``.
+    description
+        Free text shown in reports.
+    """
+
+    plant: GeneralizedPlant
+    desired: DesiredAdmittance
+    gamma: float | str = 11.0
+    description: str = ""
+    metadata: dict[str, Any] = field(default_factory=dict, compare=False)
+
+    def __post_init__(self) -> None:
+        n, q2 = self.plant.n, self.plant.q2
+        if self.desired.Ad.shape != (n, n):
+            raise InvalidInputError(
+                f"Ad has the wrong shape: expected ({n}, {n}) (the plant's state dimension, since "
+                f"z1 weights x - x_d) but found {self.desired.Ad.shape}"
+            )
+        if self.desired.Bd.shape != (n, q2):
+            raise InvalidInputError(
+                f"Bd has the wrong shape: expected ({n}, {q2}) but found {self.desired.Bd.shape}"
+            )
+        scale = max(1.0, float(np.abs(self.plant.Cd).max()))
+        if not np.allclose(self.desired.Cd, self.plant.Cd, rtol=1e-12, atol=1e-12 * scale):
+            raise InvalidInputError(
+                "the desired model's Cd differs from the plant's Cd: z2 = Cd x must track y_d = Cd x_d "
+                "with the same Cd (7), (10)"
+            )
+        g = self.gamma
+        if isinstance(g, str):
+            if g != "optimal":
+                raise InvalidInputError(f'gamma must be a positive number or "optimal"; found {g!r}')
+        else:
+            try:
+                gf = float(g)
+            except (TypeError, ValueError):
+                raise InvalidInputError(f'gamma must be a positive number or "optimal"; found {g!r}') from None
+            if not np.isfinite(gf) or gf <= 0:
+                raise InvalidInputError(f'gamma must be a positive finite number or "optimal"; found {g!r}')
+            object.__setattr__(self, "gamma", gf)
+
+
+def _positive(name: str, value: Any) -> float:
+    try:
+        v = float(value)
+    except (TypeError, ValueError):
+        raise InvalidInputError(f"{name} must be a number; found {value!r}") from None
+    if not np.isfinite(v) or v <= 0:
+        raise InvalidInputError(f"{name} must be positive and finite; found {value!r}")
+    return v
+
+
+def _finite(name: str, value: Any) -> float:
+    try:
+        v = float(value)
+    except (TypeError, ValueError):
+        raise InvalidInputError(f"{name} must be a number; found {value!r}") from None
+    if not np.isfinite(v):
+        raise InvalidInputError(f"{name} must be finite; found {value!r}")
+    return v
+
+
+def _spd(name: str, value: ArrayLike, k: int | None = None) -> Matrix:
+    """A symmetric positive definite matrix (a scalar is a 1x1 matrix)."""
+    M = as_matrix(name, value, (k, k))
+    if M.shape[0] != M.shape[1]:
+        raise InvalidInputError(f"{name} must be square: found {M.shape}")
+    _symmetric(name, M)
+    eig = np.linalg.eigvalsh(M)
+    if eig.min() <= 1e-12 * max(1.0, abs(eig).max()):
+        raise InvalidInputError(
+            f"{name} must be positive definite; its smallest eigenvalue is {eig.min():.6g}"
+        )
+    return M
+
+
+def _symmetric(name: str, M: Matrix) -> Matrix:
+    scale = max(1.0, float(np.abs(M).max()))
+    if not np.allclose(M, M.T, rtol=0.0, atol=1e-12 * scale):
+        i, j = np.unravel_index(np.argmax(np.abs(M - M.T)), M.shape)
+        raise InvalidInputError(
+            f"{name} must be symmetric; {name}[{i}, {j}] = {M[i, j]:.6g} but {name}[{j}, {i}] = {M[j, i]:.6g}"
+        )
+    return M
+
+
+def _second_order(Mm: Matrix, Bm: Matrix, Km: Matrix) -> tuple[Matrix, Matrix]:
+    """State-space ``(A, B)`` of ``M q'' + B q' + K q = f`` with state ``[q; q']``."""
+    k = Mm.shape[0]
+    Minv = np.linalg.inv(Mm)
+    A = np.block([[np.zeros((k, k)), np.eye(k)], [-Minv @ Km, -Minv @ Bm]])
+    B = np.vstack([np.zeros((k, k)), Minv])
+    return A, B
+
+
+def joints_problem(
+    inertia: ArrayLike,
+    damping: ArrayLike,
+    stiffness: ArrayLike,
+    desired_inertia: ArrayLike,
+    desired_damping: ArrayLike,
+    desired_stiffness: ArrayLike,
+    noise: ArrayLike = 0.01,
+    position_weight: ArrayLike = 1000.0,
+    velocity_weight: ArrayLike = 10.0,
+    effort_weight: ArrayLike = 1.0,
+    gamma: float | str = 11.0,
+    description: str = "",
+) -> AdmittanceProblem:
+    """Problem for a ``k``-joint robot ``M q'' + B q' + K q = u + d + tau``.
+
+    The state is ``x = [q; q']``, ``w1 = [d; n]`` (disturbance torques and
+    angle-sensor noise), ``w2 = tau`` (interaction torques), ``y = q + noise * n``,
+    ``z1 = [Wp (q - q_d); Wv (q' - q_d'); Wu u]`` and ``z2 = q'`` (Section IV,
+    generalized to several joints).
+
+    Parameters
+    ----------
+    inertia, damping, stiffness
+        ``M`` (symmetric positive definite), ``B`` and ``K`` (symmetric), each a
+        ``(k, k)`` matrix or a scalar for one joint.
+    desired_inertia, desired_damping, desired_stiffness
+        ``(M_d, B_d, K_d)`` of the desired model ``M_d q_d'' + B_d q_d' + K_d q_d = tau``.
+    noise
+        Standard deviation scale of the angle sensor noise per joint (scalar or length ``k``).
+    position_weight, velocity_weight, effort_weight
+        Per-joint weights of ``z1`` (scalar or length ``k``).
+    gamma
+        H-infinity bound of the robustification, or ``"optimal"``.
+    description
+        Free text for reports.
+
+    Returns
+    -------
+    AdmittanceProblem
+
+    Examples
+    --------
+    >>> p = joints_problem(1.2, 7.232, 10.0, 0.24, 1.4464, 2.0)
+    >>> p.plant.A.shape, p.plant.B1.shape, p.plant.C1.shape
+    ((2, 2), (2, 2), (3, 2))
+    """
+    M = _spd("inertia", inertia)
+    k = M.shape[0]
+    Bm = _symmetric("damping", as_matrix("damping", damping, (k, k)))
+    Km = _symmetric("stiffness", as_matrix("stiffness", stiffness, (k, k)))
+    Md = _spd("desired inertia", desired_inertia, k)
+    Bmd = _symmetric("desired damping", as_matrix("desired damping", desired_damping, (k, k)))
+    Kmd = _symmetric("desired stiffness", as_matrix("desired stiffness", desired_stiffness, (k, k)))
+
+    def per_joint(name: str, value: ArrayLike, positive: bool) -> NDArray[np.float64]:
+        arr = np.atleast_1d(np.array(value, dtype=float)) if not isinstance(value, str) else None
+        if arr is None or arr.ndim != 1 or arr.size not in (1, k):
+            raise InvalidInputError(f"{name} must be a number or a list of {k} numbers; found {value!r}")
+        arr = np.broadcast_to(arr, (k,)).copy()
+        check = _positive if positive else _finite
+        for i, v in enumerate(arr):
+            check(name if k == 1 else f"{name}[{i}]", v)
+        return arr
+
+    noise_v = per_joint("noise", noise, True)
+    wp = per_joint("position weight", position_weight, True)
+    wv = per_joint("velocity weight", velocity_weight, True)
+    wu = per_joint("effort weight", effort_weight, True)
+
+    A, Bf = _second_order(M, Bm, Km)
+    Ad, Bd = _second_order(Md, Bmd, Kmd)
+    Z = np.zeros((k, k))
+    I = np.eye(k)
+    plant = GeneralizedPlant(
+        A=A,
+        B1=np.hstack([Bf, np.zeros((2 * k, k))]),
+        B2=Bf,
+        B3=Bf,
+        C1=np.block([[np.diag(wp), Z], [Z, np.diag(wv)], [Z, Z]]),
+        D13=np.vstack([Z, Z, np.diag(wu)]),
+        C3=np.hstack([I, Z]),
+        D31=np.hstack([Z, np.diag(noise_v)]),
+        Cd=np.hstack([Z, I]),
+    )
+    desired = DesiredAdmittance(Ad=Ad, Bd=Bd, Cd=np.hstack([Z, I]))
+    return AdmittanceProblem(plant=plant, desired=desired, gamma=gamma, description=description)
+
+
+def joint_problem(
+    inertia: float,
+    damping: float,
+    stiffness: float,
+    desired_inertia: float,
+    desired_damping: float,
+    desired_stiffness: float,
+    noise: float = 0.01,
+    position_weight: float = 1000.0,
+    velocity_weight: float = 10.0,
+    effort_weight: float = 1.0,
+    gamma: float | str = 11.0,
+    description: str = "",
+) -> AdmittanceProblem:
+    """Problem for one robot joint ``m θ'' + b θ' + k θ = u + d + τ``, ``y = θ + noise·n`` (2), (3).
+
+    Physical parameters must be finite; ``inertia``, ``desired_inertia``,
+    ``noise`` and the weights must be positive. Stiffness may be negative (an
+    unstable, inverted load) for the plant; Assumption 2 checks the desired model.
+
+    Examples
+    --------
+    >>> p = joint_problem(1.2, 7.232, 10.0, 0.24, 1.4464, 2.0)
+    >>> p.plant.A.round(4).tolist()
+    [[0.0, 1.0], [-8.3333, -6.0267]]
+    """
+    params = {
+        "inertia": _positive("inertia", inertia),
+        "damping": _finite("damping", damping),
+        "stiffness": _finite("stiffness", stiffness),
+        "desired_inertia": _positive("desired inertia", desired_inertia),
+        "desired_damping": _finite("desired damping", desired_damping),
+        "desired_stiffness": _finite("desired stiffness", desired_stiffness),
+    }
+    return joints_problem(
+        **params,
+        noise=_positive("noise", noise),
+        position_weight=_positive("position weight", position_weight),
+        velocity_weight=_positive("velocity weight", velocity_weight),
+        effort_weight=_positive("effort weight", effort_weight),
+        gamma=gamma,
+        description=description,
+    )
+
+
+def state_space_problem(
+    A: ArrayLike,
+    B1: ArrayLike,
+    B2: ArrayLike,
+    B3: ArrayLike,
+    C1: ArrayLike,
+    D13: ArrayLike,
+    C3: ArrayLike,
+    D31: ArrayLike,
+    Cd: ArrayLike,
+    Ad: ArrayLike,
+    Bd: ArrayLike,
+    gamma: float | str = 11.0,
+    description: str = "",
+) -> AdmittanceProblem:
+    """Problem from raw state-space matrices with the paper's names (6), (7), (9), (10).
+
+    Examples
+    --------
+    >>> p = state_space_problem(A=[[-1.0]], B1=[[1.0, 0.0]], B2=[[1.0]], B3=[[1.0]],
+    ...     C1=[[1.0], [0.0]], D13=[[0.0], [1.0]], C3=[[1.0]], D31=[[0.0, 0.1]], Cd=[[1.0]],
+    ...     Ad=[[-2.0]], Bd=[[1.0]])
+    >>> p.plant.n, p.plant.q1, p.plant.q3
+    (1, 2, 2)
+    """
+    plant = GeneralizedPlant(A=A, B1=B1, B2=B2, B3=B3, C1=C1, D13=D13, C3=C3, D31=D31, Cd=Cd)
+    desired = DesiredAdmittance(Ad=Ad, Bd=Bd, Cd=plant.Cd)
+    return AdmittanceProblem(plant=plant, desired=desired, gamma=gamma, description=description)
