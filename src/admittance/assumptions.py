@@ -1,0 +1,224 @@
+"""Standing assumptions of the method, checked by name with the evidence.
+
+* ``R1 > 0``: ``R1 = D13' D13`` positive definite (Section II-B, after (10));
+* ``R3 > 0``: ``R3 = D31 D31'`` positive definite (after (6));
+* Assumption 1: ``(A, B3)`` stabilizable and ``(C3, A)`` detectable;
+* Assumption 2: ``Ad`` Hurwitz and the desired admittance ``w2 -> y_d`` passive;
+* Assumption 3 (i): ``[A - jωI, B3; C1, D13]`` has full column rank for all real ω;
+* Assumption 3 (ii): ``[A - jωI, B1; C3, D31]`` has full row rank for all real ω.
+
+Assumption 3 is tested through the equivalent statement the paper quotes
+([22, Lemma 13.9]): with ``R1 > 0``, (i) holds iff
+``((I - D13 R1^{-1} D13') C1, A - B3 R1^{-1} D13' C1)`` has no unobservable mode
+on the imaginary axis, so the only frequencies where the rank can drop are
+the imaginary parts of that matrix's eigenvalues; (ii) is the dual. The tests
+are rank tests with tolerances relative to the data's scale; a failure names
+the eigenvalue or frequency at fault.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+from .exceptions import AssumptionError
+from .problem import AdmittanceProblem
+
+__all__ = ["AssumptionCheck", "assumption_checks", "check_assumptions"]
+
+Matrix = NDArray[np.float64]
+
+#: Relative tolerance of the rank decisions (smallest singular value over the data's norm).
+RANK_TOL = 1e-9
+#: Relative distance from the imaginary axis below which an eigenvalue counts as on it.
+AXIS_TOL = 1e-9
+
+
+@dataclass(frozen=True)
+class AssumptionCheck:
+    """Outcome of one assumption check.
+
+    Attributes
+    ----------
+    name
+        ``"R1 > 0"``, ``"Assumption 1"``, ...
+    ok
+        Whether it holds.
+    detail
+        The evidence: the worst margin when it holds, the eigenvalue or
+        frequency at fault when it does not.
+    margin
+        A scale-free number, positive when the assumption holds (smallest
+        relative singular value, eigenvalue, or passivity margin).
+    """
+
+    name: str
+    ok: bool
+    detail: str
+    margin: float
+
+
+def _pd_check(name: str, R: Matrix, what: str, fix: str) -> AssumptionCheck:
+    eig = np.linalg.eigvalsh((R + R.T) / 2)
+    scale = max(float(np.abs(eig).max()), np.finfo(float).tiny)
+    rel = float(eig.min() / scale) if eig.max() > 0 else -1.0
+    if eig.min() <= RANK_TOL * scale:
+        return AssumptionCheck(
+            name, False, f"{name} fails: {what} is singular (smallest eigenvalue {eig.min():.3g}); {fix}", rel
+        )
+    return AssumptionCheck(name, True, f"smallest eigenvalue {eig.min():.6g}", rel)
+
+
+def _pbh(A: Matrix, B: Matrix, unstable_only: bool) -> tuple[float, complex | None]:
+    """Smallest relative singular value of ``[A - λI, B]`` over eigenvalues λ of A.
+
+    With ``unstable_only`` only eigenvalues in the closed right half-plane are
+    tested (stabilizability); returns the margin and the worst eigenvalue.
+    """
+    n = A.shape[0]
+    scale = max(np.linalg.norm(A, 2), np.linalg.norm(B, 2), np.finfo(float).tiny)
+    worst, worst_lam = np.inf, None
+    for lam in np.linalg.eigvals(A):
+        if unstable_only and lam.real < -AXIS_TOL * max(1.0, abs(lam)):
+            continue
+        s = np.linalg.svd(np.hstack([A - lam * np.eye(n), B]), compute_uv=False)[-1] / scale
+        if s < worst:
+            worst, worst_lam = float(s), complex(lam)
+    return worst, worst_lam
+
+
+def _axis_rank(A: Matrix, B: Matrix) -> tuple[float, float | None]:
+    """Smallest relative singular value of ``[A - λI, B]`` over eigenvalues λ of A on the imaginary axis.
+
+    Returns ``(margin, frequency)``; ``(inf, None)`` when A has no eigenvalue on the axis.
+    """
+    n = A.shape[0]
+    scale = max(np.linalg.norm(A, 2), np.linalg.norm(B, 2), np.finfo(float).tiny)
+    worst, worst_w = np.inf, None
+    for lam in np.linalg.eigvals(A):
+        if abs(lam.real) > AXIS_TOL * max(scale, abs(lam)):
+            continue
+        w = abs(lam.imag)
+        s = np.linalg.svd(np.hstack([A - 1j * w * np.eye(n), B]), compute_uv=False)[-1] / scale
+        if s < worst:
+            worst, worst_w = float(s), w
+    return worst, worst_w
+
+
+def assumption_checks(problem: AdmittanceProblem) -> list[AssumptionCheck]:
+    """Evaluate every standing assumption and return the outcomes (none raises).
+
+    Examples
+    --------
+    >>> from admittance.examples import paper
+    >>> [c.ok for c in assumption_checks(paper())]
+    [True, True, True, True, True, True]
+    """
+    P = problem.plant
+    checks = [
+        _pd_check("R1 > 0", P.R1, "R1 = D13'D13", "D13 needs full column rank: weight every control input in z1"),
+        _pd_check("R3 > 0", P.R3, "R3 = D31 D31'", "D31 needs full row rank: every measurement needs noise"),
+    ]
+
+    # Assumption 1 by the PBH test on the closed right half-plane eigenvalues.
+    s_ctrl, lam_c = _pbh(P.A, P.B3, unstable_only=True)
+    s_obs, lam_o = _pbh(P.A.T, P.C3.T, unstable_only=True)
+    if s_ctrl <= RANK_TOL:
+        checks.append(AssumptionCheck(
+            "Assumption 1", False,
+            f"Assumption 1 fails: (A, B3) is not stabilizable; the eigenvalue {lam_c:.6g} of A is "
+            "uncontrollable from u. Add an actuator that reaches this mode", s_ctrl))
+    elif s_obs <= RANK_TOL:
+        checks.append(AssumptionCheck(
+            "Assumption 1", False,
+            f"Assumption 1 fails: (C3, A) is not detectable; the eigenvalue {lam_o:.6g} of A is "
+            "unobservable from y. Add a sensor that sees this mode", s_obs))
+    else:
+        m = min(s_ctrl, s_obs)
+        detail = "A is Hurwitz" if np.isinf(m) else f"smallest relative PBH singular value {m:.3g}"
+        checks.append(AssumptionCheck("Assumption 1", True, detail, m))
+
+    # Assumption 2: Ad Hurwitz and the desired admittance passive.
+    Dm = problem.desired
+    ev = np.linalg.eigvals(Dm.Ad)
+    worst = ev[np.argmax(ev.real)]
+    if worst.real >= -AXIS_TOL * max(1.0, float(np.abs(ev).max())):
+        checks.append(AssumptionCheck(
+            "Assumption 2", False,
+            f"Assumption 2 fails: Ad is not Hurwitz (eigenvalue {worst:.6g}); the desired model "
+            "needs positive inertia, damping and stiffness", float(-worst.real)))
+    else:
+        from .analysis import passivity  # deferred: only needed here
+
+        res = passivity((Dm.Ad, Dm.Bd, Dm.Cd, np.zeros((P.q2, P.q2))))
+        if not res.passive:
+            checks.append(AssumptionCheck(
+                "Assumption 2", False,
+                f"Assumption 2 fails: the desired admittance w2 -> y_d is not passive; the smallest "
+                f"eigenvalue of Y(jw) + Y(jw)^H is {res.margin:.6g} at w = {res.frequency:.6g} rad/s",
+                float(res.margin)))
+        else:
+            checks.append(AssumptionCheck(
+                "Assumption 2", True,
+                f"Ad Hurwitz (slowest eigenvalue {worst:.4g}); desired admittance passive "
+                f"(margin {res.margin:.3g} at w = {res.frequency:.4g} rad/s)", float(-worst.real)))
+
+    # Assumption 3 via the unobservable/uncontrollable modes on the imaginary axis.
+    R1, R3 = P.R1, P.R3
+    if checks[0].ok:
+        Ri = np.linalg.inv(R1)
+        At = P.A - P.B3 @ Ri @ P.D13.T @ P.C1
+        Ct = (np.eye(P.q3) - P.D13 @ Ri @ P.D13.T) @ P.C1
+        s, w = _axis_rank(At.T, Ct.T)
+        if s <= RANK_TOL:
+            checks.append(AssumptionCheck(
+                "Assumption 3 (i)", False,
+                f"Assumption 3 (i) fails: [A - jwI, B3; C1, D13] loses column rank at w = {w:.6g} rad/s "
+                "(an invariant zero of u -> z1 on the imaginary axis); weight that mode in C1", s))
+        else:
+            checks.append(AssumptionCheck(
+                "Assumption 3 (i)", True,
+                "no invariant zero of u -> z1 on the imaginary axis" if np.isinf(s)
+                else f"smallest relative rank margin {s:.3g}", s))
+    else:
+        checks.append(AssumptionCheck("Assumption 3 (i)", False, "Assumption 3 (i) not tested: R1 is singular", -1.0))
+    if checks[1].ok:
+        Ri = np.linalg.inv(R3)
+        Ah = P.A - P.B1 @ P.D31.T @ Ri @ P.C3
+        Bh = P.B1 @ (np.eye(P.q1) - P.D31.T @ Ri @ P.D31)
+        s, w = _axis_rank(Ah, Bh)
+        if s <= RANK_TOL:
+            checks.append(AssumptionCheck(
+                "Assumption 3 (ii)", False,
+                f"Assumption 3 (ii) fails: [A - jwI, B1; C3, D31] loses row rank at w = {w:.6g} rad/s "
+                "(an invariant zero of w1 -> y on the imaginary axis); let a disturbance reach that mode", s))
+        else:
+            checks.append(AssumptionCheck(
+                "Assumption 3 (ii)", True,
+                "no invariant zero of w1 -> y on the imaginary axis" if np.isinf(s)
+                else f"smallest relative rank margin {s:.3g}", s))
+    else:
+        checks.append(AssumptionCheck("Assumption 3 (ii)", False, "Assumption 3 (ii) not tested: R3 is singular", -1.0))
+    return checks
+
+
+def check_assumptions(problem: AdmittanceProblem) -> list[AssumptionCheck]:
+    """Check every assumption; raise on the first that fails.
+
+    Returns
+    -------
+    list of AssumptionCheck
+        All outcomes (all ``ok``) for reporting.
+
+    Raises
+    ------
+    AssumptionError
+        Naming the assumption and the evidence.
+    """
+    checks = assumption_checks(problem)
+    for c in checks:
+        if not c.ok:
+            raise AssumptionError(c.detail, c.name)
+    return checks

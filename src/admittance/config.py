@@ -1,0 +1,243 @@
+"""The TOML configuration format.
+
+A configuration describes one design problem. Two plant models exist:
+
+``model = "joint"`` — one robot joint ``m θ'' + b θ' + k θ = u + d + τ``, ``y = θ + noise·n``::
+
+    [plant]
+    model = "joint"
+    inertia = 1.2          # m  [N·m·s²/rad], > 0
+    damping = 7.232        # b  [N·m·s/rad]
+    stiffness = 10.0       # k  [N·m/rad] (negative: an unstable, inverted load)
+    noise = 0.01           # angle-sensor noise scale [rad], > 0
+    [desired]
+    inertia = 0.24
+    damping = 1.4464
+    stiffness = 2.0
+    [weights]              # z1 = [position·(θ-θ_d), velocity·(θ'-θ_d'), effort·u]
+    position = 1000.0
+    velocity = 10.0
+    effort = 1.0
+    [robust]
+    gamma = 11.0           # a number, or "optimal"
+    gamma_margin = 0.01    # used with "optimal": design at (1 + margin)·gamma_opt
+
+``model = "state-space"`` — the matrices of (6), (7), (9), (10) given directly
+(``[plant]`` takes ``A, B1, B2, B3, C1, D13, C3, D31, Cd``; ``[desired]`` takes
+``Ad, Bd``; there is no ``[weights]`` section).
+
+:func:`load_config` reads and validates a file; every error is a
+:class:`~admittance.exceptions.ConfigError` naming the key at fault.
+"""
+
+from __future__ import annotations
+
+import difflib
+import math
+import tomllib
+from dataclasses import dataclass
+from importlib import resources
+from pathlib import Path
+from typing import Any
+
+from .exceptions import ConfigError, InvalidInputError
+from .problem import AdmittanceProblem, joint_problem, state_space_problem
+
+__all__ = ["DesignConfig", "load_config", "parse_config", "default_config_text", "DEFAULT_GAMMA_MARGIN"]
+
+#: Default relative margin above gamma_opt when ``gamma = "optimal"``.
+DEFAULT_GAMMA_MARGIN = 0.01
+
+_JOINT_KEYS = {
+    "plant": {"model", "inertia", "damping", "stiffness", "noise"},
+    "desired": {"inertia", "damping", "stiffness"},
+    "weights": {"position", "velocity", "effort"},
+    "robust": {"gamma", "gamma_margin"},
+}
+_SS_KEYS = {
+    "plant": {"model", "A", "B1", "B2", "B3", "C1", "D13", "C3", "D31", "Cd"},
+    "desired": {"Ad", "Bd"},
+    "robust": {"gamma", "gamma_margin"},
+}
+_MODELS = {"joint": _JOINT_KEYS, "state-space": _SS_KEYS}
+_OPTIONAL = {("plant", "noise"), ("weights", "position"), ("weights", "velocity"), ("weights", "effort"),
+             ("robust", "gamma"), ("robust", "gamma_margin")}
+_DEFAULTS = {("plant", "noise"): 0.01, ("weights", "position"): 1000.0, ("weights", "velocity"): 10.0,
+             ("weights", "effort"): 1.0, ("robust", "gamma"): 11.0,
+             ("robust", "gamma_margin"): DEFAULT_GAMMA_MARGIN}
+
+
+@dataclass(frozen=True)
+class DesignConfig:
+    """A validated configuration.
+
+    Attributes
+    ----------
+    problem
+        The design problem it describes.
+    gamma_margin
+        Relative margin above ``gamma_opt`` used when ``gamma = "optimal"``.
+    source
+        File name, or ``"<paper example>"``.
+    """
+
+    problem: AdmittanceProblem
+    gamma_margin: float
+    source: str
+
+
+def default_config_text() -> str:
+    """The embedded paper example (the same text as ``examples/paper.toml``)."""
+    return resources.files("admittance").joinpath("data/paper.toml").read_text(encoding="utf-8")
+
+
+def _suggest(key: str, valid: set[str]) -> str:
+    close = difflib.get_close_matches(key, sorted(valid), n=1, cutoff=0.5)
+    return f"; did you mean '{close[0]}'?" if close else f"; valid keys: {', '.join(sorted(valid))}"
+
+
+def _number(key: str, value: Any) -> float:
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        raise ConfigError(f"{key} must be a number; found {type(value).__name__} {value!r}", key)
+    v = float(value)
+    if not math.isfinite(v):
+        raise ConfigError(f"{key} must be finite; found {value!r}", key)
+    return v
+
+
+def _matrix(key: str, value: Any) -> list[list[float]]:
+    if not isinstance(value, list) or not value or not all(isinstance(r, list) for r in value):
+        raise ConfigError(f"{key} must be a matrix written as a list of rows, e.g. [[1.0, 0.0]]", key)
+    rows = [[_number(f"{key}[{i}][{j}]", v) for j, v in enumerate(r)] for i, r in enumerate(value)]
+    if len({len(r) for r in rows}) != 1:
+        raise ConfigError(f"{key} has rows of different lengths: {[len(r) for r in rows]}", key)
+    return rows
+
+
+def parse_config(text: str, source: str = "<string>") -> DesignConfig:
+    """Parse and validate configuration text.
+
+    Parameters
+    ----------
+    text
+        TOML text.
+    source
+        Name for messages.
+
+    Raises
+    ------
+    ConfigError
+        TOML syntax error (with its line), unknown section or key (with the
+        closest valid one), missing key, wrong type, non-finite or
+        non-positive physical parameter, wrong matrix shape.
+
+    Examples
+    --------
+    >>> cfg = parse_config(default_config_text())
+    >>> cfg.problem.plant.n, cfg.problem.gamma
+    (2, 11.0)
+    """
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise ConfigError(f"{source}: TOML syntax error: {exc}") from None
+    if not data:
+        raise ConfigError(f"{source}: the file is empty; it needs at least [plant] and [desired]")
+    plant = data.get("plant")
+    if not isinstance(plant, dict):
+        raise ConfigError(f"{source}: missing section [plant]", "plant")
+    model = plant.get("model", "joint")
+    if model not in _MODELS:
+        raise ConfigError(
+            f"plant.model must be one of {', '.join(repr(m) for m in _MODELS)}; found {model!r}"
+            + (_suggest(str(model), set(_MODELS)) if isinstance(model, str) else ""),
+            "plant.model",
+        )
+    schema = _MODELS[model]
+    for section, body in data.items():
+        if section not in schema:
+            raise ConfigError(f"unknown section [{section}] for model {model!r}" + _suggest(section, set(schema)), section)
+        if not isinstance(body, dict):
+            raise ConfigError(f"{section} must be a table ([{section}]); found {type(body).__name__}", section)
+        for key in body:
+            if key not in schema[section]:
+                raise ConfigError(f"unknown key {section}.{key}" + _suggest(key, schema[section]), f"{section}.{key}")
+
+    def get(section: str, key: str) -> Any:
+        body = data.get(section, {})
+        if key in body:
+            return body[key]
+        if (section, key) in _OPTIONAL:
+            return _DEFAULTS[(section, key)]
+        raise ConfigError(f"missing key {section}.{key}", f"{section}.{key}")
+
+    gamma_raw = get("robust", "gamma")
+    if isinstance(gamma_raw, str):
+        if gamma_raw != "optimal":
+            raise ConfigError(f'robust.gamma must be a positive number or "optimal"; found {gamma_raw!r}', "robust.gamma")
+        gamma: float | str = "optimal"
+    else:
+        gamma = _number("robust.gamma", gamma_raw)
+        if gamma <= 0:
+            raise ConfigError(f"robust.gamma must be positive; found {gamma_raw!r}", "robust.gamma")
+    margin = _number("robust.gamma_margin", get("robust", "gamma_margin"))
+    if margin < 0:
+        raise ConfigError(f"robust.gamma_margin must be >= 0; found {margin!r}", "robust.gamma_margin")
+
+    try:
+        if model == "joint":
+            vals = {}
+            for section, key in [("plant", "inertia"), ("plant", "damping"), ("plant", "stiffness"), ("plant", "noise"),
+                                 ("desired", "inertia"), ("desired", "damping"), ("desired", "stiffness"),
+                                 ("weights", "position"), ("weights", "velocity"), ("weights", "effort")]:
+                name = f"{section}.{key}"
+                v = _number(name, get(section, key))
+                if key in ("inertia", "noise") or section == "weights":
+                    if v <= 0:
+                        raise ConfigError(f"{name} must be positive; found {v!r}", name)
+                vals[name] = v
+            problem = joint_problem(
+                inertia=vals["plant.inertia"], damping=vals["plant.damping"], stiffness=vals["plant.stiffness"],
+                noise=vals["plant.noise"], desired_inertia=vals["desired.inertia"],
+                desired_damping=vals["desired.damping"], desired_stiffness=vals["desired.stiffness"],
+                position_weight=vals["weights.position"], velocity_weight=vals["weights.velocity"],
+                effort_weight=vals["weights.effort"], gamma=gamma, description=f"joint model from {source}",
+            )
+        else:
+            mats = {k: _matrix(f"plant.{k}", get("plant", k)) for k in ("A", "B1", "B2", "B3", "C1", "D13", "C3", "D31", "Cd")}
+            mats.update({k: _matrix(f"desired.{k}", get("desired", k)) for k in ("Ad", "Bd")})
+            problem = state_space_problem(**mats, gamma=gamma, description=f"state-space model from {source}")
+    except ConfigError:
+        raise
+    except InvalidInputError as exc:
+        # Messages from the problem model name the matrix; prefix the section for the config user.
+        raise ConfigError(f"{source}: {exc}") from None
+    return DesignConfig(problem=problem, gamma_margin=margin, source=source)
+
+
+def load_config(path: str | Path | None) -> DesignConfig:
+    """Read a configuration file, or the embedded paper example when ``path`` is ``None``.
+
+    Raises
+    ------
+    ConfigError
+        Missing or unreadable file, not UTF-8 text, or any :func:`parse_config` error.
+    """
+    if path is None:
+        return parse_config(default_config_text(), "<paper example>")
+    p = Path(path)
+    try:
+        raw = p.read_bytes()
+    except FileNotFoundError:
+        raise ConfigError(f"config file not found: {p}") from None
+    except IsADirectoryError:
+        raise ConfigError(f"config path is a directory, not a file: {p}") from None
+    except OSError as exc:
+        raise ConfigError(f"cannot read config file {p}: {exc.strerror}") from None
+    try:
+        text = raw.decode("utf-8")
+    except UnicodeDecodeError:
+        raise ConfigError(f"{p} is not a UTF-8 text file (binary data?)") from None
+    if "\x00" in text:
+        raise ConfigError(f"{p} is not a text file (it contains NUL bytes)")
+    return parse_config(text, str(p))

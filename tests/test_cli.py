@@ -1,0 +1,91 @@
+"""The CLI: JSON keys, human output, and one-line errors with exit code 2."""
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from admittance.cli import main
+from admittance.config import default_config_text
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def run(args, capsys):
+    code = main(args)
+    out, err = capsys.readouterr()
+    return code, out, err
+
+
+def test_design_json_keys_and_values(capsys):
+    code, out, err = run(["design", "--json"], capsys)
+    assert code == 0, err
+    obj = json.loads(out)
+    assert set(obj["plant"]) == {"A", "B1", "B2", "B3", "C1", "D13", "C3", "D31", "Cd"}
+    assert set(obj["desired"]) == {"Ad", "Bd", "Cd"}
+    assert {"F", "L", "h2_z1w1"} <= set(obj["nominal"])
+    # Section IV printed gains, 4 decimals.
+    np.testing.assert_allclose(obj["nominal"]["F"], [[-990.0500, -43.0514]], atol=5e-5, rtol=0)
+    np.testing.assert_allclose(obj["nominal"]["L"], [[-7.6537], [-29.2894]], atol=5e-5, rtol=0)
+    assert obj["plant"]["D31"] == [[0.0, 0.01]]
+    assert all(v["ok"] for v in obj["checks"]["assumptions"].values())
+    assert all(r < 1e-10 for r in obj["checks"]["riccati_residuals"].values())
+
+
+def test_design_human_output(capsys):
+    code, out, err = run(["design", str(ROOT / "examples" / "paper.toml")], capsys)
+    assert code == 0, err
+    assert "-990.0500" in out and "-43.0514" in out
+    assert "Assumption 3 (ii)" in out
+
+
+def test_save_writes_same_object(tmp_path, capsys):
+    target = tmp_path / "d.json"
+    code, out, _ = run(["design", "--json", "--save", str(target)], capsys)
+    assert code == 0
+    assert json.loads(target.read_text()) == json.loads(out)
+
+
+def _bad(tmp_path, text):
+    f = tmp_path / "bad.toml"
+    f.write_text(text, encoding="utf-8")
+    return str(f)
+
+
+@pytest.mark.parametrize(
+    "make_args, match",
+    [
+        (lambda t: ["design", str(t / "missing.toml")], "config file not found"),
+        (lambda t: ["design", _bad(t, "")], "empty"),
+        (lambda t: ["design", _bad(t, "[plant\n")], "TOML syntax error.*line 1"),
+        (lambda t: ["design", _bad(t, default_config_text().replace("inertia = 1.2", "inertai = 1.2"))],
+         "did you mean 'inertia'"),
+        (lambda t: ["design", _bad(t, default_config_text().replace("inertia = 1.2", "inertia = -1.2"))],
+         "plant.inertia must be positive"),
+        (lambda t: ["design", _bad(t, default_config_text().replace("damping = 1.4464", "damping = -1.4464"))],
+         "Assumption 2 fails"),
+        (lambda t: ["design", "--bogus"], "No such option"),
+        (lambda t: ["design", "--save", str(t / "no" / "such" / "dir" / "x.json")], "cannot write"),
+    ],
+)
+def test_bad_input_one_error_line_exit_2(tmp_path, capsys, make_args, match):
+    code, out, err = run(make_args(tmp_path), capsys)
+    assert code == 2
+    lines = err.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("error:"), err
+    assert __import__("re").search(match, lines[0]), lines[0]
+    assert "Traceback" not in err
+
+
+def test_console_script_exit_code_and_no_traceback(tmp_path):
+    # Through a real process: the installed console script's exit code and stderr.
+    exe = Path(sys.executable).with_name("admittance")
+    proc = subprocess.run([str(exe), "design", str(tmp_path / "nope.toml")], capture_output=True, text=True)
+    assert proc.returncode == 2
+    assert proc.stderr.startswith("error: config file not found")
+    assert "Traceback" not in proc.stderr
+    proc = subprocess.run([str(exe), "--help"], capture_output=True, text=True)
+    assert proc.returncode == 0 and "design" in proc.stdout

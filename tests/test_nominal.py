@@ -1,0 +1,76 @@
+"""Nominal H2 design (13): published gains, LQR + Kalman cross-check, closed-loop H2 norm."""
+
+import control
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from admittance import RiccatiError
+from admittance.examples import paper
+from admittance.nominal import h2_design
+from admittance.problem import state_space_problem
+
+
+def test_paper_gains_to_printed_decimals():
+    # Source: Section IV of the paper, F = [-990.0500 -43.0514], L = [-7.6537 -29.2894]'
+    # (4 printed decimals: agreement to half a unit of the last decimal).
+    d = h2_design(paper())
+    np.testing.assert_allclose(d.F, [[-990.0500, -43.0514]], rtol=0, atol=5e-5)
+    np.testing.assert_allclose(d.L, [[-7.6537], [-29.2894]], rtol=0, atol=5e-5)
+    assert d.control.residual < 1e-12 and d.filter.residual < 1e-12
+    assert np.all(d.closed_loop_poles.real < 0)
+
+
+def test_paper_h2_norm_against_python_control():
+    # Independent reference: python-control's interconnection of the plant and the observer-based
+    # controller, and its H2 norm (Gramian, slycot if present).
+    p = paper()
+    P = p.plant
+    d = h2_design(p)
+    plant = control.ss(P.A, np.hstack([P.B1, P.B3]), np.vstack([P.C1, P.C3]),
+                       np.block([[np.zeros((3, 2)), P.D13], [P.D31, np.zeros((1, 1))]]))
+    K = control.ss(P.A + P.B3 @ d.F + d.L @ P.C3, -d.L, d.F, 0)
+    cl = control.lft(plant, K, nu=1, ny=1)
+    ref = control.norm(cl, p=2)
+    np.testing.assert_allclose(d.h2_z1w1, ref, rtol=1e-8)
+
+
+@st.composite
+def random_problem(draw):
+    """Random problems satisfying Assumptions 1 and 3 generically (Gaussian data, full-rank D13, D31)."""
+    seed = draw(st.integers(0, 2**31 - 1))
+    n = draw(st.integers(1, 6))
+    m = draw(st.integers(1, 3))
+    p = draw(st.integers(1, 3))
+    q1 = p + draw(st.integers(0, 2))
+    q2 = draw(st.integers(1, 2))
+    rng = np.random.default_rng(seed)
+    A = rng.standard_normal((n, n))
+    if draw(st.booleans()):  # stable or unstable
+        A -= (max(np.linalg.eigvals(A).real) + 0.5) * np.eye(n)
+    C1 = rng.standard_normal((n + m, n))
+    D13 = rng.standard_normal((n + m, m))
+    Ad = -np.eye(n) - 0.1 * np.abs(rng.standard_normal((n, n)))
+    return state_space_problem(
+        A=A, B1=rng.standard_normal((n, q1)), B2=rng.standard_normal((n, q2)), B3=rng.standard_normal((n, m)),
+        C1=C1, D13=D13, C3=rng.standard_normal((p, n)), D31=rng.standard_normal((p, q1)),
+        Cd=rng.standard_normal((q2, n)), Ad=Ad, Bd=rng.standard_normal((n, q2)),
+    )
+
+
+@settings(max_examples=40, deadline=None)
+@given(random_problem())
+def test_h2_design_equals_lqr_plus_kalman(problem):
+    # Cross-method check: F from LQR with cross term, L from the Kalman filter with correlated noise
+    # (python-control lqr/lqe), on random MIMO problems, stable and unstable.
+    P = problem.plant
+    try:
+        d = h2_design(problem)
+    except RiccatiError:
+        pytest.skip("random draw nearly violates an assumption")
+    K, _, _ = control.lqr(P.A, P.B3, P.C1.T @ P.C1, P.R1, P.C1.T @ P.D13)
+    Lk, _, _ = control.lqe(P.A, P.B1, P.C3, np.eye(P.q1), P.R3, P.D31.T)
+    np.testing.assert_allclose(d.F, -K, rtol=1e-6, atol=1e-8 * max(1.0, np.abs(K).max()))
+    np.testing.assert_allclose(d.L, -Lk, rtol=1e-6, atol=1e-8 * max(1.0, np.abs(Lk).max()))
+    assert np.all(d.closed_loop_poles.real < 0)
