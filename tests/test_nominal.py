@@ -31,7 +31,7 @@ def test_paper_h2_norm_against_python_control():
     plant = control.ss(P.A, np.hstack([P.B1, P.B3]), np.vstack([P.C1, P.C3]),
                        np.block([[np.zeros((3, 2)), P.D13], [P.D31, np.zeros((1, 1))]]))
     K = control.ss(P.A + P.B3 @ d.F + d.L @ P.C3, -d.L, d.F, 0)
-    cl = control.lft(plant, K, nu=1, ny=1)
+    cl = plant.lft(K, nu=1, ny=1)
     ref = control.norm(cl, p=2)
     np.testing.assert_allclose(d.h2_z1w1, ref, rtol=1e-8)
 
@@ -63,14 +63,16 @@ def random_problem(draw):
 @given(random_problem())
 def test_h2_design_equals_lqr_plus_kalman(problem):
     # Cross-method check: F from LQR with cross term, L from the Kalman filter with correlated noise
-    # (python-control lqr/lqe), on random MIMO problems, stable and unstable.
+    # (python-control lqr, slycot SB02MD when present), on random MIMO problems, stable and unstable.
     P = problem.plant
     try:
         d = h2_design(problem)
     except RiccatiError:
         pytest.skip("random draw nearly violates an assumption")
     K, _, _ = control.lqr(P.A, P.B3, P.C1.T @ P.C1, P.R1, P.C1.T @ P.D13)
-    Lk, _, _ = control.lqe(P.A, P.B1, P.C3, np.eye(P.q1), P.R3, P.D31.T)
+    # python-control's lqe does not implement the noise cross-covariance: use LQR on the dual system.
+    Kd, _, _ = control.lqr(P.A.T, P.C3.T, P.B1 @ P.B1.T, P.R3, P.B1 @ P.D31.T)
+    Lk = Kd.T
     np.testing.assert_allclose(d.F, -K, rtol=1e-6, atol=1e-8 * max(1.0, np.abs(K).max()))
     np.testing.assert_allclose(d.L, -Lk, rtol=1e-6, atol=1e-8 * max(1.0, np.abs(Lk).max()))
     assert np.all(d.closed_loop_poles.real < 0)

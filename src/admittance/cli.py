@@ -1,4 +1,4 @@
-"""Command-line interface: ``admittance design``.
+"""Command-line interface: ``admittance design``, ``simulate`` and ``plot``.
 
 Exit codes: 0 success; 2 bad input, failed assumption or infeasible design
 (one ``error:`` line on stderr, never a traceback); 1 internal error (a bug:
@@ -74,11 +74,23 @@ def _fmt_matrix(M: Any, digits: int = 4) -> str:
     return "\n".join(rows)
 
 
-def _print_human(result: Any) -> None:
+def _fmt_freq(w: float) -> str:
+    return "∞" if math.isinf(w) else f"{w:.4g} rad/s"
+
+
+def _console() -> Any:
+    import shutil
+
     from rich.console import Console
+
+    # Not a terminal (a pipe, a file): use a width that keeps the tables unwrapped.
+    return Console(width=shutil.get_terminal_size((120, 24)).columns)
+
+
+def _print_human(result: Any) -> None:
     from rich.table import Table
 
-    console = Console()
+    console = _console()
     P = result.problem
     console.print(f"[bold]admittance design[/bold] — {P.description or 'design problem'}")
     console.print(
@@ -86,7 +98,7 @@ def _print_human(result: Any) -> None:
         f"q1 = {P.plant.q1} disturbances, q2 = {P.plant.q2} interaction forces"
     )
 
-    checks = Table(title="Assumption checks", show_lines=False)
+    checks = Table(title="Assumption checks")
     checks.add_column("assumption")
     checks.add_column("holds")
     checks.add_column("evidence")
@@ -94,34 +106,91 @@ def _print_human(result: Any) -> None:
         checks.add_row(c.name, "[green]yes[/green]" if c.ok else "[red]no[/red]", c.detail)
     console.print(checks)
 
-    gains = Table(title="Nominal H2 design, equation (13)")
+    N, FF, R, pas = result.nominal, result.feedforward, result.robust, result.admittance_passivity
+    gains = Table(title="Design")
+    gains.add_column("step")
     gains.add_column("quantity")
     gains.add_column("value")
-    N = result.nominal
-    gains.add_row("F  (state feedback)", _fmt_matrix(N.F))
-    gains.add_row("L  (observer)", _fmt_matrix(N.L))
-    gains.add_row("||T_z1w1||_2  (nominal)", f"{N.h2_z1w1:.6g}")
-    gains.add_row("Riccati residuals", f"{N.control.residual:.1e} (control), {N.filter.residual:.1e} (filter)")
+    gains.add_row("nominal H2 (13)", "F  (state feedback)", _fmt_matrix(N.F))
+    gains.add_row("", "L  (observer)", _fmt_matrix(N.L))
+    gains.add_row("", "||T_z1w1||_2", f"{N.h2_z1w1:.6g}")
+    gains.add_row("feed-forward (14)", "F_d", _fmt_matrix(FF.Fd))
+    gains.add_row("", "F_w2", _fmt_matrix(FF.Fw2))
+    gains.add_row("", "||T_z1w2||_inf (exact)", f"{FF.hinf_z1w2:.10g} at {_fmt_freq(FF.peak_frequency)}")
+    gains.add_row("", "certified lower bound", f"{FF.lower_bound:.10g} (gap {FF.gap:.1e}; {FF.lower_bound_source})")
+    gains.add_row("", "solver", FF.solver + (f" — {FF.note}" if FF.note else ""))
+    gains.add_row("robust (Theorem 1)", "gamma  (gamma_opt)", f"{R.gamma:.6g}  ({R.gamma_opt:.6g})")
+    gains.add_row("", "||T_z1w1||_inf with Q", f"{R.hinf_z1w1:.6g} at {_fmt_freq(R.peak_frequency)}")
+    gains.add_row("", "||T_z1w1||_inf without Q", f"{R.hinf_z1w1_without_q:.6g} at {_fmt_freq(R.peak_frequency_without_q)}")
+    gains.add_row("", "Q states", str(R.Q.A.shape[0]))
+    verdict = "[green]passive[/green]" if pas.passive else "[red]NOT passive[/red]"
+    gains.add_row("admittance T_z2w2", "exact passivity test", f"{verdict}, margin {pas.margin:.3g} at {_fmt_freq(pas.frequency)}")
+    gains.add_row("", "indices (input, output, relative)",
+                  f"{pas.input_index:.4g}, {pas.output_index:.4g}, {pas.relative_index:.4g}")
+    t2 = result.theorem2
+    gains.add_row("Theorem 2", "(i) nominal maps unchanged by Q",
+                  f"{max(c.relative for c in t2.checks if c.name.startswith('(i)')):.1e} (relative, tol {t2.rtol:.0e})")
+    gains.add_row("", "(ii) T_z1w1 equals central loop",
+                  f"{max(c.relative for c in t2.checks if c.name.startswith('(ii)')):.1e} (relative, tol {t2.rtol:.0e})")
+    res = [N.control.residual, N.filter.residual, *result.robust.residuals.values()]
+    gains.add_row("checks", "largest Riccati residual", f"{max(res):.1e}")
+    gains.add_row("", "design time", f"{result.timings['total']:.3f} s")
     console.print(gains)
+
+
+_GAMMA_HELP = 'H-infinity bound of the robustification: a number, or "optimal" (overrides the config).'
+
+
+def _gamma(value: Optional[str]) -> float | str | None:
+    from .exceptions import InvalidInputError
+
+    if value is None:
+        return None
+    if value == "optimal":
+        return value
+    try:
+        g = float(value)
+    except ValueError:
+        raise InvalidInputError(f'--gamma must be a positive number or "optimal"; found {value!r}') from None
+    if not (math.isfinite(g) and g > 0):
+        raise InvalidInputError(f'--gamma must be a positive number or "optimal"; found {value!r}')
+    return g
+
+
+def _run_design(cfg: Any, gamma: Optional[str] = None, gamma_margin: Optional[float] = None) -> Any:
+    from .design import design as run_design
+    from .exceptions import InvalidInputError
+
+    margin = cfg.gamma_margin if gamma_margin is None else gamma_margin
+    if not (math.isfinite(margin) and margin >= 0):
+        raise InvalidInputError(f"--gamma-margin must be a number >= 0; found {margin!r}")
+    g = _gamma(gamma)
+    return run_design(cfg.problem, gamma=cfg.problem.gamma if g is None else g, gamma_margin=margin)
+
+
+ConfigArg = Annotated[
+    Optional[Path],
+    typer.Argument(help="Problem file (TOML). Omit for the paper's Section IV example.", show_default=False),
+]
 
 
 @app.command()
 def design(
-    config: Annotated[
-        Optional[Path],
-        typer.Argument(help="Problem file (TOML). Omit for the paper's Section IV example.", show_default=False),
+    config: ConfigArg = None,
+    gamma: Annotated[Optional[str], typer.Option("--gamma", help=_GAMMA_HELP, show_default=False)] = None,
+    gamma_margin: Annotated[
+        Optional[float],
+        typer.Option("--gamma-margin", help="With gamma = optimal: design at (1 + margin)·gamma_opt.", show_default=False),
     ] = None,
     json_out: Annotated[bool, typer.Option("--json", help="Print one JSON object on stdout.")] = False,
     save: Annotated[
         Optional[Path], typer.Option("--save", help="Also write the JSON object to this file (atomically).")
     ] = None,
 ) -> None:
-    """Design the controller: assumption checks and nominal H2 gains (13)."""
+    """Design the controller: assumption checks, H2 gains (13), feed-forward (14), Q (Theorem 1), Theorem 2."""
     from .config import load_config
-    from .design import design as run_design
 
-    cfg = load_config(config)
-    result = run_design(cfg.problem)
+    result = _run_design(load_config(config), gamma, gamma_margin)
     report = _jsonable(result.to_dict())
     text = json.dumps(report, indent=2, allow_nan=False)
     if save is not None:
@@ -130,6 +199,192 @@ def design(
         sys.stdout.write(text + "\n")
     else:
         _print_human(result)
+
+
+def _prepare_out(out: Path) -> Path:
+    """Create the output directory, or fail with a clear message before any work is done."""
+    from .exceptions import InvalidInputError
+
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+        probe = tempfile.NamedTemporaryFile(dir=out, prefix=".write-test-", delete=True)
+        probe.close()
+    except OSError as exc:
+        raise InvalidInputError(f"output directory {out} cannot be written: {exc.strerror or exc}") from None
+    return out
+
+
+def _controllers(problem: Any, result: Any) -> dict[str, Any]:
+    """The four compared controllers, by their report names."""
+    from .baselines import force_feedforward_controller, pd_position_controller
+
+    return {
+        "complementary": result.controller,
+        "nominal": result.nominal_controller,
+        "pd_position": pd_position_controller(problem),
+        "force_feedforward": force_feedforward_controller(problem),
+    }
+
+
+def _simulation(cfg: Any, result: Any, scenario: Any) -> tuple[Any, dict[str, Any]]:
+    from .sampled import lowest_passive_rate, sampled_passivity
+    from .simulation import simulate
+
+    problem = cfg.problem
+    sim = simulate(problem, _controllers(problem, result), scenario)
+    at_rate = sampled_passivity(problem, result.controller, scenario.rate)
+    lowest = lowest_passive_rate(problem, result.controller, start=scenario.rate)
+    sampled = {
+        "rate": scenario.rate,
+        "stable": at_rate.stable,
+        "passive": at_rate.passive,
+        "margin": at_rate.margin,
+        "frequency": at_rate.frequency,
+        "lowest_passive_rate": lowest,
+        "output": "sample-averaged velocity",
+        "controller_discretization": "tustin",
+    }
+    return sim, sampled
+
+
+def _write_csv(sim: Any, out: Path) -> list[Path]:
+    import numpy as np
+
+    paths = []
+    k = sim.q_desired.shape[1]
+    j = (lambda i: f"[{i}]") if k > 1 else (lambda i: "")
+    for name in sim.q:
+        cols = ["time [s]"]
+        data = [sim.time[:, None]]
+        for label, arr in (("theta", sim.q[name]), ("theta_d", sim.q_desired), ("theta_dot", sim.dq[name]),
+                           ("theta_d_dot", sim.dq_desired)):
+            unit = "rad" if "dot" not in label else "rad/s"
+            cols += [f"{label}{j(i)} [{unit}]" for i in range(k)]
+            data.append(arr)
+        for label, arr in (("u", sim.u[name]), ("tau", sim.tau), ("d", sim.disturbance[name])):
+            cols += [f"{label}{j(i)} [N m]" for i in range(arr.shape[1])]
+            data.append(arr)
+        path = out / f"simulation_{name}.csv"
+        np.savetxt(path, np.hstack(data), delimiter=",", header=",".join(cols), comments="", fmt="%.9g")
+        paths.append(path)
+    return paths
+
+
+def _write_outputs(out: Path, writer: Any) -> list[Path]:
+    """Run ``writer(tmpdir)`` and move its files into ``out``: no partial set on failure."""
+    import shutil
+
+    tmp = Path(tempfile.mkdtemp(prefix=".admittance-", dir=out))
+    try:
+        files = writer(tmp)
+        final = []
+        for f in files:
+            target = out / f.name
+            os.replace(f, target)
+            final.append(target)
+        return final
+    finally:
+        shutil.rmtree(tmp, ignore_errors=True)
+
+
+def _figures(result: Any, sim: Any, directory: Path) -> list[Path]:
+    import numpy as np
+
+    from ._lti import SS
+    from .plots import write_all
+
+    Dm = result.problem.desired
+    q2 = result.problem.plant.q2
+    desired = SS(Dm.Ad, Dm.Bd, Dm.Cd, np.zeros((q2, q2)))
+    figs = write_all(sim, result.admittance, desired, result.admittance_passivity, directory)
+    return [p for paths in figs.values() for p in paths]
+
+
+def _scenario_from(cfg: Any, duration: Optional[float], rate: Optional[float], noise: Optional[float]) -> Any:
+    from dataclasses import replace
+
+    from .exceptions import InvalidInputError
+
+    changes = {}
+    for name, value in (("duration", duration), ("rate", rate)):
+        if value is not None:
+            if not (math.isfinite(value) and value > 0):
+                raise InvalidInputError(f"--{name} must be a positive number; found {value!r}")
+            changes[name] = value
+    if noise is not None:
+        if not (math.isfinite(noise) and noise >= 0):
+            raise InvalidInputError(f"--noise must be a number >= 0; found {noise!r}")
+        changes["noise"] = noise
+    return replace(cfg.scenario, **changes)
+
+
+@app.command()
+def simulate(
+    config: ConfigArg = None,
+    duration: Annotated[Optional[float], typer.Option("--duration", help="Simulated time [s] (default 20).", show_default=False)] = None,
+    rate: Annotated[Optional[float], typer.Option("--rate", help="Controller sampling rate [Hz] (default 1000).", show_default=False)] = None,
+    noise: Annotated[Optional[float], typer.Option("--noise", help="Angle-sensor noise standard deviation [rad].", show_default=False)] = None,
+    out: Annotated[Optional[Path], typer.Option("--out", help="Write CSV time series and figures to this directory.", show_default=False)] = None,
+    json_out: Annotated[bool, typer.Option("--json", help="Print one JSON object on stdout.")] = False,
+) -> None:
+    """Simulate Section IV: the complementary controller against nominal and classical controllers."""
+    from .config import load_config
+
+    cfg = load_config(config)
+    scenario = _scenario_from(cfg, duration, rate, noise)
+    if out is not None:
+        _prepare_out(out)
+    result = _run_design(cfg)
+    sim, sampled = _simulation(cfg, result, scenario)
+    if scenario.rate < sampled["lowest_passive_rate"] * (1 - 1e-9) or not sampled["passive"]:
+        sys.stderr.write(
+            f"warning: at {scenario.rate:g} Hz the sampled closed-loop admittance is not passive; "
+            f"the lowest passive rate is {sampled['lowest_passive_rate']:.4g} Hz\n"
+        )
+    written: list[Path] = []
+    if out is not None:
+        written = _write_outputs(out, lambda d: _write_csv(sim, d) + _figures(result, sim, d))
+    report = {"controllers": sim.metrics, "scenario": scenario.to_dict(), "sampled_data": sampled,
+              "files": [str(p) for p in written]}
+    if json_out:
+        sys.stdout.write(json.dumps(_jsonable(report), indent=2, allow_nan=False) + "\n")
+        return
+    from rich.table import Table
+
+    console = _console()
+    table = Table(title=f"Simulation: {scenario.duration:g} s at {scenario.rate:g} Hz, disturbance from t = {scenario.onset:g} s")
+    table.add_column("controller")
+    for head in ("RMS θ−θ_d before [rad]", "after [rad]", "RMS θ'−θ_d' before [rad/s]", "after [rad/s]", "peak |u| [N·m]"):
+        table.add_column(head, justify="right")
+    for name, m in sim.metrics.items():
+        table.add_row(name, *(f"{m[k]:.4g}" for k in ("rms_position_before", "rms_position_after",
+                                                      "rms_velocity_before", "rms_velocity_after", "peak_u")))
+    console.print(table)
+    verdict = "passive" if sampled["passive"] else "NOT passive"
+    console.print(
+        f"sampled-data admittance at {scenario.rate:g} Hz: {verdict} (margin {sampled['margin']:.3g}); "
+        f"lowest stable and passive rate {sampled['lowest_passive_rate']:.4g} Hz"
+    )
+    for p in written:
+        console.print(f"wrote {p}")
+
+
+@app.command()
+def plot(
+    config: ConfigArg = None,
+    out: Annotated[Path, typer.Option("--out", help="Directory for the figures.")] = Path("out"),
+) -> None:
+    """Write the figures alone: Fig. 6 (time response), Fig. 7 (Bode) and the passivity plot."""
+    from .config import load_config
+
+    cfg = load_config(config)
+    _prepare_out(out)
+    result = _run_design(cfg)
+    from .simulation import simulate as run_simulation
+
+    sim = run_simulation(cfg.problem, _controllers(cfg.problem, result), cfg.scenario)
+    for p in _write_outputs(out, lambda d: _figures(result, sim, d)):
+        sys.stdout.write(f"wrote {p}\n")
 
 
 def _one_line(message: str) -> str:

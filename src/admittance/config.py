@@ -21,6 +21,19 @@ A configuration describes one design problem. Two plant models exist:
     [robust]
     gamma = 11.0           # a number, or "optimal"
     gamma_margin = 0.01    # used with "optimal": design at (1 + margin)·gamma_opt
+    [scenario]             # simulation (admittance simulate); Section IV's values by default
+    duration = 20.0        # [s]
+    rate = 1000.0          # controller sampling rate [Hz]
+    force_amplitude = 4.0  # τ = amplitude·sin(2π·frequency·t) [N·m]
+    force_frequency = 0.5  # [Hz]
+    onset = 10.0           # disturbance start [s]
+    gravity = 20.0         # d = gravity·sin(θ) + step + pulse [N·m]
+    step = -60.0
+    pulse_amplitude = 90.0
+    pulse_period = 0.6     # [s]
+    pulse_width = 0.5      # duty cycle
+    noise = 0.0            # angle-sensor noise standard deviation [rad]
+    seed = 0
 
 ``model = "state-space"`` — the matrices of (6), (7), (9), (10) given directly
 (``[plant]`` takes ``A, B1, B2, B3, C1, D13, C3, D31, Cd``; ``[desired]`` takes
@@ -42,22 +55,29 @@ from typing import Any
 
 from .exceptions import ConfigError, InvalidInputError
 from .problem import AdmittanceProblem, joint_problem, state_space_problem
+from .simulation import Scenario
 
 __all__ = ["DesignConfig", "load_config", "parse_config", "default_config_text", "DEFAULT_GAMMA_MARGIN"]
 
 #: Default relative margin above gamma_opt when ``gamma = "optimal"``.
 DEFAULT_GAMMA_MARGIN = 0.01
 
+_SCENARIO_KEYS = {
+    "duration", "rate", "force_amplitude", "force_frequency", "onset", "gravity", "step",
+    "pulse_amplitude", "pulse_period", "pulse_width", "noise", "seed", "substeps",
+}
 _JOINT_KEYS = {
     "plant": {"model", "inertia", "damping", "stiffness", "noise"},
     "desired": {"inertia", "damping", "stiffness"},
     "weights": {"position", "velocity", "effort"},
     "robust": {"gamma", "gamma_margin"},
+    "scenario": _SCENARIO_KEYS,
 }
 _SS_KEYS = {
     "plant": {"model", "A", "B1", "B2", "B3", "C1", "D13", "C3", "D31", "Cd"},
     "desired": {"Ad", "Bd"},
     "robust": {"gamma", "gamma_margin"},
+    "scenario": _SCENARIO_KEYS,
 }
 _MODELS = {"joint": _JOINT_KEYS, "state-space": _SS_KEYS}
 _OPTIONAL = {("plant", "noise"), ("weights", "position"), ("weights", "velocity"), ("weights", "effort"),
@@ -79,11 +99,14 @@ class DesignConfig:
         Relative margin above ``gamma_opt`` used when ``gamma = "optimal"``.
     source
         File name, or ``"<paper example>"``.
+    scenario
+        The simulation scenario (``[scenario]``; Section IV's by default).
     """
 
     problem: AdmittanceProblem
     gamma_margin: float
     source: str
+    scenario: Scenario
 
 
 def default_config_text() -> str:
@@ -212,7 +235,27 @@ def parse_config(text: str, source: str = "<string>") -> DesignConfig:
     except InvalidInputError as exc:
         # Messages from the problem model name the matrix; prefix the section for the config user.
         raise ConfigError(f"{source}: {exc}") from None
-    return DesignConfig(problem=problem, gamma_margin=margin, source=source)
+    scenario = _scenario(data.get("scenario", {}))
+    return DesignConfig(problem=problem, gamma_margin=margin, source=source, scenario=scenario)
+
+
+def _scenario(body: dict[str, Any]) -> Scenario:
+    values: dict[str, Any] = {}
+    for key, raw in body.items():
+        name = f"scenario.{key}"
+        if key in ("seed", "substeps"):
+            if isinstance(raw, bool) or not isinstance(raw, int):
+                raise ConfigError(f"{name} must be an integer; found {raw!r}", name)
+            values[key] = raw
+        else:
+            values[key] = _number(name, raw)
+    for key in ("duration", "rate", "pulse_period"):
+        if key in values and values[key] <= 0:
+            raise ConfigError(f"scenario.{key} must be positive; found {values[key]!r}", f"scenario.{key}")
+    try:
+        return Scenario(**values)
+    except InvalidInputError as exc:
+        raise ConfigError(f"scenario: {exc}", "scenario") from None
 
 
 def load_config(path: str | Path | None) -> DesignConfig:

@@ -1,20 +1,29 @@
 """The complete design, step by step, and its machine-readable report.
 
-:func:`design` runs the method in the paper's order: assumption checks,
-nominal H2 gains (13), then (as later steps land) feed-forward (14),
-robustification (Theorem 1) and the Theorem 2 checks. Each step verifies its
-own result on the closed loop before returning it, so a :class:`Design`
-object only exists for a design whose guarantees were measured.
+:func:`design` runs the method in the paper's order:
+
+1. the assumption checks (:mod:`admittance.assumptions`);
+2. the nominal H2 gains ``(F, L)`` of (13) (:mod:`admittance.nominal`);
+3. the feed-forward gains ``(F_d, F_w2)`` of (14) (:mod:`admittance.feedforward`);
+4. the robustification ``Q`` of Theorem 1 (:mod:`admittance.robust`);
+5. the complete controller (11) (:mod:`admittance.controller`) and the
+   Theorem 2 checks (:mod:`admittance.verification`).
+
+Each step verifies its own result on the closed loop before returning it, so a
+:class:`Design` object exists only for a design whose guarantees were measured.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+import time
+from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
 
+from ._lti import SS, to_statespace
 from .assumptions import AssumptionCheck, check_assumptions
+from .controller import assemble_controller, controller_signal_names
 from .nominal import NominalDesign, h2_design
 from .problem import AdmittanceProblem
 
@@ -23,7 +32,7 @@ __all__ = ["Design", "design"]
 
 def _mat(M: Any) -> list[list[float]]:
     """Row-major nested lists of floats, for JSON."""
-    return np.asarray(M, dtype=float).tolist()
+    return np.atleast_2d(np.asarray(M, dtype=float)).tolist()
 
 
 @dataclass(frozen=True)
@@ -38,15 +47,52 @@ class Design:
         Outcomes of the assumption checks (all hold, or :func:`design` raised).
     nominal
         The nominal H2 design (13).
+    feedforward
+        The feed-forward design (14) with its optimality certificate.
+    robust
+        The robustification of Theorem 1.
+    controller
+        The complete controller (11): inputs ``[y; w2]``, output ``u``,
+        states ``[x_hat; x_d; x_q]``.
+    nominal_controller
+        The same without ``Q``.
+    theorem2
+        The measured Theorem 2 residuals.
+    admittance
+        The closed-loop admittance ``T_z2w2`` (15).
+    admittance_passivity
+        Its exact passivity test (verdict, margin, indices).
+    timings
+        Seconds spent in each step.
     """
 
     problem: AdmittanceProblem
     checks: list[AssumptionCheck]
     nominal: NominalDesign
+    feedforward: Any
+    robust: Any
+    controller: SS
+    nominal_controller: SS
+    theorem2: Any
+    admittance: SS
+    admittance_passivity: Any
+    timings: dict[str, float] = field(default_factory=dict)
+
+    def controller_statespace(self) -> Any:
+        """The complete controller (11) as a named :class:`control.StateSpace`."""
+        names = controller_signal_names(self.problem, self.robust.Q.A.shape[0])
+        return to_statespace(self.controller, name="complementary_admittance_controller", **names)
 
     def to_dict(self) -> dict[str, Any]:
         """The JSON report: matrices as nested lists, row-major."""
-        P, Dm, N = self.problem.plant, self.problem.desired, self.nominal
+        P, Dm, N, FF, R = self.problem.plant, self.problem.desired, self.nominal, self.feedforward, self.robust
+        K = self.controller
+        names = controller_signal_names(self.problem, R.Q.A.shape[0])
+        pas = self.admittance_passivity
+        t2 = self.theorem2
+        first = [c for c in t2.checks if c.name.startswith("(i)")]
+        second = [c for c in t2.checks if c.name.startswith("(ii)")]
+        residuals = {N.control.equation: N.control.residual, N.filter.equation: N.filter.residual, **R.residuals}
         return {
             "plant": {k: _mat(v) for k, v in P.matrices().items()},
             "desired": {k: _mat(v) for k, v in Dm.matrices().items()},
@@ -56,23 +102,83 @@ class Design:
                 "h2_z1w1": N.h2_z1w1,
                 "closed_loop_poles": [[float(p.real), float(p.imag)] for p in N.closed_loop_poles],
             },
+            "feedforward": {
+                "Fd": _mat(FF.Fd),
+                "Fw2": _mat(FF.Fw2),
+                "hinf_z1w2": FF.hinf_z1w2,
+                "peak_frequency": FF.peak_frequency,
+                "lower_bound": FF.lower_bound,
+                "lower_bound_source": FF.lower_bound_source,
+                "gap": FF.gap,
+                "passive": bool(FF.passive),
+                "passivity_margin": FF.passivity_margin,
+                "passivity_frequency": FF.passivity_frequency,
+                "solver": FF.solver,
+                "method": FF.method,
+                "tightened": bool(FF.tightened),
+                "note": FF.note,
+            },
+            "robust": {
+                "gamma": R.gamma,
+                "gamma_opt": R.gamma_opt,
+                "Aq": _mat(R.Aq),
+                "Bq": _mat(R.Bq),
+                "Cq": _mat(R.Cq),
+                "Dq": _mat(R.Dq),
+                "hinf_z1w1": R.hinf_z1w1,
+                "peak_frequency": R.peak_frequency,
+                "hinf_z1w1_without_q": R.hinf_z1w1_without_q,
+                "peak_frequency_without_q": R.peak_frequency_without_q,
+                "rho_P1P2": R.rho,
+            },
+            "controller": {
+                "A": _mat(K.A),
+                "B": _mat(K.B),
+                "C": _mat(K.C),
+                "D": _mat(K.D),
+                **names,
+            },
+            "admittance": {
+                "passive": bool(pas.passive),
+                "margin": pas.margin,
+                "frequency": pas.frequency,
+                "input_index": pas.input_index,
+                "output_index": pas.output_index,
+                "relative_index": pas.relative_index,
+            },
             "checks": {
                 "assumptions": {c.name: {"ok": c.ok, "detail": c.detail, "margin": c.margin} for c in self.checks},
-                "riccati_residuals": {
-                    N.control.equation: N.control.residual,
-                    N.filter.equation: N.filter.residual,
-                },
+                "riccati_residuals": residuals,
+                "theorem2_nominal_unchanged": max(c.relative for c in first),
+                "theorem2_equals_central": max(c.relative for c in second),
+                "theorem2_rtol": t2.rtol,
+                "theorem2": t2.as_dict(),
             },
+            "timings": self.timings,
         }
 
 
-def design(problem: AdmittanceProblem) -> Design:
-    """Design the admittance controller for ``problem``.
+def design(
+    problem: AdmittanceProblem,
+    *,
+    gamma: float | str | None = None,
+    gamma_margin: float | None = None,
+    feedforward_method: str = "auto",
+) -> Design:
+    """Design the complete admittance controller for ``problem``.
 
     Parameters
     ----------
     problem
         The design problem.
+    gamma
+        H-infinity bound of the robustification, ``"optimal"``, or ``None``
+        for ``problem.gamma``.
+    gamma_margin
+        With ``"optimal"``: design at ``(1 + gamma_margin) * gamma_opt``;
+        ``None`` for the default of :func:`admittance.robust.robust_design`.
+    feedforward_method
+        Method of :func:`admittance.feedforward.feedforward_design`.
 
     Returns
     -------
@@ -82,6 +188,8 @@ def design(problem: AdmittanceProblem) -> Design:
     ------
     AssumptionError
         If an assumption fails (named in the message).
+    InfeasibleError
+        If passivity cannot be reached, or ``gamma`` is below the optimum.
     RiccatiError, VerificationError
         If a numerical step fails its checks.
 
@@ -89,9 +197,39 @@ def design(problem: AdmittanceProblem) -> Design:
     --------
     >>> from admittance.examples import paper
     >>> d = design(paper())
-    >>> round(d.nominal.h2_z1w1, 4) > 0
-    True
+    >>> d.admittance_passivity.passive, d.robust.hinf_z1w1 < 11
+    (True, True)
     """
+    from .analysis import passivity
+    from .closedloop import nominal_maps
+    from .feedforward import feedforward_design
+    from .robust import robust_design
+    from .verification import check_theorem2
+
+    timings: dict[str, float] = {}
+    t0 = time.perf_counter()
     checks = check_assumptions(problem)
+    t1 = time.perf_counter()
+    timings["assumptions"] = t1 - t0
     nominal = h2_design(problem)
-    return Design(problem=problem, checks=checks, nominal=nominal)
+    t2 = time.perf_counter()
+    timings["nominal"] = t2 - t1
+    ff = feedforward_design(problem, nominal.F, method=feedforward_method)
+    t3 = time.perf_counter()
+    timings["feedforward"] = t3 - t2
+    kwargs = {} if gamma_margin is None else {"gamma_margin": gamma_margin}
+    rob = robust_design(problem, nominal, gamma, **kwargs)
+    t4 = time.perf_counter()
+    timings["robust"] = t4 - t3
+    K = assemble_controller(problem, nominal.F, nominal.L, ff.Fd, ff.Fw2, rob.Q)
+    K0 = assemble_controller(problem, nominal.F, nominal.L, ff.Fd, ff.Fw2)
+    report = check_theorem2(problem, nominal, ff.Fd, ff.Fw2, rob)
+    _, T = nominal_maps(problem, nominal.F, ff.Fd, ff.Fw2)
+    pas = passivity(T)
+    t5 = time.perf_counter()
+    timings["controller_and_checks"] = t5 - t4
+    timings["total"] = t5 - t0
+    return Design(
+        problem=problem, checks=checks, nominal=nominal, feedforward=ff, robust=rob, controller=K,
+        nominal_controller=K0, theorem2=report, admittance=T, admittance_passivity=pas, timings=timings,
+    )

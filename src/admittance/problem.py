@@ -250,6 +250,9 @@ class AdmittanceProblem:
     gamma: float | str = 11.0
     description: str = ""
     metadata: dict[str, Any] = field(default_factory=dict, compare=False)
+    """Builder-specific data; the mechanical builders store ``"mechanics"``: the
+    joint matrices ``inertia``, ``damping``, ``stiffness`` and their desired
+    counterparts, used by the time-domain simulation."""
 
     def __post_init__(self) -> None:
         n, q2 = self.plant.n, self.plant.q2
@@ -421,7 +424,14 @@ def joints_problem(
         Cd=np.hstack([Z, I]),
     )
     desired = DesiredAdmittance(Ad=Ad, Bd=Bd, Cd=np.hstack([Z, I]))
-    return AdmittanceProblem(plant=plant, desired=desired, gamma=gamma, description=description)
+    mechanics = {
+        "model": "joints",
+        "inertia": M, "damping": Bm, "stiffness": Km,
+        "desired_inertia": Md, "desired_damping": Bmd, "desired_stiffness": Kmd,
+        "noise": noise_v,
+    }
+    return AdmittanceProblem(plant=plant, desired=desired, gamma=gamma, description=description,
+                             metadata={"mechanics": mechanics})
 
 
 def joint_problem(

@@ -1,0 +1,402 @@
+"""Level-set kernel: extremal values of Hermitian quadratic forms on the imaginary axis.
+
+For a real realization ``G(s) = C (sI - A)^{-1} B + D`` (``p x m``) and a real
+symmetric weight ``Pi = [[Q, S], [S', R]]`` consider the para-Hermitian form
+
+.. math::
+
+    \\Psi(s) = [G(-s)^T, I] \\, \\Pi \\, [G(s); I]
+             = G^\\sim Q G + G^\\sim S + S^T G + R ,
+
+which on the axis is ``Psi(jw) = [G(jw); I]^H Pi [G(jw); I]``. With
+``x = (sI - A)^{-1} B u``, ``y = C x + D u``, ``v = Q y + S u`` and the adjoint
+state ``p = (-sI - A^T)^{-1} C^T v``, the equation ``Psi(s) u = 0`` reads
+
+.. math::
+
+    s \\begin{bmatrix} I & & \\\\ & I & \\\\ & & 0 \\end{bmatrix}
+      \\begin{bmatrix} x \\\\ p \\\\ u \\end{bmatrix} =
+    \\begin{bmatrix} A & 0 & B \\\\ -C^T Q C & -A^T & -C^T (Q D + S) \\\\
+                     (Q D + S)^T C & B^T & R' \\end{bmatrix}
+      \\begin{bmatrix} x \\\\ p \\\\ u \\end{bmatrix},
+    \\qquad R' = D^T Q D + D^T S + S^T D + R,
+
+so the frequencies where ``Psi(jw)`` is singular are the imaginary-axis
+generalized eigenvalues of this extended Hamiltonian pencil (Boyd, Balakrishnan
+& Kabamba 1989; Bruinsma & Steinbuch 1990, where ``Pi = diag(I, -g^2 I)``).
+The pencil needs no inverse of ``R'``, so strictly proper passivity problems
+(``D + D' = 0``) are handled as they are. When ``R'`` is well conditioned
+relative to its coupling, the ``u`` block is eliminated exactly (a Schur
+complement) and the ``2n x 2n`` Hamiltonian matrix is solved by the QR
+algorithm, which is about three times cheaper than QZ on the pencil; the
+eigenvalues are the same. The sign conventions are checked numerically by
+``tests/test_norms.py::test_pencil_eigenvalue_at_singular_frequency``.
+
+:func:`maximize_on_axis` runs the level-set iteration on a pointwise value
+``g(w)``: evaluate candidates, polish the best one (Brent), set the level just
+above the best value, find every crossing, evaluate the midpoints between
+crossings, and stop when there is no crossing or no midpoint exceeds the level.
+Between two consecutive true crossings ``g - level`` has one sign, so if
+``sup g`` exceeded the level some midpoint would exceed it: the stop is a
+certificate that ``sup g < level``. Extra (spurious) crossings, such as the
+permanent ones of a zero of ``G`` at ``s = 0``, only add evaluations.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.linalg as sla
+from numpy.typing import NDArray
+from scipy.linalg.lapack import ztrtrs
+
+from .._lti import SS
+
+__all__ = [
+    "FrequencyResponse",
+    "LevelSetResult",
+    "crossing_frequencies",
+    "candidate_frequencies",
+    "brent_maximize",
+    "maximize_on_axis",
+    "balance",
+]
+
+Matrix = NDArray[np.float64]
+_EPS = float(np.finfo(float).eps)
+
+#: Relative distance from the imaginary axis below which a pencil eigenvalue
+#: counts as a crossing. Generous on purpose: a false crossing costs one
+#: evaluation, a missed one could stop the iteration early.
+AXIS_RTOL = 1e-6
+#: Largest accepted amplification ``|Mzu| |R'^{-1}| |Muz| / |Mzz|`` for the
+#: Schur-complement route; above it the full pencil goes to QZ.
+ELIMINATION_LIMIT = 1e4
+
+
+class FrequencyResponse:
+    """Cheap evaluation of ``G(jw)`` from a complex Schur form of ``A``, computed once.
+
+    ``A = Z T Z^H`` with ``T`` upper triangular, so ``G(jw) = C Z (jwI - T)^{-1} Z^H B + D``
+    costs one triangular solve per frequency (``O(n^2 m)``) instead of an LU.
+
+    Parameters
+    ----------
+    sys
+        The realization.
+    """
+
+    def __init__(self, sys: SS) -> None:
+        A, B, C, D = sys
+        self.sys = sys
+        self.n = A.shape[0]
+        self.D = D.astype(complex)
+        self._dnorm = float(np.linalg.norm(D))
+        if self.n:
+            # Real Schur then rsf2csf: about half the cost of a complex Schur of A.
+            T, Z = sla.schur(A, output="real", check_finite=False)
+            Tc, Zc = sla.rsf2csf(T, Z, check_finite=False)
+            self.poles = np.diag(Tc).copy()
+            self._negT = np.ascontiguousarray(-Tc)
+            self._B = np.asfortranarray(Zc.conj().T @ B)
+            self._C = C @ Zc
+            self._cnorm = float(np.linalg.norm(self._C))
+            self._diag = np.arange(self.n)
+        else:
+            self.poles = np.zeros(0, dtype=complex)
+
+    def __call__(self, w: float) -> NDArray[np.complex128]:
+        """``G(jw)``; ``w = inf`` gives ``D``."""
+        return self.evaluate(w)[0]
+
+    def evaluate(self, w: float) -> tuple[NDArray[np.complex128], float]:
+        """``G(jw)`` and an estimate of its absolute rounding error (spectral norm)."""
+        if self.n == 0 or math.isinf(w):
+            return self.D, _EPS * self._dnorm
+        M = self._negT.copy()
+        M[self._diag, self._diag] += 1j * w
+        X, info = ztrtrs(M, self._B)
+        if info != 0:  # jw is exactly an eigenvalue of A
+            return np.full(self.D.shape, np.nan + 0j), math.inf
+        G = self._C @ X + self.D
+        err = 8.0 * (self.n + 1) * _EPS * (self._cnorm * float(np.linalg.norm(X)) + self._dnorm)
+        return G, err
+
+
+def balance(sys: SS) -> SS:
+    """Scale the state so that ``|B| = |C|``; ``G`` is unchanged, the pencils are better scaled."""
+    A, B, C, D = sys
+    nb, nc = float(np.linalg.norm(B)), float(np.linalg.norm(C))
+    if nb == 0.0 or nc == 0.0:
+        return sys
+    a = math.sqrt(nc / nb)
+    return SS(A, B * a, C / a, D)
+
+
+def crossing_frequencies(sys: SS, Q: Matrix, S: Matrix, R: Matrix) -> NDArray[np.float64]:
+    """Frequencies ``w >= 0`` where ``[G(jw); I]^H [[Q, S], [S', R]] [G(jw); I]`` is singular.
+
+    Parameters
+    ----------
+    sys
+        Realization of ``G`` with ``n >= 1`` states.
+    Q, S, R
+        Blocks of the symmetric weight, ``p x p``, ``p x m`` and ``m x m``.
+
+    Returns
+    -------
+    numpy.ndarray
+        Sorted distinct crossing frequencies (a superset: eigenvalues that are
+        nearly imaginary are included, see :data:`AXIS_RTOL`).
+    """
+    A, B, C, D = sys
+    n = A.shape[0]
+    QC = Q @ C
+    QDS = Q @ D + S
+    Rp = D.T @ Q @ D + D.T @ S + S.T @ D + R
+    Rp = 0.5 * (Rp + Rp.T)
+    Mzz = np.block([[A, np.zeros((n, n))], [-C.T @ QC, -A.T]])
+    Mzu = np.vstack([B, -C.T @ QDS])
+    Muz = np.hstack([QDS.T @ C, B.T])
+    r, U = np.linalg.eigh(Rp)
+    rmin = float(np.min(np.abs(r))) if r.size else math.inf
+    nzz = max(float(np.linalg.norm(Mzz)), np.finfo(float).tiny)
+    coupling = float(np.linalg.norm(Mzu)) * float(np.linalg.norm(Muz))
+    if rmin > 0 and coupling <= ELIMINATION_LIMIT * rmin * nzz:
+        # u = -R'^{-1} (Muz z): the exact Schur complement, a Hamiltonian matrix.
+        H = Mzz - (Mzu @ U) @ ((U.T @ Muz) / r[:, None])
+        lam = sla.eigvals(H, overwrite_a=True, check_finite=False)
+        scale = float(np.linalg.norm(H))
+    else:
+        M = np.block([[Mzz, Mzu], [Muz, Rp]])
+        E = np.zeros_like(M)
+        E[np.arange(2 * n), np.arange(2 * n)] = 1.0
+        scale = float(np.linalg.norm(M))
+        alpha, beta = sla.eigvals(M, E, homogeneous_eigvals=True, overwrite_a=True,
+                                  check_finite=False)
+        # Infinite eigenvalues (beta ~ 0) come out with |lambda| ~ scale / eps.
+        fin = np.abs(alpha) <= 1e12 * max(scale, 1.0) * np.abs(beta)
+        lam = alpha[fin] / beta[fin]
+    on = np.abs(lam.real) <= AXIS_RTOL * np.abs(lam) + 1e-9 * scale
+    w = np.sort(np.abs(lam[on].imag))
+    if w.size > 1:
+        keep = np.concatenate(([True], np.diff(w) > 1e-12 * np.maximum(w[1:], 1e-300)))
+        w = w[keep]
+    return w
+
+
+def candidate_frequencies(poles: NDArray[np.complex128], k: int = 8) -> list[float]:
+    """Starting frequencies: ``inf``, ``0``, the ``k`` least damped poles, a log grid across the poles.
+
+    ``inf`` comes first so that ties (a peak reached both at a finite frequency
+    and at infinity) report infinity, as the strictly proper passivity margin
+    requires.
+    """
+    out: list[float] = [math.inf, 0.0]
+    if poles.size:
+        mag = np.abs(poles)
+        up = poles[(poles.imag >= 0) & (mag > 0)]
+        if up.size:
+            zeta = -up.real / np.abs(up)
+            sel = up[np.argsort(zeta)[:k]]
+            out += [float(v) for v in np.abs(sel)]
+            out += [float(v) for v in sel.imag if v > 0]
+            lo, hi = float(np.abs(up).min()), float(np.abs(up).max())
+            if hi > lo:
+                out += [float(v) for v in np.geomspace(lo, hi, 5)]
+    seen: set[float] = set()
+    uniq = []
+    for v in out:
+        if v not in seen:
+            seen.add(v)
+            uniq.append(v)
+    return uniq
+
+
+def brent_maximize(f: Callable[[float], float], a: float, b: float, x: float, fx: float,
+                   *, xrtol: float = 1e-9, max_eval: int = 60) -> tuple[float, float]:
+    """Local maximum of ``f`` on ``[a, b]`` by Brent's method, started at ``x`` (``f(x) = fx``).
+
+    Golden-section steps with parabolic interpolation when it is safe; ``nan``
+    values count as ``-inf``. Returns the best point evaluated and its value.
+    """
+    cgold = 0.3819660112501051
+
+    def g(t: float) -> float:
+        v = f(t)
+        return math.inf if not (v == v) else -v  # nan -> worst
+
+    gx = -fx if fx == fx else math.inf
+    w = v = x
+    gw = gv = gx
+    d = e = 0.0
+    xabs = 1e-12 * (b - a) + 1e-300
+    for _ in range(max_eval):
+        m = 0.5 * (a + b)
+        tol = xrtol * abs(x) + xabs
+        t2 = 2.0 * tol
+        if abs(x - m) <= t2 - 0.5 * (b - a):
+            break
+        p = q = r = 0.0
+        if abs(e) > tol and math.isfinite(gx) and math.isfinite(gw) and math.isfinite(gv):
+            r = (x - w) * (gx - gv)
+            q = (x - v) * (gx - gw)
+            p = (x - v) * q - (x - w) * r
+            q = 2.0 * (q - r)
+            if q > 0:
+                p = -p
+            else:
+                q = -q
+            r, e = e, d
+        if abs(p) < abs(0.5 * q * r) and q * (a - x) < p < q * (b - x):
+            d = p / q
+            u = x + d
+            if (u - a) < t2 or (b - u) < t2:
+                d = tol if x < m else -tol
+        else:
+            e = (b - x) if x < m else (a - x)
+            d = cgold * e
+        u = x + (d if abs(d) >= tol else math.copysign(tol, d))
+        gu = g(u)
+        if gu <= gx:
+            if u < x:
+                b = x
+            else:
+                a = x
+            v, gv, w, gw, x, gx = w, gw, x, gx, u, gu
+        else:
+            if u < x:
+                a = u
+            else:
+                b = u
+            if gu <= gw or w == x:
+                v, gv, w, gw = w, gw, u, gu
+            elif gu <= gv or v == x or v == w:
+                v, gv = u, gu
+    return x, -gx
+
+
+@dataclass(frozen=True)
+class LevelSetResult:
+    """Outcome of :func:`maximize_on_axis`.
+
+    Attributes
+    ----------
+    value
+        Best value of ``g`` found.
+    frequency
+        Where it was found (``inf`` allowed).
+    level
+        The last level tested; when ``certified``, ``sup g < level``.
+    certified
+        The iteration stopped on its rigorous criterion (not on ``max_iter``).
+    solves
+        Number of pencil eigenvalue problems solved.
+    evaluations
+        Number of evaluations of ``g``.
+    """
+
+    value: float
+    frequency: float
+    level: float
+    certified: bool
+    solves: int
+    evaluations: int
+
+
+def maximize_on_axis(value: Callable[[float], float],
+                     crossings: Callable[[float], NDArray[np.float64]],
+                     candidates: Sequence[float],
+                     delta: Callable[[float], float],
+                     *, max_iter: int = 30) -> LevelSetResult:
+    """Maximize ``g(w)`` over ``w in [0, inf]`` by the level-set iteration.
+
+    Parameters
+    ----------
+    value
+        ``g(w)``, even in ``w``; ``nan`` marks a value that cannot be computed
+        reliably there (it never counts as an improvement).
+    crossings
+        ``level -> frequencies`` where some branch of ``g`` equals ``level``
+        (from :func:`crossing_frequencies`).
+    candidates
+        Frequencies evaluated first; ``inf`` should be among them when ``g(inf)``
+        is known, and ties keep the earliest.
+    delta
+        ``best -> step`` above the best value at which the next level is set;
+        on a certified stop the answer is within ``delta(best)`` of ``sup g``.
+    max_iter
+        Largest number of pencil solves.
+    """
+    nev = 0
+
+    def improves(v: float, ref: float) -> bool:
+        if ref == -math.inf:
+            return v > ref
+        return v > ref + 1e-3 * delta(ref)
+
+    def g(w: float) -> float:
+        nonlocal nev
+        nev += 1
+        return value(abs(w))
+
+    best, best_w = -math.inf, math.nan
+    finite: list[tuple[float, float]] = []
+    inf_known = False
+    for w in candidates:
+        v = g(w)
+        if math.isfinite(w):
+            finite.append((w, v))
+        elif v == v:
+            inf_known = True
+        if v == v and (best_w != best_w or improves(v, best)):
+            best, best_w = v, w
+    if best_w != best_w:  # nothing could be evaluated reliably
+        return LevelSetResult(math.nan, math.nan, math.nan, False, 0, nev)
+    if math.isinf(best):  # +inf: nothing to refine; -inf everywhere: g is -inf
+        return LevelSetResult(best, best_w, best, True, 0, nev)
+
+    def polish(a: float, b: float, x: float, fx: float) -> None:
+        nonlocal best, best_w
+        if not b > a:
+            return
+        xn, fn = brent_maximize(g, a, b, x, fx)
+        if improves(fn, best):
+            best, best_w = fn, abs(xn)
+
+    if math.isfinite(best_w):
+        ws = sorted(w for w, _ in finite)
+        i = ws.index(best_w)
+        hi = ws[i + 1] if i + 1 < len(ws) else 4.0 * max(best_w, 1.0)
+        lo = ws[i - 1] if i > 0 else -hi  # g is even: bracket 0 symmetrically
+        polish(lo, hi, best_w, best)
+
+    solves = 0
+    level = best + delta(best)
+    while solves < max_iter:
+        level = best + delta(best)
+        wc = crossings(level)
+        solves += 1
+        if wc.size == 0:
+            return LevelSetResult(best, best_w, level, True, solves, nev)
+        pts = np.unique(np.concatenate(([0.0], wc)))
+        if not inf_known:
+            pts = np.append(pts, 2.0 * pts[-1] + 1.0)
+        improved = (-math.inf, 0.0, 0.0, 0.0)
+        for a, b in zip(pts[:-1], pts[1:]):
+            for t in (0.5, 0.25, 0.75):  # the quarter points only if the midpoint is unreliable
+                x = a + t * (b - a)
+                v = g(x)
+                if v == v:
+                    break
+            if v == v and v > improved[0]:
+                improved = (v, x, a, b)
+        if not improved[0] > level:
+            return LevelSetResult(best, best_w, level, True, solves, nev)
+        v, x, a, b = improved
+        best, best_w = v, x
+        polish(a, b, x, v)
+    return LevelSetResult(best, best_w, level, False, solves, nev)

@@ -1,0 +1,215 @@
+"""Exact H-infinity and H2 norms of continuous-time LTI systems.
+
+:func:`hinf_norm` is the level-set method of Boyd & Balakrishnan (1990) and
+Bruinsma & Steinbuch (1990): ``g`` is a singular value of ``G(jw)`` exactly
+when ``[G; I]^H diag(I, -g^2 I) [G; I]`` is singular at ``w``, i.e. when ``jw``
+is an eigenvalue of a Hamiltonian pencil (see :mod:`._levelset`). The
+iteration stops when the pencil at ``g = (1 + rtol) * best`` has no
+imaginary-axis eigenvalue, or no midpoint between its crossings beats the
+level: either is a certificate that ``||G||_inf < (1 + rtol) * best``.
+The weight is scaled as ``diag(I/g, -g I)`` (same singular frequencies) so the
+pencil's blocks stay balanced for any ``g``.
+
+:func:`h2_norm` is ``sqrt(trace(C P C'))`` with the controllability Gramian
+``A P + P A' + B B' = 0`` (Zhou, Doyle & Glover 1996, Lemma 4.4).
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+import scipy.linalg as sla
+
+from .._lti import SS, ss_data
+from ..exceptions import InvalidInputError, NumericalError, UnstableSystemError
+from ._levelset import (
+    FrequencyResponse,
+    balance,
+    candidate_frequencies,
+    crossing_frequencies,
+    maximize_on_axis,
+)
+
+__all__ = ["hinf_norm", "h2_norm", "STABILITY_RTOL"]
+
+#: A pole counts as stable when ``Re(p) < -STABILITY_RTOL * max(||A||_1, tiny)``.
+STABILITY_RTOL = 1e-10
+_EPS = float(np.finfo(float).eps)
+
+
+def _unstable_pole(sys: SS, poles: np.ndarray) -> complex | None:
+    """The pole with the largest real part if it is not safely in the open left half-plane."""
+    if poles.size == 0:
+        return None
+    thr = -STABILITY_RTOL * max(float(np.linalg.norm(sys.A, 1)), np.finfo(float).tiny)
+    k = int(np.argmax(poles.real))
+    return complex(poles[k]) if poles[k].real >= thr else None
+
+
+def _unstable_message(pole: complex, what: str) -> str:
+    where = "on the imaginary axis" if abs(pole.real) <= 1e-8 * max(abs(pole), 1.0) else "in the right half-plane"
+    return (f"G has the pole {pole:.6g} {where} (the realization is not stable): its {what} norm is "
+            f"infinite; stabilize G first or remove the hidden unstable mode")
+
+
+def _hinf(sys: SS, rtol: float, unstable: str) -> tuple[float, float]:
+    """:func:`hinf_norm` on validated data."""
+    A, B, C, D = sys
+    p, m = D.shape
+    if p == 0 or m == 0:
+        return 0.0, math.inf
+    sigma_d = float(np.linalg.norm(D, 2))
+    if A.shape[0] == 0:
+        return sigma_d, math.inf
+    fr = FrequencyResponse(sys)
+    pole = _unstable_pole(sys, fr.poles)
+    if pole is not None:
+        if unstable == "inf":
+            return math.inf, abs(pole.imag)
+        raise UnstableSystemError(_unstable_message(pole, "H-infinity")
+                                  + "; pass unstable='inf' to get math.inf instead")
+    if float(np.linalg.norm(B)) * float(np.linalg.norm(C)) == 0.0:
+        return sigma_d, math.inf
+    bal = balance(sys)
+    Ip, Im = np.eye(p), np.eye(m)
+    Spm = np.zeros((p, m))
+
+    def value(w: float) -> float:
+        return float(np.linalg.norm(fr(w), 2))
+
+    def crossings(level: float) -> np.ndarray:
+        return crossing_frequencies(bal, Ip / level, Spm, -level * Im)
+
+    res = maximize_on_axis(value, crossings, candidate_frequencies(fr.poles),
+                           lambda best: rtol * best)
+    if not res.certified:
+        raise NumericalError(
+            f"the H-infinity level-set iteration did not converge in {res.solves} steps "
+            f"(best value {res.value:.17g} at w = {res.frequency:.6g} rad/s); "
+            "try a larger rtol or a better-conditioned (balanced, minimal) realization")
+    return float(res.value), float(res.frequency)
+
+
+def hinf_norm(G: Any, *, rtol: float = 1e-10, unstable: str = "raise") -> tuple[float, float]:
+    """H-infinity norm of a stable continuous-time system and the frequency of its peak.
+
+    Parameters
+    ----------
+    G
+        A :class:`control.StateSpace`, a transfer function, an
+        :class:`~admittance._lti.SS` or an ``(A, B, C, D)`` tuple; any number of
+        inputs and outputs, ``D`` arbitrary, ``n = 0`` (a static gain) allowed.
+    rtol
+        Relative accuracy: the returned value ``g`` satisfies
+        ``g <= ||G||_inf < (1 + rtol) g`` (certified by the final pencil).
+    unstable
+        What to do when ``A`` has an eigenvalue with
+        ``Re >= -STABILITY_RTOL * ||A||_1`` (right half-plane or imaginary axis):
+        ``"raise"`` (default) raises :class:`~admittance.exceptions.UnstableSystemError`;
+        ``"inf"`` returns ``(math.inf, |Im p|)`` for that pole ``p``.
+
+    Returns
+    -------
+    value : float
+        ``max_w sigma_max(G(jw))``.
+    frequency : float
+        Where the peak is attained, in rad/s; ``math.inf`` when the peak is
+        ``sigma_max(D)`` at infinity (also for static gains, and on ties).
+
+    Raises
+    ------
+    UnstableSystemError
+        If ``G`` is not stable and ``unstable="raise"``.
+    InvalidInputError
+        On bad input (shapes, non-finite entries, ``rtol`` outside ``(0, 0.1]``).
+    NumericalError
+        If the level-set iteration does not certify its result.
+
+    Examples
+    --------
+    A first-order lag peaks at ``w = 0``; a lightly damped resonance at
+    ``w = sqrt(1 - 2 zeta^2)`` with value ``1 / (2 zeta sqrt(1 - zeta^2))``:
+
+    >>> import numpy as np
+    >>> from admittance.analysis import hinf_norm
+    >>> hinf_norm(([[-1.0]], [[1.0]], [[1.0]], [[0.0]]))
+    (1.0, 0.0)
+    >>> zeta = 0.05
+    >>> g, w = hinf_norm(([[0.0, 1.0], [-1.0, -2 * zeta]], [[0.0], [1.0]], [[1.0, 0.0]], [[0.0]]))
+    >>> bool(np.isclose(g, 1 / (2 * zeta * np.sqrt(1 - zeta**2)), rtol=1e-12))
+    True
+    >>> bool(np.isclose(w, np.sqrt(1 - 2 * zeta**2), rtol=1e-6))
+    True
+    >>> hinf_norm(([[1.0]], [[1.0]], [[1.0]], [[0.0]]), unstable="inf")
+    (inf, 0.0)
+    """
+    sys = ss_data(G)
+    if not (isinstance(rtol, (int, float)) and 0.0 < rtol <= 0.1):
+        raise InvalidInputError(f"rtol must be a number in (0, 0.1]; found {rtol!r}")
+    if unstable not in ("raise", "inf"):
+        raise InvalidInputError(f"unstable must be 'raise' or 'inf'; found {unstable!r}")
+    return _hinf(sys, max(float(rtol), 4 * _EPS), unstable)
+
+
+def h2_norm(G: Any) -> float:
+    """H2 norm of a stable, strictly proper continuous-time system.
+
+    ``||G||_2 = sqrt(trace(C P C'))`` with the controllability Gramian ``P``
+    from ``A P + P A' + B B' = 0`` (:func:`scipy.linalg.solve_continuous_lyapunov`);
+    the Lyapunov residual is checked.
+
+    Parameters
+    ----------
+    G
+        A :class:`control.StateSpace`, a transfer function, an
+        :class:`~admittance._lti.SS` or an ``(A, B, C, D)`` tuple.
+
+    Returns
+    -------
+    float
+        The H2 norm (``0.0`` for a system without states and ``D = 0``).
+
+    Raises
+    ------
+    UnstableSystemError
+        If ``A`` has an eigenvalue with ``Re >= -STABILITY_RTOL * ||A||_1``.
+    InvalidInputError
+        If ``D != 0`` (then the H2 norm is infinite): ``D`` counts as zero when
+        ``||D||_F <= 100 eps ||C||_F ||B||_F / ||A||_F``.
+    NumericalError
+        If the Lyapunov solution fails its residual check.
+
+    Examples
+    --------
+    ``1/(s + a)`` has ``||G||_2^2 = 1/(2a)``:
+
+    >>> from admittance.analysis import h2_norm
+    >>> round(h2_norm(([[-2.0]], [[1.0]], [[1.0]], [[0.0]])) ** 2, 12)
+    0.25
+    """
+    sys = ss_data(G)
+    A, B, C, D = sys
+    n = A.shape[0]
+    na, nb, nc, nd = (float(np.linalg.norm(M)) for M in (A, B, C, D))
+    scale = nc * nb / na if na > 0 else (math.inf if nc * nb > 0 else 0.0)
+    if nd > 100 * _EPS * scale:
+        raise InvalidInputError(
+            f"the H2 norm of G is infinite because its feed-through D is nonzero (||D||_F = {nd:.3g}); "
+            "it is defined only for strictly proper systems: use hinf_norm, or drop D")
+    if n == 0:
+        return 0.0
+    poles = sla.eigvals(A, check_finite=False)
+    pole = _unstable_pole(sys, poles)
+    if pole is not None:
+        raise UnstableSystemError(_unstable_message(pole, "H2"))
+    BB = B @ B.T
+    P = sla.solve_continuous_lyapunov(A, -BB)
+    P = 0.5 * (P + P.T)
+    res = float(np.linalg.norm(A @ P + P @ A.T + BB))
+    if not res <= 1e-8 * (2 * na * float(np.linalg.norm(P)) + float(np.linalg.norm(BB))):
+        raise NumericalError(
+            f"the controllability Gramian has relative residual {res:.2e}; "
+            "A is probably too close to the imaginary axis: try balancing the realization")
+    return math.sqrt(max(float(np.trace(C @ P @ C.T)), 0.0))

@@ -1,0 +1,567 @@
+"""Exact passivity test and passivity indices of a square continuous-time LTI system.
+
+A stable ``G`` is passive (positive real) iff ``G(jw) + G(jw)^H >= 0`` for all
+``w`` (the paper's Lemma 1, Brogliato et al. 2007, Theorem 2.25). With
+imaginary-axis poles (the paper's Remark 1) ``G`` is positive real iff those
+poles are simple with Hermitian positive semidefinite residues and the
+inequality holds away from them (Anderson & Vongpanitlerd 1973, Section 5.1;
+Brogliato et al. Theorem 2.48). :func:`passivity` decides this exactly:
+
+1. the poles come from a Schur form of ``A``; one in the open right half-plane
+   means not passive;
+2. imaginary-axis modes are split off with an ordered real Schur form and a
+   Sylvester equation, ``G = G_axis + G_s``; per axis frequency the modes are
+   isolated again (ordered complex Schur + Sylvester) to read the Laurent
+   coefficients ``C N^k B`` (simple pole iff they vanish for ``k >= 1``) and
+   the residue ``C B``. A Hermitian residue makes ``G_axis`` lossless on the
+   axis, so ``G + G^H = G_s + G_s^H`` there;
+3. the margin ``min_w lambda_min(G_s(jw) + G_s(jw)^H)`` is a level-set
+   iteration (:mod:`._levelset`) on ``Pi = [[0, I], [I, -mu I]]``, whose pencil
+   needs no inverse of ``D + D'`` (strictly proper ``G`` is the common case
+   here: the velocity admittance ``s/(m s^2 + b s + k)``);
+4. the output index ``rho`` uses ``Pi = [[-2 rho I, I], [I, 0]]`` and the
+   pointwise value ``rho(w) = lambda_min(G(jw)^{-1} + G(jw)^{-H}) / 2`` (the
+   same congruence as ``G + G^H - 2 rho G^H G``); at ``w = 0`` and ``w = inf``,
+   where ``G`` may vanish, its limit is taken from the Laurent coefficients;
+5. the relative index is the H-infinity norm of the Cayley transform
+   ``(I - G)(I + G)^{-1} = 2 (I + G)^{-1} - I``; ``G`` is passive iff it is
+   at most 1 (Zhou, Doyle & Glover 1996, Section 13.4, for the Cayley map of
+   positive real to bounded real).
+
+MATLAB's ``getPassiveIndex`` returns ``-Inf`` for the output index of
+``s/(s^2 + 0.2 s + 1)``; the value is 0.2 (``Re(1/G(jw)) = 0.2`` for every
+``w``), which the Laurent limits at ``w = 0`` and ``w = inf`` reproduce.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+import scipy.linalg as sla
+
+from .._lti import SS, ss_data
+from ..exceptions import InvalidInputError, NumericalError
+from ._levelset import (
+    FrequencyResponse,
+    balance,
+    candidate_frequencies,
+    crossing_frequencies,
+    maximize_on_axis,
+)
+from .norms import _hinf
+
+__all__ = ["PassivityResult", "passivity", "AXIS_TOL", "RESIDUE_TOL"]
+
+#: Default relative distance (to ``||A||_1``) from the imaginary axis within which a pole is on it.
+AXIS_TOL = 1e-8
+#: Relative tolerance (to ``||C_k|| ||B_k||``) of the residue tests: simple, Hermitian, PSD, zero.
+RESIDUE_TOL = 1e-8
+_EPS = float(np.finfo(float).eps)
+_TINY = float(np.finfo(float).tiny)
+#: Relative accuracy of the margin and the output index level sets.
+_RTOL = 1e-10
+#: A value of ``rho(w)`` is used only if its estimated error is below this (relative).
+_TRUST = 1e-10
+
+
+@dataclass(frozen=True)
+class PassivityResult:
+    """Verdict and indices of :func:`passivity`.
+
+    Frequencies are in rad/s, ``math.inf`` meaning the limit ``w -> inf``; on
+    ties the value at infinity is reported.
+
+    Attributes
+    ----------
+    passive
+        ``G`` is passive (positive real), to within ``tol``.
+    margin
+        ``min over w in [0, inf] of lambda_min(G(jw) + G(jw)^H)`` (axis poles
+        with Hermitian residues excluded, since they add nothing on the axis);
+        ``-inf`` if no feed-through shift can make ``G`` passive (a pole in the
+        open right half-plane, or an axis pole that is not simple or has a
+        non-Hermitian or indefinite residue).
+    frequency
+        Where the margin is attained (for ``-inf``: ``|Im|`` of the offending pole).
+    input_index
+        ``nu = margin / 2``: the largest ``nu`` with ``G - nu I`` passive.
+    input_frequency
+        Same as ``frequency``.
+    output_index
+        ``rho``: the largest ``rho`` with ``G + G^H >= 2 rho G^H G`` on the axis.
+        ``0`` for a passive ``G`` with axis poles (``rho(w) -> 0`` at the pole);
+        ``nan`` if ``G`` has a right half-plane pole or fails the axis-pole
+        conditions (the axis test does not characterize it then), or if
+        ``G(jw)`` is singular at every frequency; ``-inf`` if it is unbounded
+        below (for example ``CB`` not symmetric for strictly proper ``G``).
+    output_frequency
+        Where ``rho`` is attained (``nan`` with ``output_index``).
+    relative_index
+        ``R = ||(I - G)(I + G)^{-1}||_inf``; passive iff ``R <= 1``; ``inf`` if
+        ``(I + G)^{-1}`` is unstable, has an imaginary-axis pole or is improper
+        (``I + D`` singular).
+    relative_frequency
+        Where ``R`` is attained (for ``inf``: ``|Im|`` of the offending pole).
+    reason
+        One sentence explaining the verdict.
+    """
+
+    passive: bool
+    margin: float
+    frequency: float
+    input_index: float
+    input_frequency: float
+    output_index: float
+    output_frequency: float
+    relative_index: float
+    relative_frequency: float
+    reason: str
+
+
+def _he(M: np.ndarray) -> np.ndarray:
+    return M + M.conj().T
+
+
+def _fmt_pole(w: float) -> str:
+    return "s = 0" if w == 0 else f"s = +/-{w:.6g}j"
+
+
+# ---------------------------------------------------------------------------
+# Margin
+# ---------------------------------------------------------------------------
+
+def _margin(sys: SS, tol: float, fr: FrequencyResponse | None = None) -> tuple[float, float, float]:
+    """``(margin, frequency, scale)`` of a stable ``sys``; ``scale`` estimates ``||G||_inf``."""
+    A, B, C, D = sys
+    m = D.shape[0]
+    if A.shape[0] == 0 or float(np.linalg.norm(B)) * float(np.linalg.norm(C)) == 0.0:
+        return float(np.linalg.eigvalsh(D + D.T)[0]), math.inf, float(np.linalg.norm(D, 2))
+    fr = fr if fr is not None else FrequencyResponse(sys)
+    bal = balance(sys)
+    cache: dict[float, float] = {}
+    scale = 0.0
+
+    def value(w: float) -> float:
+        nonlocal scale
+        if w not in cache:
+            G = fr(w)
+            scale = max(scale, float(np.linalg.norm(G, 2)))
+            cache[w] = -float(np.linalg.eigvalsh(_he(G))[0])
+        return cache[w]
+
+    cands = candidate_frequencies(fr.poles)
+    for w in cands:
+        value(w)
+    rtol = min(_RTOL, 0.1 * tol)
+    Im, Zm = np.eye(m), np.zeros((m, m))
+
+    def crossings(level: float) -> np.ndarray:
+        # g = -lambda_min = level  <=>  G + G^H - mu I singular with mu = -level
+        return crossing_frequencies(bal, Zm, Im, level * Im)
+
+    res = maximize_on_axis(value, crossings, cands, lambda best: rtol * max(scale, _TINY))
+    if not res.certified:
+        raise NumericalError(
+            f"the passivity-margin level set did not converge in {res.solves} steps "
+            f"(best {-res.value:.6g} at w = {res.frequency:.6g}); try a balanced, minimal realization")
+    return -float(res.value), float(res.frequency), scale
+
+
+# ---------------------------------------------------------------------------
+# Output index
+# ---------------------------------------------------------------------------
+
+def _static_output_index(D: np.ndarray) -> float:
+    """``sup{rho : D + D' - 2 rho D'D >= 0}`` for a constant ``D``, ``D`` possibly singular."""
+    U, s, Vt = np.linalg.svd(D)
+    if s[0] == 0.0:
+        return math.inf
+    r = int(np.sum(s > 1e3 * _EPS * s[0] * D.shape[0]))
+    V1, V2, U1 = Vt[:r].T, Vt[r:].T, U[:, :r]
+    # In the basis V, D'D = diag(s1^2, 0) and the (1,2) block of D + D' is s1 U1' V2:
+    # it must vanish, else no rho works.
+    if V2.size and float(np.linalg.norm(U1.T @ V2)) > 1e3 * _EPS * D.shape[0]:
+        return -math.inf
+    W = (V1.T @ (D + D.T) @ V1) / np.outer(s[:r], s[:r])
+    return float(np.linalg.eigvalsh(0.5 * (W + W.T))[0]) / 2.0
+
+
+def _laurent_limit(M: list[np.ndarray], zero_tol: list[float]) -> float:
+    """Limit of ``rho(w)`` where ``G = M1/(jw) + M2/(jw)^2 + ...`` (``w -> inf``).
+
+    ``nan`` when the leading coefficients do not decide it (a singular but
+    nonzero leading coefficient: mixed relative degrees). With ``X = M1``,
+    ``Y = M2``: ``G + G^H = -j(X - X')/w - (Y + Y')/w^2 + ...`` and
+    ``G^H G = X'X/w^2 + ...``, so a skew part of ``X`` drives ``rho`` to ``-inf``
+    and otherwise ``rho -> lambda_min(-X^{-1} (Y + Y') X^{-1}) / 2``. If the
+    first nonzero coefficient is ``M_k``, ``k >= 2``, then ``rho(w)`` grows like
+    ``w^k`` with the sign of ``He(M_k (-j)^k)``: ``-inf`` if that has a negative
+    eigenvalue, ``+inf`` (no constraint) if it is positive definite.
+    """
+    k = next((i for i, (Mi, t) in enumerate(zip(M, zero_tol)) if float(np.linalg.norm(Mi, 2)) > t), None)
+    if k is None:
+        return math.nan
+    Mk = M[k]
+    sx = np.linalg.svd(Mk, compute_uv=False)
+    if not sx[-1] > 1e-8 * sx[0]:
+        return math.nan
+    if k == 0:
+        X, Y = Mk, M[1]
+        if float(np.linalg.norm(X - X.T, 2)) > 1e-8 * sx[0]:
+            return -math.inf
+        Xi = np.linalg.inv(0.5 * (X + X.T))
+        W = -Xi @ (Y + Y.T) @ Xi
+        return float(np.linalg.eigvalsh(0.5 * (W + W.T))[0]) / 2.0
+    H = (-1j) ** (k + 1) * Mk
+    h = np.linalg.eigvalsh(_he(H))
+    if h[0] < -1e-8 * sx[0]:
+        return -math.inf
+    if h[0] > 1e-8 * sx[0]:
+        return math.inf
+    return math.nan
+
+
+def _output_index(sys: SS, scale: float, fr: FrequencyResponse | None = None) -> tuple[float, float]:
+    """``(rho, frequency)`` of a stable square ``sys`` with ``n >= 1``."""
+    A, B, C, D = sys
+    m = D.shape[0]
+    fr = fr if fr is not None else FrequencyResponse(sys)
+    gscale = max(scale, _TINY)
+    # Limit at infinity.
+    sd = np.linalg.svd(D, compute_uv=False)
+    if sd[-1] > 1e-8 * gscale:
+        Di = np.linalg.inv(D)
+        rho_inf = float(np.linalg.eigvalsh(_he(Di))[0]) / 2.0
+    elif sd[0] <= 100 * _EPS * gscale:
+        # Markov parameters C A^k B: G(s) = sum_k C A^k B / s^(k+1).
+        nb, nc, na = float(np.linalg.norm(B, 2)), float(np.linalg.norm(C, 2)), float(np.linalg.norm(A, 2))
+        M, P = [], B
+        for _ in range(3):
+            M.append(C @ P)
+            P = A @ P
+        rho_inf = _laurent_limit(M, [100 * _EPS * nc * nb * na**i for i in range(3)])
+    else:
+        rho_inf = math.nan
+    # Limit at zero: G(s) = G0 + G1 s + G2 s^2 + ..., G_k = -C A^{-(k+1)} B.
+    G0, err0 = fr.evaluate(0.0)
+    rho_0: float | None = None
+    if float(np.linalg.norm(G0, 2)) <= 10 * err0 + 100 * _EPS * gscale:
+        # s -> 1/s maps w = 0 to w = inf with Markov parameters G_1, G_2, ...
+        M, tols, Zk = [], [], np.linalg.solve(A, B)
+        for _ in range(3):
+            Zk = np.linalg.solve(A, Zk)
+            M.append(-C @ Zk)
+            tols.append(100 * _EPS * float(np.linalg.norm(C, 2)) * float(np.linalg.norm(Zk, 2)))
+        rho_0 = _laurent_limit(M, tols)
+
+    if rho_inf != rho_inf or (rho_0 is not None and rho_0 != rho_0):
+        return math.nan, math.nan  # an endpoint limit the leading coefficients do not decide
+    Im = np.eye(m)
+
+    def rho(w: float) -> float:
+        if math.isinf(w):
+            return rho_inf
+        if w == 0.0 and rho_0 is not None:
+            return rho_0
+        G, err = fr.evaluate(w)
+        s = np.linalg.svd(G, compute_uv=False)
+        if not s[-1] > 0:
+            return math.nan
+        Gi = np.linalg.solve(G, Im)
+        r = float(np.linalg.eigvalsh(_he(Gi))[0]) / 2.0
+        # ||delta G^{-1}|| ~ ||G^{-1}||^2 ||delta G||: near a zero of G the value is noise.
+        if err / s[-1] ** 2 > _TRUST * max(abs(r), 1.0 / gscale):
+            return math.nan
+        return r
+
+    def value(w: float) -> float:
+        return -rho(w)
+
+    bal = balance(sys)
+    Z = np.zeros((m, m))
+
+    def crossings(level: float) -> np.ndarray:
+        return crossing_frequencies(bal, 2.0 * level * Im, Im, Z)  # rho = -level
+
+    res = maximize_on_axis(value, crossings, candidate_frequencies(fr.poles),
+                           lambda best: 10 * _RTOL * max(abs(best), 1.0 / gscale))
+    if res.value != res.value:
+        return math.nan, math.nan
+    if not res.certified:
+        raise NumericalError(
+            f"the output-index level set did not converge in {res.solves} steps "
+            f"(best {-res.value:.6g} at w = {res.frequency:.6g}); G may have a zero on the "
+            "imaginary axis, where the output index is ill-conditioned")
+    return -float(res.value), float(res.frequency)
+
+
+# ---------------------------------------------------------------------------
+# Relative index
+# ---------------------------------------------------------------------------
+
+def _relative_index(sys: SS) -> tuple[float, float]:
+    """``||(I - G)(I + G)^{-1}||_inf`` from a realization of the Cayley transform."""
+    A, B, C, D = sys
+    m = D.shape[0]
+    F = np.eye(m) + D
+    sf = np.linalg.svd(F, compute_uv=False)
+    if not sf[-1] > 1e-12 * max(1.0, sf[0]):
+        return math.inf, math.inf  # (I + G)^{-1} is improper: unbounded at infinity
+    E = np.linalg.inv(F)
+    T = SS(A - B @ E @ C, B @ E, -2.0 * E @ C, 2.0 * E - np.eye(m))
+    return _hinf(T, _RTOL, "inf")
+
+
+# ---------------------------------------------------------------------------
+# Imaginary-axis poles
+# ---------------------------------------------------------------------------
+
+@dataclass(frozen=True)
+class _AxisCluster:
+    omega: float           # >= 0
+    status: str            # "ok", "nonsimple", "nonhermitian", "indefinite"
+    residue_norm: float
+    zero: bool             # residue zero: an uncontrollable or unobservable (hidden) mode
+    detail: float          # the failing measure (relative)
+
+
+def _ordered_split(T: np.ndarray, Z: np.ndarray, k: int, B: np.ndarray,
+                   C: np.ndarray) -> tuple[tuple[np.ndarray, np.ndarray, np.ndarray], tuple[np.ndarray, np.ndarray, np.ndarray]]:
+    """Split an ordered Schur form ``A = Z T Z^H`` after its leading ``k x k`` block.
+
+    ``T11 X - X T22 = -T12`` makes ``[[I, X], [0, I]]`` block-diagonalize ``T``.
+    """
+    T11, T12, T22 = T[:k, :k], T[:k, k:], T[k:, k:]
+    if k < T.shape[0]:
+        X = sla.solve_sylvester(T11, -T22, -T12)
+    else:
+        X = np.zeros((k, 0), dtype=T.dtype)
+    Bt, Ct = Z.conj().T @ B, C @ Z
+    B1, B2 = Bt[:k] - X @ Bt[k:], Bt[k:]
+    C1, C2 = Ct[:, :k], Ct[:, :k] @ X + Ct[:, k:]
+    return (T11, B1, C1), (T22, B2, C2)
+
+
+def _schur_select(A: np.ndarray, select: Any, output: str) -> tuple[np.ndarray, np.ndarray, int]:
+    try:
+        return sla.schur(A, output=output, sort=select)
+    except (np.linalg.LinAlgError, ValueError) as exc:
+        raise NumericalError(
+            f"reordering the Schur form to split off the imaginary-axis poles failed ({exc}); "
+            "the axis poles are too close to other poles: try a larger axis_tol or a minimal realization"
+        ) from None
+
+
+def _axis_clusters(T11: np.ndarray, B1: np.ndarray, C1: np.ndarray, normA: float,
+                   ctol: float) -> list[_AxisCluster]:
+    """Group the axis eigenvalues by frequency and test each group's Laurent coefficients."""
+    lam = np.linalg.eigvals(T11)
+    order = np.argsort(lam.imag)
+    im = lam.imag[order]
+    groups: list[list[float]] = [[float(im[0])]]
+    for v in im[1:]:
+        if v - groups[-1][-1] <= ctol:
+            groups[-1].append(float(v))
+        else:
+            groups.append([float(v)])
+    out = []
+    T11c = T11.astype(complex)
+    for grp in groups:
+        wc = float(np.mean(grp))
+        radius = 0.5 * (grp[-1] - grp[0]) + ctol
+        if wc < -radius:
+            continue  # the conjugate of a group at +|wc|
+        wc = max(wc, 0.0) if abs(wc) <= radius else wc
+        Tc, Zc, kc = _schur_select(T11c, lambda z, wc=wc, r=radius: abs(z - 1j * wc) <= r, "complex")
+        (Tk, Bk, Ck), _ = _ordered_split(Tc, Zc, kc, B1.astype(complex), C1.astype(complex))
+        sc = float(np.linalg.norm(Ck, 2)) * float(np.linalg.norm(Bk, 2))
+        N = Tk - 1j * wc * np.eye(kc)
+        status, detail = "ok", 0.0
+        P = Bk
+        for j in range(1, kc):
+            P = N @ P
+            lj = float(np.linalg.norm(Ck @ P, 2))
+            if lj > 1e-6 * sc * max(normA, _TINY) ** j:
+                status, detail = "nonsimple", lj / max(sc, _TINY)
+                break
+        Rk = Ck @ Bk
+        rn = float(np.linalg.norm(Rk, 2))
+        if status == "ok":
+            herr = float(np.linalg.norm(Rk - Rk.conj().T, 2))
+            lmin = float(np.linalg.eigvalsh(0.5 * _he(Rk))[0])
+            if herr > RESIDUE_TOL * sc:
+                status, detail = "nonhermitian", herr / max(rn, _TINY)
+            elif lmin < -RESIDUE_TOL * sc:
+                status, detail = "indefinite", lmin
+        out.append(_AxisCluster(wc, status, rn, status == "ok" and rn <= RESIDUE_TOL * sc, detail))
+    return out
+
+
+def _drop_modes(sys: SS, select: Any) -> SS:
+    """Realization without the modes ``select`` picks (they must be uncoupled from the rest)."""
+    A, B, C, D = sys
+    T, Z, k = _schur_select(A, select, "real")
+    _, (T22, B2, C2) = _ordered_split(T, Z, k, B, C)
+    return SS(T22, B2, C2, D)
+
+
+# ---------------------------------------------------------------------------
+# Public entry point
+# ---------------------------------------------------------------------------
+
+def passivity(G: Any, *, tol: float = 1e-9, axis_tol: float = AXIS_TOL) -> PassivityResult:
+    """Exact passivity verdict, margin and input, output and relative passivity indices.
+
+    Parameters
+    ----------
+    G
+        A square system: :class:`control.StateSpace`, transfer function,
+        :class:`~admittance._lti.SS` or ``(A, B, C, D)`` tuple.
+    tol
+        Relative tolerance of the verdict: ``G`` is passive iff
+        ``margin >= -tol * scale`` with ``scale`` the largest
+        ``sigma_max(G_s(jw))`` the algorithm evaluated (an estimate of
+        ``||G_s||_inf``, ``G_s`` the part of ``G`` without axis poles). The margin
+        itself is certified to ``min(1e-10, tol/10) * scale``. So a strictly
+        proper ``G`` (margin 0 at infinity) is passive iff
+        ``lambda_min(G + G^H) >= -tol * scale`` at every finite frequency.
+    axis_tol
+        Poles with ``|Re p| <= axis_tol * ||A||_1`` are treated as on the
+        imaginary axis; they must then be simple with Hermitian positive
+        semidefinite residues (tested to :data:`RESIDUE_TOL`).
+
+    Returns
+    -------
+    PassivityResult
+        Verdict, margin, indices, where each is attained and a one-sentence reason.
+
+    Raises
+    ------
+    InvalidInputError
+        If ``G`` is not square, or on bad input.
+    NumericalError
+        If an ordered Schur form cannot be computed or a level set does not converge.
+
+    Examples
+    --------
+    The velocity admittance of a mass-damper-spring, ``s/(s^2 + 0.2 s + 1)``,
+    is passive with margin 0 (at ``w = 0`` and at infinity), output index
+    ``Re(1/G(jw)) = 0.2`` and relative index 1:
+
+    >>> from admittance.analysis import passivity
+    >>> r = passivity(([[0.0, 1.0], [-1.0, -0.2]], [[0.0], [1.0]], [[0.0, 1.0]], [[0.0]]))
+    >>> r.passive, r.input_index, r.frequency
+    (True, 0.0, inf)
+    >>> round(r.output_index, 9), round(r.relative_index, 9)
+    (0.2, 1.0)
+
+    An integrator is positive real, a double integrator is not:
+
+    >>> passivity(([[0.0]], [[1.0]], [[1.0]], [[0.0]])).passive
+    True
+    >>> r = passivity(([[0.0, 1.0], [0.0, 0.0]], [[0.0], [1.0]], [[1.0, 0.0]], [[0.0]]))
+    >>> r.passive, r.margin
+    (False, -inf)
+    """
+    sys = ss_data(G)
+    A, B, C, D = sys
+    p, m = D.shape
+    if p != m:
+        raise InvalidInputError(
+            f"passivity needs a square system (as many outputs as inputs): expected shape (m, m) "
+            f"but found G with {p} outputs and {m} inputs")
+    for name, val in (("tol", tol), ("axis_tol", axis_tol)):
+        if not (isinstance(val, (int, float)) and 0.0 <= val < 1.0):
+            raise InvalidInputError(f"{name} must be a number in [0, 1); found {val!r}")
+    n = A.shape[0]
+    if m == 0:
+        return PassivityResult(True, math.inf, math.inf, math.inf, math.inf, math.inf, math.inf,
+                               0.0, math.inf, "G has no inputs: it is trivially passive.")
+
+    if n == 0:
+        margin = float(np.linalg.eigvalsh(D + D.T)[0])
+        scale = float(np.linalg.norm(D, 2))
+        passive = margin >= -tol * scale
+        R, wr = _relative_index(sys)
+        reason = (f"G is a static gain with lambda_min(D + D') = {margin:.6g}, "
+                  + ("so it is passive." if passive else "< 0, so it is not passive."))
+        return PassivityResult(passive, margin, math.inf, margin / 2, math.inf,
+                               _static_output_index(D), math.inf, R, wr, reason)
+
+    fr = FrequencyResponse(sys)
+    poles = fr.poles
+    normA = float(np.linalg.norm(A, 1))
+    thr = axis_tol * max(normA, _TINY)
+
+    def failed(pole_w: float, reason: str, *, rel: SS = sys) -> PassivityResult:
+        R, wr = _relative_index(rel)
+        return PassivityResult(False, -math.inf, pole_w, -math.inf, pole_w, math.nan, math.nan,
+                               R, wr, reason)
+
+    rhp = poles.real > thr
+    if np.any(rhp):
+        k = int(np.argmax(np.where(rhp, poles.real, -np.inf)))
+        pk = complex(poles[k])
+        return failed(abs(pk.imag), f"G is not passive: it has the pole {pk:.6g} in the open right half-plane.")
+
+    on = np.abs(poles.real) <= thr
+    stable_part, cayley_sys = sys, sys
+    lossless: list[_AxisCluster] = []
+    if np.any(on):
+        T, Z, k = _schur_select(A, lambda re, im: abs(re) <= thr, "real")
+        (T11, B1, C1), (T22, B2, C2) = _ordered_split(T, Z, k, B, C)
+        stable_part = SS(T22, B2, C2, D)
+        ctol = max(thr, 1e-6 * max(normA, _TINY))
+        clusters = _axis_clusters(T11, B1, C1, normA, ctol)
+        for cl in clusters:
+            if cl.status == "nonsimple":
+                return failed(cl.omega, f"G is not passive: its imaginary-axis pole at {_fmt_pole(cl.omega)} "
+                                        "is not simple (a multiple pole, such as that of 1/s^2).")
+            if cl.status == "nonhermitian":
+                return failed(cl.omega, f"G is not passive: the residue of its imaginary-axis pole at "
+                                        f"{_fmt_pole(cl.omega)} is not Hermitian (relative skew part "
+                                        f"{cl.detail:.3g}).")
+            if cl.status == "indefinite":
+                return failed(cl.omega, f"G is not passive: the residue of its imaginary-axis pole at "
+                                        f"{_fmt_pole(cl.omega)} is Hermitian but not positive semidefinite "
+                                        f"(lambda_min = {cl.detail:.3g}).")
+        lossless = [cl for cl in clusters if not cl.zero]
+        hidden = [cl for cl in clusters if cl.zero]
+        if not lossless:
+            cayley_sys = stable_part
+        elif hidden:
+            def is_hidden(re: float, im: float) -> bool:
+                return abs(re) <= thr and any(abs(abs(im) - cl.omega) <= ctol for cl in hidden)
+            cayley_sys = _drop_modes(sys, is_hidden)
+
+    fr_s = fr if stable_part is sys else None
+    margin, freq, scale = _margin(stable_part, tol, fr_s)
+    passive = margin >= -tol * scale
+    R, wr = _relative_index(cayley_sys)
+    if lossless:
+        w_axis = min(cl.omega for cl in lossless)
+        poles_txt = ", ".join(_fmt_pole(cl.omega) for cl in lossless)
+        if passive:
+            rho, wrho = 0.0, w_axis
+            reason = (f"G is passive: its imaginary-axis poles ({poles_txt}) are simple with Hermitian "
+                      f"positive semidefinite residues and lambda_min(G + G^H) >= {margin:.3g} elsewhere "
+                      f"(minimum at w = {freq:.6g} rad/s).")
+        else:
+            rho, wrho = math.nan, math.nan
+            reason = (f"G is not passive: lambda_min(G(jw) + G(jw)^H) = {margin:.3g} < 0 at "
+                      f"w = {freq:.6g} rad/s (its imaginary-axis poles, {poles_txt}, are admissible).")
+    else:
+        if stable_part.A.shape[0] == 0:
+            rho, wrho = _static_output_index(D), math.inf
+        else:
+            rho, wrho = _output_index(stable_part, scale, fr_s)
+        if passive:
+            reason = (f"G is passive: lambda_min(G(jw) + G(jw)^H) >= {margin:.3g} for all w, the minimum "
+                      f"at w = {freq:.6g} rad/s.")
+        else:
+            reason = (f"G is not passive: lambda_min(G(jw) + G(jw)^H) = {margin:.3g} < 0 at "
+                      f"w = {freq:.6g} rad/s.")
+    return PassivityResult(passive, margin, freq, margin / 2, freq, rho, wrho, R, wr, reason)

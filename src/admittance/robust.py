@@ -1,0 +1,807 @@
+"""Robustification controller ``Q`` (18) and the optimal gamma: Theorem 1.
+
+With ``w2 = 0`` the plant (6), (9) is the standard H-infinity problem
+``w1 -> z1`` with ``D11 = 0``, ``D12 = D13``, ``D21 = D31``, ``D22 = 0``; the
+augmented system (16) seen by ``Q`` has the same achievable ``T_z1w1``, since
+every stabilizing controller is the observer-based one with some stable ``Q``
+(Youla). This module implements, in the notation of the paper:
+
+* the H-infinity Riccati equations (17) with cross terms,
+
+  .. math::
+
+      P_1 A + A'P_1 + \\gamma^{-2} P_1 B_1 B_1' P_1 + C_1'C_1
+          - (P_1 B_3 + C_1'D_{13}) R_1^{-1} (P_1 B_3 + C_1'D_{13})' = 0,
+
+      P_2 A' + A P_2 + \\gamma^{-2} P_2 C_1' C_1 P_2 + B_1 B_1'
+          - (P_2 C_3' + B_1 D_{31}') R_3^{-1} (P_2 C_3' + B_1 D_{31}')' = 0,
+
+  solved as the cross-term CAREs of :func:`~admittance.riccati.solve_care` with
+  ``B = [B1 B3]``, the indefinite ``R = diag(-γ² I, R1)`` and
+  ``S = [0, C1'D13]`` (and the dual with ``[C1' C3']``, ``diag(-γ² I, R3)``,
+  ``[0, B1 D31']``): Zhou, Doyle & Glover (1996), ch. 16-17, with ``D11 = 0``;
+* the existence test of Theorem 1: stabilizing ``P1 >= 0``, ``P2 >= 0`` and
+  ``ρ(P1 P2) < γ²``;
+* the central controller ``K_h = (A_h, B_h, F_h)`` (Glover & Doyle 1988;
+  ZDG ch. 16-17) with
+
+  .. math::
+
+      F_h = -R_1^{-1}(P_1 B_3 + C_1'D_{13})', \\quad
+      L_h = -(P_2 C_3' + B_1 D_{31}') R_3^{-1}, \\quad
+      B_h = -(I - \\gamma^{-2} P_2 P_1)^{-1} L_h,
+
+      A_h = A + \\gamma^{-2} B_1 B_1' P_1 + B_3 F_h - B_h (C_3 + \\gamma^{-2} D_{31} B_1' P_1),
+
+  ``x_h' = A_h x_h + B_h y``, ``u = F_h x_h``;
+* ``Q`` of (18), driven by the residual ``f = C3 x_hat - y``,
+
+  .. math::
+
+      \\tilde Q = \\left[\\begin{array}{cc|c} A & B_3 F_h & L \\\\ B_h C_3 & A_h & -B_h \\\\ \\hline
+                 -F & F_h & 0 \\end{array}\\right];
+
+* the optimal gamma by bisection on the existence test, and the verified design.
+
+Departures from the printed text (the extraction is damaged; each point was
+checked on the closed loop actually built, see ``tests/test_robust.py``):
+
+* Theorem 1 (ii) prints ``ρ(P1 P2) < γ``; the condition is ``ρ(P1 P2) < γ²``
+  (ZDG ch. 16). On the paper's example at ``γ = 11``, ``ρ(P1 P2) = 112.5``:
+  the printed test would reject a ``γ`` that the central controller achieves
+  (``||T_z1w1||_∞ = 10.9988 < 11``), and ``γ_opt = 10.8788`` agrees with SB10AD.
+* ``B_h`` is printed with ``(I - γ^{-2} P1 P2)^{-1}``; the factor is
+  ``Z = (I - γ^{-2} P2 P1)^{-1}`` (ZDG's ``Z∞ = (I - γ^{-2} Y∞ X∞)^{-1}``).
+  The two differ unless ``P1, P2`` commute; with the printed order the paper's
+  example gives ``||T_z1w1||_∞ = 11.63 > γ = 11``.
+* (17), ``A_h``, ``F_h``, ``L_h`` and (18) check out as printed, signs included.
+  (18) follows from Youla: ``Q`` runs a copy ``x_a`` of the observer
+  (``x_a' = (A + B3 F) x_a + B3 u_f + L f``), rebuilds ``y = C3 x_a - f``, runs
+  ``K_h`` on it and outputs ``u_f = F_h x_h - F x_a``, so that
+  ``u = F x_hat + u_f = F_h x_h``: Theorem 2 (ii) holds exactly.
+* ``Q`` is stable, as Theorem 1 claims: its state matrix is the state matrix
+  of the central closed loop (19), Hurwitz because ``K_h`` is stabilizing
+  (``A_h`` itself need not be Hurwitz).
+* The proof's intermediate ``P̄1, P̄2`` and the printed ``A_q`` of the
+  augmented system are not used; the realization above is the one verified.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.linalg as sla
+from numpy.typing import NDArray
+
+from ._lti import SS
+from .closedloop import closed_loop, subsystem
+from .controller import assemble_controller
+from .exceptions import InfeasibleError, InvalidInputError, VerificationError
+from .nominal import NominalDesign
+from .problem import AdmittanceProblem, GeneralizedPlant
+from .riccati import RiccatiSolution, solve_care
+
+__all__ = [
+    "DEFAULT_GAMMA_MARGIN",
+    "GAMMA_RTOL",
+    "HinfRiccati",
+    "RobustDesign",
+    "central_closed_loop",
+    "central_controller",
+    "gamma_optimal",
+    "hinf_feasible",
+    "hinf_riccati",
+    "robust_design",
+    "robustification_controller",
+    "w1_loop",
+]
+
+Matrix = NDArray[np.float64]
+
+_gecon = sla.get_lapack_funcs("gecon", dtype=np.float64)
+
+#: Default relative margin above ``gamma_opt`` for ``gamma="optimal"``: the
+#: central controller degenerates at ``gamma_opt`` (``Z`` or ``P1`` blow up), 1 %
+#: keeps it well conditioned at a 1 % cost in the bound.
+DEFAULT_GAMMA_MARGIN = 0.01
+#: Default relative tolerance of the bisection for ``gamma_opt``.
+GAMMA_RTOL = 1e-6
+#: Relative accuracy of the closed-loop H-infinity norms: near ``gamma_opt`` the
+#: central loop's norm approaches ``gamma`` quadratically (``γ - ||T|| ≈ 1e-8 γ`` at
+#: ``γ = (1 + 1e-4) γ_opt`` on the paper's example), so the check ``||T|| < γ`` needs it tight.
+HINF_RTOL = 1e-12
+#: Hamiltonian eigenvalues with ``|Re λ| <= AXIS_TOL * max|λ|`` count as imaginary
+#: (the same relative margin :func:`~admittance.riccati.solve_care` asks of its poles).
+AXIS_TOL = 1e-10
+#: ``P`` with ``min eig(P) < -PSD_TOL * ||P||`` is not positive semidefinite.
+PSD_TOL = 1e-8
+#: Largest condition number of the stable-subspace basis ``U1`` (``P = U2 U1^{-1}``).
+BASIS_COND_MAX = 1e12
+#: Largest relative asymmetry ``||P - P'|| / ||P||`` of a Hamiltonian solution.
+SYMMETRY_TOL = 1e-6
+
+
+# --------------------------------------------------------------------------- kernels
+
+
+def _complement(D: Matrix, side: str) -> Matrix:
+    """Orthonormal complement of a full-rank ``D``, for exactly PSD projected weights.
+
+    ``side="left"`` (``D`` full column rank): columns spanning ``range(D)^⊥``,
+    so ``I - D (D'D)^{-1} D' = U⊥ U⊥'``. ``side="right"`` (``D`` full row rank):
+    rows spanning ``null(D)``, so ``I - D'(DD')^{-1} D = U⊥' U⊥``.
+    """
+    if side == "left":
+        U, _, _ = np.linalg.svd(D, full_matrices=True)
+        return U[:, D.shape[1] :]
+    _, _, Vt = np.linalg.svd(D, full_matrices=True)
+    return Vt[D.shape[0] :, :]
+
+
+@dataclass(frozen=True)
+class _HamiltonianData:
+    """The gamma-independent blocks of the Hamiltonians of (17).
+
+    The X equation is ``Ā'P + PĀ - P (G0 - γ^{-2} W) P + Q̄ = 0`` with
+    ``Ā = A - B3 R1^{-1} D13'C1``, ``G0 = B3 R1^{-1} B3'``, ``W = B1 B1'`` and
+    ``Q̄ = C1'(I - D13 R1^{-1} D13')C1``; the Y equation is its dual.
+    """
+
+    Ax: Matrix
+    G0x: Matrix
+    Wx: Matrix
+    Qx: Matrix
+    Ay: Matrix
+    G0y: Matrix
+    Wy: Matrix
+    Qy: Matrix
+
+    @classmethod
+    def of(cls, P: GeneralizedPlant) -> "_HamiltonianData":
+        A, B1, B3, C1, D13, C3, D31 = P.A, P.B1, P.B3, P.C1, P.D13, P.C3, P.D31
+        R1, R3 = P.R1, P.R3
+        Ax = A - B3 @ np.linalg.solve(R1, D13.T @ C1)
+        G0x = B3 @ np.linalg.solve(R1, B3.T)
+        Ux = _complement(D13, "left").T @ C1  # Q̄ = Ux'Ux, exactly PSD
+        Ay = A.T - C3.T @ np.linalg.solve(R3, D31 @ B1.T)
+        G0y = C3.T @ np.linalg.solve(R3, C3)
+        Uy = B1 @ _complement(D31, "right").T  # B1 (I - D31'R3^{-1}D31) B1' = Uy Uy'
+        sym = lambda M: (M + M.T) / 2  # noqa: E731
+        return cls(
+            Ax=Ax, G0x=sym(G0x), Wx=B1 @ B1.T, Qx=Ux.T @ Ux,
+            Ay=Ay, G0y=sym(G0y), Wy=C1.T @ C1, Qy=Uy @ Uy.T,
+        )
+
+
+def _schur_eigenvalues(T: Matrix) -> NDArray[np.complex128]:
+    """Eigenvalues of a real quasi-triangular Schur factor, in order."""
+    k = T.shape[0]
+    ev = np.empty(k, dtype=complex)
+    i = 0
+    while i < k:
+        if i + 1 < k and T[i + 1, i] != 0.0:
+            a, b, c, d = T[i, i], T[i, i + 1], T[i + 1, i], T[i + 1, i + 1]
+            re, disc = (a + d) / 2, ((a - d) / 2) ** 2 + b * c
+            im = math.sqrt(max(-disc, 0.0))
+            ev[i], ev[i + 1] = complex(re, im), complex(re, -im)
+            i += 2
+        else:
+            ev[i] = T[i, i]
+            i += 1
+    return ev
+
+
+def _stable_solution(Abar: Matrix, G: Matrix, Qbar: Matrix) -> tuple[Matrix | None, str]:
+    """Stabilizing ``P >= 0`` of ``Ā'P + PĀ - P G P + Q̄ = 0`` from the Hamiltonian, or a reason.
+
+    Ordered real Schur form of the symplectically balanced Hamiltonian
+    ``[[Ā, -G], [-Q̄, -Ā']]``; ``P = U2 U1^{-1}`` from the stable invariant
+    subspace. Fast and unverified (no residual): used for bisection only.
+    """
+    n = Abar.shape[0]
+    H = np.block([[Abar, -G], [-Qbar, -Abar.T]])
+    if not np.all(np.isfinite(H)):
+        return None, "the Hamiltonian has non-finite entries"
+    # Symplectic diagonal balancing diag(D, D^{-1}), as scipy's solve_continuous_are does.
+    M = np.abs(H)
+    np.fill_diagonal(M, 0.0)
+    _, (sca, _) = sla.matrix_balance(M, separate=True, permute=False)
+    lsca = np.log2(sca)
+    s = np.round((lsca[n:] - lsca[:n]) / 2)
+    d = 2.0 ** np.r_[s, -s]
+    Hb = H * d[:, None] / d[None, :]
+    try:
+        T, U, sdim = sla.schur(Hb, output="real", sort="lhp", check_finite=False)
+    except np.linalg.LinAlgError:
+        # LAPACK reports reordering that moved an eigenvalue across the sort boundary:
+        # an eigenvalue lies within rounding of the imaginary axis.
+        return None, "the Hamiltonian has eigenvalues on the imaginary axis (no stabilizing solution)"
+    ev = _schur_eigenvalues(T)
+    scale = max(float(np.abs(ev).max()), np.finfo(float).tiny)
+    if sdim != n or np.abs(ev.real).min() <= AXIS_TOL * scale:
+        return None, "the Hamiltonian has eigenvalues on the imaginary axis (no stabilizing solution)"
+    U1, U2 = U[:n, :n], U[n:, :n]
+    # P = U2 U1^{-1}, i.e. U1' P = U2'; LU of U1' with a 1-norm condition estimate (cheaper than an SVD).
+    lu, piv = sla.lu_factor(U1.T, check_finite=False)
+    rcond, _ = _gecon(lu, float(np.abs(U1.T).sum(axis=0).max()), norm="1")
+    if not rcond * BASIS_COND_MAX > 1.0:
+        return None, "the stabilizing solution is unbounded (singular stable-subspace basis)"
+    Pb = sla.lu_solve((lu, piv), U2.T, check_finite=False)
+    Dn = d[:n]
+    Pm = Pb * Dn[:, None] * Dn[None, :]
+    nrm = float(np.linalg.norm(Pm))
+    if nrm > 0 and np.linalg.norm(Pm - Pm.T) > SYMMETRY_TOL * nrm:
+        return None, "the computed solution is not symmetric"
+    Pm = (Pm + Pm.T) / 2
+    eig = np.linalg.eigvalsh(Pm)
+    if eig.min() < -PSD_TOL * max(float(np.abs(eig).max()), np.finfo(float).tiny):
+        return None, f"the stabilizing solution is not positive semidefinite (eigenvalue {eig.min():.3g})"
+    return Pm, ""
+
+
+@dataclass(frozen=True)
+class _Test:
+    feasible: bool
+    reason: str
+    rho: float = math.nan
+
+
+def _existence_test(H: _HamiltonianData, gamma: float) -> _Test:
+    """Theorem 1 (corrected): stabilizing ``P1 >= 0``, ``P2 >= 0`` and ``ρ(P1 P2) < γ²``."""
+    g2 = gamma**-2
+    P1, why = _stable_solution(H.Ax, H.G0x - g2 * H.Wx, H.Qx)
+    if P1 is None:
+        return _Test(False, f"(17) for P1: {why}")
+    P2, why = _stable_solution(H.Ay, H.G0y - g2 * H.Wy, H.Qy)
+    if P2 is None:
+        return _Test(False, f"(17) for P2: {why}")
+    rho = float(np.abs(np.linalg.eigvals(P1 @ P2)).max())
+    if not rho < gamma**2:
+        return _Test(False, f"the coupling condition fails: ρ(P1 P2) = {rho:.6g} >= γ² = {gamma**2:.6g}", rho)
+    return _Test(True, "", rho)
+
+
+def _coupling_gap(test: _Test, gamma: float) -> float | None:
+    """``ρ(P1 P2)/γ² - 1`` where both Riccati solutions exist, else ``None``."""
+    return test.rho / gamma**2 - 1.0 if math.isfinite(test.rho) else None
+
+
+def _bisect(H: _HamiltonianData, rtol: float) -> float:
+    """Smallest feasible gamma to relative tolerance ``rtol`` (returns a feasible value).
+
+    Feasibility is monotone in ``γ``. The bracket ``[lo, hi]`` (``lo``
+    infeasible, ``hi`` feasible) is found by expanding steps from ``γ = 1``
+    (factors 2, 4, 16, 256, ...: the step squares each time, so any scale is
+    bracketed in a few tests), then shrunk in ``log γ`` until
+    ``hi / lo - 1 <= rtol``. Where both ``P1`` and ``P2`` exist, the coupling
+    gap ``ρ(P1 P2)/γ² - 1`` is smooth in ``γ``; when it is known at the last two
+    tests, the next probe is the secant root in ``log γ``, moved by ``rtol/4``
+    away from the last test so that, once the root is accurate, the probe
+    lands on its far side and closes the bracket. The secant is used only
+    while the bracket halves at least every two steps, otherwise the step is
+    a plain bisection, so the count stays within about twice that of
+    bisection (typically 15 tests instead of 25). Returns ``0.0`` if every ``γ`` down to ``1e-150`` passes
+    (``T_z1w1 = 0`` achievable).
+    """
+    history: list[tuple[float, float]] = []  # (log γ, coupling gap) where both P1, P2 exist
+
+    def feasible(g: float) -> bool:
+        test = _existence_test(H, g)
+        if math.isfinite(test.rho):
+            history.append((math.log(g), test.rho / g**2 - 1.0))
+        return test.feasible
+
+    g, step = 1.0, 2.0
+    if feasible(g):
+        hi = g
+        while True:
+            g /= step
+            if g < 1e-150:
+                return 0.0
+            if not feasible(g):
+                lo = g
+                break
+            hi = g
+            step = min(step * step, 1e16)
+    else:
+        lo = g
+        while True:
+            g *= step
+            if g > 1e150:
+                raise InfeasibleError(
+                    "no gamma up to 1e150 passes the existence test of Theorem 1; check "
+                    "Assumptions 1 and 3 (admittance.assumptions.check_assumptions)"
+                )
+            if feasible(g):
+                hi = g
+                break
+            lo = g
+            step = min(step * step, 1e16)
+    widths = [math.inf, math.inf]
+    while hi / lo - 1.0 > rtol:
+        width = math.log(hi / lo)
+        p = math.sqrt(lo * hi)
+        if width <= widths[-2] / 2 and len(history) >= 2:
+            (x1, f1), (x2, f2) = history[-2], history[-1]
+            if f1 != f2:
+                xc = x2 - f2 * (x2 - x1) / (f2 - f1)
+                # Shift by rtol/4 away from the last point: once xc is accurate, the
+                # probe lands on the far side of the root and closes the bracket.
+                xc += rtol / 4 if xc > x2 else -rtol / 4
+                if math.log(lo) < xc < math.log(hi):
+                    p = math.exp(xc)
+        if feasible(p):
+            hi = p
+        else:
+            lo = p
+        widths.append(width)
+    return hi
+
+
+# --------------------------------------------------------------------------- public API
+
+
+def _check_rtol(rtol: float) -> float:
+    try:
+        r = float(rtol)
+    except (TypeError, ValueError):
+        raise InvalidInputError(f"rtol must be a number in (0, 0.1]; found {rtol!r}") from None
+    if not 0.0 < r <= 0.1:
+        raise InvalidInputError(f"rtol must be a number in (0, 0.1]; found {rtol!r}")
+    return r
+
+
+def gamma_optimal(problem: AdmittanceProblem, *, rtol: float = GAMMA_RTOL) -> float:
+    """Smallest feasible gamma of Theorem 1, by bisection on the existence test.
+
+    Each test solves the two Riccati equations (17) through an ordered Schur
+    form of their Hamiltonians and evaluates ``ρ(P1 P2) < γ²``; bisection in
+    ``log γ``, accelerated by secant steps on the coupling gap, reaches
+    ``rtol = 1e-6`` in about 15 tests (no verified solve: :func:`robust_design`
+    verifies at the gamma it designs for).
+
+    Parameters
+    ----------
+    problem
+        The design problem (only its plant matters).
+    rtol
+        Relative width of the final bracket ``[lo, hi]``; ``hi`` is returned,
+        so the returned value passes the existence test and ``(1 - rtol)`` times
+        it does not (up to the test's own accuracy).
+
+    Returns
+    -------
+    float
+        ``gamma_opt`` such that a stable ``Q`` with ``||T_z1w1||_∞ < γ`` exists
+        for every ``γ > gamma_opt``; ``0.0`` if every gamma down to ``1e-150``
+        is feasible.
+
+    Raises
+    ------
+    InfeasibleError
+        If no gamma up to 1e150 is feasible (an assumption fails).
+
+    Examples
+    --------
+    >>> from admittance.examples import paper
+    >>> round(gamma_optimal(paper()), 4)
+    10.8788
+    """
+    return _bisect(_HamiltonianData.of(problem.plant), _check_rtol(rtol))
+
+
+def hinf_feasible(problem: AdmittanceProblem, gamma: float) -> bool:
+    """Whether the existence condition of Theorem 1 (corrected) holds at ``gamma``.
+
+    Examples
+    --------
+    >>> from admittance.examples import paper
+    >>> hinf_feasible(paper(), 11.0), hinf_feasible(paper(), 10.0)
+    (True, False)
+    """
+    return _existence_test(_HamiltonianData.of(problem.plant), _check_gamma(gamma)).feasible
+
+
+def _infeasible(gamma: float, reason: str, gamma_opt: float) -> InfeasibleError:
+    return InfeasibleError(
+        f"gamma = {gamma:.10g} is below the optimum ({reason}): the smallest feasible gamma is "
+        f"{gamma_opt:.10g} (relative tolerance {GAMMA_RTOL:g}); choose gamma > {gamma_opt:.10g} "
+        'or gamma = "optimal"'
+    )
+
+
+def _check_gamma(gamma: float) -> float:
+    try:
+        g = float(gamma)
+    except (TypeError, ValueError):
+        raise InvalidInputError(f'gamma must be a positive number or "optimal"; found {gamma!r}') from None
+    if not (math.isfinite(g) and g > 0):
+        raise InvalidInputError(f'gamma must be a positive finite number or "optimal"; found {gamma!r}')
+    return g
+
+
+@dataclass(frozen=True)
+class HinfRiccati:
+    """Verified stabilizing solutions of the H-infinity Riccati equations (17).
+
+    Attributes
+    ----------
+    gamma
+        The bound they were solved for.
+    control, filter
+        The verified solutions (``P1 = control.X``, ``P2 = filter.X``), with
+        their relative residuals and closed-loop poles.
+    rho
+        ``ρ(P1 P2)``, below ``gamma**2``.
+    """
+
+    gamma: float
+    control: RiccatiSolution
+    filter: RiccatiSolution
+    rho: float
+
+    @property
+    def P1(self) -> Matrix:
+        """Stabilizing solution of the control equation (17)."""
+        return self.control.X
+
+    @property
+    def P2(self) -> Matrix:
+        """Stabilizing solution of the filter equation (17)."""
+        return self.filter.X
+
+
+def hinf_riccati(problem: AdmittanceProblem, gamma: float) -> HinfRiccati:
+    """Solve and verify (17) at ``gamma``, with the existence test of Theorem 1.
+
+    The equations are solved by :func:`~admittance.riccati.solve_care` (residual,
+    symmetry, stabilizing and ``P >= 0`` checked) with the indefinite weight
+    ``R = diag(-γ² I, R1)`` (resp. ``diag(-γ² I, R3)``).
+
+    Raises
+    ------
+    InfeasibleError
+        If the existence condition fails; the message states the smallest
+        feasible gamma.
+    RiccatiError
+        If the fast test passes but the verified solve fails (``gamma`` within
+        numerical noise of ``gamma_opt``).
+
+    Examples
+    --------
+    >>> from admittance.examples import paper
+    >>> ric = hinf_riccati(paper(), 11.0)
+    >>> bool(ric.rho < 11.0**2), bool(ric.rho > 11.0)   # ρ(P1 P2) < γ², not < γ
+    (True, True)
+    """
+    g = _check_gamma(gamma)
+    H = _HamiltonianData.of(problem.plant)
+    test = _existence_test(H, g)
+    if not test.feasible:
+        raise _infeasible(g, test.reason, _bisect(H, GAMMA_RTOL))
+    return _verified_riccati(problem, H, g)
+
+
+def _verified_riccati(problem: AdmittanceProblem, H: _HamiltonianData, g: float) -> HinfRiccati:
+    """(17) at a gamma that passed the fast test, by the verified solver."""
+    P = problem.plant
+    n, q1, q3 = P.n, P.q1, P.q3
+    ctrl = solve_care(
+        P.A,
+        np.hstack([P.B1, P.B3]),
+        P.C1.T @ P.C1,
+        sla.block_diag(-(g**2) * np.eye(q1), P.R1),
+        np.hstack([np.zeros((n, q1)), P.C1.T @ P.D13]),
+        equation="(17) control (P1)",
+    )
+    filt = solve_care(
+        P.A.T,
+        np.hstack([P.C1.T, P.C3.T]),
+        P.B1 @ P.B1.T,
+        sla.block_diag(-(g**2) * np.eye(q3), P.R3),
+        np.hstack([np.zeros((n, q3)), P.B1 @ P.D31.T]),
+        equation="(17) filter (P2)",
+    )
+    rho = float(np.abs(np.linalg.eigvals(ctrl.X @ filt.X)).max())
+    if not rho < g**2:
+        reason = f"the coupling condition fails: ρ(P1 P2) = {rho:.10g} >= γ² = {g**2:.10g}"
+        raise _infeasible(g, reason, _bisect(H, GAMMA_RTOL))
+    return HinfRiccati(gamma=g, control=ctrl, filter=filt, rho=rho)
+
+
+def central_controller(problem: AdmittanceProblem, riccati: HinfRiccati) -> SS:
+    """The central H-infinity controller ``(A_h, B_h, F_h)`` for ``w1 -> z1`` (input ``y``, output ``u``).
+
+    Formulas in the module docstring; note ``B_h = -(I - γ^{-2} P2 P1)^{-1} L_h``
+    (the printed text has ``P1 P2``).
+
+    Examples
+    --------
+    >>> from admittance.examples import paper
+    >>> p = paper()
+    >>> K = central_controller(p, hinf_riccati(p, 11.0))
+    >>> K.A.shape, K.B.shape, K.C.shape
+    ((2, 2), (2, 1), (1, 2))
+    """
+    P = problem.plant
+    A, B1, B3, C1, D13, C3, D31 = P.A, P.B1, P.B3, P.C1, P.D13, P.C3, P.D31
+    g2 = riccati.gamma**-2
+    P1, P2 = riccati.P1, riccati.P2
+    n = P.n
+    Fh = -np.linalg.solve(P.R1, (P1 @ B3 + C1.T @ D13).T)
+    Lh = -np.linalg.solve(P.R3, (P2 @ C3.T + B1 @ D31.T).T).T
+    Bh = -np.linalg.solve(np.eye(n) - g2 * P2 @ P1, Lh)
+    Ah = A + g2 * B1 @ B1.T @ P1 + B3 @ Fh - Bh @ (C3 + g2 * D31 @ B1.T @ P1)
+    return SS(Ah, Bh, Fh, np.zeros((P.m, P.p)))
+
+
+def robustification_controller(problem: AdmittanceProblem, F: Matrix, L: Matrix, central: SS) -> SS:
+    """``Q`` of (18): residual ``f = C3 x_hat - y`` to ``u_f``, states ``[x_a; x_h]``.
+
+    Parameters
+    ----------
+    problem
+        The design problem.
+    F, L
+        The nominal gains (13) used by the complete controller (11).
+    central
+        A strictly proper controller ``y -> u`` (the central one, from
+        :func:`central_controller`); any such stabilizing controller gives the
+        ``Q`` that makes (11) equal to it on ``w1 -> z1``.
+
+    Returns
+    -------
+    SS
+        ``[[A, B3 F_h], [B_h C3, A_h]]``, ``[L; -B_h]``, ``[-F, F_h]``, ``0``.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from admittance.examples import paper
+    >>> from admittance.nominal import h2_design
+    >>> p = paper(); nom = h2_design(p)
+    >>> Q = robustification_controller(p, nom.F, nom.L, central_controller(p, hinf_riccati(p, 11.0)))
+    >>> bool(np.linalg.eigvals(Q.A).real.max() < 0)   # Q is stable
+    True
+    """
+    P = problem.plant
+    Ah, Bh, Fh, _ = central
+    Aq = np.block([[P.A, P.B3 @ Fh], [Bh @ P.C3, Ah]])
+    Bq = np.vstack([np.asarray(L, dtype=float), -Bh])
+    Cq = np.hstack([-np.asarray(F, dtype=float), Fh])
+    return SS(Aq, Bq, Cq, np.zeros((P.m, P.p)))
+
+
+def central_closed_loop(problem: AdmittanceProblem, central: SS) -> SS:
+    """``T_z1w1`` of plant (6), (9) with ``w2 = 0`` under a strictly proper ``y -> u`` controller: (19)."""
+    P = problem.plant
+    Ah, Bh, Fh, _ = central
+    A = np.block([[P.A, P.B3 @ Fh], [Bh @ P.C3, Ah]])
+    B = np.vstack([P.B1, Bh @ P.D31])
+    C = np.hstack([P.C1, P.D13 @ Fh])
+    return SS(A, B, C, np.zeros((P.q3, P.q1)))
+
+
+def w1_loop(problem: AdmittanceProblem, controller: SS) -> SS:
+    """``T_z1w1`` of :func:`~admittance.closedloop.closed_loop` without the ``x_d`` states.
+
+    The plant's and the controller's copies of the desired model (7) are
+    driven by ``w2`` only: uncontrollable from ``w1``, they are dropped, so the
+    stability of what remains is the stability of the feedback loop.
+    """
+    P = problem.plant
+    n, q1, q3 = P.n, P.q1, P.q3
+    G = closed_loop(problem, controller)
+    T = subsystem(G, slice(0, q3), slice(0, q1))
+    nk = controller.A.shape[0]
+    # states [x, x_d, x_hat, x_d (controller), x_q]
+    keep = np.r_[0:n, 2 * n : 3 * n, 4 * n : 2 * n + nk]
+    return SS(T.A[np.ix_(keep, keep)], T.B[keep], T.C[:, keep], T.D)
+
+
+@dataclass(frozen=True)
+class RobustDesign:
+    """The robustification of Theorem 1, verified on the closed loop.
+
+    Attributes
+    ----------
+    gamma
+        The bound designed for.
+    gamma_opt
+        Smallest feasible gamma (relative tolerance :data:`GAMMA_RTOL`); always
+        computed, since it costs ~25 Hamiltonian Schur forms.
+    riccati
+        The verified solutions of (17) at ``gamma`` (``P1``, ``P2``, residuals, ``rho``).
+    central
+        The central controller ``(A_h, B_h, F_h, 0)``, input ``y``, output ``u``.
+    Q
+        The robustification controller (18), input ``f``, output ``u_f``.
+    hinf_z1w1, peak_frequency
+        ``||T_z1w1||_∞`` (exact) of the closed loop with the complete
+        controller (11), and the frequency (rad/s) where it peaks.
+    hinf_z1w1_without_q, peak_frequency_without_q
+        The same with the nominal controller (``Q = None``).
+    closed_loop_poles
+        Poles of the ``w1`` feedback loop with the complete controller.
+    """
+
+    gamma: float
+    gamma_opt: float
+    riccati: HinfRiccati
+    central: SS
+    Q: SS
+    hinf_z1w1: float
+    peak_frequency: float
+    hinf_z1w1_without_q: float
+    peak_frequency_without_q: float
+    closed_loop_poles: NDArray[np.complex128]
+
+    @property
+    def P1(self) -> Matrix:
+        """Stabilizing solution of the control equation (17)."""
+        return self.riccati.P1
+
+    @property
+    def P2(self) -> Matrix:
+        """Stabilizing solution of the filter equation (17)."""
+        return self.riccati.P2
+
+    @property
+    def residuals(self) -> dict[str, float]:
+        """Relative residuals of the two equations (17), by name."""
+        r = self.riccati
+        return {r.control.equation: r.control.residual, r.filter.equation: r.filter.residual}
+
+    @property
+    def rho(self) -> float:
+        """``ρ(P1 P2)`` (below ``gamma**2``)."""
+        return self.riccati.rho
+
+    @property
+    def Ah(self) -> Matrix:
+        """State matrix of the central controller."""
+        return self.central.A
+
+    @property
+    def Bh(self) -> Matrix:
+        """Input matrix of the central controller."""
+        return self.central.B
+
+    @property
+    def Fh(self) -> Matrix:
+        """Output (state-feedback) matrix of the central controller."""
+        return self.central.C
+
+    @property
+    def Aq(self) -> Matrix:
+        """State matrix of ``Q``."""
+        return self.Q.A
+
+    @property
+    def Bq(self) -> Matrix:
+        """Input matrix of ``Q``."""
+        return self.Q.B
+
+    @property
+    def Cq(self) -> Matrix:
+        """Output matrix of ``Q``."""
+        return self.Q.C
+
+    @property
+    def Dq(self) -> Matrix:
+        """Direct term of ``Q`` (zero)."""
+        return self.Q.D
+
+
+def robust_design(
+    problem: AdmittanceProblem,
+    nominal: NominalDesign,
+    gamma: float | str | None = None,
+    *,
+    gamma_margin: float = DEFAULT_GAMMA_MARGIN,
+) -> RobustDesign:
+    """Robustification controller ``Q`` of Theorem 1 for the nominal design, verified.
+
+    Parameters
+    ----------
+    problem
+        The design problem.
+    nominal
+        The nominal design (13) whose ``(F, L)`` the complete controller (11) uses.
+    gamma
+        A positive bound, ``"optimal"``, or ``None`` for ``problem.gamma``.
+    gamma_margin
+        With ``"optimal"``, design at ``(1 + gamma_margin) * gamma_opt``
+        (default :data:`DEFAULT_GAMMA_MARGIN` = 0.01).
+
+    Returns
+    -------
+    RobustDesign
+
+    Raises
+    ------
+    InfeasibleError
+        If ``gamma`` is below the optimum; the message states ``gamma_opt``.
+    RiccatiError
+        If (17) cannot be solved accurately (``gamma`` within noise of ``gamma_opt``).
+    VerificationError
+        If ``Q`` is not stable, the closed loop with the complete controller
+        is not stable, or its exact ``||T_z1w1||_∞`` is not below ``gamma``.
+
+    Examples
+    --------
+    >>> from admittance.examples import paper
+    >>> from admittance.nominal import h2_design
+    >>> p = paper()
+    >>> rd = robust_design(p, h2_design(p), 11.0)
+    >>> round(rd.gamma_opt, 4), bool(rd.hinf_z1w1 < 11.0), round(rd.hinf_z1w1_without_q, 2)
+    (10.8788, True, 16.57)
+    """
+    from .analysis import hinf_norm  # local: analysis imports nothing from here
+
+    g_req = problem.gamma if gamma is None else gamma
+    try:
+        margin = float(gamma_margin)
+    except (TypeError, ValueError):
+        raise InvalidInputError(f"gamma_margin must be a positive number; found {gamma_margin!r}") from None
+    if not (math.isfinite(margin) and margin > 0):
+        raise InvalidInputError(f"gamma_margin must be a positive finite number; found {gamma_margin!r}")
+    H = _HamiltonianData.of(problem.plant)
+    g_opt = _bisect(H, GAMMA_RTOL)
+    if isinstance(g_req, str):
+        if g_req != "optimal":
+            raise InvalidInputError(f'gamma must be a positive number or "optimal"; found {g_req!r}')
+        if g_opt == 0.0:
+            raise InfeasibleError(
+                "gamma_opt is 0 (every gamma down to 1e-150 is feasible: T_z1w1 = 0 is achievable), so "
+                '"optimal" has no positive bound to design at; pass a positive gamma instead'
+            )
+        g = (1.0 + margin) * g_opt
+    else:
+        g = _check_gamma(g_req)
+        test = _existence_test(H, g)
+        if not test.feasible:
+            raise _infeasible(g, test.reason, g_opt)
+    ric = _verified_riccati(problem, H, g)
+    K_h = central_controller(problem, ric)
+    Q = robustification_controller(problem, nominal.F, nominal.L, K_h)
+    q_poles = np.linalg.eigvals(Q.A)
+    if q_poles.real.max() >= 0:
+        raise VerificationError(
+            f"Q is not stable (pole {q_poles[np.argmax(q_poles.real)]:.6g}): the central controller does "
+            "not stabilize the plant; gamma is too close to gamma_opt for a reliable design"
+        )
+
+    P = problem.plant
+    zero_ff = (np.zeros((P.m, P.n)), np.zeros((P.m, P.q2)))  # T_z1w1 does not depend on (Fd, Fw2)
+    T = w1_loop(problem, assemble_controller(problem, nominal.F, nominal.L, *zero_ff, Q=Q))
+    poles = np.linalg.eigvals(T.A)
+    if poles.real.max() >= 0:
+        raise VerificationError(
+            f"the closed loop with the complete controller (11) is not stable "
+            f"(pole {poles[np.argmax(poles.real)]:.6g})"
+        )
+    hinf, w_peak = hinf_norm(T, rtol=HINF_RTOL)
+    # hinf_norm certifies hinf <= ||T||_inf < (1 + rtol) hinf: require the upper end below gamma.
+    if not hinf * (1.0 + HINF_RTOL) < g:
+        raise VerificationError(
+            f"the closed loop with the complete controller has ||T_z1w1||_inf = {hinf:.15g}, not "
+            f"certifiably below gamma = {g:.15g}; gamma is too close to gamma_opt = {g_opt:.10g} "
+            f"for a reliable design (try gamma_margin >= 1e-4)"
+        )
+    T0 = w1_loop(problem, assemble_controller(problem, nominal.F, nominal.L, *zero_ff))
+    hinf0, w_peak0 = hinf_norm(T0, rtol=HINF_RTOL)
+    return RobustDesign(
+        gamma=g,
+        gamma_opt=g_opt,
+        riccati=ric,
+        central=K_h,
+        Q=Q,
+        hinf_z1w1=float(hinf),
+        peak_frequency=float(w_peak),
+        hinf_z1w1_without_q=float(hinf0),
+        peak_frequency_without_q=float(w_peak0),
+        closed_loop_poles=poles,
+    )

@@ -1,0 +1,180 @@
+"""Beyond the paper: passivity of the sampled-data closed-loop admittance.
+
+The paper checks passivity in continuous time, but the controller runs
+sampled. Here the robot (6) is discretized exactly under a zero-order hold on
+``u`` and on the measured force ``τ = w2`` (the force the controller sees is
+the one it holds), the controller with :func:`~admittance.simulation.discretize`,
+and the admittance output is the **sample-averaged velocity**
+
+    ζ[k] = (1/T) ∫_{kT}^{(k+1)T} z2(t) dt,
+
+which makes the discrete-time passivity inequality exact in energy terms:
+``Σ τ[k]' ζ[k] T = ∫ τ(t)' z2(t) dt`` for a held force. (The point sample
+``z2(kT)`` would be strictly proper in discrete time, and a strictly proper
+discrete-time system is never positive real: sampled at the instants, no
+sampled admittance is passive.)
+
+The discrete positive-real condition ``G(e^{jθ}) + G(e^{jθ})^H >= 0`` on the
+unit circle is decided exactly by mapping ``G`` through the bilinear
+transformation ``z = (1 + s)/(1 - s)``, which maps the unit circle onto the
+imaginary axis and the disc onto the left half-plane, and applying the exact
+continuous-time test of :func:`admittance.analysis.passivity`. A frequency
+``ω_c`` of the transformed system is the physical frequency ``2 atan(ω_c)/T``.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.linalg as sla
+
+from ._lti import SS
+from .exceptions import InvalidInputError
+from .problem import AdmittanceProblem
+from .simulation import discretize
+
+__all__ = ["SampledPassivity", "sampled_admittance", "sampled_passivity", "lowest_passive_rate"]
+
+
+@dataclass(frozen=True)
+class SampledPassivity:
+    """Stability and passivity of the sampled closed-loop admittance at one rate.
+
+    Attributes
+    ----------
+    rate
+        Sampling rate [Hz].
+    stable
+        All closed-loop eigenvalues strictly inside the unit circle.
+    spectral_radius
+        Largest closed-loop eigenvalue modulus.
+    passive
+        Stable and discrete-time positive real (exact test).
+    margin
+        Minimum over the unit circle of ``λ_min(G + G^H)``.
+    frequency
+        Physical frequency [rad/s] where the margin is attained.
+    """
+
+    rate: float
+    stable: bool
+    spectral_radius: float
+    passive: bool
+    margin: float
+    frequency: float
+
+
+def sampled_admittance(problem: AdmittanceProblem, controller: SS, rate: float, method: str = "tustin") -> SS:
+    """Discrete closed-loop map ``τ[k] -> ζ[k]`` (sample-averaged ``z2``) at ``rate`` Hz.
+
+    Parameters
+    ----------
+    problem
+        The design problem (the nominal plant, ``w1 = 0``).
+    controller
+        Continuous-time controller with inputs ``[y; w2]`` and output ``u``.
+    rate
+        Sampling rate [Hz].
+    method
+        Controller discretization (see :func:`~admittance.simulation.discretize`).
+
+    Returns
+    -------
+    SS
+        Discrete-time realization ``(Φ, Γ, H, J)`` with state ``[x; x_k]``.
+    """
+    if not (rate > 0 and math.isfinite(rate)):
+        raise InvalidInputError(f"rate must be a positive number of Hz; found {rate!r}")
+    P = problem.plant
+    n, m, p, q2 = P.n, P.m, P.p, P.q2
+    T = 1.0 / rate
+    # Augmented continuous system [x; ξ], ξ' = Cd x, inputs [τ, u] held over the sample.
+    Bx = np.hstack([P.B2, P.B3])
+    nin = q2 + m
+    M = np.zeros((n + q2 + nin, n + q2 + nin))
+    M[:n, :n] = P.A
+    M[:n, n + q2 :] = Bx
+    M[n : n + q2, :n] = P.Cd
+    E = sla.expm(M * T)
+    Phi, Gam = E[:n, :n], E[:n, n + q2 :]
+    Hx, Hu = E[n : n + q2, :n] / T, E[n : n + q2, n + q2 :] / T
+    G2, G3 = Gam[:, :q2], Gam[:, q2:]
+    H2, H3 = Hu[:, :q2], Hu[:, q2:]
+    Ak, Bk, Ck, Dk = discretize(controller, T, method)
+    Bky, Bkt, Dky, Dkt = Bk[:, :p], Bk[:, p:], Dk[:, :p], Dk[:, p:]
+    # u[k] = Dky C3 x + Ck xk + Dkt τ
+    Acl = np.block([[Phi + G3 @ Dky @ P.C3, G3 @ Ck], [Bky @ P.C3, Ak]])
+    Bcl = np.vstack([G2 + G3 @ Dkt, Bkt])
+    Ccl = np.hstack([Hx + H3 @ Dky @ P.C3, H3 @ Ck])
+    Dcl = H2 + H3 @ Dkt
+    return SS(Acl, Bcl, Ccl, Dcl)
+
+
+def sampled_passivity(problem: AdmittanceProblem, controller: SS, rate: float, method: str = "tustin") -> SampledPassivity:
+    """Stability and exact discrete-time passivity of the sampled admittance at ``rate`` Hz."""
+    from .analysis import passivity
+
+    Gd = sampled_admittance(problem, controller, rate, method)
+    Phi, Gam, H, J = Gd
+    rho = float(np.abs(np.linalg.eigvals(Phi)).max()) if Phi.size else 0.0
+    if rho >= 1.0:
+        return SampledPassivity(rate, False, rho, False, -math.inf, math.nan)
+    W = np.eye(Phi.shape[0]) + Phi  # invertible: no eigenvalue at z = -1 for a stable Φ
+    Wi_G = np.linalg.solve(W, Gam)
+    Hc = np.linalg.solve(W.T, H.T).T
+    Gc = SS(np.linalg.solve(W, Phi - np.eye(Phi.shape[0])), math.sqrt(2) * Wi_G, math.sqrt(2) * Hc, J - H @ Wi_G)
+    res = passivity(Gc)
+    w = res.frequency
+    phys = (math.pi if math.isinf(w) else 2 * math.atan(w)) * rate
+    return SampledPassivity(rate, True, rho, bool(res.passive), float(res.margin), phys)
+
+
+def lowest_passive_rate(
+    problem: AdmittanceProblem,
+    controller: SS,
+    start: float = 1000.0,
+    *,
+    rtol: float = 0.01,
+    floor: float = 1.0,
+    method: str = "tustin",
+) -> float:
+    """Lowest sampling rate [Hz] at which the sampled closed loop is stable and passive.
+
+    Bisection in ``log(rate)`` between a failing and a passing rate, found by
+    halving from ``start`` (doubling first if ``start`` fails), to relative
+    accuracy ``rtol``. Assumes the property persists at all rates above the
+    returned one, as it does when the continuous-time design is strictly
+    stable and passive; the result is a measured threshold, not a proof of that.
+
+    Returns
+    -------
+    float
+        The rate; ``floor`` if even ``floor`` passes.
+
+    Raises
+    ------
+    InvalidInputError
+        If no rate up to ``1000 * start`` passes.
+    """
+    ok = lambda r: sampled_passivity(problem, controller, r, method).passive  # noqa: E731
+    hi = start
+    while not ok(hi):
+        hi *= 2
+        if hi > 1000 * start:
+            raise InvalidInputError(
+                f"the sampled closed loop is not stable and passive at any rate up to {hi / 2:.4g} Hz"
+            )
+    lo = hi / 2
+    while lo > floor and ok(lo):
+        hi, lo = lo, lo / 2
+    if lo <= floor and ok(floor):
+        return floor
+    while hi / lo > 1 + rtol:
+        mid = math.sqrt(hi * lo)
+        if ok(mid):
+            hi = mid
+        else:
+            lo = mid
+    return hi

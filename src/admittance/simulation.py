@@ -1,0 +1,367 @@
+"""Time-domain simulation of Section IV: sampled controllers against the nonlinear robot.
+
+The robot is the mechanical model of the problem, ``M q'' + B q' + K q = u + d + τ``,
+with the disturbance of Section IV acting from ``t = onset``:
+
+    d = gravity · sin(q) + step + pulse(amplitude, period, width),
+
+where ``sin(q)`` acts on the true joint angle (a nonlinear term the design never
+saw). Controllers run as deployed: discretized at ``rate`` (Tustin's bilinear
+map, which preserves stability and positive realness of the controller, or a
+zero-order-hold equivalent), sampling ``y = q + noise`` and ``τ`` at ``t_k``
+and holding ``u`` constant over the sample (zero-order hold).
+
+Between samples the robot is integrated with an exponential integrator: the
+linear dynamics exactly (matrix exponential), the time-varying force
+``τ(t) + gravity·sin(q(t))`` with a first-order hold between the sample
+points (a predictor–corrector, second-order accurate), and the step and pulse
+exactly when their edges fall on integration points. ``substeps`` divides the
+sample into smaller integration steps; the tests check that doubling it
+changes the metrics by far less than 0.1 %.
+
+All controllers are simulated together, batched, so that the loop over time is
+paid once.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Any, Mapping
+
+import numpy as np
+import scipy.linalg as sla
+from numpy.typing import NDArray
+
+from ._lti import SS
+from .exceptions import InvalidInputError
+from .problem import AdmittanceProblem
+
+__all__ = ["Scenario", "SimulationResult", "simulate", "discretize", "METRIC_KEYS"]
+
+Matrix = NDArray[np.float64]
+
+METRIC_KEYS = ("rms_position_before", "rms_position_after", "rms_velocity_before", "rms_velocity_after", "peak_u")
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """The interaction and disturbance scenario (Section IV by default).
+
+    Parameters
+    ----------
+    duration
+        Simulated time [s].
+    rate
+        Controller sampling rate [Hz].
+    force_amplitude, force_frequency
+        Interaction force ``τ = amplitude · sin(2π · frequency · t)`` [N·m, Hz]
+        on every joint; the paper's ``4 sin(π t)`` is (4, 0.5).
+    onset
+        Time at which the disturbance starts [s].
+    gravity
+        Amplitude of the nonlinear term ``gravity · sin(q)`` [N·m].
+    step
+        Constant disturbance [N·m].
+    pulse_amplitude, pulse_period, pulse_width
+        Pulse train [N·m], period [s] and duty cycle (fraction of the period),
+        starting high at ``onset``.
+    noise
+        Standard deviation of the angle-sensor noise [rad] (0: none).
+    seed
+        Seed of the noise generator.
+    substeps
+        Integration steps per sample.
+    """
+
+    duration: float = 20.0
+    rate: float = 1000.0
+    force_amplitude: float = 4.0
+    force_frequency: float = 0.5
+    onset: float = 10.0
+    gravity: float = 20.0
+    step: float = -60.0
+    pulse_amplitude: float = 90.0
+    pulse_period: float = 0.6
+    pulse_width: float = 0.5
+    noise: float = 0.0
+    seed: int = 0
+    substeps: int = 1
+
+    def __post_init__(self) -> None:
+        for name in ("duration", "rate", "pulse_period"):
+            v = getattr(self, name)
+            if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
+                raise InvalidInputError(f"{name} must be a positive finite number; found {v!r}")
+        for name in ("force_amplitude", "force_frequency", "onset", "gravity", "step", "pulse_amplitude", "noise"):
+            v = getattr(self, name)
+            if not (isinstance(v, (int, float)) and math.isfinite(v)):
+                raise InvalidInputError(f"{name} must be a finite number; found {v!r}")
+        if self.noise < 0:
+            raise InvalidInputError(f"noise must be >= 0; found {self.noise!r}")
+        if not 0 <= self.pulse_width <= 1:
+            raise InvalidInputError(f"pulse_width must be between 0 and 1; found {self.pulse_width!r}")
+        if not (isinstance(self.substeps, int) and self.substeps >= 1):
+            raise InvalidInputError(f"substeps must be a positive integer; found {self.substeps!r}")
+        if round(self.duration * self.rate) < 2:
+            raise InvalidInputError("duration * rate must give at least 2 samples")
+
+    def force(self, t: NDArray[np.float64]) -> NDArray[np.float64]:
+        """Interaction force ``τ(t)`` (same on every joint)."""
+        return self.force_amplitude * np.sin(2 * np.pi * self.force_frequency * t)
+
+    def held_disturbance(self, t: NDArray[np.float64]) -> NDArray[np.float64]:
+        """Step plus pulse at ``t`` (zero before the onset), the part of ``d`` independent of ``q``."""
+        t = np.asarray(t, dtype=float)
+        after = t >= self.onset
+        phase = np.mod(t - self.onset, self.pulse_period) / self.pulse_period
+        pulse = np.where(phase < self.pulse_width, self.pulse_amplitude, 0.0)
+        return np.where(after, self.step + pulse, 0.0)
+
+    def to_dict(self) -> dict[str, Any]:
+        """The scenario's parameters, for reports."""
+        return {k: getattr(self, k) for k in self.__dataclass_fields__}
+
+
+@dataclass(frozen=True)
+class SimulationResult:
+    """Time series and metrics of one simulation run.
+
+    Attributes
+    ----------
+    time : (N,) array
+        Sample times [s].
+    q_desired, dq_desired : (N, k) arrays
+        Desired joint angle [rad] and velocity [rad/s] (the desired model driven by τ).
+    tau, disturbance : (N, k) arrays
+        Interaction force and the applied disturbance [N·m] at the samples.
+    q, dq, u : dict of name -> (N, k) arrays
+        Joint angle, velocity and control input [N·m] for each controller.
+    metrics : dict of name -> dict
+        ``rms_position_before/after`` [rad], ``rms_velocity_before/after``
+        [rad/s] of ``q - q_d`` and ``q' - q_d'`` before and after the onset,
+        and ``peak_u`` [N·m].
+    scenario : Scenario
+    """
+
+    time: Matrix
+    q_desired: Matrix
+    dq_desired: Matrix
+    tau: Matrix
+    disturbance: dict[str, Matrix]
+    q: dict[str, Matrix]
+    dq: dict[str, Matrix]
+    u: dict[str, Matrix]
+    metrics: dict[str, dict[str, float]]
+    scenario: Scenario = field(repr=False)
+
+
+def discretize(K: SS, Ts: float, method: str = "tustin") -> SS:
+    """Discrete-time equivalent of a continuous controller at sampling period ``Ts``.
+
+    Parameters
+    ----------
+    K
+        Continuous-time realization.
+    Ts
+        Sampling period [s].
+    method
+        ``"tustin"`` (bilinear; maps the left half-plane onto the unit disc and
+        preserves positive realness) or ``"zoh"`` (exact for piecewise-constant inputs).
+
+    Returns
+    -------
+    SS
+        ``x[k+1] = A x[k] + B v[k]``, ``u[k] = C x[k] + D v[k]``.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> Kd = discretize(SS(np.array([[-1.0]]), np.array([[1.0]]), np.array([[1.0]]), np.array([[0.0]])), 0.1)
+    >>> round(float(Kd.A[0, 0]), 6)  # (1 - 0.05) / (1 + 0.05)
+    0.904762
+    """
+    A, B, C, D = K
+    n = A.shape[0]
+    if n == 0:
+        return K
+    if method == "tustin":
+        I = np.eye(n)
+        M = I - (Ts / 2) * A
+        Bd = np.linalg.solve(M, Ts * B)
+        Cd = np.linalg.solve(M.T, C.T).T
+        return SS(np.linalg.solve(M, I + (Ts / 2) * A), Bd, Cd, D + C @ Bd / 2)
+    if method == "zoh":
+        m = B.shape[1]
+        E = sla.expm(np.block([[A, B], [np.zeros((m, n + m))]]) * Ts)
+        return SS(E[:n, :n], E[:n, n:], C, D)
+    raise InvalidInputError(f'method must be "tustin" or "zoh"; found {method!r}')
+
+
+def _foh_matrices(A: Matrix, B: Matrix, h: float) -> tuple[Matrix, Matrix, Matrix]:
+    """``Φ = e^{Ah}``, ``Γ0 = ∫ e^{A(h-s)} B ds``, ``Γ1 = ∫ e^{A(h-s)} B (s/h) ds`` over ``[0, h]``."""
+    n, m = B.shape
+    Z = np.zeros
+    M = np.block([[A, B, Z((n, m))], [Z((m, n + m)), np.eye(m) / h], [Z((m, n + 2 * m))]])
+    E = sla.expm(M * h)
+    return E[:n, :n], E[:n, n : n + m], E[:n, n + m :]
+
+
+def _sine_response(A: Matrix, B: Matrix, amplitude: float, omega: float, h: float, t: Matrix) -> Matrix:
+    """Exact contribution ``∫ e^{A(h-s)} B τ(t_i + s) ds`` of ``τ = amplitude · sin(omega t)`` over each step.
+
+    The sinusoid is the output of the oscillator ``w' = [[0, ω], [-ω, 0]] w``,
+    ``w = [sin ωt; cos ωt]``; one matrix exponential of the augmented system gives
+    the coupling block ``Ψ`` with ``x(t_i + h) = e^{Ah} x(t_i) + Ψ w(t_i)``.
+    Returns an array of shape ``(len(t), n)``.
+    """
+    n, k = B.shape
+    Om = np.array([[0.0, omega], [-omega, 0.0]])
+    coupling = amplitude * B.sum(axis=1, keepdims=True) @ np.array([[1.0, 0.0]])  # τ on every joint
+    M = np.block([[A, coupling], [np.zeros((2, n)), Om]])
+    Psi = sla.expm(M * h)[:n, n:]
+    W = np.stack([np.sin(omega * t), np.cos(omega * t)], axis=1)
+    return W @ Psi.T
+
+
+def _mechanics(problem: AdmittanceProblem) -> dict[str, Matrix]:
+    mech = problem.metadata.get("mechanics")
+    if mech is None:
+        raise InvalidInputError(
+            "simulation needs a mechanical model (model = \"joint\"): the disturbance d = gravity·sin(q) + ... "
+            "is defined on joint torques, which a raw state-space plant does not identify"
+        )
+    return mech
+
+
+def simulate(
+    problem: AdmittanceProblem,
+    controllers: Mapping[str, SS],
+    scenario: Scenario | None = None,
+    *,
+    method: str = "tustin",
+) -> SimulationResult:
+    """Simulate continuous-time controllers, sampled, against the nonlinear robot.
+
+    Parameters
+    ----------
+    problem
+        A mechanical problem (:func:`~admittance.problem.joint_problem` or
+        :func:`~admittance.problem.joints_problem`).
+    controllers
+        Name -> continuous-time controller with inputs ``[y; τ]`` and output ``u``.
+    scenario
+        The scenario; the paper's by default.
+    method
+        Controller discretization, ``"tustin"`` or ``"zoh"``.
+
+    Returns
+    -------
+    SimulationResult
+    """
+    sc = scenario or Scenario()
+    mech = _mechanics(problem)
+    P, Dm = problem.plant, problem.desired
+    k = mech["inertia"].shape[0]
+    n, m, p = P.n, P.m, P.p
+    if not controllers:
+        raise InvalidInputError("no controller to simulate")
+    Ts = 1.0 / sc.rate
+    N = int(round(sc.duration * sc.rate))
+    h = Ts / sc.substeps
+    names = list(controllers)
+    J = len(names)
+
+    # Robot: x' = A x + Bf f with the generalized joint force f = u + d + τ (B2 = B3 = Bf).
+    Bf = P.B3
+    Phi, G0, G1 = _foh_matrices(P.A, Bf, h)
+    PhiD = sla.expm(Dm.Ad * h)
+
+    # Controllers, discretized, stacked into one block-diagonal system with the shared input τ.
+    disc = [discretize(controllers[nm], Ts, method) for nm in names]
+    for nm, K in zip(names, disc):
+        if K.B.shape[1] != p + k or K.C.shape[0] != m:
+            raise InvalidInputError(f"controller {nm!r} must have inputs [y; tau] ({p + k}) and outputs u ({m})")
+    Ak = sla.block_diag(*[K.A for K in disc])
+    Cu = sla.block_diag(*[K.C for K in disc])
+    By = sla.block_diag(*[K.B[:, :p] for K in disc])
+    Dy = sla.block_diag(*[K.D[:, :p] for K in disc])
+    Bt = np.vstack([K.B[:, p:] for K in disc])
+    Dt = np.vstack([K.D[:, p:] for K in disc])
+    nK = Ak.shape[0]
+    # One linear map gives [u; x_k+] from [x_k; robots; noise; τ] (y = C3 x + noise for each robot).
+    C3all = np.kron(np.eye(J), P.C3)
+    ctrl = np.block([[Cu, Dy @ C3all, Dy, Dt], [Ak, By @ C3all, By, Bt]])
+    PhiJ, G0J, G1J = (np.kron(np.eye(J), M) for M in (Phi, G0, G1))
+    pos = (np.arange(J)[:, None] * n + np.arange(k)[None, :]).ravel()  # joint angles in the stacked state
+
+    # Everything that does not depend on the state, precomputed per integration point.
+    t_fine = np.arange(N * sc.substeps + 1) * h
+    tau1 = sc.force(t_fine)
+    omega = 2 * np.pi * sc.force_frequency
+    tau_x = _sine_response(P.A, Bf, sc.force_amplitude, omega, h, t_fine[:-1])  # exact effect of τ on x
+    tau_xd = _sine_response(Dm.Ad, Dm.Bd, sc.force_amplitude, omega, h, t_fine[:-1])
+    tau_X = np.tile(tau_x, (1, J))
+    held = sc.held_disturbance(t_fine[:-1] + h / 2)  # value on each step (same on every joint)
+    gravity_on = (t_fine >= sc.onset).astype(float) * sc.gravity
+    rng = np.random.default_rng(sc.seed)
+    noise = sc.noise * rng.standard_normal((N, J * p)) if sc.noise > 0 else np.zeros((N, J * p))
+
+    # Desired model (linear, driven by τ only): exact.
+    xd = np.zeros(n)
+    xd_hist = np.zeros((N, n))
+    for i in range(N):
+        xd_hist[i] = xd
+        for s in range(i * sc.substeps, (i + 1) * sc.substeps):
+            xd = PhiD @ xd + tau_xd[s]
+
+    X = np.zeros(J * n)  # robot states, stacked per controller
+    Xk = np.zeros(nK)
+    x_hist = np.zeros((N, J * n))
+    u_hist = np.zeros((N, J * m))
+    d_hist = np.zeros((N, J * k))
+    z = np.zeros(nK + J * n + J * p + k)
+    for i in range(N):
+        s0 = i * sc.substeps
+        x_hist[i] = X
+        z[:nK], z[nK : nK + J * n], z[nK + J * n : -k], z[-k:] = Xk, X, noise[i], tau1[s0]
+        w = ctrl @ z
+        U, Xk = w[: J * m], w[J * m :]
+        u_hist[i] = U
+        d_hist[i] = held[s0] + gravity_on[s0] * np.sin(X[pos])
+        for s in range(s0, s0 + sc.substeps):
+            # τ exactly; u, step and pulse held; g sin q(t) by a first-order hold (predictor-corrector).
+            f0 = U + held[s] + gravity_on[s] * np.sin(X[pos])
+            Xp = PhiJ @ X + G0J @ f0 + tau_X[s]
+            if gravity_on[s + 1]:
+                X = Xp + G1J @ (gravity_on[s + 1] * np.sin(Xp[pos]) - gravity_on[s] * np.sin(X[pos]))
+            else:
+                X = Xp
+    x_hist = x_hist.reshape(N, J, n)
+    q_hist = x_hist[:, :, :k].transpose(0, 2, 1)
+    dq_hist = x_hist[:, :, k:].transpose(0, 2, 1)
+    u_hist = u_hist.reshape(N, J, m).transpose(0, 2, 1)
+    d_hist = d_hist.reshape(N, J, k).transpose(0, 2, 1)
+
+    time = np.arange(N) * Ts
+    qd, dqd = xd_hist[:, :k], xd_hist[:, k:]
+    before, after = time < sc.onset, time >= sc.onset
+
+    def rms(e: Matrix, mask: NDArray[np.bool_]) -> float:
+        return float(np.sqrt(np.mean(e[mask] ** 2))) if mask.any() else float("nan")
+
+    out_q, out_dq, out_u, out_d, metrics = {}, {}, {}, {}, {}
+    for j, nm in enumerate(names):
+        out_q[nm], out_dq[nm], out_u[nm], out_d[nm] = q_hist[:, :, j], dq_hist[:, :, j], u_hist[:, :, j], d_hist[:, :, j]
+        eq, edq = out_q[nm] - qd, out_dq[nm] - dqd
+        metrics[nm] = {
+            "rms_position_before": rms(eq, before),
+            "rms_position_after": rms(eq, after),
+            "rms_velocity_before": rms(edq, before),
+            "rms_velocity_after": rms(edq, after),
+            "peak_u": float(np.abs(out_u[nm]).max()),
+        }
+    return SimulationResult(
+        time=time, q_desired=qd, dq_desired=dqd, tau=np.repeat(tau1[:: sc.substeps][:N, None], k, axis=1), disturbance=out_d,
+        q=out_q, dq=out_dq, u=out_u, metrics=metrics, scenario=sc,
+    )

@@ -1,0 +1,34 @@
+"""API hygiene: every module declares __all__ and documents what it exports; the package imports fast."""
+
+import importlib
+import inspect
+import pkgutil
+import subprocess
+import sys
+
+import pytest
+
+import admittance
+
+MODULES = sorted(m.name for m in pkgutil.walk_packages(admittance.__path__, prefix="admittance."))
+
+
+@pytest.mark.parametrize("name", MODULES)
+def test_module_has_all_and_docstrings(name):
+    module = importlib.import_module(name)
+    assert module.__doc__ and module.__doc__.strip(), f"{name} has no module docstring"
+    assert hasattr(module, "__all__"), f"{name} does not declare __all__"
+    for attr in module.__all__:
+        obj = getattr(module, attr)
+        if inspect.isfunction(obj) or inspect.isclass(obj):
+            assert obj.__doc__ and obj.__doc__.strip(), f"{name}.{attr} has no docstring"
+
+
+def test_import_does_not_load_heavy_optional_modules():
+    # python-control, cvxpy, matplotlib and slycot are imported only where they are used.
+    code = (
+        "import sys, admittance, admittance.cli; "
+        "print(sorted(m for m in ('control', 'cvxpy', 'matplotlib', 'slycot', 'cvxopt') if m in sys.modules))"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
+    assert out.strip() == "[]"
