@@ -214,13 +214,13 @@ def _prepare_out(out: Path) -> Path:
     return out
 
 
-def _controllers(problem: Any, result: Any) -> dict[str, Any]:
-    """The four compared controllers, by their report names."""
+def _controllers(problem: Any, result: Any, rate: float) -> dict[str, Any]:
+    """The four compared controllers, by their report names, as deployed at ``rate`` Hz."""
     from .baselines import force_feedforward_controller, pd_position_controller
 
     return {
-        "complementary": result.controller,
-        "nominal": result.nominal_controller,
+        "complementary": result.sampled_controller(rate),
+        "nominal": result.sampled_controller(rate, with_q=False),
         "pd_position": pd_position_controller(problem),
         "force_feedforward": force_feedforward_controller(problem),
     }
@@ -231,9 +231,9 @@ def _simulation(cfg: Any, result: Any, scenario: Any) -> tuple[Any, dict[str, An
     from .simulation import simulate
 
     problem = cfg.problem
-    sim = simulate(problem, _controllers(problem, result), scenario)
-    at_rate = sampled_passivity(problem, result.controller, scenario.rate)
-    lowest = lowest_passive_rate(problem, result.controller, start=scenario.rate)
+    sim = simulate(problem, _controllers(problem, result, scenario.rate), scenario)
+    at_rate = sampled_passivity(problem, result.sampled_controller(scenario.rate), scenario.rate)
+    lowest = lowest_passive_rate(problem, result.sampled_controller, start=scenario.rate)
     sampled = {
         "rate": scenario.rate,
         "stable": at_rate.stable,
@@ -242,7 +242,7 @@ def _simulation(cfg: Any, result: Any, scenario: Any) -> tuple[Any, dict[str, An
         "frequency": at_rate.frequency,
         "lowest_passive_rate": lowest,
         "output": "sample-averaged velocity",
-        "controller_discretization": "tustin",
+        "controller_discretization": "observer-consistent (admittance.controller.sampled_controller)",
     }
     return sim, sampled
 
@@ -382,7 +382,7 @@ def plot(
     result = _run_design(cfg)
     from .simulation import simulate as run_simulation
 
-    sim = run_simulation(cfg.problem, _controllers(cfg.problem, result), cfg.scenario)
+    sim = run_simulation(cfg.problem, _controllers(cfg.problem, result, cfg.scenario.rate), cfg.scenario)
     for p in _write_outputs(out, lambda d: _figures(result, sim, d)):
         sys.stdout.write(f"wrote {p}\n")
 

@@ -17,11 +17,13 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import ArrayLike
 
+import scipy.linalg as sla
+
 from ._lti import SS
 from .exceptions import InvalidInputError
 from .problem import AdmittanceProblem, as_matrix
 
-__all__ = ["assemble_controller", "controller_signal_names"]
+__all__ = ["assemble_controller", "controller_signal_names", "sampled_controller"]
 
 
 def assemble_controller(
@@ -108,3 +110,90 @@ def controller_signal_names(problem: AdmittanceProblem, nq: int) -> dict[str, li
         + [f"x_d[{i}]" for i in range(P.n)]
         + [f"x_q[{i}]" for i in range(nq)],
     }
+
+
+def _hold_matrices(A: np.ndarray, B: np.ndarray, Ts: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``Φ = e^{AT}``, ``Γ0 = ∫ e^{A(T-s)} B ds`` and ``Γ1 = ∫ e^{A(T-s)} B (s/T) ds`` over ``[0, T]``."""
+    n, k = B.shape
+    M = np.zeros((n + 2 * k, n + 2 * k))
+    M[:n, :n], M[:n, n : n + k], M[n : n + k, n + k :] = A, B, np.eye(k) / Ts
+    E = sla.expm(M * Ts)
+    return E[:n, :n], E[:n, n : n + k], E[:n, n + k :]
+
+
+def sampled_controller(
+    problem: AdmittanceProblem,
+    F: ArrayLike,
+    L: ArrayLike,
+    Fd: ArrayLike,
+    Fw2: ArrayLike,
+    Q: SS | None,
+    Ts: float,
+) -> SS:
+    """Discrete-time controller (11) that keeps Theorem 2 (i) under sampling.
+
+    A generic discretization (Tustin, ZOH) of the assembled controller gives an
+    observer whose model no longer predicts the sampled plant: the residual
+    ``f`` is then nonzero even without disturbance and ``Q`` alters the nominal
+    response (measured on the paper's example at 1 kHz with Tustin's map: a
+    factor 2.5 between the tracking errors with and without ``Q``). Here each
+    part is discretized for what it models:
+
+    * ``u`` is held over the sample (zero-order hold), exactly as the robot sees it;
+    * the force ``w2``, which varies continuously, is interpolated linearly
+      between samples (a first-order "triangle" hold). Its causal realization
+      has a direct term: the states are ``ξ = x_hat - Γ1 w2[k]`` and
+      ``ξ_d = x_d - Γ1d w2[k]``. Unlike a zero-order hold it adds no
+      half-sample lag, and unlike an extrapolation it does not amplify high
+      frequencies (an extrapolating hold made the sampled admittance lose
+      passivity, margin -5e-5 at 1 kHz on the paper's example);
+    * the observer and the desired model integrate these inputs exactly
+      (matrix exponentials); the observer gain enters as
+      ``Γ_L = ∫_0^T e^{As} ds L`` (error dynamics ``e^{(A + L C3) T} + O(T^2)``);
+    * ``Q`` is discretized by Tustin's map (it sees only ``f``).
+
+    With ``w1 = 0`` and a piecewise-linear ``w2`` the observer reproduces the
+    sampled plant state exactly and ``f[k] = 0``: ``Q`` has no effect. For a
+    smooth force the residual is of the order of the interpolation error.
+
+    Returns
+    -------
+    SS
+        ``(A, B, C, D)`` of ``s[k+1] = A s[k] + B [y[k]; w2[k]]``,
+        ``u[k] = C s[k] + D [y[k]; w2[k]]``, states ``s = [ξ; ξ_d; x_q]``.
+    """
+    from .simulation import discretize  # local: simulation imports this module's users
+
+    P, Dm = problem.plant, problem.desired
+    n, m, p, q2 = P.n, P.m, P.p, P.q2
+    F = as_matrix("F", F, (m, n))
+    L = as_matrix("L", L, (n, p))
+    Fd = as_matrix("Fd", Fd, (m, n))
+    Fw2 = as_matrix("Fw2", Fw2, (m, q2))
+    # Inputs of the observer model: [w2, u, L f]; u and f are held, w2 interpolated:
+    # x[k+1] = Φ x[k] + (Γ0 - Γ1) w2[k] + Γ1 w2[k+1] + ..., so ξ[k+1] = Φ ξ[k] + (Φ Γ1 + Γ0 - Γ1) w2[k] + ...
+    Phi, G0, G1 = _hold_matrices(P.A, np.hstack([P.B2, P.B3, L]), Ts)
+    a = G1[:, :q2]
+    G3, GL = G0[:, q2 : q2 + m], G0[:, q2 + m :]
+    Phid, Gd0, b = _hold_matrices(Dm.Ad, Dm.Bd, Ts)
+    if Q is None:
+        Aq, Bq, Cq, Dq = np.zeros((0, 0)), np.zeros((0, p)), np.zeros((m, 0)), np.zeros((m, p))
+    else:
+        Aq, Bq, Cq, Dq = discretize(Q, Ts, "tustin")
+    nq = Aq.shape[0]
+    Z = np.zeros
+    # f = C3 ξ - y + C3 a w2
+    Cf = np.hstack([P.C3, Z((p, n + nq))])
+    Df = np.hstack([-np.eye(p), P.C3 @ a])
+    # u = F x_hat + Fd x_d + Fw2 w2 + Cq x_q + Dq f, with x_hat = ξ + a w2 and x_d = ξ_d + b w2
+    Cu = np.hstack([F, Fd, Cq]) + Dq @ Cf
+    Du = np.hstack([Z((m, p)), F @ a + Fd @ b + Fw2]) + Dq @ Df
+    A0 = sla.block_diag(Phi, Phid, Aq)
+    B0 = np.vstack([
+        np.hstack([Z((n, p)), Phi @ a + G0[:, :q2] - a]),
+        np.hstack([Z((n, p)), Phid @ b + Gd0 - b]),
+        Z((nq, p + q2)),
+    ])
+    Bu = np.vstack([G3, Z((n + nq, m))])
+    Bf = np.vstack([GL, Z((n, p)), Bq])
+    return SS(A0 + Bu @ Cu + Bf @ Cf, B0 + Bu @ Du + Bf @ Df, Cu, Du)

@@ -78,6 +78,19 @@ class Design:
     admittance_passivity: Any
     timings: dict[str, float] = field(default_factory=dict)
 
+    def sampled_controller(self, rate: float, *, with_q: bool = True) -> Any:
+        """The controller as deployed at ``rate`` Hz (:func:`admittance.controller.sampled_controller`).
+
+        Returns a :class:`~admittance.simulation.Sampled` (with ``Q`` unless ``with_q`` is false).
+        """
+        from .controller import sampled_controller
+        from .simulation import Sampled
+
+        N, FF = self.nominal, self.feedforward
+        Ts = 1.0 / rate
+        Q = self.robust.Q if with_q else None
+        return Sampled(sampled_controller(self.problem, N.F, N.L, FF.Fd, FF.Fw2, Q, Ts), Ts)
+
     def controller_statespace(self) -> Any:
         """The complete controller (11) as a named :class:`control.StateSpace`."""
         names = controller_signal_names(self.problem, self.robust.Q.A.shape[0])

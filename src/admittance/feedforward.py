@@ -423,16 +423,90 @@ def _solve_kyp(ch1: _Channel, ch2: _Channel, osp: float = 0.0) -> _KYPSolution:
         b2 = _affine(cp, ch2.B0, ch2.Bt, phi)
         L2 = ch2.A @ Q2v + Q2v @ ch2.A.T
         cons.append(Q2v @ ch2.C.T == b2)
-        if osp > 0:
-            cons.append(_sym(cp.bmat([[L2, b2], [b2.T, -(1.0 / osp) * np.eye(q2)]])) << 0)
-        else:
-            cons.append(_sym(L2) << 0)
+        V = _dc_face(ch2)
+        W = np.eye(N2) if V is None else sla.null_space(V.T)
+        if V is not None:
+            cons.append(L2 @ V == 0)
+        if W.shape[1]:
+            L2w = W.T @ L2 @ W
+            if osp > 0:
+                cons.append(_sym(cp.bmat([[L2w, W.T @ b2], [b2.T @ W, -(1.0 / osp) * np.eye(q2)]])) << 0)
+            else:
+                cons.append(_sym(L2w) << 0)
     prob = cp.Problem(cp.Minimize(g), cons)
     status = _solve(cp, prob)
     if status not in _OK:
         return _KYPSolution(status, None, np.nan, None)
     return _KYPSolution(status, np.asarray(phi.value, dtype=float).ravel(), float(g.value),
                         None if Q2v is None else np.asarray(Q2v.value, dtype=float))
+
+
+def _dc_null(ch2: _Channel) -> Matrix | None:
+    """Orthonormal ``U`` with ``(T(0) + T(0)^T) U = 0`` for every gain, or ``None``.
+
+    The velocity admittance of a mechanical joint vanishes at DC whatever the
+    feed-forward: ``T_z2w2(0) = 0``. The test is relative to the size of the
+    Hermitian part elsewhere on the axis.
+    """
+    M0, Mt = ch2.response(0.0)
+    H = np.vstack([(M0 + M0.T).real] + [(M + M.T).real for M in Mt])
+    ref = 0.0
+    for w in _frequency_grid(ch2, ch2, 9):
+        N0, Nt = ch2.response(w)
+        ref = max(ref, float(np.abs(N0 + N0.conj().T).max()),
+                  float(np.abs(Nt + np.conj(np.swapaxes(Nt, 1, 2))).max(initial=0.0)))
+    if ref == 0.0:
+        return None
+    _, s, Vt = np.linalg.svd(H)
+    U = Vt[int(np.sum(s > 1e-9 * ref)):].T
+    return U if U.shape[1] else None
+
+
+def _dc_face(ch2: _Channel) -> Matrix | None:
+    """Directions ``V`` with ``(A Q2 + Q2 A^T) V = 0`` at every feasible point, or ``None``.
+
+    If ``(T(0) + T(0)^T) u = 0`` for every gain (:func:`_dc_null`), the identity
+    ``T + T^H = C X (-(A Q2 + Q2 A^T)) X^H C^T`` at ``omega = 0`` and
+    ``-(A Q2 + Q2 A^T) >= 0`` force ``(A Q2 + Q2 A^T) X(0)^T C^T u = 0``. The LMI
+    then has no interior, which interior-point solvers do not tolerate (they
+    return gains that violate passivity near DC); imposing the face as an
+    equality and the inequality on its complement (facial reduction) restores
+    an interior without changing the feasible set.
+    """
+    U = _dc_null(ch2)
+    if U is None:
+        return None
+    return sla.orth(-np.linalg.solve(ch2.A.T, ch2.C.T) @ U)
+
+
+def _dc_blocks(ch2: _Channel) -> list[_Block]:
+    """Exact necessary conditions of passivity at omega -> 0 on the structural null space ``U``.
+
+    With ``T(s) = G0 + G1 s + G2 s^2 + ...``, ``G_k = -C A^{-(k+1)} B`` and
+    ``(G0 + G0^T) U = 0``: on ``U`` the Hermitian part is
+    ``j omega U^T (G1 - G1^T) U - omega^2 U^T (G2 + G2^T) U + ...`` (the coupling to
+    the complement only enters at order ``omega^2``, with the sign of a Schur
+    complement), so ``U^T G1 U`` must be symmetric and ``-U^T (G2 + G2^T) U >= 0``.
+    """
+    U = _dc_null(ch2)
+    if U is None:
+        return []
+    p = ch2.Bt.shape[0]
+    X1 = np.linalg.solve(ch2.A.T, ch2.C.T).T  # C A^{-1}
+    X2 = np.linalg.solve(ch2.A.T, X1.T).T     # C A^{-2}
+    X3 = np.linalg.solve(ch2.A.T, X2.T).T     # C A^{-3}
+    G1_0, G1_t = -U.T @ X2 @ ch2.B0 @ U, -np.einsum("ar,rj,ijq,qb->iab", U.T, X2, ch2.Bt, U)
+    G2_0, G2_t = -U.T @ X3 @ ch2.B0 @ U, -np.einsum("ar,rj,ijq,qb->iab", U.T, X3, ch2.Bt, U)
+    blocks = []
+    k = U.shape[1]
+    if k > 1:
+        iu = np.triu_indices(k, 1)
+        sk0 = (G1_0 - G1_0.T)[iu]
+        blocks.append(_Block(sk0, np.zeros_like(sk0), _stack([(M - M.T)[iu] for M in G1_t], p, sk0.shape), "eq",
+                             "G1 symmetric at DC"))
+    H0, Ht = -(G2_0 + G2_0.T), -(G2_t + np.swapaxes(G2_t, 1, 2))
+    blocks.append(_hermitian_part_blocks(H0, Ht, H0, Ht, True, 0.0, "passivity@0+"))
+    return blocks
 
 
 def _best_margin_kyp(ch2: _Channel) -> tuple[float, NDArray[np.float64] | None]:
@@ -903,7 +977,8 @@ def _certify(problem: AdmittanceProblem, F: Matrix, ch1: _Channel, ch2: _Channel
 
     lb_mm = _model_matching_bound(problem, F, norm_freqs + list(grid))
     blocks = [_norm_block(ch1, w) for w in norm_freqs]
-    pblocks = [_passivity_block(ch2, w, 0.0) for w in pass_freqs] + _asymptotic_blocks(ch2, 0.0)
+    pblocks = ([_passivity_block(ch2, w, 0.0) for w in pass_freqs] + _asymptotic_blocks(ch2, 0.0)
+               + _dc_blocks(ch2))
     blocks += _prepare_passivity(pblocks)[0]
     sol = _solve_sampled(blocks, phi_hat.size)
     lb_dual = -np.inf

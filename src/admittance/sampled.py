@@ -26,6 +26,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import Callable
 
 import numpy as np
 import scipy.linalg as sla
@@ -33,7 +34,7 @@ import scipy.linalg as sla
 from ._lti import SS
 from .exceptions import InvalidInputError
 from .problem import AdmittanceProblem
-from .simulation import discretize
+from .simulation import Sampled, discretize
 
 __all__ = ["SampledPassivity", "sampled_admittance", "sampled_passivity", "lowest_passive_rate"]
 
@@ -66,7 +67,7 @@ class SampledPassivity:
     frequency: float
 
 
-def sampled_admittance(problem: AdmittanceProblem, controller: SS, rate: float, method: str = "tustin") -> SS:
+def sampled_admittance(problem: AdmittanceProblem, controller: SS | Sampled, rate: float, method: str = "tustin") -> SS:
     """Discrete closed-loop map ``τ[k] -> ζ[k]`` (sample-averaged ``z2``) at ``rate`` Hz.
 
     Parameters
@@ -74,7 +75,8 @@ def sampled_admittance(problem: AdmittanceProblem, controller: SS, rate: float, 
     problem
         The design problem (the nominal plant, ``w1 = 0``).
     controller
-        Continuous-time controller with inputs ``[y; w2]`` and output ``u``.
+        Controller with inputs ``[y; w2]`` and output ``u``: continuous-time
+        (discretized by ``method``) or :class:`~admittance.simulation.Sampled` at ``rate``.
     rate
         Sampling rate [Hz].
     method
@@ -102,7 +104,12 @@ def sampled_admittance(problem: AdmittanceProblem, controller: SS, rate: float, 
     Hx, Hu = E[n : n + q2, :n] / T, E[n : n + q2, n + q2 :] / T
     G2, G3 = Gam[:, :q2], Gam[:, q2:]
     H2, H3 = Hu[:, :q2], Hu[:, q2:]
-    Ak, Bk, Ck, Dk = discretize(controller, T, method)
+    if isinstance(controller, Sampled):
+        if abs(controller.period - T) > 1e-12 * T:
+            raise InvalidInputError(f"the controller is sampled at {1 / controller.period:g} Hz, not {rate:g} Hz")
+        Ak, Bk, Ck, Dk = controller.system
+    else:
+        Ak, Bk, Ck, Dk = discretize(controller, T, method)
     Bky, Bkt, Dky, Dkt = Bk[:, :p], Bk[:, p:], Dk[:, :p], Dk[:, p:]
     # u[k] = Dky C3 x + Ck xk + Dkt τ
     Acl = np.block([[Phi + G3 @ Dky @ P.C3, G3 @ Ck], [Bky @ P.C3, Ak]])
@@ -112,7 +119,9 @@ def sampled_admittance(problem: AdmittanceProblem, controller: SS, rate: float, 
     return SS(Acl, Bcl, Ccl, Dcl)
 
 
-def sampled_passivity(problem: AdmittanceProblem, controller: SS, rate: float, method: str = "tustin") -> SampledPassivity:
+def sampled_passivity(
+    problem: AdmittanceProblem, controller: SS | Sampled, rate: float, method: str = "tustin"
+) -> SampledPassivity:
     """Stability and exact discrete-time passivity of the sampled admittance at ``rate`` Hz."""
     from .analysis import passivity
 
@@ -133,7 +142,7 @@ def sampled_passivity(problem: AdmittanceProblem, controller: SS, rate: float, m
 
 def lowest_passive_rate(
     problem: AdmittanceProblem,
-    controller: SS,
+    controller: SS | Callable[[float], SS | Sampled],
     start: float = 1000.0,
     *,
     rtol: float = 0.01,
@@ -148,6 +157,22 @@ def lowest_passive_rate(
     returned one, as it does when the continuous-time design is strictly
     stable and passive; the result is a measured threshold, not a proof of that.
 
+    Parameters
+    ----------
+    problem
+        The design problem.
+    controller
+        A continuous-time controller (discretized by ``method`` at each rate),
+        or a function of the rate returning the controller to use at that rate.
+    start
+        First rate tried [Hz].
+    rtol
+        Relative accuracy of the threshold.
+    floor
+        Lowest rate considered [Hz].
+    method
+        Discretization of a continuous-time ``controller``.
+
     Returns
     -------
     float
@@ -158,7 +183,10 @@ def lowest_passive_rate(
     InvalidInputError
         If no rate up to ``1000 * start`` passes.
     """
-    ok = lambda r: sampled_passivity(problem, controller, r, method).passive  # noqa: E731
+    def ok(rate: float) -> bool:
+        K = controller(rate) if callable(controller) else controller
+        return sampled_passivity(problem, K, rate, method).passive
+
     hi = start
     while not ok(hi):
         hi *= 2

@@ -37,11 +37,27 @@ from ._lti import SS
 from .exceptions import InvalidInputError
 from .problem import AdmittanceProblem
 
-__all__ = ["Scenario", "SimulationResult", "simulate", "discretize", "METRIC_KEYS"]
+__all__ = ["Scenario", "SimulationResult", "Sampled", "simulate", "discretize", "METRIC_KEYS"]
 
 Matrix = NDArray[np.float64]
 
 METRIC_KEYS = ("rms_position_before", "rms_position_after", "rms_velocity_before", "rms_velocity_after", "peak_u")
+
+
+@dataclass(frozen=True)
+class Sampled:
+    """A controller already in discrete time, for :func:`simulate`.
+
+    Attributes
+    ----------
+    system
+        ``x[k+1] = A x[k] + B v[k]``, ``u[k] = C x[k] + D v[k]``, ``v = [y; τ]``.
+    period
+        Its sampling period [s]; must match the scenario's rate.
+    """
+
+    system: SS
+    period: float
 
 
 @dataclass(frozen=True)
@@ -249,7 +265,9 @@ def simulate(
         A mechanical problem (:func:`~admittance.problem.joint_problem` or
         :func:`~admittance.problem.joints_problem`).
     controllers
-        Name -> continuous-time controller with inputs ``[y; τ]`` and output ``u``.
+        Name -> controller with inputs ``[y; τ]`` and output ``u``: a
+        continuous-time :class:`SS` (discretized here by ``method``) or a
+        :class:`Sampled` discrete-time one at the scenario's rate.
     scenario
         The scenario; the paper's by default.
     method
@@ -278,7 +296,15 @@ def simulate(
     PhiD = sla.expm(Dm.Ad * h)
 
     # Controllers, discretized, stacked into one block-diagonal system with the shared input τ.
-    disc = [discretize(controllers[nm], Ts, method) for nm in names]
+    disc = []
+    for nm in names:
+        K = controllers[nm]
+        if isinstance(K, Sampled):
+            if abs(K.period - Ts) > 1e-12 * Ts:
+                raise InvalidInputError(f"controller {nm!r} is sampled at {1 / K.period:g} Hz, the scenario at {sc.rate:g} Hz")
+            disc.append(K.system)
+        else:
+            disc.append(discretize(K, Ts, method))
     for nm, K in zip(names, disc):
         if K.B.shape[1] != p + k or K.C.shape[0] != m:
             raise InvalidInputError(f"controller {nm!r} must have inputs [y; tau] ({p + k}) and outputs u ({m})")
