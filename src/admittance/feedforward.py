@@ -231,7 +231,9 @@ class _Channel:
                         np.einsum("pi,pjk->ijk", M, self.Dt))
 
     def response(self, w: float) -> tuple[NDArray[np.complex128], NDArray[np.complex128]]:
-        """``(M0, Mt)`` with ``T(j w; phi) = M0 + sum_i phi_i Mt[i]``."""
+        """``(M0, Mt)`` with ``T(j w; phi) = M0 + sum_i phi_i Mt[i]`` (``w = inf``: the feed-through)."""
+        if np.isinf(w):
+            return self.D0.astype(complex), self.Dt.astype(complex)
         N = self.order
         CX = np.linalg.solve((1j * w * np.eye(N) - self.A).T, self.C.T).T
         return CX @ self.B0 + self.D0, np.einsum("rj,ijq->irq", CX, self.Bt) + self.Dt
@@ -582,7 +584,7 @@ def _stack(arrs: list[NDArray[np.float64]], p: int, shape: tuple[int, ...]) -> N
 def _norm_block(ch1: _Channel, w: float) -> _Block:
     """``||T_z1w2(j w; phi)|| <= t``: a second-order cone for one input, else an LMI."""
     M0, Mt = ch1.response(w)
-    real, p, tag = w == 0.0, Mt.shape[0], f"norm@{w:.6g}"
+    real, p, tag = w == 0.0 or np.isinf(w), Mt.shape[0], f"norm@{w:.6g}"
     if M0.shape[1] == 1:
         def vec(M: NDArray[Any]) -> NDArray[np.float64]:
             return M.real.ravel() if real else np.r_[M.real.ravel(), M.imag.ravel()]
@@ -846,7 +848,7 @@ def _dual_bound(blocks: list[_Block], duals: list[Any], phi_hat: NDArray[np.floa
         for w in norm_freqs:
             _, Mt = ch1.response(w)
             flat = Mt.reshape(pphi, -1)
-            rows.extend([flat.real.T] if w == 0.0 else [flat.real.T, flat.imag.T])
+            rows.extend([flat.real.T] if w == 0.0 or np.isinf(w) else [flat.real.T, flat.imag.T])
         if not rows:
             return -np.inf
         s = np.linalg.svd(np.vstack(rows), compute_uv=False)
@@ -904,10 +906,10 @@ def _local_extrema(f: Any, grid: NDArray[np.float64], maximize: bool, keep: Any)
 
 
 def _distinct(freqs: list[float], rtol: float = 1e-9) -> list[float]:
-    """Sorted finite nonnegative frequencies, merging those equal to ``rtol``."""
+    """Sorted nonnegative frequencies (``inf`` allowed), merging those equal to ``rtol``."""
     out: list[float] = []
-    for w in sorted(abs(float(w)) for w in freqs if np.isfinite(w)):
-        if not out or w - out[-1] > rtol * max(w, 1e-300):
+    for w in sorted(abs(float(w)) for w in freqs if not np.isnan(w)):
+        if not out or (np.isinf(w) and not np.isinf(out[-1])) or w - out[-1] > rtol * w:
             out.append(w)
     return out
 
@@ -972,8 +974,9 @@ def _certify(problem: AdmittanceProblem, F: Matrix, ch1: _Channel, ch2: _Channel
     scale2 = max(abs(l2(w)) for w in grid[::8]) or 1.0
     valleys = _local_extrema(l2, grid, False, lambda v: v <= 1e-3 * scale2)
     coarse = list(np.logspace(np.log10(grid[0]), np.log10(grid[-1]), 12))
-    norm_freqs = _distinct([0.0, *peaks, *coarse, *extra_norm, ev.peak])
-    pass_freqs = _distinct([0.0, *valleys, *coarse[::2], *extra_pass, ev.passivity.frequency])
+    norm_freqs = _distinct([0.0, np.inf, *peaks, *coarse, *extra_norm, ev.peak])
+    pass_freqs = [w for w in _distinct([0.0, *valleys, *coarse[::2], *extra_pass, ev.passivity.frequency])
+                  if np.isfinite(w)]
 
     lb_mm = _model_matching_bound(problem, F, norm_freqs + list(grid))
     blocks = [_norm_block(ch1, w) for w in norm_freqs]
@@ -1168,7 +1171,94 @@ def _design_kyp(problem: AdmittanceProblem, F: Matrix, ch1: _Channel, ch2: _Chan
     return ev, sol.phi, sol.gamma, True, "; ".join(notes), iters
 
 
+def _sampled_margin(ch2: _Channel, freqs: list[float]) -> float:
+    """Upper bound on ``max_theta min_w lambda_min(T + T^H)`` from the sampled frequencies (a relaxation)."""
+    blocks = []
+    for w in freqs:
+        b = _passivity_block(ch2, w, 0.0)
+        St = np.eye(b.S0.shape[0]) if b.kind == "psd" else np.ones_like(b.S0)
+        blocks.append(_Block(b.S0, St, b.Sphi, b.kind, b.tag))
+    kept = [b for b in blocks if float(np.abs(b.Sphi).max(initial=0.0)) > 0.0]
+    sol = _solve_sampled(kept, ch2.Bt.shape[0], bound_t=True)
+    return -sol.t if sol.status in _OK else -np.inf
+
+
 def _design_cutting_plane(problem: AdmittanceProblem, F: Matrix, ch1: _Channel, ch2: _Channel, M: Matrix,
                           tol: float, max_iter: int) -> tuple[_Evaluation, NDArray[np.float64], float, bool,
                                                               str, int, list[float], list[float]]:
-    raise NotImplementedError
+    """Exchange method: sampled programs, exact-test cuts, output-strict tightening once converged.
+
+    Each iterate solves ``min t`` subject to ``||T_z1w2(j w)|| <= t`` on the norm
+    cuts, ``T_z2w2 + T_z2w2^H >= 0`` on the passivity cuts and the exact
+    conditions at ``w -> 0`` and ``w -> inf``; the exact norm and passivity test of
+    its gains supply the next cuts (peak frequency, worst passivity frequency).
+    Iterates approach the optimum from outside the passive set, so once the
+    objective has converged the passivity cuts are tightened to output-strict
+    passivity ``T + T^H >= eps T T^H`` (small ``eps``), which makes later iterates
+    exactly passive after finitely many cuts. The best exactly passive iterate is
+    returned.
+    """
+    pphi = ch1.Bt.shape[0]
+    grid = _frequency_grid(ch1, ch2, 16)
+    norm_freqs = _distinct([0.0, np.inf, *grid[1::2]])
+    pass_freqs = _distinct([0.0, *grid])
+    scale = None
+    osp, ladder = 0.0, list(OSP_LADDER)
+    best: tuple[_Evaluation, NDArray[np.float64], float] | None = None
+    iters, last_t = 0, np.nan
+    notes: list[str] = []
+    while iters < max_iter:
+        pblocks = [_passivity_block(ch2, w, osp) for w in pass_freqs] + _asymptotic_blocks(ch2, osp)
+        if osp == 0.0:
+            pblocks += _dc_blocks(ch2)
+        kept, worst, where = _prepare_passivity(pblocks)
+        if worst < -1e-9:
+            raise _infeasible(worst, None, None, f"the constraint at {where} does not depend on the gains")
+        blocks = [_norm_block(ch1, w) for w in norm_freqs] + kept
+        sol = _solve_sampled(blocks, pphi)
+        iters += 1
+        if sol.status in _INFEASIBLE:
+            if osp > 0.0:
+                osp = 0.0  # the tightening is too strong: fall back to the plain cuts
+                ladder = []
+                continue
+            mu = _sampled_margin(ch2, pass_freqs)
+            if mu < 0.0:
+                raise _infeasible(mu, None, None, "an upper bound from the sampled passivity constraints")
+            raise NumericalError(f"the sampled program for (14) failed (status {sol.status!r}) although the "
+                                 "sampled passivity constraints are feasible; try method='kyp'")
+        if sol.status not in _OK or sol.phi is None:
+            raise NumericalError(f"the sampled program for (14) failed (solver status {sol.status!r}); "
+                                 "try method='kyp'")
+        last_t = sol.t
+        ev = _evaluate(problem, F, M @ sol.phi)
+        if scale is None:
+            scale = _scale2(ch2, sol.phi)
+        if ev.passivity.passive and (best is None or ev.hinf < best[0].hinf):
+            best = (ev, sol.phi, sol.t)
+        if best is not None and best[0].hinf <= sol.t * (1 + tol):
+            break
+        added = False
+        if ev.hinf > sol.t * (1 + 0.1 * tol):
+            n0 = len(norm_freqs)
+            norm_freqs = _distinct([*norm_freqs, ev.peak])
+            added |= len(norm_freqs) > n0
+        if not ev.passivity.passive and np.isfinite(ev.passivity.frequency):
+            n0 = len(pass_freqs)
+            pass_freqs = _distinct([*pass_freqs, ev.passivity.frequency])
+            added |= len(pass_freqs) > n0
+        objective_converged = ev.hinf <= sol.t * (1 + tol)
+        if (objective_converged or not added) and not ev.passivity.passive:
+            if not ladder:
+                break
+            osp = ladder.pop(0) / scale  # objective converged, passivity not: tighten
+            notes.append(f"passivity cuts tightened to output-strict passivity (eps = {osp:.3g})")
+        elif not added:
+            break
+    if best is None:
+        raise NumericalError(
+            f"the cutting-plane iteration found no exactly passive gains in {iters} programs (last "
+            f"relaxation value {last_t:.6g}); try method='kyp'")
+    ev, phi, t = best
+    note = "; ".join(notes)
+    return ev, phi, t, bool(notes), note, iters, norm_freqs, pass_freqs

@@ -15,7 +15,8 @@ Between samples the robot is integrated with an exponential integrator: the
 linear dynamics exactly (matrix exponential), the time-varying force
 ``τ(t) + gravity·sin(q(t))`` with a first-order hold between the sample
 points (a predictor–corrector, second-order accurate), and the step and pulse
-exactly when their edges fall on integration points. ``substeps`` divides the
+exactly when their edges fall on integration points (a part switched on
+inside a step acts from that step's midpoint). ``substeps`` divides the
 sample into smaller integration steps; the tests check that doubling it
 changes the metrics by far less than 0.1 %.
 
@@ -329,7 +330,9 @@ def simulate(
     tau_xd = _sine_response(Dm.Ad, Dm.Bd, sc.force_amplitude, omega, h, t_fine[:-1])
     tau_X = np.tile(tau_x, (1, J))
     held = sc.held_disturbance(t_fine[:-1] + h / 2)  # value on each step (same on every joint)
-    gravity_on = (t_fine >= sc.onset).astype(float) * sc.gravity
+    # Gravity is on during a step if the step's midpoint is past the onset (as for the step and pulse):
+    # its value at the step's end is the left limit, so a step ending at the onset sees no ramp.
+    gravity_on = (t_fine[:-1] + h / 2 >= sc.onset).astype(float) * sc.gravity
     rng = np.random.default_rng(sc.seed)
     noise = sc.noise * rng.standard_normal((N, J * p)) if sc.noise > 0 else np.zeros((N, J * p))
 
@@ -354,15 +357,13 @@ def simulate(
         w = ctrl @ z
         U, Xk = w[: J * m], w[J * m :]
         u_hist[i] = U
-        d_hist[i] = held[s0] + gravity_on[s0] * np.sin(X[pos])
+        d_hist[i] = held[s0] + gravity_on[s0] * np.sin(X[pos])  # d over the coming sample
         for s in range(s0, s0 + sc.substeps):
             # τ exactly; u, step and pulse held; g sin q(t) by a first-order hold (predictor-corrector).
-            f0 = U + held[s] + gravity_on[s] * np.sin(X[pos])
+            g = gravity_on[s]
+            f0 = U + held[s] + g * np.sin(X[pos])
             Xp = PhiJ @ X + G0J @ f0 + tau_X[s]
-            if gravity_on[s + 1]:
-                X = Xp + G1J @ (gravity_on[s + 1] * np.sin(Xp[pos]) - gravity_on[s] * np.sin(X[pos]))
-            else:
-                X = Xp
+            X = Xp + G1J @ (g * (np.sin(Xp[pos]) - np.sin(X[pos]))) if g else Xp
     x_hist = x_hist.reshape(N, J, n)
     q_hist = x_hist[:, :, :k].transpose(0, 2, 1)
     dq_hist = x_hist[:, :, k:].transpose(0, 2, 1)

@@ -58,6 +58,7 @@ from .._lti import SS
 __all__ = [
     "FrequencyResponse",
     "LevelSetResult",
+    "CrossingSolver",
     "crossing_frequencies",
     "candidate_frequencies",
     "brent_maximize",
@@ -136,56 +137,124 @@ def balance(sys: SS) -> SS:
     return SS(A, B * a, C / a, D)
 
 
-def crossing_frequencies(sys: SS, Q: Matrix, S: Matrix, R: Matrix) -> NDArray[np.float64]:
+def _pencil_blocks(sys: SS, Q: Matrix, S: Matrix, R: Matrix) -> tuple[Matrix, Matrix, Matrix, Matrix]:
+    """``Mzz, Mzu, Muz, R'`` of the extended Hamiltonian pencil (module docstring)."""
+    A, B, C, D = sys
+    n = A.shape[0]
+    QDS = Q @ D + S
+    Rp = D.T @ Q @ D + D.T @ S + S.T @ D + R
+    Mzz = np.block([[A, np.zeros((n, n))], [-C.T @ (Q @ C), -A.T]])
+    Mzu = np.vstack([B, -C.T @ QDS])
+    Muz = np.hstack([QDS.T @ C, B.T])
+    return Mzz, Mzu, Muz, 0.5 * (Rp + Rp.T)
+
+
+def _on_axis(lam: NDArray[np.complex128], scale: float) -> NDArray[np.complex128]:
+    return lam[np.abs(lam.real) <= AXIS_RTOL * np.abs(lam) + 1e-9 * scale]
+
+
+class CrossingSolver:
     """Frequencies ``w >= 0`` where ``[G(jw); I]^H [[Q, S], [S', R]] [G(jw); I]`` is singular.
+
+    Three exact routes to the imaginary-axis eigenvalues of the pencil, in
+    order of cost:
+
+    1. ``R'`` well conditioned relative to its coupling: eliminate ``u`` (an
+       exact Schur complement) and solve the ``2n`` Hamiltonian matrix by QR;
+    2. otherwise the same on the reciprocal system ``G~(l) = G(1/l)``
+       (realization ``(A^-1, A^-1 B, -C A^-1, G(0))``; crossings map by
+       ``w = 1/w~``), whose ``R'`` is built from ``G(0)`` instead of ``D``: the
+       extremum of a passivity or norm problem often sits at ``w = inf``, making
+       ``R'`` singular there, but rarely also at ``w = 0``;
+    3. otherwise QZ on the full ``(2n + m)`` pencil, which never inverts ``R'``.
 
     Parameters
     ----------
     sys
-        Realization of ``G`` with ``n >= 1`` states.
-    Q, S, R
-        Blocks of the symmetric weight, ``p x p``, ``p x m`` and ``m x m``.
+        Realization of ``G`` with ``n >= 1`` states (balance it first, :func:`balance`).
 
-    Returns
-    -------
-    numpy.ndarray
-        Sorted distinct crossing frequencies (a superset: eigenvalues that are
-        nearly imaginary are included, see :data:`AXIS_RTOL`).
+    Attributes
+    ----------
+    routes
+        The route taken by each call (``"hamiltonian"``, ``"reciprocal"``, ``"qz"``).
     """
-    A, B, C, D = sys
-    n = A.shape[0]
-    QC = Q @ C
-    QDS = Q @ D + S
-    Rp = D.T @ Q @ D + D.T @ S + S.T @ D + R
-    Rp = 0.5 * (Rp + Rp.T)
-    Mzz = np.block([[A, np.zeros((n, n))], [-C.T @ QC, -A.T]])
-    Mzu = np.vstack([B, -C.T @ QDS])
-    Muz = np.hstack([QDS.T @ C, B.T])
-    r, U = np.linalg.eigh(Rp)
-    rmin = float(np.min(np.abs(r))) if r.size else math.inf
-    nzz = max(float(np.linalg.norm(Mzz)), np.finfo(float).tiny)
-    coupling = float(np.linalg.norm(Mzu)) * float(np.linalg.norm(Muz))
-    if rmin > 0 and coupling <= ELIMINATION_LIMIT * rmin * nzz:
-        # u = -R'^{-1} (Muz z): the exact Schur complement, a Hamiltonian matrix.
+
+    def __init__(self, sys: SS) -> None:
+        self.sys = sys
+        self.routes: list[str] = []
+        self._recip: SS | None | bool = False  # False: not built yet; None: unusable
+
+    def _reciprocal(self) -> SS | None:
+        if self._recip is False:
+            A, B, C, D = self.sys
+            try:
+                lu = sla.lu_factor(A, check_finite=False)
+                Ai = sla.lu_solve(lu, np.eye(A.shape[0]), check_finite=False)
+            except (np.linalg.LinAlgError, ValueError):
+                self._recip = None
+                return None
+            cond = float(np.linalg.norm(A, 1)) * float(np.linalg.norm(Ai, 1))
+            # A^-1 loses log10(cond) digits; crossings are only breakpoints but keep it modest.
+            self._recip = balance(SS(Ai, Ai @ B, -C @ Ai, D - C @ (Ai @ B))) if cond < 1e8 else None
+        return self._recip
+
+    @staticmethod
+    def _eliminate(blocks: tuple[Matrix, Matrix, Matrix, Matrix]) -> tuple[NDArray[np.complex128], float] | None:
+        Mzz, Mzu, Muz, Rp = blocks
+        r, U = np.linalg.eigh(Rp)
+        rmin = float(np.min(np.abs(r)))
+        nzz = max(float(np.linalg.norm(Mzz)), np.finfo(float).tiny)
+        coupling = float(np.linalg.norm(Mzu)) * float(np.linalg.norm(Muz))
+        if not (rmin > 0 and coupling <= ELIMINATION_LIMIT * rmin * nzz):
+            return None
+        # u = -R'^{-1} Muz z: the exact Schur complement, a Hamiltonian matrix.
         H = Mzz - (Mzu @ U) @ ((U.T @ Muz) / r[:, None])
-        lam = sla.eigvals(H, overwrite_a=True, check_finite=False)
         scale = float(np.linalg.norm(H))
-    else:
-        M = np.block([[Mzz, Mzu], [Muz, Rp]])
-        E = np.zeros_like(M)
-        E[np.arange(2 * n), np.arange(2 * n)] = 1.0
-        scale = float(np.linalg.norm(M))
-        alpha, beta = sla.eigvals(M, E, homogeneous_eigvals=True, overwrite_a=True,
-                                  check_finite=False)
-        # Infinite eigenvalues (beta ~ 0) come out with |lambda| ~ scale / eps.
-        fin = np.abs(alpha) <= 1e12 * max(scale, 1.0) * np.abs(beta)
-        lam = alpha[fin] / beta[fin]
-    on = np.abs(lam.real) <= AXIS_RTOL * np.abs(lam) + 1e-9 * scale
-    w = np.sort(np.abs(lam[on].imag))
-    if w.size > 1:
-        keep = np.concatenate(([True], np.diff(w) > 1e-12 * np.maximum(w[1:], 1e-300)))
-        w = w[keep]
-    return w
+        return sla.eigvals(H, overwrite_a=True, check_finite=False), scale
+
+    def __call__(self, Q: Matrix, S: Matrix, R: Matrix) -> NDArray[np.float64]:
+        """Sorted distinct crossing frequencies for the weight ``[[Q, S], [S', R]]``.
+
+        A superset: eigenvalues that are nearly imaginary are included
+        (see :data:`AXIS_RTOL`).
+        """
+        blocks = _pencil_blocks(self.sys, Q, S, R)
+        out = self._eliminate(blocks)
+        if out is not None:
+            self.routes.append("hamiltonian")
+            lam, scale = out
+            w = np.abs(_on_axis(lam, scale).imag)
+        else:
+            rec = self._reciprocal()
+            out = self._eliminate(_pencil_blocks(rec, Q, S, R)) if rec is not None else None
+            if out is not None:
+                self.routes.append("reciprocal")
+                lam, scale = out
+                v = np.abs(_on_axis(lam, scale).imag)
+                w = 1.0 / v[v > 0]
+            else:
+                self.routes.append("qz")
+                Mzz, Mzu, Muz, Rp = blocks
+                n2 = Mzz.shape[0]
+                M = np.block([[Mzz, Mzu], [Muz, Rp]])
+                E = np.zeros_like(M)
+                E[np.arange(n2), np.arange(n2)] = 1.0
+                scale = float(np.linalg.norm(M))
+                alpha, beta = sla.eigvals(M, E, homogeneous_eigvals=True, overwrite_a=True,
+                                          check_finite=False)
+                # Infinite eigenvalues (beta ~ 0) come out with |lambda| ~ scale / eps.
+                fin = np.abs(alpha) <= 1e12 * max(scale, 1.0) * np.abs(beta)
+                w = np.abs(_on_axis(alpha[fin] / beta[fin], scale).imag)
+        w = np.sort(w)
+        if w.size > 1:
+            keep = np.concatenate(([True], np.diff(w) > 1e-12 * np.maximum(w[1:], 1e-300)))
+            w = w[keep]
+        return w
+
+
+def crossing_frequencies(sys: SS, Q: Matrix, S: Matrix, R: Matrix) -> NDArray[np.float64]:
+    """One-shot :class:`CrossingSolver` call (see there)."""
+    return CrossingSolver(sys)(Q, S, R)
 
 
 def candidate_frequencies(poles: NDArray[np.complex128], k: int = 8) -> list[float]:

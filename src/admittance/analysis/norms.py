@@ -28,7 +28,7 @@ from ._levelset import (
     FrequencyResponse,
     balance,
     candidate_frequencies,
-    crossing_frequencies,
+    CrossingSolver,
     maximize_on_axis,
 )
 
@@ -72,7 +72,7 @@ def _hinf(sys: SS, rtol: float, unstable: str) -> tuple[float, float]:
                                   + "; pass unstable='inf' to get math.inf instead")
     if float(np.linalg.norm(B)) * float(np.linalg.norm(C)) == 0.0:
         return sigma_d, math.inf
-    bal = balance(sys)
+    solver = CrossingSolver(balance(sys))
     Ip, Im = np.eye(p), np.eye(m)
     Spm = np.zeros((p, m))
 
@@ -80,7 +80,7 @@ def _hinf(sys: SS, rtol: float, unstable: str) -> tuple[float, float]:
         return float(np.linalg.norm(fr(w), 2))
 
     def crossings(level: float) -> np.ndarray:
-        return crossing_frequencies(bal, Ip / level, Spm, -level * Im)
+        return solver(Ip / level, Spm, -level * Im)
 
     res = maximize_on_axis(value, crossings, candidate_frequencies(fr.poles),
                            lambda best: rtol * best)

@@ -48,7 +48,7 @@ from ._levelset import (
     FrequencyResponse,
     balance,
     candidate_frequencies,
-    crossing_frequencies,
+    CrossingSolver,
     maximize_on_axis,
 )
 from .norms import _hinf
@@ -140,7 +140,7 @@ def _margin(sys: SS, tol: float, fr: FrequencyResponse | None = None) -> tuple[f
     if A.shape[0] == 0 or float(np.linalg.norm(B)) * float(np.linalg.norm(C)) == 0.0:
         return float(np.linalg.eigvalsh(D + D.T)[0]), math.inf, float(np.linalg.norm(D, 2))
     fr = fr if fr is not None else FrequencyResponse(sys)
-    bal = balance(sys)
+    solver = CrossingSolver(balance(sys))
     cache: dict[float, float] = {}
     scale = 0.0
 
@@ -160,7 +160,7 @@ def _margin(sys: SS, tol: float, fr: FrequencyResponse | None = None) -> tuple[f
 
     def crossings(level: float) -> np.ndarray:
         # g = -lambda_min = level  <=>  G + G^H - mu I singular with mu = -level
-        return crossing_frequencies(bal, Zm, Im, level * Im)
+        return solver(Zm, Im, level * Im)
 
     res = maximize_on_axis(value, crossings, cands, lambda best: rtol * max(scale, _TINY))
     if not res.certified:
@@ -280,11 +280,11 @@ def _output_index(sys: SS, scale: float, fr: FrequencyResponse | None = None) ->
     def value(w: float) -> float:
         return -rho(w)
 
-    bal = balance(sys)
+    solver = CrossingSolver(balance(sys))
     Z = np.zeros((m, m))
 
     def crossings(level: float) -> np.ndarray:
-        return crossing_frequencies(bal, 2.0 * level * Im, Im, Z)  # rho = -level
+        return solver(2.0 * level * Im, Im, Z)  # rho = -level
 
     res = maximize_on_axis(value, crossings, candidate_frequencies(fr.poles),
                            lambda best: 10 * _RTOL * max(abs(best), 1.0 / gscale))
