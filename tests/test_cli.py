@@ -89,3 +89,53 @@ def test_console_script_exit_code_and_no_traceback(tmp_path):
     assert "Traceback" not in proc.stderr
     proc = subprocess.run([str(exe), "--help"], capture_output=True, text=True)
     assert proc.returncode == 0 and "design" in proc.stdout
+
+
+def test_simulate_json_and_files(tmp_path, capsys):
+    code, out, err = run(["simulate", "--duration", "12", "--out", str(tmp_path), "--json"], capsys)
+    assert code == 0, err
+    obj = json.loads(out)
+    assert set(obj["controllers"]) == {"complementary", "nominal", "pd_position", "force_feedforward"}
+    for m in obj["controllers"].values():
+        assert set(m) == {"rms_position_before", "rms_position_after", "rms_velocity_before",
+                          "rms_velocity_after", "peak_u"}
+    assert obj["scenario"]["duration"] == 12.0 and obj["scenario"]["rate"] == 1000.0
+    assert obj["sampled_data"]["passive"] is True
+    names = {p.name for p in tmp_path.iterdir()}
+    for stem in ("fig6_time_response", "fig7_bode", "passivity"):
+        assert {f"{stem}.png", f"{stem}.svg"} <= names
+    csv = (tmp_path / "simulation_complementary.csv").read_text().splitlines()
+    assert csv[0].startswith("time [s],theta [rad],theta_d [rad]") and "u [N m]" in csv[0]
+    assert len(csv) == 1 + 12000
+    assert not [n for n in names if n.startswith(".")]  # no temporary files left behind
+
+
+def test_plot_writes_figures_alone(tmp_path, capsys):
+    code, out, err = run(["plot", "--out", str(tmp_path)], capsys)
+    assert code == 0, err
+    assert sorted(p.name for p in tmp_path.iterdir()) == sorted(
+        f"{s}.{e}" for s in ("fig6_time_response", "fig7_bode", "passivity") for e in ("png", "svg"))
+
+
+@pytest.mark.parametrize(
+    "args, match",
+    [
+        (["simulate", "--duration", "0"], "--duration must be a positive number"),
+        (["simulate", "--rate", "-5"], "--rate must be a positive number"),
+        (["simulate", "--noise", "-1"], "--noise must be a number >= 0"),
+        (["design", "--gamma", "abc"], '--gamma must be a positive number or "optimal"'),
+        (["design", "--gamma", "1"], "gamma"),
+    ],
+)
+def test_bad_options(capsys, args, match):
+    code, out, err = run(args, capsys)
+    assert code == 2
+    assert err.startswith("error:") and match in err and len(err.strip().splitlines()) == 1
+
+
+def test_unwritable_output_directory_leaves_nothing(tmp_path, capsys):
+    blocker = tmp_path / "file"
+    blocker.write_text("x")
+    code, _, err = run(["simulate", "--out", str(blocker / "sub")], capsys)
+    assert code == 2 and err.startswith("error: output directory") and "cannot be written" in err
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["file"]

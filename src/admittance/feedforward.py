@@ -1247,12 +1247,16 @@ def _design_cutting_plane(problem: AdmittanceProblem, F: Matrix, ch1: _Channel, 
             n0 = len(pass_freqs)
             pass_freqs = _distinct([*pass_freqs, ev.passivity.frequency])
             added |= len(pass_freqs) > n0
-        objective_converged = ev.hinf <= sol.t * (1 + tol)
-        if (objective_converged or not added) and not ev.passivity.passive:
-            if not ladder:
-                break
-            osp = ladder.pop(0) / scale  # objective converged, passivity not: tighten
-            notes.append(f"passivity cuts tightened to output-strict passivity (eps = {osp:.3g})")
+        if not ev.passivity.passive:
+            small = ev.passivity.margin >= -1e-6 * scale
+            if small or not added:
+                if not ladder:
+                    if not added:
+                        break
+                else:
+                    # Tiny violations between cuts: tighten so that later iterates are strictly inside.
+                    osp = ladder.pop(0) / scale
+                    notes.append(f"passivity cuts tightened to output-strict passivity (eps = {osp:.3g})")
         elif not added:
             break
     if best is None:
