@@ -19,7 +19,7 @@ from _harness import median_time, row
 
 def _setup():
     from admittance.baselines import force_feedforward_controller, pd_position_controller
-    from admittance.design import design
+    from admittance.synthesis import design
     from admittance.examples import paper
 
     p = paper()

@@ -1,10 +1,24 @@
 """admittance: robust admittance control with complementary passivity.
 
 Implements Xu, Chen, Tan and Zou, *Robust Admittance Control with
-Complementary Passivity*: a nominal observer-based H2 controller (13),
-passivity-constrained feed-forward gains (14), a residual-driven
-robustification controller (Theorem 1) and the decoupling of nominal and
-robust performance (Theorem 2). The modules, in the order of the method:
+Complementary Passivity*. The package reads as the method, in order:
+
+* :mod:`~admittance.problem` — the generalized plant (6), (9), (10) and the
+  desired admittance (7), with builders from physical parameters;
+* :mod:`~admittance.assumptions` — Assumptions 1-3, ``R1 > 0``, ``R3 > 0``;
+* :mod:`~admittance.riccati` — verified Riccati solutions;
+* :mod:`~admittance.nominal` — the H2 gains ``(F, L)`` of (13);
+* :mod:`~admittance.feedforward` — the passivity-constrained gains ``(F_d, F_w2)`` of (14);
+* :mod:`~admittance.robust` — the robustification ``Q`` of Theorem 1 and ``gamma_opt``;
+* :mod:`~admittance.controller` — the complete controller (11), continuous and sampled;
+* :mod:`~admittance.verification` — Theorem 2, measured;
+* :mod:`~admittance.analysis` — exact H2/H-infinity norms and passivity tests;
+* :mod:`~admittance.closedloop` — the closed-loop maps (15) and the interconnection;
+* :mod:`~admittance.synthesis` — the whole design, :func:`design`;
+* :mod:`~admittance.simulation`, :mod:`~admittance.baselines`, :mod:`~admittance.sampled`,
+  :mod:`~admittance.plots` — Section IV in the time domain, Fig. 1's controllers,
+  sampled-data passivity, Fig. 6 and 7;
+* :mod:`~admittance.config`, :mod:`~admittance.cli` — the TOML format and the command line.
 """
 
 from __future__ import annotations
@@ -19,6 +33,9 @@ from .exceptions import __all__ as _exc_all
 from .problem import *  # noqa: F403
 from .problem import __all__ as _problem_all
 
+# The whole design: assumptions, (13), (14), Theorem 1, (11), Theorem 2.
+from .synthesis import Design, design
+
 from . import examples
 
-__all__ = ["__version__", "examples", *_exc_all, *_problem_all]
+__all__ = ["__version__", "examples", "Design", "design", *_exc_all, *_problem_all]

@@ -158,7 +158,7 @@ def _gamma(value: Optional[str]) -> float | str | None:
 
 
 def _run_design(cfg: Any, gamma: Optional[str] = None, gamma_margin: Optional[float] = None) -> Any:
-    from .design import design as run_design
+    from .synthesis import design as run_design
     from .exceptions import InvalidInputError
 
     margin = cfg.gamma_margin if gamma_margin is None else gamma_margin
@@ -192,6 +192,7 @@ def design(
 
     result = _run_design(load_config(config), gamma, gamma_margin)
     report = _jsonable(result.to_dict())
+    _warn_residuals(report["checks"]["riccati_residuals"])
     text = json.dumps(report, indent=2, allow_nan=False)
     if save is not None:
         write_atomic(save, text + "\n")
@@ -199,6 +200,18 @@ def design(
         sys.stdout.write(text + "\n")
     else:
         _print_human(result)
+
+
+def _warn_residuals(residuals: dict[str, float]) -> None:
+    """Warn on stderr (not a failure) about Riccati solutions that are accurate to less than 1e-8."""
+    from .riccati import RESIDUAL_WARN
+
+    for name, value in residuals.items():
+        if value > RESIDUAL_WARN:
+            sys.stderr.write(
+                f"warning: Riccati equation {name} has relative residual {value:.1e} (> {RESIDUAL_WARN:.0e}); "
+                "the design was verified on the closed loop, but the problem is poorly conditioned\n"
+            )
 
 
 def _prepare_out(out: Path) -> Path:

@@ -35,6 +35,12 @@ A configuration describes one design problem. Two plant models exist:
     noise = 0.0            # angle-sensor noise standard deviation [rad]
     seed = 0
 
+``model = "joints"`` — a ``k``-joint robot ``M q'' + B q' + K q = u + d + τ``
+with the same keys, ``inertia``, ``damping``, ``stiffness`` given as ``k x k``
+matrices (lists of rows; ``M`` symmetric positive definite, ``B`` and ``K``
+symmetric) in ``[plant]`` and ``[desired]``, and ``noise`` and the weights as a
+number or a list of ``k`` numbers.
+
 ``model = "state-space"`` — the matrices of (6), (7), (9), (10) given directly
 (``[plant]`` takes ``A, B1, B2, B3, C1, D13, C3, D31, Cd``; ``[desired]`` takes
 ``Ad, Bd``; there is no ``[weights]`` section).
@@ -54,7 +60,7 @@ from pathlib import Path
 from typing import Any
 
 from .exceptions import ConfigError, InvalidInputError
-from .problem import AdmittanceProblem, joint_problem, state_space_problem
+from .problem import AdmittanceProblem, joint_problem, joints_problem, state_space_problem
 from .simulation import Scenario
 
 __all__ = ["DesignConfig", "load_config", "parse_config", "default_config_text", "DEFAULT_GAMMA_MARGIN"]
@@ -79,7 +85,8 @@ _SS_KEYS = {
     "robust": {"gamma", "gamma_margin"},
     "scenario": _SCENARIO_KEYS,
 }
-_MODELS = {"joint": _JOINT_KEYS, "state-space": _SS_KEYS}
+_JOINTS_KEYS = _JOINT_KEYS  # the same keys; matrices (lists of rows) instead of numbers
+_MODELS = {"joint": _JOINT_KEYS, "joints": _JOINTS_KEYS, "state-space": _SS_KEYS}
 _OPTIONAL = {("plant", "noise"), ("weights", "position"), ("weights", "velocity"), ("weights", "effort"),
              ("robust", "gamma"), ("robust", "gamma_margin")}
 _DEFAULTS = {("plant", "noise"): 0.01, ("weights", "position"): 1000.0, ("weights", "velocity"): 10.0,
@@ -225,6 +232,30 @@ def parse_config(text: str, source: str = "<string>") -> DesignConfig:
                 desired_damping=vals["desired.damping"], desired_stiffness=vals["desired.stiffness"],
                 position_weight=vals["weights.position"], velocity_weight=vals["weights.velocity"],
                 effort_weight=vals["weights.effort"], gamma=gamma, description=f"joint model from {source}",
+            )
+        elif model == "joints":
+            mech = {}
+            for section in ("plant", "desired"):
+                for key in ("inertia", "damping", "stiffness"):
+                    mech[f"{section}.{key}"] = _matrix(f"{section}.{key}", get(section, key))
+            k = len(mech["plant.inertia"])
+
+            def per_joint(name: str) -> Any:
+                section, key = name.split(".")
+                raw = get(section, key)
+                vals = [_number(f"{name}[{i}]", v) for i, v in enumerate(raw)] if isinstance(raw, list) else [_number(name, raw)]
+                if len(vals) not in (1, k):
+                    raise ConfigError(f"{name} must be a number or a list of {k} numbers (one per joint); found {len(vals)}", name)
+                if any(v <= 0 for v in vals):
+                    raise ConfigError(f"{name} must be positive; found {raw!r}", name)
+                return vals if len(vals) > 1 else vals[0]
+
+            problem = joints_problem(
+                inertia=mech["plant.inertia"], damping=mech["plant.damping"], stiffness=mech["plant.stiffness"],
+                desired_inertia=mech["desired.inertia"], desired_damping=mech["desired.damping"],
+                desired_stiffness=mech["desired.stiffness"], noise=per_joint("plant.noise"),
+                position_weight=per_joint("weights.position"), velocity_weight=per_joint("weights.velocity"),
+                effort_weight=per_joint("weights.effort"), gamma=gamma, description=f"{k}-joint model from {source}",
             )
         else:
             mats = {k: _matrix(f"plant.{k}", get("plant", k)) for k in ("A", "B1", "B2", "B3", "C1", "D13", "C3", "D31", "Cd")}

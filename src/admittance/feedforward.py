@@ -136,7 +136,7 @@ RANK_TOL = 1e-10
 #: Largest reduced order (sum over both channels) that ``method="auto"`` gives to the KYP program.
 AUTO_KYP_MAX_STATES = 40
 #: Output-strict-passivity indices (relative to ``||T_z2w2||``) tried when passivity must be restored.
-OSP_LADDER = (1e-7, 1e-5, 1e-3)
+OSP_LADDER = (1e-6, 1e-4, 1e-2)
 
 
 @dataclass(frozen=True)
@@ -617,10 +617,14 @@ def _hermitian_part_blocks(H0: NDArray[Any], Ht: NDArray[Any], T0: NDArray[Any],
             return _Block(h(H0).ravel(), np.zeros(1), _stack([h(H).ravel() for H in Ht], p, (1,)), "nonneg", tag)
         S0 = h(H0)
         return _Block(S0, np.zeros_like(S0), _stack([h(H) for H in Ht], p, S0.shape), "psd", tag)
+    # [[H, sqrt(eps) T], [sqrt(eps) T^H, I]] >= 0  <=>  H >= eps T T^H; H scaled to unit size.
     a0, b0 = h(H0), tt(T0)
+    hs = max(float(np.abs(a0).max(initial=0.0)), float(np.abs(Ht).max(initial=0.0)), np.finfo(float).tiny)
+    g = np.sqrt(osp / hs)
     k, c = b0.shape
-    S0 = np.block([[a0, b0], [b0.T, np.eye(c) / osp]])
-    Sphi = _stack([np.block([[h(H), tt(T)], [tt(T).T, np.zeros((c, c))]]) for H, T in zip(Ht, Tt)], p, S0.shape)
+    S0 = np.block([[a0 / hs, g * b0], [g * b0.T, np.eye(c)]])
+    Sphi = _stack([np.block([[h(H) / hs, g * tt(T)], [g * tt(T).T, np.zeros((c, c))]]) for H, T in zip(Ht, Tt)],
+                  p, S0.shape)
     return _Block(S0, np.zeros_like(S0), Sphi, "psd", tag)
 
 
@@ -1167,8 +1171,34 @@ def _design_kyp(problem: AdmittanceProblem, F: Matrix, ch1: _Channel, ch2: _Chan
             notes.append(f"restored by tightening to output-strict passivity T + T^H >= eps T T^H with "
                          f"eps = {eps:.3g} (cost {ev2.hinf - ev.hinf:+.3g} in the norm)")
             return ev2, phi, s2.gamma, True, "; ".join(notes), iters
+    if _vanishing(ch2, sol.phi):
+        raise VerificationError(_VANISHING)
     notes.append("tightening did not restore it")
     return ev, sol.phi, sol.gamma, True, "; ".join(notes), iters
+
+
+_VANISHING = (
+    "the only passive choices make T_z2w2 vanish identically (the feed-forward cancels w2 in z2 "
+    "completely, Q2 = 0 in the KYP certificate), and a numerically zero admittance cannot be certified "
+    "passive by the exact test; this happens when the passivity output Cd is not colocated with the "
+    "interaction input B2 - check Cd")
+
+
+def _vanishing(ch2: _Channel, phi: NDArray[np.float64]) -> bool:
+    """True if ``T_z2w2`` is zero to the solver's accuracy: its input matrix is tiny next to its parts."""
+    b = ch2.B0 + np.tensordot(phi, ch2.Bt, 1)
+    ref = float(np.linalg.norm(ch2.B0)) + sum(abs(float(f)) * float(np.linalg.norm(B)) for f, B in zip(phi, ch2.Bt))
+    return float(np.linalg.norm(b)) <= 1e-5 * max(ref, np.finfo(float).tiny)
+
+
+def _violations(ch2: _Channel, phi: NDArray[np.float64], grid: NDArray[np.float64], level: float) -> list[float]:
+    """Local minima of ``lambda_min(T + T^H)`` on ``grid`` below ``-level``, refined (extra cuts)."""
+    def lam(w: float) -> float:
+        M0, Mt = ch2.response(w)
+        M = M0 + np.tensordot(phi, Mt, 1)
+        return float(np.linalg.eigvalsh(M + M.conj().T)[0])
+
+    return _local_extrema(lam, grid, False, lambda v: v < -level)
 
 
 def _sampled_margin(ch2: _Channel, freqs: list[float]) -> float:
@@ -1200,12 +1230,13 @@ def _design_cutting_plane(problem: AdmittanceProblem, F: Matrix, ch1: _Channel, 
     """
     pphi = ch1.Bt.shape[0]
     grid = _frequency_grid(ch1, ch2, 16)
+    fine = _frequency_grid(ch1, ch2, 240)
     norm_freqs = _distinct([0.0, np.inf, *grid[1::2]])
     pass_freqs = _distinct([0.0, *grid])
     scale = None
     osp, ladder = 0.0, list(OSP_LADDER)
     best: tuple[_Evaluation, NDArray[np.float64], float] | None = None
-    iters, last_t = 0, np.nan
+    iters, last_t, stall = 0, np.nan, 0
     notes: list[str] = []
     while iters < max_iter:
         pblocks = [_passivity_block(ch2, w, osp) for w in pass_freqs] + _asymptotic_blocks(ch2, osp)
@@ -1243,23 +1274,28 @@ def _design_cutting_plane(problem: AdmittanceProblem, F: Matrix, ch1: _Channel, 
             n0 = len(norm_freqs)
             norm_freqs = _distinct([*norm_freqs, ev.peak])
             added |= len(norm_freqs) > n0
-        if not ev.passivity.passive and np.isfinite(ev.passivity.frequency):
+        if not ev.passivity.passive:
             n0 = len(pass_freqs)
-            pass_freqs = _distinct([*pass_freqs, ev.passivity.frequency])
+            new = _violations(ch2, sol.phi, fine, 1e-9 * scale)
+            if np.isfinite(ev.passivity.frequency):
+                new.append(ev.passivity.frequency)
+            pass_freqs = _distinct([*pass_freqs, *new], rtol=1e-7)
             added |= len(pass_freqs) > n0
         if not ev.passivity.passive:
-            small = ev.passivity.margin >= -1e-6 * scale
-            if small or not added:
+            stall = stall + 1 if ev.passivity.margin >= -1e-6 * scale else 0
+            if stall >= 3 or not added:
                 if not ladder:
                     if not added:
                         break
                 else:
                     # Tiny violations between cuts: tighten so that later iterates are strictly inside.
-                    osp = ladder.pop(0) / scale
+                    osp, stall = ladder.pop(0) / scale, 0
                     notes.append(f"passivity cuts tightened to output-strict passivity (eps = {osp:.3g})")
         elif not added:
             break
     if best is None:
+        if sol.phi is not None and _vanishing(ch2, sol.phi):
+            raise VerificationError(_VANISHING)
         raise NumericalError(
             f"the cutting-plane iteration found no exactly passive gains in {iters} programs (last "
             f"relaxation value {last_t:.6g}); try method='kyp'")

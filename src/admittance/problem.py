@@ -37,6 +37,7 @@ __all__ = [
     "joint_problem",
     "joints_problem",
     "state_space_problem",
+    "problem_from_statespace",
 ]
 
 Matrix = NDArray[np.float64]
@@ -507,3 +508,119 @@ def state_space_problem(
     plant = GeneralizedPlant(A=A, B1=B1, B2=B2, B3=B3, C1=C1, D13=D13, C3=C3, D31=D31, Cd=Cd)
     desired = DesiredAdmittance(Ad=Ad, Bd=Bd, Cd=plant.Cd)
     return AdmittanceProblem(plant=plant, desired=desired, gamma=gamma, description=description)
+
+
+def _indices(sys: Any, labels: Any, kind: str, group: str) -> list[int]:
+    """Positions of the named signals (or integer indices) of a python-control system."""
+    names = list(getattr(sys, f"{kind}_labels", []) or [])
+    count = sys.ninputs if kind == "input" else sys.noutputs
+    if isinstance(labels, (str, int)):
+        labels = [labels]
+    labels = list(labels)
+    if not labels:
+        raise InvalidInputError(f"the {group} group is empty: name at least one {kind}")
+    out = []
+    for lab in labels:
+        if isinstance(lab, (int, np.integer)):
+            if not 0 <= lab < count:
+                raise InvalidInputError(f"{group}: {kind} index {lab} out of range (the system has {count} {kind}s)")
+            out.append(int(lab))
+        elif lab in names:
+            out.append(names.index(lab))
+        else:
+            close = __import__("difflib").get_close_matches(str(lab), names, n=1)
+            hint = f"; did you mean {close[0]!r}?" if close else f"; the {kind}s are {names}"
+            raise InvalidInputError(f"{group}: no {kind} named {lab!r}{hint}")
+    return out
+
+
+def problem_from_statespace(
+    plant: Any,
+    desired: Any,
+    *,
+    disturbance: Any,
+    interaction: Any,
+    control: Any,
+    performance: Any,
+    measurement: Any,
+    passivity: Any,
+    gamma: float | str = 11.0,
+    description: str = "",
+) -> AdmittanceProblem:
+    """Problem from a :class:`control.StateSpace` plant with named input and output groups.
+
+    Parameters
+    ----------
+    plant
+        Continuous-time plant ``x' = A x + B [w1; w2; u]``, ``[z1; y; z2] = C x + D [w1; w2; u]``
+        with its signals in any order; the groups below pick them by label (or index).
+    desired
+        The desired admittance (7) as a system from the interaction forces to ``y_d``
+        (``Ad, Bd, Cd``, no direct term), on the plant's state dimension, with the
+        plant's ``Cd``.
+    disturbance, interaction, control
+        Input labels of ``w1``, ``w2`` and ``u``.
+    performance, measurement, passivity
+        Output labels of ``z1`` (rows ``C1``, ``D13``), ``y`` (``C3``, ``D31``) and ``z2`` (``Cd``).
+    gamma, description
+        As in :class:`AdmittanceProblem`.
+
+    Raises
+    ------
+    InvalidInputError
+        Unknown labels, a discrete-time system, or a direct term the method does
+        not allow (``z1`` from ``w1`` or ``w2``, ``y`` from ``w2`` or ``u``, any on ``z2``),
+        named by its block.
+
+    Examples
+    --------
+    >>> import control
+    >>> from admittance.examples import paper
+    >>> P = paper().plant
+    >>> import numpy as np
+    >>> B = np.hstack([P.B1, P.B2, P.B3])
+    >>> C = np.vstack([P.C1, P.C3, P.Cd])
+    >>> D = np.zeros((5, 4)); D[:3, 3:] = P.D13; D[3:4, :2] = P.D31
+    >>> G = control.ss(P.A, B, C, D, inputs=["d", "n", "tau", "u"],
+    ...                outputs=["e_pos", "e_vel", "effort", "theta_meas", "omega"])
+    >>> Y = control.ss(paper().desired.Ad, paper().desired.Bd, P.Cd, 0)
+    >>> p = problem_from_statespace(G, Y, disturbance=["d", "n"], interaction="tau", control="u",
+    ...     performance=["e_pos", "e_vel", "effort"], measurement="theta_meas", passivity="omega")
+    >>> bool(np.allclose(p.plant.D31, P.D31))
+    True
+    """
+    from ._lti import ss_data
+
+    G = ss_data(plant, "plant")
+    if not hasattr(plant, "ninputs"):
+        raise InvalidInputError("plant must be a control.StateSpace (or LTI) system with input and output labels")
+    w1 = _indices(plant, disturbance, "input", "disturbance")
+    w2 = _indices(plant, interaction, "input", "interaction")
+    u = _indices(plant, control, "input", "control")
+    z1 = _indices(plant, performance, "output", "performance")
+    y = _indices(plant, measurement, "output", "measurement")
+    z2 = _indices(plant, passivity, "output", "passivity")
+    for a, b, kind in ((w1, w2, "disturbance/interaction"), (w1, u, "disturbance/control"), (w2, u, "interaction/control"),
+                       (z1, y, "performance/measurement"), (z1, z2, "performance/passivity"), (y, z2, "measurement/passivity")):
+        if set(a) & set(b):
+            raise InvalidInputError(f"the {kind} groups share a signal; each signal belongs to one group")
+    A, B, C, D = G
+    scale = max(1.0, float(np.abs(D).max()) if D.size else 1.0)
+    for rows, cols, what in ((z1, w1, "z1 from w1 (D11)"), (z1, w2, "z1 from w2"), (y, w2, "y from w2"),
+                             (y, u, "y from u (D33)"), (z2, w1 + w2 + u, "z2 (Cd x has no direct term)")):
+        blk = D[np.ix_(rows, cols)]
+        if blk.size and np.abs(blk).max() > 1e-12 * scale:
+            raise InvalidInputError(f"the plant has a direct term {what} = {blk.tolist()}; the method (6), (9), (10) requires it to be zero")
+    Yd = ss_data(desired, "desired")
+    if Yd.D.size and np.abs(Yd.D).max() > 0:
+        raise InvalidInputError("the desired admittance must be strictly proper: y_d = Cd x_d (7)")
+    Cd = C[z2]
+    if Yd.C.shape != Cd.shape or not np.allclose(Yd.C, Cd, rtol=1e-12, atol=1e-12 * max(1.0, float(np.abs(Cd).max()))):
+        raise InvalidInputError(
+            "the desired admittance's output matrix differs from the plant's passivity rows Cd: "
+            "z2 = Cd x must track y_d = Cd x_d with the same Cd (7), (10)"
+        )
+    return state_space_problem(
+        A=A, B1=B[:, w1], B2=B[:, w2], B3=B[:, u], C1=C[z1], D13=D[np.ix_(z1, u)], C3=C[y], D31=D[np.ix_(y, w1)],
+        Cd=Cd, Ad=Yd.A, Bd=Yd.B, gamma=gamma, description=description,
+    )

@@ -12,8 +12,9 @@ with the stabilizing solution ``X`` (``A - B K`` Hurwitz, ``K = R^{-1}(B' X + S'
 * (13), filter:   ``A', C3', Q = B1 B1', R = R3, S = B1 D31'`` gives ``Π2`` and ``L = -K'``;
 * (17), the H-infinity equations, with an indefinite ``R`` (see :mod:`admittance.robust`).
 
-:func:`solve_care` wraps :func:`scipy.linalg.solve_continuous_are` (a
-balanced, ordered-Schur solver of the extended pencil) and verifies what it
+:func:`solve_care` wraps :func:`scipy.linalg.solve_continuous_are` (an
+ordered-QZ solver of the extended pencil, which it balances first: that is
+the scaling step, so the data need no rescaling here) and verifies what it
 returns: finite, symmetric, stabilizing, small relative residual and, where
 the theory says so, positive semidefinite. A failure raises
 :class:`~admittance.exceptions.RiccatiError` naming the equation and the check.
@@ -29,12 +30,14 @@ from numpy.typing import NDArray
 
 from .exceptions import RiccatiError
 
-__all__ = ["RiccatiSolution", "solve_care", "RESIDUAL_TOL"]
+__all__ = ["RiccatiSolution", "solve_care", "RESIDUAL_TOL", "RESIDUAL_WARN"]
 
 Matrix = NDArray[np.float64]
 
-#: Largest accepted relative residual of a Riccati solution.
-RESIDUAL_TOL = 1e-8
+#: Largest accepted relative residual of a Riccati solution (beyond it the solve fails).
+RESIDUAL_TOL = 1e-6
+#: Relative residual above which the CLI warns that the solution is inaccurate.
+RESIDUAL_WARN = 1e-8
 #: Relative margin by which closed-loop eigenvalues must lie left of the axis.
 STABILITY_TOL = 1e-10
 

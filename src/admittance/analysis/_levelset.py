@@ -172,6 +172,10 @@ class CrossingSolver:
     ----------
     sys
         Realization of ``G`` with ``n >= 1`` states (balance it first, :func:`balance`).
+    route
+        Force one route (``"hamiltonian"``, ``"reciprocal"`` or ``"qz"``; for
+        tests); ``None`` picks the cheapest well-conditioned one. A forced
+        elimination route still needs a nonsingular ``R'``.
 
     Attributes
     ----------
@@ -179,8 +183,9 @@ class CrossingSolver:
         The route taken by each call (``"hamiltonian"``, ``"reciprocal"``, ``"qz"``).
     """
 
-    def __init__(self, sys: SS) -> None:
+    def __init__(self, sys: SS, route: str | None = None) -> None:
         self.sys = sys
+        self.route = route
         self.routes: list[str] = []
         self._recip: SS | None | bool = False  # False: not built yet; None: unusable
 
@@ -199,13 +204,14 @@ class CrossingSolver:
         return self._recip
 
     @staticmethod
-    def _eliminate(blocks: tuple[Matrix, Matrix, Matrix, Matrix]) -> tuple[NDArray[np.complex128], float] | None:
+    def _eliminate(blocks: tuple[Matrix, Matrix, Matrix, Matrix],
+                   force: bool = False) -> tuple[NDArray[np.complex128], float] | None:
         Mzz, Mzu, Muz, Rp = blocks
         r, U = np.linalg.eigh(Rp)
         rmin = float(np.min(np.abs(r)))
         nzz = max(float(np.linalg.norm(Mzz)), np.finfo(float).tiny)
         coupling = float(np.linalg.norm(Mzu)) * float(np.linalg.norm(Muz))
-        if not (rmin > 0 and coupling <= ELIMINATION_LIMIT * rmin * nzz):
+        if not (rmin > 0 and (force or coupling <= ELIMINATION_LIMIT * rmin * nzz)):
             return None
         # u = -R'^{-1} Muz z: the exact Schur complement, a Hamiltonian matrix.
         H = Mzz - (Mzu @ U) @ ((U.T @ Muz) / r[:, None])
@@ -219,14 +225,17 @@ class CrossingSolver:
         (see :data:`AXIS_RTOL`).
         """
         blocks = _pencil_blocks(self.sys, Q, S, R)
-        out = self._eliminate(blocks)
+        out = None
+        if self.route in (None, "hamiltonian"):
+            out = self._eliminate(blocks, self.route == "hamiltonian")
         if out is not None:
             self.routes.append("hamiltonian")
             lam, scale = out
             w = np.abs(_on_axis(lam, scale).imag)
         else:
-            rec = self._reciprocal()
-            out = self._eliminate(_pencil_blocks(rec, Q, S, R)) if rec is not None else None
+            rec = self._reciprocal() if self.route in (None, "reciprocal") else None
+            out = (self._eliminate(_pencil_blocks(rec, Q, S, R), self.route == "reciprocal")
+                   if rec is not None else None)
             if out is not None:
                 self.routes.append("reciprocal")
                 lam, scale = out

@@ -34,18 +34,27 @@ from ._levelset import (
 
 __all__ = ["hinf_norm", "h2_norm", "STABILITY_RTOL"]
 
-#: A pole counts as stable when ``Re(p) < -STABILITY_RTOL * max(||A||_1, tiny)``.
+#: A pole ``p`` counts as stable when ``Re p < -(STABILITY_RTOL |p| + 100 eps ||A||_1)``:
+#: relative to the pole itself, so that slow lightly damped modes of stiff systems
+#: stay stable, plus the rounding level of the eigenvalue computation.
 STABILITY_RTOL = 1e-10
 _EPS = float(np.finfo(float).eps)
 
 
+def pole_margin(poles: np.ndarray, A: np.ndarray, rtol: float) -> np.ndarray:
+    """Per-pole threshold ``rtol |p| + 100 eps ||A||_1`` for "on the imaginary axis"."""
+    return rtol * np.abs(poles) + 100 * _EPS * float(np.linalg.norm(A, 1))
+
+
 def _unstable_pole(sys: SS, poles: np.ndarray) -> complex | None:
-    """The pole with the largest real part if it is not safely in the open left half-plane."""
+    """The pole with the largest real part among those not safely in the open left half-plane."""
     if poles.size == 0:
         return None
-    thr = -STABILITY_RTOL * max(float(np.linalg.norm(sys.A, 1)), np.finfo(float).tiny)
-    k = int(np.argmax(poles.real))
-    return complex(poles[k]) if poles[k].real >= thr else None
+    bad = poles.real >= -pole_margin(poles, sys.A, STABILITY_RTOL)
+    if not np.any(bad):
+        return None
+    k = int(np.argmax(np.where(bad, poles.real, -np.inf)))
+    return complex(poles[k])
 
 
 def _unstable_message(pole: complex, what: str) -> str:
@@ -105,8 +114,9 @@ def hinf_norm(G: Any, *, rtol: float = 1e-10, unstable: str = "raise") -> tuple[
         Relative accuracy: the returned value ``g`` satisfies
         ``g <= ||G||_inf < (1 + rtol) g`` (certified by the final pencil).
     unstable
-        What to do when ``A`` has an eigenvalue with
-        ``Re >= -STABILITY_RTOL * ||A||_1`` (right half-plane or imaginary axis):
+        What to do when ``A`` has an eigenvalue ``p`` with
+        ``Re p >= -(STABILITY_RTOL |p| + 100 eps ||A||_1)`` (right half-plane or
+        imaginary axis):
         ``"raise"`` (default) raises :class:`~admittance.exceptions.UnstableSystemError`;
         ``"inf"`` returns ``(math.inf, |Im p|)`` for that pole ``p``.
 
@@ -174,7 +184,7 @@ def h2_norm(G: Any) -> float:
     Raises
     ------
     UnstableSystemError
-        If ``A`` has an eigenvalue with ``Re >= -STABILITY_RTOL * ||A||_1``.
+        If ``A`` has an eigenvalue ``p`` with ``Re p >= -(STABILITY_RTOL |p| + 100 eps ||A||_1)``.
     InvalidInputError
         If ``D != 0`` (then the H2 norm is infinite): ``D`` counts as zero when
         ``||D||_F <= 100 eps ||C||_F ||B||_F / ||A||_F``.

@@ -51,11 +51,11 @@ from ._levelset import (
     CrossingSolver,
     maximize_on_axis,
 )
-from .norms import _hinf
+from .norms import _hinf, pole_margin
 
 __all__ = ["PassivityResult", "passivity", "AXIS_TOL", "RESIDUE_TOL"]
 
-#: Default relative distance (to ``||A||_1``) from the imaginary axis within which a pole is on it.
+#: Default relative distance (to ``|p|``) from the imaginary axis within which a pole ``p`` is on it.
 AXIS_TOL = 1e-8
 #: Relative tolerance (to ``||C_k|| ||B_k||``) of the residue tests: simple, Hermitian, PSD, zero.
 RESIDUE_TOL = 1e-8
@@ -429,8 +429,8 @@ def passivity(G: Any, *, tol: float = 1e-9, axis_tol: float = AXIS_TOL) -> Passi
         proper ``G`` (margin 0 at infinity) is passive iff
         ``lambda_min(G + G^H) >= -tol * scale`` at every finite frequency.
     axis_tol
-        Poles with ``|Re p| <= axis_tol * ||A||_1`` are treated as on the
-        imaginary axis; they must then be simple with Hermitian positive
+        Poles with ``|Re p| <= axis_tol |p| + 100 eps ||A||_1`` are treated as on
+        the imaginary axis; they must then be simple with Hermitian positive
         semidefinite residues (tested to :data:`RESIDUE_TOL`).
 
     Returns
@@ -494,27 +494,30 @@ def passivity(G: Any, *, tol: float = 1e-9, axis_tol: float = AXIS_TOL) -> Passi
     fr = FrequencyResponse(sys)
     poles = fr.poles
     normA = float(np.linalg.norm(A, 1))
-    thr = axis_tol * max(normA, _TINY)
+    pm = pole_margin(poles, A, axis_tol)
+    thr = float(pm.max())  # for the Schur selection: every axis pole passes
 
     def failed(pole_w: float, reason: str, *, rel: SS = sys) -> PassivityResult:
         R, wr = _relative_index(rel)
         return PassivityResult(False, -math.inf, pole_w, -math.inf, pole_w, math.nan, math.nan,
                                R, wr, reason)
 
-    rhp = poles.real > thr
+    rhp = poles.real > pm
     if np.any(rhp):
         k = int(np.argmax(np.where(rhp, poles.real, -np.inf)))
         pk = complex(poles[k])
         return failed(abs(pk.imag), f"G is not passive: it has the pole {pk:.6g} in the open right half-plane.")
 
-    on = np.abs(poles.real) <= thr
+    on = np.abs(poles.real) <= pm
     stable_part, cayley_sys = sys, sys
     lossless: list[_AxisCluster] = []
     if np.any(on):
-        T, Z, k = _schur_select(A, lambda re, im: abs(re) <= thr, "real")
+        def on_axis(re: float, im: float) -> bool:
+            return bool(abs(re) <= pole_margin(np.array([complex(re, im)]), A, axis_tol)[0])
+        T, Z, k = _schur_select(A, on_axis, "real")
         (T11, B1, C1), (T22, B2, C2) = _ordered_split(T, Z, k, B, C)
         stable_part = SS(T22, B2, C2, D)
-        ctol = max(thr, 1e-6 * max(normA, _TINY))
+        ctol = max(thr, 1e-6 * max(normA, _TINY))  # axis frequencies closer than this merge
         clusters = _axis_clusters(T11, B1, C1, normA, ctol)
         for cl in clusters:
             if cl.status == "nonsimple":
@@ -534,7 +537,7 @@ def passivity(G: Any, *, tol: float = 1e-9, axis_tol: float = AXIS_TOL) -> Passi
             cayley_sys = stable_part
         elif hidden:
             def is_hidden(re: float, im: float) -> bool:
-                return abs(re) <= thr and any(abs(abs(im) - cl.omega) <= ctol for cl in hidden)
+                return on_axis(re, im) and any(abs(abs(im) - cl.omega) <= ctol for cl in hidden)
             cayley_sys = _drop_modes(sys, is_hidden)
 
     fr_s = fr if stable_part is sys else None

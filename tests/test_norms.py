@@ -1,0 +1,299 @@
+"""Exact H-infinity and H2 norms: hand-derived cases, SLICOT AB13DD, Gramians, grid bounds.
+
+Every reference value states its source and carries an explicit ``rtol``.
+"""
+
+from __future__ import annotations
+
+import math
+
+import control
+import numpy as np
+import pytest
+import slycot
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from admittance import InvalidInputError, UnstableSystemError
+from admittance._lti import SS
+from admittance.analysis import h2_norm, hinf_norm
+from admittance.analysis._levelset import CrossingSolver, FrequencyResponse, balance
+
+
+def random_stable(seed: int, n: int, p: int, m: int, with_d: bool) -> SS:
+    """A random stable realization whose slowest pole is at least 0.05 left of the axis."""
+    rng = np.random.default_rng(seed)
+    A = rng.standard_normal((n, n))
+    A -= (max(np.linalg.eigvals(A).real) + rng.uniform(0.05, 1.0)) * np.eye(n)
+    B = rng.standard_normal((n, m))
+    C = rng.standard_normal((p, n))
+    D = rng.standard_normal((p, m)) if with_d else np.zeros((p, m))
+    return SS(A, B, C, D)
+
+
+def ab13dd(sys: SS) -> tuple[float, float]:
+    """Reference: SLICOT AB13DD (Bruinsma-Steinbuch with structured Hamiltonian eigensolver)."""
+    A, B, C, D = sys
+    n, m, p = A.shape[0], B.shape[1], C.shape[0]
+    g, w = slycot.ab13dd("C", "I", "N", "D", n, m, p, A, np.eye(n), B, C, D)
+    return float(g), float(w)
+
+
+def sigma_max(sys: SS, w: float) -> float:
+    A, B, C, D = sys
+    if math.isinf(w):
+        return float(np.linalg.norm(D, 2))
+    return float(np.linalg.norm(C @ np.linalg.solve(1j * w * np.eye(A.shape[0]) - A, B) + D, 2))
+
+
+systems = st.builds(
+    random_stable,
+    seed=st.integers(0, 2**32 - 1),
+    n=st.integers(1, 8),
+    p=st.integers(1, 3),
+    m=st.integers(1, 3),
+    with_d=st.booleans(),
+)
+
+
+# --- the pencil ---------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("route", ["hamiltonian", "reciprocal", "qz"])
+@pytest.mark.parametrize("seed", range(4))
+def test_pencil_eigenvalue_at_singular_frequency(route, seed):
+    """Sign conventions of the extended Hamiltonian pencil, checked on each route.
+
+    Choose a random symmetric weight ``Pi = [[Q, S], [S', R]]`` and ``w0``; with
+    ``mu = lambda_min(Psi(j w0))``, the weight ``[[Q, S], [S', R - mu I]]`` makes
+    ``Psi(j w0)`` singular, so ``w0`` must be among the crossings (reference: the
+    construction itself, rtol 1e-9).
+    """
+    sys = random_stable(seed, 5, 3, 2, with_d=seed % 2 == 1)
+    rng = np.random.default_rng(100 + seed)
+    Q = rng.standard_normal((3, 3))
+    Q = Q + Q.T
+    S = rng.standard_normal((3, 2))
+    R = rng.standard_normal((2, 2))
+    R = R + R.T
+    w0 = 0.7
+    G = FrequencyResponse(sys)(w0)
+    Psi = G.conj().T @ Q @ G + G.conj().T @ S + S.T @ G + R
+    mu = np.linalg.eigvalsh(Psi)[0]
+    solver = CrossingSolver(balance(sys), route=route)
+    w = solver(Q, S, R - mu * np.eye(2))
+    assert solver.routes == [route]
+    assert np.min(np.abs(w - w0)) <= 1e-9 * w0
+
+
+def test_pencil_routes_agree():
+    """The three routes return the same crossings (reference: QZ on the full pencil, rtol 1e-8)."""
+    sys = balance(random_stable(7, 6, 2, 2, with_d=True))
+    g, _ = hinf_norm(sys)
+    level = 0.6 * g
+    args = (np.eye(2) / level, np.zeros((2, 2)), -level * np.eye(2))
+    ref = CrossingSolver(sys, route="qz")(*args)
+    assert ref.size >= 1
+    for route in ("hamiltonian", "reciprocal"):
+        np.testing.assert_allclose(CrossingSolver(sys, route=route)(*args), ref, rtol=1e-8)
+
+
+# --- H-infinity: hand-derived values --------------------------------------------------------
+
+
+def test_first_order_lag():
+    """``1/(s+1)``: ``|G(jw)| = 1/sqrt(1 + w^2)``, peak 1 at ``w = 0`` (hand, rtol 1e-12)."""
+    g, w = hinf_norm(control.tf(1, [1, 1]))
+    assert g == pytest.approx(1.0, rel=1e-12)
+    assert w == 0.0
+
+
+@pytest.mark.parametrize("zeta", [0.5, 0.1, 0.01, 0.001])
+def test_second_order_resonance(zeta):
+    """``1/(s^2 + 2 zeta s + 1)``: peak ``1/(2 zeta sqrt(1 - zeta^2))`` at ``w = sqrt(1 - 2 zeta^2)``.
+
+    Hand derivation: ``|G|^-2 = (1 - w^2)^2 + 4 zeta^2 w^2`` is minimal at
+    ``w^2 = 1 - 2 zeta^2`` with value ``4 zeta^2 (1 - zeta^2)``. rtol 1e-10 on
+    the value; the frequency is flat to first order, so rtol 1e-5 on it.
+    """
+    g, w = hinf_norm(control.tf(1, [1, 2 * zeta, 1]))
+    assert g == pytest.approx(1 / (2 * zeta * math.sqrt(1 - zeta**2)), rel=1e-10)
+    assert w == pytest.approx(math.sqrt(1 - 2 * zeta**2), rel=1e-5)
+
+
+def test_static_gain_nonsquare():
+    """``n = 0``: the norm is ``sigma_max(D)``, at infinity by convention (numpy SVD, rtol 1e-14)."""
+    D = np.array([[1.0, 2.0, 0.0], [0.0, -1.0, 3.0]])
+    g, w = hinf_norm(SS(np.zeros((0, 0)), np.zeros((0, 3)), np.zeros((2, 0)), D))
+    assert g == pytest.approx(np.linalg.svd(D, compute_uv=False)[0], rel=1e-14)
+    assert w == math.inf
+
+
+def test_peak_at_infinity():
+    """``(2s + 1)/(s + 1)``: ``|G|^2 = (4 w^2 + 1)/(w^2 + 1)`` increases to 4: (2, inf) (hand, rtol 1e-12)."""
+    g, w = hinf_norm(control.tf([2, 1], [1, 1]))
+    assert g == pytest.approx(2.0, rel=1e-12)
+    assert w == math.inf
+
+
+def test_all_pass_reports_infinity_on_ties():
+    """``(s - 1)/(s + 1)`` has ``|G| = 1`` everywhere; ties report ``inf`` (hand, rtol 1e-12)."""
+    g, w = hinf_norm(control.tf([1, -1], [1, 1]))
+    assert g == pytest.approx(1.0, rel=1e-12)
+    assert w == math.inf
+
+
+def test_one_output_two_inputs():
+    """``[1/(s+1), 2/(s+3)]``: ``sigma^2 = 1/(1 + w^2) + 4/(9 + w^2)``, max ``13/9`` at 0.
+
+    The shape python-control's no-slycot norm gets wrong (STYLE.md, point 11).
+    Hand derivation, rtol 1e-12; and SLICOT AB13DD, rtol 1e-9.
+    """
+    sys = SS(np.diag([-1.0, -3.0]), np.eye(2), np.array([[1.0, 2.0]]), np.zeros((1, 2)))
+    g, w = hinf_norm(sys)
+    assert g == pytest.approx(math.sqrt(13) / 3, rel=1e-12)
+    assert w == 0.0
+    assert g == pytest.approx(ab13dd(sys)[0], rel=1e-9)
+
+
+def test_strictly_proper_mimo():
+    """``U diag(1/(s+1), 3/(s^2 + 0.2 s + 1)) V'`` with orthogonal ``U, V``: the norms of the channels.
+
+    The second channel peaks at ``3/(2 * 0.1 * sqrt(0.99))`` at ``w = sqrt(0.98)``
+    (the resonance formula above), which exceeds the first (1). Hand, rtol 1e-10.
+    """
+    A = np.array([[-1.0, 0, 0], [0, 0, 1], [0, -1, -0.2]])
+    B = np.array([[1.0, 0], [0, 0], [0, 1]])
+    C = np.array([[1.0, 0, 0], [0, 3, 0]])
+    U = np.linalg.qr(np.random.default_rng(0).standard_normal((2, 2)))[0]
+    V = np.linalg.qr(np.random.default_rng(1).standard_normal((2, 2)))[0]
+    g, w = hinf_norm(SS(A, B @ V.T, U @ C, np.zeros((2, 2))))
+    assert g == pytest.approx(3 / (0.2 * math.sqrt(0.99)), rel=1e-10)
+    assert w == pytest.approx(math.sqrt(0.98), rel=1e-5)
+
+
+def test_input_types_agree():
+    """``control.StateSpace``, transfer function, ``SS`` and tuple give the same value (rtol 1e-13)."""
+    tf = control.tf([1, 3], [1, 0.4, 4])
+    ss = control.ss(tf)
+    ref = hinf_norm(ss)
+    for G in (tf, SS(ss.A, ss.B, ss.C, ss.D), (ss.A, ss.B, ss.C, ss.D)):
+        g, w = hinf_norm(G)
+        assert g == pytest.approx(ref[0], rel=1e-13)
+        assert w == pytest.approx(ref[1], rel=1e-8)
+
+
+def test_zero_system():
+    """``C = 0``: ``G = D`` (hand, exact)."""
+    assert hinf_norm(SS(-np.eye(2), np.ones((2, 1)), np.zeros((1, 2)), np.array([[0.5]]))) == (0.5, math.inf)
+
+
+# --- H-infinity: unstable systems and bad input -----------------------------------------------
+
+
+@pytest.mark.parametrize(
+    ("tf", "pole_w"),
+    [(control.tf(1, [1, -1]), 0.0), (control.tf(1, [1, 0, 1]), 1.0), (control.tf(1, [1, 0]), 0.0)],
+    ids=["rhp", "axis-pair", "integrator"],
+)
+def test_unstable_raises_or_returns_inf(tf, pole_w):
+    """Right half-plane and imaginary-axis poles: the norm is infinite (hand: the poles of ``tf``)."""
+    with pytest.raises(UnstableSystemError, match=r"pole .* H-infinity norm is infinite"):
+        hinf_norm(tf)
+    g, w = hinf_norm(tf, unstable="inf")
+    assert g == math.inf
+    assert w == pytest.approx(pole_w, abs=1e-12)
+
+
+@pytest.mark.parametrize("kwargs", [{"rtol": 0.0}, {"rtol": 0.5}, {"unstable": "ignore"}])
+def test_bad_arguments(kwargs):
+    with pytest.raises(InvalidInputError):
+        hinf_norm(control.tf(1, [1, 1]), **kwargs)
+
+
+# --- H-infinity: cross-checks -----------------------------------------------------------------
+
+
+@settings(max_examples=60, deadline=None)
+@given(systems)
+def test_hinf_matches_ab13dd(sys):
+    """Random stable systems, ``p != m`` and ``D = 0`` included: SLICOT AB13DD, rtol 1e-9.
+
+    Both methods certify about 1e-10; the returned frequency reproduces the value.
+    """
+    g, w = hinf_norm(sys)
+    ref, _ = ab13dd(sys)
+    assert g == pytest.approx(ref, rel=1e-9)
+    assert sigma_max(sys, w) == pytest.approx(g, rel=1e-12)
+
+
+@settings(max_examples=40, deadline=None)
+@given(systems)
+def test_hinf_bounds_any_grid_estimate(sys):
+    """The exact norm is at least the maximum over a dense grid (reference: the grid, rtol 1e-12)."""
+    g, _ = hinf_norm(sys)
+    grid = np.concatenate(([0.0], np.geomspace(1e-3, 1e3, 400), [math.inf]))
+    est = max(sigma_max(sys, w) for w in grid)
+    assert g >= est * (1 - 1e-12)
+
+
+def test_hinf_matches_python_control_with_slycot():
+    """``control.norm(sys, "inf", method="slycot")`` (AB13DD), rtol 1e-8 (its default tol is 1e-10 relative)."""
+    sys = random_stable(3, 6, 2, 3, with_d=True)
+    ref = control.norm(control.ss(*sys), "inf", method="slycot")
+    assert hinf_norm(sys)[0] == pytest.approx(ref, rel=1e-8)
+
+
+def test_lightly_damped_high_order():
+    """Ten modes with damping 1e-3 in a random orthogonal basis: AB13DD, rtol 1e-8."""
+    rng = np.random.default_rng(5)
+    blocks = [np.array([[0.0, 1.0], [-w**2, -2e-3 * w]]) for w in np.geomspace(0.1, 10, 10)]
+    A = np.zeros((20, 20))
+    for i, blk in enumerate(blocks):
+        A[2 * i:2 * i + 2, 2 * i:2 * i + 2] = blk
+    Q = np.linalg.qr(rng.standard_normal((20, 20)))[0]
+    sys = SS(Q @ A @ Q.T, rng.standard_normal((20, 2)), rng.standard_normal((2, 20)), np.zeros((2, 2)))
+    assert hinf_norm(sys)[0] == pytest.approx(ab13dd(sys)[0], rel=1e-8)
+
+
+# --- H2 -----------------------------------------------------------------------------------
+
+
+def test_h2_first_order():
+    """``1/(s + a)``: ``||G||_2^2 = int |G|^2 dw / (2 pi) = 1/(2a)`` (hand, rtol 1e-13)."""
+    assert h2_norm(control.tf(1, [1, 2])) ** 2 == pytest.approx(0.25, rel=1e-13)
+
+
+def test_h2_second_order():
+    """``wn^2/(s^2 + 2 zeta wn s + wn^2)``: ``||G||_2^2 = wn/(4 zeta)`` (Zhou-Doyle-Glover, rtol 1e-12)."""
+    wn, zeta = 3.0, 0.2
+    assert h2_norm(control.tf(wn**2, [1, 2 * zeta * wn, wn**2])) ** 2 == pytest.approx(wn / (4 * zeta), rel=1e-12)
+
+
+@settings(max_examples=40, deadline=None)
+@given(st.builds(random_stable, seed=st.integers(0, 2**32 - 1), n=st.integers(1, 8),
+                 p=st.integers(1, 3), m=st.integers(1, 3), with_d=st.just(False)))
+def test_h2_matches_python_control(sys):
+    """python-control's Gramian (``control.gram``) and its ``h2`` norm (``control.norm(sys, 2)``), rtol 1e-9."""
+    cs = control.ss(*sys)
+    Wc = control.gram(cs, "c")
+    ref_gram = math.sqrt(np.trace(sys.C @ Wc @ sys.C.T))
+    ref_norm = control.norm(cs, 2, method="scipy")
+    g = h2_norm(sys)
+    assert g == pytest.approx(ref_gram, rel=1e-9)
+    assert g == pytest.approx(ref_norm, rel=1e-9)
+
+
+def test_h2_static_zero():
+    """No states and ``D = 0``: the zero system (exact)."""
+    assert h2_norm(SS(np.zeros((0, 0)), np.zeros((0, 2)), np.zeros((1, 0)), np.zeros((1, 2)))) == 0.0
+
+
+def test_h2_feedthrough_is_infinite():
+    with pytest.raises(InvalidInputError, match="H2 norm of G is infinite"):
+        h2_norm(control.tf([1, 1], [1, 2]))
+
+
+def test_h2_unstable():
+    with pytest.raises(UnstableSystemError, match=r"pole .* H2 norm is infinite"):
+        h2_norm(control.tf(1, [1, -0.5]))
