@@ -24,15 +24,9 @@ import numpy as np
 from ._lti import SS
 from .exceptions import InvalidInputError
 from .problem import AdmittanceProblem
+from .simulation import mechanics as _mech
 
 __all__ = ["pd_position_controller", "force_feedforward_controller", "pd_gains"]
-
-
-def _mech(problem: AdmittanceProblem) -> dict:
-    mech = problem.metadata.get("mechanics")
-    if mech is None:
-        raise InvalidInputError("the classical baselines need a mechanical model (model = \"joint\")")
-    return mech
 
 
 def pd_gains(problem: AdmittanceProblem, omega: float = 30.0, zeta: float = 0.7) -> tuple[np.ndarray, np.ndarray]:

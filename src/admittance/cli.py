@@ -343,7 +343,10 @@ def simulate(
     """Simulate Section IV: the complementary controller against nominal and classical controllers."""
     from .config import load_config
 
+    from .simulation import mechanics
+
     cfg = load_config(config)
+    mechanics(cfg.problem)  # refuse a raw state-space plant before any work
     scenario = _scenario_from(cfg, duration, rate, noise)
     if out is not None:
         _prepare_out(out)
@@ -390,7 +393,10 @@ def plot(
     """Write the figures alone: Fig. 6 (time response), Fig. 7 (Bode) and the passivity plot."""
     from .config import load_config
 
+    from .simulation import mechanics
+
     cfg = load_config(config)
+    mechanics(cfg.problem)
     _prepare_out(out)
     result = _run_design(cfg)
     from .simulation import simulate as run_simulation

@@ -38,7 +38,7 @@ from ._lti import SS
 from .exceptions import InvalidInputError
 from .problem import AdmittanceProblem
 
-__all__ = ["Scenario", "SimulationResult", "Sampled", "simulate", "discretize", "METRIC_KEYS"]
+__all__ = ["Scenario", "SimulationResult", "Sampled", "simulate", "discretize", "mechanics", "METRIC_KEYS"]
 
 Matrix = NDArray[np.float64]
 
@@ -241,7 +241,8 @@ def _sine_response(A: Matrix, B: Matrix, amplitude: float, omega: float, h: floa
     return W @ Psi.T
 
 
-def _mechanics(problem: AdmittanceProblem) -> dict[str, Matrix]:
+def mechanics(problem: AdmittanceProblem) -> dict[str, Matrix]:
+    """The joint matrices of a mechanical problem; a clear error for a raw state-space one."""
     mech = problem.metadata.get("mechanics")
     if mech is None:
         raise InvalidInputError(
@@ -279,7 +280,7 @@ def simulate(
     SimulationResult
     """
     sc = scenario or Scenario()
-    mech = _mechanics(problem)
+    mech = mechanics(problem)
     P, Dm = problem.plant, problem.desired
     k = mech["inertia"].shape[0]
     n, m, p = P.n, P.m, P.p

@@ -43,11 +43,11 @@ from .robust import RobustDesign, central_closed_loop, w1_loop
 __all__ = ["THEOREM2_RTOL", "Theorem2Check", "Theorem2Report", "check_theorem2", "difference"]
 
 #: Largest accepted ``||T_a - T_b||_inf / ||T_b||_inf``. The residuals are rounding
-#: errors of realizations with up to ``6 n`` states (about ``1e-14`` on the
-#: paper's example and ``1e-12`` or below on random plants with ``n <= 6``), so
-#: ``1e-7`` leaves five orders of magnitude for badly scaled data while still
-#: catching any structural error (a wrong sign in (18) gives relative residuals
-#: of order one).
+#: errors: about ``1e-11`` on the paper's example at ``γ = 11`` (gains of order
+#: ``1e3``), median ``1e-14`` and worst ``5e-9`` over 300 random plants (``n <= 6``)
+#: designed at ``γ = 1.01 γ_opt``, where the near-optimal central controller has
+#: gains of order ``1e4``. ``1e-7`` keeps a margin above that while any structural
+#: error (a wrong sign in (18)) gives relative residuals of order one.
 THEOREM2_RTOL = 1e-7
 
 
