@@ -314,7 +314,10 @@ def test_output_index_matches_python_control_lmi():
 
 
 def test_integrator_is_positive_real():
-    """``1/s``: residue 1 at ``s = 0``; ``Re(1/(jw)) = 0``: margin 0, ``rho = 0`` (at the pole), ``R = |(s-1)/(s+1)| = 1``."""
+    """``1/s``: residue 1 at ``s = 0``; ``Re(1/(jw)) = 0``.
+
+    Hand: margin 0, ``rho = 0`` (approached at the pole), ``R = |(s-1)/(s+1)| = 1`` (rtol 1e-9).
+    """
     r = passivity(tf(1, [1, 0]))
     assert r.passive
     assert r.margin == 0.0

@@ -172,11 +172,32 @@ ConfigArg = Annotated[
     Optional[Path],
     typer.Argument(help="Problem file (TOML). Omit for the paper's Section IV example.", show_default=False),
 ]
+ExampleOpt = Annotated[
+    Optional[str],
+    typer.Option("--example", help='A shipped example instead of a file: "paper" or "chain:N" (N joints).',
+                 show_default=False),
+]
+
+
+def _load(config: Optional[Path], example: Optional[str]) -> Any:
+    """The configuration from a file, a named example, or the paper's default."""
+    from dataclasses import replace
+
+    from .config import load_config
+    from .examples import by_name
+    from .exceptions import InvalidInputError
+
+    if example is None:
+        return load_config(config)
+    if config is not None:
+        raise InvalidInputError("give a CONFIG file or --example, not both")
+    return replace(load_config(None), problem=by_name(example), source=f"example {example}")
 
 
 @app.command()
 def design(
     config: ConfigArg = None,
+    example: ExampleOpt = None,
     gamma: Annotated[Optional[str], typer.Option("--gamma", help=_GAMMA_HELP, show_default=False)] = None,
     gamma_margin: Annotated[
         Optional[float],
@@ -188,9 +209,7 @@ def design(
     ] = None,
 ) -> None:
     """Design the controller: assumption checks, H2 gains (13), feed-forward (14), Q (Theorem 1), Theorem 2."""
-    from .config import load_config
-
-    result = _run_design(load_config(config), gamma, gamma_margin)
+    result = _run_design(_load(config, example), gamma, gamma_margin)
     report = _jsonable(result.to_dict())
     _warn_residuals(report["checks"]["riccati_residuals"])
     text = json.dumps(report, indent=2, allow_nan=False)
@@ -334,6 +353,7 @@ def _scenario_from(cfg: Any, duration: Optional[float], rate: Optional[float], n
 @app.command()
 def simulate(
     config: ConfigArg = None,
+    example: ExampleOpt = None,
     duration: Annotated[Optional[float], typer.Option("--duration", help="Simulated time [s] (default 20).", show_default=False)] = None,
     rate: Annotated[Optional[float], typer.Option("--rate", help="Controller sampling rate [Hz] (default 1000).", show_default=False)] = None,
     noise: Annotated[Optional[float], typer.Option("--noise", help="Angle-sensor noise standard deviation [rad].", show_default=False)] = None,
@@ -341,11 +361,10 @@ def simulate(
     json_out: Annotated[bool, typer.Option("--json", help="Print one JSON object on stdout.")] = False,
 ) -> None:
     """Simulate Section IV: the complementary controller against nominal and classical controllers."""
-    from .config import load_config
 
     from .simulation import mechanics
 
-    cfg = load_config(config)
+    cfg = _load(config, example)
     mechanics(cfg.problem)  # refuse a raw state-space plant before any work
     scenario = _scenario_from(cfg, duration, rate, noise)
     if out is not None:
@@ -388,14 +407,13 @@ def simulate(
 @app.command()
 def plot(
     config: ConfigArg = None,
+    example: ExampleOpt = None,
     out: Annotated[Path, typer.Option("--out", help="Directory for the figures.")] = Path("out"),
 ) -> None:
     """Write the figures alone: Fig. 6 (time response), Fig. 7 (Bode) and the passivity plot."""
-    from .config import load_config
-
     from .simulation import mechanics
 
-    cfg = load_config(config)
+    cfg = _load(config, example)
     mechanics(cfg.problem)
     _prepare_out(out)
     result = _run_design(cfg)

@@ -107,7 +107,7 @@ exact norm and passivity test and adds their worst frequencies as cuts;
 
 from __future__ import annotations
 
-import warnings
+import functools
 from dataclasses import dataclass
 from typing import Any, Literal
 
@@ -133,6 +133,8 @@ SOLVER_TOL = 1e-10
 CERTIFICATE_TOL = 1e-8
 #: Relative rank tolerance of the observability staircase.
 RANK_TOL = 1e-10
+#: Relative observability-Gramian eigenvalue below which a direction is dropped for the KYP program.
+KYP_TRUNCATION = 1e-12
 #: Largest reduced order (sum over both channels) that ``method="auto"`` gives to the KYP program.
 AUTO_KYP_MAX_STATES = 40
 #: Output-strict-passivity indices (relative to ``||T_z2w2||``) tried when passivity must be restored.
@@ -195,6 +197,12 @@ class FeedforwardDesign:
     note: str
     iterations: int
 
+    def __post_init__(self) -> None:
+        for name in ("Fd", "Fw2"):
+            arr = np.array(getattr(self, name), dtype=float)
+            arr.setflags(write=False)
+            object.__setattr__(self, name, arr)
+
     @property
     def gap(self) -> float:
         """Relative certificate gap ``(hinf_z1w2 - lower_bound) / hinf_z1w2``."""
@@ -237,6 +245,18 @@ class _Channel:
         N = self.order
         CX = np.linalg.solve((1j * w * np.eye(N) - self.A).T, self.C.T).T
         return CX @ self.B0 + self.D0, np.einsum("rj,ijq->irq", CX, self.Bt) + self.Dt
+
+    def values(self, ws: NDArray[np.float64], phi: NDArray[np.float64]) -> NDArray[np.complex128]:
+        """``T(j w; phi)`` at the finite frequencies ``ws``: an array ``(len(ws), r, q)``."""
+        ws = np.asarray(ws, dtype=float)
+        B = self.B0 + np.tensordot(phi, self.Bt, 1)
+        D = self.D0 + np.tensordot(phi, self.Dt, 1)
+        N = self.order
+        if N == 0:
+            return np.broadcast_to(D.astype(complex), (ws.size,) + D.shape).copy()
+        Mw = 1j * ws[:, None, None] * np.eye(N) - self.A
+        X = np.linalg.solve(Mw, np.broadcast_to(B.astype(complex), (ws.size,) + B.shape))
+        return self.C @ X + D
 
     def at(self, phi: NDArray[np.float64]) -> SS:
         """The realization for the given variables."""
@@ -311,19 +331,34 @@ def _observable_basis(A: Matrix, C: Matrix) -> Matrix:
 
 def _reduce(A: Matrix, C: Matrix, B0: Matrix, Bt: NDArray[np.float64], D0: Matrix,
             Dt: NDArray[np.float64]) -> _Channel:
-    """Observable part of ``(C, A)``, in output-normal coordinates (observability Gramian = I)."""
+    """Observable part of ``(C, A)`` in orthonormal coordinates: the same transfer matrix for every ``phi``."""
     U = _observable_basis(A, C)
-    a, c = U.T @ A @ U, C @ U
-    T, Ti = U.T, U
-    if a.shape[0]:
-        Wo = sla.solve_continuous_lyapunov(a.T, -c.T @ c)
-        Wo = (Wo + Wo.T) / 2
-        ev = np.linalg.eigvalsh(Wo)
-        if ev[0] > 1e-12 * ev[-1]:
-            R = np.linalg.cholesky(Wo).T  # Wo = R^T R
-            Ri = sla.solve_triangular(R, np.eye(R.shape[0]))
-            a, c, T, Ti = R @ a @ Ri, c @ Ri, R @ T, Ti @ Ri
-    return _Channel(a, c, T @ B0, np.einsum("ij,pjk->pik", T, Bt), D0, Dt)
+    return _Channel(U.T @ A @ U, C @ U, U.T @ B0, np.einsum("ji,pjk->pik", U, Bt), D0, Dt)
+
+
+def _kyp_channel(ch: _Channel) -> _Channel:
+    """The channel for the KYP program: weakly observable directions dropped, output-normal coordinates.
+
+    The observability Gramian ``Wo`` of ``(C, A)`` measures how much each state
+    direction shows in the output. Directions with eigenvalue below
+    ``KYP_TRUNCATION * max`` are observable in exact arithmetic but so weakly
+    that the KYP variables become unbounded along them and the interior-point
+    solver fails; they are projected out (an output perturbation of relative
+    size about ``sqrt(KYP_TRUNCATION)``). In the remaining coordinates ``Wo = I``.
+    Only the KYP solve uses this channel: the returned gains are verified, and
+    the lower bound computed, on the exact channel.
+    """
+    if ch.order == 0:
+        return ch
+    Wo = sla.solve_continuous_lyapunov(ch.A.T, -ch.C.T @ ch.C)
+    ev, V = np.linalg.eigh((Wo + Wo.T) / 2)
+    Vr = V[:, ev > KYP_TRUNCATION * ev[-1]]
+    a, c = Vr.T @ ch.A @ Vr, ch.C @ Vr
+    Wr = sla.solve_continuous_lyapunov(a.T, -c.T @ c)
+    R = np.linalg.cholesky((Wr + Wr.T) / 2).T  # Wr = R^T R
+    Ri = sla.solve_triangular(R, np.eye(R.shape[0]))
+    T = R @ Vr.T
+    return _Channel(R @ a @ Ri, c @ Ri, T @ ch.B0, np.einsum("ij,pjk->pik", T, ch.Bt), ch.D0, ch.Dt)
 
 
 def _whitening(ch1: _Channel, ch2: _Channel) -> Matrix:
@@ -352,40 +387,116 @@ def _gains(theta: NDArray[np.float64], n: int, m: int, q2: int) -> tuple[Matrix,
 
 
 # --------------------------------------------------------------------------------------------
-# Convex programs (cvxpy + Clarabel, imported lazily).
+# Convex programs: Clarabel, called directly (imported lazily; no modelling layer).
 # --------------------------------------------------------------------------------------------
 
 _OK = ("optimal", "optimal_inaccurate")
 _INFEASIBLE = ("infeasible", "infeasible_inaccurate")
+_STATUS = {"Solved": "optimal", "AlmostSolved": "optimal_inaccurate", "PrimalInfeasible": "infeasible",
+           "AlmostPrimalInfeasible": "infeasible_inaccurate", "DualInfeasible": "unbounded",
+           "AlmostDualInfeasible": "unbounded_inaccurate"}
 
 
-def _affine(cp: Any, M0: NDArray[Any], Mt: NDArray[Any], x: Any, offset: int = 0) -> Any:
-    """cvxpy expression ``M0 + sum_i x[offset + i] Mt[i]`` (real arrays)."""
-    if Mt.shape[0] == 0:
-        return cp.Constant(M0)
-    flat = Mt.reshape(Mt.shape[0], -1).T
-    xs = x[offset: offset + Mt.shape[0]] if offset or Mt.shape[0] != x.shape[0] else x
-    return M0 + cp.reshape(flat @ xs, M0.shape, order="C")
+@functools.lru_cache(maxsize=64)
+def _triu(k: int) -> tuple[NDArray[np.intp], NDArray[np.intp], NDArray[np.float64]]:
+    """Clarabel's ``PSDTriangleConeT`` order: upper triangle by columns, off-diagonals scaled by sqrt(2)."""
+    I = np.array([i for j in range(k) for i in range(j + 1)], dtype=np.intp)
+    J = np.array([j for j in range(k) for i in range(j + 1)], dtype=np.intp)
+    return I, J, np.where(I == J, 1.0, np.sqrt(2.0))
 
 
-def _sym(E: Any) -> Any:
-    return (E + E.T) / 2
+def _svec(S: NDArray[np.float64]) -> NDArray[np.float64]:
+    """``(..., k, k)`` symmetric -> ``(..., k(k+1)/2)``."""
+    I, J, sc = _triu(S.shape[-1])
+    return S[..., I, J] * sc
 
 
-def _solve(cp: Any, prob: Any, tol: float = SOLVER_TOL) -> str:
-    """Solve with Clarabel; loosen the tolerance if the tight solve fails numerically."""
+def _smat(v: NDArray[np.float64], k: int) -> NDArray[np.float64]:
+    I, J, sc = _triu(k)
+    Z = np.zeros((k, k))
+    Z[I, J] = v / sc
+    Z[J, I] = v / sc
+    return Z
+
+
+def _symmetric_basis(N: int) -> NDArray[np.float64]:
+    """Basis ``E_k`` of the symmetric ``N x N`` matrices, one per upper-triangle entry."""
+    I, J = np.triu_indices(N)
+    E = np.zeros((I.size, N, N))
+    E[np.arange(I.size), I, J] = 1.0
+    E[np.arange(I.size), J, I] = 1.0
+    return E
+
+
+@dataclass
+class _Cone:
+    """Rows ``s = F0 + Fx x`` in one cone (Clarabel's ``A x + s = b`` with ``A = -Fx``, ``b = F0``).
+
+    ``kind`` is ``"eq"`` (zero cone), ``"nonneg"``, ``"soc"`` or ``"psd"`` (``k x k``, svec form).
+    """
+
+    kind: str
+    F0: NDArray[np.float64]
+    Fx: Any  # scipy.sparse (len, nvar)
+    k: int
+
+
+def _cone(kind: str, S0: NDArray[np.float64], Sx: NDArray[np.float64], cols: Any, nvar: int) -> _Cone:
+    """The cone rows of ``S0 + sum_i x[cols[i]] Sx[i]`` (a symmetric matrix for ``"psd"``, else a vector)."""
+    import scipy.sparse as sp
+
+    cols = np.asarray(cols, dtype=int)
+    if kind == "psd":
+        k = S0.shape[0]
+        F0 = _svec((S0 + S0.T) / 2)
+        G = _svec((Sx + np.swapaxes(Sx, 1, 2)) / 2).reshape(len(cols), -1).T
+    else:
+        k = S0.size
+        F0 = S0.ravel().astype(float)
+        G = Sx.reshape(len(cols), -1).T
+    G = sp.coo_matrix(G)
+    Fx = sp.csc_matrix((G.data, (G.row, cols[G.col])), shape=(F0.size, nvar))
+    return _Cone(kind, F0, Fx, k)
+
+
+def _conic_solve(c: NDArray[np.float64], cones: list[_Cone], tol: float = SOLVER_TOL
+                 ) -> tuple[str, NDArray[np.float64] | None, list[NDArray[np.float64]]]:
+    """``min c'x`` s.t. every cone; returns the status, ``x`` and the multipliers.
+
+    The multipliers ``Z_j`` (matrices for PSD cones) satisfy ``c = sum_j Fx_j^T z_j`` at
+    optimality, so ``c'x - sum_j <Z_j, S_j(x)>`` is a constant: the Lagrangian used
+    by the certificate. The tight tolerance is loosened if the solver stalls.
+    """
+    import clarabel
+    import scipy.sparse as sp
+
+    nvar = c.size
+    A = -sp.vstack([k.Fx for k in cones]).tocsc()
+    b = np.concatenate([k.F0 for k in cones])
+    make = {"eq": clarabel.ZeroConeT, "nonneg": clarabel.NonnegativeConeT, "soc": clarabel.SecondOrderConeT,
+            "psd": clarabel.PSDTriangleConeT}
+    kcones = [make[k.kind](k.k if k.kind == "psd" else k.F0.size) for k in cones]
+    P = sp.csc_matrix((nvar, nvar))
+    status, sol = "solver_error", None
     for t in (tol, 1e-8, 1e-7):
-        try:
-            with warnings.catch_warnings():
-                # "Solution may be inaccurate": the status says so and every result is verified.
-                warnings.filterwarnings("ignore", message="Solution may be inaccurate", category=UserWarning)
-                prob.solve(solver="CLARABEL", tol_gap_abs=t, tol_gap_rel=t, tol_feas=t,
-                           tol_ktratio=min(1e-6, t), max_iter=300)
-        except cp.error.SolverError:
-            continue
-        if prob.status in _OK or prob.status in _INFEASIBLE:
-            return prob.status
-    return prob.status or "solver_error"
+        st = clarabel.DefaultSettings()
+        st.verbose = False
+        st.tol_gap_abs = st.tol_gap_rel = st.tol_feas = t
+        st.tol_ktratio = min(1e-6, t)
+        st.max_iter = 300
+        sol = clarabel.DefaultSolver(P, np.asarray(c, dtype=float), A, b, kcones, st).solve()
+        status = _STATUS.get(str(sol.status), "solver_error")
+        if status in _OK or status in _INFEASIBLE:
+            break
+    if status not in _OK or sol is None:
+        return status, None, []
+    z = np.asarray(sol.z, dtype=float)
+    duals, off = [], 0
+    for k in cones:
+        zk = z[off: off + k.F0.size]
+        off += k.F0.size
+        duals.append(_smat(zk, k.k) if k.kind == "psd" else zk)
+    return status, np.asarray(sol.x, dtype=float), duals
 
 
 @dataclass
@@ -396,51 +507,78 @@ class _KYPSolution:
     Q2: Matrix | None
 
 
-def _solve_kyp(ch1: _Channel, ch2: _Channel, osp: float = 0.0) -> _KYPSolution:
-    """min gamma s.t. dual bounded-real LMI (z1) and dual positive-real LMI (z2), optionally OSP-tightened."""
-    import cvxpy as cp
+def _lyapunov_terms(A: Matrix, E: NDArray[np.float64]) -> NDArray[np.float64]:
+    """``A E_k + E_k A^T`` for a stack of symmetric ``E_k``."""
+    AE = np.einsum("ij,kjl->kil", A, E)
+    return AE + np.swapaxes(AE, 1, 2)
 
-    pphi = ch1.Bt.shape[0]
+
+def _solve_kyp(ch1: _Channel, ch2: _Channel, osp: float = 0.0) -> _KYPSolution:
+    """min gamma s.t. the dual bounded-real LMI (z1) and the dual positive-real LMI (z2).
+
+    Variables ``x = [gamma; phi; Q1 (upper triangle); Q2 (upper triangle)]``. With
+    ``osp > 0`` the positive-real part is tightened to output-strict passivity,
+    ``[[A Q2 + Q2 A^T, B2], [B2^T, -I/osp]] <= 0`` (``T + T^H >= osp T T^H``).
+    """
+    p = ch1.Bt.shape[0]
     q2, q3 = ch1.B0.shape[1], ch1.C.shape[0]
     N1, N2 = ch1.order, ch2.order
-    phi = cp.Variable(pphi)
-    g = cp.Variable()
-    cons = []
-    if N1:
-        Q1 = cp.Variable((N1, N1), symmetric=True)
-        b1 = _affine(cp, ch1.B0, ch1.Bt, phi)
-        d1 = _affine(cp, ch1.D0, ch1.Dt, phi)
-        L1 = cp.bmat([
-            [ch1.A @ Q1 + Q1 @ ch1.A.T, b1, Q1 @ ch1.C.T],
-            [b1.T, -g * np.eye(q2), d1.T],
-            [ch1.C @ Q1, d1, -g * np.eye(q3)],
-        ])
-        cons.append(_sym(L1) << 0)
-    else:
-        d1 = _affine(cp, ch1.D0, ch1.Dt, phi)
-        cons.append(cp.sigma_max(d1) <= g)
-    Q2v = None
+    E1, E2 = _symmetric_basis(N1), _symmetric_basis(N2)
+    o1 = 1 + p
+    o2 = o1 + E1.shape[0]
+    nvar = o2 + E2.shape[0]
+    gcol, pcols = [0], np.arange(1, 1 + p)
+    c1cols, c2cols = np.arange(o1, o2), np.arange(o2, nvar)
+    cones = []
+    # -L1 >= 0, L1 = [[A Q1 + Q1 A^T, B1, Q1 C^T], [B1^T, -g I, D1^T], [C Q1, D1, -g I]].
+    K = N1 + q2 + q3
+    sb, sd = slice(N1, N1 + q2), slice(N1 + q2, K)
+
+    def frame(n: int) -> NDArray[np.float64]:
+        return np.zeros((n, K, K))
+
+    S0 = np.zeros((K, K))
+    S0[:N1, sb], S0[sb, :N1] = ch1.B0, ch1.B0.T
+    S0[sd, sb], S0[sb, sd] = ch1.D0, ch1.D0.T
+    Sg = frame(1)
+    Sg[0, sb, sb] = -np.eye(q2)
+    Sg[0, sd, sd] = -np.eye(q3)
+    Sp = frame(p)
+    Sp[:, :N1, sb], Sp[:, sb, :N1] = ch1.Bt, np.swapaxes(ch1.Bt, 1, 2)
+    Sp[:, sd, sb], Sp[:, sb, sd] = ch1.Dt, np.swapaxes(ch1.Dt, 1, 2)
+    Sq = frame(E1.shape[0])
+    Sq[:, :N1, :N1] = _lyapunov_terms(ch1.A, E1)
+    ECt = E1 @ ch1.C.T
+    Sq[:, :N1, sd], Sq[:, sd, :N1] = ECt, np.swapaxes(ECt, 1, 2)
+    cones.append(_cone("psd", -S0, -np.concatenate([Sg, Sp, Sq]), np.r_[gcol, pcols, c1cols], nvar))
     if N2:
-        Q2v = cp.Variable((N2, N2), symmetric=True)
-        b2 = _affine(cp, ch2.B0, ch2.Bt, phi)
-        L2 = ch2.A @ Q2v + Q2v @ ch2.A.T
-        cons.append(Q2v @ ch2.C.T == b2)
+        # Q2 C^T - B2(phi) = 0  (the positive-real LMI with D + D^T = 0).
+        cones.append(_cone("eq", -ch2.B0, np.concatenate([-ch2.Bt, E2 @ ch2.C.T]), np.r_[pcols, c2cols], nvar))
+        L2 = _lyapunov_terms(ch2.A, E2)
         V = _dc_face(ch2)
         W = np.eye(N2) if V is None else sla.null_space(V.T)
         if V is not None:
-            cons.append(L2 @ V == 0)
+            cones.append(_cone("eq", np.zeros((N2, V.shape[1])), L2 @ V, c2cols, nvar))
         if W.shape[1]:
-            L2w = W.T @ L2 @ W
+            L2w = np.einsum("ia,kij,jb->kab", W, L2, W)
             if osp > 0:
-                cons.append(_sym(cp.bmat([[L2w, W.T @ b2], [b2.T @ W, -(1.0 / osp) * np.eye(q2)]])) << 0)
+                kw = W.shape[1]
+                WB0, WBt = W.T @ ch2.B0, np.einsum("ia,kiq->kaq", W, ch2.Bt)
+                T0 = np.block([[np.zeros((kw, kw)), WB0], [WB0.T, -np.eye(q2) / osp]])
+                Tp = np.zeros((p, kw + q2, kw + q2))
+                Tp[:, :kw, kw:], Tp[:, kw:, :kw] = WBt, np.swapaxes(WBt, 1, 2)
+                Tq = np.zeros((E2.shape[0], kw + q2, kw + q2))
+                Tq[:, :kw, :kw] = L2w
+                cones.append(_cone("psd", -T0, -np.concatenate([Tp, Tq]), np.r_[pcols, c2cols], nvar))
             else:
-                cons.append(_sym(L2w) << 0)
-    prob = cp.Problem(cp.Minimize(g), cons)
-    status = _solve(cp, prob)
-    if status not in _OK:
+                cones.append(_cone("psd", np.zeros(L2w.shape[1:]), -L2w, c2cols, nvar))
+    c = np.zeros(nvar)
+    c[0] = 1.0
+    status, x, _ = _conic_solve(c, cones)
+    if x is None:
         return _KYPSolution(status, None, np.nan, None)
-    return _KYPSolution(status, np.asarray(phi.value, dtype=float).ravel(), float(g.value),
-                        None if Q2v is None else np.asarray(Q2v.value, dtype=float))
+    Q2 = np.tensordot(x[o2:], E2, 1) if N2 else None
+    return _KYPSolution(status, x[1:1 + p], float(x[0]), Q2)
 
 
 def _dc_null(ch2: _Channel) -> Matrix | None:
@@ -516,21 +654,30 @@ def _best_margin_kyp(ch2: _Channel) -> tuple[float, NDArray[np.float64] | None]:
 
     ``T - (mu/2) I`` is positive real iff
     ``[[AQ + QA^T, B - QC^T], [B^T - CQ, mu I]] <= 0``; ``mu <= 0`` because ``T`` is strictly proper.
+    Variables ``x = [mu; phi; Q (upper triangle)]``.
     """
-    import cvxpy as cp
-
-    pphi = ch2.Bt.shape[0]
+    p = ch2.Bt.shape[0]
     q2, N2 = ch2.B0.shape[1], ch2.order
-    phi = cp.Variable(pphi)
-    mu = cp.Variable()
-    Q = cp.Variable((N2, N2), symmetric=True)
-    b2 = _affine(cp, ch2.B0, ch2.Bt, phi)
-    L = cp.bmat([[ch2.A @ Q + Q @ ch2.A.T, b2 - Q @ ch2.C.T], [b2.T - ch2.C @ Q, mu * np.eye(q2)]])
-    prob = cp.Problem(cp.Maximize(mu), [_sym(L) << 0])
-    status = _solve(cp, prob, 1e-9)
-    if status not in _OK:
+    E = _symmetric_basis(N2)
+    nvar = 1 + p + E.shape[0]
+    K = N2 + q2
+    S0 = np.zeros((K, K))
+    S0[:N2, N2:], S0[N2:, :N2] = ch2.B0, ch2.B0.T
+    Sm = np.zeros((1, K, K))
+    Sm[0, N2:, N2:] = np.eye(q2)
+    Sp = np.zeros((p, K, K))
+    Sp[:, :N2, N2:], Sp[:, N2:, :N2] = ch2.Bt, np.swapaxes(ch2.Bt, 1, 2)
+    Sq = np.zeros((E.shape[0], K, K))
+    Sq[:, :N2, :N2] = _lyapunov_terms(ch2.A, E)
+    ECt = E @ ch2.C.T
+    Sq[:, :N2, N2:], Sq[:, N2:, :N2] = -ECt, -np.swapaxes(ECt, 1, 2)
+    cone = _cone("psd", -S0, -np.concatenate([Sm, Sp, Sq]), np.arange(nvar), nvar)
+    c = np.zeros(nvar)
+    c[0] = -1.0
+    status, x, _ = _conic_solve(c, [cone], 1e-9)
+    if x is None:
         return -np.inf, None
-    return float(mu.value), np.asarray(phi.value, dtype=float).ravel()
+    return float(x[0]), x[1:1 + p]
 
 
 def _project_equality(ch2: _Channel, phi: NDArray[np.float64], Q2: Matrix) -> NDArray[np.float64]:
@@ -673,14 +820,14 @@ def _cone_slack(kind: str, S: NDArray[np.float64]) -> float:
     return -float(np.abs(S).max(initial=0.0))
 
 
-def _prepare_passivity(blocks: list[_Block]) -> tuple[list[_Block], float, str]:
+def _prepare_passivity(blocks: list[_Block]) -> tuple[list[_Block], float, str, float]:
     """Drop the blocks that do not depend on the variables and scale the others to unit size.
 
     A block is constant when its variable part is at rounding level against the
     largest block of the family (``T_z2w2(0) = 0`` for every gain in the
     paper's example: velocity over force vanishes at DC). A constant block that
-    is not in its cone makes (14) infeasible; its slack and tag are returned
-    (``inf`` and ``""`` otherwise).
+    is not in its cone makes (14) infeasible; the worst such slack and its tag
+    are returned (``inf`` and ``""`` otherwise), with the reference size.
     """
     ref = max((_size(b) for b in blocks), default=0.0)
     kept, worst, where = [], np.inf, ""
@@ -692,7 +839,7 @@ def _prepare_passivity(blocks: list[_Block]) -> tuple[list[_Block], float, str]:
             continue
         c = 1.0 / _size(b)
         kept.append(_Block(b.S0 * c, b.St * c, b.Sphi * c, b.kind, b.tag))
-    return kept, worst, where
+    return kept, worst, where, ref
 
 
 @dataclass
@@ -704,38 +851,18 @@ class _SampledSolution:
 
 
 def _solve_sampled(blocks: list[_Block], pphi: int, bound_t: bool = False) -> _SampledSolution:
-    """min t over x = [t; phi] s.t. every block in its cone."""
-    import cvxpy as cp
-
-    x = cp.Variable(1 + pphi)
-    cons = []
-    for b in blocks:
-        E = b.S0 + x[0] * b.St + _affine(cp, np.zeros_like(b.S0), b.Sphi, x, offset=1)
-        if b.kind == "psd":
-            cons.append(_sym(E) >> 0)
-        elif b.kind == "soc":
-            cons.append(cp.SOC(E[0], E[1:]))
-        elif b.kind == "nonneg":
-            cons.append(E >= 0)
-        else:
-            cons.append(E == 0)
-    if bound_t:  # a feasibility problem (no norm block): keep t bounded
-        cons.append(x[0] >= 0)
-    prob = cp.Problem(cp.Minimize(x[0]), cons)
-    status = _solve(cp, prob)
-    if status not in _OK:
+    """min t over x = [t; phi] s.t. every block in its cone (``bound_t``: also ``t >= 0``)."""
+    nvar = 1 + pphi
+    cols = np.arange(nvar)
+    cones = [_cone(b.kind, b.S0, np.concatenate([b.St[None], b.Sphi]), cols, nvar) for b in blocks]
+    if bound_t:
+        cones.append(_cone("nonneg", np.zeros(1), np.ones((1, 1)), [0], nvar))
+    c = np.zeros(nvar)
+    c[0] = 1.0
+    status, x, duals = _conic_solve(c, cones)
+    if x is None:
         return _SampledSolution(status, np.nan, None, [None] * len(blocks))
-    duals: list[NDArray[np.float64] | None] = []
-    for c, b in zip(cons, blocks):
-        d = c.dual_value
-        if d is None:
-            duals.append(None)
-        elif b.kind == "soc":
-            duals.append(np.concatenate([np.ravel(np.asarray(v, dtype=float)) for v in d]))
-        else:
-            duals.append(np.asarray(d, dtype=float).reshape(b.S0.shape))
-    xv = np.asarray(x.value, dtype=float).ravel()
-    return _SampledSolution(status, float(xv[0]), xv[1:], duals)
+    return _SampledSolution(status, float(x[0]), x[1:], list(duals[: len(blocks)]))
 
 
 def _project_cone(kind: str, Z: NDArray[np.float64]) -> NDArray[np.float64]:
@@ -788,9 +915,8 @@ def _dual_residual(blocks: list[_Block], Zs: list[NDArray[np.float64]], pphi: in
     res = np.zeros(1 + pphi)
     res[0] = 1.0
     for b, Z in zip(blocks, Zs):
-        sgn = 1.0 if b.kind == "eq" else -1.0
-        res[0] += sgn * float(np.sum(Z * b.St))
-        res[1:] += sgn * np.tensordot(b.Sphi, Z, Z.ndim)
+        res[0] -= float(np.sum(Z * b.St))
+        res[1:] -= np.tensordot(b.Sphi, Z, Z.ndim)
     return res
 
 
@@ -813,9 +939,8 @@ def _refine_duals(blocks: list[_Block], duals: list[Any], pphi: int, weights: ND
         res = weights * _dual_residual(blocks, Zs, pphi)
         cols, where = [], []
         for j, (b, Z) in enumerate(zip(blocks, Zs)):
-            sgn = 1.0 if b.kind == "eq" else -1.0
             for E in _correction_directions(b.kind, Z, 1e-9 * max(lam, 1e-300)):
-                cols.append(sgn * np.r_[np.sum(E * b.St), np.tensordot(b.Sphi, E, E.ndim)])
+                cols.append(-np.r_[np.sum(E * b.St), np.tensordot(b.Sphi, E, E.ndim)])
                 where.append((j, E))
         if not cols:
             break
@@ -834,9 +959,9 @@ def _dual_bound(blocks: list[_Block], duals: list[Any], phi_hat: NDArray[np.floa
                 norm_freqs: list[float], ch1: _Channel) -> float:
     """A valid lower bound on (14) from any multipliers of the sampled relaxation (weak duality).
 
-    With ``Z_j`` the multipliers in their (self-dual) cones and ``Lambda`` those
-    of the equalities, ``L(t, phi) = t - sum <Z_j, S_j> + sum <Lambda, E>`` is an
-    affine minorant of ``t`` on the feasible set of (14):
+    With ``Z_j`` the multipliers, in their (self-dual) cones or free for the
+    equalities, ``L(t, phi) = t - sum_j <Z_j, S_j(t, phi)>`` is an affine minorant of
+    ``t`` on the feasible set of (14) (each term is >= 0 there, or = 0):
     ``p* >= l0 + l_t t* + l_phi . phi*``. The optimum ``(t*, phi*)`` satisfies
     ``0 <= t* <= gamma_hat`` and ``||T1(j w_k; phi*) - T1(j w_k; phi_hat)||_F <= 2 sqrt(r) gamma_hat``
     at every sampled frequency, which bounds ``||phi* - phi_hat||`` through the
@@ -862,7 +987,7 @@ def _dual_bound(blocks: list[_Block], duals: list[Any], phi_hat: NDArray[np.floa
         radius = 2.0 * gamma_hat * np.sqrt(r * len(norm_freqs)) / s[-1]
     weights = np.r_[gamma_hat, np.full(pphi, max(radius, 1.0))]
     Zs = _refine_duals(blocks, duals, pphi, weights)
-    l0 = sum((1.0 if b.kind == "eq" else -1.0) * float(np.sum(Z * b.S0)) for b, Z in zip(blocks, Zs))
+    l0 = -sum(float(np.sum(Z * b.S0)) for b, Z in zip(blocks, Zs))
     res = _dual_residual(blocks, Zs, pphi)
     lt, lphi = float(res[0]), res[1:]
     return float(l0 + min(0.0, lt * gamma_hat) + lphi @ phi_hat - np.linalg.norm(lphi) * radius)
@@ -882,30 +1007,32 @@ def _frequency_grid(ch1: _Channel, ch2: _Channel, num: int) -> NDArray[np.float6
 
 
 def _local_extrema(f: Any, grid: NDArray[np.float64], maximize: bool, keep: Any) -> list[float]:
-    """Grid local extrema of ``f`` that pass ``keep(value)``, refined by golden-section search."""
-    vals = np.array([f(w) for w in grid])
+    """Grid local extrema of ``f`` (vectorized over frequencies) that pass ``keep``, refined by zooming.
+
+    Each extremum is bracketed by its grid neighbours and refined by three rounds
+    of a 17-point log-spaced sub-grid around the best point (the bracket shrinks
+    eightfold per round).
+    """
+    vals = f(grid)
     sgn = 1.0 if maximize else -1.0
     out = []
     for i in range(len(grid)):
         left = vals[i - 1] if i > 0 else -np.inf * sgn
         right = vals[i + 1] if i + 1 < len(grid) else -np.inf * sgn
-        if sgn * vals[i] >= sgn * left and sgn * vals[i] >= sgn * right and keep(vals[i]):
-            lo, hi = np.log(grid[max(i - 1, 0)]), np.log(grid[min(i + 1, len(grid) - 1)])
-            g = lambda u: -sgn * f(np.exp(u))  # noqa: E731
-            golden = (np.sqrt(5) - 1) / 2
-            a, b = lo, hi
-            c, d = b - golden * (b - a), a + golden * (b - a)
-            fc, fd = g(c), g(d)
-            for _ in range(40):
-                if fc < fd:
-                    b, d, fd = d, c, fc
-                    c = b - golden * (b - a)
-                    fc = g(c)
-                else:
-                    a, c, fc = c, d, fd
-                    d = a + golden * (b - a)
-                    fd = g(d)
-            out.append(float(np.exp((a + b) / 2)))
+        if not (sgn * vals[i] >= sgn * left and sgn * vals[i] >= sgn * right and keep(vals[i])):
+            continue
+        lo, hi = np.log(grid[max(i - 1, 0)]), np.log(grid[min(i + 1, len(grid) - 1)])
+        best = np.log(grid[i])
+        for _ in range(3):
+            u = np.linspace(lo, hi, 17)
+            v = sgn * f(np.exp(u))
+            k = int(np.argmax(v))
+            best = u[k]
+            step = u[1] - u[0]
+            lo, hi = u[max(k - 1, 0)], u[min(k + 1, 16)]
+            if step == 0:
+                break
+        out.append(float(np.exp(best)))
     return out
 
 
@@ -941,21 +1068,32 @@ def _evaluate(problem: AdmittanceProblem, F: Matrix, theta: NDArray[np.float64])
 def _model_matching_bound(problem: AdmittanceProblem, F: Matrix, freqs: list[float]) -> float:
     """``max_w ||(I - P_H1(jw)) G1(jw)||_2``: exact optimum of the relaxation with V(jw) unstructured."""
     P, Dm = problem.plant, problem.desired
-    n, m = P.n, P.m
+    n, m, q2 = P.n, P.m, P.q2
+    ws = np.array([w for w in freqs if np.isfinite(w)], dtype=float)
+    if ws.size == 0:
+        return 0.0
     Af, Cf = P.A + P.B3 @ F, P.C1 + P.D13 @ F
-    best = 0.0
-    for w in freqs:
-        if not np.isfinite(w):
-            continue
-        s = 1j * w
-        X = np.linalg.solve(s * np.eye(n) - Af, np.hstack([P.B2, P.B3]))
-        Xd = np.linalg.solve(s * np.eye(n) - Dm.Ad, Dm.Bd)
-        G1 = Cf @ X[:, : P.q2] - P.C1 @ Xd
-        H1 = Cf @ X[:, P.q2:] + P.D13
-        U = np.linalg.svd(H1, full_matrices=False)[0][:, :m]
-        R = G1 - U @ (U.conj().T @ G1)
-        best = max(best, float(np.linalg.norm(R, 2)))
-    return best
+    s = 1j * ws[:, None, None] * np.eye(n)
+    X = np.linalg.solve(s - Af, np.broadcast_to(np.hstack([P.B2, P.B3]).astype(complex), (ws.size, n, q2 + m)))
+    Xd = np.linalg.solve(s - Dm.Ad, np.broadcast_to(Dm.Bd.astype(complex), (ws.size, n, q2)))
+    G1 = Cf @ X[:, :, :q2] - P.C1 @ Xd
+    H1 = Cf @ X[:, :, q2:] + P.D13
+    U = np.linalg.svd(H1, full_matrices=False)[0][:, :, :m]
+    R = G1 - U @ (np.conj(np.swapaxes(U, 1, 2)) @ G1)
+    return float(np.linalg.svd(R, compute_uv=False)[:, 0].max())
+
+
+def _gain(ch: _Channel, phi: NDArray[np.float64]) -> Any:
+    """``w -> sigma_max(T(j w))``, vectorized."""
+    return lambda ws: np.linalg.svd(ch.values(ws, phi), compute_uv=False)[:, 0]
+
+
+def _hermitian_min(ch: _Channel, phi: NDArray[np.float64]) -> Any:
+    """``w -> lambda_min(T(j w) + T(j w)^H)``, vectorized."""
+    def f(ws: NDArray[np.float64]) -> NDArray[np.float64]:
+        T = ch.values(ws, phi)
+        return np.linalg.eigvalsh(T + np.conj(np.swapaxes(T, 1, 2)))[:, 0]
+    return f
 
 
 def _certify(problem: AdmittanceProblem, F: Matrix, ch1: _Channel, ch2: _Channel,
@@ -964,25 +1102,31 @@ def _certify(problem: AdmittanceProblem, F: Matrix, ch1: _Channel, ch2: _Channel
     """Certified lower bound on (14) and its source."""
     grid = _frequency_grid(ch1, ch2, 160)
     gamma_hat = ev.hinf
-
-    def n1(w: float) -> float:
-        M0, Mt = ch1.response(w)
-        return float(np.linalg.norm(M0 + np.tensordot(phi_hat, Mt, 1), 2))
-
-    def l2(w: float) -> float:
-        M0, Mt = ch2.response(w)
-        M = M0 + np.tensordot(phi_hat, Mt, 1)
-        return float(np.linalg.eigvalsh(M + M.conj().T)[0])
-
-    peaks = _local_extrema(n1, grid, True, lambda v: v >= (1 - 1e-2) * gamma_hat)
-    scale2 = max(abs(l2(w)) for w in grid[::8]) or 1.0
+    l2 = _hermitian_min(ch2, phi_hat)
+    g1 = _gain(ch1, phi_hat)
+    peaks = _local_extrema(g1, grid, True, lambda v: v >= (1 - 1e-2) * gamma_hat)
+    # Cross-check of the exact norm: no sampled gain may exceed it.
+    wk = np.array([*grid, *peaks])
+    gk = g1(wk)
+    if gk.max() > gamma_hat * (1 + 1e-7):
+        k = int(np.argmax(gk))
+        raise VerificationError(
+            f"hinf_norm returned {gamma_hat:.12g} for T_z1w2 but sigma_max(T_z1w2(jw)) = {gk[k]:.12g} at "
+            f"w = {wk[k]:.6g} rad/s: the exact norm missed the peak, so the design cannot be certified")
+    scale2 = float(np.abs(l2(grid[::8])).max()) or 1.0
     valleys = _local_extrema(l2, grid, False, lambda v: v <= 1e-3 * scale2)
     coarse = list(np.logspace(np.log10(grid[0]), np.log10(grid[-1]), 12))
-    norm_freqs = _distinct([0.0, np.inf, *peaks, *coarse, *extra_norm, ev.peak])
-    pass_freqs = [w for w in _distinct([0.0, *valleys, *coarse[::2], *extra_pass, ev.passivity.frequency])
+    # Neighbours of each active frequency make the relaxation insensitive to where exactly the
+    # returned gains touch their constraints (flat extrema move with the gains).
+    halo = [w * f for w in (*peaks, *valleys) for f in (1 - 1e-2, 1 - 1e-3, 1 + 1e-3, 1 + 1e-2)]
+    norm_freqs = _distinct([0.0, np.inf, *peaks, *coarse, *extra_norm, ev.peak,
+                            *[w * f for w in peaks for f in (1 - 1e-2, 1 - 1e-3, 1 + 1e-3, 1 + 1e-2)]])
+    pass_freqs = [w for w in _distinct([0.0, *valleys, *coarse[::2], *extra_pass, ev.passivity.frequency, *halo])
                   if np.isfinite(w)]
 
     lb_mm = _model_matching_bound(problem, F, norm_freqs + list(grid))
+    if lb_mm >= gamma_hat * (1 - 1e-10):
+        return lb_mm, "model matching"  # already tight to rounding: the sampled relaxation cannot improve it
     blocks = [_norm_block(ch1, w) for w in norm_freqs]
     pblocks = ([_passivity_block(ch2, w, 0.0) for w in pass_freqs] + _asymptotic_blocks(ch2, 0.0)
                + _dc_blocks(ch2))
@@ -1021,11 +1165,15 @@ def _validate(problem: AdmittanceProblem, F: ArrayLike, method: str) -> Matrix:
     return F
 
 
-def _infeasible(margin: float, Fd: Matrix | None, Fw2: Matrix | None, how: str) -> InfeasibleError:
+def _infeasible(margin: float, Fd: Matrix | None, Fw2: Matrix | None, how: str,
+                exact: bool = True) -> InfeasibleError:
+    """The error for an infeasible passivity constraint; ``margin`` (exact or an upper bound) is attached."""
+    value = "negative" if margin == 0 else f"{'' if exact else 'at most '}{margin:.6g} < 0"
     exc = InfeasibleError(
         "no feed-forward gains (Fd, Fw2) make T_z2w2 passive: the best achievable "
-        f"min_w lambda_min(T_z2w2 + T_z2w2^H) is {margin:.6g} < 0 ({how}). The feed-forward acts "
-        "only through B3; change the passivity output Cd, the actuation B3 or the feedback gain F")
+        f"min_w lambda_min(T_z2w2 + T_z2w2^H) is {value} ({how}). "
+        "The feed-forward acts only through B3; change the passivity output Cd, the actuation B3 or the "
+        "feedback gain F")
     exc.margin = margin  # type: ignore[attr-defined]
     exc.Fd, exc.Fw2 = Fd, Fw2  # type: ignore[attr-defined]
     return exc
@@ -1089,12 +1237,13 @@ def feedforward_design(
     F = _validate(problem, F, method)
     P = problem.plant
     ch1, ch2 = _lift(problem, F)
-    M = _whitening(ch1, ch2)
-    ch1, ch2 = ch1.reparametrize(M), ch2.reparametrize(M)
+    k1, k2 = _kyp_channel(ch1), _kyp_channel(ch2)
+    M = _whitening(k1, k2)
+    ch1, ch2, k1, k2 = (c.reparametrize(M) for c in (ch1, ch2, k1, k2))
     if method == "auto":
-        method = "kyp" if ch1.order + ch2.order <= AUTO_KYP_MAX_STATES else "cutting-plane"
+        method = "kyp" if k1.order + k2.order <= AUTO_KYP_MAX_STATES else "cutting-plane"
     if method == "kyp":
-        ev, phi, objective, tightened, note, iters = _design_kyp(problem, F, ch1, ch2, M)
+        ev, phi, objective, tightened, note, iters = _design_kyp(problem, F, k1, k2, ch2, M)
         extra_norm, extra_pass = [], []
         solver = "clarabel (KYP LMI)"
     else:
@@ -1120,16 +1269,12 @@ def feedforward_design(
 
 def _scale2(ch2: _Channel, phi: NDArray[np.float64]) -> float:
     """A size of ``T_z2w2``: the largest sampled gain."""
-    grid = _frequency_grid(ch2, ch2, 24)
-    vals = []
-    for w in grid:
-        M0, Mt = ch2.response(w)
-        vals.append(np.linalg.norm(M0 + np.tensordot(phi, Mt, 1), 2))
-    return float(max(max(vals), np.finfo(float).tiny))
+    return float(max(_gain(ch2, phi)(_frequency_grid(ch2, ch2, 24)).max(), np.finfo(float).tiny))
 
 
-def _design_kyp(problem: AdmittanceProblem, F: Matrix, ch1: _Channel, ch2: _Channel,
+def _design_kyp(problem: AdmittanceProblem, F: Matrix, ch1: _Channel, ch2: _Channel, exact2: _Channel,
                 M: Matrix) -> tuple[_Evaluation, NDArray[np.float64], float, bool, str, int]:
+    """The KYP program on the KYP channels, passivity restoration, infeasibility; ``exact2`` is the exact z2."""
     sol = _solve_kyp(ch1, ch2)
     iters = 1
     if sol.status not in _OK:
@@ -1137,7 +1282,7 @@ def _design_kyp(problem: AdmittanceProblem, F: Matrix, ch1: _Channel, ch2: _Chan
         iters += 1
         if phi_mu is not None:
             ev = _evaluate(problem, F, M @ phi_mu)
-            scale = _scale2(ch2, phi_mu)
+            scale = _scale2(exact2, phi_mu)
             if mu < -1e-7 * scale:
                 raise _infeasible(mu, ev.Fd, ev.Fw2, f"exact, by the KYP lemma; the exact test of the "
                                   f"best gains gives {ev.passivity.margin:.6g}")
@@ -1158,7 +1303,7 @@ def _design_kyp(problem: AdmittanceProblem, F: Matrix, ch1: _Channel, ch2: _Chan
             notes.append("restored by projecting (Q2, theta) onto the KYP equality Q2 C^T = B(theta)")
             return ev2, phi, sol.gamma, True, "; ".join(notes), iters
     # Restoration 2: tighten to output-strict passivity and re-solve.
-    scale = _scale2(ch2, sol.phi)
+    scale = _scale2(exact2, sol.phi)
     for kappa in OSP_LADDER:
         eps = kappa / scale
         s2 = _solve_kyp(ch1, ch2, osp=eps)
@@ -1171,7 +1316,7 @@ def _design_kyp(problem: AdmittanceProblem, F: Matrix, ch1: _Channel, ch2: _Chan
             notes.append(f"restored by tightening to output-strict passivity T + T^H >= eps T T^H with "
                          f"eps = {eps:.3g} (cost {ev2.hinf - ev.hinf:+.3g} in the norm)")
             return ev2, phi, s2.gamma, True, "; ".join(notes), iters
-    if _vanishing(ch2, sol.phi):
+    if _vanishing(exact2, sol.phi):
         raise VerificationError(_VANISHING)
     notes.append("tightening did not restore it")
     return ev, sol.phi, sol.gamma, True, "; ".join(notes), iters
@@ -1193,12 +1338,7 @@ def _vanishing(ch2: _Channel, phi: NDArray[np.float64]) -> bool:
 
 def _violations(ch2: _Channel, phi: NDArray[np.float64], grid: NDArray[np.float64], level: float) -> list[float]:
     """Local minima of ``lambda_min(T + T^H)`` on ``grid`` below ``-level``, refined (extra cuts)."""
-    def lam(w: float) -> float:
-        M0, Mt = ch2.response(w)
-        M = M0 + np.tensordot(phi, Mt, 1)
-        return float(np.linalg.eigvalsh(M + M.conj().T)[0])
-
-    return _local_extrema(lam, grid, False, lambda v: v < -level)
+    return _local_extrema(_hermitian_min(ch2, phi), grid, False, lambda v: v < -level)
 
 
 def _sampled_margin(ch2: _Channel, freqs: list[float]) -> float:
@@ -1242,9 +1382,13 @@ def _design_cutting_plane(problem: AdmittanceProblem, F: Matrix, ch1: _Channel, 
         pblocks = [_passivity_block(ch2, w, osp) for w in pass_freqs] + _asymptotic_blocks(ch2, osp)
         if osp == 0.0:
             pblocks += _dc_blocks(ch2)
-        kept, worst, where = _prepare_passivity(pblocks)
-        if worst < -1e-9:
-            raise _infeasible(worst, None, None, f"the constraint at {where} does not depend on the gains")
+        kept, worst, where, ref = _prepare_passivity(pblocks)
+        if worst < -1e-9 * ref:
+            # At a finite frequency the slack is lambda_min(T + T^H) itself; the limits at 0 and inf only
+            # say that the margin is negative.
+            finite = where.startswith("passivity@") and where not in ("passivity@inf", "passivity@0+")
+            raise _infeasible(worst if finite else 0.0, None, None,
+                              f"the constraint {where} does not depend on the gains and fails", exact=False)
         blocks = [_norm_block(ch1, w) for w in norm_freqs] + kept
         sol = _solve_sampled(blocks, pphi)
         iters += 1
@@ -1255,7 +1399,8 @@ def _design_cutting_plane(problem: AdmittanceProblem, F: Matrix, ch1: _Channel, 
                 continue
             mu = _sampled_margin(ch2, pass_freqs)
             if mu < 0.0:
-                raise _infeasible(mu, None, None, "an upper bound from the sampled passivity constraints")
+                raise _infeasible(mu, None, None, "from the sampled passivity constraints, a relaxation",
+                                  exact=False)
             raise NumericalError(f"the sampled program for (14) failed (status {sol.status!r}) although the "
                                  "sampled passivity constraints are feasible; try method='kyp'")
         if sol.status not in _OK or sol.phi is None:

@@ -23,14 +23,14 @@ state ``p = (-sI - A^T)^{-1} C^T v``, the equation ``Psi(s) u = 0`` reads
 
 so the frequencies where ``Psi(jw)`` is singular are the imaginary-axis
 generalized eigenvalues of this extended Hamiltonian pencil (Boyd, Balakrishnan
-& Kabamba 1989; Bruinsma & Steinbuch 1990, where ``Pi = diag(I, -g^2 I)``).
-The pencil needs no inverse of ``R'``, so strictly proper passivity problems
-(``D + D' = 0``) are handled as they are. When ``R'`` is well conditioned
-relative to its coupling, the ``u`` block is eliminated exactly (a Schur
-complement) and the ``2n x 2n`` Hamiltonian matrix is solved by the QR
-algorithm, which is about three times cheaper than QZ on the pencil; the
-eigenvalues are the same. The sign conventions are checked numerically by
-``tests/test_norms.py::test_pencil_eigenvalue_at_singular_frequency``.
+& Kabamba 1989; Bruinsma & Steinbuch 1990, where ``Pi = diag(I, -g^2 I)``); its
+other eigenvalues (modes of a stable ``A`` hidden from ``Psi`` and their mirror
+images) lie off the axis. The pencil needs no inverse of ``R'``, so strictly
+proper passivity problems (``D + D' = 0``) are handled as they are;
+:class:`CrossingSolver` eliminates ``u`` exactly when ``R'`` is well
+conditioned, which turns QZ on ``2n + m`` into QR on ``2n`` (about three times
+cheaper) with the same eigenvalues. The sign conventions are checked
+numerically by ``tests/test_norms.py::test_pencil_eigenvalue_at_singular_frequency``.
 
 :func:`maximize_on_axis` runs the level-set iteration on a pointwise value
 ``g(w)``: evaluate candidates, polish the best one (Brent), set the level just
@@ -39,11 +39,14 @@ crossings, and stop when there is no crossing or no midpoint exceeds the level.
 Between two consecutive true crossings ``g - level`` has one sign, so if
 ``sup g`` exceeded the level some midpoint would exceed it: the stop is a
 certificate that ``sup g < level``. Extra (spurious) crossings, such as the
-permanent ones of a zero of ``G`` at ``s = 0``, only add evaluations.
+permanent ones of a zero of ``G`` at ``s = 0``, only add evaluations. The
+certificate assumes ``g`` is evaluated where it is needed; a pointwise value
+marked unreliable (``nan``) is replaced by the quarter points of its interval.
 """
 
 from __future__ import annotations
 
+import cmath
 import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
@@ -51,7 +54,7 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.linalg as sla
 from numpy.typing import NDArray
-from scipy.linalg.lapack import ztrtrs
+from scipy.linalg.lapack import zgesdd, zheevd, ztrtrs
 
 from .._lti import SS
 
@@ -64,6 +67,9 @@ __all__ = [
     "brent_maximize",
     "maximize_on_axis",
     "balance",
+    "complex_schur",
+    "sigma_max",
+    "min_eig_hermitian_part",
 ]
 
 Matrix = NDArray[np.float64]
@@ -74,8 +80,38 @@ _EPS = float(np.finfo(float).eps)
 #: evaluation, a missed one could stop the iteration early.
 AXIS_RTOL = 1e-6
 #: Largest accepted amplification ``|Mzu| |R'^{-1}| |Muz| / |Mzz|`` for the
-#: Schur-complement route; above it the full pencil goes to QZ.
+#: Schur-complement route; above it the reciprocal system is tried, then QZ.
 ELIMINATION_LIMIT = 1e4
+
+
+def complex_schur(A: Matrix) -> tuple[NDArray[np.complex128], NDArray[np.complex128]]:
+    """Complex Schur form ``A = Z T Z^H`` via the real Schur form.
+
+    Each 2x2 block of the real Schur form is triangularized by one complex
+    Givens rotation built from an eigenvalue of the block (closed form), applied
+    to the rows and columns it touches. Same result as
+    :func:`scipy.linalg.rsf2csf`, without a LAPACK call per block, and about half
+    the cost of a complex Schur decomposition of ``A``.
+    """
+    Tr, Zr = sla.schur(A, output="real", check_finite=False)
+    T = Tr.astype(complex)
+    Z = Zr.astype(complex)
+    sub = np.flatnonzero(Tr.diagonal(-1) != 0.0)
+    for k in sub:  # each rotation touches rows and columns k, k+1 only
+        a, b, c, d = Tr[k, k], Tr[k, k + 1], Tr[k + 1, k], Tr[k + 1, k + 1]
+        half = 0.5 * (a - d)
+        mu = 0.5 * (a + d) + cmath.sqrt(half * half + b * c)  # an eigenvalue of the block
+        # v = (mu - d, c) is an eigenvector of the block; a unitary G with
+        # G^H e1 = v/|v| makes the rotated block upper triangular.
+        x, y = mu - d, c
+        r = math.hypot(abs(x), abs(y))
+        cg, sg = x / r, y / r
+        G = np.array([[cg.conjugate(), sg.conjugate()], [-sg, cg]])
+        T[k:k + 2, k:] = G @ T[k:k + 2, k:]
+        T[:k + 2, k:k + 2] = T[:k + 2, k:k + 2] @ G.conj().T
+        Z[:, k:k + 2] = Z[:, k:k + 2] @ G.conj().T
+        T[k + 1, k] = 0.0
+    return T, Z
 
 
 class FrequencyResponse:
@@ -97,9 +133,7 @@ class FrequencyResponse:
         self.D = D.astype(complex)
         self._dnorm = float(np.linalg.norm(D))
         if self.n:
-            # Real Schur then rsf2csf: about half the cost of a complex Schur of A.
-            T, Z = sla.schur(A, output="real", check_finite=False)
-            Tc, Zc = sla.rsf2csf(T, Z, check_finite=False)
+            Tc, Zc = complex_schur(A)
             self.poles = np.diag(Tc).copy()
             self._negT = np.ascontiguousarray(-Tc)
             self._B = np.asfortranarray(Zc.conj().T @ B)
@@ -110,21 +144,43 @@ class FrequencyResponse:
             self.poles = np.zeros(0, dtype=complex)
 
     def __call__(self, w: float) -> NDArray[np.complex128]:
-        """``G(jw)``; ``w = inf`` gives ``D``."""
-        return self.evaluate(w)[0]
+        """``G(jw)``; ``w = inf`` gives ``D``; ``nan`` entries if ``jw`` is exactly a pole."""
+        if self.n == 0 or math.isinf(w):
+            return self.D
+        X = self._solve(w)
+        return self.D + (self._C @ X if X is not None else np.nan)
 
     def evaluate(self, w: float) -> tuple[NDArray[np.complex128], float]:
         """``G(jw)`` and an estimate of its absolute rounding error (spectral norm)."""
         if self.n == 0 or math.isinf(w):
             return self.D, _EPS * self._dnorm
+        X = self._solve(w)
+        if X is None:
+            return np.full(self.D.shape, np.nan + 0j), math.inf
+        err = 8.0 * (self.n + 1) * _EPS * (self._cnorm * float(np.linalg.norm(X)) + self._dnorm)
+        return self._C @ X + self.D, err
+
+    def _solve(self, w: float) -> NDArray[np.complex128] | None:
         M = self._negT.copy()
         M[self._diag, self._diag] += 1j * w
         X, info = ztrtrs(M, self._B)
-        if info != 0:  # jw is exactly an eigenvalue of A
-            return np.full(self.D.shape, np.nan + 0j), math.inf
-        G = self._C @ X + self.D
-        err = 8.0 * (self.n + 1) * _EPS * (self._cnorm * float(np.linalg.norm(X)) + self._dnorm)
-        return G, err
+        return X if info == 0 else None
+
+
+def sigma_max(G: NDArray[np.complex128]) -> float:
+    """Largest singular value (``nan`` if ``G`` is not finite); LAPACK directly, it is called often."""
+    if not np.isfinite(G).all():
+        return math.nan
+    s, info = zgesdd(G, compute_uv=0)[1:4:2]
+    return float(s[0]) if info == 0 else float(np.linalg.svd(G, compute_uv=False)[0])
+
+
+def min_eig_hermitian_part(G: NDArray[np.complex128]) -> float:
+    """``lambda_min(G + G^H)`` (``nan`` if ``G`` is not finite)."""
+    if not np.isfinite(G).all():
+        return math.nan
+    w, info = zheevd(G + G.conj().T, compute_v=0)[0:3:2]
+    return float(w[0]) if info == 0 else float(np.linalg.eigvalsh(G + G.conj().T)[0])
 
 
 def balance(sys: SS) -> SS:
@@ -252,7 +308,8 @@ class CrossingSolver:
                 alpha, beta = sla.eigvals(M, E, homogeneous_eigvals=True, overwrite_a=True,
                                           check_finite=False)
                 # Infinite eigenvalues (beta ~ 0) come out with |lambda| ~ scale / eps.
-                fin = np.abs(alpha) <= 1e12 * max(scale, 1.0) * np.abs(beta)
+                # (alpha, beta) = (0, 0) marks a singular pencil (Psi singular at every s).
+                fin = (np.abs(beta) > 0) & (np.abs(alpha) <= 1e12 * max(scale, 1.0) * np.abs(beta))
                 w = np.abs(_on_axis(alpha[fin] / beta[fin], scale).imag)
         w = np.sort(w)
         if w.size > 1:

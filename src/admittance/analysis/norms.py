@@ -30,6 +30,7 @@ from ._levelset import (
     candidate_frequencies,
     CrossingSolver,
     maximize_on_axis,
+    sigma_max,
 )
 
 __all__ = ["hinf_norm", "h2_norm", "STABILITY_RTOL"]
@@ -86,13 +87,16 @@ def _hinf(sys: SS, rtol: float, unstable: str) -> tuple[float, float]:
     Spm = np.zeros((p, m))
 
     def value(w: float) -> float:
-        return float(np.linalg.norm(fr(w), 2))
+        return sigma_max(fr(w))
 
     def crossings(level: float) -> np.ndarray:
         return solver(Ip / level, Spm, -level * Im)
 
+    # Floor for the (pathological) case G(jw) = 0 at every candidate: a level above 0.
+    floor = 1e-14 * (float(np.linalg.norm(C)) * float(np.linalg.norm(B))
+                     / max(float(np.linalg.norm(A)), np.finfo(float).tiny) + sigma_d)
     res = maximize_on_axis(value, crossings, candidate_frequencies(fr.poles),
-                           lambda best: rtol * best)
+                           lambda best: rtol * max(best, floor))
     if not res.certified:
         raise NumericalError(
             f"the H-infinity level-set iteration did not converge in {res.solves} steps "

@@ -50,6 +50,8 @@ from ._levelset import (
     candidate_frequencies,
     CrossingSolver,
     maximize_on_axis,
+    min_eig_hermitian_part,
+    sigma_max,
 )
 from .norms import _hinf, pole_margin
 
@@ -129,6 +131,10 @@ def _fmt_pole(w: float) -> str:
     return "s = 0" if w == 0 else f"s = +/-{w:.6g}j"
 
 
+def _fmt_w(w: float) -> str:
+    return "as w -> inf" if math.isinf(w) else f"at w = {w:.6g} rad/s"
+
+
 # ---------------------------------------------------------------------------
 # Margin
 # ---------------------------------------------------------------------------
@@ -148,14 +154,14 @@ def _margin(sys: SS, tol: float, fr: FrequencyResponse | None = None) -> tuple[f
         nonlocal scale
         if w not in cache:
             G = fr(w)
-            scale = max(scale, float(np.linalg.norm(G, 2)))
-            cache[w] = -float(np.linalg.eigvalsh(_he(G))[0])
+            scale = max(scale, sigma_max(G))
+            cache[w] = -min_eig_hermitian_part(G)
         return cache[w]
 
     cands = candidate_frequencies(fr.poles)
     for w in cands:
         value(w)
-    rtol = min(_RTOL, 0.1 * tol)
+    rtol = max(min(_RTOL, 0.1 * tol), 4 * _EPS)
     Im, Zm = np.eye(m), np.zeros((m, m))
 
     def crossings(level: float) -> np.ndarray:
@@ -232,10 +238,9 @@ def _output_index(sys: SS, scale: float, fr: FrequencyResponse | None = None) ->
     gscale = max(scale, _TINY)
     # Limit at infinity.
     sd = np.linalg.svd(D, compute_uv=False)
-    if sd[-1] > 1e-8 * gscale:
-        Di = np.linalg.inv(D)
-        rho_inf = float(np.linalg.eigvalsh(_he(Di))[0]) / 2.0
-    elif sd[0] <= 100 * _EPS * gscale:
+    if sd[0] > 100 * _EPS * gscale and sd[-1] > 1e-8 * sd[0]:
+        rho_inf = min_eig_hermitian_part(np.linalg.inv(D).astype(complex)) / 2.0
+    elif sd[0] <= 100 * _EPS * gscale:  # D is zero to rounding: strictly proper
         # Markov parameters C A^k B: G(s) = sum_k C A^k B / s^(k+1).
         nb, nc, na = float(np.linalg.norm(B, 2)), float(np.linalg.norm(C, 2)), float(np.linalg.norm(A, 2))
         M, P = [], B
@@ -270,10 +275,13 @@ def _output_index(sys: SS, scale: float, fr: FrequencyResponse | None = None) ->
         s = np.linalg.svd(G, compute_uv=False)
         if not s[-1] > 0:
             return math.nan
-        Gi = np.linalg.solve(G, Im)
-        r = float(np.linalg.eigvalsh(_he(Gi))[0]) / 2.0
+        try:
+            Gi = np.linalg.solve(G, Im)
+        except np.linalg.LinAlgError:
+            return math.nan
+        r = min_eig_hermitian_part(Gi) / 2.0
         # ||delta G^{-1}|| ~ ||G^{-1}||^2 ||delta G||: near a zero of G the value is noise.
-        if err / s[-1] ** 2 > _TRUST * max(abs(r), 1.0 / gscale):
+        if err > _TRUST * max(abs(r), 1.0 / gscale) * s[-1] ** 2:
             return math.nan
         return r
 
@@ -328,8 +336,11 @@ class _AxisCluster:
     detail: float          # the failing measure (relative)
 
 
+_Block = tuple[np.ndarray, np.ndarray, np.ndarray]
+
+
 def _ordered_split(T: np.ndarray, Z: np.ndarray, k: int, B: np.ndarray,
-                   C: np.ndarray) -> tuple[tuple[np.ndarray, np.ndarray, np.ndarray], tuple[np.ndarray, np.ndarray, np.ndarray]]:
+                   C: np.ndarray) -> tuple[_Block, _Block]:
     """Split an ordered Schur form ``A = Z T Z^H`` after its leading ``k x k`` block.
 
     ``T11 X - X T22 = -T12`` makes ``[[I, X], [0, I]]`` block-diagonalize ``T``.
@@ -543,28 +554,28 @@ def passivity(G: Any, *, tol: float = 1e-9, axis_tol: float = AXIS_TOL) -> Passi
     fr_s = fr if stable_part is sys else None
     margin, freq, scale = _margin(stable_part, tol, fr_s)
     passive = margin >= -tol * scale
+    within = f" to within tol = {tol:g} (relative)" if margin < 0 else ""
     R, wr = _relative_index(cayley_sys)
     if lossless:
         w_axis = min(cl.omega for cl in lossless)
         poles_txt = ", ".join(_fmt_pole(cl.omega) for cl in lossless)
         if passive:
             rho, wrho = 0.0, w_axis
-            reason = (f"G is passive: its imaginary-axis poles ({poles_txt}) are simple with Hermitian "
-                      f"positive semidefinite residues and lambda_min(G + G^H) >= {margin:.3g} elsewhere "
-                      f"(minimum at w = {freq:.6g} rad/s).")
+            reason = (f"G is passive{within}: its imaginary-axis poles ({poles_txt}) are simple with "
+                      f"Hermitian positive semidefinite residues and lambda_min(G + G^H) >= {margin:.3g} "
+                      f"elsewhere (minimum {_fmt_w(freq)}).")
         else:
             rho, wrho = math.nan, math.nan
-            reason = (f"G is not passive: lambda_min(G(jw) + G(jw)^H) = {margin:.3g} < 0 at "
-                      f"w = {freq:.6g} rad/s (its imaginary-axis poles, {poles_txt}, are admissible).")
+            reason = (f"G is not passive: lambda_min(G(jw) + G(jw)^H) = {margin:.3g} < 0 {_fmt_w(freq)} "
+                      f"(its imaginary-axis poles, {poles_txt}, are admissible).")
     else:
         if stable_part.A.shape[0] == 0:
             rho, wrho = _static_output_index(D), math.inf
         else:
             rho, wrho = _output_index(stable_part, scale, fr_s)
         if passive:
-            reason = (f"G is passive: lambda_min(G(jw) + G(jw)^H) >= {margin:.3g} for all w, the minimum "
-                      f"at w = {freq:.6g} rad/s.")
+            reason = (f"G is passive{within}: lambda_min(G(jw) + G(jw)^H) >= {margin:.3g} for all w, "
+                      f"the minimum {_fmt_w(freq)}.")
         else:
-            reason = (f"G is not passive: lambda_min(G(jw) + G(jw)^H) = {margin:.3g} < 0 at "
-                      f"w = {freq:.6g} rad/s.")
+            reason = f"G is not passive: lambda_min(G(jw) + G(jw)^H) = {margin:.3g} < 0 {_fmt_w(freq)}."
     return PassivityResult(passive, margin, freq, margin / 2, freq, rho, wrho, R, wr, reason)
