@@ -26,9 +26,11 @@ from hypothesis import strategies as st
 
 from admittance import InfeasibleError, InvalidInputError, RiccatiError
 from admittance.analysis import hinf_norm
+from admittance.assumptions import assumption_checks
 from admittance.examples import paper
 from admittance.nominal import h2_design
 from admittance.problem import joint_problem, state_space_problem
+from admittance.verification import THEOREM2_RTOL
 from admittance.robust import (
     DEFAULT_GAMMA_MARGIN,
     central_closed_loop,
@@ -96,7 +98,16 @@ def random_problem(draw):
     )
 
 
+#: Draws whose assumption margins (relative PBH / rank margins of admittance.assumptions) fall
+#: below this are rejected: so close to violating Assumption 1 or 3 that gamma_opt is huge (1e5
+#: for margin 3e-4) and the central controller is too ill-conditioned within 1e-3 of gamma_opt
+#: (robust_design then refuses with VerificationError, as it should).
+MIN_ASSUMPTION_MARGIN = 1e-3
+
+
 def nominal_or_reject(problem):
+    """The nominal design of a well-posed draw; near-degenerate draws are rejected."""
+    assume(all(c.ok and c.margin >= MIN_ASSUMPTION_MARGIN for c in assumption_checks(problem)))
     try:
         return h2_design(problem)
     except RiccatiError:
@@ -289,8 +300,9 @@ def test_random_tightness(problem):
     assert rd.hinf_z1w1 < rd.gamma and np.all(rd.closed_loop_poles.real < 0)
     assert np.all(np.linalg.eigvals(rd.Aq).real < 0)  # Q stable
     assert rd.hinf_z1w1 >= g * (1 - 1e-5)  # nothing beats the optimum
-    # Cross-method: the exact norm is at least any grid estimate (of the equal map (19)).
-    assert grid_norm(control.ss(*central_closed_loop(problem, rd.central))) <= rd.hinf_z1w1 * (1 + 1e-9)
+    # Cross-method: the exact norm is at least any grid estimate of the same map; (19) equals
+    # the complete loop to Theorem 2's tolerance (the complete loop's rounding, up to 5e-9).
+    assert grid_norm(control.ss(*central_closed_loop(problem, rd.central))) <= rd.hinf_z1w1 * (1 + THEOREM2_RTOL)
 
 
 def test_sb10ad_gamma_can_be_below_the_full_information_bound():

@@ -133,7 +133,7 @@ SOLVER_TOL = 1e-10
 CERTIFICATE_TOL = 1e-8
 #: Relative rank tolerance of the observability staircase.
 RANK_TOL = 1e-10
-#: Relative observability-Gramian eigenvalue below which a direction is dropped for the KYP program.
+#: Relative Hankel singular value below which a state is dropped from the KYP program.
 KYP_TRUNCATION = 1e-12
 #: Largest reduced order (sum over both channels) that ``method="auto"`` gives to the KYP program.
 AUTO_KYP_MAX_STATES = 40
@@ -336,42 +336,60 @@ def _reduce(A: Matrix, C: Matrix, B0: Matrix, Bt: NDArray[np.float64], D0: Matri
     return _Channel(U.T @ A @ U, C @ U, U.T @ B0, np.einsum("ji,pjk->pik", U, Bt), D0, Dt)
 
 
-def _kyp_channel(ch: _Channel) -> _Channel:
-    """The channel for the KYP program: weakly observable directions dropped, output-normal coordinates.
+def _psd_sqrt(W: Matrix) -> Matrix:
+    """A factor ``L`` with ``W = L L^T`` for a symmetric positive semidefinite ``W`` (eigenvalues clipped at 0)."""
+    ev, V = np.linalg.eigh((W + W.T) / 2)
+    return V * np.sqrt(np.maximum(ev, 0.0))
 
-    The observability Gramian ``Wo`` of ``(C, A)`` measures how much each state
-    direction shows in the output. Directions with eigenvalue below
-    ``KYP_TRUNCATION * max`` are observable in exact arithmetic but so weakly
-    that the KYP variables become unbounded along them and the interior-point
-    solver fails; they are projected out (an output perturbation of relative
-    size about ``sqrt(KYP_TRUNCATION)``). In the remaining coordinates ``Wo = I``.
-    Only the KYP solve uses this channel: the returned gains are verified, and
-    the lower bound computed, on the exact channel.
+
+def _gramians(ch: _Channel) -> tuple[Matrix, Matrix]:
+    """Controllability Gramian of the whole input family ``[B0, Bt_1, ..., Bt_p]`` and observability Gramian."""
+    Bs = np.hstack([ch.B0, *ch.Bt])
+    Wc = sla.solve_continuous_lyapunov(ch.A, -Bs @ Bs.T)
+    Wo = sla.solve_continuous_lyapunov(ch.A.T, -ch.C.T @ ch.C)
+    return Wc, Wo
+
+
+def _kyp_channel(ch: _Channel) -> _Channel:
+    """The channel for the KYP program: balanced coordinates of the input family, negligible states dropped.
+
+    The realization is balanced for the stacked inputs ``[B0, Bt_1, ..., Bt_p]``
+    (``T(phi) = C (sI - A)^{-1} [B0, Bt] [I; phi kron I] + D(phi)``), so the KYP
+    variables are well scaled; states with Hankel singular value below
+    ``KYP_TRUNCATION`` times the largest are dropped, which changes ``T(phi)`` by
+    at most ``2 sum(dropped) sqrt(1 + |phi|^2)`` in the H-infinity norm
+    (balanced truncation). Such directions are observable or controllable in
+    exact arithmetic but so weakly that the KYP variables are unbounded along
+    them and the interior-point solver fails. Only the KYP solve uses this
+    channel: the gains are verified, and the lower bound computed, on the exact one.
     """
     if ch.order == 0:
         return ch
-    Wo = sla.solve_continuous_lyapunov(ch.A.T, -ch.C.T @ ch.C)
-    ev, V = np.linalg.eigh((Wo + Wo.T) / 2)
-    Vr = V[:, ev > KYP_TRUNCATION * ev[-1]]
-    a, c = Vr.T @ ch.A @ Vr, ch.C @ Vr
-    Wr = sla.solve_continuous_lyapunov(a.T, -c.T @ c)
-    R = np.linalg.cholesky((Wr + Wr.T) / 2).T  # Wr = R^T R
-    Ri = sla.solve_triangular(R, np.eye(R.shape[0]))
-    T = R @ Vr.T
-    return _Channel(R @ a @ Ri, c @ Ri, T @ ch.B0, np.einsum("ij,pjk->pik", T, ch.Bt), ch.D0, ch.Dt)
+    Wc, Wo = _gramians(ch)
+    Lc, Lo = _psd_sqrt(Wc), _psd_sqrt(Wo)
+    U, sv, Vt = np.linalg.svd(Lo.T @ Lc)
+    r = int(np.sum(sv > KYP_TRUNCATION * sv[0])) if sv[0] > 0 else 0
+    S = 1.0 / np.sqrt(sv[:r])
+    T = (S[:, None] * U[:, :r].T) @ Lo.T  # z = T x
+    Ti = Lc @ Vt[:r].T * S                 # x = Ti z
+    return _Channel(T @ ch.A @ Ti, ch.C @ Ti, T @ ch.B0, np.einsum("ij,pjk->pik", T, ch.Bt), ch.D0, ch.Dt)
 
 
 def _whitening(ch1: _Channel, ch2: _Channel) -> Matrix:
     """``M`` with ``theta = M phi``: the directions that change ``T_z1w2`` or ``T_z2w2``, whitened.
 
-    Directions of ``theta`` that change neither map (gains on uncontrollable modes
-    of ``(Ad, Bd)``) are dropped; the others are scaled so that a unit step of
-    ``phi`` is a unit change of the (output-normal) input data, which keeps the
-    program well conditioned whatever the size of the gains.
+    The sensitivity of channel ``j`` to ``theta_i`` is measured by
+    ``[Wo^{1/2} Bt_i; Dt_i]`` (``||C (sI-A)^{-1} b||_2 = ||Wo^{1/2} b||``). Directions
+    of ``theta`` that change neither map (gains on uncontrollable modes of
+    ``(Ad, Bd)``) are dropped; the others are scaled so that a unit step of ``phi``
+    is a unit change of the weighted input data, which keeps the programs well
+    conditioned whatever the size of the gains.
     """
     p = ch1.Bt.shape[0]
-    S1 = np.hstack([ch1.Bt.reshape(p, -1), ch1.Dt.reshape(p, -1)]).T
-    S2 = ch2.Bt.reshape(p, -1).T
+    R1 = _psd_sqrt(_gramians(ch1)[1]).T
+    R2 = _psd_sqrt(_gramians(ch2)[1]).T
+    S1 = np.hstack([np.einsum("ij,pjk->pik", R1, ch1.Bt).reshape(p, -1), ch1.Dt.reshape(p, -1)]).T
+    S2 = np.einsum("ij,pjk->pik", R2, ch2.Bt).reshape(p, -1).T
     blocks = [S / np.linalg.norm(S) for S in (S1, S2) if np.linalg.norm(S) > 0]
     if not blocks:
         return np.zeros((p, 0))
@@ -1237,9 +1255,9 @@ def feedforward_design(
     F = _validate(problem, F, method)
     P = problem.plant
     ch1, ch2 = _lift(problem, F)
+    M = _whitening(ch1, ch2)
+    ch1, ch2 = ch1.reparametrize(M), ch2.reparametrize(M)
     k1, k2 = _kyp_channel(ch1), _kyp_channel(ch2)
-    M = _whitening(k1, k2)
-    ch1, ch2, k1, k2 = (c.reparametrize(M) for c in (ch1, ch2, k1, k2))
     if method == "auto":
         method = "kyp" if k1.order + k2.order <= AUTO_KYP_MAX_STATES else "cutting-plane"
     if method == "kyp":
@@ -1341,16 +1359,21 @@ def _violations(ch2: _Channel, phi: NDArray[np.float64], grid: NDArray[np.float6
     return _local_extrema(_hermitian_min(ch2, phi), grid, False, lambda v: v < -level)
 
 
-def _sampled_margin(ch2: _Channel, freqs: list[float]) -> float:
-    """Upper bound on ``max_theta min_w lambda_min(T + T^H)`` from the sampled frequencies (a relaxation)."""
+def _sampled_margin(ch2: _Channel, freqs: list[float]
+                    ) -> tuple[float, float, NDArray[np.float64] | None]:
+    """Upper bound on ``max_theta min_w lambda_min(T + T^H)`` from the sampled frequencies (a relaxation).
+
+    Returns the bound, the size of the sampled Hermitian parts (for a relative
+    test) and the maximizing variables.
+    """
     blocks = []
     for w in freqs:
         b = _passivity_block(ch2, w, 0.0)
         St = np.eye(b.S0.shape[0]) if b.kind == "psd" else np.ones_like(b.S0)
         blocks.append(_Block(b.S0, St, b.Sphi, b.kind, b.tag))
-    kept = [b for b in blocks if float(np.abs(b.Sphi).max(initial=0.0)) > 0.0]
-    sol = _solve_sampled(kept, ch2.Bt.shape[0], bound_t=True)
-    return -sol.t if sol.status in _OK else -np.inf
+    ref = max((_size(b) for b in blocks), default=0.0)
+    sol = _solve_sampled(blocks, ch2.Bt.shape[0], bound_t=True)
+    return (-sol.t if sol.status in _OK else -np.inf), ref, sol.phi
 
 
 def _design_cutting_plane(problem: AdmittanceProblem, F: Matrix, ch1: _Channel, ch2: _Channel, M: Matrix,
@@ -1392,20 +1415,22 @@ def _design_cutting_plane(problem: AdmittanceProblem, F: Matrix, ch1: _Channel, 
         blocks = [_norm_block(ch1, w) for w in norm_freqs] + kept
         sol = _solve_sampled(blocks, pphi)
         iters += 1
-        if sol.status in _INFEASIBLE:
-            if osp > 0.0:
+        if sol.status not in _OK or sol.phi is None:
+            if osp > 0.0 and sol.status in _INFEASIBLE:
                 osp = 0.0  # the tightening is too strong: fall back to the plain cuts
                 ladder = []
                 continue
-            mu = _sampled_margin(ch2, pass_freqs)
-            if mu < 0.0:
-                raise _infeasible(mu, None, None, "from the sampled passivity constraints, a relaxation",
-                                  exact=False)
-            raise NumericalError(f"the sampled program for (14) failed (status {sol.status!r}) although the "
-                                 "sampled passivity constraints are feasible; try method='kyp'")
-        if sol.status not in _OK or sol.phi is None:
-            raise NumericalError(f"the sampled program for (14) failed (solver status {sol.status!r}); "
-                                 "try method='kyp'")
+            mu, ref, phi_mu = _sampled_margin(ch2, pass_freqs)
+            if mu < -1e-7 * ref:
+                if phi_mu is None:
+                    raise _infeasible(mu, None, None, "from the sampled passivity constraints, a relaxation",
+                                      exact=False)
+                ev = _evaluate(problem, F, M @ phi_mu)
+                raise _infeasible(ev.passivity.margin, ev.Fd, ev.Fw2,
+                                  f"exact test of the best gains found; the sampled passivity constraints, a "
+                                  f"relaxation, bound the best achievable by {mu:.6g}")
+            raise NumericalError(f"the sampled program for (14) failed (solver status {sol.status!r}) although "
+                                 "the sampled passivity constraints are feasible; try method='kyp'")
         last_t = sol.t
         ev = _evaluate(problem, F, M @ sol.phi)
         if scale is None:

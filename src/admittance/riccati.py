@@ -122,7 +122,7 @@ def solve_care(
     >>> import numpy as np
     >>> sol = solve_care(np.array([[1.0]]), np.array([[1.0]]), np.array([[3.0]]),
     ...                  np.array([[1.0]]), equation="scalar")
-    >>> float(sol.X[0, 0])  # 2x - x^2 + 3 = 0  ->  x = 3
+    >>> round(float(sol.X[0, 0]), 12)  # 2x - x^2 + 3 = 0  ->  x = 3
     3.0
     """
     S = np.zeros_like(B) if S is None else S
