@@ -7,7 +7,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from hypothesis import HealthCheck, assume, given, settings
+from hypothesis import HealthCheck, assume, event, given, settings
 from hypothesis import strategies as st
 
 from admittance import InfeasibleError, InvalidInputError
@@ -167,6 +167,7 @@ def mimo_problems(draw):
     seed = draw(st.integers(0, 2**31 - 1))
     kind = draw(st.sampled_from(["joints-1", "joints-2", "actuated-1x2", "actuated-2x1"]))
     rng = np.random.default_rng(seed)
+    event(kind)
     if kind.startswith("joints"):
         return random_joints(rng, int(kind[-1]))
     k, m = (1, 2) if kind == "actuated-1x2" else (2, 1)
@@ -181,6 +182,7 @@ def test_random_mimo_certified_and_locally_optimal(problem):
         d = feedforward_design(problem, F, method="kyp")
     except InfeasibleError as exc:  # a single actuator cannot always make a 2-joint admittance passive
         assert exc.margin < 0
+        event("passivity infeasible")
         assume(False)
     P = problem.plant
     h, pas = exact(problem, F, d.Fd, d.Fw2)

@@ -98,20 +98,27 @@ def random_problem(draw):
     )
 
 
-#: Draws whose assumption margins (relative PBH / rank margins of admittance.assumptions) fall
-#: below this are rejected: so close to violating Assumption 1 or 3 that gamma_opt is huge (1e5
-#: for margin 3e-4) and the central controller is too ill-conditioned within 1e-3 of gamma_opt
-#: (robust_design then refuses with VerificationError, as it should).
+#: Draws are rejected when an assumption margin (the relative PBH / rank margins of
+#: admittance.assumptions) is below MIN_ASSUMPTION_MARGIN or when gamma_opt exceeds
+#: MAX_GAMMA_OPT (the data are of unit scale): such plants nearly violate Assumption 1 or 3,
+#: P1, P2 reach 1e5-1e6, and the central controller within 1e-3 of gamma_opt is accurate only
+#: to about 1e-6 relative, less than its margin below gamma. robust_design then refuses with
+#: VerificationError, as it should; at the default 1 % margin it succeeds (a survey of 2000
+#: draws found 3 such plants, gamma_opt 8e3 to 3e5, SB10AD agreeing with our gamma_opt).
 MIN_ASSUMPTION_MARGIN = 1e-3
+MAX_GAMMA_OPT = 1e3
 
 
-def nominal_or_reject(problem):
-    """The nominal design of a well-posed draw; near-degenerate draws are rejected."""
+def well_posed(problem):
+    """``(nominal design, gamma_opt)`` of a well-posed draw; other draws are rejected."""
     assume(all(c.ok and c.margin >= MIN_ASSUMPTION_MARGIN for c in assumption_checks(problem)))
     try:
-        return h2_design(problem)
+        nom = h2_design(problem)
     except RiccatiError:
         assume(False)  # the draw nearly violates an assumption
+    g = gamma_optimal(problem)
+    assume(g <= MAX_GAMMA_OPT)
+    return nom, g
 
 
 # ----------------------------------------------------------------------------- paper example
@@ -258,8 +265,7 @@ def sb10ad(P, gamma0):
 @given(random_problem())
 def test_random_gamma_opt_against_sb10ad(problem):
     P = problem.plant
-    nom = nominal_or_reject(problem)
-    g = gamma_optimal(problem)
+    nom, g = well_posed(problem)
     # Upper side, measured: a verified design just above gamma_opt (exact closed-loop norm below gamma).
     rd = robust_design(problem, nom, g * (1 + 1e-3))
     assert rd.hinf_z1w1 < rd.gamma and np.all(rd.closed_loop_poles.real < 0)
@@ -275,8 +281,9 @@ def test_random_gamma_opt_against_sb10ad(problem):
         return
     if g_sly > g:
         event("SB10AD above the optimum")
-        # SB10AD stopped above the optimum: our verified loop beats its gamma.
-        assert rd.hinf_z1w1 < g_sly
+        # SB10AD stopped above the optimum: a verified loop of ours beats its gamma.
+        rd_mid = rd if g_sly > rd.gamma else robust_design(problem, nom, math.sqrt(g * g_sly))
+        assert rd_mid.hinf_z1w1 < g_sly
     else:
         event("SB10AD below the optimum")
         # SB10AD's gamma is below ours: its own loop must fail to achieve it (both estimates of
@@ -289,8 +296,7 @@ def test_random_gamma_opt_against_sb10ad(problem):
 @given(random_problem())
 def test_random_tightness(problem):
     # The existence test flips within 1e-5 of gamma_opt, and designs below it are refused.
-    nom = nominal_or_reject(problem)
-    g = gamma_optimal(problem)
+    nom, g = well_posed(problem)
     assert hinf_feasible(problem, g * (1 + 1e-5))
     assert not hinf_feasible(problem, g * (1 - 1e-5))
     with pytest.raises(InfeasibleError, match="smallest feasible gamma"):

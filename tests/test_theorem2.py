@@ -5,6 +5,11 @@ Tolerance: every check holds the relative residual ``||T_a - T_b||_inf / ||T_b||
 1e-11 on the paper's example, median 1e-14 and worst 5e-9 over 300 random plants designed
 at 1.01 gamma_opt. A structural error (a sign of (18)) gives residuals of order one, which
 the mutation tests below check.
+
+Random draws are held to the same filter as tests/test_robust.py (assumption margins >= 1e-3,
+gamma_opt <= 1e3 for unit-scale data): on near-degenerate plants (gamma_opt ~ 1e4, P1, P2 ~
+1e5) the realizations' rounding reaches 2e-7 relative, above the tolerance, and
+check_theorem2 reports it as a VerificationError, which is the intended loud failure.
 """
 
 import control
@@ -16,11 +21,18 @@ from hypothesis import strategies as st
 from admittance import RiccatiError, VerificationError
 from admittance._lti import SS
 from admittance.analysis import hinf_norm
+from admittance.assumptions import assumption_checks
 from admittance.controller import assemble_controller
 from admittance.examples import paper
 from admittance.nominal import h2_design
 from admittance.problem import joint_problem, state_space_problem
-from admittance.robust import central_closed_loop, robust_design, robustification_controller, w1_loop
+from admittance.robust import (
+    central_closed_loop,
+    gamma_optimal,
+    robust_design,
+    robustification_controller,
+    w1_loop,
+)
 from admittance.verification import THEOREM2_RTOL, check_theorem2, difference
 
 #: Feed-forward gains of Section IV, found by the authors with MATLAB systune (14).
@@ -149,10 +161,12 @@ def random_problem(draw):
 def test_random_theorem2(drawn):
     problem, seed = drawn
     P = problem.plant
+    assume(all(c.ok and c.margin >= 1e-3 for c in assumption_checks(problem)))
     try:
         nom = h2_design(problem)
     except RiccatiError:
         assume(False)  # the draw nearly violates an assumption
+    assume(gamma_optimal(problem) <= 1e3)
     rd = robust_design(problem, nom, "optimal")
     rng = np.random.default_rng(seed + 1)
     rep = check_theorem2(problem, nom, rng.standard_normal((P.m, P.n)), rng.standard_normal((P.m, P.q2)), rd)

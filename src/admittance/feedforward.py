@@ -1183,15 +1183,15 @@ def _validate(problem: AdmittanceProblem, F: ArrayLike, method: str) -> Matrix:
     return F
 
 
-def _infeasible(margin: float, Fd: Matrix | None, Fw2: Matrix | None, how: str,
-                exact: bool = True) -> InfeasibleError:
-    """The error for an infeasible passivity constraint; ``margin`` (exact or an upper bound) is attached."""
-    value = "negative" if margin == 0 else f"{'' if exact else 'at most '}{margin:.6g} < 0"
+def _infeasible(margin: float, Fd: Matrix | None, Fw2: Matrix | None, detail: str) -> InfeasibleError:
+    """The error for an infeasible passivity constraint, with ``margin``, ``Fd`` and ``Fw2`` attached.
+
+    ``margin`` is ``min_w lambda_min(T_z2w2 + T_z2w2^H)`` of the best gains found
+    (``Fd``, ``Fw2``; ``None`` when no gains were computed).
+    """
     exc = InfeasibleError(
-        "no feed-forward gains (Fd, Fw2) make T_z2w2 passive: the best achievable "
-        f"min_w lambda_min(T_z2w2 + T_z2w2^H) is {value} ({how}). "
-        "The feed-forward acts only through B3; change the passivity output Cd, the actuation B3 or the "
-        "feedback gain F")
+        f"no feed-forward gains (Fd, Fw2) make T_z2w2 passive: {detail}. The feed-forward acts only through "
+        "B3; change the passivity output Cd, the actuation B3 or the feedback gain F")
     exc.margin = margin  # type: ignore[attr-defined]
     exc.Fd, exc.Fw2 = Fd, Fw2  # type: ignore[attr-defined]
     return exc
@@ -1302,8 +1302,10 @@ def _design_kyp(problem: AdmittanceProblem, F: Matrix, ch1: _Channel, ch2: _Chan
             ev = _evaluate(problem, F, M @ phi_mu)
             scale = _scale2(exact2, phi_mu)
             if mu < -1e-7 * scale:
-                raise _infeasible(mu, ev.Fd, ev.Fw2, f"exact, by the KYP lemma; the exact test of the "
-                                  f"best gains gives {ev.passivity.margin:.6g}")
+                raise _infeasible(mu, ev.Fd, ev.Fw2,
+                                  f"the best achievable min_w lambda_min(T_z2w2 + T_z2w2^H) is {mu:.6g} < 0 "
+                                  f"(exact, by the KYP lemma; the exact test of the best gains gives "
+                                  f"{ev.passivity.margin:.6g})")
         raise NumericalError(
             f"the KYP program for (14) failed (solver status {sol.status!r}) although passivity is "
             "feasible; the problem is badly conditioned, try method='cutting-plane'")
@@ -1384,8 +1386,9 @@ def _design_cutting_plane(problem: AdmittanceProblem, F: Matrix, ch1: _Channel, 
     Each iterate solves ``min t`` subject to ``||T_z1w2(j w)|| <= t`` on the norm
     cuts, ``T_z2w2 + T_z2w2^H >= 0`` on the passivity cuts and the exact
     conditions at ``w -> 0`` and ``w -> inf``; the exact norm and passivity test of
-    its gains supply the next cuts (peak frequency, worst passivity frequency).
-    Iterates approach the optimum from outside the passive set, so once the
+    its gains supply the next cuts (peak frequency, worst passivity frequency);
+    an iterate whose violations already show on a fine frequency grid gets those
+    as cuts without the (expensive) exact tests. Iterates approach the optimum from outside the passive set, so once the
     objective has converged the passivity cuts are tightened to output-strict
     passivity ``T + T^H >= eps T T^H`` (small ``eps``), which makes later iterates
     exactly passive after finitely many cuts. The best exactly passive iterate is
@@ -1410,8 +1413,9 @@ def _design_cutting_plane(problem: AdmittanceProblem, F: Matrix, ch1: _Channel, 
             # At a finite frequency the slack is lambda_min(T + T^H) itself; the limits at 0 and inf only
             # say that the margin is negative.
             finite = where.startswith("passivity@") and where not in ("passivity@inf", "passivity@0+")
-            raise _infeasible(worst if finite else 0.0, None, None,
-                              f"the constraint {where} does not depend on the gains and fails", exact=False)
+            raise _infeasible(worst if finite else -0.0, None, None,
+                              f"the constraint {where} does not depend on the gains and fails (slack "
+                              f"{worst:.6g})")
         blocks = [_norm_block(ch1, w) for w in norm_freqs] + kept
         sol = _solve_sampled(blocks, pphi)
         iters += 1
@@ -1423,18 +1427,28 @@ def _design_cutting_plane(problem: AdmittanceProblem, F: Matrix, ch1: _Channel, 
             mu, ref, phi_mu = _sampled_margin(ch2, pass_freqs)
             if mu < -1e-7 * ref:
                 if phi_mu is None:
-                    raise _infeasible(mu, None, None, "from the sampled passivity constraints, a relaxation",
-                                      exact=False)
+                    raise _infeasible(mu, None, None, f"min_w lambda_min(T_z2w2 + T_z2w2^H) <= {mu:.6g} < 0 "
+                                      "for all gains (sampled passivity constraints, a relaxation)")
                 ev = _evaluate(problem, F, M @ phi_mu)
                 raise _infeasible(ev.passivity.margin, ev.Fd, ev.Fw2,
-                                  f"exact test of the best gains found; the sampled passivity constraints, a "
-                                  f"relaxation, bound the best achievable by {mu:.6g}")
+                                  f"min_w lambda_min(T_z2w2 + T_z2w2^H) <= {mu:.6g} < 0 for all gains (sampled "
+                                  f"passivity constraints, a relaxation); the best gains found reach "
+                                  f"{ev.passivity.margin:.6g} (exact test)")
             raise NumericalError(f"the sampled program for (14) failed (solver status {sol.status!r}) although "
                                  "the sampled passivity constraints are feasible; try method='kyp'")
         last_t = sol.t
-        ev = _evaluate(problem, F, M @ sol.phi)
         if scale is None:
             scale = _scale2(ch2, sol.phi)
+        # A cheap screen on a fine grid first: its violations become cuts directly, and the exact tests
+        # (far more expensive) run on the iterates the grid cannot fault.
+        peaks = _local_extrema(_gain(ch1, sol.phi), fine, True, lambda v: v > sol.t * (1 + 0.1 * tol))
+        dips = _violations(ch2, sol.phi, fine, 1e-9 * scale)
+        n0 = len(norm_freqs) + len(pass_freqs)
+        norm_freqs = _distinct([*norm_freqs, *peaks])
+        pass_freqs = _distinct([*pass_freqs, *dips], rtol=1e-7)
+        if len(norm_freqs) + len(pass_freqs) > n0:
+            continue
+        ev = _evaluate(problem, F, M @ sol.phi)
         if ev.passivity.passive and (best is None or ev.hinf < best[0].hinf):
             best = (ev, sol.phi, sol.t)
         if best is not None and best[0].hinf <= sol.t * (1 + tol):
