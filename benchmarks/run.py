@@ -5,6 +5,14 @@ Usage: ``python benchmarks/run.py [--quick] [--only NAME ...] [--out out/bench.j
 
 from __future__ import annotations
 
+import os
+
+# Every problem here is small (n <= 200): one BLAS thread is fastest, and on a loaded 2-core machine a
+# spinning second OpenBLAS thread slowed a 10-state H-infinity norm 250-fold. Set before any BLAS loads
+# (numpy, scipy, slycot, cvxpy each bring their own copy); ours and the peers run under the same limit.
+for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
+    os.environ.setdefault(_var, "1")
+
 import argparse
 import importlib
 import json
@@ -24,7 +32,7 @@ def _blas() -> list[dict]:
 
         return [{k: v for k, v in d.items() if k in ("internal_api", "version", "num_threads", "architecture")}
                 for d in threadpool_info()]
-    except ImportError:  # threadpoolctl comes with scipy's test stack; report its absence
+    except ImportError:  # a test-extra dependency; report its absence rather than fail
         return [{"internal_api": "unknown (threadpoolctl not installed)"}]
 
 
@@ -60,7 +68,8 @@ def main(argv: list[str] | None = None) -> int:
     import numpy
 
     meta = {"python": platform.python_version(), "numpy": numpy.__version__, "machine": platform.machine(),
-            "blas": _blas(), "quick": args.quick, "seconds": time.perf_counter() - t0}
+            "blas": _blas(), "blas_threads_env": os.environ.get("OPENBLAS_NUM_THREADS"), "quick": args.quick,
+            "seconds": time.perf_counter() - t0}
     out.write_text(json.dumps({"meta": meta, "rows": rows}, indent=2, default=float) + "\n")
     print(f"wrote {out}")
     return 0

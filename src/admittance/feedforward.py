@@ -43,66 +43,90 @@ input and feed-through matrices only, affinely. (Checked against
 
 **The dual KYP lemma is exact here.** With ``(C, A)`` fixed, the dual bounded-real
 and positive-real inequalities (those of the transposed systems, Lyapunov
-variable ``Q``)
+variables ``Q1``, ``Q2``)
 
 .. math::
 
-    \\begin{bmatrix} AQ + QA^T & B(\\theta) & QC^T \\\\ B(\\theta)^T & -\\gamma I & D(\\theta)^T \\\\
-    CQ & D(\\theta) & -\\gamma I\\end{bmatrix} \\preceq 0, \\qquad
-    AQ_2 + Q_2A^T \\preceq 0,\\;\\; Q_2 C_d'^T = B_2(\\theta)
+    \begin{bmatrix} AQ_1 + Q_1A^T & B(\theta) & Q_1C^T \\ B(\theta)^T & -\gamma I & D(\theta)^T \\
+    CQ_1 & D(\theta) & -\gamma I\end{bmatrix} \preceq 0, \qquad
+    AQ_2 + Q_2A^T \preceq 0,\;\; Q_2 C^T = B(\theta)
 
-are jointly linear in ``(Q, Q_2, theta, gamma)``. By the non-strict KYP lemma
-(Rantzer 1996, Theorem 1) each is *equivalent* to its frequency-domain
-inequality whenever ``(C, A)`` is observable, for every ``theta``; so each
-channel is first reduced to its observable part (an orthogonal staircase that
-keeps ``B(theta)`` affine) and brought to output-normal coordinates. The
-semidefinite program therefore has the same optimal value as (14): its optimum
-is the global optimum of (14), not a conservative bound. ``T_z2w2`` is strictly
-proper, so the positive-real inequality has a zero ``(2,2)`` block and its
-off-diagonal block must vanish: it is imposed as the equality
-``Q2 C^T = B(theta)`` next to ``AQ2 + Q2A^T <= 0`` (the printed textbook form with
-``D + D' = 0`` has no interior, which interior-point solvers do not tolerate).
-For that pair ``T + T^H = C X (-(AQ_2+Q_2A^T)) X^H C^T``, ``X = (j omega I - A)^{-1}``,
-an identity used again to restore passivity (below).
+are jointly linear in ``(Q1, Q2, theta, gamma)``. By the non-strict KYP lemma
+(Rantzer 1996, Theorem 1, applied to the transposed systems) each is
+*equivalent* to its frequency-domain inequality whenever ``(C, A)`` is
+observable, for every ``theta`` (``A`` is Hurwitz, so ``Q1, Q2 >= 0`` follow).
+Each channel is therefore reduced to its observable part (an orthogonal block
+Krylov staircase, which keeps ``B(theta)`` affine), and the semidefinite program
+has the optimal value of (14): its optimum is the global optimum, not a
+conservative bound. Three numerical points, each a departure from the textbook
+LMI with its reason:
+
+* ``T_z2w2`` is strictly proper, so the positive-real LMI has a zero ``(2,2)``
+  block and its off-diagonal block must vanish: it is imposed as the equality
+  ``Q2 C^T = B(theta)`` (the textbook form has no interior). For that pair
+  ``T + T^H = C X (-(AQ_2+Q_2A^T)) X^H C^T`` with ``X = (j omega I - A)^{-1}``.
+* The velocity admittance of a joint vanishes at DC for every gain
+  (``T_z2w2(0) = 0``); by the identity above ``(AQ_2 + Q_2A^T) X(0)^T C^T = 0``
+  at every feasible point, so that face is imposed as an equality and the
+  inequality on its complement (facial reduction); without it the solver
+  returns gains that violate passivity near DC.
+* The program is posed in coordinates balanced for the whole input family
+  ``[B0, Bt_1, ..., Bt_p]`` (``B(phi) = B0 + sum phi_i Bt_i``), and states with
+  Hankel singular value below ``KYP_TRUNCATION`` times the largest are dropped
+  (an H-infinity change of at most ``2 sum(dropped) sqrt(1 + |phi|^2)``): weakly
+  observable directions otherwise make the KYP variables unbounded and the
+  solver fail. The gains are scaled (whitened) by their effect on the maps.
+
+The program is handed to Clarabel directly (no modelling layer: it costs more
+than the solve on problems this size).
 
 **Certificate.** The returned ``hinf_z1w2`` is the exact norm
 (:func:`admittance.analysis.hinf_norm`) of the closed loop (15) built with the
 returned gains, and passivity is the exact positive-real test
-(:func:`admittance.analysis.passivity`), never the solver's claim. The lower
-bound is the larger of two bounds, each the value of a *relaxation* of (14):
+(:func:`admittance.analysis.passivity`), never the solver's claim; the norm is
+also checked against the sampled gain on a frequency grid. The lower bound is
+the larger of two bounds, each the value of a *relaxation* of (14), valid for
+any gains:
 
-* the unstructured model-matching bound ``max_omega ||(I - P_{H1(j omega)}) G1(j omega)||``,
+* the unstructured model-matching bound ``max_omega ||(I - P(omega)) G1(j omega)||``,
   ``P`` the orthogonal projector onto the range of ``H1(j omega)``: it drops
   passivity and lets ``V(j omega)`` be any complex matrix, and is solved exactly
-  (an SVD) at each sampled frequency;
-* the frequency-sampled relaxation (norm and positive-real constraints at the
-  frequencies where the solution is active, plus the exact high-frequency
-  conditions ``C B(theta)`` symmetric and ``-(C A B + (C A B)^T) >= 0``), bounded
-  through weak duality: the solver's dual matrices are projected onto the PSD
-  cone, and the residual of the dual equations is charged against a proven
-  bound on the distance from the returned gains to any optimum. The result is a
-  valid lower bound whatever the solver's accuracy.
+  (an SVD) on a frequency grid. For the paper's example it is attained at DC and
+  equals the optimum, ``4 / sqrt(1 + 1e-4)``;
+* the frequency-sampled relaxation: norm and positive-real constraints at the
+  frequencies where the returned gains are active (and their neighbours), on a
+  coarse grid, and the exact necessary conditions of passivity in the limits
+  ``omega -> inf`` (``C B`` symmetric, ``-(C A B + (C A B)^T) >= 0``) and, when
+  ``T_z2w2(0) = 0``, ``omega -> 0``. It is bounded through weak duality: the
+  solver's multipliers are projected onto their cones, and the residual of the
+  dual equations is charged against a proven bound on the distance from the
+  returned gains to any optimum, so the bound is valid whatever the solver's
+  accuracy.
 
 **Passivity restoration.** If the solver's gains fail the exact test (the
 equality ``Q2 C^T = B`` holds only to solver tolerance, which leaves a small
 non-symmetric ``C B``: a high-frequency violation for several inputs), the pair
 ``(Q2, theta)`` is projected onto the equality exactly; if that is not enough,
-the constraint is tightened to output-strict passivity
-``T + T^H >= eps T T^H`` (a Schur-complement LMI, compatible with the
-structural zero of ``T_z2w2`` at ``s = 0``) and the problem re-solved. The result
-records it (``tightened``, ``note``).
+the constraint is tightened to output-strict passivity ``T + T^H >= eps T T^H``
+(a Schur-complement LMI, compatible with ``T_z2w2(0) = 0``) and the problem
+re-solved. The result records it (``tightened``, ``note``). When the only
+passive choice is ``T_z2w2 = 0`` (the feed-forward cancels ``w2`` in ``z2``:
+``Cd`` not colocated with ``B2``) a numerically zero admittance cannot be
+certified and :class:`~admittance.exceptions.VerificationError` says so.
 
 **Remark 2 (H2 objective).** ``||T_z1w2||_2`` is finite only if ``T_z1w2`` is
 strictly proper, that is ``D13 F_w2 = 0``; with ``D13`` of full column rank
 (``R1 > 0``) this forces ``F_w2 = 0`` and removes the direct force feed-forward
-that (14) is meant to tune. No H2 variant is offered.
+that (14) is meant to tune (in the paper's example the optimum is decided at
+DC, where perfect tracking needs ``u = 4 tau``). No H2 variant is offered.
 
 **Scale.** The lifted realization has ``2n + q2 n m`` states before reduction;
-the KYP program has ``O(N^2)`` variables, which is slow beyond a few tens of
-states. ``method="cutting-plane"`` solves a growing frequency-sampled program
-instead (only ``theta`` and ``t`` as variables), checks each iterate with the
-exact norm and passivity test and adds their worst frequencies as cuts;
-``method="auto"`` picks by size.
+the KYP program has ``O(N^2)`` variables, which is slow and less accurate beyond
+a few tens of states. ``method="cutting-plane"`` solves a growing
+frequency-sampled program instead (only ``theta`` and ``t`` as variables): each
+iterate is screened on a fine grid, then checked with the exact norm and
+passivity test, whose worst frequencies become cuts; ``method="auto"`` picks by
+size (``AUTO_KYP_MAX_STATES``).
 """
 
 from __future__ import annotations
@@ -257,10 +281,6 @@ class _Channel:
         Mw = 1j * ws[:, None, None] * np.eye(N) - self.A
         X = np.linalg.solve(Mw, np.broadcast_to(B.astype(complex), (ws.size,) + B.shape))
         return self.C @ X + D
-
-    def at(self, phi: NDArray[np.float64]) -> SS:
-        """The realization for the given variables."""
-        return SS(self.A, self.B0 + np.tensordot(phi, self.Bt, 1), self.C, self.D0 + np.tensordot(phi, self.Dt, 1))
 
 
 def _lift(problem: AdmittanceProblem, F: Matrix) -> tuple[_Channel, _Channel]:
