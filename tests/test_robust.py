@@ -261,7 +261,7 @@ def sb10ad(P, gamma0):
     return out[0], control.ss(*out[5:9])
 
 
-@settings(max_examples=30, deadline=None)
+@settings(max_examples=50, deadline=None)
 @given(random_problem())
 def test_random_gamma_opt_against_sb10ad(problem):
     P = problem.plant
@@ -292,7 +292,7 @@ def test_random_gamma_opt_against_sb10ad(problem):
         assert unstable or max(control.norm(cl, "inf"), grid_norm(cl)) > g_sly * (1 + 1e-5)
 
 
-@settings(max_examples=20, deadline=None)
+@settings(max_examples=30, deadline=None)
 @given(random_problem())
 def test_random_tightness(problem):
     # The existence test flips within 1e-5 of gamma_opt, and designs below it are refused.

@@ -156,7 +156,7 @@ def random_problem(draw):
     ), seed
 
 
-@settings(max_examples=25, deadline=None)
+@settings(max_examples=40, deadline=None)
 @given(random_problem())
 def test_random_theorem2(drawn):
     problem, seed = drawn

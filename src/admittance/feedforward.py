@@ -47,9 +47,9 @@ variables ``Q1``, ``Q2``)
 
 .. math::
 
-    \begin{bmatrix} AQ_1 + Q_1A^T & B(\theta) & Q_1C^T \\ B(\theta)^T & -\gamma I & D(\theta)^T \\
-    CQ_1 & D(\theta) & -\gamma I\end{bmatrix} \preceq 0, \qquad
-    AQ_2 + Q_2A^T \preceq 0,\;\; Q_2 C^T = B(\theta)
+    \\begin{bmatrix} AQ_1 + Q_1A^T & B(\\theta) & Q_1C^T \\\\ B(\\theta)^T & -\\gamma I & D(\\theta)^T \\\\
+    CQ_1 & D(\\theta) & -\\gamma I\\end{bmatrix} \\preceq 0, \\qquad
+    AQ_2 + Q_2A^T \\preceq 0,\\;\\; Q_2 C^T = B(\\theta)
 
 are jointly linear in ``(Q1, Q2, theta, gamma)``. By the non-strict KYP lemma
 (Rantzer 1996, Theorem 1, applied to the transposed systems) each is
