@@ -100,7 +100,8 @@ CASES = [
     ("infeasible passivity constraint",
      state_space(A=[[-1.0, 0.0], [1.0, -1.0]], B2=[[0.0], [-1.0]], B3=[[1.0], [0.0]], B1=[[1.0, 0.0], [0.0, 1.0]],
                  C1=[[1.0, 0.0], [0.0, 1.0], [0.0, 0.0]], Cd=[[0.0, 1.0]], C3=[[1.0, 1.0]],
-                 Ad=[[-1.0, 0.0], [0.0, -2.0]], Bd=[[0.0], [1.0]]), [], r"passiv"),
+                 Ad=[[-1.0, 0.0], [0.0, -2.0]], Bd=[[0.0], [1.0]]), [],
+     r"no feed-forward gains \(Fd, Fw2\) make T_z2w2 passive: the best achievable .* is -0.44"),
 ]
 
 SIM_CASES = [
