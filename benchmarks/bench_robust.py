@@ -19,7 +19,7 @@ Usage::
 
     python benchmarks/bench_robust.py            # paper + chains up to 50 states
     python benchmarks/bench_robust.py --quick    # the paper example, once
-    python benchmarks/bench_robust.py --joints 1 5 10 25 50 --repeats 3
+    python benchmarks/bench_robust.py --joints 2 10 50 --repeats 3
 """
 
 from __future__ import annotations
@@ -36,8 +36,8 @@ __all__ = ["chain_problem", "main"]
 def _parse(argv: list[str] | None) -> argparse.Namespace:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="run only the paper example, once")
-    ap.add_argument("--joints", type=int, nargs="+", default=[1, 2, 5, 10, 25],
-                    help="chain lengths k (n = 2k states); default 1 2 5 10 25")
+    ap.add_argument("--joints", type=int, nargs="+", default=[2, 5, 10, 25],
+                    help="chain lengths k (n = 2k states); default 2 5 10 25")
     ap.add_argument("--repeats", type=int, default=5, help="timed runs per case (median reported)")
     ap.add_argument("--slycot-repeats", type=int, default=3,
                     help="timed runs of SB10AD per case (it is slow on large plants)")

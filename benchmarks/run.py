@@ -62,7 +62,7 @@ def main(argv: list[str] | None = None) -> int:
         acc = ", ".join(f"{k} {v:.1e}" if isinstance(v, float) else f"{k} {v}" for k, v in r["accuracy"].items())
         met = {True: "met", False: "MISSED", None: ""}[r["met"]]
         print(f"{r['task']:<34} {r['size']:<16} {_fmt(r['ours']):>9} {peers:<44} {_fmt(r['ratio']):>7}  {acc:<34} "
-              f"{r['target']} {met}")
+              f"{r['target']} {met}" + (f"  [{r['note']}]" if r.get("note") else ""))
     out = Path(args.out)
     out.parent.mkdir(parents=True, exist_ok=True)
     import numpy

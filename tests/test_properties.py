@@ -1,9 +1,11 @@
 """The whole design on random problems (hypothesis): every guarantee measured on the closed loop.
 
-Random problems are built to satisfy Assumptions 1-3 generically (Gaussian data, full-rank D13 and
-D31), stable and unstable, with a collocated interaction force (B2 = B3), under which passivity of
-T_z2w2 is always reachable (F_w2 = -I, F_d = 0 gives T_z2w2 = 0), and a desired admittance
-Cd (sI + X)^{-1} Cd' with X + X' > 0, positive real by the KYP lemma with P = I.
+Random problems are random robots in random coordinates: ``k`` joints with random symmetric positive
+definite inertia, positive definite damping and symmetric (possibly indefinite: unstable) stiffness,
+a random passive desired model, random full-rank weights and sensor noise, all seen through a random
+state similarity ``x = T [q; q']``, so that every matrix is dense and nothing mechanical is visible to
+the design. Assumptions 1-3 hold generically; the physics (force and velocity collocated) makes
+passivity of ``T_z2w2`` reachable.
 """
 
 import control
@@ -18,29 +20,35 @@ from admittance.closedloop import closed_loop, subsystem
 from admittance.problem import joints_problem, state_space_problem
 
 
+def _spd(rng, k, scale):
+    R = rng.standard_normal((k, k))
+    return scale * (R @ R.T / k + 0.5 * np.eye(k))
+
+
 @st.composite
 def problems(draw):
     seed = draw(st.integers(0, 2**31 - 1))
     rng = np.random.default_rng(seed)
-    n = draw(st.integers(2, 8))
-    m = draw(st.integers(1, 3))
-    q1 = draw(st.integers(1, 3))
-    p = draw(st.integers(1, q1))
-    A = rng.standard_normal((n, n))
-    shift = max(np.linalg.eigvals(A).real)
-    A -= (shift + (0.5 if draw(st.booleans()) else -0.3)) * np.eye(n)  # stable, or unstable
-    B3 = rng.standard_normal((n, m))
-    C1 = rng.standard_normal((n, n))
-    q3 = n + m
-    Cd = rng.standard_normal((m, n))
-    X = rng.standard_normal((n, n))
-    X = X @ X.T / n + 0.5 * np.eye(n) + 0.3 * (X - X.T)
-    return state_space_problem(
-        A=A, B1=rng.standard_normal((n, q1)), B2=B3, B3=B3,
-        C1=np.vstack([C1, np.zeros((m, n))]), D13=np.vstack([0.1 * rng.standard_normal((n, m)), np.eye(m)]),
-        C3=rng.standard_normal((p, n)), D31=np.hstack([0.1 * np.eye(p), 0.1 * rng.standard_normal((p, q1 - p))]),
-        Cd=Cd, Ad=-X, Bd=Cd.T, gamma="optimal",
-    ), q3
+    k = draw(st.integers(1, 3))
+    M = _spd(rng, k, rng.uniform(0.5, 2.0))
+    Bm = _spd(rng, k, rng.uniform(1.0, 8.0))
+    S = rng.standard_normal((k, k))
+    unstable = draw(st.booleans())
+    K = (S + S.T) + (rng.uniform(-12.0, -3.0) if unstable else rng.uniform(3.0, 15.0)) * np.eye(k)
+    base = joints_problem(M, Bm, K, _spd(rng, k, 0.3), _spd(rng, k, 1.5), _spd(rng, k, 2.0),
+                          noise=rng.uniform(0.005, 0.05, k))
+    P, Dm = base.plant, base.desired
+    n = 2 * k
+    T = rng.standard_normal((n, n)) + 2 * np.eye(n)
+    Ti = np.linalg.inv(T)
+    W = rng.standard_normal((n, n)) + 3 * np.eye(n)  # random full-rank tracking weight
+    C1 = np.vstack([W @ np.diag(np.r_[np.full(k, 100.0), np.full(k, 5.0)]), np.zeros((k, n))])
+    D13 = np.vstack([np.zeros((n, k)), np.diag(rng.uniform(0.5, 2.0, k))])
+    problem = state_space_problem(
+        A=T @ P.A @ Ti, B1=T @ P.B1, B2=T @ P.B2, B3=T @ P.B3, C1=C1 @ Ti, D13=D13, C3=P.C3 @ Ti, D31=P.D31,
+        Cd=P.Cd @ Ti, Ad=T @ Dm.Ad @ Ti, Bd=T @ Dm.Bd, gamma="optimal",
+    )
+    return problem, unstable
 
 
 def _slycot_gamma_opt(problem):
@@ -55,7 +63,8 @@ def _slycot_gamma_opt(problem):
 @settings(max_examples=12, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(problems())
 def test_design_guarantees_on_random_problems(drawn):
-    problem, _ = drawn
+    problem, unstable = drawn
+    assert (np.linalg.eigvals(problem.plant.A).real.max() > 0) == unstable
     d = design(problem, gamma="optimal", gamma_margin=0.05)
     P = problem.plant
     # Theorem 2 held to tolerance (design() raises otherwise); check the report anyway.
@@ -73,23 +82,6 @@ def test_design_guarantees_on_random_problems(drawn):
     # gamma_opt agrees with slycot's SB10AD bisection.
     ref = _slycot_gamma_opt(problem)
     assert abs(d.robust.gamma_opt - ref) <= 1e-3 * ref  # SB10AD's own bisection tolerance governs
-
-
-@given(st.integers(0, 10_000))
-@settings(max_examples=6, deadline=None)
-def test_random_joints_problems(seed):
-    # Mechanical problems: random SPD inertia, symmetric damping and stiffness (possibly unstable).
-    rng = np.random.default_rng(seed)
-    k = int(rng.integers(1, 4))
-    R = rng.standard_normal((k, k))
-    M = R @ R.T + k * np.eye(k)
-    Bm = np.diag(rng.uniform(1, 10, k))
-    S = rng.standard_normal((k, k))
-    K = (S + S.T) * 3 + rng.uniform(-5, 15) * np.eye(k)
-    problem = joints_problem(M, Bm, K, 0.3 * M, 0.5 * Bm, np.eye(k) * 2.0, gamma="optimal")
-    d = design(problem)
-    assert d.admittance_passivity.passive
-    assert d.robust.hinf_z1w1 < d.robust.gamma
 
 
 def _degenerate_cases():

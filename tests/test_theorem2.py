@@ -12,6 +12,8 @@ gamma_opt <= 1e3 for unit-scale data): on near-degenerate plants (gamma_opt ~ 1e
 check_theorem2 reports it as a VerificationError, which is the intended loud failure.
 """
 
+from dataclasses import replace
+
 import control
 import numpy as np
 import pytest
@@ -34,6 +36,19 @@ from admittance.robust import (
     w1_loop,
 )
 from admittance.verification import THEOREM2_RTOL, check_theorem2, difference
+
+@pytest.fixture(autouse=True, scope="module")
+def _single_threaded_blas():
+    """One BLAS thread: these kernels are small, and threaded OpenBLAS on a loaded 2-core machine
+    made this module 10x slower (spinning threads). threadpoolctl is optional."""
+    try:
+        from threadpoolctl import threadpool_limits
+    except ImportError:
+        yield
+        return
+    with threadpool_limits(limits=1, user_api="blas"):
+        yield
+
 
 #: Feed-forward gains of Section IV, found by the authors with MATLAB systune (14).
 PAPER_FD = [[989.9736, 43.0125]]
@@ -88,8 +103,6 @@ def test_theorem2_i_holds_for_any_q_but_ii_needs_q_of_18(paper_design):
     rng = np.random.default_rng(3)
     Aq = -np.eye(3) - 0.3 * rng.standard_normal((3, 3)) @ rng.standard_normal((3, 3)).T
     other = SS(Aq, rng.standard_normal((3, 1)), rng.standard_normal((1, 3)), np.zeros((1, 1)))
-    from dataclasses import replace
-
     with pytest.raises(VerificationError, match=r"\(ii\) T_z1w1") as exc:
         check_theorem2(p, nom, PAPER_FD, PAPER_FW2, replace(rd, Q=other))
     rep = exc.value.report
@@ -100,8 +113,6 @@ def test_theorem2_i_holds_for_any_q_but_ii_needs_q_of_18(paper_design):
 @pytest.mark.parametrize("block", ["L", "Bh", "F"])
 def test_sign_errors_in_18_are_caught(paper_design, block):
     # Mutation: flip the sign of one block of (18); (ii) must fail by an order-one residual.
-    from dataclasses import replace
-
     p, nom, rd = paper_design
     n = p.plant.n
     Bq, Cq = rd.Bq.copy(), rd.Cq.copy()

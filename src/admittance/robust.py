@@ -41,7 +41,9 @@ every stabilizing controller is the observer-based one with some stable ``Q``
       \\tilde Q = \\left[\\begin{array}{cc|c} A & B_3 F_h & L \\\\ B_h C_3 & A_h & -B_h \\\\ \\hline
                  -F & F_h & 0 \\end{array}\\right];
 
-* the optimal gamma by bisection on the existence test, and the verified design.
+* the optimal gamma by bisection on the existence test, each test an ordered
+  Schur form of the two Hamiltonians of (17) (fast, no residual check), and the
+  design at the chosen gamma with the verified solver and the closed-loop checks.
 
 Departures from the printed text (the extraction is damaged; each point was
 checked on the closed loop actually built, see ``tests/test_robust.py``):
@@ -113,7 +115,7 @@ GAMMA_RTOL = 1e-6
 #: ``γ = (1 + 1e-4) γ_opt`` on the paper's example), so the check ``||T|| < γ`` needs it tight.
 HINF_RTOL = 1e-12
 #: Hamiltonian eigenvalues with ``|Re λ| <= AXIS_TOL * max|λ|`` count as imaginary
-#: (the same relative margin :func:`~admittance.riccati.solve_care` asks of its poles).
+#: (the relative stability margin :func:`~admittance.riccati.solve_care` also uses).
 AXIS_TOL = 1e-10
 #: ``P`` with ``min eig(P) < -PSD_TOL * ||P||`` is not positive semidefinite.
 PSD_TOL = 1e-8
@@ -168,10 +170,9 @@ class _HamiltonianData:
         Ay = A.T - C3.T @ np.linalg.solve(R3, D31 @ B1.T)
         G0y = C3.T @ np.linalg.solve(R3, C3)
         Uy = B1 @ _complement(D31, "right").T  # B1 (I - D31'R3^{-1}D31) B1' = Uy Uy'
-        sym = lambda M: (M + M.T) / 2  # noqa: E731
         return cls(
-            Ax=Ax, G0x=sym(G0x), Wx=B1 @ B1.T, Qx=Ux.T @ Ux,
-            Ay=Ay, G0y=sym(G0y), Wy=C1.T @ C1, Qy=Uy @ Uy.T,
+            Ax=Ax, G0x=(G0x + G0x.T) / 2, Wx=B1 @ B1.T, Qx=Ux.T @ Ux,
+            Ay=Ay, G0y=(G0y + G0y.T) / 2, Wy=C1.T @ C1, Qy=Uy @ Uy.T,
         )
 
 
@@ -243,6 +244,8 @@ def _stable_solution(Abar: Matrix, G: Matrix, Qbar: Matrix) -> tuple[Matrix | No
 
 @dataclass(frozen=True)
 class _Test:
+    """Outcome of the fast existence test; ``rho`` is ``nan`` unless both ``P1, P2`` exist."""
+
     feasible: bool
     reason: str
     rho: float = math.nan
@@ -263,11 +266,6 @@ def _existence_test(H: _HamiltonianData, gamma: float) -> _Test:
     return _Test(True, "", rho)
 
 
-def _coupling_gap(test: _Test, gamma: float) -> float | None:
-    """``ρ(P1 P2)/γ² - 1`` where both Riccati solutions exist, else ``None``."""
-    return test.rho / gamma**2 - 1.0 if math.isfinite(test.rho) else None
-
-
 def _bisect(H: _HamiltonianData, rtol: float) -> float:
     """Smallest feasible gamma to relative tolerance ``rtol`` (returns a feasible value).
 
@@ -282,8 +280,8 @@ def _bisect(H: _HamiltonianData, rtol: float) -> float:
     lands on its far side and closes the bracket. The secant is used only
     while the bracket halves at least every two steps, otherwise the step is
     a plain bisection, so the count stays within about twice that of
-    bisection (typically 15 tests instead of 25). Returns ``0.0`` if every ``γ`` down to ``1e-150`` passes
-    (``T_z1w1 = 0`` achievable).
+    bisection (typically 15 tests instead of 25). Returns ``0.0`` if every
+    ``γ`` down to ``1e-150`` passes (``T_z1w1 = 0`` achievable).
     """
     history: list[tuple[float, float]] = []  # (log γ, coupling gap) where both P1, P2 exist
 
@@ -347,9 +345,12 @@ def _check_rtol(rtol: float) -> float:
     try:
         r = float(rtol)
     except (TypeError, ValueError):
-        raise InvalidInputError(f"rtol must be a number in (0, 0.1]; found {rtol!r}") from None
-    if not 0.0 < r <= 0.1:
-        raise InvalidInputError(f"rtol must be a number in (0, 0.1]; found {rtol!r}")
+        raise InvalidInputError(f"rtol must be a number in [1e-12, 0.1]; found {rtol!r}") from None
+    if not 1e-12 <= r <= 0.1:
+        raise InvalidInputError(
+            f"rtol must be a number in [1e-12, 0.1] (below 1e-12 the test itself is not that accurate); "
+            f"found {rtol!r}"
+        )
     return r
 
 
@@ -367,7 +368,7 @@ def gamma_optimal(problem: AdmittanceProblem, *, rtol: float = GAMMA_RTOL) -> fl
     problem
         The design problem (only its plant matters).
     rtol
-        Relative width of the final bracket ``[lo, hi]``; ``hi`` is returned,
+        Relative width of the final bracket ``[lo, hi]``, in ``[1e-12, 0.1]``; ``hi`` is returned,
         so the returned value passes the existence test and ``(1 - rtol)`` times
         it does not (up to the test's own accuracy).
 
@@ -382,6 +383,13 @@ def gamma_optimal(problem: AdmittanceProblem, *, rtol: float = GAMMA_RTOL) -> fl
     ------
     InfeasibleError
         If no gamma up to 1e150 is feasible (an assumption fails).
+
+    Notes
+    -----
+    On the paper's example the result agrees with SLICOT's SB10AD
+    (``control.hinfsyn``, 10.8788105) to 2.5e-7. On random plants SB10AD's
+    gamma is sometimes off (its own closed loop then misses it, or a verified
+    design of ours beats it); ``tests/test_robust.py`` measures both cases.
 
     Examples
     --------
@@ -587,9 +595,12 @@ def central_closed_loop(problem: AdmittanceProblem, central: SS) -> SS:
 def w1_loop(problem: AdmittanceProblem, controller: SS) -> SS:
     """``T_z1w1`` of :func:`~admittance.closedloop.closed_loop` without the ``x_d`` states.
 
+    ``controller`` must be a realization of (11) from
+    :func:`~admittance.controller.assemble_controller` (states ``[x_hat; x_d; x_q]``).
     The plant's and the controller's copies of the desired model (7) are
     driven by ``w2`` only: uncontrollable from ``w1``, they are dropped, so the
-    stability of what remains is the stability of the feedback loop.
+    stability of what remains (states ``[x; x_hat; x_q]``) is the stability of
+    the feedback loop.
     """
     P = problem.plant
     n, q1, q3 = P.n, P.q1, P.q3

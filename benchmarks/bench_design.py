@@ -1,0 +1,86 @@
+"""The complete design (assumptions, (13), (14), Theorem 1, (11), Theorem 2 and every check) at scale.
+
+Sizes: the paper example (warm, in-process) and ``chain(N)`` for N = 5, 10, 25, 50 joints (2N states),
+each in a fresh process so that its peak RSS can be read. Peer, in the same run, where it exists:
+slycot's SB10AD through ``control.hinfsyn`` (the H-infinity step alone, which is only part of our
+work). Targets: paper < 0.5 s warm, chain 10 < 3 s, chain 50 < 60 s, peak RSS of chain 50 < 2 GB;
+the growth exponent of the time in n is fitted over the chain sizes and reported.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import subprocess
+import sys
+
+import numpy as np
+
+from _harness import median_time, row
+
+_CHILD = r"""
+import json, resource, sys, time
+from admittance import design
+from admittance.examples import chain
+N = int(sys.argv[1])
+problem = chain(N)
+t0 = time.perf_counter()
+d = design(problem)
+t = time.perf_counter() - t0
+print(json.dumps({"seconds": t, "timings": d.timings, "rss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024,
+                  "hinf_z1w2": d.feedforward.hinf_z1w2, "gap": d.feedforward.gap, "method": d.feedforward.method,
+                  "gamma_opt": d.robust.gamma_opt, "theorem2": d.theorem2.worst_relative}))
+"""
+
+
+def _hinfsyn_time(problem) -> float:
+    import control
+
+    P = problem.plant
+    B = np.hstack([P.B1, P.B3])
+    C = np.vstack([P.C1, P.C3])
+    D = np.block([[np.zeros((P.q3, P.q1)), P.D13], [P.D31, np.zeros((P.p, P.m))]])
+    sys_ = control.ss(P.A, B, C, D)
+    return median_time(lambda: control.hinfsyn(sys_, P.p, P.m), repeat=1, warmup=0)
+
+
+def rows(quick: bool) -> list[dict]:
+    from admittance import design
+    from admittance.examples import chain, paper
+
+    out = []
+    t_paper = median_time(lambda: design(paper()), repeat=1 if quick else 5)
+    out.append(row("complete design + all checks", "paper (n = 2)", t_paper, {"SB10AD (H-inf step only)": _hinfsyn_time(paper())},
+                   target="< 0.5 s warm", met=None if quick else t_paper < 0.5))
+    sizes = [2] if quick else [5, 10, 25, 50]
+    targets = {10: 3.0, 50: 60.0}
+    measured = []
+    for N in sizes:
+        try:
+            proc = subprocess.run([sys.executable, "-c", _CHILD, str(N)], capture_output=True, text=True,
+                                  timeout=900, check=True)
+            res = json.loads(proc.stdout.strip().splitlines()[-1])
+        except (subprocess.TimeoutExpired, subprocess.CalledProcessError) as exc:
+            err = getattr(exc, "stderr", "") or ""
+            out.append(row("complete design + all checks", f"chain {N} (n = {2 * N})", float("nan"), {},
+                           target=f"< {targets[N]} s" if N in targets else "", met=False,
+                           note=f"failed: {type(exc).__name__} {err.strip().splitlines()[-1] if err.strip() else ''}"))
+            continue
+        measured.append((2 * N, res["seconds"]))
+        peers = {"SB10AD (H-inf step only)": _hinfsyn_time(chain(N))} if N <= 25 else {}
+        target = f"< {targets[N]} s" if N in targets else ""
+        met = (res["seconds"] < targets[N]) if N in targets else None
+        if N == 50:
+            target += ", RSS < 2 GB"
+            met = bool(met and res["rss_mb"] < 2048)
+        steps = ", ".join(f"{k} {v:.2f}" for k, v in res["timings"].items() if k != "total")
+        out.append(row("complete design + all checks", f"chain {N} (n = {2 * N})", res["seconds"], peers,
+                       accuracy={"ff gap": res["gap"], "thm2": res["theorem2"], "RSS MB": round(res["rss_mb"])},
+                       target=target, met=None if quick else met, note=f"ff {res['method']}; {steps}"))
+    if len(measured) >= 2:
+        x = np.log([m[0] for m in measured])
+        y = np.log([m[1] for m in measured])
+        slope = float(np.polyfit(x, y, 1)[0])
+        out.append(row("complete design: growth exponent", f"n = {measured[0][0]}..{measured[-1][0]}",
+                       float("nan"), {}, accuracy={"time ~ n^": slope}, target="report"))
+    return out
