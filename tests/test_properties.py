@@ -8,7 +8,6 @@ the design. Assumptions 1-3 hold generically; the physics (force and velocity co
 passivity of ``T_z2w2`` reachable.
 """
 
-import control
 import numpy as np
 import pytest
 from hypothesis import HealthCheck, given, settings
@@ -29,7 +28,9 @@ def _spd(rng, k, scale):
 def problems(draw):
     seed = draw(st.integers(0, 2**31 - 1))
     rng = np.random.default_rng(seed)
-    k = draw(st.integers(1, 3))
+    # Up to 2 joints (4 states, 2 inputs per channel): 3 joints route (14) to the cutting-plane method,
+    # which takes up to a minute per design (see the issue notes), too slow for the default suite.
+    k = draw(st.integers(1, 2))
     M = _spd(rng, k, rng.uniform(0.5, 2.0))
     Bm = _spd(rng, k, rng.uniform(1.0, 8.0))
     S = rng.standard_normal((k, k))
@@ -51,16 +52,7 @@ def problems(draw):
     return problem, unstable
 
 
-def _slycot_gamma_opt(problem):
-    P = problem.plant
-    B = np.hstack([P.B1, P.B3])
-    C = np.vstack([P.C1, P.C3])
-    D = np.block([[np.zeros((P.q3, P.q1)), P.D13], [P.D31, np.zeros((P.p, P.m))]])
-    _, _, gam, _ = control.hinfsyn(control.ss(P.A, B, C, D), P.p, P.m)
-    return gam
-
-
-@settings(max_examples=12, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@settings(max_examples=25, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(problems())
 def test_design_guarantees_on_random_problems(drawn):
     problem, unstable = drawn
@@ -79,9 +71,12 @@ def test_design_guarantees_on_random_problems(drawn):
     # T_z2w2 passes the exact passivity test.
     T22 = subsystem(G, slice(P.q3, P.q3 + P.q2), slice(P.q1, P.q1 + P.q2))
     assert passivity(T22).passive
-    # gamma_opt agrees with slycot's SB10AD bisection.
-    ref = _slycot_gamma_opt(problem)
-    assert abs(d.robust.gamma_opt - ref) <= 1e-3 * ref  # SB10AD's own bisection tolerance governs
+    # gamma_opt against slycot's SB10AD on random plants is tested in test_robust.py, with the
+    # independent arbitration SB10AD needs (it is sometimes wrong); here: gamma_opt is tight.
+    from admittance.robust import hinf_feasible
+
+    assert hinf_feasible(problem, d.robust.gamma_opt * (1 + 1e-5))
+    assert not hinf_feasible(problem, d.robust.gamma_opt * (1 - 1e-5))
 
 
 def _degenerate_cases():

@@ -41,19 +41,6 @@ from admittance.robust import (
     robust_design,
 )
 
-@pytest.fixture(autouse=True, scope="module")
-def _single_threaded_blas():
-    """One BLAS thread: these kernels are small, and threaded OpenBLAS on a loaded 2-core machine
-    made this module 10x slower (spinning threads). threadpoolctl is optional."""
-    try:
-        from threadpoolctl import threadpool_limits
-    except ImportError:
-        yield
-        return
-    with threadpool_limits(limits=1, user_api="blas"):
-        yield
-
-
 #: SB10AD's gamma on the paper's example (control.hinfsyn, slycot 0.7.1, SB10AD job=3 from 1e100).
 SB10AD_PAPER_GAMMA = 10.878810513124272
 

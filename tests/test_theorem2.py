@@ -37,19 +37,6 @@ from admittance.robust import (
 )
 from admittance.verification import THEOREM2_RTOL, check_theorem2, difference
 
-@pytest.fixture(autouse=True, scope="module")
-def _single_threaded_blas():
-    """One BLAS thread: these kernels are small, and threaded OpenBLAS on a loaded 2-core machine
-    made this module 10x slower (spinning threads). threadpoolctl is optional."""
-    try:
-        from threadpoolctl import threadpool_limits
-    except ImportError:
-        yield
-        return
-    with threadpool_limits(limits=1, user_api="blas"):
-        yield
-
-
 #: Feed-forward gains of Section IV, found by the authors with MATLAB systune (14).
 PAPER_FD = [[989.9736, 43.0125]]
 PAPER_FW2 = [[3.9982]]

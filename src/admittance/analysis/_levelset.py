@@ -42,6 +42,26 @@ certificate that ``sup g < level``. Extra (spurious) crossings, such as the
 permanent ones of a zero of ``G`` at ``s = 0``, only add evaluations. The
 certificate assumes ``g`` is evaluated where it is needed; a pointwise value
 marked unreliable (``nan``) is replaced by the quarter points of its interval.
+
+The certificate also assumes that no crossing is missed, and one kind is
+easily missed: a crossing ``w_c`` near ``0`` (or near ``inf``) is a pair
+``+/- j w_c`` about to collide at the origin (or at infinity), where the pair
+is as sensitive as a double eigenvalue: rounding moves it by about
+``sqrt(eps) * scale``, typically off the axis onto the real line, so the
+axis test drops it. Losing it loses a *single* crossing, which breaks the
+sign pattern above (a missed pair only loses what ``g`` exceeds the level by
+between the two, of the order of the rounding). It happens at the first level
+when the best start is ``g(inf)`` (``sigma_max(D)`` for the norm) and ``g``
+tends to ``g(inf)`` from above: on the reciprocal route (chosen exactly then,
+because ``R'`` is nearly singular) the crossing near infinity becomes the
+collision at the origin. Hence three safeguards: eigenvalues within
+:data:`ZERO_RTOL` of the origin count as crossings at ``|lambda|`` whatever
+their phase; on the reciprocal route they send the solve to QZ on the
+original pencil, which resolves crossings near infinity (they are ordinary
+large eigenvalues there); and the interval beyond the last crossing is probed
+even when ``g(inf)`` is known. The starting candidates (:func:`candidate_frequencies`)
+also cover two decades beyond the poles, so that the first level is rarely
+``g(inf)`` when the peak is finite.
 """
 
 from __future__ import annotations
@@ -79,6 +99,11 @@ _EPS = float(np.finfo(float).eps)
 #: counts as a crossing. Generous on purpose: a false crossing costs one
 #: evaluation, a missed one could stop the iteration early.
 AXIS_RTOL = 1e-6
+#: Eigenvalues with ``|lambda| <= ZERO_RTOL * scale`` count as crossings at ``|lambda|``
+#: whatever their phase: a crossing pair ``+/- j w`` colliding at the origin moves by
+#: about ``sqrt(eps) * scale`` under rounding (often onto the real axis); 1e-6 leaves
+#: a factor of about 70 over ``sqrt(eps)``.
+ZERO_RTOL = 1e-6
 #: Largest accepted amplification ``|Mzu| |R'^{-1}| |Muz| / |Mzz|`` for the
 #: Schur-complement route; above it the reciprocal system is tried, then QZ.
 ELIMINATION_LIMIT = 1e4
@@ -205,8 +230,17 @@ def _pencil_blocks(sys: SS, Q: Matrix, S: Matrix, R: Matrix) -> tuple[Matrix, Ma
     return Mzz, Mzu, Muz, 0.5 * (Rp + Rp.T)
 
 
-def _on_axis(lam: NDArray[np.complex128], scale: float) -> NDArray[np.complex128]:
-    return lam[np.abs(lam.real) <= AXIS_RTOL * np.abs(lam) + 1e-9 * scale]
+def _axis_frequencies(lam: NDArray[np.complex128], scale: float) -> tuple[NDArray[np.float64], bool]:
+    """Crossing frequencies ``|Im lambda|`` of the nearly imaginary eigenvalues.
+
+    Also ``|lambda|`` for every eigenvalue within ``ZERO_RTOL * scale`` of the
+    origin (module docstring); the flag says whether there was any.
+    """
+    mag = np.abs(lam)
+    near_zero = mag <= ZERO_RTOL * scale
+    axis = np.abs(lam.real) <= AXIS_RTOL * mag + 1e-9 * scale
+    w = np.concatenate((np.abs(lam[axis & ~near_zero].imag), mag[near_zero]))
+    return w, bool(np.any(near_zero))
 
 
 class CrossingSolver:
@@ -221,8 +255,12 @@ class CrossingSolver:
        (realization ``(A^-1, A^-1 B, -C A^-1, G(0))``; crossings map by
        ``w = 1/w~``), whose ``R'`` is built from ``G(0)`` instead of ``D``: the
        extremum of a passivity or norm problem often sits at ``w = inf``, making
-       ``R'`` singular there, but rarely also at ``w = 0``;
-    3. otherwise QZ on the full ``(2n + m)`` pencil, which never inverts ``R'``.
+       ``R'`` singular there, but rarely also at ``w = 0``. Not if the
+       reciprocal spectrum has an eigenvalue within :data:`ZERO_RTOL` of the
+       origin: that is a crossing near ``w = inf``, which the reciprocal
+       route cannot place (module docstring);
+    3. otherwise QZ on the full ``(2n + m)`` pencil, which never inverts ``R'``
+       and resolves crossings near infinity as large finite eigenvalues.
 
     Parameters
     ----------
@@ -271,14 +309,16 @@ class CrossingSolver:
             return None
         # u = -R'^{-1} Muz z: the exact Schur complement, a Hamiltonian matrix.
         H = Mzz - (Mzu @ U) @ ((U.T @ Muz) / r[:, None])
-        scale = float(np.linalg.norm(H))
+        # The scale of the rounding errors: the terms before any cancellation in H.
+        scale = max(float(np.linalg.norm(H)), nzz, coupling / rmin)
         return sla.eigvals(H, overwrite_a=True, check_finite=False), scale
 
     def __call__(self, Q: Matrix, S: Matrix, R: Matrix) -> NDArray[np.float64]:
         """Sorted distinct crossing frequencies for the weight ``[[Q, S], [S', R]]``.
 
         A superset: eigenvalues that are nearly imaginary are included
-        (see :data:`AXIS_RTOL`).
+        (see :data:`AXIS_RTOL`), and so are those near the origin, at their
+        modulus (see :data:`ZERO_RTOL`).
         """
         blocks = _pencil_blocks(self.sys, Q, S, R)
         out = None
@@ -286,18 +326,18 @@ class CrossingSolver:
             out = self._eliminate(blocks, self.route == "hamiltonian")
         if out is not None:
             self.routes.append("hamiltonian")
-            lam, scale = out
-            w = np.abs(_on_axis(lam, scale).imag)
+            w, _ = _axis_frequencies(*out)
         else:
             rec = self._reciprocal() if self.route in (None, "reciprocal") else None
             out = (self._eliminate(_pencil_blocks(rec, Q, S, R), self.route == "reciprocal")
                    if rec is not None else None)
+            w = None
             if out is not None:
-                self.routes.append("reciprocal")
-                lam, scale = out
-                v = np.abs(_on_axis(lam, scale).imag)
-                w = 1.0 / v[v > 0]
-            else:
+                v, near_inf = _axis_frequencies(*out)
+                if not near_inf or self.route == "reciprocal":
+                    self.routes.append("reciprocal")
+                    w = 1.0 / v[v > 0]
+            if w is None:
                 self.routes.append("qz")
                 Mzz, Mzu, Muz, Rp = blocks
                 n2 = Mzz.shape[0]
@@ -310,7 +350,7 @@ class CrossingSolver:
                 # Infinite eigenvalues (beta ~ 0) come out with |lambda| ~ scale / eps.
                 # (alpha, beta) = (0, 0) marks a singular pencil (Psi singular at every s).
                 fin = (np.abs(beta) > 0) & (np.abs(alpha) <= 1e12 * max(scale, 1.0) * np.abs(beta))
-                w = np.abs(_on_axis(alpha[fin] / beta[fin], scale).imag)
+                w, _ = _axis_frequencies(alpha[fin] / beta[fin], scale)
         w = np.sort(w)
         if w.size > 1:
             keep = np.concatenate(([True], np.diff(w) > 1e-12 * np.maximum(w[1:], 1e-300)))
@@ -323,8 +363,19 @@ def crossing_frequencies(sys: SS, Q: Matrix, S: Matrix, R: Matrix) -> NDArray[np
     return CrossingSolver(sys)(Q, S, R)
 
 
-def candidate_frequencies(poles: NDArray[np.complex128], k: int = 8) -> list[float]:
-    """Starting frequencies: ``inf``, ``0``, the ``k`` least damped poles, a log grid across the poles.
+def candidate_frequencies(poles: NDArray[np.complex128], k: int = 8,
+                          per_decade: float = 2.0, beyond: float = 2.0) -> list[float]:
+    """Starting frequencies: ``inf``, ``0``, the ``k`` least damped poles, a log grid around the poles.
+
+    For the ``k`` least damped poles, their modulus and imaginary part; then
+    ``per_decade`` log-spaced points per decade from ``beyond`` decades below
+    the smallest pole modulus to ``beyond`` decades above the largest (at least
+    five points across the poles). The grid is what keeps the first level off
+    ``g(inf)`` when a peak lies outside the pole range (for example where a
+    zero lifts ``sigma_max(G)`` above ``sigma_max(D)`` at high frequency):
+    such a level is where a crossing near infinity is hardest to resolve (see
+    the module docstring). Each point costs one evaluation, ``O(n^2 m)``, far
+    less than one ``O(n^3)`` pencil solve.
 
     ``inf`` comes first so that ties (a peak reached both at a finite frequency
     and at infinity) report infinity, as the strictly proper passivity margin
@@ -342,6 +393,9 @@ def candidate_frequencies(poles: NDArray[np.complex128], k: int = 8) -> list[flo
             lo, hi = float(np.abs(up).min()), float(np.abs(up).max())
             if hi > lo:
                 out += [float(v) for v in np.geomspace(lo, hi, 5)]
+            decades = math.log10(hi / lo) + 2.0 * beyond
+            num = max(int(math.ceil(per_decade * decades)) + 1, 2)
+            out += [float(v) for v in np.geomspace(lo * 10.0 ** -beyond, hi * 10.0 ** beyond, num)]
     seen: set[float] = set()
     uniq = []
     for v in out:
@@ -518,8 +572,9 @@ def maximize_on_axis(value: Callable[[float], float],
         if wc.size == 0:
             return LevelSetResult(best, best_w, level, True, solves, nev)
         pts = np.unique(np.concatenate(([0.0], wc)))
-        if not inf_known:
-            pts = np.append(pts, 2.0 * pts[-1] + 1.0)
+        # Probe beyond the last crossing even when g(inf) < level says its sign:
+        # a crossing near infinity is the one most easily lost (module docstring).
+        pts = np.append(pts, 2.0 * pts[-1] + 1.0)
         improved = (-math.inf, 0.0, 0.0, 0.0)
         for a, b in zip(pts[:-1], pts[1:]):
             for t in (0.5, 0.25, 0.75):  # the quarter points only if the midpoint is unreliable

@@ -1,0 +1,19 @@
+"""Test-session set-up.
+
+BLAS runs single-threaded: every matrix here is small, and on a loaded 2-core machine a spinning
+second OpenBLAS thread made single factorizations hundreds of times slower (measured: a 10-state
+H-infinity norm went from 1.4 ms to 0.37 s). The variables are set before numpy loads, so the
+OpenBLAS copies of numpy, scipy, slycot and cvxpy's solvers and the CLI subprocesses all see them.
+"""
+
+import os
+
+for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
+    os.environ.setdefault(_var, "1")
+
+try:  # libraries already loaded by plugins: limit them too
+    from threadpoolctl import threadpool_limits
+
+    threadpool_limits(limits=1, user_api="blas")
+except ImportError:  # threadpoolctl is a test extra; without it the variables above suffice
+    pass
