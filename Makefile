@@ -22,9 +22,9 @@ $(VENV)/.installed-test: pyproject.toml | $(BIN)/python
 
 demo: $(VENV)/.installed
 	mkdir -p $(OUT)
-	$(BIN)/admittance design
-	$(BIN)/admittance design --json --save $(OUT)/design.json > /dev/null
+	$(BIN)/admittance design --save $(OUT)/design.json
 	@echo "wrote $(OUT)/design.json"
+	$(BIN)/admittance simulate --out $(OUT)
 
 test: $(VENV)/.installed-test
 	$(BIN)/python -m pytest -q

@@ -139,3 +139,32 @@ def test_unwritable_output_directory_leaves_nothing(tmp_path, capsys):
     code, _, err = run(["simulate", "--out", str(blocker / "sub")], capsys)
     assert code == 2 and err.startswith("error: output directory") and "cannot be written" in err
     assert sorted(p.name for p in tmp_path.iterdir()) == ["file"]
+
+
+@pytest.mark.parametrize("example", ["paper.toml", "two_link.toml", "unstable.toml"])
+def test_shipped_examples_design(capsys, example):
+    code, out, err = run(["design", str(ROOT / "examples" / example), "--json"], capsys)
+    assert code == 0, err
+    obj = json.loads(out)
+    assert obj["admittance"]["passive"] is True
+    assert obj["robust"]["hinf_z1w1"] < obj["robust"]["gamma"]
+    assert obj["checks"]["theorem2_nominal_unchanged"] <= obj["checks"]["theorem2_rtol"]
+    assert obj["checks"]["theorem2_equals_central"] <= obj["checks"]["theorem2_rtol"]
+
+
+def test_unstable_example_end_to_end(capsys):
+    # The inverted load: open-loop unstable; designed, simulated, closed loop stable and passive.
+    code, out, err = run(["simulate", str(ROOT / "examples" / "unstable.toml"), "--duration", "12", "--json"], capsys)
+    assert code == 0, err
+    obj = json.loads(out)
+    c, n = obj["controllers"]["complementary"], obj["controllers"]["nominal"]
+    assert c["rms_position_after"] < 0.5 * n["rms_position_after"] < 1.0
+    assert obj["sampled_data"]["stable"] and obj["sampled_data"]["passive"]
+
+
+def test_example_option(capsys):
+    code, out, err = run(["design", "--example", "chain:2", "--json"], capsys)
+    assert code == 0, err
+    assert len(json.loads(out)["plant"]["A"]) == 4
+    code, _, err = run(["design", "--example", "chain:0"], capsys)
+    assert code == 2 and "joints must be a positive integer" in err

@@ -1,0 +1,36 @@
+"""The README's set-up commands are the ones the Makefile and CI run."""
+
+import re
+import subprocess
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def test_readme_starts_with_the_two_commands():
+    text = (ROOT / "README.md").read_text(encoding="utf-8")
+    first_block = re.search(r"```sh\n(.*?)```", text, re.S).group(1)
+    commands = [line.split("#")[0].strip() for line in first_block.strip().splitlines()]
+    assert commands == ["make demo", "make test"]
+    assert text.index("```sh") < text.index("## ")  # before any section
+
+
+def test_ci_runs_the_readme_test_command():
+    ci = (ROOT / ".ci" / "run").read_text()
+    assert [ln for ln in ci.splitlines() if ln.strip() and not ln.startswith("#")][-1].strip() == "make test"
+
+
+def test_makefile_targets_exist_and_demo_writes_figures():
+    proc = subprocess.run(["make", "-n", "demo", "test", "bench"], cwd=ROOT, capture_output=True, text=True)
+    assert proc.returncode == 0, proc.stderr
+    assert "admittance design" in proc.stdout and "admittance simulate --out out" in proc.stdout
+    assert "pytest" in proc.stdout
+
+
+def test_readme_documents_every_command_and_example():
+    text = (ROOT / "README.md").read_text(encoding="utf-8")
+    for needle in ("admittance design", "admittance simulate", "admittance plot", "examples/paper.toml",
+                   "examples/two_link.toml", "examples/unstable.toml", "make bench"):
+        assert needle in text, needle
+    for example in ("paper.toml", "two_link.toml", "unstable.toml"):
+        assert (ROOT / "examples" / example).is_file()
