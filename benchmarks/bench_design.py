@@ -55,13 +55,22 @@ def rows(quick: bool) -> list[dict]:
     sizes = [2] if quick else [5, 10, 25, 50]
     targets = {10: 3.0, 50: 60.0}
     measured = []
+    skip = False
     for N in sizes:
+        if skip:
+            out.append(row("complete design + all checks", f"chain {N} (n = {2 * N})", float("nan"), {},
+                           target=f"< {targets[N]} s" if N in targets else "", met=False if N in targets else None,
+                           note="not run: a smaller size exceeded the 300 s budget"))
+            continue
         try:
             proc = subprocess.run([sys.executable, "-c", _CHILD, str(N)], capture_output=True, text=True,
-                                  timeout=900, check=True)
+                                  timeout=300, check=True)
             res = json.loads(proc.stdout.strip().splitlines()[-1])
         except (subprocess.TimeoutExpired, subprocess.CalledProcessError) as exc:
+            skip = isinstance(exc, subprocess.TimeoutExpired)
             err = getattr(exc, "stderr", "") or ""
+            if isinstance(err, bytes):
+                err = err.decode(errors="replace")
             out.append(row("complete design + all checks", f"chain {N} (n = {2 * N})", float("nan"), {},
                            target=f"< {targets[N]} s" if N in targets else "", met=False,
                            note=f"failed: {type(exc).__name__} {err.strip().splitlines()[-1] if err.strip() else ''}"))

@@ -45,23 +45,25 @@ marked unreliable (``nan``) is replaced by the quarter points of its interval.
 
 The certificate also assumes that no crossing is missed, and one kind is
 easily missed: a crossing ``w_c`` near ``0`` (or near ``inf``) is a pair
-``+/- j w_c`` about to collide at the origin (or at infinity), where the pair
-is as sensitive as a double eigenvalue: rounding moves it by about
-``sqrt(eps) * scale``, typically off the axis onto the real line, so the
-axis test drops it. Losing it loses a *single* crossing, which breaks the
-sign pattern above (a missed pair only loses what ``g`` exceeds the level by
-between the two, of the order of the rounding). It happens at the first level
-when the best start is ``g(inf)`` (``sigma_max(D)`` for the norm) and ``g``
-tends to ``g(inf)`` from above: on the reciprocal route (chosen exactly then,
-because ``R'`` is nearly singular) the crossing near infinity becomes the
-collision at the origin. Hence three safeguards: eigenvalues within
-:data:`ZERO_RTOL` of the origin count as crossings at ``|lambda|`` whatever
-their phase; on the reciprocal route they send the solve to QZ on the
-original pencil, which resolves crossings near infinity (they are ordinary
-large eigenvalues there); and the interval beyond the last crossing is probed
-even when ``g(inf)`` is known. The starting candidates (:func:`candidate_frequencies`)
-also cover two decades beyond the poles, so that the first level is rarely
-``g(inf)`` when the peak is finite.
+``+/- j w_c`` about to collide with its mirror image at the origin (or at
+infinity), where the pair is as sensitive as a double eigenvalue: rounding
+``eps * scale`` moves it off the axis by about ``eps * scale^2 / w_c`` (and
+by ``sqrt(eps) * scale`` once ``w_c`` is that small, typically onto the real
+line), so the relative axis test drops it. Losing it loses a *single*
+crossing, which breaks the sign pattern above (a missed pair only loses what
+``g`` exceeds the level by between the two, of the order of the rounding).
+It happens at the first level when the best start is ``g(inf)``
+(``sigma_max(D)`` for the norm) and ``g`` tends to ``g(inf)`` from above:
+``R'`` is then nearly singular, the reciprocal route is chosen, and on it
+the crossing near infinity is the collision at the origin. Hence three
+safeguards: an eigenvalue in the collision zone (:data:`COLLISION_RTOL`)
+counts as a crossing at ``|lambda|`` whatever its phase; on the reciprocal
+route one at the origin sends the solve to QZ on the original pencil, which
+places such a crossing better (a large finite eigenvalue there, still in
+its own collision zone at infinity); and the interval beyond the last
+crossing is probed even when ``g(inf)`` is known. The starting candidates
+(:func:`candidate_frequencies`) also cover two decades beyond the poles, so
+that the first level is rarely ``g(inf)`` when the peak is finite.
 """
 
 from __future__ import annotations
@@ -99,11 +101,12 @@ _EPS = float(np.finfo(float).eps)
 #: counts as a crossing. Generous on purpose: a false crossing costs one
 #: evaluation, a missed one could stop the iteration early.
 AXIS_RTOL = 1e-6
-#: Eigenvalues with ``|lambda| <= ZERO_RTOL * scale`` count as crossings at ``|lambda|``
-#: whatever their phase: a crossing pair ``+/- j w`` colliding at the origin moves by
-#: about ``sqrt(eps) * scale`` under rounding (often onto the real axis); 1e-6 leaves
-#: a factor of about 70 over ``sqrt(eps)``.
-ZERO_RTOL = 1e-6
+#: Collision zone of the mirror pairs: with ``l = lambda / scale``, an eigenvalue with
+#: ``|Re l| |l| <= COLLISION_RTOL^2`` (near the origin) or ``|Re l| <= COLLISION_RTOL^2 |l|^3``
+#: (near infinity, the same test on ``1/l``) counts as a crossing at ``|lambda|``. A pair
+#: ``+/- j w`` perturbed by ``eps * scale`` gets ``|Re l| |l| ~ eps``; 1e-6 leaves a factor
+#: of several thousand over that (about 140 over the ``sqrt(eps)`` displacement).
+COLLISION_RTOL = 1e-6
 #: Largest accepted amplification ``|Mzu| |R'^{-1}| |Muz| / |Mzz|`` for the
 #: Schur-complement route; above it the reciprocal system is tried, then QZ.
 ELIMINATION_LIMIT = 1e4
@@ -231,15 +234,19 @@ def _pencil_blocks(sys: SS, Q: Matrix, S: Matrix, R: Matrix) -> tuple[Matrix, Ma
 
 
 def _axis_frequencies(lam: NDArray[np.complex128], scale: float) -> tuple[NDArray[np.float64], bool]:
-    """Crossing frequencies ``|Im lambda|`` of the nearly imaginary eigenvalues.
+    """Crossing frequencies of a spectrum; the flag says whether any eigenvalue collides at the origin.
 
-    Also ``|lambda|`` for every eigenvalue within ``ZERO_RTOL * scale`` of the
-    origin (module docstring); the flag says whether there was any.
+    ``|Im lambda|`` for the nearly imaginary eigenvalues (:data:`AXIS_RTOL`),
+    ``|lambda|`` for those in the collision zone (:data:`COLLISION_RTOL`,
+    module docstring), whose phase means nothing.
     """
     mag = np.abs(lam)
-    near_zero = mag <= ZERO_RTOL * scale
-    axis = np.abs(lam.real) <= AXIS_RTOL * mag + 1e-9 * scale
-    w = np.concatenate((np.abs(lam[axis & ~near_zero].imag), mag[near_zero]))
+    re = np.abs(lam.real)
+    axis = re <= AXIS_RTOL * mag + 1e-9 * scale
+    s2 = scale * scale
+    near_zero = re * mag <= COLLISION_RTOL**2 * s2
+    near_inf = (re * s2 <= COLLISION_RTOL**2 * mag**3) & ~axis
+    w = np.concatenate((np.abs(lam[axis & ~near_zero].imag), mag[near_zero | near_inf]))
     return w, bool(np.any(near_zero))
 
 
@@ -256,9 +263,10 @@ class CrossingSolver:
        ``w = 1/w~``), whose ``R'`` is built from ``G(0)`` instead of ``D``: the
        extremum of a passivity or norm problem often sits at ``w = inf``, making
        ``R'`` singular there, but rarely also at ``w = 0``. Not if the
-       reciprocal spectrum has an eigenvalue within :data:`ZERO_RTOL` of the
-       origin: that is a crossing near ``w = inf``, which the reciprocal
-       route cannot place (module docstring);
+       reciprocal spectrum has an eigenvalue in the collision zone at the
+       origin (:data:`COLLISION_RTOL`): that is a crossing near ``w = inf``
+       the reciprocal route can only place within a factor of a few
+       (module docstring);
     3. otherwise QZ on the full ``(2n + m)`` pencil, which never inverts ``R'``
        and resolves crossings near infinity as large finite eigenvalues.
 
@@ -318,7 +326,7 @@ class CrossingSolver:
 
         A superset: eigenvalues that are nearly imaginary are included
         (see :data:`AXIS_RTOL`), and so are those near the origin, at their
-        modulus (see :data:`ZERO_RTOL`).
+        modulus (see :data:`COLLISION_RTOL`).
         """
         blocks = _pencil_blocks(self.sys, Q, S, R)
         out = None
@@ -333,8 +341,8 @@ class CrossingSolver:
                    if rec is not None else None)
             w = None
             if out is not None:
-                v, near_inf = _axis_frequencies(*out)
-                if not near_inf or self.route == "reciprocal":
+                v, collision = _axis_frequencies(*out)
+                if not collision or self.route == "reciprocal":
                     self.routes.append("reciprocal")
                     w = 1.0 / v[v > 0]
             if w is None:
