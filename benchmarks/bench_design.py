@@ -10,7 +10,6 @@ the growth exponent of the time in n is fitted over the chain sizes and reported
 from __future__ import annotations
 
 import json
-import math
 import subprocess
 import sys
 

@@ -720,7 +720,7 @@ def _best_margin_kyp(ch2: _Channel) -> tuple[float, NDArray[np.float64] | None]:
 
 def _project_equality(ch2: _Channel, phi: NDArray[np.float64], Q2: Matrix) -> NDArray[np.float64]:
     """Smallest change of ``(Q2, phi)`` that makes ``Q2 C^T = B(phi)`` hold exactly; returns the new ``phi``."""
-    N, q2 = ch2.order, ch2.B0.shape[1]
+    N = ch2.order
     Q2 = (Q2 + Q2.T) / 2
     r = Q2 @ ch2.C.T - ch2.B0 - np.tensordot(phi, ch2.Bt, 1)
     iu = np.triu_indices(N)
@@ -1273,7 +1273,6 @@ def feedforward_design(
     (3.9998, True, True)
     """
     F = _validate(problem, F, method)
-    P = problem.plant
     ch1, ch2 = _lift(problem, F)
     M = _whitening(ch1, ch2)
     ch1, ch2 = ch1.reparametrize(M), ch2.reparametrize(M)
