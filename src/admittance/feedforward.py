@@ -1277,16 +1277,27 @@ def feedforward_design(
     M = _whitening(ch1, ch2)
     ch1, ch2 = ch1.reparametrize(M), ch2.reparametrize(M)
     k1, k2 = _kyp_channel(ch1), _kyp_channel(ch2)
-    if method == "auto":
+    auto = method == "auto"
+    fallback = ""
+    if auto:
         method = "kyp" if k1.order + k2.order <= AUTO_KYP_MAX_STATES else "cutting-plane"
     if method == "kyp":
         ev, phi, objective, tightened, note, iters = _design_kyp(problem, F, k1, k2, ch2, M)
         extra_norm, extra_pass = [], []
         solver = "clarabel (KYP LMI)"
-    else:
+        if auto and not ev.passivity.passive:
+            # The KYP optimum sits on the passivity boundary; where the solver's tolerance leaves it
+            # marginally outside (seen near a zero of T_z2w2 at s = 0 in badly scaled coordinates) and
+            # the restoration fails, the cutting-plane method, whose cuts are the exact test's own
+            # violating frequencies, still reaches a certified, exactly passive answer.
+            fallback = f"the KYP answer was not exactly passive ({note}); fell back to the cutting-plane method"
+            method = "cutting-plane"
+    if method == "cutting-plane":
         ev, phi, objective, tightened, note, iters, extra_norm, extra_pass = _design_cutting_plane(
             problem, F, ch1, ch2, M, tol, max_iter)
         solver = "clarabel (frequency cutting-plane)"
+        if fallback:
+            note = f"{fallback}; {note}" if note else fallback
     if not ev.passivity.passive:
         raise VerificationError(
             "the feed-forward gains fail the exact passivity test after restoration (margin "
