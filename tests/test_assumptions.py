@@ -44,7 +44,7 @@ def test_r3_singular():
 
 
 def test_unstabilizable():
-    # Inverted load (k = -10): eigenvalue +2.1 (approximately) that no actuator reaches.
+    # Inverted load (k = -10): eigenvalue +1.16 that no actuator reaches.
     m, b, k = 1.2, 7.232, -10.0
     A = [[0.0, 1.0], [-k / m, -b / m]]
     lam = max(np.linalg.eigvals(A).real)

@@ -70,6 +70,7 @@ CASES = [
     ("TOML syntax error", PAPER.replace("damping = 7.232", "damping = = 7.232"), [], r"TOML syntax error.*line 7"),
     ("unknown model", edit('model = "joint"', 'model = "jiont"'), [], r"plant.model must be one of.*did you mean 'joint'"),
     ("model of the wrong type", edit('model = "joint"', "model = 3"), [], r"plant.model must be one of"),
+    ("model as a list", edit('model = "joint"', "model = [1]"), [], r"plant.model must be one of"),
     ("unknown key", edit("inertia = 1.2", "inertai = 1.2"), [], r"unknown key plant.inertai; did you mean 'inertia'"),
     ("unknown section", edit("[weights]", "[weight]"), [], r"unknown section \[weight\].*did you mean 'weights'"),
     ("unknown scenario key", PAPER + "\n[scenario]\nduraton = 5.0\n", [], r"unknown key scenario.duraton; did you mean 'duration'"),
@@ -109,6 +110,9 @@ SIM_CASES = [
     ("rate not positive (config)", PAPER + "\n[scenario]\nrate = 0.0\n", [], r"scenario.rate must be positive"),
     ("rate not positive (option)", None, ["--rate", "-100"], r"--rate must be a positive number"),
     ("noise negative", None, ["--noise", "-0.1"], r"--noise must be a number >= 0"),
+    ("negative seed", PAPER + "\n[scenario]\nseed = -1\n", [], r"seed must be a non-negative integer"),
+    ("absurdly long scenario", PAPER + "\n[scenario]\nduration = 1e200\nrate = 1e200\n", [], r"integration steps; at most"),
+    ("huge duration option", None, ["--duration", "1e12"], r"integration steps; at most"),
     ("simulation of a state-space plant", state_space(), [], r"simulation needs a mechanical model"),
 ]
 
@@ -157,7 +161,7 @@ def test_simulate_bad_input(tmp_path, capsys, name, text, args, pattern):
     code = main(["simulate", *_config_arg(tmp_path, text), *args, "--out", str(out)])
     _, err = capsys.readouterr()
     _check(code, err, pattern)
-    assert not out.exists() or list(out.iterdir()) == []
+    assert not out.exists()  # not even an empty directory
 
 
 def test_real_process_exit_codes(tmp_path):

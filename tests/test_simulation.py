@@ -144,6 +144,12 @@ def test_q_barely_touches_the_sampled_admittance(paper_design):
     assert e500 / e1000 > 1.7  # first order in the sampling period: vanishes as the rate grows
 
 
+def test_lowest_passive_rate_accepts_a_continuous_controller(paper_design):
+    # A continuous-time controller is discretized (Tustin) at every rate tried.
+    r = lowest_passive_rate(paper(), paper_design.controller, start=1000.0, rtol=0.05)
+    assert 1.0 < r < 1000.0
+
+
 def test_lowest_passive_rate_is_a_threshold(paper_design):
     p = paper()
     r = lowest_passive_rate(p, paper_design.sampled_controller, start=1000.0, rtol=0.01)

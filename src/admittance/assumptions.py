@@ -162,7 +162,7 @@ def assumption_checks(problem: AdmittanceProblem) -> list[AssumptionCheck]:
         else:
             checks.append(AssumptionCheck(
                 "Assumption 2", True,
-                f"Ad Hurwitz (slowest eigenvalue {worst:.4g}); desired admittance passive "
+                f"Ad Hurwitz (slowest eigenvalue {worst.real:.4g}{f'{worst.imag:+.4g}j' if worst.imag else ''}); desired admittance passive "
                 f"(margin {res.margin:.3g} at w = {res.frequency:.4g} rad/s)", float(-worst.real)))
 
     # Assumption 3 via the unobservable/uncontrollable modes on the imaginary axis.

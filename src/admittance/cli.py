@@ -60,6 +60,9 @@ def write_atomic(path: Path, text: str) -> None:
     try:
         with os.fdopen(fd, "w", encoding="utf-8") as fh:
             fh.write(text)
+        umask = os.umask(0)
+        os.umask(umask)
+        os.chmod(tmp, 0o666 & ~umask)  # mkstemp creates 0600; give the file the usual permissions
         os.replace(tmp, path)
     except OSError as exc:
         Path(tmp).unlink(missing_ok=True)
@@ -234,10 +237,16 @@ def _warn_residuals(residuals: dict[str, float]) -> None:
 
 
 def _prepare_out(out: Path) -> Path:
-    """Create the output directory, or fail with a clear message before any work is done."""
+    """Create the output directory, or fail with a clear message before any work is done.
+
+    A directory created here is registered so that :func:`main` removes it again (if still empty)
+    when the command fails later: a failed run leaves nothing behind.
+    """
     from .exceptions import InvalidInputError
 
     try:
+        if not out.exists():
+            _CREATED.append(out)
         out.mkdir(parents=True, exist_ok=True)
         probe = tempfile.NamedTemporaryFile(dir=out, prefix=".write-test-", delete=True)
         probe.close()
@@ -264,8 +273,13 @@ def _simulation(cfg: Any, result: Any, scenario: Any) -> tuple[Any, dict[str, An
 
     problem = cfg.problem
     sim = simulate(problem, _controllers(problem, result, scenario.rate), scenario)
+    from .exceptions import InfeasibleError
+
     at_rate = sampled_passivity(problem, result.sampled_controller(scenario.rate), scenario.rate)
-    lowest = lowest_passive_rate(problem, result.sampled_controller, start=scenario.rate)
+    try:
+        lowest: float | None = lowest_passive_rate(problem, result.sampled_controller, start=scenario.rate)
+    except InfeasibleError:  # a diagnostic, not a failure of the run: report that none was found
+        lowest = None
     sampled = {
         "rate": scenario.rate,
         "stable": at_rate.stable,
@@ -371,10 +385,13 @@ def simulate(
         _prepare_out(out)
     result = _run_design(cfg)
     sim, sampled = _simulation(cfg, result, scenario)
-    if scenario.rate < sampled["lowest_passive_rate"] * (1 - 1e-9) or not sampled["passive"]:
+    if not sampled["passive"]:
+        lowest = sampled["lowest_passive_rate"]
+        where = (f"the lowest passive rate is {lowest:.4g} Hz" if lowest is not None
+                 else f"no rate up to {1000 * scenario.rate:.4g} Hz makes it passive")
         sys.stderr.write(
-            f"warning: at {scenario.rate:g} Hz the sampled closed-loop admittance is not passive; "
-            f"the lowest passive rate is {sampled['lowest_passive_rate']:.4g} Hz\n"
+            f"warning: at {scenario.rate:g} Hz the sampled closed-loop admittance is not passive "
+            f"(margin {sampled['margin']:.3g}); {where}\n"
         )
     written: list[Path] = []
     if out is not None:
@@ -396,9 +413,10 @@ def simulate(
                                                       "rms_velocity_before", "rms_velocity_after", "peak_u")))
     console.print(table)
     verdict = "passive" if sampled["passive"] else "NOT passive"
+    lowest = sampled["lowest_passive_rate"]
     console.print(
         f"sampled-data admittance at {scenario.rate:g} Hz: {verdict} (margin {sampled['margin']:.3g}); "
-        f"lowest stable and passive rate {sampled['lowest_passive_rate']:.4g} Hz"
+        + (f"lowest stable and passive rate {lowest:.4g} Hz" if lowest is not None else "no passive rate found")
     )
     for p in written:
         console.print(f"wrote {p}")
@@ -424,6 +442,18 @@ def plot(
         sys.stdout.write(f"wrote {p}\n")
 
 
+_CREATED: list[Path] = []
+
+
+def _remove_created() -> None:
+    for d in reversed(_CREATED):
+        try:
+            d.rmdir()  # only if empty
+        except OSError:
+            pass
+    _CREATED.clear()
+
+
 def _one_line(message: str) -> str:
     return " ".join(str(message).split())
 
@@ -432,9 +462,11 @@ def main(argv: list[str] | None = None) -> int:
     """Entry point of the ``admittance`` console script; returns the exit code."""
     from typer.exceptions import TyperException
 
+    _CREATED.clear()
     try:
         code = app(args=argv, standalone_mode=False)
     except AdmittanceError as exc:
+        _remove_created()
         sys.stderr.write(f"error: {_one_line(exc)}\n")
         return 2
     except typer.Exit as exc:
@@ -450,6 +482,7 @@ def main(argv: list[str] | None = None) -> int:
     except Exception:
         import traceback
 
+        _remove_created()
         sys.stderr.write("internal error (a bug in admittance; please report it with this traceback):\n")
         traceback.print_exc()
         return 1

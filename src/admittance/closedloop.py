@@ -20,6 +20,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from ._lti import SS
+from .exceptions import InvalidInputError
 from .problem import AdmittanceProblem, as_matrix
 
 __all__ = ["nominal_maps", "closed_loop", "subsystem"]
@@ -75,10 +76,10 @@ def closed_loop(problem: AdmittanceProblem, controller: SS) -> SS:
     n, m, p, q1, q2 = P.n, P.m, P.p, P.q1, P.q2
     Ak, Bk, Ck, Dk = controller
     nk = Ak.shape[0]
-    if Bk.shape[1] != p + q2 or Ck.shape[0] != m:
-        raise ValueError(
-            f"controller must have {p + q2} inputs [y; w2] and {m} outputs u; found {Bk.shape[1]} "
-            f"inputs and {Ck.shape[0]} outputs"
+    if Bk.shape != (nk, p + q2) or Ck.shape != (m, nk) or Dk.shape != (m, p + q2):
+        raise InvalidInputError(
+            f"controller must map [y; w2] ({p + q2} signals) to u ({m}): expected B ({nk}, {p + q2}), "
+            f"C ({m}, {nk}), D ({m}, {p + q2}) but found B {Bk.shape}, C {Ck.shape}, D {Dk.shape}"
         )
     Bky, Bkw = Bk[:, :p], Bk[:, p:]
     Dky, Dkw = Dk[:, :p], Dk[:, p:]

@@ -177,7 +177,7 @@ def parse_config(text: str, source: str = "<string>") -> DesignConfig:
     if not isinstance(plant, dict):
         raise ConfigError(f"{source}: missing section [plant]", "plant")
     model = plant.get("model", "joint")
-    if model not in _MODELS:
+    if not isinstance(model, str) or model not in _MODELS:
         raise ConfigError(
             f"plant.model must be one of {', '.join(repr(m) for m in _MODELS)}; found {model!r}"
             + (_suggest(str(model), set(_MODELS)) if isinstance(model, str) else ""),

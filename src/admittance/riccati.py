@@ -53,7 +53,7 @@ class RiccatiSolution:
     K
         The gain ``R^{-1} (B' X + S')``; ``A - B K`` is Hurwitz.
     residual
-        Relative residual ``||Res||_F / (||A'X||_F + ||XA||_F + ||Q||_F + ||XBK||_F)``.
+        Relative residual ``||Res||_F / (||A'X||_F + ||XA||_F + ||Q||_F + ||(XB+S) R^{-1} (XB+S)'||_F)``.
     closed_loop_poles
         Eigenvalues of ``A - B K``.
     equation

@@ -2,8 +2,12 @@
 
 The paper checks passivity in continuous time, but the controller runs
 sampled. Here the robot (6) is discretized exactly under a zero-order hold on
-``u`` and on the measured force ``τ = w2`` (the force the controller sees is
-the one it holds), the controller with :func:`~admittance.simulation.discretize`,
+``u`` and on the force ``τ = w2`` (the standard sampled-data model; note that
+:func:`~admittance.controller.sampled_controller` interpolates ``τ`` linearly
+instead, so in this analysis its residual ``f`` is not exactly zero and ``Q``
+has an ``O(T)`` effect), the controller as given (a
+:class:`~admittance.simulation.Sampled` one, or discretized by
+:func:`~admittance.simulation.discretize`),
 and the admittance output is the **sample-averaged velocity**
 
     ζ[k] = (1/T) ∫_{kT}^{(k+1)T} z2(t) dt,
@@ -32,7 +36,7 @@ import numpy as np
 import scipy.linalg as sla
 
 from ._lti import SS
-from .exceptions import InvalidInputError
+from .exceptions import InfeasibleError, InvalidInputError
 from .problem import AdmittanceProblem
 from .simulation import Sampled, discretize
 
@@ -180,18 +184,19 @@ def lowest_passive_rate(
 
     Raises
     ------
-    InvalidInputError
-        If no rate up to ``1000 * start`` passes.
+    InfeasibleError
+        If no rate up to ``1000 * start`` passes (the continuous-time margin is
+        zero, as for a strictly proper admittance, and sampling leaves it negative).
     """
     def ok(rate: float) -> bool:
-        K = controller(rate) if callable(controller) else controller
+        K = controller if isinstance(controller, SS) else controller(rate)
         return sampled_passivity(problem, K, rate, method).passive
 
     hi = start
     while not ok(hi):
         hi *= 2
         if hi > 1000 * start:
-            raise InvalidInputError(
+            raise InfeasibleError(
                 f"the sampled closed loop is not stable and passive at any rate up to {hi / 2:.4g} Hz"
             )
     lo = hi / 2

@@ -12,9 +12,10 @@ zero-order-hold equivalent), sampling ``y = q + noise`` and ``τ`` at ``t_k``
 and holding ``u`` constant over the sample (zero-order hold).
 
 Between samples the robot is integrated with an exponential integrator: the
-linear dynamics exactly (matrix exponential), the time-varying force
-``τ(t) + gravity·sin(q(t))`` with a first-order hold between the sample
-points (a predictor–corrector, second-order accurate), and the step and pulse
+linear dynamics and the sinusoidal force ``τ(t)`` exactly (matrix exponentials
+of the system augmented with the force's oscillator), the nonlinear term
+``gravity·sin(q(t))`` with a first-order hold between the integration points
+(a predictor–corrector, second-order accurate), and the step and pulse
 exactly when their edges fall on integration points (a part switched on
 inside a step acts from that step's midpoint). ``substeps`` divides the
 sample into smaller integration steps; the tests check that doubling it
@@ -41,6 +42,9 @@ from .problem import AdmittanceProblem
 __all__ = ["Scenario", "SimulationResult", "Sampled", "simulate", "discretize", "mechanics", "METRIC_KEYS"]
 
 Matrix = NDArray[np.float64]
+
+#: Largest number of integration steps a scenario may ask for (memory grows linearly with it).
+MAX_STEPS = 2e7
 
 METRIC_KEYS = ("rms_position_before", "rms_position_after", "rms_velocity_before", "rms_velocity_after", "peak_u")
 
@@ -120,6 +124,13 @@ class Scenario:
             raise InvalidInputError(f"pulse_width must be between 0 and 1; found {self.pulse_width!r}")
         if not (isinstance(self.substeps, int) and self.substeps >= 1):
             raise InvalidInputError(f"substeps must be a positive integer; found {self.substeps!r}")
+        if not (isinstance(self.seed, int) and self.seed >= 0):
+            raise InvalidInputError(f"seed must be a non-negative integer; found {self.seed!r}")
+        samples = self.duration * self.rate * self.substeps
+        if not math.isfinite(samples) or samples > MAX_STEPS:
+            raise InvalidInputError(
+                f"duration * rate * substeps = {samples:.3g} integration steps; at most {MAX_STEPS:.0e} are allowed "
+                "(shorten the duration or lower the rate)")
         if round(self.duration * self.rate) < 2:
             raise InvalidInputError("duration * rate must give at least 2 samples")
 
@@ -150,8 +161,10 @@ class SimulationResult:
         Sample times [s].
     q_desired, dq_desired : (N, k) arrays
         Desired joint angle [rad] and velocity [rad/s] (the desired model driven by τ).
-    tau, disturbance : (N, k) arrays
-        Interaction force and the applied disturbance [N·m] at the samples.
+    tau : (N, k) array
+        Interaction force [N·m] at the samples.
+    disturbance : dict of name -> (N, k) arrays
+        The disturbance applied to each controller's robot [N·m] over each sample.
     q, dq, u : dict of name -> (N, k) arrays
         Joint angle, velocity and control input [N·m] for each controller.
     metrics : dict of name -> dict
@@ -246,7 +259,7 @@ def mechanics(problem: AdmittanceProblem) -> dict[str, Matrix]:
     mech = problem.metadata.get("mechanics")
     if mech is None:
         raise InvalidInputError(
-            "simulation needs a mechanical model (model = \"joint\"): the disturbance d = gravity·sin(q) + ... "
+            "simulation needs a mechanical model (model = \"joint\" or \"joints\"): the disturbance d = gravity·sin(q) + ... "
             "is defined on joint torques, which a raw state-space plant does not identify"
         )
     return mech

@@ -86,6 +86,10 @@ class Design:
         from .controller import sampled_controller
         from .simulation import Sampled
 
+        from .exceptions import InvalidInputError
+
+        if not (isinstance(rate, (int, float)) and np.isfinite(rate) and rate > 0):
+            raise InvalidInputError(f"rate must be a positive number of Hz; found {rate!r}")
         N, FF = self.nominal, self.feedforward
         Ts = 1.0 / rate
         Q = self.robust.Q if with_q else None
