@@ -2,8 +2,7 @@
 
 import control
 import numpy as np
-import pytest
-from hypothesis import given, settings
+from hypothesis import assume, given, settings
 from hypothesis import strategies as st
 
 from admittance import RiccatiError
@@ -68,7 +67,7 @@ def test_h2_design_equals_lqr_plus_kalman(problem):
     try:
         d = h2_design(problem)
     except RiccatiError:
-        pytest.skip("random draw nearly violates an assumption")
+        assume(False)  # the random draw nearly violates an assumption: draw another
     K, _, _ = control.lqr(P.A, P.B3, P.C1.T @ P.C1, P.R1, P.C1.T @ P.D13)
     # python-control's lqe does not implement the noise cross-covariance: use LQR on the dual system.
     Kd, _, _ = control.lqr(P.A.T, P.C3.T, P.B1 @ P.B1.T, P.R3, P.B1 @ P.D31.T)

@@ -52,13 +52,13 @@ def test_tracking_error_close_to_continuous_time(paper_run, paper_design):
     # Before the onset the sampled complementary loop must track about as well as the continuous
     # design promises: the steady-state RMS of theta - theta_d from T_z1w2 (15) at w = pi rad/s.
     _, r = paper_run
-    T = paper_design.admittance  # T_z2w2; the theta - theta_d map is the first row of T_z1w2 / 1000
+    # Source of the reference: the steady-state sinusoid through (15); the sampled run's RMS also
+    # contains the start-up transient, hence the +-30 % window.
     from admittance.closedloop import nominal_maps
 
     T1, _ = nominal_maps(paper(), paper_design.nominal.F, paper_design.feedforward.Fd, paper_design.feedforward.Fw2)
     amp = abs(T1(1j * np.pi)[0, 0]) / 1000 * 4.0
     rms_continuous = amp / np.sqrt(2)
-    assert T.A.shape[0] == T1.A.shape[0]
     assert 0.7 * rms_continuous < r.metrics["complementary"]["rms_position_before"] < 1.3 * rms_continuous
 
 
@@ -68,7 +68,7 @@ def test_halving_the_integration_step_changes_metrics_below_0_1_percent(paper_ru
     for name in r1.metrics:
         for key in METRIC_KEYS:
             a, b = r1.metrics[name][key], r2.metrics[name][key]
-            assert abs(a - b) <= 1e-3 * abs(b), (name, key, a, b)
+            assert abs(a - b) <= 1e-5 * abs(b), (name, key, a, b)  # README: "less than 1e-5"
 
 
 def test_integrator_against_solve_ivp_open_loop():

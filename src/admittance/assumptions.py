@@ -71,6 +71,13 @@ def _pd_check(name: str, R: Matrix, what: str, fix: str) -> AssumptionCheck:
     return AssumptionCheck(name, True, f"smallest eigenvalue {eig.min():.6g}", rel)
 
 
+def _balanced(A: Matrix, B: Matrix) -> tuple[float, Matrix]:
+    """The scale ``||A||`` and ``B`` rescaled to that norm: rank tests then ignore the units of ``B``."""
+    a = max(float(np.linalg.norm(A, 2)), np.finfo(float).tiny)
+    b = float(np.linalg.norm(B, 2))
+    return a, (B * (a / b) if b > 0 else B)
+
+
 def _pbh(A: Matrix, B: Matrix, unstable_only: bool) -> tuple[float, complex | None]:
     """Smallest relative singular value of ``[A - λI, B]`` over eigenvalues λ of A.
 
@@ -78,10 +85,10 @@ def _pbh(A: Matrix, B: Matrix, unstable_only: bool) -> tuple[float, complex | No
     tested (stabilizability); returns the margin and the worst eigenvalue.
     """
     n = A.shape[0]
-    scale = max(np.linalg.norm(A, 2), np.linalg.norm(B, 2), np.finfo(float).tiny)
+    scale, B = _balanced(A, B)
     worst, worst_lam = np.inf, None
     for lam in np.linalg.eigvals(A):
-        if unstable_only and lam.real < -AXIS_TOL * max(1.0, abs(lam)):
+        if unstable_only and lam.real < -AXIS_TOL * max(abs(lam), 1e-12 * scale):
             continue
         s = np.linalg.svd(np.hstack([A - lam * np.eye(n), B]), compute_uv=False)[-1] / scale
         if s < worst:
@@ -95,10 +102,10 @@ def _axis_rank(A: Matrix, B: Matrix) -> tuple[float, float | None]:
     Returns ``(margin, frequency)``; ``(inf, None)`` when A has no eigenvalue on the axis.
     """
     n = A.shape[0]
-    scale = max(np.linalg.norm(A, 2), np.linalg.norm(B, 2), np.finfo(float).tiny)
+    scale, B = _balanced(A, B)
     worst, worst_w = np.inf, None
     for lam in np.linalg.eigvals(A):
-        if abs(lam.real) > AXIS_TOL * max(scale, abs(lam)):
+        if abs(lam.real) > AXIS_TOL * max(abs(lam), 1e-12 * scale):
             continue
         w = abs(lam.imag)
         s = np.linalg.svd(np.hstack([A - 1j * w * np.eye(n), B]), compute_uv=False)[-1] / scale
