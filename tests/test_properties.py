@@ -96,14 +96,29 @@ def _degenerate_cases():
     return cases
 
 
+# What each near-degenerate case does today: succeed with every guarantee verified, or refuse with a
+# specific error. The refusals are documented limitations, not silent wrong answers:
+# - weights over 6 decades: F reaches 1e5 and the closed-loop realizations are so ill-conditioned that
+#   the measured Theorem 2 residual (1.5e-5 relative) exceeds the 1e-7 tolerance, so design() refuses;
+# - nearly undetectable in z1: the Hamiltonian of (13) has eigenvalues within rounding of the axis.
+EXPECTED = {
+    "near-axis poles": None,
+    "weights over 6 decades": "VerificationError",
+    "nearly undetectable in z1": "RiccatiError",
+    "tiny sensor noise": None,
+}
+
+
 @pytest.mark.parametrize("name", list(_degenerate_cases()))
 def test_near_degenerate_problems_succeed_verified_or_fail_clearly(name):
     problem = _degenerate_cases()[name]
     try:
         d = design(problem, gamma="optimal")
-    except AdmittanceError as exc:  # a specific, explained failure is acceptable
+    except AdmittanceError as exc:  # a specific, explained failure
+        assert type(exc).__name__ == EXPECTED[name], (name, exc)
         assert str(exc).strip()
         return
+    assert EXPECTED[name] is None, name
     assert d.theorem2.ok
     assert d.admittance_passivity.passive
     assert d.robust.hinf_z1w1 < d.robust.gamma
