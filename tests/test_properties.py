@@ -122,3 +122,33 @@ def test_near_degenerate_problems_succeed_verified_or_fail_clearly(name):
     assert d.theorem2.ok
     assert d.admittance_passivity.passive
     assert d.robust.hinf_z1w1 < d.robust.gamma
+
+
+def test_statespace_interoperability_round_trip():
+    # A plant given as a named control.StateSpace gives the same design as the builder, and every
+    # system of the result comes back as a control.StateSpace with the same frequency response.
+    import control
+
+    from admittance.examples import paper
+    from admittance.problem import problem_from_statespace
+
+    ref = paper()
+    P = ref.plant
+    B = np.hstack([P.B3, P.B1, P.B2])  # signals in another order than the paper's
+    C = np.vstack([P.C3, P.Cd, P.C1])
+    D = np.zeros((5, 4))
+    D[0:1, 1:3] = P.D31
+    D[2:5, 0:1] = P.D13
+    G = control.ss(P.A, B, C, D, inputs=["u", "d", "n", "tau"], outputs=["y", "omega", "e1", "e2", "e3"])
+    Y = control.ss(ref.desired.Ad, ref.desired.Bd, P.Cd, 0)
+    problem = problem_from_statespace(G, Y, disturbance=["d", "n"], interaction="tau", control="u",
+                                      performance=["e1", "e2", "e3"], measurement="y", passivity="omega")
+    a, b = design(problem), design(ref)
+    np.testing.assert_allclose(a.nominal.F, b.nominal.F, rtol=1e-12)
+    assert abs(a.feedforward.hinf_z1w2 - b.feedforward.hinf_z1w2) <= 1e-9 * b.feedforward.hinf_z1w2
+    systems = a.statespace()
+    assert all(isinstance(s, control.StateSpace) for s in systems.values())
+    K = systems["controller"]
+    assert K.input_labels == ["y[0]", "w2[0]"] and K.output_labels == ["u[0]"]
+    for w in (0.1, 3.0, 50.0):
+        np.testing.assert_allclose(K(1j * w), a.controller(1j * w), rtol=1e-12)

@@ -34,3 +34,20 @@ def test_readme_documents_every_command_and_example():
         assert needle in text, needle
     for example in ("paper.toml", "two_link.toml", "unstable.toml"):
         assert (ROOT / "examples" / example).is_file()
+
+
+def test_readme_design_output_matches_the_cli(capsys, monkeypatch):
+    # The README shows the human output of `admittance design`; its stable rows must be what the CLI prints.
+    from admittance.cli import main
+
+    monkeypatch.setenv("COLUMNS", "120")
+    assert main(["design"]) == 0
+    actual = capsys.readouterr().out
+    text = (ROOT / "README.md").read_text(encoding="utf-8")
+    block = text.split("$ admittance design\n", 1)[1].split("```", 1)[0]
+    labels = ("F  (state feedback)", "L  (observer)", "||T_z1w2||_inf (exact)", "gamma  (gamma_opt)",
+              "||T_z1w1||_inf with Q", "||T_z1w1||_inf without Q", "exact passivity test", "Assumption 1 ")
+    rows = [ln for ln in block.splitlines() if any(lab in ln for lab in labels)]
+    assert len(rows) == len(labels)
+    for ln in rows:
+        assert ln in actual, ln

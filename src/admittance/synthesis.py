@@ -100,6 +100,27 @@ class Design:
         names = controller_signal_names(self.problem, self.robust.Q.A.shape[0])
         return to_statespace(self.controller, name="complementary_admittance_controller", **names)
 
+    def statespace(self) -> dict[str, Any]:
+        """Every system of the design as a named :class:`control.StateSpace`.
+
+        Keys: ``"controller"`` (11), ``"nominal_controller"`` (11) without ``Q``, ``"Q"`` (18),
+        ``"central"`` (the central H-infinity controller), ``"admittance"`` (``T_z2w2`` of (15)).
+        """
+        P = self.problem.plant
+        f = [f"f[{i}]" for i in range(P.p)]
+        uf = [f"u_f[{i}]" for i in range(P.m)]
+        y = [f"y[{i}]" for i in range(P.p)]
+        u = [f"u[{i}]" for i in range(P.m)]
+        nominal_names = controller_signal_names(self.problem, 0)
+        return {
+            "controller": self.controller_statespace(),
+            "nominal_controller": to_statespace(self.nominal_controller, name="nominal_controller", **nominal_names),
+            "Q": to_statespace(self.robust.Q, inputs=f, outputs=uf, name="Q"),
+            "central": to_statespace(self.robust.central, inputs=y, outputs=u, name="central_hinf_controller"),
+            "admittance": to_statespace(self.admittance, inputs=[f"w2[{i}]" for i in range(P.q2)],
+                                        outputs=[f"z2[{i}]" for i in range(P.q2)], name="T_z2w2"),
+        }
+
     def to_dict(self) -> dict[str, Any]:
         """The JSON report: matrices as nested lists, row-major."""
         P, Dm, N, FF, R = self.problem.plant, self.problem.desired, self.nominal, self.feedforward, self.robust
