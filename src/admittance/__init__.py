@@ -33,9 +33,16 @@ from .exceptions import __all__ as _exc_all
 from .problem import *  # noqa: F403
 from .problem import __all__ as _problem_all
 
-# The whole design: assumptions, (13), (14), Theorem 1, (11), Theorem 2.
-from .synthesis import Design, design
-
 from . import examples
+
+
+def __getattr__(name: str):
+    # The whole design (assumptions, (13), (14), Theorem 1, (11), Theorem 2), imported on first use:
+    # it pulls in scipy.linalg, which the CLI's --help does not need.
+    if name in ("Design", "design"):
+        from . import synthesis
+
+        return getattr(synthesis, name)
+    raise AttributeError(f"module 'admittance' has no attribute {name!r}")
 
 __all__ = ["__version__", "examples", "Design", "design", *_exc_all, *_problem_all]
