@@ -17,3 +17,14 @@ try:  # libraries already loaded by plugins: limit them too
     threadpool_limits(limits=1, user_api="blas")
 except ImportError:  # threadpoolctl is a test extra; without it the variables above suffice
     pass
+
+# Hypothesis: the default profile is derandomized, so that every run (CI included) draws the same
+# examples and a red build is reproducible; `HYPOTHESIS_PROFILE=explore pytest` draws new ones.
+from hypothesis import HealthCheck, settings  # noqa: E402
+
+# The random-plant strategies reject ill-posed draws with assume(); with a fixed draw sequence that
+# rejection rate is a property of the strategy, not a flaky failure.
+settings.register_profile("repro", derandomize=True, deadline=None, print_blob=True,
+                          suppress_health_check=[HealthCheck.filter_too_much, HealthCheck.too_slow])
+settings.register_profile("explore", deadline=None, print_blob=True)
+settings.load_profile(os.environ.get("HYPOTHESIS_PROFILE", "repro"))
