@@ -11,13 +11,20 @@ import control
 import numpy as np
 import pytest
 import slycot
+from scipy.optimize import minimize_scalar
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from admittance import InvalidInputError, UnstableSystemError
 from admittance._lti import SS
 from admittance.analysis import h2_norm, hinf_norm
-from admittance.analysis._levelset import CrossingSolver, FrequencyResponse, balance
+from admittance.analysis._levelset import (
+    CrossingSolver,
+    FrequencyResponse,
+    balance,
+    maximize_on_axis,
+)
+from admittance.analysis._levelset import sigma_max as sigma_max_of
 
 
 def random_stable(seed: int, n: int, p: int, m: int, with_d: bool) -> SS:
@@ -45,6 +52,57 @@ def sigma_max(sys: SS, w: float) -> float:
         return float(np.linalg.norm(D, 2))
     return float(np.linalg.norm(C @ np.linalg.solve(1j * w * np.eye(A.shape[0]) - A, B) + D, 2))
 
+
+def pole_grid(A: np.ndarray, num: int = 5000) -> np.ndarray:
+    """``num`` log-spaced frequencies over the pole moduli, two decades beyond on each side."""
+    mag = np.abs(np.linalg.eigvals(A))
+    mag = mag[mag > 0]
+    return np.geomspace(mag.min() / 100, mag.max() * 100, num)
+
+
+def grid_response(sys: SS, ws: np.ndarray) -> np.ndarray:
+    """``G(j w) - D`` for every ``w`` in ``ws``, stacked (``len(ws) x p x m``)."""
+    A, B, C, _ = sys
+    M = 1j * ws[:, None, None] * np.eye(A.shape[0]) - A
+    return C @ np.linalg.solve(M, np.broadcast_to(B, (ws.size,) + B.shape))
+
+
+def near_feedthrough(seed: int, n: int, p: int, m: int, ratio: float, c_decades: float) -> tuple[SS, float]:
+    """A random stable system with ``sigma_max(D) = ratio * (its dense-grid peak)``, and that peak.
+
+    The columns of ``C`` are scaled by ``10^U(-1, c_decades)`` (badly scaled
+    realizations, as in the missed-peak regression); ``D`` is a random matrix
+    scaled by bisection on every tenth grid point (the peak depends on the
+    scale), so ``ratio`` holds to about the grid's resolution.
+    """
+    A, B, C, D0 = random_stable(seed, n, p, m, with_d=True)
+    rng = np.random.default_rng(seed + 1)
+    C = C * 10.0 ** rng.uniform(-1.0, c_decades, n)[None, :]
+    ws = np.concatenate(([0.0], pole_grid(A)))
+    H = grid_response(SS(A, B, C, D0), ws)
+    s0 = float(np.linalg.norm(D0, 2))
+
+    def peak(beta: float, every: int = 10) -> float:
+        return max(float(np.linalg.svd(H[::every] + beta * D0, compute_uv=False)[:, 0].max()), beta * s0)
+
+    lo, hi = 0.0, 1.0
+    while hi * s0 < ratio * peak(hi):
+        hi *= 2.0
+    for _ in range(40):
+        mid = 0.5 * (lo + hi)
+        lo, hi = (mid, hi) if mid * s0 < ratio * peak(mid) else (lo, mid)
+    return SS(A, B, C, hi * D0), peak(hi, every=1)
+
+
+near_feedthrough_systems = st.builds(
+    near_feedthrough,
+    seed=st.integers(0, 2**32 - 2),
+    n=st.integers(1, 8),
+    p=st.integers(1, 3),
+    m=st.integers(1, 3),
+    ratio=st.floats(0.97, 0.999),
+    c_decades=st.sampled_from([0.0, 3.0]),
+)
 
 systems = st.builds(
     random_stable,
@@ -255,6 +313,149 @@ def test_lightly_damped_high_order():
     sys = SS(Q @ A @ Q.T, rng.standard_normal((20, 2)), rng.standard_normal((2, 20)), np.zeros((2, 2)))
     assert hinf_norm(sys)[0] == pytest.approx(ab13dd(sys)[0], rel=1e-8)
 
+
+# --- H-infinity: a peak the first level used to miss --------------------------------------
+
+# A closed-loop map from a feed-forward design (two-mass joints, LQR): 8 states, 2 inputs,
+# 6 outputs, D != 0. sigma_max(G(jw)) exceeds sigma_max(D) = 12.4576 on (1.590, 4.675e4) and
+# peaks at 12.7555 near 2.2189 rad/s, above every pole modulus (0.22 .. 1.37). The old
+# candidates all lay below sigma_max(D), so the first level was sigma_max(D) (1 + 1e-10); on the
+# reciprocal route the crossing near 4.675e4 became a pair colliding at the origin, computed
+# as a real pair and dropped, and with the single crossing 1.59 the iteration stopped at
+# sigma_max(D). SLICOT AB13DD (slycot 0.6) returns the same wrong value.
+_MISSED_A = [
+    [0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 0.0],
+    [0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0],
+    [-1.9352296275796403, 0.2992086935814597, -2.199352390065566, -0.4555221594763198, 1.5619255530205596, 0.3810883088572234, 1.9282032770390662, 0.4869030535316894],
+    [0.09640187617343692, -0.12650374484033167, 0.026363264302061193, -0.3715809835225329, 0.3717559627570853, -1.8666020036900548, -0.7192006234824478, -1.748564536365609],
+    [0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0, 0.0],
+    [0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0],
+    [0.0, 0.0, 0.0, 0.0, -0.3731367001731603, 0.6816396487043195, -0.26808577114050275, 0.034262361720655166],
+    [0.0, 0.0, 0.0, 0.0, 0.46932269514366143, -1.9980803689762385, -0.6949175229936561, -2.125186992784572],
+]
+_MISSED_B = [
+    [0.0, 0.0],
+    [0.0, 0.0],
+    [0.8347428356464277, -0.3358948496237403],
+    [-0.3358948496237356, 1.3716694684133723],
+    [0.0, 0.0],
+    [0.0, 0.0],
+    [0.8317502373018033, -0.33660639067122733],
+    [-0.3366063906712274, 1.3751044092555715],
+]
+_MISSED_C = [
+    [924.2926796103174, 0.0, 0.0, 0.0, -924.2926796103174, 0.0, 0.0, 0.0],
+    [0.0, 924.2926796103174, 0.0, 0.0, 0.0, -924.2926796103174, 0.0, 0.0],
+    [0.0, 0.0, 9.947287822899392, 0.0, 0.0, 0.0, -9.947287822899392, 0.0],
+    [0.0, 0.0, 0.0, 9.947287822899392, 0.0, 0.0, 0.0, -9.947287822899392],
+    [-0.3129104435828797, 0.06555379952084424, -0.4468770463568878, 0.1658810909555088, 1.6723831150874975, -0.6349699667653151, 1.4367593679331194, -0.4721929826658763],
+    [-0.24562873090812315, -0.6630368082534244, -0.12242365198583678, -2.9691101141990592, 4.4382434119465355, -17.90242320974128, -5.948536722795471, -16.701107513778307],
+]
+_MISSED_D = [
+    [0.0, 0.0],
+    [0.0, 0.0],
+    [0.0, 0.0],
+    [0.0, 0.0],
+    [-0.3910883022639024, 0.41388797365642993],
+    [-2.8132649497931497, 12.125804003969217],
+]
+
+
+def missed_peak_system() -> SS:
+    return SS(*(np.array(M) for M in (_MISSED_A, _MISSED_B, _MISSED_C, _MISSED_D)))
+
+
+def test_missed_peak_beyond_the_poles():
+    """The regression: the peak at 2.2189 rad/s, not ``sigma_max(D)`` at infinity.
+
+    Reference: bounded scalar maximization of ``sigma_max(G(jw))`` (numpy SVD of a dense solve)
+    on [2.1, 2.3], around the maximum of a 2001-point grid on [2, 2.5], xatol 1e-12; rtol 1e-9
+    on the value, 1e-5 on the (flat) frequency.
+    """
+    sys = missed_peak_system()
+    ws = np.linspace(2.0, 2.5, 2001)
+    assert ws[np.argmax([sigma_max(sys, w) for w in ws])] == pytest.approx(2.219, abs=2e-3)
+    opt = minimize_scalar(lambda w: -sigma_max(sys, w), bounds=(2.1, 2.3), method="bounded",
+                          options={"xatol": 1e-12})
+    ref, w_ref = -float(opt.fun), float(opt.x)
+    g, w = hinf_norm(sys)
+    assert g == pytest.approx(ref, rel=1e-9)
+    assert g > 1.02 * np.linalg.norm(sys.D, 2)
+    assert w == pytest.approx(w_ref, rel=1e-5)
+    assert sigma_max(sys, w) == pytest.approx(g, rel=1e-12)
+
+
+def test_crossing_near_infinity_is_kept():
+    """At the level ``sigma_max(D) (1 + 1e-10)`` the crossing near infinity is reported.
+
+    Reference: the sign changes of ``sigma_max(G(jw)) - level`` between 1.5901 and 1.5902 and
+    between 46700 and 46800 (checked here). The default route must not be the reciprocal one
+    (on it the far crossing collides at the origin): QZ on the original pencil places it to
+    rtol 1e-4; the forced reciprocal route still reports it, at its modulus, within a factor 3.
+    """
+    sys = missed_peak_system()
+    p, m = sys.D.shape
+    level = float(np.linalg.norm(sys.D, 2)) * (1 + 1e-10)
+    for lo, hi in ((1.5901, 1.5902), (46700.0, 46800.0)):
+        assert (sigma_max(sys, lo) - level) * (sigma_max(sys, hi) - level) < 0
+    args = (np.eye(p) / level, np.zeros((p, m)), -level * np.eye(m))
+    solver = CrossingSolver(balance(sys))
+    w = solver(*args)
+    assert solver.routes == ["qz"]
+    assert np.min(np.abs(w - 1.59014)) <= 1e-4
+    assert np.min(np.abs(w / 46750.0 - 1)) <= 1e-3
+    w_rec = CrossingSolver(balance(sys), route="reciprocal")(*args)
+    assert 46750.0 / 3 <= w_rec.max() <= 3 * 46750.0
+
+
+def hinf_level_set(sys: SS, candidates: list[float]):
+    """The level-set kernel on ``sigma_max(G(jw))`` from the given start (as in ``hinf_norm``)."""
+    p, m = sys.D.shape
+    fr = FrequencyResponse(sys)
+    solver = CrossingSolver(balance(sys))
+    return maximize_on_axis(lambda w: sigma_max_of(fr(w)),
+                            lambda g: solver(np.eye(p) / g, np.zeros((p, m)), -g * np.eye(m)),
+                            candidates, lambda best: 1e-10 * best)
+
+
+@settings(max_examples=60, deadline=None)
+@given(near_feedthrough_systems)
+def test_hinf_bounds_dense_grid_near_feedthrough(case):
+    """``sigma_max(D)`` at 0.97 .. 0.999 of the peak, non-square, badly scaled ``C`` included.
+
+    Reference: the 5000-point log grid over the poles +/- 2 decades (and ``w = 0``), rtol 1e-9;
+    the returned frequency reproduces the value (numpy SVD of a dense solve, rtol 1e-9).
+    """
+    sys, peak = case
+    g, w = hinf_norm(sys)
+    assert g >= peak * (1 - 1e-9)
+    assert sigma_max(sys, w) == pytest.approx(g, rel=1e-9)
+
+
+def badly_scaled(seed: int, n: int, p: int, m: int, c_decades: float, d_decades: float) -> SS:
+    """``random_stable`` with the columns of ``C`` scaled by ``10^U(-1, c_decades)`` and ``D`` by ``10^-d_decades``."""
+    A, B, C, D = random_stable(seed, n, p, m, with_d=True)
+    rng = np.random.default_rng(seed + 1)
+    return SS(A, B, C * 10.0 ** rng.uniform(-1.0, c_decades, n)[None, :], D * 10.0**-d_decades)
+
+
+@settings(max_examples=60, deadline=None)
+@given(st.builds(badly_scaled, seed=st.integers(0, 2**32 - 2), n=st.integers(1, 8), p=st.integers(1, 3),
+                 m=st.integers(1, 3), c_decades=st.floats(0.0, 4.0), d_decades=st.floats(0.0, 3.0)))
+def test_level_set_from_feedthrough_start_finds_peak(sys):
+    """The kernel started from ``w = inf`` alone: the first level is ``sigma_max(D) (1 + 1e-10)``.
+
+    The hardest first level: ``sigma_max(G(jw))`` typically tends to ``sigma_max(D)`` from
+    above, and the crossing near infinity is all the iteration has to go on (without the
+    collision-zone test of ``_levelset`` the kernel lost it in about 15% of these systems). Reference: the 5000-point grid over the poles
+    +/- 2 decades and ``w = 0``, rtol 1e-9; the result is certified.
+    """
+    ws = np.concatenate(([0.0], pole_grid(sys.A)))
+    peak = float(np.linalg.svd(grid_response(sys, ws) + sys.D, compute_uv=False)[:, 0].max())
+    res = hinf_level_set(sys, [math.inf])
+    assert res.certified
+    assert res.value >= peak * (1 - 1e-9)
+    assert sigma_max(sys, res.frequency) == pytest.approx(res.value, rel=1e-9)
 
 # --- H2 -----------------------------------------------------------------------------------
 

@@ -6,6 +6,7 @@ Every reference value states its source and carries an explicit tolerance.
 from __future__ import annotations
 
 import dataclasses
+import importlib
 import math
 
 import control
@@ -17,6 +18,13 @@ from hypothesis import strategies as st
 from admittance import InvalidInputError
 from admittance._lti import SS
 from admittance.analysis import PassivityResult, hinf_norm, passivity
+from admittance.analysis._levelset import (
+    CrossingSolver,
+    FrequencyResponse,
+    balance,
+    maximize_on_axis,
+    min_eig_hermitian_part,
+)
 
 
 def tf(num, den) -> SS:
@@ -270,6 +278,73 @@ def test_indices_bound_the_grid(sys):
     assert r.passive == (r.relative_index <= 1 + 1e-9) or abs(r.margin) < 1e-6
 
 
+
+def near_feedthrough_margin(seed: int, n: int, m: int, frac: float, c_decades: float,
+                            sign: float) -> tuple[SS, float, float]:
+    """A system whose ``lambda_min(D + D')`` is within ``frac`` (relative) of its minimum on the axis.
+
+    ``G = G_sp + d I + K`` with ``G_sp`` random stable strictly proper (columns of ``C`` scaled
+    by ``10^U(-1, c_decades)``) and ``K`` skew, so ``lambda_min(G + G^H) = lambda_min(He G_sp) + 2d``:
+    the value at infinity, ``2d``, exceeds the finite minimum by ``gap = -min He G_sp``, and
+    ``|d| = gap / (2 frac)`` puts it within ``frac * |D + D'|``. Returns the system, the minimum
+    of ``lambda_min(G + G^H)`` over 5000 log-spaced frequencies (the poles +/- 2 decades, and
+    ``w = 0``), and the grid's largest ``sigma_max(G)`` (the scale).
+    """
+    A, B, C, _ = random_stable(seed, n, m, with_d=False)
+    rng = np.random.default_rng(seed + 1)
+    C = C * 10.0 ** rng.uniform(-1.0, c_decades, n)[None, :]
+    mag = np.abs(np.linalg.eigvals(A))
+    ws = np.concatenate(([0.0], np.geomspace(mag.min() / 100, mag.max() * 100, 5000)))
+    H = C @ np.linalg.solve(1j * ws[:, None, None] * np.eye(n) - A, np.broadcast_to(B, (ws.size, n, m)))
+    he = np.linalg.eigvalsh(H + H.conj().transpose(0, 2, 1))[:, 0]
+    gap = max(-float(he.min()), 1e-3 * float(np.abs(H).max()))
+    d = sign * gap / (2.0 * frac)
+    F = rng.standard_normal((m, m))
+    D = d * np.eye(m) + abs(d) * (F - F.T)
+    scale = float(np.linalg.svd(H + D, compute_uv=False)[:, 0].max())
+    return SS(A, B, C, D), float(he.min()) + 2.0 * d, scale
+
+
+near_feedthrough_cases = st.builds(
+    near_feedthrough_margin, seed=st.integers(0, 2**32 - 2), n=st.integers(1, 8), m=st.integers(1, 3),
+    frac=st.floats(0.001, 0.03), c_decades=st.sampled_from([0.0, 3.0]), sign=st.sampled_from([-1.0, 1.0]))
+
+
+@settings(max_examples=40, deadline=None)
+@given(near_feedthrough_cases)
+def test_margin_bounds_dense_grid_near_feedthrough(case):
+    """``lambda_min(D + D')`` just above the minimum: the margin is still at most the grid's.
+
+    Reference: the 5000-point grid of ``near_feedthrough_margin``, to ``1e-9 * scale``; the returned
+    frequency reproduces the margin (numpy ``eigvalsh`` of a dense solve, ``1e-9 * scale``).
+    """
+    sys, grid_min, scale = case
+    r = passivity(sys, indices=False)
+    assert r.margin <= grid_min + 1e-9 * scale
+    G = response(sys, r.frequency)
+    assert np.linalg.eigvalsh(G + G.conj().T)[0] == pytest.approx(r.margin, abs=1e-9 * scale)
+
+
+@settings(max_examples=60, deadline=None)
+@given(near_feedthrough_cases)
+def test_margin_level_set_from_feedthrough_start(case):
+    """The margin's level set started from ``w = inf`` alone (first level ``-lambda_min(D + D')``).
+
+    ``lambda_min(G + G^H)`` tends to ``lambda_min(D + D')`` from below here, so the crossing near
+    infinity is all the first level has (without the collision-zone test of ``_levelset`` the
+    kernel lost it in a few per cent of these cases).
+    Reference: the grid minimum, to ``1e-9 * scale``; the result is certified.
+    """
+    sys, grid_min, scale = case
+    m = sys.D.shape[0]
+    fr = FrequencyResponse(sys)
+    solver = CrossingSolver(balance(sys))
+    res = maximize_on_axis(lambda w: -min_eig_hermitian_part(fr(w)),
+                           lambda level: solver(np.zeros((m, m)), np.eye(m), level * np.eye(m)),
+                           [math.inf], lambda best: 1e-10 * scale)
+    assert res.certified
+    assert -res.value <= grid_min + 1e-9 * scale
+
 @settings(max_examples=25, deadline=None)
 @given(seed=st.integers(0, 2**32 - 1), n=st.integers(1, 6), m=st.integers(1, 3), passive_case=st.booleans())
 def test_verdict_matches_lmi(seed, n, m, passive_case):
@@ -302,6 +377,24 @@ def test_output_index_is_input_index_of_inverse(seed, n, m):
     G = SS(H.A - H.B @ Di @ H.C, H.B @ Di, -Di @ H.C, Di)
     assert passivity(G).output_index == pytest.approx(passivity(H).input_index, rel=1e-8, abs=1e-12)
 
+
+@pytest.mark.parametrize(("seed", "n", "m"), [(248, 8, 2), (617, 6, 1), (381, 7, 3), (1413, 3, 3)])
+def test_output_index_minimum_near_a_zero_of_g(seed, n, m):
+    """Minima of ``rho(w)`` where ``G(jw)`` is nearly singular are not discarded as untrusted.
+
+    These draws once returned an index above the grid's minimum (by up to a factor 4000, seed 617):
+    every value near the minimum failed the trust test. Reference: the 600-point grid, ``rho``
+    by numpy inversion where ``sigma_min(G) > 1e-6``, to ``1e-9 max(1, |rho|)``.
+    """
+    sys = random_stable(seed, n, m, with_d=True)
+    r = passivity(sys)
+    rho = []
+    for w in GRID:
+        G = response(sys, w)
+        if np.linalg.svd(G, compute_uv=False)[-1] > 1e-6:
+            Gi = np.linalg.inv(G)
+            rho.append(np.linalg.eigvalsh(Gi + Gi.conj().T)[0] / 2)
+    assert r.output_index <= min(rho) + 1e-9 * max(1.0, abs(r.output_index))
 
 def test_output_index_matches_python_control_lmi():
     """python-control's ``get_output_fb_index`` (an LMI, accurate to about 1e-6) on a passive system."""
@@ -399,6 +492,51 @@ def test_right_half_plane_pole():
     assert r.margin == -math.inf
     assert "right half-plane" in r.reason and "1+0j" in r.reason
 
+
+
+# --- margin only (indices=False) -----------------------------------------------------------------
+
+
+@pytest.mark.parametrize(
+    "G",
+    [
+        tf([1, 0], [1, 0.2, 1]),  # passive, margin 0 at infinity
+        tf([1, 3], [1, 1, 2]),
+        tf(1, [1, 2, 1]),  # not passive
+        tf(1, [1, 0]),  # admissible axis pole
+        tf(1, [1, 0, 0]),  # inadmissible axis pole
+        tf(1, [1, -1]),  # right half-plane pole
+        static([[1.0, 2.0], [0.0, 1.0]]),
+        kyp_passive(3, 5, 2, 0.1),
+        random_stable(4, 6, 3, with_d=True),
+    ],
+    ids=["velocity-admittance", "lead", "double-lag", "integrator", "double-integrator", "rhp",
+         "static", "kyp-passive", "random-3x3"],
+)
+def test_indices_false_gives_the_same_margin(G, monkeypatch):
+    """``indices=False``: same verdict, margin, frequencies, input index and reason; ``nan`` indices.
+
+    The output and relative indices are not computed at all (their kernels raise if called).
+    Reference: ``passivity(G)`` with the default ``indices=True`` (exact equality).
+    """
+    full = passivity(G)
+    module = importlib.import_module("admittance.analysis.passivity")
+
+    def not_called(*args, **kwargs):
+        raise AssertionError("an index was computed although indices=False")
+
+    for name in ("_output_index", "_relative_index", "_static_output_index"):
+        monkeypatch.setattr(module, name, not_called)
+    quick = passivity(G, indices=False)
+    for field in ("passive", "margin", "frequency", "input_index", "input_frequency", "reason"):
+        assert getattr(quick, field) == getattr(full, field), field
+    for field in ("output_index", "output_frequency", "relative_index", "relative_frequency"):
+        assert math.isnan(getattr(quick, field)), field
+
+
+def test_indices_must_be_a_bool():
+    with pytest.raises(InvalidInputError, match="indices must be True or False"):
+        passivity(tf(1, [1, 1]), indices="no")
 
 # --- the result and bad input ------------------------------------------------------------------
 

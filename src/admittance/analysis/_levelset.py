@@ -96,6 +96,7 @@ __all__ = [
 
 Matrix = NDArray[np.float64]
 _EPS = float(np.finfo(float).eps)
+_TINY = float(np.finfo(float).tiny)
 
 #: Relative distance from the imaginary axis below which a pencil eigenvalue
 #: counts as a crossing. Generous on purpose: a false crossing costs one
@@ -105,7 +106,7 @@ AXIS_RTOL = 1e-6
 #: ``|Re l| |l| <= COLLISION_RTOL^2`` (near the origin) or ``|Re l| <= COLLISION_RTOL^2 |l|^3``
 #: (near infinity, the same test on ``1/l``) counts as a crossing at ``|lambda|``. A pair
 #: ``+/- j w`` perturbed by ``eps * scale`` gets ``|Re l| |l| ~ eps``; 1e-6 leaves a factor
-#: of several thousand over that (about 140 over the ``sqrt(eps)`` displacement).
+#: of several thousand over that (about 70 over the ``sqrt(eps)`` displacement).
 COLLISION_RTOL = 1e-6
 #: Largest accepted amplification ``|Mzu| |R'^{-1}| |Muz| / |Mzz|`` for the
 #: Schur-complement route; above it the reciprocal system is tried, then QZ.
@@ -243,9 +244,10 @@ def _axis_frequencies(lam: NDArray[np.complex128], scale: float) -> tuple[NDArra
     mag = np.abs(lam)
     re = np.abs(lam.real)
     axis = re <= AXIS_RTOL * mag + 1e-9 * scale
-    s2 = scale * scale
-    near_zero = re * mag <= COLLISION_RTOL**2 * s2
-    near_inf = (re * s2 <= COLLISION_RTOL**2 * mag**3) & ~axis
+    sc = scale if 0.0 < scale < math.inf else max(float(np.max(mag, initial=0.0)), _TINY)
+    lr, lm = re / sc, mag / sc  # the tests on l = lambda / scale
+    near_zero = lr * lm <= COLLISION_RTOL**2
+    near_inf = (lr <= COLLISION_RTOL**2 * lm**3) & ~axis
     w = np.concatenate((np.abs(lam[axis & ~near_zero].imag), mag[near_zero | near_inf]))
     return w, bool(np.any(near_zero))
 
@@ -325,8 +327,8 @@ class CrossingSolver:
         """Sorted distinct crossing frequencies for the weight ``[[Q, S], [S', R]]``.
 
         A superset: eigenvalues that are nearly imaginary are included
-        (see :data:`AXIS_RTOL`), and so are those near the origin, at their
-        modulus (see :data:`COLLISION_RTOL`).
+        (see :data:`AXIS_RTOL`), and so are those in the collision zones at the
+        origin and at infinity, at their modulus (see :data:`COLLISION_RTOL`).
         """
         blocks = _pencil_blocks(self.sys, Q, S, R)
         out = None
@@ -377,7 +379,7 @@ def candidate_frequencies(poles: NDArray[np.complex128], k: int = 8,
 
     For the ``k`` least damped poles, their modulus and imaginary part; then
     ``per_decade`` log-spaced points per decade from ``beyond`` decades below
-    the smallest pole modulus to ``beyond`` decades above the largest (at least
+    the smallest pole modulus to ``beyond`` decades above the largest (and
     five points across the poles). The grid is what keeps the first level off
     ``g(inf)`` when a peak lies outside the pole range (for example where a
     zero lifts ``sigma_max(G)`` above ``sigma_max(D)`` at high frequency):

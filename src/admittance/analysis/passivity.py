@@ -65,8 +65,11 @@ _EPS = float(np.finfo(float).eps)
 _TINY = float(np.finfo(float).tiny)
 #: Relative accuracy of the margin and the output index level sets.
 _RTOL = 1e-10
-#: A value of ``rho(w)`` is used only if its estimated error is below this (relative).
-_TRUST = 1e-10
+#: A value of ``rho(w)`` is used only if its estimated error is below this (relative). The
+#: estimate (``8 (n + 1) eps`` times the sizes, amplified by ``|G^{-1}|^2``) is an upper bound;
+#: 1e-10 discarded every value around a minimum near a zero of ``G`` (``sigma_min(G) ~ 0.04``
+#: suffices), and the iteration then returned a larger index without warning.
+_TRUST = 1e-8
 
 
 @dataclass(frozen=True)
@@ -98,15 +101,17 @@ class PassivityResult:
         ``nan`` if ``G`` has a right half-plane pole or fails the axis-pole
         conditions (the axis test does not characterize it then), or if
         ``G(jw)`` is singular at every frequency; ``-inf`` if it is unbounded
-        below (for example ``CB`` not symmetric for strictly proper ``G``).
+        below (for example ``CB`` not symmetric for strictly proper ``G``);
+        ``nan`` if not computed (``passivity(G, indices=False)``).
     output_frequency
         Where ``rho`` is attained (``nan`` with ``output_index``).
     relative_index
         ``R = ||(I - G)(I + G)^{-1}||_inf``; passive iff ``R <= 1``; ``inf`` if
         ``(I + G)^{-1}`` is unstable, has an imaginary-axis pole or is improper
-        (``I + D`` singular).
+        (``I + D`` singular); ``nan`` if not computed (``indices=False``).
     relative_frequency
-        Where ``R`` is attained (for ``inf``: ``|Im|`` of the offending pole).
+        Where ``R`` is attained (for ``inf``: ``|Im|`` of the offending pole;
+        ``nan`` with ``relative_index``).
     reason
         One sentence explaining the verdict.
     """
@@ -423,7 +428,8 @@ def _drop_modes(sys: SS, select: Any) -> SS:
 # Public entry point
 # ---------------------------------------------------------------------------
 
-def passivity(G: Any, *, tol: float = 1e-9, axis_tol: float = AXIS_TOL) -> PassivityResult:
+def passivity(G: Any, *, tol: float = 1e-9, axis_tol: float = AXIS_TOL,
+               indices: bool = True) -> PassivityResult:
     """Exact passivity verdict, margin and input, output and relative passivity indices.
 
     Parameters
@@ -443,6 +449,12 @@ def passivity(G: Any, *, tol: float = 1e-9, axis_tol: float = AXIS_TOL) -> Passi
         Poles with ``|Re p| <= axis_tol |p| + 100 eps ||A||_1`` are treated as on
         the imaginary axis; they must then be simple with Hermitian positive
         semidefinite residues (tested to :data:`RESIDUE_TOL`).
+    indices
+        Compute the output and relative indices (default). With ``False`` they
+        and their frequencies are returned as ``nan``, which saves their two
+        level-set iterations (about two thirds of the time): the verdict, the
+        margin, its frequency and the input index (``margin / 2``) are the
+        same either way.
 
     Returns
     -------
@@ -476,6 +488,12 @@ def passivity(G: Any, *, tol: float = 1e-9, axis_tol: float = AXIS_TOL) -> Passi
     >>> r = passivity(([[0.0, 1.0], [0.0, 0.0]], [[0.0], [1.0]], [[1.0, 0.0]], [[0.0]]))
     >>> r.passive, r.margin
     (False, -inf)
+
+    Only the verdict and the margin:
+
+    >>> r = passivity(([[-1.0]], [[1.0]], [[1.0]], [[0.5]]), indices=False)
+    >>> r.passive, r.margin, r.output_index, r.relative_index
+    (True, 1.0, nan, nan)
     """
     sys = ss_data(G)
     A, B, C, D = sys
@@ -487,20 +505,28 @@ def passivity(G: Any, *, tol: float = 1e-9, axis_tol: float = AXIS_TOL) -> Passi
     for name, val in (("tol", tol), ("axis_tol", axis_tol)):
         if not (isinstance(val, (int, float)) and 0.0 <= val < 1.0):
             raise InvalidInputError(f"{name} must be a number in [0, 1); found {val!r}")
+    if not isinstance(indices, (bool, np.bool_)):
+        raise InvalidInputError(f"indices must be True or False; found {indices!r}")
+    nan = math.nan
+
+    def relative(rel: SS) -> tuple[float, float]:
+        return _relative_index(rel) if indices else (nan, nan)
+
     n = A.shape[0]
     if m == 0:
-        return PassivityResult(True, math.inf, math.inf, math.inf, math.inf, math.inf, math.inf,
-                               0.0, math.inf, "G has no inputs: it is trivially passive.")
+        rho, wrho, R, wr = (math.inf, math.inf, 0.0, math.inf) if indices else (nan, nan, nan, nan)
+        return PassivityResult(True, math.inf, math.inf, math.inf, math.inf, rho, wrho, R, wr,
+                               "G has no inputs: it is trivially passive.")
 
     if n == 0:
         margin = float(np.linalg.eigvalsh(D + D.T)[0])
         scale = float(np.linalg.norm(D, 2))
         passive = margin >= -tol * scale
-        R, wr = _relative_index(sys)
+        R, wr = relative(sys)
+        rho, wrho = (_static_output_index(D), math.inf) if indices else (nan, nan)
         reason = (f"G is a static gain with lambda_min(D + D') = {margin:.6g}, "
                   + ("so it is passive." if passive else "< 0, so it is not passive."))
-        return PassivityResult(passive, margin, math.inf, margin / 2, math.inf,
-                               _static_output_index(D), math.inf, R, wr, reason)
+        return PassivityResult(passive, margin, math.inf, margin / 2, math.inf, rho, wrho, R, wr, reason)
 
     fr = FrequencyResponse(sys)
     poles = fr.poles
@@ -509,7 +535,7 @@ def passivity(G: Any, *, tol: float = 1e-9, axis_tol: float = AXIS_TOL) -> Passi
     thr = float(pm.max())  # for the Schur selection: every axis pole passes
 
     def failed(pole_w: float, reason: str, *, rel: SS = sys) -> PassivityResult:
-        R, wr = _relative_index(rel)
+        R, wr = relative(rel)
         return PassivityResult(False, -math.inf, pole_w, -math.inf, pole_w, math.nan, math.nan,
                                R, wr, reason)
 
@@ -555,12 +581,12 @@ def passivity(G: Any, *, tol: float = 1e-9, axis_tol: float = AXIS_TOL) -> Passi
     margin, freq, scale = _margin(stable_part, tol, fr_s)
     passive = margin >= -tol * scale
     within = f" to within tol = {tol:g} (relative)" if margin < 0 else ""
-    R, wr = _relative_index(cayley_sys)
+    R, wr = relative(cayley_sys)
     if lossless:
         w_axis = min(cl.omega for cl in lossless)
         poles_txt = ", ".join(_fmt_pole(cl.omega) for cl in lossless)
         if passive:
-            rho, wrho = 0.0, w_axis
+            rho, wrho = (0.0, w_axis) if indices else (nan, nan)
             reason = (f"G is passive{within}: its imaginary-axis poles ({poles_txt}) are simple with "
                       f"Hermitian positive semidefinite residues and lambda_min(G + G^H) >= {margin:.3g} "
                       f"elsewhere (minimum {_fmt_w(freq)}).")
@@ -569,7 +595,9 @@ def passivity(G: Any, *, tol: float = 1e-9, axis_tol: float = AXIS_TOL) -> Passi
             reason = (f"G is not passive: lambda_min(G(jw) + G(jw)^H) = {margin:.3g} < 0 {_fmt_w(freq)} "
                       f"(its imaginary-axis poles, {poles_txt}, are admissible).")
     else:
-        if stable_part.A.shape[0] == 0:
+        if not indices:
+            rho, wrho = nan, nan
+        elif stable_part.A.shape[0] == 0:
             rho, wrho = _static_output_index(D), math.inf
         else:
             rho, wrho = _output_index(stable_part, scale, fr_s)
