@@ -15,7 +15,7 @@ from numpy.typing import NDArray
 
 from .exceptions import InvalidInputError
 
-__all__ = ["SS", "ss_data", "to_statespace"]
+__all__ = ["SS", "ss_data", "to_statespace", "hold_matrices"]
 
 Matrix = NDArray[np.float64]
 
@@ -111,3 +111,19 @@ def to_statespace(G: SS, inputs: list[str] | None = None, outputs: list[str] | N
     return control.StateSpace(G.A, G.B, G.C, G.D, **kwargs)
 
 
+
+
+def hold_matrices(A: Matrix, B: Matrix, h: float) -> tuple[Matrix, Matrix, Matrix]:
+    """``Φ = e^{Ah}``, ``Γ0 = ∫ e^{A(h-s)} B ds`` and ``Γ1 = ∫ e^{A(h-s)} B (s/h) ds`` over ``[0, h]``.
+
+    The state after one step of length ``h`` under an input that ramps linearly from
+    ``v0`` to ``v1`` is ``Φ x + Γ0 v0 + Γ1 (v1 - v0)``; with ``v1 = v0`` it is a zero-order hold.
+    One matrix exponential of the system augmented with the ramp's integrator chain.
+    """
+    import scipy.linalg as sla  # deferred: keeps `import admittance` light
+
+    n, m = B.shape
+    M = np.zeros((n + 2 * m, n + 2 * m))
+    M[:n, :n], M[:n, n : n + m], M[n : n + m, n + m :] = A, B, np.eye(m) / h
+    E = sla.expm(M * h)
+    return E[:n, :n], E[:n, n : n + m], E[:n, n + m :]

@@ -19,7 +19,7 @@ from numpy.typing import ArrayLike
 
 import scipy.linalg as sla
 
-from ._lti import SS
+from ._lti import SS, hold_matrices
 from .exceptions import InvalidInputError
 from .problem import AdmittanceProblem, as_matrix
 
@@ -112,15 +112,6 @@ def controller_signal_names(problem: AdmittanceProblem, nq: int) -> dict[str, li
     }
 
 
-def _hold_matrices(A: np.ndarray, B: np.ndarray, Ts: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """``Φ = e^{AT}``, ``Γ0 = ∫ e^{A(T-s)} B ds`` and ``Γ1 = ∫ e^{A(T-s)} B (s/T) ds`` over ``[0, T]``."""
-    n, k = B.shape
-    M = np.zeros((n + 2 * k, n + 2 * k))
-    M[:n, :n], M[:n, n : n + k], M[n : n + k, n + k :] = A, B, np.eye(k) / Ts
-    E = sla.expm(M * Ts)
-    return E[:n, :n], E[:n, n : n + k], E[:n, n + k :]
-
-
 def sampled_controller(
     problem: AdmittanceProblem,
     F: ArrayLike,
@@ -172,10 +163,10 @@ def sampled_controller(
     Fw2 = as_matrix("Fw2", Fw2, (m, q2))
     # Inputs of the observer model: [w2, u, L f]; u and f are held, w2 interpolated:
     # x[k+1] = Φ x[k] + (Γ0 - Γ1) w2[k] + Γ1 w2[k+1] + ..., so ξ[k+1] = Φ ξ[k] + (Φ Γ1 + Γ0 - Γ1) w2[k] + ...
-    Phi, G0, G1 = _hold_matrices(P.A, np.hstack([P.B2, P.B3, L]), Ts)
+    Phi, G0, G1 = hold_matrices(P.A, np.hstack([P.B2, P.B3, L]), Ts)
     a = G1[:, :q2]
     G3, GL = G0[:, q2 : q2 + m], G0[:, q2 + m :]
-    Phid, Gd0, b = _hold_matrices(Dm.Ad, Dm.Bd, Ts)
+    Phid, Gd0, b = hold_matrices(Dm.Ad, Dm.Bd, Ts)
     if Q is None:
         Aq, Bq, Cq, Dq = np.zeros((0, 0)), np.zeros((0, p)), np.zeros((m, 0)), np.zeros((m, p))
     else:

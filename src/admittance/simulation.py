@@ -35,7 +35,7 @@ import numpy as np
 import scipy.linalg as sla
 from numpy.typing import NDArray
 
-from ._lti import SS
+from ._lti import SS, hold_matrices
 from .exceptions import InvalidInputError
 from .problem import AdmittanceProblem
 
@@ -228,15 +228,6 @@ def discretize(K: SS, Ts: float, method: str = "tustin") -> SS:
     raise InvalidInputError(f'method must be "tustin" or "zoh"; found {method!r}')
 
 
-def _foh_matrices(A: Matrix, B: Matrix, h: float) -> tuple[Matrix, Matrix, Matrix]:
-    """``Φ = e^{Ah}``, ``Γ0 = ∫ e^{A(h-s)} B ds``, ``Γ1 = ∫ e^{A(h-s)} B (s/h) ds`` over ``[0, h]``."""
-    n, m = B.shape
-    Z = np.zeros
-    M = np.block([[A, B, Z((n, m))], [Z((m, n + m)), np.eye(m) / h], [Z((m, n + 2 * m))]])
-    E = sla.expm(M * h)
-    return E[:n, :n], E[:n, n : n + m], E[:n, n + m :]
-
-
 def _sine_response(A: Matrix, B: Matrix, amplitude: float, omega: float, h: float, t: Matrix) -> Matrix:
     """Exact contribution ``∫ e^{A(h-s)} B τ(t_i + s) ds`` of ``τ = amplitude · sin(omega t)`` over each step.
 
@@ -307,7 +298,7 @@ def simulate(
 
     # Robot: x' = A x + Bf f with the generalized joint force f = u + d + τ (B2 = B3 = Bf).
     Bf = P.B3
-    Phi, G0, G1 = _foh_matrices(P.A, Bf, h)
+    Phi, G0, G1 = hold_matrices(P.A, Bf, h)
     PhiD = sla.expm(Dm.Ad * h)
 
     # Controllers, discretized, stacked into one block-diagonal system with the shared input τ.
