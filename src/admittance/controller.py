@@ -26,6 +26,20 @@ from .problem import AdmittanceProblem, as_matrix
 __all__ = ["assemble_controller", "controller_signal_names", "sampled_controller"]
 
 
+def _gains(problem: AdmittanceProblem, F: ArrayLike, L: ArrayLike, Fd: ArrayLike, Fw2: ArrayLike) -> tuple:
+    """The gains of (11) as checked matrices: ``F`` (m, n), ``L`` (n, p), ``Fd`` (m, n), ``Fw2`` (m, q2)."""
+    P = problem.plant
+    n, m, p, q2 = P.n, P.m, P.p, P.q2
+    return (as_matrix("F", F, (m, n)), as_matrix("L", L, (n, p)), as_matrix("Fd", Fd, (m, n)),
+            as_matrix("Fw2", Fw2, (m, q2)))
+
+
+def _no_q(problem: AdmittanceProblem) -> SS:
+    """The zero-state realization of ``Q = 0`` (the nominal controller)."""
+    P = problem.plant
+    return SS(np.zeros((0, 0)), np.zeros((0, P.p)), np.zeros((P.m, 0)), np.zeros((P.m, P.p)))
+
+
 def assemble_controller(
     problem: AdmittanceProblem,
     F: ArrayLike,
@@ -68,12 +82,9 @@ def assemble_controller(
     """
     P, Dm = problem.plant, problem.desired
     n, m, p, q2 = P.n, P.m, P.p, P.q2
-    F = as_matrix("F", F, (m, n))
-    L = as_matrix("L", L, (n, p))
-    Fd = as_matrix("Fd", Fd, (m, n))
-    Fw2 = as_matrix("Fw2", Fw2, (m, q2))
+    F, L, Fd, Fw2 = _gains(problem, F, L, Fd, Fw2)
     if Q is None:
-        Aq, Bq, Cq, Dq = np.zeros((0, 0)), np.zeros((0, p)), np.zeros((m, 0)), np.zeros((m, p))
+        Aq, Bq, Cq, Dq = _no_q(problem)
     else:
         Aq, Bq, Cq, Dq = (np.atleast_2d(np.asarray(M, dtype=float)) for M in Q)
         nq = Aq.shape[0]
@@ -157,20 +168,14 @@ def sampled_controller(
 
     P, Dm = problem.plant, problem.desired
     n, m, p, q2 = P.n, P.m, P.p, P.q2
-    F = as_matrix("F", F, (m, n))
-    L = as_matrix("L", L, (n, p))
-    Fd = as_matrix("Fd", Fd, (m, n))
-    Fw2 = as_matrix("Fw2", Fw2, (m, q2))
+    F, L, Fd, Fw2 = _gains(problem, F, L, Fd, Fw2)
     # Inputs of the observer model: [w2, u, L f]; u and f are held, w2 interpolated:
     # x[k+1] = Φ x[k] + (Γ0 - Γ1) w2[k] + Γ1 w2[k+1] + ..., so ξ[k+1] = Φ ξ[k] + (Φ Γ1 + Γ0 - Γ1) w2[k] + ...
     Phi, G0, G1 = hold_matrices(P.A, np.hstack([P.B2, P.B3, L]), Ts)
     a = G1[:, :q2]
     G3, GL = G0[:, q2 : q2 + m], G0[:, q2 + m :]
     Phid, Gd0, b = hold_matrices(Dm.Ad, Dm.Bd, Ts)
-    if Q is None:
-        Aq, Bq, Cq, Dq = np.zeros((0, 0)), np.zeros((0, p)), np.zeros((m, 0)), np.zeros((m, p))
-    else:
-        Aq, Bq, Cq, Dq = discretize(Q, Ts, "tustin")
+    Aq, Bq, Cq, Dq = _no_q(problem) if Q is None else discretize(Q, Ts, "tustin")
     nq = Aq.shape[0]
     Z = np.zeros
     # f = C3 ξ - y + C3 a w2
