@@ -130,11 +130,10 @@ def _print_human(result: Any) -> None:
     gains.add_row("admittance T_z2w2", "exact passivity test", f"{verdict}, margin {pas.margin:.3g} at {_fmt_freq(pas.frequency)}")
     gains.add_row("", "indices (input, output, relative)",
                   f"{pas.input_index:.4g}, {pas.output_index:.4g}, {pas.relative_index:.4g}")
-    t2 = result.theorem2
-    gains.add_row("Theorem 2", "(i) nominal maps unchanged by Q",
-                  f"{max(c.relative for c in t2.checks if c.name.startswith('(i)')):.1e} (relative, tol {t2.rtol:.0e})")
-    gains.add_row("", "(ii) T_z1w1 equals central loop",
-                  f"{max(c.relative for c in t2.checks if c.name.startswith('(ii)')):.1e} (relative, tol {t2.rtol:.0e})")
+    unchanged, central = result.theorem2_summary()
+    tol = result.theorem2.rtol
+    gains.add_row("Theorem 2", "(i) nominal maps unchanged by Q", f"{unchanged:.1e} (relative, tol {tol:.0e})")
+    gains.add_row("", "(ii) T_z1w1 equals central loop", f"{central:.1e} (relative, tol {tol:.0e})")
     res = [N.control.residual, N.filter.residual, *result.robust.residuals.values()]
     gains.add_row("checks", "largest Riccati residual", f"{max(res):.1e}")
     gains.add_row("", "design time", f"{result.timings['total']:.3f} s")

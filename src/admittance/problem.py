@@ -22,6 +22,7 @@ once, here, with messages that name the matrix and its expected shape.
 
 from __future__ import annotations
 
+import difflib
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -528,7 +529,7 @@ def _indices(sys: Any, labels: Any, kind: str, group: str) -> list[int]:
         elif lab in names:
             out.append(names.index(lab))
         else:
-            close = __import__("difflib").get_close_matches(str(lab), names, n=1)
+            close = difflib.get_close_matches(str(lab), names, n=1)
             hint = f"; did you mean {close[0]!r}?" if close else f"; the {kind}s are {names}"
             raise InvalidInputError(f"{group}: no {kind} named {lab!r}{hint}")
     return out

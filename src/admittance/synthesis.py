@@ -78,6 +78,12 @@ class Design:
     admittance_passivity: Any
     timings: dict[str, float] = field(default_factory=dict)
 
+    def theorem2_summary(self) -> tuple[float, float]:
+        """Worst relative residuals of Theorem 2 (i) (nominal maps unchanged by Q) and (ii) (central loop)."""
+        checks = self.theorem2.checks
+        return (max(c.relative for c in checks if c.name.startswith("(i)")),
+                max(c.relative for c in checks if c.name.startswith("(ii)")))
+
     def sampled_controller(self, rate: float, *, with_q: bool = True) -> Any:
         """The controller as deployed at ``rate`` Hz (:func:`admittance.controller.sampled_controller`).
 
@@ -128,8 +134,7 @@ class Design:
         names = controller_signal_names(self.problem, R.Q.A.shape[0])
         pas = self.admittance_passivity
         t2 = self.theorem2
-        first = [c for c in t2.checks if c.name.startswith("(i)")]
-        second = [c for c in t2.checks if c.name.startswith("(ii)")]
+        unchanged, central = self.theorem2_summary()
         residuals = {N.control.equation: N.control.residual, N.filter.equation: N.filter.residual, **R.residuals}
         return {
             "plant": {k: _mat(v) for k, v in P.matrices().items()},
@@ -187,8 +192,8 @@ class Design:
             "checks": {
                 "assumptions": {c.name: {"ok": c.ok, "detail": c.detail, "margin": c.margin} for c in self.checks},
                 "riccati_residuals": residuals,
-                "theorem2_nominal_unchanged": max(c.relative for c in first),
-                "theorem2_equals_central": max(c.relative for c in second),
+                "theorem2_nominal_unchanged": unchanged,
+                "theorem2_equals_central": central,
                 "theorem2_rtol": t2.rtol,
                 "theorem2": t2.as_dict(),
             },
