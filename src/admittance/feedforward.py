@@ -635,6 +635,9 @@ def _dc_null(ch2: _Channel) -> Matrix | None:
                   float(np.abs(Nt + np.conj(np.swapaxes(Nt, 1, 2))).max(initial=0.0)))
     if ref == 0.0:
         return None
+    # Rounding in -C A^{-1} B scales with its factors, not with the result (dense coordinates: 1e-10 of them).
+    AiB = np.linalg.solve(ch2.A, np.concatenate([ch2.B0[None], ch2.Bt]).transpose(1, 0, 2).reshape(ch2.order, -1))
+    ref = max(ref, float(np.linalg.norm(ch2.C, 2) * np.abs(AiB).max(initial=0.0)))
     _, s, Vt = np.linalg.svd(H)
     U = Vt[int(np.sum(s > 1e-9 * ref)):].T
     return U if U.shape[1] else None
@@ -685,6 +688,59 @@ def _dc_blocks(ch2: _Channel) -> list[_Block]:
     H0, Ht = -(G2_0 + G2_0.T), -(G2_t + np.swapaxes(G2_t, 1, 2))
     blocks.append(_hermitian_part_blocks(H0, Ht, H0, Ht, True, 0.0, "passivity@0+"))
     return blocks
+
+
+@dataclass(frozen=True)
+class _Split:
+    """``T_z2w2`` for the passivity constraints: below ``wc`` through ``-wc^2 S(s)``, above it ``T`` itself.
+
+    With ``T(s) = T(0) + s G1 + s^2 S(s)``, ``G1 = -C A^{-2} B``,
+    ``S(s) = C A^{-2} (sI - A)^{-1} B``: if ``T(0) + T(0)^T = 0`` for every gain
+    (the velocity admittance vanishes at DC) and ``G1`` is symmetric (an equality
+    of :func:`_dc_blocks`), then ``T + T^H = -omega^2 (S + S^H)`` exactly. Below
+    the crossover ``wc`` (the geometric mean of the pole magnitudes) the
+    constraint is imposed on ``-(wc^2) S``: near DC the terms of ``T + T^H`` are of
+    order one and their sum of order ``omega^2`` (the sampled constraint is then
+    rounding noise, and cuts accumulate towards ``omega = 0``), while those of
+    ``S + S^H`` do not cancel. Above ``wc`` the original is better conditioned
+    (there ``S + S^H`` cancels to order ``omega^{-4}``). The factor ``wc^2`` makes
+    the Hermitian part continuous at ``wc``.
+    """
+
+    plain: _Channel
+    low: _Channel
+    wc: float
+
+    @property
+    def A(self) -> Matrix:
+        return self.plain.A
+
+    def _pick(self, w: float) -> _Channel:
+        return self.low if w < self.wc else self.plain
+
+    def response(self, w: float) -> tuple[NDArray[np.complex128], NDArray[np.complex128]]:
+        return self._pick(w).response(w)
+
+    def values(self, ws: NDArray[np.float64], phi: NDArray[np.float64]) -> NDArray[np.complex128]:
+        ws = np.asarray(ws, dtype=float)
+        out = self.plain.values(ws, phi)
+        lo = ws < self.wc
+        if lo.any():
+            out[lo] = self.low.values(ws[lo], phi)
+        return out
+
+
+def _reduced(ch2: _Channel) -> "_Channel | _Split":
+    """The channel for passivity constraints (:class:`_Split`), or ``ch2`` when ``T_z2w2(0) = 0`` is not structural."""
+    U = _dc_null(ch2)
+    if U is None or U.shape[1] < ch2.C.shape[0]:
+        return ch2
+    mag = np.abs(np.linalg.eigvals(ch2.A))
+    mag = mag[mag > 0]
+    wc = float(np.sqrt(mag.min() * mag.max())) if mag.size else 1.0
+    X = np.linalg.solve(ch2.A.T, np.linalg.solve(ch2.A.T, ch2.C.T)).T  # C A^{-2}
+    low = _Channel(ch2.A, -wc**2 * X, ch2.B0, ch2.Bt, np.zeros_like(ch2.D0), np.zeros_like(ch2.Dt))
+    return _Split(ch2, low, wc)
 
 
 def _best_margin_kyp(ch2: _Channel) -> tuple[float, NDArray[np.float64] | None]:
@@ -760,6 +816,8 @@ class _Block:
     Sphi: NDArray[np.float64]  # (p,) + S0.shape
     kind: str
     tag: str
+    #: For an equality: the rounding error allowed in it by the certificate (``|S| <= allowance``).
+    allowance: float = 0.0
 
 
 def _stack(arrs: list[NDArray[np.float64]], p: int, shape: tuple[int, ...]) -> NDArray[np.float64]:
@@ -1025,7 +1083,8 @@ def _dual_bound(blocks: list[_Block], duals: list[Any], phi_hat: NDArray[np.floa
         radius = 2.0 * gamma_hat * np.sqrt(r * len(norm_freqs)) / s[-1]
     weights = np.r_[gamma_hat, np.full(pphi, max(radius, 1.0))]
     Zs = _refine_duals(blocks, duals, pphi, weights)
-    l0 = -sum(float(np.sum(Z * b.S0)) for b, Z in zip(blocks, Zs))
+    # An equality may be off by its allowance at the optimum: |<Z, S>| <= allowance * |Z|_1.
+    l0 = -sum(float(np.sum(Z * b.S0)) + b.allowance * float(np.abs(Z).sum()) for b, Z in zip(blocks, Zs))
     res = _dual_residual(blocks, Zs, pphi)
     lt, lphi = float(res[0]), res[1:]
     return float(l0 + min(0.0, lt * gamma_hat) + lphi @ phi_hat - np.linalg.norm(lphi) * radius)
@@ -1134,13 +1193,65 @@ def _hermitian_min(ch: _Channel, phi: NDArray[np.float64]) -> Any:
     return f
 
 
+#: A sampled constraint whose computed value at the returned (exactly feasible) gains is outside its cone by
+#: more than this, relative to the size of its terms, is rounding noise (e.g. ``T + T^H`` near DC, where it
+#: vanishes to second order and the terms cancel) and is left out of the relaxation.
+NOISY_BLOCK = 1e-6
+#: Every constraint kept in the certificate's relaxation is loosened by at least this, relative to its terms.
+BLOCK_SLACK = 1e-10
+
+
+def _rounding_safe(blocks: list[_Block], t_hat: float, phi_hat: NDArray[np.float64]) -> list[_Block]:
+    """The certificate's constraints, made valid in floating point.
+
+    Each block is a constraint that the optimum of (14) satisfies *in exact
+    arithmetic*; its computed coefficients carry rounding errors, which near a
+    structural zero of ``T_z2w2 + T_z2w2^H`` (DC) can be as large as the block
+    itself. The returned gains ``(t_hat, phi_hat)`` are exactly feasible (exact
+    norm and passivity tests), so the computed slack there measures that error:
+    blocks that fail by more than ``NOISY_BLOCK`` of their size are dropped, and
+    every other block is loosened by twice its measured violation (at least
+    ``BLOCK_SLACK`` of its size). Equalities become two-sided inequalities of
+    that width (charged in :func:`_dual_bound`). Dropping or loosening
+    constraints only lowers the relaxation's value, so the bound stays valid.
+    """
+    out = []
+    for b in blocks:
+        S = b.S0 + t_hat * b.St + np.tensordot(phi_hat, b.Sphi, 1)
+        mag = float(np.abs(b.S0).max(initial=0.0) + abs(t_hat) * np.abs(b.St).max(initial=0.0)
+                    + np.abs(phi_hat) @ np.abs(b.Sphi).reshape(phi_hat.size, -1).max(axis=1, initial=0.0))
+        if mag == 0.0:
+            continue
+        if b.kind == "eq":
+            err = float(np.abs(S).max(initial=0.0))
+            if err > NOISY_BLOCK * mag:
+                continue
+            # Kept as an equality (a thin two-sided slab is hard for interior-point solvers); its error
+            # allowance is charged in the dual bound instead.
+            out.append(_Block(b.S0, b.St, b.Sphi, "eq", b.tag, max(2.0 * err, BLOCK_SLACK * mag)))
+            continue
+        slack = _cone_slack(b.kind, S)
+        if slack < -NOISY_BLOCK * mag:
+            continue
+        d = max(-2.0 * slack, BLOCK_SLACK * mag)
+        if b.kind == "psd":
+            S0 = b.S0 + d * np.eye(b.S0.shape[0])
+        elif b.kind == "soc":
+            S0 = b.S0 + d * np.eye(b.S0.size)[0]
+        else:
+            S0 = b.S0 + d
+        out.append(_Block(S0, b.St, b.Sphi, b.kind, b.tag))
+    return out
+
+
 def _certify(problem: AdmittanceProblem, F: Matrix, ch1: _Channel, ch2: _Channel,
              phi_hat: NDArray[np.float64], ev: _Evaluation, extra_norm: list[float],
              extra_pass: list[float]) -> tuple[float, str]:
     """Certified lower bound on (14) and its source."""
     grid = _frequency_grid(ch1, ch2, 160)
     gamma_hat = ev.hinf
-    l2 = _hermitian_min(ch2, phi_hat)
+    pch = _reduced(ch2)
+    l2 = _hermitian_min(pch, phi_hat)
     g1 = _gain(ch1, phi_hat)
     peaks = _local_extrema(g1, grid, True, lambda v: v >= (1 - 1e-2) * gamma_hat)
     # Cross-check of the exact norm: no sampled gain may exceed it.
@@ -1166,9 +1277,10 @@ def _certify(problem: AdmittanceProblem, F: Matrix, ch1: _Channel, ch2: _Channel
     if lb_mm >= gamma_hat * (1 - 1e-10):
         return lb_mm, "model matching"  # already tight to rounding: the sampled relaxation cannot improve it
     blocks = [_norm_block(ch1, w) for w in norm_freqs]
-    pblocks = ([_passivity_block(ch2, w, 0.0) for w in pass_freqs] + _asymptotic_blocks(ch2, 0.0)
-               + _dc_blocks(ch2))
-    blocks += _prepare_passivity(pblocks)[0]
+    # On a split channel, omega = 0 duplicates the exact DC block (identical rows upset the solver).
+    pblocks = ([_passivity_block(pch, w, 0.0) for w in pass_freqs if w > 0 or not isinstance(pch, _Split)]
+               + _asymptotic_blocks(ch2, 0.0) + _dc_blocks(ch2))
+    blocks = _rounding_safe(blocks + _prepare_passivity(pblocks)[0], gamma_hat, phi_hat)
     sol = _solve_sampled(blocks, phi_hat.size)
     lb_dual = -np.inf
     if sol.status in _OK:
@@ -1315,6 +1427,75 @@ def feedforward_design(
         iterations=iters)
 
 
+@dataclass(frozen=True)
+class _Anchor:
+    """Exactly passive gains to restore passivity towards: exact model matching, ``x = x_d``."""
+
+    phi: NDArray[np.float64]
+    ev: _Evaluation
+
+
+def _anchor(problem: AdmittanceProblem, F: Matrix, M: Matrix) -> _Anchor | None:
+    """The model-matching gains, if the actuators can impose the desired dynamics exactly.
+
+    With ``B3 (F + F_d) = A_d - A`` and ``B3 F_w2 = B_d - B_2`` the tracking error
+    ``e = x - x_d`` of (15) obeys ``e' = (A + B3 F) e``, so ``T_z2w2`` is the desired
+    admittance ``C_d (sI - A_d)^{-1} B_d``: passive with the structural zeros every
+    admittance of the plant has (a mechanical plant with a desired model of the
+    same order always admits it). Returns ``None`` when the equations have no exact
+    solution or the result fails the exact passivity test.
+    """
+    P, Dm = problem.plant, problem.desired
+    if Dm.Ad.shape != P.A.shape:
+        return None
+    rhs = np.hstack([Dm.Ad - P.A, Dm.Bd - P.B2])
+    X = np.linalg.lstsq(P.B3, rhs, rcond=None)[0]
+    if np.linalg.norm(P.B3 @ X - rhs) > 1e-10 * max(np.linalg.norm(rhs), np.linalg.norm(P.B3) * np.linalg.norm(X)):
+        return None
+    Fd, Fw2 = X[:, : P.n] - F, X[:, P.n:]
+    theta = np.r_[Fd.ravel(order="F"), Fw2.ravel(order="F")]
+    phi = np.linalg.lstsq(M, theta, rcond=None)[0]
+    ev = _evaluate(problem, F, M @ phi)
+    return _Anchor(phi, ev) if ev.passivity.passive else None
+
+
+def _restore(problem: AdmittanceProblem, F: Matrix, M: Matrix, phi: NDArray[np.float64], anchor: _Anchor
+             ) -> tuple[_Evaluation, NDArray[np.float64], float] | None:
+    """Exactly passive gains ``(1 - lam) phi + lam phi_anchor`` with (nearly) the smallest ``lam``.
+
+    The passive set is convex and contains the anchor, so the segment enters it
+    and stays; ``||T_z1w2||`` is convex along it, so the cost of restoring is at
+    most ``lam (||T_z1w2(anchor)|| - ||T_z1w2(phi)||)``. ``lam`` is found by a
+    decade search from ``1e-12`` then bisection to 1 % (exact passivity tests only).
+    """
+    from .analysis import passivity
+
+    P = problem.plant
+
+    def passive(lam: float) -> bool:
+        Fd, Fw2 = _gains(M @ ((1 - lam) * phi + lam * anchor.phi), P.n, P.m, P.q2)
+        return bool(passivity(nominal_maps(problem, F, Fd, Fw2)[1], indices=False).passive)
+
+    lo, hi = 0.0, None
+    for k in range(-12, 1):
+        lam = 10.0 ** k
+        if passive(lam):
+            hi = lam
+            break
+        lo = lam
+    if hi is None:
+        return None
+    while hi - lo > 1e-2 * hi:
+        mid = np.sqrt(lo * hi) if lo > 0 else hi / 10
+        if passive(mid):
+            hi = mid
+        else:
+            lo = mid
+    new = (1 - hi) * phi + hi * anchor.phi
+    ev = _evaluate(problem, F, M @ new)
+    return (ev, new, hi) if ev.passivity.passive else None
+
+
 def _scale2(ch2: _Channel, phi: NDArray[np.float64]) -> float:
     """A size of ``T_z2w2``: the largest sampled gain."""
     return float(max(_gain(ch2, phi)(_frequency_grid(ch2, ch2, 24)).max(), np.finfo(float).tiny))
@@ -1343,9 +1524,16 @@ def _design_kyp(problem: AdmittanceProblem, F: Matrix, ch1: _Channel, ch2: _Chan
     ev = _evaluate(problem, F, M @ sol.phi)
     if ev.passivity.passive:
         return ev, sol.phi, sol.gamma, False, "", iters
-    # Restoration 1: make the KYP equality Q2 C^T = B(theta) exact.
     notes = [f"the solver's gains failed the exact passivity test (margin {ev.passivity.margin:.3g} at "
              f"w = {ev.passivity.frequency:.4g} rad/s)"]
+    # Restoration 0: move towards the exactly passive model-matching gains (convexity bounds the cost).
+    anchor = _anchor(problem, F, M)
+    restored = _restore(problem, F, M, sol.phi, anchor) if anchor is not None else None
+    if restored is not None and restored[0].hinf <= ev.hinf * (1 + 1e-6):
+        ev2, phi, lam = restored
+        notes.append(_restored_note(lam, ev2.hinf - ev.hinf))
+        return ev2, phi, sol.gamma, True, "; ".join(notes), iters
+    # Restoration 1: make the KYP equality Q2 C^T = B(theta) exact.
     if sol.Q2 is not None:
         phi = _project_equality(ch2, sol.phi, sol.Q2)
         ev2 = _evaluate(problem, F, M @ phi)
@@ -1370,6 +1558,11 @@ def _design_kyp(problem: AdmittanceProblem, F: Matrix, ch1: _Channel, ch2: _Chan
         raise VerificationError(_VANISHING)
     notes.append("tightening did not restore it")
     return ev, sol.phi, sol.gamma, True, "; ".join(notes), iters
+
+
+def _restored_note(lam: float, cost: float) -> str:
+    return (f"restored by moving a fraction {lam:.3g} of the way to the exactly passive model-matching gains "
+            f"(cost {cost:+.3g} in the norm)")
 
 
 _VANISHING = (
@@ -1431,11 +1624,16 @@ def _design_cutting_plane(problem: AdmittanceProblem, F: Matrix, ch1: _Channel, 
     pass_freqs = _distinct([0.0, *grid])
     scale = None
     osp, ladder = 0.0, list(OSP_LADDER)
-    best: tuple[_Evaluation, NDArray[np.float64], float] | None = None
+    best: tuple[_Evaluation, NDArray[np.float64], float, str] | None = None
     iters, last_t, stall = 0, np.nan, 0
     notes: list[str] = []
+    anchor = _anchor(problem, F, M)
+    pch = _reduced(ch2)
+    if anchor is not None:
+        ladder = []  # restoration towards the anchor replaces output-strict tightening
     while iters < max_iter:
-        pblocks = [_passivity_block(ch2, w, osp) for w in pass_freqs] + _asymptotic_blocks(ch2, osp)
+        pblocks = ([_passivity_block(pch, w, osp) for w in pass_freqs if w > 0 or not isinstance(pch, _Split) or osp > 0]
+                   + _asymptotic_blocks(ch2, osp))
         if osp == 0.0:
             pblocks += _dc_blocks(ch2)
         kept, worst, where, ref = _prepare_passivity(pblocks)
@@ -1468,11 +1666,11 @@ def _design_cutting_plane(problem: AdmittanceProblem, F: Matrix, ch1: _Channel, 
                                  "the sampled passivity constraints are feasible; try method='kyp'")
         last_t = sol.t
         if scale is None:
-            scale = _scale2(ch2, sol.phi)
+            scale = _scale2(pch, sol.phi)
         # A cheap screen on a fine grid first: its violations become cuts directly, and the exact tests
         # (far more expensive) run on the iterates the grid cannot fault.
         peaks = _local_extrema(_gain(ch1, sol.phi), fine, True, lambda v: v > sol.t * (1 + 0.1 * tol))
-        dips = _violations(ch2, sol.phi, fine, 1e-9 * scale)
+        dips = _violations(pch, sol.phi, fine, 1e-9 * scale)
         n0 = len(norm_freqs) + len(pass_freqs)
         norm_freqs = _distinct([*norm_freqs, *peaks])
         pass_freqs = _distinct([*pass_freqs, *dips], rtol=1e-7)
@@ -1480,7 +1678,11 @@ def _design_cutting_plane(problem: AdmittanceProblem, F: Matrix, ch1: _Channel, 
             continue
         ev = _evaluate(problem, F, M @ sol.phi)
         if ev.passivity.passive and (best is None or ev.hinf < best[0].hinf):
-            best = (ev, sol.phi, sol.t)
+            best = (ev, sol.phi, sol.t, "")
+        elif not ev.passivity.passive and anchor is not None and osp == 0.0:
+            restored = _restore(problem, F, M, sol.phi, anchor)
+            if restored is not None and (best is None or restored[0].hinf < best[0].hinf):
+                best = (restored[0], restored[1], sol.t, _restored_note(restored[2], restored[0].hinf - ev.hinf))
         if best is not None and best[0].hinf <= sol.t * (1 + tol):
             break
         added = False
@@ -1490,7 +1692,7 @@ def _design_cutting_plane(problem: AdmittanceProblem, F: Matrix, ch1: _Channel, 
             added |= len(norm_freqs) > n0
         if not ev.passivity.passive:
             n0 = len(pass_freqs)
-            new = _violations(ch2, sol.phi, fine, 1e-9 * scale)
+            new = _violations(pch, sol.phi, fine, 1e-9 * scale)
             if np.isfinite(ev.passivity.frequency):
                 new.append(ev.passivity.frequency)
             pass_freqs = _distinct([*pass_freqs, *new], rtol=1e-7)
@@ -1513,6 +1715,8 @@ def _design_cutting_plane(problem: AdmittanceProblem, F: Matrix, ch1: _Channel, 
         raise NumericalError(
             f"the cutting-plane iteration found no exactly passive gains in {iters} programs (last "
             f"relaxation value {last_t:.6g}); try method='kyp'")
-    ev, phi, t = best
+    ev, phi, t, how = best
+    if how:
+        notes.append(how)
     note = "; ".join(notes)
     return ev, phi, t, bool(notes), note, iters, norm_freqs, pass_freqs
