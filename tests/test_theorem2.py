@@ -35,7 +35,7 @@ from admittance.robust import (
     robustification_controller,
     w1_loop,
 )
-from admittance.verification import THEOREM2_RTOL, check_theorem2, difference
+from admittance.verification import THEOREM2_RTOL, check_theorem2, difference, embedded_difference
 
 #: Feed-forward gains of Section IV, found by the authors with MATLAB systune (14).
 PAPER_FD = [[989.9736, 43.0125]]
@@ -53,7 +53,9 @@ def test_paper_theorem2_with_systune_gains(paper_design):
     p, nom, rd = paper_design
     rep = check_theorem2(p, nom, PAPER_FD, PAPER_FW2, rd)
     assert rep.ok and rep.rtol == THEOREM2_RTOL
-    assert len(rep.checks) == 5
+    assert len(rep.checks) == 7
+    # With against without Q is bounded through (15) (triangle inequality), the others are exact norms.
+    assert [c.bound for c in rep.checks] == [True, True, False, False, False, False, False]
     # Measured 1e-14 .. 1e-11 (see module docstring); 1e-9 leaves room for other BLAS builds.
     assert rep.worst_relative < 1e-9
     # The maps themselves: ||T_z1w1|| is the central loop's, below gamma = 11.
@@ -122,6 +124,42 @@ def test_unstable_plant_theorem2():
     rd = robust_design(p, nom, "optimal")
     rep = check_theorem2(p, nom, PAPER_FD, PAPER_FW2, rd)
     assert rep.ok
+
+
+def test_embedded_difference_realizes_the_difference_for_any_embedding():
+    # [x_a; x_b] -> [x_a - V x_b; x_b] is a similarity for every V: the transfer matrix is Ga - Gb
+    # whether or not V embeds Gb in Ga (V only changes the conditioning).
+    rng = np.random.default_rng(7)
+    Ga = SS(-3 * np.eye(4) + rng.standard_normal((4, 4)), rng.standard_normal((4, 2)),
+            rng.standard_normal((3, 4)), rng.standard_normal((3, 2)))
+    Gb = SS(-2 * np.eye(2) + 0.5 * rng.standard_normal((2, 2)), rng.standard_normal((2, 2)),
+            rng.standard_normal((3, 2)), rng.standard_normal((3, 2)))
+    V = rng.standard_normal((4, 2))
+    E, D = embedded_difference(Ga, Gb, V), difference(Ga, Gb)
+    for w in (0.0, 0.3, 2.0, 40.0):
+        assert np.allclose(E(1j * w), D(1j * w), rtol=1e-12, atol=1e-12)
+    assert np.isclose(hinf_norm(E)[0], hinf_norm(D)[0], rtol=1e-9)
+    with pytest.raises(ValueError, match="does not fit"):
+        embedded_difference(Ga, Gb, V[:3])
+
+
+def test_theorem2_large_realizations_use_certified_bounds(paper_design, monkeypatch):
+    # Above EXACT_MAX_STATES the residuals are certified upper bounds: still far below the tolerance,
+    # and a wrong Q still fails (ii) with the exact residual.
+    import admittance.verification as ver
+
+    p, nom, rd = paper_design
+    exact = check_theorem2(p, nom, PAPER_FD, PAPER_FW2, rd)
+    monkeypatch.setattr(ver, "EXACT_MAX_STATES", 0)
+    rep = check_theorem2(p, nom, PAPER_FD, PAPER_FW2, rd)
+    assert rep.ok and all(c.bound or c.absolute == 0 for c in rep.checks)
+    for a, b in zip(rep.checks, exact.checks):
+        assert b.absolute <= a.absolute * (1 + 1e-9) + 1e-300 and a.relative <= THEOREM2_RTOL
+    bad = replace(rd, Q=SS(rd.Aq, -rd.Bq, rd.Cq, rd.Dq))
+    with pytest.raises(VerificationError) as exc:
+        check_theorem2(p, nom, PAPER_FD, PAPER_FW2, bad)
+    assert not exc.value.report["(ii) T_z1w1 = central"].bound
+    assert exc.value.report["(ii) T_z1w1 = central"].relative > 1e-2
 
 
 def test_difference_of_different_shapes_is_rejected():

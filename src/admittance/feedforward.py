@@ -1336,6 +1336,7 @@ def feedforward_design(
     method: Literal["kyp", "cutting-plane", "auto"] = "auto",
     tol: float = 1e-7,
     max_iter: int = 60,
+    split: bool = True,
 ) -> FeedforwardDesign:
     """Globally optimal feed-forward gains ``(F_d, F_w2)`` of problem (14), certified.
 
@@ -1354,6 +1355,11 @@ def feedforward_design(
         Relative optimality tolerance of the cutting-plane iteration.
     max_iter
         Largest number of cutting-plane iterations.
+    split
+        Solve independent blocks separately when the problem decouples in some
+        orthogonal coordinates (:mod:`admittance.decomposition`; a chain of
+        joints, for example). The assembled gains are verified on the complete
+        loop, and the largest block lower bound certifies them.
 
     Returns
     -------
@@ -1385,6 +1391,12 @@ def feedforward_design(
     (3.9998, True, True)
     """
     F = _validate(problem, F, method)
+    if split:
+        from .decomposition import split_feedforward
+
+        parts = split_feedforward(problem, F)
+        if parts is not None:
+            return _design_split(problem, F, parts, method, tol, max_iter)
     ch1, ch2 = _lift(problem, F)
     M = _whitening(ch1, ch2)
     ch1, ch2 = ch1.reparametrize(M), ch2.reparametrize(M)
@@ -1494,6 +1506,49 @@ def _restore(problem: AdmittanceProblem, F: Matrix, M: Matrix, phi: NDArray[np.f
     new = (1 - hi) * phi + hi * anchor.phi
     ev = _evaluate(problem, F, M @ new)
     return (ev, new, hi) if ev.passivity.passive else None
+
+
+def _design_split(problem: AdmittanceProblem, F: Matrix, parts: Any, method: str, tol: float,
+                  max_iter: int) -> FeedforwardDesign:
+    """(14) block by block (:mod:`admittance.decomposition`), assembled and verified on the whole loop."""
+    designs = []
+    for i, b in enumerate(parts.blocks):
+        try:
+            designs.append(feedforward_design(b.problem, b.F, method=method, tol=tol, max_iter=max_iter,
+                                              split=False))
+        except InfeasibleError as exc:
+            # Compression: if no gains make block i passive, none make the whole admittance passive.
+            exc.args = (f"block {i + 1} of {len(parts.blocks)} of the decoupled problem: {exc.args[0]}",)
+            raise
+    Fd, Fw2 = parts.assemble([(d.Fd, d.Fw2) for d in designs])
+    P = problem.plant
+    theta = np.r_[Fd.ravel(order="F"), Fw2.ravel(order="F")]
+    ev = _evaluate(problem, F, theta)
+    if not ev.passivity.passive:
+        raise VerificationError(
+            f"the assembled feed-forward gains of {len(designs)} decoupled blocks fail the exact passivity test "
+            f"(margin {ev.passivity.margin:.3g} at w = {ev.passivity.frequency:.6g} rad/s) although every block "
+            "passes it; retry with split=False")
+    best = max(range(len(designs)), key=lambda i: designs[i].lower_bound)
+    lb = designs[best].lower_bound
+    worst = max(d.hinf_z1w2 for d in designs)
+    if lb > ev.hinf * (1 + CERTIFICATE_TOL) or abs(ev.hinf - worst) > 1e-7 * max(worst, 1e-300):
+        raise VerificationError(
+            f"the decoupled blocks do not add up: the assembled ||T_z1w2||_inf is {ev.hinf:.12g}, the largest "
+            f"block norm {worst:.12g} and the largest block lower bound {lb:.12g}; retry with split=False")
+    methods = sorted({d.method for d in designs})
+    notes = [f"{len(designs)} independent blocks in orthogonal coordinates (largest coupling dropped: "
+             f"{parts.coupling:.1e} relative)"]
+    notes += [f"block {i + 1}: {d.note}" for i, d in enumerate(designs) if d.note]
+    return FeedforwardDesign(
+        Fd=ev.Fd, Fw2=ev.Fw2, hinf_z1w2=ev.hinf, peak_frequency=ev.peak, lower_bound=float(lb),
+        lower_bound_source=f"{designs[best].lower_bound_source}, block {best + 1} of {len(designs)}",
+        passive=True, passivity_margin=float(ev.passivity.margin),
+        passivity_frequency=float(ev.passivity.frequency),
+        solver=f"{designs[best].solver}, {len(designs)} decoupled blocks", method="+".join(methods),
+        solver_objective=float(max(d.solver_objective for d in designs)),
+        tightened=any(d.tightened for d in designs), note="; ".join(notes),
+        iterations=sum(d.iterations for d in designs))
 
 
 def _scale2(ch2: _Channel, phi: NDArray[np.float64]) -> float:

@@ -9,12 +9,20 @@ robustification ``Q`` of Theorem 1 (18):
 (ii) ``T_z1w1`` equals the closed loop (19) of the plant with the central
     H-infinity controller alone, whatever ``(F, F_d, F_w2)`` are.
 
-Each statement is checked as the exact H-infinity norm of the difference of
-two transfer matrices, built by parallel connection with a minus sign
+Each statement is checked as the H-infinity norm of the difference of two
+transfer matrices, built by parallel connection with a minus sign
 (``[[A1, 0], [0, A2]]``, ``[B1; B2]``, ``[C1, -C2]``, ``D1 - D2``): both sides are
 stable realizations, so the difference is stable and
 :func:`~admittance.analysis.hinf_norm` applies (the desired-model states need
 ``Ad`` Hurwitz, Assumption 2). Realizations are never compared entry by entry.
+For (i) the parallel connection is put in coordinates where (15) is subtracted
+from its copy inside the loop (:func:`embedded_difference`, a similarity, so the
+transfer matrix is the same): the Hamiltonian pencil then sees small entries
+instead of two large branches that cancel, which it resolves poorly. The
+residual is the exact norm for realizations up to :data:`EXACT_MAX_STATES`
+states and a certified upper bound above (a single pencil solve at a level
+near the sampled gain); the loop without ``Q`` is compared with (15) as well,
+and the with/without-``Q`` residual is bounded by the sum of the two.
 
 In exact arithmetic every difference is zero: (i) because the residual
 ``f = C3 x_hat - y`` obeys ``e' = (A + L C3) e + (B1 + L D31) w1``,
@@ -40,7 +48,7 @@ from .nominal import NominalDesign
 from .problem import AdmittanceProblem
 from .robust import RobustDesign, central_closed_loop, w1_loop
 
-__all__ = ["THEOREM2_RTOL", "Theorem2Check", "Theorem2Report", "check_theorem2", "difference"]
+__all__ = ["THEOREM2_RTOL", "Theorem2Check", "Theorem2Report", "check_theorem2", "difference", "embedded_difference"]
 
 #: Largest accepted ``||T_a - T_b||_inf / ||T_b||_inf``. The residuals are rounding
 #: errors: about ``1e-11`` on the paper's example at ``γ = 11`` (gains of order
@@ -72,6 +80,59 @@ def difference(Ga: SS, Gb: SS) -> SS:
     )
 
 
+def embedded_difference(Ga: SS, Gb: SS, V: np.ndarray) -> SS:
+    """``Ga - Gb`` when ``V`` maps the states of ``Gb`` onto an invariant subspace of ``Ga`` that realizes it.
+
+    If ``A_a V = V A_b``, ``B_a = V B_b`` and ``C_a V = C_b`` (in exact arithmetic),
+    the change of coordinates ``[x_a; x_b] -> [x_a - V x_b; x_b]`` of the parallel
+    connection gives
+
+    ``[[A_a, A_a V - V A_b], [0, A_b]]``, ``[B_a - V B_b; B_b]``, ``[C_a, C_a V - C_b]``,
+
+    the same transfer matrix, in which every path from input to output crosses a
+    block that is zero up to rounding. The small norm then comes from small
+    matrix entries rather than from the cancellation of two large branches, which
+    the Hamiltonian pencil of :func:`~admittance.analysis.hinf_norm` cannot
+    resolve well (its rounding scales with the branches, ``1e6`` times the
+    difference for a controller with gains of order ``1e3``). ``V`` has entries
+    0 and 1 here, so forming the blocks adds no rounding of its own.
+    """
+    Aa, Ba, Ca, Da = Ga
+    Ab, Bb, Cb, Db = Gb
+    if V.shape != (Aa.shape[0], Ab.shape[0]) or Da.shape != Db.shape:
+        raise ValueError(f"embedding of shape {V.shape} does not fit systems of orders {Aa.shape[0]}, {Ab.shape[0]}")
+    Bt, Ct, Aab = Ba - V @ Bb, Ca @ V - Cb, Aa @ V - V @ Ab
+    sa, sb = _block_scales(Aa, Ab, Aab, Bt, Bb, Ca, Ct)
+    A = np.block([[Aa, Aab * (sb / sa)], [np.zeros((Ab.shape[0], Aa.shape[0])), Ab]])
+    return SS(A, np.vstack([Bt / sa, Bb / sb]), np.hstack([Ca * sa, Ct * sb]), Da - Db)
+
+
+def _block_scales(Aa: np.ndarray, Ab: np.ndarray, Aab: np.ndarray, Bt: np.ndarray, Bb: np.ndarray,
+                  Ca: np.ndarray, Ct: np.ndarray) -> tuple[float, float]:
+    """State scalings ``(s_a, s_b)`` of the two blocks (states divided by them): a diagonal similarity.
+
+    The main path of the difference is ``w -> x_b -> (A_a V - V A_b) -> x_a -> z``,
+    small only through its middle factor. Scaling the coupling up to the size of
+    ``A`` and then ``B_b`` against ``C_a`` moves that smallness into the input and
+    output matrices, ``sqrt(|B_b| |A_ab| |C_a| / |A|)`` each: the level-set pencil,
+    whose rounding scales with ``|C|^2 / level``, is then well scaled at levels
+    near the norm. Without coupling each block is balanced on its own.
+    """
+    nrm = lambda M: float(np.linalg.norm(M))  # noqa: E731
+    a, alpha = max(nrm(Aa), nrm(Ab)), nrm(Aab)
+    beta, gamma = nrm(Bb), nrm(Ca)
+    if alpha > 0 and a > 0 and beta > 0 and gamma > 0:
+        r = a / alpha  # s_b / s_a
+        sa = float(np.sqrt(beta / (r * gamma)))
+        return sa, r * sa
+
+    def own(B: np.ndarray, C: np.ndarray) -> float:
+        nb, nc = nrm(B), nrm(C)
+        return float(np.sqrt(nb / nc)) if nb > 0 and nc > 0 else 1.0
+
+    return own(Bt, Ca), own(Bb, Ct)
+
+
 @dataclass(frozen=True)
 class Theorem2Check:
     """One statement of Theorem 2, measured.
@@ -90,6 +151,9 @@ class Theorem2Check:
         ``absolute / reference_norm`` (``0`` if both are zero).
     ok
         ``relative <= rtol`` of the report.
+    bound
+        Whether ``absolute`` is a certified upper bound (difference realizations
+        above :data:`EXACT_MAX_STATES` states) instead of the exact norm.
     """
 
     name: str
@@ -98,6 +162,8 @@ class Theorem2Check:
     reference_norm: float
     relative: float
     ok: bool
+    bound: bool = False
+    """``absolute`` is a certified upper bound rather than the exact norm (large realizations)."""
 
 
 @dataclass(frozen=True)
@@ -140,21 +206,42 @@ class Theorem2Report:
                 "reference_norm": c.reference_norm,
                 "relative": c.relative,
                 "ok": c.ok,
+                "upper_bound": c.bound,
             }
             for c in self.checks
         }
 
 
-def _measure(name: str, statement: str, Ga: SS, Gb: SS, rtol: float) -> Theorem2Check:
-    from .analysis import hinf_norm  # local: analysis imports nothing from here
+#: Largest difference realization (states) whose residual is computed as an exact norm; above it, a
+#: certified upper bound (:func:`~admittance.analysis.norms.hinf_upper_bound`, one or two pencil solves
+#: instead of the several of the norm, which dominate the design of a 100-state robot).
+EXACT_MAX_STATES = 300
 
-    absolute, _ = hinf_norm(difference(Ga, Gb))
-    reference, _ = hinf_norm(Gb)
+
+def _measure(name: str, statement: str, diff: SS, rtol: float, reference: float,
+             share: float = 1.0) -> Theorem2Check:
+    """The check ``||diff||_inf <= rtol * reference``, exact for small realizations, else a certified bound.
+
+    ``share``: the fraction of the tolerance a bound may use (the two halves of a triangle inequality).
+    """
+    from .analysis import hinf_norm  # local: analysis imports nothing from here
+    from .analysis.norms import hinf_upper_bound
+
+    bound = False
+    if diff.A.shape[0] <= EXACT_MAX_STATES or reference == 0:
+        absolute, _ = hinf_norm(diff)
+    else:
+        level, _ = hinf_upper_bound(diff, share * rtol * reference)
+        if level is None:
+            absolute, _ = hinf_norm(diff)  # the check fails: report the exact residual
+        else:
+            absolute, bound = level, True
     if reference > 0:
         relative = absolute / reference
     else:
         relative = 0.0 if absolute == 0 else float("inf")
-    return Theorem2Check(name, statement, float(absolute), float(reference), float(relative), relative <= rtol)
+    return Theorem2Check(name, statement, float(absolute), float(reference), float(relative), relative <= rtol,
+                         bound)
 
 
 def check_theorem2(
@@ -184,8 +271,9 @@ def check_theorem2(
     Returns
     -------
     Theorem2Report
-        Five checks: (i) ``T_z1w2`` and ``T_z2w2`` with ``Q`` against the loop
-        without ``Q`` and against (15); (ii) ``T_z1w1`` with ``Q`` against the
+        Seven checks: (i) ``T_z1w2`` and ``T_z2w2`` with ``Q`` against the loop
+        without ``Q`` (bounded through (15) by the triangle inequality), with and
+        without ``Q`` against (15); (ii) ``T_z1w1`` with ``Q`` against the
         central loop (19).
 
     Raises
@@ -206,6 +294,8 @@ def check_theorem2(
     >>> rep.ok, bool(rep.worst_relative < 1e-10)
     (True, True)
     """
+    from .analysis import hinf_norm  # local: analysis imports nothing from here
+
     P = problem.plant
     q1, q3 = P.q1, P.q3
     # w2 -> (z1, z2) on the whole loop (the desired model included); w1 -> z1 on the
@@ -216,17 +306,37 @@ def check_theorem2(
     z1, z2 = slice(0, q3), slice(q3, q3 + P.q2)
     w2 = slice(q1, q1 + P.q2)
     T15_z1w2, T15_z2w2 = nominal_maps(problem, nominal.F, Fd, Fw2)
+    central = central_closed_loop(problem, robust.central)
+    # Each residual is relative to the norm of the map the statement is about, computed on its smallest
+    # realization ((15) on [x; x_d], (19) on the central loop).
+    ref1, ref2, ref3 = (float(hinf_norm(G)[0]) for G in (T15_z1w2, T15_z2w2, central))
+    # (15) lives on [x; x_d]; in the loop it is the subspace x_hat = x, x_d(controller) = x_d, x_q = 0 of
+    # the states [x; x_d; x_hat; x_d; x_q] (closed_loop, assemble_controller): the embedding V.
+    n = P.n
+    V = np.zeros((G_q.A.shape[0], 2 * n))
+    V[:n, :n] = V[2 * n:3 * n, :n] = np.eye(n)
+    V[n:2 * n, n:] = V[3 * n:4 * n, n:] = np.eye(n)
+    V0 = V[: G_0.A.shape[0]]
+    pairs = {}
+    for out, T15, ref in ((z1, T15_z1w2, ref1), (z2, T15_z2w2, ref2)):
+        label = "T_z1w2" if out is z1 else "T_z2w2"
+        with_q = _measure(f"(i) {label} = (15)",
+                          f"{label} under (11) with Q against the map (15) of (F, F_d, F_w2)",
+                          embedded_difference(subsystem(G_q, out, w2), T15, V), rtol, ref, 0.5)
+        without_q = _measure(f"(i) {label} without Q = (15)",
+                             f"{label} under (11) with Q = 0 against the map (15)",
+                             embedded_difference(subsystem(G_0, out, w2), T15, V0), rtol, ref, 0.5)
+        # With against without Q, by the triangle inequality through (15): an upper bound.
+        absolute = with_q.absolute + without_q.absolute
+        relative = absolute / ref if ref > 0 else (0.0 if absolute == 0 else float("inf"))
+        pairs[label] = (Theorem2Check(f"(i) {label}, with vs without Q",
+                                      f"{label} under (11) with Q against (11) with Q = 0 (bounded through (15))",
+                                      absolute, ref, relative, relative <= rtol, True), with_q, without_q)
     checks = (
-        _measure("(i) T_z1w2, with vs without Q", "T_z1w2 under (11) with Q against (11) with Q = 0",
-                 subsystem(G_q, z1, w2), subsystem(G_0, z1, w2), rtol),
-        _measure("(i) T_z2w2, with vs without Q", "T_z2w2 under (11) with Q against (11) with Q = 0",
-                 subsystem(G_q, z2, w2), subsystem(G_0, z2, w2), rtol),
-        _measure("(i) T_z1w2 = (15)", "T_z1w2 under (11) with Q against the map (15) of (F, F_d, F_w2)",
-                 subsystem(G_q, z1, w2), T15_z1w2, rtol),
-        _measure("(i) T_z2w2 = (15)", "T_z2w2 under (11) with Q against the map (15) of (F, F_d, F_w2)",
-                 subsystem(G_q, z2, w2), T15_z2w2, rtol),
+        pairs["T_z1w2"][0], pairs["T_z2w2"][0], pairs["T_z1w2"][1], pairs["T_z2w2"][1],
+        pairs["T_z1w2"][2], pairs["T_z2w2"][2],
         _measure("(ii) T_z1w1 = central", "T_z1w1 under (11) with Q against (19), the central controller alone",
-                 w1_loop(problem, K_q), central_closed_loop(problem, robust.central), rtol),
+                 difference(w1_loop(problem, K_q), central), rtol, ref3),
     )
     report = Theorem2Report(checks=checks, rtol=float(rtol))
     if not report.ok:

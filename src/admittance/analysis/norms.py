@@ -33,7 +33,7 @@ from ._levelset import (
     sigma_max,
 )
 
-__all__ = ["hinf_norm", "h2_norm", "STABILITY_RTOL"]
+__all__ = ["hinf_norm", "hinf_upper_bound", "h2_norm", "STABILITY_RTOL"]
 
 #: A pole ``p`` counts as stable when ``Re p < -(STABILITY_RTOL |p| + 100 eps ||A||_1)``:
 #: relative to the pole itself, so that slow lightly damped modes of stiff systems
@@ -165,6 +165,72 @@ def hinf_norm(G: Any, *, rtol: float = 1e-10, unstable: str = "raise") -> tuple[
     if unstable not in ("raise", "inf"):
         raise InvalidInputError(f"unstable must be 'raise' or 'inf'; found {unstable!r}")
     return _hinf(sys, max(float(rtol), 4 * _EPS), unstable)
+
+
+def hinf_upper_bound(G: Any, target: float) -> tuple[float | None, float]:
+    """A certified upper bound on ``||G||_inf`` not above ``target``, from at most two pencil solves.
+
+    For checks of the form ``||G||_inf < target`` on large realizations (the
+    Theorem 2 differences, whose norm is a rounding error), where the norm itself
+    would need several ``O(n^3)`` solves. The largest sampled gain ``g_s`` (at the
+    starting frequencies of :func:`hinf_norm`, cheap) is a lower bound; a level
+    ``L`` with ``sigma_max(D) < L`` and no crossing of the level on the imaginary
+    axis (one pencil solve) proves ``||G||_inf < L``; reported crossings count only
+    if the gain reaches ``L`` at them or between them, the test the level-set
+    iteration of :func:`hinf_norm` certifies its result with. ``L = 10 g_s`` (at
+    least ``1e-8 target``) is tried first, an informative bound, then ``L = target``.
+
+    Returns
+    -------
+    bound : float or None
+        The certified ``L``, or ``None`` if ``||G||_inf >= target`` (a crossing or
+        a sample at or above ``target``).
+    sampled : float
+        ``g_s``, the largest sampled gain (a lower bound on the norm).
+
+    Raises
+    ------
+    UnstableSystemError
+        If ``G`` is not stable.
+
+    Examples
+    --------
+    >>> b, g = hinf_upper_bound(([[-1.0]], [[1.0]], [[1e-12]], [[0.0]]), 1e-6)
+    >>> g, b
+    (1e-12, 1e-11)
+    >>> hinf_upper_bound(([[-1.0]], [[1.0]], [[1.0]], [[0.0]]), 0.5)[0] is None
+    True
+    """
+    sys = ss_data(G)
+    if not (isinstance(target, (int, float)) and target > 0 and math.isfinite(target)):
+        raise InvalidInputError(f"target must be a positive finite number; found {target!r}")
+    A, B, C, D = sys
+    p, m = D.shape
+    if p == 0 or m == 0:
+        return 0.0, 0.0
+    sigma_d = float(np.linalg.norm(D, 2))
+    if A.shape[0] == 0 or float(np.linalg.norm(B)) * float(np.linalg.norm(C)) == 0.0:
+        return (sigma_d if sigma_d < target else None), sigma_d
+    fr = FrequencyResponse(sys)
+    pole = _unstable_pole(sys, fr.poles)
+    if pole is not None:
+        raise UnstableSystemError(_unstable_message(pole, "H-infinity"))
+    sampled = max(sigma_d, max(sigma_max(fr(w)) for w in candidate_frequencies(fr.poles) if math.isfinite(w)))
+    if sampled >= target:
+        return None, sampled
+    solver = CrossingSolver(balance(sys))
+    Ip, Im = np.eye(p), np.eye(m)
+    for level in sorted({min(max(10.0 * sampled, 1e-8 * target), target), target}):
+        if not (level > sigma_d and level > 0):
+            continue
+        ws = np.sort(solver(Ip / level, np.zeros((p, m)), -level * Im))
+        # As in the level-set iteration of hinf_norm: a reported crossing certifies nothing unless the gain
+        # reaches the level there or between crossings (the pencil of a realization with large internal
+        # gains and a tiny norm has rounding-level eigenvalues near the axis).
+        probes = np.r_[ws, np.sqrt(ws[:-1] * ws[1:])] if ws.size else ws
+        if all(sigma_max(fr(float(w))) < level for w in probes):
+            return level, sampled
+    return None, sampled
 
 
 def h2_norm(G: Any) -> float:
