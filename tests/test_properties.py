@@ -24,17 +24,12 @@ def _spd(rng, k, scale):
     return scale * (R @ R.T / k + 0.5 * np.eye(k))
 
 
-@st.composite
-def problems(draw):
-    seed = draw(st.integers(0, 2**31 - 1))
+def random_robot(seed, k, unstable):
+    """A random ``k``-joint robot in random coordinates (module docstring); deterministic in ``seed``."""
     rng = np.random.default_rng(seed)
-    # Up to 2 joints (4 states, 2 inputs per channel): 3 joints route (14) to the cutting-plane method,
-    # which takes up to a minute per design (see the issue notes), too slow for the default suite.
-    k = draw(st.integers(1, 2))
     M = _spd(rng, k, rng.uniform(0.5, 2.0))
     Bm = _spd(rng, k, rng.uniform(1.0, 8.0))
     S = rng.standard_normal((k, k))
-    unstable = draw(st.booleans())
     K = (S + S.T) + (rng.uniform(-12.0, -3.0) if unstable else rng.uniform(3.0, 15.0)) * np.eye(k)
     base = joints_problem(M, Bm, K, _spd(rng, k, 0.3), _spd(rng, k, 1.5), _spd(rng, k, 2.0),
                           noise=rng.uniform(0.005, 0.05, k))
@@ -45,10 +40,20 @@ def problems(draw):
     W = rng.standard_normal((n, n)) + 3 * np.eye(n)  # random full-rank tracking weight
     C1 = np.vstack([W @ np.diag(np.r_[np.full(k, 100.0), np.full(k, 5.0)]), np.zeros((k, n))])
     D13 = np.vstack([np.zeros((n, k)), np.diag(rng.uniform(0.5, 2.0, k))])
-    problem = state_space_problem(
+    return state_space_problem(
         A=T @ P.A @ Ti, B1=T @ P.B1, B2=T @ P.B2, B3=T @ P.B3, C1=C1 @ Ti, D13=D13, C3=P.C3 @ Ti, D31=P.D31,
         Cd=P.Cd @ Ti, Ad=T @ Dm.Ad @ Ti, Bd=T @ Dm.Bd, gamma="optimal",
     )
+
+
+@st.composite
+def problems(draw):
+    seed = draw(st.integers(0, 2**31 - 1))
+    # Up to 2 joints (4 states, 2 inputs per channel) in the default suite: from 3 joints (14) goes to
+    # the cutting-plane method, seconds per design (see test_feedforward_three_joints below).
+    k = draw(st.integers(1, 2))
+    unstable = draw(st.booleans())
+    problem = random_robot(seed, k, unstable)
     return problem, bool(np.linalg.eigvals(problem.plant.A).real.max() > 0)
 
 
@@ -98,12 +103,13 @@ def _degenerate_cases():
 
 # What each near-degenerate case does today: succeed with every guarantee verified, or refuse with a
 # specific error. The refusals are documented limitations, not silent wrong answers:
-# - weights over 6 decades: F reaches 1e5 and the closed-loop realizations are so ill-conditioned that
-#   the measured Theorem 2 residual (1.5e-5 relative) exceeds the 1e-7 tolerance, so design() refuses;
+# - weights over 6 decades: F reaches 1e5; the Theorem 2 residuals (2e-7 relative, rounding) are held
+#   to the rounding level of those realizations (1.5e-4, verification.rounding_floor) and the design
+#   succeeds (it refused with the fixed 1e-7 tolerance before);
 # - nearly undetectable in z1: the Hamiltonian of (13) has eigenvalues within rounding of the axis.
 EXPECTED = {
     "near-axis poles": None,
-    "weights over 6 decades": "VerificationError",
+    "weights over 6 decades": None,
     "nearly undetectable in z1": "RiccatiError",
     "tiny sensor noise": None,
 }

@@ -56,6 +56,8 @@ def test_paper_theorem2_with_systune_gains(paper_design):
     assert len(rep.checks) == 7
     # With against without Q is bounded through (15) (triangle inequality), the others are exact norms.
     assert [c.bound for c in rep.checks] == [True, True, False, False, False, False, False]
+    # Well-conditioned: every check is held to the fixed tolerance, not a rounding level.
+    assert all(c.tolerance == THEOREM2_RTOL for c in rep.checks)
     # Measured 1e-14 .. 1e-11 (see module docstring); 1e-9 leaves room for other BLAS builds.
     assert rep.worst_relative < 1e-9
     # The maps themselves: ||T_z1w1|| is the central loop's, below gamma = 11.
@@ -160,6 +162,20 @@ def test_theorem2_large_realizations_use_certified_bounds(paper_design, monkeypa
         check_theorem2(p, nom, PAPER_FD, PAPER_FW2, bad)
     assert not exc.value.report["(ii) T_z1w1 = central"].bound
     assert exc.value.report["(ii) T_z1w1 = central"].relative > 1e-2
+
+
+def test_rounding_floor_scales_with_the_gains_of_the_realization():
+    from admittance.analysis.norms import rounding_floor
+
+    # The same transfer matrix 1/(s+1), once plainly and once through a loop with gain k that cancels.
+    base = rounding_floor(SS(np.array([[-1.0]]), np.array([[1.0]]), np.array([[1.0]]), np.zeros((1, 1))))
+    floors = []
+    for k in (1e2, 1e4, 1e6):
+        A = np.array([[-1.0 - k, k], [0.0, -1.0]])  # x1 follows x2 with gain k; G = 1/(s+1) from x2
+        G = SS(A, np.array([[0.0], [1.0]]), np.array([[0.0, 1.0]]), np.zeros((1, 1)))
+        floors.append(rounding_floor(G))
+    assert base < 1e-15 and floors[0] < floors[1] < floors[2]
+    assert floors[2] > 1e3 * base
 
 
 def test_difference_of_different_shapes_is_rejected():

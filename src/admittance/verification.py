@@ -55,7 +55,11 @@ __all__ = ["THEOREM2_RTOL", "Theorem2Check", "Theorem2Report", "check_theorem2",
 #: ``1e3``), median ``1e-14`` and worst ``5e-9`` over 300 random plants (``n <= 6``)
 #: designed at ``γ = 1.01 γ_opt``, where the near-optimal central controller has
 #: gains of order ``1e4``. ``1e-7`` keeps a margin above that while any structural
-#: error (a wrong sign in (18)) gives relative residuals of order one.
+#: error (a wrong sign in (18)) gives relative residuals of order one. Where the
+#: realizations compared are so ill-conditioned that their first-order rounding level
+#: (:func:`~admittance.analysis.norms.rounding_floor`, a normwise bound, typically
+#: 1e3 times the residuals actually seen) exceeds it, that level is the tolerance:
+#: nothing below it can be told apart from rounding. Each check records its own.
 THEOREM2_RTOL = 1e-7
 
 
@@ -154,6 +158,9 @@ class Theorem2Check:
     bound
         Whether ``absolute`` is a certified upper bound (difference realizations
         above :data:`EXACT_MAX_STATES` states) instead of the exact norm.
+    tolerance
+        What ``relative`` was held to: ``max(rtol, rounding level)``
+        (:func:`~admittance.analysis.norms.rounding_floor` of the realizations).
     """
 
     name: str
@@ -164,6 +171,9 @@ class Theorem2Check:
     ok: bool
     bound: bool = False
     """``absolute`` is a certified upper bound rather than the exact norm (large realizations)."""
+    tolerance: float = THEOREM2_RTOL
+    """The tolerance ``relative`` was held to: the report's ``rtol``, or the rounding level of the
+    realizations compared when that is larger."""
 
 
 @dataclass(frozen=True)
@@ -207,6 +217,7 @@ class Theorem2Report:
                 "relative": c.relative,
                 "ok": c.ok,
                 "upper_bound": c.bound,
+                "tolerance": c.tolerance,
             }
             for c in self.checks
         }
@@ -241,7 +252,7 @@ def _measure(name: str, statement: str, diff: SS, rtol: float, reference: float,
     else:
         relative = 0.0 if absolute == 0 else float("inf")
     return Theorem2Check(name, statement, float(absolute), float(reference), float(relative), relative <= rtol,
-                         bound)
+                         bound, float(rtol))
 
 
 def check_theorem2(
@@ -295,6 +306,7 @@ def check_theorem2(
     (True, True)
     """
     from .analysis import hinf_norm  # local: analysis imports nothing from here
+    from .analysis.norms import rounding_floor
 
     P = problem.plant
     q1, q3 = P.q1, P.q3
@@ -318,36 +330,46 @@ def check_theorem2(
     V[n:2 * n, n:] = V[3 * n:4 * n, n:] = np.eye(n)
     V0 = V[: G_0.A.shape[0]]
     pairs = {}
+    def tolerance(*maps: SS) -> float:
+        # Two realizations of one map agree only to their rounding level (ill-conditioned loops: weights
+        # over many decades, gains of 1e5); large loops use (15) or (19) as a proxy for the cost.
+        small = [G for G in maps if G.A.shape[0] <= EXACT_MAX_STATES] or [maps[-1]]
+        return max(rtol, max(rounding_floor(G) for G in small))
+
     for out, T15, ref in ((z1, T15_z1w2, ref1), (z2, T15_z2w2, ref2)):
         label = "T_z1w2" if out is z1 else "T_z2w2"
+        Sq, S0 = subsystem(G_q, out, w2), subsystem(G_0, out, w2)
+        tol_q, tol_0 = tolerance(Sq, T15), tolerance(S0, T15)
         with_q = _measure(f"(i) {label} = (15)",
                           f"{label} under (11) with Q against the map (15) of (F, F_d, F_w2)",
-                          embedded_difference(subsystem(G_q, out, w2), T15, V), rtol, ref, 0.5)
+                          embedded_difference(Sq, T15, V), tol_q, ref, 0.5)
         without_q = _measure(f"(i) {label} without Q = (15)",
                              f"{label} under (11) with Q = 0 against the map (15)",
-                             embedded_difference(subsystem(G_0, out, w2), T15, V0), rtol, ref, 0.5)
+                             embedded_difference(S0, T15, V0), tol_0, ref, 0.5)
         # With against without Q, by the triangle inequality through (15): an upper bound.
         absolute = with_q.absolute + without_q.absolute
         relative = absolute / ref if ref > 0 else (0.0 if absolute == 0 else float("inf"))
+        tol = max(tol_q, tol_0)
         pairs[label] = (Theorem2Check(f"(i) {label}, with vs without Q",
                                       f"{label} under (11) with Q against (11) with Q = 0 (bounded through (15))",
-                                      absolute, ref, relative, relative <= rtol, True), with_q, without_q)
+                                      absolute, ref, relative, relative <= tol, True, tol), with_q, without_q)
     checks = (
         pairs["T_z1w2"][0], pairs["T_z2w2"][0], pairs["T_z1w2"][1], pairs["T_z2w2"][1],
         pairs["T_z1w2"][2], pairs["T_z2w2"][2],
         _measure("(ii) T_z1w1 = central", "T_z1w1 under (11) with Q against (19), the central controller alone",
-                 difference(w1_loop(problem, K_q), central), rtol, ref3),
+                 difference(w1_loop(problem, K_q), central), tolerance(w1_loop(problem, K_q), central), ref3),
     )
     report = Theorem2Report(checks=checks, rtol=float(rtol))
     if not report.ok:
         lines = "; ".join(
-            f"{c.name}: relative residual {c.relative:.3e} (absolute {c.absolute:.3e}, "
+            f"{c.name}: relative residual {c.relative:.3e} > {c.tolerance:.1e} (absolute {c.absolute:.3e}, "
             f"||map|| = {c.reference_norm:.6g})"
             for c in checks
             if not c.ok
         )
         err = VerificationError(
-            f"Theorem 2 does not hold on the closed loop to relative tolerance {rtol:g}: {lines}"
+            f"Theorem 2 does not hold on the closed loop to relative tolerance {rtol:g} (or the rounding level "
+            f"of the realizations, where larger): {lines}"
         )
         err.report = report  # type: ignore[attr-defined]
         raise err

@@ -27,13 +27,14 @@ from ..exceptions import InvalidInputError, NumericalError, UnstableSystemError
 from ._levelset import (
     FrequencyResponse,
     balance,
+    complex_schur,
     candidate_frequencies,
     CrossingSolver,
     maximize_on_axis,
     sigma_max,
 )
 
-__all__ = ["hinf_norm", "hinf_upper_bound", "h2_norm", "STABILITY_RTOL"]
+__all__ = ["hinf_norm", "hinf_upper_bound", "rounding_floor", "h2_norm", "STABILITY_RTOL"]
 
 #: A pole ``p`` counts as stable when ``Re p < -(STABILITY_RTOL |p| + 100 eps ||A||_1)``:
 #: relative to the pole itself, so that slow lightly damped modes of stiff systems
@@ -231,6 +232,50 @@ def hinf_upper_bound(G: Any, target: float) -> tuple[float | None, float]:
         if all(sigma_max(fr(float(w))) < level for w in probes):
             return level, sampled
     return None, sampled
+
+
+def rounding_floor(G: Any, frequencies: Any = None) -> float:
+    """First-order rounding level of the transfer matrix of a realization, relative to its H-infinity norm.
+
+    Perturbing ``(A, B, C, D)`` by relative errors ``eps`` (what forming a
+    realization from products of matrices, or any backward-stable algorithm on
+    it, commits) changes ``G(jw)`` by about
+    ``eps (|A| |C R| |R B| + |B| |C R| + |C| |R B| + |D|)``, ``R = (jwI - A)^{-1}``
+    (spectral norms). This returns the largest value over ``frequencies``
+    (default: the starting frequencies of :func:`hinf_norm`, from the poles)
+    divided by ``||G||_inf``: two realizations of one transfer matrix cannot be
+    expected to agree better than a modest multiple of it. Large feedback gains
+    with lightly damped or fast poles make it large.
+
+    Examples
+    --------
+    >>> f = rounding_floor(([[-1.0]], [[1.0]], [[1.0]], [[0.0]]))
+    >>> bool(1e-16 < f < 1e-15)
+    True
+    """
+    from scipy.linalg import solve_triangular
+
+    sys = ss_data(G)
+    A, B, C, D = sys
+    if A.shape[0] == 0 or D.size == 0:
+        return _EPS
+    norm, _ = _hinf(sys, 1e-6, "raise")
+    if norm == 0.0:
+        return 0.0
+    T, Z = complex_schur(A)
+    Bz, Cz = Z.conj().T @ B, C @ Z
+    na, nb, nc, nd = (float(np.linalg.norm(M, 2)) for M in (A, B, C, D))
+    ws = [w for w in (candidate_frequencies(np.diag(T)) if frequencies is None else frequencies)
+          if math.isfinite(w)]
+    worst = nd
+    N = A.shape[0]
+    for w in ws:
+        M = 1j * w * np.eye(N) - T
+        RB = solve_triangular(M, Bz)
+        CR = solve_triangular(M, Cz.T, trans="T").T
+        a, b = float(np.linalg.norm(CR, 2)), float(np.linalg.norm(RB, 2))
+        worst = max(worst, na * a * b + nb * a + nc * b + nd)
+    return _EPS * worst / norm
 
 
 def h2_norm(G: Any) -> float:
