@@ -1,4 +1,4 @@
-"""Feed-forward design (14) on the paper example: our certified design against a gridded SOCP.
+"""Feed-forward design (14): our certified design against a gridded SOCP, on the paper example and chains.
 
 Ours: :func:`admittance.feedforward.feedforward_design` (KYP LMI, exact norm and passivity test,
 certified lower bound). Peer, in the same run: the straightforward formulation one would write
@@ -9,6 +9,10 @@ first, a frequency-gridded program in cvxpy + Clarabel,
 on K = 3000 log-spaced frequencies (both constraints are affine in (F_d, F_w2)). Both optima are
 evaluated with the exact H-infinity norm; the grid solution is also put through the exact
 passivity test, which it may fail between grid points.
+
+The chain rows (``chain(N)``, N = 5, 10, 25) time the default design, which solves the N decoupled
+single-joint blocks of the chain (:mod:`admittance.decomposition`), against the same gridded program
+on the whole chain in a child process with a wall-clock budget (``GRID_BUDGET``).
 
 Usage: ``python benchmarks/bench_feedforward.py [--quick]`` (``--quick``: one run, 200 frequencies);
 ``benchmarks/run.py`` collects :func:`rows`.
@@ -70,11 +74,12 @@ def gridded_socp(problem, F, frequencies):
         cons.append(cp.norm(cp.reshape(Gr + Er @ theta, (len(frequencies), 2 * q3), order="C"), 2, axis=1) <= t)
         cons.append(G2v.real + E2.real @ theta >= 0)
     else:
-        for E1, E2, G1v, G2v in zip(rows1, rows2, g1, g2):
+        for w, E1, E2, G1v, G2v in zip(frequencies, rows1, rows2, g1, g2):
             T1 = cp.reshape(G1v + E1 @ theta, (q3, q2), order="F")
-            T2 = cp.reshape(G2v + E2 @ theta, (q2, q2), order="F")
             cons.append(cp.sigma_max(T1) <= t)
-            cons.append(T2 + T2.H >> 0)
+            if w > 0:  # at DC the admittance of a joint vanishes for every gain: no interior, solvers fail
+                T2 = cp.reshape(G2v + E2 @ theta, (q2, q2), order="F")
+                cons.append(T2 + T2.H >> 0)
     cp.Problem(cp.Minimize(t), cons).solve(solver="CLARABEL")
     th = np.asarray(theta.value).ravel()
     return th[: n * m].reshape((m, n), order="F"), th[n * m:].reshape((m, q2), order="F"), float(t.value)
@@ -114,7 +119,9 @@ from admittance.examples import chain
 from admittance.nominal import h2_design
 p = chain(int(sys.argv[1])); F = h2_design(p).F
 K = int(sys.argv[2])
-freqs = np.r_[0.0, np.logspace(-3, 5, K - 1)]
+# 1e-2 .. 1e3 rad/s around the chain's poles: on the paper's 1e-3 .. 1e5 the matrix passivity
+# constraints (which vanish like w^2 and 1/w^2 at the ends) leave Clarabel no interior and it fails.
+freqs = np.r_[0.0, np.logspace(-2, 3, K - 1)]
 t0 = time.perf_counter()
 Fd, Fw2, t = gridded_socp(p, F, freqs)
 dt = time.perf_counter() - t0

@@ -946,7 +946,8 @@ class _SampledSolution:
     duals: list[NDArray[np.float64] | None]
 
 
-def _solve_sampled(blocks: list[_Block], pphi: int, bound_t: bool = False) -> _SampledSolution:
+def _solve_sampled(blocks: list[_Block], pphi: int, bound_t: bool = False, tol: float = SOLVER_TOL
+                   ) -> _SampledSolution:
     """min t over x = [t; phi] s.t. every block in its cone (``bound_t``: also ``t >= 0``)."""
     nvar = 1 + pphi
     cols = np.arange(nvar)
@@ -955,7 +956,7 @@ def _solve_sampled(blocks: list[_Block], pphi: int, bound_t: bool = False) -> _S
         cones.append(_cone("nonneg", np.zeros(1), np.ones((1, 1)), [0], nvar))
     c = np.zeros(nvar)
     c[0] = 1.0
-    status, x, duals = _conic_solve(c, cones)
+    status, x, duals = _conic_solve(c, cones, tol)
     if x is None:
         return _SampledSolution(status, np.nan, None, [None] * len(blocks))
     return _SampledSolution(status, float(x[0]), x[1:], list(duals[: len(blocks)]))
@@ -1700,7 +1701,9 @@ def _design_cutting_plane(problem: AdmittanceProblem, F: Matrix, ch1: _Channel, 
                               f"the constraint {where} does not depend on the gains and fails (slack "
                               f"{worst:.6g})")
         blocks = [_norm_block(ch1, w) for w in norm_freqs] + kept
-        sol = _solve_sampled(blocks, pphi)
+        # Iterates need the relaxation only to a fraction of the optimality tolerance (the exact tests judge
+        # them, and the certificate solves its own program tightly).
+        sol = _solve_sampled(blocks, pphi, tol=max(SOLVER_TOL, 0.1 * tol))
         iters += 1
         if sol.status not in _OK or sol.phi is None:
             if osp > 0.0 and sol.status in _INFEASIBLE:
