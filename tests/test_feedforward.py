@@ -258,3 +258,77 @@ def test_benchmark_quick_runs():
     out = subprocess.run([sys.executable, str(ROOT / "benchmarks" / "bench_feedforward.py"), "--quick"],
                          capture_output=True, text=True, timeout=300, check=True).stdout
     assert "ratio grid / ours" in out and "exact ||T_z1w2||_inf" in out
+
+
+# --- Regressions of the certificate and the cutting-plane method (issue 3) -------------------------
+
+from test_properties import random_robot  # noqa: E402
+
+
+def test_certificate_survives_rounding_noise_near_dc():
+    # 3 random joints in random coordinates: a sampled passivity block near DC (w = 5e-7) was rounding
+    # noise (its value at the exactly passive returned gains was -1.5 % of its size) and made the
+    # "lower bound" 71.88 against an achieved 13.23. Blocks are now checked at the returned gains.
+    p = random_robot(5, 3, True)
+    d = feedforward_design(p, h2_design(p).F)
+    assert d.passive
+    assert d.lower_bound <= d.hinf_z1w2 * (1 + 1e-8)
+    assert d.gap < 1e-6
+
+
+def test_cutting_plane_reaches_the_optimum_when_passivity_is_active():
+    # The iterates used to creep towards DC with ever smaller passivity violations and the best exactly
+    # passive iterate had ||T_z1w2|| = 109.07 against a lower bound of 11.28. Cuts below the crossover
+    # are now on T / w^2 and non-passive iterates are restored towards the model-matching gains.
+    p = random_robot(10, 3, False)
+    d = feedforward_design(p, h2_design(p).F)
+    assert d.method == "cutting-plane" and d.passive
+    assert d.hinf_z1w2 < 11.2810 and d.gap < 1e-5
+
+
+def test_split_channel_is_the_scaled_hermitian_part():
+    # Below the crossover the passivity constraints use -wc^2 S(s), whose Hermitian part is
+    # (wc / w)^2 (T + T^H) exactly when T(0) + T(0)^T = 0 and G1 is symmetric (SISO here).
+    from admittance.feedforward import _reduced, _Split
+
+    p = paper()
+    ch1, ch2 = _lift(p, h2_design(p).F)
+    ch2 = ch2.reparametrize(_whitening(ch1, ch2))
+    split = _reduced(ch2)
+    assert isinstance(split, _Split)
+    phi = np.random.default_rng(0).standard_normal(ch2.Bt.shape[0])
+    for w in (1e-4, 1e-2, 0.3 * split.wc):
+        T, S = ch2.values(np.array([w]), phi)[0], split.values(np.array([w]), phi)[0]
+        assert np.allclose((S + S.conj().T), (split.wc / w) ** 2 * (T + T.conj().T), rtol=1e-6, atol=0)
+    T, S = ch2.values(np.array([3 * split.wc]), phi)[0], split.values(np.array([3 * split.wc]), phi)[0]
+    assert np.array_equal(T, S)
+
+
+def test_rounding_safe_drops_noise_and_loosens_the_rest():
+    from admittance.feedforward import _Block, _rounding_safe
+
+    phi = np.array([1.0])
+    ok = _Block(np.array([1.0]), np.zeros(1), np.array([[-1.0]]), "nonneg", "tight")  # 1 - phi = 0 at phi_hat
+    noise = _Block(np.array([0.9]), np.zeros(1), np.array([[-1.0]]), "nonneg", "noise")  # -0.1: far outside
+    eq = _Block(np.array([1.0 + 1e-14]), np.zeros(1), np.array([[-1.0]]), "eq", "equality")  # 1e-14 at phi_hat
+    out = _rounding_safe([ok, noise, eq], 1.0, phi)
+    assert [b.tag for b in out] == ["tight", "equality"]
+    assert out[0].S0[0] > 1.0  # loosened by at least BLOCK_SLACK of its size
+    assert out[1].kind == "eq" and out[1].allowance >= 2e-14  # charged in the dual bound
+
+
+def test_anchor_is_exact_model_matching():
+    from admittance.feedforward import _anchor
+
+    p = random_robot(2, 2, False)
+    F = h2_design(p).F
+    ch1, ch2 = _lift(p, F)
+    M = _whitening(ch1, ch2)
+    a = _anchor(p, F, M)
+    assert a is not None and a.ev.passivity.passive
+    T1, T2 = nominal_maps(p, F, a.ev.Fd, a.ev.Fw2)
+    # T_z2w2 is the desired admittance Cd (sI - Ad)^{-1} Bd.
+    Dm = p.desired
+    for w in (0.1, 1.0, 10.0):
+        want = p.plant.Cd @ np.linalg.solve(1j * w * np.eye(p.plant.n) - Dm.Ad, Dm.Bd)
+        assert np.allclose(T2(1j * w), want, rtol=1e-8, atol=1e-10)

@@ -498,3 +498,38 @@ def test_h2_feedthrough_is_infinite():
 def test_h2_unstable():
     with pytest.raises(UnstableSystemError, match=r"pole .* H2 norm is infinite"):
         h2_norm(control.tf(1, [1, -0.5]))
+
+
+# --- hinf_upper_bound: the certified check used for large Theorem 2 realizations -----------------
+
+
+@settings(max_examples=40, deadline=None)
+@given(st.integers(0, 2**31 - 1), st.integers(1, 12))
+def test_upper_bound_brackets_the_norm(seed, n):
+    from admittance.analysis.norms import hinf_upper_bound
+
+    rng = np.random.default_rng(seed)
+    A = rng.standard_normal((n, n))
+    A -= (np.linalg.eigvals(A).real.max() + rng.uniform(0.05, 2.0)) * np.eye(n)
+    G = (A, rng.standard_normal((n, 2)), rng.standard_normal((3, n)), 0.3 * rng.standard_normal((3, 2)))
+    g, _ = hinf_norm(G)
+    bound, sampled = hinf_upper_bound(G, 2.0 * g)
+    assert sampled <= g * (1 + 1e-9)
+    assert bound is not None and g <= bound <= 2.0 * g
+    # Below the norm no bound exists.
+    assert hinf_upper_bound(G, 0.999 * g)[0] is None
+
+
+def test_upper_bound_of_a_tiny_difference_with_large_internal_gains():
+    # A realization with gains of order 1e4 whose transfer matrix is 1e-12 (two branches that cancel
+    # to rounding, as in the Theorem 2 differences, after embedded_difference): certified at a level
+    # close to the sampled value, far below the tolerance it is asked for.
+    from admittance.analysis.norms import hinf_upper_bound
+
+    A = np.array([[-1.0, 1e-12], [0.0, -2.0]])
+    G = (A, np.array([[0.0], [1e2]]), np.array([[1e2, 0.0]]), np.zeros((1, 1)))
+    g, _ = hinf_norm(G)
+    bound, sampled = hinf_upper_bound(G, 1e-6)
+    assert bound is not None and g <= bound <= 10 * g * (1 + 1e-9) < 1e-6
+    with pytest.raises(InvalidInputError):
+        hinf_upper_bound(G, -1.0)
