@@ -57,10 +57,29 @@ def problems(draw):
     return problem, bool(np.linalg.eigvals(problem.plant.A).real.max() > 0)
 
 
+@st.composite
+def three_joint_problems(draw):
+    seed = draw(st.integers(0, 2**31 - 1))
+    unstable = draw(st.booleans())
+    problem = random_robot(seed, 3, unstable)
+    return problem, bool(np.linalg.eigvals(problem.plant.A).real.max() > 0)
+
+
 @settings(max_examples=25, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(problems())
 def test_design_guarantees_on_random_problems(drawn):
-    problem, _ = drawn
+    _check_design_guarantees(*drawn)
+
+
+# 6 states and 3 inputs in every channel: (14) goes to the cutting-plane method (1-20 s per design),
+# so fewer examples.
+@settings(max_examples=8, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(three_joint_problems())
+def test_design_guarantees_on_random_three_joint_robots(drawn):
+    _check_design_guarantees(*drawn)
+
+
+def _check_design_guarantees(problem, _unstable):
     d = design(problem, gamma="optimal", gamma_margin=0.05)
     P = problem.plant
     # Theorem 2 held to tolerance (design() raises otherwise); check the report anyway.

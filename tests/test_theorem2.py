@@ -223,3 +223,24 @@ def test_random_theorem2(drawn):
     rng = np.random.default_rng(seed + 1)
     rep = check_theorem2(problem, nom, rng.standard_normal((P.m, P.n)), rng.standard_normal((P.m, P.q2)), rd)
     assert rep.ok and rep.worst_relative <= THEOREM2_RTOL
+
+
+def test_theorem2_i_catches_an_observer_that_misses_w2(paper_design, monkeypatch):
+    # Mutation of the controller (11): the observer ignores the measured interaction force w2. Then the
+    # residual f no longer vanishes under w2 and (i) must fail by an order-one residual.
+    import admittance.verification as ver
+
+    p, nom, rd = paper_design
+    real = ver.assemble_controller
+
+    def broken(problem, F, L, Fd, Fw2, Q=None):
+        K = real(problem, F, L, Fd, Fw2, Q=Q)
+        B = K.B.copy()
+        n, py = problem.plant.n, problem.plant.p
+        B[:n, py:] = 0.0  # x_hat no longer driven by w2
+        return SS(K.A, B, K.C, K.D)
+
+    monkeypatch.setattr(ver, "assemble_controller", broken)
+    with pytest.raises(VerificationError, match=r"\(i\)") as exc:
+        check_theorem2(p, nom, PAPER_FD, PAPER_FW2, rd)
+    assert exc.value.report["(i) T_z1w2 = (15)"].relative > 1e-2

@@ -330,16 +330,16 @@ def check_theorem2(
     V[n:2 * n, n:] = V[3 * n:4 * n, n:] = np.eye(n)
     V0 = V[: G_0.A.shape[0]]
     pairs = {}
-    def tolerance(*maps: SS) -> float:
+    def tolerance(ref: float, *maps: SS) -> float:
         # Two realizations of one map agree only to their rounding level (ill-conditioned loops: weights
         # over many decades, gains of 1e5); large loops use (15) or (19) as a proxy for the cost.
         small = [G for G in maps if G.A.shape[0] <= EXACT_MAX_STATES] or [maps[-1]]
-        return max(rtol, max(rounding_floor(G) for G in small))
+        return max(rtol, max(rounding_floor(G, norm=ref) for G in small)) if ref > 0 else rtol
 
     for out, T15, ref in ((z1, T15_z1w2, ref1), (z2, T15_z2w2, ref2)):
         label = "T_z1w2" if out is z1 else "T_z2w2"
         Sq, S0 = subsystem(G_q, out, w2), subsystem(G_0, out, w2)
-        tol_q, tol_0 = tolerance(Sq, T15), tolerance(S0, T15)
+        tol_q, tol_0 = tolerance(ref, Sq, T15), tolerance(ref, S0, T15)
         with_q = _measure(f"(i) {label} = (15)",
                           f"{label} under (11) with Q against the map (15) of (F, F_d, F_w2)",
                           embedded_difference(Sq, T15, V), tol_q, ref, 0.5)
@@ -357,7 +357,7 @@ def check_theorem2(
         pairs["T_z1w2"][0], pairs["T_z2w2"][0], pairs["T_z1w2"][1], pairs["T_z2w2"][1],
         pairs["T_z1w2"][2], pairs["T_z2w2"][2],
         _measure("(ii) T_z1w1 = central", "T_z1w1 under (11) with Q against (19), the central controller alone",
-                 difference(w1_loop(problem, K_q), central), tolerance(w1_loop(problem, K_q), central), ref3),
+                 difference(w1_loop(problem, K_q), central), tolerance(ref3, w1_loop(problem, K_q), central), ref3),
     )
     report = Theorem2Report(checks=checks, rtol=float(rtol))
     if not report.ok:

@@ -234,7 +234,7 @@ def hinf_upper_bound(G: Any, target: float) -> tuple[float | None, float]:
     return None, sampled
 
 
-def rounding_floor(G: Any, frequencies: Any = None) -> float:
+def rounding_floor(G: Any, frequencies: Any = None, norm: float | None = None) -> float:
     """First-order rounding level of the transfer matrix of a realization, relative to its H-infinity norm.
 
     Perturbing ``(A, B, C, D)`` by relative errors ``eps`` (what forming a
@@ -243,7 +243,7 @@ def rounding_floor(G: Any, frequencies: Any = None) -> float:
     ``eps (|A| |C R| |R B| + |B| |C R| + |C| |R B| + |D|)``, ``R = (jwI - A)^{-1}``
     (spectral norms). This returns the largest value over ``frequencies``
     (default: the starting frequencies of :func:`hinf_norm`, from the poles)
-    divided by ``||G||_inf``: two realizations of one transfer matrix cannot be
+    divided by ``||G||_inf`` (``norm``, computed when not given): two realizations of one transfer matrix cannot be
     expected to agree better than a modest multiple of it. Large feedback gains
     with lightly damped or fast poles make it large.
 
@@ -259,7 +259,8 @@ def rounding_floor(G: Any, frequencies: Any = None) -> float:
     A, B, C, D = sys
     if A.shape[0] == 0 or D.size == 0:
         return _EPS
-    norm, _ = _hinf(sys, 1e-6, "raise")
+    if norm is None:
+        norm, _ = _hinf(sys, 1e-6, "raise")
     if norm == 0.0:
         return 0.0
     T, Z = complex_schur(A)
