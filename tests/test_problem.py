@@ -126,3 +126,27 @@ def test_state_space_builder_round_trips_paper():
     q = state_space_problem(**mats, Ad=p.desired.Ad, Bd=p.desired.Bd)
     for k, v in mats.items():
         np.testing.assert_array_equal(getattr(q.plant, k), v)
+
+
+def test_statespace_plant_signals_in_no_group_are_an_error_unless_unused():
+    import control
+
+    from admittance import InvalidInputError
+    from admittance.examples import paper
+    from admittance.problem import problem_from_statespace
+
+    P = paper().plant
+    B = np.hstack([P.B1, P.B2, P.B3, np.ones((2, 1))])  # an extra input "spare"
+    C = np.vstack([P.C1, P.C3, P.Cd])
+    D = np.zeros((5, 5))
+    D[0:3, 3:4] = P.D13
+    D[3:4, 0:2] = P.D31
+    G = control.ss(P.A, B, C, D, inputs=["d", "n", "tau", "u", "spare"],
+                   outputs=["e1", "e2", "e3", "y", "omega"])
+    Y = control.ss(paper().desired.Ad, paper().desired.Bd, P.Cd, 0)
+    groups = dict(disturbance=["d", "n"], interaction="tau", control="u", performance=["e1", "e2", "e3"],
+                  measurement="y", passivity="omega")
+    with pytest.raises(InvalidInputError, match=r"\['spare'\] belong to no group.*unused"):
+        problem_from_statespace(G, Y, **groups)
+    p = problem_from_statespace(G, Y, unused="spare", **groups)
+    np.testing.assert_allclose(p.plant.B3, P.B3)

@@ -101,9 +101,23 @@ any gains:
   solver's multipliers are projected onto their cones, and the residual of the
   dual equations is charged against a proven bound on the distance from the
   returned gains to any optimum, so the bound is valid whatever the solver's
-  accuracy.
+  accuracy. The sampled constraints themselves carry rounding errors, which
+  near DC (where ``T_z2w2 + T_z2w2^H`` vanishes to second order while its terms
+  do not) can be as large as the constraint: every constraint is evaluated at
+  the returned, exactly feasible gains, those that fail there by more than
+  ``NOISY_BLOCK`` of their size are dropped and the others loosened by twice
+  their measured error (:func:`_rounding_safe`). Below a crossover frequency the
+  passivity constraints are imposed on ``T_z2w2 / omega^2``, computed without
+  that cancellation (:class:`_Split`).
 
-**Passivity restoration.** If the solver's gains fail the exact test (the
+**Passivity restoration.** When the actuators can impose the desired dynamics
+exactly (``B3 (F + F_d) = A_d - A``, ``B3 F_w2 = B_d - B_2``: every mechanical
+plant with a desired model of its own order), those model-matching gains are
+exactly passive (``T_z2w2`` is then the desired admittance) and serve as an
+anchor: gains that fail the exact test are moved the smallest fraction of the
+way towards it that passes (:func:`_restore`; the passive set is convex, so
+this succeeds, and the norm grows by at most that fraction of the difference).
+Otherwise, if the solver's gains fail the exact test (the
 equality ``Q2 C^T = B`` holds only to solver tolerance, which leaves a small
 non-symmetric ``C B``: a high-frequency violation for several inputs), the pair
 ``(Q2, theta)`` is projected onto the equality exactly; if that is not enough,
@@ -120,7 +134,10 @@ strictly proper, that is ``D13 F_w2 = 0``; with ``D13`` of full column rank
 that (14) is meant to tune (in the paper's example the optimum is decided at
 DC, where perfect tracking needs ``u = 4 tau``). No H2 variant is offered.
 
-**Scale.** The lifted realization has ``2n + q2 n m`` states before reduction;
+**Scale.** A problem that decouples in some orthogonal coordinates (a chain of
+joints) is solved block by block (:mod:`admittance.decomposition`, ``split``):
+each block is certified, and the assembly is verified on the whole loop.
+Otherwise the lifted realization has ``2n + q2 n m`` states before reduction;
 the KYP program has ``O(N^2)`` variables, which is slow and less accurate beyond
 a few tens of states. ``method="cutting-plane"`` solves a growing
 frequency-sampled program instead (only ``theta`` and ``t`` as variables): each

@@ -545,6 +545,7 @@ def problem_from_statespace(
     performance: Any,
     measurement: Any,
     passivity: Any,
+    unused: Any = (),
     gamma: float | str = 11.0,
     description: str = "",
 ) -> AdmittanceProblem:
@@ -563,14 +564,17 @@ def problem_from_statespace(
         Input labels of ``w1``, ``w2`` and ``u``.
     performance, measurement, passivity
         Output labels of ``z1`` (rows ``C1``, ``D13``), ``y`` (``C3``, ``D31``) and ``z2`` (``Cd``).
+    unused
+        Labels of inputs or outputs to leave out on purpose. Every other signal
+        must belong to a group: a forgotten signal is an error, not a silent drop.
     gamma, description
         As in :class:`AdmittanceProblem`.
 
     Raises
     ------
     InvalidInputError
-        Unknown labels, a discrete-time system, or a direct term the method does
-        not allow (``z1`` from ``w1`` or ``w2``, ``y`` from ``w2`` or ``u``, any on ``z2``),
+        Unknown labels, a signal in no group (and not ``unused``), a discrete-time
+        system, or a direct term the method does not allow (``z1`` from ``w1`` or ``w2``, ``y`` from ``w2`` or ``u``, any on ``z2``),
         named by its block.
 
     Examples
@@ -605,6 +609,15 @@ def problem_from_statespace(
                        (z1, y, "performance/measurement"), (z1, z2, "performance/passivity"), (y, z2, "measurement/passivity")):
         if set(a) & set(b):
             raise InvalidInputError(f"the {kind} groups share a signal; each signal belongs to one group")
+    skip = [unused] if isinstance(unused, (str, int)) else list(unused)
+    for kind, used, count in (("input", w1 + w2 + u, plant.ninputs), ("output", z1 + y + z2, plant.noutputs)):
+        names = list(getattr(plant, f"{kind}_labels", []) or [str(i) for i in range(count)])
+        ignored = {i for i, nm in enumerate(names) if nm in skip or i in skip}
+        left = [names[i] for i in range(count) if i not in set(used) | ignored]
+        if left:
+            raise InvalidInputError(
+                f"the plant's {kind}s {left} belong to no group; assign them to a group or pass "
+                f"unused={left!r} to leave them out")
     A, B, C, D = G
     scale = max(1.0, float(np.abs(D).max()) if D.size else 1.0)
     for rows, cols, what in ((z1, w1, "z1 from w1 (D11)"), (z1, w2, "z1 from w2"), (y, w2, "y from w2"),
