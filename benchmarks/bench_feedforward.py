@@ -111,7 +111,10 @@ def measure(quick: bool) -> dict:
 
 
 _GRID_CHILD = r"""
-import json, sys, time
+import json, resource, sys, time
+# The modelling layer's memory grows with frequencies x (outputs x inputs)^2: cap it (see GRID_MEMORY).
+limit = int(float(sys.argv[4]) * 2**30)
+resource.setrlimit(resource.RLIMIT_AS, (limit, limit))
 import numpy as np
 sys.path.insert(0, sys.argv[3])
 from bench_feedforward import gridded_socp, _exact
@@ -131,6 +134,8 @@ print(json.dumps({"seconds": dt, "norm": h, "passive": bool(pas.passive)}))
 
 #: Wall-clock budget of the gridded peer on a chain (it grows as joints^3 per frequency).
 GRID_BUDGET = 120.0
+#: Address-space cap of the gridded peer's process, GiB (cvxpy needed more than 20 GiB on chain 5).
+GRID_MEMORY = 6.0
 
 
 def chain_rows(quick: bool) -> list[dict]:
@@ -151,8 +156,8 @@ def chain_rows(quick: bool) -> list[dict]:
         d = feedforward_design(p, F)
         peers, acc, note = {}, {"certified gap": d.gap, "ours": d.hinf_z1w2}, f"ours: {d.solver}"
         try:
-            proc = subprocess.run([sys.executable, "-c", _GRID_CHILD, str(N), str(K), str(Path(__file__).parent)],
-                                  capture_output=True, text=True, timeout=GRID_BUDGET, check=True)
+            proc = subprocess.run([sys.executable, "-c", _GRID_CHILD, str(N), str(K), str(Path(__file__).parent),
+                                   str(GRID_MEMORY)], capture_output=True, text=True, timeout=GRID_BUDGET, check=True)
             g = json.loads(proc.stdout.strip().splitlines()[-1])
             peers[f"gridded SOCP ({K} freqs)"] = g["seconds"]
             acc["grid norm - ours"] = g["norm"] - d.hinf_z1w2
@@ -162,7 +167,10 @@ def chain_rows(quick: bool) -> list[dict]:
             note += f"; gridded SOCP not finished in {GRID_BUDGET:.0f} s"
             better = True
         except subprocess.CalledProcessError as exc:
-            note += f"; gridded SOCP failed: {(exc.stderr or '').strip().splitlines()[-1:]}"
+            last = (exc.stderr or "").strip().splitlines()[-1:] or [f"exit code {exc.returncode}"]
+            if "MemoryError" in last[0] or exc.returncode < 0:
+                last = [f"out of memory (capped at {GRID_MEMORY:g} GiB)"]
+            note += f"; gridded SOCP failed: {last[0]}"
             better = True
         out.append(row("feed-forward (14)", f"chain {N} (n = {2 * N})", ours, peers, accuracy=acc,
                        target="better or equal optimum", met=None if quick else bool(better and d.passive),
