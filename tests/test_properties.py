@@ -58,7 +58,7 @@ def problems(draw):
 
 
 @st.composite
-def three_joint_problems(draw):
+def larger_problems(draw):
     seed = draw(st.integers(0, 2**31 - 1))
     unstable = draw(st.booleans())
     problem = random_robot(seed, 3, unstable)
@@ -71,12 +71,19 @@ def test_design_guarantees_on_random_problems(drawn):
     _check_design_guarantees(*drawn)
 
 
-# 6 states and 3 inputs in every channel: (14) goes to the cutting-plane method (1-20 s per design),
-# so fewer examples.
+# 3 joints (6 states, 3 inputs in every channel): (14) goes to the cutting-plane method (1-20 s per
+# design), so fewer examples.
 @settings(max_examples=8, deadline=None, suppress_health_check=[HealthCheck.too_slow])
-@given(three_joint_problems())
+@given(larger_problems())
 def test_design_guarantees_on_random_three_joint_robots(drawn):
     _check_design_guarantees(*drawn)
+
+
+# 4 joints (8 states): 4-60 s per design, so two fixed draws (measured 4 s and 12 s) instead of a search.
+@pytest.mark.parametrize("seed", [0, 1])
+def test_design_guarantees_on_random_four_joint_robots(seed):
+    problem = random_robot(seed, 4, seed % 2 == 1)
+    _check_design_guarantees(problem, None)
 
 
 def _check_design_guarantees(problem, _unstable):
