@@ -181,3 +181,16 @@ def test_state_space_problem_is_refused_with_reason(paper_design):
     q = state_space_problem(**P.plant.matrices(), Ad=P.desired.Ad, Bd=P.desired.Bd)
     with pytest.raises(InvalidInputError, match="mechanical model"):
         simulate(q, {"nominal": paper_design.controller})
+
+
+def test_pd_gains_of_the_wrong_shape_are_rejected():
+    from admittance import InvalidInputError
+    from admittance.baselines import pd_position_controller
+    from admittance.examples import chain
+
+    with pytest.raises(InvalidInputError, match="Kp"):
+        pd_position_controller(chain(2), Kp=np.eye(3), Kd=np.eye(2))
+    with pytest.raises(InvalidInputError, match="Kd"):
+        pd_position_controller(chain(2), Kp=np.eye(2), Kd=[[1.0, float("nan")], [0.0, 1.0]])
+    K = pd_position_controller(chain(2), Kp=np.eye(2), Kd=np.eye(2))
+    assert K.D.shape == (2, 4)

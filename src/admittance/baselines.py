@@ -23,7 +23,7 @@ import numpy as np
 
 from ._lti import SS
 from .exceptions import InvalidInputError
-from .problem import AdmittanceProblem
+from .problem import AdmittanceProblem, as_matrix
 from .simulation import mechanics as _mech
 
 __all__ = ["pd_position_controller", "force_feedforward_controller", "pd_gains"]
@@ -76,7 +76,7 @@ def pd_position_controller(
         Kp0, Kd0 = pd_gains(problem)
         Kp = Kp0 if Kp is None else Kp
         Kd = Kd0 if Kd is None else Kd
-    Kp, Kd = np.atleast_2d(np.asarray(Kp, float)), np.atleast_2d(np.asarray(Kd, float))
+    Kp, Kd = as_matrix("Kp", Kp, (k, k)), as_matrix("Kd", Kd, (k, k))
     if not (derivative_filter > 0 and np.isfinite(derivative_filter)):
         raise InvalidInputError(f"derivative_filter must be positive; found {derivative_filter!r}")
     Nf = derivative_filter
