@@ -332,3 +332,41 @@ def test_anchor_is_exact_model_matching():
     for w in (0.1, 1.0, 10.0):
         want = p.plant.Cd @ np.linalg.solve(1j * w * np.eye(p.plant.n) - Dm.Ad, Dm.Bd)
         assert np.allclose(T2(1j * w), want, rtol=1e-8, atol=1e-10)
+
+
+@pytest.mark.parametrize("seed", [0, 1])
+def test_cutting_plane_without_anchor_keeps_the_dc_equality(seed):
+    # Two joints, one actuator: no exact model matching (no anchor), so passivity is restored by
+    # output-strict tightening. The tightened programs must keep "G1 symmetric at DC": the low-frequency
+    # cuts rely on it (regression: 60 programs without an exactly passive iterate).
+    b = random_robot(seed, 2, False)
+    P, D = b.plant, b.desired
+    p = state_space_problem(A=P.A, B1=P.B1, B2=P.B2, B3=P.B3[:, :1], C1=P.C1, D13=P.D13[:, :1], C3=P.C3,
+                            D31=P.D31, Cd=P.Cd, Ad=D.Ad, Bd=D.Bd)
+    F = h2_design(p).F
+    c = feedforward_design(p, F, method="cutting-plane")
+    k = feedforward_design(p, F, method="kyp")
+    assert c.passive and c.gap < 1e-5
+    assert abs(c.hinf_z1w2 - k.hinf_z1w2) <= 1e-5 * k.hinf_z1w2
+
+
+def test_restore_stops_at_once_for_gains_already_passive(monkeypatch):
+    import admittance.analysis as analysis
+    from admittance.feedforward import _anchor, _restore
+
+    p = random_robot(2, 2, False)
+    F = h2_design(p).F
+    ch1, ch2 = _lift(p, F)
+    M = _whitening(ch1, ch2)
+    a = _anchor(p, F, M)
+    calls = []
+    real = analysis.passivity
+
+    def counting(*args, **kwargs):
+        calls.append(1)
+        return real(*args, **kwargs)
+
+    monkeypatch.setattr(analysis, "passivity", counting)
+    ev, phi, lam = _restore(p, F, M, a.phi, a)
+    assert ev.passivity.passive and lam == 1e-12
+    assert len(calls) <= 3  # one trial, then the final evaluation (it used to bisect towards 0: 314)

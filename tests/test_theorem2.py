@@ -244,3 +244,32 @@ def test_theorem2_i_catches_an_observer_that_misses_w2(paper_design, monkeypatch
     with pytest.raises(VerificationError, match=r"\(i\)") as exc:
         check_theorem2(p, nom, PAPER_FD, PAPER_FW2, rd)
     assert exc.value.report["(i) T_z1w2 = (15)"].relative > 1e-2
+
+
+def test_rounding_level_never_loosens_a_check_beyond_the_cap(monkeypatch):
+    # Weights over 7 decades: the loop's rounding level (1.5 relative to the small map (15)) would have
+    # excused any error. The tolerance is capped: a (15) whose z1 feed-through is 50 % off fails, and so
+    # does the correct design, whose rounding (2e-3) is beyond what can be certified.
+    import admittance.verification as ver
+    from admittance.verification import ROUNDING_CAP
+
+    p = joint_problem(1.2, 7.232, 10.0, 0.24, 1.4464, 2.0, position_weight=1e6, velocity_weight=1e-1,
+                      effort_weight=1e-2)
+    nom = h2_design(p)
+    rd = robust_design(p, nom, "optimal")
+    P, D = p.plant, p.desired
+    X = np.linalg.lstsq(P.B3, np.hstack([D.Ad - P.A, D.Bd - P.B2]), rcond=None)[0]
+    Fd, Fw2 = X[:, :P.n] - nom.F, X[:, P.n:]
+    with pytest.raises(VerificationError) as exc:
+        check_theorem2(p, nom, Fd, Fw2, rd)
+    assert all(c.tolerance <= ROUNDING_CAP for c in exc.value.report.checks)
+    real = ver.nominal_maps
+
+    def wrong(problem, F, Fd, Fw2):
+        T1, T2 = real(problem, F, Fd, Fw2)
+        return SS(T1.A, T1.B, T1.C, 1.5 * T1.D), T2
+
+    monkeypatch.setattr(ver, "nominal_maps", wrong)
+    with pytest.raises(VerificationError) as exc:
+        check_theorem2(p, nom, Fd, Fw2, rd)
+    assert exc.value.report["(i) T_z1w2 = (15)"].relative > 0.1

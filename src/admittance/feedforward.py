@@ -1515,8 +1515,8 @@ def _restore(problem: AdmittanceProblem, F: Matrix, M: Matrix, phi: NDArray[np.f
         lo = lam
     if hi is None:
         return None
-    while hi - lo > 1e-2 * hi:
-        mid = np.sqrt(lo * hi) if lo > 0 else hi / 10
+    while lo > 0 and hi - lo > 1e-2 * hi:  # lo = 0: the first trial (1e-12) passed, small enough
+        mid = np.sqrt(lo * hi)
         if passive(mid):
             hi = mid
         else:
@@ -1707,8 +1707,9 @@ def _design_cutting_plane(problem: AdmittanceProblem, F: Matrix, ch1: _Channel, 
     while iters < max_iter:
         pblocks = ([_passivity_block(pch, w, osp) for w in pass_freqs if w > 0 or not isinstance(pch, _Split) or osp > 0]
                    + _asymptotic_blocks(ch2, osp))
-        if osp == 0.0:
-            pblocks += _dc_blocks(ch2)
+        # The equality "G1 symmetric" stays in every program: the split channel is exact only under it
+        # (without it the low-frequency cuts cannot see the skew term j w (G1 - G1^T)).
+        pblocks += [b for b in _dc_blocks(ch2) if osp == 0.0 or b.kind == "eq"]
         kept, worst, where, ref = _prepare_passivity(pblocks)
         if worst < -1e-9 * ref:
             # At a finite frequency the slack is lambda_min(T + T^H) itself; the limits at 0 and inf only

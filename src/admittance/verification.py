@@ -48,7 +48,7 @@ from .nominal import NominalDesign
 from .problem import AdmittanceProblem
 from .robust import RobustDesign, central_closed_loop, w1_loop
 
-__all__ = ["THEOREM2_RTOL", "Theorem2Check", "Theorem2Report", "check_theorem2", "difference", "embedded_difference"]
+__all__ = ["THEOREM2_RTOL", "ROUNDING_CAP", "Theorem2Check", "Theorem2Report", "check_theorem2", "difference", "embedded_difference"]
 
 #: Largest accepted ``||T_a - T_b||_inf / ||T_b||_inf``. The residuals are rounding
 #: errors: about ``1e-11`` on the paper's example at ``γ = 11`` (gains of order
@@ -58,9 +58,13 @@ __all__ = ["THEOREM2_RTOL", "Theorem2Check", "Theorem2Report", "check_theorem2",
 #: error (a wrong sign in (18)) gives relative residuals of order one. Where the
 #: realizations compared are so ill-conditioned that their first-order rounding level
 #: (:func:`~admittance.analysis.norms.rounding_floor`, a normwise bound, typically
-#: 1e3 times the residuals actually seen) exceeds it, that level is the tolerance:
-#: nothing below it can be told apart from rounding. Each check records its own.
+#: 1e3 times the residuals actually seen) exceeds it, that level is the tolerance,
+#: up to :data:`ROUNDING_CAP`: nothing below it can be told apart from rounding.
+#: Each check records its own.
 THEOREM2_RTOL = 1e-7
+#: The rounding level never loosens a check beyond this: where the realizations are so ill-conditioned
+#: that their rounding level exceeds it, the check is held to it (and fails if the residual is larger).
+ROUNDING_CAP = 1e-4
 
 
 def difference(Ga: SS, Gb: SS) -> SS:
@@ -334,7 +338,9 @@ def check_theorem2(
         # Two realizations of one map agree only to their rounding level (ill-conditioned loops: weights
         # over many decades, gains of 1e5); large loops use (15) or (19) as a proxy for the cost.
         small = [G for G in maps if G.A.shape[0] <= EXACT_MAX_STATES] or [maps[-1]]
-        return max(rtol, max(rounding_floor(G, norm=ref) for G in small)) if ref > 0 else rtol
+        if ref <= 0:
+            return rtol
+        return max(rtol, min(ROUNDING_CAP, max(rounding_floor(G, norm=ref) for G in small)))
 
     for out, T15, ref in ((z1, T15_z1w2, ref1), (z2, T15_z2w2, ref2)):
         label = "T_z1w2" if out is z1 else "T_z2w2"

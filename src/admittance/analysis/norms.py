@@ -228,7 +228,8 @@ def hinf_upper_bound(G: Any, target: float) -> tuple[float | None, float]:
         # As in the level-set iteration of hinf_norm: a reported crossing certifies nothing unless the gain
         # reaches the level there or between crossings (the pencil of a realization with large internal
         # gains and a tiny norm has rounding-level eigenvalues near the axis).
-        probes = np.r_[ws, np.sqrt(ws[:-1] * ws[1:])] if ws.size else ws
+        # Also below the first and beyond the last crossing, in case the pencil lost one of a pair there.
+        probes = np.r_[ws, np.sqrt(ws[:-1] * ws[1:]), 0.5 * ws[0], 2.0 * ws[-1]] if ws.size else ws
         if all(sigma_max(fr(float(w))) < level for w in probes):
             return level, sampled
     return None, sampled
