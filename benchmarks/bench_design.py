@@ -26,7 +26,14 @@ problem = chain(N)
 t0 = time.perf_counter()
 d = design(problem)
 t = time.perf_counter() - t0
-print(json.dumps({"seconds": t, "timings": d.timings, "rss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024,
+# Peak RSS of this process image: VmHWM (ru_maxrss survives execve on Linux, so it would report the
+# parent's peak when that is larger).
+try:
+    with open("/proc/self/status") as fh:
+        rss = next(int(l.split()[1]) for l in fh if l.startswith("VmHWM:")) / 1024
+except (OSError, StopIteration):
+    rss = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+print(json.dumps({"seconds": t, "timings": d.timings, "rss_mb": rss,
                   "hinf_z1w2": d.feedforward.hinf_z1w2, "gap": d.feedforward.gap, "method": d.feedforward.method,
                   "gamma_opt": d.robust.gamma_opt, "theorem2": d.theorem2.worst_relative}))
 """

@@ -747,7 +747,7 @@ class _Split:
         return out
 
 
-def _reduced(ch2: _Channel) -> "_Channel | _Split":
+def _reduced(ch2: _Channel) -> _Channel | _Split:
     """The channel for passivity constraints (:class:`_Split`), or ``ch2`` when ``T_z2w2(0) = 0`` is not structural."""
     U = _dc_null(ch2)
     if U is None or U.shape[1] < ch2.C.shape[0]:
@@ -888,7 +888,7 @@ def _hermitian_part_blocks(H0: NDArray[Any], Ht: NDArray[Any], T0: NDArray[Any],
     return _Block(S0, np.zeros_like(S0), Sphi, "psd", tag)
 
 
-def _passivity_block(ch2: _Channel, w: float, osp: float) -> _Block:
+def _passivity_block(ch2: _Channel | _Split, w: float, osp: float) -> _Block:
     """``T_z2w2(j w) + T_z2w2(j w)^H >= 0`` (optionally output-strict, index ``osp``)."""
     M0, Mt = ch2.response(w)
     H0 = M0 + M0.conj().T
@@ -1113,7 +1113,7 @@ def _dual_bound(blocks: list[_Block], duals: list[Any], phi_hat: NDArray[np.floa
 # --------------------------------------------------------------------------------------------
 
 
-def _frequency_grid(ch1: _Channel, ch2: _Channel, num: int) -> NDArray[np.float64]:
+def _frequency_grid(ch1: _Channel | _Split, ch2: _Channel | _Split, num: int) -> NDArray[np.float64]:
     ev = np.concatenate([np.linalg.eigvals(ch1.A), np.linalg.eigvals(ch2.A)])
     mag = np.abs(ev[np.abs(ev) > 0]) if ev.size else np.ones(1)
     if mag.size == 0:
@@ -1198,12 +1198,12 @@ def _model_matching_bound(problem: AdmittanceProblem, F: Matrix, freqs: list[flo
     return float(np.linalg.svd(R, compute_uv=False)[:, 0].max())
 
 
-def _gain(ch: _Channel, phi: NDArray[np.float64]) -> Any:
+def _gain(ch: _Channel | _Split, phi: NDArray[np.float64]) -> Any:
     """``w -> sigma_max(T(j w))``, vectorized."""
     return lambda ws: np.linalg.svd(ch.values(ws, phi), compute_uv=False)[:, 0]
 
 
-def _hermitian_min(ch: _Channel, phi: NDArray[np.float64]) -> Any:
+def _hermitian_min(ch: _Channel | _Split, phi: NDArray[np.float64]) -> Any:
     """``w -> lambda_min(T(j w) + T(j w)^H)``, vectorized."""
     def f(ws: NDArray[np.float64]) -> NDArray[np.float64]:
         T = ch.values(ws, phi)
@@ -1569,7 +1569,7 @@ def _design_split(problem: AdmittanceProblem, F: Matrix, parts: Any, method: str
         iterations=sum(d.iterations for d in designs))
 
 
-def _scale2(ch2: _Channel, phi: NDArray[np.float64]) -> float:
+def _scale2(ch2: _Channel | _Split, phi: NDArray[np.float64]) -> float:
     """A size of ``T_z2w2``: the largest sampled gain."""
     return float(max(_gain(ch2, phi)(_frequency_grid(ch2, ch2, 24)).max(), np.finfo(float).tiny))
 
@@ -1652,7 +1652,8 @@ def _vanishing(ch2: _Channel, phi: NDArray[np.float64]) -> bool:
     return float(np.linalg.norm(b)) <= 1e-5 * max(ref, np.finfo(float).tiny)
 
 
-def _violations(ch2: _Channel, phi: NDArray[np.float64], grid: NDArray[np.float64], level: float) -> list[float]:
+def _violations(ch2: _Channel | _Split, phi: NDArray[np.float64], grid: NDArray[np.float64], level: float
+                ) -> list[float]:
     """Local minima of ``lambda_min(T + T^H)`` on ``grid`` below ``-level``, refined (extra cuts)."""
     return _local_extrema(_hermitian_min(ch2, phi), grid, False, lambda v: v < -level)
 
