@@ -273,3 +273,37 @@ def test_rounding_level_never_loosens_a_check_beyond_the_cap(monkeypatch):
     with pytest.raises(VerificationError) as exc:
         check_theorem2(p, nom, Fd, Fw2, rd)
     assert exc.value.report["(i) T_z1w2 = (15)"].relative > 0.1
+
+
+def test_central_difference_is_a_realization_of_the_difference(paper_design):
+    # Coordinates [x; x_h; x_hat - x_a; x_hat], the central loop embedded, groups balanced and exactly
+    # uncontrollable/unobservable groups removed: the transfer matrix is still w1_loop - central. Checked
+    # against a *different* central loop (gamma 15), whose difference from the loop is of order one.
+    from admittance.verification import _central_difference
+
+    p, nom, rd = paper_design
+    K = assemble_controller(p, nom.F, nom.L, np.zeros((1, 2)), np.zeros((1, 1)), Q=rd.Q)
+    w1 = w1_loop(p, K)
+    other = central_closed_loop(p, robust_design(p, nom, 15.0).central)
+    E, D = _central_difference(w1, other, p.plant.n), difference(w1, other)
+    for w in (0.0, 0.5, 3.0, 70.0):
+        np.testing.assert_allclose(E(1j * w), D(1j * w), rtol=1e-9, atol=1e-12)
+    same = _central_difference(w1, central_closed_loop(p, rd.central), p.plant.n)
+    assert hinf_norm(same)[0] < 1e-12 * hinf_norm(central_closed_loop(p, rd.central))[0]
+
+
+def test_group_balance_keeps_the_transfer_matrix_and_drops_exactly_dead_groups():
+    from admittance.verification import _group_balance
+
+    rng = np.random.default_rng(5)
+    A = -4 * np.eye(5) + rng.standard_normal((5, 5))
+    A[3:, :3] = 0.0  # states 3, 4: no coupling in and no input -> exactly uncontrollable
+    B = rng.standard_normal((5, 2))
+    B[3:] = 0.0
+    A[:3, :3] *= 1.0
+    A[0, 1] *= 1e6  # badly scaled coupling inside group 0
+    G = SS(A, B, rng.standard_normal((2, 5)), rng.standard_normal((2, 2)))
+    H = _group_balance(G, [np.array([0]), np.array([1, 2]), np.array([3, 4])])
+    assert H.A.shape == (3, 3)
+    for w in (0.0, 1.0, 10.0):
+        np.testing.assert_allclose(H(1j * w), G(1j * w), rtol=1e-10)

@@ -141,6 +141,104 @@ def _block_scales(Aa: np.ndarray, Ab: np.ndarray, Aab: np.ndarray, Bt: np.ndarra
     return own(Bt, Ca), own(Bb, Ct)
 
 
+def _central_difference(w1: SS, central: SS, n: int) -> SS:
+    """``w1 - central`` for (ii): the central loop subtracted from its copy inside the loop, balanced by groups."""
+    loop, groups = _central_in_loop(w1, n)
+    Nc = central.A.shape[0]
+    V = np.zeros((loop.A.shape[0], Nc))
+    V[:Nc, :Nc] = np.eye(Nc)  # [x; x_c] -> [x; x_h]
+    if Nc != groups[0].size:
+        return difference(w1, central)  # not the structure of (18): compare plainly
+    E = embedded_difference(loop, central, V)
+    N = loop.A.shape[0]
+    return _group_balance(E, groups + [np.arange(N, N + Nc)])
+
+
+def _group_balance(G: SS, groups: list[np.ndarray], sweeps: int = 10) -> SS:
+    """A block-diagonal similarity that balances each group's coupling in against its coupling out.
+
+    Osborne's balancing on groups of states: group ``k`` is scaled by ``f`` (rows
+    divided, columns multiplied, so its own block of ``A`` is unchanged) until the
+    Frobenius norms of ``[A(k, other), B(k, :)]`` and ``[A(other, k); C(:, k)]``
+    agree. A path whose gain is the product of a tiny and a large factor then has
+    both of the size of their geometric mean, which keeps the level-set pencil's
+    rounding (it scales with the largest entries) at the level of the path's gain.
+    Groups that are exactly uncontrollable or unobservable are removed first.
+    """
+    A, B, C, D = (np.array(M, dtype=float, copy=True) for M in G)
+    # A group with no coupling in at all (no input, no entry of A from other states: exactly zero, not
+    # small) is uncontrollable, one with no coupling out is unobservable: either contributes nothing to the
+    # transfer matrix, exactly, and is removed (it could not be balanced: one side is zero).
+    while True:
+        N = A.shape[0]
+        drop = None
+        for g, idx in enumerate(groups):
+            other = np.setdiff1d(np.arange(N), idx)
+            into = not (A[np.ix_(idx, other)].any() or B[idx].any())
+            out = not (A[np.ix_(other, idx)].any() or C[:, idx].any())
+            if into or out:
+                drop = g
+                break
+        if drop is None or len(groups) == 1:
+            break
+        keep = np.setdiff1d(np.arange(N), groups[drop])
+        A, B, C = A[np.ix_(keep, keep)], B[keep], C[:, keep]
+        rest = [idx for g, idx in enumerate(groups) if g != drop]
+        groups = [np.searchsorted(keep, idx) for idx in rest]
+    N = A.shape[0]
+    for _ in range(sweeps):
+        changed = False
+        for idx in groups:
+            other = np.setdiff1d(np.arange(N), idx)
+            r = float(np.sum(A[np.ix_(idx, other)] ** 2) + np.sum(B[idx] ** 2))
+            c = float(np.sum(A[np.ix_(other, idx)] ** 2) + np.sum(C[:, idx] ** 2))
+            if r <= 0.0 or c <= 0.0:
+                continue
+            f = (r / c) ** 0.25
+            if abs(np.log2(f)) < 1.0:
+                continue
+            f = 2.0 ** np.round(np.log2(f))  # powers of two: the scaling adds no rounding
+            A[idx, :] /= f
+            A[:, idx] *= f
+            B[idx] /= f
+            C[:, idx] *= f
+            changed = True
+        if not changed:
+            break
+    return SS(A, B, C, D)
+
+
+def _central_in_loop(w1: SS, n: int) -> tuple[SS, list[np.ndarray]]:
+    """The w1 loop ``[x; x_hat; x_a; x_h]`` in the coordinates ``[x; x_h; x_hat - x_a; x_hat]``.
+
+    With ``Q`` of (18) (states ``[x_a; x_h]``) the complete controller outputs
+    ``u = F (x_hat - x_a) + F_h x_h`` and ``x_hat - x_a`` obeys
+    ``(A + B3 F)(x_hat - x_a)`` with no input, so in these coordinates the loop is
+    the central loop (19) on ``[x; x_h]``, an uncontrollable block and an
+    unobservable one (``x_hat``): Theorem 2 (ii) in exact arithmetic. The change of
+    coordinates has entries 0 and 1 only. Returns the system and its state groups.
+    """
+    N = w1.A.shape[0]
+    nh = N - 3 * n
+    T = np.zeros((N, N))
+    I = np.eye(n)
+    T[:n, :n] = I                                   # x
+    T[n:n + nh, 3 * n:] = np.eye(nh)                # x_h
+    T[n + nh:2 * n + nh, n:2 * n] = I               # d = x_hat - x_a
+    T[n + nh:2 * n + nh, 2 * n:3 * n] = -I
+    T[2 * n + nh:, n:2 * n] = I                     # x_hat
+    Ti = np.zeros((N, N))                           # x = x, x_hat = x_hat, x_a = x_hat - d, x_h = x_h
+    Ti[:n, :n] = I
+    Ti[n:2 * n, 2 * n + nh:] = I
+    Ti[2 * n:3 * n, 2 * n + nh:] = I
+    Ti[2 * n:3 * n, n + nh:2 * n + nh] = -I
+    Ti[3 * n:, n:n + nh] = np.eye(nh)
+    A, B, C, D = w1
+    # [x; x_h] is one group: it is the central loop, internally coupled at the size of the gains.
+    groups = [np.arange(0, n + nh), np.arange(n + nh, 2 * n + nh), np.arange(2 * n + nh, N)]
+    return SS(T @ A @ Ti, T @ B, C @ Ti, D), groups
+
+
 @dataclass(frozen=True)
 class Theorem2Check:
     """One statement of Theorem 2, measured.
@@ -363,7 +461,8 @@ def check_theorem2(
         pairs["T_z1w2"][0], pairs["T_z2w2"][0], pairs["T_z1w2"][1], pairs["T_z2w2"][1],
         pairs["T_z1w2"][2], pairs["T_z2w2"][2],
         _measure("(ii) T_z1w1 = central", "T_z1w1 under (11) with Q against (19), the central controller alone",
-                 difference(w1_loop(problem, K_q), central), tolerance(ref3, w1_loop(problem, K_q), central), ref3),
+                 _central_difference(w1_loop(problem, K_q), central, n), tolerance(ref3, w1_loop(problem, K_q), central),
+                 ref3),
     )
     report = Theorem2Report(checks=checks, rtol=float(rtol))
     if not report.ok:

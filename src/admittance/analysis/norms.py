@@ -168,6 +168,10 @@ def hinf_norm(G: Any, *, rtol: float = 1e-10, unstable: str = "raise") -> tuple[
     return _hinf(sys, max(float(rtol), 4 * _EPS), unstable)
 
 
+#: At the informative level of :func:`hinf_upper_bound`, more reported crossings than this are not probed.
+MAX_PROBED_CROSSINGS = 40
+
+
 def hinf_upper_bound(G: Any, target: float) -> tuple[float | None, float]:
     """A certified upper bound on ``||G||_inf`` not above ``target``, from at most two pencil solves.
 
@@ -179,7 +183,9 @@ def hinf_upper_bound(G: Any, target: float) -> tuple[float | None, float]:
     axis (one pencil solve) proves ``||G||_inf < L``; reported crossings count only
     if the gain reaches ``L`` at them or between them, the test the level-set
     iteration of :func:`hinf_norm` certifies its result with. ``L = 10 g_s`` (at
-    least ``1e-8 target``) is tried first, an informative bound, then ``L = target``.
+    least ``1e-8 target``) is tried first, an informative bound, then ``L = target``
+    (also when the first level reports more than :data:`MAX_PROBED_CROSSINGS`
+    crossings, too many to probe).
 
     Returns
     -------
@@ -221,10 +227,16 @@ def hinf_upper_bound(G: Any, target: float) -> tuple[float | None, float]:
         return None, sampled
     solver = CrossingSolver(balance(sys))
     Ip, Im = np.eye(p), np.eye(m)
-    for level in sorted({min(max(10.0 * sampled, 1e-8 * target), target), target}):
+    levels = sorted({min(max(10.0 * sampled, 1e-8 * target), target), target})
+    for level in levels:
         if not (level > sigma_d and level > 0):
             continue
         ws = np.sort(solver(Ip / level, np.zeros((p, m)), -level * Im))
+        if level < target and ws.size > MAX_PROBED_CROSSINGS:
+            # At a level far below the branches of the realization the pencil flags every eigenvalue
+            # (its rounding test scales with |B| |C| / level); probing them all costs more than the
+            # solve at the target, which settles the check.
+            continue
         # As in the level-set iteration of hinf_norm: a reported crossing certifies nothing unless the gain
         # reaches the level there or between crossings (the pencil of a realization with large internal
         # gains and a tiny norm has rounding-level eigenvalues near the axis).
