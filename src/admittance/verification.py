@@ -18,7 +18,10 @@ stable realizations, so the difference is stable and
 For (i) the parallel connection is put in coordinates where (15) is subtracted
 from its copy inside the loop (:func:`embedded_difference`, a similarity, so the
 transfer matrix is the same): the Hamiltonian pencil then sees small entries
-instead of two large branches that cancel, which it resolves poorly. The
+instead of two large branches that cancel, which it resolves poorly. (ii) is
+measured the same way, with the central loop (19) embedded in the w1 loop in
+the coordinates of :func:`_central_in_loop`, the state groups balanced and the
+exactly uncontrollable or unobservable ones removed (:func:`_group_balance`). The
 residual is the exact norm for realizations up to :data:`EXACT_MAX_STATES`
 states and a certified upper bound above (a single pencil solve at a level
 near the sampled gain); the loop without ``Q`` is compared with (15) as well,
