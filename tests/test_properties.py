@@ -90,7 +90,7 @@ def _check_design_guarantees(problem, _unstable):
     d = design(problem, gamma="optimal", gamma_margin=0.05)
     P = problem.plant
     # Theorem 2 held to tolerance (design() raises otherwise); check the report anyway.
-    assert d.theorem2.ok and d.theorem2.worst_relative <= d.theorem2.rtol
+    assert d.theorem2.ok and all(c.relative <= c.tolerance * (1 + 1e-12) for c in d.theorem2.checks)
     # ||T_z1w1||_inf < gamma on the closed loop with the complete controller, rebuilt here.
     G = closed_loop(problem, d.controller)
     assert np.linalg.eigvals(G.A).real.max() < 0

@@ -356,8 +356,9 @@ def _measure(name: str, statement: str, diff: SS, rtol: float, reference: float,
         relative = absolute / reference
     else:
         relative = 0.0 if absolute == 0 else float("inf")
-    return Theorem2Check(name, statement, float(absolute), float(reference), float(relative), relative <= rtol,
-                         bound, float(rtol))
+    # A certified bound at the target itself gives relative == rtol up to the rounding of the division.
+    return Theorem2Check(name, statement, float(absolute), float(reference), float(relative),
+                         relative <= rtol * (1 + 1e-12), bound, float(rtol))
 
 
 def check_theorem2(
@@ -459,7 +460,8 @@ def check_theorem2(
         tol = max(tol_q, tol_0)
         pairs[label] = (Theorem2Check(f"(i) {label}, with vs without Q",
                                       f"{label} under (11) with Q against (11) with Q = 0 (bounded through (15))",
-                                      absolute, ref, relative, relative <= tol, True, tol), with_q, without_q)
+                                      absolute, ref, relative, relative <= tol * (1 + 1e-12), True, tol),
+                        with_q, without_q)
     checks = (
         pairs["T_z1w2"][0], pairs["T_z2w2"][0], pairs["T_z1w2"][1], pairs["T_z2w2"][1],
         pairs["T_z1w2"][2], pairs["T_z2w2"][2],
