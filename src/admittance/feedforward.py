@@ -1539,7 +1539,6 @@ def _design_split(problem: AdmittanceProblem, F: Matrix, parts: Any, method: str
             exc.args = (f"block {i + 1} of {len(parts.blocks)} of the decoupled problem: {exc.args[0]}",)
             raise
     Fd, Fw2 = parts.assemble([(d.Fd, d.Fw2) for d in designs])
-    P = problem.plant
     theta = np.r_[Fd.ravel(order="F"), Fw2.ravel(order="F")]
     ev = _evaluate(problem, F, theta)
     if not ev.passivity.passive:

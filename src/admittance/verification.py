@@ -167,6 +167,9 @@ def _group_balance(G: SS, groups: list[np.ndarray], sweeps: int = 10) -> SS:
     both of the size of their geometric mean, which keeps the level-set pencil's
     rounding (it scales with the largest entries) at the level of the path's gain.
     Groups that are exactly uncontrollable or unobservable are removed first.
+    (For the two blocks of :func:`embedded_difference` the closed-form scaling of
+    :func:`_block_scales` does better: it puts the whole smallness of the coupling
+    into ``B`` and ``C``, where this iteration spreads it over three factors.)
     """
     A, B, C, D = (np.array(M, dtype=float, copy=True) for M in G)
     # A group with no coupling in at all (no input, no entry of A from other states: exactly zero, not
@@ -259,12 +262,12 @@ class Theorem2Check:
     relative
         ``absolute / reference_norm`` (``0`` if both are zero).
     ok
-        ``relative <= rtol`` of the report.
+        ``relative <= tolerance``.
     bound
         Whether ``absolute`` is a certified upper bound (difference realizations
         above :data:`EXACT_MAX_STATES` states) instead of the exact norm.
     tolerance
-        What ``relative`` was held to: ``max(rtol, rounding level)``
+        What ``relative`` was held to: ``max(rtol, min(ROUNDING_CAP, rounding level))``
         (:func:`~admittance.analysis.norms.rounding_floor` of the realizations).
     """
 
@@ -278,7 +281,7 @@ class Theorem2Check:
     """``absolute`` is a certified upper bound rather than the exact norm (large realizations)."""
     tolerance: float = THEOREM2_RTOL
     """The tolerance ``relative`` was held to: the report's ``rtol``, or the rounding level of the
-    realizations compared when that is larger."""
+    realizations compared when that is larger (at most :data:`ROUNDING_CAP`)."""
 
 
 @dataclass(frozen=True)
@@ -462,12 +465,12 @@ def check_theorem2(
                                       f"{label} under (11) with Q against (11) with Q = 0 (bounded through (15))",
                                       absolute, ref, relative, relative <= tol * (1 + 1e-12), True, tol),
                         with_q, without_q)
+    W1 = w1_loop(problem, K_q)
     checks = (
         pairs["T_z1w2"][0], pairs["T_z2w2"][0], pairs["T_z1w2"][1], pairs["T_z2w2"][1],
         pairs["T_z1w2"][2], pairs["T_z2w2"][2],
         _measure("(ii) T_z1w1 = central", "T_z1w1 under (11) with Q against (19), the central controller alone",
-                 _central_difference(w1_loop(problem, K_q), central, n), tolerance(ref3, w1_loop(problem, K_q), central),
-                 ref3),
+                 _central_difference(W1, central, n), tolerance(ref3, W1, central), ref3),
     )
     report = Theorem2Report(checks=checks, rtol=float(rtol))
     if not report.ok:
