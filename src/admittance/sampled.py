@@ -36,6 +36,7 @@ import numpy as np
 import scipy.linalg as sla
 
 from ._lti import SS
+from ._threads import problem_order, with_blas_policy
 from .exceptions import InfeasibleError, InvalidInputError
 from .problem import AdmittanceProblem
 from .simulation import Sampled, discretize
@@ -123,6 +124,7 @@ def sampled_admittance(problem: AdmittanceProblem, controller: SS | Sampled, rat
     return SS(Acl, Bcl, Ccl, Dcl)
 
 
+@with_blas_policy(problem_order)
 def sampled_passivity(
     problem: AdmittanceProblem, controller: SS | Sampled, rate: float, method: str = "tustin"
 ) -> SampledPassivity:
@@ -144,6 +146,7 @@ def sampled_passivity(
     return SampledPassivity(rate, True, rho, bool(res.passive), float(res.margin), phys)
 
 
+@with_blas_policy(problem_order)
 def lowest_passive_rate(
     problem: AdmittanceProblem,
     controller: SS | Callable[[float], SS | Sampled],

@@ -36,6 +36,7 @@ import scipy.linalg as sla
 from numpy.typing import NDArray
 
 from ._lti import SS, hold_matrices
+from ._threads import problem_order, with_blas_policy
 from .exceptions import InvalidInputError
 from .problem import AdmittanceProblem
 
@@ -256,6 +257,7 @@ def mechanics(problem: AdmittanceProblem) -> dict[str, Matrix]:
     return mech
 
 
+@with_blas_policy(problem_order)
 def simulate(
     problem: AdmittanceProblem,
     controllers: Mapping[str, SS],

@@ -22,6 +22,7 @@ from typing import Any
 import numpy as np
 
 from ._lti import SS, to_statespace
+from ._threads import problem_order, with_blas_policy
 from .assumptions import AssumptionCheck, check_assumptions
 from .controller import assemble_controller, controller_signal_names
 from .nominal import NominalDesign, h2_design
@@ -201,6 +202,7 @@ class Design:
         }
 
 
+@with_blas_policy(problem_order)
 def design(
     problem: AdmittanceProblem,
     *,

@@ -23,6 +23,7 @@ import numpy as np
 import scipy.linalg as sla
 
 from .._lti import SS, ss_data
+from .._threads import system_order, with_blas_policy
 from ..exceptions import InvalidInputError, NumericalError, UnstableSystemError
 from ._levelset import (
     FrequencyResponse,
@@ -106,6 +107,7 @@ def _hinf(sys: SS, rtol: float, unstable: str) -> tuple[float, float]:
     return float(res.value), float(res.frequency)
 
 
+@with_blas_policy(system_order)
 def hinf_norm(G: Any, *, rtol: float = 1e-10, unstable: str = "raise") -> tuple[float, float]:
     """H-infinity norm of a stable continuous-time system and the frequency of its peak.
 
@@ -172,6 +174,7 @@ def hinf_norm(G: Any, *, rtol: float = 1e-10, unstable: str = "raise") -> tuple[
 MAX_PROBED_CROSSINGS = 40
 
 
+@with_blas_policy(system_order)
 def hinf_upper_bound(G: Any, target: float) -> tuple[float | None, float]:
     """A certified upper bound on ``||G||_inf`` not above ``target``, from at most two pencil solves.
 
@@ -247,6 +250,7 @@ def hinf_upper_bound(G: Any, target: float) -> tuple[float | None, float]:
     return None, sampled
 
 
+@with_blas_policy(system_order)
 def rounding_floor(G: Any, frequencies: Any = None, norm: float | None = None) -> float:
     """First-order rounding level of the transfer matrix of a realization, relative to its H-infinity norm.
 
@@ -292,6 +296,7 @@ def rounding_floor(G: Any, frequencies: Any = None, norm: float | None = None) -
     return _EPS * worst / norm
 
 
+@with_blas_policy(system_order)
 def h2_norm(G: Any) -> float:
     """H2 norm of a stable, strictly proper continuous-time system.
 

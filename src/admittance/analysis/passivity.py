@@ -43,6 +43,7 @@ import numpy as np
 import scipy.linalg as sla
 
 from .._lti import SS, ss_data
+from .._threads import system_order, with_blas_policy
 from ..exceptions import InvalidInputError, NumericalError
 from ._levelset import (
     FrequencyResponse,
@@ -428,6 +429,7 @@ def _drop_modes(sys: SS, select: Any) -> SS:
 # Public entry point
 # ---------------------------------------------------------------------------
 
+@with_blas_policy(system_order)
 def passivity(G: Any, *, tol: float = 1e-9, axis_tol: float = AXIS_TOL,
                indices: bool = True) -> PassivityResult:
     """Exact passivity verdict, margin and input, output and relative passivity indices.
