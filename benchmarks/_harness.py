@@ -12,9 +12,25 @@ only run ``run.py --quick`` once so that the benchmarks keep working.
 
 from __future__ import annotations
 
+import os
 import statistics
 import time
 from typing import Any, Callable
+
+#: The variables by which a BLAS thread count is set (all removed in the default environment).
+THREAD_VARIABLES = ("OPENBLAS_NUM_THREADS", "GOTO_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS",
+                    "BLIS_NUM_THREADS", "VECLIB_MAXIMUM_THREADS")
+
+
+def child_env(mode: str) -> dict[str, str]:
+    """The environment of a benchmark child: ``"one"`` (one BLAS thread) or ``"default"`` (no thread variable).
+
+    Other variables (OPENBLAS_CORETYPE, OPENBLAS_L2_SIZE included) are passed on unchanged.
+    """
+    env = {k: v for k, v in os.environ.items() if k not in THREAD_VARIABLES}
+    if mode == "one":
+        env.update({"OPENBLAS_NUM_THREADS": "1", "OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"})
+    return env
 
 
 def median_time(fn: Callable[[], Any], *, repeat: int = 5, warmup: int = 1, budget: float = 60.0) -> float:

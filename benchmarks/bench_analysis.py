@@ -37,8 +37,11 @@ def _hinf_rows(sizes, repeat):
 
         ref = ab13dd(1e-14)
         sys = control.ss(A, B, C, D)
-        t_ours = median_time(lambda: hinf_norm((A, B, C, D)), repeat=repeat)
-        t_slycot = median_time(lambda: ab13dd(1e-10), repeat=repeat)
+        # Interleaved rounds, the best median of each: the machine may be loaded by other jobs.
+        t_ours = t_slycot = float("inf")
+        for _ in range(1 if repeat == 1 else 3):
+            t_ours = min(t_ours, median_time(lambda: hinf_norm((A, B, C, D)), repeat=repeat))
+            t_slycot = min(t_slycot, median_time(lambda: ab13dd(1e-10), repeat=repeat))
         t_pc = median_time(lambda: control.norm(sys, p="inf", method="scipy", print_warning=False), repeat=1, warmup=0)
         ours = hinf_norm((A, B, C, D))[0]
         pc = control.norm(sys, p="inf", method="scipy", print_warning=False)
@@ -85,6 +88,11 @@ def _passivity_rows(sizes, repeat, lmi_max: int):
             f"{k}: {v}" for k, v in agree.items()) or "LMI not run"},
             target=">=100x LMI at n=50; n=200 < 0.5 s", met=bool(verdict_ok and ratio_ok and size_ok)))
     return out
+
+
+def key_rows(quick: bool) -> list[dict]:
+    """The rows run also in the default environment (``benchmarks/run.py``): the H-infinity norms."""
+    return _hinf_rows([10] if quick else [10, 50, 100], 1 if quick else 7)
 
 
 def rows(quick: bool) -> list[dict]:

@@ -15,7 +15,10 @@ import sys
 
 import numpy as np
 
-from _harness import median_time, row
+from _harness import child_env, median_time, row
+
+#: The complete design of this size is compared between the default environment and one BLAS thread.
+ENV_COMPARED = 25
 
 _CHILD = r"""
 import json, resource, sys, time
@@ -23,8 +26,9 @@ from admittance import design
 from admittance.examples import chain
 N = int(sys.argv[1])
 problem = chain(N)
+kwargs = {"gamma": sys.argv[2]} if len(sys.argv) > 2 else {}
 t0 = time.perf_counter()
-d = design(problem)
+d = design(problem, **kwargs)
 t = time.perf_counter() - t0
 # Peak RSS of this process image: VmHWM (ru_maxrss survives execve on Linux, so it would report the
 # parent's peak when that is larger).
@@ -48,6 +52,40 @@ def _hinfsyn_time(problem) -> float:
     D = np.block([[np.zeros((P.q3, P.q1)), P.D13], [P.D31, np.zeros((P.p, P.m))]])
     sys_ = control.ss(P.A, B, C, D)
     return median_time(lambda: control.hinfsyn(sys_, P.p, P.m), repeat=1, warmup=0)
+
+
+def _child_seconds(N: int, env: dict[str, str], gamma: str = "optimal") -> dict:
+    proc = subprocess.run([sys.executable, "-c", _CHILD, str(N), gamma], capture_output=True, text=True,
+                          timeout=600, check=True, env=env)
+    return json.loads(proc.stdout.strip().splitlines()[-1])
+
+
+def env_row(quick: bool) -> dict:
+    """``chain(25)`` with ``gamma = "optimal"``: default environment against one BLAS thread, interleaved.
+
+    Each round runs the design once in each environment (fresh processes, the default first); the best
+    time of each is compared. Target (issue 14): default no slower than 1.1x one thread.
+    """
+    N = 2 if quick else ENV_COMPARED
+    best = {"default": float("inf"), "one": float("inf")}
+    for _ in range(1 if quick else 2):
+        for mode in ("default", "one"):
+            best[mode] = min(best[mode], _child_seconds(N, child_env(mode))["seconds"])
+    ratio = best["default"] / best["one"]
+    return row("design: default env vs 1 thread", f"chain {N} (n = {2 * N}), optimal", best["default"],
+               {"OPENBLAS_NUM_THREADS=1": best["one"]}, accuracy={"default / one thread": ratio},
+               target="default <= 1.1x one thread", met=None if quick else bool(ratio <= 1.1),
+               note="fresh processes, interleaved, best of 2 each")
+
+
+def key_rows(quick: bool) -> list[dict]:
+    """The rows run also in the default environment: the paper design, warm."""
+    from admittance import design
+    from admittance.examples import paper
+
+    t_paper = median_time(lambda: design(paper()), repeat=1 if quick else 5)
+    return [row("complete design + all checks", "paper (n = 2)", t_paper, {"SB10AD (H-inf step only)": _hinfsyn_time(paper())},
+                target="< 0.5 s warm", met=None if quick else t_paper < 0.5)]
 
 
 def rows(quick: bool) -> list[dict]:
@@ -92,6 +130,7 @@ def rows(quick: bool) -> list[dict]:
         out.append(row("complete design + all checks", f"chain {N} (n = {2 * N})", res["seconds"], peers,
                        accuracy={"ff gap": res["gap"], "thm2": res["theorem2"], "RSS MB": round(res["rss_mb"])},
                        target=target, met=None if quick else met, note=f"ff {res['method']}; {steps}"))
+    out.append(env_row(quick))
     if len(measured) >= 2:
         x = np.log([m[0] for m in measured])
         y = np.log([m[1] for m in measured])

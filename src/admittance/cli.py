@@ -17,6 +17,7 @@ from typing import Annotated, Any, Optional
 
 import typer
 
+from ._progress import step_display
 from .exceptions import AdmittanceError
 
 __all__ = ["app", "main"]
@@ -159,7 +160,8 @@ def _gamma(value: Optional[str]) -> float | str | None:
     return g
 
 
-def _run_design(cfg: Any, gamma: Optional[str] = None, gamma_margin: Optional[float] = None) -> Any:
+def _run_design(cfg: Any, gamma: Optional[str] = None, gamma_margin: Optional[float] = None,
+                progress: Any = None) -> Any:
     from .synthesis import design as run_design
     from .exceptions import InvalidInputError
 
@@ -167,7 +169,8 @@ def _run_design(cfg: Any, gamma: Optional[str] = None, gamma_margin: Optional[fl
     if not (math.isfinite(margin) and margin >= 0):
         raise InvalidInputError(f"--gamma-margin must be a number >= 0; found {margin!r}")
     g = _gamma(gamma)
-    return run_design(cfg.problem, gamma=cfg.problem.gamma if g is None else g, gamma_margin=margin)
+    return run_design(cfg.problem, gamma=cfg.problem.gamma if g is None else g, gamma_margin=margin,
+                      progress=progress)
 
 
 ConfigArg = Annotated[
@@ -211,7 +214,9 @@ def design(
     ] = None,
 ) -> None:
     """Design the controller: assumption checks, H2 gains (13), feed-forward (14), Q (Theorem 1), Theorem 2."""
-    result = _run_design(_load(config, example), gamma, gamma_margin)
+    cfg = _load(config, example)
+    with step_display("design", enabled=not json_out) as step:
+        result = _run_design(cfg, gamma, gamma_margin, progress=step)
     report = _jsonable(result.to_dict())
     _warn_residuals(report["checks"]["riccati_residuals"])
     text = json.dumps(report, indent=2, allow_nan=False)
@@ -266,14 +271,17 @@ def _controllers(problem: Any, result: Any, rate: float) -> dict[str, Any]:
     }
 
 
-def _simulation(cfg: Any, result: Any, scenario: Any) -> tuple[Any, dict[str, Any]]:
+def _simulation(cfg: Any, result: Any, scenario: Any, step: Any = None) -> tuple[Any, dict[str, Any]]:
     from .sampled import lowest_passive_rate, sampled_passivity
     from .simulation import simulate
 
+    step = step or (lambda name: None)
     problem = cfg.problem
+    step(f"simulating the four controllers ({scenario.duration:g} s at {scenario.rate:g} Hz)")
     sim = simulate(problem, _controllers(problem, result, scenario.rate), scenario)
     from .exceptions import InfeasibleError
 
+    step("sampled-data passivity and the lowest passive rate")
     at_rate = sampled_passivity(problem, result.sampled_controller(scenario.rate), scenario.rate)
     try:
         lowest: float | None = lowest_passive_rate(problem, result.sampled_controller, start=scenario.rate)
@@ -382,8 +390,13 @@ def simulate(
     scenario = _scenario_from(cfg, duration, rate, noise)
     if out is not None:
         _prepare_out(out)
-    result = _run_design(cfg)
-    sim, sampled = _simulation(cfg, result, scenario)
+    with step_display("simulate", enabled=not json_out) as step:
+        result = _run_design(cfg, progress=step)
+        sim, sampled = _simulation(cfg, result, scenario, step)
+        written: list[Path] = []
+        if out is not None:
+            step("writing the time series and figures")
+            written = _write_outputs(out, lambda d: _write_csv(sim, d) + _figures(result, sim, d))
     if not sampled["passive"]:
         lowest = sampled["lowest_passive_rate"]
         where = (f"the lowest passive rate is {lowest:.4g} Hz" if lowest is not None
@@ -392,9 +405,6 @@ def simulate(
             f"warning: at {scenario.rate:g} Hz the sampled closed-loop admittance is not passive "
             f"(margin {sampled['margin']:.3g}); {where}\n"
         )
-    written: list[Path] = []
-    if out is not None:
-        written = _write_outputs(out, lambda d: _write_csv(sim, d) + _figures(result, sim, d))
     report = {"controllers": sim.metrics, "scenario": scenario.to_dict(), "sampled_data": sampled,
               "files": [str(p) for p in written]}
     if json_out:
@@ -433,11 +443,15 @@ def plot(
     cfg = _load(config, example)
     mechanics(cfg.problem)
     _prepare_out(out)
-    result = _run_design(cfg)
     from .simulation import simulate as run_simulation
 
-    sim = run_simulation(cfg.problem, _controllers(cfg.problem, result, cfg.scenario.rate), cfg.scenario)
-    for p in _write_outputs(out, lambda d: _figures(result, sim, d)):
+    with step_display("plot") as step:
+        result = _run_design(cfg, progress=step)
+        step("simulating the four controllers")
+        sim = run_simulation(cfg.problem, _controllers(cfg.problem, result, cfg.scenario.rate), cfg.scenario)
+        step("writing the figures")
+        files = _write_outputs(out, lambda d: _figures(result, sim, d))
+    for p in files:
         sys.stdout.write(f"wrote {p}\n")
 
 

@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import time
 from dataclasses import dataclass, field
+from collections.abc import Callable
 from typing import Any
 
 import numpy as np
@@ -209,6 +210,7 @@ def design(
     gamma: float | str | None = None,
     gamma_margin: float | None = None,
     feedforward_method: str = "auto",
+    progress: Callable[[str], None] | None = None,
 ) -> Design:
     """Design the complete admittance controller for ``problem``.
 
@@ -224,6 +226,8 @@ def design(
         ``None`` for the default of :func:`admittance.robust.robust_design`.
     feedforward_method
         Method of :func:`admittance.feedforward.feedforward_design`.
+    progress
+        Called with the name of each step as it starts (the CLI shows it on a terminal).
 
     Returns
     -------
@@ -252,23 +256,30 @@ def design(
     from .verification import check_theorem2
 
     timings: dict[str, float] = {}
+    step = progress or (lambda name: None)
     t0 = time.perf_counter()
+    step("assumption checks")
     checks = check_assumptions(problem)
     t1 = time.perf_counter()
     timings["assumptions"] = t1 - t0
+    step("nominal H2 gains (13)")
     nominal = h2_design(problem)
     t2 = time.perf_counter()
     timings["nominal"] = t2 - t1
+    step("feed-forward gains (14)")
     ff = feedforward_design(problem, nominal.F, method=feedforward_method)
     t3 = time.perf_counter()
     timings["feedforward"] = t3 - t2
     kwargs = {} if gamma_margin is None else {"gamma_margin": gamma_margin}
+    step("robustification Q (Theorem 1)")
     rob = robust_design(problem, nominal, gamma, **kwargs)
     t4 = time.perf_counter()
     timings["robust"] = t4 - t3
+    step("controller (11) and Theorem 2 checks")
     K = assemble_controller(problem, nominal.F, nominal.L, ff.Fd, ff.Fw2, rob.Q)
     K0 = assemble_controller(problem, nominal.F, nominal.L, ff.Fd, ff.Fw2)
     report = check_theorem2(problem, nominal, ff.Fd, ff.Fw2, rob)
+    step("exact passivity of the admittance T_z2w2")
     _, T = nominal_maps(problem, nominal.F, ff.Fd, ff.Fw2)
     pas = passivity(T)
     t5 = time.perf_counter()
