@@ -14,7 +14,8 @@ from admittance import InfeasibleError, InvalidInputError
 from admittance.analysis import hinf_norm, passivity
 from admittance.closedloop import nominal_maps
 from admittance.examples import paper
-from admittance.feedforward import _lift, _whitening, feedforward_design
+from admittance.feedforward import feedforward_design
+from admittance.feedforward.channels import lift, whitening
 from admittance.nominal import h2_design
 from admittance.problem import joints_problem, state_space_problem
 
@@ -113,7 +114,7 @@ def test_lifted_realization_matches_equation_15(k):
     p = random_joints(rng, k)
     P = p.plant
     F = h2_design(p).F
-    ch1, ch2 = _lift(p, F)
+    ch1, ch2 = lift(p, F)
     theta = rng.standard_normal(P.n * P.m + P.m * P.q2)
     Fd = theta[: P.n * P.m].reshape((P.m, P.n), order="F")
     Fw2 = theta[P.n * P.m:].reshape((P.m, P.q2), order="F")
@@ -128,8 +129,8 @@ def test_lifted_realization_matches_equation_15(k):
 
 def test_whitening_keeps_every_relevant_direction():
     p = random_joints(np.random.default_rng(5), 2)
-    ch1, ch2 = _lift(p, h2_design(p).F)
-    M = _whitening(ch1, ch2)
+    ch1, ch2 = lift(p, h2_design(p).F)
+    M = whitening(ch1, ch2)
     assert M.shape == (ch1.Bt.shape[0], ch1.Bt.shape[0])  # (Ad, Bd) controllable: nothing is irrelevant
 
 
@@ -289,13 +290,13 @@ def test_cutting_plane_reaches_the_optimum_when_passivity_is_active():
 def test_split_channel_is_the_scaled_hermitian_part():
     # Below the crossover the passivity constraints use -wc^2 S(s), whose Hermitian part is
     # (wc / w)^2 (T + T^H) exactly when T(0) + T(0)^T = 0 and G1 is symmetric (SISO here).
-    from admittance.feedforward import _reduced, _Split
+    from admittance.feedforward.channels import SplitChannel, passivity_channel
 
     p = paper()
-    ch1, ch2 = _lift(p, h2_design(p).F)
-    ch2 = ch2.reparametrize(_whitening(ch1, ch2))
-    split = _reduced(ch2)
-    assert isinstance(split, _Split)
+    ch1, ch2 = lift(p, h2_design(p).F)
+    ch2 = ch2.reparametrize(whitening(ch1, ch2))
+    split = passivity_channel(ch2)
+    assert isinstance(split, SplitChannel)
     phi = np.random.default_rng(0).standard_normal(ch2.Bt.shape[0])
     for w in (1e-4, 1e-2, 0.3 * split.wc):
         T, S = ch2.values(np.array([w]), phi)[0], split.values(np.array([w]), phi)[0]
@@ -305,26 +306,27 @@ def test_split_channel_is_the_scaled_hermitian_part():
 
 
 def test_rounding_safe_drops_noise_and_loosens_the_rest():
-    from admittance.feedforward import _Block, _rounding_safe
+    from admittance.feedforward.blocks import Block
+    from admittance.feedforward.certificate import rounding_safe
 
     phi = np.array([1.0])
-    ok = _Block(np.array([1.0]), np.zeros(1), np.array([[-1.0]]), "nonneg", "tight")  # 1 - phi = 0 at phi_hat
-    noise = _Block(np.array([0.9]), np.zeros(1), np.array([[-1.0]]), "nonneg", "noise")  # -0.1: far outside
-    eq = _Block(np.array([1.0 + 1e-14]), np.zeros(1), np.array([[-1.0]]), "eq", "equality")  # 1e-14 at phi_hat
-    out = _rounding_safe([ok, noise, eq], 1.0, phi)
+    ok = Block(np.array([1.0]), np.zeros(1), np.array([[-1.0]]), "nonneg", "tight")  # 1 - phi = 0 at phi_hat
+    noise = Block(np.array([0.9]), np.zeros(1), np.array([[-1.0]]), "nonneg", "noise")  # -0.1: far outside
+    eq = Block(np.array([1.0 + 1e-14]), np.zeros(1), np.array([[-1.0]]), "eq", "equality")  # 1e-14 at phi_hat
+    out = rounding_safe([ok, noise, eq], 1.0, phi)
     assert [b.tag for b in out] == ["tight", "equality"]
     assert out[0].S0[0] > 1.0  # loosened by at least BLOCK_SLACK of its size
     assert out[1].kind == "eq" and out[1].allowance >= 2e-14  # charged in the dual bound
 
 
 def test_anchor_is_exact_model_matching():
-    from admittance.feedforward import _anchor
+    from admittance.feedforward.restoration import model_matching_anchor
 
     p = random_robot(2, 2, False)
     F = h2_design(p).F
-    ch1, ch2 = _lift(p, F)
-    M = _whitening(ch1, ch2)
-    a = _anchor(p, F, M)
+    ch1, ch2 = lift(p, F)
+    M = whitening(ch1, ch2)
+    a = model_matching_anchor(p, F, M)
     assert a is not None and a.ev.passivity.passive
     T1, T2 = nominal_maps(p, F, a.ev.Fd, a.ev.Fw2)
     # T_z2w2 is the desired admittance Cd (sI - Ad)^{-1} Bd.
@@ -352,13 +354,13 @@ def test_cutting_plane_without_anchor_keeps_the_dc_equality(seed):
 
 def test_restore_stops_at_once_for_gains_already_passive(monkeypatch):
     import admittance.analysis as analysis
-    from admittance.feedforward import _anchor, _restore
+    from admittance.feedforward.restoration import model_matching_anchor, restore
 
     p = random_robot(2, 2, False)
     F = h2_design(p).F
-    ch1, ch2 = _lift(p, F)
-    M = _whitening(ch1, ch2)
-    a = _anchor(p, F, M)
+    ch1, ch2 = lift(p, F)
+    M = whitening(ch1, ch2)
+    a = model_matching_anchor(p, F, M)
     calls = []
     real = analysis.passivity
 
@@ -367,6 +369,6 @@ def test_restore_stops_at_once_for_gains_already_passive(monkeypatch):
         return real(*args, **kwargs)
 
     monkeypatch.setattr(analysis, "passivity", counting)
-    ev, phi, lam = _restore(p, F, M, a.phi, a)
-    assert ev.passivity.passive and lam == 1e-12
+    r = restore(p, F, M, a.phi, a)
+    assert r.ev.passivity.passive and r.fraction == 1e-12
     assert len(calls) <= 3  # one trial, then the final evaluation (it used to bisect towards 0: 314)

@@ -1,0 +1,134 @@
+"""Clarabel, called directly: cones, ``svec`` storage, solver statuses and multipliers.
+
+A small interface to the interior-point solver Clarabel for the semidefinite and
+second-order cone programs of the feed-forward design (:mod:`admittance.feedforward`):
+no modelling layer (it costs more than the solve on problems this size). A
+program is ``min c'x`` subject to affine rows ``s = F0 + Fx x`` in a product of
+cones (:class:`Cone`); :func:`conic_solve` returns the status (in the named groups
+:data:`OK` and :data:`INFEASIBLE`), the solution and the multipliers, PSD ones as
+symmetric matrices. Clarabel is imported lazily.
+"""
+
+from __future__ import annotations
+
+import functools
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+__all__ = ["SOLVER_TOL", "OK", "INFEASIBLE", "Cone", "make_cone", "conic_solve", "symmetric_basis"]
+
+
+#: Interior-point tolerance (Clarabel gap and feasibility) of the main solves.
+SOLVER_TOL = 1e-10
+
+
+OK = ("optimal", "optimal_inaccurate")
+INFEASIBLE = ("infeasible", "infeasible_inaccurate")
+_STATUS = {"Solved": "optimal", "AlmostSolved": "optimal_inaccurate", "PrimalInfeasible": "infeasible",
+           "AlmostPrimalInfeasible": "infeasible_inaccurate", "DualInfeasible": "unbounded",
+           "AlmostDualInfeasible": "unbounded_inaccurate"}
+
+
+@functools.lru_cache(maxsize=64)
+def _triu(k: int) -> tuple[NDArray[np.intp], NDArray[np.intp], NDArray[np.float64]]:
+    """Clarabel's ``PSDTriangleConeT`` order: upper triangle by columns, off-diagonals scaled by sqrt(2)."""
+    I = np.array([i for j in range(k) for i in range(j + 1)], dtype=np.intp)
+    J = np.array([j for j in range(k) for i in range(j + 1)], dtype=np.intp)
+    return I, J, np.where(I == J, 1.0, np.sqrt(2.0))
+
+
+def _svec(S: NDArray[np.float64]) -> NDArray[np.float64]:
+    """``(..., k, k)`` symmetric -> ``(..., k(k+1)/2)``."""
+    I, J, sc = _triu(S.shape[-1])
+    return S[..., I, J] * sc
+
+
+def _smat(v: NDArray[np.float64], k: int) -> NDArray[np.float64]:
+    I, J, sc = _triu(k)
+    Z = np.zeros((k, k))
+    Z[I, J] = v / sc
+    Z[J, I] = v / sc
+    return Z
+
+
+def symmetric_basis(N: int) -> NDArray[np.float64]:
+    """Basis ``E_k`` of the symmetric ``N x N`` matrices, one per upper-triangle entry."""
+    I, J = np.triu_indices(N)
+    E = np.zeros((I.size, N, N))
+    E[np.arange(I.size), I, J] = 1.0
+    E[np.arange(I.size), J, I] = 1.0
+    return E
+
+
+@dataclass
+class Cone:
+    """Rows ``s = F0 + Fx x`` in one cone (Clarabel's ``A x + s = b`` with ``A = -Fx``, ``b = F0``).
+
+    ``kind`` is ``"eq"`` (zero cone), ``"nonneg"``, ``"soc"`` or ``"psd"`` (``k x k``, svec form).
+    """
+
+    kind: str
+    F0: NDArray[np.float64]
+    Fx: Any  # scipy.sparse (len, nvar)
+    k: int
+
+
+def make_cone(kind: str, S0: NDArray[np.float64], Sx: NDArray[np.float64], cols: Any, nvar: int) -> Cone:
+    """The cone rows of ``S0 + sum_i x[cols[i]] Sx[i]`` (a symmetric matrix for ``"psd"``, else a vector)."""
+    import scipy.sparse as sp
+
+    cols = np.asarray(cols, dtype=int)
+    if kind == "psd":
+        k = S0.shape[0]
+        F0 = _svec((S0 + S0.T) / 2)
+        G = _svec((Sx + np.swapaxes(Sx, 1, 2)) / 2).reshape(len(cols), -1).T
+    else:
+        k = S0.size
+        F0 = S0.ravel().astype(float)
+        G = Sx.reshape(len(cols), -1).T
+    G = sp.coo_matrix(G)
+    Fx = sp.csc_matrix((G.data, (G.row, cols[G.col])), shape=(F0.size, nvar))
+    return Cone(kind, F0, Fx, k)
+
+
+def conic_solve(c: NDArray[np.float64], cones: list[Cone], tol: float = SOLVER_TOL
+                 ) -> tuple[str, NDArray[np.float64] | None, list[NDArray[np.float64]]]:
+    """``min c'x`` s.t. every cone; returns the status, ``x`` and the multipliers.
+
+    The multipliers ``Z_j`` (matrices for PSD cones) satisfy ``c = sum_j Fx_j^T z_j`` at
+    optimality, so ``c'x - sum_j <Z_j, S_j(x)>`` is a constant: the Lagrangian used
+    by the certificate. The tight tolerance is loosened if the solver stalls.
+    """
+    import clarabel
+    import scipy.sparse as sp
+
+    nvar = c.size
+    A = -sp.vstack([k.Fx for k in cones]).tocsc()
+    b = np.concatenate([k.F0 for k in cones])
+    make = {"eq": clarabel.ZeroConeT, "nonneg": clarabel.NonnegativeConeT, "soc": clarabel.SecondOrderConeT,
+            "psd": clarabel.PSDTriangleConeT}
+    kcones = [make[k.kind](k.k if k.kind == "psd" else k.F0.size) for k in cones]
+    P = sp.csc_matrix((nvar, nvar))
+    status, sol = "solver_error", None
+    for t in (tol, 1e-8, 1e-7):
+        st = clarabel.DefaultSettings()
+        st.verbose = False
+        st.tol_gap_abs = st.tol_gap_rel = st.tol_feas = t
+        st.tol_ktratio = min(1e-6, t)
+        st.max_iter = 300
+        sol = clarabel.DefaultSolver(P, np.asarray(c, dtype=float), A, b, kcones, st).solve()
+        status = _STATUS.get(str(sol.status), "solver_error")
+        if status in OK or status in INFEASIBLE:
+            break
+    if status not in OK or sol is None:
+        return status, None, []
+    z = np.asarray(sol.z, dtype=float)
+    duals, off = [], 0
+    for k in cones:
+        zk = z[off: off + k.F0.size]
+        off += k.F0.size
+        duals.append(_smat(zk, k.k) if k.kind == "psd" else zk)
+    return status, np.asarray(sol.x, dtype=float), duals

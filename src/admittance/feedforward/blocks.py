@@ -1,0 +1,242 @@
+"""Frequency-sampled constraints of (14): norm and passivity blocks, the exact limits at 0 and infinity.
+
+A :class:`Block` is an affine function of ``x = [t; phi]`` with values in a cone.
+:func:`norm_block` and :func:`passivity_block` sample ``||T_z1w2(j w)|| <= t`` and
+``T_z2w2(j w) + T_z2w2(j w)^H >= 0``; :func:`asymptotic_blocks` and
+:func:`dc_blocks` are the exact necessary conditions of passivity at
+``omega -> inf`` and ``omega -> 0``; :func:`solve_sampled` solves ``min t`` over a
+set of blocks (the cutting-plane iterates and the certificate's relaxation).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from .._conic import SOLVER_TOL, conic_solve, make_cone
+from .channels import Channel, SplitChannel, dc_null, hermitian_min_curve, local_extrema
+
+__all__ = ["Block", "norm_block", "passivity_block", "asymptotic_blocks", "dc_blocks", "block_size", "cone_slack",
+           "PreparedPassivity", "prepare_passivity", "SampledSolution", "solve_sampled", "passivity_violations"]
+
+
+def _embed(M: NDArray[Any], real: bool) -> NDArray[np.float64]:
+    """Real representation of a complex matrix: ``[[Re, -Im], [Im, Re]]`` (or ``Re`` at a real point)."""
+    if real:
+        return M.real
+    return np.block([[M.real, -M.imag], [M.imag, M.real]])
+
+
+@dataclass
+class Block:
+    """An affine function of ``x = [t; phi]`` with values in a cone: ``S0 + t St + sum_i phi_i Sphi[i]``.
+
+    ``kind`` is ``"psd"`` (symmetric matrix >= 0), ``"soc"`` (vector ``[s0; s]``
+    with ``s0 >= ||s||``), ``"nonneg"`` (vector >= 0) or ``"eq"`` (vector = 0).
+    """
+
+    S0: NDArray[np.float64]
+    St: NDArray[np.float64]
+    Sphi: NDArray[np.float64]  # (p,) + S0.shape
+    kind: str
+    tag: str
+    #: For an equality: the rounding error allowed in it by the certificate (``|S| <= allowance``).
+    allowance: float = 0.0
+
+
+def _stack(arrs: list[NDArray[np.float64]], p: int, shape: tuple[int, ...]) -> NDArray[np.float64]:
+    return np.array(arrs, dtype=float).reshape((p,) + shape)
+
+
+def norm_block(ch1: Channel, w: float) -> Block:
+    """``||T_z1w2(j w; phi)|| <= t``: a second-order cone for one input, else an LMI."""
+    M0, Mt = ch1.response(w)
+    real, p, tag = w == 0.0 or np.isinf(w), Mt.shape[0], f"norm@{w:.6g}"
+    if M0.shape[1] == 1:
+        def vec(M: NDArray[Any]) -> NDArray[np.float64]:
+            return M.real.ravel() if real else np.r_[M.real.ravel(), M.imag.ravel()]
+        v0 = np.r_[0.0, vec(M0)]
+        vt = np.zeros_like(v0)
+        vt[0] = 1.0
+        return Block(v0, vt, _stack([np.r_[0.0, vec(M)] for M in Mt], p, v0.shape), "soc", tag)
+    E0 = _embed(M0, real)
+    r, c = E0.shape
+    Z = np.zeros
+
+    def blk(E: NDArray[np.float64]) -> NDArray[np.float64]:
+        return np.block([[Z((r, r)), E], [E.T, Z((c, c))]])
+
+    return Block(blk(E0), np.eye(r + c), _stack([blk(_embed(M, real)) for M in Mt], p, (r + c, r + c)), "psd", tag)
+
+
+def _hermitian_part_blocks(H0: NDArray[Any], Ht: NDArray[Any], T0: NDArray[Any], Tt: NDArray[Any], real: bool,
+                           osp: float, tag: str) -> Block:
+    """``H >= 0`` (or ``H >= eps T T^H``, as ``[[H, T], [T^H, I/eps]] >= 0``) for Hermitian ``H(phi)``."""
+    p, q = Ht.shape[0], H0.shape[0]
+    if q == 1:
+        h = lambda H: np.array([[H[0, 0].real]])  # noqa: E731
+        tt = lambda T: T.real if real else np.hstack([T.real, T.imag])  # noqa: E731
+    else:
+        h = lambda H: _embed(H, real)  # noqa: E731
+        tt = lambda T: _embed(T, real)  # noqa: E731
+    if osp <= 0:
+        if q == 1:
+            return Block(h(H0).ravel(), np.zeros(1), _stack([h(H).ravel() for H in Ht], p, (1,)), "nonneg", tag)
+        S0 = h(H0)
+        return Block(S0, np.zeros_like(S0), _stack([h(H) for H in Ht], p, S0.shape), "psd", tag)
+    # [[H, sqrt(eps) T], [sqrt(eps) T^H, I]] >= 0  <=>  H >= eps T T^H; H scaled to unit size.
+    a0, b0 = h(H0), tt(T0)
+    hs = max(float(np.abs(a0).max(initial=0.0)), float(np.abs(Ht).max(initial=0.0)), np.finfo(float).tiny)
+    g = np.sqrt(osp / hs)
+    k, c = b0.shape
+    S0 = np.block([[a0 / hs, g * b0], [g * b0.T, np.eye(c)]])
+    Sphi = _stack([np.block([[h(H) / hs, g * tt(T)], [g * tt(T).T, np.zeros((c, c))]]) for H, T in zip(Ht, Tt)],
+                  p, S0.shape)
+    return Block(S0, np.zeros_like(S0), Sphi, "psd", tag)
+
+
+def passivity_block(ch2: Channel | SplitChannel, w: float, osp: float) -> Block:
+    """``T_z2w2(j w) + T_z2w2(j w)^H >= 0`` (optionally output-strict, index ``osp``)."""
+    M0, Mt = ch2.response(w)
+    H0 = M0 + M0.conj().T
+    Ht = Mt + np.conj(np.swapaxes(Mt, 1, 2))
+    return _hermitian_part_blocks(H0, Ht, M0, Mt, w == 0.0, osp, f"passivity@{w:.6g}")
+
+
+def asymptotic_blocks(ch2: Channel, osp: float) -> list[Block]:
+    """Exact necessary conditions of passivity at omega -> infinity (``T`` strictly proper).
+
+    ``omega He T(j omega) -> -j (CB - (CB)^T)`` forces ``CB`` symmetric; then
+    ``omega^2 He T(j omega) -> -(CAB + (CAB)^T)`` must be positive semidefinite
+    (with OSP tightening: ``-(CAB + (CAB)^T) >= eps CB (CB)^T``).
+    """
+    C, A = ch2.C, ch2.A
+    q2, p = C.shape[0], ch2.Bt.shape[0]
+    CB0, CBt = C @ ch2.B0, np.einsum("rj,ijq->irq", C, ch2.Bt)
+    CAB0, CABt = C @ A @ ch2.B0, np.einsum("rj,ijq->irq", C @ A, ch2.Bt)
+    blocks = []
+    if q2 > 1:
+        iu = np.triu_indices(q2, 1)
+        sk0 = (CB0 - CB0.T)[iu]
+        blocks.append(Block(sk0, np.zeros_like(sk0), _stack([(M - M.T)[iu] for M in CBt], p, sk0.shape), "eq",
+                             "CB symmetric"))
+    H0, Ht = -(CAB0 + CAB0.T), -(CABt + np.swapaxes(CABt, 1, 2))
+    blocks.append(_hermitian_part_blocks(H0, Ht, CB0, CBt, True, osp, "passivity@inf"))
+    return blocks
+
+
+def block_size(block: Block) -> float:
+    """The largest coefficient of ``block`` (its scale, for relative tests)."""
+    return max(float(np.abs(block.S0).max(initial=0.0)), float(np.abs(block.Sphi).max(initial=0.0)))
+
+
+def cone_slack(kind: str, S: NDArray[np.float64]) -> float:
+    """How far inside its cone ``S`` is (negative: outside)."""
+    if kind == "psd":
+        return float(np.linalg.eigvalsh((S + S.T) / 2)[0])
+    if kind == "soc":
+        return float(S[0] - np.linalg.norm(S[1:]))
+    if kind == "nonneg":
+        return float(S.min())
+    return -float(np.abs(S).max(initial=0.0))
+
+
+@dataclass(frozen=True)
+class PreparedPassivity:
+    """The passivity blocks that depend on the gains (scaled to unit size), and the worst constant one.
+
+    ``worst`` is the smallest cone slack of a constant block (``inf`` if none), ``where`` its tag
+    (``""`` if none) and ``ref`` the size of the largest block of the family.
+    """
+
+    kept: list[Block]
+    worst: float
+    where: str
+    ref: float
+
+
+def prepare_passivity(blocks: list[Block]) -> PreparedPassivity:
+    """Drop the blocks that do not depend on the variables and scale the others to unit size.
+
+    A block is constant when its variable part is at rounding level against the
+    largest block of the family (``T_z2w2(0) = 0`` for every gain in the
+    paper's example: velocity over force vanishes at DC). A constant block that
+    is not in its cone makes (14) infeasible; the worst such slack and its tag
+    are returned (``inf`` and ``""`` otherwise), with the reference size.
+    """
+    ref = max((block_size(b) for b in blocks), default=0.0)
+    kept, worst, where = [], np.inf, ""
+    for b in blocks:
+        if float(np.abs(b.Sphi).max(initial=0.0)) <= 1e-12 * ref:
+            slack = cone_slack(b.kind, b.S0)
+            if slack < worst:
+                worst, where = slack, b.tag
+            continue
+        c = 1.0 / block_size(b)
+        kept.append(Block(b.S0 * c, b.St * c, b.Sphi * c, b.kind, b.tag))
+    return PreparedPassivity(kept, worst, where, ref)
+
+
+@dataclass
+class SampledSolution:
+    """:func:`solve_sampled`: the status, ``t``, ``phi`` (``None`` on failure) and one multiplier per block."""
+
+    status: str
+    t: float
+    phi: NDArray[np.float64] | None
+    duals: list[NDArray[np.float64] | None]
+
+
+def solve_sampled(blocks: list[Block], pphi: int, bound_t: bool = False, tol: float = SOLVER_TOL
+                   ) -> SampledSolution:
+    """min t over x = [t; phi] s.t. every block in its cone (``bound_t``: also ``t >= 0``)."""
+    nvar = 1 + pphi
+    cols = np.arange(nvar)
+    cones = [make_cone(b.kind, b.S0, np.concatenate([b.St[None], b.Sphi]), cols, nvar) for b in blocks]
+    if bound_t:
+        cones.append(make_cone("nonneg", np.zeros(1), np.ones((1, 1)), [0], nvar))
+    c = np.zeros(nvar)
+    c[0] = 1.0
+    status, x, duals = conic_solve(c, cones, tol)
+    if x is None:
+        return SampledSolution(status, np.nan, None, [None] * len(blocks))
+    return SampledSolution(status, float(x[0]), x[1:], list(duals[: len(blocks)]))
+
+
+def dc_blocks(ch2: Channel) -> list[Block]:
+    """Exact necessary conditions of passivity at omega -> 0 on the structural null space ``U``.
+
+    With ``T(s) = G0 + G1 s + G2 s^2 + ...``, ``G_k = -C A^{-(k+1)} B`` and
+    ``(G0 + G0^T) U = 0``: on ``U`` the Hermitian part is
+    ``j omega U^T (G1 - G1^T) U - omega^2 U^T (G2 + G2^T) U + ...`` (the coupling to
+    the complement only enters at order ``omega^2``, with the sign of a Schur
+    complement), so ``U^T G1 U`` must be symmetric and ``-U^T (G2 + G2^T) U >= 0``.
+    """
+    U = dc_null(ch2)
+    if U is None:
+        return []
+    p = ch2.Bt.shape[0]
+    X1 = np.linalg.solve(ch2.A.T, ch2.C.T).T  # C A^{-1}
+    X2 = np.linalg.solve(ch2.A.T, X1.T).T     # C A^{-2}
+    X3 = np.linalg.solve(ch2.A.T, X2.T).T     # C A^{-3}
+    G1_0, G1_t = -U.T @ X2 @ ch2.B0 @ U, -np.einsum("ar,rj,ijq,qb->iab", U.T, X2, ch2.Bt, U)
+    G2_0, G2_t = -U.T @ X3 @ ch2.B0 @ U, -np.einsum("ar,rj,ijq,qb->iab", U.T, X3, ch2.Bt, U)
+    blocks = []
+    k = U.shape[1]
+    if k > 1:
+        iu = np.triu_indices(k, 1)
+        sk0 = (G1_0 - G1_0.T)[iu]
+        blocks.append(Block(sk0, np.zeros_like(sk0), _stack([(M - M.T)[iu] for M in G1_t], p, sk0.shape), "eq",
+                             "G1 symmetric at DC"))
+    H0, Ht = -(G2_0 + G2_0.T), -(G2_t + np.swapaxes(G2_t, 1, 2))
+    blocks.append(_hermitian_part_blocks(H0, Ht, H0, Ht, True, 0.0, "passivity@0+"))
+    return blocks
+
+
+def passivity_violations(ch2: Channel | SplitChannel, phi: NDArray[np.float64], grid: NDArray[np.float64], level: float
+                ) -> list[float]:
+    """Local minima of ``lambda_min(T + T^H)`` on ``grid`` below ``-level``, refined (extra cuts)."""
+    return local_extrema(hermitian_min_curve(ch2, phi), grid, False, lambda v: v < -level)

@@ -1,0 +1,287 @@
+"""The certified lower bound on (14): model matching and the dual of the frequency-sampled relaxation.
+
+:func:`certify` returns the larger of the unstructured model-matching bound
+(:func:`model_matching_bound`) and the weak-duality bound of the sampled
+relaxation (:func:`dual_bound`), whose constraints are first made valid in
+floating point at the returned, exactly feasible gains (:func:`rounding_safe`).
+See :mod:`admittance.feedforward` ("Certificate").
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from collections.abc import Sequence
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from .._conic import OK
+from ..exceptions import VerificationError
+from ..problem import AdmittanceProblem
+from .blocks import (Block, asymptotic_blocks, cone_slack, dc_blocks, norm_block, passivity_block,
+                     prepare_passivity, solve_sampled)
+from .channels import (Channel, SplitChannel, distinct, frequency_grid, gain_curve, hermitian_min_curve,
+                       local_extrema, passivity_channel)
+from .restoration import Evaluation
+
+__all__ = ["CERTIFICATE_TOL", "NOISY_BLOCK", "BLOCK_SLACK", "dual_bound", "rounding_safe", "model_matching_bound",
+           "LowerBound", "certify"]
+
+Matrix = NDArray[np.float64]
+
+
+#: Relative tolerance of the certificate check ``lower_bound <= hinf_z1w2``.
+CERTIFICATE_TOL = 1e-8
+
+
+def _project_cone(kind: str, Z: NDArray[np.float64]) -> NDArray[np.float64]:
+    """Euclidean projection onto the (self-dual) cone of ``kind``."""
+    if kind == "psd":
+        Z = (Z + Z.T) / 2
+        ev, V = np.linalg.eigh(Z)
+        return (V * np.maximum(ev, 0.0)) @ V.T
+    if kind == "soc":
+        z0, z = Z[0], Z[1:]
+        nz = float(np.linalg.norm(z))
+        if nz <= z0:
+            return Z.copy()
+        if nz <= -z0:
+            return np.zeros_like(Z)
+        a = (z0 + nz) / 2
+        return np.r_[a, a * z / nz]
+    if kind == "nonneg":
+        return np.maximum(Z, 0.0)
+    return np.asarray(Z, dtype=float)
+
+
+def _correction_directions(kind: str, Z: NDArray[np.float64], tiny: float) -> list[NDArray[np.float64]]:
+    """Directions in which a multiplier may move and (for a small step) stay in its cone."""
+    if kind == "psd":
+        ev, V = np.linalg.eigh(Z)
+        Vk = V[:, ev > tiny]
+        out = []
+        for a in range(Vk.shape[1]):
+            for c in range(a, Vk.shape[1]):
+                E = np.outer(Vk[:, a], Vk[:, c])
+                out.append(E + E.T if a != c else E)
+        return out
+    if kind == "nonneg":
+        idx = np.flatnonzero(Z > tiny)
+    elif kind == "soc":
+        idx = np.arange(Z.size) if Z[0] > tiny else np.zeros(0, dtype=int)
+    else:
+        idx = np.arange(Z.size)
+    out = []
+    for i in idx:
+        E = np.zeros(Z.shape)
+        E.flat[i] = 1.0
+        out.append(E)
+    return out
+
+
+def _dual_residual(blocks: list[Block], Zs: list[NDArray[np.float64]], pphi: int) -> NDArray[np.float64]:
+    """``[l_t; l_phi]``: the coefficients of ``t`` and ``phi`` in the Lagrangian (zero at dual feasibility)."""
+    res = np.zeros(1 + pphi)
+    res[0] = 1.0
+    for b, Z in zip(blocks, Zs):
+        res[0] -= float(np.sum(Z * b.St))
+        res[1:] -= np.tensordot(b.Sphi, Z, Z.ndim)
+    return res
+
+
+def _refine_duals(blocks: list[Block], duals: list[Any], pphi: int, weights: NDArray[np.float64],
+                  rounds: int = 3) -> list[NDArray[np.float64]]:
+    """Multipliers with (nearly) zero residual in the dual equations, still exactly in their cones.
+
+    The solver's multipliers satisfy the dual equations (``l_t = 0``,
+    ``l_phi = 0``) only to its tolerance. The least-norm correction that zeroes
+    the residual is sought along directions that keep each multiplier in its
+    cone for a small step (the range of a PSD multiplier, the positive entries of
+    a nonnegative one, anything for an equality), then the result is projected
+    onto the cones again. Any multipliers in the cones give a valid bound in
+    :func:`dual_bound`; this only tightens it. ``weights`` scale the residual
+    entries by what they cost in the bound.
+    """
+    Zs = [_project_cone(b.kind, np.asarray(Z, dtype=float)) for b, Z in zip(blocks, duals)]
+    lam = max((float(np.abs(Z).max(initial=0.0)) for b, Z in zip(blocks, Zs) if b.kind != "eq"), default=0.0)
+    for _ in range(rounds):
+        res = weights * _dual_residual(blocks, Zs, pphi)
+        cols, where = [], []
+        for j, (b, Z) in enumerate(zip(blocks, Zs)):
+            for E in _correction_directions(b.kind, Z, 1e-9 * max(lam, 1e-300)):
+                cols.append(-np.r_[np.sum(E * b.St), np.tensordot(b.Sphi, E, E.ndim)])
+                where.append((j, E))
+        if not cols:
+            break
+        delta = -np.linalg.lstsq(weights[:, None] * np.array(cols).T, res, rcond=None)[0]
+        new = [Z.copy() for Z in Zs]
+        for d, (j, E) in zip(delta, where):
+            new[j] += d * E
+        new = [_project_cone(b.kind, Z) for b, Z in zip(blocks, new)]
+        if np.linalg.norm(weights * _dual_residual(blocks, new, pphi)) >= np.linalg.norm(res):
+            break
+        Zs = new
+    return Zs
+
+
+def dual_bound(blocks: list[Block], duals: list[Any], phi_hat: NDArray[np.float64], gamma_hat: float,
+                norm_freqs: list[float], ch1: Channel) -> float:
+    """A valid lower bound on (14) from any multipliers of the sampled relaxation (weak duality).
+
+    With ``Z_j`` the multipliers, in their (self-dual) cones or free for the
+    equalities, ``L(t, phi) = t - sum_j <Z_j, S_j(t, phi)>`` is an affine minorant of
+    ``t`` on the feasible set of (14) (each term is >= 0 there, or = 0):
+    ``p* >= l0 + l_t t* + l_phi . phi*``. The optimum ``(t*, phi*)`` satisfies
+    ``0 <= t* <= gamma_hat`` and ``||T1(j w_k; phi*) - T1(j w_k; phi_hat)||_F <= 2 sqrt(r) gamma_hat``
+    at every sampled frequency, which bounds ``||phi* - phi_hat||`` through the
+    smallest singular value of the sampled map; the residual ``l_phi`` is charged
+    against that radius.
+    """
+    pphi = phi_hat.size
+    if any(Z is None for Z in duals):
+        return -np.inf
+    radius = 0.0
+    if pphi:
+        rows = []
+        for w in norm_freqs:
+            _, Mt = ch1.response(w)
+            flat = Mt.reshape(pphi, -1)
+            rows.extend([flat.real.T] if w == 0.0 or np.isinf(w) else [flat.real.T, flat.imag.T])
+        if not rows:
+            return -np.inf
+        s = np.linalg.svd(np.vstack(rows), compute_uv=False)
+        if s.size < pphi or s[-1] <= 1e-12 * max(s[0], 1e-300):
+            return -np.inf  # the sampled map does not pin down phi: no finite radius
+        r = min(ch1.C.shape[0], ch1.B0.shape[1])
+        radius = 2.0 * gamma_hat * np.sqrt(r * len(norm_freqs)) / s[-1]
+    weights = np.r_[gamma_hat, np.full(pphi, max(radius, 1.0))]
+    Zs = _refine_duals(blocks, duals, pphi, weights)
+    # An equality may be off by its allowance at the optimum: |<Z, S>| <= allowance * |Z|_1.
+    l0 = -sum(float(np.sum(Z * b.S0)) + b.allowance * float(np.abs(Z).sum()) for b, Z in zip(blocks, Zs))
+    res = _dual_residual(blocks, Zs, pphi)
+    lt, lphi = float(res[0]), res[1:]
+    return float(l0 + min(0.0, lt * gamma_hat) + lphi @ phi_hat - np.linalg.norm(lphi) * radius)
+
+
+def model_matching_bound(problem: AdmittanceProblem, F: Matrix, freqs: list[float]) -> float:
+    """``max_w ||(I - P_H1(jw)) G1(jw)||_2``: exact optimum of the relaxation with V(jw) unstructured."""
+    P, Dm = problem.plant, problem.desired
+    n, m, q2 = P.n, P.m, P.q2
+    ws = np.array([w for w in freqs if np.isfinite(w)], dtype=float)
+    if ws.size == 0:
+        return 0.0
+    Af, Cf = P.A + P.B3 @ F, P.C1 + P.D13 @ F
+    s = 1j * ws[:, None, None] * np.eye(n)
+    X = np.linalg.solve(s - Af, np.broadcast_to(np.hstack([P.B2, P.B3]).astype(complex), (ws.size, n, q2 + m)))
+    Xd = np.linalg.solve(s - Dm.Ad, np.broadcast_to(Dm.Bd.astype(complex), (ws.size, n, q2)))
+    G1 = Cf @ X[:, :, :q2] - P.C1 @ Xd
+    H1 = Cf @ X[:, :, q2:] + P.D13
+    U = np.linalg.svd(H1, full_matrices=False)[0][:, :, :m]
+    R = G1 - U @ (np.conj(np.swapaxes(U, 1, 2)) @ G1)
+    return float(np.linalg.svd(R, compute_uv=False)[:, 0].max())
+
+
+#: A sampled constraint whose computed value at the returned (exactly feasible) gains is outside its cone by
+#: more than this, relative to the size of its terms, is rounding noise (e.g. ``T + T^H`` near DC, where it
+#: vanishes to second order and the terms cancel) and is left out of the relaxation.
+NOISY_BLOCK = 1e-6
+#: Every constraint kept in the certificate's relaxation is loosened by at least this, relative to its terms.
+BLOCK_SLACK = 1e-10
+
+
+def rounding_safe(blocks: list[Block], t_hat: float, phi_hat: NDArray[np.float64]) -> list[Block]:
+    """The certificate's constraints, made valid in floating point.
+
+    Each block is a constraint that the optimum of (14) satisfies *in exact
+    arithmetic*; its computed coefficients carry rounding errors, which near a
+    structural zero of ``T_z2w2 + T_z2w2^H`` (DC) can be as large as the block
+    itself. The returned gains ``(t_hat, phi_hat)`` are exactly feasible (exact
+    norm and passivity tests), so the computed slack there measures that error:
+    blocks that fail by more than ``NOISY_BLOCK`` of their size are dropped, and
+    every other block is loosened by twice its measured violation (at least
+    ``BLOCK_SLACK`` of its size). Equalities become two-sided inequalities of
+    that width (charged in :func:`dual_bound`). Dropping or loosening
+    constraints only lowers the relaxation's value, so the bound stays valid.
+    """
+    out = []
+    for b in blocks:
+        S = b.S0 + t_hat * b.St + np.tensordot(phi_hat, b.Sphi, 1)
+        mag = float(np.abs(b.S0).max(initial=0.0) + abs(t_hat) * np.abs(b.St).max(initial=0.0)
+                    + np.abs(phi_hat) @ np.abs(b.Sphi).reshape(phi_hat.size, -1).max(axis=1, initial=0.0))
+        if mag == 0.0:
+            continue
+        if b.kind == "eq":
+            err = float(np.abs(S).max(initial=0.0))
+            if err > NOISY_BLOCK * mag:
+                continue
+            # Kept as an equality (a thin two-sided slab is hard for interior-point solvers); its error
+            # allowance is charged in the dual bound instead.
+            out.append(Block(b.S0, b.St, b.Sphi, "eq", b.tag, max(2.0 * err, BLOCK_SLACK * mag)))
+            continue
+        slack = cone_slack(b.kind, S)
+        if slack < -NOISY_BLOCK * mag:
+            continue
+        d = max(-2.0 * slack, BLOCK_SLACK * mag)
+        if b.kind == "psd":
+            S0 = b.S0 + d * np.eye(b.S0.shape[0])
+        elif b.kind == "soc":
+            S0 = b.S0 + d * np.eye(b.S0.size)[0]
+        else:
+            S0 = b.S0 + d
+        out.append(Block(S0, b.St, b.Sphi, b.kind, b.tag))
+    return out
+
+
+@dataclass(frozen=True)
+class LowerBound:
+    """A certified lower bound on the optimal value of (14) and the relaxation that gave it."""
+
+    value: float
+    source: str
+
+
+def certify(problem: AdmittanceProblem, F: Matrix, ch1: Channel, ch2: Channel,
+            phi_hat: NDArray[np.float64], ev: Evaluation, extra_norm: Sequence[float],
+            extra_pass: Sequence[float]) -> LowerBound:
+    """Certified lower bound on (14) and its source."""
+    grid = frequency_grid(ch1, ch2, 160)
+    gamma_hat = ev.hinf
+    pch = passivity_channel(ch2)
+    l2 = hermitian_min_curve(pch, phi_hat)
+    g1 = gain_curve(ch1, phi_hat)
+    peaks = local_extrema(g1, grid, True, lambda v: v >= (1 - 1e-2) * gamma_hat)
+    # Cross-check of the exact norm: no sampled gain may exceed it.
+    wk = np.array([*grid, *peaks])
+    gk = g1(wk)
+    if gk.max() > gamma_hat * (1 + 1e-7):
+        k = int(np.argmax(gk))
+        raise VerificationError(
+            f"hinf_norm returned {gamma_hat:.12g} for T_z1w2 but sigma_max(T_z1w2(jw)) = {gk[k]:.12g} at "
+            f"w = {wk[k]:.6g} rad/s: the exact norm missed the peak, so the design cannot be certified")
+    scale2 = float(np.abs(l2(grid[::8])).max()) or 1.0
+    valleys = local_extrema(l2, grid, False, lambda v: v <= 1e-3 * scale2)
+    coarse = list(np.logspace(np.log10(grid[0]), np.log10(grid[-1]), 12))
+    # Neighbours of each active frequency make the relaxation insensitive to where exactly the
+    # returned gains touch their constraints (flat extrema move with the gains).
+    halo = [w * f for w in (*peaks, *valleys) for f in (1 - 1e-2, 1 - 1e-3, 1 + 1e-3, 1 + 1e-2)]
+    norm_freqs = distinct([0.0, np.inf, *peaks, *coarse, *extra_norm, ev.peak,
+                            *[w * f for w in peaks for f in (1 - 1e-2, 1 - 1e-3, 1 + 1e-3, 1 + 1e-2)]])
+    pass_freqs = [w for w in distinct([0.0, *valleys, *coarse[::2], *extra_pass, ev.passivity.frequency, *halo])
+                  if np.isfinite(w)]
+
+    lb_mm = model_matching_bound(problem, F, norm_freqs + list(grid))
+    if lb_mm >= gamma_hat * (1 - 1e-10):
+        return LowerBound(lb_mm, "model matching")  # already tight to rounding: the sampled relaxation cannot improve it
+    blocks = [norm_block(ch1, w) for w in norm_freqs]
+    # On a split channel, omega = 0 duplicates the exact DC block (identical rows upset the solver).
+    pblocks = ([passivity_block(pch, w, 0.0) for w in pass_freqs if w > 0 or not isinstance(pch, SplitChannel)]
+               + asymptotic_blocks(ch2, 0.0) + dc_blocks(ch2))
+    blocks = rounding_safe(blocks + prepare_passivity(pblocks).kept, gamma_hat, phi_hat)
+    sol = solve_sampled(blocks, phi_hat.size)
+    lb_dual = -np.inf
+    if sol.status in OK:
+        lb_dual = dual_bound(blocks, sol.duals, phi_hat, gamma_hat, norm_freqs, ch1)
+    if lb_dual > lb_mm:
+        return LowerBound(lb_dual, "sampled relaxation (dual)")
+    return LowerBound(lb_mm, "model matching")

@@ -1,0 +1,286 @@
+"""The entry point :func:`feedforward_design` and its result :class:`FeedforwardDesign`.
+
+Validates the input, splits a decoupled problem into blocks
+(:mod:`admittance.decomposition`), lifts and whitens the channels, picks the
+method (``"auto"``: by the reduced lifted order), runs the driver
+(:mod:`~admittance.feedforward.drivers`) and certifies the answer
+(:mod:`~admittance.feedforward.certificate`).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import TYPE_CHECKING, Literal
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from .._lti import SS
+from ..closedloop import nominal_maps
+from ..exceptions import AssumptionError, InfeasibleError, InvalidInputError, VerificationError
+from ..problem import AdmittanceProblem, as_matrix
+from .certificate import CERTIFICATE_TOL, certify
+from .channels import kyp_channel, lift, whitening
+from .drivers import DriverResult, design_cutting_plane, design_kyp
+from .restoration import evaluate
+
+if TYPE_CHECKING:
+    from ..decomposition import Split
+
+__all__ = ["METHODS", "AUTO_KYP_MAX_STATES", "FeedforwardDesign", "feedforward_design"]
+
+Matrix = NDArray[np.float64]
+
+
+#: Accepted values of ``method``.
+METHODS = ("kyp", "cutting-plane", "auto")
+
+
+#: Largest reduced order (sum over both channels) that ``method="auto"`` gives to the KYP program.
+AUTO_KYP_MAX_STATES = 40
+
+
+@dataclass(frozen=True)
+class FeedforwardDesign:
+    """The feed-forward design (14) and its certificate.
+
+    Attributes
+    ----------
+    Fd : (m, n) array
+        Feed-forward gain on the desired state ``x_d``.
+    Fw2 : (m, q2) array
+        Feed-forward gain on the interaction force ``w2``.
+    hinf_z1w2 : float
+        Exact ``||T_z1w2||_inf`` of the closed loop (15) with these gains.
+    peak_frequency : float
+        Frequency (rad/s) where the norm is attained (``inf`` for the feed-through).
+    lower_bound : float
+        Certified lower bound on the optimal value of (14).
+    lower_bound_source : str
+        Which relaxation gave ``lower_bound`` (``"model matching"`` or
+        ``"sampled relaxation (dual)"``).
+    passive : bool
+        Verdict of the exact positive-real test of ``T_z2w2`` (always true).
+    passivity_margin : float
+        ``min_omega lambda_min(T_z2w2 + T_z2w2^H)`` from the exact test (zero
+        for a strictly proper admittance, which vanishes at infinity).
+    passivity_frequency : float
+        Frequency of that minimum.
+    solver : str
+        The solver and formulation, e.g. ``"clarabel (KYP LMI)"``.
+    method : str
+        ``"kyp"`` or ``"cutting-plane"`` (the resolved method for ``"auto"``).
+    solver_objective : float
+        The solver's optimal value (for comparison only; ``hinf_z1w2`` is exact).
+    tightened : bool
+        Whether passivity had to be restored after the first solve.
+    note : str
+        What was done to restore passivity, or ``""``.
+    iterations : int
+        Number of convex programs solved.
+    """
+
+    Fd: Matrix
+    Fw2: Matrix
+    hinf_z1w2: float
+    peak_frequency: float
+    lower_bound: float
+    lower_bound_source: str
+    passive: bool
+    passivity_margin: float
+    passivity_frequency: float
+    solver: str
+    method: str
+    solver_objective: float
+    tightened: bool
+    note: str
+    iterations: int
+
+    def __post_init__(self) -> None:
+        for name in ("Fd", "Fw2"):
+            arr = np.array(getattr(self, name), dtype=float)
+            arr.setflags(write=False)
+            object.__setattr__(self, name, arr)
+
+    @property
+    def gap(self) -> float:
+        """Relative certificate gap ``(hinf_z1w2 - lower_bound) / hinf_z1w2``."""
+        return float((self.hinf_z1w2 - self.lower_bound) / max(self.hinf_z1w2, np.finfo(float).tiny))
+
+    def maps(self, problem: AdmittanceProblem, F: ArrayLike) -> tuple[SS, SS]:
+        """``(T_z1w2, T_z2w2)`` of (15) with these gains (see :func:`~admittance.closedloop.nominal_maps`)."""
+        return nominal_maps(problem, F, self.Fd, self.Fw2)
+
+
+def _validate(problem: AdmittanceProblem, F: ArrayLike, method: str) -> Matrix:
+    if not isinstance(problem, AdmittanceProblem):
+        raise InvalidInputError(f"problem must be an AdmittanceProblem; found {type(problem).__name__}")
+    if method not in METHODS:
+        raise InvalidInputError(f"method must be one of {', '.join(map(repr, METHODS))}; found {method!r}")
+    P, Dm = problem.plant, problem.desired
+    F = as_matrix("F", F, (P.m, P.n))
+    ev = np.linalg.eigvals(P.A + P.B3 @ F)
+    if ev.real.max() >= -1e-10 * max(1.0, float(np.abs(ev).max())):
+        raise InvalidInputError(
+            f"F must stabilize A + B3 F; its eigenvalue {ev[np.argmax(ev.real)]:.6g} is not in the open "
+            "left half-plane. Pass the state-feedback gain of h2_design(problem).F")
+    evd = np.linalg.eigvals(Dm.Ad)
+    if evd.real.max() >= -1e-10 * max(1.0, float(np.abs(evd).max())):
+        raise AssumptionError(
+            f"Assumption 2 fails: Ad is not Hurwitz (eigenvalue {evd[np.argmax(evd.real)]:.6g}); (14) "
+            "needs a stable desired admittance", "Assumption 2")
+    return F
+
+
+def feedforward_design(
+    problem: AdmittanceProblem,
+    F: ArrayLike,
+    *,
+    method: Literal["kyp", "cutting-plane", "auto"] = "auto",
+    tol: float = 1e-7,
+    max_iter: int = 60,
+    split: bool = True,
+) -> FeedforwardDesign:
+    """Globally optimal feed-forward gains ``(F_d, F_w2)`` of problem (14), certified.
+
+    Parameters
+    ----------
+    problem
+        The design problem.
+    F : (m, n) array
+        Stabilizing state-feedback gain, normally ``h2_design(problem).F`` (13).
+    method
+        ``"kyp"``: one semidefinite program from the dual KYP lemma (exact, for
+        small lifted orders); ``"cutting-plane"``: frequency-sampled programs with
+        exact-test cuts (for large orders); ``"auto"`` (default) picks ``"kyp"``
+        when the reduced lifted order is at most ``AUTO_KYP_MAX_STATES``.
+    tol
+        Relative optimality tolerance of the cutting-plane iteration.
+    max_iter
+        Largest number of cutting-plane iterations.
+    split
+        Solve independent blocks separately when the problem decouples in some
+        orthogonal coordinates (:mod:`admittance.decomposition`; a chain of
+        joints, for example). The assembled gains are verified on the complete
+        loop, and the largest block lower bound certifies them.
+
+    Returns
+    -------
+    FeedforwardDesign
+        Gains, exact ``||T_z1w2||_inf``, certified lower bound, exact passivity verdict.
+
+    Raises
+    ------
+    InvalidInputError
+        ``F`` of the wrong shape or not stabilizing, unknown ``method``.
+    AssumptionError
+        ``Ad`` not Hurwitz (Assumption 2).
+    InfeasibleError
+        No gains make ``T_z2w2`` passive; ``exc.margin`` is the best achievable
+        ``min_w lambda_min(T_z2w2 + T_z2w2^H)``.
+    NumericalError
+        The solver failed and the problem is not provably infeasible.
+    VerificationError
+        The returned gains fail the exact passivity test after restoration, or the
+        certified lower bound exceeds the achieved norm beyond tolerance.
+
+    Examples
+    --------
+    >>> from admittance.examples import paper
+    >>> from admittance.nominal import h2_design
+    >>> p = paper()
+    >>> d = feedforward_design(p, h2_design(p).F)
+    >>> round(d.hinf_z1w2, 6), d.passive, d.gap < 1e-5
+    (3.9998, True, True)
+    """
+    F = _validate(problem, F, method)
+    if split:
+        from ..decomposition import split_feedforward
+
+        parts = split_feedforward(problem, F)
+        if parts is not None:
+            return _design_split(problem, F, parts, method, tol, max_iter)
+    ch1, ch2 = lift(problem, F)
+    M = whitening(ch1, ch2)
+    ch1, ch2 = ch1.reparametrize(M), ch2.reparametrize(M)
+    k1, k2 = kyp_channel(ch1), kyp_channel(ch2)
+    auto = method == "auto"
+    fallback = ""
+    if auto:
+        method = "kyp" if k1.order + k2.order <= AUTO_KYP_MAX_STATES else "cutting-plane"
+    result: DriverResult | None = None
+    if method == "kyp":
+        result = design_kyp(problem, F, k1, k2, ch2, M)
+        solver = "clarabel (KYP LMI)"
+        if auto and not result.ev.passivity.passive:
+            # The KYP optimum sits on the passivity boundary; where the solver's tolerance leaves it
+            # marginally outside (seen near a zero of T_z2w2 at s = 0 in badly scaled coordinates) and
+            # the restoration fails, the cutting-plane method, whose cuts are the exact test's own
+            # violating frequencies, still reaches a certified, exactly passive answer.
+            fallback = (f"the KYP answer was not exactly passive ({result.note}); fell back to the cutting-plane "
+                        "method")
+            method = "cutting-plane"
+    if result is None or method == "cutting-plane":
+        result = design_cutting_plane(problem, F, ch1, ch2, M, tol, max_iter)
+        solver = "clarabel (frequency cutting-plane)"
+    ev, note = result.ev, result.note
+    if fallback:
+        note = f"{fallback}; {note}" if note else fallback
+    if not ev.passivity.passive:
+        raise VerificationError(
+            "the feed-forward gains fail the exact passivity test after restoration (margin "
+            f"{ev.passivity.margin:.3g} at w = {ev.passivity.frequency:.6g} rad/s); {note}")
+    bound = certify(problem, F, ch1, ch2, result.phi, ev, result.norm_frequencies, result.passivity_frequencies)
+    lb, source = bound.value, bound.source
+    if lb > ev.hinf * (1 + CERTIFICATE_TOL) + 1e-300:
+        raise VerificationError(
+            f"certificate inconsistent: lower bound {lb:.12g} ({source}) exceeds the achieved exact "
+            f"norm {ev.hinf:.12g}; the problem is too badly conditioned for a reliable certificate")
+    return FeedforwardDesign(
+        Fd=ev.Fd, Fw2=ev.Fw2, hinf_z1w2=ev.hinf, peak_frequency=ev.peak, lower_bound=float(lb),
+        lower_bound_source=source, passive=bool(ev.passivity.passive),
+        passivity_margin=float(ev.passivity.margin), passivity_frequency=float(ev.passivity.frequency),
+        solver=solver, method=method, solver_objective=float(result.objective), tightened=result.tightened,
+        note=note, iterations=result.iterations)
+
+
+def _design_split(problem: AdmittanceProblem, F: Matrix, parts: Split, method: str, tol: float,
+                  max_iter: int) -> FeedforwardDesign:
+    """(14) block by block (:mod:`admittance.decomposition`), assembled and verified on the whole loop."""
+    designs = []
+    for i, b in enumerate(parts.blocks):
+        try:
+            designs.append(feedforward_design(b.problem, b.F, method=method, tol=tol, max_iter=max_iter,
+                                              split=False))
+        except InfeasibleError as exc:
+            # Compression: if no gains make block i passive, none make the whole admittance passive.
+            exc.args = (f"block {i + 1} of {len(parts.blocks)} of the decoupled problem: {exc.args[0]}",)
+            raise
+    Fd, Fw2 = parts.assemble([(d.Fd, d.Fw2) for d in designs])
+    theta = np.r_[Fd.ravel(order="F"), Fw2.ravel(order="F")]
+    ev = evaluate(problem, F, theta)
+    if not ev.passivity.passive:
+        raise VerificationError(
+            f"the assembled feed-forward gains of {len(designs)} decoupled blocks fail the exact passivity test "
+            f"(margin {ev.passivity.margin:.3g} at w = {ev.passivity.frequency:.6g} rad/s) although every block "
+            "passes it; retry with split=False")
+    best = max(range(len(designs)), key=lambda i: designs[i].lower_bound)
+    lb = designs[best].lower_bound
+    worst = max(d.hinf_z1w2 for d in designs)
+    if lb > ev.hinf * (1 + CERTIFICATE_TOL) or abs(ev.hinf - worst) > 1e-7 * max(worst, 1e-300):
+        raise VerificationError(
+            f"the decoupled blocks do not add up: the assembled ||T_z1w2||_inf is {ev.hinf:.12g}, the largest "
+            f"block norm {worst:.12g} and the largest block lower bound {lb:.12g}; retry with split=False")
+    methods = sorted({d.method for d in designs})
+    notes = [f"{len(designs)} independent blocks in orthogonal coordinates (largest coupling dropped: "
+             f"{parts.coupling:.1e} relative)"]
+    notes += [f"block {i + 1}: {d.note}" for i, d in enumerate(designs) if d.note]
+    return FeedforwardDesign(
+        Fd=ev.Fd, Fw2=ev.Fw2, hinf_z1w2=ev.hinf, peak_frequency=ev.peak, lower_bound=float(lb),
+        lower_bound_source=f"{designs[best].lower_bound_source}, block {best + 1} of {len(designs)}",
+        passive=True, passivity_margin=float(ev.passivity.margin),
+        passivity_frequency=float(ev.passivity.frequency),
+        solver=f"{designs[best].solver}, {len(designs)} decoupled blocks", method="+".join(methods),
+        solver_objective=float(max(d.solver_objective for d in designs)),
+        tightened=any(d.tightened for d in designs), note="; ".join(notes),
+        iterations=sum(d.iterations for d in designs))

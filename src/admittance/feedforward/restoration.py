@@ -1,0 +1,158 @@
+"""Exact evaluation of gains and passivity restoration towards the model-matching anchor.
+
+:func:`evaluate` builds the closed loop (15) with given gains and applies the
+exact norm and passivity tests (:class:`Evaluation`). When the actuators can
+impose the desired dynamics exactly, :func:`model_matching_anchor` gives exactly
+passive gains, and :func:`restore` moves non-passive gains the smallest fraction
+of the way towards them that passes (the passive set is convex).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import TYPE_CHECKING
+
+import numpy as np
+from numpy.typing import NDArray
+
+from ..closedloop import nominal_maps
+from ..problem import AdmittanceProblem
+from .channels import Channel, SplitChannel, frequency_grid, gain_curve, theta_to_gains
+
+if TYPE_CHECKING:
+    from ..analysis import PassivityResult
+
+__all__ = ["OSP_LADDER", "Evaluation", "evaluate", "Anchor", "model_matching_anchor", "Restored", "restore",
+           "admittance_scale", "restored_note", "VANISHING", "vanishing"]
+
+Matrix = NDArray[np.float64]
+
+
+#: Output-strict-passivity indices (relative to ``||T_z2w2||``) tried when passivity must be restored.
+OSP_LADDER = (1e-6, 1e-4, 1e-2)
+
+
+@dataclass
+class Evaluation:
+    """Gains ``theta`` judged on the closed loop (15): exact ``||T_z1w2||_inf`` and exact passivity of ``T_z2w2``."""
+
+    theta: NDArray[np.float64]
+    Fd: Matrix
+    Fw2: Matrix
+    hinf: float
+    peak: float
+    passivity: PassivityResult
+
+
+def evaluate(problem: AdmittanceProblem, F: Matrix, theta: NDArray[np.float64]) -> Evaluation:
+    """The closed loop (15) with the gains ``theta = [vec(Fd); vec(Fw2)]``, measured by the exact tests."""
+    from ..analysis import hinf_norm, passivity  # local: analysis imports nothing from here
+
+    P = problem.plant
+    Fd, Fw2 = theta_to_gains(theta, P.n, P.m, P.q2)
+    T1, T2 = nominal_maps(problem, F, Fd, Fw2)
+    h, wpk = hinf_norm(T1)
+    return Evaluation(theta, Fd, Fw2, float(h), float(wpk), passivity(T2))
+
+
+@dataclass(frozen=True)
+class Anchor:
+    """Exactly passive gains to restore passivity towards: exact model matching, ``x = x_d``."""
+
+    phi: NDArray[np.float64]
+    ev: Evaluation
+
+
+def model_matching_anchor(problem: AdmittanceProblem, F: Matrix, M: Matrix) -> Anchor | None:
+    """The model-matching gains, if the actuators can impose the desired dynamics exactly.
+
+    With ``B3 (F + F_d) = A_d - A`` and ``B3 F_w2 = B_d - B_2`` the tracking error
+    ``e = x - x_d`` of (15) obeys ``e' = (A + B3 F) e``, so ``T_z2w2`` is the desired
+    admittance ``C_d (sI - A_d)^{-1} B_d``: passive with the structural zeros every
+    admittance of the plant has (a mechanical plant with a desired model of the
+    same order always admits it). Returns ``None`` when the equations have no exact
+    solution or the result fails the exact passivity test.
+    """
+    P, Dm = problem.plant, problem.desired
+    if Dm.Ad.shape != P.A.shape:
+        return None
+    rhs = np.hstack([Dm.Ad - P.A, Dm.Bd - P.B2])
+    X = np.linalg.lstsq(P.B3, rhs, rcond=None)[0]
+    if np.linalg.norm(P.B3 @ X - rhs) > 1e-10 * max(np.linalg.norm(rhs), np.linalg.norm(P.B3) * np.linalg.norm(X)):
+        return None
+    Fd, Fw2 = X[:, : P.n] - F, X[:, P.n:]
+    theta = np.r_[Fd.ravel(order="F"), Fw2.ravel(order="F")]
+    phi = np.linalg.lstsq(M, theta, rcond=None)[0]
+    ev = evaluate(problem, F, M @ phi)
+    return Anchor(phi, ev) if ev.passivity.passive else None
+
+
+@dataclass(frozen=True)
+class Restored:
+    """Exactly passive gains ``phi`` found by :func:`restore`, a fraction ``fraction`` of the way to the anchor."""
+
+    ev: Evaluation
+    phi: NDArray[np.float64]
+    fraction: float
+
+
+def restore(problem: AdmittanceProblem, F: Matrix, M: Matrix, phi: NDArray[np.float64], anchor: Anchor
+            ) -> Restored | None:
+    """Exactly passive gains ``(1 - lam) phi + lam phi_anchor`` with (nearly) the smallest ``lam``.
+
+    The passive set is convex and contains the anchor, so the segment enters it
+    and stays; ``||T_z1w2||`` is convex along it, so the cost of restoring is at
+    most ``lam (||T_z1w2(anchor)|| - ||T_z1w2(phi)||)``. ``lam`` is found by a
+    decade search from ``1e-12`` then bisection to 1 % (exact passivity tests only).
+    """
+    from ..analysis import passivity
+
+    P = problem.plant
+
+    def passive(lam: float) -> bool:
+        Fd, Fw2 = theta_to_gains(M @ ((1 - lam) * phi + lam * anchor.phi), P.n, P.m, P.q2)
+        return bool(passivity(nominal_maps(problem, F, Fd, Fw2)[1], indices=False).passive)
+
+    lo, hi = 0.0, None
+    for k in range(-12, 1):
+        lam = 10.0 ** k
+        if passive(lam):
+            hi = lam
+            break
+        lo = lam
+    if hi is None:
+        return None
+    while lo > 0 and hi - lo > 1e-2 * hi:  # lo = 0: the first trial (1e-12) passed, small enough
+        mid = np.sqrt(lo * hi)
+        if passive(mid):
+            hi = mid
+        else:
+            lo = mid
+    new = (1 - hi) * phi + hi * anchor.phi
+    ev = evaluate(problem, F, M @ new)
+    return Restored(ev, new, hi) if ev.passivity.passive else None
+
+
+def admittance_scale(ch2: Channel | SplitChannel, phi: NDArray[np.float64]) -> float:
+    """A size of ``T_z2w2``: the largest sampled gain."""
+    return float(max(gain_curve(ch2, phi)(frequency_grid(ch2, ch2, 24)).max(), np.finfo(float).tiny))
+
+
+def restored_note(lam: float, cost: float) -> str:
+    """The note recording a restoration by the fraction ``lam`` towards the anchor and its ``cost`` in the norm."""
+    return (f"restored by moving a fraction {lam:.3g} of the way to the exactly passive model-matching gains "
+            f"(cost {cost:+.3g} in the norm)")
+
+
+VANISHING = (
+    "the only passive choices make T_z2w2 vanish identically (the feed-forward cancels w2 in z2 "
+    "completely, Q2 = 0 in the KYP certificate), and a numerically zero admittance cannot be certified "
+    "passive by the exact test; this happens when the passivity output Cd is not colocated with the "
+    "interaction input B2 - check Cd")
+
+
+def vanishing(ch2: Channel, phi: NDArray[np.float64]) -> bool:
+    """True if ``T_z2w2`` is zero to the solver's accuracy: its input matrix is tiny next to its parts."""
+    b = ch2.B0 + np.tensordot(phi, ch2.Bt, 1)
+    ref = float(np.linalg.norm(ch2.B0)) + sum(abs(float(f)) * float(np.linalg.norm(B)) for f, B in zip(phi, ch2.Bt))
+    return float(np.linalg.norm(b)) <= 1e-5 * max(ref, np.finfo(float).tiny)
