@@ -25,7 +25,7 @@ def test_design_json_keys_and_values(capsys):
     assert code == 0, err
     obj = json.loads(out)
     assert set(obj["plant"]) == {"A", "B1", "B2", "B3", "C1", "D13", "C3", "D31", "Cd"}
-    assert set(obj["desired"]) == {"Ad", "Bd", "Cd"}
+    assert set(obj["desired"]) == {"Ad", "Bd", "Cd", "C1d"}
     assert {"F", "L", "h2_z1w1"} <= set(obj["nominal"])
     # Section IV printed gains, 4 decimals.
     np.testing.assert_allclose(obj["nominal"]["F"], [[-990.0500, -43.0514]], atol=5e-5, rtol=0)

@@ -68,11 +68,21 @@ def test_non_finite_entry_is_named():
         GeneralizedPlant(**mats)
 
 
-def test_desired_state_dimension_must_match_plant():
+def test_desired_state_dimension_other_than_plant_needs_C1d():
     p = paper()
     d = DesiredAdmittance(Ad=[[-1.0]], Bd=[[1.0]], Cd=[[1.0]])
-    with pytest.raises(InvalidInputError, match=r"Ad has the wrong shape: expected \(2, 2\)"):
+    with pytest.raises(InvalidInputError, match=r"desired model has 1 states and the plant 2.*C1d \(3, 1\)"):
         AdmittanceProblem(plant=p.plant, desired=d)
+    with pytest.raises(InvalidInputError, match=r"C1d has the wrong shape: expected \(3, 1\)"):
+        AdmittanceProblem(plant=p.plant, desired=d, C1d=np.zeros((3, 2)))
+    q = AdmittanceProblem(plant=p.plant, desired=d, C1d=[[0.0], [10.0], [0.0]])
+    assert q.nd == 1 and not q.shared_coordinates
+
+
+def test_default_C1d_and_Cdd_are_the_papers():
+    p = paper()
+    assert p.shared_coordinates
+    assert np.array_equal(p.C1d, p.plant.C1) and np.array_equal(p.Cdd, p.plant.Cd)
 
 
 @pytest.mark.parametrize("gamma", [0.0, -1.0, float("nan"), float("inf"), "best", None])

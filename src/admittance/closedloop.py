@@ -11,7 +11,9 @@ Two constructions, kept independent on purpose so that each can check the other:
 
 Equation (15) as printed checks out: with ``w1 = 0`` and ``x_hat(0) = x(0)``,
 ``u = F x + F_d x_d + F_w2 w2``, which gives the realization below on the
-state ``[x; x_d]``.
+state ``[x; x_d]``. Both constructions use the generalised tracking output
+``z1 = C1 x - C1d x_d + D13 u`` (9') (:mod:`admittance.problem`), so ``x_d`` may
+have its own dimension ``n_d``; the paper's (9) is ``C1d = C1``.
 """
 
 from __future__ import annotations
@@ -35,7 +37,7 @@ def nominal_maps(problem: AdmittanceProblem, F: ArrayLike, Fd: ArrayLike, Fw2: A
         The design problem.
     F : (m, n) array
         State-feedback gain of the nominal controller (13).
-    Fd : (m, n) array
+    Fd : (m, n_d) array
         Feed-forward gain on the desired state ``x_d``.
     Fw2 : (m, q2) array
         Feed-forward gain on the interaction force ``w2``.
@@ -43,16 +45,17 @@ def nominal_maps(problem: AdmittanceProblem, F: ArrayLike, Fd: ArrayLike, Fw2: A
     Returns
     -------
     (T_z1w2, T_z2w2) : tuple of SS
+        On the state ``[x; x_d]``, with ``z1 = (C1 + D13 F) x + (D13 F_d - C1d) x_d + D13 F_w2 w2``.
     """
     P, Dm = problem.plant, problem.desired
-    n, m, q2 = P.n, P.m, P.q2
+    n, m, q2, nd = P.n, P.m, P.q2, problem.nd
     F = as_matrix("F", F, (m, n))
-    Fd = as_matrix("Fd", Fd, (m, n))
+    Fd = as_matrix("Fd", Fd, (m, nd))
     Fw2 = as_matrix("Fw2", Fw2, (m, q2))
-    Acl = np.block([[P.A + P.B3 @ F, P.B3 @ Fd], [np.zeros((n, n)), Dm.Ad]])
+    Acl = np.block([[P.A + P.B3 @ F, P.B3 @ Fd], [np.zeros((nd, n)), Dm.Ad]])
     Bcl = np.vstack([P.B2 + P.B3 @ Fw2, Dm.Bd])
-    C_z1 = np.hstack([P.C1 + P.D13 @ F, -P.C1 + P.D13 @ Fd])
-    C_z2 = np.hstack([P.Cd, np.zeros((q2, n))])
+    C_z1 = np.hstack([P.C1 + P.D13 @ F, -problem.C1d + P.D13 @ Fd])
+    C_z2 = np.hstack([P.Cd, np.zeros((q2, nd))])
     return SS(Acl, Bcl, C_z1, P.D13 @ Fw2), SS(Acl, Bcl, C_z2, np.zeros((q2, q2)))
 
 
@@ -70,10 +73,10 @@ def closed_loop(problem: AdmittanceProblem, controller: SS) -> SS:
     -------
     SS
         The map ``[w1; w2] -> [z1; z2]`` on the state ``[x; x_d; x_k]``, where
-        ``z1 = C1 (x - x_d) + D13 u`` (9) and ``z2 = Cd x`` (10).
+        ``z1 = C1 x - C1d x_d + D13 u`` (9') and ``z2 = Cd x`` (10).
     """
     P, Dm = problem.plant, problem.desired
-    n, m, p, q1, q2 = P.n, P.m, P.p, P.q1, P.q2
+    n, m, p, q1, q2, nd = P.n, P.m, P.p, P.q1, P.q2, problem.nd
     Ak, Bk, Ck, Dk = controller
     nk = Ak.shape[0]
     if Bk.shape != (nk, p + q2) or Ck.shape != (m, nk) or Dk.shape != (m, p + q2):
@@ -86,22 +89,22 @@ def closed_loop(problem: AdmittanceProblem, controller: SS) -> SS:
     Z = np.zeros
     A = np.block(
         [
-            [P.A + P.B3 @ Dky @ P.C3, Z((n, n)), P.B3 @ Ck],
-            [Z((n, n)), Dm.Ad, Z((n, nk))],
-            [Bky @ P.C3, Z((nk, n)), Ak],
+            [P.A + P.B3 @ Dky @ P.C3, Z((n, nd)), P.B3 @ Ck],
+            [Z((nd, n)), Dm.Ad, Z((nd, nk))],
+            [Bky @ P.C3, Z((nk, nd)), Ak],
         ]
     )
     B = np.block(
         [
             [P.B1 + P.B3 @ Dky @ P.D31, P.B2 + P.B3 @ Dkw],
-            [Z((n, q1)), Dm.Bd],
+            [Z((nd, q1)), Dm.Bd],
             [Bky @ P.D31, Bkw],
         ]
     )
     C = np.block(
         [
-            [P.C1 + P.D13 @ Dky @ P.C3, -P.C1, P.D13 @ Ck],
-            [P.Cd, Z((q2, n)), Z((q2, nk))],
+            [P.C1 + P.D13 @ Dky @ P.C3, -problem.C1d, P.D13 @ Ck],
+            [P.Cd, Z((q2, nd)), Z((q2, nk))],
         ]
     )
     D = np.block([[P.D13 @ Dky @ P.D31, P.D13 @ Dkw], [Z((q2, q1)), Z((q2, q2))]])

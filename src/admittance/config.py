@@ -81,7 +81,7 @@ _JOINT_KEYS = {
 }
 _SS_KEYS = {
     "plant": {"model", "A", "B1", "B2", "B3", "C1", "D13", "C3", "D31", "Cd"},
-    "desired": {"Ad", "Bd"},
+    "desired": {"Ad", "Bd", "C1d", "Cdd"},  # C1d, Cdd optional: (9'), (7'); default C1, Cd
     "robust": {"gamma", "gamma_margin"},
     "scenario": _SCENARIO_KEYS,
 }
@@ -260,6 +260,9 @@ def parse_config(text: str, source: str = "<string>") -> DesignConfig:
         else:
             mats = {k: _matrix(f"plant.{k}", get("plant", k)) for k in ("A", "B1", "B2", "B3", "C1", "D13", "C3", "D31", "Cd")}
             mats.update({k: _matrix(f"desired.{k}", get("desired", k)) for k in ("Ad", "Bd")})
+            # Optional (9'), (7'): a desired model in coordinates of its own; default C1d = C1, Cdd = Cd.
+            mats.update({k: _matrix(f"desired.{k}", data["desired"][k])
+                         for k in ("C1d", "Cdd") if k in data.get("desired", {})})
             problem = state_space_problem(**mats, gamma=gamma, description=f"state-space model from {source}")
     except ConfigError:
         raise

@@ -27,10 +27,10 @@ __all__ = ["assemble_controller", "controller_signal_names", "sampled_controller
 
 
 def _gains(problem: AdmittanceProblem, F: ArrayLike, L: ArrayLike, Fd: ArrayLike, Fw2: ArrayLike) -> tuple:
-    """The gains of (11) as checked matrices: ``F`` (m, n), ``L`` (n, p), ``Fd`` (m, n), ``Fw2`` (m, q2)."""
+    """The gains of (11) as checked matrices: ``F`` (m, n), ``L`` (n, p), ``Fd`` (m, n_d), ``Fw2`` (m, q2)."""
     P = problem.plant
     n, m, p, q2 = P.n, P.m, P.p, P.q2
-    return (as_matrix("F", F, (m, n)), as_matrix("L", L, (n, p)), as_matrix("Fd", Fd, (m, n)),
+    return (as_matrix("F", F, (m, n)), as_matrix("L", L, (n, p)), as_matrix("Fd", Fd, (m, problem.nd)),
             as_matrix("Fw2", Fw2, (m, q2)))
 
 
@@ -58,7 +58,7 @@ def assemble_controller(
         State-feedback gain (13).
     L : (n, p) array
         Observer gain (13).
-    Fd : (m, n) array
+    Fd : (m, n_d) array
         Feed-forward gain on ``x_d`` (14).
     Fw2 : (m, q2) array
         Feed-forward gain on ``w2`` (14).
@@ -81,7 +81,7 @@ def assemble_controller(
     ((4, 4), (4, 2), (1, 4))
     """
     P, Dm = problem.plant, problem.desired
-    n, m, p, q2 = P.n, P.m, P.p, P.q2
+    n, m, p, q2, nd = P.n, P.m, P.p, P.q2, problem.nd
     F, L, Fd, Fw2 = _gains(problem, F, L, Fd, Fw2)
     if Q is None:
         Aq, Bq, Cq, Dq = _no_q(problem)
@@ -101,13 +101,13 @@ def assemble_controller(
     # xh' = (A + L C3) xh + B2 w2 - L y + B3 u ; xd' = Ad xd + Bd w2 ; xq' = Aq xq + Bq (C3 xh - y)
     A0 = np.block(
         [
-            [P.A + L @ P.C3, Z((n, n)), Z((n, nq))],
-            [Z((n, n)), Dm.Ad, Z((n, nq))],
-            [Bq @ P.C3, Z((nq, n)), Aq],
+            [P.A + L @ P.C3, Z((n, nd)), Z((n, nq))],
+            [Z((nd, n)), Dm.Ad, Z((nd, nq))],
+            [Bq @ P.C3, Z((nq, nd)), Aq],
         ]
     )
-    B0 = np.block([[-L, P.B2], [Z((n, p)), Dm.Bd], [-Bq, Z((nq, q2))]])
-    Bu = np.vstack([P.B3, Z((n, m)), Z((nq, m))])
+    B0 = np.block([[-L, P.B2], [Z((nd, p)), Dm.Bd], [-Bq, Z((nq, q2))]])
+    Bu = np.vstack([P.B3, Z((nd, m)), Z((nq, m))])
     return SS(A0 + Bu @ Cu, B0 + Bu @ Du, Cu, Du)
 
 
@@ -118,7 +118,7 @@ def controller_signal_names(problem: AdmittanceProblem, nq: int) -> dict[str, li
         "inputs": [f"y[{i}]" for i in range(P.p)] + [f"w2[{i}]" for i in range(P.q2)],
         "outputs": [f"u[{i}]" for i in range(P.m)],
         "states": [f"x_hat[{i}]" for i in range(P.n)]
-        + [f"x_d[{i}]" for i in range(P.n)]
+        + [f"x_d[{i}]" for i in range(problem.nd)]
         + [f"x_q[{i}]" for i in range(nq)],
     }
 
@@ -167,7 +167,7 @@ def sampled_controller(
     from .simulation import discretize  # local: simulation imports this module's users
 
     P, Dm = problem.plant, problem.desired
-    n, m, p, q2 = P.n, P.m, P.p, P.q2
+    n, m, p, q2, nd = P.n, P.m, P.p, P.q2, problem.nd
     F, L, Fd, Fw2 = _gains(problem, F, L, Fd, Fw2)
     # Inputs of the observer model: [w2, u, L f]; u and f are held, w2 interpolated:
     # x[k+1] = Φ x[k] + (Γ0 - Γ1) w2[k] + Γ1 w2[k+1] + ..., so ξ[k+1] = Φ ξ[k] + (Φ Γ1 + Γ0 - Γ1) w2[k] + ...
@@ -179,7 +179,7 @@ def sampled_controller(
     nq = Aq.shape[0]
     Z = np.zeros
     # f = C3 ξ - y + C3 a w2
-    Cf = np.hstack([P.C3, Z((p, n + nq))])
+    Cf = np.hstack([P.C3, Z((p, nd + nq))])
     Df = np.hstack([-np.eye(p), P.C3 @ a])
     # u = F x_hat + Fd x_d + Fw2 w2 + Cq x_q + Dq f, with x_hat = ξ + a w2 and x_d = ξ_d + b w2
     Cu = np.hstack([F, Fd, Cq]) + Dq @ Cf
@@ -187,9 +187,9 @@ def sampled_controller(
     A0 = sla.block_diag(Phi, Phid, Aq)
     B0 = np.vstack([
         np.hstack([Z((n, p)), Phi @ a + G0[:, :q2] - a]),
-        np.hstack([Z((n, p)), Phid @ b + Gd0 - b]),
+        np.hstack([Z((nd, p)), Phid @ b + Gd0 - b]),
         Z((nq, p + q2)),
     ])
-    Bu = np.vstack([G3, Z((n + nq, m))])
-    Bf = np.vstack([GL, Z((n, p)), Bq])
+    Bu = np.vstack([G3, Z((nd + nq, m))])
+    Bf = np.vstack([GL, Z((nd, p)), Bq])
     return SS(A0 + Bu @ Cu + Bf @ Cf, B0 + Bu @ Du + Bf @ Df, Cu, Du)

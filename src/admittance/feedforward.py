@@ -306,34 +306,34 @@ def _lift(problem: AdmittanceProblem, F: Matrix) -> tuple[_Channel, _Channel]:
     ``vec`` stacks columns (Fortran order), as in ``vec(F_d c) = (c^T kron I_m) vec(F_d)``.
     """
     P, Dm = problem.plant, problem.desired
-    n, m, q2, q3 = P.n, P.m, P.q2, P.q3
+    n, m, q2, q3, nd = P.n, P.m, P.q2, P.q3, problem.nd
     Af, Cf = P.A + P.B3 @ F, P.C1 + P.D13 @ F
-    nz = n * m
-    N = 2 * n + q2 * nz
+    nz = nd * m
+    N = n + nd + q2 * nz
     p = nz + m * q2
     A = np.zeros((N, N))
     A[:n, :n] = Af
-    A[n:2 * n, n:2 * n] = Dm.Ad
+    A[n:n + nd, n:n + nd] = Dm.Ad
     C1 = np.zeros((q3, N))
     C1[:, :n] = Cf
-    C1[:, n:2 * n] = -P.C1
+    C1[:, n:n + nd] = -problem.C1d  # (9'): z1 = C1 x - C1d x_d + D13 u
     C2 = np.zeros((q2, N))
     C2[:, :n] = P.Cd
     AdTm = np.kron(Dm.Ad.T, np.eye(m))
     for j in range(q2):
         K = np.kron(Dm.Bd[:, j][None, :], np.eye(m))
-        zj = slice(2 * n + j * nz, 2 * n + (j + 1) * nz)
+        zj = slice(n + nd + j * nz, n + nd + (j + 1) * nz)
         A[:n, zj] = P.B3 @ K
         A[zj, zj] = AdTm
         C1[:, zj] = P.D13 @ K
     B0 = np.zeros((N, q2))
     B0[:n] = P.B2
-    B0[n:2 * n] = Dm.Bd
+    B0[n:n + nd] = Dm.Bd
     Bt = np.zeros((p, N, q2))
     Dt = np.zeros((p, q3, q2))
     for i in range(nz):
         for j in range(q2):
-            Bt[i, 2 * n + j * nz + i, j] = 1.0
+            Bt[i, n + nd + j * nz + i, j] = 1.0
     for r in range(m):
         for j in range(q2):
             i = nz + r + m * j
@@ -1174,7 +1174,7 @@ def _evaluate(problem: AdmittanceProblem, F: Matrix, theta: NDArray[np.float64])
     from .analysis import hinf_norm, passivity  # local: analysis imports nothing from here
 
     P = problem.plant
-    Fd, Fw2 = _gains(theta, P.n, P.m, P.q2)
+    Fd, Fw2 = _gains(theta, problem.nd, P.m, P.q2)
     T1, T2 = nominal_maps(problem, F, Fd, Fw2)
     h, wpk = hinf_norm(T1)
     return _Evaluation(theta, Fd, Fw2, float(h), float(wpk), passivity(T2))
@@ -1190,8 +1190,9 @@ def _model_matching_bound(problem: AdmittanceProblem, F: Matrix, freqs: list[flo
     Af, Cf = P.A + P.B3 @ F, P.C1 + P.D13 @ F
     s = 1j * ws[:, None, None] * np.eye(n)
     X = np.linalg.solve(s - Af, np.broadcast_to(np.hstack([P.B2, P.B3]).astype(complex), (ws.size, n, q2 + m)))
-    Xd = np.linalg.solve(s - Dm.Ad, np.broadcast_to(Dm.Bd.astype(complex), (ws.size, n, q2)))
-    G1 = Cf @ X[:, :, :q2] - P.C1 @ Xd
+    sd = 1j * ws[:, None, None] * np.eye(problem.nd)
+    Xd = np.linalg.solve(sd - Dm.Ad, np.broadcast_to(Dm.Bd.astype(complex), (ws.size, problem.nd, q2)))
+    G1 = Cf @ X[:, :, :q2] - problem.C1d @ Xd
     H1 = Cf @ X[:, :, q2:] + P.D13
     U = np.linalg.svd(H1, full_matrices=False)[0][:, :, :m]
     R = G1 - U @ (np.conj(np.swapaxes(U, 1, 2)) @ G1)
@@ -1476,7 +1477,7 @@ def _anchor(problem: AdmittanceProblem, F: Matrix, M: Matrix) -> _Anchor | None:
     solution or the result fails the exact passivity test.
     """
     P, Dm = problem.plant, problem.desired
-    if Dm.Ad.shape != P.A.shape:
+    if Dm.Ad.shape != P.A.shape:  # x_d in coordinates of its own (9'): no x = x_d to match
         return None
     rhs = np.hstack([Dm.Ad - P.A, Dm.Bd - P.B2])
     X = np.linalg.lstsq(P.B3, rhs, rcond=None)[0]
@@ -1503,7 +1504,7 @@ def _restore(problem: AdmittanceProblem, F: Matrix, M: Matrix, phi: NDArray[np.f
     P = problem.plant
 
     def passive(lam: float) -> bool:
-        Fd, Fw2 = _gains(M @ ((1 - lam) * phi + lam * anchor.phi), P.n, P.m, P.q2)
+        Fd, Fw2 = _gains(M @ ((1 - lam) * phi + lam * anchor.phi), problem.nd, P.m, P.q2)
         return bool(passivity(nominal_maps(problem, F, Fd, Fw2)[1], indices=False).passive)
 
     lo, hi = 0.0, None

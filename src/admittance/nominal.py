@@ -108,11 +108,11 @@ def h2_design(problem: AdmittanceProblem) -> NominalDesign:
     L = -filt.K.T
 
     # Verify on the closed loop actually built: plant (6) with w2 = 0 under u = F x_hat.
-    K = assemble_controller(problem, F, L, np.zeros((P.m, P.n)), np.zeros((P.m, P.q2)))
+    K = assemble_controller(problem, F, L, np.zeros((P.m, problem.nd)), np.zeros((P.m, P.q2)))
     G = closed_loop(problem, K)
     T = subsystem(G, slice(0, P.q3), slice(0, P.q1))
     # The desired-model states are driven only by w2: drop them (uncontrollable from w1).
-    keep = np.r_[0 : P.n, 2 * P.n : 3 * P.n]
+    keep = np.r_[0 : P.n, P.n + problem.nd : 2 * P.n + problem.nd]
     T = SS(T.A[np.ix_(keep, keep)], T.B[keep], T.C[:, keep], T.D)
     poles = np.linalg.eigvals(T.A)
     if poles.real.max() >= 0:

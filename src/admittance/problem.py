@@ -15,6 +15,22 @@ with ``w1`` the unknown disturbance and noise, ``w2`` the measured interaction
 force, ``u`` the control input, ``y`` the measurement, ``z1`` the tracking and
 effort output and ``z2`` the output that must be passive with ``w2``.
 
+**Generalisation of (9) and (7).** The paper's ``x_d`` lives in the plant's
+coordinates. Here the desired model may have its own state (``n_d`` states, e.g. a
+Cartesian mass-damper of the tool driven by the wrench, or a desired model
+without the plant's actuator states), so
+
+.. math::
+
+    z_1 = C_1 x - C_{1d} x_d + D_{13} u \\quad (9'), \\qquad y_d = C_{dd} x_d \\quad (7')
+
+with ``C1d`` (``q3 x n_d``) on :class:`AdmittanceProblem` and ``Cdd`` the desired
+model's own output matrix (``DesiredAdmittance.Cd``, also available as
+``DesiredAdmittance.Cdd``). The defaults ``C1d = C1`` and ``Cdd = Cd`` (with
+``n_d = n``) are the paper's (9), (7): every problem written for the paper is
+unchanged. Everything downstream (15), (11), (14), Theorem 2 uses ``C1d`` and
+``Cdd``; nothing assumes ``x`` and ``x_d`` share coordinates.
+
 This module holds the matrices (math names, as in the paper) and the builders
 that make them from physical parameters (descriptive names). Shapes are checked
 once, here, with messages that name the matrix and its expected shape.
@@ -106,7 +122,7 @@ class GeneralizedPlant:
     B3 : (n, m) array
         Input matrix of the control input ``u``.
     C1 : (q3, n) array
-        Tracking-error weight in ``z1 = C1 (x - x_d) + D13 u`` (9).
+        Tracking weight on the plant state in ``z1 = C1 x - C1d x_d + D13 u`` (9').
     D13 : (q3, m) array
         Control-effort weight in ``z1``.
     C3 : (p, n) array
@@ -204,11 +220,15 @@ class DesiredAdmittance:
 
     Parameters
     ----------
-    Ad : (n, n) array
+    Ad : (n_d, n_d) array
         Must be Hurwitz (Assumption 2).
-    Bd : (n, q2) array
-    Cd : (q2, n) array
-        The same output map as the plant's ``Cd``: ``z2 = Cd x`` tracks ``y_d``.
+    Bd : (n_d, q2) array
+        Input matrix of the interaction force.
+    Cd : (q2, n_d) array
+        The desired model's own output map ``y_d = Cd x_d`` (called ``Cdd`` in
+        (7') to tell it from the plant's ``Cd``; the passivity of ``w2 -> y_d``
+        is Assumption 2). It equals the plant's ``Cd`` when ``x_d`` lives in the
+        plant's coordinates, as in the paper.
     """
 
     Ad: Matrix
@@ -225,6 +245,16 @@ class DesiredAdmittance:
         for name, mat in dict(Ad=Ad, Bd=Bd, Cd=Cd).items():
             object.__setattr__(self, name, _freeze(mat))
 
+    @property
+    def nd(self) -> int:
+        """Number of desired-model states ``n_d``."""
+        return self.Ad.shape[0]
+
+    @property
+    def Cdd(self) -> Matrix:
+        """``Cdd = Cd``: the desired model's output matrix of (7')."""
+        return self.Cd
+
     def matrices(self) -> dict[str, Matrix]:
         """The model's matrices by their paper names."""
         return {"Ad": self.Ad, "Bd": self.Bd, "Cd": self.Cd}
@@ -239,12 +269,17 @@ class AdmittanceProblem:
     plant
         The generalized plant (6), (9), (10).
     desired
-        The desired admittance (7); its state has the plant's dimension ``n``
-        because ``z1`` weights ``x - x_d``.
+        The desired admittance (7'), on ``n_d`` states of its own.
     gamma
         H-infinity bound for the robustification controller, or ``"optimal"``.
     description
         Free text shown in reports.
+    metadata
+        Builder-specific data (see the attribute).
+    C1d : (q3, n_d) array, optional
+        Tracking weight on the desired state in ``z1 = C1 x - C1d x_d + D13 u``
+        (9'). Default ``C1``, the paper's ``C1 (x - x_d)``, which needs
+        ``n_d = n``.
     """
 
     plant: GeneralizedPlant
@@ -255,24 +290,27 @@ class AdmittanceProblem:
     """Builder-specific data; the mechanical builders store ``"mechanics"``: the
     joint matrices ``inertia``, ``damping``, ``stiffness`` and their desired
     counterparts, used by the time-domain simulation."""
+    C1d: Matrix | None = None
 
     def __post_init__(self) -> None:
-        n, q2 = self.plant.n, self.plant.q2
-        if self.desired.Ad.shape != (n, n):
+        n, q2, q3 = self.plant.n, self.plant.q2, self.plant.q3
+        nd = self.desired.nd
+        if self.desired.Bd.shape[1] != q2:
             raise InvalidInputError(
-                f"Ad has the wrong shape: expected ({n}, {n}) (the plant's state dimension, since "
-                f"z1 weights x - x_d) but found {self.desired.Ad.shape}"
+                f"Bd has the wrong shape: expected ({nd}, {q2}) (one column per interaction force) but "
+                f"found {self.desired.Bd.shape}"
             )
-        if self.desired.Bd.shape != (n, q2):
-            raise InvalidInputError(
-                f"Bd has the wrong shape: expected ({n}, {q2}) but found {self.desired.Bd.shape}"
-            )
-        scale = max(1.0, float(np.abs(self.plant.Cd).max()))
-        if not np.allclose(self.desired.Cd, self.plant.Cd, rtol=1e-12, atol=1e-12 * scale):
-            raise InvalidInputError(
-                "the desired model's Cd differs from the plant's Cd: z2 = Cd x must track y_d = Cd x_d "
-                "with the same Cd (7), (10)"
-            )
+        if self.C1d is None:
+            if nd != n:
+                raise InvalidInputError(
+                    f"the desired model has {nd} states and the plant {n}: z1 = C1 x - C1d x_d + D13 u (9') "
+                    f"needs the tracking weight C1d ({q3}, {nd}) on x_d; pass C1d (the default C1d = C1 "
+                    "holds only when x_d lives in the plant's coordinates)"
+                )
+            C1d = self.plant.C1
+        else:
+            C1d = as_matrix("C1d", self.C1d, (q3, nd))
+        object.__setattr__(self, "C1d", _freeze(C1d))
         g = self.gamma
         if isinstance(g, str):
             if g != "optimal":
@@ -285,6 +323,32 @@ class AdmittanceProblem:
             if not np.isfinite(gf) or gf <= 0:
                 raise InvalidInputError(f'gamma must be a positive finite number or "optimal"; found {g!r}')
             object.__setattr__(self, "gamma", gf)
+
+    @property
+    def nd(self) -> int:
+        """Number of desired-model states ``n_d``."""
+        return self.desired.nd
+
+    @property
+    def Cdd(self) -> Matrix:
+        """The desired model's output matrix ``Cdd`` of (7')."""
+        return self.desired.Cd
+
+    @property
+    def shared_coordinates(self) -> bool:
+        """Whether ``x_d`` lives in the plant's coordinates exactly as in the paper.
+
+        True when ``n_d = n``, ``C1d = C1`` and ``Cdd = Cd`` (to rounding), so
+        that ``z1 = C1 (x - x_d) + D13 u`` (9) and ``y_d = Cd x_d`` (7) as printed.
+        """
+        P = self.plant
+        if self.nd != P.n:
+            return False
+
+        def same(X: Matrix, Y: Matrix) -> bool:
+            return bool(np.allclose(X, Y, rtol=1e-12, atol=1e-12 * max(1.0, float(np.abs(Y).max(initial=0.0)))))
+
+        return same(self.C1d, P.C1) and same(self.desired.Cd, P.Cd)
 
 
 def _positive(name: str, value: Any) -> float:
@@ -495,8 +559,25 @@ def state_space_problem(
     Bd: ArrayLike,
     gamma: float | str = 11.0,
     description: str = "",
+    C1d: ArrayLike | None = None,
+    Cdd: ArrayLike | None = None,
 ) -> AdmittanceProblem:
     """Problem from raw state-space matrices with the paper's names (6), (7), (9), (10).
+
+    Parameters
+    ----------
+    A, B1, B2, B3, C1, D13, C3, D31, Cd
+        The generalized plant (:class:`GeneralizedPlant`).
+    Ad, Bd
+        The desired model ``x_d' = Ad x_d + Bd w2`` (7), on ``n_d`` states.
+    gamma, description
+        As in :class:`AdmittanceProblem`.
+    C1d : (q3, n_d) array, optional
+        Weight on ``x_d`` in ``z1 = C1 x - C1d x_d + D13 u`` (9'); default ``C1``
+        (needs ``n_d = n``).
+    Cdd : (q2, n_d) array, optional
+        Output of the desired model ``y_d = Cdd x_d`` (7'); default the plant's ``Cd``
+        (needs ``n_d = n``).
 
     Examples
     --------
@@ -507,8 +588,15 @@ def state_space_problem(
     (1, 2, 2)
     """
     plant = GeneralizedPlant(A=A, B1=B1, B2=B2, B3=B3, C1=C1, D13=D13, C3=C3, D31=D31, Cd=Cd)
-    desired = DesiredAdmittance(Ad=Ad, Bd=Bd, Cd=plant.Cd)
-    return AdmittanceProblem(plant=plant, desired=desired, gamma=gamma, description=description)
+    Ad_m = as_matrix("Ad", Ad, (None, None))
+    if Cdd is None:
+        if Ad_m.shape[0] != plant.n:
+            raise InvalidInputError(
+                f"the desired model has {Ad_m.shape[0]} states and the plant {plant.n}: give its output "
+                f"matrix Cdd ({plant.q2}, {Ad_m.shape[0]}) (y_d = Cdd x_d) and the tracking weight C1d")
+        Cdd = plant.Cd
+    desired = DesiredAdmittance(Ad=Ad_m, Bd=Bd, Cd=Cdd)
+    return AdmittanceProblem(plant=plant, desired=desired, gamma=gamma, description=description, C1d=C1d)
 
 
 def _indices(sys: Any, labels: Any, kind: str, group: str) -> list[int]:
@@ -548,6 +636,7 @@ def problem_from_statespace(
     unused: Any = (),
     gamma: float | str = 11.0,
     description: str = "",
+    C1d: ArrayLike | None = None,
 ) -> AdmittanceProblem:
     """Problem from a :class:`control.StateSpace` plant with named input and output groups.
 
@@ -557,9 +646,9 @@ def problem_from_statespace(
         Continuous-time plant ``x' = A x + B [w1; w2; u]``, ``[z1; y; z2] = C x + D [w1; w2; u]``
         with its signals in any order; the groups below pick them by label (or index).
     desired
-        The desired admittance (7) as a system from the interaction forces to ``y_d``
-        (``Ad, Bd, Cd``, no direct term), on the plant's state dimension, with the
-        plant's ``Cd``.
+        The desired admittance (7') as a system from the interaction forces to ``y_d``
+        (``Ad, Bd, Cdd``, no direct term). On the plant's state dimension and with
+        the plant's ``Cd`` unless ``C1d`` is given.
     disturbance, interaction, control
         Input labels of ``w1``, ``w2`` and ``u``.
     performance, measurement, passivity
@@ -569,6 +658,11 @@ def problem_from_statespace(
         must belong to a group: a forgotten signal is an error, not a silent drop.
     gamma, description
         As in :class:`AdmittanceProblem`.
+    C1d : (q3, n_d) array, optional
+        Weight on the desired state in ``z1 = C1 x - C1d x_d + D13 u`` (9'). When
+        given, the desired model may have its own coordinates (any ``n_d``, its own
+        output matrix); by default ``C1d = C1`` and the desired model must share
+        the plant's coordinates.
 
     Raises
     ------
@@ -629,12 +723,14 @@ def problem_from_statespace(
     if Yd.D.size and np.abs(Yd.D).max() > 0:
         raise InvalidInputError("the desired admittance must be strictly proper: y_d = Cd x_d (7)")
     Cd = C[z2]
-    if Yd.C.shape != Cd.shape or not np.allclose(Yd.C, Cd, rtol=1e-12, atol=1e-12 * max(1.0, float(np.abs(Cd).max()))):
+    if C1d is None and (Yd.C.shape != Cd.shape
+                        or not np.allclose(Yd.C, Cd, rtol=1e-12, atol=1e-12 * max(1.0, float(np.abs(Cd).max())))):
         raise InvalidInputError(
-            "the desired admittance's output matrix differs from the plant's passivity rows Cd: "
-            "z2 = Cd x must track y_d = Cd x_d with the same Cd (7), (10)"
+            "the desired admittance's output matrix differs from the plant's passivity rows Cd: with the "
+            "paper's z1 = C1 (x - x_d) + D13 u (9) x_d must live in the plant's coordinates; pass C1d "
+            "(z1 = C1 x - C1d x_d + D13 u) for a desired model in coordinates of its own"
         )
     return state_space_problem(
         A=A, B1=B[:, w1], B2=B[:, w2], B3=B[:, u], C1=C[z1], D13=D[np.ix_(z1, u)], C3=C[y], D31=D[np.ix_(y, w1)],
-        Cd=Cd, Ad=Yd.A, Bd=Yd.B, gamma=gamma, description=description,
+        Cd=Cd, Ad=Yd.A, Bd=Yd.B, gamma=gamma, description=description, C1d=C1d, Cdd=Yd.C,
     )

@@ -603,12 +603,12 @@ def w1_loop(problem: AdmittanceProblem, controller: SS) -> SS:
     the feedback loop.
     """
     P = problem.plant
-    n, q1, q3 = P.n, P.q1, P.q3
+    n, q1, q3, nd = P.n, P.q1, P.q3, problem.nd
     G = closed_loop(problem, controller)
     T = subsystem(G, slice(0, q3), slice(0, q1))
     nk = controller.A.shape[0]
-    # states [x, x_d, x_hat, x_d (controller), x_q]
-    keep = np.r_[0:n, 2 * n : 3 * n, 4 * n : 2 * n + nk]
+    # states [x (n), x_d (nd), x_hat (n), x_d of the controller (nd), x_q]
+    keep = np.r_[0:n, n + nd : 2 * n + nd, 2 * n + 2 * nd : n + nd + nk]
     return SS(T.A[np.ix_(keep, keep)], T.B[keep], T.C[:, keep], T.D)
 
 
@@ -786,7 +786,7 @@ def robust_design(
         )
 
     P = problem.plant
-    zero_ff = (np.zeros((P.m, P.n)), np.zeros((P.m, P.q2)))  # T_z1w1 does not depend on (Fd, Fw2)
+    zero_ff = (np.zeros((P.m, problem.nd)), np.zeros((P.m, P.q2)))  # T_z1w1 does not depend on (Fd, Fw2)
     T = w1_loop(problem, assemble_controller(problem, nominal.F, nominal.L, *zero_ff, Q=Q))
     poles = np.linalg.eigvals(T.A)
     if poles.real.max() >= 0:

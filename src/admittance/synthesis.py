@@ -138,7 +138,7 @@ class Design:
         residuals = {N.control.equation: N.control.residual, N.filter.equation: N.filter.residual, **R.residuals}
         return {
             "plant": {k: _mat(v) for k, v in P.matrices().items()},
-            "desired": {k: _mat(v) for k, v in Dm.matrices().items()},
+            "desired": {**{k: _mat(v) for k, v in Dm.matrices().items()}, "C1d": _mat(self.problem.C1d)},
             "nominal": {
                 "F": _mat(N.F),
                 "L": _mat(N.L),

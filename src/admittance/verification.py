@@ -433,10 +433,10 @@ def check_theorem2(
     ref1, ref2, ref3 = (float(hinf_norm(G)[0]) for G in (T15_z1w2, T15_z2w2, central))
     # (15) lives on [x; x_d]; in the loop it is the subspace x_hat = x, x_d(controller) = x_d, x_q = 0 of
     # the states [x; x_d; x_hat; x_d; x_q] (closed_loop, assemble_controller): the embedding V.
-    n = P.n
-    V = np.zeros((G_q.A.shape[0], 2 * n))
-    V[:n, :n] = V[2 * n:3 * n, :n] = np.eye(n)
-    V[n:2 * n, n:] = V[3 * n:4 * n, n:] = np.eye(n)
+    n, nd = P.n, problem.nd
+    V = np.zeros((G_q.A.shape[0], n + nd))
+    V[:n, :n] = V[n + nd:2 * n + nd, :n] = np.eye(n)
+    V[n:n + nd, n:] = V[2 * n + nd:2 * (n + nd), n:] = np.eye(nd)
     V0 = V[: G_0.A.shape[0]]
     pairs = {}
     def tolerance(ref: float, *maps: SS) -> float:
