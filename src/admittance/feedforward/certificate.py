@@ -174,8 +174,9 @@ def model_matching_bound(problem: AdmittanceProblem, F: Matrix, freqs: list[floa
     Af, Cf = P.A + P.B3 @ F, P.C1 + P.D13 @ F
     s = 1j * ws[:, None, None] * np.eye(n)
     X = np.linalg.solve(s - Af, np.broadcast_to(np.hstack([P.B2, P.B3]).astype(complex), (ws.size, n, q2 + m)))
-    Xd = np.linalg.solve(s - Dm.Ad, np.broadcast_to(Dm.Bd.astype(complex), (ws.size, n, q2)))
-    G1 = Cf @ X[:, :, :q2] - P.C1 @ Xd
+    sd = 1j * ws[:, None, None] * np.eye(problem.nd)
+    Xd = np.linalg.solve(sd - Dm.Ad, np.broadcast_to(Dm.Bd.astype(complex), (ws.size, problem.nd, q2)))
+    G1 = Cf @ X[:, :, :q2] - problem.C1d @ Xd
     H1 = Cf @ X[:, :, q2:] + P.D13
     U = np.linalg.svd(H1, full_matrices=False)[0][:, :, :m]
     R = G1 - U @ (np.conj(np.swapaxes(U, 1, 2)) @ G1)

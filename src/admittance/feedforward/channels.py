@@ -81,34 +81,34 @@ def lift(problem: AdmittanceProblem, F: Matrix) -> tuple[Channel, Channel]:
     ``vec`` stacks columns (Fortran order), as in ``vec(F_d c) = (c^T kron I_m) vec(F_d)``.
     """
     P, Dm = problem.plant, problem.desired
-    n, m, q2, q3 = P.n, P.m, P.q2, P.q3
+    n, m, q2, q3, nd = P.n, P.m, P.q2, P.q3, problem.nd
     Af, Cf = P.A + P.B3 @ F, P.C1 + P.D13 @ F
-    nz = n * m
-    N = 2 * n + q2 * nz
+    nz = nd * m
+    N = n + nd + q2 * nz
     p = nz + m * q2
     A = np.zeros((N, N))
     A[:n, :n] = Af
-    A[n:2 * n, n:2 * n] = Dm.Ad
+    A[n:n + nd, n:n + nd] = Dm.Ad
     C1 = np.zeros((q3, N))
     C1[:, :n] = Cf
-    C1[:, n:2 * n] = -P.C1
+    C1[:, n:n + nd] = -problem.C1d  # (9'): z1 = C1 x - C1d x_d + D13 u
     C2 = np.zeros((q2, N))
     C2[:, :n] = P.Cd
     AdTm = np.kron(Dm.Ad.T, np.eye(m))
     for j in range(q2):
         K = np.kron(Dm.Bd[:, j][None, :], np.eye(m))
-        zj = slice(2 * n + j * nz, 2 * n + (j + 1) * nz)
+        zj = slice(n + nd + j * nz, n + nd + (j + 1) * nz)
         A[:n, zj] = P.B3 @ K
         A[zj, zj] = AdTm
         C1[:, zj] = P.D13 @ K
     B0 = np.zeros((N, q2))
     B0[:n] = P.B2
-    B0[n:2 * n] = Dm.Bd
+    B0[n:n + nd] = Dm.Bd
     Bt = np.zeros((p, N, q2))
     Dt = np.zeros((p, q3, q2))
     for i in range(nz):
         for j in range(q2):
-            Bt[i, 2 * n + j * nz + i, j] = 1.0
+            Bt[i, n + nd + j * nz + i, j] = 1.0
     for r in range(m):
         for j in range(q2):
             i = nz + r + m * j

@@ -49,7 +49,7 @@ def evaluate(problem: AdmittanceProblem, F: Matrix, theta: NDArray[np.float64]) 
     from ..analysis import hinf_norm, passivity  # local: analysis imports nothing from here
 
     P = problem.plant
-    Fd, Fw2 = theta_to_gains(theta, P.n, P.m, P.q2)
+    Fd, Fw2 = theta_to_gains(theta, problem.nd, P.m, P.q2)
     T1, T2 = nominal_maps(problem, F, Fd, Fw2)
     h, wpk = hinf_norm(T1)
     return Evaluation(theta, Fd, Fw2, float(h), float(wpk), passivity(T2))
@@ -74,7 +74,7 @@ def model_matching_anchor(problem: AdmittanceProblem, F: Matrix, M: Matrix) -> A
     solution or the result fails the exact passivity test.
     """
     P, Dm = problem.plant, problem.desired
-    if Dm.Ad.shape != P.A.shape:
+    if Dm.Ad.shape != P.A.shape:  # x_d in coordinates of its own (9'): no x = x_d to match
         return None
     rhs = np.hstack([Dm.Ad - P.A, Dm.Bd - P.B2])
     X = np.linalg.lstsq(P.B3, rhs, rcond=None)[0]
@@ -110,7 +110,7 @@ def restore(problem: AdmittanceProblem, F: Matrix, M: Matrix, phi: NDArray[np.fl
     P = problem.plant
 
     def passive(lam: float) -> bool:
-        Fd, Fw2 = theta_to_gains(M @ ((1 - lam) * phi + lam * anchor.phi), P.n, P.m, P.q2)
+        Fd, Fw2 = theta_to_gains(M @ ((1 - lam) * phi + lam * anchor.phi), problem.nd, P.m, P.q2)
         return bool(passivity(nominal_maps(problem, F, Fd, Fw2)[1], indices=False).passive)
 
     lo, hi = 0.0, None
