@@ -144,30 +144,29 @@ _GAMMA_HELP = 'H-infinity bound of the robustification: a number, or "optimal" (
 
 
 def _gamma(value: Optional[str]) -> float | str | None:
-    from .exceptions import InvalidInputError
+    from .limits import check_gamma
 
-    if value is None:
-        return None
-    if value == "optimal":
+    if value is None or value == "optimal":
         return value
-    try:
-        g = float(value)
-    except ValueError:
-        raise InvalidInputError(f'--gamma must be a positive number or "optimal"; found {value!r}') from None
-    if not (math.isfinite(g) and g > 0):
-        raise InvalidInputError(f'--gamma must be a positive number or "optimal"; found {value!r}')
-    return g
+    return check_gamma(value, "--gamma")
 
 
 def _run_design(cfg: Any, gamma: Optional[str] = None, gamma_margin: Optional[float] = None) -> Any:
-    from .synthesis import design as run_design
     from .exceptions import InvalidInputError
+    from .limits import check_gamma_margin
+    from .synthesis import design as run_design
 
-    margin = cfg.gamma_margin if gamma_margin is None else gamma_margin
-    if not (math.isfinite(margin) and margin >= 0):
-        raise InvalidInputError(f"--gamma-margin must be a number >= 0; found {margin!r}")
     g = _gamma(gamma)
-    return run_design(cfg.problem, gamma=cfg.problem.gamma if g is None else g, gamma_margin=margin)
+    g = cfg.problem.gamma if g is None else g
+    if gamma_margin is not None:
+        check_gamma_margin(gamma_margin, "--gamma-margin")
+        if g != "optimal":
+            raise InvalidInputError(
+                f"--gamma-margin applies only when gamma is \"optimal\" (here gamma = {g:g}); "
+                "drop it, or pass --gamma optimal"
+            )
+    margin = cfg.gamma_margin if gamma_margin is None else gamma_margin
+    return run_design(cfg.problem, gamma=g, gamma_margin=margin)
 
 
 ConfigArg = Annotated[

@@ -19,8 +19,8 @@ A configuration describes one design problem. Two plant models exist:
     velocity = 10.0
     effort = 1.0
     [robust]
-    gamma = 11.0           # a number, or "optimal"
-    gamma_margin = 0.01    # used with "optimal": design at (1 + margin)·gamma_opt
+    gamma = "optimal"      # a number, or "optimal" (the default; the paper's file sets 11)
+    gamma_margin = 0.01    # used with "optimal": design at (1 + margin)·gamma_opt, > 0
     [scenario]             # simulation (admittance simulate); Section IV's values by default
     duration = 20.0        # [s]
     rate = 1000.0          # controller sampling rate [Hz]
@@ -60,6 +60,7 @@ from pathlib import Path
 from typing import Any
 
 from .exceptions import ConfigError, InvalidInputError
+from .limits import check_gamma, check_gamma_margin
 from .problem import AdmittanceProblem, joint_problem, joints_problem, state_space_problem
 from .simulation import Scenario
 
@@ -90,7 +91,7 @@ _MODELS = {"joint": _JOINT_KEYS, "joints": _JOINTS_KEYS, "state-space": _SS_KEYS
 _OPTIONAL = {("plant", "noise"), ("weights", "position"), ("weights", "velocity"), ("weights", "effort"),
              ("robust", "gamma"), ("robust", "gamma_margin")}
 _DEFAULTS = {("plant", "noise"): 0.01, ("weights", "position"): 1000.0, ("weights", "velocity"): 10.0,
-             ("weights", "effort"): 1.0, ("robust", "gamma"): 11.0,
+             ("weights", "effort"): 1.0, ("robust", "gamma"): "optimal",
              ("robust", "gamma_margin"): DEFAULT_GAMMA_MARGIN}
 
 
@@ -207,12 +208,19 @@ def parse_config(text: str, source: str = "<string>") -> DesignConfig:
             raise ConfigError(f'robust.gamma must be a positive number or "optimal"; found {gamma_raw!r}', "robust.gamma")
         gamma: float | str = "optimal"
     else:
-        gamma = _number("robust.gamma", gamma_raw)
-        if gamma <= 0:
-            raise ConfigError(f"robust.gamma must be positive; found {gamma_raw!r}", "robust.gamma")
-    margin = _number("robust.gamma_margin", get("robust", "gamma_margin"))
-    if margin < 0:
-        raise ConfigError(f"robust.gamma_margin must be >= 0; found {margin!r}", "robust.gamma_margin")
+        try:
+            gamma = check_gamma(_number("robust.gamma", gamma_raw), "robust.gamma")
+        except ConfigError:
+            raise
+        except InvalidInputError as exc:
+            raise ConfigError(str(exc), "robust.gamma") from None
+    try:
+        margin = check_gamma_margin(_number("robust.gamma_margin", get("robust", "gamma_margin")),
+                                    "robust.gamma_margin")
+    except ConfigError:
+        raise
+    except InvalidInputError as exc:
+        raise ConfigError(str(exc), "robust.gamma_margin") from None
 
     try:
         if model == "joint":

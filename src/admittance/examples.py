@@ -48,7 +48,7 @@ def paper() -> AdmittanceProblem:
     )
 
 
-def chain(joints: int, *, gamma: float | str = 11.0) -> AdmittanceProblem:
+def chain(joints: int, *, gamma: float | str = "optimal") -> AdmittanceProblem:
     """A serial chain of ``joints`` robot joints, ``2 * joints`` plant states.
 
     ``M q'' + B q' + K q = u + d + tau`` with ``M = m I``, ``B = b I + Lp``,

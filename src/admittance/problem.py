@@ -30,6 +30,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from .exceptions import InvalidInputError
+from .limits import check_entries, check_gamma, check_parameter
 
 __all__ = [
     "GeneralizedPlant",
@@ -151,6 +152,7 @@ class GeneralizedPlant:
             if 0 in mat.shape:
                 raise InvalidInputError(f"{name} is empty (shape {mat.shape}); every channel needs a signal")
         for name, mat in dict(A=A, B1=B1, B2=B2, B3=B3, C1=C1, D13=D13, C3=C3, D31=D31, Cd=Cd).items():
+            check_entries(name, mat)
             object.__setattr__(self, name, _freeze(mat))
 
     @property
@@ -223,6 +225,7 @@ class DesiredAdmittance:
         Bd = as_matrix("Bd", self.Bd, (n, None))
         Cd = as_matrix("Cd", self.Cd, (Bd.shape[1], n))
         for name, mat in dict(Ad=Ad, Bd=Bd, Cd=Cd).items():
+            check_entries(name, mat)
             object.__setattr__(self, name, _freeze(mat))
 
     def matrices(self) -> dict[str, Matrix]:
@@ -249,7 +252,7 @@ class AdmittanceProblem:
 
     plant: GeneralizedPlant
     desired: DesiredAdmittance
-    gamma: float | str = 11.0
+    gamma: float | str = "optimal"
     description: str = ""
     metadata: dict[str, Any] = field(default_factory=dict, compare=False)
     """Builder-specific data; the mechanical builders store ``"mechanics"``: the
@@ -278,13 +281,7 @@ class AdmittanceProblem:
             if g != "optimal":
                 raise InvalidInputError(f'gamma must be a positive number or "optimal"; found {g!r}')
         else:
-            try:
-                gf = float(g)
-            except (TypeError, ValueError):
-                raise InvalidInputError(f'gamma must be a positive number or "optimal"; found {g!r}') from None
-            if not np.isfinite(gf) or gf <= 0:
-                raise InvalidInputError(f'gamma must be a positive finite number or "optimal"; found {g!r}')
-            object.__setattr__(self, "gamma", gf)
+            object.__setattr__(self, "gamma", check_gamma(g))
 
 
 def _positive(name: str, value: Any) -> float:
@@ -314,10 +311,20 @@ def _spd(name: str, value: ArrayLike, k: int | None = None) -> Matrix:
         raise InvalidInputError(f"{name} must be square: found {M.shape}")
     _symmetric(name, M)
     eig = np.linalg.eigvalsh(M)
+    if eig.min() > 0:  # positive: its range first (1e-300 is positive, but out of range)
+        for which, e in (("smallest", eig.min()), ("largest", eig.max())):
+            check_parameter(f"{name} ({which} eigenvalue)" if M.shape[0] > 1 else name, e)
     if eig.min() <= 1e-12 * max(1.0, abs(eig).max()):
         raise InvalidInputError(
             f"{name} must be positive definite; its smallest eigenvalue is {eig.min():.6g}"
         )
+    return M
+
+
+def _bounded(name: str, M: Matrix) -> Matrix:
+    """Damping or stiffness: every entry of magnitude at most :data:`~admittance.limits.PARAMETER_MAX`."""
+    i, j = np.unravel_index(np.argmax(np.abs(M)), M.shape)
+    check_parameter(name if M.size == 1 else f"{name}[{i}, {j}]", M[i, j], small_ok=True)
     return M
 
 
@@ -351,7 +358,7 @@ def joints_problem(
     position_weight: ArrayLike = 1000.0,
     velocity_weight: ArrayLike = 10.0,
     effort_weight: ArrayLike = 1.0,
-    gamma: float | str = 11.0,
+    gamma: float | str = "optimal",
     description: str = "",
 ) -> AdmittanceProblem:
     """Problem for a ``k``-joint robot ``M q'' + B q' + K q = u + d + tau``.
@@ -389,11 +396,12 @@ def joints_problem(
     """
     M = _spd("inertia", inertia)
     k = M.shape[0]
-    Bm = _symmetric("damping", as_matrix("damping", damping, (k, k)))
-    Km = _symmetric("stiffness", as_matrix("stiffness", stiffness, (k, k)))
+    Bm = _bounded("damping", _symmetric("damping", as_matrix("damping", damping, (k, k))))
+    Km = _bounded("stiffness", _symmetric("stiffness", as_matrix("stiffness", stiffness, (k, k))))
     Md = _spd("desired inertia", desired_inertia, k)
-    Bmd = _symmetric("desired damping", as_matrix("desired damping", desired_damping, (k, k)))
-    Kmd = _symmetric("desired stiffness", as_matrix("desired stiffness", desired_stiffness, (k, k)))
+    Bmd = _bounded("desired damping", _symmetric("desired damping", as_matrix("desired damping", desired_damping, (k, k))))
+    Kmd = _bounded("desired stiffness",
+                   _symmetric("desired stiffness", as_matrix("desired stiffness", desired_stiffness, (k, k))))
 
     def per_joint(name: str, value: ArrayLike, positive: bool) -> NDArray[np.float64]:
         arr = np.atleast_1d(np.array(value, dtype=float)) if not isinstance(value, str) else None
@@ -402,7 +410,9 @@ def joints_problem(
         arr = np.broadcast_to(arr, (k,)).copy()
         check = _positive if positive else _finite
         for i, v in enumerate(arr):
-            check(name if k == 1 else f"{name}[{i}]", v)
+            label = name if k == 1 else f"{name}[{i}]"
+            check(label, v)
+            check_parameter(label, v)
         return arr
 
     noise_v = per_joint("noise", noise, True)
@@ -447,7 +457,7 @@ def joint_problem(
     position_weight: float = 1000.0,
     velocity_weight: float = 10.0,
     effort_weight: float = 1.0,
-    gamma: float | str = 11.0,
+    gamma: float | str = "optimal",
     description: str = "",
 ) -> AdmittanceProblem:
     """Problem for one robot joint ``m θ'' + b θ' + k θ = u + d + τ``, ``y = θ + noise·n`` (2), (3).
@@ -493,7 +503,7 @@ def state_space_problem(
     Cd: ArrayLike,
     Ad: ArrayLike,
     Bd: ArrayLike,
-    gamma: float | str = 11.0,
+    gamma: float | str = "optimal",
     description: str = "",
 ) -> AdmittanceProblem:
     """Problem from raw state-space matrices with the paper's names (6), (7), (9), (10).
@@ -546,7 +556,7 @@ def problem_from_statespace(
     measurement: Any,
     passivity: Any,
     unused: Any = (),
-    gamma: float | str = 11.0,
+    gamma: float | str = "optimal",
     description: str = "",
 ) -> AdmittanceProblem:
     """Problem from a :class:`control.StateSpace` plant with named input and output groups.

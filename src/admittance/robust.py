@@ -421,13 +421,9 @@ def _infeasible(gamma: float, reason: str, gamma_opt: float) -> InfeasibleError:
 
 
 def _check_gamma(gamma: float) -> float:
-    try:
-        g = float(gamma)
-    except (TypeError, ValueError):
-        raise InvalidInputError(f'gamma must be a positive number or "optimal"; found {gamma!r}') from None
-    if not (math.isfinite(g) and g > 0):
-        raise InvalidInputError(f'gamma must be a positive finite number or "optimal"; found {gamma!r}')
-    return g
+    from .limits import check_gamma
+
+    return check_gamma(gamma)
 
 
 @dataclass(frozen=True)
@@ -496,25 +492,29 @@ def _verified_riccati(problem: AdmittanceProblem, H: _HamiltonianData, g: float)
     """(17) at a gamma that passed the fast test, by the verified solver."""
     P = problem.plant
     n, q1, q3 = P.n, P.q1, P.q3
+    # The disturbance channel enters as B1/γ with weight -I rather than B1 with -γ² I: the same
+    # equation, but R stays of the data's scale, so a large γ (the H2 limit) is solved as
+    # accurately as a small one (with -γ² I, scipy's pencil is singular to working precision
+    # from γ ≈ 1e6 on the paper's example).
     ctrl = solve_care(
         P.A,
-        np.hstack([P.B1, P.B3]),
+        np.hstack([P.B1 / g, P.B3]),
         P.C1.T @ P.C1,
-        sla.block_diag(-(g**2) * np.eye(q1), P.R1),
+        sla.block_diag(-np.eye(q1), P.R1),
         np.hstack([np.zeros((n, q1)), P.C1.T @ P.D13]),
         equation="(17) control (P1)",
     )
     filt = solve_care(
         P.A.T,
-        np.hstack([P.C1.T, P.C3.T]),
+        np.hstack([P.C1.T / g, P.C3.T]),
         P.B1 @ P.B1.T,
-        sla.block_diag(-(g**2) * np.eye(q3), P.R3),
+        sla.block_diag(-np.eye(q3), P.R3),
         np.hstack([np.zeros((n, q3)), P.B1 @ P.D31.T]),
         equation="(17) filter (P2)",
     )
     rho = float(np.abs(np.linalg.eigvals(ctrl.X @ filt.X)).max())
-    if not rho < g**2:
-        reason = f"the coupling condition fails: ρ(P1 P2) = {rho:.10g} >= γ² = {g**2:.10g}"
+    if not rho < g * g:
+        reason = f"the coupling condition fails: ρ(P1 P2) = {rho:.10g} >= γ² = {g * g:.10g}"
         raise _infeasible(g, reason, _bisect(H, GAMMA_RTOL))
     return HinfRiccati(gamma=g, control=ctrl, filter=filt, rho=rho)
 
@@ -753,12 +753,9 @@ def robust_design(
     from .analysis import hinf_norm  # local: analysis imports nothing from here
 
     g_req = problem.gamma if gamma is None else gamma
-    try:
-        margin = float(gamma_margin)
-    except (TypeError, ValueError):
-        raise InvalidInputError(f"gamma_margin must be a positive number; found {gamma_margin!r}") from None
-    if not (math.isfinite(margin) and margin > 0):
-        raise InvalidInputError(f"gamma_margin must be a positive finite number; found {gamma_margin!r}")
+    from .limits import check_gamma_margin
+
+    margin = check_gamma_margin(gamma_margin)
     H = _HamiltonianData.of(problem.plant)
     g_opt = _bisect(H, GAMMA_RTOL)
     if isinstance(g_req, str):

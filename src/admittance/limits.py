@@ -1,0 +1,189 @@
+"""The accepted range of every number a user gives, each with the reason it is there.
+
+Inside these ranges a design is computed in double precision without overflow
+or underflow; outside them the input is refused with a message that names the
+quantity, the range and why, instead of an ``OverflowError`` or a misleading
+diagnosis (an inertia of ``1e308`` makes ``B3 = M^{-1}`` underflow, which then
+looks like an uncontrollable mode).
+
+* ``gamma`` in ``[GAMMA_MIN, GAMMA_MAX] = [1e-150, 1e150]``: (17) involves
+  ``γ²`` and ``γ^{-2}``, which must be finite, normal doubles (``|log10 γ| <= 154``);
+  ``1e150`` is also the bracket of the bisection for ``gamma_opt``. A large
+  ``γ`` is a valid request: the central controller tends to the H2 one and
+  ``Q`` to zero, and the Riccati equations (17) are solved with ``B1/γ`` so
+  that they stay as accurate as at a small ``γ``.
+* Physical parameters of the mechanical models, in SI units: ``inertia`` (its
+  eigenvalues, for a matrix), ``noise`` and the weights in
+  ``[PARAMETER_MIN, PARAMETER_MAX] = [1e-6, 1e6]``; ``damping`` and
+  ``stiffness`` (entries, plant and desired model) of magnitude at most
+  ``PARAMETER_MAX``, zero and small values included (they only add to ``A``):
+  the plant is built from ``M^{-1} K``, ``M^{-1} B`` and ``M^{-1}`` and the
+  Riccati and Hamiltonian tests decide the imaginary axis relative to the
+  largest eigenvalue (``1e-10``); twelve decades between parameters keep the
+  products of (13), (17) well inside the range of doubles and the time scales
+  of the loop within what those relative tests resolve.
+* Entries of a state-space model: magnitude at most ``ENTRY_MAX = 1e100``, so
+  the products of three matrices formed by (13) and (17) (``C1'C1``,
+  ``P B R^{-1} B' P``) stay finite.
+* Problem size: estimated memory below what the machine has available
+  (:func:`admittance.resources.check_fits`).
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from .exceptions import InvalidInputError
+
+__all__ = [
+    "GAMMA_MIN",
+    "GAMMA_MAX",
+    "PARAMETER_MIN",
+    "PARAMETER_MAX",
+    "ENTRY_MAX",
+    "check_gamma",
+    "check_gamma_margin",
+    "check_parameter",
+    "check_entries",
+]
+
+#: Smallest accepted gamma: ``γ^{-2}`` must be a finite double.
+GAMMA_MIN = 1e-150
+#: Largest accepted gamma: ``γ²`` must be a finite double; also the bisection's bracket.
+GAMMA_MAX = 1e150
+#: Smallest nonzero magnitude of a physical parameter [SI units].
+PARAMETER_MIN = 1e-6
+#: Largest magnitude of a physical parameter [SI units].
+PARAMETER_MAX = 1e6
+#: Largest magnitude of a state-space entry.
+ENTRY_MAX = 1e100
+
+
+def check_gamma(value: Any, name: str = "gamma") -> float:
+    """``value`` as a float in ``[GAMMA_MIN, GAMMA_MAX]``, or a clear :class:`InvalidInputError`.
+
+    Parameters
+    ----------
+    value
+        The requested bound (a number; ``"optimal"`` is handled by the callers).
+    name
+        Its name in the message (``"--gamma"``, ``"robust.gamma"``).
+
+    Returns
+    -------
+    float
+
+    Examples
+    --------
+    >>> check_gamma(1e6)
+    1000000.0
+    """
+    if isinstance(value, bool):
+        raise InvalidInputError(f'{name} must be a positive number or "optimal"; found {value!r}')
+    try:
+        g = float(value)
+    except (TypeError, ValueError, OverflowError):
+        raise InvalidInputError(f'{name} must be a positive number or "optimal"; found {value!r}') from None
+    if not (math.isfinite(g) and g > 0):
+        raise InvalidInputError(f'{name} must be a positive finite number or "optimal"; found {value!r}')
+    if not GAMMA_MIN <= g <= GAMMA_MAX:
+        why = ("beyond it the design is the H2 one to working precision: use 1e150 for that limit"
+               if g > GAMMA_MAX else "no plant in range has gamma_opt that small")
+        raise InvalidInputError(
+            f"{name} = {g:.6g} is outside the accepted range [{GAMMA_MIN:.0e}, {GAMMA_MAX:.0e}] "
+            f"(gamma² and 1/gamma² must be finite doubles; {why})"
+        )
+    return g
+
+
+def check_gamma_margin(value: Any, name: str = "gamma_margin") -> float:
+    """The relative margin above ``gamma_opt`` for ``gamma = "optimal"``: a positive number at most 1e6.
+
+    Zero is refused: at ``gamma_opt`` itself the central controller degenerates
+    (``I - γ^{-2} P2 P1`` or ``P1`` become singular), so some margin is needed.
+
+    Parameters
+    ----------
+    value
+        The margin.
+    name
+        Its name in the message (``"--gamma-margin"``, ``"robust.gamma_margin"``).
+
+    Returns
+    -------
+    float
+
+    Examples
+    --------
+    >>> check_gamma_margin(0.01)
+    0.01
+    """
+    if isinstance(value, bool):
+        raise InvalidInputError(f"{name} must be a positive number; found {value!r}")
+    try:
+        m = float(value)
+    except (TypeError, ValueError, OverflowError):
+        raise InvalidInputError(f"{name} must be a positive number; found {value!r}") from None
+    if not (math.isfinite(m) and 0 < m <= 1e6):
+        raise InvalidInputError(
+            f"{name} must be a positive number (at most 1e6; at gamma_opt itself, margin 0, the central "
+            f"controller degenerates); found {value!r}"
+        )
+    return m
+
+
+def check_parameter(name: str, value: float, *, small_ok: bool = False) -> float:
+    """A physical parameter of magnitude in ``[PARAMETER_MIN, PARAMETER_MAX]``.
+
+    Parameters
+    ----------
+    name
+        Its name in the message.
+    value
+        The value (already checked to be finite, and positive where required).
+    small_ok
+        Accept any magnitude below ``PARAMETER_MAX``, zero included (damping, stiffness).
+
+    Returns
+    -------
+    float
+
+    Examples
+    --------
+    >>> check_parameter("damping", 0.0, small_ok=True)
+    0.0
+    """
+    v = float(value)
+    if small_ok and abs(v) <= PARAMETER_MAX:
+        return v
+    if not PARAMETER_MIN <= abs(v) <= PARAMETER_MAX:
+        raise InvalidInputError(
+            f"{name} = {v:.6g} is outside the accepted range: "
+            + (f"magnitude at most {PARAMETER_MAX:.0e}" if small_ok else f"[{PARAMETER_MIN:.0e}, {PARAMETER_MAX:.0e}]")
+            + " (SI units); rescale the model (units of "
+            "time, angle or torque) or give it as a state-space model"
+        )
+    return v
+
+
+def check_entries(name: str, M: NDArray[np.float64]) -> None:
+    """Refuse a matrix with an entry of magnitude above :data:`ENTRY_MAX`.
+
+    Parameters
+    ----------
+    name
+        The matrix's name in the message.
+    M
+        The matrix (finite).
+    """
+    if M.size and float(np.abs(M).max()) > ENTRY_MAX:
+        i, j = np.unravel_index(np.argmax(np.abs(M)), M.shape)
+        raise InvalidInputError(
+            f"{name}[{i}, {j}] = {M[i, j]:.6g} is outside the accepted range (magnitude at most "
+            f"{ENTRY_MAX:.0e}, so that the products formed by the Riccati equations stay finite); "
+            "rescale the model"
+        )
