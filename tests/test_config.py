@@ -57,7 +57,7 @@ def _replace(old: str, new: str) -> str:
         (_replace("inertia = 1.2", "inertia = -1.2"), "plant.inertia", "plant.inertia must be positive"),
         (_replace("noise = 0.01", "noise = 0"), "plant.noise", "plant.noise must be positive"),
         (_replace("gamma = 11.0", 'gamma = "big"'), "robust.gamma", "robust.gamma must be a positive number or \"optimal\""),
-        (_replace("gamma = 11.0", "gamma = -3"), "robust.gamma", "robust.gamma must be positive"),
+        (_replace("gamma = 11.0", "gamma = -3"), "robust.gamma", "robust.gamma must be a positive"),
         (_replace("gamma = 11.0", "gamma = true"), "robust.gamma", "robust.gamma must be a number"),
         (_replace("position = 1000.0", "position = -1.0"), "weights.position", "weights.position must be positive"),
     ],

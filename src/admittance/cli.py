@@ -9,9 +9,7 @@ from __future__ import annotations
 
 import json
 import math
-import os
 import sys
-import tempfile
 from pathlib import Path
 from typing import Annotated, Any, Optional
 
@@ -48,25 +46,7 @@ def _jsonable(obj: Any) -> Any:
     return obj
 
 
-def write_atomic(path: Path, text: str) -> None:
-    """Write ``text`` to ``path`` through a temporary file and a rename: never a half-written file."""
-    from .exceptions import InvalidInputError
-
-    directory = path.parent if str(path.parent) else Path(".")
-    try:
-        fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", dir=directory)
-    except OSError as exc:
-        raise InvalidInputError(f"cannot write {path}: {exc.strerror}") from None
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8") as fh:
-            fh.write(text)
-        umask = os.umask(0)
-        os.umask(umask)
-        os.chmod(tmp, 0o666 & ~umask)  # mkstemp creates 0600; give the file the usual permissions
-        os.replace(tmp, path)
-    except OSError as exc:
-        Path(tmp).unlink(missing_ok=True)
-        raise InvalidInputError(f"cannot write {path}: {exc.strerror}") from None
+from .output import write_atomic  # noqa: E402  (re-exported: the CLI's atomic writer)
 
 
 def _fmt_matrix(M: Any, digits: int = 4) -> str:
@@ -166,6 +146,12 @@ def _run_design(cfg: Any, gamma: Optional[str] = None, gamma_margin: Optional[fl
                 "drop it, or pass --gamma optimal"
             )
     margin = cfg.gamma_margin if gamma_margin is None else gamma_margin
+    from .resources import check_fits
+
+    est = check_fits(cfg.problem.plant.n, cfg.problem.description or "the design")
+    if est.seconds > 60:
+        sys.stderr.write(f"note: {cfg.problem.plant.n} plant states: the design needs {est.describe()} "
+                         "(estimated for a 2-core machine)\n")
     return run_design(cfg.problem, gamma=g, gamma_margin=margin)
 
 
@@ -206,16 +192,20 @@ def design(
     ] = None,
     json_out: Annotated[bool, typer.Option("--json", help="Print one JSON object on stdout.")] = False,
     save: Annotated[
-        Optional[Path], typer.Option("--save", help="Also write the JSON object to this file (atomically).")
+        Optional[str], typer.Option("--save", help="Also write the JSON object to this file (atomically).",
+                                    show_default=False)
     ] = None,
 ) -> None:
     """Design the controller: assumption checks, H2 gains (13), feed-forward (14), Q (Theorem 1), Theorem 2."""
+    from .output import output_path
+
+    save_path = None if save is None else output_path(save, "--save")
     result = _run_design(_load(config, example), gamma, gamma_margin)
     report = _jsonable(result.to_dict())
     _warn_residuals(report["checks"]["riccati_residuals"])
     text = json.dumps(report, indent=2, allow_nan=False)
-    if save is not None:
-        write_atomic(save, text + "\n")
+    if save_path is not None:
+        write_atomic(save_path, text + "\n")
     if json_out:
         sys.stdout.write(text + "\n")
     else:
@@ -234,23 +224,15 @@ def _warn_residuals(residuals: dict[str, float]) -> None:
             )
 
 
-def _prepare_out(out: Path) -> Path:
+def _prepare_out(out: str) -> Path:
     """Create the output directory, or fail with a clear message before any work is done.
 
     A directory created here is registered so that :func:`main` removes it again (if still empty)
-    when the command fails later: a failed run leaves nothing behind.
+    when the command fails or is interrupted later: a failed run leaves nothing behind.
     """
-    from .exceptions import InvalidInputError
+    from .output import prepare_directory
 
-    try:
-        if not out.exists():
-            _CREATED.append(out)
-        out.mkdir(parents=True, exist_ok=True)
-        probe = tempfile.NamedTemporaryFile(dir=out, prefix=".write-test-", delete=True)
-        probe.close()
-    except OSError as exc:
-        raise InvalidInputError(f"output directory {out} cannot be written: {exc.strerror or exc}") from None
-    return out
+    return prepare_directory(out, _CREATED)
 
 
 def _controllers(problem: Any, result: Any, rate: float) -> dict[str, Any]:
@@ -316,19 +298,9 @@ def _write_csv(sim: Any, out: Path) -> list[Path]:
 
 def _write_outputs(out: Path, writer: Any) -> list[Path]:
     """Run ``writer(tmpdir)`` and move its files into ``out``: no partial set on failure."""
-    import shutil
+    from .output import staged_directory
 
-    tmp = Path(tempfile.mkdtemp(prefix=".admittance-", dir=out))
-    try:
-        files = writer(tmp)
-        final = []
-        for f in files:
-            target = out / f.name
-            os.replace(f, target)
-            final.append(target)
-        return final
-    finally:
-        shutil.rmtree(tmp, ignore_errors=True)
+    return staged_directory(out, writer)
 
 
 def _figures(result: Any, sim: Any, directory: Path) -> list[Path]:
@@ -369,7 +341,7 @@ def simulate(
     duration: Annotated[Optional[float], typer.Option("--duration", help="Simulated time [s] (default 20).", show_default=False)] = None,
     rate: Annotated[Optional[float], typer.Option("--rate", help="Controller sampling rate [Hz] (default 1000).", show_default=False)] = None,
     noise: Annotated[Optional[float], typer.Option("--noise", help="Angle-sensor noise standard deviation [rad].", show_default=False)] = None,
-    out: Annotated[Optional[Path], typer.Option("--out", help="Write CSV time series and figures to this directory.", show_default=False)] = None,
+    out: Annotated[Optional[str], typer.Option("--out", help="Write CSV time series and figures to this directory.", show_default=False)] = None,
     json_out: Annotated[bool, typer.Option("--json", help="Print one JSON object on stdout.")] = False,
 ) -> None:
     """Simulate Section IV: the complementary controller against nominal and classical controllers."""
@@ -379,8 +351,7 @@ def simulate(
     cfg = _load(config, example)
     mechanics(cfg.problem)  # refuse a raw state-space plant before any work
     scenario = _scenario_from(cfg, duration, rate, noise)
-    if out is not None:
-        _prepare_out(out)
+    out_dir = None if out is None else _prepare_out(out)
     result = _run_design(cfg)
     sim, sampled = _simulation(cfg, result, scenario)
     if not sampled["passive"]:
@@ -392,8 +363,8 @@ def simulate(
             f"(margin {sampled['margin']:.3g}); {where}\n"
         )
     written: list[Path] = []
-    if out is not None:
-        written = _write_outputs(out, lambda d: _write_csv(sim, d) + _figures(result, sim, d))
+    if out_dir is not None:
+        written = _write_outputs(out_dir, lambda d: _write_csv(sim, d) + _figures(result, sim, d))
     report = {"controllers": sim.metrics, "scenario": scenario.to_dict(), "sampled_data": sampled,
               "files": [str(p) for p in written]}
     if json_out:
@@ -424,19 +395,19 @@ def simulate(
 def plot(
     config: ConfigArg = None,
     example: ExampleOpt = None,
-    out: Annotated[Path, typer.Option("--out", help="Directory for the figures.")] = Path("out"),
+    out: Annotated[str, typer.Option("--out", help="Directory for the figures.")] = "out",
 ) -> None:
     """Write the figures alone: Fig. 6 (time response), Fig. 7 (Bode) and the passivity plot."""
     from .simulation import mechanics
 
     cfg = _load(config, example)
     mechanics(cfg.problem)
-    _prepare_out(out)
+    out_dir = _prepare_out(out)
     result = _run_design(cfg)
     from .simulation import simulate as run_simulation
 
     sim = run_simulation(cfg.problem, _controllers(cfg.problem, result, cfg.scenario.rate), cfg.scenario)
-    for p in _write_outputs(out, lambda d: _figures(result, sim, d)):
+    for p in _write_outputs(out_dir, lambda d: _figures(result, sim, d)):
         sys.stdout.write(f"wrote {p}\n")
 
 
@@ -444,12 +415,9 @@ _CREATED: list[Path] = []
 
 
 def _remove_created() -> None:
-    for d in reversed(_CREATED):
-        try:
-            d.rmdir()  # only if empty
-        except OSError:
-            pass
-    _CREATED.clear()
+    from .output import remove_created
+
+    remove_created(_CREATED)
 
 
 def _one_line(message: str) -> str:
@@ -460,18 +428,27 @@ def main(argv: list[str] | None = None) -> int:
     """Entry point of the ``admittance`` console script; returns the exit code."""
     from typer.exceptions import TyperException
 
+    from .output import Interrupted, interrupts_as_exceptions
+
     _CREATED.clear()
     try:
-        code = app(args=argv, standalone_mode=False)
+        with interrupts_as_exceptions():
+            code = app(args=argv, standalone_mode=False)
+    except (KeyboardInterrupt, Interrupted) as exc:
+        _remove_created()
+        name = "SIGINT" if isinstance(exc, KeyboardInterrupt) else str(exc)
+        sys.stderr.write(f"error: interrupted ({name}); partial output removed\n")
+        return 130 if isinstance(exc, KeyboardInterrupt) else 128 + exc.signum
     except AdmittanceError as exc:
         _remove_created()
         sys.stderr.write(f"error: {_one_line(exc)}\n")
         return 2
     except typer.Exit as exc:
         return exc.exit_code
-    except typer.Abort:
-        sys.stderr.write("error: aborted\n")
-        return 2
+    except typer.Abort:  # click turns KeyboardInterrupt (SIGINT) into Abort
+        _remove_created()
+        sys.stderr.write("error: interrupted (SIGINT); partial output removed\n")
+        return 130
     except TyperException as exc:  # usage errors: unknown option, bad value, ...
         message = _one_line(exc.format_message())
         if message:  # empty for "no arguments": the help text was already printed

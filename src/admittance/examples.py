@@ -15,6 +15,7 @@ import numpy as np
 
 from .exceptions import InvalidInputError
 from .problem import AdmittanceProblem, joint_problem, joints_problem
+from .resources import check_fits
 
 __all__ = ["paper", "chain", "by_name", "PAPER_JOINT"]
 
@@ -69,6 +70,7 @@ def chain(joints: int, *, gamma: float | str = "optimal") -> AdmittanceProblem:
     if isinstance(joints, bool) or not isinstance(joints, (int, np.integer)) or joints < 1:
         raise InvalidInputError(f"joints must be a positive integer; found {joints!r}")
     n = int(joints)
+    check_fits(2 * n, f"chain:{n}")  # before the k x k matrices are allocated
     Lp = np.zeros((n, n))
     for i in range(n - 1):
         Lp[i, i] += 1.0

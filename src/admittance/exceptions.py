@@ -21,6 +21,7 @@ __all__ = [
     "NumericalError",
     "RiccatiError",
     "VerificationError",
+    "OutputError",
 ]
 
 
@@ -82,3 +83,7 @@ class RiccatiError(NumericalError):
 
 class VerificationError(NumericalError):
     """A synthesis result failed its verification on the closed loop."""
+
+
+class OutputError(AdmittanceError, OSError):
+    """A result could not be written (no space left, permission denied, ...); nothing half-written remains."""

@@ -249,6 +249,9 @@ def design(
     from .robust import robust_design
     from .verification import check_theorem2
 
+    from .resources import check_fits
+
+    check_fits(problem.plant.n, problem.description or "the design")
     timings: dict[str, float] = {}
     t0 = time.perf_counter()
     checks = check_assumptions(problem)
