@@ -197,9 +197,9 @@ def design(
     ] = None,
 ) -> None:
     """Design the controller: assumption checks, H2 gains (13), feed-forward (14), Q (Theorem 1), Theorem 2."""
-    from .output import output_path
+    from .output import check_output_file
 
-    save_path = None if save is None else output_path(save, "--save")
+    save_path = None if save is None else check_output_file(save, "--save")
     result = _run_design(_load(config, example), gamma, gamma_margin)
     report = _jsonable(result.to_dict())
     _warn_residuals(report["checks"]["riccati_residuals"])
@@ -445,7 +445,7 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     except typer.Exit as exc:
         return exc.exit_code
-    except typer.Abort:  # click turns KeyboardInterrupt (SIGINT) into Abort
+    except typer.Abort:  # end of input at a prompt, or SIGINT in older typer versions
         _remove_created()
         sys.stderr.write("error: interrupted (SIGINT); partial output removed\n")
         return 130
@@ -461,6 +461,9 @@ def main(argv: list[str] | None = None) -> int:
         sys.stderr.write("internal error (a bug in admittance; please report it with this traceback):\n")
         traceback.print_exc()
         return 1
+    if code == 130:  # typer returns 130 for a KeyboardInterrupt (SIGINT) in non-standalone mode
+        _remove_created()
+        sys.stderr.write("error: interrupted (SIGINT); partial output removed\n")
     return code if isinstance(code, int) else 0
 
 

@@ -32,7 +32,7 @@ from typing import Callable, Iterator
 
 from .exceptions import InvalidInputError, OutputError
 
-__all__ = ["Interrupted", "write_atomic", "output_path", "prepare_directory", "remove_created",
+__all__ = ["Interrupted", "write_atomic", "check_output_file", "output_path", "prepare_directory", "remove_created",
            "staged_directory", "interrupts_as_exceptions"]
 
 
@@ -77,6 +77,54 @@ def _error(path: Path, exc: OSError) -> OutputError:
     return OutputError(f"cannot write {path}: {exc.strerror or exc}")
 
 
+def _target(given: Path) -> tuple[Path, os.stat_result | None]:
+    """The file a write to ``given`` goes to (symlinks resolved), with its status (``None``: new)."""
+    target = Path(os.path.realpath(given))
+    try:
+        st: os.stat_result | None = os.stat(target)
+    except FileNotFoundError:
+        st = None
+    except OSError as exc:
+        raise _error(given, exc) from None
+    if st is not None and not stat.S_ISREG(st.st_mode):
+        kind = ("a directory" if stat.S_ISDIR(st.st_mode) else "a FIFO" if stat.S_ISFIFO(st.st_mode)
+                else "a device" if stat.S_ISCHR(st.st_mode) or stat.S_ISBLK(st.st_mode)
+                else "a socket" if stat.S_ISSOCK(st.st_mode) else "not a regular file")
+        shown = f"{given} (-> {target})" if target != Path(os.path.abspath(given)) else f"{given}"
+        raise InvalidInputError(
+            f"refusing to write {shown}: it is {kind}, not a regular file; give a new path or a regular file"
+        )
+    if st is None and not target.parent.is_dir():
+        raise OutputError(f"cannot write {given}: no such directory {target.parent}")
+    return target, st
+
+
+def check_output_file(path: str | os.PathLike[str], what: str) -> Path:
+    """Check, before any work, that :func:`write_atomic` can write ``path``; returns it.
+
+    Parameters
+    ----------
+    path
+        As given by the user.
+    what
+        Its name in messages (``"--save"``).
+
+    Returns
+    -------
+    Path
+
+    Raises
+    ------
+    InvalidInputError
+        Empty, or an existing non-regular file.
+    OutputError
+        Its directory does not exist.
+    """
+    given = output_path(path, what)
+    _target(given)
+    return given
+
+
 def write_atomic(path: str | os.PathLike[str], text: str) -> Path:
     """Write ``text`` to ``path`` atomically, through symlinks, keeping an existing file's mode.
 
@@ -109,21 +157,7 @@ def write_atomic(path: str | os.PathLike[str], text: str) -> Path:
     '{}\\n'
     """
     given = output_path(path, "output file")
-    target = Path(os.path.realpath(given))
-    try:
-        st: os.stat_result | None = os.stat(target)
-    except FileNotFoundError:
-        st = None
-    except OSError as exc:
-        raise _error(given, exc) from None
-    if st is not None and not stat.S_ISREG(st.st_mode):
-        kind = ("a directory" if stat.S_ISDIR(st.st_mode) else "a FIFO" if stat.S_ISFIFO(st.st_mode)
-                else "a device" if stat.S_ISCHR(st.st_mode) or stat.S_ISBLK(st.st_mode)
-                else "a socket" if stat.S_ISSOCK(st.st_mode) else "not a regular file")
-        shown = f"{given} (-> {target})" if target != Path(os.path.abspath(given)) else f"{given}"
-        raise InvalidInputError(
-            f"refusing to write {shown}: it is {kind}, not a regular file; give a new path or a regular file"
-        )
+    target, st = _target(given)
     try:
         fd, tmp = tempfile.mkstemp(prefix=f".{target.name}.", dir=target.parent)
     except OSError as exc:

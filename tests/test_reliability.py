@@ -1,0 +1,331 @@
+"""Right answer or clear refusal on every input (issue 12, items 4-12).
+
+Each test names the finding it covers. Through the CLI a refusal is exit code 2 and one ``error:``
+line; never a traceback, never NaN presented as a result, never a file replaced that should have
+been written through, nothing left behind by an interrupted run.
+"""
+
+import errno
+import json
+import math
+import os
+import signal
+import stat
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from admittance import cli
+from admittance.cli import main
+from admittance.config import default_config_text, parse_config
+from admittance.examples import paper
+from admittance.limits import GAMMA_MAX
+from admittance.nominal import h2_design
+from admittance.robust import robust_design
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def run(args, capsys):
+    code = main(args)
+    out, err = capsys.readouterr()
+    return code, out, err
+
+
+def one_error(code, err, pattern):
+    assert code == 2, err
+    lines = err.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("error: "), err
+    assert pattern in lines[0], lines[0]
+
+
+# ----------------------------------------------------------------------------- item 4: extreme values
+
+
+@pytest.mark.parametrize("gamma", [1e6, 1e12, GAMMA_MAX])
+def test_large_gamma_is_the_h2_limit(gamma):
+    """A large gamma is valid: Q -> 0, so T_z1w1 with Q tends to the nominal (H2) loop's norm.
+
+    Before: "Riccati (17) ... assumption fails" at 1e6 (the -gamma^2 I weight made scipy's pencil
+    singular). Reference: the norm without Q, computed by the same exact routine (rtol 1e-6: the
+    difference is O(1/gamma^2)).
+    """
+    p = paper()
+    rd = robust_design(p, h2_design(p), gamma)
+    assert rd.hinf_z1w1 < gamma
+    assert math.isclose(rd.hinf_z1w1, rd.hinf_z1w1_without_q, rel_tol=1e-6)
+    assert max(rd.residuals.values()) < 1e-10
+
+
+def test_large_gamma_cli(capsys):
+    code, out, err = run(["design", "--gamma", "1e6", "--json"], capsys)
+    assert code == 0, err
+    assert json.loads(out)["robust"]["gamma"] == 1e6
+
+
+@pytest.mark.parametrize("args, pattern", [
+    (["--gamma", "1e308"], "--gamma = 1e+308 is outside the accepted range [1e-150, 1e+150]"),
+    (["--gamma", "1e-300"], "--gamma = 1e-300 is outside the accepted range"),
+])
+def test_gamma_outside_range_refused(args, pattern, capsys):
+    """Before: 1e308 ended in an OverflowError traceback."""
+    one_error(*run(["design", *args], capsys)[::2], pattern)
+
+
+@pytest.mark.parametrize("old, new, pattern", [
+    ("inertia = 1.2 ", "inertia = 1e308 ", "inertia = 1e+308 is outside the accepted range"),
+    ("damping = 7.232", "damping = 1e308", "damping = 1e+308 is outside the accepted range"),
+    ("stiffness = 10.0", "stiffness = -1e308", "stiffness = -1e+308 is outside the accepted range"),
+])
+def test_physical_parameter_outside_range_refused(tmp_path, capsys, old, new, pattern):
+    """Before: an inertia of 1e308 was diagnosed "uncontrollable from u; add an actuator"."""
+    text = default_config_text()
+    assert old in text
+    f = tmp_path / "c.toml"
+    f.write_text(text.replace(old, new, 1))
+    code, _, err = run(["design", str(f)], capsys)
+    one_error(code, err, pattern)
+    assert "actuator" not in err
+
+
+def test_state_space_entries_outside_range_refused():
+    from admittance.exceptions import InvalidInputError
+    from admittance.problem import state_space_problem
+
+    p = paper()
+    mats = {**p.plant.matrices(), "Ad": p.desired.Ad, "Bd": p.desired.Bd}
+    mats["C1"] = mats["C1"] * 1e200
+    with pytest.raises(InvalidInputError, match=r"C1\[0, 0\] = 1e\+203 is outside the accepted range"):
+        state_space_problem(**mats)
+
+
+@pytest.mark.parametrize("inertia", [1e-4, 1e6])
+def test_range_edges_design(inertia):
+    """Inside the range the design is made and verified (inertia at the edges of the tested range)."""
+    from admittance import design, joint_problem
+
+    d = design(joint_problem(inertia, 7.232, 10.0, 0.24, 1.4464, 2.0))
+    assert d.admittance_passivity.passive and d.robust.hinf_z1w1 < d.robust.gamma
+
+
+# ----------------------------------------------------------------------------- item 5: size
+
+
+def test_huge_chain_refused_before_allocation(capsys):
+    """Before: chain:100000 ended in a MemoryError traceback (74.5 GiB)."""
+    code, _, err = run(["design", "--example", "chain:100000"], capsys)
+    one_error(code, err, "chain:100000 (200000 plant states) needs about")
+    assert "of memory is available" in err
+
+
+def test_estimate_and_available_memory(monkeypatch):
+    from admittance import resources
+    from admittance.exceptions import InvalidInputError
+
+    small = resources.estimate(4)
+    assert small.memory < 1e9 and small.seconds < 1
+    assert resources.available_memory() > 0
+    monkeypatch.setattr(resources, "available_memory", lambda: 1e9)
+    with pytest.raises(InvalidInputError, match=r"needs about .* GiB .* but only 954 MiB"):
+        resources.check_fits(2000, "chain:1000")
+
+
+def test_long_design_announces_its_estimate(monkeypatch, capsys):
+    """Before: chain:1000 ran on with no output. Now the estimate is printed before the work starts."""
+    from admittance import resources
+
+    monkeypatch.setattr(resources, "SECONDS_PER_STATE3", 100.0)  # pretend the paper's 2 states take 800 s
+
+    def stop(*args, **kwargs):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr("admittance.synthesis.design", stop)
+    code, _, err = run(["design"], capsys)
+    assert "note: 2 plant states: the design needs about" in err and "13.3 min" in err
+    assert code == 130
+
+
+# ----------------------------------------------------------------------------- item 6: --save
+
+
+def test_save_keeps_mode_and_writes_through_symlink(tmp_path, capsys):
+    target = tmp_path / "d.json"
+    target.write_text("old")
+    target.chmod(0o600)
+    link = tmp_path / "link.json"
+    link.symlink_to(target.name)
+    code, _, err = run(["design", "--save", str(link)], capsys)
+    assert code == 0, err
+    assert link.is_symlink() and os.readlink(link) == target.name
+    assert stat.S_IMODE(target.stat().st_mode) == 0o600
+    assert "feedforward" in json.loads(target.read_text())
+    assert [p.name for p in tmp_path.iterdir() if p.name.startswith(".")] == []
+
+
+def test_save_new_file_gets_umask_permissions(tmp_path, capsys):
+    target = tmp_path / "new.json"
+    umask = os.umask(0o022)
+    try:
+        code, _, err = run(["design", "--save", str(target)], capsys)
+    finally:
+        os.umask(umask)
+    assert code == 0, err
+    assert stat.S_IMODE(target.stat().st_mode) == 0o644
+
+
+def test_save_refuses_fifo_device_directory_and_empty(tmp_path, capsys):
+    fifo = tmp_path / "fifo"
+    os.mkfifo(fifo)
+    for target, kind in ((fifo, "a FIFO"), (Path("/dev/null"), "a device"), (tmp_path, "a directory")):
+        code, out, err = run(["design", "--save", str(target)], capsys)
+        one_error(code, err, f"it is {kind}, not a regular file")
+    assert stat.S_ISFIFO(fifo.stat().st_mode)
+    assert stat.S_ISCHR(os.stat("/dev/null").st_mode)
+    one_error(*run(["design", "--save", ""], capsys)[::2], "--save needs a path; found an empty string")
+
+
+def test_save_refused_before_the_design(tmp_path, capsys, monkeypatch):
+    """The target is checked first: a FIFO is refused without spending the design's time."""
+    fifo = tmp_path / "fifo"
+    os.mkfifo(fifo)
+    monkeypatch.setattr("admittance.synthesis.design", lambda *a, **k: pytest.fail("designed first"))
+    one_error(*run(["design", "--save", str(fifo)], capsys)[::2], "it is a FIFO")
+
+
+@pytest.fixture
+def tiny_fs(tmp_path):
+    """A 64 KiB tmpfs (needs root); skipped where it cannot be mounted."""
+    mnt = tmp_path / "tiny"
+    mnt.mkdir()
+    res = subprocess.run(["mount", "-t", "tmpfs", "-o", "size=64k", "tmpfs", str(mnt)], capture_output=True)
+    if res.returncode != 0:
+        pytest.skip(f"cannot mount a tmpfs here: {res.stderr.decode().strip()}")
+    try:
+        yield mnt
+    finally:
+        subprocess.run(["umount", str(mnt)], check=False)
+
+
+def test_save_on_a_full_disk(tiny_fs, capsys):
+    (tiny_fs / "filler").write_bytes(b"x" * (60 * 1024))
+    code, _, err = run(["design", "--save", str(tiny_fs / "d.json")], capsys)
+    one_error(code, err, "No space left on device")
+    assert sorted(p.name for p in tiny_fs.iterdir()) == ["filler"]
+
+
+# ----------------------------------------------------------------------------- item 7: interrupted output
+
+
+def test_simulate_full_disk_is_one_line(tiny_fs, capsys):
+    """Before: a full disk during simulate --out ended in a 56-line traceback."""
+    out = tiny_fs / "run"
+    code, _, err = run(["simulate", "--duration", "12", "--rate", "200", "--out", str(out)], capsys)
+    one_error(code, err, "No space left on device")
+    assert not out.exists()  # created by the run, removed with its partial files
+    assert list(tiny_fs.iterdir()) == []
+
+
+def test_write_error_is_one_line(tmp_path, capsys, monkeypatch):
+    def full(sim, d):
+        (d / "simulation_complementary.csv").write_text("time [s],thet")
+        raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))
+
+    monkeypatch.setattr(cli, "_write_csv", full)
+    out = tmp_path / "run"
+    code, _, err = run(["simulate", "--duration", "12", "--rate", "200", "--out", str(out)], capsys)
+    one_error(code, err, "No space left on device")
+    assert not out.exists()
+
+
+@pytest.mark.parametrize("sig, code", [(signal.SIGTERM, 128 + signal.SIGTERM), (signal.SIGINT, 130)])
+def test_signal_while_writing_cleans_up(tmp_path, capsys, monkeypatch, sig, code):
+    """Before: SIGTERM left a .admittance-* folder with a truncated CSV, SIGINT an empty DIR."""
+    def interrupted(sim, d):
+        (d / "simulation_complementary.csv").write_text("time [s],thet")
+        os.kill(os.getpid(), sig)
+        time.sleep(5)  # the handler raises here
+        pytest.fail("signal not delivered")
+
+    monkeypatch.setattr(cli, "_write_csv", interrupted)
+    out = tmp_path / "run"
+    rc, _, err = run(["simulate", "--duration", "12", "--rate", "200", "--out", str(out)], capsys)
+    assert rc == code, err
+    assert "interrupted" in err and "Traceback" not in err
+    assert not out.exists()
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_sigterm_real_process_removes_created_directory(tmp_path):
+    out = tmp_path / "run"
+    proc = subprocess.Popen([sys.executable, "-m", "admittance", "simulate", "--out", str(out)],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, cwd=tmp_path)
+    deadline = time.time() + 120
+    while not out.exists() and time.time() < deadline and proc.poll() is None:
+        time.sleep(0.05)
+    assert out.exists(), "the run never created its output directory"
+    proc.send_signal(signal.SIGTERM)
+    _, err = proc.communicate(timeout=300)
+    if proc.returncode == 0:
+        pytest.skip("the run finished before the signal arrived")
+    assert proc.returncode == 128 + signal.SIGTERM, err.decode()
+    assert b"Traceback" not in err
+    assert not out.exists()
+
+
+def test_existing_output_directory_is_kept(tmp_path, capsys, monkeypatch):
+    def interrupted(sim, d):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(cli, "_write_csv", interrupted)
+    (tmp_path / "mine.txt").write_text("keep")
+    rc, _, _ = run(["simulate", "--duration", "12", "--rate", "200", "--out", str(tmp_path)], capsys)
+    assert rc == 130
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["mine.txt"]
+
+
+def test_empty_out_refused(capsys):
+    one_error(*run(["simulate", "--out", ""], capsys)[::2], "--out needs a path; found an empty string")
+    one_error(*run(["plot", "--out", ""], capsys)[::2], "--out needs a path; found an empty string")
+
+
+# ----------------------------------------------------------------------------- item 11: options, defaults
+
+
+@pytest.mark.parametrize("margin", ["0", "-0.5", "nan"])
+def test_gamma_margin_one_rule(margin, capsys):
+    one_error(*run(["design", "--gamma", "optimal", "--gamma-margin", margin], capsys)[::2],
+              "--gamma-margin must be a positive number")
+
+
+def test_gamma_margin_without_optimal_refused(capsys):
+    one_error(*run(["design", "--gamma", "11", "--gamma-margin", "0.1"], capsys)[::2],
+              '--gamma-margin applies only when gamma is "optimal"')
+
+
+def test_default_gamma_is_optimal_except_the_paper():
+    from admittance import joint_problem
+    from admittance.examples import chain
+
+    assert joint_problem(1.2, 7.232, 10.0, 0.24, 1.4464, 2.0).gamma == "optimal"
+    assert chain(2).gamma == "optimal"
+    no_gamma = default_config_text().replace("gamma = 11.0", "")
+    assert parse_config(no_gamma).problem.gamma == "optimal"
+    assert parse_config(default_config_text()).problem.gamma == 11.0
+    assert paper().gamma == 11.0
+    shipped = (ROOT / "examples" / "paper.toml").read_text()
+    assert parse_config(shipped).problem.gamma == 11.0
+
+
+def test_default_gamma_designs_a_robot_where_11_fails(capsys, tmp_path):
+    """The unstable joint (stiffness -10) has gamma_opt above 11: the old default refused it."""
+    text = default_config_text().replace("stiffness = 10.0", "stiffness = -10.0").replace("gamma = 11.0", "")
+    f = tmp_path / "u.toml"
+    f.write_text(text)
+    code, out, err = run(["design", str(f), "--json"], capsys)
+    assert code == 0, err
+    r = json.loads(out)["robust"]
+    assert r["gamma_opt"] > 11 and r["hinf_z1w1"] < r["gamma"]
