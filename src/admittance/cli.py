@@ -25,11 +25,23 @@ app = typer.Typer(
     add_completion=False,
     no_args_is_help=True,
     pretty_exceptions_enable=False,
+    rich_markup_mode=None,  # plain help: "[s]", "[Hz]" are units, not markup
 )
 
 
+def _print_version(value: bool) -> None:
+    if value:
+        from . import __version__
+
+        sys.stdout.write(f"admittance {__version__}\n")
+        raise typer.Exit(0)
+
+
 @app.callback()
-def _root() -> None:
+def _root(
+    version: Annotated[bool, typer.Option("--version", help="Print the version and exit.", is_eager=True,
+                                          callback=_print_version)] = False,
+) -> None:
     """Robust admittance control with complementary passivity (Xu, Chen, Tan, Zou)."""
 
 
@@ -235,6 +247,10 @@ def _prepare_out(out: str) -> Path:
     return prepare_directory(out, _CREATED)
 
 
+from .sampled import MAX_RATE  # noqa: E402
+from .simulation import DIVERGENCE_LIMIT  # noqa: E402
+
+
 def _controllers(problem: Any, result: Any, rate: float) -> dict[str, Any]:
     """The four compared controllers, by their report names, as deployed at ``rate`` Hz."""
     from .baselines import force_feedforward_controller, pd_position_controller
@@ -263,14 +279,24 @@ def _simulation(cfg: Any, result: Any, scenario: Any) -> tuple[Any, dict[str, An
     sampled = {
         "rate": scenario.rate,
         "stable": at_rate.stable,
+        "spectral_radius": at_rate.spectral_radius,
         "passive": at_rate.passive,
-        "margin": at_rate.margin,
-        "frequency": at_rate.frequency,
+        # An unstable loop has no passivity margin (its frequency response means nothing): null, not -inf.
+        "margin": at_rate.margin if at_rate.stable else None,
+        "frequency": at_rate.frequency if at_rate.stable else None,
         "lowest_passive_rate": lowest,
         "output": "sample-averaged velocity",
         "controller_discretization": "observer-consistent (admittance.controller.sampled_controller)",
     }
     return sim, sampled
+
+
+def _sampled_verdict(sampled: dict[str, Any]) -> str:
+    """"passive (margin ...)", "NOT passive (margin ...)" or "unstable (spectral radius ...)": one wording."""
+    if not sampled["stable"]:
+        return f"unstable (spectral radius {sampled['spectral_radius']:.4g} >= 1)"
+    verdict = "passive" if sampled["passive"] else "NOT passive"
+    return f"{verdict} (margin {sampled['margin']:.3g})"
 
 
 def _write_csv(sim: Any, out: Path) -> list[Path]:
@@ -280,6 +306,8 @@ def _write_csv(sim: Any, out: Path) -> list[Path]:
     k = sim.q_desired.shape[1]
     j = (lambda i: f"[{i}]") if k > 1 else (lambda i: "")
     for name in sim.q:
+        if name in sim.diverged:  # its series end in nan: not a result to export
+            continue
         cols = ["time [s]"]
         data = [sim.time[:, None]]
         for label, arr in (("theta", sim.q[name]), ("theta_d", sim.q_desired), ("theta_dot", sim.dq[name]),
@@ -354,19 +382,21 @@ def simulate(
     out_dir = None if out is None else _prepare_out(out)
     result = _run_design(cfg)
     sim, sampled = _simulation(cfg, result, scenario)
+    lowest = sampled["lowest_passive_rate"]
+    lowest_text = (f"the lowest stable and passive rate is {lowest:.4g} Hz" if lowest is not None
+                   else f"no rate up to {MAX_RATE:.4g} Hz makes it stable and passive")
     if not sampled["passive"]:
-        lowest = sampled["lowest_passive_rate"]
-        where = (f"the lowest passive rate is {lowest:.4g} Hz" if lowest is not None
-                 else f"no rate up to {1000 * scenario.rate:.4g} Hz makes it passive")
-        sys.stderr.write(
-            f"warning: at {scenario.rate:g} Hz the sampled closed-loop admittance is not passive "
-            f"(margin {sampled['margin']:.3g}); {where}\n"
-        )
+        sys.stderr.write(f"warning: at {scenario.rate:g} Hz the sampled closed-loop admittance is "
+                         f"{_sampled_verdict(sampled)}; {lowest_text}\n")
+    for name, t in sim.diverged.items():
+        sys.stderr.write(f"warning: the loop with controller {name!r} diverged (a joint state beyond "
+                         f"{DIVERGENCE_LIMIT:.0e} at t = {t:.4g} s): no metrics"
+                         + (" and no CSV" if out_dir is not None else "") + " for it\n")
     written: list[Path] = []
     if out_dir is not None:
         written = _write_outputs(out_dir, lambda d: _write_csv(sim, d) + _figures(result, sim, d))
-    report = {"controllers": sim.metrics, "scenario": scenario.to_dict(), "sampled_data": sampled,
-              "files": [str(p) for p in written]}
+    report = {"controllers": sim.metrics, "diverged": sim.diverged, "scenario": scenario.to_dict(),
+              "sampled_data": sampled, "files": [str(p) for p in written]}
     if json_out:
         sys.stdout.write(json.dumps(_jsonable(report), indent=2, allow_nan=False) + "\n")
         return
@@ -375,23 +405,24 @@ def simulate(
     console = _console()
     table = Table(title=f"Simulation: {scenario.duration:g} s at {scenario.rate:g} Hz, disturbance from t = {scenario.onset:g} s")
     table.add_column("controller")
+    from rich.markup import escape
+
     for head in ("RMS θ−θ_d before [rad]", "after [rad]", "RMS θ'−θ_d' before [rad/s]", "after [rad/s]", "peak |u| [N·m]"):
-        table.add_column(head, justify="right")
+        table.add_column(escape(head), justify="right")  # "[rad]" is not markup
     for name, m in sim.metrics.items():
+        if name in sim.diverged:
+            table.add_row(name, f"diverged at t = {sim.diverged[name]:.4g} s", *[""] * 4)
+            continue
         table.add_row(name, *(f"{m[k]:.4g}" for k in ("rms_position_before", "rms_position_after",
                                                       "rms_velocity_before", "rms_velocity_after", "peak_u")))
     console.print(table)
-    verdict = "passive" if sampled["passive"] else "NOT passive"
-    lowest = sampled["lowest_passive_rate"]
-    console.print(
-        f"sampled-data admittance at {scenario.rate:g} Hz: {verdict} (margin {sampled['margin']:.3g}); "
-        + (f"lowest stable and passive rate {lowest:.4g} Hz" if lowest is not None else "no passive rate found")
-    )
+    console.print(f"sampled-data admittance at {scenario.rate:g} Hz: {_sampled_verdict(sampled)}; {lowest_text}",
+                  markup=False)
     for p in written:
         console.print(f"wrote {p}")
 
 
-@app.command()
+@app.command(short_help="Write the figures alone: time response (Fig. 6), Bode (Fig. 7), passivity.")
 def plot(
     config: ConfigArg = None,
     example: ExampleOpt = None,

@@ -40,7 +40,7 @@ from .exceptions import InfeasibleError, InvalidInputError
 from .problem import AdmittanceProblem
 from .simulation import Sampled, discretize
 
-__all__ = ["SampledPassivity", "sampled_admittance", "sampled_passivity", "lowest_passive_rate"]
+__all__ = ["SampledPassivity", "sampled_admittance", "sampled_passivity", "lowest_passive_rate", "MAX_RATE"]
 
 
 @dataclass(frozen=True)
@@ -144,6 +144,10 @@ def sampled_passivity(
     return SampledPassivity(rate, True, rho, bool(res.passive), float(res.margin), phys)
 
 
+#: Highest rate :func:`lowest_passive_rate` tries [Hz] (2^20, about 1 MHz).
+MAX_RATE = 2.0**20
+
+
 def lowest_passive_rate(
     problem: AdmittanceProblem,
     controller: SS | Callable[[float], SS | Sampled],
@@ -155,11 +159,16 @@ def lowest_passive_rate(
 ) -> float:
     """Lowest sampling rate [Hz] at which the sampled closed loop is stable and passive.
 
-    Bisection in ``log(rate)`` between a failing and a passing rate, found by
-    halving from ``start`` (doubling first if ``start`` fails), to relative
-    accuracy ``rtol``. Assumes the property persists at all rates above the
-    returned one, as it does when the continuous-time design is strictly
-    stable and passive; the result is a measured threshold, not a proof of that.
+    One definition, whatever the caller's starting point: the threshold lies
+    between two consecutive powers of two ``2^j`` (failing) and ``2^(j+1)``
+    (passing), found by doubling or halving from the power of two nearest
+    ``start``; that bracket is bisected in ``log(rate)`` until its relative
+    width is at most ``rtol``, and its passing (upper) end is returned. The
+    bracket, hence every probe and the result, depends only on the problem,
+    the controller, ``rtol`` and ``floor``: ``start`` only saves tests.
+    Assumes the property persists at all rates above the returned one, as it
+    does when the continuous-time design is strictly stable and passive; the
+    result is a measured threshold, not a proof of that.
 
     Parameters
     ----------
@@ -169,7 +178,7 @@ def lowest_passive_rate(
         A continuous-time controller (discretized by ``method`` at each rate),
         or a function of the rate returning the controller to use at that rate.
     start
-        First rate tried [Hz].
+        Where the search begins [Hz] (it does not change the result).
     rtol
         Relative accuracy of the threshold.
     floor
@@ -185,25 +194,34 @@ def lowest_passive_rate(
     Raises
     ------
     InfeasibleError
-        If no rate up to ``1000 * start`` passes (the continuous-time margin is
+        If no rate up to :data:`MAX_RATE` passes (the continuous-time margin is
         zero, as for a strictly proper admittance, and sampling leaves it negative).
     """
     def ok(rate: float) -> bool:
         K = controller if isinstance(controller, SS) else controller(rate)
         return sampled_passivity(problem, K, rate, method).passive
 
-    hi = start
-    while not ok(hi):
-        hi *= 2
-        if hi > 1000 * start:
-            raise InfeasibleError(
-                f"the sampled closed loop is not stable and passive at any rate up to {hi / 2:.4g} Hz"
-            )
-    lo = hi / 2
-    while lo > floor and ok(lo):
-        hi, lo = lo, lo / 2
-    if lo <= floor and ok(floor):
-        return floor
+    if not (math.isfinite(start) and start > 0):
+        raise InvalidInputError(f"start must be a positive number of Hz; found {start!r}")
+    hi = min(max(2.0 ** round(math.log2(start)), 2.0 ** math.ceil(math.log2(floor))), MAX_RATE)
+    if ok(hi):
+        while hi / 2 >= floor and ok(hi / 2):
+            hi /= 2
+        lo = hi / 2
+    else:
+        while True:
+            if hi >= MAX_RATE:
+                raise InfeasibleError(
+                    f"the sampled closed loop is not stable and passive at any rate up to {MAX_RATE:.4g} Hz"
+                )
+            hi *= 2
+            if ok(hi):
+                break
+        lo = hi / 2
+    if lo < floor:
+        if ok(floor):
+            return floor
+        lo = floor
     while hi / lo > 1 + rtol:
         mid = math.sqrt(hi * lo)
         if ok(mid):

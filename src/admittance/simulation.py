@@ -39,7 +39,8 @@ from ._lti import SS, hold_matrices
 from .exceptions import InvalidInputError
 from .problem import AdmittanceProblem
 
-__all__ = ["Scenario", "SimulationResult", "Sampled", "simulate", "discretize", "mechanics", "METRIC_KEYS"]
+__all__ = ["Scenario", "SimulationResult", "Sampled", "simulate", "discretize", "mechanics", "METRIC_KEYS",
+           "DIVERGENCE_LIMIT"]
 
 Matrix = NDArray[np.float64]
 
@@ -133,6 +134,18 @@ class Scenario:
                 "(shorten the duration or lower the rate)")
         if round(self.duration * self.rate) < 2:
             raise InvalidInputError("duration * rate must give at least 2 samples")
+        from .limits import PARAMETER_MAX
+
+        if self.noise > PARAMETER_MAX:
+            raise InvalidInputError(
+                f"noise = {self.noise:.6g} rad is outside the accepted range [0, {PARAMETER_MAX:.0e}] "
+                "(a standard deviation beyond it overflows the simulated loop)")
+        last = (round(self.duration * self.rate) - 1) / self.rate  # time of the last sample
+        if not 0 < self.onset <= last:
+            raise InvalidInputError(
+                f"onset = {self.onset:g} s is outside the run: the metrics compare the errors before and "
+                f"after the disturbance's onset, so it must lie in (0, {last:g}] s (the last sample of "
+                f"duration = {self.duration:g} s); lengthen the duration or move the onset")
 
     def force(self, t: NDArray[np.float64]) -> NDArray[np.float64]:
         """Interaction force ``τ(t)`` (same on every joint)."""
@@ -149,6 +162,11 @@ class Scenario:
     def to_dict(self) -> dict[str, Any]:
         """The scenario's parameters, for reports."""
         return {k: getattr(self, k) for k in self.__dataclass_fields__}
+
+
+#: A joint angle [rad] or velocity [rad/s] beyond this magnitude means the sampled loop has diverged
+#: (no joint gets there physically; left running, the state overflows to inf and the metrics to NaN).
+DIVERGENCE_LIMIT = 1e12
 
 
 @dataclass(frozen=True)
@@ -170,8 +188,11 @@ class SimulationResult:
     metrics : dict of name -> dict
         ``rms_position_before/after`` [rad], ``rms_velocity_before/after``
         [rad/s] of ``q - q_d`` and ``q' - q_d'`` before and after the onset,
-        and ``peak_u`` [N·m].
+        and ``peak_u`` [N·m]; ``None`` for a controller whose loop diverged.
     scenario : Scenario
+    diverged : dict of name -> float
+        Controllers whose loop diverged (a state beyond :data:`DIVERGENCE_LIMIT`), with the time [s]
+        at which it was detected; their time series are ``nan`` from then on.
     """
 
     time: Matrix
@@ -182,8 +203,9 @@ class SimulationResult:
     q: dict[str, Matrix]
     dq: dict[str, Matrix]
     u: dict[str, Matrix]
-    metrics: dict[str, dict[str, float]]
+    metrics: dict[str, dict[str, float | None]]
     scenario: Scenario = field(repr=False)
+    diverged: dict[str, float] = field(default_factory=dict)
 
 
 def discretize(K: SS, Ts: float, method: str = "tustin") -> SS:
@@ -351,12 +373,23 @@ def simulate(
 
     X = np.zeros(J * n)  # robot states, stacked per controller
     Xk = np.zeros(nK)
+    k_off = np.cumsum([0] + [K.A.shape[0] for K in disc])  # controller j's states: Xk[k_off[j]:k_off[j+1]]
+    diverged: dict[int, int] = {}  # controller -> first sample at which its loop had diverged
     x_hist = np.zeros((N, J * n))
     u_hist = np.zeros((N, J * m))
     d_hist = np.zeros((N, J * k))
     z = np.zeros(nK + J * n + J * p + k)
     for i in range(N):
         s0 = i * sc.substeps
+        if not np.abs(X).max() <= DIVERGENCE_LIMIT or not np.abs(Xk).max(initial=0.0) <= DIVERGENCE_LIMIT:
+            for j in range(J):
+                if j not in diverged and not (np.abs(X[j * n:(j + 1) * n]).max() <= DIVERGENCE_LIMIT
+                                              and np.abs(Xk[k_off[j]:k_off[j + 1]]).max(initial=0.0)
+                                              <= DIVERGENCE_LIMIT):
+                    diverged[j] = i
+                    # Park the diverged loop at zero so that it cannot overflow; its series are masked below.
+                    X[j * n:(j + 1) * n] = 0.0
+                    Xk[k_off[j]:k_off[j + 1]] = 0.0
         x_hist[i] = X
         z[:nK], z[nK : nK + J * n], z[nK + J * n : -k], z[-k:] = Xk, X, noise[i], tau1[s0]
         w = ctrl @ z
@@ -369,6 +402,10 @@ def simulate(
             f0 = U + held[s] + g * np.sin(X[pos])
             Xp = PhiJ @ X + G0J @ f0 + tau_X[s]
             X = Xp + G1J @ (g * (np.sin(Xp[pos]) - np.sin(X[pos]))) if g else Xp
+    for j, i0 in diverged.items():
+        x_hist[i0:, j * n:(j + 1) * n] = np.nan
+        u_hist[i0:, j * m:(j + 1) * m] = np.nan
+        d_hist[i0:, j * k:(j + 1) * k] = np.nan
     x_hist = x_hist.reshape(N, J, n)
     q_hist = x_hist[:, :, :k].transpose(0, 2, 1)
     dq_hist = x_hist[:, :, k:].transpose(0, 2, 1)
@@ -385,6 +422,9 @@ def simulate(
     out_q, out_dq, out_u, out_d, metrics = {}, {}, {}, {}, {}
     for j, nm in enumerate(names):
         out_q[nm], out_dq[nm], out_u[nm], out_d[nm] = q_hist[:, :, j], dq_hist[:, :, j], u_hist[:, :, j], d_hist[:, :, j]
+        if j in diverged:
+            metrics[nm] = dict.fromkeys(METRIC_KEYS)
+            continue
         eq, edq = out_q[nm] - qd, out_dq[nm] - dqd
         metrics[nm] = {
             "rms_position_before": rms(eq, before),
@@ -396,4 +436,5 @@ def simulate(
     return SimulationResult(
         time=time, q_desired=qd, dq_desired=dqd, tau=np.repeat(tau1[:: sc.substeps][:N, None], k, axis=1), disturbance=out_d,
         q=out_q, dq=out_dq, u=out_u, metrics=metrics, scenario=sc,
+        diverged={names[j]: float(i0 * Ts) for j, i0 in sorted(diverged.items())},
     )

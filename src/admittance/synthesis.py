@@ -26,6 +26,8 @@ from .assumptions import AssumptionCheck, check_assumptions
 from .controller import assemble_controller, controller_signal_names
 from .nominal import NominalDesign, h2_design
 from .problem import AdmittanceProblem
+from .provenance import provenance
+from .robust import DEFAULT_GAMMA_MARGIN
 
 __all__ = ["Design", "design"]
 
@@ -64,6 +66,10 @@ class Design:
         Its exact passivity test (verdict, margin, indices).
     timings
         Seconds spent in each step.
+    gamma_requested
+        The gamma asked for (a number or ``"optimal"``), for the report's provenance.
+    gamma_margin
+        The margin above ``gamma_opt`` used with ``"optimal"``.
     """
 
     problem: AdmittanceProblem
@@ -77,6 +83,8 @@ class Design:
     admittance: SS
     admittance_passivity: Any
     timings: dict[str, float] = field(default_factory=dict)
+    gamma_requested: float | str | None = None
+    gamma_margin: float | None = None
 
     def theorem2_summary(self) -> tuple[float, float]:
         """Worst relative residuals of Theorem 2 (i) (nominal maps unchanged by Q) and (ii) (central loop)."""
@@ -198,6 +206,8 @@ class Design:
                 "theorem2": t2.as_dict(),
             },
             "timings": self.timings,
+            "provenance": provenance(self.problem, self.problem.gamma if self.gamma_requested is None
+                                     else self.gamma_requested, self.gamma_margin),
         }
 
 
@@ -278,4 +288,6 @@ def design(
     return Design(
         problem=problem, checks=checks, nominal=nominal, feedforward=ff, robust=rob, controller=K,
         nominal_controller=K0, theorem2=report, admittance=T, admittance_passivity=pas, timings=timings,
+        gamma_requested=problem.gamma if gamma is None else gamma,
+        gamma_margin=DEFAULT_GAMMA_MARGIN if gamma_margin is None else float(gamma_margin),
     )

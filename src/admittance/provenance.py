@@ -1,0 +1,83 @@
+"""Where a result came from: toolkit version, a hash of the problem and the options requested.
+
+The design JSON carries a ``provenance`` object so that a stored controller can be traced to
+the problem and the request that produced it:
+
+* ``toolkit``, ``version``: this package;
+* ``problem_sha256``: SHA-256 of the problem's matrices (plant (6), (9), (10) and desired model
+  (7)), each as its name, its shape and its float64 little-endian bytes, in the paper's order:
+  equal for equal matrices, whatever file or builder they came from;
+* ``gamma_requested``: the gamma asked for (a number or ``"optimal"``), and ``gamma_margin``
+  when it applies (the gamma designed for is in ``robust.gamma``);
+* ``python``, ``numpy``, ``scipy``: the versions of the numerical stack.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import platform
+from typing import Any
+
+import numpy as np
+import scipy
+
+from .problem import AdmittanceProblem
+
+__all__ = ["problem_hash", "provenance"]
+
+
+def problem_hash(problem: AdmittanceProblem) -> str:
+    """SHA-256 (hex) of the problem's matrices, names and shapes included.
+
+    Parameters
+    ----------
+    problem
+        The design problem.
+
+    Returns
+    -------
+    str
+        64 hexadecimal digits.
+
+    Examples
+    --------
+    >>> from admittance.examples import paper
+    >>> problem_hash(paper()) == problem_hash(paper())
+    True
+    """
+    h = hashlib.sha256()
+    for name, M in [*problem.plant.matrices().items(), *(("desired." + k, v) for k, v in problem.desired.matrices().items())]:
+        arr = np.ascontiguousarray(M, dtype="<f8")
+        h.update(f"{name}:{arr.shape[0]}x{arr.shape[1] if arr.ndim > 1 else 1};".encode())
+        h.update(arr.tobytes())
+    return h.hexdigest()
+
+
+def provenance(problem: AdmittanceProblem, gamma_requested: float | str, gamma_margin: float | None) -> dict[str, Any]:
+    """The ``provenance`` object of the design JSON (keys in the module docstring).
+
+    Parameters
+    ----------
+    problem
+        The design problem.
+    gamma_requested
+        The gamma asked for: a number or ``"optimal"``.
+    gamma_margin
+        The margin used with ``"optimal"`` (``None`` otherwise).
+
+    Returns
+    -------
+    dict
+    """
+    from . import __version__
+
+    return {
+        "toolkit": "admittance",
+        "version": __version__,
+        "problem_sha256": problem_hash(problem),
+        "gamma_requested": gamma_requested,
+        "gamma_margin": gamma_margin if gamma_requested == "optimal" else None,
+        "python": platform.python_version(),
+        "numpy": np.__version__,
+        "scipy": scipy.__version__,
+    }
