@@ -101,6 +101,34 @@ class Design:
         Q = self.robust.Q if with_q else None
         return Sampled(sampled_controller(self.problem, N.F, N.L, FF.Fd, FF.Fw2, Q, Ts), Ts)
 
+    def export(self, rate: float, out: Any, *, format: str = "c", precision: str = "double", **options: Any) -> Any:
+        """Write the controller deployed at ``rate`` Hz to the directory ``out`` (C99 or JSON).
+
+        A thin call into :func:`admittance.export.export` (see there for ``options``:
+        ``u_max``, ``u_min``, ``scenario``): the sampled controller that keeps Theorem 2,
+        with the feed-forward re-chosen if needed so that the sampled loop is passive at ``rate``.
+
+        Parameters
+        ----------
+        rate
+            Sampling rate [Hz].
+        out
+            Output directory.
+        format
+            ``"c"`` or ``"json"``.
+        precision
+            ``"double"`` or ``"float"`` (C only).
+        **options
+            Passed on.
+
+        Returns
+        -------
+        admittance.export.ExportResult
+        """
+        from .export import export
+
+        return export(self, rate, out, format=format, precision=precision, **options)
+
     def controller_statespace(self) -> Any:
         """The complete controller (11) as a named :class:`control.StateSpace`."""
         names = controller_signal_names(self.problem, self.robust.Q.A.shape[0])

@@ -1,1 +1,149 @@
-"""placeholder"""
+"""Hand-over: the controller a robot runs, as JSON and as C99 code.
+
+* :mod:`~admittance.export.rate` — the feed-forward re-chosen so that the sampled
+  loop is passive at the deployment rate (or a refusal naming the lowest workable rate);
+* :mod:`~admittance.export.deployed` — :func:`deploy`: the sampled controller
+  (:func:`admittance.controller.sampled_controller`) with names, units, limits,
+  certificates and hashes;
+* :mod:`~admittance.export.json`, :mod:`~admittance.export.c` — the two file formats;
+* :func:`export` — all of it, written atomically to a directory.
+"""
+
+from __future__ import annotations
+
+import os
+import shutil
+import tempfile
+from dataclasses import dataclass
+from pathlib import Path
+from typing import TYPE_CHECKING, Sequence
+
+from ..exceptions import InvalidInputError
+from .c import HEADER, SOURCE, render_c
+from .deployed import PRECISIONS, DeployedController, FloatDeviation, deploy, problem_hash, scenario_inputs
+from .json import JSON_FILE, controller_dict, render_json
+from .rate import RateDesign, RateInfeasibleError, lowest_workable_rate, rate_aware_design
+
+if TYPE_CHECKING:  # pragma: no cover
+    from ..simulation import Scenario
+    from ..synthesis import Design
+
+__all__ = [
+    "export", "ExportResult", "FORMATS", "PRECISIONS", "deploy", "DeployedController", "FloatDeviation",
+    "problem_hash", "scenario_inputs", "write_files", "render_c", "render_json", "controller_dict", "RateDesign",
+    "RateInfeasibleError", "rate_aware_design", "lowest_workable_rate", "HEADER", "SOURCE", "JSON_FILE",
+]
+
+#: Accepted output formats.
+FORMATS = ("c", "json")
+
+
+@dataclass(frozen=True)
+class ExportResult:
+    """What :func:`export` wrote.
+
+    Attributes
+    ----------
+    controller
+        The deployed controller.
+    files
+        The files written, in order.
+    """
+
+    controller: DeployedController
+    files: list[Path]
+
+
+def write_files(out: Path, files: dict[str, str]) -> list[Path]:
+    """Write ``files`` (name -> text) into ``out``: all through temporary files and renames, or none.
+
+    Parameters
+    ----------
+    out
+        Target directory (created if missing).
+    files
+        File name -> contents.
+
+    Returns
+    -------
+    list of Path
+        The written paths.
+    """
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+        tmp = Path(tempfile.mkdtemp(prefix=".admittance-export-", dir=out))
+    except OSError as exc:
+        raise InvalidInputError(f"output directory {out} cannot be written: {exc.strerror or exc}") from None
+    try:
+        staged = []
+        for name, text in files.items():
+            p = tmp / name
+            p.write_text(text, encoding="utf-8")
+            umask = os.umask(0)
+            os.umask(umask)
+            os.chmod(p, 0o666 & ~umask)
+            staged.append(p)
+        final = []
+        for p in staged:
+            target = out / p.name
+            os.replace(p, target)
+            final.append(target)
+        return final
+    except OSError as exc:
+        raise InvalidInputError(f"cannot write into {out}: {exc.strerror or exc}") from None
+    finally:
+        shutil.rmtree(tmp, ignore_errors=True)
+
+
+def export(
+    design: "Design",
+    rate: float,
+    out: str | os.PathLike[str],
+    *,
+    format: str = "c",
+    precision: str = "double",
+    u_max: float | Sequence[float] | None = None,
+    u_min: float | Sequence[float] | None = None,
+    scenario: "Scenario | None" = None,
+) -> ExportResult:
+    """Export the controller for deployment at ``rate`` Hz into the directory ``out``.
+
+    Parameters
+    ----------
+    design
+        A continuous design (:func:`admittance.design`).
+    rate
+        Sampling rate of the robot's loop [Hz].
+    out
+        Output directory.
+    format
+        ``"c"`` (``admittance_controller.h`` and ``.c``) or ``"json"``
+        (``admittance_controller.json``).
+    precision
+        ``"double"`` or ``"float"`` (C only).
+    u_max, u_min
+        Optional saturation of ``u``.
+    scenario
+        Scenario for the single-precision measurement (Section IV's by default).
+
+    Returns
+    -------
+    ExportResult
+
+    Raises
+    ------
+    InvalidInputError
+        Bad rate, format, precision or limits; an unwritable directory.
+    RateInfeasibleError
+        No feed-forward makes the sampled loop passive at ``rate`` (``exc.lowest`` names the
+        lowest workable rate).
+    """
+    if format not in FORMATS:
+        raise InvalidInputError(f"format must be one of {FORMATS}; found {format!r}")
+    if precision not in PRECISIONS:
+        raise InvalidInputError(f"precision must be one of {PRECISIONS}; found {precision!r}")
+    if format == "json" and precision != "double":
+        raise InvalidInputError("precision applies to the C code only; the JSON file holds doubles")
+    dep = deploy(design, rate, u_max=u_max, u_min=u_min, scenario=scenario, measure_float=precision == "float")
+    files = render_c(dep, precision) if format == "c" else render_json(dep)
+    return ExportResult(dep, write_files(Path(out), files))

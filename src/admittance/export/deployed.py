@@ -1,0 +1,350 @@
+"""The controller a robot runs: the sampled controller (11) at one rate, with its certificates.
+
+:func:`deploy` takes a design and a rate, makes the sampled loop passive at that rate
+(:func:`~admittance.export.rate.rate_aware_design`), and returns a
+:class:`DeployedController`: the discrete-time matrices of
+:func:`admittance.controller.sampled_controller` (the observer-consistent
+discretization that keeps Theorem 2 (i), not a Tustin copy of (11)), signal names
+and units, the initial state, optional saturation limits, the certificates, and the
+SHA-256 hashes of the problem and of the controller. The JSON and C99 writers
+(:mod:`~admittance.export.json`, :mod:`~admittance.export.c`) only format it.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import math
+from dataclasses import dataclass, field, replace
+from typing import TYPE_CHECKING, Any, Sequence
+
+import numpy as np
+from numpy.typing import NDArray
+
+from .._lti import SS
+from ..exceptions import InvalidInputError
+from .rate import RateDesign, rate_aware_design
+
+if TYPE_CHECKING:  # pragma: no cover
+    from ..problem import AdmittanceProblem
+    from ..simulation import Scenario
+    from ..synthesis import Design
+
+__all__ = ["DeployedController", "FloatDeviation", "deploy", "problem_hash", "scenario_inputs", "PRECISIONS"]
+
+Matrix = NDArray[np.float64]
+
+#: Accepted arithmetic of the generated code.
+PRECISIONS = ("double", "float")
+
+
+def _hash_arrays(items: Sequence[tuple[str, Any]]) -> str:
+    """SHA-256 over names, shapes and the exact IEEE-754 bytes of each array (row-major, little endian)."""
+    h = hashlib.sha256()
+    for name, value in items:
+        if isinstance(value, str):
+            h.update(f"{name}=str:{value};".encode())
+            continue
+        arr = np.ascontiguousarray(np.atleast_2d(np.asarray(value, dtype="<f8")))
+        h.update(f"{name}={arr.shape};".encode())
+        h.update(arr.tobytes())
+    return h.hexdigest()
+
+
+def problem_hash(problem: "AdmittanceProblem") -> str:
+    """SHA-256 of a problem: every plant and desired-model matrix (exact bits) and ``gamma``.
+
+    Parameters
+    ----------
+    problem
+        The design problem.
+
+    Returns
+    -------
+    str
+        64 hexadecimal digits; equal problems give equal hashes on every machine.
+    """
+    items: list[tuple[str, Any]] = [(f"plant.{k}", v) for k, v in problem.plant.matrices().items()]
+    items += [(f"desired.{k}", v) for k, v in problem.desired.matrices().items()]
+    g = problem.gamma
+    items.append(("gamma", g if isinstance(g, str) else float(g)))
+    return _hash_arrays(items)
+
+
+@dataclass(frozen=True)
+class FloatDeviation:
+    """Measured deviation of single-precision arithmetic from double on a scenario.
+
+    Attributes
+    ----------
+    max_abs
+        ``max_k max_i |u_float[k, i] - u_double[k, i]|`` [units of ``u``].
+    max_relative
+        ``max_abs / max_k,i |u_double[k, i]|``.
+    samples
+        Number of samples compared.
+    scenario
+        What the inputs were.
+    """
+
+    max_abs: float
+    max_relative: float
+    samples: int
+    scenario: str
+
+
+@dataclass(frozen=True)
+class DeployedController:
+    """The sampled controller ``s[k+1] = A s[k] + B v[k]``, ``u[k] = sat(C s[k] + D v[k])``, ``v = [y; w2]``.
+
+    Attributes
+    ----------
+    A, B, C, D
+        Discrete-time matrices (:func:`admittance.controller.sampled_controller`).
+    rate
+        Sampling rate [Hz].
+    inputs, input_units, outputs, output_units, states
+        Signal names and units (inputs ``[y; w2]``, outputs ``u``).
+    x0
+        Initial state (zero: the loop at rest).
+    u_min, u_max
+        Saturation limits of ``u`` (per output), or ``None``.
+    rate_design
+        The rate-aware design behind it (its ``design``, sampled passivity, note).
+    problem_sha256
+        :func:`problem_hash` of the problem.
+    float_deviation
+        Measured single-precision deviation on the scenario, or ``None`` if not measured.
+    """
+
+    A: Matrix
+    B: Matrix
+    C: Matrix
+    D: Matrix
+    rate: float
+    inputs: list[str]
+    input_units: list[str]
+    outputs: list[str]
+    output_units: list[str]
+    states: list[str]
+    x0: Matrix
+    u_min: Matrix | None
+    u_max: Matrix | None
+    rate_design: RateDesign
+    problem_sha256: str
+    float_deviation: FloatDeviation | None = field(default=None)
+
+    @property
+    def period(self) -> float:
+        """Sampling period [s]."""
+        return 1.0 / self.rate
+
+    @property
+    def ny(self) -> int:
+        """Number of measurements ``y``."""
+        return self.rate_design.design.problem.plant.p
+
+    @property
+    def nw2(self) -> int:
+        """Number of interaction forces ``w2``."""
+        return self.rate_design.design.problem.plant.q2
+
+    @property
+    def controller_sha256(self) -> str:
+        """SHA-256 of the deployed matrices, rate, initial state and limits (what runs on the robot)."""
+        items: list[tuple[str, Any]] = [("A", self.A), ("B", self.B), ("C", self.C), ("D", self.D),
+                                        ("rate", self.rate), ("x0", self.x0)]
+        if self.u_min is not None and self.u_max is not None:
+            items += [("u_min", self.u_min), ("u_max", self.u_max)]
+        return _hash_arrays(items)
+
+    def run(self, y: Matrix, w2: Matrix, precision: str = "double") -> Matrix:
+        """Run the controller from ``x0`` on the input sequences, as the generated C code does.
+
+        Parameters
+        ----------
+        y : (N, p) array
+            Measurements at the samples.
+        w2 : (N, q2) array
+            Interaction forces at the samples.
+        precision
+            ``"double"``, or ``"float"`` (IEEE single precision, the C code's order of
+            operations: each row accumulated left to right, states then inputs).
+
+        Returns
+        -------
+        (N, m) array
+            The controls ``u[k]``.
+        """
+        if precision not in PRECISIONS:
+            raise InvalidInputError(f"precision must be one of {PRECISIONS}; found {precision!r}")
+        y = np.atleast_2d(np.asarray(y, dtype=float))
+        w2 = np.atleast_2d(np.asarray(w2, dtype=float))
+        if y.shape[1] != self.ny or w2.shape[1] != self.nw2 or y.shape[0] != w2.shape[0]:
+            raise InvalidInputError(f"expected y (N, {self.ny}) and w2 (N, {self.nw2}); found {y.shape}, {w2.shape}")
+        v = np.hstack([y, w2])
+        if precision == "double":
+            M = np.vstack([np.hstack([self.C, self.D]), np.hstack([self.A, self.B])])
+            m = self.C.shape[0]
+            x = self.x0.copy()
+            u = np.empty((len(v), m))
+            for k in range(len(v)):
+                out = M @ np.concatenate([x, v[k]])
+                u[k], x = out[:m], out[m:]
+            return self._saturate(u)
+        f = np.float32
+        Cf, Df, Af, Bf = (np.asarray(X, dtype=f) for X in (self.C, self.D, self.A, self.B))
+        x = self.x0.astype(f)
+        u = np.empty((len(v), self.C.shape[0]))
+        vf = v.astype(f)  # the C code converts the double inputs to float first
+        for k in range(len(v)):
+            uk = np.zeros(Cf.shape[0], dtype=f)
+            xn = np.zeros(Af.shape[0], dtype=f)
+            for j in range(Af.shape[0]):  # same order as the C loops: states, then inputs
+                uk = uk + Cf[:, j] * x[j]
+                xn = xn + Af[:, j] * x[j]
+            for j in range(vf.shape[1]):
+                uk = uk + Df[:, j] * vf[k, j]
+                xn = xn + Bf[:, j] * vf[k, j]
+            u[k], x = uk.astype(float), xn
+        return self._saturate(u)
+
+    def _saturate(self, u: Matrix) -> Matrix:
+        if self.u_min is None or self.u_max is None:
+            return u
+        return np.clip(u, self.u_min, self.u_max)
+
+    def certificates(self) -> dict[str, Any]:
+        """The design's guarantees at this rate, for the JSON file and the report."""
+        rd = self.rate_design
+        d = rd.design
+        pas = d.admittance_passivity
+        unchanged, central = d.theorem2_summary()
+        s = rd.sampled
+        return {
+            "gamma": d.robust.gamma,
+            "gamma_opt": d.robust.gamma_opt,
+            "hinf_z1w1": d.robust.hinf_z1w1,
+            "hinf_z1w2": d.feedforward.hinf_z1w2,
+            "hinf_z1w2_continuous_design": rd.hinf_z1w2_continuous_design,
+            "continuous_passivity": {"passive": bool(pas.passive), "margin": float(pas.margin),
+                                     "frequency": float(pas.frequency), "verdict": getattr(pas, "reason", "")},
+            "sampled_passivity": {"rate": s.rate, "stable": bool(s.stable), "spectral_radius": s.spectral_radius,
+                                  "passive": bool(s.passive), "margin": s.margin, "frequency": s.frequency,
+                                  "output": "sample-averaged velocity", "redesigned_for_rate": rd.redesigned,
+                                  "note": rd.note},
+            "theorem2": {"nominal_unchanged": unchanged, "equals_central": central, "rtol": d.theorem2.rtol,
+                         "checks": d.theorem2.as_dict()},
+        }
+
+
+def scenario_inputs(design: "Design", controller: DeployedController, scenario: "Scenario") -> tuple[Matrix, Matrix]:
+    """The sampled inputs ``(y, w2)`` the deployed controller sees in ``scenario`` (noise free).
+
+    The robot of :func:`admittance.simulation.simulate` is run in closed loop with the
+    deployed controller; ``y[k] = C3 x(t_k)`` and ``w2[k] = τ(t_k)``.
+
+    Parameters
+    ----------
+    design
+        The design (a mechanical problem).
+    controller
+        The deployed controller.
+    scenario
+        The scenario; its rate is replaced by the controller's.
+
+    Returns
+    -------
+    (y, w2) : (N, p) and (N, q2) arrays
+    """
+    from ..simulation import Sampled, simulate
+
+    sc = replace(scenario, rate=controller.rate, noise=0.0)
+    K = Sampled(SS(controller.A, controller.B, controller.C, controller.D), controller.period)
+    sim = simulate(design.problem, {"deployed": K}, sc)
+    P = design.problem.plant
+    x = np.hstack([sim.q["deployed"], sim.dq["deployed"]])
+    return x @ P.C3.T, sim.tau
+
+
+def _limits(value: float | Sequence[float] | None, m: int, name: str) -> Matrix | None:
+    if value is None:
+        return None
+    arr = np.atleast_1d(np.asarray(value, dtype=float))
+    if arr.size == 1:
+        arr = np.full(m, float(arr[0]))
+    if arr.shape != (m,) or not np.all(np.isfinite(arr)):
+        raise InvalidInputError(f"{name} must be one finite number or {m} of them; found {value!r}")
+    return arr
+
+
+def deploy(
+    design: "Design",
+    rate: float,
+    *,
+    u_max: float | Sequence[float] | None = None,
+    u_min: float | Sequence[float] | None = None,
+    scenario: "Scenario | None" = None,
+    measure_float: bool = True,
+) -> DeployedController:
+    """The controller to deploy at ``rate`` Hz, passive there, with its certificates.
+
+    Parameters
+    ----------
+    design
+        A continuous design (:func:`admittance.design`).
+    rate
+        Sampling rate [Hz].
+    u_max, u_min
+        Optional saturation of ``u`` (one number for every output, or one per output);
+        ``u_min`` defaults to ``-u_max``.
+    scenario
+        Scenario for the single-precision measurement (Section IV's by default);
+        ignored for a non-mechanical problem.
+    measure_float
+        Measure the single-precision deviation on the scenario.
+
+    Returns
+    -------
+    DeployedController
+
+    Raises
+    ------
+    InvalidInputError
+        A bad rate or bad limits.
+    RateInfeasibleError
+        No feed-forward makes the sampled loop passive at ``rate``.
+    """
+    rd = rate_aware_design(design, rate)
+    d = rd.design
+    P = d.problem.plant
+    S = d.sampled_controller(rd.rate)
+    A, B, C, D = (np.array(M, dtype=float) for M in S.system)
+    mech = d.problem.metadata.get("mechanics")
+    ang, force = ("rad", "N·m") if mech is not None else ("", "")
+    nq = A.shape[0] - 2 * P.n
+    hi = _limits(u_max, P.m, "u_max")
+    lo = _limits(u_min, P.m, "u_min") if u_min is not None else (None if hi is None else -hi)
+    if hi is not None and lo is not None and not np.all(lo < hi):
+        raise InvalidInputError(f"u_min must be below u_max for every output; found {lo} and {hi}")
+    if (hi is None) != (lo is None):
+        raise InvalidInputError("give u_max (and optionally u_min) for a saturation, not u_min alone")
+    dep = DeployedController(
+        A=A, B=B, C=C, D=D, rate=rd.rate,
+        inputs=[f"y[{i}]" for i in range(P.p)] + [f"w2[{i}]" for i in range(P.q2)],
+        input_units=[ang] * P.p + [force] * P.q2,
+        outputs=[f"u[{i}]" for i in range(P.m)], output_units=[force] * P.m,
+        states=[f"xi[{i}]" for i in range(P.n)] + [f"xi_d[{i}]" for i in range(P.n)]
+        + [f"x_q[{i}]" for i in range(nq)],
+        x0=np.zeros(A.shape[0]), u_min=lo, u_max=hi, rate_design=rd, problem_sha256=problem_hash(d.problem))
+    if measure_float and mech is not None:
+        from ..simulation import Scenario
+
+        sc = scenario or Scenario()
+        y, w2 = scenario_inputs(d, dep, sc)
+        ud, uf = dep.run(y, w2, "double"), dep.run(y, w2, "float")
+        err = float(np.abs(uf - ud).max())
+        peak = float(np.abs(ud).max())
+        dep = replace(dep, float_deviation=FloatDeviation(
+            err, err / peak if peak > 0 else math.inf, len(y),
+            f"Section IV scenario ({sc.duration:g} s at {rd.rate:g} Hz, no noise)"))
+    return dep
