@@ -441,6 +441,10 @@ def plot(
         sys.stdout.write(f"wrote {p}\n")
 
 
+from .sweep.command import sweep as _sweep  # noqa: E402 - the sweep subpackage's command
+
+app.command(name="sweep")(_sweep)
+
 _CREATED: list[Path] = []
 
 

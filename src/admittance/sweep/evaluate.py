@@ -1,0 +1,417 @@
+"""One fixed design against a perturbed plant, and the loop coupled with a person.
+
+:class:`FixedDesign` holds the gains of a design (``F, L, F_d, F_w2, Q`` and ``gamma``), from a
+:class:`~admittance.synthesis.Design` or from the JSON that ``admittance design --save`` writes,
+with the nominal problem it was made for: the controller (11) is rebuilt from them exactly as
+:func:`~admittance.controller.assemble_controller` builds it, so its observer keeps the *nominal*
+model while the plant it runs on is perturbed.
+
+:func:`evaluate_case` measures, on the loop actually built with the perturbed plant
+(:func:`~admittance.closedloop.closed_loop`):
+
+* ``stable``, ``stability_margin`` — the continuous closed loop and ``-max Re(lambda)``;
+* ``passive``, ``passivity_margin`` — the exact passivity test of the perturbed ``T_z2w2``;
+* ``sampled_*`` — stability and exact sampled-data passivity at the case's rate with the
+  controller as deployed (:func:`~admittance.sampled.sampled_passivity`);
+* ``hinf_z1w1``, ``hinf_z1w2`` — exact H-infinity norms (``inf`` for an unstable loop) and
+  ``robust`` (stable and ``||T_z1w1||_inf < gamma``);
+* ``coupled_*`` — the loop closed by the case's environment ``w2 = -Z_h(s) z2``
+  (:func:`coupled_loop`, :func:`sampled_coupled_loop`): stability and the slowest pole,
+  continuous and sampled at the rate;
+* optionally the time-domain metrics of :func:`~admittance.simulation.simulate`.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, replace
+from typing import Any, Mapping
+
+import numpy as np
+import scipy.linalg as sla
+
+from .._lti import SS
+from ..exceptions import InvalidInputError
+from ..problem import AdmittanceProblem, as_matrix, state_space_problem
+from .plant import Environment, PlantFamily
+
+__all__ = ["FixedDesign", "evaluate_case", "coupled_loop", "sampled_coupled_loop", "CoupledPoles",
+           "coupled_poles", "hurwitz", "port_position", "EVALUATE_COLUMNS", "SIMULATION_COLUMNS"]
+
+#: The figures of :func:`evaluate_case`, in column order.
+EVALUATE_COLUMNS = (
+    "stable", "stability_margin", "passive", "passivity_margin", "passivity_frequency",
+    "sampled_stable", "sampled_spectral_radius", "sampled_passive", "sampled_margin", "sampled_frequency",
+    "hinf_z1w1", "robust", "hinf_z1w2",
+    "coupled_stable", "coupled_slowest_pole", "sampled_coupled_stable", "sampled_coupled_slowest_pole",
+)
+#: Time-domain columns (with ``simulate=True``): ``sim_`` + :data:`admittance.simulation.METRIC_KEYS`.
+SIMULATION_COLUMNS = ("sim_rms_position_before", "sim_rms_position_after", "sim_rms_velocity_before",
+                      "sim_rms_velocity_after", "sim_peak_u")
+
+
+@dataclass(frozen=True)
+class FixedDesign:
+    """The gains of one design and the nominal problem they were made for.
+
+    Attributes
+    ----------
+    problem
+        The nominal problem (its plant and desired model are the observer's and the reference's).
+    F, L, Fd, Fw2
+        Gains of (13) and (14).
+    Q
+        Robustification (18), ``f -> u_f``.
+    gamma
+        The bound ``||T_z1w1||_inf < gamma`` the design guarantees on the nominal plant.
+    """
+
+    problem: AdmittanceProblem
+    F: np.ndarray
+    L: np.ndarray
+    Fd: np.ndarray
+    Fw2: np.ndarray
+    Q: SS
+    gamma: float
+
+    @classmethod
+    def from_design(cls, design: Any) -> "FixedDesign":
+        """From a :class:`~admittance.synthesis.Design`.
+
+        Parameters
+        ----------
+        design
+            The design.
+        """
+        R = design.robust
+        return cls(design.problem, design.nominal.F, design.nominal.L, design.feedforward.Fd,
+                   design.feedforward.Fw2, SS(*(np.asarray(M, dtype=float) for M in R.Q)), float(R.gamma))
+
+    @classmethod
+    def from_dict(cls, report: Mapping[str, Any], source: str = "design") -> "FixedDesign":
+        """From the JSON report of ``admittance design --save`` (:meth:`Design.to_dict`).
+
+        Parameters
+        ----------
+        report
+            The parsed JSON object.
+        source
+            Name for messages.
+
+        Raises
+        ------
+        InvalidInputError
+            Missing keys or matrices of the wrong shape, naming them.
+        """
+        try:
+            P, Dm, N, FF, R = (report[k] for k in ("plant", "desired", "nominal", "feedforward", "robust"))
+            mats = {k: P[k] for k in ("A", "B1", "B2", "B3", "C1", "D13", "C3", "D31", "Cd")}
+            problem = state_space_problem(**mats, Ad=Dm["Ad"], Bd=Dm["Bd"], description=f"saved design {source}")
+            pl = problem.plant
+            F = as_matrix("nominal.F", N["F"], (pl.m, pl.n))
+            L = as_matrix("nominal.L", N["L"], (pl.n, pl.p))
+            Fd = as_matrix("feedforward.Fd", FF["Fd"], (pl.m, pl.n))
+            Fw2 = as_matrix("feedforward.Fw2", FF["Fw2"], (pl.m, pl.q2))
+            Aq = np.array(R["Aq"], dtype=float).reshape(-1, len(R["Aq"][0]) if R["Aq"] and R["Aq"][0] else 0)
+            nq = Aq.shape[0]
+            Q = SS(as_matrix("robust.Aq", R["Aq"], (nq, nq)) if nq else np.zeros((0, 0)),
+                   as_matrix("robust.Bq", R["Bq"], (nq, pl.p)) if nq else np.zeros((0, pl.p)),
+                   as_matrix("robust.Cq", R["Cq"], (pl.m, nq)) if nq else np.zeros((pl.m, 0)),
+                   as_matrix("robust.Dq", R["Dq"], (pl.m, pl.p)))
+            gamma = float(R["gamma"])
+        except KeyError as exc:
+            raise InvalidInputError(f"{source}: not a design report (missing key {exc.args[0]!r}); "
+                                    "write one with `admittance design --save FILE`") from None
+        except (TypeError, ValueError, IndexError) as exc:
+            raise InvalidInputError(f"{source}: malformed design report: {exc}") from None
+        return cls(problem, F, L, Fd, Fw2, Q, gamma)
+
+    def matches(self, problem: AdmittanceProblem) -> bool:
+        """Whether ``problem`` has the same plant and desired matrices (the design was made for it)."""
+        a, b = self.problem, problem
+        return all(x.shape == y.shape and np.allclose(x, y, rtol=1e-12, atol=0)
+                   for x, y in zip([*a.plant.matrices().values(), a.desired.Ad, a.desired.Bd],
+                                   [*b.plant.matrices().values(), b.desired.Ad, b.desired.Bd]))
+
+    def controller(self) -> SS:
+        """The continuous controller (11), inputs ``[y; w2]``, output ``u``."""
+        from ..controller import assemble_controller
+
+        return assemble_controller(self.problem, self.F, self.L, self.Fd, self.Fw2, self.Q)
+
+    def sampled(self, rate: float) -> SS:
+        """The controller as deployed at ``rate`` Hz (:func:`~admittance.controller.sampled_controller`)."""
+        from ..controller import sampled_controller
+
+        return sampled_controller(self.problem, self.F, self.L, self.Fd, self.Fw2, self.Q, 1.0 / rate)
+
+    def to_dict(self) -> dict[str, Any]:
+        """The gains as nested lists (what a gain schedule stores per case)."""
+        lst = lambda M: np.atleast_2d(np.asarray(M, dtype=float)).tolist()  # noqa: E731
+        return {"F": lst(self.F), "L": lst(self.L), "Fd": lst(self.Fd), "Fw2": lst(self.Fw2),
+                "Aq": lst(self.Q.A) if self.Q.A.size else [], "Bq": lst(self.Q.B) if self.Q.B.size else [],
+                "Cq": lst(self.Q.C) if self.Q.C.size else [], "Dq": lst(self.Q.D), "gamma": self.gamma}
+
+
+def hurwitz(poles: np.ndarray, A: np.ndarray) -> bool:
+    """All ``poles`` (of ``A``) safely in the open left half-plane, by the rule of the exact norms.
+
+    A pole ``p`` is stable when ``Re p < -(STABILITY_RTOL |p| + 100 eps ||A||_1)``
+    (:data:`admittance.analysis.norms.STABILITY_RTOL`), so that a loop called stable here has a
+    finite H-infinity norm there.
+
+    Parameters
+    ----------
+    poles
+        Eigenvalues of ``A``.
+    A
+        The state matrix (its norm sets the rounding level).
+    """
+    from ..analysis.norms import STABILITY_RTOL
+
+    if poles.size == 0:
+        return True
+    eps = float(np.finfo(float).eps)
+    return bool(np.all(poles.real < -(STABILITY_RTOL * np.abs(poles) + 100 * eps * float(np.linalg.norm(A, 1)))))
+
+
+def _drop_desired(problem: AdmittanceProblem, G: SS) -> SS:
+    """Remove the reference model's states ``x_d`` (driven by ``w2`` only, seen only by ``z1``)."""
+    n = problem.plant.n
+    keep = np.r_[0:n, 2 * n:G.A.shape[0]]
+    return SS(G.A[np.ix_(keep, keep)], G.B[keep], G.C[:, keep], G.D)
+
+
+def port_position(problem: AdmittanceProblem) -> np.ndarray | None:
+    """``Cp`` with ``Cp x`` the position of the interaction ports (``d/dt Cp x = z2 = Cd x``), if it exists.
+
+    It exists when ``Cp A = Cd`` and ``Cp [B1 B2 B3] = 0`` have a solution (a mechanical plant
+    with ``z2 = q'``: ``Cp = [I 0]``). The environment's spring then acts on ``Cp x``; without
+    it, an integrator of ``z2`` would add a pole at ``s = 0`` that only carries the spring's
+    anchor position (``xi - Cp x`` is constant).
+
+    Parameters
+    ----------
+    problem
+        The problem.
+    """
+    P = problem.plant
+    Bs = np.hstack([P.B1, P.B2, P.B3])
+    lhs = np.hstack([P.A, Bs])
+    rhs = np.hstack([P.Cd, np.zeros((P.q2, Bs.shape[1]))])
+    Cp = np.linalg.lstsq(lhs.T, rhs.T, rcond=None)[0].T
+    scale = max(1.0, float(np.abs(lhs).max())) * max(1.0, float(np.abs(Cp).max()))
+    return Cp if np.abs(Cp @ lhs - rhs).max() <= 1e-10 * scale else None
+
+
+def _environment_feedback(problem: AdmittanceProblem, env: Environment) -> tuple[np.ndarray, ...]:
+    """The plant closed by the environment: ``xe' = Ae xe + Be u`` and the measured force.
+
+    ``w2 = -(M_h z2' + B_h z2 + K_h pos)`` with ``z2' = Cd (A x + B2 w2 + B3 u)`` gives
+    ``E w2 = -(M_h Cd A + B_h Cd) x - M_h Cd B3 u - K_h pos`` with ``E = I + M_h Cd B2``. The port
+    position ``pos`` is ``Cp x`` when the plant has it (:func:`port_position`, ``xe = x``);
+    otherwise ``pos = xi`` with ``xi' = z2`` for the ports where ``K_h`` acts (``xe = [x; xi]``).
+
+    Returns ``(Ae, Be, Cy, Cw, Dwu)``: measurement ``y = Cy xe``, force ``w2 = Cw xe + Dwu u``.
+    """
+    P = problem.plant
+    n, q2 = P.n, P.q2
+    E = np.eye(q2) + env.mass @ P.Cd @ P.B2
+    if np.linalg.cond(E) > 1e12:
+        raise InvalidInputError("the environment's mass makes the interaction loop ill-posed (I + M_h Cd B2 is singular)")
+    Wx = -np.linalg.solve(E, env.mass @ P.Cd @ P.A + env.damping @ P.Cd)
+    Wu = -np.linalg.solve(E, env.mass @ P.Cd @ P.B3)
+    ports = np.flatnonzero(np.abs(env.stiffness).sum(axis=1) > 0)
+    Cp = port_position(problem) if ports.size else None
+    if ports.size == 0 or Cp is not None:
+        if Cp is not None:
+            Wx = Wx - np.linalg.solve(E, env.stiffness @ Cp)
+        return P.A + P.B2 @ Wx, P.B3 + P.B2 @ Wu, P.C3, Wx, Wu
+    S = np.eye(q2)[:, ports]  # xi = S' (position of the ports with a spring)
+    Wxi = -np.linalg.solve(E, env.stiffness @ S)
+    nx = ports.size
+    Ae = np.block([[P.A + P.B2 @ Wx, P.B2 @ Wxi], [S.T @ P.Cd, np.zeros((nx, nx))]])
+    Be = np.vstack([P.B3 + P.B2 @ Wu, np.zeros((nx, P.m))])
+    Cy = np.hstack([P.C3, np.zeros((P.p, nx))])
+    Cw = np.hstack([Wx, Wxi])
+    return Ae, Be, Cy, Cw, Wu
+
+
+def coupled_loop(problem: AdmittanceProblem, controller: SS, env: Environment) -> np.ndarray:
+    """State matrix of the continuous loop: plant, environment ``w2 = -Z_h(s) z2`` and controller.
+
+    Parameters
+    ----------
+    problem
+        The (perturbed) problem: its plant is the robot.
+    controller
+        Continuous controller, inputs ``[y; w2]`` (the measured force is the environment's), output ``u``.
+    env
+        The environment.
+
+    Returns
+    -------
+    ndarray
+        ``A`` of the autonomous loop on ``[x; x_k]`` (``[x; xi; x_k]`` without :func:`port_position`).
+    """
+    Ae, Be, Cy, Cw, Dwu = _environment_feedback(problem, env)
+    Ak, Bk, Ck, Dk = controller
+    p = Cy.shape[0]
+    Bky, Bkw, Dky, Dkw = Bk[:, :p], Bk[:, p:], Dk[:, :p], Dk[:, p:]
+    # u = Ck s + Dky Cy xe + Dkw (Cw xe + Dwu u)  =>  H u = Ck s + (Dky Cy + Dkw Cw) xe
+    H = np.eye(Dk.shape[0]) - Dkw @ Dwu
+    Ux = np.linalg.solve(H, Dky @ Cy + Dkw @ Cw)
+    Us = np.linalg.solve(H, Ck)
+    return np.block([[Ae + Be @ Ux, Be @ Us], [Bky @ Cy + Bkw @ (Cw + Dwu @ Ux), Ak + Bkw @ Dwu @ Us]])
+
+
+def sampled_coupled_loop(problem: AdmittanceProblem, controller: SS, env: Environment, rate: float) -> np.ndarray:
+    """Transition matrix of the sampled loop with the environment, the controller running at ``rate``.
+
+    The robot and the environment evolve in continuous time under the held ``u`` (zero-order
+    hold, exact matrix exponential); at ``t_k`` the controller samples the angle and the force,
+    taken just before its new output (with an environment mass the force depends on ``u``: the
+    sample sees ``u[k-1]``, kept as a state), and applies ``u[k]``.
+
+    Parameters
+    ----------
+    problem
+        The (perturbed) problem.
+    controller
+        Discrete controller at ``rate`` (``s[k+1] = A s + B [y; w2]``, ``u = C s + D [y; w2]``).
+    env
+        The environment.
+    rate
+        Sampling rate [Hz].
+
+    Returns
+    -------
+    ndarray
+        Transition matrix on ``[x; xi; s]`` (and ``u[k-1]`` when the environment has mass).
+    """
+    Ae, Be, Cy, Cw, Dwu = _environment_feedback(problem, env)
+    T = 1.0 / rate
+    ne, m = Be.shape
+    M = np.zeros((ne + m, ne + m))
+    M[:ne, :ne], M[:ne, ne:] = Ae, Be
+    E = sla.expm(M * T)
+    Phi, Gam = E[:ne, :ne], E[:ne, ne:]
+    Ak, Bk, Ck, Dk = controller
+    p = Cy.shape[0]
+    Bky, Bkw, Dky, Dkw = Bk[:, :p], Bk[:, p:], Dk[:, :p], Dk[:, p:]
+    ns = Ak.shape[0]
+    Cm = Dky @ Cy + Dkw @ Cw  # u = Cm xe + Ck s + Dkw Dwu u_prev
+    Bm = Bky @ Cy + Bkw @ Cw
+    if not Dwu.any():
+        return np.block([[Phi + Gam @ Cm, Gam @ Ck], [Bm, Ak]])
+    Up = Dkw @ Dwu
+    return np.block([[Phi + Gam @ Cm, Gam @ Ck, Gam @ Up],
+                     [Bm, Ak, Bkw @ Dwu],
+                     [Cm, Ck, Up]])
+
+
+@dataclass(frozen=True)
+class CoupledPoles:
+    """Stability of the loop with the environment.
+
+    Attributes
+    ----------
+    stable, slowest_pole
+        Continuous loop: all poles in the open left half-plane; the largest real part [1/s].
+    sampled_stable, sampled_slowest_pole
+        Sampled loop: spectral radius below 1; ``ln(radius) * rate`` [1/s] (the continuous
+        equivalent of the slowest discrete pole).
+    """
+
+    stable: bool
+    slowest_pole: float
+    sampled_stable: bool
+    sampled_slowest_pole: float
+
+
+def coupled_poles(problem: AdmittanceProblem, controller: SS, sampled: SS, env: Environment,
+                  rate: float) -> CoupledPoles:
+    """Stability and slowest pole of the loop with ``env``, continuous and sampled at ``rate``.
+
+    Parameters
+    ----------
+    problem
+        The (perturbed) problem.
+    controller
+        The continuous controller (11).
+    sampled
+        The same as deployed at ``rate``.
+    env
+        The environment.
+    rate
+        Sampling rate [Hz].
+    """
+    A = coupled_loop(problem, controller, env)
+    lam = np.linalg.eigvals(A)
+    slow = float(lam.real.max())
+    rho = float(np.abs(np.linalg.eigvals(sampled_coupled_loop(problem, sampled, env, rate))).max())
+    return CoupledPoles(hurwitz(lam, A), slow, rho < 1.0, math.log(rho) * rate if rho > 0 else -math.inf)
+
+
+def evaluate_case(fixed: FixedDesign, family: PlantFamily, params: Mapping[str, float], *, rate: float,
+                  controller: SS | None = None, sampled: SS | None = None,
+                  scenario: Any = None) -> dict[str, float | bool]:
+    """Every figure of one fixed design on the plant of one case.
+
+    Parameters
+    ----------
+    fixed
+        The design.
+    family
+        The plant family.
+    params
+        The case's parameters.
+    rate
+        Sampling rate [Hz] of the sampled-data figures.
+    controller, sampled
+        ``fixed.controller()`` and ``fixed.sampled(rate)`` if already built (a worker caches them).
+    scenario
+        A :class:`~admittance.simulation.Scenario` to add the time-domain metrics (``sim_*``), or ``None``.
+
+    Returns
+    -------
+    dict
+        :data:`EVALUATE_COLUMNS` (and :data:`SIMULATION_COLUMNS`) -> value.
+    """
+    from ..analysis import hinf_norm, passivity
+    from ..closedloop import closed_loop, subsystem
+    from ..sampled import sampled_passivity
+    from ..simulation import Sampled
+
+    problem = family.problem(params)
+    P = problem.plant
+    q1, q2, q3 = P.q1, P.q2, P.q3
+    K = controller if controller is not None else fixed.controller()
+    Kd = sampled if sampled is not None else fixed.sampled(rate)
+    G = closed_loop(problem, K)
+    Gr = _drop_desired(problem, G)
+    lam = np.linalg.eigvals(Gr.A)
+    stable = hurwitz(lam, Gr.A)
+    row: dict[str, float | bool] = {"stable": stable, "stability_margin": float(-lam.real.max())}
+    if stable:
+        pas = passivity(subsystem(Gr, slice(q3, q3 + q2), slice(q1, q1 + q2)), indices=False)
+        row.update(passive=bool(pas.passive), passivity_margin=float(pas.margin), passivity_frequency=float(pas.frequency))
+        row["hinf_z1w1"] = hinf_norm(subsystem(Gr, slice(0, q3), slice(0, q1)), unstable="inf")[0]
+        row["hinf_z1w2"] = hinf_norm(subsystem(G, slice(0, q3), slice(q1, q1 + q2)), unstable="inf")[0]
+    else:
+        row.update(passive=False, passivity_margin=-math.inf, passivity_frequency=math.nan,
+                   hinf_z1w1=math.inf, hinf_z1w2=math.inf)
+    row["robust"] = bool(stable and row["hinf_z1w1"] < fixed.gamma)
+    sp = sampled_passivity(problem, Sampled(Kd, 1.0 / rate), rate)
+    row.update(sampled_stable=sp.stable, sampled_spectral_radius=sp.spectral_radius, sampled_passive=sp.passive,
+               sampled_margin=sp.margin, sampled_frequency=sp.frequency)
+    cp = coupled_poles(problem, K, Kd, Environment.from_params(params, q2), rate)
+    row.update(coupled_stable=cp.stable, coupled_slowest_pole=cp.slowest_pole,
+               sampled_coupled_stable=cp.sampled_stable, sampled_coupled_slowest_pole=cp.sampled_slowest_pole)
+    if scenario is not None:
+        from ..simulation import simulate
+
+        sim = simulate(problem, {"complementary": Sampled(Kd, 1.0 / rate)}, replace(scenario, rate=rate))
+        for key, value in sim.metrics["complementary"].items():
+            row[f"sim_{key}"] = float(value)
+    return row

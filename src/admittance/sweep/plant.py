@@ -1,0 +1,214 @@
+"""The perturbed plant of one case, and the environment it touches.
+
+:class:`PlantFamily` maps a case's parameters (:data:`~admittance.sweep.cases.PARAMETERS`) to an
+:class:`~admittance.problem.AdmittanceProblem`: the nominal mechanical model
+``M q'' + B q' + K q = u + d + tau`` of a joint or joints configuration with
+
+* ``M -> inertia_scale * M + payload * J' J``,
+* ``B -> damping_scale * B``,
+* ``K -> stiffness_scale * K + payload * K_g``,
+
+(``J``, ``K_g`` the payload's Jacobian and gravity stiffness per kilogram,
+:class:`~admittance.sweep.cases.SweepSettings`), ``inertia``/``damping``/``stiffness`` replacing the
+nominal values of a one-joint model first, the sensor noise scale ``noise``, the same desired
+admittance and weights. A state-space model has no mechanics: only ``rate`` and the environment
+parameters apply to it.
+
+The environment on the interaction port is the impedance ``Z_h(s) = M_h s + B_h + K_h / s`` from
+the port velocity ``z2`` to the force it returns, ``w2 = -Z_h(s) z2 + f``, with ``M_h = env_mass I``,
+``B_h = env_damping I``, ``K_h = env_stiffness I`` (:class:`Environment`).
+
+A URDF model (joint poses as case parameters) plugs in as another family with the same
+:meth:`PlantFamily.problem` method; the rest of the sweep sees only the problem it returns.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Mapping
+
+import numpy as np
+from numpy.typing import NDArray
+
+from ..exceptions import InvalidInputError
+from ..problem import AdmittanceProblem, joints_problem
+from .cases import CaseError, SweepSettings
+
+__all__ = ["PlantFamily", "Environment", "MECHANICAL", "ENVIRONMENT"]
+
+Matrix = NDArray[np.float64]
+
+#: Parameters that change the mechanical plant (need a joint or joints model).
+MECHANICAL = ("inertia", "damping", "stiffness", "inertia_scale", "damping_scale", "stiffness_scale", "payload", "noise")
+#: Parameters of the environment on the interaction port.
+ENVIRONMENT = ("env_mass", "env_damping", "env_stiffness")
+
+
+@dataclass(frozen=True)
+class Environment:
+    """A passive environment ``Z_h(s) = M_h s + B_h + K_h / s`` on the interaction ports.
+
+    Attributes
+    ----------
+    mass, damping, stiffness
+        ``(q2, q2)`` symmetric positive semidefinite matrices.
+    """
+
+    mass: Matrix
+    damping: Matrix
+    stiffness: Matrix
+
+    @property
+    def empty(self) -> bool:
+        """No environment (every matrix zero): the loop is the robot's alone."""
+        return not (self.mass.any() or self.damping.any() or self.stiffness.any())
+
+    @classmethod
+    def from_params(cls, params: Mapping[str, float], q2: int) -> "Environment":
+        """The environment of a case: ``env_mass``, ``env_damping``, ``env_stiffness`` on every port.
+
+        Parameters
+        ----------
+        params
+            Case parameters (missing ones are zero).
+        q2
+            Number of interaction ports.
+        """
+        eye = np.eye(q2)
+        return cls(params.get("env_mass", 0.0) * eye, params.get("env_damping", 0.0) * eye,
+                   params.get("env_stiffness", 0.0) * eye)
+
+
+class PlantFamily:
+    """The plants of a sweep: the nominal problem and its perturbations by case parameters.
+
+    Parameters
+    ----------
+    nominal
+        The nominal problem (from the configuration).
+    settings
+        Payload geometry.
+
+    Raises
+    ------
+    InvalidInputError
+        If the payload geometry does not fit the model's joint count.
+    """
+
+    def __init__(self, nominal: AdmittanceProblem, settings: SweepSettings | None = None) -> None:
+        self.nominal = nominal
+        self.settings = settings or SweepSettings()
+        mech = nominal.metadata.get("mechanics")
+        self.mechanics = mech
+        if mech is None:
+            return
+        P = nominal.plant
+        k = mech["inertia"].shape[0]
+        self.joints = k
+        self.weights = (np.diag(P.C1[:k, :k]).copy(), np.diag(P.C1[k:2 * k, k:2 * k]).copy(),
+                        np.diag(P.D13[2 * k:3 * k, :]).copy())
+        lever, pose = self.settings.for_joints(k)
+        self.payload_inertia, self.payload_stiffness = _payload_terms(lever, pose, self.settings.gravity)
+        # The family reproduces the nominal plant exactly at the nominal parameters.
+        rebuilt = self.problem({})
+        for name, mat in nominal.plant.matrices().items():
+            if not np.array_equal(mat, getattr(rebuilt.plant, name)):
+                raise InvalidInputError(
+                    f"the configuration's plant cannot be rebuilt from its mechanics ({name} differs); "
+                    "a sweep needs a joint or joints model built by joints_problem")
+
+    def check(self, params: Mapping[str, float], where: str = "") -> None:
+        """Refuse parameters the model cannot take (with ``where`` in the message).
+
+        Parameters
+        ----------
+        params
+            Case parameters.
+        where
+            Location for the message (a case id).
+        """
+        at = f"{where}: " if where else ""
+        mech = [p for p in params if p in MECHANICAL]
+        if mech and self.mechanics is None:
+            raise CaseError(f"{at}parameter {mech[0]!r} needs a joint or joints model; the configuration "
+                            "is a state-space model (only rate and env_* apply)")
+        if self.mechanics is not None and self.joints > 1:
+            absolute = [p for p in ("inertia", "damping", "stiffness") if p in params]
+            if absolute:
+                raise CaseError(f"{at}parameter {absolute[0]!r} replaces a one-joint value; the model has "
+                                f"{self.joints} joints: use {absolute[0]}_scale")
+
+    def problem(self, params: Mapping[str, float]) -> AdmittanceProblem:
+        """The perturbed problem of a case (the nominal one for a state-space model).
+
+        Parameters
+        ----------
+        params
+            Case parameters; absent ones keep their nominal values.
+
+        Returns
+        -------
+        AdmittanceProblem
+
+        Raises
+        ------
+        CaseError
+            If the perturbed inertia is not positive definite (a negative payload too large), or a
+            parameter does not apply to the model.
+        """
+        self.check(params)
+        if self.mechanics is None:
+            return self.nominal
+        mech = self.mechanics
+        M, B, K = mech["inertia"], mech["damping"], mech["stiffness"]
+        if "inertia" in params:
+            M = np.array([[params["inertia"]]])
+        if "damping" in params:
+            B = np.array([[params["damping"]]])
+        if "stiffness" in params:
+            K = np.array([[params["stiffness"]]])
+        m = params.get("payload", 0.0)
+        M = params.get("inertia_scale", 1.0) * M + m * self.payload_inertia
+        B = params.get("damping_scale", 1.0) * B
+        K = params.get("stiffness_scale", 1.0) * K + m * self.payload_stiffness
+        eig = np.linalg.eigvalsh(0.5 * (M + M.T))
+        if eig.min() <= 1e-9 * max(1.0, abs(eig).max()):
+            raise CaseError(f"the perturbed inertia matrix is not positive definite (smallest eigenvalue "
+                            f"{eig.min():.4g}): a negative payload of {m:g} kg is larger than the arm's inertia allows")
+        noise = mech["noise"] if "noise" not in params else np.full(self.joints, params["noise"])
+        wp, wv, wu = self.weights
+        k = self.joints
+        def scalar(a: Matrix) -> float | Matrix:  # noqa: E306 - keep one-joint models one-joint
+            return float(a[0, 0]) if k == 1 else a
+        try:
+            return joints_problem(
+                scalar(M), scalar(B), scalar(K), scalar(mech["desired_inertia"]), scalar(mech["desired_damping"]),
+                scalar(mech["desired_stiffness"]), noise=noise if k > 1 else float(noise[0]),
+                position_weight=wp if k > 1 else float(wp[0]), velocity_weight=wv if k > 1 else float(wv[0]),
+                effort_weight=wu if k > 1 else float(wu[0]), gamma=self.nominal.gamma,
+                description=self.nominal.description)
+        except InvalidInputError as exc:
+            raise CaseError(f"the perturbed plant is invalid: {exc}") from None
+
+    def rate(self, params: Mapping[str, float], default: float) -> float:
+        """The case's sampling rate [Hz] (``default`` if it sets none)."""
+        return float(params.get("rate", default))
+
+
+def _payload_terms(lever: np.ndarray, pose: np.ndarray, g: float) -> tuple[Matrix, Matrix]:
+    """Inertia ``J' J`` and gravity stiffness ``K_g`` per kilogram at the tool of a planar arm.
+
+    The tool is at ``p(q) = sum_i l_i [sin phi_i, -cos phi_i]`` with ``phi_i = q_1 + ... + q_i``
+    (angles from hanging down), so the potential of a unit mass is ``V = -g sum_i l_i cos phi_i``
+    and ``K_g = d²V/dq² = g sum_i l_i cos(phi_i) a_i a_i'`` with ``a_i[j] = 1`` for ``j <= i``.
+    """
+    k = lever.size
+    phi = np.cumsum(pose)
+    J = np.zeros((2, k))
+    Kg = np.zeros((k, k))
+    for i in range(k):
+        a = (np.arange(k) <= i).astype(float)
+        J += lever[i] * np.outer([math.cos(phi[i]), math.sin(phi[i])], a)
+        Kg += g * lever[i] * math.cos(phi[i]) * np.outer(a, a)
+    return J.T @ J, Kg

@@ -1,0 +1,678 @@
+"""Running a sweep: batched tasks on local worker processes or a Dask cluster, rows written as they finish.
+
+:func:`run_sweep` validates everything first (every case's plant is built in the parent, so a bad
+parameter is one error before any work), splits the cases into batches (tasks), and runs the
+batches
+
+* locally (default): a :class:`concurrent.futures.ProcessPoolExecutor` with ``workers`` processes
+  (default: every core), started by a fork server, each limited to one BLAS thread
+  (:func:`threadpoolctl.threadpool_limits` in the initializer: the matrices are small, and
+  competing BLAS threads slow a loaded machine down many times);
+* on an existing Dask cluster (``scheduler="tcp://host:port"`` or a ``distributed.Client``),
+  with the same task function and the same batches, so that the rows are the same bit for bit
+  (the ``wall_time`` column aside).
+
+Every task function catches the errors of its own cases: a failing case gives a row with its
+error message and ``NaN`` figures, and the sweep goes on. The parent appends each finished
+batch's rows to ``results.csv`` (flushed and synced), so that ``resume=True`` after an
+interruption skips the cases already written and runs the others once: a half-written last line
+(a process killed while writing) is dropped and its cases run again. ``sweep.json`` records what
+the sweep is (mode, the cases' and the design's fingerprints, the columns); a resume of a
+different sweep is refused.
+
+Files in ``out``: ``sweep.json``, ``results.csv`` (one row per case), and in design mode
+``crosscheck.csv`` (one row per design and neighbour), ``regions.csv`` and ``schedule.json`` (the
+gain schedule); then ``summary.json`` and the figures (:mod:`admittance.sweep.summary`).
+"""
+
+from __future__ import annotations
+
+import csv
+import hashlib
+import io
+import json
+import math
+import os
+import pickle
+import sys
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Callable, Iterable, Mapping, Sequence
+
+from ..exceptions import AdmittanceError, InvalidInputError
+from ..problem import AdmittanceProblem
+from .cases import CaseError, CaseSet
+from .evaluate import EVALUATE_COLUMNS, SIMULATION_COLUMNS, FixedDesign
+from .plant import PlantFamily
+from .schedule import CROSS_COLUMNS, DESIGN_COLUMNS
+
+__all__ = ["SweepSpec", "SweepResult", "run_sweep", "run_batch", "columns", "read_rows", "parse_value",
+           "DEFAULT_BATCH"]
+
+#: Cases per task by mode: an evaluate case of the paper example takes ~50 ms, so 20 make a task of
+#: about a second, against a Dask overhead of a few milliseconds per task; a design is its own task.
+DEFAULT_BATCH = {"evaluate": 20, "design": 1, "cross": 10}
+
+
+@dataclass(frozen=True)
+class SweepSpec:
+    """Everything a task needs besides its cases (pickled once per task, cached by ``token`` in a worker).
+
+    Attributes
+    ----------
+    problem
+        The nominal problem.
+    settings
+        Payload geometry (:class:`~admittance.sweep.cases.SweepSettings`).
+    mode
+        ``"evaluate"`` or ``"design"``.
+    fixed
+        The fixed design (evaluate mode).
+    default_rate
+        Sampling rate [Hz] of a case that sets none.
+    scenario
+        Time-domain scenario (evaluate with ``simulate``), or ``None``.
+    gamma, gamma_margin
+        Design options (design mode).
+    token
+        Fingerprint of all of the above.
+    """
+
+    problem: AdmittanceProblem
+    settings: Any
+    mode: str
+    fixed: FixedDesign | None
+    default_rate: float
+    scenario: Any
+    gamma: float | str
+    gamma_margin: float
+    token: str = ""
+
+
+@dataclass(frozen=True)
+class SweepResult:
+    """What :func:`run_sweep` returns.
+
+    Attributes
+    ----------
+    rows
+        One dict per case, in case order, values parsed back from ``results.csv``.
+    summary
+        The summary (:func:`admittance.sweep.summary.summarize`).
+    files
+        Files written.
+    ran
+        Number of cases computed by this call (the others were already done: resume).
+    seconds
+        Wall time of the run.
+    task_seconds
+        Compute time of each task measured inside it (for the Dask overhead figure).
+    """
+
+    rows: list[dict[str, Any]]
+    summary: dict[str, Any]
+    files: list[Path]
+    ran: int
+    seconds: float
+    task_seconds: list[float] = field(default_factory=list)
+
+
+def columns(case_set: CaseSet, mode: str, simulate: bool = False) -> list[str]:
+    """The columns of ``results.csv``: ``case_id``, (``grid_index``), parameters, figures, ``wall_time``, ``error``.
+
+    Parameters
+    ----------
+    case_set
+        The cases.
+    mode
+        ``"evaluate"`` or ``"design"``.
+    simulate
+        Whether the time-domain metrics are included (evaluate mode).
+    """
+    head = ["case_id"] + (["grid_index"] if case_set.kind == "grid" else []) + list(case_set.parameters)
+    if mode == "evaluate":
+        figs = list(EVALUATE_COLUMNS) + (list(SIMULATION_COLUMNS) if simulate else [])
+    else:
+        figs = list(DESIGN_COLUMNS) + list(EVALUATE_COLUMNS) + ["gains"]
+    return head + figs + ["wall_time", "error"]
+
+
+# ---------------------------------------------------------------------------
+# Values in the table: exact round trip (repr of floats), booleans as true/false
+# ---------------------------------------------------------------------------
+
+def _cell(v: Any) -> str:
+    if v is None:
+        return ""
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, float):
+        return repr(v)
+    if isinstance(v, int):
+        return repr(float(v))
+    return " ".join(str(v).split())
+
+
+def parse_value(text: str) -> Any:
+    """A table cell back to its value: ``""`` -> ``None``, ``true``/``false``, a float, or the text.
+
+    Parameters
+    ----------
+    text
+        The cell.
+
+    Examples
+    --------
+    >>> parse_value("true"), parse_value("0.1"), parse_value("inf"), parse_value("")
+    (True, 0.1, inf, None)
+    """
+    if text == "":
+        return None
+    if text in ("true", "false"):
+        return text == "true"
+    try:
+        return float(text)
+    except ValueError:
+        return text
+
+
+def read_rows(path: Path, header: Sequence[str] | None = None) -> list[dict[str, Any]]:
+    """The complete rows of a results table (a half-written last line is dropped and truncated away).
+
+    Parameters
+    ----------
+    path
+        The CSV file.
+    header
+        The expected header; a different one is an error (another sweep's file).
+
+    Raises
+    ------
+    InvalidInputError
+        If the header differs from ``header``.
+    """
+    if not path.exists():
+        return []
+    raw = path.read_bytes()
+    end = raw.rfind(b"\n") + 1
+    if end < len(raw):  # a line cut by an interruption: its cases will run again
+        with open(path, "r+b") as fh:
+            fh.truncate(end)
+        raw = raw[:end]
+    reader = csv.reader(io.StringIO(raw.decode("utf-8")))
+    try:
+        head = next(reader)
+    except StopIteration:
+        return []
+    if header is not None and list(head) != list(header):
+        raise InvalidInputError(f"{path} has other columns than this sweep writes; it belongs to another sweep "
+                                "(choose another --out)")
+    rows = []
+    for rec in reader:
+        if len(rec) != len(head):
+            continue  # cannot happen after the truncation above, unless edited by hand
+        rows.append({h: parse_value(v) for h, v in zip(head, rec)})
+    return rows
+
+
+class _Writer:
+    """Appends rows to a CSV file (header first if new), flushed and synced after each batch."""
+
+    def __init__(self, path: Path, header: Sequence[str]) -> None:
+        self.path, self.header = path, list(header)
+        new = not path.exists() or path.stat().st_size == 0
+        self.fh = open(path, "a", encoding="utf-8", newline="")
+        self.csv = csv.writer(self.fh, lineterminator="\n")
+        if new:
+            self.csv.writerow(self.header)
+            self._sync()
+
+    def _sync(self) -> None:
+        self.fh.flush()
+        os.fsync(self.fh.fileno())
+
+    def write(self, rows: Iterable[Mapping[str, Any]]) -> None:
+        buf = io.StringIO()
+        w = csv.writer(buf, lineterminator="\n")
+        for r in rows:
+            w.writerow([_cell(r.get(h)) for h in self.header])
+        self.fh.write(buf.getvalue())  # one write per batch
+        self._sync()
+
+    def close(self) -> None:
+        self.fh.close()
+
+
+# ---------------------------------------------------------------------------
+# Tasks (run in a worker; everything they need comes in their arguments)
+# ---------------------------------------------------------------------------
+
+_CACHE: dict[str, Any] = {}
+
+
+def _worker_init() -> None:
+    """Local worker initializer: one BLAS thread."""
+    from threadpoolctl import threadpool_limits
+
+    threadpool_limits(1)
+
+
+def _state(spec: SweepSpec) -> dict[str, Any]:
+    """Per-worker cache of what every case of a spec shares (family, controller, sampled controllers)."""
+    st = _CACHE.get(spec.token)
+    if st is None:
+        _CACHE.clear()
+        st = {"family": PlantFamily(spec.problem, spec.settings), "sampled": {}}
+        if spec.fixed is not None:
+            st["controller"] = spec.fixed.controller()
+        _CACHE[spec.token] = st
+    return st
+
+
+def _failed(exc: BaseException) -> str:
+    return f"{type(exc).__name__}: {' '.join(str(exc).split())}"
+
+
+def run_batch(spec: SweepSpec, batch: Sequence[tuple[str, Mapping[str, float]]]) -> tuple[list[dict[str, Any]], float]:
+    """Run one task: the cases of ``batch`` in order, each row with its figures or its error.
+
+    Parameters
+    ----------
+    spec
+        The sweep.
+    batch
+        ``(case_id, params)`` pairs; in cross-check tasks ``params`` is
+        ``{"own": ..., "at": ..., "gains": ...}``.
+
+    Returns
+    -------
+    (rows, seconds)
+        One row per case (``case_id``, figures, ``wall_time``, ``error``) and the task's compute time.
+    """
+    from threadpoolctl import threadpool_limits
+
+    t_task = time.perf_counter()
+    rows = []
+    with threadpool_limits(1):
+        st = _state(spec)
+        family = st["family"]
+        for case_id, params in batch:
+            t0 = time.perf_counter()
+            row: dict[str, Any] = {"case_id": case_id}
+            try:
+                if spec.mode == "cross":
+                    from .schedule import cross_check
+
+                    row.update(cross_check(params["gains"], family, params["own"], params["at"],
+                                           rate=family.rate(params["at"], spec.default_rate)))
+                else:
+                    rate = family.rate(params, spec.default_rate)
+                    if spec.mode == "evaluate":
+                        from .evaluate import evaluate_case
+
+                        sampled = st["sampled"].get(rate)
+                        if sampled is None:
+                            sampled = st["sampled"][rate] = spec.fixed.sampled(rate)
+                            if len(st["sampled"]) > 256:
+                                st["sampled"].pop(next(iter(st["sampled"])))
+                        row.update(evaluate_case(spec.fixed, family, params, rate=rate, controller=st["controller"],
+                                                 sampled=sampled, scenario=spec.scenario))
+                    else:
+                        from .schedule import design_case
+
+                        row.update(design_case(family, params, gamma=spec.gamma, gamma_margin=spec.gamma_margin,
+                                               rate=rate))
+            except Exception as exc:  # one failing case never stops a sweep: its row says why
+                row["error"] = _failed(exc)
+            row["wall_time"] = time.perf_counter() - t0
+            rows.append(row)
+    return rows, time.perf_counter() - t_task
+
+
+# ---------------------------------------------------------------------------
+# Execution back-ends
+# ---------------------------------------------------------------------------
+
+def _progress(total: int, enabled: bool | None, label: str) -> Any:
+    enabled = sys.stderr.isatty() if enabled is None else enabled
+    if not enabled or total == 0:
+        return None
+    from rich.console import Console
+    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
+
+    prog = Progress(TextColumn(label), BarColumn(), MofNCompleteColumn(), TimeRemainingColumn(),
+                    console=Console(stderr=True), transient=False)
+    prog.start()
+    prog.add_task(label, total=total)
+    return prog
+
+
+def _execute(spec: SweepSpec, tasks: list[list[tuple[str, Any]]], on_rows: Callable[[list[dict[str, Any]]], None],
+             *, workers: int, scheduler: Any, progress: bool | None, label: str) -> list[float]:
+    """Run ``tasks`` and hand each task's rows to ``on_rows`` as it finishes; return the task times."""
+    times: list[float] = []
+    if not tasks:
+        return times
+    bar = _progress(sum(len(t) for t in tasks), progress, label)
+
+    def done(result: tuple[list[dict[str, Any]], float], n: int) -> None:
+        rows, secs = result
+        times.append(secs)
+        on_rows(rows)
+        if bar is not None:
+            bar.advance(bar.task_ids[0], n)
+
+    try:
+        if scheduler is not None:
+            _execute_dask(spec, tasks, done, scheduler)
+        else:
+            _execute_local(spec, tasks, done, workers)
+    finally:
+        if bar is not None:
+            bar.stop()
+    return times
+
+
+def _execute_local(spec: SweepSpec, tasks: list[list[tuple[str, Any]]], done: Callable, workers: int) -> None:
+    import multiprocessing as mp
+    from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
+
+    ctx = mp.get_context("forkserver")
+    ctx.set_forkserver_preload(["admittance.sweep.run", "admittance.sweep.evaluate", "admittance.synthesis"])
+    with ProcessPoolExecutor(max_workers=min(workers, len(tasks)), mp_context=ctx, initializer=_worker_init) as pool:
+        pending = {pool.submit(run_batch, spec, t): len(t) for t in tasks}
+        while pending:
+            finished, _ = wait(pending, return_when=FIRST_COMPLETED)
+            for f in finished:
+                n = pending.pop(f)
+                done(f.result(), n)
+
+
+def _execute_dask(spec: SweepSpec, tasks: list[list[tuple[str, Any]]], done: Callable, scheduler: Any) -> None:
+    try:
+        from distributed import Client, as_completed
+    except ImportError:
+        raise InvalidInputError("--scheduler needs Dask distributed: pip install 'admittance[distributed]'") from None
+    own = not isinstance(scheduler, Client)
+    try:
+        client = Client(scheduler, timeout=10) if own else scheduler
+    except (OSError, TimeoutError) as exc:
+        raise InvalidInputError(f"cannot connect to the Dask scheduler at {scheduler}: {exc}") from None
+    try:
+        spec_f = client.scatter(spec, broadcast=True)
+        futures = {client.submit(run_batch, spec_f, t, pure=False): len(t) for t in tasks}
+        for f in as_completed(list(futures)):
+            done(f.result(), futures[f])
+    finally:
+        if own:
+            client.close()
+
+
+# ---------------------------------------------------------------------------
+# The sweep
+# ---------------------------------------------------------------------------
+
+def _fingerprint(obj: Any) -> str:
+    return hashlib.sha256(pickle.dumps(obj, protocol=4)).hexdigest()
+
+
+def _resolve_design(design: Any, problem: AdmittanceProblem, gamma: Any, gamma_margin: float) -> FixedDesign:
+    if isinstance(design, FixedDesign):
+        return design
+    if design is None:
+        from ..synthesis import design as run_design
+
+        return FixedDesign.from_design(run_design(problem, gamma=gamma, gamma_margin=gamma_margin))
+    if hasattr(design, "robust") and hasattr(design, "feedforward"):
+        return FixedDesign.from_design(design)
+    path = Path(design)
+    try:
+        report = json.loads(path.read_text(encoding="utf-8"))
+    except FileNotFoundError:
+        raise InvalidInputError(f"design file not found: {path}") from None
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
+        raise InvalidInputError(f"cannot read the design file {path}: {exc}") from None
+    if not isinstance(report, dict):
+        raise InvalidInputError(f"{path}: not a design report; write one with `admittance design --save FILE`")
+    fixed = FixedDesign.from_dict(report, str(path))
+    nominal = problem.plant
+    if (fixed.problem.plant.n, fixed.problem.plant.m, fixed.problem.plant.q2) != (nominal.n, nominal.m, nominal.q2):
+        raise InvalidInputError(f"{path}: the design is for a plant with {fixed.problem.plant.n} states, "
+                                f"{fixed.problem.plant.m} inputs; the configuration's has {nominal.n}, {nominal.m}")
+    return fixed
+
+
+def _batches(items: list[tuple[str, Any]], size: int) -> list[list[tuple[str, Any]]]:
+    return [items[i:i + size] for i in range(0, len(items), size)]
+
+
+def run_sweep(
+    config: Any,
+    cases: CaseSet,
+    *,
+    mode: str = "evaluate",
+    design: Any = None,
+    out: str | Path = "out/sweep",
+    workers: int | None = None,
+    scheduler: Any = None,
+    resume: bool = False,
+    batch: int | None = None,
+    simulate: bool = False,
+    progress: bool | None = None,
+    heatmap: Sequence[str] | None = None,
+    figures: bool = True,
+) -> SweepResult:
+    """Run a sweep: every case of ``cases`` against a fixed design (evaluate) or designed for (design).
+
+    Parameters
+    ----------
+    config
+        A :class:`~admittance.config.DesignConfig`, an :class:`~admittance.problem.AdmittanceProblem`,
+        a TOML path, or ``None`` for the paper's example.
+    cases
+        The cases.
+    mode
+        ``"evaluate"`` (one fixed design on every perturbed plant) or ``"design"`` (a design per case
+        and the cross-check of each at its grid neighbours).
+    design
+        Evaluate mode: ``None`` (design for the nominal plant), a :class:`~admittance.synthesis.Design`,
+        a :class:`~admittance.sweep.evaluate.FixedDesign` or the path of a saved design JSON.
+    out
+        Output directory.
+    workers
+        Local worker processes (default: every core). Ignored with ``scheduler``.
+    scheduler
+        Address of a Dask scheduler (``tcp://host:port``) or a ``distributed.Client``.
+    resume
+        Continue the sweep in ``out``, skipping the cases already written.
+    batch
+        Cases per task (default :data:`DEFAULT_BATCH`).
+    simulate
+        Add the time-domain metrics of :func:`~admittance.simulation.simulate` (evaluate mode;
+        the configuration's scenario at the case's rate).
+    progress
+        Progress bar on stderr; default: when stderr is a terminal.
+    heatmap
+        Two parameters for the heat map (default: the first two grid axes with several values).
+    figures
+        Write the figures.
+
+    Returns
+    -------
+    SweepResult
+
+    Raises
+    ------
+    InvalidInputError
+        Bad cases, options or output directory, before any case runs.
+    """
+    from ..config import DesignConfig, load_config
+    from .summary import summarize, write_figures, write_summary
+
+    t_start = time.perf_counter()
+    if mode not in ("evaluate", "design"):
+        raise InvalidInputError(f"mode must be 'evaluate' or 'design'; found {mode!r}")
+    if isinstance(config, DesignConfig):
+        cfg = config
+    elif isinstance(config, AdmittanceProblem):
+        from dataclasses import replace
+
+        cfg = replace(load_config(None), problem=config, source=config.description or "problem")
+    else:
+        cfg = load_config(config)
+    problem = cfg.problem
+    workers = (os.cpu_count() or 1) if workers is None else workers
+    if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
+        raise InvalidInputError(f"workers must be a positive integer; found {workers!r}")
+    size = DEFAULT_BATCH[mode] if batch is None else batch
+    if isinstance(size, bool) or not isinstance(size, int) or size < 1:
+        raise InvalidInputError(f"batch must be a positive integer; found {batch!r}")
+    if simulate and mode != "evaluate":
+        raise InvalidInputError("simulate applies to evaluate mode only")
+    if mode == "design" and design is not None:
+        raise InvalidInputError("a saved design applies to evaluate mode; design mode designs every case")
+    from .summary import _axes_for
+
+    _axes_for(cases, heatmap)  # a bad --heatmap is an error now, not after the run
+    if simulate:
+        from ..simulation import mechanics
+
+        mechanics(problem)
+    # Validation before any work: every case's plant is built here.
+    family = PlantFamily(problem, cases.settings)
+    for c in cases.cases:
+        try:
+            family.problem(c.params)
+        except CaseError as exc:
+            raise CaseError(f"case {c.case_id} ({_fmt_params(c.params)}): {exc}") from None
+    out = Path(out)
+    results_path, manifest_path = out / "results.csv", out / "sweep.json"
+    if not resume and (results_path.exists() or manifest_path.exists()):
+        raise InvalidInputError(f"{out} already holds a sweep; pass --resume to continue it or choose another --out")
+    if resume and not manifest_path.exists():
+        raise InvalidInputError(f"nothing to resume in {out}: no sweep.json (start the sweep without --resume)")
+    if mode == "evaluate":
+        from threadpoolctl import threadpool_limits
+
+        with threadpool_limits(1):  # the same gains on every run: a resumed sweep recognizes its design
+            fixed = _resolve_design(design, problem, problem.gamma, cfg.gamma_margin)
+    else:
+        fixed = None
+    scenario = cfg.scenario if simulate else None
+    spec = SweepSpec(problem, cases.settings, mode, fixed, float(cfg.scenario.rate), scenario, problem.gamma,
+                     float(cfg.gamma_margin))
+    spec = SweepSpec(**{**spec.__dict__, "token": _fingerprint(spec)})
+    header = columns(cases, mode, simulate)
+    manifest = {"mode": mode, "cases": cases.fingerprint(), "spec": spec.token, "columns": header,
+                "count": len(cases), "config": cfg.source, "cases_source": cases.source,
+                "default_rate": spec.default_rate, "settings": cases.settings.to_dict()}
+    if resume:
+        try:
+            old = json.loads(manifest_path.read_text(encoding="utf-8"))
+        except (OSError, json.JSONDecodeError) as exc:
+            raise InvalidInputError(f"cannot read {manifest_path}: {exc}") from None
+        for key in ("mode", "cases", "spec", "columns"):
+            if old.get(key) != manifest[key]:
+                raise InvalidInputError(f"{out} holds another sweep (its {key} differs); resume it with the same "
+                                        "config, cases and options, or choose another --out")
+    else:
+        from ..cli import write_atomic
+
+        try:
+            out.mkdir(parents=True, exist_ok=True)
+        except OSError as exc:
+            raise InvalidInputError(f"output directory {out} cannot be created: {exc.strerror or exc}") from None
+        write_atomic(manifest_path, json.dumps(manifest, indent=2) + "\n")
+
+    done_rows = read_rows(results_path, header)
+    done_ids = {r["case_id"] for r in done_rows}
+    by_id = {c.case_id: c for c in cases.cases}
+    todo = [(c.case_id, dict(c.params)) for c in cases.cases if c.case_id not in done_ids]
+    writer = _Writer(results_path, header)
+
+    def on_rows(rows: list[dict[str, Any]]) -> None:
+        for r in rows:
+            c = by_id[r["case_id"]]
+            r.update(c.params)
+            if c.grid_index is not None:
+                r["grid_index"] = "-".join(str(i) for i in c.grid_index)
+        writer.write(rows)
+
+    try:
+        times = _execute(spec, _batches(todo, size), on_rows, workers=workers, scheduler=scheduler,
+                         progress=progress, label="cases")
+    finally:
+        writer.close()
+    files = [manifest_path, results_path]
+    order = {c.case_id: i for i, c in enumerate(cases.cases)}
+    rows = sorted(read_rows(results_path, header), key=lambda r: order.get(r["case_id"], len(order)))
+    extra: dict[str, Any] = {}
+    if mode == "design":
+        extra, more, cross_times = _design_phase(spec, cases, rows, out, workers, scheduler, progress, resume)
+        files += more
+        times += cross_times
+    summary = summarize(rows, cases, mode, gamma=fixed.gamma if fixed is not None else None,
+                        default_rate=spec.default_rate, **extra)
+    summary["seconds"] = time.perf_counter() - t_start
+    summary["out"] = str(out)
+    files.append(write_summary(summary, out))
+    if figures:
+        files += write_figures(rows, cases, out, heatmap)
+    return SweepResult(rows, summary, files, len(todo), time.perf_counter() - t_start, times)
+
+
+def _fmt_params(params: Mapping[str, float]) -> str:
+    return ", ".join(f"{k} = {v:g}" for k, v in params.items())
+
+
+def _design_phase(spec: SweepSpec, cases: CaseSet, rows: list[dict[str, Any]], out: Path, workers: int,
+                  scheduler: Any, progress: bool | None, resume: bool) -> tuple[dict[str, Any], list[Path], list[float]]:
+    """Cross-check each design at its grid neighbours; write crosscheck.csv, regions.csv, schedule.json."""
+    from ..cli import write_atomic
+    from .schedule import regions
+
+    by_row = {r["case_id"]: r for r in rows}
+    params = {c.case_id: dict(c.params) for c in cases.cases}
+    schedule = {cid: {"params": params[cid], "gains": json.loads(r["gains"])}
+                for cid, r in by_row.items() if r.get("gains") and not r.get("error")}
+    files = []
+    write_atomic(out / "schedule.json", json.dumps({"cases": schedule}, indent=1) + "\n")
+    files.append(out / "schedule.json")
+    neighbours = cases.neighbours()
+    if not neighbours:
+        return {"regions": None}, files, []
+    cross_path = out / "crosscheck.csv"
+    header = ["case_id", "design_case", "at_case"] + list(CROSS_COLUMNS) + ["wall_time", "error"]
+    done = {(r["design_case"], r["at_case"]) for r in read_rows(cross_path, header)}
+    todo = []
+    for cid, nbrs in neighbours.items():
+        if cid not in schedule:
+            continue
+        for nid, _, _ in nbrs:
+            if (cid, nid) not in done:
+                todo.append((f"{cid}@{nid}", {"own": params[cid], "at": params[nid], "gains": schedule[cid]["gains"]}))
+    cross_spec = SweepSpec(**{**spec.__dict__, "mode": "cross"})
+    writer = _Writer(cross_path, header)
+
+    def on_rows(rs: list[dict[str, Any]]) -> None:
+        for r in rs:
+            r["design_case"], r["at_case"] = r["case_id"].split("@")
+        writer.write(rs)
+
+    try:
+        times = _execute(cross_spec, _batches(todo, DEFAULT_BATCH["cross"]), on_rows, workers=workers,
+                         scheduler=scheduler, progress=progress, label="cross-checks")
+    finally:
+        writer.close()
+    checks = {(r["design_case"], r["at_case"]): r for r in read_rows(cross_path, header)}
+    reg = regions(cases, by_row, checks)
+    reg_header = list(reg[0]) if reg else ["case_id"]
+    buf = io.StringIO()
+    w = csv.writer(buf, lineterminator="\n")
+    w.writerow(reg_header)
+    for r in reg:
+        w.writerow([_cell(r.get(h)) for h in reg_header])
+    write_atomic(out / "regions.csv", buf.getvalue())
+    files += [cross_path, out / "regions.csv"]
+    return {"regions": reg}, files, times

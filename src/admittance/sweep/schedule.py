@@ -1,0 +1,166 @@
+"""Design mode: one design per case (a gain schedule), and each design checked at its grid neighbours.
+
+:func:`design_case` runs the whole design (:func:`admittance.synthesis.design`) on the case's
+plant and returns its certificate (feed-forward optimality gap, ``gamma_opt``, Theorem 2
+residuals, Riccati residuals) with the figures of
+:func:`~admittance.sweep.evaluate.evaluate_case` measured on that same plant and the gains, so
+that the schedule can be stored and cross-checked.
+
+:func:`cross_check` evaluates one case's design on another case's plant (a grid neighbour):
+whether that loop is stable and passive, continuous and sampled at the neighbour's rate.
+:func:`regions` turns the cross-checks into the region around each case where its design stays
+passive: per grid axis, the range of neighbouring values (and its own) where it does.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from typing import Any, Mapping
+
+import numpy as np
+
+from .._lti import SS
+from .evaluate import FixedDesign, evaluate_case, hurwitz, _drop_desired
+from .plant import PlantFamily
+
+__all__ = ["design_case", "cross_check", "regions", "DESIGN_COLUMNS", "CROSS_COLUMNS"]
+
+#: Certificate columns of :func:`design_case` (followed by the evaluate figures and ``gains``).
+DESIGN_COLUMNS = ("gamma", "gamma_opt", "ff_lower_bound", "ff_gap", "theorem2_i", "theorem2_ii", "theorem2_rtol",
+                  "riccati_residual", "design_time")
+#: Columns of :func:`cross_check`.
+CROSS_COLUMNS = ("stable", "passive", "passivity_margin", "sampled_passive", "sampled_margin")
+
+
+def design_case(family: PlantFamily, params: Mapping[str, float], *, gamma: float | str, gamma_margin: float,
+                rate: float) -> dict[str, Any]:
+    """Design for the plant of one case and certify it.
+
+    Parameters
+    ----------
+    family
+        The plant family.
+    params
+        The case's parameters.
+    gamma, gamma_margin
+        As in :func:`admittance.synthesis.design`.
+    rate
+        Sampling rate [Hz] of the sampled-data figures.
+
+    Returns
+    -------
+    dict
+        :data:`DESIGN_COLUMNS`, the evaluate figures and ``gains`` (JSON of the gains, for the schedule).
+
+    Raises
+    ------
+    AdmittanceError
+        Whatever the design raises (an assumption failing at this case, gamma below gamma_opt, ...).
+    """
+    from ..synthesis import design
+
+    problem = family.problem(params)
+    d = design(problem, gamma=gamma, gamma_margin=gamma_margin)
+    unchanged, central = d.theorem2_summary()
+    N, FF, R = d.nominal, d.feedforward, d.robust
+    res = [N.control.residual, N.filter.residual, *R.residuals.values()]
+    row: dict[str, Any] = {
+        "gamma": float(R.gamma), "gamma_opt": float(R.gamma_opt), "ff_lower_bound": float(FF.lower_bound),
+        "ff_gap": float(FF.gap), "theorem2_i": float(unchanged), "theorem2_ii": float(central),
+        "theorem2_rtol": float(d.theorem2.rtol), "riccati_residual": float(max(res)),
+        "design_time": float(d.timings["total"]),
+    }
+    fixed = FixedDesign.from_design(d)
+    row.update(evaluate_case(fixed, family, params, rate=rate))
+    row["gains"] = json.dumps(fixed.to_dict(), separators=(",", ":"))
+    return row
+
+
+def cross_check(gains: Mapping[str, Any], family: PlantFamily, own: Mapping[str, float], at: Mapping[str, float],
+                *, rate: float) -> dict[str, Any]:
+    """One case's design on another case's plant: stability and passivity, continuous and sampled.
+
+    Parameters
+    ----------
+    gains
+        The design's gains (:meth:`FixedDesign.to_dict`).
+    family
+        The plant family.
+    own
+        Parameters of the case the design was made for (its observer's plant).
+    at
+        Parameters of the case whose plant it runs on.
+    rate
+        Sampling rate [Hz] at ``at``.
+
+    Returns
+    -------
+    dict
+        :data:`CROSS_COLUMNS` -> value.
+    """
+    from ..analysis import passivity
+    from ..closedloop import closed_loop, subsystem
+    from ..sampled import sampled_passivity
+    from ..simulation import Sampled
+
+    fixed = _fixed(gains, family.problem(own))
+    problem = family.problem(at)
+    P = problem.plant
+    Gr = _drop_desired(problem, closed_loop(problem, fixed.controller()))
+    stable = hurwitz(np.linalg.eigvals(Gr.A), Gr.A)
+    row: dict[str, Any] = {"stable": stable, "passive": False, "passivity_margin": -math.inf}
+    if stable:
+        pas = passivity(subsystem(Gr, slice(P.q3, P.q3 + P.q2), slice(P.q1, P.q1 + P.q2)), indices=False)
+        row.update(passive=bool(pas.passive), passivity_margin=float(pas.margin))
+    sp = sampled_passivity(problem, Sampled(fixed.sampled(rate), 1.0 / rate), rate)
+    row.update(sampled_passive=sp.passive, sampled_margin=sp.margin)
+    return row
+
+
+def _fixed(gains: Mapping[str, Any], problem: Any) -> FixedDesign:
+    P = problem.plant
+    arr = lambda key, shape: np.array(gains[key], dtype=float).reshape(shape)  # noqa: E731
+    nq = len(gains["Aq"])
+    Q = SS(arr("Aq", (nq, nq)), arr("Bq", (nq, P.p)), arr("Cq", (P.m, nq)), arr("Dq", (P.m, P.p)))
+    return FixedDesign(problem, arr("F", (P.m, P.n)), arr("L", (P.n, P.p)), arr("Fd", (P.m, P.n)),
+                       arr("Fw2", (P.m, P.q2)), Q, float(gains["gamma"]))
+
+
+def regions(case_set: Any, rows: Mapping[str, Mapping[str, Any]],
+            checks: Mapping[tuple[str, str], Mapping[str, Any]]) -> list[dict[str, Any]]:
+    """The region around each grid case where its design stays passive (continuous test).
+
+    Parameters
+    ----------
+    case_set
+        The grid (:class:`~admittance.sweep.cases.CaseSet`).
+    rows
+        Case id -> its design row (``passive`` for its own plant, ``error`` if it failed).
+    checks
+        ``(design case, plant case)`` -> :func:`cross_check` row.
+
+    Returns
+    -------
+    list of dict
+        Per case: ``case_id``, ``neighbours``, ``neighbours_passive``, ``neighbours_sampled_passive`` and,
+        per axis, ``<axis>_lo`` and ``<axis>_hi``: the smallest and largest value along that axis
+        (its own and its two neighbours') at which the design is passive (empty if it is nowhere).
+    """
+    params = {c.case_id: c.params for c in case_set.cases}
+    out = []
+    for cid, nbrs in case_set.neighbours().items():
+        row = rows.get(cid, {})
+        rec: dict[str, Any] = {"case_id": cid}
+        ok = not row.get("error") and row.get("passive") is True
+        results = [(nid, axis, checks.get((cid, nid))) for nid, axis, _ in nbrs] if ok else []
+        rec["neighbours"] = len(nbrs) if ok else 0
+        rec["neighbours_passive"] = sum(1 for _, _, r in results if r and r.get("passive") is True)
+        rec["neighbours_sampled_passive"] = sum(1 for _, _, r in results if r and r.get("sampled_passive") is True)
+        for axis in case_set.axes:
+            vals = [params[cid][axis]] if ok else []
+            vals += [params[nid][axis] for nid, a, r in results if a == axis and r and r.get("passive") is True]
+            rec[f"{axis}_lo"] = min(vals) if vals else None
+            rec[f"{axis}_hi"] = max(vals) if vals else None
+        out.append(rec)
+    return out

@@ -1,0 +1,403 @@
+"""The summary of a sweep (terminal and JSON) and its figures.
+
+:func:`summarize` counts, over the cases that ran without error, the fractions that are stable,
+passive (continuous and sampled at their rate), robust (``||T_z1w1||_inf < gamma``) and stable
+coupled with their environment; names the worst case (not passive first, then the smallest
+sampled-data passivity margin, the margin the deployed controller has) with its parameters; and
+for each parameter the range around its nominal value over which *every* case passes a criterion
+(``ranges``: a run of grid values, or of sampled values, containing none that fails).
+
+:func:`write_figures` draws the passivity margin over a 2-D slice of the grid (the other axes at
+the values nearest their nominal ones) as heat maps, continuous and sampled, and histograms of
+the figures; for a random or listed set of cases, a scatter plot instead of the heat map.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import tempfile
+from pathlib import Path
+from typing import Any, Mapping, Sequence
+
+import numpy as np
+
+__all__ = ["summarize", "write_summary", "write_figures", "print_summary", "NOMINAL", "CRITERIA"]
+
+#: The value of each parameter that leaves the plant nominal (``None``: the configuration's own).
+NOMINAL: dict[str, float | None] = {
+    "inertia": None, "damping": None, "stiffness": None, "inertia_scale": 1.0, "damping_scale": 1.0,
+    "stiffness_scale": 1.0, "payload": 0.0, "noise": None, "rate": None, "env_mass": 0.0, "env_damping": 0.0,
+    "env_stiffness": 0.0,
+}
+#: Pass/fail columns summarized as fractions and ranges, in report order.
+CRITERIA = ("stable", "passive", "sampled_passive", "robust", "coupled_stable", "sampled_coupled_stable")
+
+
+def _ok(rows: Sequence[Mapping[str, Any]]) -> list[Mapping[str, Any]]:
+    return [r for r in rows if not r.get("error")]
+
+
+def _num(v: Any) -> float:
+    return float(v) if isinstance(v, (int, float)) and not isinstance(v, bool) else math.nan
+
+
+def _worst_key(r: Mapping[str, Any]) -> tuple:
+    sm = _num(r.get("sampled_margin"))
+    pm = _num(r.get("passivity_margin"))
+    return (r.get("passive") is True, r.get("sampled_passive") is True, pm if r.get("passive") is not True else 0.0,
+            sm if not math.isnan(sm) else -math.inf)
+
+
+def _nominal_value(name: str, values: Sequence[float], default_rate: float | None) -> float:
+    nom = NOMINAL.get(name)
+    if nom is None:
+        nom = default_rate if name == "rate" and default_rate else float(np.median(values))
+    return nom
+
+
+def _ranges(rows: Sequence[Mapping[str, Any]], params: Sequence[str], criterion: str,
+            default_rate: float | None) -> dict[str, Any]:
+    out: dict[str, Any] = {}
+    for p in params:
+        vals = sorted({float(r[p]) for r in rows if isinstance(r.get(p), float)})
+        if not vals:
+            continue
+        failing = {float(r[p]) for r in rows if isinstance(r.get(p), float) and r.get(criterion) is not True}
+        nom = _nominal_value(p, vals, default_rate)
+        start = int(np.argmin([abs(v - nom) for v in vals]))
+        if vals[start] in failing:
+            out[p] = {"lo": None, "hi": None, "all": False, "nominal": nom,
+                      "note": f"some case fails at {p} = {vals[start]:g}, the value nearest nominal"}
+            continue
+        lo = hi = start
+        while lo > 0 and vals[lo - 1] not in failing:
+            lo -= 1
+        while hi < len(vals) - 1 and vals[hi + 1] not in failing:
+            hi += 1
+        out[p] = {"lo": vals[lo], "hi": vals[hi], "all": not failing, "nominal": nom}
+    return out
+
+
+def _nearest_nominal(cases: Any, axis: str, default_rate: float | None) -> float:
+    vs = cases.axes[axis]
+    nom = _nominal_value(axis, vs, default_rate)
+    return vs[int(np.argmin([abs(v - nom) for v in vs]))]
+
+
+def _ranges_alone(rows: Sequence[Mapping[str, Any]], cases: Any, criterion: str,
+                  default_rate: float | None) -> dict[str, Any]:
+    """Per grid axis, the range where the criterion holds with the other axes at (nearest) nominal values."""
+    out: dict[str, Any] = {}
+    for p in cases.axes:
+        fixed = {a: _nearest_nominal(cases, a, default_rate) for a in cases.axes if a != p}
+        sub = [r for r in rows if all(r.get(a) == v for a, v in fixed.items())]
+        res = _ranges(sub, [p], criterion, default_rate).get(p)
+        if res is not None:
+            res["others"] = fixed
+            out[p] = res
+    return out
+
+
+def summarize(rows: Sequence[Mapping[str, Any]], cases: Any, mode: str, *, gamma: float | None = None,
+              regions: Sequence[Mapping[str, Any]] | None = None, default_rate: float | None = None) -> dict[str, Any]:
+    """The summary of a sweep's rows.
+
+    Parameters
+    ----------
+    rows
+        One row per case (values parsed, :func:`admittance.sweep.run.read_rows`).
+    cases
+        The :class:`~admittance.sweep.cases.CaseSet`.
+    mode
+        ``"evaluate"`` or ``"design"``.
+    gamma
+        The fixed design's bound (evaluate mode), for the report.
+    regions
+        Design mode: the cross-check regions (:func:`admittance.sweep.schedule.regions`).
+    default_rate
+        Sampling rate of cases that set none.
+
+    Returns
+    -------
+    dict
+        ``cases``, ``failed``, ``errors`` (first 20), ``fractions`` and ``counts`` per criterion,
+        ``worst`` (case id, parameters, figures), ``extremes`` per figure, ``ranges`` per criterion
+        and parameter, and in design mode ``designs`` and ``regions``.
+    """
+    ok = _ok(rows)
+    params = list(cases.parameters)
+    summary: dict[str, Any] = {"mode": mode, "cases": len(rows), "failed": len(rows) - len(ok),
+                               "errors": [{"case_id": r["case_id"], "error": r["error"]}
+                                          for r in rows if r.get("error")][:20]}
+    if gamma is not None:
+        summary["gamma"] = gamma
+    summary["counts"] = {c: sum(1 for r in ok if r.get(c) is True) for c in CRITERIA}
+    summary["fractions"] = {c: (summary["counts"][c] / len(ok) if ok else math.nan) for c in CRITERIA}
+    if ok:
+        w = min(ok, key=_worst_key)
+        summary["worst"] = {"case_id": w["case_id"], "params": {p: w.get(p) for p in params},
+                            **{k: w.get(k) for k in ("passive", "passivity_margin", "passivity_frequency",
+                                                     "sampled_passive", "sampled_margin", "sampled_frequency",
+                                                     "hinf_z1w1", "hinf_z1w2", "coupled_stable",
+                                                     "sampled_coupled_stable", "sampled_coupled_slowest_pole")}}
+        ext: dict[str, Any] = {}
+        for col, pick in (("passivity_margin", min), ("sampled_margin", min), ("stability_margin", min),
+                          ("hinf_z1w1", max), ("hinf_z1w2", max), ("coupled_slowest_pole", max),
+                          ("sampled_coupled_slowest_pole", max)):
+            vals = [(r[col], r["case_id"]) for r in ok if isinstance(r.get(col), float) and not math.isnan(r[col])]
+            if vals:
+                v, cid = pick(vals)
+                ext[col] = {"value": v, "case_id": cid}
+        summary["extremes"] = ext
+        summary["ranges"] = {c: _ranges(ok, params, c, default_rate)
+                             for c in ("passive", "sampled_passive", "sampled_coupled_stable")}
+        if cases.kind == "grid" and len(cases.axes) > 1:
+            summary["ranges_alone"] = {c: _ranges_alone(ok, cases, c, default_rate)
+                                       for c in ("passive", "sampled_passive", "sampled_coupled_stable")}
+    if mode == "design":
+        times = [r["design_time"] for r in ok if isinstance(r.get("design_time"), float)]
+        summary["designs"] = {
+            "designed": len(ok),
+            "gamma_opt_max": max((r["gamma_opt"] for r in ok if isinstance(r.get("gamma_opt"), float)), default=None),
+            "theorem2_max": max((max(r.get("theorem2_i") or 0.0, r.get("theorem2_ii") or 0.0) for r in ok), default=None),
+            "design_time_total": float(sum(times)), "design_time_max": max(times, default=None),
+        }
+        if regions is not None:
+            checked = [g for g in regions if g["neighbours"]]
+            summary["regions"] = {
+                "designs_checked": len(checked),
+                "passive_at_every_neighbour": sum(1 for g in checked if g["neighbours_passive"] == g["neighbours"]),
+                "neighbour_checks": sum(g["neighbours"] for g in checked),
+                "neighbour_checks_passive": sum(g["neighbours_passive"] for g in checked),
+                "neighbour_checks_sampled_passive": sum(g["neighbours_sampled_passive"] for g in checked),
+            }
+    return summary
+
+
+def _jsonable(obj: Any) -> Any:
+    if isinstance(obj, float):
+        if math.isfinite(obj):
+            return obj
+        return "nan" if math.isnan(obj) else ("inf" if obj > 0 else "-inf")
+    if isinstance(obj, dict):
+        return {k: _jsonable(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [_jsonable(v) for v in obj]
+    if isinstance(obj, np.generic):
+        return _jsonable(obj.item())
+    return obj
+
+
+def write_summary(summary: Mapping[str, Any], out: Path) -> Path:
+    """Write ``summary.json`` atomically (non-finite numbers as the strings ``"inf"``, ``"-inf"``, ``"nan"``).
+
+    Parameters
+    ----------
+    summary
+        From :func:`summarize`.
+    out
+        Output directory.
+    """
+    from ..cli import write_atomic
+
+    path = Path(out) / "summary.json"
+    write_atomic(path, json.dumps(_jsonable(dict(summary)), indent=2, allow_nan=False) + "\n")
+    return path
+
+
+def print_summary(summary: Mapping[str, Any], console: Any = None) -> None:
+    """Print the summary as tables (rich).
+
+    Parameters
+    ----------
+    summary
+        From :func:`summarize`.
+    console
+        A :class:`rich.console.Console` (default: stdout).
+    """
+    from rich.console import Console
+    from rich.table import Table
+
+    console = console or Console()
+    n, failed = summary["cases"], summary["failed"]
+    console.print(f"[bold]admittance sweep[/bold] ({summary['mode']}): {n} cases, {failed} failed"
+                  + (f", fixed design gamma = {summary['gamma']:g}" if "gamma" in summary else ""))
+    t = Table(title="Fraction of cases (without error)")
+    t.add_column("criterion")
+    t.add_column("cases", justify="right")
+    t.add_column("fraction", justify="right")
+    labels = {"stable": "closed loop stable", "passive": "T_z2w2 passive (continuous, exact)",
+              "sampled_passive": "passive sampled at the rate", "robust": "||T_z1w1||_inf < gamma",
+              "coupled_stable": "stable with the environment", "sampled_coupled_stable": "… and sampled at the rate"}
+    for c in CRITERIA:
+        frac = summary["fractions"][c]
+        t.add_row(labels[c], str(summary["counts"][c]), "-" if math.isnan(frac) else f"{frac:.1%}")
+    console.print(t)
+    w = summary.get("worst")
+    if w:
+        ps = ", ".join(f"{k} = {v:g}" for k, v in w["params"].items() if isinstance(v, float))
+        console.print(f"worst case {w['case_id']} ({ps}): passive {w['passive']}, margin {_g(w['passivity_margin'])}; "
+                      f"sampled passive {w['sampled_passive']}, margin {_g(w['sampled_margin'])}; "
+                      f"||T_z1w1|| {_g(w['hinf_z1w1'])}, ||T_z1w2|| {_g(w['hinf_z1w2'])}")
+    for key, title in (("ranges", "Range around nominal where every case passes (any value of the other parameters)"),
+                       ("ranges_alone", "Range around nominal where it passes (the other grid axes at nominal)")):
+        _print_ranges(console, summary.get(key, {}), title)
+    _print_regions(console, summary)
+
+
+def _print_ranges(console: Any, ranges: Mapping[str, Any], title: str) -> None:
+    from rich.table import Table
+
+    if ranges:
+        r = Table(title=title)
+        r.add_column("parameter")
+        for c in ranges:
+            r.add_column(c)
+        params = list(next(iter(ranges.values())))
+        for p in params:
+            cells = []
+            for c in ranges:
+                e = ranges[c].get(p, {})
+                cells.append("fails at nominal" if e.get("lo") is None else
+                             f"[{e['lo']:g}, {e['hi']:g}]" + (" (all)" if e.get("all") else ""))
+            r.add_row(p, *cells)
+        console.print(r)
+
+
+def _print_regions(console: Any, summary: Mapping[str, Any]) -> None:
+    if "regions" in summary and summary["regions"]:
+        g = summary["regions"]
+        console.print(f"cross-check: {g['passive_at_every_neighbour']} of {g['designs_checked']} designs stay passive "
+                      f"at every grid neighbour ({g['neighbour_checks_passive']} of {g['neighbour_checks']} checks; "
+                      f"{g['neighbour_checks_sampled_passive']} sampled-passive)")
+    for e in summary.get("errors", [])[:5]:
+        console.print(f"failed {e['case_id']}: {e['error']}")
+
+
+def _g(v: Any) -> str:
+    return f"{v:.4g}" if isinstance(v, float) else str(v)
+
+
+def _axes_for(cases: Any, heatmap: Sequence[str] | None) -> list[str]:
+    from ..exceptions import InvalidInputError
+
+    if heatmap:
+        axes = list(heatmap)
+        if len(axes) != 2 or any(a not in cases.parameters for a in axes) or axes[0] == axes[1]:
+            raise InvalidInputError(f"the heat map needs two different swept parameters (of {list(cases.parameters)}); "
+                                    f"found {axes}")
+        return axes
+    if cases.kind == "grid":
+        return [a for a, v in cases.axes.items() if len(v) > 1][:2]
+    return list(cases.parameters)[:2]
+
+
+def _finite(values: Sequence[Any]) -> np.ndarray:
+    arr = np.array([_num(v) for v in values])
+    return arr[np.isfinite(arr)]
+
+
+def write_figures(rows: Sequence[Mapping[str, Any]], cases: Any, out: Path,
+                  heatmap: Sequence[str] | None = None) -> list[Path]:
+    """Write ``figures/passivity_map.png`` (heat map or scatter) and ``figures/histograms.png``.
+
+    Parameters
+    ----------
+    rows
+        The rows.
+    cases
+        The cases.
+    out
+        Output directory.
+    heatmap
+        The two parameters of the map (default: the first two grid axes with several values).
+
+    Returns
+    -------
+    list of Path
+        The files written (none for the map if fewer than two parameters vary).
+    """
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    from matplotlib.colors import SymLogNorm
+
+    figdir = Path(out) / "figures"
+    figdir.mkdir(parents=True, exist_ok=True)
+    ok = _ok(rows)
+    written = []
+
+    def save(fig: Any, name: str) -> None:
+        fd, tmp = tempfile.mkstemp(prefix=f".{name}.", suffix=".png", dir=figdir)
+        os.close(fd)
+        fig.savefig(tmp, dpi=110)
+        plt.close(fig)
+        os.replace(tmp, figdir / f"{name}.png")
+        written.append(figdir / f"{name}.png")
+
+    axes = _axes_for(cases, heatmap)
+    metrics = [m for m in ("passivity_margin", "sampled_margin") if any(m in r for r in ok)]
+    if len(axes) == 2 and ok and metrics:
+        x, y = axes
+        fig, axs = plt.subplots(1, len(metrics), figsize=(6 * len(metrics), 4.6), squeeze=False)
+        for ax, m in zip(axs[0], metrics):
+            vals = _finite([r.get(m) for r in ok])
+            lin = max(1e-12, float(np.abs(vals).max()) * 1e-6) if vals.size else 1e-12
+            norm = SymLogNorm(linthresh=lin, vmin=min(-lin, float(vals.min()) if vals.size else -1.0),
+                              vmax=max(lin, float(vals.max()) if vals.size else 1.0))
+            if cases.kind == "grid":
+                others = [a for a in cases.axes if a not in axes]
+                fixed = {}
+                for a in others:
+                    vs = cases.axes[a]
+                    nom = _nominal_value(a, vs, None)
+                    fixed[a] = vs[int(np.argmin([abs(v - nom) for v in vs]))]
+                xs, ys = cases.axes[x], cases.axes[y]
+                Z = np.full((len(ys), len(xs)), np.nan)
+                for r in ok:
+                    if all(r.get(a) == v for a, v in fixed.items()):
+                        Z[ys.index(r[y]), xs.index(r[x])] = _num(r.get(m))
+                cmap = matplotlib.colormaps["RdYlGn"].copy()
+                cmap.set_bad("black")
+                Zm = np.ma.masked_invalid(np.where(np.isneginf(Z), np.nan, Z))
+                im = ax.pcolormesh(_edges(xs), _edges(ys), Zm, cmap=cmap, norm=norm, shading="flat")
+                where = ", ".join(f"{a} = {v:g}" for a, v in fixed.items())
+                ax.set_title(f"{m}" + (f" ({where})" if where else "") + "\nblack: unstable or no value", fontsize=9)
+            else:
+                xv = [r[x] for r in ok]
+                yv = [r[y] for r in ok]
+                cv = [_num(r.get(m)) for r in ok]
+                im = ax.scatter(xv, yv, c=np.where(np.isfinite(cv), cv, np.nan), cmap="RdYlGn", norm=norm, s=14)
+                bad = [i for i, v in enumerate(cv) if not np.isfinite(v)]
+                ax.scatter([xv[i] for i in bad], [yv[i] for i in bad], c="black", marker="x", s=14)
+                ax.set_title(f"{m} (x: unstable)", fontsize=9)
+            ax.set_xlabel(x)
+            ax.set_ylabel(y)
+            fig.colorbar(im, ax=ax, label="min eig of G + G^H")
+        fig.tight_layout()
+        save(fig, "passivity_map")
+    hist_cols = [c for c in ("passivity_margin", "sampled_margin", "hinf_z1w1", "hinf_z1w2",
+                             "sampled_coupled_slowest_pole") if any(c in r for r in ok)]
+    if ok and hist_cols:
+        fig, axs = plt.subplots(1, len(hist_cols), figsize=(3.6 * len(hist_cols), 3.4), squeeze=False)
+        for ax, c in zip(axs[0], hist_cols):
+            vals = _finite([r.get(c) for r in ok])
+            nonfinite = len(ok) - vals.size
+            if vals.size:
+                ax.hist(vals, bins=30, color="tab:blue")
+            ax.set_title(c + (f"\n({nonfinite} not finite)" if nonfinite else ""), fontsize=9)
+            ax.set_ylabel("cases")
+        fig.tight_layout()
+        save(fig, "histograms")
+    return written
+
+
+def _edges(v: Sequence[float]) -> np.ndarray:
+    v = np.asarray(v, dtype=float)
+    if v.size == 1:
+        return np.array([v[0] - 0.5, v[0] + 0.5])
+    mid = (v[1:] + v[:-1]) / 2
+    return np.concatenate([[v[0] - (mid[0] - v[0])], mid, [v[-1] + (v[-1] - mid[-1])]])
