@@ -14,12 +14,12 @@ looks like an uncontrollable mode).
   that they stay as accurate as at a small ``γ``.
 * Physical parameters of the mechanical models, in SI units: ``inertia`` (its
   eigenvalues, for a matrix), ``noise`` and the weights in
-  ``[PARAMETER_MIN, PARAMETER_MAX] = [1e-6, 1e6]``; ``damping`` and
+  ``[PARAMETER_MIN, PARAMETER_MAX] = [1e-7, 1e6]``; ``damping`` and
   ``stiffness`` (entries, plant and desired model) of magnitude at most
   ``PARAMETER_MAX``, zero and small values included (they only add to ``A``):
   the plant is built from ``M^{-1} K``, ``M^{-1} B`` and ``M^{-1}`` and the
   Riccati and Hamiltonian tests decide the imaginary axis relative to the
-  largest eigenvalue (``1e-10``); twelve decades between parameters keep the
+  largest eigenvalue (``1e-10``); thirteen decades between parameters keep the
   products of (13), (17) well inside the range of doubles and the time scales
   of the loop within what those relative tests resolve.
 * Entries of a state-space model: magnitude at most ``ENTRY_MAX = 1e100``, so
@@ -55,8 +55,9 @@ __all__ = [
 GAMMA_MIN = 1e-150
 #: Largest accepted gamma: ``γ²`` must be a finite double; also the bisection's bracket.
 GAMMA_MAX = 1e150
-#: Smallest nonzero magnitude of a physical parameter [SI units].
-PARAMETER_MIN = 1e-6
+#: Smallest nonzero magnitude of a physical parameter [SI units]; a sensor noise of 1e-7 (a fine encoder)
+#: still designs, at 1e-8 the filter Riccati equation of (17) is singular (paper's joint).
+PARAMETER_MIN = 1e-7
 #: Largest magnitude of a physical parameter [SI units].
 PARAMETER_MAX = 1e6
 #: Largest magnitude of a state-space entry.
