@@ -28,6 +28,8 @@ from .assumptions import AssumptionCheck, check_assumptions
 from .controller import assemble_controller, controller_signal_names
 from .nominal import NominalDesign, h2_design
 from .problem import AdmittanceProblem
+from .provenance import provenance
+from .robust import DEFAULT_GAMMA_MARGIN
 
 __all__ = ["Design", "design"]
 
@@ -66,6 +68,10 @@ class Design:
         Its exact passivity test (verdict, margin, indices).
     timings
         Seconds spent in each step.
+    gamma_requested
+        The gamma asked for (a number or ``"optimal"``), for the report's provenance.
+    gamma_margin
+        The margin above ``gamma_opt`` used with ``"optimal"``.
     """
 
     problem: AdmittanceProblem
@@ -79,6 +85,8 @@ class Design:
     admittance: SS
     admittance_passivity: Any
     timings: dict[str, float] = field(default_factory=dict)
+    gamma_requested: float | str | None = None
+    gamma_margin: float | None = None
 
     def theorem2_summary(self) -> tuple[float, float]:
         """Worst relative residuals of Theorem 2 (i) (nominal maps unchanged by Q) and (ii) (central loop)."""
@@ -102,6 +110,34 @@ class Design:
         Ts = 1.0 / rate
         Q = self.robust.Q if with_q else None
         return Sampled(sampled_controller(self.problem, N.F, N.L, FF.Fd, FF.Fw2, Q, Ts), Ts)
+
+    def export(self, rate: float, out: Any, *, format: str = "c", precision: str = "double", **options: Any) -> Any:
+        """Write the controller deployed at ``rate`` Hz to the directory ``out`` (C99 or JSON).
+
+        A thin call into :func:`admittance.export.export` (see there for ``options``:
+        ``u_max``, ``u_min``, ``scenario``): the sampled controller that keeps Theorem 2,
+        with the feed-forward re-chosen if needed so that the sampled loop is passive at ``rate``.
+
+        Parameters
+        ----------
+        rate
+            Sampling rate [Hz].
+        out
+            Output directory.
+        format
+            ``"c"`` or ``"json"``.
+        precision
+            ``"double"`` or ``"float"`` (C only).
+        **options
+            Passed on.
+
+        Returns
+        -------
+        admittance.export.ExportResult
+        """
+        from .export import export
+
+        return export(self, rate, out, format=format, precision=precision, **options)
 
     def controller_statespace(self) -> Any:
         """The complete controller (11) as a named :class:`control.StateSpace`."""
@@ -140,7 +176,7 @@ class Design:
         residuals = {N.control.equation: N.control.residual, N.filter.equation: N.filter.residual, **R.residuals}
         return {
             "plant": {k: _mat(v) for k, v in P.matrices().items()},
-            "desired": {k: _mat(v) for k, v in Dm.matrices().items()},
+            "desired": {**{k: _mat(v) for k, v in Dm.matrices().items()}, "C1d": _mat(self.problem.C1d)},
             "nominal": {
                 "F": _mat(N.F),
                 "L": _mat(N.L),
@@ -200,6 +236,8 @@ class Design:
                 "theorem2": t2.as_dict(),
             },
             "timings": self.timings,
+            "provenance": provenance(self.problem, self.problem.gamma if self.gamma_requested is None
+                                     else self.gamma_requested, self.gamma_margin),
         }
 
 
@@ -255,6 +293,9 @@ def design(
     from .robust import robust_design
     from .verification import check_theorem2
 
+    from .resources import check_fits
+
+    check_fits(problem.plant.n, problem.description or "the design")
     timings: dict[str, float] = {}
     step = progress or (lambda name: None)
     t0 = time.perf_counter()
@@ -288,4 +329,6 @@ def design(
     return Design(
         problem=problem, checks=checks, nominal=nominal, feedforward=ff, robust=rob, controller=K,
         nominal_controller=K0, theorem2=report, admittance=T, admittance_passivity=pas, timings=timings,
+        gamma_requested=problem.gamma if gamma is None else gamma,
+        gamma_margin=DEFAULT_GAMMA_MARGIN if gamma_margin is None else float(gamma_margin),
     )
