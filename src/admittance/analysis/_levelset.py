@@ -76,12 +76,13 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.linalg as sla
 from numpy.typing import NDArray
-from scipy.linalg.lapack import zgesdd, zheevd, ztrtrs
+from scipy.linalg.lapack import dgeev, zgbsv, zgesdd, zheevd, ztrtrs
 
 from .._lti import SS
 
 __all__ = [
     "FrequencyResponse",
+    "HessenbergResponse",
     "LevelSetResult",
     "CrossingSolver",
     "crossing_frequencies",
@@ -194,6 +195,57 @@ class FrequencyResponse:
         M[self._diag, self._diag] += 1j * w
         X, info = ztrtrs(M, self._B)
         return X if info == 0 else None
+
+
+class HessenbergResponse:
+    """Evaluation of ``G(jw)`` from a Hessenberg form of ``A``: cheaper to set up than :class:`FrequencyResponse`.
+
+    ``A = Q H Q^T`` with ``H`` upper Hessenberg (orthogonal, backward stable), so
+    ``G(jw) = C Q (jwI - H)^{-1} Q^T B + D`` costs one banded LU with partial pivoting
+    (one subdiagonal: ``O(n^2)`` per frequency, growth at most ``n``). Setting up costs a
+    Hessenberg reduction and the eigenvalues of ``A`` (no Schur vectors, no complex
+    rotations): about half of a complex Schur form at ``n = 100``. Used by the
+    H-infinity norm, which needs only values and poles.
+
+    Parameters
+    ----------
+    sys
+        The realization.
+    """
+
+    def __init__(self, sys: SS) -> None:
+        A, B, C, D = sys
+        self.sys = sys
+        self.n = n = A.shape[0]
+        self.D = D.astype(complex)
+        if n == 0:
+            self.poles = np.zeros(0, dtype=complex)
+            return
+        wr, wi, _, _, info = dgeev(A, compute_vl=0, compute_vr=0)
+        if info != 0:
+            self.poles = sla.eigvals(A, check_finite=False)
+        else:
+            self.poles = wr + 1j * wi
+        H, Q = sla.hessenberg(A, calc_q=True, check_finite=False)
+        # LAPACK band storage of -H (kl = 1, ku = n - 1), with kl extra rows for the LU's fill-in.
+        ku = max(n - 1, 0)
+        rows, cols = np.triu_indices(n, -1)
+        band = np.zeros((2 + ku + 1, n), dtype=complex)
+        band[1 + ku + rows - cols, cols] = -H[rows, cols]
+        self._band = band
+        self._ku = ku
+        self._diag = 1 + ku
+        self._B = np.asfortranarray((Q.T @ B).astype(complex))
+        self._C = C @ Q
+
+    def __call__(self, w: float) -> NDArray[np.complex128]:
+        """``G(jw)``; ``w = inf`` gives ``D``; ``nan`` entries if ``jw I - A`` is exactly singular."""
+        if self.n == 0 or math.isinf(w):
+            return self.D
+        ab = self._band.copy()
+        ab[self._diag] += 1j * w
+        X, info = zgbsv(1, self._ku, ab, self._B, overwrite_ab=1)[2:4]
+        return self.D + (self._C @ X if info == 0 else np.nan)
 
 
 def sigma_max(G: NDArray[np.complex128]) -> float:
@@ -510,7 +562,8 @@ def maximize_on_axis(value: Callable[[float], float],
                      crossings: Callable[[float], NDArray[np.float64]],
                      candidates: Sequence[float],
                      delta: Callable[[float], float],
-                     *, max_iter: int = 30) -> LevelSetResult:
+                     *, max_iter: int = 30, xrtol: float = 1e-9, polish_at_zero: bool = True,
+                     more_if_infinite: Callable[[], Sequence[float]] | None = None) -> LevelSetResult:
     """Maximize ``g(w)`` over ``w in [0, inf]`` by the level-set iteration.
 
     Parameters
@@ -529,6 +582,17 @@ def maximize_on_axis(value: Callable[[float], float],
         on a certified stop the answer is within ``delta(best)`` of ``sup g``.
     max_iter
         Largest number of pencil solves.
+    xrtol
+        Relative accuracy in ``w`` of the local polish (Brent) of a new best value.
+    polish_at_zero
+        ``False``: no polish when the best start is ``w = 0``, where the even ``g`` is
+        stationary (the iteration still finds a higher peak nearby through its crossings).
+    more_if_infinite
+        Extra starting frequencies, evaluated only if the best start is ``w = inf``
+        (a level at ``g(inf)`` is where a crossing near infinity is hardest to resolve).
+
+    Only the cost depends on the candidates and the polish: the stop is the same
+    certificate whatever they are.
     """
     nev = 0
 
@@ -545,14 +609,22 @@ def maximize_on_axis(value: Callable[[float], float],
     best, best_w = -math.inf, math.nan
     finite: list[tuple[float, float]] = []
     inf_known = False
-    for w in candidates:
-        v = g(w)
-        if math.isfinite(w):
-            finite.append((w, v))
-        elif v == v:
-            inf_known = True
-        if v == v and (best_w != best_w or improves(v, best)):
-            best, best_w = v, w
+    todo = list(candidates)
+    extended = more_if_infinite is None
+    while todo:
+        for w in todo:
+            v = g(w)
+            if math.isfinite(w):
+                finite.append((w, v))
+            elif v == v:
+                inf_known = True
+            if v == v and (best_w != best_w or improves(v, best)):
+                best, best_w = v, w
+        todo = []
+        if not extended and math.isinf(best_w):
+            extended = True
+            seen = {w for w, _ in finite}
+            todo = [w for w in more_if_infinite() if math.isfinite(w) and w not in seen]
     if best_w != best_w:  # nothing could be evaluated reliably
         return LevelSetResult(math.nan, math.nan, math.nan, False, 0, nev)
     if math.isinf(best):  # +inf: nothing to refine; -inf everywhere: g is -inf
@@ -562,11 +634,11 @@ def maximize_on_axis(value: Callable[[float], float],
         nonlocal best, best_w
         if not b > a:
             return
-        xn, fn = brent_maximize(g, a, b, x, fx)
+        xn, fn = brent_maximize(g, a, b, x, fx, xrtol=xrtol)
         if improves(fn, best):
             best, best_w = fn, abs(xn)
 
-    if math.isfinite(best_w):
+    if math.isfinite(best_w) and (polish_at_zero or best_w != 0.0):
         ws = sorted(w for w, _ in finite)
         i = ws.index(best_w)
         hi = ws[i + 1] if i + 1 < len(ws) else 4.0 * max(best_w, 1.0)

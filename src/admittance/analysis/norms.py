@@ -27,6 +27,7 @@ from .._threads import system_order, with_blas_policy
 from ..exceptions import InvalidInputError, NumericalError, UnstableSystemError
 from ._levelset import (
     FrequencyResponse,
+    HessenbergResponse,
     balance,
     complex_schur,
     candidate_frequencies,
@@ -66,6 +67,22 @@ def _unstable_message(pole: complex, what: str) -> str:
             f"infinite; stabilize G first or remove the hidden unstable mode")
 
 
+#: Up to this many states, :func:`hinf_norm` starts from 0, inf and the least damped poles only.
+SMALL_ORDER = 30
+
+
+def _few_candidates(poles: np.ndarray, k: int = 3) -> list[float]:
+    """``inf``, ``0``, and the modulus and imaginary part of the ``k`` least damped poles."""
+    out = [math.inf, 0.0]
+    up = poles[(poles.imag > 0)]
+    if up.size:
+        mag = np.abs(up)
+        order = np.argsort(-up.real / mag)[:k]
+        for i in order:
+            out += [float(mag[i]), float(up[i].imag)]
+    return out
+
+
 def _hinf(sys: SS, rtol: float, unstable: str) -> tuple[float, float]:
     """:func:`hinf_norm` on validated data."""
     A, B, C, D = sys
@@ -75,7 +92,7 @@ def _hinf(sys: SS, rtol: float, unstable: str) -> tuple[float, float]:
     sigma_d = float(np.linalg.norm(D, 2))
     if A.shape[0] == 0:
         return sigma_d, math.inf
-    fr = FrequencyResponse(sys)
+    fr = HessenbergResponse(sys)
     pole = _unstable_pole(sys, fr.poles)
     if pole is not None:
         if unstable == "inf":
@@ -97,8 +114,14 @@ def _hinf(sys: SS, rtol: float, unstable: str) -> tuple[float, float]:
     # Floor for the (pathological) case G(jw) = 0 at every candidate: a level above 0.
     floor = 1e-14 * (float(np.linalg.norm(C)) * float(np.linalg.norm(B))
                      / max(float(np.linalg.norm(A)), np.finfo(float).tiny) + sigma_d)
-    res = maximize_on_axis(value, crossings, candidate_frequencies(fr.poles),
-                           lambda best: rtol * max(best, floor))
+    n = A.shape[0]
+    # Starting frequencies: a pencil solve costs O(n^3), an evaluation O(n^2): for small n, where the
+    # evaluations dominate, only 0, inf and the least damped poles (the grid if the best is at inf).
+    full = lambda: candidate_frequencies(fr.poles)  # noqa: E731
+    small = n <= SMALL_ORDER
+    res = maximize_on_axis(value, crossings, _few_candidates(fr.poles) if small else full(),
+                           lambda best: rtol * max(best, floor), polish_at_zero=False,
+                           more_if_infinite=full if small else None)
     if not res.certified:
         raise NumericalError(
             f"the H-infinity level-set iteration did not converge in {res.solves} steps "
