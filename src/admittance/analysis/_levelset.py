@@ -76,7 +76,7 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.linalg as sla
 from numpy.typing import NDArray
-from scipy.linalg.lapack import dgeev, zgbsv, zgesdd, zheevd, ztrtrs
+from scipy.linalg.lapack import dgeev, dgeev_lwork, zgbsv, zgesdd, zheevd, ztrtrs
 
 from .._lti import SS
 
@@ -112,6 +112,32 @@ COLLISION_RTOL = 1e-6
 #: Largest accepted amplification ``|Mzu| |R'^{-1}| |Muz| / |Mzz|`` for the
 #: Schur-complement route; above it the reciprocal system is tried, then QZ.
 ELIMINATION_LIMIT = 1e4
+
+
+_LWORK: dict[int, int] = {}
+
+
+def fro(M: NDArray[np.float64]) -> float:
+    """Frobenius norm of a real array (``np.linalg.norm`` without its dispatch: it is called often)."""
+    v = M.ravel()
+    return math.sqrt(float(v @ v))
+
+
+def _eigvals(H: Matrix) -> NDArray[np.complex128]:
+    """Eigenvalues of a real square matrix: LAPACK ``dgeev`` directly, optimal workspace cached per order.
+
+    (:func:`scipy.linalg.eigvals` queries the workspace and checks its input on every call, a
+    large part of the cost for the small pencils of the level-set iteration.)
+    """
+    N = H.shape[0]
+    lwork = _LWORK.get(N)
+    if lwork is None:
+        work, info = dgeev_lwork(N, compute_vl=0, compute_vr=0)
+        lwork = _LWORK[N] = max(int(work.real) if info == 0 else 4 * N, 4 * N, 1)
+    wr, wi, _, _, info = dgeev(H, compute_vl=0, compute_vr=0, lwork=lwork)
+    if info != 0:  # QR did not converge: the general driver (balancing, its own workspace) decides
+        return sla.eigvals(H, check_finite=False)
+    return wr + 1j * wi
 
 
 def complex_schur(A: Matrix) -> tuple[NDArray[np.complex128], NDArray[np.complex128]]:
@@ -197,6 +223,18 @@ class FrequencyResponse:
         return X if info == 0 else None
 
 
+_BAND: dict[int, tuple[NDArray[np.intp], NDArray[np.intp], NDArray[np.intp]]] = {}
+
+
+def _band_indices(n: int) -> tuple[NDArray[np.intp], NDArray[np.intp], NDArray[np.intp]]:
+    """Rows and columns of the Hessenberg pattern of order ``n`` and their rows in band storage (cached)."""
+    idx = _BAND.get(n)
+    if idx is None:
+        rows, cols = np.triu_indices(n, -1)
+        idx = _BAND[n] = (rows, cols, n + rows - cols)  # 1 + ku + i - j with ku = n - 1
+    return idx
+
+
 class HessenbergResponse:
     """Evaluation of ``G(jw)`` from a Hessenberg form of ``A``: cheaper to set up than :class:`FrequencyResponse`.
 
@@ -229,9 +267,9 @@ class HessenbergResponse:
         H, Q = sla.hessenberg(A, calc_q=True, check_finite=False)
         # LAPACK band storage of -H (kl = 1, ku = n - 1), with kl extra rows for the LU's fill-in.
         ku = max(n - 1, 0)
-        rows, cols = np.triu_indices(n, -1)
+        rows, cols, brow = _band_indices(n)
         band = np.zeros((2 + ku + 1, n), dtype=complex)
-        band[1 + ku + rows - cols, cols] = -H[rows, cols]
+        band[brow, cols] = -H[rows, cols]
         self._band = band
         self._ku = ku
         self._diag = 1 + ku
@@ -267,7 +305,7 @@ def min_eig_hermitian_part(G: NDArray[np.complex128]) -> float:
 def balance(sys: SS) -> SS:
     """Scale the state so that ``|B| = |C|``; ``G`` is unchanged, the pencils are better scaled."""
     A, B, C, D = sys
-    nb, nc = float(np.linalg.norm(B)), float(np.linalg.norm(C))
+    nb, nc = fro(B), fro(C)
     if nb == 0.0 or nc == 0.0:
         return sys
     a = math.sqrt(nc / nb)
@@ -280,7 +318,10 @@ def _pencil_blocks(sys: SS, Q: Matrix, S: Matrix, R: Matrix) -> tuple[Matrix, Ma
     n = A.shape[0]
     QDS = Q @ D + S
     Rp = D.T @ Q @ D + D.T @ S + S.T @ D + R
-    Mzz = np.block([[A, np.zeros((n, n))], [-C.T @ (Q @ C), -A.T]])
+    Mzz = np.zeros((2 * n, 2 * n))
+    Mzz[:n, :n] = A
+    Mzz[n:, :n] = -C.T @ (Q @ C)
+    Mzz[n:, n:] = -A.T
     Mzu = np.vstack([B, -C.T @ QDS])
     Muz = np.hstack([QDS.T @ C, B.T])
     return Mzz, Mzu, Muz, 0.5 * (Rp + Rp.T)
@@ -365,15 +406,15 @@ class CrossingSolver:
         Mzz, Mzu, Muz, Rp = blocks
         r, U = np.linalg.eigh(Rp)
         rmin = float(np.min(np.abs(r)))
-        nzz = max(float(np.linalg.norm(Mzz)), np.finfo(float).tiny)
-        coupling = float(np.linalg.norm(Mzu)) * float(np.linalg.norm(Muz))
+        nzz = max(fro(Mzz), _TINY)
+        coupling = fro(Mzu) * fro(Muz)
         if not (rmin > 0 and (force or coupling <= ELIMINATION_LIMIT * rmin * nzz)):
             return None
         # u = -R'^{-1} Muz z: the exact Schur complement, a Hamiltonian matrix.
         H = Mzz - (Mzu @ U) @ ((U.T @ Muz) / r[:, None])
         # The scale of the rounding errors: the terms before any cancellation in H.
-        scale = max(float(np.linalg.norm(H)), nzz, coupling / rmin)
-        return sla.eigvals(H, overwrite_a=True, check_finite=False), scale
+        scale = max(fro(H), nzz, coupling / rmin)
+        return _eigvals(H), scale
 
     def __call__(self, Q: Matrix, S: Matrix, R: Matrix) -> NDArray[np.float64]:
         """Sorted distinct crossing frequencies for the weight ``[[Q, S], [S', R]]``.

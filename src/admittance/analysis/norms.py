@@ -30,6 +30,7 @@ from ._levelset import (
     HessenbergResponse,
     balance,
     complex_schur,
+    fro,
     candidate_frequencies,
     CrossingSolver,
     maximize_on_axis,
@@ -47,7 +48,7 @@ _EPS = float(np.finfo(float).eps)
 
 def pole_margin(poles: np.ndarray, A: np.ndarray, rtol: float) -> np.ndarray:
     """Per-pole threshold ``rtol |p| + 100 eps ||A||_1`` for "on the imaginary axis"."""
-    return rtol * np.abs(poles) + 100 * _EPS * float(np.linalg.norm(A, 1))
+    return rtol * np.abs(poles) + 100 * _EPS * (float(np.abs(A).sum(axis=0).max()) if A.size else 0.0)
 
 
 def _unstable_pole(sys: SS, poles: np.ndarray) -> complex | None:
@@ -68,7 +69,7 @@ def _unstable_message(pole: complex, what: str) -> str:
 
 
 #: Up to this many states, :func:`hinf_norm` starts from 0, inf and the least damped poles only.
-SMALL_ORDER = 30
+SMALL_ORDER = 60
 
 
 def _few_candidates(poles: np.ndarray, k: int = 3) -> list[float]:
@@ -89,7 +90,7 @@ def _hinf(sys: SS, rtol: float, unstable: str) -> tuple[float, float]:
     p, m = D.shape
     if p == 0 or m == 0:
         return 0.0, math.inf
-    sigma_d = float(np.linalg.norm(D, 2))
+    sigma_d = sigma_max(D)
     if A.shape[0] == 0:
         return sigma_d, math.inf
     fr = HessenbergResponse(sys)
@@ -99,7 +100,8 @@ def _hinf(sys: SS, rtol: float, unstable: str) -> tuple[float, float]:
             return math.inf, abs(pole.imag)
         raise UnstableSystemError(_unstable_message(pole, "H-infinity")
                                   + "; pass unstable='inf' to get math.inf instead")
-    if float(np.linalg.norm(B)) * float(np.linalg.norm(C)) == 0.0:
+    nb, nc = fro(B), fro(C)
+    if nb * nc == 0.0:
         return sigma_d, math.inf
     solver = CrossingSolver(balance(sys))
     Ip, Im = np.eye(p), np.eye(m)
@@ -112,8 +114,7 @@ def _hinf(sys: SS, rtol: float, unstable: str) -> tuple[float, float]:
         return solver(Ip / level, Spm, -level * Im)
 
     # Floor for the (pathological) case G(jw) = 0 at every candidate: a level above 0.
-    floor = 1e-14 * (float(np.linalg.norm(C)) * float(np.linalg.norm(B))
-                     / max(float(np.linalg.norm(A)), np.finfo(float).tiny) + sigma_d)
+    floor = 1e-14 * (nc * nb / max(fro(A), np.finfo(float).tiny) + sigma_d)
     n = A.shape[0]
     # Starting frequencies: a pencil solve costs O(n^3), an evaluation O(n^2): for small n, where the
     # evaluations dominate, only 0, inf and the least damped poles (the grid if the best is at inf).
