@@ -15,7 +15,8 @@ from hypothesis import strategies as st
 
 from admittance import AdmittanceError, design
 from admittance.analysis import hinf_norm, passivity
-from admittance.closedloop import closed_loop, subsystem
+from admittance._lti import restrict_states
+from admittance.closedloop import closed_loop, loop_states, subsystem
 from admittance.problem import joints_problem, state_space_problem
 
 
@@ -95,8 +96,8 @@ def _check_design_guarantees(problem, _unstable):
     G = closed_loop(problem, d.controller)
     assert np.linalg.eigvals(G.A).real.max() < 0
     T11 = subsystem(G, slice(0, P.q3), slice(0, P.q1))
-    keep = np.r_[0 : P.n, 2 * P.n : G.A.shape[0]]  # the desired model is not driven by w1
-    val, _ = hinf_norm((T11.A[np.ix_(keep, keep)], T11.B[keep], T11.C[:, keep], T11.D))
+    # The desired model and the controller's copy of it are not driven by w1.
+    val, _ = hinf_norm(restrict_states(T11, loop_states(problem, d.controller).feedback))
     assert val < d.robust.gamma
     # T_z2w2 passes the exact passivity test.
     T22 = subsystem(G, slice(P.q3, P.q3 + P.q2), slice(P.q1, P.q1 + P.q2))

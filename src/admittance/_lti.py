@@ -1,23 +1,49 @@
-"""Plain state-space data and conversion to and from python-control.
+"""The state-space layer: realizations, frequency response, stability, interconnection, discretization.
 
-Numerical kernels work on ``(A, B, C, D)`` NumPy arrays; the public API
-accepts and returns :class:`control.StateSpace`. python-control is imported
-only when a conversion needs it, so that ``import admittance`` and the CLI's
-``--help`` stay fast.
+One module owns the state-space basics every other module uses:
+
+* :class:`SS` — a continuous-time realization as four arrays; :func:`ss_data` and
+  :func:`to_statespace` convert from and to python-control (imported only when a
+  conversion needs it, so that ``import admittance`` and the CLI's ``--help`` stay
+  fast; SciPy is deferred for the same reason);
+* frequency response — :meth:`SS.__call__` at one complex point,
+  :func:`frequency_response` on a batch of frequencies (one batched LU),
+  :func:`output_resolvent` for the row family ``C (jwI - A)^{-1}``, and
+  :class:`FrequencyResponse`, which evaluates many single frequencies from one
+  complex Schur form (:func:`complex_schur`) with an estimate of its rounding
+  error (the level-set algorithms of :mod:`admittance.analysis` need both);
+* stability — one rule, scaled to the data (:data:`STABILITY_RTOL`,
+  :func:`pole_margin`, :func:`unstable_pole`, :func:`is_stable`);
+* interconnection — :func:`subsystem` (inputs and outputs), :func:`restrict_states`
+  (dropping states that are uncontrollable or unobservable by construction),
+  :func:`difference` (parallel connection);
+* discretization — :func:`discretize` (Tustin, zero-order hold), :func:`hold_matrices`
+  (first-order hold), :class:`Sampled` (a controller already in discrete time).
 """
 
 from __future__ import annotations
 
+import cmath
+import math
+from dataclasses import dataclass
 from typing import Any, NamedTuple
 
 import numpy as np
-from numpy.typing import NDArray
+from numpy.typing import ArrayLike, NDArray
 
 from .exceptions import InvalidInputError
 
-__all__ = ["SS", "ss_data", "to_statespace", "hold_matrices"]
+__all__ = ["SS", "ss_data", "to_statespace", "frequency_response", "output_resolvent", "FrequencyResponse",
+           "complex_schur", "STABILITY_RTOL", "pole_margin", "unstable_pole", "is_stable", "subsystem",
+           "restrict_states", "difference", "Sampled", "discretize", "hold_matrices"]
 
 Matrix = NDArray[np.float64]
+_EPS = float(np.finfo(float).eps)
+
+#: A pole ``p`` counts as stable when ``Re p < -(STABILITY_RTOL |p| + 100 eps ||A||_1)``:
+#: relative to the pole itself, so that slow lightly damped modes of stiff systems
+#: stay stable, plus the rounding level of the eigenvalue computation.
+STABILITY_RTOL = 1e-10
 
 
 class SS(NamedTuple):
@@ -111,6 +137,363 @@ def to_statespace(G: SS, inputs: list[str] | None = None, outputs: list[str] | N
     return control.StateSpace(G.A, G.B, G.C, G.D, **kwargs)
 
 
+def frequency_response(G: SS, w: ArrayLike) -> NDArray[np.complex128]:
+    """``G(jw)`` at the frequencies ``w`` [rad/s], an array ``(len(w), outputs, inputs)``.
+
+    One batched LU of ``jwI - A``; ``w = inf`` gives ``D``. For many single
+    evaluations of one system with a rounding estimate use :class:`FrequencyResponse`.
+
+    Parameters
+    ----------
+    G : SS
+        The realization.
+    w : array_like
+        Frequencies [rad/s] (``inf`` allowed).
+
+    Returns
+    -------
+    ndarray
+        Complex array of shape ``(len(w), outputs, inputs)``.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> G = SS(np.array([[-1.0]]), np.array([[1.0]]), np.array([[1.0]]), np.array([[0.0]]))
+    >>> frequency_response(G, [0.0, 1.0, np.inf])[:, 0, 0]
+    array([1. +0.j , 0.5-0.5j, 0. +0.j ])
+    """
+    A, B, C, D = G
+    ws = np.asarray(w, dtype=float).ravel()
+    n = A.shape[0]
+    if n == 0:
+        return np.broadcast_to(D.astype(complex), (ws.size,) + D.shape).copy()
+    fin = np.isfinite(ws)
+    if fin.all():
+        Mw = 1j * ws[:, None, None] * np.eye(n) - A
+        X = np.linalg.solve(Mw, np.broadcast_to(B.astype(complex), (ws.size,) + B.shape))
+        return C @ X + D
+    out = np.empty((ws.size,) + D.shape, dtype=complex)
+    out[~fin] = D
+    if fin.any():
+        out[fin] = frequency_response(G, ws[fin])
+    return out
+
+
+def output_resolvent(A: Matrix, C: Matrix, w: float) -> NDArray[np.complex128]:
+    """``C (jwI - A)^{-1}`` at one finite frequency ``w`` (a left solve: for a family of input matrices).
+
+    Parameters
+    ----------
+    A : (n, n) array
+        State matrix.
+    C : (p, n) array
+        Output matrix.
+    w : float
+        Frequency [rad/s].
+
+    Returns
+    -------
+    ndarray
+        Complex ``(p, n)`` array.
+    """
+    n = A.shape[0]
+    return np.linalg.solve((1j * w * np.eye(n) - A).T, C.T).T
+
+
+def complex_schur(A: Matrix) -> tuple[NDArray[np.complex128], NDArray[np.complex128]]:
+    """Complex Schur form ``A = Z T Z^H`` via the real Schur form.
+
+    Each 2x2 block of the real Schur form is triangularized by one complex
+    Givens rotation built from an eigenvalue of the block (closed form), applied
+    to the rows and columns it touches. Same result as
+    :func:`scipy.linalg.rsf2csf`, without a LAPACK call per block, and about half
+    the cost of a complex Schur decomposition of ``A``.
+    """
+    import scipy.linalg as sla  # deferred: keeps `import admittance` light
+
+    Tr, Zr = sla.schur(A, output="real", check_finite=False)
+    T = Tr.astype(complex)
+    Z = Zr.astype(complex)
+    sub = np.flatnonzero(Tr.diagonal(-1) != 0.0)
+    for k in sub:  # each rotation touches rows and columns k, k+1 only
+        a, b, c, d = Tr[k, k], Tr[k, k + 1], Tr[k + 1, k], Tr[k + 1, k + 1]
+        half = 0.5 * (a - d)
+        mu = 0.5 * (a + d) + cmath.sqrt(half * half + b * c)  # an eigenvalue of the block
+        # v = (mu - d, c) is an eigenvector of the block; a unitary G with
+        # G^H e1 = v/|v| makes the rotated block upper triangular.
+        x, y = mu - d, c
+        r = math.hypot(abs(x), abs(y))
+        cg, sg = x / r, y / r
+        G = np.array([[cg.conjugate(), sg.conjugate()], [-sg, cg]])
+        T[k:k + 2, k:] = G @ T[k:k + 2, k:]
+        T[:k + 2, k:k + 2] = T[:k + 2, k:k + 2] @ G.conj().T
+        Z[:, k:k + 2] = Z[:, k:k + 2] @ G.conj().T
+        T[k + 1, k] = 0.0
+    return T, Z
+
+
+class FrequencyResponse:
+    """Cheap evaluation of ``G(jw)`` from a complex Schur form of ``A``, computed once.
+
+    ``A = Z T Z^H`` with ``T`` upper triangular, so ``G(jw) = C Z (jwI - T)^{-1} Z^H B + D``
+    costs one triangular solve per frequency (``O(n^2 m)``) instead of an LU.
+
+    Parameters
+    ----------
+    sys
+        The realization.
+    """
+
+    def __init__(self, sys: SS) -> None:
+        from scipy.linalg.lapack import ztrtrs  # deferred: keeps `import admittance` light
+
+        self._trtrs = ztrtrs
+        A, B, C, D = sys
+        self.sys = sys
+        self.n = A.shape[0]
+        self.D = D.astype(complex)
+        self._dnorm = float(np.linalg.norm(D))
+        if self.n:
+            Tc, Zc = complex_schur(A)
+            self.poles = np.diag(Tc).copy()
+            self._negT = np.ascontiguousarray(-Tc)
+            self._B = np.asfortranarray(Zc.conj().T @ B)
+            self._C = C @ Zc
+            self._cnorm = float(np.linalg.norm(self._C))
+            self._diag = np.arange(self.n)
+        else:
+            self.poles = np.zeros(0, dtype=complex)
+
+    def __call__(self, w: float) -> NDArray[np.complex128]:
+        """``G(jw)``; ``w = inf`` gives ``D``; ``nan`` entries if ``jw`` is exactly a pole."""
+        if self.n == 0 or math.isinf(w):
+            return self.D
+        X = self._solve(w)
+        return self.D + (self._C @ X if X is not None else np.nan)
+
+    def evaluate(self, w: float) -> tuple[NDArray[np.complex128], float]:
+        """``G(jw)`` and an estimate of its absolute rounding error (spectral norm)."""
+        if self.n == 0 or math.isinf(w):
+            return self.D, _EPS * self._dnorm
+        X = self._solve(w)
+        if X is None:
+            return np.full(self.D.shape, np.nan + 0j), math.inf
+        err = 8.0 * (self.n + 1) * _EPS * (self._cnorm * float(np.linalg.norm(X)) + self._dnorm)
+        return self._C @ X + self.D, err
+
+    def _solve(self, w: float) -> NDArray[np.complex128] | None:
+        M = self._negT.copy()
+        M[self._diag, self._diag] += 1j * w
+        X, info = self._trtrs(M, self._B)
+        return X if info == 0 else None
+
+
+def pole_margin(poles: NDArray[np.complex128], A: Matrix, rtol: float = STABILITY_RTOL) -> NDArray[np.float64]:
+    """Per-pole threshold ``rtol |p| + 100 eps ||A||_1`` for "on the imaginary axis".
+
+    Parameters
+    ----------
+    poles : array
+        Eigenvalues of ``A``.
+    A : (n, n) array
+        The state matrix (its norm sets the rounding level of the eigenvalues).
+    rtol : float
+        Relative part of the threshold.
+
+    Returns
+    -------
+    ndarray
+        One threshold per pole.
+    """
+    return rtol * np.abs(poles) + 100 * _EPS * float(np.linalg.norm(A, 1))
+
+
+def unstable_pole(A: Matrix, poles: NDArray[np.complex128] | None = None) -> complex | None:
+    """The pole with the largest real part among those not safely in the open left half-plane, or ``None``.
+
+    The one stability rule of the package: ``p`` is stable when
+    ``Re p < -(STABILITY_RTOL |p| + 100 eps ||A||_1)`` (:func:`pole_margin`).
+
+    Parameters
+    ----------
+    A : (n, n) array
+        The state matrix.
+    poles : array, optional
+        Its eigenvalues, if already computed (for example from a Schur form).
+
+    Returns
+    -------
+    complex or None
+        The offending pole, or ``None`` if ``A`` is Hurwitz.
+    """
+    A = np.asarray(A, dtype=float)
+    if poles is None:
+        poles = np.linalg.eigvals(A) if A.size else np.zeros(0, dtype=complex)
+    if poles.size == 0:
+        return None
+    bad = poles.real >= -pole_margin(poles, A, STABILITY_RTOL)
+    if not np.any(bad):
+        return None
+    k = int(np.argmax(np.where(bad, poles.real, -np.inf)))
+    return complex(poles[k])
+
+
+def is_stable(A: Matrix) -> bool:
+    """Whether ``A`` is Hurwitz by the rule of :func:`unstable_pole`.
+
+    Parameters
+    ----------
+    A : (n, n) array
+        The state matrix.
+
+    Returns
+    -------
+    bool
+        ``True`` if every eigenvalue is safely in the open left half-plane.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> is_stable(np.array([[-1.0, 0.0], [0.0, -1e-3]])), is_stable(np.array([[0.0, 1.0], [-1.0, 0.0]]))
+    (True, False)
+    """
+    return unstable_pole(A) is None
+
+
+def subsystem(G: SS, outputs: slice | list[int], inputs: slice | list[int]) -> SS:
+    """The map from the selected inputs to the selected outputs of ``G`` (same states).
+
+    Parameters
+    ----------
+    G : SS
+        The realization.
+    outputs, inputs : slice or list of int
+        The outputs and inputs kept.
+
+    Returns
+    -------
+    SS
+        The subsystem, on the states of ``G``.
+    """
+    return SS(G.A, G.B[:, inputs], G.C[outputs, :], G.D[outputs, :][:, inputs])
+
+
+def restrict_states(G: SS, keep: ArrayLike) -> SS:
+    """``G`` on the states ``keep`` only: the same map when the others are uncontrollable or unobservable.
+
+    Dropping a block of states is exact when the kept states do not depend on the
+    dropped ones (``A[keep, drop] = 0``) and the dropped ones reach no output, or
+    when the dropped ones are not driven by the kept ones nor by the inputs
+    (``A[drop, keep] = 0``, ``B[drop] = 0``); the caller knows which holds.
+
+    Parameters
+    ----------
+    G : SS
+        The realization.
+    keep : array_like of int
+        Indices of the states kept, in order.
+
+    Returns
+    -------
+    SS
+        The realization on the kept states.
+    """
+    k = np.asarray(keep, dtype=np.intp)
+    return SS(G.A[np.ix_(k, k)], G.B[k], G.C[:, k], G.D)
+
+
+def difference(Ga: SS, Gb: SS) -> SS:
+    """``Ga - Gb`` by parallel connection: states ``[x_a; x_b]``.
+
+    Parameters
+    ----------
+    Ga, Gb : SS
+        Realizations with the same numbers of inputs and outputs.
+
+    Returns
+    -------
+    SS
+        The difference, of order ``n_a + n_b``.
+
+    Raises
+    ------
+    InvalidInputError
+        If the two systems have different shapes.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> G = SS(np.array([[-1.0]]), np.array([[1.0]]), np.array([[1.0]]), np.array([[0.0]]))
+    >>> D = difference(G, G)
+    >>> D.A.shape, float(abs(D(1j)).max())
+    ((2, 2), 0.0)
+    """
+    if Ga.D.shape != Gb.D.shape:
+        raise InvalidInputError(f"difference of systems of different shapes: {Ga.D.shape} and {Gb.D.shape}")
+    na, nb = Ga.A.shape[0], Gb.A.shape[0]
+    A = np.zeros((na + nb, na + nb))
+    A[:na, :na], A[na:, na:] = Ga.A, Gb.A
+    return SS(A, np.vstack([Ga.B, Gb.B]), np.hstack([Ga.C, -Gb.C]), Ga.D - Gb.D)
+
+
+@dataclass(frozen=True)
+class Sampled:
+    """A controller already in discrete time, for :func:`simulate`.
+
+    Attributes
+    ----------
+    system
+        ``x[k+1] = A x[k] + B v[k]``, ``u[k] = C x[k] + D v[k]``, ``v = [y; τ]``.
+    period
+        Its sampling period [s]; must match the scenario's rate.
+    """
+
+    system: SS
+    period: float
+
+
+def discretize(K: SS, Ts: float, method: str = "tustin") -> SS:
+    """Discrete-time equivalent of a continuous controller at sampling period ``Ts``.
+
+    Parameters
+    ----------
+    K
+        Continuous-time realization.
+    Ts
+        Sampling period [s].
+    method
+        ``"tustin"`` (bilinear; maps the left half-plane onto the unit disc and
+        preserves positive realness) or ``"zoh"`` (exact for piecewise-constant inputs).
+
+    Returns
+    -------
+    SS
+        ``x[k+1] = A x[k] + B v[k]``, ``u[k] = C x[k] + D v[k]``.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> Kd = discretize(SS(np.array([[-1.0]]), np.array([[1.0]]), np.array([[1.0]]), np.array([[0.0]])), 0.1)
+    >>> round(float(Kd.A[0, 0]), 6)  # (1 - 0.05) / (1 + 0.05)
+    0.904762
+    """
+    A, B, C, D = K
+    n = A.shape[0]
+    if n == 0:
+        return K
+    if method == "tustin":
+        I = np.eye(n)
+        M = I - (Ts / 2) * A
+        Bd = np.linalg.solve(M, Ts * B)
+        Cd = np.linalg.solve(M.T, C.T).T
+        return SS(np.linalg.solve(M, I + (Ts / 2) * A), Bd, Cd, D + C @ Bd / 2)
+    if method == "zoh":
+        m = B.shape[1]
+        import scipy.linalg as sla  # deferred: keeps `import admittance` light
+
+        E = sla.expm(np.block([[A, B], [np.zeros((m, n + m))]]) * Ts)
+        return SS(E[:n, :n], E[:n, n:], C, D)
+    raise InvalidInputError(f'method must be "tustin" or "zoh"; found {method!r}')
 
 
 def hold_matrices(A: Matrix, B: Matrix, h: float) -> tuple[Matrix, Matrix, Matrix]:

@@ -23,6 +23,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
+from ._lti import unstable_pole
 from .exceptions import AssumptionError
 from .problem import AdmittanceProblem
 
@@ -151,11 +152,12 @@ def assumption_checks(problem: AdmittanceProblem) -> list[AssumptionCheck]:
     Dm = problem.desired
     ev = np.linalg.eigvals(Dm.Ad)
     worst = ev[np.argmax(ev.real)]
-    if worst.real >= -AXIS_TOL * max(1.0, float(np.abs(ev).max())):
+    bad = unstable_pole(Dm.Ad, ev)
+    if bad is not None:
         checks.append(AssumptionCheck(
             "Assumption 2", False,
-            f"Assumption 2 fails: Ad is not Hurwitz (eigenvalue {worst:.6g}); the desired model "
-            "needs positive inertia, damping and stiffness", float(-worst.real)))
+            f"Assumption 2 fails: Ad is not Hurwitz (eigenvalue {bad:.6g}); the desired model "
+            "needs positive inertia, damping and stiffness", float(-bad.real)))
     else:
         from .analysis import passivity  # deferred: only needed here
 

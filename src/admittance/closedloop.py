@@ -18,14 +18,16 @@ have its own dimension ``n_d``; the paper's (9) is ``C1d = C1``.
 
 from __future__ import annotations
 
-import numpy as np
-from numpy.typing import ArrayLike
+from dataclasses import dataclass
 
-from ._lti import SS
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from ._lti import SS, subsystem
 from .exceptions import InvalidInputError
 from .problem import AdmittanceProblem, as_matrix
 
-__all__ = ["nominal_maps", "closed_loop", "subsystem"]
+__all__ = ["nominal_maps", "closed_loop", "subsystem", "LoopStates", "loop_states"]
 
 
 def nominal_maps(problem: AdmittanceProblem, F: ArrayLike, Fd: ArrayLike, Fw2: ArrayLike) -> tuple[SS, SS]:
@@ -111,6 +113,79 @@ def closed_loop(problem: AdmittanceProblem, controller: SS) -> SS:
     return SS(A, B, C, D)
 
 
-def subsystem(G: SS, outputs: slice | list[int], inputs: slice | list[int]) -> SS:
-    """The map from the selected inputs to the selected outputs of ``G`` (same states)."""
-    return SS(G.A, G.B[:, inputs], G.C[outputs, :], G.D[outputs, :][:, inputs])
+@dataclass(frozen=True)
+class LoopStates:
+    """Where each part of the state of :func:`closed_loop` sits: ``[x; x_d; x_k]``.
+
+    For a controller (11) from :func:`~admittance.controller.assemble_controller`
+    (states ``[x_hat; x_d; x_q]``) the controller's states split further into
+    :attr:`observer`, :attr:`model_copy` and :attr:`robustifier`.
+
+    Attributes
+    ----------
+    n, nd, nk : int
+        Orders of the plant, the desired model and the controller.
+    """
+
+    n: int
+    nd: int
+    nk: int
+
+    @property
+    def plant(self) -> slice:
+        """The plant state ``x`` (6)."""
+        return slice(0, self.n)
+
+    @property
+    def desired(self) -> slice:
+        """The desired model's state ``x_d`` (7)."""
+        return slice(self.n, self.n + self.nd)
+
+    @property
+    def controller(self) -> slice:
+        """The controller's state ``x_k``."""
+        return slice(self.n + self.nd, self.total)
+
+    @property
+    def observer(self) -> slice:
+        """``x_hat`` of the controller (11)."""
+        return slice(self.n + self.nd, 2 * self.n + self.nd)
+
+    @property
+    def model_copy(self) -> slice:
+        """The controller's copy of ``x_d`` (11)."""
+        return slice(2 * self.n + self.nd, 2 * (self.n + self.nd))
+
+    @property
+    def robustifier(self) -> slice:
+        """``x_q``, the states of ``Q`` in (11) (empty without ``Q``)."""
+        return slice(2 * (self.n + self.nd), self.total)
+
+    @property
+    def total(self) -> int:
+        """Order of the closed loop."""
+        return self.n + self.nd + self.nk
+
+    @property
+    def feedback(self) -> NDArray[np.intp]:
+        """``[x; x_hat; x_q]``: the states a ``w1`` can reach under (11) (both copies of ``x_d`` are driven by
+        ``w2`` only)."""
+        return np.r_[self.plant, self.observer, self.robustifier]
+
+
+def loop_states(problem: AdmittanceProblem, controller: SS) -> LoopStates:
+    """The named state slices of ``closed_loop(problem, controller)``.
+
+    Parameters
+    ----------
+    problem : AdmittanceProblem
+        The design problem.
+    controller : SS
+        The controller passed to :func:`closed_loop`.
+
+    Returns
+    -------
+    LoopStates
+        The slices of ``[x; x_d; x_k]``.
+    """
+    return LoopStates(problem.plant.n, problem.nd, controller.A.shape[0])

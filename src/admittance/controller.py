@@ -19,7 +19,7 @@ from numpy.typing import ArrayLike
 
 import scipy.linalg as sla
 
-from ._lti import SS, hold_matrices
+from ._lti import SS, discretize, hold_matrices
 from .exceptions import InvalidInputError
 from .problem import AdmittanceProblem, as_matrix
 
@@ -164,7 +164,6 @@ def sampled_controller(
         ``(A, B, C, D)`` of ``s[k+1] = A s[k] + B [y[k]; w2[k]]``,
         ``u[k] = C s[k] + D [y[k]; w2[k]]``, states ``s = [ξ; ξ_d; x_q]``.
     """
-    from .simulation import discretize  # local: simulation imports this module's users
 
     P, Dm = problem.plant, problem.desired
     n, m, p, q2, nd = P.n, P.m, P.p, P.q2, problem.nd

@@ -21,8 +21,8 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from ._lti import SS
-from .closedloop import closed_loop, subsystem
+from ._lti import restrict_states, subsystem, unstable_pole
+from .closedloop import closed_loop, loop_states
 from .controller import assemble_controller
 from .exceptions import VerificationError
 from .problem import AdmittanceProblem
@@ -112,13 +112,11 @@ def h2_design(problem: AdmittanceProblem) -> NominalDesign:
     G = closed_loop(problem, K)
     T = subsystem(G, slice(0, P.q3), slice(0, P.q1))
     # The desired-model states are driven only by w2: drop them (uncontrollable from w1).
-    keep = np.r_[0 : P.n, P.n + problem.nd : 2 * P.n + problem.nd]
-    T = SS(T.A[np.ix_(keep, keep)], T.B[keep], T.C[:, keep], T.D)
+    T = restrict_states(T, loop_states(problem, K).feedback)
     poles = np.linalg.eigvals(T.A)
-    if poles.real.max() >= 0:
-        raise VerificationError(
-            f"the nominal H2 closed loop is not stable (pole {poles[np.argmax(poles.real)]:.6g})"
-        )
+    pole = unstable_pole(T.A, poles)
+    if pole is not None:
+        raise VerificationError(f"the nominal H2 closed loop is not stable (pole {pole:.6g})")
     h2 = h2_norm(T)
     h2_riccati = float(np.sqrt(np.trace(P.B1.T @ ctrl.X @ P.B1) + np.trace(R1 @ F @ filt.X @ F.T)))
     if abs(h2 - h2_riccati) > 1e-6 * max(h2, 1.0):

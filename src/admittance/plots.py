@@ -12,7 +12,7 @@ from typing import Any, Mapping
 
 import numpy as np
 
-from ._lti import SS
+from ._lti import SS, frequency_response
 
 __all__ = ["plot_time_response", "plot_bode", "plot_passivity", "frequency_grid", "write_all"]
 
@@ -46,20 +46,6 @@ def frequency_grid(*systems: SS, points: int = 2000) -> np.ndarray:
     lo = np.log10(mags.min()) - 2 if mags.size else -2
     hi = np.log10(mags.max()) + 2 if mags.size else 2
     return np.logspace(lo, hi, points)
-
-
-def _response(G: SS, w: np.ndarray) -> np.ndarray:
-    """Frequency response, shape (len(w), outputs, inputs), via one Hessenberg reduction."""
-    import scipy.linalg as sla
-
-    A, B, C, D = G
-    n = A.shape[0]
-    if n == 0:
-        return np.broadcast_to(D, (len(w), *D.shape)).astype(complex)
-    H, Qh = sla.hessenberg(A, calc_q=True)
-    Bh, Ch = Qh.T @ B, C @ Qh
-    I = np.eye(n)
-    return np.stack([Ch @ np.linalg.solve(1j * wi * I - H, Bh) + D for wi in w])
 
 
 def plot_time_response(result: Any, out: Path, stem: str = "fig6_time_response") -> list[Path]:
@@ -112,7 +98,7 @@ def plot_bode(closed: SS, desired: SS, out: Path, stem: str = "fig7_bode") -> li
     """
     plt = _pyplot()
     w = frequency_grid(closed, desired)
-    Hc, Hd = _response(closed, w), _response(desired, w)
+    Hc, Hd = frequency_response(closed, w), frequency_response(desired, w)
     k = Hc.shape[1]
     fig, (ax_m, ax_p) = plt.subplots(2, 1, figsize=(8, 7), sharex=True)
     for i in range(k):
@@ -147,7 +133,7 @@ def plot_passivity(T: SS, verdict: Any, out: Path, stem: str = "passivity") -> l
     """
     plt = _pyplot()
     w = frequency_grid(T)
-    H = _response(T, w)
+    H = frequency_response(T, w)
     lam = np.array([np.linalg.eigvalsh(Hi + Hi.conj().T).min() for Hi in H])
     fig, ax = plt.subplots(figsize=(8, 4.5))
     ax.semilogx(w, lam, "C0", label="λ_min(T(jω) + T(jω)ᴴ)")

@@ -28,6 +28,7 @@ import numpy as np
 import scipy.linalg as sla
 from numpy.typing import NDArray
 
+from ._lti import unstable_pole
 from .exceptions import RiccatiError
 
 __all__ = ["RiccatiSolution", "solve_care", "RESIDUAL_TOL", "RESIDUAL_WARN"]
@@ -38,8 +39,6 @@ Matrix = NDArray[np.float64]
 RESIDUAL_TOL = 1e-6
 #: Relative residual above which the CLI warns that the solution is inaccurate.
 RESIDUAL_WARN = 1e-8
-#: Relative margin by which closed-loop eigenvalues must lie left of the axis.
-STABILITY_TOL = 1e-10
 
 
 @dataclass(frozen=True)
@@ -147,9 +146,8 @@ def solve_care(
     X = (X + X.T) / 2
     K = np.linalg.solve(R, B.T @ X + S.T)
     poles = np.linalg.eigvals(A - B @ K)
-    pscale = max(1.0, float(np.abs(poles).max()))
-    if poles.real.max() >= -STABILITY_TOL * pscale:
-        worst = poles[np.argmax(poles.real)]
+    worst = unstable_pole(A - B @ K, poles)
+    if worst is not None:
         raise RiccatiError(
             f"Riccati equation {equation}: the solution is not stabilizing (closed-loop eigenvalue "
             f"{worst:.6g}); check stabilizability/detectability and the rank conditions of Assumption 3"

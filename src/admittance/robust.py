@@ -77,8 +77,8 @@ import numpy as np
 import scipy.linalg as sla
 from numpy.typing import NDArray
 
-from ._lti import SS
-from .closedloop import closed_loop, subsystem
+from ._lti import SS, restrict_states, subsystem, unstable_pole
+from .closedloop import closed_loop, loop_states
 from .controller import assemble_controller
 from .exceptions import InfeasibleError, InvalidInputError, VerificationError
 from .nominal import NominalDesign
@@ -603,13 +603,8 @@ def w1_loop(problem: AdmittanceProblem, controller: SS) -> SS:
     the feedback loop.
     """
     P = problem.plant
-    n, q1, q3, nd = P.n, P.q1, P.q3, problem.nd
-    G = closed_loop(problem, controller)
-    T = subsystem(G, slice(0, q3), slice(0, q1))
-    nk = controller.A.shape[0]
-    # states [x (n), x_d (nd), x_hat (n), x_d of the controller (nd), x_q]
-    keep = np.r_[0:n, n + nd : 2 * n + nd, 2 * n + 2 * nd : n + nd + nk]
-    return SS(T.A[np.ix_(keep, keep)], T.B[keep], T.C[:, keep], T.D)
+    T = subsystem(closed_loop(problem, controller), slice(0, P.q3), slice(0, P.q1))
+    return restrict_states(T, loop_states(problem, controller).feedback)
 
 
 @dataclass(frozen=True)
@@ -778,10 +773,10 @@ def robust_design(
     ric = _verified_riccati(problem, H, g)
     K_h = central_controller(problem, ric)
     Q = robustification_controller(problem, nominal.F, nominal.L, K_h)
-    q_poles = np.linalg.eigvals(Q.A)
-    if q_poles.real.max() >= 0:
+    q_pole = unstable_pole(Q.A)
+    if q_pole is not None:
         raise VerificationError(
-            f"Q is not stable (pole {q_poles[np.argmax(q_poles.real)]:.6g}): the central controller does "
+            f"Q is not stable (pole {q_pole:.6g}): the central controller does "
             "not stabilize the plant; gamma is too close to gamma_opt for a reliable design"
         )
 
@@ -789,10 +784,11 @@ def robust_design(
     zero_ff = (np.zeros((P.m, problem.nd)), np.zeros((P.m, P.q2)))  # T_z1w1 does not depend on (Fd, Fw2)
     T = w1_loop(problem, assemble_controller(problem, nominal.F, nominal.L, *zero_ff, Q=Q))
     poles = np.linalg.eigvals(T.A)
-    if poles.real.max() >= 0:
+    pole = unstable_pole(T.A, poles)
+    if pole is not None:
         raise VerificationError(
             f"the closed loop with the complete controller (11) is not stable "
-            f"(pole {poles[np.argmax(poles.real)]:.6g})"
+            f"(pole {pole:.6g})"
         )
     hinf, w_peak = hinf_norm(T, rtol=HINF_RTOL)
     # hinf_norm certifies hinf <= ||T||_inf < (1 + rtol) hinf: require the upper end below gamma.

@@ -6,8 +6,8 @@ sampled. Here the robot (6) is discretized exactly under a zero-order hold on
 :func:`~admittance.controller.sampled_controller` interpolates ``τ`` linearly
 instead, so in this analysis its residual ``f`` is not exactly zero and ``Q``
 has an ``O(T)`` effect), the controller as given (a
-:class:`~admittance.simulation.Sampled` one, or discretized by
-:func:`~admittance.simulation.discretize`),
+:class:`~admittance._lti.Sampled` one, or discretized by
+:func:`~admittance._lti.discretize`),
 and the admittance output is the **sample-averaged velocity**
 
     ζ[k] = (1/T) ∫_{kT}^{(k+1)T} z2(t) dt,
@@ -35,10 +35,9 @@ from typing import Callable
 import numpy as np
 import scipy.linalg as sla
 
-from ._lti import SS
+from ._lti import SS, Sampled, discretize
 from .exceptions import InfeasibleError, InvalidInputError
 from .problem import AdmittanceProblem
-from .simulation import Sampled, discretize
 
 __all__ = ["SampledPassivity", "sampled_admittance", "sampled_passivity", "lowest_passive_rate"]
 
@@ -80,11 +79,11 @@ def sampled_admittance(problem: AdmittanceProblem, controller: SS | Sampled, rat
         The design problem (the nominal plant, ``w1 = 0``).
     controller
         Controller with inputs ``[y; w2]`` and output ``u``: continuous-time
-        (discretized by ``method``) or :class:`~admittance.simulation.Sampled` at ``rate``.
+        (discretized by ``method``) or :class:`~admittance._lti.Sampled` at ``rate``.
     rate
         Sampling rate [Hz].
     method
-        Controller discretization (see :func:`~admittance.simulation.discretize`).
+        Controller discretization (see :func:`~admittance._lti.discretize`).
 
     Returns
     -------

@@ -35,7 +35,7 @@ import numpy as np
 import scipy.linalg as sla
 from numpy.typing import NDArray
 
-from ._lti import SS, hold_matrices
+from ._lti import SS, Sampled, discretize, hold_matrices
 from .exceptions import InvalidInputError
 from .problem import AdmittanceProblem
 
@@ -47,22 +47,6 @@ Matrix = NDArray[np.float64]
 MAX_STEPS = 2e7
 
 METRIC_KEYS = ("rms_position_before", "rms_position_after", "rms_velocity_before", "rms_velocity_after", "peak_u")
-
-
-@dataclass(frozen=True)
-class Sampled:
-    """A controller already in discrete time, for :func:`simulate`.
-
-    Attributes
-    ----------
-    system
-        ``x[k+1] = A x[k] + B v[k]``, ``u[k] = C x[k] + D v[k]``, ``v = [y; τ]``.
-    period
-        Its sampling period [s]; must match the scenario's rate.
-    """
-
-    system: SS
-    period: float
 
 
 @dataclass(frozen=True)
@@ -185,47 +169,6 @@ class SimulationResult:
     metrics: dict[str, dict[str, float]]
     scenario: Scenario = field(repr=False)
 
-
-def discretize(K: SS, Ts: float, method: str = "tustin") -> SS:
-    """Discrete-time equivalent of a continuous controller at sampling period ``Ts``.
-
-    Parameters
-    ----------
-    K
-        Continuous-time realization.
-    Ts
-        Sampling period [s].
-    method
-        ``"tustin"`` (bilinear; maps the left half-plane onto the unit disc and
-        preserves positive realness) or ``"zoh"`` (exact for piecewise-constant inputs).
-
-    Returns
-    -------
-    SS
-        ``x[k+1] = A x[k] + B v[k]``, ``u[k] = C x[k] + D v[k]``.
-
-    Examples
-    --------
-    >>> import numpy as np
-    >>> Kd = discretize(SS(np.array([[-1.0]]), np.array([[1.0]]), np.array([[1.0]]), np.array([[0.0]])), 0.1)
-    >>> round(float(Kd.A[0, 0]), 6)  # (1 - 0.05) / (1 + 0.05)
-    0.904762
-    """
-    A, B, C, D = K
-    n = A.shape[0]
-    if n == 0:
-        return K
-    if method == "tustin":
-        I = np.eye(n)
-        M = I - (Ts / 2) * A
-        Bd = np.linalg.solve(M, Ts * B)
-        Cd = np.linalg.solve(M.T, C.T).T
-        return SS(np.linalg.solve(M, I + (Ts / 2) * A), Bd, Cd, D + C @ Bd / 2)
-    if method == "zoh":
-        m = B.shape[1]
-        E = sla.expm(np.block([[A, B], [np.zeros((m, n + m))]]) * Ts)
-        return SS(E[:n, :n], E[:n, n:], C, D)
-    raise InvalidInputError(f'method must be "tustin" or "zoh"; found {method!r}')
 
 
 def _sine_response(A: Matrix, B: Matrix, amplitude: float, omega: float, h: float, t: Matrix) -> Matrix:

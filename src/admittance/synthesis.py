@@ -90,7 +90,7 @@ class Design:
         Returns a :class:`~admittance.simulation.Sampled` (with ``Q`` unless ``with_q`` is false).
         """
         from .controller import sampled_controller
-        from .simulation import Sampled
+        from ._lti import Sampled
 
         from .exceptions import InvalidInputError
 

@@ -40,11 +40,10 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-import scipy.linalg as sla
 from numpy.typing import ArrayLike
 
-from ._lti import SS
-from .closedloop import closed_loop, nominal_maps, subsystem
+from ._lti import SS, difference
+from .closedloop import closed_loop, loop_states, nominal_maps, subsystem
 from .controller import assemble_controller
 from .exceptions import VerificationError
 from .nominal import NominalDesign
@@ -68,27 +67,6 @@ THEOREM2_RTOL = 1e-7
 #: The rounding level never loosens a check beyond this: where the realizations are so ill-conditioned
 #: that their rounding level exceeds it, the check is held to it (and fails if the residual is larger).
 ROUNDING_CAP = 1e-4
-
-
-def difference(Ga: SS, Gb: SS) -> SS:
-    """``Ga - Gb`` by parallel connection: states ``[x_a; x_b]``.
-
-    Examples
-    --------
-    >>> import numpy as np
-    >>> G = SS(np.array([[-1.0]]), np.array([[1.0]]), np.array([[1.0]]), np.array([[0.0]]))
-    >>> D = difference(G, G)
-    >>> D.A.shape, float(abs(D(1j)).max())
-    ((2, 2), 0.0)
-    """
-    if Ga.D.shape != Gb.D.shape:
-        raise ValueError(f"difference of systems of different shapes: {Ga.D.shape} and {Gb.D.shape}")
-    return SS(
-        sla.block_diag(Ga.A, Gb.A),
-        np.vstack([Ga.B, Gb.B]),
-        np.hstack([Ga.C, -Gb.C]),
-        Ga.D - Gb.D,
-    )
 
 
 def embedded_difference(Ga: SS, Gb: SS, V: np.ndarray) -> SS:
@@ -434,10 +412,11 @@ def check_theorem2(
     # (15) lives on [x; x_d]; in the loop it is the subspace x_hat = x, x_d(controller) = x_d, x_q = 0 of
     # the states [x; x_d; x_hat; x_d; x_q] (closed_loop, assemble_controller): the embedding V.
     n, nd = P.n, problem.nd
-    V = np.zeros((G_q.A.shape[0], n + nd))
-    V[:n, :n] = V[n + nd:2 * n + nd, :n] = np.eye(n)
-    V[n:n + nd, n:] = V[2 * n + nd:2 * (n + nd), n:] = np.eye(nd)
-    V0 = V[: G_0.A.shape[0]]
+    S = loop_states(problem, K_q)
+    V = np.zeros((S.total, n + nd))
+    V[S.plant, :n] = V[S.observer, :n] = np.eye(n)
+    V[S.desired, n:] = V[S.model_copy, n:] = np.eye(nd)
+    V0 = V[: loop_states(problem, K_0).total]
     pairs = {}
     def tolerance(ref: float, *maps: SS) -> float:
         # Two realizations of one map agree only to their rounding level (ill-conditioned loops: weights

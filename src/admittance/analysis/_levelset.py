@@ -68,7 +68,6 @@ that the first level is rarely ``g(inf)`` when the peak is finite.
 
 from __future__ import annotations
 
-import cmath
 import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
@@ -76,9 +75,9 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.linalg as sla
 from numpy.typing import NDArray
-from scipy.linalg.lapack import zgesdd, zheevd, ztrtrs
+from scipy.linalg.lapack import zgesdd, zheevd
 
-from .._lti import SS
+from .._lti import SS, FrequencyResponse, complex_schur
 
 __all__ = [
     "FrequencyResponse",
@@ -111,89 +110,6 @@ COLLISION_RTOL = 1e-6
 #: Largest accepted amplification ``|Mzu| |R'^{-1}| |Muz| / |Mzz|`` for the
 #: Schur-complement route; above it the reciprocal system is tried, then QZ.
 ELIMINATION_LIMIT = 1e4
-
-
-def complex_schur(A: Matrix) -> tuple[NDArray[np.complex128], NDArray[np.complex128]]:
-    """Complex Schur form ``A = Z T Z^H`` via the real Schur form.
-
-    Each 2x2 block of the real Schur form is triangularized by one complex
-    Givens rotation built from an eigenvalue of the block (closed form), applied
-    to the rows and columns it touches. Same result as
-    :func:`scipy.linalg.rsf2csf`, without a LAPACK call per block, and about half
-    the cost of a complex Schur decomposition of ``A``.
-    """
-    Tr, Zr = sla.schur(A, output="real", check_finite=False)
-    T = Tr.astype(complex)
-    Z = Zr.astype(complex)
-    sub = np.flatnonzero(Tr.diagonal(-1) != 0.0)
-    for k in sub:  # each rotation touches rows and columns k, k+1 only
-        a, b, c, d = Tr[k, k], Tr[k, k + 1], Tr[k + 1, k], Tr[k + 1, k + 1]
-        half = 0.5 * (a - d)
-        mu = 0.5 * (a + d) + cmath.sqrt(half * half + b * c)  # an eigenvalue of the block
-        # v = (mu - d, c) is an eigenvector of the block; a unitary G with
-        # G^H e1 = v/|v| makes the rotated block upper triangular.
-        x, y = mu - d, c
-        r = math.hypot(abs(x), abs(y))
-        cg, sg = x / r, y / r
-        G = np.array([[cg.conjugate(), sg.conjugate()], [-sg, cg]])
-        T[k:k + 2, k:] = G @ T[k:k + 2, k:]
-        T[:k + 2, k:k + 2] = T[:k + 2, k:k + 2] @ G.conj().T
-        Z[:, k:k + 2] = Z[:, k:k + 2] @ G.conj().T
-        T[k + 1, k] = 0.0
-    return T, Z
-
-
-class FrequencyResponse:
-    """Cheap evaluation of ``G(jw)`` from a complex Schur form of ``A``, computed once.
-
-    ``A = Z T Z^H`` with ``T`` upper triangular, so ``G(jw) = C Z (jwI - T)^{-1} Z^H B + D``
-    costs one triangular solve per frequency (``O(n^2 m)``) instead of an LU.
-
-    Parameters
-    ----------
-    sys
-        The realization.
-    """
-
-    def __init__(self, sys: SS) -> None:
-        A, B, C, D = sys
-        self.sys = sys
-        self.n = A.shape[0]
-        self.D = D.astype(complex)
-        self._dnorm = float(np.linalg.norm(D))
-        if self.n:
-            Tc, Zc = complex_schur(A)
-            self.poles = np.diag(Tc).copy()
-            self._negT = np.ascontiguousarray(-Tc)
-            self._B = np.asfortranarray(Zc.conj().T @ B)
-            self._C = C @ Zc
-            self._cnorm = float(np.linalg.norm(self._C))
-            self._diag = np.arange(self.n)
-        else:
-            self.poles = np.zeros(0, dtype=complex)
-
-    def __call__(self, w: float) -> NDArray[np.complex128]:
-        """``G(jw)``; ``w = inf`` gives ``D``; ``nan`` entries if ``jw`` is exactly a pole."""
-        if self.n == 0 or math.isinf(w):
-            return self.D
-        X = self._solve(w)
-        return self.D + (self._C @ X if X is not None else np.nan)
-
-    def evaluate(self, w: float) -> tuple[NDArray[np.complex128], float]:
-        """``G(jw)`` and an estimate of its absolute rounding error (spectral norm)."""
-        if self.n == 0 or math.isinf(w):
-            return self.D, _EPS * self._dnorm
-        X = self._solve(w)
-        if X is None:
-            return np.full(self.D.shape, np.nan + 0j), math.inf
-        err = 8.0 * (self.n + 1) * _EPS * (self._cnorm * float(np.linalg.norm(X)) + self._dnorm)
-        return self._C @ X + self.D, err
-
-    def _solve(self, w: float) -> NDArray[np.complex128] | None:
-        M = self._negT.copy()
-        M[self._diag, self._diag] += 1j * w
-        X, info = ztrtrs(M, self._B)
-        return X if info == 0 else None
 
 
 def sigma_max(G: NDArray[np.complex128]) -> float:

@@ -22,7 +22,7 @@ from typing import Any
 import numpy as np
 import scipy.linalg as sla
 
-from .._lti import SS, ss_data
+from .._lti import SS, STABILITY_RTOL, ss_data, unstable_pole
 from ..exceptions import InvalidInputError, NumericalError, UnstableSystemError
 from ._levelset import (
     FrequencyResponse,
@@ -36,27 +36,7 @@ from ._levelset import (
 
 __all__ = ["hinf_norm", "hinf_upper_bound", "rounding_floor", "h2_norm", "STABILITY_RTOL"]
 
-#: A pole ``p`` counts as stable when ``Re p < -(STABILITY_RTOL |p| + 100 eps ||A||_1)``:
-#: relative to the pole itself, so that slow lightly damped modes of stiff systems
-#: stay stable, plus the rounding level of the eigenvalue computation.
-STABILITY_RTOL = 1e-10
 _EPS = float(np.finfo(float).eps)
-
-
-def pole_margin(poles: np.ndarray, A: np.ndarray, rtol: float) -> np.ndarray:
-    """Per-pole threshold ``rtol |p| + 100 eps ||A||_1`` for "on the imaginary axis"."""
-    return rtol * np.abs(poles) + 100 * _EPS * float(np.linalg.norm(A, 1))
-
-
-def _unstable_pole(sys: SS, poles: np.ndarray) -> complex | None:
-    """The pole with the largest real part among those not safely in the open left half-plane."""
-    if poles.size == 0:
-        return None
-    bad = poles.real >= -pole_margin(poles, sys.A, STABILITY_RTOL)
-    if not np.any(bad):
-        return None
-    k = int(np.argmax(np.where(bad, poles.real, -np.inf)))
-    return complex(poles[k])
 
 
 def _unstable_message(pole: complex, what: str) -> str:
@@ -75,7 +55,7 @@ def _hinf(sys: SS, rtol: float, unstable: str) -> tuple[float, float]:
     if A.shape[0] == 0:
         return sigma_d, math.inf
     fr = FrequencyResponse(sys)
-    pole = _unstable_pole(sys, fr.poles)
+    pole = unstable_pole(sys.A, fr.poles)
     if pole is not None:
         if unstable == "inf":
             return math.inf, abs(pole.imag)
@@ -219,7 +199,7 @@ def hinf_upper_bound(G: Any, target: float) -> tuple[float | None, float]:
     if A.shape[0] == 0 or float(np.linalg.norm(B)) * float(np.linalg.norm(C)) == 0.0:
         return (sigma_d if sigma_d < target else None), sigma_d
     fr = FrequencyResponse(sys)
-    pole = _unstable_pole(sys, fr.poles)
+    pole = unstable_pole(sys.A, fr.poles)
     if pole is not None:
         raise UnstableSystemError(_unstable_message(pole, "H-infinity"))
     sampled = max(sigma_d, max(sigma_max(fr(w)) for w in candidate_frequencies(fr.poles) if math.isfinite(w)))
@@ -340,7 +320,7 @@ def h2_norm(G: Any) -> float:
     if n == 0:
         return 0.0
     poles = sla.eigvals(A, check_finite=False)
-    pole = _unstable_pole(sys, poles)
+    pole = unstable_pole(sys.A, poles)
     if pole is not None:
         raise UnstableSystemError(_unstable_message(pole, "H2"))
     BB = B @ B.T

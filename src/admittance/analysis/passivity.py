@@ -53,7 +53,8 @@ from ._levelset import (
     min_eig_hermitian_part,
     sigma_max,
 )
-from .norms import _hinf, pole_margin
+from .._lti import pole_margin
+from .norms import _hinf
 
 __all__ = ["PassivityResult", "passivity", "AXIS_TOL", "RESIDUE_TOL"]
 

@@ -17,6 +17,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from .._conic import OK
+from .._lti import SS, frequency_response
 from ..exceptions import VerificationError
 from ..problem import AdmittanceProblem
 from .blocks import (Block, asymptotic_blocks, cone_slack, dc_blocks, norm_block, passivity_block,
@@ -167,17 +168,15 @@ def dual_bound(blocks: list[Block], duals: list[Any], phi_hat: NDArray[np.float6
 def model_matching_bound(problem: AdmittanceProblem, F: Matrix, freqs: list[float]) -> float:
     """``max_w ||(I - P_H1(jw)) G1(jw)||_2``: exact optimum of the relaxation with V(jw) unstructured."""
     P, Dm = problem.plant, problem.desired
-    n, m, q2 = P.n, P.m, P.q2
+    m, q2 = P.m, P.q2
     ws = np.array([w for w in freqs if np.isfinite(w)], dtype=float)
     if ws.size == 0:
         return 0.0
     Af, Cf = P.A + P.B3 @ F, P.C1 + P.D13 @ F
-    s = 1j * ws[:, None, None] * np.eye(n)
-    X = np.linalg.solve(s - Af, np.broadcast_to(np.hstack([P.B2, P.B3]).astype(complex), (ws.size, n, q2 + m)))
-    sd = 1j * ws[:, None, None] * np.eye(problem.nd)
-    Xd = np.linalg.solve(sd - Dm.Ad, np.broadcast_to(Dm.Bd.astype(complex), (ws.size, problem.nd, q2)))
-    G1 = Cf @ X[:, :, :q2] - problem.C1d @ Xd
-    H1 = Cf @ X[:, :, q2:] + P.D13
+    # [G_f, H1] = Cf (sI - Af)^{-1} [B2, B3] + [0, D13]; G1 = G_f - C1d (sI - Ad)^{-1} Bd.
+    R = frequency_response(SS(Af, np.hstack([P.B2, P.B3]), Cf, np.hstack([np.zeros((P.q3, q2)), P.D13])), ws)
+    G1 = R[:, :, :q2] - frequency_response(SS(Dm.Ad, Dm.Bd, problem.C1d, np.zeros((P.q3, q2))), ws)
+    H1 = R[:, :, q2:]
     U = np.linalg.svd(H1, full_matrices=False)[0][:, :, :m]
     R = G1 - U @ (np.conj(np.swapaxes(U, 1, 2)) @ G1)
     return float(np.linalg.svd(R, compute_uv=False)[:, 0].max())

@@ -19,6 +19,7 @@ import numpy as np
 import scipy.linalg as sla
 from numpy.typing import NDArray
 
+from .._lti import SS, frequency_response, output_resolvent
 from ..problem import AdmittanceProblem
 
 __all__ = ["RANK_TOL", "KYP_TRUNCATION", "Channel", "lift", "psd_sqrt", "kyp_channel", "whitening",
@@ -58,21 +59,14 @@ class Channel:
         """``(M0, Mt)`` with ``T(j w; phi) = M0 + sum_i phi_i Mt[i]`` (``w = inf``: the feed-through)."""
         if np.isinf(w):
             return self.D0.astype(complex), self.Dt.astype(complex)
-        N = self.order
-        CX = np.linalg.solve((1j * w * np.eye(N) - self.A).T, self.C.T).T
+        CX = output_resolvent(self.A, self.C, w)
         return CX @ self.B0 + self.D0, np.einsum("rj,ijq->irq", CX, self.Bt) + self.Dt
 
     def values(self, ws: NDArray[np.float64], phi: NDArray[np.float64]) -> NDArray[np.complex128]:
         """``T(j w; phi)`` at the finite frequencies ``ws``: an array ``(len(ws), r, q)``."""
-        ws = np.asarray(ws, dtype=float)
         B = self.B0 + np.tensordot(phi, self.Bt, 1)
         D = self.D0 + np.tensordot(phi, self.Dt, 1)
-        N = self.order
-        if N == 0:
-            return np.broadcast_to(D.astype(complex), (ws.size,) + D.shape).copy()
-        Mw = 1j * ws[:, None, None] * np.eye(N) - self.A
-        X = np.linalg.solve(Mw, np.broadcast_to(B.astype(complex), (ws.size,) + B.shape))
-        return self.C @ X + D
+        return frequency_response(SS(self.A, B, self.C, D), ws)
 
 
 def lift(problem: AdmittanceProblem, F: Matrix) -> tuple[Channel, Channel]:

@@ -15,7 +15,7 @@ from typing import TYPE_CHECKING, Literal
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from .._lti import SS
+from .._lti import SS, unstable_pole
 from ..closedloop import nominal_maps
 from ..exceptions import AssumptionError, InfeasibleError, InvalidInputError, VerificationError
 from ..problem import AdmittanceProblem, as_matrix
@@ -119,15 +119,15 @@ def _validate(problem: AdmittanceProblem, F: ArrayLike, method: str) -> Matrix:
         raise InvalidInputError(f"method must be one of {', '.join(map(repr, METHODS))}; found {method!r}")
     P, Dm = problem.plant, problem.desired
     F = as_matrix("F", F, (P.m, P.n))
-    ev = np.linalg.eigvals(P.A + P.B3 @ F)
-    if ev.real.max() >= -1e-10 * max(1.0, float(np.abs(ev).max())):
+    pole = unstable_pole(P.A + P.B3 @ F)
+    if pole is not None:
         raise InvalidInputError(
-            f"F must stabilize A + B3 F; its eigenvalue {ev[np.argmax(ev.real)]:.6g} is not in the open "
+            f"F must stabilize A + B3 F; its eigenvalue {pole:.6g} is not in the open "
             "left half-plane. Pass the state-feedback gain of h2_design(problem).F")
-    evd = np.linalg.eigvals(Dm.Ad)
-    if evd.real.max() >= -1e-10 * max(1.0, float(np.abs(evd).max())):
+    pole = unstable_pole(Dm.Ad)
+    if pole is not None:
         raise AssumptionError(
-            f"Assumption 2 fails: Ad is not Hurwitz (eigenvalue {evd[np.argmax(evd.real)]:.6g}); (14) "
+            f"Assumption 2 fails: Ad is not Hurwitz (eigenvalue {pole:.6g}); (14) "
             "needs a stable desired admittance", "Assumption 2")
     return F
 
