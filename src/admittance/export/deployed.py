@@ -256,7 +256,8 @@ def scenario_inputs(design: "Design", controller: DeployedController, scenario: 
     -------
     (y, w2) : (N, p) and (N, q2) arrays
     """
-    from ..simulation import Sampled, simulate
+    from .._lti import Sampled
+    from ..simulation import simulate
 
     sc = replace(scenario, rate=controller.rate, noise=0.0)
     K = Sampled(SS(controller.A, controller.B, controller.C, controller.D), controller.period)

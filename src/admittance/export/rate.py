@@ -147,7 +147,7 @@ class _Affine:
         from ..closedloop import nominal_maps
         from ..controller import sampled_controller
         from ..sampled import sampled_admittance
-        from ..simulation import Sampled
+        from .._lti import Sampled
 
         self.design, self.rate = design, rate
         pb = design.problem
@@ -307,7 +307,7 @@ def _attempt(design: "Design", rate: float) -> tuple[NDArray[np.float64], "Sampl
     """Gains exactly passive at ``rate`` by the cutting-plane grid program; ``None`` if the relaxation is infeasible."""
     from ..controller import sampled_controller
     from ..sampled import sampled_passivity
-    from ..simulation import Sampled
+    from .._lti import Sampled
 
     aff = _Affine(design, rate)
     pb, N, R = design.problem, design.nominal, design.robust

@@ -30,7 +30,8 @@ from typing import Any, Mapping
 import numpy as np
 import scipy.linalg as sla
 
-from .._lti import SS
+from .._lti import SS, restrict_states, unstable_pole
+from ..closedloop import LoopStates
 from ..exceptions import InvalidInputError
 from ..problem import AdmittanceProblem, as_matrix, state_space_problem
 from .plant import Environment, PlantFamily
@@ -156,9 +157,8 @@ class FixedDesign:
 def hurwitz(poles: np.ndarray, A: np.ndarray) -> bool:
     """All ``poles`` (of ``A``) safely in the open left half-plane, by the rule of the exact norms.
 
-    A pole ``p`` is stable when ``Re p < -(STABILITY_RTOL |p| + 100 eps ||A||_1)``
-    (:data:`admittance.analysis.norms.STABILITY_RTOL`), so that a loop called stable here has a
-    finite H-infinity norm there.
+    The package's one stability rule (:func:`admittance._lti.unstable_pole`), so that a loop called
+    stable here has a finite H-infinity norm there.
 
     Parameters
     ----------
@@ -167,19 +167,14 @@ def hurwitz(poles: np.ndarray, A: np.ndarray) -> bool:
     A
         The state matrix (its norm sets the rounding level).
     """
-    from ..analysis.norms import STABILITY_RTOL
-
-    if poles.size == 0:
-        return True
-    eps = float(np.finfo(float).eps)
-    return bool(np.all(poles.real < -(STABILITY_RTOL * np.abs(poles) + 100 * eps * float(np.linalg.norm(A, 1)))))
+    return unstable_pole(A, np.asarray(poles)) is None
 
 
 def _drop_desired(problem: AdmittanceProblem, G: SS) -> SS:
     """Remove the reference model's states ``x_d`` (driven by ``w2`` only, seen only by ``z1``)."""
-    n = problem.plant.n
-    keep = np.r_[0:n, 2 * n:G.A.shape[0]]
-    return SS(G.A[np.ix_(keep, keep)], G.B[keep], G.C[:, keep], G.D)
+    n, nd = problem.plant.n, problem.nd
+    S = LoopStates(n, nd, G.A.shape[0] - n - nd)
+    return restrict_states(G, np.r_[S.plant, S.controller])
 
 
 def port_position(problem: AdmittanceProblem) -> np.ndarray | None:
@@ -381,7 +376,7 @@ def evaluate_case(fixed: FixedDesign, family: PlantFamily, params: Mapping[str, 
     from ..analysis import hinf_norm, passivity
     from ..closedloop import closed_loop, subsystem
     from ..sampled import sampled_passivity
-    from ..simulation import Sampled
+    from .._lti import Sampled
 
     problem = family.problem(params)
     P = problem.plant

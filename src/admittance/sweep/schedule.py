@@ -102,7 +102,7 @@ def cross_check(gains: Mapping[str, Any], family: PlantFamily, own: Mapping[str,
     from ..analysis import passivity
     from ..closedloop import closed_loop, subsystem
     from ..sampled import sampled_passivity
-    from ..simulation import Sampled
+    from .._lti import Sampled
 
     fixed = _fixed(gains, family.problem(own))
     problem = family.problem(at)
