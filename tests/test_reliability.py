@@ -329,3 +329,124 @@ def test_default_gamma_designs_a_robot_where_11_fails(capsys, tmp_path):
     assert code == 0, err
     r = json.loads(out)["robust"]
     assert r["gamma_opt"] > 11 and r["hinf_z1w1"] < r["gamma"]
+
+
+# ----------------------------------------------------------------------------- item 8: no NaN with exit 0
+
+
+@pytest.mark.parametrize("args, pattern", [
+    (["--duration", "5"], "onset = 10 s is outside the run"),
+    (["--noise", "1e308"], "noise = 1e+308 rad is outside the accepted range"),
+])
+def test_inconsistent_scenario_refused(args, pattern, capsys):
+    """Before: NaN metrics and exit code 0."""
+    one_error(*run(["simulate", *args], capsys)[::2], pattern)
+
+
+@pytest.mark.parametrize("onset", ["0.0", "-1.0", "20.0", "25.0"])
+def test_onset_outside_the_run_refused(onset):
+    from admittance.exceptions import ConfigError
+
+    with pytest.raises(ConfigError, match="outside the run"):
+        parse_config(default_config_text() + f"\n[scenario]\nonset = {onset}\n")
+
+
+def test_diverged_loop_reported_not_nan(capsys, tmp_path):
+    """At 5 Hz every sampled loop diverges: no NaN or 1e118 metric is printed or exported, the reason is."""
+    out = tmp_path / "run"
+    code, stdout, err = run(["simulate", "--rate", "5", "--json", "--out", str(out)], capsys)
+    assert code == 0, err
+    obj = json.loads(stdout)
+    assert set(obj["diverged"]) == {"complementary", "nominal", "pd_position", "force_feedforward"}
+    for m in obj["controllers"].values():
+        assert all(v is None for v in m.values())
+    assert "nan" not in stdout.lower()
+    assert "diverged" in err
+    assert not any(p.suffix == ".csv" for p in out.iterdir())
+
+
+def test_metrics_finite_when_stable():
+    from admittance import design
+    from admittance.simulation import Scenario, simulate
+
+    p = paper()
+    d = design(p)
+    r = simulate(p, {"complementary": d.sampled_controller(200.0)}, Scenario(duration=12.0, rate=200.0))
+    assert r.diverged == {}
+    assert all(math.isfinite(v) for v in r.metrics["complementary"].values())
+
+
+# ----------------------------------------------------------------------------- item 9: unstable, one threshold
+
+
+def test_unstable_sampled_loop_says_unstable(capsys):
+    """Before: "not passive (margin -inf)" for a loop that diverges."""
+    code, out, err = run(["simulate", "--rate", "5"], capsys)
+    assert code == 0, err
+    assert "unstable (spectral radius" in out and "-inf" not in out
+    assert "unstable (spectral radius" in err and "-inf" not in err
+    code, out, _ = run(["simulate", "--rate", "5", "--json"], capsys)
+    sd = json.loads(out)["sampled_data"]
+    assert sd["stable"] is False and sd["margin"] is None and sd["spectral_radius"] > 1
+
+
+def test_lowest_passive_rate_one_number(capsys):
+    """Before: 18.44 Hz from one rate and 18.48 Hz from another. Now the bracket does not depend on the start."""
+    from admittance import design
+    from admittance.sampled import lowest_passive_rate, sampled_passivity
+
+    p = paper()
+    d = design(p)
+    rates = {lowest_passive_rate(p, d.sampled_controller, start=s) for s in (5.0, 37.0, 1000.0, 3000.0)}
+    assert len(rates) == 1
+    r = rates.pop()
+    assert sampled_passivity(p, d.sampled_controller(r), r).passive
+    assert not sampled_passivity(p, d.sampled_controller(r / 1.01), r / 1.01).passive
+    texts = set()
+    for rate in ("5", "1000"):
+        _, out, _ = run(["simulate", "--rate", rate, "--duration", "12", "--json"], capsys)
+        texts.add(json.loads(out)["sampled_data"]["lowest_passive_rate"])
+    assert texts == {r}
+
+
+# ----------------------------------------------------------------------------- item 12: help, version, provenance
+
+
+def test_help_keeps_units_and_flags():
+    env = {**os.environ, "COLUMNS": "120"}
+    res = subprocess.run([sys.executable, "-m", "admittance", "simulate", "--help"], capture_output=True,
+                         text=True, env=env)
+    assert res.returncode == 0
+    assert "Simulated time [s] (default 20)." in res.stdout
+    assert "Controller sampling rate [Hz]" in res.stdout and "deviation [rad]" in res.stdout
+    assert "<bool>" not in res.stdout
+    res = subprocess.run([sys.executable, "-m", "admittance", "design", "--help"], capture_output=True, text=True,
+                         env=env)
+    assert "--json" in res.stdout and "<bool>" not in res.stdout
+
+
+def test_version(capsys):
+    from admittance import __version__
+
+    code, out, _ = run(["--version"], capsys)
+    assert code == 0 and out.strip() == f"admittance {__version__}"
+
+
+def test_provenance_in_design_json(capsys):
+    from admittance import __version__
+    from admittance.provenance import problem_hash
+
+    _, out, _ = run(["design", "--json"], capsys)
+    prov = json.loads(out)["provenance"]
+    assert prov["version"] == __version__ and prov["toolkit"] == "admittance"
+    assert prov["gamma_requested"] == 11.0 and prov["gamma_margin"] is None
+    assert prov["problem_sha256"] == problem_hash(parse_config(default_config_text()).problem) and len(prov["problem_sha256"]) == 64
+    _, out, _ = run(["design", "--json", "--gamma", "optimal", "--gamma-margin", "0.05"], capsys)
+    prov = json.loads(out)["provenance"]
+    assert prov["gamma_requested"] == "optimal" and prov["gamma_margin"] == 0.05
+    # The hash changes with any matrix entry.
+    from admittance import joint_problem
+
+    a = joint_problem(1.2, 7.232, 10.0, 0.24, 1.4464, 2.0)
+    b = joint_problem(1.2, 7.232, 10.0 + 1e-12, 0.24, 1.4464, 2.0)
+    assert problem_hash(a) != problem_hash(b)
