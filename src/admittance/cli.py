@@ -344,6 +344,20 @@ def _figures(result: Any, sim: Any, directory: Path) -> list[Path]:
     return [p for paths in figs.values() for p in paths]
 
 
+def _frequency_figures(result: Any, directory: Path) -> list[Path]:
+    """Fig. 7 and the passivity plot: they need the closed loop only, no mechanical model."""
+    import numpy as np
+
+    from ._lti import SS
+    from .plots import plot_bode, plot_passivity
+
+    Dm = result.problem.desired
+    q2 = result.problem.plant.q2
+    desired = SS(Dm.Ad, Dm.Bd, Dm.Cd, np.zeros((q2, q2)))
+    return (plot_bode(result.admittance, desired, directory)
+            + plot_passivity(result.admittance, result.admittance_passivity, directory))
+
+
 def _scenario_from(cfg: Any, duration: Optional[float], rate: Optional[float], noise: Optional[float]) -> Any:
     from dataclasses import replace
 
@@ -428,17 +442,23 @@ def plot(
     example: ExampleOpt = None,
     out: Annotated[str, typer.Option("--out", help="Directory for the figures.")] = "out",
 ) -> None:
-    """Write the figures alone: Fig. 6 (time response), Fig. 7 (Bode) and the passivity plot."""
-    from .simulation import mechanics
+    """Write the figures alone: Fig. 6 (time response), Fig. 7 (Bode) and the passivity plot.
 
+    A state-space model (no joints to simulate) gets the two frequency-domain figures.
+    """
     cfg = _load(config, example)
-    mechanics(cfg.problem)
     out_dir = _prepare_out(out)
     result = _run_design(cfg)
-    from .simulation import simulate as run_simulation
+    if cfg.problem.metadata.get("mechanics") is None:
+        sys.stderr.write("note: a state-space model has no joint to simulate: Fig. 7 (Bode) and the passivity "
+                         "plot only\n")
+        files = _write_outputs(out_dir, lambda d: _frequency_figures(result, d))
+    else:
+        from .simulation import simulate as run_simulation
 
-    sim = run_simulation(cfg.problem, _controllers(cfg.problem, result, cfg.scenario.rate), cfg.scenario)
-    for p in _write_outputs(out_dir, lambda d: _figures(result, sim, d)):
+        sim = run_simulation(cfg.problem, _controllers(cfg.problem, result, cfg.scenario.rate), cfg.scenario)
+        files = _write_outputs(out_dir, lambda d: _figures(result, sim, d))
+    for p in files:
         sys.stdout.write(f"wrote {p}\n")
 
 
