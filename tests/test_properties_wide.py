@@ -1,0 +1,122 @@
+"""The whole pipeline on 200 random robots, every guarantee checked on the rebuilt loop (issue 12, item 13).
+
+The robots: 1 to 4 joints (mostly 1 and 2, the cheap ones), stable and unstable (stiffness of either
+sign), dense inertia, damping and stiffness (the joints are coupled), weights drawn log-uniformly
+over two decades (position 10-1000, velocity 1-100, effort 0.1-10) and sensor noise over 1.5
+decades; every other robot is seen through a random state similarity, so that no matrix shows the
+mechanical structure. Each is a fixed seed of numpy's generator: a failing case names its seed and
+reproduces with ``pytest -k 'seed'``.
+
+Checked on the loop rebuilt here from the returned controller (:func:`admittance.closedloop.closed_loop`),
+not on the design's own report:
+
+* the closed loop with the complete controller (11) is stable;
+* ``||T_z1w1||_inf < gamma`` (exact norm);
+* ``T_z2w2`` passes the exact passivity test;
+* ``||T_z1w2||_inf`` equals the feed-forward step's value and its certified lower bound is within a
+  relative gap of ``1e-6`` (the optimality certificate of (14));
+* Theorem 2 (i): ``T_z1w2`` and ``T_z2w2`` with and without ``Q`` coincide (relative 1e-6 on the exact norm
+  of the difference is beyond the toolkit's own 1e-7 check, which is also asserted);
+* ``gamma_opt`` is tight: ``(1 + 1e-5) gamma_opt`` passes the existence test, ``(1 - 1e-5) gamma_opt`` fails;
+* every Riccati residual is below ``1e-8``.
+"""
+
+import numpy as np
+import pytest
+
+from admittance import design
+from admittance.analysis import hinf_norm, passivity
+from admittance.closedloop import closed_loop, subsystem
+from admittance.problem import joints_problem, state_space_problem
+from admittance.robust import hinf_feasible
+
+#: Certified relative gap of (14) every design must reach.
+GAP = 1e-6
+
+
+def _spd(rng, k, scale):
+    R = rng.standard_normal((k, k))
+    return scale * (R @ R.T / k + 0.5 * np.eye(k))
+
+
+def wide_robot(seed, k, unstable, coordinates):
+    """A random coupled ``k``-joint robot (module docstring); deterministic in ``seed``."""
+    rng = np.random.default_rng(seed)
+    M = _spd(rng, k, 10 ** rng.uniform(-0.5, 0.5))
+    Bm = _spd(rng, k, 10 ** rng.uniform(0.0, 1.0))
+    S = rng.standard_normal((k, k))
+    K = (S + S.T) + (rng.uniform(-12.0, -3.0) if unstable else rng.uniform(3.0, 15.0)) * np.eye(k)
+    problem = joints_problem(
+        M, Bm, K, _spd(rng, k, 0.3), _spd(rng, k, 1.5), _spd(rng, k, 2.0),
+        noise=10 ** rng.uniform(-2.5, -1.0, k), position_weight=10 ** rng.uniform(1.0, 3.0, k),
+        velocity_weight=10 ** rng.uniform(0.0, 2.0, k), effort_weight=10 ** rng.uniform(-1.0, 1.0, k),
+        gamma="optimal",
+    )
+    if not coordinates:
+        return problem
+    P, Dm = problem.plant, problem.desired
+    n = 2 * k
+    T = rng.standard_normal((n, n)) + 2 * np.eye(n)
+    Ti = np.linalg.inv(T)
+    return state_space_problem(
+        A=T @ P.A @ Ti, B1=T @ P.B1, B2=T @ P.B2, B3=T @ P.B3, C1=P.C1 @ Ti, D13=P.D13, C3=P.C3 @ Ti,
+        D31=P.D31, Cd=P.Cd @ Ti, Ad=T @ Dm.Ad @ Ti, Bd=T @ Dm.Bd, gamma="optimal",
+    )
+
+
+def _cases():
+    """200 (seed, joints, unstable, coordinates): 110 one-joint, 77 two-joint, 10 three-joint, 3 four-joint."""
+    counts = {1: 110, 2: 77, 3: 10, 4: 3}
+    cases = []
+    for k, count in counts.items():
+        for i in range(count):
+            seed = 1000 * k + i
+            cases.append(pytest.param(seed, k, i % 2 == 1, (i // 2) % 2 == 1, id=f"seed{seed}-k{k}"))
+    return cases
+
+
+CASES = _cases()
+assert len(CASES) == 200
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("seed, k, unstable, coordinates", CASES)
+def test_every_guarantee_on_the_rebuilt_loop(seed, k, unstable, coordinates):
+    problem = wide_robot(seed, k, unstable, coordinates)
+    assert (np.linalg.eigvals(problem.plant.A).real.max() > 0) == unstable
+    d = design(problem)
+    P = problem.plant
+    G = closed_loop(problem, d.controller)
+    assert np.linalg.eigvals(G.A).real.max() < 0, "closed loop not stable"
+    nd = G.A.shape[0] - d.controller.A.shape[0] - P.n  # the plant's copy of the desired model
+    # T_z1w1 < gamma (the desired model is not driven by w1: drop it for a minimal loop).
+    T11 = subsystem(G, slice(0, P.q3), slice(0, P.q1))
+    keep = np.r_[0:P.n, P.n + nd:G.A.shape[0]]
+    hinf11, _ = hinf_norm((T11.A[np.ix_(keep, keep)], T11.B[keep], T11.C[:, keep], T11.D))
+    assert hinf11 < d.robust.gamma
+    # Passivity of T_z2w2, exact test.
+    T22 = subsystem(G, slice(P.q3, P.q3 + P.q2), slice(P.q1, P.q1 + P.q2))
+    assert passivity(T22).passive
+    # ||T_z1w2|| on the rebuilt loop, and the certified optimality gap of (14).
+    T12 = subsystem(G, slice(0, P.q3), slice(P.q1, P.q1 + P.q2))
+    hinf12, _ = hinf_norm(T12)
+    ff = d.feedforward
+    assert abs(hinf12 - ff.hinf_z1w2) <= 1e-7 * ff.hinf_z1w2
+    assert ff.lower_bound <= hinf12 * (1 + 1e-9)
+    gap = (hinf12 - ff.lower_bound) / hinf12
+    assert gap <= GAP, f"certified gap {gap:.2e} > {GAP:g} (method {ff.method}, solver {ff.solver})"
+    # Theorem 2 (i): the nominal maps do not change with Q.
+    G0 = closed_loop(problem, d.nominal_controller)
+    for rows, cols in ((slice(0, P.q3), slice(P.q1, P.q1 + P.q2)),
+                       (slice(P.q3, P.q3 + P.q2), slice(P.q1, P.q1 + P.q2))):
+        A, B = subsystem(G, rows, cols), subsystem(G0, rows, cols)
+        diff = (np.block([[A.A, np.zeros((A.A.shape[0], B.A.shape[0]))], [np.zeros((B.A.shape[0], A.A.shape[0])), B.A]]),
+                np.vstack([A.B, B.B]), np.hstack([A.C, -B.C]), A.D - B.D)
+        ref = max(hinf_norm(A)[0], 1e-300)
+        assert hinf_norm(diff)[0] <= 1e-6 * ref
+    assert d.theorem2.ok
+    # gamma_opt is tight.
+    assert hinf_feasible(problem, d.robust.gamma_opt * (1 + 1e-5))
+    assert not hinf_feasible(problem, d.robust.gamma_opt * (1 - 1e-5))
+    residuals = [d.nominal.control.residual, d.nominal.filter.residual, *d.robust.residuals.values()]
+    assert max(residuals) < 1e-8
