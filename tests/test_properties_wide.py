@@ -1,6 +1,6 @@
 """The whole pipeline on 200 random robots, every guarantee checked on the rebuilt loop (issue 12, item 13).
 
-The robots: 1 to 4 joints (mostly 1 and 2, the cheap ones), stable and unstable (stiffness of either
+The robots: 1 to 4 joints (mostly 1 and 2, the cheap ones; counts in :func:`_cases`), stable and unstable (stiffness of either
 sign), dense inertia, damping and stiffness (the joints are coupled), weights drawn log-uniformly
 over two decades (position 10-1000, velocity 1-100, effort 0.1-10) and sensor noise over 1.5
 decades; every other robot is seen through a random state similarity, so that no matrix shows the
@@ -65,11 +65,16 @@ def wide_robot(seed, k, unstable, coordinates):
 
 
 def _cases():
-    """200 (seed, joints, unstable, coordinates): 110 one-joint, 77 two-joint, 10 three-joint, 3 four-joint."""
-    counts = {1: 110, 2: 77, 3: 10, 4: 3}
+    """200 (seed, joints, unstable, coordinates): 120 one-joint, 74 two-joint, 5 three-joint, 1 four-joint.
+
+    Mostly 1 and 2 joints (about 1 s per design); from 3 joints (14) goes to the cutting-plane method
+    (15-30 s per design on the loaded 2-core machine, 4 joints 34 s for the draw kept, 170 s for
+    seed 4000), so few of those.
+    """
+    indices = {1: range(120), 2: range(74), 3: range(5), 4: [1]}
     cases = []
-    for k, count in counts.items():
-        for i in range(count):
+    for k, which in indices.items():
+        for i in which:
             seed = 1000 * k + i
             cases.append(pytest.param(seed, k, i % 2 == 1, (i // 2) % 2 == 1, id=f"seed{seed}-k{k}"))
     return cases

@@ -450,3 +450,42 @@ def test_provenance_in_design_json(capsys):
     a = joint_problem(1.2, 7.232, 10.0, 0.24, 1.4464, 2.0)
     b = joint_problem(1.2, 7.232, 10.0 + 1e-12, 0.24, 1.4464, 2.0)
     assert problem_hash(a) != problem_hash(b)
+
+
+# ----------------------------------------------------------------------------- item 10: state-space models
+
+
+def _state_space_paper(tmp_path):
+    p = paper()
+    lines = ["[plant]", 'model = "state-space"']
+    lines += [f"{k} = {np.asarray(v).tolist()}" for k, v in p.plant.matrices().items()]
+    lines += ["[desired]", f"Ad = {p.desired.Ad.tolist()}", f"Bd = {p.desired.Bd.tolist()}", "[robust]", "gamma = 11.0"]
+    f = tmp_path / "ss.toml"
+    f.write_text("\n".join(lines) + "\n")
+    return f
+
+
+def test_state_space_model_can_be_plotted(tmp_path, capsys):
+    """Before: "simulation needs a mechanical model" for plot; the Bode and passivity figures need none."""
+    out = tmp_path / "figs"
+    code, stdout, err = run(["plot", str(_state_space_paper(tmp_path)), "--out", str(out)], capsys)
+    assert code == 0, err
+    assert sorted(p.name for p in out.iterdir()) == ["fig7_bode.png", "fig7_bode.svg", "passivity.png", "passivity.svg"]
+
+
+def test_state_space_model_linear_simulation_matches_the_joint(tmp_path, capsys):
+    """The linear simulation of the paper's matrices given as a state-space model reproduces the mechanical
+    simulation's velocity error while no disturbance acts (independent integrators; rtol 1e-3 for the one
+    sample of difference in the windows)."""
+    code, stdout, err = run(["simulate", str(_state_space_paper(tmp_path)), "--duration", "12", "--json"], capsys)
+    assert code == 0, err
+    lin = json.loads(stdout)["controllers"]["complementary"]
+    assert set(lin) == {"rms_admittance_error", "rms_z1", "peak_u"}
+    from admittance import design
+    from admittance.simulation import Scenario, simulate
+
+    p = paper()
+    d = design(p)
+    sc = Scenario(duration=12.0, rate=1000.0, onset=11.999)
+    mech = simulate(p, {"complementary": d.sampled_controller(1000.0)}, sc).metrics["complementary"]
+    assert math.isclose(lin["rms_admittance_error"], mech["rms_velocity_before"], rel_tol=1e-3)

@@ -386,15 +386,17 @@ def simulate(
     out: Annotated[Optional[str], typer.Option("--out", help="Write CSV time series and figures to this directory.", show_default=False)] = None,
     json_out: Annotated[bool, typer.Option("--json", help="Print one JSON object on stdout.")] = False,
 ) -> None:
-    """Simulate Section IV: the complementary controller against nominal and classical controllers."""
+    """Simulate Section IV: the complementary controller against nominal and classical controllers.
 
-    from .simulation import mechanics
-
+    A state-space model gets the linear simulation (interaction force only, no joint disturbance).
+    """
     cfg = _load(config, example)
-    mechanics(cfg.problem)  # refuse a raw state-space plant before any work
     scenario = _scenario_from(cfg, duration, rate, noise)
     out_dir = None if out is None else _prepare_out(out)
     result = _run_design(cfg)
+    if cfg.problem.metadata.get("mechanics") is None:
+        _simulate_linear(cfg, result, scenario, out_dir, json_out)
+        return
     sim, sampled = _simulation(cfg, result, scenario)
     lowest = sampled["lowest_passive_rate"]
     lowest_text = (f"the lowest stable and passive rate is {lowest:.4g} Hz" if lowest is not None
@@ -432,6 +434,65 @@ def simulate(
     console.print(table)
     console.print(f"sampled-data admittance at {scenario.rate:g} Hz: {_sampled_verdict(sampled)}; {lowest_text}",
                   markup=False)
+    for p in written:
+        console.print(f"wrote {p}")
+
+
+def _simulate_linear(cfg: Any, result: Any, scenario: Any, out_dir: Optional[Path], json_out: bool) -> None:
+    """``simulate`` for a state-space model: :func:`admittance.linear_simulation.simulate_linear`."""
+    import numpy as np
+
+    from .linear_simulation import LINEAR_METRIC_KEYS, simulate_linear
+    from .sampled import sampled_passivity
+
+    sys.stderr.write("note: a state-space model identifies no joint torque: linear simulation with the "
+                     "interaction force only (no disturbance), complementary and nominal controllers\n")
+    controllers = {"complementary": result.sampled_controller(scenario.rate),
+                   "nominal": result.sampled_controller(scenario.rate, with_q=False)}
+    sim = simulate_linear(cfg.problem, controllers, scenario)
+    at = sampled_passivity(cfg.problem, controllers["complementary"], scenario.rate)
+    sampled = {"rate": scenario.rate, "stable": at.stable, "spectral_radius": at.spectral_radius,
+               "passive": at.passive, "margin": at.margin if at.stable else None,
+               "frequency": at.frequency if at.stable else None}
+    for name, t in sim.diverged.items():
+        sys.stderr.write(f"warning: the loop with controller {name!r} diverged (a state beyond "
+                         f"{DIVERGENCE_LIMIT:.0e} at t = {t:.4g} s): no metrics for it\n")
+
+    def write(d: Path) -> list[Path]:
+        paths = []
+        for name in sim.z2:
+            if name in sim.diverged:
+                continue
+            q2, m = sim.tau.shape[1], sim.u[name].shape[1]
+            cols = (["time [s]"] + [f"tau[{i}]" for i in range(q2)] + [f"z2[{i}]" for i in range(q2)]
+                    + [f"y_d[{i}]" for i in range(q2)] + [f"u[{i}]" for i in range(m)])
+            path = d / f"simulation_{name}.csv"
+            np.savetxt(path, np.hstack([sim.time[:, None], sim.tau, sim.z2[name], sim.y_desired, sim.u[name]]),
+                       delimiter=",", header=",".join(cols), comments="", fmt="%.9g")
+            paths.append(path)
+        return paths + _frequency_figures(result, d)
+
+    written = _write_outputs(out_dir, write) if out_dir is not None else []
+    report = {"controllers": sim.metrics, "diverged": sim.diverged, "scenario": scenario.to_dict(),
+              "model": "linear (state-space): interaction force only", "sampled_data": sampled,
+              "files": [str(p) for p in written]}
+    if json_out:
+        sys.stdout.write(json.dumps(_jsonable(report), indent=2, allow_nan=False) + "\n")
+        return
+    from rich.table import Table
+
+    console = _console()
+    table = Table(title=f"Linear simulation: {scenario.duration:g} s at {scenario.rate:g} Hz, interaction force only")
+    table.add_column("controller")
+    for head in ("RMS z2 − y_d", "RMS z1", "peak |u|"):
+        table.add_column(head, justify="right")
+    for name, mm in sim.metrics.items():
+        if name in sim.diverged:
+            table.add_row(name, f"diverged at t = {sim.diverged[name]:.4g} s", "", "")
+        else:
+            table.add_row(name, *(f"{mm[k]:.4g}" for k in LINEAR_METRIC_KEYS))
+    console.print(table)
+    console.print(f"sampled-data admittance at {scenario.rate:g} Hz: {_sampled_verdict(sampled)}", markup=False)
     for p in written:
         console.print(f"wrote {p}")
 
