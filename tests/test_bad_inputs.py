@@ -124,7 +124,10 @@ SIM_CASES = [
     ("negative seed", PAPER + "\n[scenario]\nseed = -1\n", [], r"seed must be a non-negative integer"),
     ("absurdly long scenario", PAPER + "\n[scenario]\nduration = 1e200\nrate = 1e200\n", [], r"integration steps; at most"),
     ("huge duration option", None, ["--duration", "1e12"], r"integration steps; at most"),
-    ("simulation of a state-space plant", state_space(), [], r"simulation needs a mechanical model"),
+    # A state-space plant is simulated linearly now (tests/test_reliability.py); these refusals replace it:
+    ("onset after the run", PAPER + "\n[scenario]\nonset = 30.0\n", [], r"onset = 30 s is outside the run"),
+    ("onset before the run", None, ["--duration", "5"], r"onset = 10 s is outside the run"),
+    ("sensor noise out of range", None, ["--noise", "1e308"], r"noise = 1e\+308 rad is outside the accepted range"),
 ]
 
 
