@@ -1,4 +1,4 @@
-"""``python -m admittance``: the command-line interface."""
+"""``python -m admittance``: the command-line interface (:func:`admittance.cli.main`)."""
 
 import sys
 
