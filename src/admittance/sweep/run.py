@@ -40,7 +40,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Callable, Iterable, Mapping, Sequence
 
-from ..exceptions import AdmittanceError, InvalidInputError
+from ..exceptions import InvalidInputError, OutputError
 from ..problem import AdmittanceProblem
 from .cases import CaseError, CaseSet
 from .evaluate import EVALUATE_COLUMNS, SIMULATION_COLUMNS, FixedDesign
@@ -222,23 +222,25 @@ class _Writer:
     def __init__(self, path: Path, header: Sequence[str]) -> None:
         self.path, self.header = path, list(header)
         new = not path.exists() or path.stat().st_size == 0
-        self.fh = open(path, "a", encoding="utf-8", newline="")
-        self.csv = csv.writer(self.fh, lineterminator="\n")
+        try:
+            self.fh = open(path, "a", encoding="utf-8", newline="")
+        except OSError as exc:
+            raise OutputError(f"cannot write {path}: {exc.strerror or exc}") from None
         if new:
-            self.csv.writerow(self.header)
-            self._sync()
+            self._append([self.header])
 
-    def _sync(self) -> None:
-        self.fh.flush()
-        os.fsync(self.fh.fileno())
+    def _append(self, records: list[list[str]]) -> None:
+        buf = io.StringIO()
+        csv.writer(buf, lineterminator="\n").writerows(records)
+        try:
+            self.fh.write(buf.getvalue())  # one write per batch
+            self.fh.flush()
+            os.fsync(self.fh.fileno())
+        except OSError as exc:
+            raise OutputError(f"cannot write {self.path}: {exc.strerror or exc}") from None
 
     def write(self, rows: Iterable[Mapping[str, Any]]) -> None:
-        buf = io.StringIO()
-        w = csv.writer(buf, lineterminator="\n")
-        for r in rows:
-            w.writerow([_cell(r.get(h)) for h in self.header])
-        self.fh.write(buf.getvalue())  # one write per batch
-        self._sync()
+        self._append([[_cell(r.get(h)) for h in self.header] for r in rows])
 
     def close(self) -> None:
         self.fh.close()
@@ -380,13 +382,18 @@ def _execute_local(spec: SweepSpec, tasks: list[list[tuple[str, Any]]], done: Ca
 
     ctx = mp.get_context("forkserver")
     ctx.set_forkserver_preload(["admittance.sweep.run", "admittance.sweep.evaluate", "admittance.synthesis"])
-    with ProcessPoolExecutor(max_workers=min(workers, len(tasks)), mp_context=ctx, initializer=_worker_init) as pool:
+    pool = ProcessPoolExecutor(max_workers=min(workers, len(tasks)), mp_context=ctx, initializer=_worker_init)
+    try:
         pending = {pool.submit(run_batch, spec, t): len(t) for t in tasks}
         while pending:
             finished, _ = wait(pending, return_when=FIRST_COMPLETED)
             for f in finished:
                 n = pending.pop(f)
                 done(f.result(), n)
+    except BaseException:  # an interrupt or a broken pool: drop the queued tasks, keep the rows written
+        pool.shutdown(wait=False, cancel_futures=True)
+        raise
+    pool.shutdown(wait=True)
 
 
 def _execute_dask(spec: SweepSpec, tasks: list[list[tuple[str, Any]]], done: Callable, scheduler: Any) -> None:
@@ -577,7 +584,7 @@ def run_sweep(
                 raise InvalidInputError(f"{out} holds another sweep (its {key} differs); resume it with the same "
                                         "config, cases and options, or choose another --out")
     else:
-        from ..cli import write_atomic
+        from ..output import write_atomic
 
         try:
             out.mkdir(parents=True, exist_ok=True)
@@ -629,7 +636,7 @@ def _fmt_params(params: Mapping[str, float]) -> str:
 def _design_phase(spec: SweepSpec, cases: CaseSet, rows: list[dict[str, Any]], out: Path, workers: int,
                   scheduler: Any, progress: bool | None, resume: bool) -> tuple[dict[str, Any], list[Path], list[float]]:
     """Cross-check each design at its grid neighbours; write crosscheck.csv, regions.csv, schedule.json."""
-    from ..cli import write_atomic
+    from ..output import write_atomic
     from .schedule import regions
 
     by_row = {r["case_id"]: r for r in rows}

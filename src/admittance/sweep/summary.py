@@ -200,7 +200,7 @@ def write_summary(summary: Mapping[str, Any], out: Path) -> Path:
     out
         Output directory.
     """
-    from ..cli import write_atomic
+    from ..output import write_atomic
 
     path = Path(out) / "summary.json"
     write_atomic(path, json.dumps(_jsonable(dict(summary)), indent=2, allow_nan=False) + "\n")
@@ -360,8 +360,7 @@ def write_figures(rows: Sequence[Mapping[str, Any]], cases: Any, out: Path,
                 for r in ok:
                     if all(r.get(a) == v for a, v in fixed.items()):
                         Z[ys.index(r[y]), xs.index(r[x])] = _num(r.get(m))
-                cmap = matplotlib.colormaps["RdYlGn"].copy()
-                cmap.set_bad("black")
+                cmap = matplotlib.colormaps["RdYlGn"].with_extremes(bad="black")
                 Zm = np.ma.masked_invalid(np.where(np.isneginf(Z), np.nan, Z))
                 im = ax.pcolormesh(_edges(xs), _edges(ys), Zm, cmap=cmap, norm=norm, shading="flat")
                 where = ", ".join(f"{a} = {v:g}" for a, v in fixed.items())
