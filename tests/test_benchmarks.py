@@ -21,7 +21,8 @@ def test_quick_benchmarks_run(tmp_path):
     assert data["meta"]["quick"] is True and data["meta"]["blas"]
     tasks = {r["task"] for r in data["rows"]}
     for expected in ("H-inf norm 3x3, D != 0", "passivity test + indices", "simulate paper scenario (4 ctrl)",
-                     "complete design + all checks", "CLI start-up: admittance --help"):
+                     "complete design + all checks", "CLI start-up: admittance --help",
+                     "sweep evaluate, local 2 workers"):
         assert expected in tasks, tasks
     for r in data["rows"]:
         if r["task"] != "complete design: growth exponent":

@@ -68,8 +68,9 @@ def _ranges(rows: Sequence[Mapping[str, Any]], params: Sequence[str], criterion:
         nom = _nominal_value(p, vals, default_rate)
         start = int(np.argmin([abs(v - nom) for v in vals]))
         if vals[start] in failing:
-            out[p] = {"lo": None, "hi": None, "all": False, "nominal": nom,
-                      "note": f"some case fails at {p} = {vals[start]:g}, the value nearest nominal"}
+            note = (f"some case fails at every value of {p}" if failing >= set(vals) else
+                    f"some case fails at {p} = {vals[start]:g}, the value nearest nominal")
+            out[p] = {"lo": None, "hi": None, "all": False, "nominal": nom, "note": note}
             continue
         lo = hi = start
         while lo > 0 and vals[lo - 1] not in failing:
@@ -260,7 +261,8 @@ def _print_ranges(console: Any, ranges: Mapping[str, Any], title: str) -> None:
             cells = []
             for c in ranges:
                 e = ranges[c].get(p, {})
-                cells.append("fails at nominal" if e.get("lo") is None else
+                cells.append(("fails at every value" if "every" in e.get("note", "") else "fails at nominal")
+                             if e.get("lo") is None else
                              f"[{e['lo']:g}, {e['hi']:g}]" + (" (all)" if e.get("all") else ""))
             r.add_row(p, *cells)
         console.print(r)

@@ -1,0 +1,98 @@
+"""Sweep throughput: cases per second at 1 and 2 workers, locally and on a Dask LocalCluster.
+
+The workload is the paper example's ``evaluate`` sweep of the issue: payload -2..2 kg (10 values),
+friction (damping scale) 0.5..1.5 (10), sampling rate 200 Hz..2 kHz (10, log-spaced) = 1,000 cases
+(``--quick``: a 2 x 2 x 2 grid). Every timing is the wall time a user sees from ``run_sweep`` to
+its return, after one small untimed sweep that starts the fork server (local) or imports the package
+in the Dask workers (the LocalCluster's own start-up is excluded too: it stands for an existing cluster).
+
+Rows (peers are the same sweep at one worker, in the same run):
+
+* local pool, 2 workers against 1 worker: speed-up, target >= 1.7x;
+* LocalCluster, 2 worker processes against 1: speed-up;
+* the 1,000 cases with 2 local workers: target < 60 s;
+* Dask overhead per task: ``(wall x workers - sum of the tasks' own compute times) / tasks`` on the
+  2-worker LocalCluster, against the mean task time; target < 20 %.
+
+The machine is shared: the speed-ups are ratios measured in the same run, under whatever load there is.
+"""
+
+from __future__ import annotations
+
+import shutil
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+from _harness import row
+
+
+def _cases(quick: bool):
+    from admittance.sweep import grid_cases
+
+    n = 2 if quick else 10
+    return grid_cases({"payload": list(np.linspace(-2.0, 2.0, n)), "damping_scale": list(np.linspace(0.5, 1.5, n)),
+                       "rate": list(np.geomspace(200.0, 2000.0, n))})
+
+
+def _run(cases, tmp: Path, name: str, **kw):
+    from admittance.sweep import run_sweep
+
+    out = tmp / name
+    t0 = time.perf_counter()
+    res = run_sweep(None, cases, out=out, figures=False, progress=False, **kw)
+    wall = time.perf_counter() - t0
+    shutil.rmtree(out, ignore_errors=True)
+    assert not any(r["error"] for r in res.rows), [r["error"] for r in res.rows if r["error"]][:3]
+    return wall, res
+
+
+def rows(quick: bool) -> list[dict]:
+    from admittance.sweep import FixedDesign
+    from admittance.examples import paper
+    from admittance.synthesis import design
+
+    cases = _cases(quick)
+    n = len(cases)
+    fixed = FixedDesign.from_design(design(paper()))  # the same design for every run, outside the timings
+    tmp = Path(tempfile.mkdtemp(prefix="bench-sweep-"))
+    out = []
+    try:
+        batch = 2 if quick else 20
+        warm = _cases(True)  # start the fork server / import in the Dask workers once, untimed (steady state)
+        _run(warm, tmp, "warm", workers=2, design=fixed, batch=2)
+        t1, _ = _run(cases, tmp, "local1", workers=1, design=fixed, batch=batch)
+        t2, _ = _run(cases, tmp, "local2", workers=2, design=fixed, batch=batch)
+        out.append(row("sweep evaluate, local 2 workers", f"{n} cases", t2, {"1 worker": t1},
+                       accuracy={"cases/s": n / t2, "cases/s 1 worker": n / t1}, target=">= 1.7x (speed-up)",
+                       met=t1 / t2 >= 1.7, note="machine shared with other jobs"))
+        out.append(row("sweep evaluate 1000 paper cases", f"{n} cases", t2, {},
+                       target="< 60 s, 2 local workers", met=(t2 < 60.0) if n >= 1000 else None,
+                       note="" if n >= 1000 else "quick: not the target size"))
+        try:
+            from distributed import LocalCluster
+        except ImportError:
+            return out
+        with LocalCluster(n_workers=1, threads_per_worker=1, processes=True, host="127.0.0.1",
+                          dashboard_address=None) as c1:
+            _run(warm, tmp, "warm1", scheduler=c1.scheduler_address, design=fixed, batch=2)
+            d1, _ = _run(cases, tmp, "dask1", scheduler=c1.scheduler_address, design=fixed, batch=batch)
+        with LocalCluster(n_workers=2, threads_per_worker=1, processes=True, host="127.0.0.1",
+                          dashboard_address=None) as c2:
+            _run(warm, tmp, "warm2", scheduler=c2.scheduler_address, design=fixed, batch=2)
+            d2, res = _run(cases, tmp, "dask2", scheduler=c2.scheduler_address, design=fixed, batch=batch)
+        out.append(row("sweep evaluate, LocalCluster 2 workers", f"{n} cases", d2, {"1 worker": d1},
+                       accuracy={"cases/s": n / d2, "cases/s 1 worker": n / d1}, target="speed-up",
+                       note="machine shared with other jobs"))
+        tasks = res.task_seconds
+        per_task = max(0.0, (d2 * 2 - sum(tasks)) / len(tasks))
+        mean_task = sum(tasks) / len(tasks)
+        out.append(row("Dask overhead per task", f"{len(tasks)} tasks of {batch}", per_task,
+                       {"mean task time": mean_task}, accuracy={"overhead/task": per_task / mean_task},
+                       target="< 20% of the task time", met=per_task < 0.2 * mean_task,
+                       note="includes connecting and idle time at the end"))
+    finally:
+        shutil.rmtree(tmp, ignore_errors=True)
+    return out
