@@ -117,6 +117,7 @@ def test_bad_cases_file_is_one_error_line_before_any_work(tmp_path, capsys, name
     (["--grid", "payload=1", "--heatmap", "payload,rate"], "heat map"),
     (["--grid", "payload=1", "--design", "missing.json"], "design file not found"),
     ([], "no cases"),
+    (["--grid", "payload=1", "--scheduler", "tcp://127.0.0.1:9"], "cannot connect to the Dask scheduler"),
 ])
 def test_bad_parameters_are_one_error_line(tmp_path, capsys, args, match):
     out = tmp_path / "out"
@@ -379,6 +380,17 @@ def test_resume_after_sigkill_loses_no_case_and_repeats_none(tmp_path):
                       out=tmp_path / "fresh", workers=1, figures=False)
     key = lambda r: r["case_id"]  # noqa: E731
     assert _strip(sorted(rows, key=key)) == _strip(sorted(fresh.rows, key=key))
+
+
+def test_random_cases_from_the_command_line(tmp_path, capsys):
+    out = tmp_path / "r"
+    assert main(["sweep", "--grid", "payload=-1:1", "--grid", "rate=200:2000:log", "--random", "3", "--seed", "7",
+                 "--workers", "1", "--out", str(out), "--json"]) == 0
+    summary = json.loads(capsys.readouterr().out)
+    rows = read_rows(out / "results.csv")
+    assert summary["cases"] == 3 and len(rows) == 3 and "grid_index" not in rows[0]
+    expected = random_cases({"payload": (-1.0, 1.0), "rate": (200.0, 2000.0, "log")}, 3, seed=7)
+    assert [r["rate"] for r in sorted(rows, key=lambda r: r["case_id"])] == [c.params["rate"] for c in expected.cases]
 
 
 def test_resume_refuses_another_sweep_and_a_rerun_needs_resume(tmp_path, capsys):

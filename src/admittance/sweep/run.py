@@ -351,7 +351,7 @@ def _progress(total: int, enabled: bool | None, label: str) -> Any:
 
 
 def _execute(spec: SweepSpec, tasks: list[list[tuple[str, Any]]], on_rows: Callable[[list[dict[str, Any]]], None],
-             *, workers: int, scheduler: Any, progress: bool | None, label: str) -> list[float]:
+             *, workers: int, client: Any, progress: bool | None, label: str) -> list[float]:
     """Run ``tasks`` and hand each task's rows to ``on_rows`` as it finishes; return the task times."""
     times: list[float] = []
     if not tasks:
@@ -366,8 +366,8 @@ def _execute(spec: SweepSpec, tasks: list[list[tuple[str, Any]]], on_rows: Calla
             bar.advance(bar.task_ids[0], n)
 
     try:
-        if scheduler is not None:
-            _execute_dask(spec, tasks, done, scheduler)
+        if client is not None:
+            _execute_dask(spec, tasks, done, client)
         else:
             _execute_local(spec, tasks, done, workers)
     finally:
@@ -396,24 +396,33 @@ def _execute_local(spec: SweepSpec, tasks: list[list[tuple[str, Any]]], done: Ca
     pool.shutdown(wait=True)
 
 
-def _execute_dask(spec: SweepSpec, tasks: list[list[tuple[str, Any]]], done: Callable, scheduler: Any) -> None:
+def _connect(scheduler: Any) -> tuple[Any, bool]:
+    """A ``distributed.Client`` for ``scheduler`` (an address or a client) and whether this call opened it."""
     try:
-        from distributed import Client, as_completed
+        from distributed import Client
     except ImportError:
         raise InvalidInputError("--scheduler needs Dask distributed: pip install 'admittance[distributed]'") from None
-    own = not isinstance(scheduler, Client)
+    if isinstance(scheduler, Client):
+        return scheduler, False
+    if not isinstance(scheduler, str) or not scheduler.strip():
+        raise InvalidInputError(f"the scheduler must be an address such as tcp://host:8786; found {scheduler!r}")
     try:
-        client = Client(scheduler, timeout=10) if own else scheduler
-    except (OSError, TimeoutError) as exc:
-        raise InvalidInputError(f"cannot connect to the Dask scheduler at {scheduler}: {exc}") from None
+        return Client(scheduler, timeout=10), True
+    except (OSError, TimeoutError, ValueError) as exc:
+        raise InvalidInputError(f"cannot connect to the Dask scheduler at {scheduler}: {' '.join(str(exc).split())}") from None
+
+
+def _execute_dask(spec: SweepSpec, tasks: list[list[tuple[str, Any]]], done: Callable, client: Any) -> None:
+    from distributed import as_completed
+
+    spec_f = client.scatter(spec, broadcast=True)
+    futures = {client.submit(run_batch, spec_f, t, pure=False): len(t) for t in tasks}
     try:
-        spec_f = client.scatter(spec, broadcast=True)
-        futures = {client.submit(run_batch, spec_f, t, pure=False): len(t) for t in tasks}
         for f in as_completed(list(futures)):
             done(f.result(), futures[f])
-    finally:
-        if own:
-            client.close()
+    except BaseException:  # an interrupt: cancel what is still queued, keep the rows written
+        client.cancel(list(futures))
+        raise
 
 
 # ---------------------------------------------------------------------------
@@ -515,7 +524,6 @@ def run_sweep(
         Bad cases, options or output directory, before any case runs.
     """
     from ..config import DesignConfig, load_config
-    from .summary import summarize, write_figures, write_summary
 
     t_start = time.perf_counter()
     if mode not in ("evaluate", "design"):
@@ -554,11 +562,27 @@ def run_sweep(
         except CaseError as exc:
             raise CaseError(f"case {c.case_id} ({_fmt_params(c.params)}): {exc}") from None
     out = Path(out)
-    results_path, manifest_path = out / "results.csv", out / "sweep.json"
-    if not resume and (results_path.exists() or manifest_path.exists()):
+    if not resume and ((out / "results.csv").exists() or (out / "sweep.json").exists()):
         raise InvalidInputError(f"{out} already holds a sweep; pass --resume to continue it or choose another --out")
-    if resume and not manifest_path.exists():
+    if resume and not (out / "sweep.json").exists():
         raise InvalidInputError(f"nothing to resume in {out}: no sweep.json (start the sweep without --resume)")
+    client, own_client = _connect(scheduler) if scheduler is not None else (None, False)
+    try:
+        return _run_sweep(cfg, cases, problem, mode=mode, design=design, out=out, workers=workers, client=client,
+                          resume=resume, size=size, simulate=simulate, progress=progress, heatmap=heatmap,
+                          figures=figures, t_start=t_start)
+    finally:
+        if own_client:
+            client.close()
+
+
+def _run_sweep(cfg: Any, cases: CaseSet, problem: AdmittanceProblem, *, mode: str, design: Any, out: Path,
+               workers: int, client: Any, resume: bool, size: int, simulate: bool, progress: bool | None,
+               heatmap: Sequence[str] | None, figures: bool, t_start: float) -> SweepResult:
+    """:func:`run_sweep` after the checks that need no output directory."""
+    from .summary import summarize, write_figures, write_summary
+
+    results_path, manifest_path = out / "results.csv", out / "sweep.json"
     if mode == "evaluate":
         from threadpoolctl import threadpool_limits
 
@@ -607,7 +631,7 @@ def run_sweep(
         writer.write(rows)
 
     try:
-        times = _execute(spec, _batches(todo, size), on_rows, workers=workers, scheduler=scheduler,
+        times = _execute(spec, _batches(todo, size), on_rows, workers=workers, client=client,
                          progress=progress, label="cases")
     finally:
         writer.close()
@@ -616,7 +640,7 @@ def run_sweep(
     rows = sorted(read_rows(results_path, header), key=lambda r: order.get(r["case_id"], len(order)))
     extra: dict[str, Any] = {}
     if mode == "design":
-        extra, more, cross_times = _design_phase(spec, cases, rows, out, workers, scheduler, progress, resume)
+        extra, more, cross_times = _design_phase(spec, cases, rows, out, workers, client, progress)
         files += more
         times += cross_times
     summary = summarize(rows, cases, mode, gamma=fixed.gamma if fixed is not None else None,
@@ -634,7 +658,7 @@ def _fmt_params(params: Mapping[str, float]) -> str:
 
 
 def _design_phase(spec: SweepSpec, cases: CaseSet, rows: list[dict[str, Any]], out: Path, workers: int,
-                  scheduler: Any, progress: bool | None, resume: bool) -> tuple[dict[str, Any], list[Path], list[float]]:
+                  client: Any, progress: bool | None) -> tuple[dict[str, Any], list[Path], list[float]]:
     """Cross-check each design at its grid neighbours; write crosscheck.csv, regions.csv, schedule.json."""
     from ..output import write_atomic
     from .schedule import regions
@@ -669,7 +693,7 @@ def _design_phase(spec: SweepSpec, cases: CaseSet, rows: list[dict[str, Any]], o
 
     try:
         times = _execute(cross_spec, _batches(todo, DEFAULT_BATCH["cross"]), on_rows, workers=workers,
-                         scheduler=scheduler, progress=progress, label="cross-checks")
+                         client=client, progress=progress, label="cross-checks")
     finally:
         writer.close()
     checks = {(r["design_case"], r["at_case"]): r for r in read_rows(cross_path, header)}
