@@ -169,7 +169,13 @@ class SweepSettings:
         object.__setattr__(self, "gravity", float(g))
 
     def for_joints(self, k: int) -> tuple[np.ndarray, np.ndarray]:
-        """``(lever, pose)`` as arrays of length ``k`` (a single number repeated)."""
+        """``(lever, pose)`` as arrays of length ``k`` (a single number repeated).
+
+        Parameters
+        ----------
+        k
+            Number of joints of the model.
+        """
         out = []
         for name in ("lever", "pose"):
             vals = getattr(self, name)

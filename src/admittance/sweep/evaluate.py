@@ -127,7 +127,13 @@ class FixedDesign:
         return cls(problem, F, L, Fd, Fw2, Q, gamma)
 
     def matches(self, problem: AdmittanceProblem) -> bool:
-        """Whether ``problem`` has the same plant and desired matrices (the design was made for it)."""
+        """Whether ``problem`` has the same plant and desired matrices (the design was made for it).
+
+        Parameters
+        ----------
+        problem
+            The problem to compare with.
+        """
         a, b = self.problem, problem
         return all(x.shape == y.shape and np.allclose(x, y, rtol=1e-12, atol=0)
                    for x, y in zip([*a.plant.matrices().values(), a.desired.Ad, a.desired.Bd],
@@ -140,7 +146,13 @@ class FixedDesign:
         return assemble_controller(self.problem, self.F, self.L, self.Fd, self.Fw2, self.Q)
 
     def sampled(self, rate: float) -> SS:
-        """The controller as deployed at ``rate`` Hz (:func:`~admittance.controller.sampled_controller`)."""
+        """The controller as deployed at ``rate`` Hz (:func:`~admittance.controller.sampled_controller`).
+
+        Parameters
+        ----------
+        rate
+            Sampling rate [Hz].
+        """
         from ..controller import sampled_controller
 
         return sampled_controller(self.problem, self.F, self.L, self.Fd, self.Fw2, self.Q, 1.0 / rate)

@@ -192,7 +192,15 @@ class PlantFamily:
             raise CaseError(f"the perturbed plant is invalid: {exc}") from None
 
     def rate(self, params: Mapping[str, float], default: float) -> float:
-        """The case's sampling rate [Hz] (``default`` if it sets none)."""
+        """The case's sampling rate [Hz].
+
+        Parameters
+        ----------
+        params
+            Case parameters.
+        default
+            The rate of a case that sets none (the configuration's ``scenario.rate``).
+        """
         return float(params.get("rate", default))
 
 
