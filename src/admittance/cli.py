@@ -126,7 +126,7 @@ def _print_human(result: Any) -> None:
     gains.add_row("", "||T_z1w1||_inf with Q", f"{R.hinf_z1w1:.6g} at {_fmt_freq(R.peak_frequency)}")
     gains.add_row("", "||T_z1w1||_inf without Q", f"{R.hinf_z1w1_without_q:.6g} at {_fmt_freq(R.peak_frequency_without_q)}")
     gains.add_row("", "Q states", str(R.Q.A.shape[0]))
-    verdict = "[green]passive[/green]" if pas.passive else "[red]NOT passive[/red]"
+    verdict = f"[green]{pas.verdict}[/green]" if pas.passive else "[red]NOT passive[/red]"
     gains.add_row("admittance T_z2w2", "exact passivity test", f"{verdict}, margin {pas.margin:.3g} at {_fmt_freq(pas.frequency)}")
     gains.add_row("", "indices (input, output, relative)",
                   f"{pas.input_index:.4g}, {pas.output_index:.4g}, {pas.relative_index:.4g}")
@@ -284,6 +284,8 @@ def _simulation(cfg: Any, result: Any, scenario: Any) -> tuple[Any, dict[str, An
         "stable": at_rate.stable,
         "passive": at_rate.passive,
         "margin": at_rate.margin,
+        "verdict": at_rate.verdict,
+        "tolerance": at_rate.tolerance,
         "frequency": at_rate.frequency,
         "lowest_passive_rate": lowest,
         "output": "sample-averaged velocity",
@@ -411,7 +413,7 @@ def simulate(
         table.add_row(name, *(f"{m[k]:.4g}" for k in ("rms_position_before", "rms_position_after",
                                                       "rms_velocity_before", "rms_velocity_after", "peak_u")))
     console.print(table)
-    verdict = "passive" if sampled["passive"] else "NOT passive"
+    verdict = sampled["verdict"] if sampled["passive"] else "NOT passive"
     lowest = sampled["lowest_passive_rate"]
     console.print(
         f"sampled-data admittance at {scenario.rate:g} Hz: {verdict} (margin {sampled['margin']:.3g}); "

@@ -61,6 +61,9 @@ class SampledPassivity:
         Minimum over the unit circle of ``λ_min(G + G^H)``.
     frequency
         Physical frequency [rad/s] where the margin is attained.
+    tolerance
+        The tolerance a negative margin was accepted to
+        (:attr:`admittance.analysis.PassivityResult.tolerance` of the bilinear image).
     """
 
     rate: float
@@ -69,6 +72,14 @@ class SampledPassivity:
     passive: bool
     margin: float
     frequency: float
+    tolerance: float = math.nan
+
+    @property
+    def verdict(self) -> str:
+        """``"passive"``, ``"passive within tolerance T"`` or ``"not passive"`` (:func:`~admittance.analysis.passivity_verdict`)."""
+        from .analysis import passivity_verdict
+
+        return passivity_verdict(self.passive, self.margin, self.tolerance)
 
 
 def sampled_admittance(problem: AdmittanceProblem, controller: SS | Sampled, rate: float, method: str = "tustin") -> SS:
@@ -141,7 +152,7 @@ def sampled_passivity(
     res = passivity(Gc)
     w = res.frequency
     phys = (math.pi if math.isinf(w) else 2 * math.atan(w)) * rate
-    return SampledPassivity(rate, True, rho, bool(res.passive), float(res.margin), phys)
+    return SampledPassivity(rate, True, rho, bool(res.passive), float(res.margin), phys, float(res.tolerance))
 
 
 def lowest_passive_rate(

@@ -183,7 +183,9 @@ class Design:
             },
             "admittance": {
                 "passive": bool(pas.passive),
+                "verdict": pas.verdict,
                 "margin": pas.margin,
+                "tolerance": pas.tolerance,
                 "frequency": pas.frequency,
                 "input_index": pas.input_index,
                 "output_index": pas.output_index,

@@ -12,6 +12,6 @@ from __future__ import annotations
 from .norms import h2_norm, hinf_norm
 
 # Passivity: margin, input/output/relative indices, imaginary-axis poles.
-from .passivity import PassivityResult, passivity
+from .passivity import PassivityResult, passivity, passivity_verdict
 
-__all__ = ["hinf_norm", "h2_norm", "passivity", "PassivityResult"]
+__all__ = ["hinf_norm", "h2_norm", "passivity", "passivity_verdict", "PassivityResult"]

@@ -55,7 +55,7 @@ from ._levelset import (
 )
 from .norms import _hinf, pole_margin
 
-__all__ = ["PassivityResult", "passivity", "AXIS_TOL", "RESIDUE_TOL"]
+__all__ = ["PassivityResult", "passivity", "passivity_verdict", "AXIS_TOL", "RESIDUE_TOL"]
 
 #: Default relative distance (to ``|p|``) from the imaginary axis within which a pole ``p`` is on it.
 AXIS_TOL = 1e-8
@@ -114,6 +114,14 @@ class PassivityResult:
         ``nan`` with ``relative_index``).
     reason
         One sentence explaining the verdict.
+    tolerance
+        Absolute tolerance ``T`` behind :attr:`verdict` when the margin is
+        negative: the rounding level of ``lambda_min(G + G^H)`` at the margin
+        frequency, ``8 (n + 1) eps ||C|| ||(jwI - A)^{-1}|| ||B||`` (``2 eps ||D||``
+        at infinity) plus the level set's accuracy, computed in the realization
+        tested, or ``tol * scale`` when the margin is below ``-T`` yet within the
+        relative tolerance ``tol`` (then that is the tolerance the verdict rests on);
+        ``0`` when the margin is not negative, ``nan`` when not measured.
     """
 
     passive: bool
@@ -126,6 +134,68 @@ class PassivityResult:
     relative_index: float
     relative_frequency: float
     reason: str
+    tolerance: float = math.nan
+
+    @property
+    def verdict(self) -> str:
+        """The verdict in words, one rule for every report.
+
+        ``"passive"`` only for a margin that is not negative; ``"passive within
+        tolerance T"`` (``T`` = :attr:`tolerance`) for a negative margin the test
+        accepts; ``"not passive"`` otherwise.
+        """
+        return passivity_verdict(self.passive, self.margin, self.tolerance)
+
+
+def passivity_verdict(passive: bool, margin: float, tolerance: float) -> str:
+    """``"passive"``, ``"passive within tolerance T"`` or ``"not passive"``: the verdict rule of every report.
+
+    Parameters
+    ----------
+    passive
+        The verdict of the test (margin at least minus its tolerance).
+    margin
+        ``min_w lambda_min(G + G^H)`` (continuous time) or its unit-circle analogue.
+    tolerance
+        The absolute tolerance the verdict rests on when ``margin < 0``.
+
+    Returns
+    -------
+    str
+        A bare ``"passive"`` only for a margin that is not negative.
+
+    Examples
+    --------
+    >>> passivity_verdict(True, 0.0, 0.0), passivity_verdict(True, -4.7e-11, 2e-10)
+    ('passive', 'passive within tolerance 2e-10')
+    >>> passivity_verdict(False, -1.0, 1e-12)
+    'not passive'
+    """
+    if not passive:
+        return "not passive"
+    if margin >= 0:
+        return "passive"
+    return f"passive within tolerance {tolerance:.2g}"
+
+
+def _rounding_level(sys: SS, w: float, accuracy: float) -> float:
+    """Rounding level of ``lambda_min(G(jw) + G(jw)^H)`` as computed from the realization ``sys``.
+
+    A backward-stable solve of ``(jwI - A) X = B`` makes ``C X`` accurate to about
+    ``(n + 1) eps ||C|| ||(jwI - A)^{-1}|| ||B||`` (the size of the terms that cancel
+    where ``G`` vanishes, e.g. at DC for a velocity admittance); the Hermitian part
+    doubles it, and a factor 4 covers the norms' own slack. ``accuracy`` is the
+    level set's certified accuracy of the minimum.
+    """
+    A, B, C, D = sys
+    n = A.shape[0]
+    if n == 0 or math.isinf(w):
+        return 2 * _EPS * float(np.linalg.norm(D, 2)) + accuracy
+    smin = float(np.linalg.svd(1j * w * np.eye(n) - A, compute_uv=False)[-1])
+    if not smin > 0:
+        return math.inf
+    terms = float(np.linalg.norm(C, 2)) * float(np.linalg.norm(B, 2)) / smin + float(np.linalg.norm(D, 2))
+    return 8.0 * (n + 1) * _EPS * terms + accuracy
 
 
 def _he(M: np.ndarray) -> np.ndarray:
@@ -516,7 +586,7 @@ def passivity(G: Any, *, tol: float = 1e-9, axis_tol: float = AXIS_TOL,
     if m == 0:
         rho, wrho, R, wr = (math.inf, math.inf, 0.0, math.inf) if indices else (nan, nan, nan, nan)
         return PassivityResult(True, math.inf, math.inf, math.inf, math.inf, rho, wrho, R, wr,
-                               "G has no inputs: it is trivially passive.")
+                               "G has no inputs: it is trivially passive.", 0.0)
 
     if n == 0:
         margin = float(np.linalg.eigvalsh(D + D.T)[0])
@@ -526,7 +596,8 @@ def passivity(G: Any, *, tol: float = 1e-9, axis_tol: float = AXIS_TOL,
         rho, wrho = (_static_output_index(D), math.inf) if indices else (nan, nan)
         reason = (f"G is a static gain with lambda_min(D + D') = {margin:.6g}, "
                   + ("so it is passive." if passive else "< 0, so it is not passive."))
-        return PassivityResult(passive, margin, math.inf, margin / 2, math.inf, rho, wrho, R, wr, reason)
+        tolerance = 0.0 if margin >= 0 else max(2 * _EPS * scale, tol * scale if passive else 0.0)
+        return PassivityResult(passive, margin, math.inf, margin / 2, math.inf, rho, wrho, R, wr, reason, tolerance)
 
     fr = FrequencyResponse(sys)
     poles = fr.poles
@@ -537,7 +608,7 @@ def passivity(G: Any, *, tol: float = 1e-9, axis_tol: float = AXIS_TOL,
     def failed(pole_w: float, reason: str, *, rel: SS = sys) -> PassivityResult:
         R, wr = relative(rel)
         return PassivityResult(False, -math.inf, pole_w, -math.inf, pole_w, math.nan, math.nan,
-                               R, wr, reason)
+                               R, wr, reason, math.inf)
 
     rhp = poles.real > pm
     if np.any(rhp):
@@ -580,7 +651,12 @@ def passivity(G: Any, *, tol: float = 1e-9, axis_tol: float = AXIS_TOL,
     fr_s = fr if stable_part is sys else None
     margin, freq, scale = _margin(stable_part, tol, fr_s)
     passive = margin >= -tol * scale
-    within = f" to within tol = {tol:g} (relative)" if margin < 0 else ""
+    tolerance = 0.0
+    if margin < 0:
+        tolerance = _rounding_level(stable_part, freq, max(min(_RTOL, 0.1 * tol), 4 * _EPS) * max(scale, _TINY))
+        if passive and -margin > tolerance:
+            tolerance = tol * scale
+    within = f" within tolerance {tolerance:.2g}" if margin < 0 else ""
     R, wr = relative(cayley_sys)
     if lossless:
         w_axis = min(cl.omega for cl in lossless)
@@ -606,4 +682,4 @@ def passivity(G: Any, *, tol: float = 1e-9, axis_tol: float = AXIS_TOL,
                       f"the minimum {_fmt_w(freq)}.")
         else:
             reason = f"G is not passive: lambda_min(G(jw) + G(jw)^H) = {margin:.3g} < 0 {_fmt_w(freq)}."
-    return PassivityResult(passive, margin, freq, margin / 2, freq, rho, wrho, R, wr, reason)
+    return PassivityResult(passive, margin, freq, margin / 2, freq, rho, wrho, R, wr, reason, tolerance)
