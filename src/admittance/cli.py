@@ -9,9 +9,7 @@ from __future__ import annotations
 
 import json
 import math
-import os
 import sys
-import tempfile
 from pathlib import Path
 from typing import Annotated, Any, Optional
 
@@ -27,11 +25,23 @@ app = typer.Typer(
     add_completion=False,
     no_args_is_help=True,
     pretty_exceptions_enable=False,
+    rich_markup_mode=None,  # plain help: "[s]", "[Hz]" are units, not markup
 )
 
 
+def _print_version(value: bool) -> None:
+    if value:
+        from . import __version__
+
+        sys.stdout.write(f"admittance {__version__}\n")
+        raise typer.Exit(0)
+
+
 @app.callback()
-def _root() -> None:
+def _root(
+    version: Annotated[bool, typer.Option("--version", help="Print the version and exit.", is_eager=True,
+                                          callback=_print_version)] = False,
+) -> None:
     """Robust admittance control with complementary passivity (Xu, Chen, Tan, Zou)."""
 
 
@@ -48,25 +58,7 @@ def _jsonable(obj: Any) -> Any:
     return obj
 
 
-def write_atomic(path: Path, text: str) -> None:
-    """Write ``text`` to ``path`` through a temporary file and a rename: never a half-written file."""
-    from .exceptions import InvalidInputError
-
-    directory = path.parent if str(path.parent) else Path(".")
-    try:
-        fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", dir=directory)
-    except OSError as exc:
-        raise InvalidInputError(f"cannot write {path}: {exc.strerror}") from None
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8") as fh:
-            fh.write(text)
-        umask = os.umask(0)
-        os.umask(umask)
-        os.chmod(tmp, 0o666 & ~umask)  # mkstemp creates 0600; give the file the usual permissions
-        os.replace(tmp, path)
-    except OSError as exc:
-        Path(tmp).unlink(missing_ok=True)
-        raise InvalidInputError(f"cannot write {path}: {exc.strerror}") from None
+from .output import write_atomic  # noqa: E402  (re-exported: the CLI's atomic writer)
 
 
 def _fmt_matrix(M: Any, digits: int = 4) -> str:
@@ -144,30 +136,35 @@ _GAMMA_HELP = 'H-infinity bound of the robustification: a number, or "optimal" (
 
 
 def _gamma(value: Optional[str]) -> float | str | None:
-    from .exceptions import InvalidInputError
+    from .limits import check_gamma
 
-    if value is None:
-        return None
-    if value == "optimal":
+    if value is None or value == "optimal":
         return value
-    try:
-        g = float(value)
-    except ValueError:
-        raise InvalidInputError(f'--gamma must be a positive number or "optimal"; found {value!r}') from None
-    if not (math.isfinite(g) and g > 0):
-        raise InvalidInputError(f'--gamma must be a positive number or "optimal"; found {value!r}')
-    return g
+    return check_gamma(value, "--gamma")
 
 
 def _run_design(cfg: Any, gamma: Optional[str] = None, gamma_margin: Optional[float] = None) -> Any:
-    from .synthesis import design as run_design
     from .exceptions import InvalidInputError
+    from .limits import check_gamma_margin
+    from .synthesis import design as run_design
 
-    margin = cfg.gamma_margin if gamma_margin is None else gamma_margin
-    if not (math.isfinite(margin) and margin >= 0):
-        raise InvalidInputError(f"--gamma-margin must be a number >= 0; found {margin!r}")
     g = _gamma(gamma)
-    return run_design(cfg.problem, gamma=cfg.problem.gamma if g is None else g, gamma_margin=margin)
+    g = cfg.problem.gamma if g is None else g
+    if gamma_margin is not None:
+        check_gamma_margin(gamma_margin, "--gamma-margin")
+        if g != "optimal":
+            raise InvalidInputError(
+                f"--gamma-margin applies only when gamma is \"optimal\" (here gamma = {g:g}); "
+                "drop it, or pass --gamma optimal"
+            )
+    margin = cfg.gamma_margin if gamma_margin is None else gamma_margin
+    from .resources import check_fits
+
+    est = check_fits(cfg.problem.plant.n, cfg.problem.description or "the design")
+    if est.seconds > 60:
+        sys.stderr.write(f"note: {cfg.problem.plant.n} plant states: the design needs {est.describe()} "
+                         "(estimated for a 2-core machine)\n")
+    return run_design(cfg.problem, gamma=g, gamma_margin=margin)
 
 
 ConfigArg = Annotated[
@@ -207,16 +204,20 @@ def design(
     ] = None,
     json_out: Annotated[bool, typer.Option("--json", help="Print one JSON object on stdout.")] = False,
     save: Annotated[
-        Optional[Path], typer.Option("--save", help="Also write the JSON object to this file (atomically).")
+        Optional[str], typer.Option("--save", help="Also write the JSON object to this file (atomically).",
+                                    show_default=False)
     ] = None,
 ) -> None:
     """Design the controller: assumption checks, H2 gains (13), feed-forward (14), Q (Theorem 1), Theorem 2."""
+    from .output import check_output_file
+
+    save_path = None if save is None else check_output_file(save, "--save")
     result = _run_design(_load(config, example), gamma, gamma_margin)
     report = _jsonable(result.to_dict())
     _warn_residuals(report["checks"]["riccati_residuals"])
     text = json.dumps(report, indent=2, allow_nan=False)
-    if save is not None:
-        write_atomic(save, text + "\n")
+    if save_path is not None:
+        write_atomic(save_path, text + "\n")
     if json_out:
         sys.stdout.write(text + "\n")
     else:
@@ -235,23 +236,19 @@ def _warn_residuals(residuals: dict[str, float]) -> None:
             )
 
 
-def _prepare_out(out: Path) -> Path:
+def _prepare_out(out: str) -> Path:
     """Create the output directory, or fail with a clear message before any work is done.
 
     A directory created here is registered so that :func:`main` removes it again (if still empty)
-    when the command fails later: a failed run leaves nothing behind.
+    when the command fails or is interrupted later: a failed run leaves nothing behind.
     """
-    from .exceptions import InvalidInputError
+    from .output import prepare_directory
 
-    try:
-        if not out.exists():
-            _CREATED.append(out)
-        out.mkdir(parents=True, exist_ok=True)
-        probe = tempfile.NamedTemporaryFile(dir=out, prefix=".write-test-", delete=True)
-        probe.close()
-    except OSError as exc:
-        raise InvalidInputError(f"output directory {out} cannot be written: {exc.strerror or exc}") from None
-    return out
+    return prepare_directory(out, _CREATED)
+
+
+from .sampled import MAX_RATE  # noqa: E402
+from .simulation import DIVERGENCE_LIMIT  # noqa: E402
 
 
 def _controllers(problem: Any, result: Any, rate: float) -> dict[str, Any]:
@@ -282,16 +279,26 @@ def _simulation(cfg: Any, result: Any, scenario: Any) -> tuple[Any, dict[str, An
     sampled = {
         "rate": scenario.rate,
         "stable": at_rate.stable,
+        "spectral_radius": at_rate.spectral_radius,
         "passive": at_rate.passive,
-        "margin": at_rate.margin,
-        "verdict": at_rate.verdict,
-        "tolerance": at_rate.tolerance,
-        "frequency": at_rate.frequency,
+        # An unstable loop has no passivity margin (its frequency response means nothing): null, not -inf.
+        "margin": at_rate.margin if at_rate.stable else None,
+        "verdict": at_rate.verdict if at_rate.stable else "unstable",
+        "tolerance": at_rate.tolerance if at_rate.stable else None,
+        "frequency": at_rate.frequency if at_rate.stable else None,
         "lowest_passive_rate": lowest,
         "output": "sample-averaged velocity",
         "controller_discretization": "observer-consistent (admittance.controller.sampled_controller)",
     }
     return sim, sampled
+
+
+def _sampled_verdict(sampled: dict[str, Any]) -> str:
+    """"passive (margin ...)", "NOT passive (margin ...)" or "unstable (spectral radius ...)": one wording."""
+    if not sampled["stable"]:
+        return f"unstable (spectral radius {sampled['spectral_radius']:.4g} >= 1)"
+    verdict = sampled["verdict"] if sampled["passive"] else "NOT passive"
+    return f"{verdict} (margin {sampled['margin']:.3g})"
 
 
 def _write_csv(sim: Any, out: Path) -> list[Path]:
@@ -301,6 +308,8 @@ def _write_csv(sim: Any, out: Path) -> list[Path]:
     k = sim.q_desired.shape[1]
     j = (lambda i: f"[{i}]") if k > 1 else (lambda i: "")
     for name in sim.q:
+        if name in sim.diverged:  # its series end in nan: not a result to export
+            continue
         cols = ["time [s]"]
         data = [sim.time[:, None]]
         for label, arr in (("theta", sim.q[name]), ("theta_d", sim.q_desired), ("theta_dot", sim.dq[name]),
@@ -319,19 +328,9 @@ def _write_csv(sim: Any, out: Path) -> list[Path]:
 
 def _write_outputs(out: Path, writer: Any) -> list[Path]:
     """Run ``writer(tmpdir)`` and move its files into ``out``: no partial set on failure."""
-    import shutil
+    from .output import staged_directory
 
-    tmp = Path(tempfile.mkdtemp(prefix=".admittance-", dir=out))
-    try:
-        files = writer(tmp)
-        final = []
-        for f in files:
-            target = out / f.name
-            os.replace(f, target)
-            final.append(target)
-        return final
-    finally:
-        shutil.rmtree(tmp, ignore_errors=True)
+    return staged_directory(out, writer)
 
 
 def _figures(result: Any, sim: Any, directory: Path) -> list[Path]:
@@ -372,7 +371,7 @@ def simulate(
     duration: Annotated[Optional[float], typer.Option("--duration", help="Simulated time [s] (default 20).", show_default=False)] = None,
     rate: Annotated[Optional[float], typer.Option("--rate", help="Controller sampling rate [Hz] (default 1000).", show_default=False)] = None,
     noise: Annotated[Optional[float], typer.Option("--noise", help="Angle-sensor noise standard deviation [rad].", show_default=False)] = None,
-    out: Annotated[Optional[Path], typer.Option("--out", help="Write CSV time series and figures to this directory.", show_default=False)] = None,
+    out: Annotated[Optional[str], typer.Option("--out", help="Write CSV time series and figures to this directory.", show_default=False)] = None,
     json_out: Annotated[bool, typer.Option("--json", help="Print one JSON object on stdout.")] = False,
 ) -> None:
     """Simulate Section IV: the complementary controller against nominal and classical controllers."""
@@ -382,23 +381,24 @@ def simulate(
     cfg = _load(config, example)
     mechanics(cfg.problem)  # refuse a raw state-space plant before any work
     scenario = _scenario_from(cfg, duration, rate, noise)
-    if out is not None:
-        _prepare_out(out)
+    out_dir = None if out is None else _prepare_out(out)
     result = _run_design(cfg)
     sim, sampled = _simulation(cfg, result, scenario)
+    lowest = sampled["lowest_passive_rate"]
+    lowest_text = (f"the lowest stable and passive rate is {lowest:.4g} Hz" if lowest is not None
+                   else f"no rate up to {MAX_RATE:.4g} Hz makes it stable and passive")
     if not sampled["passive"]:
-        lowest = sampled["lowest_passive_rate"]
-        where = (f"the lowest passive rate is {lowest:.4g} Hz" if lowest is not None
-                 else f"no rate up to {1000 * scenario.rate:.4g} Hz makes it passive")
-        sys.stderr.write(
-            f"warning: at {scenario.rate:g} Hz the sampled closed-loop admittance is not passive "
-            f"(margin {sampled['margin']:.3g}); {where}\n"
-        )
+        sys.stderr.write(f"warning: at {scenario.rate:g} Hz the sampled closed-loop admittance is "
+                         f"{_sampled_verdict(sampled)}; {lowest_text}\n")
+    for name, t in sim.diverged.items():
+        sys.stderr.write(f"warning: the loop with controller {name!r} diverged (a joint state beyond "
+                         f"{DIVERGENCE_LIMIT:.0e} at t = {t:.4g} s): no metrics"
+                         + (" and no CSV" if out_dir is not None else "") + " for it\n")
     written: list[Path] = []
-    if out is not None:
-        written = _write_outputs(out, lambda d: _write_csv(sim, d) + _figures(result, sim, d))
-    report = {"controllers": sim.metrics, "scenario": scenario.to_dict(), "sampled_data": sampled,
-              "files": [str(p) for p in written]}
+    if out_dir is not None:
+        written = _write_outputs(out_dir, lambda d: _write_csv(sim, d) + _figures(result, sim, d))
+    report = {"controllers": sim.metrics, "diverged": sim.diverged, "scenario": scenario.to_dict(),
+              "sampled_data": sampled, "files": [str(p) for p in written]}
     if json_out:
         sys.stdout.write(json.dumps(_jsonable(report), indent=2, allow_nan=False) + "\n")
         return
@@ -407,52 +407,54 @@ def simulate(
     console = _console()
     table = Table(title=f"Simulation: {scenario.duration:g} s at {scenario.rate:g} Hz, disturbance from t = {scenario.onset:g} s")
     table.add_column("controller")
+    from rich.markup import escape
+
     for head in ("RMS θ−θ_d before [rad]", "after [rad]", "RMS θ'−θ_d' before [rad/s]", "after [rad/s]", "peak |u| [N·m]"):
-        table.add_column(head, justify="right")
+        table.add_column(escape(head), justify="right")  # "[rad]" is not markup
     for name, m in sim.metrics.items():
+        if name in sim.diverged:
+            table.add_row(name, f"diverged at t = {sim.diverged[name]:.4g} s", *[""] * 4)
+            continue
         table.add_row(name, *(f"{m[k]:.4g}" for k in ("rms_position_before", "rms_position_after",
                                                       "rms_velocity_before", "rms_velocity_after", "peak_u")))
     console.print(table)
-    verdict = sampled["verdict"] if sampled["passive"] else "NOT passive"
-    lowest = sampled["lowest_passive_rate"]
-    console.print(
-        f"sampled-data admittance at {scenario.rate:g} Hz: {verdict} (margin {sampled['margin']:.3g}); "
-        + (f"lowest stable and passive rate {lowest:.4g} Hz" if lowest is not None else "no passive rate found")
-    )
+    console.print(f"sampled-data admittance at {scenario.rate:g} Hz: {_sampled_verdict(sampled)}; {lowest_text}",
+                  markup=False)
     for p in written:
         console.print(f"wrote {p}")
 
 
-@app.command()
+@app.command(short_help="Write the figures alone: time response (Fig. 6), Bode (Fig. 7), passivity.")
 def plot(
     config: ConfigArg = None,
     example: ExampleOpt = None,
-    out: Annotated[Path, typer.Option("--out", help="Directory for the figures.")] = Path("out"),
+    out: Annotated[str, typer.Option("--out", help="Directory for the figures.")] = "out",
 ) -> None:
     """Write the figures alone: Fig. 6 (time response), Fig. 7 (Bode) and the passivity plot."""
     from .simulation import mechanics
 
     cfg = _load(config, example)
     mechanics(cfg.problem)
-    _prepare_out(out)
+    out_dir = _prepare_out(out)
     result = _run_design(cfg)
     from .simulation import simulate as run_simulation
 
     sim = run_simulation(cfg.problem, _controllers(cfg.problem, result, cfg.scenario.rate), cfg.scenario)
-    for p in _write_outputs(out, lambda d: _figures(result, sim, d)):
+    for p in _write_outputs(out_dir, lambda d: _figures(result, sim, d)):
         sys.stdout.write(f"wrote {p}\n")
 
+
+from .sweep.command import sweep as _sweep  # noqa: E402 - the sweep subpackage's command
+
+app.command(name="sweep")(_sweep)
 
 _CREATED: list[Path] = []
 
 
 def _remove_created() -> None:
-    for d in reversed(_CREATED):
-        try:
-            d.rmdir()  # only if empty
-        except OSError:
-            pass
-    _CREATED.clear()
+    from .output import remove_created
+
+    remove_created(_CREATED)
 
 
 def _one_line(message: str) -> str:
@@ -463,18 +465,27 @@ def main(argv: list[str] | None = None) -> int:
     """Entry point of the ``admittance`` console script; returns the exit code."""
     from typer.exceptions import TyperException
 
+    from .output import Interrupted, interrupts_as_exceptions
+
     _CREATED.clear()
     try:
-        code = app(args=argv, standalone_mode=False)
+        with interrupts_as_exceptions():
+            code = app(args=argv, standalone_mode=False)
+    except (KeyboardInterrupt, Interrupted) as exc:
+        _remove_created()
+        name = "SIGINT" if isinstance(exc, KeyboardInterrupt) else str(exc)
+        sys.stderr.write(f"error: interrupted ({name}); partial output removed\n")
+        return 130 if isinstance(exc, KeyboardInterrupt) else 128 + exc.signum
     except AdmittanceError as exc:
         _remove_created()
         sys.stderr.write(f"error: {_one_line(exc)}\n")
         return 2
     except typer.Exit as exc:
         return exc.exit_code
-    except typer.Abort:
-        sys.stderr.write("error: aborted\n")
-        return 2
+    except typer.Abort:  # end of input at a prompt, or SIGINT in older typer versions
+        _remove_created()
+        sys.stderr.write("error: interrupted (SIGINT); partial output removed\n")
+        return 130
     except TyperException as exc:  # usage errors: unknown option, bad value, ...
         message = _one_line(exc.format_message())
         if message:  # empty for "no arguments": the help text was already printed
@@ -487,6 +498,9 @@ def main(argv: list[str] | None = None) -> int:
         sys.stderr.write("internal error (a bug in admittance; please report it with this traceback):\n")
         traceback.print_exc()
         return 1
+    if code == 130:  # typer returns 130 for a KeyboardInterrupt (SIGINT) in non-standalone mode
+        _remove_created()
+        sys.stderr.write("error: interrupted (SIGINT); partial output removed\n")
     return code if isinstance(code, int) else 0
 
 
