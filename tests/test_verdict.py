@@ -17,7 +17,7 @@ from admittance import design
 from admittance.analysis import passivity, passivity_verdict
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from test_properties import random_robot  # noqa: E402
+from random_robots import random_robot  # noqa: E402
 
 
 def _first_order(d):
