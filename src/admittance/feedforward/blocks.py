@@ -19,7 +19,7 @@ from numpy.typing import NDArray
 from .._conic import SOLVER_TOL, conic_solve, make_cone
 from .channels import Channel, SplitChannel, dc_null, hermitian_min_curve, local_extrema
 
-__all__ = ["Block", "norm_block", "passivity_block", "asymptotic_blocks", "dc_blocks", "block_size", "cone_slack",
+__all__ = ["Block", "norm_block", "frobenius_block", "passivity_block", "asymptotic_blocks", "dc_blocks", "block_size", "cone_slack",
            "PreparedPassivity", "prepare_passivity", "SampledSolution", "solve_sampled", "passivity_violations"]
 
 
@@ -70,6 +70,29 @@ def norm_block(ch1: Channel, w: float) -> Block:
         return np.block([[Z((r, r)), E], [E.T, Z((c, c))]])
 
     return Block(blk(E0), np.eye(r + c), _stack([blk(_embed(M, real)) for M in Mt], p, (r + c, r + c)), "psd", tag)
+
+
+def frobenius_block(ch1: Channel, w: float) -> Block:
+    """``||T_z1w2(j w; phi)||_F <= sqrt(r) t``, ``r = min(q3, q2)``: implied by ``||T_z1w2(j w)||_2 <= t``.
+
+    A valid (weaker) constraint of (14) as one second-order cone, far cheaper for
+    the interior-point solver than the LMI of :func:`norm_block` (whose ``2 (q3 +
+    q2)``-dimensional PSD cone fills the KKT system). Used at frequencies where
+    the norm constraint is not active; where it would be, the exact test or the
+    fine-grid screen puts the LMI in. For one input it is the exact constraint.
+    """
+    M0, Mt = ch1.response(w)
+    if M0.shape[1] == 1:
+        return norm_block(ch1, w)
+    real, p = w == 0.0 or np.isinf(w), Mt.shape[0]
+
+    def vec(M: NDArray[Any]) -> NDArray[np.float64]:
+        return M.real.ravel() if real else np.r_[M.real.ravel(), M.imag.ravel()]
+
+    v0 = np.r_[0.0, vec(M0)]
+    vt = np.zeros_like(v0)
+    vt[0] = np.sqrt(min(M0.shape))
+    return Block(v0, vt, _stack([np.r_[0.0, vec(M)] for M in Mt], p, v0.shape), "soc", f"frobenius@{w:.6g}")
 
 
 def _hermitian_part_blocks(H0: NDArray[Any], Ht: NDArray[Any], T0: NDArray[Any], Tt: NDArray[Any], real: bool,

@@ -19,20 +19,23 @@ from numpy.typing import NDArray
 from .._conic import OK
 from ..exceptions import VerificationError
 from ..problem import AdmittanceProblem
-from .blocks import (Block, asymptotic_blocks, cone_slack, dc_blocks, norm_block, passivity_block,
-                     prepare_passivity, solve_sampled)
+from .blocks import (Block, asymptotic_blocks, cone_slack, dc_blocks, frobenius_block, norm_block,
+                     passivity_block, prepare_passivity, solve_sampled)
 from .channels import (Channel, SplitChannel, distinct, frequency_grid, gain_curve, hermitian_min_curve,
                        local_extrema, passivity_channel)
 from .restoration import Evaluation
 
-__all__ = ["CERTIFICATE_TOL", "NOISY_BLOCK", "BLOCK_SLACK", "dual_bound", "rounding_safe", "model_matching_bound",
-           "LowerBound", "certify"]
+__all__ = ["CERTIFICATE_TOL", "GAP_TARGET", "NOISY_BLOCK", "BLOCK_SLACK", "dual_bound", "rounding_safe",
+           "model_matching_bound", "refined_model_matching_bound", "LowerBound", "certify"]
 
 Matrix = NDArray[np.float64]
 
 
 #: Relative tolerance of the certificate check ``lower_bound <= hinf_z1w2``.
 CERTIFICATE_TOL = 1e-8
+#: The certified relative gap ``method="auto"`` promises (issue 12): above it, auto tries the other method
+#: and says so in the result's note when it cannot reach it.
+GAP_TARGET = 1e-6
 
 
 def _project_cone(kind: str, Z: NDArray[np.float64]) -> NDArray[np.float64]:
@@ -183,6 +186,24 @@ def model_matching_bound(problem: AdmittanceProblem, F: Matrix, freqs: list[floa
     return float(np.linalg.svd(R, compute_uv=False)[:, 0].max())
 
 
+def refined_model_matching_bound(problem: AdmittanceProblem, F: Matrix, grid: NDArray[np.float64],
+                                 extra: Sequence[float] = ()) -> float:
+    """:func:`model_matching_bound` on ``grid`` and ``extra``, its local maxima refined (still a valid bound).
+
+    The bound at any set of frequencies is a valid lower bound on (14); zooming
+    in on the grid's local maxima (:func:`~admittance.feedforward.channels.local_extrema`)
+    only brings it closer to the continuous maximum.
+    """
+    def curve(ws: NDArray[np.float64]) -> NDArray[np.float64]:
+        return np.array([model_matching_bound(problem, F, [float(w)]) for w in ws])
+
+    pts = [float(w) for w in (*grid, *extra) if np.isfinite(w)]
+    vals = curve(np.asarray(grid, dtype=float))
+    top = float(vals.max(initial=0.0))
+    peaks = local_extrema(curve, np.asarray(grid, dtype=float), True, lambda v: v >= (1 - 1e-2) * top)
+    return model_matching_bound(problem, F, pts + peaks)
+
+
 #: A sampled constraint whose computed value at the returned (exactly feasible) gains is outside its cone by
 #: more than this, relative to the size of its terms, is rounding noise (e.g. ``T + T^H`` near DC, where it
 #: vanishes to second order and the terms cancel) and is left out of the relaxation.
@@ -242,10 +263,25 @@ class LowerBound:
     source: str
 
 
+def _gain_at(ch1: Channel, phi: NDArray[np.float64], w: float) -> float:
+    """``sigma_max(T_z1w2(j w; phi))``, ``w = inf`` included."""
+    M0, Mt = ch1.response(w)
+    return float(np.linalg.svd(M0 + np.tensordot(phi, Mt, 1), compute_uv=False)[0])
+
+
 def certify(problem: AdmittanceProblem, F: Matrix, ch1: Channel, ch2: Channel,
             phi_hat: NDArray[np.float64], ev: Evaluation, extra_norm: Sequence[float],
-            extra_pass: Sequence[float]) -> LowerBound:
-    """Certified lower bound on (14) and its source."""
+            extra_pass: Sequence[float], accept: float = 1e-10) -> LowerBound:
+    """Certified lower bound on (14) and its source.
+
+    The model-matching bound (refined at its local maxima) is returned alone when
+    it is within the relative ``accept`` of the achieved norm: the sampled
+    relaxation, far more expensive, could only tighten a gap that is already
+    below what was asked. In the sampled relaxation the norm is imposed as an LMI
+    where the returned gains come within 1 % of their peak and through the
+    implied Frobenius-norm cone elsewhere (:func:`~admittance.feedforward.blocks.frobenius_block`):
+    both are constraints of (14), so the bound stays valid.
+    """
     grid = frequency_grid(ch1, ch2, 160)
     gamma_hat = ev.hinf
     pch = passivity_channel(ch2)
@@ -271,10 +307,11 @@ def certify(problem: AdmittanceProblem, F: Matrix, ch1: Channel, ch2: Channel,
     pass_freqs = [w for w in distinct([0.0, *valleys, *coarse[::2], *extra_pass, ev.passivity.frequency, *halo])
                   if np.isfinite(w)]
 
-    lb_mm = model_matching_bound(problem, F, norm_freqs + list(grid))
-    if lb_mm >= gamma_hat * (1 - 1e-10):
-        return LowerBound(lb_mm, "model matching")  # already tight to rounding: the sampled relaxation cannot improve it
-    blocks = [norm_block(ch1, w) for w in norm_freqs]
+    lb_mm = refined_model_matching_bound(problem, F, grid, norm_freqs)
+    if lb_mm >= gamma_hat * (1 - max(accept, 1e-10)):
+        return LowerBound(lb_mm, "model matching")  # tight enough: the sampled relaxation is not needed
+    near = {w for w in norm_freqs if _gain_at(ch1, phi_hat, w) >= (1 - 1e-2) * gamma_hat}
+    blocks = [(norm_block if w in near else frobenius_block)(ch1, w) for w in norm_freqs]
     # On a split channel, omega = 0 duplicates the exact DC block (identical rows upset the solver).
     pblocks = ([passivity_block(pch, w, 0.0) for w in pass_freqs if w > 0 or not isinstance(pch, SplitChannel)]
                + asymptotic_blocks(ch2, 0.0) + dc_blocks(ch2))

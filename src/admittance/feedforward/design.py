@@ -17,10 +17,10 @@ from numpy.typing import ArrayLike, NDArray
 
 from .._lti import SS
 from ..closedloop import nominal_maps
-from ..exceptions import AssumptionError, InfeasibleError, InvalidInputError, VerificationError
+from ..exceptions import AssumptionError, InfeasibleError, InvalidInputError, NumericalError, VerificationError
 from ..problem import AdmittanceProblem, as_matrix
-from .certificate import CERTIFICATE_TOL, certify
-from .channels import kyp_channel, lift, whitening
+from .certificate import CERTIFICATE_TOL, GAP_TARGET, LowerBound, certify
+from .channels import Channel, kyp_channel, lift, whitening
 from .drivers import DriverResult, design_cutting_plane, design_kyp
 from .restoration import evaluate
 
@@ -205,43 +205,83 @@ def feedforward_design(
     ch1, ch2 = ch1.reparametrize(M), ch2.reparametrize(M)
     k1, k2 = kyp_channel(ch1), kyp_channel(ch2)
     auto = method == "auto"
-    fallback = ""
+    notes: list[str] = []
     if auto:
         method = "kyp" if k1.order + k2.order <= AUTO_KYP_MAX_STATES else "cutting-plane"
     result: DriverResult | None = None
+    solver = "clarabel (KYP LMI)"
     if method == "kyp":
-        result = design_kyp(problem, F, k1, k2, ch2, M)
-        solver = "clarabel (KYP LMI)"
-        if auto and not result.ev.passivity.passive:
-            # The KYP optimum sits on the passivity boundary; where the solver's tolerance leaves it
-            # marginally outside (seen near a zero of T_z2w2 at s = 0 in badly scaled coordinates) and
-            # the restoration fails, the cutting-plane method, whose cuts are the exact test's own
-            # violating frequencies, still reaches a certified, exactly passive answer.
-            fallback = (f"the KYP answer was not exactly passive ({result.note}); fell back to the cutting-plane "
-                        "method")
+        try:
+            result = design_kyp(problem, F, k1, k2, ch2, M)
+        except NumericalError as exc:
+            if not auto:
+                raise
+            # A solver failure on a feasible problem is a reason to take the other method, not to refuse.
+            notes.append(f"the KYP program failed ({exc.args[0].split(';')[0]}); fell back to the cutting-plane "
+                         "method")
             method = "cutting-plane"
-    if result is None or method == "cutting-plane":
-        result = design_cutting_plane(problem, F, ch1, ch2, M, tol, max_iter)
+        else:
+            if auto and not result.ev.passivity.passive:
+                # The KYP optimum sits on the passivity boundary; where the solver's tolerance leaves it
+                # marginally outside (seen near a zero of T_z2w2 at s = 0 in badly scaled coordinates) and
+                # the restoration fails, the cutting-plane method, whose cuts are the exact test's own
+                # violating frequencies, still reaches a certified, exactly passive answer.
+                notes.append(f"the KYP answer was not exactly passive ({result.note}); fell back to the "
+                             "cutting-plane method")
+                method = "cutting-plane"
+    accept = min(tol, GAP_TARGET)
+    bound: LowerBound | None = None
+    if method == "kyp" and result is not None:
+        bound = _certified(problem, F, ch1, ch2, result, accept)
+        gap = (result.ev.hinf - bound.value) / max(result.ev.hinf, np.finfo(float).tiny)
+        if auto and gap > GAP_TARGET:
+            # Polish: the exchange method, seeded with the KYP answer (a candidate from the start) and its
+            # frequencies, certified on its own; the better gains and the better bound are kept (each bound
+            # is valid for (14) whatever gains it was computed at).
+            kyp_result, kyp_bound = result, bound
+            cp = design_cutting_plane(problem, F, ch1, ch2, M, tol, max_iter, seed=result)
+            cp_bound = _certified(problem, F, ch1, ch2, cp, accept)
+            better = cp.ev.hinf < kyp_result.ev.hinf
+            result = cp if better else kyp_result
+            bound = max(kyp_bound, cp_bound, key=lambda b: b.value)
+            notes.append(f"the KYP answer was certified to a gap of {gap:.1e} only; polished by the cutting-plane "
+                         "method seeded with it" + ("" if better else " (the KYP gains stayed the best)"))
+            method = "cutting-plane" if better else "kyp"
+    if method == "cutting-plane":
+        if bound is None:  # not yet solved by it (the KYP answer, if any, failed: only a seed)
+            result = design_cutting_plane(problem, F, ch1, ch2, M, tol, max_iter, seed=result)
+            bound = _certified(problem, F, ch1, ch2, result, accept)
         solver = "clarabel (frequency cutting-plane)"
-    ev, note = result.ev, result.note
-    if fallback:
-        note = f"{fallback}; {note}" if note else fallback
-    if not ev.passivity.passive:
-        raise VerificationError(
-            "the feed-forward gains fail the exact passivity test after restoration (margin "
-            f"{ev.passivity.margin:.3g} at w = {ev.passivity.frequency:.6g} rad/s); {note}")
-    bound = certify(problem, F, ch1, ch2, result.phi, ev, result.norm_frequencies, result.passivity_frequencies)
+    assert result is not None and bound is not None
+    ev = result.ev
+    note = "; ".join([*notes, *([result.note] if result.note else [])])
     lb, source = bound.value, bound.source
     if lb > ev.hinf * (1 + CERTIFICATE_TOL) + 1e-300:
         raise VerificationError(
             f"certificate inconsistent: lower bound {lb:.12g} ({source}) exceeds the achieved exact "
             f"norm {ev.hinf:.12g}; the problem is too badly conditioned for a reliable certificate")
+    gap = (ev.hinf - lb) / max(ev.hinf, np.finfo(float).tiny)
+    if auto and gap > GAP_TARGET:
+        note = "; ".join([*([note] if note else []), f"certified gap {gap:.1e} is above the target {GAP_TARGET:g}: "
+                          "the gains are exactly passive but may be that far from optimal"])
     return FeedforwardDesign(
         Fd=ev.Fd, Fw2=ev.Fw2, hinf_z1w2=ev.hinf, peak_frequency=ev.peak, lower_bound=float(lb),
         lower_bound_source=source, passive=bool(ev.passivity.passive),
         passivity_margin=float(ev.passivity.margin), passivity_frequency=float(ev.passivity.frequency),
         solver=solver, method=method, solver_objective=float(result.objective), tightened=result.tightened,
         note=note, iterations=result.iterations)
+
+
+def _certified(problem: AdmittanceProblem, F: Matrix, ch1: Channel, ch2: Channel, result: DriverResult,
+               accept: float) -> LowerBound:
+    """The exact passivity verdict of a driver's gains enforced, then their certified lower bound."""
+    ev = result.ev
+    if not ev.passivity.passive:
+        raise VerificationError(
+            "the feed-forward gains fail the exact passivity test after restoration (margin "
+            f"{ev.passivity.margin:.3g} at w = {ev.passivity.frequency:.6g} rad/s); {result.note}")
+    return certify(problem, F, ch1, ch2, result.phi, ev, result.norm_frequencies, result.passivity_frequencies,
+                   accept=accept)
 
 
 def _design_split(problem: AdmittanceProblem, F: Matrix, parts: Split, method: str, tol: float,

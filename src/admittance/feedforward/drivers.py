@@ -16,8 +16,9 @@ from numpy.typing import NDArray
 from .._conic import INFEASIBLE, OK, SOLVER_TOL
 from ..exceptions import InfeasibleError, NumericalError, VerificationError
 from ..problem import AdmittanceProblem
-from .blocks import (Block, asymptotic_blocks, block_size, dc_blocks, norm_block, passivity_block,
+from .blocks import (Block, asymptotic_blocks, block_size, dc_blocks, frobenius_block, norm_block, passivity_block,
                      passivity_violations, prepare_passivity, solve_sampled)
+from .certificate import refined_model_matching_bound
 from .channels import Channel, SplitChannel, distinct, frequency_grid, gain_curve, local_extrema, passivity_channel
 from .kyp import best_margin_kyp, project_equality, solve_kyp
 from .restoration import (OSP_LADDER, VANISHING, Evaluation, admittance_scale, evaluate, model_matching_anchor,
@@ -77,6 +78,9 @@ class _Candidate:
     phi: NDArray[np.float64]
     t: float
     how: str
+
+
+_ANCHOR_NOTE = "the exactly passive model-matching gains were the best candidate"
 
 
 def infeasible_error(margin: float, Fd: Matrix | None, Fw2: Matrix | None, detail: str) -> InfeasibleError:
@@ -167,8 +171,21 @@ def _sampled_margin(ch2: Channel, freqs: list[float]) -> _SampledMargin:
     return _SampledMargin(-sol.t if sol.status in OK else -np.inf, ref, sol.phi)
 
 
+def _with(freqs: list[float], new: list[float]) -> tuple[list[float], bool]:
+    """``freqs`` with ``new`` merged in (:func:`distinct`) and whether any was new."""
+    out = distinct([*freqs, *new])
+    return out, len(out) > len(freqs)
+
+
+def _promote(coarse: set[float], new: list[float]) -> bool:
+    """Remove from ``coarse`` (Frobenius cones) the frequencies a new cut coincides with: they get the LMI."""
+    hit = {w for w in coarse for v in new if w == v or (np.isfinite(w) and abs(w - v) <= 1e-9 * max(abs(v), 1e-300))}
+    coarse -= hit
+    return bool(hit)
+
+
 def design_cutting_plane(problem: AdmittanceProblem, F: Matrix, ch1: Channel, ch2: Channel, M: Matrix,
-                         tol: float, max_iter: int) -> DriverResult:
+                         tol: float, max_iter: int, seed: DriverResult | None = None) -> DriverResult:
     """Exchange method: sampled programs, exact-test cuts, output-strict tightening once converged.
 
     Each iterate solves ``min t`` subject to ``||T_z1w2(j w)|| <= t`` on the norm
@@ -181,12 +198,31 @@ def design_cutting_plane(problem: AdmittanceProblem, F: Matrix, ch1: Channel, ch
     passivity ``T + T^H >= eps T T^H`` (small ``eps``), which makes later iterates
     exactly passive after finitely many cuts. The best exactly passive iterate is
     returned.
+
+    Three things keep it short. The norm is imposed as an LMI only at the
+    frequencies the iterates made active (the cuts); on the initial coarse grid
+    it enters through the implied Frobenius-norm cone
+    (:func:`~admittance.feedforward.blocks.frobenius_block`), which is what the
+    interior-point solver handles cheaply. The exactly passive model-matching
+    gains (:func:`~admittance.feedforward.restoration.model_matching_anchor`) and
+    ``seed`` (for example the KYP program's answer, whose cuts it also brings)
+    are candidates from the start. The iteration stops as soon as the best
+    candidate is within ``tol`` of the larger of the relaxation value and the
+    model-matching lower bound (refined on the fine grid), which for many
+    robots is tight.
     """
     pphi = ch1.Bt.shape[0]
     grid = frequency_grid(ch1, ch2, 16)
     fine = frequency_grid(ch1, ch2, 240)
     norm_freqs = distinct([0.0, np.inf, *grid[1::2]])
+    coarse = set(norm_freqs)
     pass_freqs = distinct([0.0, *grid])
+    if seed is not None:
+        norm_freqs = distinct([*norm_freqs, *seed.norm_frequencies, seed.ev.peak])
+        pass_freqs = distinct([*pass_freqs, *seed.passivity_frequencies,
+                               *([seed.ev.passivity.frequency] if np.isfinite(seed.ev.passivity.frequency) else [])],
+                              rtol=1e-7)
+    lower = refined_model_matching_bound(problem, F, fine)
     scale = None
     osp, ladder = 0.0, list(OSP_LADDER)
     best: _Candidate | None = None
@@ -196,6 +232,13 @@ def design_cutting_plane(problem: AdmittanceProblem, F: Matrix, ch1: Channel, ch
     pch = passivity_channel(ch2)
     if anchor is not None:
         ladder = []  # restoration towards the anchor replaces output-strict tightening
+        best = _Candidate(anchor.ev, anchor.phi, np.nan, _ANCHOR_NOTE)
+    if seed is not None and seed.ev.passivity.passive and (best is None or seed.ev.hinf < best.ev.hinf):
+        best = _Candidate(seed.ev, seed.phi, seed.objective, "")
+    if best is not None and best.ev.hinf <= lower * (1 + tol):
+        notes = [best.how] if best.how else []
+        return DriverResult(best.ev, best.phi, best.ev.hinf, False, "; ".join(notes), 0, tuple(norm_freqs),
+                            tuple(pass_freqs))
     while iters < max_iter:
         pblocks = ([passivity_block(pch, w, osp) for w in pass_freqs if w > 0 or not isinstance(pch, SplitChannel) or osp > 0]
                    + asymptotic_blocks(ch2, osp))
@@ -211,7 +254,7 @@ def design_cutting_plane(problem: AdmittanceProblem, F: Matrix, ch1: Channel, ch
             raise infeasible_error(worst if finite else -0.0, None, None,
                               f"the constraint {where} does not depend on the gains and fails (slack "
                               f"{worst:.6g})")
-        blocks = [norm_block(ch1, w) for w in norm_freqs] + kept
+        blocks = [(frobenius_block if w in coarse else norm_block)(ch1, w) for w in norm_freqs] + kept
         # Iterates need the relaxation only to a fraction of the optimality tolerance (the exact tests judge
         # them, and the certificate solves its own program tightly).
         sol = solve_sampled(blocks, pphi, tol=max(SOLVER_TOL, 0.1 * tol))
@@ -241,10 +284,11 @@ def design_cutting_plane(problem: AdmittanceProblem, F: Matrix, ch1: Channel, ch
         # (far more expensive) run on the iterates the grid cannot fault.
         peaks = local_extrema(gain_curve(ch1, sol.phi), fine, True, lambda v: v > sol.t * (1 + 0.1 * tol))
         dips = passivity_violations(pch, sol.phi, fine, 1e-9 * scale)
-        n0 = len(norm_freqs) + len(pass_freqs)
-        norm_freqs = distinct([*norm_freqs, *peaks])
+        n0 = len(pass_freqs)
+        promoted = _promote(coarse, peaks)
+        norm_freqs, grew = _with(norm_freqs, peaks)
         pass_freqs = distinct([*pass_freqs, *dips], rtol=1e-7)
-        if len(norm_freqs) + len(pass_freqs) > n0:
+        if grew or promoted or len(pass_freqs) > n0:
             continue
         ev = evaluate(problem, F, M @ sol.phi)
         if ev.passivity.passive and (best is None or ev.hinf < best.ev.hinf):
@@ -254,13 +298,13 @@ def design_cutting_plane(problem: AdmittanceProblem, F: Matrix, ch1: Channel, ch
             if restored is not None and (best is None or restored.ev.hinf < best.ev.hinf):
                 best = _Candidate(restored.ev, restored.phi, sol.t,
                                   restored_note(restored.fraction, restored.ev.hinf - ev.hinf))
-        if best is not None and best.ev.hinf <= sol.t * (1 + tol):
+        if best is not None and best.ev.hinf <= max(sol.t, lower) * (1 + tol):
             break
         added = False
         if ev.hinf > sol.t * (1 + 0.1 * tol):
-            n0 = len(norm_freqs)
-            norm_freqs = distinct([*norm_freqs, ev.peak])
-            added |= len(norm_freqs) > n0
+            promoted = _promote(coarse, [ev.peak])
+            norm_freqs, grew = _with(norm_freqs, [ev.peak])
+            added |= grew or promoted
         if not ev.passivity.passive:
             n0 = len(pass_freqs)
             new = passivity_violations(pch, sol.phi, fine, 1e-9 * scale)
@@ -286,7 +330,8 @@ def design_cutting_plane(problem: AdmittanceProblem, F: Matrix, ch1: Channel, ch
         raise NumericalError(
             f"the cutting-plane iteration found no exactly passive gains in {iters} programs (last "
             f"relaxation value {last_t:.6g}); try method='kyp'")
+    tightened = bool(notes) or (bool(best.how) and best.how != _ANCHOR_NOTE)
     if best.how:
         notes.append(best.how)
-    return DriverResult(best.ev, best.phi, best.t, bool(notes), "; ".join(notes), iters, tuple(norm_freqs),
+    return DriverResult(best.ev, best.phi, best.t, tightened, "; ".join(notes), iters, tuple(norm_freqs),
                         tuple(pass_freqs))
