@@ -118,7 +118,7 @@ def _print_human(result: Any) -> None:
     gains.add_row("", "||T_z1w1||_inf with Q", f"{R.hinf_z1w1:.6g} at {_fmt_freq(R.peak_frequency)}")
     gains.add_row("", "||T_z1w1||_inf without Q", f"{R.hinf_z1w1_without_q:.6g} at {_fmt_freq(R.peak_frequency_without_q)}")
     gains.add_row("", "Q states", str(R.Q.A.shape[0]))
-    verdict = "[green]passive[/green]" if pas.passive else "[red]NOT passive[/red]"
+    verdict = f"[green]{pas.verdict}[/green]" if pas.passive else "[red]NOT passive[/red]"
     gains.add_row("admittance T_z2w2", "exact passivity test", f"{verdict}, margin {pas.margin:.3g} at {_fmt_freq(pas.frequency)}")
     gains.add_row("", "indices (input, output, relative)",
                   f"{pas.input_index:.4g}, {pas.output_index:.4g}, {pas.relative_index:.4g}")
@@ -283,6 +283,8 @@ def _simulation(cfg: Any, result: Any, scenario: Any) -> tuple[Any, dict[str, An
         "passive": at_rate.passive,
         # An unstable loop has no passivity margin (its frequency response means nothing): null, not -inf.
         "margin": at_rate.margin if at_rate.stable else None,
+        "verdict": at_rate.verdict if at_rate.stable else "unstable",
+        "tolerance": at_rate.tolerance if at_rate.stable else None,
         "frequency": at_rate.frequency if at_rate.stable else None,
         "lowest_passive_rate": lowest,
         "output": "sample-averaged velocity",
@@ -295,7 +297,7 @@ def _sampled_verdict(sampled: dict[str, Any]) -> str:
     """"passive (margin ...)", "NOT passive (margin ...)" or "unstable (spectral radius ...)": one wording."""
     if not sampled["stable"]:
         return f"unstable (spectral radius {sampled['spectral_radius']:.4g} >= 1)"
-    verdict = "passive" if sampled["passive"] else "NOT passive"
+    verdict = sampled["verdict"] if sampled["passive"] else "NOT passive"
     return f"{verdict} (margin {sampled['margin']:.3g})"
 
 
