@@ -1,4 +1,4 @@
-"""Command-line interface: ``admittance design``, ``simulate`` and ``plot``.
+"""Command-line interface: ``admittance design``, ``simulate``, ``plot``, ``export`` and ``report``.
 
 Exit codes: 0 success; 2 bad input, failed assumption or infeasible design
 (one ``error:`` line on stderr, never a traceback); 1 internal error (a bug:
@@ -438,6 +438,45 @@ def plot(
 
     sim = run_simulation(cfg.problem, _controllers(cfg.problem, result, cfg.scenario.rate), cfg.scenario)
     for p in _write_outputs(out, lambda d: _figures(result, sim, d)):
+        sys.stdout.write(f"wrote {p}\n")
+
+
+@app.command("export")
+def export_cmd(
+    config: ConfigArg = None,
+    example: ExampleOpt = None,
+    rate: Annotated[float, typer.Option("--rate", help="Sampling rate of the robot's loop [Hz].")] = ...,  # type: ignore[assignment]
+    out: Annotated[Path, typer.Option("--out", help="Directory for the generated files.")] = ...,  # type: ignore[assignment]
+    fmt: Annotated[str, typer.Option("--format", help='"c" (admittance_controller.h/.c) or "json".')] = "c",
+    precision: Annotated[str, typer.Option("--precision", help='"double" or "float" (C only).')] = "double",
+    u_max: Annotated[
+        Optional[float], typer.Option("--u-max", help="Saturate every control at +-U_MAX.", show_default=False)
+    ] = None,
+) -> None:
+    """Export the controller sampled at --rate (passive there) as C99 code or JSON, with its certificates."""
+    from .export import FORMATS, PRECISIONS, export
+    from .exceptions import InvalidInputError
+
+    if fmt not in FORMATS:
+        raise InvalidInputError(f"--format must be one of {', '.join(FORMATS)}; found {fmt!r}")
+    if precision not in PRECISIONS:
+        raise InvalidInputError(f"--precision must be one of {', '.join(PRECISIONS)}; found {precision!r}")
+    if not (math.isfinite(rate) and rate > 0):
+        raise InvalidInputError(f"--rate must be a positive number of Hz; found {rate!r}")
+    if u_max is not None and not (math.isfinite(u_max) and u_max > 0):
+        raise InvalidInputError(f"--u-max must be a positive number; found {u_max!r}")
+    cfg = _load(config, example)
+    _prepare_out(out)
+    result = _run_design(cfg)
+    from dataclasses import replace
+
+    res = export(result, rate, out, format=fmt, precision=precision, u_max=u_max,
+                 scenario=replace(cfg.scenario, rate=rate))
+    sp = res.controller.rate_design.sampled
+    sys.stdout.write(
+        f"sampled-data admittance at {rate:g} Hz: {'passive' if sp.passive else 'NOT passive'} "
+        f"(margin {sp.margin:.3g} at {sp.frequency:.4g} rad/s); {res.controller.rate_design.note}\n")
+    for p in res.files:
         sys.stdout.write(f"wrote {p}\n")
 
 

@@ -28,7 +28,9 @@ reach an exactly passive answer. Only the exact test's verdict is returned, with
 the exact ``||T_z1w2||_inf`` of the new gains.
 
 The grid program is a relaxation: if it is infeasible, no ``(F_d, F_w2)`` makes
-the loop passive at that rate with this ``(F, L, Q)``, and
+the loop passive at that rate with this ``(F, L, Q)``. Nor does any when the
+sampled loop is unstable, since its poles do not depend on the feed-forward (the
+feedback ``F``, the observer and ``Q`` are too fast for the rate). In both cases
 :class:`RateInfeasibleError` names the lowest rate at which a design exists
 (found by bisection on the rate).
 """
@@ -353,7 +355,14 @@ def lowest_workable_rate(design: "Design", start: float, *, rtol: float = 0.02, 
     float or None
         The rate, or ``None`` if no rate up to ``limit`` works.
     """
+    from ..sampled import sampled_passivity
+
     def ok(r: float) -> bool:
+        sp0 = sampled_passivity(design.problem, design.sampled_controller(r), r)
+        if not sp0.stable:
+            return False  # the loop's poles do not depend on (Fd, Fw2)
+        if sp0.passive:
+            return True
         try:
             return _attempt(design, r) is not None
         except NumericalError:
@@ -409,14 +418,17 @@ def rate_aware_design(design: "Design", rate: float) -> RateDesign:
     sp0 = sampled_passivity(design.problem, design.sampled_controller(rate), rate)
     if sp0.passive:
         return RateDesign(design, rate, sp0, False, base, f"the continuous design is passive sampled at {rate:g} Hz")
-    found = _attempt(design, rate)
+    found = _attempt(design, rate) if sp0.stable else None
     if found is None:
         lowest = lowest_workable_rate(design, rate)
         where = (f"the lowest rate at which a passive design exists is {lowest:.4g} Hz" if lowest is not None
                  else "no rate up to 1e6 Hz admits one")
+        why = (f"the sampled loop is unstable (spectral radius {sp0.spectral_radius:.4g}; (F, L, Q) are too fast "
+               "for this rate, whatever the feed-forward)" if not sp0.stable else
+               f"the sampled-passivity program is infeasible; margin of the continuous design {sp0.margin:.3g} "
+               f"at {sp0.frequency:.4g} rad/s")
         raise RateInfeasibleError(
-            f"no feed-forward (Fd, Fw2) makes the sampled closed loop passive at {rate:g} Hz "
-            f"(margin of the continuous design {sp0.margin:.3g} at {sp0.frequency:.4g} rad/s); {where}",
+            f"no feed-forward (Fd, Fw2) makes the sampled closed loop passive at {rate:g} Hz: {why}; {where}",
             rate, lowest)
     theta, sp1, note = found
     new = _with_gains(design, theta, note)
