@@ -480,6 +480,29 @@ def export_cmd(
         sys.stdout.write(f"wrote {p}\n")
 
 
+@app.command()
+def report(
+    config: ConfigArg = None,
+    example: ExampleOpt = None,
+    out: Annotated[Path, typer.Option("--out", help="The HTML file to write.")] = Path("out/report.html"),
+    rate: Annotated[
+        Optional[float], typer.Option("--rate", help="Deployment rate [Hz] (default: the scenario's).", show_default=False)
+    ] = None,
+) -> None:
+    """Write the design report: one self-contained HTML file (figures inline, no network, no JavaScript)."""
+    from .exceptions import InvalidInputError
+    from .report import build_report, write_report
+
+    if rate is not None and not (math.isfinite(rate) and rate > 0):
+        raise InvalidInputError(f"--rate must be a positive number of Hz; found {rate!r}")
+    cfg = _load(config, example)
+    if out.suffix.lower() not in (".html", ".htm"):
+        raise InvalidInputError(f"--out must name an .html file; found {out}")
+    _prepare_out(out.parent if str(out.parent) else Path("."))
+    path = write_report(build_report(cfg, rate=rate), out)
+    sys.stdout.write(f"wrote {path}\n")
+
+
 _CREATED: list[Path] = []
 
 

@@ -21,6 +21,7 @@ __all__ = [
     "NumericalError",
     "RiccatiError",
     "VerificationError",
+    "MissingExtraError",
 ]
 
 
@@ -82,3 +83,7 @@ class RiccatiError(NumericalError):
 
 class VerificationError(NumericalError):
     """A synthesis result failed its verification on the closed loop."""
+
+
+class MissingExtraError(AdmittanceError, ImportError):
+    """An optional dependency (a pip extra, e.g. ``admittance[report]``) is not installed."""

@@ -1,0 +1,297 @@
+"""The design report: one self-contained HTML file a person reads and signs off.
+
+:func:`build_report` designs, deploys (:func:`admittance.export.deploy`) and simulates,
+then renders ``templates/report.html.j2`` (Jinja2, the ``report`` extra) into one HTML
+file: the problem, the assumption checks, the design table, every certificate and
+tolerance, Theorem 2, passivity (plot and indices), the simulation metrics with
+Fig. 6 and Fig. 7, the sampled-data passivity at the deployment rate and the lowest
+passive rate, and the hashes of the export. Figures are matplotlib SVG inlined in the
+page, the CSS is inline, and nothing refers to the network or needs JavaScript.
+"""
+
+from __future__ import annotations
+
+import datetime as _dt
+import importlib
+import inspect
+import math
+import re
+import tempfile
+from dataclasses import dataclass, replace
+from importlib import resources
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+
+from ..exceptions import InfeasibleError, MissingExtraError
+
+if TYPE_CHECKING:  # pragma: no cover
+    from ..config import DesignConfig
+    from ..export import DeployedController
+    from ..simulation import SimulationResult
+    from ..synthesis import Design
+
+__all__ = ["Report", "build_report", "render_report", "write_report", "tolerances", "TEMPLATE"]
+
+#: The page template, shipped in ``admittance/report/templates``.
+TEMPLATE = "report.html.j2"
+
+#: Modules whose documented constants (``#:`` comments) are listed as the report's tolerances.
+_TOLERANCE_MODULES = ("admittance.tolerances", "admittance.riccati", "admittance.verification",
+                      "admittance.feedforward", "admittance.analysis.norms", "admittance.analysis.passivity",
+                      "admittance.robust", "admittance.export.rate")
+
+
+@dataclass(frozen=True)
+class Report:
+    """Everything the report shows.
+
+    Attributes
+    ----------
+    config
+        The configuration the design came from.
+    continuous
+        The continuous design (:func:`admittance.design`).
+    deployed
+        The controller deployed at the report's rate (its ``rate_design.design`` is the
+        design the rest of the report describes).
+    simulation
+        Section IV with the deployed controller and the baselines.
+    lowest_passive_rate
+        Lowest rate [Hz] at which the continuous design's sampled loop is passive, or ``None``.
+    html
+        The rendered page.
+    """
+
+    config: "DesignConfig"
+    continuous: "Design"
+    deployed: "DeployedController"
+    simulation: "SimulationResult | None"
+    lowest_passive_rate: float | None
+    html: str
+
+
+def tolerances() -> list[dict[str, str]]:
+    """Every documented numerical tolerance of the package: module, name, value and its one-line why.
+
+    Returns
+    -------
+    list of dict
+        ``{"module", "name", "value", "why"}``, read from the ``#:`` comments above the constants.
+    """
+    rows: list[dict[str, str]] = []
+    seen: set[tuple[str, str]] = set()
+    for modname in _TOLERANCE_MODULES:
+        try:
+            mod = importlib.import_module(modname)
+        except ImportError:
+            continue
+        try:
+            lines = inspect.getsource(mod).splitlines()
+        except (OSError, TypeError):
+            continue
+        doc: list[str] = []
+        for line in lines:
+            s = line.strip()
+            if s.startswith("#:"):
+                doc.append(s[2:].strip())
+                continue
+            m = re.match(r"^([A-Z][A-Z0-9_]*)\s*(?::[^=]+)?=\s*(.+)$", line)
+            if m and doc:
+                name = m.group(1)
+                value = getattr(mod, name, None)
+                numbers = value if isinstance(value, tuple) else (value,)
+                if (numbers and all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in numbers)
+                        and (modname, name) not in seen):
+                    seen.add((modname, name))
+                    text = ", ".join(f"{v:g}" for v in numbers)
+                    rows.append({"module": modname, "name": name, "value": text, "why": " ".join(doc)})
+            doc = []
+    return rows
+
+
+def _template() -> tuple[Any, Any]:
+    """The compiled page template and the ``Markup`` type (Jinja2 is the ``report`` extra)."""
+    try:
+        import jinja2
+        from markupsafe import Markup
+    except ImportError:
+        raise MissingExtraError(
+            "the HTML report needs Jinja2, the 'report' extra: pip install 'admittance[report]'") from None
+    text = resources.files("admittance.report").joinpath("templates", TEMPLATE).read_text(encoding="utf-8")
+    env = jinja2.Environment(autoescape=True, undefined=jinja2.StrictUndefined, trim_blocks=True, lstrip_blocks=True)
+    env.filters["num"] = _num
+    env.filters["freq"] = _freq
+    env.filters["mat"] = _mat
+    return env.from_string(text), Markup
+
+
+def _num(x: Any, digits: int = 6) -> str:
+    try:
+        v = float(x)
+    except (TypeError, ValueError):
+        return str(x)
+    if math.isnan(v):
+        return "nan"
+    if math.isinf(v):
+        return "∞" if v > 0 else "−∞"
+    return f"{v:.{digits}g}"
+
+
+def _freq(w: Any) -> str:
+    v = float(w)
+    return "∞" if math.isinf(v) else f"{v:.4g} rad/s"
+
+
+def _mat(M: Any, digits: int = 5) -> list[list[str]]:
+    A = np.atleast_2d(np.asarray(M, dtype=float))
+    return [[f"{v:.{digits}g}" for v in row] for row in A]
+
+
+def _svg(path: Path) -> str:
+    """The ``<svg>`` element of a matplotlib SVG file (no XML prolog or DOCTYPE, which refers to a URL)."""
+    text = path.read_text(encoding="utf-8")
+    start = text.index("<svg")
+    svg = text[start:]
+    # A fixed size in pt would overflow narrow screens: let CSS size it, keeping the viewBox.
+    svg = re.sub(r'<svg([^>]*?)\swidth="[^"]*"\s+height="[^"]*"', r'<svg\1', svg, count=1)
+    return svg
+
+
+def _figures(design: "Design", sim: "SimulationResult | None", directory: Path) -> dict[str, str]:
+    from .._lti import SS
+    from ..plots import plot_bode, plot_passivity, plot_time_response
+
+    Dm = design.problem.desired
+    q2 = design.problem.plant.q2
+    desired = SS(Dm.Ad, Dm.Bd, Dm.Cd, np.zeros((q2, q2)))
+    figs = {"passivity": plot_passivity(design.admittance, design.admittance_passivity, directory)}
+    if sim is not None:
+        figs["fig6"] = plot_time_response(sim, directory)
+        figs["fig7"] = plot_bode(design.admittance, desired, directory)
+    return {k: _svg(next(p for p in v if p.suffix == ".svg")) for k, v in figs.items()}
+
+
+def _numeric(mech: dict[str, Any] | None) -> dict[str, Any] | None:
+    """The numeric matrices of a mechanical model (skipping labels such as the model name)."""
+    if mech is None:
+        return None
+    out = {}
+    for k, v in mech.items():
+        try:
+            out[k] = np.atleast_2d(np.asarray(v, dtype=float))
+        except (TypeError, ValueError):
+            continue
+    return out
+
+
+def _verdict(passive: bool, margin: float) -> str:
+    if passive and margin >= 0:
+        return "passive"
+    if passive:
+        return "passive (within the exact test's tolerance)"
+    return "NOT passive"
+
+
+def build_report(config: "DesignConfig", *, rate: float | None = None, design: "Design | None" = None) -> Report:
+    """Design, deploy at ``rate`` and simulate ``config``, and render the HTML report.
+
+    Parameters
+    ----------
+    config
+        A loaded configuration (:func:`admittance.config.load_config`).
+    rate
+        Deployment rate [Hz]; the scenario's rate by default.
+    design
+        A design of ``config.problem`` already computed (designed here if omitted).
+
+    Returns
+    -------
+    Report
+
+    Raises
+    ------
+    MissingExtraError
+        Jinja2 (the ``report`` extra) is not installed.
+    RateInfeasibleError
+        No feed-forward makes the sampled loop passive at ``rate``.
+    """
+    from .. import __version__
+    from ..baselines import force_feedforward_controller, pd_position_controller
+    from ..export import deploy
+    from ..sampled import lowest_passive_rate
+    from ..simulation import simulate
+    from ..synthesis import design as run_design
+
+    template, Markup = _template()
+    sc = config.scenario if rate is None else replace(config.scenario, rate=float(rate))
+    d0 = design or run_design(config.problem, gamma=config.problem.gamma, gamma_margin=config.gamma_margin)
+    mech = config.problem.metadata.get("mechanics")
+    dep = deploy(d0, sc.rate, scenario=sc, measure_float=mech is not None)
+    d = dep.rate_design.design
+    try:
+        lowest: float | None = lowest_passive_rate(d0.problem, d0.sampled_controller, start=sc.rate)
+    except InfeasibleError:
+        lowest = None
+    sim = None
+    if mech is not None:
+        ctrls = {"complementary": d.sampled_controller(sc.rate), "nominal": d.sampled_controller(sc.rate, with_q=False),
+                 "pd_position": pd_position_controller(d.problem), "force_feedforward": force_feedforward_controller(d.problem)}
+        sim = simulate(d.problem, ctrls, sc)
+    with tempfile.TemporaryDirectory(prefix="admittance-report-") as tmp:
+        svgs = {k: Markup(v) for k, v in _figures(d, sim, Path(tmp)).items()}
+    from ..export import controller_dict
+
+    cert = dep.certificates()
+    pas = d.admittance_passivity
+    N, FF, R = d.nominal, d.feedforward, d.robust
+    riccati = {N.control.equation: N.control.residual, N.filter.equation: N.filter.residual, **R.residuals}
+    ctx = dict(
+        version=__version__, generated=_dt.datetime.now(_dt.timezone.utc).strftime("%Y-%m-%d %H:%M UTC"),
+        source=config.source, problem=d.problem, plant=d.problem.plant.matrices(), desired=d.problem.desired.matrices(),
+        mechanics=_numeric(mech), checks=d.checks, d=d, d0=d0, N=N, FF=FF, R=R, pas=pas,
+        pas_verdict=_verdict(bool(pas.passive), float(pas.margin)),
+        riccati=riccati, theorem2=d.theorem2, theorem2_rows=d.theorem2.as_dict(), cert=cert,
+        sampled=dep.rate_design.sampled, rate_design=dep.rate_design,
+        sampled_verdict=_verdict(bool(dep.rate_design.sampled.passive), float(dep.rate_design.sampled.margin)),
+        lowest=lowest, sim=sim, scenario=sc.to_dict(), svgs=svgs, dep=dep, export=controller_dict(dep),
+        tolerances=tolerances(), timings=d0.timings,
+    )
+    html = template.render(**ctx)
+    return Report(config=config, continuous=d0, deployed=dep, simulation=sim, lowest_passive_rate=lowest, html=html)
+
+
+def render_report(report: Report) -> str:
+    """The HTML text of ``report`` (already rendered by :func:`build_report`).
+
+    Parameters
+    ----------
+    report
+        A built report.
+
+    Returns
+    -------
+    str
+    """
+    return report.html
+
+
+def write_report(report: Report, path: str | Path) -> Path:
+    """Write the report atomically (a temporary file and a rename; never a half-written page).
+
+    Parameters
+    ----------
+    report
+        A built report.
+    path
+        Target file.
+
+    Returns
+    -------
+    Path
+    """
+    from ..export import write_files
+
+    path = Path(path)
+    return write_files(path.parent if str(path.parent) else Path("."), {path.name: report.html})[0]
