@@ -22,6 +22,7 @@ __all__ = [
     "RiccatiError",
     "VerificationError",
     "MissingExtraError",
+    "OutputError",
 ]
 
 
@@ -87,3 +88,7 @@ class VerificationError(NumericalError):
 
 class MissingExtraError(AdmittanceError, ImportError):
     """An optional dependency (a pip extra, e.g. ``admittance[report]``) is not installed."""
+
+
+class OutputError(AdmittanceError, OSError):
+    """A result could not be written (no space left, permission denied, ...); nothing half-written remains."""

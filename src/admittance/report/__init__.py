@@ -291,7 +291,6 @@ def write_report(report: Report, path: str | Path) -> Path:
     -------
     Path
     """
-    from ..export import write_files
+    from ..output import write_atomic
 
-    path = Path(path)
-    return write_files(path.parent if str(path.parent) else Path("."), {path.name: report.html})[0]
+    return write_atomic(path, report.html)
