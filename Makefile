@@ -13,11 +13,11 @@ $(BIN)/python:
 	$(BIN)/python -m pip install --quiet --upgrade pip
 
 $(VENV)/.installed: pyproject.toml | $(BIN)/python
-	$(BIN)/python -m pip install --quiet -e .
+	$(BIN)/python -m pip install --quiet -e ".[report]"
 	touch $@
 
 $(VENV)/.installed-test: pyproject.toml | $(BIN)/python
-	$(BIN)/python -m pip install --quiet -e ".[test,distributed]"
+	$(BIN)/python -m pip install --quiet -e ".[test,distributed,report]"
 	touch $@ $(VENV)/.installed
 
 demo: $(VENV)/.installed
@@ -25,6 +25,9 @@ demo: $(VENV)/.installed
 	$(BIN)/admittance design --save $(OUT)/design.json
 	@echo "wrote $(OUT)/design.json"
 	$(BIN)/admittance simulate --out $(OUT)
+	$(BIN)/admittance export --rate 1000 --out $(OUT)/controller
+	$(BIN)/admittance export --rate 1000 --out $(OUT)/controller --format json
+	$(BIN)/admittance report --out $(OUT)/report.html
 
 test: $(VENV)/.installed-test
 	$(BIN)/python -m pytest -q
