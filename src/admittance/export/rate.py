@@ -315,12 +315,14 @@ def _attempt(design: "Design", rate: float) -> tuple[NDArray[np.float64], "Sampl
     pb, N, R = design.problem, design.nominal, design.robust
     T = 1.0 / rate
     scale = 1.0 / np.maximum(np.abs(aff.Gci).max(axis=(1, 2, 3)), 1e-300)
-    last = None
+    sp_ = None
     for eps in TIGHTENING:
         for _ in range(MAX_CUTS):
             phi = _solve(aff, scale, eps)
             if phi is None:
-                return None if eps == 0.0 else last
+                if eps == 0.0:
+                    return None  # the relaxation is infeasible: no gains pass even on the grid
+                break  # this tightening is too much; the next level will not do better
             theta = aff.theta0 + scale * phi
             Fd, Fw2 = _gains(theta, aff.m, aff.n, aff.q2)
             sp_ = sampled_passivity(pb, Sampled(sampled_controller(pb, N.F, N.L, Fd, Fw2, R.Q, T), T), rate)
@@ -331,12 +333,16 @@ def _attempt(design: "Design", rate: float) -> tuple[NDArray[np.float64], "Sampl
             if not sp_.stable:
                 break
             aff.add(sp_.frequency)
+        if phi is None:
+            break
+    last = "" if sp_ is None else f" (last margin {sp_.margin:.3g} at {sp_.frequency:.4g} rad/s)"
     raise NumericalError(
-        f"the rate-aware feed-forward at {rate:g} Hz did not reach an exactly passive sampled loop "
-        f"(last margin {sp_.margin:.3g} at {sp_.frequency:.4g} rad/s)")
+        f"the rate-aware feed-forward at {rate:g} Hz did not reach an exactly passive sampled loop{last}; "
+        "try a higher rate")
 
 
-def lowest_workable_rate(design: "Design", start: float, *, rtol: float = 0.02, limit: float = 1e6) -> float | None:
+def lowest_workable_rate(design: "Design", start: float, *, rtol: float = 0.02,
+                         limit: float | None = None) -> float | None:
     """Lowest rate [Hz] at which some feed-forward makes the sampled loop passive (bisection in log rate).
 
     Parameters
@@ -348,14 +354,16 @@ def lowest_workable_rate(design: "Design", start: float, *, rtol: float = 0.02, 
     rtol
         Relative accuracy of the threshold.
     limit
-        Highest rate tried [Hz].
+        Highest rate tried [Hz]; :data:`admittance.sampled.MAX_RATE` by default.
 
     Returns
     -------
     float or None
         The rate, or ``None`` if no rate up to ``limit`` works.
     """
-    from ..sampled import sampled_passivity
+    from ..sampled import MAX_RATE, sampled_passivity
+
+    limit = MAX_RATE if limit is None else limit
 
     def ok(r: float) -> bool:
         sp0 = sampled_passivity(design.problem, design.sampled_controller(r), r)
@@ -422,7 +430,7 @@ def rate_aware_design(design: "Design", rate: float) -> RateDesign:
     if found is None:
         lowest = lowest_workable_rate(design, rate)
         where = (f"the lowest rate at which a passive design exists is {lowest:.4g} Hz" if lowest is not None
-                 else "no rate up to 1e6 Hz admits one")
+                 else "no rate up to the largest tried admits one")
         why = (f"the sampled loop is unstable (spectral radius {sp0.spectral_radius:.4g}; (F, L, Q) are too fast "
                "for this rate, whatever the feed-forward)" if not sp0.stable else
                f"the sampled-passivity program is infeasible; margin of the continuous design {sp0.margin:.3g} "
