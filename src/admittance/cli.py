@@ -1,4 +1,4 @@
-"""Command-line interface: ``admittance design``, ``simulate`` and ``plot``.
+"""Command-line interface: ``admittance design``, ``simulate``, ``plot``, ``export`` and ``report``.
 
 Exit codes: 0 success; 2 bad input, failed assumption or infeasible design
 (one ``error:`` line on stderr, never a traceback); 1 internal error (a bug:
@@ -524,6 +524,69 @@ def plot(
     for p in files:
         sys.stdout.write(f"wrote {p}\n")
 
+
+@app.command("export")
+def export_cmd(
+    config: ConfigArg = None,
+    example: ExampleOpt = None,
+    rate: Annotated[float, typer.Option("--rate", help="Sampling rate of the robot's loop [Hz].")] = ...,  # type: ignore[assignment]
+    out: Annotated[str, typer.Option("--out", help="Directory for the generated files.")] = ...,  # type: ignore[assignment]
+    fmt: Annotated[str, typer.Option("--format", help='"c" (admittance_controller.h/.c) or "json".')] = "c",
+    precision: Annotated[str, typer.Option("--precision", help='"double" or "float" (C only).')] = "double",
+    u_max: Annotated[
+        Optional[float], typer.Option("--u-max", help="Saturate every control at +-U_MAX.", show_default=False)
+    ] = None,
+) -> None:
+    """Export the controller sampled at --rate (passive there) as C99 code or JSON, with its certificates."""
+    from .export import FORMATS, PRECISIONS, export
+    from .exceptions import InvalidInputError
+
+    if fmt not in FORMATS:
+        raise InvalidInputError(f"--format must be one of {', '.join(FORMATS)}; found {fmt!r}")
+    if precision not in PRECISIONS:
+        raise InvalidInputError(f"--precision must be one of {', '.join(PRECISIONS)}; found {precision!r}")
+    if not (math.isfinite(rate) and rate > 0):
+        raise InvalidInputError(f"--rate must be a positive number of Hz; found {rate!r}")
+    if u_max is not None and not (math.isfinite(u_max) and u_max > 0):
+        raise InvalidInputError(f"--u-max must be a positive number; found {u_max!r}")
+    cfg = _load(config, example)
+    out_dir = _prepare_out(out)
+    result = _run_design(cfg)
+    from dataclasses import replace
+
+    res = export(result, rate, out_dir, format=fmt, precision=precision, u_max=u_max,
+                 scenario=replace(cfg.scenario, rate=rate))
+    sp = res.controller.rate_design.sampled
+    sys.stdout.write(
+        f"sampled-data admittance at {rate:g} Hz: {'passive' if sp.passive else 'NOT passive'} "
+        f"(margin {sp.margin:.3g} at {sp.frequency:.4g} rad/s); {res.controller.rate_design.note}\n")
+    for p in res.files:
+        sys.stdout.write(f"wrote {p}\n")
+
+
+@app.command()
+def report(
+    config: ConfigArg = None,
+    example: ExampleOpt = None,
+    out: Annotated[str, typer.Option("--out", help="The HTML file to write.")] = "out/report.html",
+    rate: Annotated[
+        Optional[float], typer.Option("--rate", help="Deployment rate [Hz] (default: the scenario's).", show_default=False)
+    ] = None,
+) -> None:
+    """Write the design report: one self-contained HTML file (figures inline, no network, no JavaScript)."""
+    from .exceptions import InvalidInputError
+    from .report import build_report, write_report
+
+    if rate is not None and not (math.isfinite(rate) and rate > 0):
+        raise InvalidInputError(f"--rate must be a positive number of Hz; found {rate!r}")
+    from .output import check_output_file
+
+    cfg = _load(config, example)
+    target = check_output_file(out, "--out")
+    if target.suffix.lower() not in (".html", ".htm"):
+        raise InvalidInputError(f"--out must name an .html file; found {out}")
+    path = write_report(build_report(cfg, rate=rate), target)
+    sys.stdout.write(f"wrote {path}\n")
 
 from .sweep.command import sweep as _sweep  # noqa: E402 - the sweep subpackage's command
 
