@@ -10,6 +10,19 @@ level: either is a certificate that ``||G||_inf < (1 + rtol) * best``.
 The weight is scaled as ``diag(I/g, -g I)`` (same singular frequencies) so the
 pencil's blocks stay balanced for any ``g``.
 
+Cost (``benchmarks/bench_analysis.py`` against SLICOT AB13DD): one pencil solve
+(``dgeev`` on the ``2n`` Hamiltonian) whenever the best start is the peak, which
+is most of the time; the frequency response comes from a Hessenberg form of ``A``
+(:class:`~admittance._lti.HessenbergResponse`, cheaper to set up than a complex
+Schur form); up to :data:`SMALL_ORDER` states the iteration starts from ``0``,
+``inf`` and the least damped poles only (the grid of
+:func:`~._levelset.candidate_frequencies` if the best of those is at ``inf``),
+and a best start at ``w = 0``, a stationary point of the even gain, is not
+polished. None of this changes the certificate, only the work before it. What
+remains is the unstructured ``2n`` eigenvalue problem (AB13DD uses SLICOT's
+structure-exploiting Hamiltonian solver MB03XD, half the size) and, for small
+``n``, the Python overhead of some twenty LAPACK calls.
+
 :func:`h2_norm` is ``sqrt(trace(C P C'))`` with the controllability Gramian
 ``A P + P A' + B B' = 0`` (Zhou, Doyle & Glover 1996, Lemma 4.4).
 """
