@@ -78,6 +78,7 @@ import scipy.linalg as sla
 from numpy.typing import NDArray
 
 from ._lti import SS, restrict_states, subsystem, unstable_pole
+from ._threads import problem_order, with_blas_policy
 from .closedloop import closed_loop, loop_states
 from .controller import assemble_controller
 from .exceptions import InfeasibleError, InvalidInputError, VerificationError
@@ -354,6 +355,7 @@ def _check_rtol(rtol: float) -> float:
     return r
 
 
+@with_blas_policy(problem_order)
 def gamma_optimal(problem: AdmittanceProblem, *, rtol: float = GAMMA_RTOL) -> float:
     """Smallest feasible gamma of Theorem 1, by bisection on the existence test.
 
@@ -701,6 +703,7 @@ class RobustDesign:
         return self.Q.D
 
 
+@with_blas_policy(problem_order)
 def robust_design(
     problem: AdmittanceProblem,
     nominal: NominalDesign,

@@ -43,6 +43,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from ._lti import SS, difference
+from ._threads import problem_order, with_blas_policy
 from .closedloop import closed_loop, loop_states, nominal_maps, subsystem
 from .controller import assemble_controller
 from .exceptions import VerificationError
@@ -342,6 +343,7 @@ def _measure(name: str, statement: str, diff: SS, rtol: float, reference: float,
                          relative <= rtol * (1 + 1e-12), bound, float(rtol))
 
 
+@with_blas_policy(problem_order)
 def check_theorem2(
     problem: AdmittanceProblem,
     nominal: NominalDesign,
