@@ -62,7 +62,10 @@ def _unstable_message(pole: complex, what: str) -> str:
 
 
 #: Up to this many states, :func:`hinf_norm` starts from 0, inf and the least damped poles only.
-SMALL_ORDER = 60
+#: Measured (CPU time, 10 random and 10 lightly damped modal systems per size, 3x3): the short list
+#: halves the time at n = 10, ties at n = 20, and at n = 50 costs extra pencil solves on modal systems
+#: (1.5 solves on average against 1.0, 8.5 ms against 6.5 ms) that the grid's evaluations avoid.
+SMALL_ORDER = 30
 
 
 def _few_candidates(poles: np.ndarray, k: int = 3) -> list[float]:
