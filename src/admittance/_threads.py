@@ -4,26 +4,31 @@ Every problem of this package is small for a multi-threaded BLAS: the kernels ar
 eigenvalue problems, Schur forms, SVDs and Riccati solutions of order ``2n`` to
 ``8n`` for ``n`` plant states, with many small BLAS calls each. OpenBLAS starts one
 thread per core and its threads spin between calls; on a 2-core machine that is
-also running anything else, they make these kernels many times slower, never
-faster. Measured on the project's machine (2 cores, OpenBLAS 0.3.30/0.3.31,
+also running anything else, they make the eigenvalue kernels many times slower.
+Measured on the project's machine (2 cores, OpenBLAS 0.3.30/0.3.31,
 ``SkylakeX`` kernels, the machine loaded by other jobs), time with the default
-threads over time with one thread, the same process, interleaved
-(``python benchmarks/crossover.py``):
+threads over time with one thread, the same process, interleaved, best of
+several runs (``python benchmarks/bench_threads.py``; two runs an hour apart,
+the second in ``make bench``):
 
-=========  =======  =======  ======  ======  ======
-order      matmul   eigvals  schur   svd     solve
-=========  =======  =======  ======  ======  ======
-100        1.0      35       3.3     22      0.8
-200        1.0      3.7      2.9     11      0.6
-400        36       16       12      6.2     4.6
-800        1.2      8.6      8.2     4.4     2.2
-=========  =======  =======  ======  ======  ======
+=========  ===========  ===========  ===========  ===========  ===========
+order      eigvals      schur        svd          matmul       solve
+=========  ===========  ===========  ===========  ===========  ===========
+100        35, 2.0      3.3, 2.4     22, 1.6      1.0, 0.99    0.82, 0.73
+200        3.7, 10      2.9, 2.3     11, 16       0.98, 0.62   0.55, 70
+400        16, 26       12, 18       6.2, 8.8     36, 0.65     4.6, 2.6
+800        8.6          8.2          4.4          1.2          2.2
+=========  ===========  ===========  ===========  ===========  ===========
 
-and ``admittance.design(examples.chain(25), gamma="optimal")`` (50 states, kernels
-up to order about 400) took 22.2 s with the default threads against 5.3 s with
-one (issue 14, a quiet machine). No size measured showed a gain from threads in
-the eigenvalue kernels that dominate; the policy therefore runs one BLAS thread
-below :data:`ONE_THREAD_BELOW` (the order of the largest matrix a call works on,
+The eigenvalue, Schur and SVD kernels that dominate a design never gained from
+threads (2 to 35 times slower); matrix products and LU solves sometimes gained
+up to a factor 0.55 at orders 200-400 and as often lost. ``admittance.design(
+examples.chain(25), gamma="optimal")`` (50 states, kernels up to order about
+400) took 22.2 s with the default threads against 5.3 s with one (issue 14, a
+quiet machine); with this policy, 34.9 s in the default environment against 37.3 s
+with ``OPENBLAS_NUM_THREADS=1`` (fresh processes, interleaved, best of two, machine
+loaded: ``make bench``). The policy therefore runs one BLAS thread below
+:data:`ONE_THREAD_BELOW` (the order of the largest matrix a call works on,
 estimated by each entry point from its state dimension), which is above every
 size measured, and leaves the libraries' default above it, where the large
 matrix products of a bigger problem may gain from threads on a quiet machine.
