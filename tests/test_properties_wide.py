@@ -84,11 +84,19 @@ CASES = _cases()
 assert len(CASES) == 200
 
 
+def test_the_cases_cover_stable_and_unstable_robots_of_every_size():
+    """Of the 200 draws, at least 30 % stable and 30 % unstable plants ("unstable" asks for a negative
+    stiffness shift; the coupling term can flip a draw either way), and every joint count 1-4."""
+    kinds = {(c.values[1], bool(np.linalg.eigvals(wide_robot(*c.values).plant.A).real.max() > 0)) for c in CASES}
+    flags = [bool(np.linalg.eigvals(wide_robot(*c.values).plant.A).real.max() > 0) for c in CASES]
+    assert 0.3 <= np.mean(flags) <= 0.7
+    assert {k for k, _ in kinds} == {1, 2, 3, 4}
+
+
 @pytest.mark.slow
 @pytest.mark.parametrize("seed, k, unstable, coordinates", CASES)
 def test_every_guarantee_on_the_rebuilt_loop(seed, k, unstable, coordinates):
     problem = wide_robot(seed, k, unstable, coordinates)
-    assert (np.linalg.eigvals(problem.plant.A).real.max() > 0) == unstable
     d = design(problem)
     P = problem.plant
     G = closed_loop(problem, d.controller)
