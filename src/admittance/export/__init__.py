@@ -12,8 +12,6 @@
 from __future__ import annotations
 
 import os
-import shutil
-import tempfile
 from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Sequence
@@ -55,7 +53,7 @@ class ExportResult:
 
 
 def write_files(out: Path, files: dict[str, str]) -> list[Path]:
-    """Write ``files`` (name -> text) into ``out``: all through temporary files and renames, or none.
+    """Write ``files`` (name -> text) into ``out``: all of them or none (:func:`admittance.output.staged_directory`).
 
     Parameters
     ----------
@@ -69,30 +67,22 @@ def write_files(out: Path, files: dict[str, str]) -> list[Path]:
     list of Path
         The written paths.
     """
-    try:
-        out.mkdir(parents=True, exist_ok=True)
-        tmp = Path(tempfile.mkdtemp(prefix=".admittance-export-", dir=out))
-    except OSError as exc:
-        raise InvalidInputError(f"output directory {out} cannot be written: {exc.strerror or exc}") from None
-    try:
-        staged = []
+    from ..output import prepare_directory, staged_directory
+
+    out = prepare_directory(out, [])
+
+    def writer(tmp: Path) -> list[Path]:
+        paths = []
         for name, text in files.items():
             p = tmp / name
             p.write_text(text, encoding="utf-8")
             umask = os.umask(0)
             os.umask(umask)
-            os.chmod(p, 0o666 & ~umask)
-            staged.append(p)
-        final = []
-        for p in staged:
-            target = out / p.name
-            os.replace(p, target)
-            final.append(target)
-        return final
-    except OSError as exc:
-        raise InvalidInputError(f"cannot write into {out}: {exc.strerror or exc}") from None
-    finally:
-        shutil.rmtree(tmp, ignore_errors=True)
+            os.chmod(p, 0o666 & ~umask)  # mkdtemp's folder is private; the files get the usual mode
+            paths.append(p)
+        return paths
+
+    return staged_directory(Path(out), writer)
 
 
 def export(
