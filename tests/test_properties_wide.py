@@ -15,8 +15,8 @@ not on the design's own report:
 * ``T_z2w2`` passes the exact passivity test;
 * ``||T_z1w2||_inf`` equals the feed-forward step's value and its certified lower bound is within a
   relative gap of ``1e-6`` (the optimality certificate of (14));
-* Theorem 2 (i): ``T_z1w2`` and ``T_z2w2`` with and without ``Q`` coincide (relative 1e-6 on the exact norm
-  of the difference is beyond the toolkit's own 1e-7 check, which is also asserted);
+* Theorem 2 (i): ``w2 -> [z1; z2]`` with and without ``Q`` coincide (exact norm of the difference, relative
+  1e-6; the toolkit's own, tighter check is also asserted);
 * ``gamma_opt`` is tight: ``(1 + 1e-5) gamma_opt`` passes the existence test, ``(1 - 1e-5) gamma_opt`` fails;
 * every Riccati residual is below ``1e-8``.
 """
@@ -118,15 +118,15 @@ def test_every_guarantee_on_the_rebuilt_loop(seed, k, unstable, coordinates):
     assert ff.lower_bound <= hinf12 * (1 + 1e-9)
     gap = (hinf12 - ff.lower_bound) / hinf12
     assert gap <= GAP, f"certified gap {gap:.2e} > {GAP:g} (method {ff.method}, solver {ff.solver})"
-    # Theorem 2 (i): the nominal maps do not change with Q.
+    # Theorem 2 (i): the nominal map w2 -> [z1; z2] does not change with Q (relative to its norm: one of
+    # the two blocks can be ~0 when the desired model is matched exactly).
     G0 = closed_loop(problem, d.nominal_controller)
-    for rows, cols in ((slice(0, P.q3), slice(P.q1, P.q1 + P.q2)),
-                       (slice(P.q3, P.q3 + P.q2), slice(P.q1, P.q1 + P.q2))):
-        A, B = subsystem(G, rows, cols), subsystem(G0, rows, cols)
-        diff = (np.block([[A.A, np.zeros((A.A.shape[0], B.A.shape[0]))], [np.zeros((B.A.shape[0], A.A.shape[0])), B.A]]),
-                np.vstack([A.B, B.B]), np.hstack([A.C, -B.C]), A.D - B.D)
-        ref = max(hinf_norm(A)[0], 1e-300)
-        assert hinf_norm(diff)[0] <= 1e-6 * ref
+    rows, cols = slice(0, P.q3 + P.q2), slice(P.q1, P.q1 + P.q2)
+    A, B = subsystem(G, rows, cols), subsystem(G0, rows, cols)
+    na, nb = A.A.shape[0], B.A.shape[0]
+    diff = (np.block([[A.A, np.zeros((na, nb))], [np.zeros((nb, na)), B.A]]),
+            np.vstack([A.B, B.B]), np.hstack([A.C, -B.C]), A.D - B.D)
+    assert hinf_norm(diff)[0] <= 1e-6 * hinf_norm(A)[0]
     assert d.theorem2.ok
     # gamma_opt is tight.
     assert hinf_feasible(problem, d.robust.gamma_opt * (1 + 1e-5))
