@@ -175,7 +175,8 @@ def test_statespace_interoperability_round_trip():
     G = control.ss(P.A, B, C, D, inputs=["u", "d", "n", "tau"], outputs=["y", "omega", "e1", "e2", "e3"])
     Y = control.ss(ref.desired.Ad, ref.desired.Bd, P.Cd, 0)
     problem = problem_from_statespace(G, Y, disturbance=["d", "n"], interaction="tau", control="u",
-                                      performance=["e1", "e2", "e3"], measurement="y", passivity="omega")
+                                      performance=["e1", "e2", "e3"], measurement="y", passivity="omega",
+                                      gamma=ref.gamma)  # the paper's 11, as ref (the default is "optimal")
     a, b = design(problem), design(ref)
     np.testing.assert_allclose(a.nominal.F, b.nominal.F, rtol=1e-12)
     assert abs(a.feedforward.hinf_z1w2 - b.feedforward.hinf_z1w2) <= 1e-9 * b.feedforward.hinf_z1w2
