@@ -105,7 +105,7 @@ CASES = [
      r"robust.gamma_margin must be a positive number"),
     ("gamma 1e308 (option)", None, ["--gamma", "1e308"], r"--gamma = 1e\+308 is outside the accepted range \[1e-150, 1e\+150\]"),
     ("gamma 1e308 (config)", edit("gamma = 11.0", "gamma = 1e308"), [], r"robust.gamma = 1e\+308 is outside the accepted range"),
-    ("inertia 1e308", edit("inertia = 1.2          #", "inertia = 1e308 #"), [], r"inertia = 1e\+308 is outside the accepted range: \[1e-06, 1e\+06\]"),
+    ("inertia 1e308", edit("inertia = 1.2          #", "inertia = 1e308 #"), [], r"inertia = 1e\+308 is outside the accepted range: \[1e-07, 1e\+06\]"),
     ("inertia 1e-300", edit("inertia = 1.2          #", "inertia = 1e-300 #"), [], r"inertia = 1e-300 is outside the accepted range"),
     ("damping 1e308", edit("damping = 7.232", "damping = 1e308"), [], r"damping = 1e\+308 is outside the accepted range: magnitude at most 1e\+06"),
     ("noise 1e-9", edit("noise = 0.01           #", "noise = 1e-9 #"), [], r"noise = 1e-09 is outside the accepted range"),
