@@ -480,3 +480,16 @@ def test_seven_joint_arm_design_sweep_explains_every_failure(tmp_path):
     assert not ok["error"] and ok["passive"] is True and ok["gamma_opt"] < 12.9
     assert bad["error"].startswith("InfeasibleError: gamma = 12.9 is below the optimum")
     assert res.summary["regions"]["designs_checked"] == 1
+
+
+def test_simulate_adds_the_time_domain_metrics_of_simulate(tmp_path, nominal):
+    from admittance.simulation import Sampled, Scenario, simulate
+
+    d, fixed, fam = nominal
+    res = run_sweep(None, grid_cases({"payload": [0.0, 2.0], "rate": [500.0]}), out=tmp_path / "s", workers=1,
+                    design=fixed, simulate=True, figures=False)
+    sim = simulate(paper(), {"complementary": Sampled(fixed.sampled(500.0), 1 / 500.0)}, Scenario(rate=500.0))
+    row = res.rows[0]
+    for key, value in sim.metrics["complementary"].items():
+        assert row[f"sim_{key}"] == pytest.approx(value, rel=1e-12)
+    assert res.rows[1]["sim_rms_position_before"] > 10 * row["sim_rms_position_before"]  # the payload shows
