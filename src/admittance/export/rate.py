@@ -28,7 +28,9 @@ reach an exactly passive answer. Only the exact test's verdict is returned, with
 the exact ``||T_z1w2||_inf`` of the new gains.
 
 The grid program is a relaxation: if it is infeasible, no ``(F_d, F_w2)`` makes
-the loop passive at that rate with this ``(F, L, Q)``, and
+the loop passive at that rate with this ``(F, L, Q)``. Nor does any when the
+sampled loop is unstable, since its poles do not depend on the feed-forward (the
+feedback ``F``, the observer and ``Q`` are too fast for the rate). In both cases
 :class:`RateInfeasibleError` names the lowest rate at which a design exists
 (found by bisection on the rate).
 """
@@ -147,7 +149,7 @@ class _Affine:
         from ..closedloop import nominal_maps
         from ..controller import sampled_controller
         from ..sampled import sampled_admittance
-        from ..simulation import Sampled
+        from .._lti import Sampled
 
         self.design, self.rate = design, rate
         pb = design.problem
@@ -307,18 +309,20 @@ def _attempt(design: "Design", rate: float) -> tuple[NDArray[np.float64], "Sampl
     """Gains exactly passive at ``rate`` by the cutting-plane grid program; ``None`` if the relaxation is infeasible."""
     from ..controller import sampled_controller
     from ..sampled import sampled_passivity
-    from ..simulation import Sampled
+    from .._lti import Sampled
 
     aff = _Affine(design, rate)
     pb, N, R = design.problem, design.nominal, design.robust
     T = 1.0 / rate
     scale = 1.0 / np.maximum(np.abs(aff.Gci).max(axis=(1, 2, 3)), 1e-300)
-    last = None
+    sp_ = None
     for eps in TIGHTENING:
         for _ in range(MAX_CUTS):
             phi = _solve(aff, scale, eps)
             if phi is None:
-                return None if eps == 0.0 else last
+                if eps == 0.0:
+                    return None  # the relaxation is infeasible: no gains pass even on the grid
+                break  # this tightening is too much; the next level will not do better
             theta = aff.theta0 + scale * phi
             Fd, Fw2 = _gains(theta, aff.m, aff.n, aff.q2)
             sp_ = sampled_passivity(pb, Sampled(sampled_controller(pb, N.F, N.L, Fd, Fw2, R.Q, T), T), rate)
@@ -329,12 +333,16 @@ def _attempt(design: "Design", rate: float) -> tuple[NDArray[np.float64], "Sampl
             if not sp_.stable:
                 break
             aff.add(sp_.frequency)
+        if phi is None:
+            break
+    last = "" if sp_ is None else f" (last margin {sp_.margin:.3g} at {sp_.frequency:.4g} rad/s)"
     raise NumericalError(
-        f"the rate-aware feed-forward at {rate:g} Hz did not reach an exactly passive sampled loop "
-        f"(last margin {sp_.margin:.3g} at {sp_.frequency:.4g} rad/s)")
+        f"the rate-aware feed-forward at {rate:g} Hz did not reach an exactly passive sampled loop{last}; "
+        "try a higher rate")
 
 
-def lowest_workable_rate(design: "Design", start: float, *, rtol: float = 0.02, limit: float = 1e6) -> float | None:
+def lowest_workable_rate(design: "Design", start: float, *, rtol: float = 0.02,
+                         limit: float | None = None) -> float | None:
     """Lowest rate [Hz] at which some feed-forward makes the sampled loop passive (bisection in log rate).
 
     Parameters
@@ -346,14 +354,23 @@ def lowest_workable_rate(design: "Design", start: float, *, rtol: float = 0.02, 
     rtol
         Relative accuracy of the threshold.
     limit
-        Highest rate tried [Hz].
+        Highest rate tried [Hz]; :data:`admittance.sampled.MAX_RATE` by default.
 
     Returns
     -------
     float or None
         The rate, or ``None`` if no rate up to ``limit`` works.
     """
+    from ..sampled import MAX_RATE, sampled_passivity
+
+    limit = MAX_RATE if limit is None else limit
+
     def ok(r: float) -> bool:
+        sp0 = sampled_passivity(design.problem, design.sampled_controller(r), r)
+        if not sp0.stable:
+            return False  # the loop's poles do not depend on (Fd, Fw2)
+        if sp0.passive:
+            return True
         try:
             return _attempt(design, r) is not None
         except NumericalError:
@@ -409,14 +426,17 @@ def rate_aware_design(design: "Design", rate: float) -> RateDesign:
     sp0 = sampled_passivity(design.problem, design.sampled_controller(rate), rate)
     if sp0.passive:
         return RateDesign(design, rate, sp0, False, base, f"the continuous design is passive sampled at {rate:g} Hz")
-    found = _attempt(design, rate)
+    found = _attempt(design, rate) if sp0.stable else None
     if found is None:
         lowest = lowest_workable_rate(design, rate)
         where = (f"the lowest rate at which a passive design exists is {lowest:.4g} Hz" if lowest is not None
-                 else "no rate up to 1e6 Hz admits one")
+                 else "no rate up to the largest tried admits one")
+        why = (f"the sampled loop is unstable (spectral radius {sp0.spectral_radius:.4g}; (F, L, Q) are too fast "
+               "for this rate, whatever the feed-forward)" if not sp0.stable else
+               f"the sampled-passivity program is infeasible; margin of the continuous design {sp0.margin:.3g} "
+               f"at {sp0.frequency:.4g} rad/s")
         raise RateInfeasibleError(
-            f"no feed-forward (Fd, Fw2) makes the sampled closed loop passive at {rate:g} Hz "
-            f"(margin of the continuous design {sp0.margin:.3g} at {sp0.frequency:.4g} rad/s); {where}",
+            f"no feed-forward (Fd, Fw2) makes the sampled closed loop passive at {rate:g} Hz: {why}; {where}",
             rate, lowest)
     theta, sp1, note = found
     new = _with_gains(design, theta, note)
