@@ -3,7 +3,10 @@
 * ``R1 > 0``: ``R1 = D13' D13`` positive definite (Section II-B, after (10));
 * ``R3 > 0``: ``R3 = D31 D31'`` positive definite (after (6));
 * Assumption 1: ``(A, B3)`` stabilizable and ``(C3, A)`` detectable;
-* Assumption 2: ``Ad`` Hurwitz and the desired admittance ``w2 -> y_d`` passive;
+* Assumption 2: ``Ad`` Hurwitz and the desired admittance ``w2 -> y_d`` passive; by Remark 1, a
+  desired model with free axes (eigenvalues of ``Ad`` at 0, zero desired stiffness) is accepted
+  when ``w2 -> y_d`` is positive real, with a row ``Remark 1 (free drive)`` saying whether
+  ``||T_z1w2||`` can be finite (:mod:`admittance.freedrive`);
 * Assumption 3 (i): ``[A - jωI, B3; C1, D13]`` has full column rank for all real ω;
 * Assumption 3 (ii): ``[A - jωI, B1; C3, D31]`` has full row rank for all real ω.
 
@@ -151,7 +154,11 @@ def assumption_checks(problem: AdmittanceProblem) -> list[AssumptionCheck]:
     Dm = problem.desired
     ev = np.linalg.eigvals(Dm.Ad)
     worst = ev[np.argmax(ev.real)]
-    if worst.real >= -AXIS_TOL * max(1.0, float(np.abs(ev).max())):
+    from .freedrive import free_directions  # deferred: freedrive imports the problem model
+
+    if free_directions(Dm.Ad):
+        checks.extend(_remark1_checks(problem))
+    elif worst.real >= -AXIS_TOL * max(1.0, float(np.abs(ev).max())):
         checks.append(AssumptionCheck(
             "Assumption 2", False,
             f"Assumption 2 fails: Ad is not Hurwitz (eigenvalue {worst:.6g}); the desired model "
@@ -209,6 +216,62 @@ def assumption_checks(problem: AdmittanceProblem) -> list[AssumptionCheck]:
     else:
         checks.append(AssumptionCheck("Assumption 3 (ii)", False, "Assumption 3 (ii) not tested: R3 is singular", -1.0))
     return checks
+
+
+def _remark1_checks(problem: AdmittanceProblem) -> list[AssumptionCheck]:
+    """Assumption 2 by Remark 1 for a desired model with free axes (``Ad`` singular), and finiteness.
+
+    The desired admittance ``Y = Cdd (sI - Ad)^-1 Bd`` is split at the eigenvalue 0
+    (:func:`admittance.freedrive.axis_modes`): ``Y = Y_s + R / s`` with ``Y_s`` Hurwitz and the
+    residue ``R = Cdd W L Bd``. ``Y`` is positive real (the passivity condition of Remark 1) iff
+    ``Y_s`` is passive (exact frequency test) and ``R`` is symmetric positive semidefinite: on
+    the axis ``R / (j w) + (R / (j w))^H = (R - R^T) / (j w)``. A second row, ``Remark 1 (free
+    drive)``, reports whether ``||T_z1w2||`` can be finite at all
+    (:func:`admittance.freedrive.steady_state`).
+    """
+    from .analysis import passivity
+    from .freedrive import axis_modes, steady_state
+
+    P, Dm = problem.plant, problem.desired
+    try:
+        modes = axis_modes(Dm)
+    except AssumptionError as exc:
+        return [AssumptionCheck("Assumption 2", False, str(exc.args[0]), -1.0)]
+    R = Dm.Cd @ modes.W @ modes.L @ Dm.Bd
+    rs = max(float(np.abs(R).max(initial=0.0)), 1e-300)
+    ev_s = np.linalg.eigvals(modes.As) if modes.As.size else np.array([-np.inf])
+    slow = ev_s[np.argmax(ev_s.real)]
+    if np.abs(R - R.T).max(initial=0.0) > 1e-9 * rs or np.linalg.eigvalsh((R + R.T) / 2).min(initial=0.0) < -1e-9 * rs:
+        return [AssumptionCheck(
+            "Assumption 2", False,
+            f"Assumption 2 fails (Remark 1): the desired admittance has a pole at s = 0 whose residue {R.tolist()} "
+            "is not symmetric positive semidefinite, so it is not positive real", -1.0)]
+    if modes.As.size:
+        res = passivity((modes.As, modes.Ls @ Dm.Bd, Dm.Cd @ modes.Ws, np.zeros((P.q2, P.q2))))
+        if not res.passive:
+            return [AssumptionCheck(
+                "Assumption 2", False,
+                f"Assumption 2 fails (Remark 1): the desired admittance w2 -> y_d is not positive real; the smallest "
+                f"eigenvalue of Y(jw) + Y(jw)^H is {res.margin:.6g} at w = {res.frequency:.6g} rad/s", float(res.margin))]
+        pr = f"margin {res.margin:.3g} at w = {res.frequency:.4g} rad/s"
+    else:
+        pr = "no Hurwitz part"
+    pole = "no pole at s = 0 (the drift is unobservable in y_d)" if not R.any() else f"residue at s = 0 {R.round(6).tolist()} (PSD)"
+    out = [AssumptionCheck(
+        "Assumption 2", True,
+        f"Remark 1: Ad has {modes.r} eigenvalue(s) at 0 (free drive), the rest Hurwitz (slowest {slow.real:.4g}"
+        f"{f'{slow.imag:+.4g}j' if slow.imag else ''}); desired admittance positive real ({pole}; {pr})",
+        0.0)]
+    try:
+        st = steady_state(problem, modes)
+    except AssumptionError as exc:
+        out.append(AssumptionCheck("Remark 1 (free drive)", False, str(exc.args[0]), -1.0))
+    else:
+        out.append(AssumptionCheck(
+            "Remark 1 (free drive)", True,
+            f"||T_z1w2|| can be finite: a steady posture of the plant holds every drift direction of x_d "
+            f"(residual {st.residual:.1e}); the drift is unobservable in z2", float(1.0 - st.residual)))
+    return out
 
 
 def check_assumptions(problem: AdmittanceProblem) -> list[AssumptionCheck]:

@@ -46,12 +46,20 @@ def nominal_maps(problem: AdmittanceProblem, F: ArrayLike, Fd: ArrayLike, Fw2: A
     -------
     (T_z1w2, T_z2w2) : tuple of SS
         On the state ``[x; x_d]``, with ``z1 = (C1 + D13 F) x + (D13 F_d - C1d) x_d + D13 F_w2 w2``.
+        For a free-drive desired model (``Ad`` with eigenvalues at 0, Remark 1) the same maps on
+        ``[x - X eta; xi]``, the drift ``eta`` of the desired model removed after checking that it
+        is unobservable (:func:`admittance.freedrive.finite_nominal_maps`), so both are Hurwitz.
     """
+    from .freedrive import axis_modes, finite_nominal_maps, free_directions, steady_state
+
     P, Dm = problem.plant, problem.desired
     n, m, q2, nd = P.n, P.m, P.q2, problem.nd
     F = as_matrix("F", F, (m, n))
     Fd = as_matrix("Fd", Fd, (m, nd))
     Fw2 = as_matrix("Fw2", Fw2, (m, q2))
+    if free_directions(Dm.Ad):
+        modes = axis_modes(Dm)
+        return finite_nominal_maps(problem, F, Fd, Fw2, modes, steady_state(problem, modes))
     Acl = np.block([[P.A + P.B3 @ F, P.B3 @ Fd], [np.zeros((nd, n)), Dm.Ad]])
     Bcl = np.vstack([P.B2 + P.B3 @ Fw2, Dm.Bd])
     C_z1 = np.hstack([P.C1 + P.D13 @ F, -problem.C1d + P.D13 @ Fd])

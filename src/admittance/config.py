@@ -75,7 +75,7 @@ _SCENARIO_KEYS = {
 _JOINT_KEYS = {
     "plant": {"model", "inertia", "damping", "stiffness", "noise"},
     "desired": {"inertia", "damping", "stiffness"},
-    "weights": {"position", "velocity", "effort"},
+    "weights": {"position", "velocity", "effort", "effort_reference"},
     "robust": {"gamma", "gamma_margin"},
     "scenario": _SCENARIO_KEYS,
 }
@@ -217,6 +217,7 @@ def parse_config(text: str, source: str = "<string>") -> DesignConfig:
     try:
         if model == "joint":
             vals = {}
+            effort_reference = _effort_reference(data)
             for section, key in [("plant", "inertia"), ("plant", "damping"), ("plant", "stiffness"), ("plant", "noise"),
                                  ("desired", "inertia"), ("desired", "damping"), ("desired", "stiffness"),
                                  ("weights", "position"), ("weights", "velocity"), ("weights", "effort")]:
@@ -232,6 +233,7 @@ def parse_config(text: str, source: str = "<string>") -> DesignConfig:
                 desired_damping=vals["desired.damping"], desired_stiffness=vals["desired.stiffness"],
                 position_weight=vals["weights.position"], velocity_weight=vals["weights.velocity"],
                 effort_weight=vals["weights.effort"], gamma=gamma, description=f"joint model from {source}",
+                effort_reference=effort_reference,
             )
         elif model == "joints":
             mech = {}
@@ -256,6 +258,7 @@ def parse_config(text: str, source: str = "<string>") -> DesignConfig:
                 desired_stiffness=mech["desired.stiffness"], noise=per_joint("plant.noise"),
                 position_weight=per_joint("weights.position"), velocity_weight=per_joint("weights.velocity"),
                 effort_weight=per_joint("weights.effort"), gamma=gamma, description=f"{k}-joint model from {source}",
+                effort_reference=_effort_reference(data),
             )
         else:
             mats = {k: _matrix(f"plant.{k}", get("plant", k)) for k in ("A", "B1", "B2", "B3", "C1", "D13", "C3", "D31", "Cd")}
@@ -271,6 +274,15 @@ def parse_config(text: str, source: str = "<string>") -> DesignConfig:
         raise ConfigError(f"{source}: {exc}") from None
     scenario = _scenario(data.get("scenario", {}))
     return DesignConfig(problem=problem, gamma_margin=margin, source=source, scenario=scenario)
+
+
+def _effort_reference(data: dict[str, Any]) -> str:
+    """``weights.effort_reference``: ``"auto"`` (default), ``"absolute"`` (the paper's (9)) or ``"holding"``."""
+    raw = data.get("weights", {}).get("effort_reference", "auto")
+    if raw not in ("auto", "absolute", "holding"):
+        raise ConfigError(f'weights.effort_reference must be "auto", "absolute" or "holding"; found {raw!r}',
+                          "weights.effort_reference")
+    return raw
 
 
 def _scenario(body: dict[str, Any]) -> Scenario:

@@ -1409,6 +1409,14 @@ def feedforward_design(
     >>> round(d.hinf_z1w2, 6), d.passive, d.gap < 1e-5
     (3.9998, True, True)
     """
+    from .freedrive import free_directions
+
+    if isinstance(problem, AdmittanceProblem) and free_directions(problem.desired.Ad):
+        # Remark 1, free drive: (14) on the problem with the desired model's drift removed.
+        from .freedrive import free_drive_feedforward
+
+        F = as_matrix("F", F, (problem.plant.m, problem.plant.n))
+        return free_drive_feedforward(problem, F, method=method, tol=tol, max_iter=max_iter, split=split)
     F = _validate(problem, F, method)
     if split:
         from .decomposition import split_feedforward

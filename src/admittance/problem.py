@@ -417,6 +417,7 @@ def joints_problem(
     effort_weight: ArrayLike = 1.0,
     gamma: float | str = 11.0,
     description: str = "",
+    effort_reference: str = "auto",
 ) -> AdmittanceProblem:
     """Problem for a ``k``-joint robot ``M q'' + B q' + K q = u + d + tau``.
 
@@ -440,6 +441,13 @@ def joints_problem(
         H-infinity bound of the robustification, or ``"optimal"``.
     description
         Free text for reports.
+    effort_reference
+        What the effort row of ``z1`` penalises: ``"absolute"``, ``Wu u`` (the paper's (9));
+        ``"holding"``, ``Wu (u - K q_d)``, the effort beyond the static effort that holds the
+        desired pose (a ``C1d`` term of (9'): ``z1 = C1 x - C1d x_d + D13 u`` with
+        ``C1d = C1 + [0; 0; Wu K, 0]``), which keeps ``||T_z1w2||`` finite for a free-drive
+        desired model (:mod:`admittance.freedrive`); ``"auto"`` (default): ``"holding"`` when the
+        desired model has a free axis (``Ad`` singular: a zero desired stiffness), else ``"absolute"``.
 
     Returns
     -------
@@ -476,6 +484,13 @@ def joints_problem(
 
     A, Bf = _second_order(M, Bm, Km)
     Ad, Bd = _second_order(Md, Bmd, Kmd)
+    if effort_reference not in ("auto", "absolute", "holding"):
+        raise InvalidInputError(
+            f'effort_reference must be "auto", "absolute" or "holding"; found {effort_reference!r}')
+    if effort_reference == "auto":
+        from .freedrive import free_directions
+
+        effort_reference = "holding" if free_directions(Ad) else "absolute"
     Z = np.zeros((k, k))
     I = np.eye(k)
     plant = GeneralizedPlant(
@@ -490,14 +505,17 @@ def joints_problem(
         Cd=np.hstack([Z, I]),
     )
     desired = DesiredAdmittance(Ad=Ad, Bd=Bd, Cd=np.hstack([Z, I]))
+    C1d = None  # the paper's (9): C1d = C1
+    if effort_reference == "holding":
+        C1d = plant.C1 + np.block([[Z, Z], [Z, Z], [np.diag(wu) @ Km, Z]])
     mechanics = {
         "model": "joints",
         "inertia": M, "damping": Bm, "stiffness": Km,
         "desired_inertia": Md, "desired_damping": Bmd, "desired_stiffness": Kmd,
-        "noise": noise_v,
+        "noise": noise_v, "effort_reference": effort_reference,
     }
     return AdmittanceProblem(plant=plant, desired=desired, gamma=gamma, description=description,
-                             metadata={"mechanics": mechanics})
+                             metadata={"mechanics": mechanics}, C1d=C1d)
 
 
 def joint_problem(
@@ -513,12 +531,15 @@ def joint_problem(
     effort_weight: float = 1.0,
     gamma: float | str = 11.0,
     description: str = "",
+    effort_reference: str = "auto",
 ) -> AdmittanceProblem:
     """Problem for one robot joint ``m θ'' + b θ' + k θ = u + d + τ``, ``y = θ + noise·n`` (2), (3).
 
     Physical parameters must be finite; ``inertia``, ``desired_inertia``,
     ``noise`` and the weights must be positive. Stiffness may be negative (an
     unstable, inverted load) for the plant; Assumption 2 checks the desired model.
+    ``desired_stiffness = 0`` is a free-drive (mass-damper) model; ``effort_reference`` as in
+    :func:`joints_problem`.
 
     Examples
     --------
@@ -542,6 +563,7 @@ def joint_problem(
         effort_weight=_positive("effort weight", effort_weight),
         gamma=gamma,
         description=description,
+        effort_reference=effort_reference,
     )
 
 

@@ -14,7 +14,10 @@ transfer matrices, built by parallel connection with a minus sign
 (``[[A1, 0], [0, A2]]``, ``[B1; B2]``, ``[C1, -C2]``, ``D1 - D2``): both sides are
 stable realizations, so the difference is stable and
 :func:`~admittance.analysis.hinf_norm` applies (the desired-model states need
-``Ad`` Hurwitz, Assumption 2). Realizations are never compared entry by entry.
+``Ad`` Hurwitz, Assumption 2; for a free-drive desired model, Remark 1, both loops and
+(15) are first stripped of the desired model's drift and of the controller's exactly
+uncontrollable copy of it by :func:`admittance.freedrive.finite_loop`, which checks that
+the couplings it removes vanish). Realizations are never compared entry by entry.
 For (i) the parallel connection is put in coordinates where (15) is subtracted
 from its copy inside the loop (:func:`embedded_difference`, a similarity, so the
 transfer matrix is the same): the Hamiltonian pencil then sees small entries
@@ -437,6 +440,19 @@ def check_theorem2(
     V = np.zeros((G_q.A.shape[0], n + nd))
     V[:n, :n] = V[n + nd:2 * n + nd, :n] = np.eye(n)
     V[n:n + nd, n:] = V[2 * n + nd:2 * (n + nd), n:] = np.eye(nd)
+    from .freedrive import axis_modes, finite_loop, free_directions, steady_state
+
+    if free_directions(problem.desired.Ad):
+        # Free drive (Remark 1): both loops with the desired model's drift removed by its structure
+        # (admittance.freedrive.finite_loop), on [x - X eta; xi; x_hat - X eta; x_q]; (15) is on [x - X eta; xi].
+        modes = axis_modes(problem.desired)
+        steady = steady_state(problem, modes)
+        ns = nd - modes.r
+        G_q = finite_loop(problem, G_q, robust.Q.A.shape[0], modes, steady).system
+        G_0 = finite_loop(problem, G_0, 0, modes, steady).system
+        V = np.zeros((G_q.A.shape[0], n + ns))
+        V[:n, :n] = V[n + ns:2 * n + ns, :n] = np.eye(n)
+        V[n:n + ns, n:] = np.eye(ns)
     V0 = V[: G_0.A.shape[0]]
     pairs = {}
     def tolerance(ref: float, *maps: SS) -> float:

@@ -1,0 +1,536 @@
+"""Free-drive desired admittances (Remark 1): desired models with integrators.
+
+A desired model without stiffness on some axes (``k_d = 0``: a mass-damper, "free drive" or hand
+guiding) has ``A_d`` with eigenvalues at ``0``; Assumption 2 (``A_d`` Hurwitz) fails and Remark 1
+of the paper allows it with the positive-real condition instead of the frequency test. This
+module makes the method well posed for that case and keeps every guarantee checkable with the
+exact (Hurwitz-only) H-infinity and passivity routines.
+
+**The free directions.** ``A_d`` is split as ``R^{n_d} = range(A_d) (+) ker(A_d)``:
+``x_d = W_s xi + W eta`` with ``W`` (``n_d x r``) a basis of ``ker A_d`` and ``W_s`` of
+``range A_d``, ``[xi; eta] = [L_s; L] x_d``. Only a *semisimple* eigenvalue ``0`` is accepted
+(the two subspaces then are complementary): ``eta' = L B_d w2`` (the drift of the desired pose:
+for a mass-damper ``eta = theta_d + (m_d / b_d) theta_d'``, where the model comes to rest) and
+``xi' = A_s xi + L_s B_d w2`` with ``A_s = L_s A_d W_s`` Hurwitz. Other eigenvalues on the axis
+(an undamped desired oscillator, a repeated integrator: no damping and no stiffness) are refused
+with the reason.
+
+**When ``||T_z1w2||`` is finite.** In (15) the drift ``eta`` is controllable from ``w2``, so
+``T_z1w2`` is finite only if the mode ``0`` it adds is unobservable from ``z1``. With
+``A_f = A + B3 F`` Hurwitz the invariant subspace of that mode is ``{x = X eta, x_d = W eta}``
+with ``A_f X + B3 F_d W = 0``, and ``z1`` vanishes on it iff ``C_f X + D13 F_d W = C1d W``.
+Writing ``U = F X + F_d W`` this is the **steady-state condition**
+
+.. math::
+
+    A X + B_3 U = 0, \\qquad C_1 X + D_{13} U = C_{1d} W,
+
+a linear system in ``(X, U)`` that does not involve the gains: a steady posture ``X`` of the
+plant, held by the effort ``U``, must reproduce the tracking output of every drift direction.
+By Assumption 3 (i) at ``omega = 0`` (and ``R1 > 0``) it has at most one solution; if it has
+none, ``||T_z1w2||_inf`` is infinite for every ``(F_d, F_w2)`` (:func:`steady_state` raises and
+says why). If it has one, every finite-norm design has ``F_d W = U - F X`` (forced: ``H1(0)`` is
+injective), and the rest of ``F_d`` is free.
+
+**Why the paper's (9) is never finite here.** With ``z1 = [W_p (q - q_d); W_v (q' - q_d'); W_u u]``
+the condition asks for a posture ``q = q_d`` (position row) held with zero effort (effort row:
+``W_u U = 0``) against the plant's stiffness ``K``: ``K q_d = 0``, false for any plant with a
+spring or a gravity stiffness. Physically: the desired pose drifts and holding it takes an
+effort ``u = K q_d`` that grows without bound.
+
+**The formulation chosen: effort relative to the holding effort.** The effort row penalises
+``W_u (u - K q_d)``, the effort beyond the static effort that holds the desired pose (a ``C1d``
+term of (9'), ``C1d = C1 + [0; 0; W_u K, 0]``; see
+:func:`admittance.problem.joints_problem`, ``effort_reference``). The steady-state condition then
+holds with ``X = [v_q; 0]``, ``U = K v_q`` for every free direction ``v_q`` (the plant at rest in
+the drifted pose, held by its own spring torque), so the norm is finite for every plant. The
+same term is harmless where the desired model has springs (mixed case: it only redefines the
+effort penalised).
+
+**The reduced problem.** With ``x~ = x - X eta`` the closed loop (15) is
+
+.. math::
+
+    \\dot{\\tilde x} = A_f \\tilde x + B_3 F_{d,s} \\xi + (B_2 - X L B_d + B_3 F_{w_2}) w_2,\\quad
+    \\dot\\xi = A_s \\xi + L_s B_d w_2,\\quad
+    z_1 = C_f \\tilde x + (D_{13} F_{d,s} - C_{1d} W_s) \\xi + D_{13} F_{w_2} w_2,\\quad
+    z_2 = C_d \\tilde x + C_d X \\eta
+
+(``F_{d,s} = F_d W_s``): exactly the maps (15) of the problem with ``B2 - X L B_d`` as the
+interaction input and the desired model ``(A_s, L_s B_d, C_dd W_s)``, ``C1d W_s`` (Hurwitz), plus
+``C_d X eta`` in ``z2``. For a velocity output ``C_d X = 0`` (the plant is at rest in a steady
+posture), so ``eta`` is unobservable from ``z2`` too and the admittance has no pole at ``0``;
+otherwise the problem is refused. (14) is solved on this reduced problem by the existing
+machinery (its optimum is that of the full problem, since the constraint on ``F_d W`` is
+forced) and the gains are mapped back, ``F_d = F_{d,s} L_s + (U - F X) L``.
+
+**Which modes lie on the axis, and why that is allowed.** The loop built from the controller
+(11) has ``2 r`` eigenvalues at ``0``: ``r`` of the desired model (``eta``), controllable from
+``w2`` and unobservable from ``[z1; z2]`` (to rounding, by the choice of ``F_d W``), and ``r``
+of the controller's copy of it relative to the desired model (``delta = x_d,K - x_d``), which
+no input reaches (exactly). Both are driven by ``w2`` only, so neither is reachable from
+``w1``. Every other mode (plant, observer, ``Q``, the stable part of the desired model) must be
+in the open left half-plane. :func:`finite_loop` removes exactly these two groups, by their
+known structure (no rank decision on the loop), after checking that the couplings they drop are
+zero (``delta``: exactly; ``eta``: to rounding, :data:`LEAK_TOL`), and returns a Hurwitz
+realization of the same transfer matrix.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from ._lti import SS
+from .exceptions import AssumptionError, VerificationError
+from .problem import AdmittanceProblem, DesiredAdmittance, GeneralizedPlant
+
+if TYPE_CHECKING:
+    from .feedforward import FeedforwardDesign
+
+__all__ = [
+    "AXIS_TOL",
+    "LEAK_TOL",
+    "AxisModes",
+    "SteadyState",
+    "axis_modes",
+    "free_directions",
+    "steady_state",
+    "reduced_problem",
+    "expand_gains",
+    "finite_nominal_maps",
+    "finite_loop",
+    "FiniteLoop",
+    "free_drive_feedforward",
+]
+
+Matrix = NDArray[np.float64]
+
+#: An eigenvalue of ``Ad`` within this distance of 0, relative to ``||Ad||``, is a free axis. It
+#: decides on the data (``k_d = 0`` gives an eigenvalue exactly 0), never on a computed loop.
+AXIS_TOL = 1e-9
+#: Largest relative residual of the steady-state equations, and of the couplings of the removed
+#: drift modes, that counts as rounding: a formulation that cannot be finite has residuals of
+#: order one (the holding effort ``W_u K`` itself), the rounding of a correct one is ~1e-15.
+LEAK_TOL = 1e-8
+
+
+@dataclass(frozen=True)
+class AxisModes:
+    """The split ``x_d = W_s xi + W eta`` of the desired model into its stable part and its drift.
+
+    Attributes
+    ----------
+    W : (n_d, r) array
+        Basis of ``ker Ad`` (the free directions).
+    Ws : (n_d, n_d - r) array
+        Orthonormal basis of ``range Ad`` (invariant, with the nonzero eigenvalues).
+    L : (r, n_d) array
+        ``eta = L x_d``.
+    Ls : (n_d - r, n_d) array
+        ``xi = Ls x_d``.
+    As : (n_d - r, n_d - r) array
+        ``Ls Ad Ws``, Hurwitz.
+    """
+
+    W: Matrix
+    Ws: Matrix
+    L: Matrix
+    Ls: Matrix
+    As: Matrix
+
+    @property
+    def r(self) -> int:
+        """Number of free directions (eigenvalues of ``Ad`` at 0)."""
+        return self.W.shape[1]
+
+
+def _axis_scale(Ad: Matrix) -> float:
+    return max(float(np.linalg.norm(Ad, 2)), np.finfo(float).tiny)
+
+
+def free_directions(Ad: ArrayLike) -> int:
+    """Number of eigenvalues of ``Ad`` at 0 (within :data:`AXIS_TOL` relative), without judging the rest.
+
+    Parameters
+    ----------
+    Ad
+        State matrix of the desired model.
+
+    Examples
+    --------
+    >>> free_directions([[0.0, 1.0], [0.0, -6.0]]), free_directions([[0.0, 1.0], [-8.0, -6.0]])
+    (1, 0)
+    """
+    A = np.atleast_2d(np.asarray(Ad, dtype=float))
+    ev = np.linalg.eigvals(A)
+    return int(np.sum(np.abs(ev) <= AXIS_TOL * _axis_scale(A)))
+
+
+def axis_modes(desired: DesiredAdmittance) -> AxisModes:
+    """Split the desired model into its Hurwitz part and its free (integrating) directions.
+
+    Parameters
+    ----------
+    desired
+        The desired admittance (7').
+
+    Returns
+    -------
+    AxisModes
+        With ``r = 0`` (``W`` empty, ``Ws = I``) when ``Ad`` is Hurwitz.
+
+    Raises
+    ------
+    AssumptionError
+        ``Ad`` has an eigenvalue in the open right half-plane or on the imaginary axis other
+        than a semisimple 0 (Assumption 2 / Remark 1), naming it and what to change.
+
+    Examples
+    --------
+    >>> from admittance.problem import DesiredAdmittance
+    >>> m = axis_modes(DesiredAdmittance(Ad=[[0.0, 1.0], [0.0, -6.0]], Bd=[[0.0], [4.0]], Cd=[[0.0, 1.0]]))
+    >>> m.r, (m.W.ravel().round(6) + 0.0).tolist(), m.As.round(6).tolist()
+    (1, [1.0, 0.0], [[-6.0]])
+    """
+    Ad = desired.Ad
+    nd = Ad.shape[0]
+    scale = _axis_scale(Ad)
+    ev = np.linalg.eigvals(Ad)
+    zero = np.abs(ev) <= AXIS_TOL * scale
+    bad = ev[(ev.real >= -AXIS_TOL * scale) & ~zero]
+    if bad.size:
+        lam = bad[np.argmax(bad.real)]
+        what = ("on the imaginary axis (an undamped desired oscillation); give that mode damping"
+                if abs(lam.real) <= AXIS_TOL * scale else
+                "in the right half-plane (an unstable desired model); the desired model needs positive "
+                "inertia and damping and nonnegative stiffness")
+        raise AssumptionError(f"Assumption 2 fails: Ad has the eigenvalue {lam:.6g}, {what}", "Assumption 2")
+    r = int(zero.sum())
+    if r == 0:
+        I = np.eye(nd)
+        return AxisModes(np.zeros((nd, 0)), I, np.zeros((0, nd)), I, Ad)
+    U, s, Vt = np.linalg.svd(Ad)
+    k = nd - r
+    if k > 0 and s[k - 1] <= AXIS_TOL * scale or s[k:].max(initial=0.0) > AXIS_TOL * scale:
+        raise AssumptionError(
+            f"Remark 1: Ad has a repeated eigenvalue 0 that is not semisimple (a free axis with neither "
+            f"stiffness nor damping: its velocity drifts too); give every free axis damping", "Assumption 2")
+    W, Ws = Vt[k:].T, U[:, :k]
+    W = W * np.sign(W[np.argmax(np.abs(W), axis=0), np.arange(r)])  # sign convention: largest entry positive
+    T = np.hstack([Ws, W])
+    if np.linalg.cond(T) > 1.0 / np.sqrt(AXIS_TOL):
+        raise AssumptionError(
+            "Remark 1: the eigenvalue 0 of Ad is defective (ker Ad and range Ad intersect): a free axis "
+            "with neither stiffness nor damping; give every free axis damping", "Assumption 2")
+    Ti = np.linalg.inv(T)
+    Ls, L = Ti[:k], Ti[k:]
+    As = Ls @ Ad @ Ws
+    return AxisModes(W, Ws, L, Ls, As)
+
+
+@dataclass(frozen=True)
+class SteadyState:
+    """The steady posture ``X`` and holding effort ``U`` of every free direction.
+
+    Attributes
+    ----------
+    X : (n, r) array
+        ``A X + B3 U = 0``.
+    U : (m, r) array
+        The effort that holds ``X``.
+    residual : float
+        Relative residual of ``C1 X + D13 U = C1d W`` (rounding when finite).
+    z2_leak : float
+        ``||Cd X|| / (||Cd|| ||X||)``: zero when the admittance output sees no drift.
+    """
+
+    X: Matrix
+    U: Matrix
+    residual: float
+    z2_leak: float
+
+
+def steady_state(problem: AdmittanceProblem, modes: AxisModes) -> SteadyState:
+    """Solve the steady-state condition ``A X + B3 U = 0``, ``C1 X + D13 U = C1d W`` (module docstring).
+
+    Parameters
+    ----------
+    problem
+        The design problem.
+    modes
+        Its free directions, :func:`axis_modes`.
+
+    Returns
+    -------
+    SteadyState
+
+    Raises
+    ------
+    AssumptionError
+        No solution: ``||T_z1w2||_inf`` is infinite for every feed-forward; the message names
+        the row of ``z1`` that cannot be held and what to change. Or the drift reaches ``z2``
+        (``Cd X != 0``): the closed-loop admittance would have a pole at 0.
+    """
+    P = problem.plant
+    n, m, r = P.n, P.m, modes.r
+    M = np.block([[P.A, P.B3], [P.C1, P.D13]])
+    rhs = np.vstack([np.zeros((n, r)), problem.C1d @ modes.W])
+    sol = np.linalg.lstsq(M, rhs, rcond=None)[0]
+    X, U = sol[:n], sol[n:]
+    res = M @ sol - rhs
+    scale = np.linalg.norm(M, 2) * np.linalg.norm(sol, 2) + np.linalg.norm(rhs, 2)
+    rel = float(np.linalg.norm(res, 2) / max(scale, np.finfo(float).tiny))
+    if rel > LEAK_TOL:
+        row = int(np.argmax(np.abs(res[n:]).max(axis=1)))
+        raise AssumptionError(
+            f"Remark 1 (free drive): ||T_z1w2||_inf is infinite for every feed-forward (F_d, F_w2). Ad has "
+            f"{r} eigenvalue(s) at 0 (zero desired stiffness), along which x_d drifts without bound under a "
+            "constant force, and no steady state of the plant (A x + B3 u = 0) gives z1 = C1 x + D13 u = "
+            f"C1d x_d along that drift (relative residual {rel:.2g}, worst in row {row + 1} of {P.q3} of z1), so z1 grows "
+            "without bound. With the paper's (9) the effort row D13 u must hold the drifting pose against the "
+            "plant's stiffness (u = K q_d, unbounded): penalise the effort relative to that holding effort "
+            '(weights.effort_reference = "holding": W_u (u - K q_d)), or give C1d the terms that make the '
+            "drift steady", "Remark 1")
+    leak = float(np.linalg.norm(P.Cd @ X, 2) / max(np.linalg.norm(P.Cd, 2) * np.linalg.norm(X, 2),
+                                                   np.finfo(float).tiny))
+    if leak > LEAK_TOL:
+        raise AssumptionError(
+            "Remark 1 (free drive): the drift of the desired model reaches the admittance output (Cd X != 0 "
+            f"for the steady posture X, relative {leak:.2g}): T_z2w2 would have a pole at s = 0. The passivity "
+            "output must vanish at rest (a velocity)", "Remark 1")
+    return SteadyState(X, U, rel, leak)
+
+
+def reduced_problem(problem: AdmittanceProblem, modes: AxisModes, steady: SteadyState) -> AdmittanceProblem:
+    """The problem whose maps (15) are those of ``problem`` with the drift removed (module docstring).
+
+    Parameters
+    ----------
+    problem
+        The design problem (with free directions).
+    modes, steady
+        From :func:`axis_modes` and :func:`steady_state`.
+
+    Returns
+    -------
+    AdmittanceProblem
+        Interaction input ``B2 - X L Bd``, desired model ``(As, Ls Bd, Cdd Ws)`` and ``C1d Ws``.
+    """
+    P, Dm = problem.plant, problem.desired
+    plant = GeneralizedPlant(A=P.A, B1=P.B1, B2=P.B2 - steady.X @ (modes.L @ Dm.Bd), B3=P.B3, C1=P.C1,
+                             D13=P.D13, C3=P.C3, D31=P.D31, Cd=P.Cd)
+    desired = DesiredAdmittance(Ad=modes.As, Bd=modes.Ls @ Dm.Bd, Cd=Dm.Cd @ modes.Ws)
+    return AdmittanceProblem(plant=plant, desired=desired, gamma=problem.gamma,
+                             description=f"{problem.description} (drift removed)".strip(),
+                             C1d=problem.C1d @ modes.Ws)
+
+
+def expand_gains(modes: AxisModes, steady: SteadyState, F: Matrix, Fd_s: Matrix) -> Matrix:
+    """``F_d = F_{d,s} Ls + (U - F X) L``: the reduced problem's gain on ``x_d``, with the forced drift part.
+
+    Parameters
+    ----------
+    modes, steady
+        From :func:`axis_modes` and :func:`steady_state`.
+    F : (m, n) array
+        State feedback.
+    Fd_s : (m, n_d - r) array
+        Gain on ``xi`` (the reduced problem's ``F_d``).
+    """
+    return Fd_s @ modes.Ls + (steady.U - F @ steady.X) @ modes.L
+
+
+def _rel(res: Matrix, *terms: float) -> float:
+    return float(np.linalg.norm(res, 2) / max(sum(terms), np.finfo(float).tiny))
+
+
+def finite_nominal_maps(problem: AdmittanceProblem, F: Matrix, Fd: Matrix, Fw2: Matrix,
+                        modes: AxisModes, steady: SteadyState) -> tuple[SS, SS]:
+    """``(T_z1w2, T_z2w2)`` of (15) on ``[x - X eta; xi]``: the drift ``eta`` removed after checking it is unobservable.
+
+    Parameters
+    ----------
+    problem
+        The design problem.
+    F, Fd, Fw2
+        Gains of (11) (``Fd`` on the full ``x_d``).
+    modes, steady
+        From :func:`axis_modes` and :func:`steady_state`.
+
+    Raises
+    ------
+    VerificationError
+        The drift is observable in ``z1`` for these gains (``F_d W != U - F X``: the norm is
+        infinite), with the relative coupling found.
+    """
+    P, Dm = problem.plant, problem.desired
+    X, W, Ws = steady.X, modes.W, modes.Ws
+    Af, Cf = P.A + P.B3 @ F, P.C1 + P.D13 @ F
+    FdW = Fd @ W
+    nrm = lambda M: float(np.linalg.norm(M, 2))  # noqa: E731
+    leaks = (
+        _rel(Af @ X + P.B3 @ FdW, nrm(Af) * nrm(X), nrm(P.B3) * nrm(FdW)),
+        _rel(Cf @ X + P.D13 @ FdW - problem.C1d @ W, nrm(Cf) * nrm(X), nrm(P.D13) * nrm(FdW), nrm(problem.C1d @ W)),
+    )
+    if max(leaks) > LEAK_TOL:
+        raise VerificationError(
+            "||T_z1w2||_inf is infinite for these gains: the drift of the free-drive desired model is observable "
+            f"in z1 (relative coupling {max(leaks):.2g}); the gain on the drift must be F_d W = U - F X "
+            "(admittance.freedrive)")
+    Fds = Fd @ Ws
+    ns = Ws.shape[1]
+    Acl = np.block([[Af, P.B3 @ Fds], [np.zeros((ns, P.n)), modes.As]])
+    Bcl = np.vstack([P.B2 - X @ (modes.L @ Dm.Bd) + P.B3 @ Fw2, modes.Ls @ Dm.Bd])
+    C_z1 = np.hstack([Cf, P.D13 @ Fds - problem.C1d @ Ws])
+    C_z2 = np.hstack([P.Cd, np.zeros((P.q2, ns))])
+    return SS(Acl, Bcl, C_z1, P.D13 @ Fw2), SS(Acl, Bcl, C_z2, np.zeros((P.q2, P.q2)))
+
+
+@dataclass(frozen=True)
+class FiniteLoop:
+    """A closed loop with the desired model's drift removed.
+
+    Attributes
+    ----------
+    system : SS
+        The loop on ``[x - X eta; xi; x_hat - X eta; x_q]`` (Hurwitz if the design is right).
+    delta_coupling : float
+        Largest entry coupling into the removed ``delta = x_dK - x_d`` (zero: exactly uncontrollable).
+    eta_leak : float
+        Largest relative coupling out of the removed drift ``eta`` (rounding).
+    """
+
+    system: SS
+    delta_coupling: float
+    eta_leak: float
+
+
+def finite_loop(problem: AdmittanceProblem, G: SS, nq: int, modes: AxisModes, steady: SteadyState) -> FiniteLoop:
+    """The loop of :func:`~admittance.closedloop.closed_loop` with (11) as controller, the axis modes removed.
+
+    Coordinates (module docstring): ``x~ = x - X eta``, ``xi = Ls x_d``, ``x_hat~ = x_hat - X eta``,
+    ``x_q``, and the two removed groups ``delta = x_dK - x_d`` (no input reaches it: its rows of
+    ``A`` outside its own block and of ``B`` must be exactly zero) and ``eta = L x_d`` (its
+    columns of ``A`` outside its own block and of ``C`` must be zero to :data:`LEAK_TOL`).
+    The change of coordinates is applied by block operations, so exact zeros stay exact.
+
+    Parameters
+    ----------
+    problem
+        The design problem.
+    G
+        ``closed_loop(problem, K)`` with ``K`` from :func:`~admittance.controller.assemble_controller`
+        (states ``[x; x_d; x_hat; x_dK; x_q]``).
+    nq
+        Number of states of ``Q``.
+    modes, steady
+        From :func:`axis_modes` and :func:`steady_state`.
+
+    Raises
+    ------
+    VerificationError
+        If a removed group is coupled to the rest beyond its tolerance (the removal would change
+        the transfer matrix: the norm is infinite).
+    """
+    P = problem.plant
+    n, nd = P.n, problem.nd
+    X, W, Ws, L, Ls = steady.X, modes.W, modes.Ws, modes.L, modes.Ls
+    A, B, C, D = (np.asarray(M, dtype=float) for M in G)
+    ix = np.arange(0, n)
+    idd = np.arange(n, n + nd)
+    ih = np.arange(n + nd, 2 * n + nd)
+    ik = np.arange(2 * n + nd, 2 * (n + nd))
+    iq = np.arange(2 * (n + nd), 2 * (n + nd) + nq)
+    if A.shape[0] != 2 * (n + nd) + nq:
+        raise VerificationError(f"finite_loop expects the states [x; x_d; x_hat; x_dK; x_q]; found {A.shape[0]} states")
+
+    def cols(M: Matrix) -> dict[str, Matrix]:
+        # M @ Ti: old = Ti new, x = x~ + X eta, x_d = Ws xi + W eta, x_hat = x_hat~ + X eta, x_dK = x_d + delta.
+        return {
+            "x": M[:, ix], "xi": M[:, idd] @ Ws + M[:, ik] @ Ws, "h": M[:, ih], "q": M[:, iq],
+            "delta": M[:, ik], "eta": (M[:, ix] @ X + M[:, ih] @ X) + (M[:, idd] @ W + M[:, ik] @ W),
+        }
+
+    def rows(M: Matrix) -> dict[str, Matrix]:
+        # T @ M: x~ = x - X L x_d, xi = Ls x_d, x_hat~ = x_hat - X L x_d, delta = x_dK - x_d, eta = L x_d.
+        XL = X @ L
+        return {
+            "x": M[ix] - XL @ M[idd], "xi": Ls @ M[idd], "h": M[ih] - XL @ M[idd], "q": M[iq],
+            "delta": M[ik] - M[idd], "eta": L @ M[idd],
+        }
+
+    keep = ("x", "xi", "h", "q")
+    R = rows(A)
+    Ac = {k: cols(v) for k, v in R.items()}
+    Br, Cc = rows(B), cols(C)
+    delta_in = max([float(np.abs(Ac["delta"][k]).max(initial=0.0)) for k in keep + ("eta",)]
+                   + [float(np.abs(Br["delta"]).max(initial=0.0))])
+    if delta_in != 0.0:
+        raise VerificationError(
+            f"the controller's copy of the desired model is not an exact copy (coupling {delta_in:.3g} into "
+            "x_dK - x_d): the loop is not the one of (11)")
+    scale_A = float(np.abs(A).max(initial=0.0)) * max(1.0, float(np.abs(X).max(initial=0.0)))
+    scale_C = float(np.abs(C).max(initial=0.0)) * max(1.0, float(np.abs(X).max(initial=0.0)))
+    leak_A = max(float(np.abs(Ac[k]["eta"]).max(initial=0.0)) for k in keep) / max(scale_A, np.finfo(float).tiny)
+    leak_C = float(np.abs(Cc["eta"]).max(initial=0.0)) / max(scale_C, np.finfo(float).tiny)
+    leak = max(leak_A, leak_C)
+    if leak > LEAK_TOL:
+        raise VerificationError(
+            f"the drift of the free-drive desired model is observable in the loop (relative coupling {leak:.2g}): "
+            "T_z1w2 is infinite; the feed-forward gain on the drift must be F_d W = U - F X (admittance.freedrive)")
+    An = np.block([[Ac[r][c] for c in keep] for r in keep])
+    Bn = np.vstack([Br[k] for k in keep])
+    Cn = np.hstack([Cc[k] for k in keep])
+    return FiniteLoop(SS(An, Bn, Cn, D.copy()), delta_in, leak)
+
+
+def free_drive_feedforward(problem: AdmittanceProblem, F: Matrix, **options: Any) -> "FeedforwardDesign":
+    """(14) for a free-drive problem: solved on :func:`reduced_problem`, mapped back, verified on the full maps.
+
+    Parameters
+    ----------
+    problem
+        The design problem, ``Ad`` with eigenvalues at 0.
+    F : (m, n) array
+        Stabilizing state feedback.
+    **options
+        Passed to :func:`~admittance.feedforward.feedforward_design` (``method``, ``tol``, ...).
+
+    Returns
+    -------
+    FeedforwardDesign
+        ``Fd`` on the full ``x_d``; norm and passivity measured on the full maps (15) with the
+        drift removed by :func:`finite_nominal_maps`, and the certificate of the reduced problem
+        (the constraint ``F_d W = U - F X`` is forced for every finite design, so its lower bound
+        bounds the full problem's optimum).
+    """
+    from dataclasses import replace
+
+    from .analysis import hinf_norm, passivity
+    from .feedforward import CERTIFICATE_TOL, feedforward_design
+
+    modes = axis_modes(problem.desired)
+    steady = steady_state(problem, modes)
+    red = reduced_problem(problem, modes, steady)
+    d = feedforward_design(red, F, **options)
+    Fd = expand_gains(modes, steady, F, d.Fd)
+    T1, T2 = finite_nominal_maps(problem, F, Fd, d.Fw2, modes, steady)
+    h, wpk = hinf_norm(T1)
+    pas = passivity(T2)
+    if not pas.passive:
+        raise VerificationError(
+            f"the free-drive feed-forward gains fail the exact passivity test on the full maps (margin "
+            f"{pas.margin:.3g} at w = {pas.frequency:.6g} rad/s) although they pass it on the reduced problem")
+    if abs(h - d.hinf_z1w2) > 1e-7 * max(h, d.hinf_z1w2) or d.lower_bound > h * (1 + CERTIFICATE_TOL):
+        raise VerificationError(
+            f"free drive: the full ||T_z1w2||_inf {h:.12g} disagrees with the reduced problem's {d.hinf_z1w2:.12g} "
+            f"(lower bound {d.lower_bound:.12g})")
+    note = (f"free drive: {modes.r} drift direction(s) of the desired model removed (gain on the drift fixed by "
+            f"the steady state, residual {steady.residual:.1e})")
+    return replace(d, Fd=Fd, hinf_z1w2=float(h), peak_frequency=float(wpk), passive=True,
+                   passivity_margin=float(pas.margin), passivity_frequency=float(pas.frequency),
+                   note=f"{note}; {d.note}" if d.note else note)
