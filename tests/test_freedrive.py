@@ -133,6 +133,17 @@ def test_mixed_two_link_every_guarantee(mixed_two_link):
     assert d.robust.gamma == pytest.approx(1.05 * d.robust.gamma_opt, rel=1e-9)
 
 
+def test_mixed_example_file_is_the_tested_problem(mixed_two_link):
+    from pathlib import Path
+
+    from admittance.config import load_config
+
+    p, _ = mixed_two_link
+    q = load_config(Path(__file__).resolve().parents[1] / "examples" / "two_link_free_elbow.toml").problem
+    for a, b in ((q.desired.Ad, p.desired.Ad), (q.desired.Bd, p.desired.Bd), (q.C1d, p.C1d), (q.plant.A, p.plant.A)):
+        np.testing.assert_array_equal(a, b)
+
+
 def test_fully_free_two_link():
     p = joints_problem(**TWO_LINK, desired_stiffness=np.zeros((2, 2)))
     modes = axis_modes(p.desired)
@@ -182,3 +193,19 @@ def test_cli_designs_the_paper_example_with_zero_desired_stiffness(capsys, tmp_p
     assert main(["design", str(cfg)]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and err[0].startswith("error:") and "infinite for every feed-forward" in err[0]
+
+
+def test_sampled_data_passivity_of_the_free_drive_design(paper_free):
+    # The sampled loop keeps the desired model's integrator (eigenvalue 1); it is unobservable in the
+    # sample-averaged velocity and removed, so the discrete positive-real test applies.
+    from admittance.freedrive import finite_sampled_loop
+    from admittance.sampled import sampled_admittance, sampled_passivity
+
+    p, d = paper_free
+    K = d.sampled_controller(1000.0)
+    Gd = sampled_admittance(p, K, 1000.0)
+    assert np.isclose(np.abs(np.linalg.eigvals(Gd.A)).max(), 1.0, rtol=0, atol=1e-12)
+    reduced = finite_sampled_loop(p, Gd)
+    assert reduced is not None and np.abs(np.linalg.eigvals(reduced.A)).max() < 1.0
+    res = sampled_passivity(p, K, 1000.0)
+    assert res.stable and res.passive

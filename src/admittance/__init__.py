@@ -9,6 +9,7 @@ Complementary Passivity*. The package reads as the method, in order:
 * :mod:`~admittance.riccati` — verified Riccati solutions;
 * :mod:`~admittance.nominal` — the H2 gains ``(F, L)`` of (13);
 * :mod:`~admittance.feedforward` — the passivity-constrained gains ``(F_d, F_w2)`` of (14);
+* :mod:`~admittance.freedrive` — free-drive desired models (Remark 1: ``Ad`` with eigenvalues at 0);
 * :mod:`~admittance.robust` — the robustification ``Q`` of Theorem 1 and ``gamma_opt``;
 * :mod:`~admittance.controller` — the complete controller (11), continuous and sampled;
 * :mod:`~admittance.verification` — Theorem 2, measured;

@@ -103,6 +103,7 @@ __all__ = [
     "expand_gains",
     "finite_nominal_maps",
     "finite_loop",
+    "finite_sampled_loop",
     "FiniteLoop",
     "free_drive_feedforward",
 ]
@@ -438,54 +439,101 @@ def finite_loop(problem: AdmittanceProblem, G: SS, nq: int, modes: AxisModes, st
     """
     P = problem.plant
     n, nd = P.n, problem.nd
-    X, W, Ws, L, Ls = steady.X, modes.W, modes.Ws, modes.L, modes.Ls
-    A, B, C, D = (np.asarray(M, dtype=float) for M in G)
-    ix = np.arange(0, n)
-    idd = np.arange(n, n + nd)
-    ih = np.arange(n + nd, 2 * n + nd)
-    ik = np.arange(2 * n + nd, 2 * (n + nd))
-    iq = np.arange(2 * (n + nd), 2 * (n + nd) + nq)
+    A = np.asarray(G[0], dtype=float)
     if A.shape[0] != 2 * (n + nd) + nq:
         raise VerificationError(f"finite_loop expects the states [x; x_d; x_hat; x_dK; x_q]; found {A.shape[0]} states")
-
-    def cols(M: Matrix) -> dict[str, Matrix]:
-        # M @ Ti: old = Ti new, x = x~ + X eta, x_d = Ws xi + W eta, x_hat = x_hat~ + X eta, x_dK = x_d + delta.
-        return {
-            "x": M[:, ix], "xi": M[:, idd] @ Ws + M[:, ik] @ Ws, "h": M[:, ih], "q": M[:, iq],
-            "delta": M[:, ik], "eta": (M[:, ix] @ X + M[:, ih] @ X) + (M[:, idd] @ W + M[:, ik] @ W),
-        }
-
-    def rows(M: Matrix) -> dict[str, Matrix]:
-        # T @ M: x~ = x - X L x_d, xi = Ls x_d, x_hat~ = x_hat - X L x_d, delta = x_dK - x_d, eta = L x_d.
-        XL = X @ L
-        return {
-            "x": M[ix] - XL @ M[idd], "xi": Ls @ M[idd], "h": M[ih] - XL @ M[idd], "q": M[iq],
-            "delta": M[ik] - M[idd], "eta": L @ M[idd],
-        }
-
-    keep = ("x", "xi", "h", "q")
-    R = rows(A)
-    Ac = {k: cols(v) for k, v in R.items()}
-    Br, Cc = rows(B), cols(C)
-    delta_in = max([float(np.abs(Ac["delta"][k]).max(initial=0.0)) for k in keep + ("eta",)]
-                   + [float(np.abs(Br["delta"]).max(initial=0.0))])
+    ix, idd, ih = np.arange(0, n), np.arange(n, n + nd), np.arange(n + nd, 2 * n + nd)
+    ik, iq = np.arange(2 * n + nd, 2 * (n + nd)), np.arange(2 * (n + nd), 2 * (n + nd) + nq)
+    sysn, delta_in, leak = _strip(G, ix, ih, idd, iq, ik, modes, steady)
     if delta_in != 0.0:
         raise VerificationError(
             f"the controller's copy of the desired model is not an exact copy (coupling {delta_in:.3g} into "
             "x_dK - x_d): the loop is not the one of (11)")
-    scale_A = float(np.abs(A).max(initial=0.0)) * max(1.0, float(np.abs(X).max(initial=0.0)))
-    scale_C = float(np.abs(C).max(initial=0.0)) * max(1.0, float(np.abs(X).max(initial=0.0)))
-    leak_A = max(float(np.abs(Ac[k]["eta"]).max(initial=0.0)) for k in keep) / max(scale_A, np.finfo(float).tiny)
-    leak_C = float(np.abs(Cc["eta"]).max(initial=0.0)) / max(scale_C, np.finfo(float).tiny)
-    leak = max(leak_A, leak_C)
     if leak > LEAK_TOL:
         raise VerificationError(
             f"the drift of the free-drive desired model is observable in the loop (relative coupling {leak:.2g}): "
             "T_z1w2 is infinite; the feed-forward gain on the drift must be F_d W = U - F X (admittance.freedrive)")
+    return FiniteLoop(sysn, delta_in, leak)
+
+
+def _strip(G: SS, ix: NDArray[np.intp], ih: NDArray[np.intp], idd: NDArray[np.intp], iq: NDArray[np.intp],
+           ik: NDArray[np.intp] | None, modes: AxisModes, steady: SteadyState) -> tuple[SS, float, float]:
+    """Remove the drift ``eta = L x_d`` (and the copy ``delta = x_dK - x_d`` if ``ik`` is given) by block operations.
+
+    ``ix``, ``ih``: the states that follow the drift with ``X eta`` (plant, observer); ``idd``: the
+    desired model; ``iq``: the rest. Returns the system on ``[x~; xi; x_hat~; rest]``, the largest
+    coupling into ``delta`` and the largest relative coupling out of ``eta``.
+    """
+    X, W, Ws, L, Ls = steady.X, modes.W, modes.Ws, modes.L, modes.Ls
+    A, B, C, D = (np.asarray(M, dtype=float) for M in G)
+    copy = ik is not None
+
+    def cols(M: Matrix) -> dict[str, Matrix]:
+        # M @ Ti: old = Ti new, x = x~ + X eta, x_d = Ws xi + W eta, x_hat = x_hat~ + X eta, x_dK = x_d + delta.
+        out = {"x": M[:, ix], "xi": M[:, idd] @ Ws, "h": M[:, ih], "q": M[:, iq],
+               "eta": (M[:, ix] @ X + M[:, ih] @ X) + M[:, idd] @ W}
+        if copy:
+            out["xi"] = out["xi"] + M[:, ik] @ Ws
+            out["eta"] = (M[:, ix] @ X + M[:, ih] @ X) + (M[:, idd] @ W + M[:, ik] @ W)
+            out["delta"] = M[:, ik]
+        return out
+
+    def rows(M: Matrix) -> dict[str, Matrix]:
+        # T @ M: x~ = x - X L x_d, xi = Ls x_d, x_hat~ = x_hat - X L x_d, delta = x_dK - x_d, eta = L x_d.
+        XL = X @ L
+        out = {"x": M[ix] - XL @ M[idd], "xi": Ls @ M[idd], "h": M[ih] - XL @ M[idd], "q": M[iq],
+               "eta": L @ M[idd]}
+        if copy:
+            out["delta"] = M[ik] - M[idd]
+        return out
+
+    keep = ("x", "xi", "h", "q")
+    Ac = {k: cols(v) for k, v in rows(A).items()}
+    Br, Cc = rows(B), cols(C)
+    delta_in = 0.0
+    if copy:
+        delta_in = max([float(np.abs(Ac["delta"][k]).max(initial=0.0)) for k in keep + ("eta",)]
+                       + [float(np.abs(Br["delta"]).max(initial=0.0))])
+    xs = max(1.0, float(np.abs(X).max(initial=0.0)))
+    tiny = np.finfo(float).tiny
+    leak_A = max(float(np.abs(Ac[k]["eta"]).max(initial=0.0)) for k in keep) / max(float(np.abs(A).max()) * xs, tiny)
+    leak_C = float(np.abs(Cc["eta"]).max(initial=0.0)) / max(float(np.abs(C).max(initial=0.0)) * xs, tiny)
     An = np.block([[Ac[r][c] for c in keep] for r in keep])
     Bn = np.vstack([Br[k] for k in keep])
     Cn = np.hstack([Cc[k] for k in keep])
-    return FiniteLoop(SS(An, Bn, Cn, D.copy()), delta_in, leak)
+    return SS(An, Bn, Cn, D.copy()), delta_in, max(leak_A, leak_C)
+
+
+def finite_sampled_loop(problem: AdmittanceProblem, Gd: SS) -> SS | None:
+    """The sampled admittance loop of :func:`~admittance.sampled.sampled_admittance` without the drift.
+
+    For a controller from :func:`~admittance.controller.sampled_controller` the discrete loop has the
+    states ``[x; xi_h; xi_d; x_q]`` and the drift ``eta = L xi_d`` (eigenvalue 1) is unobservable
+    in the sample-averaged velocity: the zero-order-hold plant is at rest in the steady posture
+    ``X eta`` held by ``U eta`` (``A X + B3 U = 0`` is an exact equilibrium of the sampled plant).
+
+    Parameters
+    ----------
+    problem
+        The design problem (free drive).
+    Gd
+        The discrete loop.
+
+    Returns
+    -------
+    SS or None
+        The loop on ``[x~; xi_s; xi_h~; x_q]``, or ``None`` if the loop does not have that structure
+        (the drift's couplings are not at rounding level), in which case the caller keeps the loop.
+    """
+    modes = axis_modes(problem.desired)
+    steady = steady_state(problem, modes)
+    n, nd = problem.plant.n, problem.nd
+    N = np.asarray(Gd[0]).shape[0]
+    if N < 2 * n + nd:
+        return None
+    ix, ih, idd, iq = np.arange(0, n), np.arange(n, 2 * n), np.arange(2 * n, 2 * n + nd), np.arange(2 * n + nd, N)
+    sysn, _, leak = _strip(Gd, ix, ih, idd, iq, None, modes, steady)
+    return sysn if leak <= LEAK_TOL else None
 
 
 def free_drive_feedforward(problem: AdmittanceProblem, F: Matrix, **options: Any) -> "FeedforwardDesign":

@@ -129,7 +129,12 @@ def sampled_passivity(
     """Stability and exact discrete-time passivity of the sampled admittance at ``rate`` Hz."""
     from .analysis import passivity
 
+    from .freedrive import finite_sampled_loop, free_directions
+
     Gd = sampled_admittance(problem, controller, rate, method)
+    if free_directions(problem.desired.Ad):
+        # Free drive: the desired model's drift (eigenvalue 1) is removed when it is unobservable in ζ.
+        Gd = finite_sampled_loop(problem, Gd) or Gd
     Phi, Gam, H, J = Gd
     rho = float(np.abs(np.linalg.eigvals(Phi)).max()) if Phi.size else 0.0
     if rho >= 1.0:
