@@ -106,6 +106,8 @@ __all__ = [
     "finite_sampled_loop",
     "FiniteLoop",
     "free_drive_feedforward",
+    "GainMap",
+    "gain_map",
 ]
 
 Matrix = NDArray[np.float64]
@@ -536,6 +538,65 @@ def finite_sampled_loop(problem: AdmittanceProblem, Gd: SS) -> SS | None:
     return sysn if leak <= LEAK_TOL else None
 
 
+@dataclass(frozen=True)
+class GainMap:
+    """The free feed-forward parameters ``theta`` and the gains they give: ``F_d = F_{d,s} Ls + (U - F X) L``.
+
+    ``theta = [vec(F_{d,s}); vec(F_w2)]`` (row-major). Without free directions ``Ls = I`` and the
+    fixed part is zero, so ``theta = [vec(F_d); vec(F_w2)]`` exactly; with them every ``theta``
+    gives gains with a finite ``||T_z1w2||`` (the drift part fixed by the steady state).
+
+    Attributes
+    ----------
+    m, q2 : int
+        Numbers of controls and interaction forces.
+    Ws, Ls : arrays
+        The desired model's stable subspace and its coordinates (:class:`AxisModes`).
+    fixed : (m, n_d) array
+        ``(U - F X) L``, the forced gain on the drift.
+    """
+
+    m: int
+    q2: int
+    Ws: Matrix
+    Ls: Matrix
+    fixed: Matrix
+
+    @property
+    def npar(self) -> int:
+        """Number of free parameters."""
+        return self.m * self.Ls.shape[0] + self.m * self.q2
+
+    def gains(self, theta: NDArray[np.float64]) -> tuple[Matrix, Matrix]:
+        """``(F_d, F_w2)`` of ``theta``."""
+        k = self.m * self.Ls.shape[0]
+        Fds = np.asarray(theta[:k], dtype=float).reshape(self.m, self.Ls.shape[0])
+        return Fds @ self.Ls + self.fixed, np.asarray(theta[k:], dtype=float).reshape(self.m, self.q2)
+
+    def theta(self, Fd: ArrayLike, Fw2: ArrayLike) -> NDArray[np.float64]:
+        """``theta`` of gains ``(F_d, F_w2)`` (their part on the stable subspace)."""
+        return np.concatenate([(np.asarray(Fd, dtype=float) @ self.Ws).ravel(), np.asarray(Fw2, dtype=float).ravel()])
+
+
+def gain_map(problem: AdmittanceProblem, F: ArrayLike) -> GainMap:
+    """The :class:`GainMap` of ``problem`` with state feedback ``F`` (the identity layout without free drive).
+
+    Parameters
+    ----------
+    problem
+        The design problem.
+    F : (m, n) array
+        State feedback.
+    """
+    P = problem.plant
+    modes = axis_modes(problem.desired)
+    if modes.r == 0:
+        return GainMap(P.m, P.q2, modes.Ws, modes.Ls, np.zeros((P.m, problem.nd)))
+    steady = steady_state(problem, modes)
+    fixed = (steady.U - np.asarray(F, dtype=float) @ steady.X) @ modes.L
+    return GainMap(P.m, P.q2, modes.Ws, modes.Ls, fixed)
+
+
 def free_drive_feedforward(problem: AdmittanceProblem, F: Matrix, **options: Any) -> "FeedforwardDesign":
     """(14) for a free-drive problem: solved on :func:`reduced_problem`, mapped back, verified on the full maps.
 
@@ -559,7 +620,8 @@ def free_drive_feedforward(problem: AdmittanceProblem, F: Matrix, **options: Any
     from dataclasses import replace
 
     from .analysis import hinf_norm, passivity
-    from .feedforward import CERTIFICATE_TOL, feedforward_design
+    from .feedforward import feedforward_design
+    from .feedforward.certificate import CERTIFICATE_TOL
 
     modes = axis_modes(problem.desired)
     steady = steady_state(problem, modes)
