@@ -33,7 +33,7 @@ from admittance.cli import main
 from admittance.closedloop import closed_loop, subsystem
 from admittance.config import default_config_text, parse_config
 from admittance.feedforward import feedforward_design
-from admittance.freedrive import axis_modes, finite_loop, steady_state
+from admittance.freedrive import axis_modes, finite_loop, steady_state, with_holding_effort
 from admittance.nominal import h2_design
 from admittance.problem import DesiredAdmittance, joint_problem, joints_problem
 from admittance.synthesis import design
@@ -64,7 +64,8 @@ def mixed_two_link():
 
 def _check_every_guarantee(p, d, r):
     P = p.plant
-    assert p.metadata["mechanics"]["effort_reference"] == "holding"
+    if "mechanics" in p.metadata:
+        assert p.metadata["mechanics"]["effort_reference"] == "holding"
     names = {c.name: c for c in d.checks}
     assert names["Assumption 2"].ok and "Remark 1" in names["Assumption 2"].detail
     assert names["Remark 1 (free drive)"].ok
@@ -209,3 +210,16 @@ def test_sampled_data_passivity_of_the_free_drive_design(paper_free):
     assert reduced is not None and np.abs(np.linalg.eigvals(reduced.A)).max() < 1.0
     res = sampled_passivity(p, K, 1000.0)
     assert res.stable and res.passive
+
+
+def test_tip_admittance_free_drive_with_holding_effort():
+    # Free drive with x_d in coordinates of its own (9'): a 1-D mass-damper of the tip velocity J q' of a
+    # two-joint arm (tests/test_coordinates.py), its effort rows referred to the holding effort.
+    from test_coordinates import tip_problem
+
+    p0 = tip_problem(kd=0.0)
+    with pytest.raises(AssumptionError, match="infinite for every feed-forward"):
+        check_assumptions(p0)
+    p = with_holding_effort(p0)
+    assert p.nd == 2 and p.plant.n == 4
+    _check_every_guarantee(p, design(p), 1)

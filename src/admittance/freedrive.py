@@ -108,6 +108,7 @@ __all__ = [
     "free_drive_feedforward",
     "GainMap",
     "gain_map",
+    "with_holding_effort",
 ]
 
 Matrix = NDArray[np.float64]
@@ -536,6 +537,67 @@ def finite_sampled_loop(problem: AdmittanceProblem, Gd: SS) -> SS | None:
     ix, ih, idd, iq = np.arange(0, n), np.arange(n, 2 * n), np.arange(2 * n, 2 * n + nd), np.arange(2 * n + nd, N)
     sysn, _, leak = _strip(Gd, ix, ih, idd, iq, None, modes, steady)
     return sysn if leak <= LEAK_TOL else None
+
+
+def with_holding_effort(problem: AdmittanceProblem, effort_rows: ArrayLike | None = None) -> AdmittanceProblem:
+    """The problem with its effort rows penalising the effort beyond the one that holds the drifted posture.
+
+    For any problem (joint or Cartesian, ``n_d`` of its own): with ``(X, U)`` the steady posture
+    and holding effort of the drift directions, solved from the dynamics and the *other* rows of
+    ``z1`` (``A X + B3 U = 0``, ``C1 X + D13 U = C1d W`` there), the effort rows ``e`` become
+    ``D13_e (u - U eta)``, ``eta = L x_d``: ``C1d_e <- C1d_e + D13_e U L``. The steady-state
+    condition then holds on every row, so ``||T_z1w2||`` is finite (for the joints builder's
+    ``effort_reference = "holding"``, which uses ``K q_d``, the two agree at rest). Unchanged
+    when ``Ad`` has no eigenvalue at 0.
+
+    Parameters
+    ----------
+    problem
+        The design problem.
+    effort_rows
+        Indices of the effort rows of ``z1``; default the rows with ``C1 = 0``, ``C1d = 0`` and
+        ``D13 != 0``.
+
+    Raises
+    ------
+    AssumptionError
+        The other rows cannot be held by any steady posture (then no effort reference helps).
+
+    Examples
+    --------
+    >>> from admittance.problem import joint_problem
+    >>> p = with_holding_effort(joint_problem(1.2, 7.232, 10.0, 0.24, 1.4464, 0.0, effort_reference="absolute"))
+    >>> p.C1d.round(4).tolist()  # effort row: 1 * (u - k (theta_d + (m_d / b_d) theta_d'))
+    [[1000.0, 0.0], [0.0, 10.0], [10.0, 1.6593]]
+    """
+    from dataclasses import replace
+
+    modes = axis_modes(problem.desired)
+    if modes.r == 0:
+        return problem
+    P = problem.plant
+    C1d = np.array(problem.C1d, dtype=float)
+    if effort_rows is None:
+        e = np.flatnonzero(~P.C1.any(axis=1) & ~C1d.any(axis=1) & P.D13.any(axis=1))
+    else:
+        e = np.unique(np.asarray(effort_rows, dtype=int).ravel())
+    if e.size == 0:
+        raise AssumptionError("Remark 1 (free drive): z1 has no effort row (C1 = 0, C1d = 0, D13 != 0) to refer to "
+                              "the holding effort; name effort_rows", "Remark 1")
+    other = np.setdiff1d(np.arange(P.q3), e)
+    n, r = P.n, modes.r
+    M = np.block([[P.A, P.B3], [P.C1[other], P.D13[other]]])
+    rhs = np.vstack([np.zeros((n, r)), C1d[other] @ modes.W])
+    sol = np.linalg.lstsq(M, rhs, rcond=None)[0]
+    res = float(np.linalg.norm(M @ sol - rhs, 2) / max(np.linalg.norm(M, 2) * np.linalg.norm(sol, 2)
+                                                        + np.linalg.norm(rhs, 2), np.finfo(float).tiny))
+    if res > LEAK_TOL:
+        raise AssumptionError(
+            f"Remark 1 (free drive): no steady posture of the plant holds the tracking rows of z1 along the drift of "
+            f"the desired model (relative residual {res:.2g}); the holding effort is not defined", "Remark 1")
+    U = sol[n:]
+    C1d[e] += P.D13[e] @ U @ modes.L
+    return replace(problem, C1d=C1d)
 
 
 @dataclass(frozen=True)
