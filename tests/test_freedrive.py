@@ -223,3 +223,20 @@ def test_tip_admittance_free_drive_with_holding_effort():
     p = with_holding_effort(p0)
     assert p.nd == 2 and p.plant.n == 4
     _check_every_guarantee(p, design(p), 1)
+
+
+def test_an_observable_drift_is_never_removed(paper_free):
+    # Gains whose drift part differs from U - F X by 1e-6 of its size: T_z1w2 is infinite, and both the
+    # (15) builder and the loop reduction refuse instead of dropping an observable integrator.
+    from admittance import VerificationError
+    from admittance.closedloop import nominal_maps
+    from admittance.controller import assemble_controller
+
+    p, d = paper_free
+    modes = axis_modes(p.desired)
+    Fd = d.feedforward.Fd + 1e-6 * np.abs(d.feedforward.Fd).max() * modes.L
+    with pytest.raises(VerificationError, match="infinite"):
+        nominal_maps(p, d.nominal.F, Fd, d.feedforward.Fw2)
+    K = assemble_controller(p, d.nominal.F, d.nominal.L, Fd, d.feedforward.Fw2, d.robust.Q)
+    with pytest.raises(VerificationError, match="observable"):
+        finite_loop(p, closed_loop(p, K), d.robust.Q.A.shape[0], modes, steady_state(p, modes))

@@ -297,8 +297,8 @@ def steady_state(problem: AdmittanceProblem, modes: AxisModes) -> SteadyState:
             f"C1d x_d along that drift (relative residual {rel:.2g}, worst in row {row + 1} of {P.q3} of z1), so z1 grows "
             "without bound. With the paper's (9) the effort row D13 u must hold the drifting pose against the "
             "plant's stiffness (u = K q_d, unbounded): penalise the effort relative to that holding effort "
-            '(weights.effort_reference = "holding": W_u (u - K q_d)), or give C1d the terms that make the '
-            "drift steady", "Remark 1")
+            '(weights.effort_reference = "holding": W_u (u - K q_d); for any problem '
+            "admittance.freedrive.with_holding_effort), or give C1d the terms that make the drift steady", "Remark 1")
     leak = float(np.linalg.norm(P.Cd @ X, 2) / max(np.linalg.norm(P.Cd, 2) * np.linalg.norm(X, 2),
                                                    np.finfo(float).tiny))
     if leak > LEAK_TOL:
