@@ -240,3 +240,20 @@ def test_an_observable_drift_is_never_removed(paper_free):
     K = assemble_controller(p, d.nominal.F, d.nominal.L, Fd, d.feedforward.Fw2, d.robust.Q)
     with pytest.raises(VerificationError, match="observable"):
         finite_loop(p, closed_loop(p, K), d.robust.Q.A.shape[0], modes, steady_state(p, modes))
+
+
+def test_rate_aware_feedforward_for_the_mixed_two_link(mixed_two_link):
+    # Sampled at 1 kHz the continuous optimum loses passivity (margin about -9.5e-6, as for two_link.toml);
+    # the rate-aware feed-forward (admittance.export.rate) re-chooses the free part of (F_d, F_w2), the
+    # gain on the drift staying U - F X, and the result is exactly passive sampled, with Theorem 2 intact.
+    from admittance.closedloop import nominal_maps
+    from admittance.export.rate import rate_aware_design
+    from admittance.sampled import sampled_passivity
+
+    p, d = mixed_two_link
+    assert not sampled_passivity(p, d.sampled_controller(1000.0), 1000.0).passive
+    rd = rate_aware_design(d, 1000.0)
+    assert rd.redesigned and rd.sampled.passive and rd.sampled.stable
+    assert rd.design.theorem2.ok
+    nominal_maps(p, d.nominal.F, rd.design.feedforward.Fd, rd.design.feedforward.Fw2)  # finite: drift gain kept
+    assert d.feedforward.hinf_z1w2 <= rd.design.feedforward.hinf_z1w2 <= 1.001 * d.feedforward.hinf_z1w2

@@ -65,6 +65,8 @@ def problem_hash(problem: "AdmittanceProblem") -> str:
     """
     items: list[tuple[str, Any]] = [(f"plant.{k}", v) for k, v in problem.plant.matrices().items()]
     items += [(f"desired.{k}", v) for k, v in problem.desired.matrices().items()]
+    if not np.array_equal(problem.C1d, problem.plant.C1):  # (9'): only when it is not the paper's C1d = C1
+        items.append(("C1d", problem.C1d))
     g = problem.gamma
     items.append(("gamma", g if isinstance(g, str) else float(g)))
     return _hash_arrays(items)

@@ -241,6 +241,27 @@ def _svec_index(k: int) -> tuple[NDArray[np.intp], NDArray[np.intp], NDArray[np.
     return r, c, np.where(r == c, 1.0, math.sqrt(2.0))
 
 
+#: A sampled-passivity block whose directions differ in size by more than this (the smallest eigenvalue
+#: of ``sum H H^H`` over the largest) is scaled by a congruence: a mixed free-drive admittance vanishes at
+#: DC on its spring axes (``~w^2``) but not on its free ones, and the unscaled block has no interior.
+FACE_RATIO = 1e-3
+
+
+def _face_scaling(H0: NDArray[np.complex128], Hi: list[NDArray[np.complex128]]) -> NDArray[np.complex128] | None:
+    """A Hermitian positive definite ``S`` making every direction of ``S H S`` of one size, or ``None`` if balanced.
+
+    ``S = V diag((lam / lam_max)^(-1/4)) V^H`` from ``sum H H^H = V diag(lam) V^H`` (the terms' common
+    size per direction); a congruence, so ``S H S >= 0`` iff ``H >= 0``: the feasible set is unchanged.
+    """
+    M = H0 @ H0.conj().T + sum(h @ h.conj().T for h in Hi)
+    lam, V = np.linalg.eigh((M + M.conj().T) / 2)
+    top = float(lam.max())
+    if top <= 0 or lam.min() >= FACE_RATIO * top:
+        return None
+    sc = (np.maximum(lam, 1e-24 * top) / top) ** -0.25
+    return (V * sc) @ V.conj().T
+
+
 def _solve(aff: _Affine, scale: NDArray[np.float64], eps: float) -> NDArray[np.float64] | None:
     """The grid program in ``phi`` (``theta = theta0 + scale * phi``); ``None`` if infeasible.
 
@@ -266,6 +287,9 @@ def _solve(aff: _Affine, scale: NDArray[np.float64], eps: float) -> NDArray[np.f
         H0 = Gth0[k] + Gth0[k].conj().T
         Hi = [scale[i] * (aff.Gdi[i, k] + aff.Gdi[i, k].conj().T) for i in range(npar)]
         size = max(np.abs(Gth0[k]).max(), max(np.abs(h).max() for h in Hi) / 2, 1e-300)
+        Sc = _face_scaling(H0 / size, [h / size for h in Hi])
+        if Sc is not None:  # directions where every term is tiny (a partial zero at DC) scaled up
+            H0, Hi = Sc @ H0 @ Sc, [Sc @ h @ Sc for h in Hi]
         S0 = _embed(H0) / size - eps * np.eye(k2)
         Sx = np.stack([_embed(h) / size for h in Hi])
         b_all.append(w * S0[r, c])
