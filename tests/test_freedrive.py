@@ -257,3 +257,16 @@ def test_rate_aware_feedforward_for_the_mixed_two_link(mixed_two_link):
     assert rd.design.theorem2.ok
     nominal_maps(p, d.nominal.F, rd.design.feedforward.Fd, rd.design.feedforward.Fw2)  # finite: drift gain kept
     assert d.feedforward.hinf_z1w2 <= rd.design.feedforward.hinf_z1w2 <= 1.001 * d.feedforward.hinf_z1w2
+
+
+def test_free_chain_splits_and_keeps_every_guarantee():
+    # Three coupled joints (neighbour coupling in damping and stiffness), all free: the reduced problem
+    # decouples (admittance.decomposition) and the rounding-level residue of the desired model at s = 0
+    # (its velocity output does not see the drift) is zero, not a failed positive-real test (regression).
+    k = 3
+    Lp = 2.0 * np.eye(k) - np.eye(k, k, 1) - np.eye(k, k, -1)
+    p = joints_problem(1.2 * np.eye(k), 7.232 * np.eye(k) + 0.5 * Lp, 10.0 * np.eye(k) + 2.0 * Lp,
+                       0.24 * np.eye(k), 1.4464 * np.eye(k) + 0.1 * Lp, np.zeros((k, k)))
+    d = design(p)
+    assert "3 independent blocks" in d.feedforward.note
+    _check_every_guarantee(p, d, 3)

@@ -238,7 +238,10 @@ def _remark1_checks(problem: AdmittanceProblem) -> list[AssumptionCheck]:
     except AssumptionError as exc:
         return [AssumptionCheck("Assumption 2", False, str(exc.args[0]), -1.0)]
     R = Dm.Cd @ modes.W @ modes.L @ Dm.Bd
-    rs = max(float(np.abs(R).max(initial=0.0)), 1e-300)
+    # Relative to the size of its factors: a residue that is zero in exact arithmetic (a velocity output
+    # does not see the drift) comes out as rounding, and is zero.
+    rs = max(float(np.linalg.norm(Dm.Cd, 2) * np.linalg.norm(modes.W @ modes.L, 2) * np.linalg.norm(Dm.Bd, 2)), 1e-300)
+    R = np.where(np.abs(R) <= 1e-12 * rs, 0.0, R)
     ev_s = np.linalg.eigvals(modes.As) if modes.As.size else np.array([-np.inf])
     slow = ev_s[np.argmax(ev_s.real)]
     if np.abs(R - R.T).max(initial=0.0) > 1e-9 * rs or np.linalg.eigvalsh((R + R.T) / 2).min(initial=0.0) < -1e-9 * rs:
