@@ -49,6 +49,23 @@ def _tf(G, s):
     return C @ np.linalg.solve(s * np.eye(A.shape[0]) - A, B) + D
 
 
+def _tf_extended(G, s):
+    """``C (sI - A)^-1 B + D`` by Gaussian elimination with partial pivoting in ``np.clongdouble``."""
+    A, B, C, D = G
+    M = (s * np.eye(A.shape[0]) - A).astype(np.clongdouble)
+    X = B.astype(np.clongdouble)
+    N = M.shape[0]
+    for i in range(N):
+        piv = i + int(np.argmax(np.abs(M[i:, i])))
+        M[[i, piv]], X[[i, piv]] = M[[piv, i]], X[[piv, i]]
+        f = M[i + 1:, i:i + 1] / M[i, i]
+        M[i + 1:, i:] -= f * M[i, i:]
+        X[i + 1:] -= f * X[i]
+    for i in range(N - 1, -1, -1):
+        X[i] = (X[i] - M[i, i + 1:] @ X[i + 1:]) / M[i, i]
+    return (C.astype(np.clongdouble) @ X + D).astype(complex)
+
+
 @pytest.fixture(scope="module")
 def paper_free():
     p = joint_problem(**PAPER, desired_stiffness=0.0)
@@ -87,21 +104,28 @@ def _check_every_guarantee(p, d, r):
     assert h12 == pytest.approx(ff.hinf_z1w2, rel=1e-7)
     assert ff.lower_bound <= h12 * (1 + 1e-8) and ff.gap < 1e-5
     # The full loop, integrators included: bounded as w -> 0, never above the exact norm.
-    # The full loop's solve at j w has the rounding of a matrix 1/w from singular (measured ~4e-12 / w
-    # relative on the two-link arm); an integrator left observable would add a term ~ 1/w of order one.
+    # The loop built in floating point keeps a rounding-level coupling of its integrators (its response
+    # then grows like that coupling / w: measured 4e-12 / w relative on the two-link arm, 1e-11 / w in
+    # random coordinates); an integrator left observable by a wrong gain adds a term ~ 1/w of order one.
+    # The full loop is evaluated in extended precision: in double, the solve at j w with 2 r eigenvalues at
+    # 0 loses about cond / w digits (0.38 of 3.2 at w = 1e-6 in random coordinates, 1e-5 in extended).
     T12, T22 = subsystem(G, z1, w2), subsystem(G, z2, w2)
     dc = _tf(subsystem(R, z1, w2), 0.0)
-    for w in (1e-7, 1e-5, 1e-3):
-        assert np.abs(_tf(T12, 1j * w) - _tf(subsystem(R, z1, w2), 1j * w)).max() <= 1e-9 / w * np.abs(dc).max()
-    ws = np.logspace(-6, 4, 300)
-    gains = [np.linalg.norm(_tf(T12, 1j * w), 2) for w in ws]
-    assert max(gains) <= h12 * (1 + 1e-9)
+    low = (1e-6, 1e-4, 1e-2) if np.finfo(np.longdouble).eps < 1e-18 else (1e-2,)
+    for w in low:
+        assert np.abs(_tf_extended(T12, 1j * w) - _tf(subsystem(R, z1, w2), 1j * w)).max() <= 1e-9 / w * np.abs(dc).max()
+    # On a grid from 1e-3 rad/s (where that coupling is below 1e-8 relative) the full loop never exceeds
+    # the exact norm; the peak is at DC here, so the grid comes within 1 % of it.
+    ws = np.logspace(-3, 4, 300)
+    ev_full = _tf_extended if np.finfo(np.longdouble).eps < 1e-18 else _tf
+    gains = [np.linalg.norm(ev_full(T12, 1j * w), 2) for w in ws]
+    assert max(gains) <= h12 * (1 + 1e-7)
     assert max(gains) >= h12 * (1 - 1e-2)
     for w in (0.01, 1.0, 30.0):
         assert np.allclose(_tf(T12, 1j * w), _tf(subsystem(R, z1, w2), 1j * w), rtol=1e-9, atol=1e-9 * h12)
     # Passivity of T_z2w2: exact test on the reduced loop, positive-real condition on the full one.
     assert passivity(subsystem(R, z2, w2)).passive and d.admittance_passivity.passive
-    herm = np.array([np.linalg.eigvalsh(H + H.conj().T).min() for H in (_tf(T22, 1j * w) for w in ws)])
+    herm = np.array([np.linalg.eigvalsh(H + H.conj().T).min() for H in (ev_full(T22, 1j * w) for w in ws)])
     assert herm.min() >= -1e-9 * max(1.0, np.abs(herm).max())
     # Robustness and Theorem 2.
     h11, _ = hinf_norm(subsystem(R, z1, w1))
@@ -270,3 +294,38 @@ def test_free_chain_splits_and_keeps_every_guarantee():
     d = design(p)
     assert "3 independent blocks" in d.feedforward.note
     _check_every_guarantee(p, d, 3)
+
+
+def _spd(rng, k, scale):
+    X = rng.standard_normal((k, k))
+    return scale * (X @ X.T / k + np.eye(k))
+
+
+@pytest.mark.parametrize("seed, unstable, free", [(3, False, 1), (11, True, 1), (29, False, 2)])
+def test_random_robots_in_random_coordinates(seed, unstable, free):
+    # Two coupled joints, a stable or an unstable (inverted) plant, a desired stiffness of rank 2 - free,
+    # everything in random state coordinates with a random full-rank tracking weight (as
+    # tests/test_properties.py): the effort referred to the holding effort by with_holding_effort.
+    from admittance.problem import state_space_problem
+
+    rng = np.random.default_rng(seed)
+    k = 2
+    S = rng.standard_normal((k, k))
+    K = (S + S.T) + (rng.uniform(-12.0, -3.0) if unstable else rng.uniform(3.0, 15.0)) * np.eye(k)
+    V = np.linalg.qr(rng.standard_normal((k, k)))[0]
+    Kd = V @ np.diag(np.r_[rng.uniform(1.0, 3.0, k - free), np.zeros(free)]) @ V.T
+    base = joints_problem(_spd(rng, k, 1.0), _spd(rng, k, 4.0), K, _spd(rng, k, 0.3), _spd(rng, k, 1.5), Kd,
+                          effort_reference="absolute")
+    P, Dm = base.plant, base.desired
+    n = 2 * k
+    T = rng.standard_normal((n, n)) + 2 * np.eye(n)
+    Ti = np.linalg.inv(T)
+    W = rng.standard_normal((n, n)) + 3 * np.eye(n)
+    C1 = np.vstack([W @ np.diag(np.r_[np.full(k, 100.0), np.full(k, 5.0)]), np.zeros((k, n))])
+    D13 = np.vstack([np.zeros((n, k)), np.diag(rng.uniform(0.5, 2.0, k))])
+    p0 = state_space_problem(A=T @ P.A @ Ti, B1=T @ P.B1, B2=T @ P.B2, B3=T @ P.B3, C1=C1 @ Ti, D13=D13,
+                             C3=P.C3 @ Ti, D31=P.D31, Cd=P.Cd @ Ti, Ad=T @ Dm.Ad @ Ti, Bd=T @ Dm.Bd, gamma="optimal")
+    with pytest.raises(AssumptionError, match="infinite for every feed-forward"):
+        check_assumptions(p0)
+    p = with_holding_effort(p0)
+    _check_every_guarantee(p, design(p), free)
