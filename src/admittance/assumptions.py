@@ -26,6 +26,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
+from ._lti import unstable_pole
 from .exceptions import AssumptionError
 from .problem import AdmittanceProblem
 
@@ -156,13 +157,15 @@ def assumption_checks(problem: AdmittanceProblem) -> list[AssumptionCheck]:
     worst = ev[np.argmax(ev.real)]
     from .freedrive import free_directions  # deferred: freedrive imports the problem model
 
-    if free_directions(Dm.Ad):
+    free = free_directions(Dm.Ad)
+    bad = None if free else unstable_pole(Dm.Ad, ev)
+    if free:
         checks.extend(_remark1_checks(problem))
-    elif worst.real >= -AXIS_TOL * max(1.0, float(np.abs(ev).max())):
+    elif bad is not None:
         checks.append(AssumptionCheck(
             "Assumption 2", False,
-            f"Assumption 2 fails: Ad is not Hurwitz (eigenvalue {worst:.6g}); the desired model "
-            "needs positive inertia, damping and stiffness", float(-worst.real)))
+            f"Assumption 2 fails: Ad is not Hurwitz (eigenvalue {bad:.6g}); the desired model "
+            "needs positive inertia, damping and stiffness", float(-bad.real)))
     else:
         from .analysis import passivity  # deferred: only needed here
 

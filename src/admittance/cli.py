@@ -1,4 +1,4 @@
-"""Command-line interface: ``admittance design``, ``simulate`` and ``plot``.
+"""Command-line interface: ``admittance design``, ``simulate``, ``plot``, ``export`` and ``report``.
 
 Exit codes: 0 success; 2 bad input, failed assumption or infeasible design
 (one ``error:`` line on stderr, never a traceback); 1 internal error (a bug:
@@ -118,7 +118,7 @@ def _print_human(result: Any) -> None:
     gains.add_row("", "||T_z1w1||_inf with Q", f"{R.hinf_z1w1:.6g} at {_fmt_freq(R.peak_frequency)}")
     gains.add_row("", "||T_z1w1||_inf without Q", f"{R.hinf_z1w1_without_q:.6g} at {_fmt_freq(R.peak_frequency_without_q)}")
     gains.add_row("", "Q states", str(R.Q.A.shape[0]))
-    verdict = "[green]passive[/green]" if pas.passive else "[red]NOT passive[/red]"
+    verdict = f"[green]{pas.verdict}[/green]" if pas.passive else "[red]NOT passive[/red]"
     gains.add_row("admittance T_z2w2", "exact passivity test", f"{verdict}, margin {pas.margin:.3g} at {_fmt_freq(pas.frequency)}")
     gains.add_row("", "indices (input, output, relative)",
                   f"{pas.input_index:.4g}, {pas.output_index:.4g}, {pas.relative_index:.4g}")
@@ -283,6 +283,8 @@ def _simulation(cfg: Any, result: Any, scenario: Any) -> tuple[Any, dict[str, An
         "passive": at_rate.passive,
         # An unstable loop has no passivity margin (its frequency response means nothing): null, not -inf.
         "margin": at_rate.margin if at_rate.stable else None,
+        "verdict": at_rate.verdict if at_rate.stable else "unstable",
+        "tolerance": at_rate.tolerance if at_rate.stable else None,
         "frequency": at_rate.frequency if at_rate.stable else None,
         "lowest_passive_rate": lowest,
         "output": "sample-averaged velocity",
@@ -295,7 +297,7 @@ def _sampled_verdict(sampled: dict[str, Any]) -> str:
     """"passive (margin ...)", "NOT passive (margin ...)" or "unstable (spectral radius ...)": one wording."""
     if not sampled["stable"]:
         return f"unstable (spectral radius {sampled['spectral_radius']:.4g} >= 1)"
-    verdict = "passive" if sampled["passive"] else "NOT passive"
+    verdict = sampled["verdict"] if sampled["passive"] else "NOT passive"
     return f"{verdict} (margin {sampled['margin']:.3g})"
 
 
@@ -344,6 +346,20 @@ def _figures(result: Any, sim: Any, directory: Path) -> list[Path]:
     return [p for paths in figs.values() for p in paths]
 
 
+def _frequency_figures(result: Any, directory: Path) -> list[Path]:
+    """Fig. 7 and the passivity plot: they need the closed loop only, no mechanical model."""
+    import numpy as np
+
+    from ._lti import SS
+    from .plots import plot_bode, plot_passivity
+
+    Dm = result.problem.desired
+    q2 = result.problem.plant.q2
+    desired = SS(Dm.Ad, Dm.Bd, Dm.Cd, np.zeros((q2, q2)))
+    return (plot_bode(result.admittance, desired, directory)
+            + plot_passivity(result.admittance, result.admittance_passivity, directory))
+
+
 def _scenario_from(cfg: Any, duration: Optional[float], rate: Optional[float], noise: Optional[float]) -> Any:
     from dataclasses import replace
 
@@ -372,15 +388,17 @@ def simulate(
     out: Annotated[Optional[str], typer.Option("--out", help="Write CSV time series and figures to this directory.", show_default=False)] = None,
     json_out: Annotated[bool, typer.Option("--json", help="Print one JSON object on stdout.")] = False,
 ) -> None:
-    """Simulate Section IV: the complementary controller against nominal and classical controllers."""
+    """Simulate Section IV: the complementary controller against nominal and classical controllers.
 
-    from .simulation import mechanics
-
+    A state-space model gets the linear simulation (interaction force only, no joint disturbance).
+    """
     cfg = _load(config, example)
-    mechanics(cfg.problem)  # refuse a raw state-space plant before any work
     scenario = _scenario_from(cfg, duration, rate, noise)
     out_dir = None if out is None else _prepare_out(out)
     result = _run_design(cfg)
+    if cfg.problem.metadata.get("mechanics") is None:
+        _simulate_linear(cfg, result, scenario, out_dir, json_out)
+        return
     sim, sampled = _simulation(cfg, result, scenario)
     lowest = sampled["lowest_passive_rate"]
     lowest_text = (f"the lowest stable and passive rate is {lowest:.4g} Hz" if lowest is not None
@@ -422,25 +440,153 @@ def simulate(
         console.print(f"wrote {p}")
 
 
+def _simulate_linear(cfg: Any, result: Any, scenario: Any, out_dir: Optional[Path], json_out: bool) -> None:
+    """``simulate`` for a state-space model: :func:`admittance.linear_simulation.simulate_linear`."""
+    import numpy as np
+
+    from .linear_simulation import LINEAR_METRIC_KEYS, simulate_linear
+    from .sampled import sampled_passivity
+
+    sys.stderr.write("note: a state-space model identifies no joint torque: linear simulation with the "
+                     "interaction force only (no disturbance), complementary and nominal controllers\n")
+    controllers = {"complementary": result.sampled_controller(scenario.rate),
+                   "nominal": result.sampled_controller(scenario.rate, with_q=False)}
+    sim = simulate_linear(cfg.problem, controllers, scenario)
+    at = sampled_passivity(cfg.problem, controllers["complementary"], scenario.rate)
+    sampled = {"rate": scenario.rate, "stable": at.stable, "spectral_radius": at.spectral_radius,
+               "passive": at.passive, "margin": at.margin if at.stable else None,
+               "frequency": at.frequency if at.stable else None}
+    for name, t in sim.diverged.items():
+        sys.stderr.write(f"warning: the loop with controller {name!r} diverged (a state beyond "
+                         f"{DIVERGENCE_LIMIT:.0e} at t = {t:.4g} s): no metrics for it\n")
+
+    def write(d: Path) -> list[Path]:
+        paths = []
+        for name in sim.z2:
+            if name in sim.diverged:
+                continue
+            q2, m = sim.tau.shape[1], sim.u[name].shape[1]
+            cols = (["time [s]"] + [f"tau[{i}]" for i in range(q2)] + [f"z2[{i}]" for i in range(q2)]
+                    + [f"y_d[{i}]" for i in range(q2)] + [f"u[{i}]" for i in range(m)])
+            path = d / f"simulation_{name}.csv"
+            np.savetxt(path, np.hstack([sim.time[:, None], sim.tau, sim.z2[name], sim.y_desired, sim.u[name]]),
+                       delimiter=",", header=",".join(cols), comments="", fmt="%.9g")
+            paths.append(path)
+        return paths + _frequency_figures(result, d)
+
+    written = _write_outputs(out_dir, write) if out_dir is not None else []
+    report = {"controllers": sim.metrics, "diverged": sim.diverged, "scenario": scenario.to_dict(),
+              "model": "linear (state-space): interaction force only", "sampled_data": sampled,
+              "files": [str(p) for p in written]}
+    if json_out:
+        sys.stdout.write(json.dumps(_jsonable(report), indent=2, allow_nan=False) + "\n")
+        return
+    from rich.table import Table
+
+    console = _console()
+    table = Table(title=f"Linear simulation: {scenario.duration:g} s at {scenario.rate:g} Hz, interaction force only")
+    table.add_column("controller")
+    for head in ("RMS z2 − y_d", "RMS z1", "peak |u|"):
+        table.add_column(head, justify="right")
+    for name, mm in sim.metrics.items():
+        if name in sim.diverged:
+            table.add_row(name, f"diverged at t = {sim.diverged[name]:.4g} s", "", "")
+        else:
+            table.add_row(name, *(f"{mm[k]:.4g}" for k in LINEAR_METRIC_KEYS))
+    console.print(table)
+    console.print(f"sampled-data admittance at {scenario.rate:g} Hz: {_sampled_verdict(sampled)}", markup=False)
+    for p in written:
+        console.print(f"wrote {p}")
+
+
 @app.command(short_help="Write the figures alone: time response (Fig. 6), Bode (Fig. 7), passivity.")
 def plot(
     config: ConfigArg = None,
     example: ExampleOpt = None,
     out: Annotated[str, typer.Option("--out", help="Directory for the figures.")] = "out",
 ) -> None:
-    """Write the figures alone: Fig. 6 (time response), Fig. 7 (Bode) and the passivity plot."""
-    from .simulation import mechanics
+    """Write the figures alone: Fig. 6 (time response), Fig. 7 (Bode) and the passivity plot.
 
+    A state-space model (no joints to simulate) gets the two frequency-domain figures.
+    """
     cfg = _load(config, example)
-    mechanics(cfg.problem)
     out_dir = _prepare_out(out)
     result = _run_design(cfg)
-    from .simulation import simulate as run_simulation
+    if cfg.problem.metadata.get("mechanics") is None:
+        sys.stderr.write("note: a state-space model has no joint to simulate: Fig. 7 (Bode) and the passivity "
+                         "plot only\n")
+        files = _write_outputs(out_dir, lambda d: _frequency_figures(result, d))
+    else:
+        from .simulation import simulate as run_simulation
 
-    sim = run_simulation(cfg.problem, _controllers(cfg.problem, result, cfg.scenario.rate), cfg.scenario)
-    for p in _write_outputs(out_dir, lambda d: _figures(result, sim, d)):
+        sim = run_simulation(cfg.problem, _controllers(cfg.problem, result, cfg.scenario.rate), cfg.scenario)
+        files = _write_outputs(out_dir, lambda d: _figures(result, sim, d))
+    for p in files:
         sys.stdout.write(f"wrote {p}\n")
 
+
+@app.command("export")
+def export_cmd(
+    config: ConfigArg = None,
+    example: ExampleOpt = None,
+    rate: Annotated[float, typer.Option("--rate", help="Sampling rate of the robot's loop [Hz].")] = ...,  # type: ignore[assignment]
+    out: Annotated[str, typer.Option("--out", help="Directory for the generated files.")] = ...,  # type: ignore[assignment]
+    fmt: Annotated[str, typer.Option("--format", help='"c" (admittance_controller.h/.c) or "json".')] = "c",
+    precision: Annotated[str, typer.Option("--precision", help='"double" or "float" (C only).')] = "double",
+    u_max: Annotated[
+        Optional[float], typer.Option("--u-max", help="Saturate every control at +-U_MAX.", show_default=False)
+    ] = None,
+) -> None:
+    """Export the controller sampled at --rate (passive there) as C99 code or JSON, with its certificates."""
+    from .export import FORMATS, PRECISIONS, export
+    from .exceptions import InvalidInputError
+
+    if fmt not in FORMATS:
+        raise InvalidInputError(f"--format must be one of {', '.join(FORMATS)}; found {fmt!r}")
+    if precision not in PRECISIONS:
+        raise InvalidInputError(f"--precision must be one of {', '.join(PRECISIONS)}; found {precision!r}")
+    if not (math.isfinite(rate) and rate > 0):
+        raise InvalidInputError(f"--rate must be a positive number of Hz; found {rate!r}")
+    if u_max is not None and not (math.isfinite(u_max) and u_max > 0):
+        raise InvalidInputError(f"--u-max must be a positive number; found {u_max!r}")
+    cfg = _load(config, example)
+    out_dir = _prepare_out(out)
+    result = _run_design(cfg)
+    from dataclasses import replace
+
+    res = export(result, rate, out_dir, format=fmt, precision=precision, u_max=u_max,
+                 scenario=replace(cfg.scenario, rate=rate))
+    sp = res.controller.rate_design.sampled
+    sys.stdout.write(
+        f"sampled-data admittance at {rate:g} Hz: {'passive' if sp.passive else 'NOT passive'} "
+        f"(margin {sp.margin:.3g} at {sp.frequency:.4g} rad/s); {res.controller.rate_design.note}\n")
+    for p in res.files:
+        sys.stdout.write(f"wrote {p}\n")
+
+
+@app.command()
+def report(
+    config: ConfigArg = None,
+    example: ExampleOpt = None,
+    out: Annotated[str, typer.Option("--out", help="The HTML file to write.")] = "out/report.html",
+    rate: Annotated[
+        Optional[float], typer.Option("--rate", help="Deployment rate [Hz] (default: the scenario's).", show_default=False)
+    ] = None,
+) -> None:
+    """Write the design report: one self-contained HTML file (figures inline, no network, no JavaScript)."""
+    from .exceptions import InvalidInputError
+    from .report import build_report, write_report
+
+    if rate is not None and not (math.isfinite(rate) and rate > 0):
+        raise InvalidInputError(f"--rate must be a positive number of Hz; found {rate!r}")
+    from .output import check_output_file
+
+    cfg = _load(config, example)
+    target = check_output_file(out, "--out")
+    if target.suffix.lower() not in (".html", ".htm"):
+        raise InvalidInputError(f"--out must name an .html file; found {out}")
+    path = write_report(build_report(cfg, rate=rate), target)
+    sys.stdout.write(f"wrote {path}\n")
 
 from .sweep.command import sweep as _sweep  # noqa: E402 - the sweep subpackage's command
 

@@ -98,7 +98,7 @@ class Design:
         Returns a :class:`~admittance.simulation.Sampled` (with ``Q`` unless ``with_q`` is false).
         """
         from .controller import sampled_controller
-        from .simulation import Sampled
+        from ._lti import Sampled
 
         from .exceptions import InvalidInputError
 
@@ -219,7 +219,9 @@ class Design:
             },
             "admittance": {
                 "passive": bool(pas.passive),
+                "verdict": pas.verdict,
                 "margin": pas.margin,
+                "tolerance": pas.tolerance,
                 "frequency": pas.frequency,
                 "input_index": pas.input_index,
                 "output_index": pas.output_index,
