@@ -267,7 +267,7 @@ def _remark1_checks(problem: AdmittanceProblem) -> list[AssumptionCheck]:
         "Assumption 2", True,
         f"Remark 1: Ad has {modes.r} eigenvalue(s) at 0 (free drive), the rest Hurwitz (slowest {slow.real:.4g}"
         f"{f'{slow.imag:+.4g}j' if slow.imag else ''}); desired admittance positive real ({pole}; {pr})",
-        0.0)]
+        float(-slow.real) if np.isfinite(slow.real) else 1.0)]  # the stable part's distance from the axis
     try:
         st = steady_state(problem, modes)
     except AssumptionError as exc:
