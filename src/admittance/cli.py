@@ -143,7 +143,8 @@ def _gamma(value: Optional[str]) -> float | str | None:
     return check_gamma(value, "--gamma")
 
 
-def _run_design(cfg: Any, gamma: Optional[str] = None, gamma_margin: Optional[float] = None) -> Any:
+def _run_design(cfg: Any, gamma: Optional[str] = None, gamma_margin: Optional[float] = None,
+                method: Optional[str] = None) -> Any:
     from .exceptions import InvalidInputError
     from .limits import check_gamma_margin
     from .synthesis import design as run_design
@@ -164,7 +165,10 @@ def _run_design(cfg: Any, gamma: Optional[str] = None, gamma_margin: Optional[fl
     if est.seconds > 60:
         sys.stderr.write(f"note: {cfg.problem.plant.n} plant states: the design needs {est.describe()} "
                          "(estimated for a 2-core machine)\n")
-    return run_design(cfg.problem, gamma=g, gamma_margin=margin)
+    from .config import feedforward_method
+
+    ff_method = cfg.feedforward_method if method is None else feedforward_method(method, "--method")
+    return run_design(cfg.problem, gamma=g, gamma_margin=margin, feedforward_method=ff_method)
 
 
 ConfigArg = Annotated[
@@ -202,6 +206,11 @@ def design(
         Optional[float],
         typer.Option("--gamma-margin", help="With gamma = optimal: design at (1 + margin)·gamma_opt.", show_default=False),
     ] = None,
+    method: Annotated[
+        Optional[str],
+        typer.Option("--method", help="Feed-forward (14) method: auto, kyp or cutting-plane (default: the config's, "
+                     "else auto).", show_default=False),
+    ] = None,
     json_out: Annotated[bool, typer.Option("--json", help="Print one JSON object on stdout.")] = False,
     save: Annotated[
         Optional[str], typer.Option("--save", help="Also write the JSON object to this file (atomically).",
@@ -212,9 +221,10 @@ def design(
     from .output import check_output_file
 
     save_path = None if save is None else check_output_file(save, "--save")
-    result = _run_design(_load(config, example), gamma, gamma_margin)
+    result = _run_design(_load(config, example), gamma, gamma_margin, method)
     report = _jsonable(result.to_dict())
     _warn_residuals(report["checks"]["riccati_residuals"])
+    _warn_gap(result.feedforward)
     text = json.dumps(report, indent=2, allow_nan=False)
     if save_path is not None:
         write_atomic(save_path, text + "\n")
@@ -222,6 +232,15 @@ def design(
         sys.stdout.write(text + "\n")
     else:
         _print_human(result)
+
+
+def _warn_gap(ff: Any) -> None:
+    """A feed-forward design certified only to a gap above the target gets a warning on stderr."""
+    from .feedforward import GAP_TARGET
+
+    if ff.gap > GAP_TARGET:
+        sys.stderr.write(f"warning: the feed-forward gains (14) are certified optimal only to a relative gap of "
+                         f"{ff.gap:.1e} (> {GAP_TARGET:g}); try --method cutting-plane\n")
 
 
 def _warn_residuals(residuals: dict[str, float]) -> None:

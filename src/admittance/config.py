@@ -21,6 +21,8 @@ A configuration describes one design problem. Two plant models exist:
     [robust]
     gamma = "optimal"      # a number, or "optimal" (the default; the paper's file sets 11)
     gamma_margin = 0.01    # used with "optimal": design at (1 + margin)·gamma_opt, > 0
+    [feedforward]          # the feed-forward design (14)
+    method = "auto"        # "auto" (default), "kyp" or "cutting-plane"
     [scenario]             # simulation (admittance simulate); Section IV's values by default
     duration = 20.0        # [s]
     rate = 1000.0          # controller sampling rate [Hz]
@@ -64,7 +66,8 @@ from .limits import check_gamma, check_gamma_margin
 from .problem import AdmittanceProblem, joint_problem, joints_problem, state_space_problem
 from .simulation import Scenario
 
-__all__ = ["DesignConfig", "load_config", "parse_config", "default_config_text", "DEFAULT_GAMMA_MARGIN"]
+__all__ = ["DesignConfig", "load_config", "parse_config", "default_config_text", "feedforward_method",
+           "DEFAULT_GAMMA_MARGIN"]
 
 #: Default relative margin above gamma_opt when ``gamma = "optimal"``.
 DEFAULT_GAMMA_MARGIN = 0.01
@@ -78,21 +81,23 @@ _JOINT_KEYS = {
     "desired": {"inertia", "damping", "stiffness"},
     "weights": {"position", "velocity", "effort"},
     "robust": {"gamma", "gamma_margin"},
+    "feedforward": {"method"},
     "scenario": _SCENARIO_KEYS,
 }
 _SS_KEYS = {
     "plant": {"model", "A", "B1", "B2", "B3", "C1", "D13", "C3", "D31", "Cd"},
     "desired": {"Ad", "Bd", "C1d", "Cdd"},  # C1d, Cdd optional: (9'), (7'); default C1, Cd
     "robust": {"gamma", "gamma_margin"},
+    "feedforward": {"method"},
     "scenario": _SCENARIO_KEYS,
 }
 _JOINTS_KEYS = _JOINT_KEYS  # the same keys; matrices (lists of rows) instead of numbers
 _MODELS = {"joint": _JOINT_KEYS, "joints": _JOINTS_KEYS, "state-space": _SS_KEYS}
 _OPTIONAL = {("plant", "noise"), ("weights", "position"), ("weights", "velocity"), ("weights", "effort"),
-             ("robust", "gamma"), ("robust", "gamma_margin")}
+             ("robust", "gamma"), ("robust", "gamma_margin"), ("feedforward", "method")}
 _DEFAULTS = {("plant", "noise"): 0.01, ("weights", "position"): 1000.0, ("weights", "velocity"): 10.0,
              ("weights", "effort"): 1.0, ("robust", "gamma"): "optimal",
-             ("robust", "gamma_margin"): DEFAULT_GAMMA_MARGIN}
+             ("robust", "gamma_margin"): DEFAULT_GAMMA_MARGIN, ("feedforward", "method"): "auto"}
 
 
 @dataclass(frozen=True)
@@ -109,12 +114,16 @@ class DesignConfig:
         File name, or ``"<paper example>"``.
     scenario
         The simulation scenario (``[scenario]``; Section IV's by default).
+    feedforward_method
+        Method of the feed-forward design (14) (``[feedforward] method``: ``"auto"``,
+        ``"kyp"`` or ``"cutting-plane"``; see :func:`admittance.feedforward.feedforward_design`).
     """
 
     problem: AdmittanceProblem
     gamma_margin: float
     source: str
     scenario: Scenario
+    feedforward_method: str = "auto"
 
 
 def default_config_text() -> str:
@@ -278,7 +287,39 @@ def parse_config(text: str, source: str = "<string>") -> DesignConfig:
         # Messages from the problem model name the matrix; prefix the section for the config user.
         raise ConfigError(f"{source}: {exc}") from None
     scenario = _scenario(data.get("scenario", {}))
-    return DesignConfig(problem=problem, gamma_margin=margin, source=source, scenario=scenario)
+    method = feedforward_method(get("feedforward", "method"), "feedforward.method")
+    return DesignConfig(problem=problem, gamma_margin=margin, source=source, scenario=scenario,
+                        feedforward_method=method)
+
+
+def feedforward_method(value: Any, name: str) -> str:
+    """``value`` checked against the feed-forward methods (did-you-mean message otherwise).
+
+    Parameters
+    ----------
+    value
+        The requested method.
+    name
+        The key or option named in the message (``feedforward.method``, ``--method``).
+
+    Returns
+    -------
+    str
+        ``"auto"``, ``"kyp"`` or ``"cutting-plane"``.
+
+    Raises
+    ------
+    ConfigError
+        For anything else.
+    """
+    from .feedforward import METHODS
+
+    if not isinstance(value, str) or value not in METHODS:
+        hint = _suggest(value, set(METHODS)) if isinstance(value, str) else ""
+        if hint.startswith("; valid keys"):
+            hint = ""
+        raise ConfigError(f"{name} must be one of {', '.join(map(repr, METHODS))}; found {value!r}{hint}", name)
+    return value
 
 
 def _scenario(body: dict[str, Any]) -> Scenario:

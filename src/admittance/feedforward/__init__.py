@@ -142,8 +142,17 @@ the KYP program has ``O(N^2)`` variables, which is slow and less accurate beyond
 a few tens of states. ``method="cutting-plane"`` solves a growing
 frequency-sampled program instead (only ``theta`` and ``t`` as variables): each
 iterate is screened on a fine grid, then checked with the exact norm and
-passivity test, whose worst frequencies become cuts; ``method="auto"`` picks by
-size (``AUTO_KYP_MAX_STATES``).
+passivity test, whose worst frequencies become cuts. ``method="auto"`` picks by
+size (``AUTO_KYP_MAX_STATES``) and promises the certified gap ``GAP_TARGET``
+(1e-6): a KYP answer certified only to a larger gap (the interior-point solution
+of a badly conditioned LMI sits up to 1e-4 from the optimum) is polished by the
+cutting-plane method seeded with it; a KYP solver failure falls back to the
+cutting-plane method; either is recorded in ``note``, as is a gap that stays
+above the target. The cutting-plane programs impose the norm as an LMI only at
+the frequencies the iterates made active (elsewhere through the implied
+Frobenius-norm cone, which the solver handles far more cheaply), start from the
+exactly passive model-matching gains and any seed, and stop as soon as the best
+candidate is within ``tol`` of the model-matching lower bound.
 
 **Modules**, in the order of the method:
 
@@ -161,6 +170,7 @@ size (``AUTO_KYP_MAX_STATES``).
 
 from __future__ import annotations
 
+from .certificate import GAP_TARGET
 from .design import AUTO_KYP_MAX_STATES, METHODS, FeedforwardDesign, feedforward_design
 
-__all__ = ["FeedforwardDesign", "feedforward_design", "METHODS", "AUTO_KYP_MAX_STATES"]
+__all__ = ["FeedforwardDesign", "feedforward_design", "METHODS", "AUTO_KYP_MAX_STATES", "GAP_TARGET"]
