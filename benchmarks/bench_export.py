@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import shutil
 import subprocess
+import sys
 import tempfile
 import time
 from pathlib import Path
@@ -142,7 +143,8 @@ def rows(quick: bool) -> list[dict]:
 
     cc = shutil.which("cc") or shutil.which("gcc")
     if cc is None:
-        return [row("C controller step", "no C compiler", float("nan"), {}, note="skipped: no cc or gcc")]
+        print("bench_export skipped: no C compiler (cc or gcc) on this machine", file=sys.stderr)
+        return []
     out = _case("paper", paper(), cc, quick)
     if not quick:
         out += _case("chain:7 (14 plant states)", by_name("chain:7"), cc, quick)

@@ -184,6 +184,47 @@ def test_saturation_and_reset(paper, tmp_path):
         deploy(d, 1000.0, u_max=1.0, u_min=2.0, measure_float=False)
 
 
+RESET_DRIVER = r"""
+#include <stdio.h>
+#include "admittance_controller.h"
+int main(void)
+{
+    admittance_controller_state s;
+    double y[ADMITTANCE_NY], w2[ADMITTANCE_NW2], u[ADMITTANCE_NU], first[50][ADMITTANCE_NU];
+    int i, k, same = 1, moved = 0;
+    for (i = 0; i < ADMITTANCE_NY; ++i) y[i] = 0.01 * (i + 1);
+    for (i = 0; i < ADMITTANCE_NW2; ++i) w2[i] = 1.0 + i;
+    admittance_controller_init(&s);
+    for (k = 0; k < 50; ++k) {
+        admittance_controller_step(&s, y, w2, u);
+        for (i = 0; i < ADMITTANCE_NU; ++i) first[k][i] = u[i];
+    }
+    admittance_controller_reset(&s);
+    for (k = 0; k < 50; ++k) {
+        admittance_controller_step(&s, y, w2, u);
+        for (i = 0; i < ADMITTANCE_NU; ++i) {
+            same = same && u[i] == first[k][i];
+            moved = moved || u[i] != first[0][i];
+        }
+    }
+    printf("%s\n", same && moved ? "ok" : "differ");
+    return 0;
+}
+"""
+
+
+@needs_cc
+def test_reset_restarts_from_the_initial_state(two_link_deployed, tmp_path):
+    from admittance.export import render_c, write_files
+
+    write_files(tmp_path, render_c(two_link_deployed, "double"))
+    (tmp_path / "reset.c").write_text(RESET_DRIVER)
+    subprocess.run([CC, "-std=c99", "-Wall", "-Werror", "-pedantic", "-o", str(tmp_path / "reset"),
+                    str(tmp_path / "reset.c"), str(tmp_path / SOURCE)], check=True, capture_output=True)
+    out = subprocess.run([str(tmp_path / "reset")], check=True, capture_output=True, text=True).stdout
+    assert out.strip() == "ok"
+
+
 def test_json_export(paper, tmp_path):
     cfg, d = paper
     res = d.export(1000.0, tmp_path, format="json")
