@@ -68,8 +68,9 @@ def _ranges(rows: Sequence[Mapping[str, Any]], params: Sequence[str], criterion:
         nom = _nominal_value(p, vals, default_rate)
         start = int(np.argmin([abs(v - nom) for v in vals]))
         if vals[start] in failing:
-            out[p] = {"lo": None, "hi": None, "all": False, "nominal": nom,
-                      "note": f"some case fails at {p} = {vals[start]:g}, the value nearest nominal"}
+            note = (f"some case fails at every value of {p}" if failing >= set(vals) else
+                    f"some case fails at {p} = {vals[start]:g}, the value nearest nominal")
+            out[p] = {"lo": None, "hi": None, "all": False, "nominal": nom, "note": note}
             continue
         lo = hi = start
         while lo > 0 and vals[lo - 1] not in failing:
@@ -200,7 +201,7 @@ def write_summary(summary: Mapping[str, Any], out: Path) -> Path:
     out
         Output directory.
     """
-    from ..cli import write_atomic
+    from ..output import write_atomic
 
     path = Path(out) / "summary.json"
     write_atomic(path, json.dumps(_jsonable(dict(summary)), indent=2, allow_nan=False) + "\n")
@@ -260,7 +261,8 @@ def _print_ranges(console: Any, ranges: Mapping[str, Any], title: str) -> None:
             cells = []
             for c in ranges:
                 e = ranges[c].get(p, {})
-                cells.append("fails at nominal" if e.get("lo") is None else
+                cells.append(("fails at every value" if "every" in e.get("note", "") else "fails at nominal")
+                             if e.get("lo") is None else
                              f"[{e['lo']:g}, {e['hi']:g}]" + (" (all)" if e.get("all") else ""))
             r.add_row(p, *cells)
         console.print(r)
@@ -360,8 +362,7 @@ def write_figures(rows: Sequence[Mapping[str, Any]], cases: Any, out: Path,
                 for r in ok:
                     if all(r.get(a) == v for a, v in fixed.items()):
                         Z[ys.index(r[y]), xs.index(r[x])] = _num(r.get(m))
-                cmap = matplotlib.colormaps["RdYlGn"].copy()
-                cmap.set_bad("black")
+                cmap = matplotlib.colormaps["RdYlGn"].with_extremes(bad="black")
                 Zm = np.ma.masked_invalid(np.where(np.isneginf(Z), np.nan, Z))
                 im = ax.pcolormesh(_edges(xs), _edges(ys), Zm, cmap=cmap, norm=norm, shading="flat")
                 where = ", ".join(f"{a} = {v:g}" for a, v in fixed.items())
