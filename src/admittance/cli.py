@@ -558,7 +558,7 @@ def export_cmd(
                  scenario=replace(cfg.scenario, rate=rate))
     sp = res.controller.rate_design.sampled
     sys.stdout.write(
-        f"sampled-data admittance at {rate:g} Hz: {'passive' if sp.passive else 'NOT passive'} "
+        f"sampled-data admittance at {rate:g} Hz: {sp.verdict} "
         f"(margin {sp.margin:.3g} at {sp.frequency:.4g} rad/s); {res.controller.rate_design.note}\n")
     for p in res.files:
         sys.stdout.write(f"wrote {p}\n")

@@ -121,7 +121,7 @@ def render_c(controller: DeployedController, precision: str = "double") -> dict[
         rate_c=_number(K.rate, "double"), period_c=_number(K.period, "double"),
         sat_formula="sat(C s[k] + D v[k])" if saturated else "C s[k] + D v[k]",
         gamma=f"{cert['gamma']:.6g}", hinf_z1w1=f"{cert['hinf_z1w1']:.6g}", hinf_z1w2=f"{cert['hinf_z1w2']:.10g}",
-        sampled_verdict="passive" if sp["passive"] else "NOT passive",
+        sampled_verdict=sp["verdict"],
         sampled_margin=f"{sp['margin']:.3g}", sampled_frequency=f"{sp['frequency']:.4g}",
         rate_note=" ".join(note.split()).replace("*/", "* /"),
         problem_sha256=K.problem_sha256, controller_sha256=K.controller_sha256,

@@ -186,14 +186,6 @@ def _numeric(mech: dict[str, Any] | None) -> dict[str, Any] | None:
     return out
 
 
-def _verdict(passive: bool, margin: float) -> str:
-    if passive and margin >= 0:
-        return "passive"
-    if passive:
-        return "passive (within the exact test's tolerance)"
-    return "NOT passive"
-
-
 def build_report(config: "DesignConfig", *, rate: float | None = None, design: "Design | None" = None) -> Report:
     """Design, deploy at ``rate`` and simulate ``config``, and render the HTML report.
 
@@ -251,10 +243,10 @@ def build_report(config: "DesignConfig", *, rate: float | None = None, design: "
         version=__version__, generated=_dt.datetime.now(_dt.timezone.utc).strftime("%Y-%m-%d %H:%M UTC"),
         source=config.source, problem=d.problem, plant=d.problem.plant.matrices(), desired=d.problem.desired.matrices(),
         mechanics=_numeric(mech), checks=d.checks, d=d, d0=d0, N=N, FF=FF, R=R, pas=pas,
-        pas_verdict=_verdict(bool(pas.passive), float(pas.margin)),
+        pas_verdict=pas.verdict,
         riccati=riccati, theorem2=d.theorem2, theorem2_rows=d.theorem2.as_dict(), cert=cert,
         sampled=dep.rate_design.sampled, rate_design=dep.rate_design,
-        sampled_verdict=_verdict(bool(dep.rate_design.sampled.passive), float(dep.rate_design.sampled.margin)),
+        sampled_verdict=dep.rate_design.sampled.verdict,
         lowest=lowest, sim=sim, scenario=sc.to_dict(), svgs=svgs, dep=dep, export=controller_dict(dep),
         tolerances=tolerances(), timings=d0.timings,
     )
