@@ -18,6 +18,8 @@ Complementary Passivity*. The package reads as the method, in order:
 * :mod:`~admittance.simulation`, :mod:`~admittance.baselines`, :mod:`~admittance.sampled`,
   :mod:`~admittance.plots` — Section IV in the time domain, Fig. 1's controllers,
   sampled-data passivity, Fig. 6 and 7;
+* :mod:`~admittance.export`, :mod:`~admittance.report` — the hand-over: the controller a robot
+  runs (sampled, passive at its rate; JSON and C99) and the HTML design report;
 * :mod:`~admittance.config`, :mod:`~admittance.cli` — the TOML format and the command line.
 """
 
