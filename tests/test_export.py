@@ -280,6 +280,10 @@ def test_refusal_names_the_lowest_rate(paper, capsys, tmp_path):
     assert lowest is not None and 5.0 < lowest < 20.0
     assert f"{lowest:.4g} Hz" in str(info.value)
     assert rate_aware_design(d, lowest).sampled.passive
+    # The continuous design is one candidate: the lowest workable rate is at most its lowest passive rate.
+    from admittance.sampled import lowest_passive_rate
+
+    assert lowest <= lowest_passive_rate(d.problem, d.sampled_controller, start=1000.0) * 1.01
     code = main(["export", str(EXAMPLES / "paper.toml"), "--rate", "5", "--out", str(tmp_path / "x")])
     err = capsys.readouterr().err
     assert code == 2 and err.startswith("error:") and err.count("\n") == 1 and "lowest rate" in err

@@ -374,7 +374,7 @@ def _attempt(design: "Design", rate: float) -> tuple[NDArray[np.float64], "Sampl
         "try a higher rate")
 
 
-def lowest_workable_rate(design: "Design", start: float, *, rtol: float = 0.02,
+def lowest_workable_rate(design: "Design", start: float, *, rtol: float = 0.005,
                          limit: float | None = None) -> float | None:
     """Lowest rate [Hz] at which some feed-forward makes the sampled loop passive (bisection in log rate).
 
