@@ -18,11 +18,11 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from .tolerances import SOLVER_TOL
+
 __all__ = ["SOLVER_TOL", "OK", "INFEASIBLE", "Cone", "make_cone", "conic_solve", "symmetric_basis"]
 
 
-#: Interior-point tolerance (Clarabel gap and feasibility) of the main solves.
-SOLVER_TOL = 1e-10
 
 
 OK = ("optimal", "optimal_inaccurate")

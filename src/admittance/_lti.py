@@ -32,6 +32,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from .exceptions import InvalidInputError
+from .tolerances import STABILITY_RTOL
 
 __all__ = ["SS", "ss_data", "to_statespace", "frequency_response", "output_resolvent", "FrequencyResponse",
            "complex_schur", "STABILITY_RTOL", "pole_margin", "unstable_pole", "is_stable", "subsystem",
@@ -39,11 +40,6 @@ __all__ = ["SS", "ss_data", "to_statespace", "frequency_response", "output_resol
 
 Matrix = NDArray[np.float64]
 _EPS = float(np.finfo(float).eps)
-
-#: A pole ``p`` counts as stable when ``Re p < -(STABILITY_RTOL |p| + 100 eps ||A||_1)``:
-#: relative to the pole itself, so that slow lightly damped modes of stiff systems
-#: stay stable, plus the rounding level of the eigenvalue computation.
-STABILITY_RTOL = 1e-10
 
 
 class SS(NamedTuple):

@@ -26,15 +26,11 @@ from numpy.typing import NDArray
 from ._lti import unstable_pole
 from .exceptions import AssumptionError
 from .problem import AdmittanceProblem
+from .tolerances import MODE_AXIS_TOL as AXIS_TOL, PBH_RANK_TOL as RANK_TOL
 
 __all__ = ["AssumptionCheck", "assumption_checks", "check_assumptions"]
 
 Matrix = NDArray[np.float64]
-
-#: Relative tolerance of the rank decisions (smallest singular value over the data's norm).
-RANK_TOL = 1e-9
-#: Relative distance from the imaginary axis below which an eigenvalue counts as on it.
-AXIS_TOL = 1e-9
 
 
 @dataclass(frozen=True)

@@ -59,6 +59,8 @@ from importlib import resources
 from pathlib import Path
 from typing import Any
 
+from .defaults import (DEFAULT_EFFORT_WEIGHT, DEFAULT_GAMMA, DEFAULT_GAMMA_MARGIN, DEFAULT_NOISE,
+                       DEFAULT_POSITION_WEIGHT, DEFAULT_VELOCITY_WEIGHT)
 from .exceptions import ConfigError, InvalidInputError
 from .limits import check_gamma, check_gamma_margin
 from .problem import AdmittanceProblem, joint_problem, joints_problem, state_space_problem
@@ -66,8 +68,6 @@ from .simulation import Scenario
 
 __all__ = ["DesignConfig", "load_config", "parse_config", "default_config_text", "DEFAULT_GAMMA_MARGIN"]
 
-#: Default relative margin above gamma_opt when ``gamma = "optimal"``.
-DEFAULT_GAMMA_MARGIN = 0.01
 
 _SCENARIO_KEYS = {
     "duration", "rate", "force_amplitude", "force_frequency", "onset", "gravity", "step",
@@ -90,9 +90,9 @@ _JOINTS_KEYS = _JOINT_KEYS  # the same keys; matrices (lists of rows) instead of
 _MODELS = {"joint": _JOINT_KEYS, "joints": _JOINTS_KEYS, "state-space": _SS_KEYS}
 _OPTIONAL = {("plant", "noise"), ("weights", "position"), ("weights", "velocity"), ("weights", "effort"),
              ("robust", "gamma"), ("robust", "gamma_margin")}
-_DEFAULTS = {("plant", "noise"): 0.01, ("weights", "position"): 1000.0, ("weights", "velocity"): 10.0,
-             ("weights", "effort"): 1.0, ("robust", "gamma"): "optimal",
-             ("robust", "gamma_margin"): DEFAULT_GAMMA_MARGIN}
+_DEFAULTS = {("plant", "noise"): DEFAULT_NOISE, ("weights", "position"): DEFAULT_POSITION_WEIGHT,
+             ("weights", "velocity"): DEFAULT_VELOCITY_WEIGHT, ("weights", "effort"): DEFAULT_EFFORT_WEIGHT,
+             ("robust", "gamma"): DEFAULT_GAMMA, ("robust", "gamma_margin"): DEFAULT_GAMMA_MARGIN}
 
 
 @dataclass(frozen=True)

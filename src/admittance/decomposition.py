@@ -46,13 +46,11 @@ import numpy as np
 from numpy.typing import NDArray
 
 from .problem import AdmittanceProblem, DesiredAdmittance, GeneralizedPlant
+from .tolerances import COUPLING_TOL
 
 __all__ = ["Block", "Split", "split_feedforward"]
 
 Matrix = NDArray[np.float64]
-
-#: Entries of the transformed matrices below this, relative to the matrix's largest entry, count as zero.
-COUPLING_TOL = 1e-9
 
 
 @dataclass(frozen=True)

@@ -45,8 +45,11 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from .defaults import (DEFAULT_EFFORT_WEIGHT, DEFAULT_GAMMA, DEFAULT_NOISE, DEFAULT_POSITION_WEIGHT,
+                       DEFAULT_VELOCITY_WEIGHT)
 from .exceptions import InvalidInputError
 from .limits import check_entries, check_gamma, check_parameter
+from .validation import as_matrix, finite_number, positive_number
 
 __all__ = [
     "GeneralizedPlant",
@@ -59,47 +62,6 @@ __all__ = [
 ]
 
 Matrix = NDArray[np.float64]
-
-
-def as_matrix(name: str, value: ArrayLike, shape: tuple[int | None, int | None]) -> Matrix:
-    """Return ``value`` as a finite 2-D float array of the given shape.
-
-    ``None`` in ``shape`` accepts any size along that axis. A scalar or 1-D
-    input is accepted only where it is unambiguous (a 1x1 matrix from a scalar).
-
-    Raises
-    ------
-    InvalidInputError
-        Naming the matrix, the expected and the found shape, or the first
-        non-finite entry.
-    """
-    try:
-        arr = np.array(value, dtype=float)
-    except (TypeError, ValueError) as exc:
-        raise InvalidInputError(f"{name} must be a real matrix of numbers: {exc}") from None
-    if arr.ndim == 0:
-        arr = arr.reshape(1, 1)
-    elif arr.ndim == 1:
-        # A flat list is a row if a single row is expected, a column if a single column is.
-        if shape[0] == 1:
-            arr = arr.reshape(1, -1)
-        elif shape[1] == 1:
-            arr = arr.reshape(-1, 1)
-        else:
-            raise InvalidInputError(
-                f"{name} must be a 2-D matrix (a list of rows); found a flat list of length {arr.size}"
-            )
-    elif arr.ndim != 2:
-        raise InvalidInputError(f"{name} must be a 2-D matrix; found an array with {arr.ndim} dimensions")
-    expected = tuple("any" if s is None else s for s in shape)
-    if any(s is not None and s != a for s, a in zip(shape, arr.shape)):
-        raise InvalidInputError(
-            f"{name} has the wrong shape: expected ({expected[0]}, {expected[1]}) but found {arr.shape}"
-        )
-    if not np.all(np.isfinite(arr)):
-        i, j = np.argwhere(~np.isfinite(arr))[0]
-        raise InvalidInputError(f"{name}[{i}, {j}] is {arr[i, j]}; every entry must be finite")
-    return arr
 
 
 def _freeze(arr: Matrix) -> Matrix:
@@ -287,7 +249,7 @@ class AdmittanceProblem:
 
     plant: GeneralizedPlant
     desired: DesiredAdmittance
-    gamma: float | str = "optimal"
+    gamma: float | str = DEFAULT_GAMMA
     description: str = ""
     metadata: dict[str, Any] = field(default_factory=dict, compare=False)
     """Builder-specific data; the mechanical builders store ``"mechanics"``: the
@@ -348,26 +310,6 @@ class AdmittanceProblem:
         return same(self.C1d, P.C1) and same(self.desired.Cd, P.Cd)
 
 
-def _positive(name: str, value: Any) -> float:
-    try:
-        v = float(value)
-    except (TypeError, ValueError):
-        raise InvalidInputError(f"{name} must be a number; found {value!r}") from None
-    if not np.isfinite(v) or v <= 0:
-        raise InvalidInputError(f"{name} must be positive and finite; found {value!r}")
-    return v
-
-
-def _finite(name: str, value: Any) -> float:
-    try:
-        v = float(value)
-    except (TypeError, ValueError):
-        raise InvalidInputError(f"{name} must be a number; found {value!r}") from None
-    if not np.isfinite(v):
-        raise InvalidInputError(f"{name} must be finite; found {value!r}")
-    return v
-
-
 def _spd(name: str, value: ArrayLike, k: int | None = None) -> Matrix:
     """A symmetric positive definite matrix (a scalar is a 1x1 matrix)."""
     M = as_matrix(name, value, (k, k))
@@ -418,11 +360,11 @@ def joints_problem(
     desired_inertia: ArrayLike,
     desired_damping: ArrayLike,
     desired_stiffness: ArrayLike,
-    noise: ArrayLike = 0.01,
-    position_weight: ArrayLike = 1000.0,
-    velocity_weight: ArrayLike = 10.0,
-    effort_weight: ArrayLike = 1.0,
-    gamma: float | str = "optimal",
+    noise: ArrayLike = DEFAULT_NOISE,
+    position_weight: ArrayLike = DEFAULT_POSITION_WEIGHT,
+    velocity_weight: ArrayLike = DEFAULT_VELOCITY_WEIGHT,
+    effort_weight: ArrayLike = DEFAULT_EFFORT_WEIGHT,
+    gamma: float | str = DEFAULT_GAMMA,
     description: str = "",
 ) -> AdmittanceProblem:
     """Problem for a ``k``-joint robot ``M q'' + B q' + K q = u + d + tau``.
@@ -472,7 +414,7 @@ def joints_problem(
         if arr is None or arr.ndim != 1 or arr.size not in (1, k):
             raise InvalidInputError(f"{name} must be a number or a list of {k} numbers; found {value!r}")
         arr = np.broadcast_to(arr, (k,)).copy()
-        check = _positive if positive else _finite
+        check = positive_number if positive else finite_number
         for i, v in enumerate(arr):
             label = name if k == 1 else f"{name}[{i}]"
             check(label, v)
@@ -517,11 +459,11 @@ def joint_problem(
     desired_inertia: float,
     desired_damping: float,
     desired_stiffness: float,
-    noise: float = 0.01,
-    position_weight: float = 1000.0,
-    velocity_weight: float = 10.0,
-    effort_weight: float = 1.0,
-    gamma: float | str = "optimal",
+    noise: float = DEFAULT_NOISE,
+    position_weight: float = DEFAULT_POSITION_WEIGHT,
+    velocity_weight: float = DEFAULT_VELOCITY_WEIGHT,
+    effort_weight: float = DEFAULT_EFFORT_WEIGHT,
+    gamma: float | str = DEFAULT_GAMMA,
     description: str = "",
 ) -> AdmittanceProblem:
     """Problem for one robot joint ``m θ'' + b θ' + k θ = u + d + τ``, ``y = θ + noise·n`` (2), (3).
@@ -537,19 +479,19 @@ def joint_problem(
     [[0.0, 1.0], [-8.3333, -6.0267]]
     """
     params = {
-        "inertia": _positive("inertia", inertia),
-        "damping": _finite("damping", damping),
-        "stiffness": _finite("stiffness", stiffness),
-        "desired_inertia": _positive("desired inertia", desired_inertia),
-        "desired_damping": _finite("desired damping", desired_damping),
-        "desired_stiffness": _finite("desired stiffness", desired_stiffness),
+        "inertia": positive_number("inertia", inertia),
+        "damping": finite_number("damping", damping),
+        "stiffness": finite_number("stiffness", stiffness),
+        "desired_inertia": positive_number("desired inertia", desired_inertia),
+        "desired_damping": finite_number("desired damping", desired_damping),
+        "desired_stiffness": finite_number("desired stiffness", desired_stiffness),
     }
     return joints_problem(
         **params,
-        noise=_positive("noise", noise),
-        position_weight=_positive("position weight", position_weight),
-        velocity_weight=_positive("velocity weight", velocity_weight),
-        effort_weight=_positive("effort weight", effort_weight),
+        noise=positive_number("noise", noise),
+        position_weight=positive_number("position weight", position_weight),
+        velocity_weight=positive_number("velocity weight", velocity_weight),
+        effort_weight=positive_number("effort weight", effort_weight),
         gamma=gamma,
         description=description,
     )
@@ -567,7 +509,7 @@ def state_space_problem(
     Cd: ArrayLike,
     Ad: ArrayLike,
     Bd: ArrayLike,
-    gamma: float | str = "optimal",
+    gamma: float | str = DEFAULT_GAMMA,
     description: str = "",
     C1d: ArrayLike | None = None,
     Cdd: ArrayLike | None = None,
@@ -644,7 +586,7 @@ def problem_from_statespace(
     measurement: Any,
     passivity: Any,
     unused: Any = (),
-    gamma: float | str = "optimal",
+    gamma: float | str = DEFAULT_GAMMA,
     description: str = "",
     C1d: ArrayLike | None = None,
 ) -> AdmittanceProblem:

@@ -30,15 +30,11 @@ from numpy.typing import NDArray
 
 from ._lti import unstable_pole
 from .exceptions import RiccatiError
+from .tolerances import CARE_PSD_TOL, CARE_SYMMETRY_TOL, RESIDUAL_TOL, RESIDUAL_WARN
 
 __all__ = ["RiccatiSolution", "solve_care", "RESIDUAL_TOL", "RESIDUAL_WARN"]
 
 Matrix = NDArray[np.float64]
-
-#: Largest accepted relative residual of a Riccati solution (beyond it the solve fails).
-RESIDUAL_TOL = 1e-6
-#: Relative residual above which the CLI warns that the solution is inaccurate.
-RESIDUAL_WARN = 1e-8
 
 
 @dataclass(frozen=True)
@@ -139,7 +135,7 @@ def solve_care(
         raise RiccatiError(f"Riccati equation {equation}: the solver returned non-finite entries")
     xscale = max(np.linalg.norm(X), np.finfo(float).tiny)
     asym = np.linalg.norm(X - X.T) / xscale
-    if asym > 1e-8:
+    if asym > CARE_SYMMETRY_TOL:
         raise RiccatiError(
             f"Riccati equation {equation}: the solution is not symmetric (relative asymmetry {asym:.2e})"
         )
@@ -154,7 +150,7 @@ def solve_care(
         )
     if require_psd:
         eig = np.linalg.eigvalsh(X)
-        if eig.min() < -1e-9 * max(1.0, abs(eig).max()):
+        if eig.min() < -CARE_PSD_TOL * max(1.0, abs(eig).max()):
             raise RiccatiError(
                 f"Riccati equation {equation}: the stabilizing solution is not positive semidefinite "
                 f"(smallest eigenvalue {eig.min():.6g})"

@@ -80,10 +80,16 @@ from numpy.typing import NDArray
 from ._lti import SS, restrict_states, subsystem, unstable_pole
 from .closedloop import closed_loop, loop_states
 from .controller import assemble_controller
+from .defaults import DEFAULT_GAMMA_MARGIN
 from .exceptions import InfeasibleError, InvalidInputError, VerificationError
 from .nominal import NominalDesign
 from .problem import AdmittanceProblem, GeneralizedPlant
 from .riccati import RiccatiSolution, solve_care
+from .tolerances import BASIS_COND_MAX, GAMMA_RTOL, HINF_RTOL
+from .tolerances import HAMILTONIAN_AXIS_TOL as AXIS_TOL
+from .tolerances import HAMILTONIAN_PSD_TOL as PSD_TOL
+from .tolerances import HAMILTONIAN_SYMMETRY_TOL as SYMMETRY_TOL
+from .validation import relative_tolerance
 
 __all__ = [
     "DEFAULT_GAMMA_MARGIN",
@@ -104,25 +110,6 @@ Matrix = NDArray[np.float64]
 
 _gecon = sla.get_lapack_funcs("gecon", dtype=np.float64)
 
-#: Default relative margin above ``gamma_opt`` for ``gamma="optimal"``: the
-#: central controller degenerates at ``gamma_opt`` (``Z`` or ``P1`` blow up), 1 %
-#: keeps it well conditioned at a 1 % cost in the bound.
-DEFAULT_GAMMA_MARGIN = 0.01
-#: Default relative tolerance of the bisection for ``gamma_opt``.
-GAMMA_RTOL = 1e-6
-#: Relative accuracy of the closed-loop H-infinity norms: near ``gamma_opt`` the
-#: central loop's norm approaches ``gamma`` quadratically (``γ - ||T|| ≈ 1e-8 γ`` at
-#: ``γ = (1 + 1e-4) γ_opt`` on the paper's example), so the check ``||T|| < γ`` needs it tight.
-HINF_RTOL = 1e-12
-#: Hamiltonian eigenvalues with ``|Re λ| <= AXIS_TOL * max|λ|`` count as imaginary
-#: (the relative stability margin :func:`~admittance.riccati.solve_care` also uses).
-AXIS_TOL = 1e-10
-#: ``P`` with ``min eig(P) < -PSD_TOL * ||P||`` is not positive semidefinite.
-PSD_TOL = 1e-8
-#: Largest condition number of the stable-subspace basis ``U1`` (``P = U2 U1^{-1}``).
-BASIS_COND_MAX = 1e12
-#: Largest relative asymmetry ``||P - P'|| / ||P||`` of a Hamiltonian solution.
-SYMMETRY_TOL = 1e-6
 
 
 # --------------------------------------------------------------------------- kernels
@@ -342,16 +329,7 @@ def _bisect(H: _HamiltonianData, rtol: float) -> float:
 
 
 def _check_rtol(rtol: float) -> float:
-    try:
-        r = float(rtol)
-    except (TypeError, ValueError):
-        raise InvalidInputError(f"rtol must be a number in [1e-12, 0.1]; found {rtol!r}") from None
-    if not 1e-12 <= r <= 0.1:
-        raise InvalidInputError(
-            f"rtol must be a number in [1e-12, 0.1] (below 1e-12 the test itself is not that accurate); "
-            f"found {rtol!r}"
-        )
-    return r
+    return relative_tolerance("rtol", rtol, 1e-12, 0.1, "below 1e-12 the test itself is not that accurate")
 
 
 def gamma_optimal(problem: AdmittanceProblem, *, rtol: float = GAMMA_RTOL) -> float:

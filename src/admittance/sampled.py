@@ -36,6 +36,7 @@ import numpy as np
 import scipy.linalg as sla
 
 from ._lti import SS, Sampled, discretize
+from .validation import rate_value
 from .exceptions import InfeasibleError, InvalidInputError
 from .problem import AdmittanceProblem
 
@@ -90,8 +91,7 @@ def sampled_admittance(problem: AdmittanceProblem, controller: SS | Sampled, rat
     SS
         Discrete-time realization ``(Φ, Γ, H, J)`` with state ``[x; x_k]``.
     """
-    if not (rate > 0 and math.isfinite(rate)):
-        raise InvalidInputError(f"rate must be a positive number of Hz; found {rate!r}")
+    rate = rate_value("rate", rate)
     P = problem.plant
     n, m, p, q2 = P.n, P.m, P.p, P.q2
     T = 1.0 / rate

@@ -38,14 +38,13 @@ from numpy.typing import NDArray
 from ._lti import SS, Sampled, discretize, hold_matrices
 from .exceptions import InvalidInputError
 from .problem import AdmittanceProblem
+from .tolerances import MAX_STEPS
 
 __all__ = ["Scenario", "SimulationResult", "Sampled", "simulate", "discretize", "mechanics", "METRIC_KEYS",
            "DIVERGENCE_LIMIT"]
 
 Matrix = NDArray[np.float64]
 
-#: Largest number of integration steps a scenario may ask for (memory grows linearly with it).
-MAX_STEPS = 2e7
 
 METRIC_KEYS = ("rms_position_before", "rms_position_after", "rms_velocity_before", "rms_velocity_after", "peak_u")
 
@@ -190,7 +189,6 @@ class SimulationResult:
     metrics: dict[str, dict[str, float | None]]
     scenario: Scenario = field(repr=False)
     diverged: dict[str, float] = field(default_factory=dict)
-
 
 
 def _sine_response(A: Matrix, B: Matrix, amplitude: float, omega: float, h: float, t: Matrix) -> Matrix:

@@ -100,10 +100,9 @@ class Design:
         from .controller import sampled_controller
         from ._lti import Sampled
 
-        from .exceptions import InvalidInputError
+        from .validation import rate_value
 
-        if not (isinstance(rate, (int, float)) and np.isfinite(rate) and rate > 0):
-            raise InvalidInputError(f"rate must be a positive number of Hz; found {rate!r}")
+        rate = rate_value("rate", rate)
         N, FF = self.nominal, self.feedforward
         Ts = 1.0 / rate
         Q = self.robust.Q if with_q else None

@@ -49,24 +49,9 @@ from .exceptions import VerificationError
 from .nominal import NominalDesign
 from .problem import AdmittanceProblem
 from .robust import RobustDesign, central_closed_loop, w1_loop
+from .tolerances import EXACT_MAX_STATES, ROUNDING_CAP, THEOREM2_RTOL
 
 __all__ = ["THEOREM2_RTOL", "ROUNDING_CAP", "Theorem2Check", "Theorem2Report", "check_theorem2", "difference", "embedded_difference"]
-
-#: Largest accepted ``||T_a - T_b||_inf / ||T_b||_inf``. The residuals are rounding
-#: errors: about ``1e-11`` on the paper's example at ``γ = 11`` (gains of order
-#: ``1e3``), median ``1e-14`` and worst ``5e-9`` over 300 random plants (``n <= 6``)
-#: designed at ``γ = 1.01 γ_opt``, where the near-optimal central controller has
-#: gains of order ``1e4``. ``1e-7`` keeps a margin above that while any structural
-#: error (a wrong sign in (18)) gives relative residuals of order one. Where the
-#: realizations compared are so ill-conditioned that their first-order rounding level
-#: (:func:`~admittance.analysis.norms.rounding_floor`, a normwise bound, typically
-#: 1e3 times the residuals actually seen) exceeds it, that level is the tolerance,
-#: up to :data:`ROUNDING_CAP`: nothing below it can be told apart from rounding.
-#: Each check records its own.
-THEOREM2_RTOL = 1e-7
-#: The rounding level never loosens a check beyond this: where the realizations are so ill-conditioned
-#: that their rounding level exceeds it, the check is held to it (and fails if the residual is larger).
-ROUNDING_CAP = 1e-4
 
 
 def embedded_difference(Ga: SS, Gb: SS, V: np.ndarray) -> SS:
@@ -307,12 +292,6 @@ class Theorem2Report:
             }
             for c in self.checks
         }
-
-
-#: Largest difference realization (states) whose residual is computed as an exact norm; above it, a
-#: certified upper bound (:func:`~admittance.analysis.norms.hinf_upper_bound`, one or two pencil solves
-#: instead of the several of the norm, which dominate the design of a 100-state robot).
-EXACT_MAX_STATES = 300
 
 
 def _measure(name: str, statement: str, diff: SS, rtol: float, reference: float,

@@ -78,6 +78,7 @@ from numpy.typing import NDArray
 from scipy.linalg.lapack import zgesdd, zheevd
 
 from .._lti import SS, FrequencyResponse, complex_schur
+from ..tolerances import COLLISION_RTOL, CROSSING_AXIS_RTOL as AXIS_RTOL, ELIMINATION_LIMIT
 
 __all__ = [
     "FrequencyResponse",
@@ -96,20 +97,6 @@ __all__ = [
 Matrix = NDArray[np.float64]
 _EPS = float(np.finfo(float).eps)
 _TINY = float(np.finfo(float).tiny)
-
-#: Relative distance from the imaginary axis below which a pencil eigenvalue
-#: counts as a crossing. Generous on purpose: a false crossing costs one
-#: evaluation, a missed one could stop the iteration early.
-AXIS_RTOL = 1e-6
-#: Collision zone of the mirror pairs: with ``l = lambda / scale``, an eigenvalue with
-#: ``|Re l| |l| <= COLLISION_RTOL^2`` (near the origin) or ``|Re l| <= COLLISION_RTOL^2 |l|^3``
-#: (near infinity, the same test on ``1/l``) counts as a crossing at ``|lambda|``. A pair
-#: ``+/- j w`` perturbed by ``eps * scale`` gets ``|Re l| |l| ~ eps``; 1e-6 leaves a factor
-#: of several thousand over that (about 70 over the ``sqrt(eps)`` displacement).
-COLLISION_RTOL = 1e-6
-#: Largest accepted amplification ``|Mzu| |R'^{-1}| |Muz| / |Mzz|`` for the
-#: Schur-complement route; above it the reciprocal system is tried, then QZ.
-ELIMINATION_LIMIT = 1e4
 
 
 def sigma_max(G: NDArray[np.complex128]) -> float:

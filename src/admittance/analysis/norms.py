@@ -23,6 +23,7 @@ import numpy as np
 import scipy.linalg as sla
 
 from .._lti import SS, STABILITY_RTOL, ss_data, unstable_pole
+from ..tolerances import H2_LYAPUNOV_TOL, MAX_PROBED_CROSSINGS
 from ..exceptions import InvalidInputError, NumericalError, UnstableSystemError
 from ._levelset import (
     FrequencyResponse,
@@ -148,8 +149,6 @@ def hinf_norm(G: Any, *, rtol: float = 1e-10, unstable: str = "raise") -> tuple[
     return _hinf(sys, max(float(rtol), 4 * _EPS), unstable)
 
 
-#: At the informative level of :func:`hinf_upper_bound`, more reported crossings than this are not probed.
-MAX_PROBED_CROSSINGS = 40
 
 
 def hinf_upper_bound(G: Any, target: float) -> tuple[float | None, float]:
@@ -327,7 +326,7 @@ def h2_norm(G: Any) -> float:
     P = sla.solve_continuous_lyapunov(A, -BB)
     P = 0.5 * (P + P.T)
     res = float(np.linalg.norm(A @ P + P @ A.T + BB))
-    if not res <= 1e-8 * (2 * na * float(np.linalg.norm(P)) + float(np.linalg.norm(BB))):
+    if not res <= H2_LYAPUNOV_TOL * (2 * na * float(np.linalg.norm(P)) + float(np.linalg.norm(BB))):
         raise NumericalError(
             f"the controllability Gramian has relative residual {res:.2e}; "
             "A is probably too close to the imaginary axis: try balancing the realization")

@@ -55,22 +55,15 @@ from ._levelset import (
 )
 from .._lti import pole_margin
 from .norms import _hinf
+from ..tolerances import LEVELSET_RTOL as _RTOL
+from ..tolerances import PASSIVITY_AXIS_TOL as AXIS_TOL
+from ..tolerances import RESIDUE_TOL
+from ..tolerances import TRUSTED_ERROR as _TRUST
 
 __all__ = ["PassivityResult", "passivity", "AXIS_TOL", "RESIDUE_TOL"]
 
-#: Default relative distance (to ``|p|``) from the imaginary axis within which a pole ``p`` is on it.
-AXIS_TOL = 1e-8
-#: Relative tolerance (to ``||C_k|| ||B_k||``) of the residue tests: simple, Hermitian, PSD, zero.
-RESIDUE_TOL = 1e-8
 _EPS = float(np.finfo(float).eps)
 _TINY = float(np.finfo(float).tiny)
-#: Relative accuracy of the margin and the output index level sets.
-_RTOL = 1e-10
-#: A value of ``rho(w)`` is used only if its estimated error is below this (relative). The
-#: estimate (``8 (n + 1) eps`` times the sizes, amplified by ``|G^{-1}|^2``) is an upper bound;
-#: 1e-10 discarded every value around a minimum near a zero of ``G`` (``sigma_min(G) ~ 0.04``
-#: suffices), and the iteration then returned a larger index without warning.
-_TRUST = 1e-8
 
 
 @dataclass(frozen=True)

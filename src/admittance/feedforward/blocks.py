@@ -17,6 +17,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from .._conic import SOLVER_TOL, conic_solve, make_cone
+from ..tolerances import CONSTANT_BLOCK_TOL
 from .channels import Channel, SplitChannel, dc_null, hermitian_min_curve, local_extrema
 
 __all__ = ["Block", "norm_block", "passivity_block", "asymptotic_blocks", "dc_blocks", "block_size", "cone_slack",
@@ -170,7 +171,7 @@ def prepare_passivity(blocks: list[Block]) -> PreparedPassivity:
     ref = max((block_size(b) for b in blocks), default=0.0)
     kept, worst, where = [], np.inf, ""
     for b in blocks:
-        if float(np.abs(b.Sphi).max(initial=0.0)) <= 1e-12 * ref:
+        if float(np.abs(b.Sphi).max(initial=0.0)) <= CONSTANT_BLOCK_TOL * ref:
             slack = cone_slack(b.kind, b.S0)
             if slack < worst:
                 worst, where = slack, b.tag

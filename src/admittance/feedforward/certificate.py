@@ -25,15 +25,12 @@ from .blocks import (Block, asymptotic_blocks, cone_slack, dc_blocks, norm_block
 from .channels import (Channel, SplitChannel, distinct, frequency_grid, gain_curve, hermitian_min_curve,
                        local_extrema, passivity_channel)
 from .restoration import Evaluation
+from ..tolerances import BLOCK_SLACK, CERTIFICATE_TOL, NOISY_BLOCK
 
 __all__ = ["CERTIFICATE_TOL", "NOISY_BLOCK", "BLOCK_SLACK", "dual_bound", "rounding_safe", "model_matching_bound",
            "LowerBound", "certify"]
 
 Matrix = NDArray[np.float64]
-
-
-#: Relative tolerance of the certificate check ``lower_bound <= hinf_z1w2``.
-CERTIFICATE_TOL = 1e-8
 
 
 def _project_cone(kind: str, Z: NDArray[np.float64]) -> NDArray[np.float64]:
@@ -180,14 +177,6 @@ def model_matching_bound(problem: AdmittanceProblem, F: Matrix, freqs: list[floa
     U = np.linalg.svd(H1, full_matrices=False)[0][:, :, :m]
     R = G1 - U @ (np.conj(np.swapaxes(U, 1, 2)) @ G1)
     return float(np.linalg.svd(R, compute_uv=False)[:, 0].max())
-
-
-#: A sampled constraint whose computed value at the returned (exactly feasible) gains is outside its cone by
-#: more than this, relative to the size of its terms, is rounding noise (e.g. ``T + T^H`` near DC, where it
-#: vanishes to second order and the terms cancel) and is left out of the relaxation.
-NOISY_BLOCK = 1e-6
-#: Every constraint kept in the certificate's relaxation is loosened by at least this, relative to its terms.
-BLOCK_SLACK = 1e-10
 
 
 def rounding_safe(blocks: list[Block], t_hat: float, phi_hat: NDArray[np.float64]) -> list[Block]:

@@ -21,18 +21,14 @@ from numpy.typing import NDArray
 
 from .._lti import SS, frequency_response, output_resolvent
 from ..problem import AdmittanceProblem
+from ..tolerances import DC_NULL_TOL, KYP_TRUNCATION, WHITENING_RANK_TOL
+from ..tolerances import STAIRCASE_RANK_TOL as RANK_TOL
 
 __all__ = ["RANK_TOL", "KYP_TRUNCATION", "Channel", "lift", "psd_sqrt", "kyp_channel", "whitening",
            "theta_to_gains", "dc_null", "SplitChannel", "passivity_channel", "frequency_grid", "local_extrema",
            "distinct", "gain_curve", "hermitian_min_curve"]
 
 Matrix = NDArray[np.float64]
-
-
-#: Relative rank tolerance of the observability staircase.
-RANK_TOL = 1e-10
-#: Relative Hankel singular value below which a state is dropped from the KYP program.
-KYP_TRUNCATION = 1e-12
 
 
 @dataclass(frozen=True)
@@ -200,7 +196,7 @@ def whitening(ch1: Channel, ch2: Channel) -> Matrix:
     if not blocks:
         return np.zeros((p, 0))
     _, s, Vt = np.linalg.svd(np.vstack(blocks), full_matrices=False)
-    k = int(np.sum(s > 1e-10 * s[0]))
+    k = int(np.sum(s > WHITENING_RANK_TOL * s[0]))
     return Vt[:k].T / s[:k]
 
 
@@ -231,7 +227,7 @@ def dc_null(ch2: Channel) -> Matrix | None:
     AiB = np.linalg.solve(ch2.A, np.concatenate([ch2.B0[None], ch2.Bt]).transpose(1, 0, 2).reshape(ch2.order, -1))
     ref = max(ref, float(np.linalg.norm(ch2.C, 2) * np.abs(AiB).max(initial=0.0)))
     _, s, Vt = np.linalg.svd(H)
-    U = Vt[int(np.sum(s > 1e-9 * ref)):].T
+    U = Vt[int(np.sum(s > DC_NULL_TOL * ref)):].T
     return U if U.shape[1] else None
 
 

@@ -23,6 +23,7 @@ from .certificate import CERTIFICATE_TOL, certify
 from .channels import kyp_channel, lift, whitening
 from .drivers import DriverResult, design_cutting_plane, design_kyp
 from .restoration import evaluate
+from ..tolerances import ASSEMBLY_TOL, AUTO_KYP_MAX_STATES
 
 if TYPE_CHECKING:
     from ..decomposition import Split
@@ -34,10 +35,6 @@ Matrix = NDArray[np.float64]
 
 #: Accepted values of ``method``.
 METHODS = ("kyp", "cutting-plane", "auto")
-
-
-#: Largest reduced order (sum over both channels) that ``method="auto"`` gives to the KYP program.
-AUTO_KYP_MAX_STATES = 40
 
 
 @dataclass(frozen=True)
@@ -267,7 +264,7 @@ def _design_split(problem: AdmittanceProblem, F: Matrix, parts: Split, method: s
     best = max(range(len(designs)), key=lambda i: designs[i].lower_bound)
     lb = designs[best].lower_bound
     worst = max(d.hinf_z1w2 for d in designs)
-    if lb > ev.hinf * (1 + CERTIFICATE_TOL) or abs(ev.hinf - worst) > 1e-7 * max(worst, 1e-300):
+    if lb > ev.hinf * (1 + CERTIFICATE_TOL) or abs(ev.hinf - worst) > ASSEMBLY_TOL * max(worst, 1e-300):
         raise VerificationError(
             f"the decoupled blocks do not add up: the assembled ||T_z1w2||_inf is {ev.hinf:.12g}, the largest "
             f"block norm {worst:.12g} and the largest block lower bound {lb:.12g}; retry with split=False")

@@ -20,6 +20,7 @@ from .blocks import (Block, asymptotic_blocks, block_size, dc_blocks, norm_block
                      passivity_violations, prepare_passivity, solve_sampled)
 from .channels import Channel, SplitChannel, distinct, frequency_grid, gain_curve, local_extrema, passivity_channel
 from .kyp import best_margin_kyp, project_equality, solve_kyp
+from ..tolerances import INFEASIBLE_MARGIN_TOL, RESTORATION_COST_TOL
 from .restoration import (OSP_LADDER, VANISHING, Evaluation, admittance_scale, evaluate, model_matching_anchor,
                           restore, restored_note, vanishing)
 
@@ -104,7 +105,7 @@ def design_kyp(problem: AdmittanceProblem, F: Matrix, ch1: Channel, ch2: Channel
         if phi_mu is not None:
             ev = evaluate(problem, F, M @ phi_mu)
             scale = admittance_scale(exact2, phi_mu)
-            if mu < -1e-7 * scale:
+            if mu < -INFEASIBLE_MARGIN_TOL * scale:
                 raise infeasible_error(mu, ev.Fd, ev.Fw2,
                                        f"the best achievable min_w lambda_min(T_z2w2 + T_z2w2^H) is {mu:.6g} < 0 "
                                   f"(exact, by the KYP lemma; the exact test of the best gains gives "
@@ -121,7 +122,7 @@ def design_kyp(problem: AdmittanceProblem, F: Matrix, ch1: Channel, ch2: Channel
     # Restoration 0: move towards the exactly passive model-matching gains (convexity bounds the cost).
     anchor = model_matching_anchor(problem, F, M)
     restored = restore(problem, F, M, sol.phi, anchor) if anchor is not None else None
-    if restored is not None and restored.ev.hinf <= ev.hinf * (1 + 1e-6):
+    if restored is not None and restored.ev.hinf <= ev.hinf * (1 + RESTORATION_COST_TOL):
         notes.append(restored_note(restored.fraction, restored.ev.hinf - ev.hinf))
         return DriverResult(restored.ev, restored.phi, sol.gamma, True, "; ".join(notes), iters)
     # Restoration 1: make the KYP equality Q2 C^T = B(theta) exact.
@@ -223,7 +224,7 @@ def design_cutting_plane(problem: AdmittanceProblem, F: Matrix, ch1: Channel, ch
                 continue
             sm = _sampled_margin(ch2, pass_freqs)
             mu, ref, phi_mu = sm.bound, sm.ref, sm.phi
-            if mu < -1e-7 * ref:
+            if mu < -INFEASIBLE_MARGIN_TOL * ref:
                 if phi_mu is None:
                     raise infeasible_error(mu, None, None, f"min_w lambda_min(T_z2w2 + T_z2w2^H) <= {mu:.6g} < 0 "
                                       "for all gains (sampled passivity constraints, a relaxation)")

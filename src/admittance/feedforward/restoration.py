@@ -18,6 +18,7 @@ from numpy.typing import NDArray
 from ..closedloop import nominal_maps
 from ..problem import AdmittanceProblem
 from .channels import Channel, SplitChannel, frequency_grid, gain_curve, theta_to_gains
+from ..tolerances import MODEL_MATCHING_TOL, OSP_LADDER, VANISHING_TOL
 
 if TYPE_CHECKING:
     from ..analysis import PassivityResult
@@ -26,10 +27,6 @@ __all__ = ["OSP_LADDER", "Evaluation", "evaluate", "Anchor", "model_matching_anc
            "admittance_scale", "restored_note", "VANISHING", "vanishing"]
 
 Matrix = NDArray[np.float64]
-
-
-#: Output-strict-passivity indices (relative to ``||T_z2w2||``) tried when passivity must be restored.
-OSP_LADDER = (1e-6, 1e-4, 1e-2)
 
 
 @dataclass
@@ -78,7 +75,7 @@ def model_matching_anchor(problem: AdmittanceProblem, F: Matrix, M: Matrix) -> A
         return None
     rhs = np.hstack([Dm.Ad - P.A, Dm.Bd - P.B2])
     X = np.linalg.lstsq(P.B3, rhs, rcond=None)[0]
-    if np.linalg.norm(P.B3 @ X - rhs) > 1e-10 * max(np.linalg.norm(rhs), np.linalg.norm(P.B3) * np.linalg.norm(X)):
+    if np.linalg.norm(P.B3 @ X - rhs) > MODEL_MATCHING_TOL * max(np.linalg.norm(rhs), np.linalg.norm(P.B3) * np.linalg.norm(X)):
         return None
     Fd, Fw2 = X[:, : P.n] - F, X[:, P.n:]
     theta = np.r_[Fd.ravel(order="F"), Fw2.ravel(order="F")]
@@ -155,4 +152,4 @@ def vanishing(ch2: Channel, phi: NDArray[np.float64]) -> bool:
     """True if ``T_z2w2`` is zero to the solver's accuracy: its input matrix is tiny next to its parts."""
     b = ch2.B0 + np.tensordot(phi, ch2.Bt, 1)
     ref = float(np.linalg.norm(ch2.B0)) + sum(abs(float(f)) * float(np.linalg.norm(B)) for f, B in zip(phi, ch2.Bt))
-    return float(np.linalg.norm(b)) <= 1e-5 * max(ref, np.finfo(float).tiny)
+    return float(np.linalg.norm(b)) <= VANISHING_TOL * max(ref, np.finfo(float).tiny)

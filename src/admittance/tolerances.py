@@ -1,0 +1,204 @@
+"""Every numerical tolerance and limit of the package, each with the reason for its value.
+
+One place for the numbers that decide "zero", "on the axis", "accurate enough"
+and "too large to compute exactly". The modules that use them import them from
+here (and keep their historical names, e.g. ``admittance.analysis.passivity.AXIS_TOL``).
+Where two tests of the same kind need different values, they have different
+names and the comment says why. Tolerances are relative to the data's scale
+unless the name says otherwise. This module imports nothing, so that any layer
+can use it.
+"""
+
+from __future__ import annotations
+
+__all__ = [
+    # stability and the imaginary axis
+    "STABILITY_RTOL", "HAMILTONIAN_AXIS_TOL", "MODE_AXIS_TOL", "PASSIVITY_AXIS_TOL", "CROSSING_AXIS_RTOL",
+    "COLLISION_RTOL",
+    # rank decisions
+    "PBH_RANK_TOL", "STAIRCASE_RANK_TOL", "WHITENING_RANK_TOL", "COUPLING_TOL", "MODEL_MATCHING_TOL",
+    # Riccati equations
+    "RESIDUAL_TOL", "RESIDUAL_WARN", "CARE_SYMMETRY_TOL", "CARE_PSD_TOL", "HAMILTONIAN_PSD_TOL",
+    "HAMILTONIAN_SYMMETRY_TOL", "BASIS_COND_MAX",
+    # norms and level sets
+    "GAMMA_RTOL", "HINF_RTOL", "LEVELSET_RTOL", "TRUSTED_ERROR", "RESIDUE_TOL", "ELIMINATION_LIMIT",
+    "MAX_PROBED_CROSSINGS", "H2_LYAPUNOV_TOL",
+    # Theorem 2
+    "THEOREM2_RTOL", "ROUNDING_CAP", "EXACT_MAX_STATES",
+    # feed-forward design (14)
+    "SOLVER_TOL", "CERTIFICATE_TOL", "KYP_TRUNCATION", "NOISY_BLOCK", "BLOCK_SLACK", "OSP_LADDER",
+    "AUTO_KYP_MAX_STATES", "DC_NULL_TOL", "INFEASIBLE_MARGIN_TOL", "CONSTANT_BLOCK_TOL", "VANISHING_TOL",
+    "ASSEMBLY_TOL", "RESTORATION_COST_TOL",
+    # simulation
+    "MAX_STEPS",
+]
+
+# --------------------------------------------------------------------------------------------
+# Stability and the imaginary axis.
+# --------------------------------------------------------------------------------------------
+
+#: A pole ``p`` counts as stable when ``Re p < -(STABILITY_RTOL |p| + 100 eps ||A||_1)``: relative to the pole
+#: itself, so that slow lightly damped modes of stiff systems stay stable, plus the rounding level of the
+#: eigenvalue computation. The one stability rule (:func:`admittance._lti.unstable_pole`).
+STABILITY_RTOL = 1e-10
+#: Hamiltonian eigenvalues with ``|Re l| <= HAMILTONIAN_AXIS_TOL max|l|`` count as imaginary (no stabilizing
+#: solution of (17)): the Hamiltonian's eigenvalues come in pairs ``+-l``, so the test is against the spectrum.
+HAMILTONIAN_AXIS_TOL = 1e-10
+#: A mode ``l`` of ``A`` is on the axis (Assumption 3) or unstable (Assumption 1) when
+#: ``|Re l| <= MODE_AXIS_TOL max(|l|, 1e-12 ||A||)``: looser than the stability rule on purpose, since an
+#: assumption reported to hold must hold with room to spare.
+MODE_AXIS_TOL = 1e-9
+#: Default relative distance (to ``|p|``) from the imaginary axis within which a pole counts as *on* it for
+#: the passivity test (a lossless mode): poles computed from a realization with gains of ``1e3`` carry
+#: relative errors far above ``STABILITY_RTOL``, and calling such a mode stable would miss its residue test.
+PASSIVITY_AXIS_TOL = 1e-8
+#: Relative distance from the axis below which a level-set pencil eigenvalue counts as a crossing. Generous on
+#: purpose: a false crossing costs one evaluation, a missed one could stop the iteration early.
+CROSSING_AXIS_RTOL = 1e-6
+#: Collision zone of the mirror pairs: with ``l = lambda / scale``, an eigenvalue with
+#: ``|Re l| |l| <= COLLISION_RTOL^2`` (near the origin) or ``|Re l| <= COLLISION_RTOL^2 |l|^3`` (near
+#: infinity) counts as a crossing at ``|lambda|``. A pair ``+/- j w`` perturbed by ``eps * scale`` gets
+#: ``|Re l| |l| ~ eps``; 1e-6 leaves a factor of several thousand over that.
+COLLISION_RTOL = 1e-6
+
+# --------------------------------------------------------------------------------------------
+# Rank decisions.
+# --------------------------------------------------------------------------------------------
+
+#: Smallest relative singular value of a PBH matrix that counts as full rank (Assumptions 1 and 3): the data
+#: come from a user's model, with entries correct to perhaps 1e-12, so below 1e-9 the rank is not known.
+PBH_RANK_TOL = 1e-9
+#: Relative rank tolerance of the observability staircase of the lifted realization (14): the lifted matrices
+#: are built exactly from the problem data (entries 0, 1 and the plant's), so a tighter cut is safe, and a
+#: looser one would drop weakly observable directions that the KYP program needs.
+STAIRCASE_RANK_TOL = 1e-10
+#: Directions of the feed-forward gains whose whitened sensitivity is below this (relative to the largest)
+#: change neither map (gains on uncontrollable modes of ``(Ad, Bd)``) and are dropped.
+WHITENING_RANK_TOL = 1e-10
+#: Entries of the transformed matrices below this, relative to the matrix's largest entry, count as zero when
+#: a problem is split into decoupled blocks (the dropped coupling is reported).
+COUPLING_TOL = 1e-9
+#: The model-matching equations ``B3 X = [Ad - A, Bd - B2]`` have an exact solution when the residual is below
+#: this, relative to the size of their terms: a rounding-level residual, not an approximation.
+MODEL_MATCHING_TOL = 1e-10
+
+# --------------------------------------------------------------------------------------------
+# Riccati equations (13) and (17).
+# --------------------------------------------------------------------------------------------
+
+#: Largest accepted relative residual of a Riccati solution (beyond it the solve fails).
+RESIDUAL_TOL = 1e-6
+#: Relative residual above which the CLI warns that the solution is inaccurate.
+RESIDUAL_WARN = 1e-8
+#: Largest relative asymmetry ``||X - X'|| / ||X||`` of a solution of (13) returned by SciPy's solver, which
+#: works on a symmetric problem: anything above rounding means it failed.
+CARE_SYMMETRY_TOL = 1e-8
+#: ``X`` of (13) with ``min eig(X) < -CARE_PSD_TOL max(1, ||X||)`` is not positive semidefinite.
+CARE_PSD_TOL = 1e-9
+#: ``P`` of (17) with ``min eig(P) < -HAMILTONIAN_PSD_TOL ||P||`` is not positive semidefinite: looser than
+#: :data:`CARE_PSD_TOL` because ``P = U2 U1^{-1}`` from an ordered Schur form degrades near ``gamma_opt``.
+HAMILTONIAN_PSD_TOL = 1e-8
+#: Largest relative asymmetry of a Hamiltonian solution ``P = U2 U1^{-1}`` of (17) (not symmetric by
+#: construction; its asymmetry grows with the condition of ``U1``, bounded by :data:`BASIS_COND_MAX`).
+HAMILTONIAN_SYMMETRY_TOL = 1e-6
+#: Largest condition number of the stable-subspace basis ``U1`` (``P = U2 U1^{-1}``).
+BASIS_COND_MAX = 1e12
+
+# --------------------------------------------------------------------------------------------
+# Norms, passivity, level sets.
+# --------------------------------------------------------------------------------------------
+
+#: Default relative tolerance of the bisection for ``gamma_opt``.
+GAMMA_RTOL = 1e-6
+#: Relative accuracy of the closed-loop H-infinity norms of the robust design: near ``gamma_opt`` the central
+#: loop's norm approaches ``gamma`` quadratically (``gamma - ||T|| ~ 1e-8 gamma`` at
+#: ``gamma = (1 + 1e-4) gamma_opt`` on the paper's example), so the check ``||T|| < gamma`` needs it tight.
+HINF_RTOL = 1e-12
+#: Relative accuracy of the passivity margin and output-index level sets.
+LEVELSET_RTOL = 1e-10
+#: A value of ``rho(w)`` is used only if its estimated error is below this (relative). The estimate is an
+#: upper bound; 1e-10 discarded every value around a minimum near a zero of ``G``, and the iteration then
+#: returned a larger index without warning.
+TRUSTED_ERROR = 1e-8
+#: Relative tolerance (to ``||C_k|| ||B_k||``) of the residue tests of the passivity test: simple, Hermitian,
+#: PSD, zero.
+RESIDUE_TOL = 1e-8
+#: Largest accepted amplification ``|Mzu| |R'^{-1}| |Muz| / |Mzz|`` for the Schur-complement route of the
+#: level-set pencil; above it the reciprocal system is tried, then QZ.
+ELIMINATION_LIMIT = 1e4
+#: At the informative level of :func:`~admittance.analysis.hinf_upper_bound`, more reported crossings than
+#: this are not probed (rounding floods a near-flat gain with spurious crossings).
+MAX_PROBED_CROSSINGS = 40
+#: Largest relative residual of the controllability Lyapunov equation of :func:`~admittance.analysis.h2_norm`.
+H2_LYAPUNOV_TOL = 1e-8
+
+# --------------------------------------------------------------------------------------------
+# Theorem 2.
+# --------------------------------------------------------------------------------------------
+
+#: Largest accepted ``||T_a - T_b||_inf / ||T_b||_inf`` of Theorem 2. The residuals are rounding
+#: errors: about ``1e-11`` on the paper's example at ``gamma = 11`` (gains of order ``1e3``), median ``1e-14``
+#: and worst ``5e-9`` over 300 random plants (``n <= 6``) designed at ``gamma = 1.01 gamma_opt``, where the
+#: near-optimal central controller has gains of order ``1e4``. ``1e-7`` keeps a margin above that while any
+#: structural error (a wrong sign in (18)) gives relative residuals of order one. Where the realizations
+#: compared are so ill-conditioned that their first-order rounding level
+#: (:func:`~admittance.analysis.norms.rounding_floor`) exceeds it, that level is the tolerance, up to
+#: :data:`ROUNDING_CAP`: nothing below it can be told apart from rounding.
+THEOREM2_RTOL = 1e-7
+#: The rounding level never loosens a Theorem 2 check beyond this: where the realizations are so
+#: ill-conditioned that their rounding level exceeds it, the check is held to it.
+ROUNDING_CAP = 1e-4
+#: Largest difference realization (states) whose Theorem 2 residual is computed as an exact norm; above it,
+#: a certified upper bound (one or two pencil solves instead of the several of the norm).
+EXACT_MAX_STATES = 300
+
+# --------------------------------------------------------------------------------------------
+# Feed-forward design (14).
+# --------------------------------------------------------------------------------------------
+
+#: Interior-point tolerance (Clarabel gap and feasibility) of the main solves: the certificate needs the
+#: multipliers accurate, and Clarabel reaches 1e-10 on these programs (it is loosened if the solver stalls).
+SOLVER_TOL = 1e-10
+#: Relative tolerance of the certificate check ``lower_bound <= hinf_z1w2`` (the exact norm's own accuracy
+#: is 1e-10; the bound is computed from a different realization).
+CERTIFICATE_TOL = 1e-8
+#: Relative Hankel singular value below which a state is dropped from the KYP program: such directions make
+#: the KYP variables unbounded; dropping them changes the maps by at most ``2 sum(dropped)`` (relative).
+KYP_TRUNCATION = 1e-12
+#: A sampled constraint whose computed value at the returned (exactly feasible) gains is outside its cone by
+#: more than this, relative to the size of its terms, is rounding noise (e.g. ``T + T^H`` near DC, where it
+#: vanishes to second order and the terms cancel) and is left out of the relaxation.
+NOISY_BLOCK = 1e-6
+#: Every constraint kept in the certificate's relaxation is loosened by at least this, relative to its terms.
+BLOCK_SLACK = 1e-10
+#: Output-strict-passivity indices (relative to ``||T_z2w2||``) tried when passivity must be restored: from
+#: barely tightened (cost ~1e-6 in the norm) to clearly inside the passive set.
+OSP_LADDER = (1e-6, 1e-4, 1e-2)
+#: Largest reduced order (sum over both channels) that ``method="auto"`` gives to the KYP program (its
+#: ``O(N^2)`` variables make it slower and less accurate than the cutting-plane method beyond that).
+AUTO_KYP_MAX_STATES = 40
+#: ``T_z2w2(0) + T_z2w2(0)^T`` vanishes on a direction (for every gain) when its singular value is below this,
+#: relative to the Hermitian part elsewhere on the axis and to the rounding of ``-C A^{-1} B``.
+DC_NULL_TOL = 1e-9
+#: A best achievable passivity margin below ``-INFEASIBLE_MARGIN_TOL ||T_z2w2||`` proves (14) infeasible; above
+#: it the failure is numerical (solver tolerance), not a proof.
+INFEASIBLE_MARGIN_TOL = 1e-7
+#: A sampled passivity block whose variable part is below this, relative to the largest block, does not depend
+#: on the gains (``T_z2w2(0) = 0`` for every gain): it is checked once, not imposed.
+CONSTANT_BLOCK_TOL = 1e-12
+#: ``T_z2w2`` is numerically zero when its input matrix is below this next to its parts (the feed-forward
+#: cancels ``w2`` in ``z2``; a zero admittance cannot be certified passive).
+VANISHING_TOL = 1e-5
+#: The assembled norm of a decoupled problem must equal the largest block norm to this (relative): the blocks
+#: are exact in orthogonal coordinates, so only rounding separates them.
+ASSEMBLY_TOL = 1e-7
+#: A restoration towards the anchor is accepted when it costs at most this (relative) in ``||T_z1w2||``;
+#: otherwise the other restorations are tried.
+RESTORATION_COST_TOL = 1e-6
+
+# --------------------------------------------------------------------------------------------
+# Simulation.
+# --------------------------------------------------------------------------------------------
+
+#: Largest number of integration steps a scenario may ask for (memory grows linearly with it).
+MAX_STEPS = 2e7

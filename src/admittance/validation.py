@@ -1,0 +1,244 @@
+"""Input validation: one helper per kind of value, each raising :class:`~admittance.exceptions.InvalidInputError`.
+
+Every public function validates its arguments at the boundary with these
+helpers, so that one kind of value is checked by one rule everywhere and the
+message names the argument, what was expected and what was found:
+
+* :func:`as_matrix` — a finite real matrix of a given shape;
+* :func:`finite_number`, :func:`positive_number`, :func:`nonnegative_number` — scalars;
+* :func:`check_gamma` — the H-infinity bound, and :func:`check_gamma_margin` — the relative
+  margin above ``gamma_opt`` (defined with the accepted ranges in :mod:`admittance.limits`);
+* :func:`relative_tolerance` — a relative tolerance in a stated range;
+* :func:`rate_value` — a sampling rate [Hz] (positive, finite).
+
+``name`` is what the user wrote: a keyword (``"gamma"``), a configuration key
+(``"robust.gamma"``) or a command-line flag (``"--gamma"``). The configuration
+reader turns the error into a :class:`~admittance.exceptions.ConfigError` for that key.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from .exceptions import InvalidInputError
+from .limits import check_gamma, check_gamma_margin
+
+__all__ = ["as_matrix", "finite_number", "positive_number", "nonnegative_number", "check_gamma",
+           "check_gamma_margin", "relative_tolerance", "rate_value"]
+
+Matrix = NDArray[np.float64]
+
+
+def as_matrix(name: str, value: ArrayLike, shape: tuple[int | None, int | None]) -> Matrix:
+    """Return ``value`` as a finite 2-D float array of the given shape.
+
+    ``None`` in ``shape`` accepts any size along that axis. A scalar or 1-D
+    input is accepted only where it is unambiguous (a 1x1 matrix from a scalar).
+
+    Parameters
+    ----------
+    name : str
+        The matrix's name, for messages.
+    value : array_like
+        The matrix.
+    shape : tuple of (int or None)
+        Expected ``(rows, columns)``; ``None`` accepts any size.
+
+    Returns
+    -------
+    ndarray
+        A new float array.
+
+    Raises
+    ------
+    InvalidInputError
+        Naming the matrix, the expected and the found shape, or the first
+        non-finite entry.
+
+    Examples
+    --------
+    >>> as_matrix("F", [[1.0, 2.0]], (1, 2)).shape
+    (1, 2)
+    """
+    try:
+        arr = np.array(value, dtype=float)
+    except (TypeError, ValueError) as exc:
+        raise InvalidInputError(f"{name} must be a real matrix of numbers: {exc}") from None
+    if arr.ndim == 0:
+        arr = arr.reshape(1, 1)
+    elif arr.ndim == 1:
+        # A flat list is a row if a single row is expected, a column if a single column is.
+        if shape[0] == 1:
+            arr = arr.reshape(1, -1)
+        elif shape[1] == 1:
+            arr = arr.reshape(-1, 1)
+        else:
+            raise InvalidInputError(
+                f"{name} must be a 2-D matrix (a list of rows); found a flat list of length {arr.size}"
+            )
+    elif arr.ndim != 2:
+        raise InvalidInputError(f"{name} must be a 2-D matrix; found an array with {arr.ndim} dimensions")
+    expected = tuple("any" if s is None else s for s in shape)
+    if any(s is not None and s != a for s, a in zip(shape, arr.shape)):
+        raise InvalidInputError(
+            f"{name} has the wrong shape: expected ({expected[0]}, {expected[1]}) but found {arr.shape}"
+        )
+    if not np.all(np.isfinite(arr)):
+        i, j = np.argwhere(~np.isfinite(arr))[0]
+        raise InvalidInputError(f"{name}[{i}, {j}] is {arr[i, j]}; every entry must be finite")
+    return arr
+
+
+def _float(name: str, value: Any, what: str) -> float:
+    try:
+        return float(value)
+    except (TypeError, ValueError):
+        raise InvalidInputError(f"{name} must be {what}; found {value!r}") from None
+
+
+def finite_number(name: str, value: Any) -> float:
+    """``value`` as a finite float.
+
+    Parameters
+    ----------
+    name : str
+        The argument's name, for messages.
+    value : Any
+        The value.
+
+    Returns
+    -------
+    float
+        The value.
+
+    Raises
+    ------
+    InvalidInputError
+        If it is not a number or not finite.
+    """
+    v = _float(name, value, "a number")
+    if not math.isfinite(v):
+        raise InvalidInputError(f"{name} must be finite; found {value!r}")
+    return v
+
+
+def positive_number(name: str, value: Any) -> float:
+    """``value`` as a positive finite float.
+
+    Parameters
+    ----------
+    name : str
+        The argument's name, for messages.
+    value : Any
+        The value.
+
+    Returns
+    -------
+    float
+        The value.
+
+    Raises
+    ------
+    InvalidInputError
+        If it is not a number, not finite or not positive.
+
+    Examples
+    --------
+    >>> positive_number("noise", 0.01)
+    0.01
+    """
+    v = _float(name, value, "a number")
+    if not math.isfinite(v) or v <= 0:
+        raise InvalidInputError(f"{name} must be positive and finite; found {value!r}")
+    return v
+
+
+def nonnegative_number(name: str, value: Any) -> float:
+    """``value`` as a finite float ``>= 0``.
+
+    Parameters
+    ----------
+    name : str
+        The argument's name, for messages.
+    value : Any
+        The value.
+
+    Returns
+    -------
+    float
+        The value.
+
+    Raises
+    ------
+    InvalidInputError
+        If it is not a number, not finite or negative.
+    """
+    v = _float(name, value, "a number")
+    if not math.isfinite(v) or v < 0:
+        raise InvalidInputError(f"{name} must be a number >= 0; found {value!r}")
+    return v
+
+
+def relative_tolerance(name: str, value: Any, lo: float, hi: float, why: str = "") -> float:
+    """A relative tolerance in ``[lo, hi]``.
+
+    Parameters
+    ----------
+    name : str
+        The argument's name, for messages.
+    value : Any
+        The tolerance.
+    lo, hi : float
+        The accepted range.
+    why : str
+        Why the range is what it is, appended to the message (e.g. ``"below 1e-12 the test itself is not
+        that accurate"``).
+
+    Returns
+    -------
+    float
+        The tolerance.
+
+    Raises
+    ------
+    InvalidInputError
+        If it is not a number in the range.
+    """
+    what = f"a number in [{lo:g}, {hi:g}]"
+    v = _float(name, value, what)
+    if not lo <= v <= hi:
+        reason = f" ({why})" if why else ""
+        raise InvalidInputError(f"{name} must be {what}{reason}; found {value!r}")
+    return v
+
+
+def rate_value(name: str, value: Any) -> float:
+    """A sampling rate [Hz]: positive and finite.
+
+    Parameters
+    ----------
+    name : str
+        The argument's name, for messages.
+    value : Any
+        The rate.
+
+    Returns
+    -------
+    float
+        The rate.
+
+    Raises
+    ------
+    InvalidInputError
+        If it is not a positive finite number.
+    """
+    if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, float, np.integer, np.floating)):
+        raise InvalidInputError(f"{name} must be a positive number of Hz; found {value!r}")
+    v = float(value)
+    if not (math.isfinite(v) and v > 0):
+        raise InvalidInputError(f"{name} must be a positive number of Hz; found {value!r}")
+    return v
