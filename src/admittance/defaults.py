@@ -10,7 +10,7 @@ module imports nothing.
 from __future__ import annotations
 
 __all__ = ["DEFAULT_GAMMA", "DEFAULT_GAMMA_MARGIN", "DEFAULT_NOISE", "DEFAULT_POSITION_WEIGHT",
-           "DEFAULT_VELOCITY_WEIGHT", "DEFAULT_EFFORT_WEIGHT"]
+           "DEFAULT_VELOCITY_WEIGHT", "DEFAULT_EFFORT_WEIGHT", "DEFAULT_FEEDFORWARD_METHOD"]
 
 #: The H-infinity bound requested when none is given: the smallest feasible one, ``gamma_opt``, plus
 #: :data:`DEFAULT_GAMMA_MARGIN` (Section IV's example uses ``gamma = 11``, just above its ``gamma_opt = 10.88``).
@@ -26,3 +26,5 @@ DEFAULT_POSITION_WEIGHT = 1000.0
 DEFAULT_VELOCITY_WEIGHT = 10.0
 #: Weight on the control effort in ``z1`` (Section IV).
 DEFAULT_EFFORT_WEIGHT = 1.0
+#: Method of the feed-forward design (14): ``"auto"`` picks the KYP program or the cutting-plane method by size.
+DEFAULT_FEEDFORWARD_METHOD = "auto"

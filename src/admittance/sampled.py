@@ -61,6 +61,9 @@ class SampledPassivity:
         Minimum over the unit circle of ``λ_min(G + G^H)``.
     frequency
         Physical frequency [rad/s] where the margin is attained.
+    tolerance
+        The tolerance a negative margin was accepted to
+        (:attr:`admittance.analysis.PassivityResult.tolerance` of the bilinear image).
     """
 
     rate: float
@@ -69,6 +72,14 @@ class SampledPassivity:
     passive: bool
     margin: float
     frequency: float
+    tolerance: float = math.nan
+
+    @property
+    def verdict(self) -> str:
+        """``"passive"``, ``"passive within tolerance T"`` or ``"not passive"`` (:func:`~admittance.analysis.passivity_verdict`)."""
+        from .analysis import passivity_verdict
+
+        return passivity_verdict(self.passive, self.margin, self.tolerance)
 
 
 def sampled_admittance(problem: AdmittanceProblem, controller: SS | Sampled, rate: float, method: str = "tustin") -> SS:
@@ -128,7 +139,12 @@ def sampled_passivity(
     """Stability and exact discrete-time passivity of the sampled admittance at ``rate`` Hz."""
     from .analysis import passivity
 
+    from .freedrive import finite_sampled_loop, free_directions
+
     Gd = sampled_admittance(problem, controller, rate, method)
+    if free_directions(problem.desired.Ad):
+        # Free drive: the desired model's drift (eigenvalue 1) is removed when it is unobservable in ζ.
+        Gd = finite_sampled_loop(problem, Gd) or Gd
     Phi, Gam, H, J = Gd
     rho = float(np.abs(np.linalg.eigvals(Phi)).max()) if Phi.size else 0.0
     if rho >= 1.0:
@@ -140,7 +156,7 @@ def sampled_passivity(
     res = passivity(Gc)
     w = res.frequency
     phys = (math.pi if math.isinf(w) else 2 * math.atan(w)) * rate
-    return SampledPassivity(rate, True, rho, bool(res.passive), float(res.margin), phys)
+    return SampledPassivity(rate, True, rho, bool(res.passive), float(res.margin), phys, float(res.tolerance))
 
 
 #: Highest rate :func:`lowest_passive_rate` tries [Hz] (2^20, about 1 MHz).

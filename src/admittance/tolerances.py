@@ -26,7 +26,7 @@ __all__ = [
     # Theorem 2
     "THEOREM2_RTOL", "ROUNDING_CAP", "EXACT_MAX_STATES",
     # feed-forward design (14)
-    "SOLVER_TOL", "CERTIFICATE_TOL", "KYP_TRUNCATION", "NOISY_BLOCK", "BLOCK_SLACK", "OSP_LADDER",
+    "SOLVER_TOL", "CERTIFICATE_TOL", "GAP_TARGET", "KYP_TRUNCATION", "NOISY_BLOCK", "BLOCK_SLACK", "OSP_LADDER",
     "AUTO_KYP_MAX_STATES", "DC_NULL_TOL", "INFEASIBLE_MARGIN_TOL", "CONSTANT_BLOCK_TOL", "VANISHING_TOL",
     "ASSEMBLY_TOL", "RESTORATION_COST_TOL",
     # simulation
@@ -162,6 +162,9 @@ SOLVER_TOL = 1e-10
 #: Relative tolerance of the certificate check ``lower_bound <= hinf_z1w2`` (the exact norm's own accuracy
 #: is 1e-10; the bound is computed from a different realization).
 CERTIFICATE_TOL = 1e-8
+#: The certified relative gap ``method="auto"`` promises (issue 12): above it, auto tries the other method
+#: and says so in the result's note when it cannot reach it.
+GAP_TARGET = 1e-6
 #: Relative Hankel singular value below which a state is dropped from the KYP program: such directions make
 #: the KYP variables unbounded; dropping them changes the maps by at most ``2 sum(dropped)`` (relative).
 KYP_TRUNCATION = 1e-12

@@ -123,7 +123,7 @@ def _fixed(gains: Mapping[str, Any], problem: Any) -> FixedDesign:
     arr = lambda key, shape: np.array(gains[key], dtype=float).reshape(shape)  # noqa: E731
     nq = len(gains["Aq"])
     Q = SS(arr("Aq", (nq, nq)), arr("Bq", (nq, P.p)), arr("Cq", (P.m, nq)), arr("Dq", (P.m, P.p)))
-    return FixedDesign(problem, arr("F", (P.m, P.n)), arr("L", (P.n, P.p)), arr("Fd", (P.m, P.n)),
+    return FixedDesign(problem, arr("F", (P.m, P.n)), arr("L", (P.n, P.p)), arr("Fd", (P.m, problem.nd)),
                        arr("Fw2", (P.m, P.q2)), Q, float(gains["gamma"]))
 
 
