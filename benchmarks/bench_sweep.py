@@ -15,6 +15,9 @@ Rows (peers are the same sweep at one worker, in the same run):
   2-worker LocalCluster, against the mean task time; target < 20 %.
 
 The machine is shared: the speed-ups are ratios measured in the same run, under whatever load there is.
+``busy workers`` (the tasks' summed wall times over the sweep's) says how many tasks ran at once on
+average: about 2 with 2 workers means the sweep kept both busy, and a speed-up below that means the
+cores were not free (each task took longer).
 """
 
 from __future__ import annotations
@@ -64,9 +67,10 @@ def rows(quick: bool) -> list[dict]:
         warm = _cases(True)  # start the fork server / import in the Dask workers once, untimed (steady state)
         _run(warm, tmp, "warm", workers=2, design=fixed, batch=2)
         t1, _ = _run(cases, tmp, "local1", workers=1, design=fixed, batch=batch)
-        t2, _ = _run(cases, tmp, "local2", workers=2, design=fixed, batch=batch)
+        t2, r2 = _run(cases, tmp, "local2", workers=2, design=fixed, batch=batch)
         out.append(row("sweep evaluate, local 2 workers", f"{n} cases", t2, {"1 worker": t1},
-                       accuracy={"cases/s": n / t2, "cases/s 1 worker": n / t1}, target=">= 1.7x (speed-up)",
+                       accuracy={"cases/s": n / t2, "cases/s 1 worker": n / t1,
+                                 "busy workers": sum(r2.task_seconds) / t2}, target=">= 1.7x (speed-up)",
                        met=t1 / t2 >= 1.7, note="machine shared with other jobs"))
         out.append(row("sweep evaluate 1000 paper cases", f"{n} cases", t2, {},
                        target="< 60 s, 2 local workers", met=(t2 < 60.0) if n >= 1000 else None,
@@ -84,7 +88,8 @@ def rows(quick: bool) -> list[dict]:
             _run(warm, tmp, "warm2", scheduler=c2.scheduler_address, design=fixed, batch=2)
             d2, res = _run(cases, tmp, "dask2", scheduler=c2.scheduler_address, design=fixed, batch=batch)
         out.append(row("sweep evaluate, LocalCluster 2 workers", f"{n} cases", d2, {"1 worker": d1},
-                       accuracy={"cases/s": n / d2, "cases/s 1 worker": n / d1}, target="speed-up",
+                       accuracy={"cases/s": n / d2, "cases/s 1 worker": n / d1,
+                                 "busy workers": sum(res.task_seconds) / d2}, target="speed-up",
                        note="machine shared with other jobs"))
         tasks = res.task_seconds
         per_task = max(0.0, (d2 * 2 - sum(tasks)) / len(tasks))
