@@ -3,7 +3,10 @@
 * ``R1 > 0``: ``R1 = D13' D13`` positive definite (Section II-B, after (10));
 * ``R3 > 0``: ``R3 = D31 D31'`` positive definite (after (6));
 * Assumption 1: ``(A, B3)`` stabilizable and ``(C3, A)`` detectable;
-* Assumption 2: ``Ad`` Hurwitz and the desired admittance ``w2 -> y_d`` passive;
+* Assumption 2: ``Ad`` Hurwitz and the desired admittance ``w2 -> y_d`` passive; by Remark 1, a
+  desired model with free axes (eigenvalues of ``Ad`` at 0, zero desired stiffness) is accepted
+  when ``w2 -> y_d`` is positive real, with a row ``Remark 1 (free drive)`` saying whether
+  ``||T_z1w2||`` can be finite (:mod:`admittance.freedrive`);
 * Assumption 3 (i): ``[A - jωI, B3; C1, D13]`` has full column rank for all real ω;
 * Assumption 3 (ii): ``[A - jωI, B1; C3, D31]`` has full row rank for all real ω.
 
@@ -26,15 +29,11 @@ from numpy.typing import NDArray
 from ._lti import unstable_pole
 from .exceptions import AssumptionError
 from .problem import AdmittanceProblem
+from .tolerances import MODE_AXIS_TOL as AXIS_TOL, PBH_RANK_TOL as RANK_TOL
 
 __all__ = ["AssumptionCheck", "assumption_checks", "check_assumptions"]
 
 Matrix = NDArray[np.float64]
-
-#: Relative tolerance of the rank decisions (smallest singular value over the data's norm).
-RANK_TOL = 1e-9
-#: Relative distance from the imaginary axis below which an eigenvalue counts as on it.
-AXIS_TOL = 1e-9
 
 
 @dataclass(frozen=True)
@@ -152,8 +151,13 @@ def assumption_checks(problem: AdmittanceProblem) -> list[AssumptionCheck]:
     Dm = problem.desired
     ev = np.linalg.eigvals(Dm.Ad)
     worst = ev[np.argmax(ev.real)]
-    bad = unstable_pole(Dm.Ad, ev)
-    if bad is not None:
+    from .freedrive import free_directions  # deferred: freedrive imports the problem model
+
+    free = free_directions(Dm.Ad)
+    bad = None if free else unstable_pole(Dm.Ad, ev)
+    if free:
+        checks.extend(_remark1_checks(problem))
+    elif bad is not None:
         checks.append(AssumptionCheck(
             "Assumption 2", False,
             f"Assumption 2 fails: Ad is not Hurwitz (eigenvalue {bad:.6g}); the desired model "
@@ -211,6 +215,65 @@ def assumption_checks(problem: AdmittanceProblem) -> list[AssumptionCheck]:
     else:
         checks.append(AssumptionCheck("Assumption 3 (ii)", False, "Assumption 3 (ii) not tested: R3 is singular", -1.0))
     return checks
+
+
+def _remark1_checks(problem: AdmittanceProblem) -> list[AssumptionCheck]:
+    """Assumption 2 by Remark 1 for a desired model with free axes (``Ad`` singular), and finiteness.
+
+    The desired admittance ``Y = Cdd (sI - Ad)^-1 Bd`` is split at the eigenvalue 0
+    (:func:`admittance.freedrive.axis_modes`): ``Y = Y_s + R / s`` with ``Y_s`` Hurwitz and the
+    residue ``R = Cdd W L Bd``. ``Y`` is positive real (the passivity condition of Remark 1) iff
+    ``Y_s`` is passive (exact frequency test) and ``R`` is symmetric positive semidefinite: on
+    the axis ``R / (j w) + (R / (j w))^H = (R - R^T) / (j w)``. A second row, ``Remark 1 (free
+    drive)``, reports whether ``||T_z1w2||`` can be finite at all
+    (:func:`admittance.freedrive.steady_state`).
+    """
+    from .analysis import passivity
+    from .freedrive import axis_modes, steady_state
+
+    P, Dm = problem.plant, problem.desired
+    try:
+        modes = axis_modes(Dm)
+    except AssumptionError as exc:
+        return [AssumptionCheck("Assumption 2", False, str(exc.args[0]), -1.0)]
+    R = Dm.Cd @ modes.W @ modes.L @ Dm.Bd
+    # Relative to the size of its factors: a residue that is zero in exact arithmetic (a velocity output
+    # does not see the drift) comes out as rounding, and is zero.
+    rs = max(float(np.linalg.norm(Dm.Cd, 2) * np.linalg.norm(modes.W @ modes.L, 2) * np.linalg.norm(Dm.Bd, 2)), 1e-300)
+    R = np.where(np.abs(R) <= 1e-12 * rs, 0.0, R)
+    ev_s = np.linalg.eigvals(modes.As) if modes.As.size else np.array([-np.inf])
+    slow = ev_s[np.argmax(ev_s.real)]
+    if np.abs(R - R.T).max(initial=0.0) > 1e-9 * rs or np.linalg.eigvalsh((R + R.T) / 2).min(initial=0.0) < -1e-9 * rs:
+        return [AssumptionCheck(
+            "Assumption 2", False,
+            f"Assumption 2 fails (Remark 1): the desired admittance has a pole at s = 0 whose residue {R.tolist()} "
+            "is not symmetric positive semidefinite, so it is not positive real", -1.0)]
+    if modes.As.size:
+        res = passivity((modes.As, modes.Ls @ Dm.Bd, Dm.Cd @ modes.Ws, np.zeros((P.q2, P.q2))))
+        if not res.passive:
+            return [AssumptionCheck(
+                "Assumption 2", False,
+                f"Assumption 2 fails (Remark 1): the desired admittance w2 -> y_d is not positive real; the smallest "
+                f"eigenvalue of Y(jw) + Y(jw)^H is {res.margin:.6g} at w = {res.frequency:.6g} rad/s", float(res.margin))]
+        pr = f"margin {res.margin:.3g} at w = {res.frequency:.4g} rad/s"
+    else:
+        pr = "no Hurwitz part"
+    pole = "no pole at s = 0 (the drift is unobservable in y_d)" if not R.any() else f"residue at s = 0 {R.round(6).tolist()} (PSD)"
+    out = [AssumptionCheck(
+        "Assumption 2", True,
+        f"Remark 1: Ad has {modes.r} eigenvalue(s) at 0 (free drive), the rest Hurwitz (slowest {slow.real:.4g}"
+        f"{f'{slow.imag:+.4g}j' if slow.imag else ''}); desired admittance positive real ({pole}; {pr})",
+        float(-slow.real) if np.isfinite(slow.real) else 1.0)]  # the stable part's distance from the axis
+    try:
+        st = steady_state(problem, modes)
+    except AssumptionError as exc:
+        out.append(AssumptionCheck("Remark 1 (free drive)", False, str(exc.args[0]), -1.0))
+    else:
+        out.append(AssumptionCheck(
+            "Remark 1 (free drive)", True,
+            f"||T_z1w2|| can be finite: a steady posture of the plant holds every drift direction of x_d "
+            f"(residual {st.residual:.1e}); the drift is unobservable in z2", float(1.0 - st.residual)))
+    return out
 
 
 def check_assumptions(problem: AdmittanceProblem) -> list[AssumptionCheck]:

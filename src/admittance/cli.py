@@ -145,7 +145,7 @@ def _gamma(value: Optional[str]) -> float | str | None:
 
 
 def _run_design(cfg: Any, gamma: Optional[str] = None, gamma_margin: Optional[float] = None,
-                progress: Any = None) -> Any:
+                method: Optional[str] = None, progress: Any = None) -> Any:
     from .exceptions import InvalidInputError
     from .limits import check_gamma_margin
     from .synthesis import design as run_design
@@ -166,7 +166,11 @@ def _run_design(cfg: Any, gamma: Optional[str] = None, gamma_margin: Optional[fl
     if est.seconds > 60:
         sys.stderr.write(f"note: {cfg.problem.plant.n} plant states: the design needs {est.describe()} "
                          "(estimated for a 2-core machine)\n")
-    return run_design(cfg.problem, gamma=g, gamma_margin=margin, progress=progress)
+    from .config import feedforward_method
+
+    ff_method = cfg.feedforward_method if method is None else feedforward_method(method, "--method")
+    return run_design(cfg.problem, gamma=g, gamma_margin=margin, feedforward_method=ff_method,
+                      progress=progress)
 
 
 ConfigArg = Annotated[
@@ -204,6 +208,11 @@ def design(
         Optional[float],
         typer.Option("--gamma-margin", help="With gamma = optimal: design at (1 + margin)·gamma_opt.", show_default=False),
     ] = None,
+    method: Annotated[
+        Optional[str],
+        typer.Option("--method", help="Feed-forward (14) method: auto, kyp or cutting-plane (default: the config's, "
+                     "else auto).", show_default=False),
+    ] = None,
     json_out: Annotated[bool, typer.Option("--json", help="Print one JSON object on stdout.")] = False,
     save: Annotated[
         Optional[str], typer.Option("--save", help="Also write the JSON object to this file (atomically).",
@@ -216,9 +225,10 @@ def design(
     save_path = None if save is None else check_output_file(save, "--save")
     cfg = _load(config, example)
     with step_display("design", enabled=not json_out) as step:
-        result = _run_design(cfg, gamma, gamma_margin, progress=step)
+        result = _run_design(cfg, gamma, gamma_margin, method, progress=step)
     report = _jsonable(result.to_dict())
     _warn_residuals(report["checks"]["riccati_residuals"])
+    _warn_gap(result.feedforward)
     text = json.dumps(report, indent=2, allow_nan=False)
     if save_path is not None:
         write_atomic(save_path, text + "\n")
@@ -226,6 +236,15 @@ def design(
         sys.stdout.write(text + "\n")
     else:
         _print_human(result)
+
+
+def _warn_gap(ff: Any) -> None:
+    """A feed-forward design certified only to a gap above the target gets a warning on stderr."""
+    from .feedforward import GAP_TARGET
+
+    if ff.gap > GAP_TARGET:
+        sys.stderr.write(f"warning: the feed-forward gains (14) are certified optimal only to a relative gap of "
+                         f"{ff.gap:.1e} (> {GAP_TARGET:g}); try --method cutting-plane\n")
 
 
 def _warn_residuals(residuals: dict[str, float]) -> None:
@@ -569,7 +588,7 @@ def export_cmd(
                  scenario=replace(cfg.scenario, rate=rate))
     sp = res.controller.rate_design.sampled
     sys.stdout.write(
-        f"sampled-data admittance at {rate:g} Hz: {'passive' if sp.passive else 'NOT passive'} "
+        f"sampled-data admittance at {rate:g} Hz: {sp.verdict} "
         f"(margin {sp.margin:.3g} at {sp.frequency:.4g} rad/s); {res.controller.rate_design.note}\n")
     for p in res.files:
         sys.stdout.write(f"wrote {p}\n")

@@ -45,8 +45,11 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from .defaults import (DEFAULT_EFFORT_WEIGHT, DEFAULT_GAMMA, DEFAULT_NOISE, DEFAULT_POSITION_WEIGHT,
+                       DEFAULT_VELOCITY_WEIGHT)
 from .exceptions import InvalidInputError
 from .limits import check_entries, check_gamma, check_parameter
+from .validation import as_matrix, finite_number, positive_number
 
 __all__ = [
     "GeneralizedPlant",
@@ -59,47 +62,6 @@ __all__ = [
 ]
 
 Matrix = NDArray[np.float64]
-
-
-def as_matrix(name: str, value: ArrayLike, shape: tuple[int | None, int | None]) -> Matrix:
-    """Return ``value`` as a finite 2-D float array of the given shape.
-
-    ``None`` in ``shape`` accepts any size along that axis. A scalar or 1-D
-    input is accepted only where it is unambiguous (a 1x1 matrix from a scalar).
-
-    Raises
-    ------
-    InvalidInputError
-        Naming the matrix, the expected and the found shape, or the first
-        non-finite entry.
-    """
-    try:
-        arr = np.array(value, dtype=float)
-    except (TypeError, ValueError) as exc:
-        raise InvalidInputError(f"{name} must be a real matrix of numbers: {exc}") from None
-    if arr.ndim == 0:
-        arr = arr.reshape(1, 1)
-    elif arr.ndim == 1:
-        # A flat list is a row if a single row is expected, a column if a single column is.
-        if shape[0] == 1:
-            arr = arr.reshape(1, -1)
-        elif shape[1] == 1:
-            arr = arr.reshape(-1, 1)
-        else:
-            raise InvalidInputError(
-                f"{name} must be a 2-D matrix (a list of rows); found a flat list of length {arr.size}"
-            )
-    elif arr.ndim != 2:
-        raise InvalidInputError(f"{name} must be a 2-D matrix; found an array with {arr.ndim} dimensions")
-    expected = tuple("any" if s is None else s for s in shape)
-    if any(s is not None and s != a for s, a in zip(shape, arr.shape)):
-        raise InvalidInputError(
-            f"{name} has the wrong shape: expected ({expected[0]}, {expected[1]}) but found {arr.shape}"
-        )
-    if not np.all(np.isfinite(arr)):
-        i, j = np.argwhere(~np.isfinite(arr))[0]
-        raise InvalidInputError(f"{name}[{i}, {j}] is {arr[i, j]}; every entry must be finite")
-    return arr
 
 
 def _freeze(arr: Matrix) -> Matrix:
@@ -287,7 +249,7 @@ class AdmittanceProblem:
 
     plant: GeneralizedPlant
     desired: DesiredAdmittance
-    gamma: float | str = "optimal"
+    gamma: float | str = DEFAULT_GAMMA
     description: str = ""
     metadata: dict[str, Any] = field(default_factory=dict, compare=False)
     """Builder-specific data; the mechanical builders store ``"mechanics"``: the
@@ -348,26 +310,6 @@ class AdmittanceProblem:
         return same(self.C1d, P.C1) and same(self.desired.Cd, P.Cd)
 
 
-def _positive(name: str, value: Any) -> float:
-    try:
-        v = float(value)
-    except (TypeError, ValueError):
-        raise InvalidInputError(f"{name} must be a number; found {value!r}") from None
-    if not np.isfinite(v) or v <= 0:
-        raise InvalidInputError(f"{name} must be positive and finite; found {value!r}")
-    return v
-
-
-def _finite(name: str, value: Any) -> float:
-    try:
-        v = float(value)
-    except (TypeError, ValueError):
-        raise InvalidInputError(f"{name} must be a number; found {value!r}") from None
-    if not np.isfinite(v):
-        raise InvalidInputError(f"{name} must be finite; found {value!r}")
-    return v
-
-
 def _spd(name: str, value: ArrayLike, k: int | None = None) -> Matrix:
     """A symmetric positive definite matrix (a scalar is a 1x1 matrix)."""
     M = as_matrix(name, value, (k, k))
@@ -418,12 +360,13 @@ def joints_problem(
     desired_inertia: ArrayLike,
     desired_damping: ArrayLike,
     desired_stiffness: ArrayLike,
-    noise: ArrayLike = 0.01,
-    position_weight: ArrayLike = 1000.0,
-    velocity_weight: ArrayLike = 10.0,
-    effort_weight: ArrayLike = 1.0,
-    gamma: float | str = "optimal",
+    noise: ArrayLike = DEFAULT_NOISE,
+    position_weight: ArrayLike = DEFAULT_POSITION_WEIGHT,
+    velocity_weight: ArrayLike = DEFAULT_VELOCITY_WEIGHT,
+    effort_weight: ArrayLike = DEFAULT_EFFORT_WEIGHT,
+    gamma: float | str = DEFAULT_GAMMA,
     description: str = "",
+    effort_reference: str = "auto",
 ) -> AdmittanceProblem:
     """Problem for a ``k``-joint robot ``M q'' + B q' + K q = u + d + tau``.
 
@@ -447,6 +390,13 @@ def joints_problem(
         H-infinity bound of the robustification, or ``"optimal"``.
     description
         Free text for reports.
+    effort_reference
+        What the effort row of ``z1`` penalises: ``"absolute"``, ``Wu u`` (the paper's (9));
+        ``"holding"``, ``Wu (u - K q_d)``, the effort beyond the static effort that holds the
+        desired pose (a ``C1d`` term of (9'): ``z1 = C1 x - C1d x_d + D13 u`` with
+        ``C1d = C1 + [0; 0; Wu K, 0]``), which keeps ``||T_z1w2||`` finite for a free-drive
+        desired model (:mod:`admittance.freedrive`); ``"auto"`` (default): ``"holding"`` when the
+        desired model has a free axis (``Ad`` singular: a zero desired stiffness), else ``"absolute"``.
 
     Returns
     -------
@@ -472,7 +422,7 @@ def joints_problem(
         if arr is None or arr.ndim != 1 or arr.size not in (1, k):
             raise InvalidInputError(f"{name} must be a number or a list of {k} numbers; found {value!r}")
         arr = np.broadcast_to(arr, (k,)).copy()
-        check = _positive if positive else _finite
+        check = positive_number if positive else finite_number
         for i, v in enumerate(arr):
             label = name if k == 1 else f"{name}[{i}]"
             check(label, v)
@@ -486,6 +436,13 @@ def joints_problem(
 
     A, Bf = _second_order(M, Bm, Km)
     Ad, Bd = _second_order(Md, Bmd, Kmd)
+    if effort_reference not in ("auto", "absolute", "holding"):
+        raise InvalidInputError(
+            f'effort_reference must be "auto", "absolute" or "holding"; found {effort_reference!r}')
+    if effort_reference == "auto":
+        from .freedrive import free_directions
+
+        effort_reference = "holding" if free_directions(Ad) else "absolute"
     Z = np.zeros((k, k))
     I = np.eye(k)
     plant = GeneralizedPlant(
@@ -500,14 +457,17 @@ def joints_problem(
         Cd=np.hstack([Z, I]),
     )
     desired = DesiredAdmittance(Ad=Ad, Bd=Bd, Cd=np.hstack([Z, I]))
+    C1d = None  # the paper's (9): C1d = C1
+    if effort_reference == "holding":
+        C1d = plant.C1 + np.block([[Z, Z], [Z, Z], [np.diag(wu) @ Km, Z]])
     mechanics = {
         "model": "joints",
         "inertia": M, "damping": Bm, "stiffness": Km,
         "desired_inertia": Md, "desired_damping": Bmd, "desired_stiffness": Kmd,
-        "noise": noise_v,
+        "noise": noise_v, "effort_reference": effort_reference,
     }
     return AdmittanceProblem(plant=plant, desired=desired, gamma=gamma, description=description,
-                             metadata={"mechanics": mechanics})
+                             metadata={"mechanics": mechanics}, C1d=C1d)
 
 
 def joint_problem(
@@ -517,18 +477,21 @@ def joint_problem(
     desired_inertia: float,
     desired_damping: float,
     desired_stiffness: float,
-    noise: float = 0.01,
-    position_weight: float = 1000.0,
-    velocity_weight: float = 10.0,
-    effort_weight: float = 1.0,
-    gamma: float | str = "optimal",
+    noise: float = DEFAULT_NOISE,
+    position_weight: float = DEFAULT_POSITION_WEIGHT,
+    velocity_weight: float = DEFAULT_VELOCITY_WEIGHT,
+    effort_weight: float = DEFAULT_EFFORT_WEIGHT,
+    gamma: float | str = DEFAULT_GAMMA,
     description: str = "",
+    effort_reference: str = "auto",
 ) -> AdmittanceProblem:
     """Problem for one robot joint ``m θ'' + b θ' + k θ = u + d + τ``, ``y = θ + noise·n`` (2), (3).
 
     Physical parameters must be finite; ``inertia``, ``desired_inertia``,
     ``noise`` and the weights must be positive. Stiffness may be negative (an
     unstable, inverted load) for the plant; Assumption 2 checks the desired model.
+    ``desired_stiffness = 0`` is a free-drive (mass-damper) model; ``effort_reference`` as in
+    :func:`joints_problem`.
 
     Examples
     --------
@@ -537,21 +500,22 @@ def joint_problem(
     [[0.0, 1.0], [-8.3333, -6.0267]]
     """
     params = {
-        "inertia": _positive("inertia", inertia),
-        "damping": _finite("damping", damping),
-        "stiffness": _finite("stiffness", stiffness),
-        "desired_inertia": _positive("desired inertia", desired_inertia),
-        "desired_damping": _finite("desired damping", desired_damping),
-        "desired_stiffness": _finite("desired stiffness", desired_stiffness),
+        "inertia": positive_number("inertia", inertia),
+        "damping": finite_number("damping", damping),
+        "stiffness": finite_number("stiffness", stiffness),
+        "desired_inertia": positive_number("desired inertia", desired_inertia),
+        "desired_damping": finite_number("desired damping", desired_damping),
+        "desired_stiffness": finite_number("desired stiffness", desired_stiffness),
     }
     return joints_problem(
         **params,
-        noise=_positive("noise", noise),
-        position_weight=_positive("position weight", position_weight),
-        velocity_weight=_positive("velocity weight", velocity_weight),
-        effort_weight=_positive("effort weight", effort_weight),
+        noise=positive_number("noise", noise),
+        position_weight=positive_number("position weight", position_weight),
+        velocity_weight=positive_number("velocity weight", velocity_weight),
+        effort_weight=positive_number("effort weight", effort_weight),
         gamma=gamma,
         description=description,
+        effort_reference=effort_reference,
     )
 
 
@@ -567,7 +531,7 @@ def state_space_problem(
     Cd: ArrayLike,
     Ad: ArrayLike,
     Bd: ArrayLike,
-    gamma: float | str = "optimal",
+    gamma: float | str = DEFAULT_GAMMA,
     description: str = "",
     C1d: ArrayLike | None = None,
     Cdd: ArrayLike | None = None,
@@ -644,7 +608,7 @@ def problem_from_statespace(
     measurement: Any,
     passivity: Any,
     unused: Any = (),
-    gamma: float | str = "optimal",
+    gamma: float | str = DEFAULT_GAMMA,
     description: str = "",
     C1d: ArrayLike | None = None,
 ) -> AdmittanceProblem:

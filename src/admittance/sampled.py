@@ -37,6 +37,7 @@ import scipy.linalg as sla
 
 from ._lti import SS, Sampled, discretize
 from ._threads import problem_order, with_blas_policy
+from .validation import rate_value
 from .exceptions import InfeasibleError, InvalidInputError
 from .problem import AdmittanceProblem
 
@@ -102,8 +103,7 @@ def sampled_admittance(problem: AdmittanceProblem, controller: SS | Sampled, rat
     SS
         Discrete-time realization ``(Φ, Γ, H, J)`` with state ``[x; x_k]``.
     """
-    if not (rate > 0 and math.isfinite(rate)):
-        raise InvalidInputError(f"rate must be a positive number of Hz; found {rate!r}")
+    rate = rate_value("rate", rate)
     P = problem.plant
     n, m, p, q2 = P.n, P.m, P.p, P.q2
     T = 1.0 / rate
@@ -141,7 +141,12 @@ def sampled_passivity(
     """Stability and exact discrete-time passivity of the sampled admittance at ``rate`` Hz."""
     from .analysis import passivity
 
+    from .freedrive import finite_sampled_loop, free_directions
+
     Gd = sampled_admittance(problem, controller, rate, method)
+    if free_directions(problem.desired.Ad):
+        # Free drive: the desired model's drift (eigenvalue 1) is removed when it is unobservable in ζ.
+        Gd = finite_sampled_loop(problem, Gd) or Gd
     Phi, Gam, H, J = Gd
     rho = float(np.abs(np.linalg.eigvals(Phi)).max()) if Phi.size else 0.0
     if rho >= 1.0:

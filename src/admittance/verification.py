@@ -14,7 +14,10 @@ transfer matrices, built by parallel connection with a minus sign
 (``[[A1, 0], [0, A2]]``, ``[B1; B2]``, ``[C1, -C2]``, ``D1 - D2``): both sides are
 stable realizations, so the difference is stable and
 :func:`~admittance.analysis.hinf_norm` applies (the desired-model states need
-``Ad`` Hurwitz, Assumption 2). Realizations are never compared entry by entry.
+``Ad`` Hurwitz, Assumption 2; for a free-drive desired model, Remark 1, both loops and
+(15) are first stripped of the desired model's drift and of the controller's exactly
+uncontrollable copy of it by :func:`admittance.freedrive.finite_loop`, which checks that
+the couplings it removes vanish). Realizations are never compared entry by entry.
 For (i) the parallel connection is put in coordinates where (15) is subtracted
 from its copy inside the loop (:func:`embedded_difference`, a similarity, so the
 transfer matrix is the same): the Hamiltonian pencil then sees small entries
@@ -50,24 +53,9 @@ from .exceptions import VerificationError
 from .nominal import NominalDesign
 from .problem import AdmittanceProblem
 from .robust import RobustDesign, central_closed_loop, w1_loop
+from .tolerances import EXACT_MAX_STATES, ROUNDING_CAP, THEOREM2_RTOL
 
 __all__ = ["THEOREM2_RTOL", "ROUNDING_CAP", "Theorem2Check", "Theorem2Report", "check_theorem2", "difference", "embedded_difference"]
-
-#: Largest accepted ``||T_a - T_b||_inf / ||T_b||_inf``. The residuals are rounding
-#: errors: about ``1e-11`` on the paper's example at ``γ = 11`` (gains of order
-#: ``1e3``), median ``1e-14`` and worst ``5e-9`` over 300 random plants (``n <= 6``)
-#: designed at ``γ = 1.01 γ_opt``, where the near-optimal central controller has
-#: gains of order ``1e4``. ``1e-7`` keeps a margin above that while any structural
-#: error (a wrong sign in (18)) gives relative residuals of order one. Where the
-#: realizations compared are so ill-conditioned that their first-order rounding level
-#: (:func:`~admittance.analysis.norms.rounding_floor`, a normwise bound, typically
-#: 1e3 times the residuals actually seen) exceeds it, that level is the tolerance,
-#: up to :data:`ROUNDING_CAP`: nothing below it can be told apart from rounding.
-#: Each check records its own.
-THEOREM2_RTOL = 1e-7
-#: The rounding level never loosens a check beyond this: where the realizations are so ill-conditioned
-#: that their rounding level exceeds it, the check is held to it (and fails if the residual is larger).
-ROUNDING_CAP = 1e-4
 
 
 def embedded_difference(Ga: SS, Gb: SS, V: np.ndarray) -> SS:
@@ -310,12 +298,6 @@ class Theorem2Report:
         }
 
 
-#: Largest difference realization (states) whose residual is computed as an exact norm; above it, a
-#: certified upper bound (:func:`~admittance.analysis.norms.hinf_upper_bound`, one or two pencil solves
-#: instead of the several of the norm, which dominate the design of a 100-state robot).
-EXACT_MAX_STATES = 300
-
-
 def _measure(name: str, statement: str, diff: SS, rtol: float, reference: float,
              share: float = 1.0) -> Theorem2Check:
     """The check ``||diff||_inf <= rtol * reference``, exact for small realizations, else a certified bound.
@@ -419,6 +401,20 @@ def check_theorem2(
     V[S.plant, :n] = V[S.observer, :n] = np.eye(n)
     V[S.desired, n:] = V[S.model_copy, n:] = np.eye(nd)
     V0 = V[: loop_states(problem, K_0).total]
+    from .freedrive import axis_modes, finite_loop, free_directions, steady_state
+
+    if free_directions(problem.desired.Ad):
+        # Free drive (Remark 1): both loops with the desired model's drift removed by its structure
+        # (admittance.freedrive.finite_loop), on [x - X eta; xi; x_hat - X eta; x_q]; (15) is on [x - X eta; xi].
+        modes = axis_modes(problem.desired)
+        steady = steady_state(problem, modes)
+        ns = nd - modes.r
+        G_q = finite_loop(problem, G_q, robust.Q.A.shape[0], modes, steady).system
+        G_0 = finite_loop(problem, G_0, 0, modes, steady).system
+        V = np.zeros((G_q.A.shape[0], n + ns))
+        V[:n, :n] = V[n + ns:2 * n + ns, :n] = np.eye(n)
+        V[n:n + ns, n:] = np.eye(ns)
+        V0 = V[: G_0.A.shape[0]]
     pairs = {}
     def tolerance(ref: float, *maps: SS) -> float:
         # Two realizations of one map agree only to their rounding level (ill-conditioned loops: weights

@@ -124,8 +124,12 @@ def _check_rate(rate: float) -> float:
     return float(rate)
 
 
-def _gains(theta: NDArray[np.float64], m: int, n: int, q2: int) -> tuple[Matrix, Matrix]:
-    return theta[: m * n].reshape(m, n), theta[m * n :].reshape(m, q2)
+def _gains(design: "Design", theta: NDArray[np.float64]) -> tuple[Matrix, Matrix]:
+    """``(F_d, F_w2)`` of the free parameters (:func:`admittance.freedrive.gain_map`: ``F_d`` on ``n_d`` states,
+    its drift part fixed for a free-drive desired model)."""
+    from ..freedrive import gain_map
+
+    return gain_map(design.problem, design.nominal.F).gains(theta)
 
 
 def _response(sys: SS, points: NDArray[np.complex128]) -> NDArray[np.complex128]:
@@ -154,25 +158,31 @@ class _Affine:
         self.design, self.rate = design, rate
         pb = design.problem
         P = pb.plant
-        self.m, self.n, self.q2 = P.m, P.n, P.q2
-        self.npar = P.m * P.n + P.m * P.q2
+        from ..freedrive import finite_sampled_loop, gain_map
+
+        self.gm = gain_map(pb, design.nominal.F)
+        free = self.gm.Ls.shape[0] < pb.nd
+        self.npar = self.gm.npar
         N, R = design.nominal, design.robust
         T = 1.0 / rate
 
         def sampled(theta: NDArray[np.float64]) -> SS:
-            Fd, Fw2 = _gains(theta, self.m, self.n, self.q2)
+            Fd, Fw2 = self.gm.gains(theta)
             K = Sampled(sampled_controller(pb, N.F, N.L, Fd, Fw2, R.Q, T), T)
-            return sampled_admittance(pb, K, rate)
+            Gd = sampled_admittance(pb, K, rate)
+            # Free drive: the desired model's drift (eigenvalue 1, unobservable) removed before the responses.
+            return (finite_sampled_loop(pb, Gd) or Gd) if free else Gd
 
         def continuous(theta: NDArray[np.float64]) -> SS:
-            Fd, Fw2 = _gains(theta, self.m, self.n, self.q2)
+            Fd, Fw2 = self.gm.gains(theta)
             return nominal_maps(pb, N.F, Fd, Fw2)[0]
 
         self._sampled, self._continuous = sampled, continuous
         FF = design.feedforward
-        self.theta0 = np.concatenate([np.asarray(FF.Fd).ravel(), np.asarray(FF.Fw2).ravel()])
+        self.theta0 = self.gm.theta(FF.Fd, FF.Fw2)
         # Grid: from well below the slowest mode to the Nyquist frequency.
         poles = np.abs(np.linalg.eigvals(pb.desired.Ad))
+        poles = poles[poles > 1e-9 * poles.max()] if poles.max() > 0 else poles  # a free drive's drift: no pole of the maps
         lo = max(1e-3, 0.05 * float(poles.min()))
         nyq = math.pi * rate
         self.wd = np.unique(np.concatenate([np.geomspace(lo, nyq * (1 - 1e-6), GRID_POINTS), [nyq]]))
@@ -233,6 +243,27 @@ def _svec_index(k: int) -> tuple[NDArray[np.intp], NDArray[np.intp], NDArray[np.
     return r, c, np.where(r == c, 1.0, math.sqrt(2.0))
 
 
+#: A sampled-passivity block whose directions differ in size by more than this (the smallest eigenvalue
+#: of ``sum H H^H`` over the largest) is scaled by a congruence: a mixed free-drive admittance vanishes at
+#: DC on its spring axes (``~w^2``) but not on its free ones, and the unscaled block has no interior.
+FACE_RATIO = 1e-3
+
+
+def _face_scaling(H0: NDArray[np.complex128], Hi: list[NDArray[np.complex128]]) -> NDArray[np.complex128] | None:
+    """A Hermitian positive definite ``S`` making every direction of ``S H S`` of one size, or ``None`` if balanced.
+
+    ``S = V diag((lam / lam_max)^(-1/4)) V^H`` from ``sum H H^H = V diag(lam) V^H`` (the terms' common
+    size per direction); a congruence, so ``S H S >= 0`` iff ``H >= 0``: the feasible set is unchanged.
+    """
+    M = H0 @ H0.conj().T + sum(h @ h.conj().T for h in Hi)
+    lam, V = np.linalg.eigh((M + M.conj().T) / 2)
+    top = float(lam.max())
+    if top <= 0 or lam.min() >= FACE_RATIO * top:
+        return None
+    sc = (np.maximum(lam, 1e-24 * top) / top) ** -0.25
+    return (V * sc) @ V.conj().T
+
+
 def _solve(aff: _Affine, scale: NDArray[np.float64], eps: float) -> NDArray[np.float64] | None:
     """The grid program in ``phi`` (``theta = theta0 + scale * phi``); ``None`` if infeasible.
 
@@ -258,6 +289,9 @@ def _solve(aff: _Affine, scale: NDArray[np.float64], eps: float) -> NDArray[np.f
         H0 = Gth0[k] + Gth0[k].conj().T
         Hi = [scale[i] * (aff.Gdi[i, k] + aff.Gdi[i, k].conj().T) for i in range(npar)]
         size = max(np.abs(Gth0[k]).max(), max(np.abs(h).max() for h in Hi) / 2, 1e-300)
+        Sc = _face_scaling(H0 / size, [h / size for h in Hi])
+        if Sc is not None:  # directions where every term is tiny (a partial zero at DC) scaled up
+            H0, Hi = Sc @ H0 @ Sc, [Sc @ h @ Sc for h in Hi]
         S0 = _embed(H0) / size - eps * np.eye(k2)
         Sx = np.stack([_embed(h) / size for h in Hi])
         b_all.append(w * S0[r, c])
@@ -287,8 +321,7 @@ def _with_gains(design: "Design", theta: NDArray[np.float64], note: str) -> "Des
     from ..verification import check_theorem2
 
     pb, N, R, FF = design.problem, design.nominal, design.robust, design.feedforward
-    P = pb.plant
-    Fd, Fw2 = _gains(theta, P.m, P.n, P.q2)
+    Fd, Fw2 = _gains(design, theta)
     Tz1, Tz2 = nominal_maps(pb, N.F, Fd, Fw2)
     hinf, peak = hinf_norm(Tz1)
     pas = passivity(Tz2)
@@ -324,7 +357,7 @@ def _attempt(design: "Design", rate: float) -> tuple[NDArray[np.float64], "Sampl
                     return None  # the relaxation is infeasible: no gains pass even on the grid
                 break  # this tightening is too much; the next level will not do better
             theta = aff.theta0 + scale * phi
-            Fd, Fw2 = _gains(theta, aff.m, aff.n, aff.q2)
+            Fd, Fw2 = aff.gm.gains(theta)
             sp_ = sampled_passivity(pb, Sampled(sampled_controller(pb, N.F, N.L, Fd, Fw2, R.Q, T), T), rate)
             if sp_.passive:
                 how = "" if eps == 0.0 else f", sampled constraints tightened by {eps:g} of their size"
@@ -341,7 +374,7 @@ def _attempt(design: "Design", rate: float) -> tuple[NDArray[np.float64], "Sampl
         "try a higher rate")
 
 
-def lowest_workable_rate(design: "Design", start: float, *, rtol: float = 0.02,
+def lowest_workable_rate(design: "Design", start: float, *, rtol: float = 0.005,
                          limit: float | None = None) -> float | None:
     """Lowest rate [Hz] at which some feed-forward makes the sampled loop passive (bisection in log rate).
 

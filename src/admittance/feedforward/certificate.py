@@ -25,18 +25,12 @@ from .blocks import (Block, asymptotic_blocks, cone_slack, dc_blocks, frobenius_
 from .channels import (Channel, SplitChannel, distinct, frequency_grid, gain_curve, hermitian_min_curve,
                        local_extrema, passivity_channel)
 from .restoration import Evaluation
+from ..tolerances import BLOCK_SLACK, CERTIFICATE_TOL, GAP_TARGET, NOISY_BLOCK
 
 __all__ = ["CERTIFICATE_TOL", "GAP_TARGET", "NOISY_BLOCK", "BLOCK_SLACK", "dual_bound", "rounding_safe",
            "model_matching_bound", "refined_model_matching_bound", "LowerBound", "certify"]
 
 Matrix = NDArray[np.float64]
-
-
-#: Relative tolerance of the certificate check ``lower_bound <= hinf_z1w2``.
-CERTIFICATE_TOL = 1e-8
-#: The certified relative gap ``method="auto"`` promises (issue 12): above it, auto tries the other method
-#: and says so in the result's note when it cannot reach it.
-GAP_TARGET = 1e-6
 
 
 def _project_cone(kind: str, Z: NDArray[np.float64]) -> NDArray[np.float64]:
@@ -201,14 +195,6 @@ def refined_model_matching_bound(problem: AdmittanceProblem, F: Matrix, grid: ND
     top = float(vals.max(initial=0.0))
     peaks = local_extrema(curve, np.asarray(grid, dtype=float), True, lambda v: v >= (1 - 1e-2) * top)
     return model_matching_bound(problem, F, pts + peaks)
-
-
-#: A sampled constraint whose computed value at the returned (exactly feasible) gains is outside its cone by
-#: more than this, relative to the size of its terms, is rounding noise (e.g. ``T + T^H`` near DC, where it
-#: vanishes to second order and the terms cancel) and is left out of the relaxation.
-NOISY_BLOCK = 1e-6
-#: Every constraint kept in the certificate's relaxation is loosened by at least this, relative to its terms.
-BLOCK_SLACK = 1e-10
 
 
 def rounding_safe(blocks: list[Block], t_hat: float, phi_hat: NDArray[np.float64]) -> list[Block]:

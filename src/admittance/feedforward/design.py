@@ -23,6 +23,7 @@ from .certificate import CERTIFICATE_TOL, GAP_TARGET, LowerBound, certify
 from .channels import Channel, kyp_channel, lift, whitening
 from .drivers import DriverResult, design_cutting_plane, design_kyp
 from .restoration import evaluate
+from ..tolerances import ASSEMBLY_TOL, AUTO_KYP_MAX_STATES
 
 if TYPE_CHECKING:
     from ..decomposition import Split
@@ -34,10 +35,6 @@ Matrix = NDArray[np.float64]
 
 #: Accepted values of ``method``.
 METHODS = ("kyp", "cutting-plane", "auto")
-
-
-#: Largest reduced order (sum over both channels) that ``method="auto"`` gives to the KYP program.
-AUTO_KYP_MAX_STATES = 40
 
 
 @dataclass(frozen=True)
@@ -193,6 +190,14 @@ def feedforward_design(
     >>> round(d.hinf_z1w2, 6), d.passive, d.gap < 1e-5
     (3.9998, True, True)
     """
+    from ..freedrive import free_directions
+
+    if isinstance(problem, AdmittanceProblem) and free_directions(problem.desired.Ad):
+        # Remark 1, free drive: (14) on the problem with the desired model's drift removed.
+        from ..freedrive import free_drive_feedforward
+
+        F = as_matrix("F", F, (problem.plant.m, problem.plant.n))
+        return free_drive_feedforward(problem, F, method=method, tol=tol, max_iter=max_iter, split=split)
     F = _validate(problem, F, method)
     if split:
         from ..decomposition import split_feedforward
@@ -307,7 +312,7 @@ def _design_split(problem: AdmittanceProblem, F: Matrix, parts: Split, method: s
     best = max(range(len(designs)), key=lambda i: designs[i].lower_bound)
     lb = designs[best].lower_bound
     worst = max(d.hinf_z1w2 for d in designs)
-    if lb > ev.hinf * (1 + CERTIFICATE_TOL) or abs(ev.hinf - worst) > 1e-7 * max(worst, 1e-300):
+    if lb > ev.hinf * (1 + CERTIFICATE_TOL) or abs(ev.hinf - worst) > ASSEMBLY_TOL * max(worst, 1e-300):
         raise VerificationError(
             f"the decoupled blocks do not add up: the assembled ||T_z1w2||_inf is {ev.hinf:.12g}, the largest "
             f"block norm {worst:.12g} and the largest block lower bound {lb:.12g}; retry with split=False")
