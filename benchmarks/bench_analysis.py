@@ -22,6 +22,17 @@ def random_stable(n: int, p: int, m: int, seed: int, d_scale: float = 1.0):
     return A, rng.standard_normal((n, m)), rng.standard_normal((p, n)), d_scale * rng.standard_normal((p, m))
 
 
+def _cpu_time(fn, k: int) -> float:
+    """Mean CPU time of this process per call of ``fn`` over ``k`` calls, after one warm-up call."""
+    import time
+
+    fn()
+    t0 = time.process_time()
+    for _ in range(k):
+        fn()
+    return (time.process_time() - t0) / k
+
+
 def _hinf_rows(sizes, repeat):
     import control
     import slycot
@@ -42,6 +53,13 @@ def _hinf_rows(sizes, repeat):
         for _ in range(1 if repeat == 1 else 3):
             t_ours = min(t_ours, median_time(lambda: hinf_norm((A, B, C, D)), repeat=repeat))
             t_slycot = min(t_slycot, median_time(lambda: ab13dd(1e-10), repeat=repeat))
+        # CPU time of this process as well (time.process_time, best of interleaved rounds): on a machine
+        # loaded by other jobs the wall-clock ratio swings by a factor 2 between runs, this one hardly.
+        cpu_ours = cpu_slycot = float("inf")
+        k = max(3, int(4000 / n**1.5)) if repeat > 1 else 1
+        for _ in range(1 if repeat == 1 else 5):
+            cpu_ours = min(cpu_ours, _cpu_time(lambda: hinf_norm((A, B, C, D)), k))
+            cpu_slycot = min(cpu_slycot, _cpu_time(lambda: ab13dd(1e-10), k))
         t_pc = median_time(lambda: control.norm(sys, p="inf", method="scipy", print_warning=False), repeat=1, warmup=0)
         ours = hinf_norm((A, B, C, D))[0]
         pc = control.norm(sys, p="inf", method="scipy", print_warning=False)
@@ -51,7 +69,8 @@ def _hinf_rows(sizes, repeat):
                        accuracy={"ours": acc_ours, "AB13DD@1e-10": abs(ab13dd(1e-10) - ref) / ref,
                                  "python-control": abs(pc - ref) / ref},
                        target="<= 1.5x AB13DD, acc 1e-9",
-                       met=bool(t_ours <= 1.5 * t_slycot and acc_ours <= 1e-9)))
+                       met=bool(t_ours <= 1.5 * t_slycot and acc_ours <= 1e-9),
+                       note=f"CPU time ours/AB13DD {cpu_ours / cpu_slycot:.2f}"))
     return out
 
 
