@@ -29,6 +29,7 @@ from numpy.typing import NDArray
 from ._lti import unstable_pole
 from .exceptions import AssumptionError
 from .problem import AdmittanceProblem
+from .tolerances import DRIFT_RESIDUE_TOL, RESIDUE_TOL
 from .tolerances import MODE_AXIS_TOL as AXIS_TOL, PBH_RANK_TOL as RANK_TOL
 
 __all__ = ["AssumptionCheck", "assumption_checks", "check_assumptions"]
@@ -240,10 +241,11 @@ def _remark1_checks(problem: AdmittanceProblem) -> list[AssumptionCheck]:
     # Relative to the size of its factors: a residue that is zero in exact arithmetic (a velocity output
     # does not see the drift) comes out as rounding, and is zero.
     rs = max(float(np.linalg.norm(Dm.Cd, 2) * np.linalg.norm(modes.W @ modes.L, 2) * np.linalg.norm(Dm.Bd, 2)), 1e-300)
-    R = np.where(np.abs(R) <= 1e-12 * rs, 0.0, R)
+    R = np.where(np.abs(R) <= DRIFT_RESIDUE_TOL * rs, 0.0, R)
     ev_s = np.linalg.eigvals(modes.As) if modes.As.size else np.array([-np.inf])
     slow = ev_s[np.argmax(ev_s.real)]
-    if np.abs(R - R.T).max(initial=0.0) > 1e-9 * rs or np.linalg.eigvalsh((R + R.T) / 2).min(initial=0.0) < -1e-9 * rs:
+    if (np.abs(R - R.T).max(initial=0.0) > RESIDUE_TOL * rs
+            or np.linalg.eigvalsh((R + R.T) / 2).min(initial=0.0) < -RESIDUE_TOL * rs):
         return [AssumptionCheck(
             "Assumption 2", False,
             f"Assumption 2 fails (Remark 1): the desired admittance has a pole at s = 0 whose residue {R.tolist()} "

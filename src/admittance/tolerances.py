@@ -29,6 +29,8 @@ __all__ = [
     "SOLVER_TOL", "CERTIFICATE_TOL", "GAP_TARGET", "KYP_TRUNCATION", "NOISY_BLOCK", "BLOCK_SLACK", "OSP_LADDER",
     "AUTO_KYP_MAX_STATES", "DC_NULL_TOL", "INFEASIBLE_MARGIN_TOL", "CONSTANT_BLOCK_TOL", "VANISHING_TOL",
     "ASSEMBLY_TOL", "RESTORATION_COST_TOL",
+    # free-drive desired models (Remark 1)
+    "FREE_AXIS_TOL", "DRIFT_LEAK_TOL", "DRIFT_RESIDUE_TOL", "SAMPLED_FACE_RATIO",
     # simulation
     "MAX_STEPS",
 ]
@@ -198,6 +200,31 @@ ASSEMBLY_TOL = 1e-7
 #: A restoration towards the anchor is accepted when it costs at most this (relative) in ``||T_z1w2||``;
 #: otherwise the other restorations are tried.
 RESTORATION_COST_TOL = 1e-6
+
+# --------------------------------------------------------------------------------------------
+# Free-drive desired models (Remark 1): admittance.freedrive.
+# --------------------------------------------------------------------------------------------
+
+#: An eigenvalue of ``Ad`` within ``FREE_AXIS_TOL ||Ad||`` of 0 is a free axis (zero desired stiffness). It
+#: decides on the user's data, never on a computed loop: ``k_d = 0`` gives an eigenvalue exactly 0, and a
+#: stiffness of ``1e-9 ||Ad||`` is far below any physical spring.
+FREE_AXIS_TOL = 1e-9
+#: Largest relative residual of the steady-state condition ``A X + B3 U = 0``, ``C1 X + D13 U = C1d W``, and of
+#: the couplings of the removed drift modes, that counts as rounding: a formulation that cannot be finite has
+#: residuals of order one (the paper's (9) on its joint: 1.3e-3, the holding effort against the position
+#: weight), the rounding of a correct one is ~1e-15.
+DRIFT_LEAK_TOL = 1e-8
+#: The desired model's residue at ``s = 0`` (``Cdd W L Bd``) is zero below this, relative to
+#: ``||Cdd|| ||W L|| ||Bd||``: a velocity output does not see the drift, and rounding leaves ~1e-17 there,
+#: which a test relative to the residue itself would call non-symmetric.
+DRIFT_RESIDUE_TOL = 1e-12
+#: A sampled-passivity block of the rate-aware design whose directions differ in size by more than this (the
+#: smallest eigenvalue of ``sum H H^H`` over the largest) is scaled by a congruence: a mixed free-drive
+#: admittance vanishes at DC on its spring axes (``~w^2``) but not on its free ones, and the unscaled block
+#: has no interior (Clarabel failed on the mixed two-link arm; 1e-6 did not trigger at its 0.13 rad/s
+#: ratio of 1e-5; the two-link arm with springs is not scaled and its result is bit-identical).
+SAMPLED_FACE_RATIO = 1e-3
+
 
 # --------------------------------------------------------------------------------------------
 # Simulation.

@@ -47,6 +47,7 @@ from numpy.typing import NDArray
 
 from .._lti import SS
 from ..exceptions import InfeasibleError, InvalidInputError, NumericalError
+from ..tolerances import SAMPLED_FACE_RATIO
 
 if TYPE_CHECKING:  # pragma: no cover
     from ..sampled import SampledPassivity
@@ -243,10 +244,8 @@ def _svec_index(k: int) -> tuple[NDArray[np.intp], NDArray[np.intp], NDArray[np.
     return r, c, np.where(r == c, 1.0, math.sqrt(2.0))
 
 
-#: A sampled-passivity block whose directions differ in size by more than this (the smallest eigenvalue
-#: of ``sum H H^H`` over the largest) is scaled by a congruence: a mixed free-drive admittance vanishes at
-#: DC on its spring axes (``~w^2``) but not on its free ones, and the unscaled block has no interior.
-FACE_RATIO = 1e-3
+#: Congruence scaling of unbalanced sampled-passivity blocks (:data:`admittance.tolerances.SAMPLED_FACE_RATIO`).
+FACE_RATIO = SAMPLED_FACE_RATIO
 
 
 def _face_scaling(H0: NDArray[np.complex128], Hi: list[NDArray[np.complex128]]) -> NDArray[np.complex128] | None:
