@@ -35,6 +35,7 @@ from .exceptions import InvalidInputError
 from .tolerances import STABILITY_RTOL
 
 __all__ = ["SS", "ss_data", "to_statespace", "frequency_response", "output_resolvent", "FrequencyResponse",
+           "HessenbergResponse",
            "complex_schur", "STABILITY_RTOL", "pole_margin", "unstable_pole", "is_stable", "subsystem",
            "restrict_states", "difference", "Sampled", "discretize", "hold_matrices"]
 
@@ -284,6 +285,73 @@ class FrequencyResponse:
         return X if info == 0 else None
 
 
+_BAND: dict[int, tuple[NDArray[np.intp], NDArray[np.intp], NDArray[np.intp]]] = {}
+
+
+def _band_indices(n: int) -> tuple[NDArray[np.intp], NDArray[np.intp], NDArray[np.intp]]:
+    """Rows and columns of the Hessenberg pattern of order ``n`` and their rows in band storage (cached)."""
+    idx = _BAND.get(n)
+    if idx is None:
+        rows, cols = np.triu_indices(n, -1)
+        idx = _BAND[n] = (rows, cols, n + rows - cols)  # 1 + ku + i - j with ku = n - 1
+    return idx
+
+
+class HessenbergResponse:
+    """Evaluation of ``G(jw)`` from a Hessenberg form of ``A``: cheaper to set up than :class:`FrequencyResponse`.
+
+    ``A = Q H Q^T`` with ``H`` upper Hessenberg (orthogonal, backward stable), so
+    ``G(jw) = C Q (jwI - H)^{-1} Q^T B + D`` costs one banded LU with partial pivoting
+    (one subdiagonal: ``O(n^2)`` per frequency, growth at most ``n``). Setting up costs a
+    Hessenberg reduction and the eigenvalues of ``A`` (no Schur vectors, no complex
+    rotations): about half of a complex Schur form at ``n = 100``. Used by the
+    H-infinity norm, which needs only values and poles.
+
+    Parameters
+    ----------
+    sys
+        The realization.
+    """
+
+    def __init__(self, sys: SS) -> None:
+        import scipy.linalg as sla  # deferred: keeps `import admittance` light
+        from scipy.linalg.lapack import dgeev, zgbsv
+
+        self._gbsv = zgbsv
+        A, B, C, D = sys
+        self.sys = sys
+        self.n = n = A.shape[0]
+        self.D = D.astype(complex)
+        if n == 0:
+            self.poles = np.zeros(0, dtype=complex)
+            return
+        wr, wi, _, _, info = dgeev(A, compute_vl=0, compute_vr=0)
+        if info != 0:
+            self.poles = sla.eigvals(A, check_finite=False)
+        else:
+            self.poles = wr + 1j * wi
+        H, Q = sla.hessenberg(A, calc_q=True, check_finite=False)
+        # LAPACK band storage of -H (kl = 1, ku = n - 1), with kl extra rows for the LU's fill-in.
+        ku = max(n - 1, 0)
+        rows, cols, brow = _band_indices(n)
+        band = np.zeros((2 + ku + 1, n), dtype=complex)
+        band[brow, cols] = -H[rows, cols]
+        self._band = band
+        self._ku = ku
+        self._diag = 1 + ku
+        self._B = np.asfortranarray((Q.T @ B).astype(complex))
+        self._C = C @ Q
+
+    def __call__(self, w: float) -> NDArray[np.complex128]:
+        """``G(jw)``; ``w = inf`` gives ``D``; ``nan`` entries if ``jw I - A`` is exactly singular."""
+        if self.n == 0 or math.isinf(w):
+            return self.D
+        ab = self._band.copy()
+        ab[self._diag] += 1j * w
+        X, info = self._gbsv(1, self._ku, ab, self._B, overwrite_ab=1)[2:4]
+        return self.D + (self._C @ X if info == 0 else np.nan)
+
+
 def pole_margin(poles: NDArray[np.complex128], A: Matrix, rtol: float = STABILITY_RTOL) -> NDArray[np.float64]:
     """Per-pole threshold ``rtol |p| + 100 eps ||A||_1`` for "on the imaginary axis".
 
@@ -301,7 +369,7 @@ def pole_margin(poles: NDArray[np.complex128], A: Matrix, rtol: float = STABILIT
     ndarray
         One threshold per pole.
     """
-    return rtol * np.abs(poles) + 100 * _EPS * float(np.linalg.norm(A, 1))
+    return rtol * np.abs(poles) + 100 * _EPS * (float(np.abs(A).sum(axis=0).max()) if A.size else 0.0)
 
 
 def unstable_pole(A: Matrix, poles: NDArray[np.complex128] | None = None) -> complex | None:

@@ -15,6 +15,7 @@ from typing import Annotated, Any, Optional
 
 import typer
 
+from ._progress import step_display
 from .exceptions import AdmittanceError
 
 __all__ = ["app", "main"]
@@ -144,7 +145,7 @@ def _gamma(value: Optional[str]) -> float | str | None:
 
 
 def _run_design(cfg: Any, gamma: Optional[str] = None, gamma_margin: Optional[float] = None,
-                method: Optional[str] = None) -> Any:
+                method: Optional[str] = None, progress: Any = None) -> Any:
     from .exceptions import InvalidInputError
     from .limits import check_gamma_margin
     from .synthesis import design as run_design
@@ -168,7 +169,8 @@ def _run_design(cfg: Any, gamma: Optional[str] = None, gamma_margin: Optional[fl
     from .config import feedforward_method
 
     ff_method = cfg.feedforward_method if method is None else feedforward_method(method, "--method")
-    return run_design(cfg.problem, gamma=g, gamma_margin=margin, feedforward_method=ff_method)
+    return run_design(cfg.problem, gamma=g, gamma_margin=margin, feedforward_method=ff_method,
+                      progress=progress)
 
 
 ConfigArg = Annotated[
@@ -221,7 +223,9 @@ def design(
     from .output import check_output_file
 
     save_path = None if save is None else check_output_file(save, "--save")
-    result = _run_design(_load(config, example), gamma, gamma_margin, method)
+    cfg = _load(config, example)
+    with step_display("design", enabled=not json_out) as step:
+        result = _run_design(cfg, gamma, gamma_margin, method, progress=step)
     report = _jsonable(result.to_dict())
     _warn_residuals(report["checks"]["riccati_residuals"])
     _warn_gap(result.feedforward)
@@ -282,14 +286,17 @@ def _controllers(problem: Any, result: Any, rate: float) -> dict[str, Any]:
     }
 
 
-def _simulation(cfg: Any, result: Any, scenario: Any) -> tuple[Any, dict[str, Any]]:
+def _simulation(cfg: Any, result: Any, scenario: Any, step: Any = None) -> tuple[Any, dict[str, Any]]:
     from .sampled import lowest_passive_rate, sampled_passivity
     from .simulation import simulate
 
+    step = step or (lambda name: None)
     problem = cfg.problem
+    step(f"simulating the four controllers ({scenario.duration:g} s at {scenario.rate:g} Hz)")
     sim = simulate(problem, _controllers(problem, result, scenario.rate), scenario)
     from .exceptions import InfeasibleError
 
+    step("sampled-data passivity and the lowest passive rate")
     at_rate = sampled_passivity(problem, result.sampled_controller(scenario.rate), scenario.rate)
     try:
         lowest: float | None = lowest_passive_rate(problem, result.sampled_controller, start=scenario.rate)
@@ -414,11 +421,14 @@ def simulate(
     cfg = _load(config, example)
     scenario = _scenario_from(cfg, duration, rate, noise)
     out_dir = None if out is None else _prepare_out(out)
-    result = _run_design(cfg)
-    if cfg.problem.metadata.get("mechanics") is None:
+    linear = cfg.problem.metadata.get("mechanics") is None
+    with step_display("simulate", enabled=not json_out) as step:
+        result = _run_design(cfg, progress=step)
+        if not linear:
+            sim, sampled = _simulation(cfg, result, scenario, step)
+    if linear:
         _simulate_linear(cfg, result, scenario, out_dir, json_out)
         return
-    sim, sampled = _simulation(cfg, result, scenario)
     lowest = sampled["lowest_passive_rate"]
     lowest_text = (f"the lowest stable and passive rate is {lowest:.4g} Hz" if lowest is not None
                    else f"no rate up to {MAX_RATE:.4g} Hz makes it stable and passive")
@@ -530,7 +540,8 @@ def plot(
     """
     cfg = _load(config, example)
     out_dir = _prepare_out(out)
-    result = _run_design(cfg)
+    with step_display("plot") as step:
+        result = _run_design(cfg, progress=step)
     if cfg.problem.metadata.get("mechanics") is None:
         sys.stderr.write("note: a state-space model has no joint to simulate: Fig. 7 (Bode) and the passivity "
                          "plot only\n")

@@ -75,13 +75,14 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.linalg as sla
 from numpy.typing import NDArray
-from scipy.linalg.lapack import zgesdd, zheevd
+from scipy.linalg.lapack import dgeev, dgeev_lwork, zgesdd, zheevd
 
-from .._lti import SS, FrequencyResponse, complex_schur
+from .._lti import SS, FrequencyResponse, HessenbergResponse, complex_schur
 from ..tolerances import COLLISION_RTOL, CROSSING_AXIS_RTOL as AXIS_RTOL, ELIMINATION_LIMIT
 
 __all__ = [
     "FrequencyResponse",
+    "HessenbergResponse",
     "LevelSetResult",
     "CrossingSolver",
     "crossing_frequencies",
@@ -97,6 +98,32 @@ __all__ = [
 Matrix = NDArray[np.float64]
 _EPS = float(np.finfo(float).eps)
 _TINY = float(np.finfo(float).tiny)
+
+
+_LWORK: dict[int, int] = {}
+
+
+def fro(M: NDArray[np.float64]) -> float:
+    """Frobenius norm of a real array (``np.linalg.norm`` without its dispatch: it is called often)."""
+    v = M.ravel()
+    return math.sqrt(float(v @ v))
+
+
+def _eigvals(H: Matrix) -> NDArray[np.complex128]:
+    """Eigenvalues of a real square matrix: LAPACK ``dgeev`` directly, optimal workspace cached per order.
+
+    (:func:`scipy.linalg.eigvals` queries the workspace and checks its input on every call, a
+    large part of the cost for the small pencils of the level-set iteration.)
+    """
+    N = H.shape[0]
+    lwork = _LWORK.get(N)
+    if lwork is None:
+        work, info = dgeev_lwork(N, compute_vl=0, compute_vr=0)
+        lwork = _LWORK[N] = max(int(work.real) if info == 0 else 4 * N, 4 * N, 1)
+    wr, wi, _, _, info = dgeev(H, compute_vl=0, compute_vr=0, lwork=lwork)
+    if info != 0:  # QR did not converge: the general driver (balancing, its own workspace) decides
+        return sla.eigvals(H, check_finite=False)
+    return wr + 1j * wi
 
 
 def sigma_max(G: NDArray[np.complex128]) -> float:
@@ -118,7 +145,7 @@ def min_eig_hermitian_part(G: NDArray[np.complex128]) -> float:
 def balance(sys: SS) -> SS:
     """Scale the state so that ``|B| = |C|``; ``G`` is unchanged, the pencils are better scaled."""
     A, B, C, D = sys
-    nb, nc = float(np.linalg.norm(B)), float(np.linalg.norm(C))
+    nb, nc = fro(B), fro(C)
     if nb == 0.0 or nc == 0.0:
         return sys
     a = math.sqrt(nc / nb)
@@ -131,7 +158,10 @@ def _pencil_blocks(sys: SS, Q: Matrix, S: Matrix, R: Matrix) -> tuple[Matrix, Ma
     n = A.shape[0]
     QDS = Q @ D + S
     Rp = D.T @ Q @ D + D.T @ S + S.T @ D + R
-    Mzz = np.block([[A, np.zeros((n, n))], [-C.T @ (Q @ C), -A.T]])
+    Mzz = np.zeros((2 * n, 2 * n))
+    Mzz[:n, :n] = A
+    Mzz[n:, :n] = -C.T @ (Q @ C)
+    Mzz[n:, n:] = -A.T
     Mzu = np.vstack([B, -C.T @ QDS])
     Muz = np.hstack([QDS.T @ C, B.T])
     return Mzz, Mzu, Muz, 0.5 * (Rp + Rp.T)
@@ -216,15 +246,15 @@ class CrossingSolver:
         Mzz, Mzu, Muz, Rp = blocks
         r, U = np.linalg.eigh(Rp)
         rmin = float(np.min(np.abs(r)))
-        nzz = max(float(np.linalg.norm(Mzz)), np.finfo(float).tiny)
-        coupling = float(np.linalg.norm(Mzu)) * float(np.linalg.norm(Muz))
+        nzz = max(fro(Mzz), _TINY)
+        coupling = fro(Mzu) * fro(Muz)
         if not (rmin > 0 and (force or coupling <= ELIMINATION_LIMIT * rmin * nzz)):
             return None
         # u = -R'^{-1} Muz z: the exact Schur complement, a Hamiltonian matrix.
         H = Mzz - (Mzu @ U) @ ((U.T @ Muz) / r[:, None])
         # The scale of the rounding errors: the terms before any cancellation in H.
-        scale = max(float(np.linalg.norm(H)), nzz, coupling / rmin)
-        return sla.eigvals(H, overwrite_a=True, check_finite=False), scale
+        scale = max(fro(H), nzz, coupling / rmin)
+        return _eigvals(H), scale
 
     def __call__(self, Q: Matrix, S: Matrix, R: Matrix) -> NDArray[np.float64]:
         """Sorted distinct crossing frequencies for the weight ``[[Q, S], [S', R]]``.
@@ -413,7 +443,8 @@ def maximize_on_axis(value: Callable[[float], float],
                      crossings: Callable[[float], NDArray[np.float64]],
                      candidates: Sequence[float],
                      delta: Callable[[float], float],
-                     *, max_iter: int = 30) -> LevelSetResult:
+                     *, max_iter: int = 30, xrtol: float = 1e-9, polish_at_zero: bool = True,
+                     more_if_infinite: Callable[[], Sequence[float]] | None = None) -> LevelSetResult:
     """Maximize ``g(w)`` over ``w in [0, inf]`` by the level-set iteration.
 
     Parameters
@@ -432,6 +463,17 @@ def maximize_on_axis(value: Callable[[float], float],
         on a certified stop the answer is within ``delta(best)`` of ``sup g``.
     max_iter
         Largest number of pencil solves.
+    xrtol
+        Relative accuracy in ``w`` of the local polish (Brent) of a new best value.
+    polish_at_zero
+        ``False``: no polish when the best start is ``w = 0``, where the even ``g`` is
+        stationary (the iteration still finds a higher peak nearby through its crossings).
+    more_if_infinite
+        Extra starting frequencies, evaluated only if the best start is ``w = inf``
+        (a level at ``g(inf)`` is where a crossing near infinity is hardest to resolve).
+
+    Only the cost depends on the candidates and the polish: the stop is the same
+    certificate whatever they are.
     """
     nev = 0
 
@@ -448,14 +490,22 @@ def maximize_on_axis(value: Callable[[float], float],
     best, best_w = -math.inf, math.nan
     finite: list[tuple[float, float]] = []
     inf_known = False
-    for w in candidates:
-        v = g(w)
-        if math.isfinite(w):
-            finite.append((w, v))
-        elif v == v:
-            inf_known = True
-        if v == v and (best_w != best_w or improves(v, best)):
-            best, best_w = v, w
+    todo = list(candidates)
+    extended = more_if_infinite is None
+    while todo:
+        for w in todo:
+            v = g(w)
+            if math.isfinite(w):
+                finite.append((w, v))
+            elif v == v:
+                inf_known = True
+            if v == v and (best_w != best_w or improves(v, best)):
+                best, best_w = v, w
+        todo = []
+        if not extended and math.isinf(best_w):
+            extended = True
+            seen = {w for w, _ in finite}
+            todo = [w for w in more_if_infinite() if math.isfinite(w) and w not in seen]
     if best_w != best_w:  # nothing could be evaluated reliably
         return LevelSetResult(math.nan, math.nan, math.nan, False, 0, nev)
     if math.isinf(best):  # +inf: nothing to refine; -inf everywhere: g is -inf
@@ -465,11 +515,11 @@ def maximize_on_axis(value: Callable[[float], float],
         nonlocal best, best_w
         if not b > a:
             return
-        xn, fn = brent_maximize(g, a, b, x, fx)
+        xn, fn = brent_maximize(g, a, b, x, fx, xrtol=xrtol)
         if improves(fn, best):
             best, best_w = fn, abs(xn)
 
-    if math.isfinite(best_w):
+    if math.isfinite(best_w) and (polish_at_zero or best_w != 0.0):
         ws = sorted(w for w, _ in finite)
         i = ws.index(best_w)
         hi = ws[i + 1] if i + 1 < len(ws) else 4.0 * max(best_w, 1.0)
