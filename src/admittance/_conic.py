@@ -23,6 +23,8 @@ __all__ = ["SOLVER_TOL", "OK", "INFEASIBLE", "Cone", "make_cone", "conic_solve",
 
 #: Interior-point tolerance (Clarabel gap and feasibility) of the main solves.
 SOLVER_TOL = 1e-10
+#: Nonzeros of the constraint matrix from which Clarabel's supernodal LDL (``faer``) replaces the default.
+SUPERNODAL_MIN_NNZ = 200_000
 
 
 OK = ("optimal", "optimal_inaccurate")
@@ -118,6 +120,13 @@ def conic_solve(c: NDArray[np.float64], cones: list[Cone], tol: float = SOLVER_T
         st.verbose = False
         st.tol_gap_abs = st.tol_gap_rel = st.tol_feas = t
         st.tol_ktratio = min(1e-6, t)
+        if A.nnz >= SUPERNODAL_MIN_NNZ:
+            # Programs whose constraint rows all depend on all variables (the frequency-sampled programs of
+            # coupled robots): the supernodal LDL does the dense part of the KKT factorization with blocked
+            # kernels, about twice as fast here as the default scalar one; one thread, so results do not
+            # depend on the machine's load.
+            st.direct_solve_method = "faer"
+            st.max_threads = 1
         st.max_iter = 300
         sol = clarabel.DefaultSolver(P, np.asarray(c, dtype=float), A, b, kcones, st).solve()
         status = _STATUS.get(str(sol.status), "solver_error")

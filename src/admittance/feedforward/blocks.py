@@ -51,8 +51,13 @@ def _stack(arrs: list[NDArray[np.float64]], p: int, shape: tuple[int, ...]) -> N
     return np.array(arrs, dtype=float).reshape((p,) + shape)
 
 
-def norm_block(ch1: Channel, w: float) -> Block:
-    """``||T_z1w2(j w; phi)|| <= t``: a second-order cone for one input, else an LMI."""
+def norm_block(ch1: Channel, w: float, project: bool = True) -> Block:
+    """``||T_z1w2(j w; phi)|| <= t``: a second-order cone for one input, else an LMI.
+
+    With ``project`` the LMI is posed on the rows of ``T_z1w2`` in the column space
+    of its data (the same constraint, a smaller cone); the certificate uses the
+    full LMI, whose multipliers Clarabel returns more accurately.
+    """
     M0, Mt = ch1.response(w)
     real, p, tag = w == 0.0 or np.isinf(w), Mt.shape[0], f"norm@{w:.6g}"
     if M0.shape[1] == 1:
@@ -62,14 +67,25 @@ def norm_block(ch1: Channel, w: float) -> Block:
         vt = np.zeros_like(v0)
         vt[0] = 1.0
         return Block(v0, vt, _stack([np.r_[0.0, vec(M)] for M in Mt], p, v0.shape), "soc", tag)
-    E0 = _embed(M0, real)
+    # T(phi) lies in the column space of [M0, Mt_1, ..., Mt_p] (at most q2 + m dimensions, fewer than the
+    # q3 outputs of z1): with U an orthonormal basis of it, ||U^H T|| = ||T||, and ||U^H T|| <= ||T|| for
+    # any orthonormal U, so the smaller LMI is the same constraint (a valid one for the certificate whatever
+    # the rank decision). The interior-point cost grows as the cube of the cone's svec size.
+    U, sv, _ = np.linalg.svd(np.concatenate([M0[None], Mt]).transpose(1, 0, 2).reshape(M0.shape[0], -1),
+                             full_matrices=False)
+    k = int(np.sum(sv > 1e-13 * sv[0])) if sv.size and sv[0] > 0 else 0
+    if project and 0 < k < M0.shape[0]:
+        Uh = U[:, :k].conj().T
+        M0, Mt = Uh @ M0, np.einsum("ar,irq->iaq", Uh, Mt)
+    E0 = _embed(M0.real if real else M0, real)
     r, c = E0.shape
     Z = np.zeros
 
     def blk(E: NDArray[np.float64]) -> NDArray[np.float64]:
         return np.block([[Z((r, r)), E], [E.T, Z((c, c))]])
 
-    return Block(blk(E0), np.eye(r + c), _stack([blk(_embed(M, real)) for M in Mt], p, (r + c, r + c)), "psd", tag)
+    return Block(blk(E0), np.eye(r + c), _stack([blk(_embed(M.real if real else M, real)) for M in Mt], p,
+                                                 (r + c, r + c)), "psd", tag)
 
 
 def frobenius_block(ch1: Channel, w: float) -> Block:

@@ -311,7 +311,7 @@ def certify(problem: AdmittanceProblem, F: Matrix, ch1: Channel, ch2: Channel,
     if lb_mm >= gamma_hat * (1 - max(accept, 1e-10)):
         return LowerBound(lb_mm, "model matching")  # tight enough: the sampled relaxation is not needed
     near = {w for w in norm_freqs if _gain_at(ch1, phi_hat, w) >= (1 - 1e-2) * gamma_hat}
-    blocks = [(norm_block if w in near else frobenius_block)(ch1, w) for w in norm_freqs]
+    blocks = [norm_block(ch1, w, project=False) if w in near else frobenius_block(ch1, w) for w in norm_freqs]
     # On a split channel, omega = 0 duplicates the exact DC block (identical rows upset the solver).
     pblocks = ([passivity_block(pch, w, 0.0) for w in pass_freqs if w > 0 or not isinstance(pch, SplitChannel)]
                + asymptotic_blocks(ch2, 0.0) + dc_blocks(ch2))
