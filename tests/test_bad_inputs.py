@@ -105,7 +105,7 @@ CASES = [
      r"robust.gamma_margin must be a positive number"),
     ("gamma 1e308 (option)", None, ["--gamma", "1e308"], r"--gamma = 1e\+308 is outside the accepted range \[1e-150, 1e\+150\]"),
     ("gamma 1e308 (config)", edit("gamma = 11.0", "gamma = 1e308"), [], r"robust.gamma = 1e\+308 is outside the accepted range"),
-    ("inertia 1e308", edit("inertia = 1.2          #", "inertia = 1e308 #"), [], r"inertia = 1e\+308 is outside the accepted range: \[1e-06, 1e\+06\]"),
+    ("inertia 1e308", edit("inertia = 1.2          #", "inertia = 1e308 #"), [], r"inertia = 1e\+308 is outside the accepted range: \[1e-07, 1e\+06\]"),
     ("inertia 1e-300", edit("inertia = 1.2          #", "inertia = 1e-300 #"), [], r"inertia = 1e-300 is outside the accepted range"),
     ("damping 1e308", edit("damping = 7.232", "damping = 1e308"), [], r"damping = 1e\+308 is outside the accepted range: magnitude at most 1e\+06"),
     ("noise 1e-9", edit("noise = 0.01           #", "noise = 1e-9 #"), [], r"noise = 1e-09 is outside the accepted range"),
@@ -124,7 +124,10 @@ SIM_CASES = [
     ("negative seed", PAPER + "\n[scenario]\nseed = -1\n", [], r"seed must be a non-negative integer"),
     ("absurdly long scenario", PAPER + "\n[scenario]\nduration = 1e200\nrate = 1e200\n", [], r"integration steps; at most"),
     ("huge duration option", None, ["--duration", "1e12"], r"integration steps; at most"),
-    ("simulation of a state-space plant", state_space(), [], r"simulation needs a mechanical model"),
+    # A state-space plant is simulated linearly now (tests/test_reliability.py); these refusals replace it:
+    ("onset after the run", PAPER + "\n[scenario]\nonset = 30.0\n", [], r"onset = 30 s is outside the run"),
+    ("onset before the run", None, ["--duration", "5"], r"onset = 10 s is outside the run"),
+    ("sensor noise out of range", None, ["--noise", "1e308"], r"noise = 1e\+308 rad is outside the accepted range"),
 ]
 
 

@@ -14,7 +14,10 @@ transfer matrices, built by parallel connection with a minus sign
 (``[[A1, 0], [0, A2]]``, ``[B1; B2]``, ``[C1, -C2]``, ``D1 - D2``): both sides are
 stable realizations, so the difference is stable and
 :func:`~admittance.analysis.hinf_norm` applies (the desired-model states need
-``Ad`` Hurwitz, Assumption 2). Realizations are never compared entry by entry.
+``Ad`` Hurwitz, Assumption 2; for a free-drive desired model, Remark 1, both loops and
+(15) are first stripped of the desired model's drift and of the controller's exactly
+uncontrollable copy of it by :func:`admittance.freedrive.finite_loop`, which checks that
+the couplings it removes vanish). Realizations are never compared entry by entry.
 For (i) the parallel connection is put in coordinates where (15) is subtracted
 from its copy inside the loop (:func:`embedded_difference`, a similarity, so the
 transfer matrix is the same): the Hamiltonian pencil then sees small entries
@@ -40,11 +43,10 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-import scipy.linalg as sla
 from numpy.typing import ArrayLike
 
-from ._lti import SS
-from .closedloop import closed_loop, nominal_maps, subsystem
+from ._lti import SS, difference
+from .closedloop import closed_loop, loop_states, nominal_maps, subsystem
 from .controller import assemble_controller
 from .exceptions import VerificationError
 from .nominal import NominalDesign
@@ -68,27 +70,6 @@ THEOREM2_RTOL = 1e-7
 #: The rounding level never loosens a check beyond this: where the realizations are so ill-conditioned
 #: that their rounding level exceeds it, the check is held to it (and fails if the residual is larger).
 ROUNDING_CAP = 1e-4
-
-
-def difference(Ga: SS, Gb: SS) -> SS:
-    """``Ga - Gb`` by parallel connection: states ``[x_a; x_b]``.
-
-    Examples
-    --------
-    >>> import numpy as np
-    >>> G = SS(np.array([[-1.0]]), np.array([[1.0]]), np.array([[1.0]]), np.array([[0.0]]))
-    >>> D = difference(G, G)
-    >>> D.A.shape, float(abs(D(1j)).max())
-    ((2, 2), 0.0)
-    """
-    if Ga.D.shape != Gb.D.shape:
-        raise ValueError(f"difference of systems of different shapes: {Ga.D.shape} and {Gb.D.shape}")
-    return SS(
-        sla.block_diag(Ga.A, Gb.A),
-        np.vstack([Ga.B, Gb.B]),
-        np.hstack([Ga.C, -Gb.C]),
-        Ga.D - Gb.D,
-    )
 
 
 def embedded_difference(Ga: SS, Gb: SS, V: np.ndarray) -> SS:
@@ -434,10 +415,25 @@ def check_theorem2(
     # (15) lives on [x; x_d]; in the loop it is the subspace x_hat = x, x_d(controller) = x_d, x_q = 0 of
     # the states [x; x_d; x_hat; x_d; x_q] (closed_loop, assemble_controller): the embedding V.
     n, nd = P.n, problem.nd
-    V = np.zeros((G_q.A.shape[0], n + nd))
-    V[:n, :n] = V[n + nd:2 * n + nd, :n] = np.eye(n)
-    V[n:n + nd, n:] = V[2 * n + nd:2 * (n + nd), n:] = np.eye(nd)
-    V0 = V[: G_0.A.shape[0]]
+    S = loop_states(problem, K_q)
+    V = np.zeros((S.total, n + nd))
+    V[S.plant, :n] = V[S.observer, :n] = np.eye(n)
+    V[S.desired, n:] = V[S.model_copy, n:] = np.eye(nd)
+    V0 = V[: loop_states(problem, K_0).total]
+    from .freedrive import axis_modes, finite_loop, free_directions, steady_state
+
+    if free_directions(problem.desired.Ad):
+        # Free drive (Remark 1): both loops with the desired model's drift removed by its structure
+        # (admittance.freedrive.finite_loop), on [x - X eta; xi; x_hat - X eta; x_q]; (15) is on [x - X eta; xi].
+        modes = axis_modes(problem.desired)
+        steady = steady_state(problem, modes)
+        ns = nd - modes.r
+        G_q = finite_loop(problem, G_q, robust.Q.A.shape[0], modes, steady).system
+        G_0 = finite_loop(problem, G_0, 0, modes, steady).system
+        V = np.zeros((G_q.A.shape[0], n + ns))
+        V[:n, :n] = V[n + ns:2 * n + ns, :n] = np.eye(n)
+        V[n:n + ns, n:] = np.eye(ns)
+        V0 = V[: G_0.A.shape[0]]
     pairs = {}
     def tolerance(ref: float, *maps: SS) -> float:
         # Two realizations of one map agree only to their rounding level (ill-conditioned loops: weights
