@@ -78,3 +78,21 @@ def test_cli_table_prints_the_verdict(capsys):
     assert main(["design"]) == 0
     out = capsys.readouterr().out
     assert "passive, margin 0 at" in out  # the paper example: margin exactly 0, a bare "passive"
+
+
+# Issue 12 item 3: "passive (margin -7.08e-14)" for the sampled-data loop of the paper example.
+def test_sampled_data_report_uses_the_same_rule():
+    from admittance.examples import paper
+    from admittance.sampled import sampled_passivity
+
+    p = paper()
+    d = design(p)
+    s = sampled_passivity(p, d.sampled_controller(1000.0), 1000.0)
+    assert s.stable and s.passive
+    if s.margin < 0:
+        assert s.verdict == f"passive within tolerance {s.tolerance:.2g}" and -s.margin <= s.tolerance
+    else:
+        assert s.verdict == "passive"
+    ff = d.feedforward
+    assert ff.passivity_verdict == ("passive" if ff.passivity_margin >= 0 else
+                                    f"passive within tolerance {ff.passivity_tolerance:.2g}")

@@ -141,7 +141,7 @@ def plot_passivity(T: SS, verdict: Any, out: Path, stem: str = "passivity") -> l
     ax.fill_between(w, lam, 0, where=lam < 0, color="C3", alpha=0.3, label="not passive")
     ax.set_xlabel("frequency ω [rad/s]")
     ax.set_ylabel("λ_min of the Hermitian part [rad/s per N·m]")
-    status = "passive" if verdict.passive else "NOT passive"
+    status = verdict.verdict if verdict.passive else "NOT passive"
     ax.set_title(f"T_z2w2: {status} (exact test); margin {verdict.margin:.3g} at ω = {verdict.frequency:.3g} rad/s")
     ax.grid(alpha=0.3, which="both")
     ax.legend(fontsize=8)

@@ -78,6 +78,9 @@ class FeedforwardDesign:
         What was done to restore passivity, or ``""``.
     iterations : int
         Number of convex programs solved.
+    passivity_tolerance : float
+        The tolerance a negative ``passivity_margin`` was accepted to
+        (:attr:`admittance.analysis.PassivityResult.tolerance`; ``0`` for a margin >= 0).
     """
 
     Fd: Matrix
@@ -95,12 +98,20 @@ class FeedforwardDesign:
     tightened: bool
     note: str
     iterations: int
+    passivity_tolerance: float = float("nan")
 
     def __post_init__(self) -> None:
         for name in ("Fd", "Fw2"):
             arr = np.array(getattr(self, name), dtype=float)
             arr.setflags(write=False)
             object.__setattr__(self, name, arr)
+
+    @property
+    def passivity_verdict(self) -> str:
+        """``"passive"`` only for a margin >= 0, else ``"passive within tolerance T"`` (:func:`~admittance.analysis.passivity_verdict`)."""
+        from ..analysis import passivity_verdict
+
+        return passivity_verdict(self.passive, self.passivity_margin, self.passivity_tolerance)
 
     @property
     def gap(self) -> float:
@@ -277,7 +288,7 @@ def feedforward_design(
         lower_bound_source=source, passive=bool(ev.passivity.passive),
         passivity_margin=float(ev.passivity.margin), passivity_frequency=float(ev.passivity.frequency),
         solver=solver, method=method, solver_objective=float(result.objective), tightened=result.tightened,
-        note=note, iterations=result.iterations)
+        note=note, iterations=result.iterations, passivity_tolerance=float(ev.passivity.tolerance))
 
 
 def _certified(problem: AdmittanceProblem, F: Matrix, ch1: Channel, ch2: Channel, result: DriverResult,
@@ -331,4 +342,4 @@ def _design_split(problem: AdmittanceProblem, F: Matrix, parts: Split, method: s
         solver=f"{designs[best].solver}, {len(designs)} decoupled blocks", method="+".join(methods),
         solver_objective=float(max(d.solver_objective for d in designs)),
         tightened=any(d.tightened for d in designs), note="; ".join(notes),
-        iterations=sum(d.iterations for d in designs))
+        iterations=sum(d.iterations for d in designs), passivity_tolerance=float(ev.passivity.tolerance))
