@@ -168,7 +168,7 @@ def _random_rows(quick: bool) -> list[dict]:
     from admittance.feedforward import feedforward_design
     from admittance.nominal import h2_design
 
-    draws = [f"rr:{k}:{s}:{s % 2}" for k in (3, 4) for s in range(1 if quick else 10)]
+    draws = ["rr:3:1:1"] if quick else [f"rr:{k}:{s}:{s % 2}" for k in (3, 4) for s in range(10)]
     times, gaps, peer_times, notes = [], [], [], []
     for name in draws:
         p = load_case(name)
@@ -188,22 +188,22 @@ def _random_rows(quick: bool) -> list[dict]:
     peers = {} if quick else {"cvxpy KYP LMI (median)": statistics.median(finite) if finite else float("nan")}
     med = statistics.median(times)
     met = None if quick else bool(med < 1.0 and max(gaps) <= GAP)
-    return [row("coupled (14), random robots", f"{len(draws)} draws, k = 3, 4", med, peers,
+    return [row("coupled (14), random robots", f"{len(draws)} draws, k = {', '.join(sorted({d.split(':')[1] for d in draws}))}", med, peers,
                 accuracy={"worst gap": max(gaps), "slowest [s]": max(times)},
                 target=f"median < 1 s, every gap <= {GAP:g}", met=met, note="; ".join(notes[:4]))]
 
 
 def rows(quick: bool) -> list[dict]:
-    """The Panda rows and the random-robot row for ``benchmarks/run.py``."""
-    out = [_panda_row("panda", "Panda 7 joints (n = 14)", 2.0, quick)]
-    if not quick:
-        out.append(_panda_row("panda_actuated", "Panda + actuators (n = 21)", 5.0, quick))
-    return out + _random_rows(quick)
+    """The Panda rows and the random-robot row for ``benchmarks/run.py`` (``quick``: one random draw only)."""
+    if quick:
+        return _random_rows(quick)
+    return [_panda_row("panda", "Panda 7 joints (n = 14)", 2.0, quick),
+            _panda_row("panda_actuated", "Panda + actuators (n = 21)", 5.0, quick)] + _random_rows(quick)
 
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--quick", action="store_true", help="the Panda and two random draws, no peers")
+    ap.add_argument("--quick", action="store_true", help="one random draw, no peers (for the tests)")
     args = ap.parse_args(argv)
     for r in rows(args.quick):
         peers = ", ".join(f"{k} {v:.3g}" for k, v in r["peers"].items())
