@@ -21,6 +21,7 @@ __all__ = [
     "NumericalError",
     "RiccatiError",
     "VerificationError",
+    "MissingExtraError",
 ]
 
 
@@ -82,3 +83,19 @@ class RiccatiError(NumericalError):
 
 class VerificationError(NumericalError):
     """A synthesis result failed its verification on the closed loop."""
+
+
+class MissingExtraError(AdmittanceError, ImportError):
+    """An optional dependency is not installed; the message names the extra that installs it.
+
+    Parameters
+    ----------
+    message
+        What needs it and the ``pip install "admittance[EXTRA]"`` line.
+    extra
+        Name of the extra (``"robots"``).
+    """
+
+    def __init__(self, message: str, extra: str) -> None:
+        super().__init__(message)
+        self.extra = extra
