@@ -69,12 +69,24 @@ def write_atomic(path: Path, text: str) -> None:
         raise InvalidInputError(f"cannot write {path}: {exc.strerror}") from None
 
 
+#: Largest matrix the human table prints entry by entry (rows, columns); larger ones are summarised.
+SMALL_MATRIX = (4, 6)
+
+
 def _fmt_matrix(M: Any, digits: int = 4) -> str:
     import numpy as np
 
     M = np.atleast_2d(np.asarray(M, dtype=float))
+    if M.shape[0] > SMALL_MATRIX[0] or M.shape[1] > SMALL_MATRIX[1]:
+        i, j = np.unravel_index(np.argmax(np.abs(M)), M.shape)
+        return (f"{M.shape[0]} x {M.shape[1]} matrix: norm {np.linalg.norm(M, 2):.4g}, "
+                f"largest entry {M[i, j]:.4g} at [{i}, {j}] (whole in --json)")
     rows = ["[" + "  ".join(f"{v:.{digits}f}" for v in row) + "]" for row in M]
     return "\n".join(rows)
+
+
+def _fmt_vector(v: Any) -> str:
+    return "[" + "  ".join(f"{x:.4g}" for x in v) + "]"
 
 
 def _fmt_freq(w: float) -> str:
@@ -100,6 +112,15 @@ def _print_human(result: Any) -> None:
         f"plant: n = {P.plant.n} states, m = {P.plant.m} controls, p = {P.plant.p} measurements, "
         f"q1 = {P.plant.q1} disturbances, q2 = {P.plant.q2} interaction forces"
     )
+
+    from .robots.problem import robot_summary
+
+    robot = robot_summary(P)
+    if robot is not None:
+        where = (f"Cartesian admittance at {robot['frame']} on {', '.join(robot['axes'])}" if robot["frame"]
+                 else "joint-space admittance")
+        console.print(f"robot: {robot['source']}, {len(robot['joints'])} joints, {where}; "
+                      f"gravity torque g(q0) compensated: {_fmt_vector(robot['gravity_torque'])} N·m")
 
     checks = Table(title="Assumption checks")
     checks.add_column("assumption")
@@ -212,7 +233,13 @@ def design(
 ) -> None:
     """Design the controller: assumption checks, H2 gains (13), feed-forward (14), Q (Theorem 1), Theorem 2."""
     result = _run_design(_load(config, example), gamma, gamma_margin)
-    report = _jsonable(result.to_dict())
+    report = result.to_dict()
+    from .robots.problem import robot_summary
+
+    robot = robot_summary(result.problem)
+    if robot is not None:
+        report["robot"] = robot
+    report = _jsonable(report)
     _warn_residuals(report["checks"]["riccati_residuals"])
     text = json.dumps(report, indent=2, allow_nan=False)
     if save is not None:
@@ -348,6 +375,11 @@ def _figures(result: Any, sim: Any, directory: Path) -> list[Path]:
 def _scenario_from(cfg: Any, duration: Optional[float], rate: Optional[float], noise: Optional[float]) -> Any:
     from dataclasses import replace
 
+    return replace(cfg.scenario, **_scenario_changes(duration, rate, noise))
+
+
+def _scenario_changes(duration: Optional[float], rate: Optional[float], noise: Optional[float]) -> dict[str, float]:
+    """The validated command-line overrides of the scenario."""
     from .exceptions import InvalidInputError
 
     changes = {}
@@ -360,7 +392,7 @@ def _scenario_from(cfg: Any, duration: Optional[float], rate: Optional[float], n
         if not (math.isfinite(noise) and noise >= 0):
             raise InvalidInputError(f"--noise must be a number >= 0; found {noise!r}")
         changes["noise"] = noise
-    return replace(cfg.scenario, **changes)
+    return changes
 
 
 @app.command()
@@ -378,6 +410,9 @@ def simulate(
     from .simulation import mechanics
 
     cfg = _load(config, example)
+    if "robot" in cfg.problem.metadata:
+        _simulate_robot(cfg, duration, rate, noise, out, json_out)
+        return
     mechanics(cfg.problem)  # refuse a raw state-space plant before any work
     scenario = _scenario_from(cfg, duration, rate, noise)
     if out is not None:
@@ -421,6 +456,83 @@ def simulate(
         console.print(f"wrote {p}")
 
 
+def _simulate_robot(cfg: Any, duration: Optional[float], rate: Optional[float], noise: Optional[float],
+                    out: Optional[Path], json_out: bool) -> None:
+    """``admittance simulate`` for a URDF robot: the sampled controllers against pinocchio's ABA."""
+    from dataclasses import replace
+
+    from .robots.simulate import simulate_robot
+    from .sampled import sampled_passivity
+
+    scenario = replace(cfg.scenario, **_scenario_changes(duration, rate, noise))
+    if out is not None:
+        _prepare_out(out)
+    result = _run_design(cfg)
+    problem = cfg.problem
+    sim = simulate_robot(problem, {"complementary": result.sampled_controller(scenario.rate),
+                                   "nominal": result.sampled_controller(scenario.rate, with_q=False)}, scenario)
+    at_rate = sampled_passivity(problem, result.sampled_controller(scenario.rate), scenario.rate)
+    sampled = {"rate": scenario.rate, "stable": at_rate.stable, "passive": at_rate.passive, "margin": at_rate.margin,
+               "frequency": at_rate.frequency, "output": "sample-averaged twist"}
+    if not at_rate.passive:
+        sys.stderr.write(f"warning: at {scenario.rate:g} Hz the sampled closed-loop admittance is not passive "
+                         f"(margin {at_rate.margin:.3g})\n")
+    written: list[Path] = []
+    if out is not None:
+        from .plots import plot_robot_motion
+
+        written = _write_outputs(out, lambda d: _write_robot_csv(sim, d) + plot_robot_motion(sim, d))
+    report = {"controllers": sim.metrics, "scenario": scenario.to_dict(), "onset": sim.onset, "axes": list(sim.axes),
+              "sampled_data": sampled, "design": {"gamma_opt": result.robust.gamma_opt, "gamma": result.robust.gamma,
+                                                  "hinf_z1w2": result.feedforward.hinf_z1w2,
+                                                  "passive": result.admittance_passivity.passive,
+                                                  "design_time": result.timings["total"]},
+              "files": [str(p) for p in written]}
+    if json_out:
+        sys.stdout.write(json.dumps(_jsonable(report), indent=2, allow_nan=False) + "\n")
+        return
+    from rich.table import Table
+
+    console = _console()
+    lin_unit = "m" if any(a in ("x", "y", "z") for a in sim.axes) else "rad"
+    table = Table(title=f"Nonlinear robot (pinocchio ABA): {sim.time[-1] + 1 / scenario.rate:g} s at {scenario.rate:g} Hz, "
+                        f"pushes on {', '.join(sim.axes)}, payload {scenario.payload:g} kg from t = {sim.onset:g} s")
+    table.add_column("controller")
+    for head in (f"RMS e before [{lin_unit}]", f"after [{lin_unit}]", f"RMS e' before [{lin_unit}/s]",
+                 f"after [{lin_unit}/s]", "rel. e", "torque/limit", f"frame moved [{lin_unit}]", "joints moved [rad]"):
+        table.add_column(head, justify="right")
+    for name, m in sim.metrics.items():
+        exc = m["max_frame_excursion"]
+        table.add_row(name, *(f"{m[k]:.4g}" for k in ("rms_position_before", "rms_position_after",
+                                                      "rms_velocity_before", "rms_velocity_after",
+                                                      "relative_position_error", "peak_torque_ratio")),
+                      "-" if math.isnan(exc) else f"{exc:.4g}", f"{m['max_joint_excursion']:.4g}")
+    console.print(table)
+    m = sim.metrics["complementary"]
+    console.print("peak joint torques [N·m] (complementary): " + _fmt_vector(m["peak_torque"])
+                  + "  limits " + _fmt_vector(m["effort_limit"]))
+    verdict = "passive" if at_rate.passive else "NOT passive"
+    console.print(f"sampled-data admittance at {scenario.rate:g} Hz: {verdict} (margin {at_rate.margin:.3g})")
+    for p in written:
+        console.print(f"wrote {p}")
+
+
+def _write_robot_csv(sim: Any, out: Path) -> list[Path]:
+    import numpy as np
+
+    paths = []
+    for name in sim.motion:
+        cols = ["time [s]"] + [f"w2_{a}" for a in sim.axes] + [f"p_d_{a}" for a in sim.axes] \
+            + [f"p_{a}" for a in sim.axes] + [f"v_d_{a}" for a in sim.axes] + [f"v_{a}" for a in sim.axes] \
+            + [f"q[{i}] [rad]" for i in range(sim.q[name].shape[1])] + [f"tau[{i}] [N m]" for i in range(sim.q[name].shape[1])]
+        data = np.hstack([sim.time[:, None], sim.force, sim.desired, sim.motion[name], sim.desired_velocity,
+                          sim.velocity[name], sim.q[name], sim.torque[name]])
+        path = out / f"robot_{name}.csv"
+        np.savetxt(path, data, delimiter=",", header=",".join(cols), comments="", fmt="%.9g")
+        paths.append(path)
+    return paths
+
+
 @app.command()
 def plot(
     config: ConfigArg = None,
@@ -431,6 +543,23 @@ def plot(
     from .simulation import mechanics
 
     cfg = _load(config, example)
+    if "robot" in cfg.problem.metadata:  # a URDF robot: its motion on the nonlinear model, Bode, passivity
+        import numpy as np
+
+        from ._lti import SS
+        from .plots import plot_bode, plot_passivity, plot_robot_motion
+        from .robots.simulate import simulate_robot
+
+        _prepare_out(out)
+        result = _run_design(cfg)
+        sim = simulate_robot(cfg.problem, {"complementary": result.sampled_controller(cfg.scenario.rate)}, cfg.scenario)
+        Dm, q2 = cfg.problem.desired, cfg.problem.plant.q2
+        desired = SS(Dm.Ad, Dm.Bd, Dm.Cd, np.zeros((q2, q2)))
+        files = _write_outputs(out, lambda d: plot_robot_motion(sim, d) + plot_bode(result.admittance, desired, d)
+                               + plot_passivity(result.admittance, result.admittance_passivity, d))
+        for p in files:
+            sys.stdout.write(f"wrote {p}\n")
+        return
     mechanics(cfg.problem)
     _prepare_out(out)
     result = _run_design(cfg)

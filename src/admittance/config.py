@@ -41,6 +41,9 @@ matrices (lists of rows; ``M`` symmetric positive definite, ``B`` and ``K``
 symmetric) in ``[plant]`` and ``[desired]``, and ``noise`` and the weights as a
 number or a list of ``k`` numbers.
 
+``model = "urdf"`` — a robot from a URDF file linearized about a pose, with a
+joint-space or a Cartesian admittance at a frame (see :mod:`admittance.robots.config`).
+
 ``model = "state-space"`` — the matrices of (6), (7), (9), (10) given directly
 (``[plant]`` takes ``A, B1, B2, B3, C1, D13, C3, D31, Cd``; ``[desired]`` takes
 ``Ad, Bd``; there is no ``[weights]`` section).
@@ -61,6 +64,7 @@ from typing import Any
 
 from .exceptions import ConfigError, InvalidInputError
 from .problem import AdmittanceProblem, joint_problem, joints_problem, state_space_problem
+from .robots.config import URDF_KEYS
 from .simulation import Scenario
 
 __all__ = ["DesignConfig", "load_config", "parse_config", "default_config_text", "DEFAULT_GAMMA_MARGIN"]
@@ -86,7 +90,8 @@ _SS_KEYS = {
     "scenario": _SCENARIO_KEYS,
 }
 _JOINTS_KEYS = _JOINT_KEYS  # the same keys; matrices (lists of rows) instead of numbers
-_MODELS = {"joint": _JOINT_KEYS, "joints": _JOINTS_KEYS, "state-space": _SS_KEYS}
+_URDF_KEYS = URDF_KEYS  # a robot from a URDF file (admittance.robots.config)
+_MODELS = {"joint": _JOINT_KEYS, "joints": _JOINTS_KEYS, "state-space": _SS_KEYS, "urdf": _URDF_KEYS}
 _OPTIONAL = {("plant", "noise"), ("weights", "position"), ("weights", "velocity"), ("weights", "effort"),
              ("robust", "gamma"), ("robust", "gamma_margin")}
 _DEFAULTS = {("plant", "noise"): 0.01, ("weights", "position"): 1000.0, ("weights", "velocity"): 10.0,
@@ -107,13 +112,14 @@ class DesignConfig:
     source
         File name, or ``"<paper example>"``.
     scenario
-        The simulation scenario (``[scenario]``; Section IV's by default).
+        The simulation scenario (``[scenario]``; Section IV's by default; a
+        :class:`~admittance.robots.simulate.RobotScenario` for ``model = "urdf"``).
     """
 
     problem: AdmittanceProblem
     gamma_margin: float
     source: str
-    scenario: Scenario
+    scenario: Any
 
 
 def default_config_text() -> str:
@@ -201,7 +207,8 @@ def parse_config(text: str, source: str = "<string>") -> DesignConfig:
             return _DEFAULTS[(section, key)]
         raise ConfigError(f"missing key {section}.{key}", f"{section}.{key}")
 
-    gamma_raw = get("robust", "gamma")
+    # Robots default to gamma = "optimal": a fixed default bound means nothing across robots.
+    gamma_raw = get("robust", "gamma") if model != "urdf" or "gamma" in data.get("robust", {}) else "optimal"
     if isinstance(gamma_raw, str):
         if gamma_raw != "optimal":
             raise ConfigError(f'robust.gamma must be a positive number or "optimal"; found {gamma_raw!r}', "robust.gamma")
@@ -257,6 +264,10 @@ def parse_config(text: str, source: str = "<string>") -> DesignConfig:
                 position_weight=per_joint("weights.position"), velocity_weight=per_joint("weights.velocity"),
                 effort_weight=per_joint("weights.effort"), gamma=gamma, description=f"{k}-joint model from {source}",
             )
+        elif model == "urdf":
+            from .robots.config import urdf_problem_from_config
+
+            problem = urdf_problem_from_config(data, source, gamma)
         else:
             mats = {k: _matrix(f"plant.{k}", get("plant", k)) for k in ("A", "B1", "B2", "B3", "C1", "D13", "C3", "D31", "Cd")}
             mats.update({k: _matrix(f"desired.{k}", get("desired", k)) for k in ("Ad", "Bd")})
@@ -266,7 +277,12 @@ def parse_config(text: str, source: str = "<string>") -> DesignConfig:
     except InvalidInputError as exc:
         # Messages from the problem model name the matrix; prefix the section for the config user.
         raise ConfigError(f"{source}: {exc}") from None
-    scenario = _scenario(data.get("scenario", {}))
+    if model == "urdf":
+        from .robots.config import robot_scenario_from_config
+
+        scenario: Any = robot_scenario_from_config(data.get("scenario", {}))
+    else:
+        scenario = _scenario(data.get("scenario", {}))
     return DesignConfig(problem=problem, gamma_margin=margin, source=source, scenario=scenario)
 
 

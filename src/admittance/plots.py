@@ -14,7 +14,7 @@ import numpy as np
 
 from ._lti import SS
 
-__all__ = ["plot_time_response", "plot_bode", "plot_passivity", "frequency_grid", "write_all"]
+__all__ = ["plot_time_response", "plot_bode", "plot_passivity", "plot_robot_motion", "frequency_grid", "write_all"]
 
 _COLORS = {"complementary": "C0", "nominal": "C1", "pd_position": "C2", "force_feedforward": "C3"}
 
@@ -159,6 +159,46 @@ def plot_passivity(T: SS, verdict: Any, out: Path, stem: str = "passivity") -> l
     ax.set_title(f"T_z2w2: {status} (exact test); margin {verdict.margin:.3g} at ω = {verdict.frequency:.3g} rad/s")
     ax.grid(alpha=0.3, which="both")
     ax.legend(fontsize=8)
+    return _save(fig, out, stem)
+
+
+def plot_robot_motion(sim: Any, out: Path, stem: str = "robot_motion") -> list[Path]:
+    """The tool's motion on the nonlinear robot against the desired model's, per selected axis.
+
+    Parameters
+    ----------
+    sim
+        A :class:`~admittance.robots.simulate.RobotSimulation`.
+    out
+        Directory for the files.
+    stem
+        File name without extension.
+    """
+    plt = _pyplot()
+    t = sim.time
+    na = len(sim.axes)
+    fig, axes = plt.subplots(na + 1, 1, figsize=(10, 2.2 * (na + 1)), sharex=True, squeeze=False)
+    rotational = [a.startswith("r") for a in sim.axes]
+    for j, name in enumerate(sim.axes):
+        ax = axes[j, 0]
+        ax.plot(t, sim.desired[:, j], "k--", lw=1.2, label="desired model")
+        for nm, motion in sim.motion.items():
+            ax.plot(t, motion[:, j], color=_COLORS.get(nm), lw=0.9, label=nm)
+        unit = "rad" if rotational[j] else ("m" if name in ("x", "y", "z") else "rad")
+        ax.set_ylabel(f"{name} [{unit}]")
+    axf = axes[na, 0]
+    for j, name in enumerate(sim.axes):
+        axf.plot(t, sim.force[:, j], lw=0.9, label=f"w2 {name}")
+    axf.set_ylabel("measured force")
+    axf.set_xlabel("time t [s]")
+    for ax in axes[:, 0]:
+        if sim.onset < t[-1]:
+            ax.axvline(sim.onset, color="0.4", ls=":", lw=1)
+        ax.grid(alpha=0.3)
+    axes[0, 0].legend(loc="upper right", fontsize=8, ncol=3)
+    axf.legend(loc="upper right", fontsize=8, ncol=min(na, 6))
+    fig.suptitle("Nonlinear robot (pinocchio ABA): frame displacement against the desired model; "
+                 "payload from the dotted line")
     return _save(fig, out, stem)
 
 
