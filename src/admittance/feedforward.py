@@ -1425,10 +1425,18 @@ def feedforward_design(
     if auto:
         method = "kyp" if k1.order + k2.order <= AUTO_KYP_MAX_STATES else "cutting-plane"
     if method == "kyp":
-        ev, phi, objective, tightened, note, iters = _design_kyp(problem, F, k1, k2, ch2, M)
+        try:
+            ev, phi, objective, tightened, note, iters = _design_kyp(problem, F, k1, k2, ch2, M)
+        except NumericalError as exc:
+            if not auto:
+                raise
+            # The conic solver failed on a feasible program (seen on URDF robots in mixed units, metres and
+            # radians): the cutting-plane method needs no KYP certificate of its own and still certifies.
+            fallback = f"{exc}; fell back to the cutting-plane method"
+            method = "cutting-plane"
         extra_norm, extra_pass = [], []
         solver = "clarabel (KYP LMI)"
-        if auto and not ev.passivity.passive:
+        if method == "kyp" and auto and not ev.passivity.passive:
             # The KYP optimum sits on the passivity boundary; where the solver's tolerance leaves it
             # marginally outside (seen near a zero of T_z2w2 at s = 0 in badly scaled coordinates) and
             # the restoration fails, the cutting-plane method, whose cuts are the exact test's own
