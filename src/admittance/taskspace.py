@@ -175,6 +175,7 @@ def cartesian_problem(
     effort_weight: ArrayLike = 1.0,
     null_position_weight: ArrayLike = 100.0,
     null_velocity_weight: ArrayLike = 10.0,
+    effort_reference: str = "auto",
     gamma: float | str = "optimal",
     description: str = "",
 ) -> AdmittanceProblem:
@@ -202,6 +203,14 @@ def cartesian_problem(
     null_position_weight, null_velocity_weight
         Weights of the null-space displacement [1/rad] and velocity [s/rad]
         (one per null-space direction, or a number); unused without redundancy.
+    effort_reference
+        ``"absolute"``: the effort row is ``Wu u``. ``"holding"``: ``Wu (u - K J_s^+ p_d)``,
+        the effort beyond the static torque that holds the frame at the desired
+        displacement in the posture ``J_s^+ p_d`` (no null-space motion), which
+        keeps ``||T_z1w2||`` finite for free-drive axes (zero desired stiffness,
+        :mod:`admittance.freedrive`; the steady-state condition holds with
+        ``X = [J_s^+ W_p; 0]``, ``U = K J_s^+ W_p``). ``"auto"`` (default):
+        ``"holding"`` when the desired model has a free axis, else ``"absolute"``.
     gamma
         H-infinity bound of the robustification, or ``"optimal"``.
     description
@@ -254,12 +263,19 @@ def cartesian_problem(
     Za, Ia = np.zeros((na, na)), np.eye(na)
     desired = DesiredAdmittance(
         Ad=np.block([[Za, Ia], [-Mdinv @ Kd, -Mdinv @ Bd]]), Bd=np.vstack([Za, Mdinv]), Cd=np.hstack([Za, Ia]))
+    if effort_reference not in ("auto", "absolute", "holding"):
+        raise InvalidInputError(f'effort_reference must be "auto", "absolute" or "holding"; found {effort_reference!r}')
+    if effort_reference == "auto":
+        free = np.linalg.matrix_rank(Kd, tol=1e-12 * max(1.0, float(np.abs(Kd).max()))) < na
+        effort_reference = "holding" if free else "absolute"
+    holding = Wu @ Km @ np.linalg.pinv(Js) if effort_reference == "holding" else np.zeros((k, na))
     C1d = np.block([
         [Wp, Za],
         [Za, Wv],
-        [np.zeros((2 * nn + k, 2 * na))],
+        [np.zeros((2 * nn, 2 * na))],
+        [holding, np.zeros((k, na))],
     ])
     cartesian = {"jacobian": Js, "axes": tuple(axes), "null_basis": N, "desired_inertia": Md,
-                 "desired_damping": Bd, "desired_stiffness": Kd}
+                 "desired_damping": Bd, "desired_stiffness": Kd, "effort_reference": effort_reference}
     return AdmittanceProblem(plant=plant, desired=desired, gamma=gamma, description=description,
                              metadata={"cartesian": cartesian}, C1d=C1d)
