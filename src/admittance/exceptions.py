@@ -21,6 +21,7 @@ __all__ = [
     "NumericalError",
     "RiccatiError",
     "VerificationError",
+    "OutputError",
     "MissingExtraError",
 ]
 
@@ -99,3 +100,7 @@ class MissingExtraError(AdmittanceError, ImportError):
     def __init__(self, message: str, extra: str) -> None:
         super().__init__(message)
         self.extra = extra
+
+
+class OutputError(AdmittanceError, OSError):
+    """A result could not be written (no space left, permission denied, ...); nothing half-written remains."""

@@ -511,7 +511,8 @@ def free_drive_feedforward(problem: AdmittanceProblem, F: Matrix, **options: Any
     from dataclasses import replace
 
     from .analysis import hinf_norm, passivity
-    from .feedforward import CERTIFICATE_TOL, feedforward_design
+    from .feedforward import feedforward_design
+    from .feedforward.certificate import CERTIFICATE_TOL
 
     modes = axis_modes(problem.desired)
     steady = steady_state(problem, modes)
