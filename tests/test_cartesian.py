@@ -114,3 +114,100 @@ def test_cartesian_errors_are_named():
         cartesian_problem(lin.inertia, lin.damping, lin.stiffness, lin.jacobian, ["x", "z"], [1.0, 0.0], 10.0, 50.0)
     with pytest.raises(InvalidInputError, match="axes needs plant.frame"):
         urdf_problem(robot="planar_arm", pose=POSE, axes=["x"], desired_inertia=1, desired_damping=1, desired_stiffness=1)
+
+
+@pytest.mark.slow
+def test_nonlinear_simulation_agrees_with_the_linear_loop_for_small_pushes(planar_design):
+    # For a push small enough that the robot stays at its linearization point, the multibody simulation
+    # (pinocchio ABA, RK4, the sampled controller) must reproduce the continuous linear closed loop
+    # rebuilt here (scipy's lsim), up to the sampling (1 kHz) and the second-order nonlinear terms.
+    from scipy.signal import lsim
+
+    from admittance.robots.simulate import RobotScenario, simulate_robot
+
+    r = planar_design
+    sc = RobotScenario(force_amplitude=0.05, push_duration=2.0, payload=0.0, hold=1.0)
+    sim = simulate_robot(r.problem, {"complementary": r.sampled_controller(sc.rate)}, sc)
+    A, _, B_w2, _ = _rebuilt_loop(r)
+    Js = r.problem.metadata["cartesian"]["jacobian"]
+    C_pos = np.hstack([Js, np.zeros((2, A.shape[0] - Js.shape[1]))])
+    t = sim.time
+    _, y, _ = lsim((A, B_w2, C_pos, np.zeros((2, 2))), sim.force, t)
+    moved = sim.motion["complementary"]
+    scale = np.abs(y).max()
+    assert scale > 1e-4  # the push moves the tool (0.05 N on a 100 N/m desired spring: ~0.5 mm)
+    # Measured 1.2e-3 (the half-sample effects of sampling at 1 kHz); 5e-3 leaves room for rounding only.
+    assert np.abs(moved - y).max() < 5e-3 * scale
+    # And the desired model's response from the simulation is the desired model's own (exact, linear).
+    Dm = r.problem.desired
+    _, yd, _ = lsim((Dm.Ad, Dm.Bd, np.hstack([np.eye(2), np.zeros((2, 2))]), np.zeros((2, 2))), sim.force, t)
+    assert np.abs(sim.desired - yd).max() < 1e-3 * np.abs(yd).max()
+
+
+def test_robot_scenario_pushes_one_axis_at_a_time():
+    from admittance.robots.simulate import RobotScenario
+
+    sc = RobotScenario(force_amplitude=2.0, force_frequency=0.5, push_duration=2.0)
+    assert sc.onset(3) == 6.0 and sc.total(3) == 10.0
+    assert np.allclose(sc.force(0.5, 3), [2.0, 0.0, 0.0])
+    assert np.allclose(sc.force(2.5, 3), [0.0, 2.0, 0.0])
+    assert np.allclose(sc.force(7.0, 3), 0.0)
+    with pytest.raises(InvalidInputError, match="push_duration must be a positive"):
+        RobotScenario(push_duration=0.0)
+
+
+def _drift_removed(result, A, B, C):
+    """Remove the desired model's drift modes (free-drive axes) from the rebuilt loop.
+
+    The loop built here has state [x; x_hat; x_d; x_q]; along a free direction W of Ad the plant and
+    the observer rest in the steady posture X held by the effort U (A X + B3 U = 0), so V = [X; X; W; 0]
+    satisfies A V = 0 and C V = 0 (the twist vanishes at rest). Both are checked, then the modes are
+    removed by the coordinates [V, V_perp], which keep the transfer matrix.
+    """
+    from admittance.freedrive import axis_modes, steady_state
+
+    P = result.problem.plant
+    modes = axis_modes(result.problem.desired)
+    X = steady_state(result.problem, modes).X
+    nq = A.shape[0] - 2 * P.n - modes.W.shape[0]
+    V = np.vstack([X, X, modes.W, np.zeros((nq, modes.r))])
+    assert np.linalg.norm(A @ V) <= 1e-8 * np.linalg.norm(A) * np.linalg.norm(V)
+    assert np.linalg.norm(C @ V) <= 1e-8 * np.linalg.norm(C) * np.linalg.norm(V)
+    Q, _ = np.linalg.qr(V, mode="complete")
+    T = np.hstack([V, Q[:, modes.r:]])
+    Ti = np.linalg.inv(T)
+    r = modes.r
+    return (Ti @ A @ T)[r:, r:], (Ti @ B)[r:], (C @ T)[:, r:]
+
+
+def test_mixed_free_drive_cartesian_loop_is_stable_and_passive():
+    # Free drive on x (zero stiffness), a spring on z: the Remark 1 formulation on a Cartesian problem.
+    problem = urdf_problem(robot="planar_arm", pose=POSE, frame="tool", axes=["x", "z"], desired_inertia=1.5,
+                           desired_damping=15.0, desired_stiffness=[0.0, 100.0])
+    assert problem.metadata["cartesian"]["effort_reference"] == "holding"
+    r = design(problem, gamma="optimal")
+    assert np.isfinite(r.feedforward.hinf_z1w2) and np.isfinite(r.robust.hinf_z1w1)
+    A, _, B_w2, C_z2 = _rebuilt_loop(r)
+    eig = np.linalg.eigvals(A)
+    assert np.sum(np.abs(eig) < 1e-8 * np.abs(eig).max()) == 1  # the drift of the desired x, nothing else
+    Ar, Br, Cr = _drift_removed(r, A, B_w2, C_z2)
+    assert np.linalg.eigvals(Ar).real.max() < 0
+    T = control.ss(Ar, Br, Cr, np.zeros((2, 2)))
+    assert passivity(T).passive and control.ispassive(T)
+    # Free drive on x: the tool's x twist per unit x force is the mass-damper's 1 / (m s + b) at low frequency.
+    for wi in (0.3, 1.0):
+        H = Cr @ np.linalg.solve(1j * wi * np.eye(Ar.shape[0]) - Ar, Br)
+        desired_x = 1.0 / (1.5 * 1j * wi + 15.0)
+        assert abs(H[0, 0] - desired_x) < 0.05 * abs(desired_x)
+
+
+def test_absolute_effort_with_free_drive_is_refused_with_the_reason():
+    from admittance.exceptions import AssumptionError
+
+    from admittance.robots import linearize, load_robot
+
+    lin = linearize(load_robot(robot="planar_arm"), POSE, frame="tool")
+    p = cartesian_problem(lin.inertia, lin.damping, lin.stiffness, lin.jacobian, ["x", "z"], 1.5, 15.0, [0.0, 100.0],
+                          effort_reference="absolute")
+    with pytest.raises(AssumptionError, match="infinite for every feed-forward"):
+        design(p, gamma="optimal")

@@ -128,8 +128,11 @@ def sampled_passivity(
 ) -> SampledPassivity:
     """Stability and exact discrete-time passivity of the sampled admittance at ``rate`` Hz."""
     from .analysis import passivity
+    from .freedrive import free_directions
 
     Gd = sampled_admittance(problem, controller, rate, method)
+    if free_directions(problem.desired.Ad):
+        Gd = _without_drift(problem, Gd)
     Phi, Gam, H, J = Gd
     rho = float(np.abs(np.linalg.eigvals(Phi)).max()) if Phi.size else 0.0
     if rho >= 1.0:
@@ -142,6 +145,49 @@ def sampled_passivity(
     w = res.frequency
     phys = (math.pi if math.isinf(w) else 2 * math.atan(w)) * rate
     return SampledPassivity(rate, True, rho, bool(res.passive), float(res.margin), phys)
+
+
+#: Largest relative residual of the drift subspace's invariance and of its output that counts as rounding.
+DRIFT_TOL = 1e-8
+
+
+def _without_drift(problem: AdmittanceProblem, Gd: SS) -> SS:
+    """The sampled admittance of a free-drive design with the desired model's drift modes removed.
+
+    A free-drive desired model (Remark 1, :mod:`admittance.freedrive`) leaves ``r`` eigenvalues of
+    the sampled loop at ``z = 1``: the controller's desired pose drifts along ``W eta`` while the
+    plant and the observer rest in the steady posture ``X eta`` held by ``U eta``. Because the
+    continuous steady state ``A X + B3 U = 0`` is one of the zero-order-hold model too
+    (``(Φ - I) X = -Γ3 U``), the subspace ``V = [X; X; W; 0]`` (plant, observer, desired model,
+    ``Q``) is invariant with eigenvalue 1 exactly, and the output ``ζ`` (the sample-averaged
+    ``Cd x``, ``Cd X = 0``) vanishes on it. The modes are removed by a change of coordinates
+    ``[V, V⊥]`` that keeps the transfer matrix; both facts are checked (:data:`DRIFT_TOL`), never
+    decided by a rank test on the loop.
+    """
+    from .exceptions import VerificationError
+    from .freedrive import axis_modes, steady_state
+
+    P = problem.plant
+    n, nd = P.n, problem.desired.Ad.shape[0]
+    modes = axis_modes(problem.desired)
+    X = steady_state(problem, modes).X
+    Phi, Gam, H, J = Gd
+    N = Phi.shape[0]
+    nq = N - 2 * n - nd
+    V = np.vstack([X, X, modes.W, np.zeros((nq, modes.r))])
+    scale = np.linalg.norm(V, 2)
+    inv = float(np.linalg.norm(Phi @ V - V, 2) / (max(np.linalg.norm(Phi, 2), 1.0) * scale))
+    out = float(np.linalg.norm(H @ V, 2) / (max(np.linalg.norm(H, 2), np.finfo(float).tiny) * scale))
+    if inv > DRIFT_TOL or out > DRIFT_TOL:
+        raise VerificationError(
+            f"free drive: the sampled loop does not keep the desired model's drift as a steady state "
+            f"(invariance residual {inv:.2g}, output {out:.2g}); the sampled-data test cannot remove it")
+    Q, _ = np.linalg.qr(V, mode="complete")
+    T = np.hstack([V, Q[:, modes.r :]])
+    Ti = np.linalg.inv(T)
+    r = modes.r
+    A2 = (Ti @ Phi @ T)[r:, r:]
+    return SS(A2, (Ti @ Gam)[r:], (H @ T)[:, r:], J)
 
 
 #: Highest rate :func:`lowest_passive_rate` tries [Hz] (2^20, about 1 MHz).
