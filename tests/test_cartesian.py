@@ -8,6 +8,8 @@ exact test and cross-checked against python-control's LMI test and a frequency g
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 
@@ -211,3 +213,38 @@ def test_absolute_effort_with_free_drive_is_refused_with_the_reason():
                           effort_reference="absolute")
     with pytest.raises(AssumptionError, match="infinite for every feed-forward"):
         design(p, gamma="optimal")
+
+
+PANDA = Path(__file__).resolve().parents[1] / "examples" / "panda_cartesian.toml"
+
+
+def _has_panda() -> bool:
+    from admittance.robots import robot_urdf
+
+    try:
+        robot_urdf("panda")
+    except Exception:
+        return False
+    return True
+
+
+@pytest.mark.slow
+@pytest.mark.skipif(not _has_panda(), reason="example-robot-data (the Panda's URDF) is not installed")
+def test_panda_example_loop_is_stable_and_the_cartesian_admittance_passive():
+    # The shipped example: 7 joints, 3 translational axes (4 null-space directions), free drive on x, y.
+    from admittance.config import load_config
+
+    cfg = load_config(PANDA)
+    r = design(cfg.problem, gamma=cfg.problem.gamma, gamma_margin=cfg.gamma_margin)
+    assert r.problem.plant.n == 14 and r.problem.plant.q2 == 3
+    assert r.problem.metadata["cartesian"]["null_basis"].shape == (7, 4)
+    A, B_w1, B_w2, C_z2 = _rebuilt_loop(r)
+    eig = np.linalg.eigvals(A)
+    assert np.sum(np.abs(eig) < 1e-8 * np.abs(eig).max()) == 2  # the desired model's x, y drift only
+    Ar, Br, Cr = _drift_removed(r, A, B_w2, C_z2)
+    assert np.linalg.eigvals(Ar).real.max() < 0  # plant (unstable under gravity at this pose), null space, observer, Q
+    T = control.ss(Ar, Br, Cr, np.zeros((3, 3)))
+    assert passivity(T).passive
+    assert hinf_norm(T - control.ss(*r.admittance))[0] <= 1e-7 * hinf_norm(T)[0]
+    assert np.isfinite(r.feedforward.hinf_z1w2) and r.feedforward.gap < 1e-5
+    assert r.robust.hinf_z1w1 < r.robust.gamma

@@ -109,3 +109,10 @@ def test_urdf_config_errors_are_one_line(tmp_path, capsys, body, message):
     code, out, err = run(["design", cfg], capsys)
     assert code == 2
     assert err.startswith("error:") and message in err and len(err.strip().splitlines()) == 1
+
+
+def test_pinocchio_is_imported_only_when_a_robot_is_used():
+    code = ("import sys, admittance, admittance.cli, admittance.config, admittance.robots, admittance.taskspace; "
+            "print('pinocchio' in sys.modules)")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
+    assert out.strip() == "False"

@@ -18,6 +18,8 @@ Complementary Passivity*. The package reads as the method, in order:
 * :mod:`~admittance.simulation`, :mod:`~admittance.baselines`, :mod:`~admittance.sampled`,
   :mod:`~admittance.plots` — Section IV in the time domain, Fig. 1's controllers,
   sampled-data passivity, Fig. 6 and 7;
+* :mod:`~admittance.taskspace`, :mod:`~admittance.robots` — Cartesian admittance at a frame;
+  robots from URDF through pinocchio (the ``robots`` extra), validated on the nonlinear robot;
 * :mod:`~admittance.config`, :mod:`~admittance.cli` — the TOML format and the command line.
 """
 
