@@ -33,7 +33,7 @@ from admittance.cli import main
 from admittance.closedloop import closed_loop, subsystem
 from admittance.config import default_config_text, parse_config
 from admittance.feedforward import feedforward_design
-from admittance.freedrive import axis_modes, finite_loop, steady_state
+from admittance.freedrive import axis_modes, finite_loop, steady_state, with_holding_effort
 from admittance.nominal import h2_design
 from admittance.problem import DesiredAdmittance, joint_problem, joints_problem
 from admittance.synthesis import design
@@ -47,6 +47,23 @@ TWO_LINK = dict(inertia=[[2.10, 0.62], [0.62, 0.45]], damping=[[6.0, 0.4], [0.4,
 def _tf(G, s):
     A, B, C, D = G
     return C @ np.linalg.solve(s * np.eye(A.shape[0]) - A, B) + D
+
+
+def _tf_extended(G, s):
+    """``C (sI - A)^-1 B + D`` by Gaussian elimination with partial pivoting in ``np.clongdouble``."""
+    A, B, C, D = G
+    M = (s * np.eye(A.shape[0]) - A).astype(np.clongdouble)
+    X = B.astype(np.clongdouble)
+    N = M.shape[0]
+    for i in range(N):
+        piv = i + int(np.argmax(np.abs(M[i:, i])))
+        M[[i, piv]], X[[i, piv]] = M[[piv, i]], X[[piv, i]]
+        f = M[i + 1:, i:i + 1] / M[i, i]
+        M[i + 1:, i:] -= f * M[i, i:]
+        X[i + 1:] -= f * X[i]
+    for i in range(N - 1, -1, -1):
+        X[i] = (X[i] - M[i, i + 1:] @ X[i + 1:]) / M[i, i]
+    return (C.astype(np.clongdouble) @ X + D).astype(complex)
 
 
 @pytest.fixture(scope="module")
@@ -64,7 +81,8 @@ def mixed_two_link():
 
 def _check_every_guarantee(p, d, r):
     P = p.plant
-    assert p.metadata["mechanics"]["effort_reference"] == "holding"
+    if "mechanics" in p.metadata:
+        assert p.metadata["mechanics"]["effort_reference"] == "holding"
     names = {c.name: c for c in d.checks}
     assert names["Assumption 2"].ok and "Remark 1" in names["Assumption 2"].detail
     assert names["Remark 1 (free drive)"].ok
@@ -86,21 +104,28 @@ def _check_every_guarantee(p, d, r):
     assert h12 == pytest.approx(ff.hinf_z1w2, rel=1e-7)
     assert ff.lower_bound <= h12 * (1 + 1e-8) and ff.gap < 1e-5
     # The full loop, integrators included: bounded as w -> 0, never above the exact norm.
-    # The full loop's solve at j w has the rounding of a matrix 1/w from singular (measured ~4e-12 / w
-    # relative on the two-link arm); an integrator left observable would add a term ~ 1/w of order one.
+    # The loop built in floating point keeps a rounding-level coupling of its integrators (its response
+    # then grows like that coupling / w: measured 4e-12 / w relative on the two-link arm, 1e-11 / w in
+    # random coordinates); an integrator left observable by a wrong gain adds a term ~ 1/w of order one.
+    # The full loop is evaluated in extended precision: in double, the solve at j w with 2 r eigenvalues at
+    # 0 loses about cond / w digits (0.38 of 3.2 at w = 1e-6 in random coordinates, 1e-5 in extended).
     T12, T22 = subsystem(G, z1, w2), subsystem(G, z2, w2)
     dc = _tf(subsystem(R, z1, w2), 0.0)
-    for w in (1e-7, 1e-5, 1e-3):
-        assert np.abs(_tf(T12, 1j * w) - _tf(subsystem(R, z1, w2), 1j * w)).max() <= 1e-9 / w * np.abs(dc).max()
-    ws = np.logspace(-6, 4, 300)
-    gains = [np.linalg.norm(_tf(T12, 1j * w), 2) for w in ws]
-    assert max(gains) <= h12 * (1 + 1e-9)
+    low = (1e-6, 1e-4, 1e-2) if np.finfo(np.longdouble).eps < 1e-18 else (1e-2,)
+    for w in low:
+        assert np.abs(_tf_extended(T12, 1j * w) - _tf(subsystem(R, z1, w2), 1j * w)).max() <= 1e-9 / w * np.abs(dc).max()
+    # On a grid from 1e-3 rad/s (where that coupling is below 1e-8 relative) the full loop never exceeds
+    # the exact norm; the peak is at DC here, so the grid comes within 1 % of it.
+    ws = np.logspace(-3, 4, 300)
+    ev_full = _tf_extended if np.finfo(np.longdouble).eps < 1e-18 else _tf
+    gains = [np.linalg.norm(ev_full(T12, 1j * w), 2) for w in ws]
+    assert max(gains) <= h12 * (1 + 1e-7)
     assert max(gains) >= h12 * (1 - 1e-2)
     for w in (0.01, 1.0, 30.0):
         assert np.allclose(_tf(T12, 1j * w), _tf(subsystem(R, z1, w2), 1j * w), rtol=1e-9, atol=1e-9 * h12)
     # Passivity of T_z2w2: exact test on the reduced loop, positive-real condition on the full one.
     assert passivity(subsystem(R, z2, w2)).passive and d.admittance_passivity.passive
-    herm = np.array([np.linalg.eigvalsh(H + H.conj().T).min() for H in (_tf(T22, 1j * w) for w in ws)])
+    herm = np.array([np.linalg.eigvalsh(H + H.conj().T).min() for H in (ev_full(T22, 1j * w) for w in ws)])
     assert herm.min() >= -1e-9 * max(1.0, np.abs(herm).max())
     # Robustness and Theorem 2.
     h11, _ = hinf_norm(subsystem(R, z1, w1))
@@ -131,6 +156,17 @@ def test_mixed_two_link_every_guarantee(mixed_two_link):
     p, d = mixed_two_link
     _check_every_guarantee(p, d, 1)
     assert d.robust.gamma == pytest.approx(1.05 * d.robust.gamma_opt, rel=1e-9)
+
+
+def test_mixed_example_file_is_the_tested_problem(mixed_two_link):
+    from pathlib import Path
+
+    from admittance.config import load_config
+
+    p, _ = mixed_two_link
+    q = load_config(Path(__file__).resolve().parents[1] / "examples" / "two_link_free_elbow.toml").problem
+    for a, b in ((q.desired.Ad, p.desired.Ad), (q.desired.Bd, p.desired.Bd), (q.C1d, p.C1d), (q.plant.A, p.plant.A)):
+        np.testing.assert_array_equal(a, b)
 
 
 def test_fully_free_two_link():
@@ -182,3 +218,114 @@ def test_cli_designs_the_paper_example_with_zero_desired_stiffness(capsys, tmp_p
     assert main(["design", str(cfg)]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and err[0].startswith("error:") and "infinite for every feed-forward" in err[0]
+
+
+def test_sampled_data_passivity_of_the_free_drive_design(paper_free):
+    # The sampled loop keeps the desired model's integrator (eigenvalue 1); it is unobservable in the
+    # sample-averaged velocity and removed, so the discrete positive-real test applies.
+    from admittance.freedrive import finite_sampled_loop
+    from admittance.sampled import sampled_admittance, sampled_passivity
+
+    p, d = paper_free
+    K = d.sampled_controller(1000.0)
+    Gd = sampled_admittance(p, K, 1000.0)
+    assert np.isclose(np.abs(np.linalg.eigvals(Gd.A)).max(), 1.0, rtol=0, atol=1e-12)
+    reduced = finite_sampled_loop(p, Gd)
+    assert reduced is not None and np.abs(np.linalg.eigvals(reduced.A)).max() < 1.0
+    res = sampled_passivity(p, K, 1000.0)
+    assert res.stable and res.passive
+
+
+def test_tip_admittance_free_drive_with_holding_effort():
+    # Free drive with x_d in coordinates of its own (9'): a 1-D mass-damper of the tip velocity J q' of a
+    # two-joint arm (tests/test_coordinates.py), its effort rows referred to the holding effort.
+    from test_coordinates import tip_problem
+
+    p0 = tip_problem(kd=0.0)
+    with pytest.raises(AssumptionError, match="infinite for every feed-forward"):
+        check_assumptions(p0)
+    p = with_holding_effort(p0)
+    assert p.nd == 2 and p.plant.n == 4
+    _check_every_guarantee(p, design(p), 1)
+
+
+def test_an_observable_drift_is_never_removed(paper_free):
+    # Gains whose drift part differs from U - F X by 1e-6 of its size: T_z1w2 is infinite, and both the
+    # (15) builder and the loop reduction refuse instead of dropping an observable integrator.
+    from admittance import VerificationError
+    from admittance.closedloop import nominal_maps
+    from admittance.controller import assemble_controller
+
+    p, d = paper_free
+    modes = axis_modes(p.desired)
+    Fd = d.feedforward.Fd + 1e-6 * np.abs(d.feedforward.Fd).max() * modes.L
+    with pytest.raises(VerificationError, match="infinite"):
+        nominal_maps(p, d.nominal.F, Fd, d.feedforward.Fw2)
+    K = assemble_controller(p, d.nominal.F, d.nominal.L, Fd, d.feedforward.Fw2, d.robust.Q)
+    with pytest.raises(VerificationError, match="observable"):
+        finite_loop(p, closed_loop(p, K), d.robust.Q.A.shape[0], modes, steady_state(p, modes))
+
+
+def test_rate_aware_feedforward_for_the_mixed_two_link(mixed_two_link):
+    # Sampled at 1 kHz the continuous optimum loses passivity (margin about -9.5e-6, as for two_link.toml);
+    # the rate-aware feed-forward (admittance.export.rate) re-chooses the free part of (F_d, F_w2), the
+    # gain on the drift staying U - F X, and the result is exactly passive sampled, with Theorem 2 intact.
+    from admittance.closedloop import nominal_maps
+    from admittance.export.rate import rate_aware_design
+    from admittance.sampled import sampled_passivity
+
+    p, d = mixed_two_link
+    assert not sampled_passivity(p, d.sampled_controller(1000.0), 1000.0).passive
+    rd = rate_aware_design(d, 1000.0)
+    assert rd.redesigned and rd.sampled.passive and rd.sampled.stable
+    assert rd.design.theorem2.ok
+    nominal_maps(p, d.nominal.F, rd.design.feedforward.Fd, rd.design.feedforward.Fw2)  # finite: drift gain kept
+    assert d.feedforward.hinf_z1w2 <= rd.design.feedforward.hinf_z1w2 <= 1.001 * d.feedforward.hinf_z1w2
+
+
+def test_free_chain_splits_and_keeps_every_guarantee():
+    # Three coupled joints (neighbour coupling in damping and stiffness), all free: the reduced problem
+    # decouples (admittance.decomposition) and the rounding-level residue of the desired model at s = 0
+    # (its velocity output does not see the drift) is zero, not a failed positive-real test (regression).
+    k = 3
+    Lp = 2.0 * np.eye(k) - np.eye(k, k, 1) - np.eye(k, k, -1)
+    p = joints_problem(1.2 * np.eye(k), 7.232 * np.eye(k) + 0.5 * Lp, 10.0 * np.eye(k) + 2.0 * Lp,
+                       0.24 * np.eye(k), 1.4464 * np.eye(k) + 0.1 * Lp, np.zeros((k, k)))
+    d = design(p)
+    assert "3 independent blocks" in d.feedforward.note
+    _check_every_guarantee(p, d, 3)
+
+
+def _spd(rng, k, scale):
+    X = rng.standard_normal((k, k))
+    return scale * (X @ X.T / k + np.eye(k))
+
+
+@pytest.mark.parametrize("seed, unstable, free", [(3, False, 1), (11, True, 1), (29, False, 2)])
+def test_random_robots_in_random_coordinates(seed, unstable, free):
+    # Two coupled joints, a stable or an unstable (inverted) plant, a desired stiffness of rank 2 - free,
+    # everything in random state coordinates with a random full-rank tracking weight (as
+    # tests/test_properties.py): the effort referred to the holding effort by with_holding_effort.
+    from admittance.problem import state_space_problem
+
+    rng = np.random.default_rng(seed)
+    k = 2
+    S = rng.standard_normal((k, k))
+    K = (S + S.T) + (rng.uniform(-12.0, -3.0) if unstable else rng.uniform(3.0, 15.0)) * np.eye(k)
+    V = np.linalg.qr(rng.standard_normal((k, k)))[0]
+    Kd = V @ np.diag(np.r_[rng.uniform(1.0, 3.0, k - free), np.zeros(free)]) @ V.T
+    base = joints_problem(_spd(rng, k, 1.0), _spd(rng, k, 4.0), K, _spd(rng, k, 0.3), _spd(rng, k, 1.5), Kd,
+                          effort_reference="absolute")
+    P, Dm = base.plant, base.desired
+    n = 2 * k
+    T = rng.standard_normal((n, n)) + 2 * np.eye(n)
+    Ti = np.linalg.inv(T)
+    W = rng.standard_normal((n, n)) + 3 * np.eye(n)
+    C1 = np.vstack([W @ np.diag(np.r_[np.full(k, 100.0), np.full(k, 5.0)]), np.zeros((k, n))])
+    D13 = np.vstack([np.zeros((n, k)), np.diag(rng.uniform(0.5, 2.0, k))])
+    p0 = state_space_problem(A=T @ P.A @ Ti, B1=T @ P.B1, B2=T @ P.B2, B3=T @ P.B3, C1=C1 @ Ti, D13=D13,
+                             C3=P.C3 @ Ti, D31=P.D31, Cd=P.Cd @ Ti, Ad=T @ Dm.Ad @ Ti, Bd=T @ Dm.Bd, gamma="optimal")
+    with pytest.raises(AssumptionError, match="infinite for every feed-forward"):
+        check_assumptions(p0)
+    p = with_holding_effort(p0)
+    _check_every_guarantee(p, design(p), free)

@@ -26,6 +26,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
+from ._lti import unstable_pole
 from .exceptions import AssumptionError
 from .problem import AdmittanceProblem
 
@@ -156,13 +157,15 @@ def assumption_checks(problem: AdmittanceProblem) -> list[AssumptionCheck]:
     worst = ev[np.argmax(ev.real)]
     from .freedrive import free_directions  # deferred: freedrive imports the problem model
 
-    if free_directions(Dm.Ad):
+    free = free_directions(Dm.Ad)
+    bad = None if free else unstable_pole(Dm.Ad, ev)
+    if free:
         checks.extend(_remark1_checks(problem))
-    elif worst.real >= -AXIS_TOL * max(1.0, float(np.abs(ev).max())):
+    elif bad is not None:
         checks.append(AssumptionCheck(
             "Assumption 2", False,
-            f"Assumption 2 fails: Ad is not Hurwitz (eigenvalue {worst:.6g}); the desired model "
-            "needs positive inertia, damping and stiffness", float(-worst.real)))
+            f"Assumption 2 fails: Ad is not Hurwitz (eigenvalue {bad:.6g}); the desired model "
+            "needs positive inertia, damping and stiffness", float(-bad.real)))
     else:
         from .analysis import passivity  # deferred: only needed here
 
@@ -238,7 +241,10 @@ def _remark1_checks(problem: AdmittanceProblem) -> list[AssumptionCheck]:
     except AssumptionError as exc:
         return [AssumptionCheck("Assumption 2", False, str(exc.args[0]), -1.0)]
     R = Dm.Cd @ modes.W @ modes.L @ Dm.Bd
-    rs = max(float(np.abs(R).max(initial=0.0)), 1e-300)
+    # Relative to the size of its factors: a residue that is zero in exact arithmetic (a velocity output
+    # does not see the drift) comes out as rounding, and is zero.
+    rs = max(float(np.linalg.norm(Dm.Cd, 2) * np.linalg.norm(modes.W @ modes.L, 2) * np.linalg.norm(Dm.Bd, 2)), 1e-300)
+    R = np.where(np.abs(R) <= 1e-12 * rs, 0.0, R)
     ev_s = np.linalg.eigvals(modes.As) if modes.As.size else np.array([-np.inf])
     slow = ev_s[np.argmax(ev_s.real)]
     if np.abs(R - R.T).max(initial=0.0) > 1e-9 * rs or np.linalg.eigvalsh((R + R.T) / 2).min(initial=0.0) < -1e-9 * rs:
@@ -261,7 +267,7 @@ def _remark1_checks(problem: AdmittanceProblem) -> list[AssumptionCheck]:
         "Assumption 2", True,
         f"Remark 1: Ad has {modes.r} eigenvalue(s) at 0 (free drive), the rest Hurwitz (slowest {slow.real:.4g}"
         f"{f'{slow.imag:+.4g}j' if slow.imag else ''}); desired admittance positive real ({pole}; {pr})",
-        0.0)]
+        float(-slow.real) if np.isfinite(slow.real) else 1.0)]  # the stable part's distance from the axis
     try:
         st = steady_state(problem, modes)
     except AssumptionError as exc:

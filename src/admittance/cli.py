@@ -1,4 +1,4 @@
-"""Command-line interface: ``admittance design``, ``simulate`` and ``plot``.
+"""Command-line interface: ``admittance design``, ``simulate``, ``plot``, ``export`` and ``report``.
 
 Exit codes: 0 success; 2 bad input, failed assumption or infeasible design
 (one ``error:`` line on stderr, never a traceback); 1 internal error (a bug:
@@ -139,7 +139,7 @@ def _print_human(result: Any) -> None:
     gains.add_row("", "||T_z1w1||_inf with Q", f"{R.hinf_z1w1:.6g} at {_fmt_freq(R.peak_frequency)}")
     gains.add_row("", "||T_z1w1||_inf without Q", f"{R.hinf_z1w1_without_q:.6g} at {_fmt_freq(R.peak_frequency_without_q)}")
     gains.add_row("", "Q states", str(R.Q.A.shape[0]))
-    verdict = "[green]passive[/green]" if pas.passive else "[red]NOT passive[/red]"
+    verdict = f"[green]{pas.verdict}[/green]" if pas.passive else "[red]NOT passive[/red]"
     gains.add_row("admittance T_z2w2", "exact passivity test", f"{verdict}, margin {pas.margin:.3g} at {_fmt_freq(pas.frequency)}")
     gains.add_row("", "indices (input, output, relative)",
                   f"{pas.input_index:.4g}, {pas.output_index:.4g}, {pas.relative_index:.4g}")
@@ -164,7 +164,8 @@ def _gamma(value: Optional[str]) -> float | str | None:
     return check_gamma(value, "--gamma")
 
 
-def _run_design(cfg: Any, gamma: Optional[str] = None, gamma_margin: Optional[float] = None) -> Any:
+def _run_design(cfg: Any, gamma: Optional[str] = None, gamma_margin: Optional[float] = None,
+                method: Optional[str] = None) -> Any:
     from .exceptions import InvalidInputError
     from .limits import check_gamma_margin
     from .synthesis import design as run_design
@@ -185,7 +186,10 @@ def _run_design(cfg: Any, gamma: Optional[str] = None, gamma_margin: Optional[fl
     if est.seconds > 60:
         sys.stderr.write(f"note: {cfg.problem.plant.n} plant states: the design needs {est.describe()} "
                          "(estimated for a 2-core machine)\n")
-    return run_design(cfg.problem, gamma=g, gamma_margin=margin)
+    from .config import feedforward_method
+
+    ff_method = cfg.feedforward_method if method is None else feedforward_method(method, "--method")
+    return run_design(cfg.problem, gamma=g, gamma_margin=margin, feedforward_method=ff_method)
 
 
 ConfigArg = Annotated[
@@ -223,6 +227,11 @@ def design(
         Optional[float],
         typer.Option("--gamma-margin", help="With gamma = optimal: design at (1 + margin)·gamma_opt.", show_default=False),
     ] = None,
+    method: Annotated[
+        Optional[str],
+        typer.Option("--method", help="Feed-forward (14) method: auto, kyp or cutting-plane (default: the config's, "
+                     "else auto).", show_default=False),
+    ] = None,
     json_out: Annotated[bool, typer.Option("--json", help="Print one JSON object on stdout.")] = False,
     save: Annotated[
         Optional[str], typer.Option("--save", help="Also write the JSON object to this file (atomically).",
@@ -233,7 +242,7 @@ def design(
     from .output import check_output_file
 
     save_path = None if save is None else check_output_file(save, "--save")
-    result = _run_design(_load(config, example), gamma, gamma_margin)
+    result = _run_design(_load(config, example), gamma, gamma_margin, method)
     report = result.to_dict()
     from .robots.problem import robot_summary
 
@@ -242,6 +251,7 @@ def design(
         report["robot"] = robot
     report = _jsonable(report)
     _warn_residuals(report["checks"]["riccati_residuals"])
+    _warn_gap(result.feedforward)
     text = json.dumps(report, indent=2, allow_nan=False)
     if save_path is not None:
         write_atomic(save_path, text + "\n")
@@ -249,6 +259,15 @@ def design(
         sys.stdout.write(text + "\n")
     else:
         _print_human(result)
+
+
+def _warn_gap(ff: Any) -> None:
+    """A feed-forward design certified only to a gap above the target gets a warning on stderr."""
+    from .feedforward import GAP_TARGET
+
+    if ff.gap > GAP_TARGET:
+        sys.stderr.write(f"warning: the feed-forward gains (14) are certified optimal only to a relative gap of "
+                         f"{ff.gap:.1e} (> {GAP_TARGET:g}); try --method cutting-plane\n")
 
 
 def _warn_residuals(residuals: dict[str, float]) -> None:
@@ -310,6 +329,8 @@ def _simulation(cfg: Any, result: Any, scenario: Any) -> tuple[Any, dict[str, An
         "passive": at_rate.passive,
         # An unstable loop has no passivity margin (its frequency response means nothing): null, not -inf.
         "margin": at_rate.margin if at_rate.stable else None,
+        "verdict": at_rate.verdict if at_rate.stable else "unstable",
+        "tolerance": at_rate.tolerance if at_rate.stable else None,
         "frequency": at_rate.frequency if at_rate.stable else None,
         "lowest_passive_rate": lowest,
         "output": "sample-averaged velocity",
@@ -322,7 +343,7 @@ def _sampled_verdict(sampled: dict[str, Any]) -> str:
     """"passive (margin ...)", "NOT passive (margin ...)" or "unstable (spectral radius ...)": one wording."""
     if not sampled["stable"]:
         return f"unstable (spectral radius {sampled['spectral_radius']:.4g} >= 1)"
-    verdict = "passive" if sampled["passive"] else "NOT passive"
+    verdict = sampled["verdict"] if sampled["passive"] else "NOT passive"
     return f"{verdict} (margin {sampled['margin']:.3g})"
 
 
@@ -371,6 +392,20 @@ def _figures(result: Any, sim: Any, directory: Path) -> list[Path]:
     return [p for paths in figs.values() for p in paths]
 
 
+def _frequency_figures(result: Any, directory: Path) -> list[Path]:
+    """Fig. 7 and the passivity plot: they need the closed loop only, no mechanical model."""
+    import numpy as np
+
+    from ._lti import SS
+    from .plots import plot_bode, plot_passivity
+
+    Dm = result.problem.desired
+    q2 = result.problem.plant.q2
+    desired = SS(Dm.Ad, Dm.Bd, Dm.Cd, np.zeros((q2, q2)))
+    return (plot_bode(result.admittance, desired, directory)
+            + plot_passivity(result.admittance, result.admittance_passivity, directory))
+
+
 def _scenario_from(cfg: Any, duration: Optional[float], rate: Optional[float], noise: Optional[float]) -> Any:
     from dataclasses import replace
 
@@ -404,18 +439,22 @@ def simulate(
     out: Annotated[Optional[str], typer.Option("--out", help="Write CSV time series and figures to this directory.", show_default=False)] = None,
     json_out: Annotated[bool, typer.Option("--json", help="Print one JSON object on stdout.")] = False,
 ) -> None:
-    """Simulate Section IV: the complementary controller against nominal and classical controllers."""
+    """Simulate Section IV: the complementary controller against nominal and classical controllers.
 
-    from .simulation import mechanics
-
+    A state-space model gets the linear simulation (interaction force only, no joint disturbance).
+    """
     cfg = _load(config, example)
-    if "robot" in cfg.problem.metadata:
-        _simulate_robot(cfg, duration, rate, noise, out, json_out)
+    if "robot" in cfg.problem.metadata:  # a URDF robot: the nonlinear multibody simulation
+        from .robots.cli import simulate_robot_command
+
+        simulate_robot_command(cfg, duration, rate, noise, out, json_out)
         return
-    mechanics(cfg.problem)  # refuse a raw state-space plant before any work
     scenario = _scenario_from(cfg, duration, rate, noise)
     out_dir = None if out is None else _prepare_out(out)
     result = _run_design(cfg)
+    if cfg.problem.metadata.get("mechanics") is None:
+        _simulate_linear(cfg, result, scenario, out_dir, json_out)
+        return
     sim, sampled = _simulation(cfg, result, scenario)
     lowest = sampled["lowest_passive_rate"]
     lowest_text = (f"the lowest stable and passive rate is {lowest:.4g} Hz" if lowest is not None
@@ -457,36 +496,43 @@ def simulate(
         console.print(f"wrote {p}")
 
 
-def _simulate_robot(cfg: Any, duration: Optional[float], rate: Optional[float], noise: Optional[float],
-                    out: Optional[str], json_out: bool) -> None:
-    """``admittance simulate`` for a URDF robot: the sampled controllers against pinocchio's ABA."""
-    from dataclasses import replace
+def _simulate_linear(cfg: Any, result: Any, scenario: Any, out_dir: Optional[Path], json_out: bool) -> None:
+    """``simulate`` for a state-space model: :func:`admittance.linear_simulation.simulate_linear`."""
+    import numpy as np
 
-    from .robots.simulate import simulate_robot
+    from .linear_simulation import LINEAR_METRIC_KEYS, simulate_linear
     from .sampled import sampled_passivity
 
-    scenario = replace(cfg.scenario, **_scenario_changes(duration, rate, noise))
-    out_dir = None if out is None else _prepare_out(out)
-    result = _run_design(cfg)
-    problem = cfg.problem
-    sim = simulate_robot(problem, {"complementary": result.sampled_controller(scenario.rate),
-                                   "nominal": result.sampled_controller(scenario.rate, with_q=False)}, scenario)
-    at_rate = sampled_passivity(problem, result.sampled_controller(scenario.rate), scenario.rate)
-    sampled = {"rate": scenario.rate, "stable": at_rate.stable, "passive": at_rate.passive, "margin": at_rate.margin,
-               "frequency": at_rate.frequency, "output": "sample-averaged twist"}
-    if not at_rate.passive:
-        sys.stderr.write(f"warning: at {scenario.rate:g} Hz the sampled closed-loop admittance is not passive "
-                         f"(margin {at_rate.margin:.3g})\n")
-    written: list[Path] = []
-    if out_dir is not None:
-        from .plots import plot_robot_motion
+    sys.stderr.write("note: a state-space model identifies no joint torque: linear simulation with the "
+                     "interaction force only (no disturbance), complementary and nominal controllers\n")
+    controllers = {"complementary": result.sampled_controller(scenario.rate),
+                   "nominal": result.sampled_controller(scenario.rate, with_q=False)}
+    sim = simulate_linear(cfg.problem, controllers, scenario)
+    at = sampled_passivity(cfg.problem, controllers["complementary"], scenario.rate)
+    sampled = {"rate": scenario.rate, "stable": at.stable, "spectral_radius": at.spectral_radius,
+               "passive": at.passive, "margin": at.margin if at.stable else None,
+               "frequency": at.frequency if at.stable else None}
+    for name, t in sim.diverged.items():
+        sys.stderr.write(f"warning: the loop with controller {name!r} diverged (a state beyond "
+                         f"{DIVERGENCE_LIMIT:.0e} at t = {t:.4g} s): no metrics for it\n")
 
-        written = _write_outputs(out_dir, lambda d: _write_robot_csv(sim, d) + plot_robot_motion(sim, d))
-    report = {"controllers": sim.metrics, "scenario": scenario.to_dict(), "onset": sim.onset, "axes": list(sim.axes),
-              "sampled_data": sampled, "design": {"gamma_opt": result.robust.gamma_opt, "gamma": result.robust.gamma,
-                                                  "hinf_z1w2": result.feedforward.hinf_z1w2,
-                                                  "passive": result.admittance_passivity.passive,
-                                                  "design_time": result.timings["total"]},
+    def write(d: Path) -> list[Path]:
+        paths = []
+        for name in sim.z2:
+            if name in sim.diverged:
+                continue
+            q2, m = sim.tau.shape[1], sim.u[name].shape[1]
+            cols = (["time [s]"] + [f"tau[{i}]" for i in range(q2)] + [f"z2[{i}]" for i in range(q2)]
+                    + [f"y_d[{i}]" for i in range(q2)] + [f"u[{i}]" for i in range(m)])
+            path = d / f"simulation_{name}.csv"
+            np.savetxt(path, np.hstack([sim.time[:, None], sim.tau, sim.z2[name], sim.y_desired, sim.u[name]]),
+                       delimiter=",", header=",".join(cols), comments="", fmt="%.9g")
+            paths.append(path)
+        return paths + _frequency_figures(result, d)
+
+    written = _write_outputs(out_dir, write) if out_dir is not None else []
+    report = {"controllers": sim.metrics, "diverged": sim.diverged, "scenario": scenario.to_dict(),
+              "model": "linear (state-space): interaction force only", "sampled_data": sampled,
               "files": [str(p) for p in written]}
     if json_out:
         sys.stdout.write(json.dumps(_jsonable(report), indent=2, allow_nan=False) + "\n")
@@ -494,43 +540,19 @@ def _simulate_robot(cfg: Any, duration: Optional[float], rate: Optional[float], 
     from rich.table import Table
 
     console = _console()
-    lin_unit = "m" if any(a in ("x", "y", "z") for a in sim.axes) else "rad"
-    table = Table(title=f"Nonlinear robot (pinocchio ABA): {sim.time[-1] + 1 / scenario.rate:g} s at {scenario.rate:g} Hz, "
-                        f"pushes on {', '.join(sim.axes)}, payload {scenario.payload:g} kg from t = {sim.onset:g} s")
+    table = Table(title=f"Linear simulation: {scenario.duration:g} s at {scenario.rate:g} Hz, interaction force only")
     table.add_column("controller")
-    for head in (f"RMS e before [{lin_unit}]", f"after [{lin_unit}]", f"RMS e' before [{lin_unit}/s]",
-                 f"after [{lin_unit}/s]", "rel. e", "torque/limit", f"frame moved [{lin_unit}]", "joints moved [rad]"):
+    for head in ("RMS z2 − y_d", "RMS z1", "peak |u|"):
         table.add_column(head, justify="right")
-    for name, m in sim.metrics.items():
-        exc = m["max_frame_excursion"]
-        table.add_row(name, *(f"{m[k]:.4g}" for k in ("rms_position_before", "rms_position_after",
-                                                      "rms_velocity_before", "rms_velocity_after",
-                                                      "relative_position_error", "peak_torque_ratio")),
-                      "-" if math.isnan(exc) else f"{exc:.4g}", f"{m['max_joint_excursion']:.4g}")
+    for name, mm in sim.metrics.items():
+        if name in sim.diverged:
+            table.add_row(name, f"diverged at t = {sim.diverged[name]:.4g} s", "", "")
+        else:
+            table.add_row(name, *(f"{mm[k]:.4g}" for k in LINEAR_METRIC_KEYS))
     console.print(table)
-    m = sim.metrics["complementary"]
-    console.print("peak joint torques [N·m] (complementary): " + _fmt_vector(m["peak_torque"])
-                  + "  limits " + _fmt_vector(m["effort_limit"]))
-    verdict = "passive" if at_rate.passive else "NOT passive"
-    console.print(f"sampled-data admittance at {scenario.rate:g} Hz: {verdict} (margin {at_rate.margin:.3g})")
+    console.print(f"sampled-data admittance at {scenario.rate:g} Hz: {_sampled_verdict(sampled)}", markup=False)
     for p in written:
         console.print(f"wrote {p}")
-
-
-def _write_robot_csv(sim: Any, out: Path) -> list[Path]:
-    import numpy as np
-
-    paths = []
-    for name in sim.motion:
-        cols = ["time [s]"] + [f"w2_{a}" for a in sim.axes] + [f"p_d_{a}" for a in sim.axes] \
-            + [f"p_{a}" for a in sim.axes] + [f"v_d_{a}" for a in sim.axes] + [f"v_{a}" for a in sim.axes] \
-            + [f"q[{i}] [rad]" for i in range(sim.q[name].shape[1])] + [f"tau[{i}] [N m]" for i in range(sim.q[name].shape[1])]
-        data = np.hstack([sim.time[:, None], sim.force, sim.desired, sim.motion[name], sim.desired_velocity,
-                          sim.velocity[name], sim.q[name], sim.torque[name]])
-        path = out / f"robot_{name}.csv"
-        np.savetxt(path, data, delimiter=",", header=",".join(cols), comments="", fmt="%.9g")
-        paths.append(path)
-    return paths
 
 
 @app.command(short_help="Write the figures alone: time response (Fig. 6), Bode (Fig. 7), passivity.")
@@ -539,36 +561,93 @@ def plot(
     example: ExampleOpt = None,
     out: Annotated[str, typer.Option("--out", help="Directory for the figures.")] = "out",
 ) -> None:
-    """Write the figures alone: Fig. 6 (time response), Fig. 7 (Bode) and the passivity plot."""
-    from .simulation import mechanics
+    """Write the figures alone: Fig. 6 (time response), Fig. 7 (Bode) and the passivity plot.
 
+    A state-space model (no joints to simulate) gets the two frequency-domain figures.
+    """
     cfg = _load(config, example)
     if "robot" in cfg.problem.metadata:  # a URDF robot: its motion on the nonlinear model, Bode, passivity
-        import numpy as np
+        from .robots.cli import plot_robot_command
 
-        from ._lti import SS
-        from .plots import plot_bode, plot_passivity, plot_robot_motion
-        from .robots.simulate import simulate_robot
-
-        robot_dir = _prepare_out(out)
-        result = _run_design(cfg)
-        sim = simulate_robot(cfg.problem, {"complementary": result.sampled_controller(cfg.scenario.rate)}, cfg.scenario)
-        Dm, q2 = cfg.problem.desired, cfg.problem.plant.q2
-        desired = SS(Dm.Ad, Dm.Bd, Dm.Cd, np.zeros((q2, q2)))
-        files = _write_outputs(robot_dir, lambda d: plot_robot_motion(sim, d) + plot_bode(result.admittance, desired, d)
-                               + plot_passivity(result.admittance, result.admittance_passivity, d))
-        for p in files:
-            sys.stdout.write(f"wrote {p}\n")
+        plot_robot_command(cfg, out)
         return
-    mechanics(cfg.problem)
     out_dir = _prepare_out(out)
     result = _run_design(cfg)
-    from .simulation import simulate as run_simulation
+    if cfg.problem.metadata.get("mechanics") is None:
+        sys.stderr.write("note: a state-space model has no joint to simulate: Fig. 7 (Bode) and the passivity "
+                         "plot only\n")
+        files = _write_outputs(out_dir, lambda d: _frequency_figures(result, d))
+    else:
+        from .simulation import simulate as run_simulation
 
-    sim = run_simulation(cfg.problem, _controllers(cfg.problem, result, cfg.scenario.rate), cfg.scenario)
-    for p in _write_outputs(out_dir, lambda d: _figures(result, sim, d)):
+        sim = run_simulation(cfg.problem, _controllers(cfg.problem, result, cfg.scenario.rate), cfg.scenario)
+        files = _write_outputs(out_dir, lambda d: _figures(result, sim, d))
+    for p in files:
         sys.stdout.write(f"wrote {p}\n")
 
+
+@app.command("export")
+def export_cmd(
+    config: ConfigArg = None,
+    example: ExampleOpt = None,
+    rate: Annotated[float, typer.Option("--rate", help="Sampling rate of the robot's loop [Hz].")] = ...,  # type: ignore[assignment]
+    out: Annotated[str, typer.Option("--out", help="Directory for the generated files.")] = ...,  # type: ignore[assignment]
+    fmt: Annotated[str, typer.Option("--format", help='"c" (admittance_controller.h/.c) or "json".')] = "c",
+    precision: Annotated[str, typer.Option("--precision", help='"double" or "float" (C only).')] = "double",
+    u_max: Annotated[
+        Optional[float], typer.Option("--u-max", help="Saturate every control at +-U_MAX.", show_default=False)
+    ] = None,
+) -> None:
+    """Export the controller sampled at --rate (passive there) as C99 code or JSON, with its certificates."""
+    from .export import FORMATS, PRECISIONS, export
+    from .exceptions import InvalidInputError
+
+    if fmt not in FORMATS:
+        raise InvalidInputError(f"--format must be one of {', '.join(FORMATS)}; found {fmt!r}")
+    if precision not in PRECISIONS:
+        raise InvalidInputError(f"--precision must be one of {', '.join(PRECISIONS)}; found {precision!r}")
+    if not (math.isfinite(rate) and rate > 0):
+        raise InvalidInputError(f"--rate must be a positive number of Hz; found {rate!r}")
+    if u_max is not None and not (math.isfinite(u_max) and u_max > 0):
+        raise InvalidInputError(f"--u-max must be a positive number; found {u_max!r}")
+    cfg = _load(config, example)
+    out_dir = _prepare_out(out)
+    result = _run_design(cfg)
+    from dataclasses import replace
+
+    res = export(result, rate, out_dir, format=fmt, precision=precision, u_max=u_max,
+                 scenario=replace(cfg.scenario, rate=rate))
+    sp = res.controller.rate_design.sampled
+    sys.stdout.write(
+        f"sampled-data admittance at {rate:g} Hz: {sp.verdict} "
+        f"(margin {sp.margin:.3g} at {sp.frequency:.4g} rad/s); {res.controller.rate_design.note}\n")
+    for p in res.files:
+        sys.stdout.write(f"wrote {p}\n")
+
+
+@app.command()
+def report(
+    config: ConfigArg = None,
+    example: ExampleOpt = None,
+    out: Annotated[str, typer.Option("--out", help="The HTML file to write.")] = "out/report.html",
+    rate: Annotated[
+        Optional[float], typer.Option("--rate", help="Deployment rate [Hz] (default: the scenario's).", show_default=False)
+    ] = None,
+) -> None:
+    """Write the design report: one self-contained HTML file (figures inline, no network, no JavaScript)."""
+    from .exceptions import InvalidInputError
+    from .report import build_report, write_report
+
+    if rate is not None and not (math.isfinite(rate) and rate > 0):
+        raise InvalidInputError(f"--rate must be a positive number of Hz; found {rate!r}")
+    from .output import check_output_file
+
+    cfg = _load(config, example)
+    target = check_output_file(out, "--out")
+    if target.suffix.lower() not in (".html", ".htm"):
+        raise InvalidInputError(f"--out must name an .html file; found {out}")
+    path = write_report(build_report(cfg, rate=rate), target)
+    sys.stdout.write(f"wrote {path}\n")
 
 from .sweep.command import sweep as _sweep  # noqa: E402 - the sweep subpackage's command
 

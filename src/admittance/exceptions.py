@@ -21,8 +21,8 @@ __all__ = [
     "NumericalError",
     "RiccatiError",
     "VerificationError",
-    "OutputError",
     "MissingExtraError",
+    "OutputError",
 ]
 
 
@@ -87,17 +87,17 @@ class VerificationError(NumericalError):
 
 
 class MissingExtraError(AdmittanceError, ImportError):
-    """An optional dependency is not installed; the message names the extra that installs it.
+    """An optional dependency (a pip extra, e.g. ``admittance[report]``) is not installed.
 
     Parameters
     ----------
     message
         What needs it and the ``pip install "admittance[EXTRA]"`` line.
     extra
-        Name of the extra (``"robots"``).
+        Name of the extra (``"robots"``, ``"report"``), if known.
     """
 
-    def __init__(self, message: str, extra: str) -> None:
+    def __init__(self, message: str, extra: str | None = None) -> None:
         super().__init__(message)
         self.extra = extra
 

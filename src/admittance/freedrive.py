@@ -103,8 +103,12 @@ __all__ = [
     "expand_gains",
     "finite_nominal_maps",
     "finite_loop",
+    "finite_sampled_loop",
     "FiniteLoop",
     "free_drive_feedforward",
+    "GainMap",
+    "gain_map",
+    "with_holding_effort",
 ]
 
 Matrix = NDArray[np.float64]
@@ -293,8 +297,8 @@ def steady_state(problem: AdmittanceProblem, modes: AxisModes) -> SteadyState:
             f"C1d x_d along that drift (relative residual {rel:.2g}, worst in row {row + 1} of {P.q3} of z1), so z1 grows "
             "without bound. With the paper's (9) the effort row D13 u must hold the drifting pose against the "
             "plant's stiffness (u = K q_d, unbounded): penalise the effort relative to that holding effort "
-            '(weights.effort_reference = "holding": W_u (u - K q_d)), or give C1d the terms that make the '
-            "drift steady", "Remark 1")
+            '(weights.effort_reference = "holding": W_u (u - K q_d); for any problem '
+            "admittance.freedrive.with_holding_effort), or give C1d the terms that make the drift steady", "Remark 1")
     leak = float(np.linalg.norm(P.Cd @ X, 2) / max(np.linalg.norm(P.Cd, 2) * np.linalg.norm(X, 2),
                                                    np.finfo(float).tiny))
     if leak > LEAK_TOL:
@@ -438,54 +442,221 @@ def finite_loop(problem: AdmittanceProblem, G: SS, nq: int, modes: AxisModes, st
     """
     P = problem.plant
     n, nd = P.n, problem.nd
-    X, W, Ws, L, Ls = steady.X, modes.W, modes.Ws, modes.L, modes.Ls
-    A, B, C, D = (np.asarray(M, dtype=float) for M in G)
-    ix = np.arange(0, n)
-    idd = np.arange(n, n + nd)
-    ih = np.arange(n + nd, 2 * n + nd)
-    ik = np.arange(2 * n + nd, 2 * (n + nd))
-    iq = np.arange(2 * (n + nd), 2 * (n + nd) + nq)
+    A = np.asarray(G[0], dtype=float)
     if A.shape[0] != 2 * (n + nd) + nq:
         raise VerificationError(f"finite_loop expects the states [x; x_d; x_hat; x_dK; x_q]; found {A.shape[0]} states")
-
-    def cols(M: Matrix) -> dict[str, Matrix]:
-        # M @ Ti: old = Ti new, x = x~ + X eta, x_d = Ws xi + W eta, x_hat = x_hat~ + X eta, x_dK = x_d + delta.
-        return {
-            "x": M[:, ix], "xi": M[:, idd] @ Ws + M[:, ik] @ Ws, "h": M[:, ih], "q": M[:, iq],
-            "delta": M[:, ik], "eta": (M[:, ix] @ X + M[:, ih] @ X) + (M[:, idd] @ W + M[:, ik] @ W),
-        }
-
-    def rows(M: Matrix) -> dict[str, Matrix]:
-        # T @ M: x~ = x - X L x_d, xi = Ls x_d, x_hat~ = x_hat - X L x_d, delta = x_dK - x_d, eta = L x_d.
-        XL = X @ L
-        return {
-            "x": M[ix] - XL @ M[idd], "xi": Ls @ M[idd], "h": M[ih] - XL @ M[idd], "q": M[iq],
-            "delta": M[ik] - M[idd], "eta": L @ M[idd],
-        }
-
-    keep = ("x", "xi", "h", "q")
-    R = rows(A)
-    Ac = {k: cols(v) for k, v in R.items()}
-    Br, Cc = rows(B), cols(C)
-    delta_in = max([float(np.abs(Ac["delta"][k]).max(initial=0.0)) for k in keep + ("eta",)]
-                   + [float(np.abs(Br["delta"]).max(initial=0.0))])
+    ix, idd, ih = np.arange(0, n), np.arange(n, n + nd), np.arange(n + nd, 2 * n + nd)
+    ik, iq = np.arange(2 * n + nd, 2 * (n + nd)), np.arange(2 * (n + nd), 2 * (n + nd) + nq)
+    sysn, delta_in, leak = _strip(G, ix, ih, idd, iq, ik, modes, steady)
     if delta_in != 0.0:
         raise VerificationError(
             f"the controller's copy of the desired model is not an exact copy (coupling {delta_in:.3g} into "
             "x_dK - x_d): the loop is not the one of (11)")
-    scale_A = float(np.abs(A).max(initial=0.0)) * max(1.0, float(np.abs(X).max(initial=0.0)))
-    scale_C = float(np.abs(C).max(initial=0.0)) * max(1.0, float(np.abs(X).max(initial=0.0)))
-    leak_A = max(float(np.abs(Ac[k]["eta"]).max(initial=0.0)) for k in keep) / max(scale_A, np.finfo(float).tiny)
-    leak_C = float(np.abs(Cc["eta"]).max(initial=0.0)) / max(scale_C, np.finfo(float).tiny)
-    leak = max(leak_A, leak_C)
     if leak > LEAK_TOL:
         raise VerificationError(
             f"the drift of the free-drive desired model is observable in the loop (relative coupling {leak:.2g}): "
             "T_z1w2 is infinite; the feed-forward gain on the drift must be F_d W = U - F X (admittance.freedrive)")
+    return FiniteLoop(sysn, delta_in, leak)
+
+
+def _strip(G: SS, ix: NDArray[np.intp], ih: NDArray[np.intp], idd: NDArray[np.intp], iq: NDArray[np.intp],
+           ik: NDArray[np.intp] | None, modes: AxisModes, steady: SteadyState) -> tuple[SS, float, float]:
+    """Remove the drift ``eta = L x_d`` (and the copy ``delta = x_dK - x_d`` if ``ik`` is given) by block operations.
+
+    ``ix``, ``ih``: the states that follow the drift with ``X eta`` (plant, observer); ``idd``: the
+    desired model; ``iq``: the rest. Returns the system on ``[x~; xi; x_hat~; rest]``, the largest
+    coupling into ``delta`` and the largest relative coupling out of ``eta``.
+    """
+    X, W, Ws, L, Ls = steady.X, modes.W, modes.Ws, modes.L, modes.Ls
+    A, B, C, D = (np.asarray(M, dtype=float) for M in G)
+    copy = ik is not None
+
+    def cols(M: Matrix) -> dict[str, Matrix]:
+        # M @ Ti: old = Ti new, x = x~ + X eta, x_d = Ws xi + W eta, x_hat = x_hat~ + X eta, x_dK = x_d + delta.
+        out = {"x": M[:, ix], "xi": M[:, idd] @ Ws, "h": M[:, ih], "q": M[:, iq],
+               "eta": (M[:, ix] @ X + M[:, ih] @ X) + M[:, idd] @ W}
+        if copy:
+            out["xi"] = out["xi"] + M[:, ik] @ Ws
+            out["eta"] = (M[:, ix] @ X + M[:, ih] @ X) + (M[:, idd] @ W + M[:, ik] @ W)
+            out["delta"] = M[:, ik]
+        return out
+
+    def rows(M: Matrix) -> dict[str, Matrix]:
+        # T @ M: x~ = x - X L x_d, xi = Ls x_d, x_hat~ = x_hat - X L x_d, delta = x_dK - x_d, eta = L x_d.
+        XL = X @ L
+        out = {"x": M[ix] - XL @ M[idd], "xi": Ls @ M[idd], "h": M[ih] - XL @ M[idd], "q": M[iq],
+               "eta": L @ M[idd]}
+        if copy:
+            out["delta"] = M[ik] - M[idd]
+        return out
+
+    keep = ("x", "xi", "h", "q")
+    Ac = {k: cols(v) for k, v in rows(A).items()}
+    Br, Cc = rows(B), cols(C)
+    delta_in = 0.0
+    if copy:
+        delta_in = max([float(np.abs(Ac["delta"][k]).max(initial=0.0)) for k in keep + ("eta",)]
+                       + [float(np.abs(Br["delta"]).max(initial=0.0))])
+    xs = max(1.0, float(np.abs(X).max(initial=0.0)))
+    tiny = np.finfo(float).tiny
+    leak_A = max(float(np.abs(Ac[k]["eta"]).max(initial=0.0)) for k in keep) / max(float(np.abs(A).max()) * xs, tiny)
+    leak_C = float(np.abs(Cc["eta"]).max(initial=0.0)) / max(float(np.abs(C).max(initial=0.0)) * xs, tiny)
     An = np.block([[Ac[r][c] for c in keep] for r in keep])
     Bn = np.vstack([Br[k] for k in keep])
     Cn = np.hstack([Cc[k] for k in keep])
-    return FiniteLoop(SS(An, Bn, Cn, D.copy()), delta_in, leak)
+    return SS(An, Bn, Cn, D.copy()), delta_in, max(leak_A, leak_C)
+
+
+def finite_sampled_loop(problem: AdmittanceProblem, Gd: SS) -> SS | None:
+    """The sampled admittance loop of :func:`~admittance.sampled.sampled_admittance` without the drift.
+
+    For a controller from :func:`~admittance.controller.sampled_controller` the discrete loop has the
+    states ``[x; xi_h; xi_d; x_q]`` and the drift ``eta = L xi_d`` (eigenvalue 1) is unobservable
+    in the sample-averaged velocity: the zero-order-hold plant is at rest in the steady posture
+    ``X eta`` held by ``U eta`` (``A X + B3 U = 0`` is an exact equilibrium of the sampled plant).
+
+    Parameters
+    ----------
+    problem
+        The design problem (free drive).
+    Gd
+        The discrete loop.
+
+    Returns
+    -------
+    SS or None
+        The loop on ``[x~; xi_s; xi_h~; x_q]``, or ``None`` if the loop does not have that structure
+        (the drift's couplings are not at rounding level), in which case the caller keeps the loop.
+    """
+    modes = axis_modes(problem.desired)
+    steady = steady_state(problem, modes)
+    n, nd = problem.plant.n, problem.nd
+    N = np.asarray(Gd[0]).shape[0]
+    if N < 2 * n + nd:
+        return None
+    ix, ih, idd, iq = np.arange(0, n), np.arange(n, 2 * n), np.arange(2 * n, 2 * n + nd), np.arange(2 * n + nd, N)
+    sysn, _, leak = _strip(Gd, ix, ih, idd, iq, None, modes, steady)
+    return sysn if leak <= LEAK_TOL else None
+
+
+def with_holding_effort(problem: AdmittanceProblem, effort_rows: ArrayLike | None = None) -> AdmittanceProblem:
+    """The problem with its effort rows penalising the effort beyond the one that holds the drifted posture.
+
+    For any problem (joint or Cartesian, ``n_d`` of its own): with ``(X, U)`` the steady posture
+    and holding effort of the drift directions, solved from the dynamics and the *other* rows of
+    ``z1`` (``A X + B3 U = 0``, ``C1 X + D13 U = C1d W`` there), the effort rows ``e`` become
+    ``D13_e (u - U eta)``, ``eta = L x_d``: ``C1d_e <- C1d_e + D13_e U L``. The steady-state
+    condition then holds on every row, so ``||T_z1w2||`` is finite (for the joints builder's
+    ``effort_reference = "holding"``, which uses ``K q_d``, the two agree at rest). Unchanged
+    when ``Ad`` has no eigenvalue at 0.
+
+    Parameters
+    ----------
+    problem
+        The design problem.
+    effort_rows
+        Indices of the effort rows of ``z1``; default the rows with ``C1 = 0``, ``C1d = 0`` and
+        ``D13 != 0``.
+
+    Raises
+    ------
+    AssumptionError
+        The other rows cannot be held by any steady posture (then no effort reference helps).
+
+    Examples
+    --------
+    >>> from admittance.problem import joint_problem
+    >>> p = with_holding_effort(joint_problem(1.2, 7.232, 10.0, 0.24, 1.4464, 0.0, effort_reference="absolute"))
+    >>> p.C1d.round(4).tolist()  # effort row: 1 * (u - k (theta_d + (m_d / b_d) theta_d'))
+    [[1000.0, 0.0], [0.0, 10.0], [10.0, 1.6593]]
+    """
+    from dataclasses import replace
+
+    modes = axis_modes(problem.desired)
+    if modes.r == 0:
+        return problem
+    P = problem.plant
+    C1d = np.array(problem.C1d, dtype=float)
+    if effort_rows is None:
+        e = np.flatnonzero(~P.C1.any(axis=1) & ~C1d.any(axis=1) & P.D13.any(axis=1))
+    else:
+        e = np.unique(np.asarray(effort_rows, dtype=int).ravel())
+    if e.size == 0:
+        raise AssumptionError("Remark 1 (free drive): z1 has no effort row (C1 = 0, C1d = 0, D13 != 0) to refer to "
+                              "the holding effort; name effort_rows", "Remark 1")
+    other = np.setdiff1d(np.arange(P.q3), e)
+    n, r = P.n, modes.r
+    M = np.block([[P.A, P.B3], [P.C1[other], P.D13[other]]])
+    rhs = np.vstack([np.zeros((n, r)), C1d[other] @ modes.W])
+    sol = np.linalg.lstsq(M, rhs, rcond=None)[0]
+    res = float(np.linalg.norm(M @ sol - rhs, 2) / max(np.linalg.norm(M, 2) * np.linalg.norm(sol, 2)
+                                                        + np.linalg.norm(rhs, 2), np.finfo(float).tiny))
+    if res > LEAK_TOL:
+        raise AssumptionError(
+            f"Remark 1 (free drive): no steady posture of the plant holds the tracking rows of z1 along the drift of "
+            f"the desired model (relative residual {res:.2g}); the holding effort is not defined", "Remark 1")
+    U = sol[n:]
+    C1d[e] += P.D13[e] @ U @ modes.L
+    return replace(problem, C1d=C1d)
+
+
+@dataclass(frozen=True)
+class GainMap:
+    """The free feed-forward parameters ``theta`` and the gains they give: ``F_d = F_{d,s} Ls + (U - F X) L``.
+
+    ``theta = [vec(F_{d,s}); vec(F_w2)]`` (row-major). Without free directions ``Ls = I`` and the
+    fixed part is zero, so ``theta = [vec(F_d); vec(F_w2)]`` exactly; with them every ``theta``
+    gives gains with a finite ``||T_z1w2||`` (the drift part fixed by the steady state).
+
+    Attributes
+    ----------
+    m, q2 : int
+        Numbers of controls and interaction forces.
+    Ws, Ls : arrays
+        The desired model's stable subspace and its coordinates (:class:`AxisModes`).
+    fixed : (m, n_d) array
+        ``(U - F X) L``, the forced gain on the drift.
+    """
+
+    m: int
+    q2: int
+    Ws: Matrix
+    Ls: Matrix
+    fixed: Matrix
+
+    @property
+    def npar(self) -> int:
+        """Number of free parameters."""
+        return self.m * self.Ls.shape[0] + self.m * self.q2
+
+    def gains(self, theta: NDArray[np.float64]) -> tuple[Matrix, Matrix]:
+        """``(F_d, F_w2)`` of ``theta``."""
+        k = self.m * self.Ls.shape[0]
+        Fds = np.asarray(theta[:k], dtype=float).reshape(self.m, self.Ls.shape[0])
+        return Fds @ self.Ls + self.fixed, np.asarray(theta[k:], dtype=float).reshape(self.m, self.q2)
+
+    def theta(self, Fd: ArrayLike, Fw2: ArrayLike) -> NDArray[np.float64]:
+        """``theta`` of gains ``(F_d, F_w2)`` (their part on the stable subspace)."""
+        return np.concatenate([(np.asarray(Fd, dtype=float) @ self.Ws).ravel(), np.asarray(Fw2, dtype=float).ravel()])
+
+
+def gain_map(problem: AdmittanceProblem, F: ArrayLike) -> GainMap:
+    """The :class:`GainMap` of ``problem`` with state feedback ``F`` (the identity layout without free drive).
+
+    Parameters
+    ----------
+    problem
+        The design problem.
+    F : (m, n) array
+        State feedback.
+    """
+    P = problem.plant
+    modes = axis_modes(problem.desired)
+    if modes.r == 0:
+        return GainMap(P.m, P.q2, modes.Ws, modes.Ls, np.zeros((P.m, problem.nd)))
+    steady = steady_state(problem, modes)
+    fixed = (steady.U - np.asarray(F, dtype=float) @ steady.X) @ modes.L
+    return GainMap(P.m, P.q2, modes.Ws, modes.Ls, fixed)
 
 
 def free_drive_feedforward(problem: AdmittanceProblem, F: Matrix, **options: Any) -> "FeedforwardDesign":

@@ -65,6 +65,8 @@ def problem_hash(problem: "AdmittanceProblem") -> str:
     """
     items: list[tuple[str, Any]] = [(f"plant.{k}", v) for k, v in problem.plant.matrices().items()]
     items += [(f"desired.{k}", v) for k, v in problem.desired.matrices().items()]
+    if not np.array_equal(problem.C1d, problem.plant.C1):  # (9'): only when it is not the paper's C1d = C1
+        items.append(("C1d", problem.C1d))
     g = problem.gamma
     items.append(("gamma", g if isinstance(g, str) else float(g)))
     return _hash_arrays(items)
@@ -226,10 +228,12 @@ class DeployedController:
             "hinf_z1w1": d.robust.hinf_z1w1,
             "hinf_z1w2": d.feedforward.hinf_z1w2,
             "hinf_z1w2_continuous_design": rd.hinf_z1w2_continuous_design,
-            "continuous_passivity": {"passive": bool(pas.passive), "margin": float(pas.margin),
-                                     "frequency": float(pas.frequency), "verdict": getattr(pas, "reason", "")},
+            "continuous_passivity": {"passive": bool(pas.passive), "verdict": pas.verdict, "margin": float(pas.margin),
+                                     "tolerance": float(pas.tolerance), "frequency": float(pas.frequency),
+                                     "reason": pas.reason},
             "sampled_passivity": {"rate": s.rate, "stable": bool(s.stable), "spectral_radius": s.spectral_radius,
-                                  "passive": bool(s.passive), "margin": s.margin, "frequency": s.frequency,
+                                  "passive": bool(s.passive), "verdict": s.verdict, "margin": s.margin,
+                                  "tolerance": s.tolerance, "frequency": s.frequency,
                                   "output": "sample-averaged velocity", "redesigned_for_rate": rd.redesigned,
                                   "note": rd.note},
             "theorem2": {"nominal_unchanged": unchanged, "equals_central": central, "rtol": d.theorem2.rtol,
@@ -256,7 +260,8 @@ def scenario_inputs(design: "Design", controller: DeployedController, scenario: 
     -------
     (y, w2) : (N, p) and (N, q2) arrays
     """
-    from ..simulation import Sampled, simulate
+    from .._lti import Sampled
+    from ..simulation import simulate
 
     sc = replace(scenario, rate=controller.rate, noise=0.0)
     K = Sampled(SS(controller.A, controller.B, controller.C, controller.D), controller.period)
@@ -321,7 +326,7 @@ def deploy(
     A, B, C, D = (np.array(M, dtype=float) for M in S.system)
     mech = d.problem.metadata.get("mechanics")
     ang, force = ("rad", "N·m") if mech is not None else ("", "")
-    nq = A.shape[0] - 2 * P.n
+    nq = A.shape[0] - P.n - d.problem.nd
     hi = _limits(u_max, P.m, "u_max")
     lo = _limits(u_min, P.m, "u_min") if u_min is not None else (None if hi is None else -hi)
     if hi is not None and lo is not None and not np.all(lo < hi):
@@ -333,7 +338,7 @@ def deploy(
         inputs=[f"y[{i}]" for i in range(P.p)] + [f"w2[{i}]" for i in range(P.q2)],
         input_units=[ang] * P.p + [force] * P.q2,
         outputs=[f"u[{i}]" for i in range(P.m)], output_units=[force] * P.m,
-        states=[f"xi[{i}]" for i in range(P.n)] + [f"xi_d[{i}]" for i in range(P.n)]
+        states=[f"xi[{i}]" for i in range(P.n)] + [f"xi_d[{i}]" for i in range(d.problem.nd)]
         + [f"x_q[{i}]" for i in range(nq)],
         x0=np.zeros(A.shape[0]), u_min=lo, u_max=hi, rate_design=rd, problem_sha256=problem_hash(d.problem))
     if measure_float and mech is not None:

@@ -26,6 +26,10 @@
     effort = 1.0               # [1/(N·m)] joint torque
     null_position = 100.0      # [1/rad] null-space displacement (redundant arms)
     null_velocity = 10.0       # [s/rad] null-space velocity
+    effort_reference = "auto"  # "holding" (default with a free-drive axis) or "absolute"
+
+    [feedforward]
+    method = "auto"            # or "kyp", "cutting-plane"
 
     [robust]
     gamma = "optimal"          # default "optimal" for robots
@@ -60,8 +64,9 @@ URDF_KEYS = {
     "plant": {"model", "urdf", "robot", "pose", "locked_joints", "joint_damping", "rotor_inertia", "gear_ratio",
               "noise", "frame", "axes"},
     "desired": {"inertia", "damping", "stiffness"},
-    "weights": {"position", "velocity", "effort", "null_position", "null_velocity"},
+    "weights": {"position", "velocity", "effort", "null_position", "null_velocity", "effort_reference"},
     "robust": {"gamma", "gamma_margin"},
+    "feedforward": {"method"},
     "scenario": _SCENARIO,
 }
 
@@ -145,6 +150,10 @@ def urdf_problem_from_config(data: dict[str, Any], source: str, gamma: float | s
     for key in ("position", "velocity", "effort", "null_position", "null_velocity"):
         if key in weights:
             kwargs[f"{key}_weight"] = _numbers(f"weights.{key}", weights[key])
+    if "effort_reference" in weights:
+        from ..config import _effort_reference
+
+        kwargs["effort_reference"] = _effort_reference(data)
     try:
         return urdf_problem(urdf=urdf, robot=robot, pose=pose, frame=frame, axes=axes, locked_joints=locked,
                             gamma="optimal" if gamma is None else gamma, **kwargs)

@@ -92,6 +92,7 @@ def urdf_problem(
     effort_weight: ArrayLike = 1.0,
     null_position_weight: ArrayLike = 100.0,
     null_velocity_weight: ArrayLike = 10.0,
+    effort_reference: str = "auto",
     gamma: float | str = "optimal",
     description: str = "",
 ) -> AdmittanceProblem:
@@ -119,6 +120,10 @@ def urdf_problem(
     position_weight, velocity_weight, effort_weight, null_position_weight, null_velocity_weight
         Weights of ``z1`` (:func:`~admittance.taskspace.cartesian_problem`;
         the null-space weights only for a Cartesian admittance).
+    effort_reference
+        ``"auto"``, ``"absolute"`` or ``"holding"``: the effort row of ``z1``, absolute or
+        relative to the torque that holds the desired pose (needed for free-drive axes);
+        see :func:`~admittance.taskspace.cartesian_problem`.
     gamma
         H-infinity bound of the robustification, or ``"optimal"``.
     description
@@ -145,7 +150,7 @@ def urdf_problem(
             desired_damping=mechanical_matrix("desired.damping", desired_damping, k, positive=False),
             desired_stiffness=mechanical_matrix("desired.stiffness", desired_stiffness, k, positive=False),
             noise=noise, position_weight=position_weight, velocity_weight=velocity_weight,
-            effort_weight=effort_weight, gamma=gamma,
+            effort_weight=effort_weight, effort_reference=effort_reference, gamma=gamma,
             description=description or f"{name}: joint-space admittance, {k} joints")
         sel = None
     else:
@@ -154,7 +159,8 @@ def urdf_problem(
             lin.inertia, lin.damping, lin.stiffness, lin.jacobian, sel,
             desired_inertia, desired_damping, desired_stiffness, noise=noise,
             position_weight=position_weight, velocity_weight=velocity_weight, effort_weight=effort_weight,
-            null_position_weight=null_position_weight, null_velocity_weight=null_velocity_weight, gamma=gamma,
+            null_position_weight=null_position_weight, null_velocity_weight=null_velocity_weight,
+            effort_reference=effort_reference, gamma=gamma,
             description=description or f"{name}: Cartesian admittance at {frame} on {', '.join(sel)}, {k} joints")
     problem.metadata["robot"] = RobotSetup(robot=model, linearization=lin, axes=sel)
     problem.metadata["gravity_torque"] = lin.gravity_torque
