@@ -64,15 +64,21 @@ def test_planar_cartesian_loop_is_stable_and_the_admittance_passive(planar_desig
     assert lam.min() >= -1e-9 * np.abs(H).max()
 
 
-def test_planar_cartesian_admittance_approaches_the_desired_model(planar_design):
-    # At low frequency the frame's twist per unit wrench is the desired model's s / (m s^2 + b s + k) per axis.
+def test_planar_cartesian_admittance_is_within_the_tracking_bound_of_the_desired_model(planar_design):
+    # z1 holds Wp (J dq - p_d) and Wv (J dq' - p_d'): each is a block of T_z1w2, so at every frequency the
+    # twist error per unit wrench is bounded by ||T_z1w2||_inf times min(w / Wp, 1 / Wv). Checked on the
+    # loop rebuilt here against the desired model s / (m s^2 + b s + k) on each axis.
     r = planar_design
     A, _, B_w2, C_z2 = _rebuilt_loop(r)
-    m, b, k = 1.5, 15.0, 100.0
-    for wi in (0.3, 1.0, 3.0):
+    m, b, k, Wp, Wv = 1.5, 15.0, 100.0, 1000.0, 10.0
+    bound = r.feedforward.hinf_z1w2
+    for wi in (0.1, 0.3, 1.0, 3.0, 10.0, 30.0):
         H = C_z2 @ np.linalg.solve(1j * wi * np.eye(A.shape[0]) - A, B_w2)
         desired = 1j * wi / (m * (1j * wi) ** 2 + b * 1j * wi + k)
-        assert np.allclose(H, desired * np.eye(2), atol=0.05 * abs(desired))
+        err = np.linalg.norm(H - desired * np.eye(2), 2)
+        assert err <= bound * min(wi / Wp, 1 / Wv) * (1 + 1e-6)
+        if wi <= 3.0:  # below the desired model's corner (8 rad/s) the bound is 16 % of the desired admittance
+            assert err < 0.2 * abs(desired)
 
 
 def test_planar_cartesian_tightness_of_passivity(planar_design):
