@@ -170,3 +170,17 @@ def test_example_robot_data_names():
     assert robot_urdf("ur5").name == "ur5_robot.urdf"
     with pytest.raises(InvalidInputError, match="did you mean 'panda'"):
         robot_urdf("pandaa")
+
+
+def test_joint_space_urdf_problem_is_the_linearization():
+    from admittance.robots.problem import robot_setup, urdf_problem
+
+    p = urdf_problem(robot="planar_arm", pose=[0.3, 0.8, -0.5], desired_inertia=[0.3, 0.15, 0.05],
+                     desired_damping=[3.0, 1.5, 0.5], desired_stiffness=[10.0, 5.0, 2.0])
+    lin = robot_setup(p).linearization
+    Minv = np.linalg.inv(lin.inertia)
+    assert np.allclose(p.plant.A[3:, :3], -Minv @ lin.stiffness, rtol=1e-12, atol=1e-12)
+    assert np.allclose(p.plant.A[3:, 3:], -Minv @ lin.damping, rtol=1e-12, atol=1e-12)
+    assert np.allclose(p.plant.B2[3:], Minv, rtol=1e-12)  # w2: joint torques
+    assert np.allclose(p.metadata["gravity_torque"], lin.gravity_torque)
+    assert not robot_setup(p).cartesian
