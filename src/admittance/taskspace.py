@@ -41,6 +41,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from .exceptions import InvalidInputError
+from .limits import check_entries, check_parameter
 from .problem import AdmittanceProblem, DesiredAdmittance, GeneralizedPlant, as_matrix
 
 __all__ = ["AXES", "axis_selection", "null_space_basis", "cartesian_problem", "mechanical_matrix"]
@@ -141,12 +142,15 @@ def mechanical_matrix(name: str, value: ArrayLike, k: int, *, positive: bool) ->
     M = as_matrix(name, arr, (k, k))
     if not np.allclose(M, M.T, rtol=0.0, atol=1e-12 * max(1.0, float(np.abs(M).max()))):
         raise InvalidInputError(f"{name} must be symmetric")
+    check_entries(name, M)
     eig = np.linalg.eigvalsh((M + M.T) / 2)
     tol = 1e-12 * max(1.0, float(np.abs(eig).max()))
     if positive and eig.min() <= tol:
         raise InvalidInputError(f"{name} must be positive definite; its smallest eigenvalue is {eig.min():.6g}")
     if not positive and eig.min() < -tol:
         raise InvalidInputError(f"{name} must be positive semidefinite; its smallest eigenvalue is {eig.min():.6g}")
+    for v in eig:  # the shared range of physical parameters (admittance.limits)
+        check_parameter(name, v, small_ok=not positive)
     return (M + M.T) / 2
 
 
@@ -156,6 +160,8 @@ def _weights(name: str, value: ArrayLike, k: int) -> Matrix:
         raise InvalidInputError(f"{name} must be a number or a list of {k} numbers; found {np.size(value)}")
     if not np.all(np.isfinite(arr)) or np.any(arr <= 0):
         raise InvalidInputError(f"{name} must be positive and finite; found {np.asarray(value).tolist()}")
+    for v in arr:
+        check_parameter(name, v)
     return np.diag(arr.astype(float))
 
 

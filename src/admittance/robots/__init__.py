@@ -12,7 +12,9 @@ hands to the rest of the package is plain matrices.
 * :mod:`~admittance.robots.problem` — the design problem of a URDF robot,
   joint-space or Cartesian at a frame (:func:`~admittance.taskspace.cartesian_problem`);
 * :mod:`~admittance.robots.simulate` — the sampled controller against
-  pinocchio's forward dynamics (ABA).
+  pinocchio's forward dynamics (ABA);
+* :mod:`~admittance.robots.config`, :mod:`~admittance.robots.cli` — the
+  ``model = "urdf"`` configuration and the ``simulate`` / ``plot`` commands for robots.
 """
 
 from __future__ import annotations
