@@ -43,6 +43,9 @@ matrices (lists of rows; ``M`` symmetric positive definite, ``B`` and ``K``
 symmetric) in ``[plant]`` and ``[desired]``, and ``noise`` and the weights as a
 number or a list of ``k`` numbers.
 
+``model = "urdf"`` — a robot from a URDF file linearized about a pose, with a
+joint-space or a Cartesian admittance at a frame (see :mod:`admittance.robots.config`).
+
 ``model = "state-space"`` — the matrices of (6), (7), (9), (10) given directly
 (``[plant]`` takes ``A, B1, B2, B3, C1, D13, C3, D31, Cd``; ``[desired]`` takes
 ``Ad, Bd``; there is no ``[weights]`` section).
@@ -66,6 +69,7 @@ from .defaults import (DEFAULT_EFFORT_WEIGHT, DEFAULT_FEEDFORWARD_METHOD, DEFAUL
 from .exceptions import ConfigError, InvalidInputError
 from .limits import check_gamma, check_gamma_margin
 from .problem import AdmittanceProblem, joint_problem, joints_problem, state_space_problem
+from .robots.config import URDF_KEYS
 from .simulation import Scenario
 
 __all__ = ["DesignConfig", "load_config", "parse_config", "default_config_text", "feedforward_method",
@@ -92,7 +96,8 @@ _SS_KEYS = {
     "scenario": _SCENARIO_KEYS,
 }
 _JOINTS_KEYS = _JOINT_KEYS  # the same keys; matrices (lists of rows) instead of numbers
-_MODELS = {"joint": _JOINT_KEYS, "joints": _JOINTS_KEYS, "state-space": _SS_KEYS}
+_URDF_KEYS = URDF_KEYS  # a robot from a URDF file (admittance.robots.config)
+_MODELS = {"joint": _JOINT_KEYS, "joints": _JOINTS_KEYS, "state-space": _SS_KEYS, "urdf": _URDF_KEYS}
 _OPTIONAL = {("plant", "noise"), ("weights", "position"), ("weights", "velocity"), ("weights", "effort"),
              ("robust", "gamma"), ("robust", "gamma_margin"), ("feedforward", "method")}
 _DEFAULTS = {("plant", "noise"): DEFAULT_NOISE, ("weights", "position"): DEFAULT_POSITION_WEIGHT,
@@ -114,7 +119,8 @@ class DesignConfig:
     source
         File name, or ``"<paper example>"``.
     scenario
-        The simulation scenario (``[scenario]``; Section IV's by default).
+        The simulation scenario (``[scenario]``; Section IV's by default; a
+        :class:`~admittance.robots.simulate.RobotScenario` for ``model = "urdf"``).
     feedforward_method
         Method of the feed-forward design (14) (``[feedforward] method``: ``"auto"``,
         ``"kyp"`` or ``"cutting-plane"``; see :func:`admittance.feedforward.feedforward_design`).
@@ -212,7 +218,8 @@ def parse_config(text: str, source: str = "<string>") -> DesignConfig:
             return _DEFAULTS[(section, key)]
         raise ConfigError(f"missing key {section}.{key}", f"{section}.{key}")
 
-    gamma_raw = get("robust", "gamma")
+    # Robots default to gamma = "optimal": a fixed default bound means nothing across robots.
+    gamma_raw = get("robust", "gamma") if model != "urdf" or "gamma" in data.get("robust", {}) else "optimal"
     if isinstance(gamma_raw, str):
         if gamma_raw != "optimal":
             raise ConfigError(f'robust.gamma must be a positive number or "optimal"; found {gamma_raw!r}', "robust.gamma")
@@ -278,6 +285,10 @@ def parse_config(text: str, source: str = "<string>") -> DesignConfig:
                 effort_weight=per_joint("weights.effort"), gamma=gamma, description=f"{k}-joint model from {source}",
                 effort_reference=_effort_reference(data),
             )
+        elif model == "urdf":
+            from .robots.config import urdf_problem_from_config
+
+            problem = urdf_problem_from_config(data, source, gamma)
         else:
             mats = {k: _matrix(f"plant.{k}", get("plant", k)) for k in ("A", "B1", "B2", "B3", "C1", "D13", "C3", "D31", "Cd")}
             mats.update({k: _matrix(f"desired.{k}", get("desired", k)) for k in ("Ad", "Bd")})
@@ -290,7 +301,12 @@ def parse_config(text: str, source: str = "<string>") -> DesignConfig:
     except InvalidInputError as exc:
         # Messages from the problem model name the matrix; prefix the section for the config user.
         raise ConfigError(f"{source}: {exc}") from None
-    scenario = _scenario(data.get("scenario", {}))
+    if model == "urdf":
+        from .robots.config import robot_scenario_from_config
+
+        scenario: Any = robot_scenario_from_config(data.get("scenario", {}))
+    else:
+        scenario = _scenario(data.get("scenario", {}))
     method = feedforward_method(get("feedforward", "method"), "feedforward.method")
     return DesignConfig(problem=problem, gamma_margin=margin, source=source, scenario=scenario,
                         feedforward_method=method)
