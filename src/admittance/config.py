@@ -62,7 +62,7 @@ import tomllib
 from dataclasses import dataclass
 from importlib import resources
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from .defaults import (DEFAULT_EFFORT_WEIGHT, DEFAULT_FEEDFORWARD_METHOD, DEFAULT_GAMMA, DEFAULT_GAMMA_MARGIN,
                        DEFAULT_NOISE, DEFAULT_POSITION_WEIGHT, DEFAULT_VELOCITY_WEIGHT)
@@ -71,6 +71,9 @@ from .limits import check_gamma, check_gamma_margin
 from .problem import AdmittanceProblem, joint_problem, joints_problem, state_space_problem
 from .robots.config import URDF_KEYS
 from .simulation import Scenario
+
+if TYPE_CHECKING:  # pinocchio's module is imported only for a URDF model
+    from .robots.simulate import RobotScenario
 
 __all__ = ["DesignConfig", "load_config", "parse_config", "default_config_text", "feedforward_method",
            "DEFAULT_GAMMA_MARGIN"]
@@ -129,7 +132,7 @@ class DesignConfig:
     problem: AdmittanceProblem
     gamma_margin: float
     source: str
-    scenario: Scenario
+    scenario: "Scenario | RobotScenario"
     feedforward_method: str = DEFAULT_FEEDFORWARD_METHOD
 
 
