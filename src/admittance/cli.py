@@ -62,12 +62,24 @@ def _jsonable(obj: Any) -> Any:
 from .output import write_atomic  # noqa: E402  (re-exported: the CLI's atomic writer)
 
 
+#: Largest matrix the human table prints entry by entry (rows, columns); larger ones are summarised.
+SMALL_MATRIX = (4, 6)
+
+
 def _fmt_matrix(M: Any, digits: int = 4) -> str:
     import numpy as np
 
     M = np.atleast_2d(np.asarray(M, dtype=float))
+    if M.shape[0] > SMALL_MATRIX[0] or M.shape[1] > SMALL_MATRIX[1]:
+        i, j = np.unravel_index(np.argmax(np.abs(M)), M.shape)
+        return (f"{M.shape[0]} x {M.shape[1]} matrix: norm {np.linalg.norm(M, 2):.4g}, "
+                f"largest entry {M[i, j]:.4g} at [{i}, {j}] (whole in --json)")
     rows = ["[" + "  ".join(f"{v:.{digits}f}" for v in row) + "]" for row in M]
     return "\n".join(rows)
+
+
+def _fmt_vector(v: Any) -> str:
+    return "[" + "  ".join(f"{x:.4g}" for x in v) + "]"
 
 
 def _fmt_freq(w: float) -> str:
@@ -93,6 +105,15 @@ def _print_human(result: Any) -> None:
         f"plant: n = {P.plant.n} states, m = {P.plant.m} controls, p = {P.plant.p} measurements, "
         f"q1 = {P.plant.q1} disturbances, q2 = {P.plant.q2} interaction forces"
     )
+
+    from .robots.problem import robot_summary
+
+    robot = robot_summary(P)
+    if robot is not None:
+        where = (f"Cartesian admittance at {robot['frame']} on {', '.join(robot['axes'])}" if robot["frame"]
+                 else "joint-space admittance")
+        console.print(f"robot: {robot['source']}, {len(robot['joints'])} joints, {where}; "
+                      f"gravity torque g(q0) compensated: {_fmt_vector(robot['gravity_torque'])} N·m")
 
     checks = Table(title="Assumption checks")
     checks.add_column("assumption")
@@ -226,7 +247,13 @@ def design(
     cfg = _load(config, example)
     with step_display("design", enabled=not json_out) as step:
         result = _run_design(cfg, gamma, gamma_margin, method, progress=step)
-    report = _jsonable(result.to_dict())
+    report = result.to_dict()
+    from .robots.problem import robot_summary
+
+    robot = robot_summary(result.problem)
+    if robot is not None:
+        report["robot"] = robot
+    report = _jsonable(report)
     _warn_residuals(report["checks"]["riccati_residuals"])
     _warn_gap(result.feedforward)
     text = json.dumps(report, indent=2, allow_nan=False)
@@ -389,6 +416,11 @@ def _frequency_figures(result: Any, directory: Path) -> list[Path]:
 def _scenario_from(cfg: Any, duration: Optional[float], rate: Optional[float], noise: Optional[float]) -> Any:
     from dataclasses import replace
 
+    return replace(cfg.scenario, **_scenario_changes(duration, rate, noise))
+
+
+def _scenario_changes(duration: Optional[float], rate: Optional[float], noise: Optional[float]) -> dict[str, float]:
+    """The validated command-line overrides of the scenario."""
     from .exceptions import InvalidInputError
 
     changes = {}
@@ -401,7 +433,7 @@ def _scenario_from(cfg: Any, duration: Optional[float], rate: Optional[float], n
         if not (math.isfinite(noise) and noise >= 0):
             raise InvalidInputError(f"--noise must be a number >= 0; found {noise!r}")
         changes["noise"] = noise
-    return replace(cfg.scenario, **changes)
+    return changes
 
 
 @app.command()
@@ -419,6 +451,11 @@ def simulate(
     A state-space model gets the linear simulation (interaction force only, no joint disturbance).
     """
     cfg = _load(config, example)
+    if "robot" in cfg.problem.metadata:  # a URDF robot: the nonlinear multibody simulation
+        from .robots.cli import simulate_robot_command
+
+        simulate_robot_command(cfg, duration, rate, noise, out, json_out)
+        return
     scenario = _scenario_from(cfg, duration, rate, noise)
     out_dir = None if out is None else _prepare_out(out)
     linear = cfg.problem.metadata.get("mechanics") is None
@@ -539,6 +576,11 @@ def plot(
     A state-space model (no joints to simulate) gets the two frequency-domain figures.
     """
     cfg = _load(config, example)
+    if "robot" in cfg.problem.metadata:  # a URDF robot: its motion on the nonlinear model, Bode, passivity
+        from .robots.cli import plot_robot_command
+
+        plot_robot_command(cfg, out)
+        return
     out_dir = _prepare_out(out)
     with step_display("plot") as step:
         result = _run_design(cfg, progress=step)
