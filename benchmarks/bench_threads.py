@@ -92,11 +92,12 @@ def rows(quick: bool) -> list[dict]:
                        {"one thread": eig_one},
                        accuracy={f"{k} default/one": v[1] / v[0] for k, v in m.items() if k != "eigvals"},
                        target="report (ratio > 1: threads pay off)"))
-    out.append(row("BLAS threads: crossover", f"orders {sizes[0]}..{sizes[-1]}", float("nan"), {},
-                   accuracy={"first order where threads win": crossover or f"none <= {sizes[-1]}",
-                             "ONE_THREAD_BELOW": ONE_THREAD_BELOW},
-                   target="policy threshold >= crossover",
-                   met=None if quick else bool(crossover is None or ONE_THREAD_BELOW >= crossover)))
+    # The verdict goes on the last row: the first order where threads won, against the policy's threshold.
+    last = out[-1]
+    last["accuracy"].update({"first order where threads win": crossover or f"none <= {sizes[-1]}",
+                             "ONE_THREAD_BELOW": ONE_THREAD_BELOW})
+    last["target"] = "ONE_THREAD_BELOW >= crossover"
+    last["met"] = None if quick else bool(crossover is None or ONE_THREAD_BELOW >= crossover)
     return out
 
 
