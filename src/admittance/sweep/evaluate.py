@@ -167,10 +167,10 @@ class FixedDesign:
 
 
 def hurwitz(poles: np.ndarray, A: np.ndarray) -> bool:
-    """All ``poles`` (of ``A``) safely in the open left half-plane, by the rule of the exact norms.
+    """All ``poles`` (of ``A``) safely in the open left half-plane, by the package's one stability rule.
 
-    The package's one stability rule (:func:`admittance._lti.unstable_pole`), so that a loop called
-    stable here has a finite H-infinity norm there.
+    :func:`admittance._lti.unstable_pole` (``Re p < -(STABILITY_RTOL |p| + 100 eps ||A||_1)``), so that a
+    loop called stable here has a finite H-infinity norm there.
 
     Parameters
     ----------
@@ -179,7 +179,9 @@ def hurwitz(poles: np.ndarray, A: np.ndarray) -> bool:
     A
         The state matrix (its norm sets the rounding level).
     """
-    return unstable_pole(A, np.asarray(poles)) is None
+    from .._lti import unstable_pole
+
+    return unstable_pole(A, np.asarray(poles, dtype=complex)) is None
 
 
 def _drop_desired(problem: AdmittanceProblem, G: SS) -> SS:
