@@ -15,6 +15,7 @@ from typing import Annotated, Any, Optional
 
 import typer
 
+from ._progress import step_display
 from .exceptions import AdmittanceError
 
 __all__ = ["app", "main"]
@@ -61,12 +62,24 @@ def _jsonable(obj: Any) -> Any:
 from .output import write_atomic  # noqa: E402  (re-exported: the CLI's atomic writer)
 
 
+#: Largest matrix the human table prints entry by entry (rows, columns); larger ones are summarised.
+SMALL_MATRIX = (4, 6)
+
+
 def _fmt_matrix(M: Any, digits: int = 4) -> str:
     import numpy as np
 
     M = np.atleast_2d(np.asarray(M, dtype=float))
+    if M.shape[0] > SMALL_MATRIX[0] or M.shape[1] > SMALL_MATRIX[1]:
+        i, j = np.unravel_index(np.argmax(np.abs(M)), M.shape)
+        return (f"{M.shape[0]} x {M.shape[1]} matrix: norm {np.linalg.norm(M, 2):.4g}, "
+                f"largest entry {M[i, j]:.4g} at [{i}, {j}] (whole in --json)")
     rows = ["[" + "  ".join(f"{v:.{digits}f}" for v in row) + "]" for row in M]
     return "\n".join(rows)
+
+
+def _fmt_vector(v: Any) -> str:
+    return "[" + "  ".join(f"{x:.4g}" for x in v) + "]"
 
 
 def _fmt_freq(w: float) -> str:
@@ -92,6 +105,15 @@ def _print_human(result: Any) -> None:
         f"plant: n = {P.plant.n} states, m = {P.plant.m} controls, p = {P.plant.p} measurements, "
         f"q1 = {P.plant.q1} disturbances, q2 = {P.plant.q2} interaction forces"
     )
+
+    from .robots.problem import robot_summary
+
+    robot = robot_summary(P)
+    if robot is not None:
+        where = (f"Cartesian admittance at {robot['frame']} on {', '.join(robot['axes'])}" if robot["frame"]
+                 else "joint-space admittance")
+        console.print(f"robot: {robot['source']}, {len(robot['joints'])} joints, {where}; "
+                      f"gravity torque g(q0) compensated: {_fmt_vector(robot['gravity_torque'])} N·m")
 
     checks = Table(title="Assumption checks")
     checks.add_column("assumption")
@@ -144,7 +166,7 @@ def _gamma(value: Optional[str]) -> float | str | None:
 
 
 def _run_design(cfg: Any, gamma: Optional[str] = None, gamma_margin: Optional[float] = None,
-                method: Optional[str] = None) -> Any:
+                method: Optional[str] = None, progress: Any = None) -> Any:
     from .exceptions import InvalidInputError
     from .limits import check_gamma_margin
     from .synthesis import design as run_design
@@ -168,7 +190,8 @@ def _run_design(cfg: Any, gamma: Optional[str] = None, gamma_margin: Optional[fl
     from .config import feedforward_method
 
     ff_method = cfg.feedforward_method if method is None else feedforward_method(method, "--method")
-    return run_design(cfg.problem, gamma=g, gamma_margin=margin, feedforward_method=ff_method)
+    return run_design(cfg.problem, gamma=g, gamma_margin=margin, feedforward_method=ff_method,
+                      progress=progress)
 
 
 ConfigArg = Annotated[
@@ -221,8 +244,16 @@ def design(
     from .output import check_output_file
 
     save_path = None if save is None else check_output_file(save, "--save")
-    result = _run_design(_load(config, example), gamma, gamma_margin, method)
-    report = _jsonable(result.to_dict())
+    cfg = _load(config, example)
+    with step_display("design", enabled=not json_out) as step:
+        result = _run_design(cfg, gamma, gamma_margin, method, progress=step)
+    report = result.to_dict()
+    from .robots.problem import robot_summary
+
+    robot = robot_summary(result.problem)
+    if robot is not None:
+        report["robot"] = robot
+    report = _jsonable(report)
     _warn_residuals(report["checks"]["riccati_residuals"])
     _warn_gap(result.feedforward)
     text = json.dumps(report, indent=2, allow_nan=False)
@@ -282,14 +313,17 @@ def _controllers(problem: Any, result: Any, rate: float) -> dict[str, Any]:
     }
 
 
-def _simulation(cfg: Any, result: Any, scenario: Any) -> tuple[Any, dict[str, Any]]:
+def _simulation(cfg: Any, result: Any, scenario: Any, step: Any = None) -> tuple[Any, dict[str, Any]]:
     from .sampled import lowest_passive_rate, sampled_passivity
     from .simulation import simulate
 
+    step = step or (lambda name: None)
     problem = cfg.problem
+    step(f"simulating the four controllers ({scenario.duration:g} s at {scenario.rate:g} Hz)")
     sim = simulate(problem, _controllers(problem, result, scenario.rate), scenario)
     from .exceptions import InfeasibleError
 
+    step("sampled-data passivity and the lowest passive rate")
     at_rate = sampled_passivity(problem, result.sampled_controller(scenario.rate), scenario.rate)
     try:
         lowest: float | None = lowest_passive_rate(problem, result.sampled_controller, start=scenario.rate)
@@ -382,6 +416,11 @@ def _frequency_figures(result: Any, directory: Path) -> list[Path]:
 def _scenario_from(cfg: Any, duration: Optional[float], rate: Optional[float], noise: Optional[float]) -> Any:
     from dataclasses import replace
 
+    return replace(cfg.scenario, **_scenario_changes(duration, rate, noise))
+
+
+def _scenario_changes(duration: Optional[float], rate: Optional[float], noise: Optional[float]) -> dict[str, float]:
+    """The validated command-line overrides of the scenario."""
     from .exceptions import InvalidInputError
 
     changes = {}
@@ -394,7 +433,7 @@ def _scenario_from(cfg: Any, duration: Optional[float], rate: Optional[float], n
         if not (math.isfinite(noise) and noise >= 0):
             raise InvalidInputError(f"--noise must be a number >= 0; found {noise!r}")
         changes["noise"] = noise
-    return replace(cfg.scenario, **changes)
+    return changes
 
 
 @app.command()
@@ -412,13 +451,21 @@ def simulate(
     A state-space model gets the linear simulation (interaction force only, no joint disturbance).
     """
     cfg = _load(config, example)
+    if "robot" in cfg.problem.metadata:  # a URDF robot: the nonlinear multibody simulation
+        from .robots.cli import simulate_robot_command
+
+        simulate_robot_command(cfg, duration, rate, noise, out, json_out)
+        return
     scenario = _scenario_from(cfg, duration, rate, noise)
     out_dir = None if out is None else _prepare_out(out)
-    result = _run_design(cfg)
-    if cfg.problem.metadata.get("mechanics") is None:
+    linear = cfg.problem.metadata.get("mechanics") is None
+    with step_display("simulate", enabled=not json_out) as step:
+        result = _run_design(cfg, progress=step)
+        if not linear:
+            sim, sampled = _simulation(cfg, result, scenario, step)
+    if linear:
         _simulate_linear(cfg, result, scenario, out_dir, json_out)
         return
-    sim, sampled = _simulation(cfg, result, scenario)
     lowest = sampled["lowest_passive_rate"]
     lowest_text = (f"the lowest stable and passive rate is {lowest:.4g} Hz" if lowest is not None
                    else f"no rate up to {MAX_RATE:.4g} Hz makes it stable and passive")
@@ -529,8 +576,14 @@ def plot(
     A state-space model (no joints to simulate) gets the two frequency-domain figures.
     """
     cfg = _load(config, example)
+    if "robot" in cfg.problem.metadata:  # a URDF robot: its motion on the nonlinear model, Bode, passivity
+        from .robots.cli import plot_robot_command
+
+        plot_robot_command(cfg, out)
+        return
     out_dir = _prepare_out(out)
-    result = _run_design(cfg)
+    with step_display("plot") as step:
+        result = _run_design(cfg, progress=step)
     if cfg.problem.metadata.get("mechanics") is None:
         sys.stderr.write("note: a state-space model has no joint to simulate: Fig. 7 (Bode) and the passivity "
                          "plot only\n")

@@ -36,6 +36,7 @@ import numpy as np
 import scipy.linalg as sla
 
 from ._lti import SS, Sampled, discretize
+from ._threads import problem_order, with_blas_policy
 from .validation import rate_value
 from .exceptions import InfeasibleError, InvalidInputError
 from .problem import AdmittanceProblem
@@ -133,6 +134,7 @@ def sampled_admittance(problem: AdmittanceProblem, controller: SS | Sampled, rat
     return SS(Acl, Bcl, Ccl, Dcl)
 
 
+@with_blas_policy(problem_order)
 def sampled_passivity(
     problem: AdmittanceProblem, controller: SS | Sampled, rate: float, method: str = "tustin"
 ) -> SampledPassivity:
@@ -163,6 +165,7 @@ def sampled_passivity(
 MAX_RATE = 2.0**20
 
 
+@with_blas_policy(problem_order)
 def lowest_passive_rate(
     problem: AdmittanceProblem,
     controller: SS | Callable[[float], SS | Sampled],

@@ -1,0 +1,152 @@
+"""``admittance simulate`` and ``admittance plot`` for a URDF robot (``model = "urdf"``).
+
+The command-line entry points in :mod:`admittance.cli` hand a robot configuration to these two
+functions: the design, then the sampled controllers (with and without ``Q``) against pinocchio's
+forward dynamics (:func:`~admittance.robots.simulate.simulate_robot`), the sampled-data passivity
+at the rate, a table or one JSON object, and with ``--out`` the figure ``robot_motion`` (the tool's
+motion against the desired model's) and one CSV per controller.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import sys
+from pathlib import Path
+from typing import Any, Optional
+
+__all__ = ["simulate_robot_command", "plot_robot_command", "write_robot_csv"]
+
+
+def simulate_robot_command(cfg: Any, duration: Optional[float], rate: Optional[float], noise: Optional[float],
+                           out: Optional[str], json_out: bool) -> None:
+    """``admittance simulate`` for a URDF robot.
+
+    Parameters
+    ----------
+    cfg
+        The :class:`~admittance.config.DesignConfig` of a ``model = "urdf"`` file.
+    duration, rate, noise
+        Command-line overrides of the scenario (``None``: the file's).
+    out
+        Directory for the CSV files and the figure, or ``None``.
+    json_out
+        Print one JSON object instead of the table.
+    """
+    from dataclasses import replace
+
+    from ..cli import _console, _fmt_vector, _jsonable, _prepare_out, _run_design, _sampled_verdict, \
+        _scenario_changes, _write_outputs
+    from ..sampled import sampled_passivity
+    from .simulate import simulate_robot
+
+    scenario = replace(cfg.scenario, **_scenario_changes(duration, rate, noise))
+    out_dir = None if out is None else _prepare_out(out)
+    result = _run_design(cfg)
+    problem = cfg.problem
+    controllers = {"complementary": result.sampled_controller(scenario.rate),
+                   "nominal": result.sampled_controller(scenario.rate, with_q=False)}
+    sim = simulate_robot(problem, controllers, scenario)
+    at = sampled_passivity(problem, controllers["complementary"], scenario.rate)
+    sampled = {"rate": scenario.rate, "stable": at.stable, "spectral_radius": at.spectral_radius,
+               "passive": at.passive, "margin": at.margin if at.stable else None,
+               "frequency": at.frequency if at.stable else None, "output": "sample-averaged twist"}
+    if not at.passive:
+        sys.stderr.write(f"warning: at {scenario.rate:g} Hz the sampled closed-loop admittance is "
+                         f"{_sampled_verdict(sampled)}\n")
+    written: list[Path] = []
+    if out_dir is not None:
+        from ..plots import plot_robot_motion
+
+        written = _write_outputs(out_dir, lambda d: write_robot_csv(sim, d) + plot_robot_motion(sim, d))
+    report = {"controllers": sim.metrics, "scenario": scenario.to_dict(), "onset": sim.onset, "axes": list(sim.axes),
+              "sampled_data": sampled,
+              "design": {"gamma_opt": result.robust.gamma_opt, "gamma": result.robust.gamma,
+                         "hinf_z1w2": result.feedforward.hinf_z1w2, "gap": result.feedforward.gap,
+                         "passive": result.admittance_passivity.passive, "design_time": result.timings["total"]},
+              "files": [str(p) for p in written]}
+    if json_out:
+        sys.stdout.write(json.dumps(_jsonable(report), indent=2, allow_nan=False) + "\n")
+        return
+    from rich.table import Table
+
+    console = _console()
+    unit = "m" if any(a in ("x", "y", "z") for a in sim.axes) else "rad"
+    table = Table(title=f"Nonlinear robot (pinocchio ABA): {sim.time[-1] + 1 / scenario.rate:g} s at "
+                        f"{scenario.rate:g} Hz, pushes on {', '.join(sim.axes)}, payload {scenario.payload:g} kg "
+                        f"from t = {sim.onset:g} s")
+    table.add_column("controller")
+    for head in (f"RMS e before [{unit}]", f"after [{unit}]", f"RMS e' before [{unit}/s]", f"after [{unit}/s]",
+                 "rel. e", "torque/limit", f"frame moved [{unit}]", "joints moved [rad]"):
+        table.add_column(head, justify="right")
+    for name, m in sim.metrics.items():
+        exc = m["max_frame_excursion"]
+        table.add_row(name, *(f"{m[k]:.4g}" for k in ("rms_position_before", "rms_position_after",
+                                                      "rms_velocity_before", "rms_velocity_after",
+                                                      "relative_position_error", "peak_torque_ratio")),
+                      "-" if math.isnan(exc) else f"{exc:.4g}", f"{m['max_joint_excursion']:.4g}")
+    console.print(table)
+    m = sim.metrics["complementary"]
+    console.print("peak joint torques [N·m] (complementary): " + _fmt_vector(m["peak_torque"])
+                  + "  limits " + _fmt_vector(m["effort_limit"]), markup=False)
+    console.print(f"sampled-data admittance at {scenario.rate:g} Hz: {_sampled_verdict(sampled)}", markup=False)
+    for p in written:
+        console.print(f"wrote {p}")
+
+
+def plot_robot_command(cfg: Any, out: str) -> None:
+    """``admittance plot`` for a URDF robot: ``robot_motion``, the Bode plot and the passivity plot.
+
+    Parameters
+    ----------
+    cfg
+        The :class:`~admittance.config.DesignConfig` of a ``model = "urdf"`` file.
+    out
+        Directory for the figures.
+    """
+    import numpy as np
+
+    from .._lti import SS
+    from ..cli import _prepare_out, _run_design, _write_outputs
+    from ..plots import plot_bode, plot_passivity, plot_robot_motion
+    from .simulate import simulate_robot
+
+    out_dir = _prepare_out(out)
+    result = _run_design(cfg)
+    sim = simulate_robot(cfg.problem, {"complementary": result.sampled_controller(cfg.scenario.rate)}, cfg.scenario)
+    Dm, q2 = cfg.problem.desired, cfg.problem.plant.q2
+    desired = SS(Dm.Ad, Dm.Bd, Dm.Cd, np.zeros((q2, q2)))
+    files = _write_outputs(out_dir, lambda d: plot_robot_motion(sim, d) + plot_bode(result.admittance, desired, d)
+                           + plot_passivity(result.admittance, result.admittance_passivity, d))
+    for p in files:
+        sys.stdout.write(f"wrote {p}\n")
+
+
+def write_robot_csv(sim: Any, out: Path) -> list[Path]:
+    """One CSV per controller: time, force, desired and actual motion and twist, joints, torques.
+
+    Parameters
+    ----------
+    sim
+        A :class:`~admittance.robots.simulate.RobotSimulation`.
+    out
+        Directory.
+
+    Returns
+    -------
+    list of Path
+    """
+    import numpy as np
+
+    paths = []
+    for name in sim.motion:
+        k = sim.q[name].shape[1]
+        cols = (["time [s]"] + [f"w2_{a}" for a in sim.axes] + [f"p_d_{a}" for a in sim.axes]
+                + [f"p_{a}" for a in sim.axes] + [f"v_d_{a}" for a in sim.axes] + [f"v_{a}" for a in sim.axes]
+                + [f"q[{i}] [rad]" for i in range(k)] + [f"tau[{i}] [N m]" for i in range(k)])
+        data = np.hstack([sim.time[:, None], sim.force, sim.desired, sim.motion[name], sim.desired_velocity,
+                          sim.velocity[name], sim.q[name], sim.torque[name]])
+        path = out / f"robot_{name}.csv"
+        np.savetxt(path, data, delimiter=",", header=",".join(cols), comments="", fmt="%.9g")
+        paths.append(path)
+    return paths
