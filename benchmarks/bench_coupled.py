@@ -6,7 +6,7 @@ Rows (targets of issue 14, 2-core machine):
   ``admittance.design`` (assumptions, (13), (14), Theorem 1, Theorem 2 checks) < 2 s, certified gap of
   (14) <= 1e-6;
 * the same with first-order actuators per joint (``examples/panda_actuated.toml``, 21 states): < 5 s;
-* random coupled 3- and 4-joint robots (``tests/random_robots.py``; 20 draws, half unstable): the
+* random coupled 3- and 4-joint robots (``tests/_problems.py``; 20 draws, half unstable): the
   feed-forward design (14), median < 1 s, every certified gap <= 1e-6.
 
 Peers, in the same run, each in a child process with a wall-clock budget (``PEER_BUDGET``) and an
@@ -118,7 +118,7 @@ print(json.dumps({"seconds": dt, "norm": float(h), "passive": bool(pas.passive)}
 def load_case(name: str):
     """``"panda"``, ``"panda_actuated"`` or ``"rr:K:SEED:UNSTABLE"`` (a random robot) as a problem."""
     if name.startswith("rr:"):
-        from random_robots import random_robot
+        from _problems import random_robot
 
         _, k, seed, unstable = name.split(":")
         return random_robot(int(seed), int(k), unstable == "1")

@@ -159,6 +159,7 @@ def test_catalogue_has_at_least_30_cases():
     assert len(CASES) + len(SIM_CASES) >= 30
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name, text, args, pattern", CASES, ids=[c[0] for c in CASES])
 def test_design_bad_input(tmp_path, capsys, name, text, args, pattern):
     save = tmp_path / "out" / "design.json"
@@ -178,6 +179,7 @@ def test_simulate_bad_input(tmp_path, capsys, name, text, args, pattern):
     assert not out.exists()  # not even an empty directory
 
 
+@pytest.mark.slow
 def test_real_process_exit_codes(tmp_path):
     # A few cases through the installed console script, in a real process.
     exe = str(Path(sys.executable).with_name("admittance"))

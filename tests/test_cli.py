@@ -20,6 +20,7 @@ def run(args, capsys):
     return code, out, err
 
 
+@pytest.mark.slow
 def test_design_json_keys_and_values(capsys):
     code, out, err = run(["design", "--json"], capsys)
     assert code == 0, err
@@ -35,6 +36,7 @@ def test_design_json_keys_and_values(capsys):
     assert all(r < 1e-10 for r in obj["checks"]["riccati_residuals"].values())
 
 
+@pytest.mark.slow
 def test_design_human_output(capsys):
     code, out, err = run(["design", str(ROOT / "examples" / "paper.toml")], capsys)
     assert code == 0, err
@@ -80,6 +82,7 @@ def test_bad_input_one_error_line_exit_2(tmp_path, capsys, make_args, match):
     assert "Traceback" not in err
 
 
+@pytest.mark.slow
 def test_console_script_exit_code_and_no_traceback(tmp_path):
     # Through a real process: the installed console script's exit code and stderr.
     exe = Path(sys.executable).with_name("admittance")
@@ -91,6 +94,7 @@ def test_console_script_exit_code_and_no_traceback(tmp_path):
     assert proc.returncode == 0 and "design" in proc.stdout
 
 
+@pytest.mark.slow
 def test_simulate_json_and_files(tmp_path, capsys):
     code, out, err = run(["simulate", "--duration", "12", "--out", str(tmp_path), "--json"], capsys)
     assert code == 0, err
@@ -110,6 +114,7 @@ def test_simulate_json_and_files(tmp_path, capsys):
     assert not [n for n in names if n.startswith(".")]  # no temporary files left behind
 
 
+@pytest.mark.slow
 def test_plot_writes_figures_alone(tmp_path, capsys):
     code, out, err = run(["plot", "--out", str(tmp_path)], capsys)
     assert code == 0, err
@@ -141,6 +146,7 @@ def test_unwritable_output_directory_leaves_nothing(tmp_path, capsys):
     assert sorted(p.name for p in tmp_path.iterdir()) == ["file"]
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("example", ["paper.toml", "two_link.toml", "unstable.toml"])
 def test_shipped_examples_design(capsys, example):
     code, out, err = run(["design", str(ROOT / "examples" / example), "--json"], capsys)
@@ -152,6 +158,7 @@ def test_shipped_examples_design(capsys, example):
     assert obj["checks"]["theorem2_equals_central"] <= obj["checks"]["theorem2_rtol"]
 
 
+@pytest.mark.slow
 def test_unstable_example_end_to_end(capsys):
     # The inverted load: open-loop unstable; designed, simulated, closed loop stable and passive.
     code, out, err = run(["simulate", str(ROOT / "examples" / "unstable.toml"), "--duration", "12", "--json"], capsys)
@@ -162,6 +169,7 @@ def test_unstable_example_end_to_end(capsys):
     assert obj["sampled_data"]["stable"] and obj["sampled_data"]["passive"]
 
 
+@pytest.mark.slow
 def test_example_option(capsys):
     code, out, err = run(["design", "--example", "chain:2", "--json"], capsys)
     assert code == 0, err

@@ -8,6 +8,7 @@ accepted (a validated configuration) or refused with a :class:`~admittance.excep
 A few documents are also run through the CLI's loader, which must print one ``error:`` line.
 """
 
+import pytest
 import datetime as dt
 import json
 import math
@@ -98,6 +99,7 @@ def _check(text):
     return cfg
 
 
+@pytest.mark.slow
 @settings(max_examples=400, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(sections)
 def test_random_documents_never_traceback(doc):
@@ -151,6 +153,7 @@ def near_valid(draw):
     return doc
 
 
+@pytest.mark.slow
 @settings(max_examples=400, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(near_valid())
 def test_near_valid_documents_never_traceback(doc):

@@ -76,6 +76,7 @@ def _independent_loop(p: AdmittanceProblem, K, s: complex) -> np.ndarray:
     return np.vstack([z1, z2])
 
 
+@pytest.mark.slow
 def test_tip_loop_matches_an_independent_interconnection(tip_design):
     p, d = tip_design
     G = closed_loop(p, d.controller)
@@ -116,6 +117,7 @@ def test_tip_every_guarantee_on_the_loop_built(tip_design):
     assert all(c.relative <= c.tolerance for c in d.theorem2.checks)
 
 
+@pytest.mark.slow
 def test_tip_cutting_plane_reaches_the_same_optimum_without_an_anchor(tip_design):
     # With n_d != n there is no model-matching anchor (x = x_d is meaningless); the
     # cutting-plane path must still reach an exactly passive, certified optimum.

@@ -9,7 +9,7 @@ from admittance.feedforward import feedforward_design
 from admittance.nominal import h2_design
 from admittance.problem import joints_problem
 
-from test_properties import random_robot
+from _problems import random_robot
 
 
 def _rotated_chain(k, seed):
@@ -49,6 +49,7 @@ def test_coupled_problems_do_not_split():
     assert split_feedforward(p, h2_design(p).F) is None
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("k", [2, 3])
 def test_split_design_equals_the_undivided_optimum(k):
     # The blocks' optima assemble into the optimum of the whole problem: same exact norm as the
@@ -66,6 +67,7 @@ def test_split_design_equals_the_undivided_optimum(k):
     assert parts.lower_bound <= whole.hinf_z1w2 * (1 + 1e-8)
 
 
+@pytest.mark.slow
 def test_assembled_gains_are_block_diagonal_in_the_split_coordinates():
     p = chain(3)
     F = h2_design(p).F

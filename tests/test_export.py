@@ -104,6 +104,7 @@ def _inputs(cfg, d, dep, duration: float | None = None):
     return scenario_inputs(dep.rate_design.design, dep, sc)
 
 
+@pytest.mark.slow
 @needs_cc
 @pytest.mark.parametrize("name", ["paper", "two_link"])
 def test_c_double_equals_python_sampled_controller(name, paper, two_link, two_link_deployed, tmp_path):
@@ -128,6 +129,7 @@ def test_c_double_equals_python_sampled_controller(name, paper, two_link, two_li
         np.testing.assert_array_equal(M, N)
 
 
+@pytest.mark.slow
 @needs_cc
 @pytest.mark.parametrize("name", ["paper", "two_link"])
 def test_c_float_deviation_is_the_stated_one(name, paper, two_link, two_link_deployed, tmp_path):
@@ -169,6 +171,7 @@ def test_generated_code_is_plain_c99(paper, tmp_path):
     assert "Usage" in hdr and res.controller.problem_sha256 in hdr and res.controller.controller_sha256 in hdr
 
 
+@pytest.mark.slow
 @needs_cc
 def test_saturation_and_reset(paper, tmp_path):
     cfg, d = paper
@@ -272,6 +275,7 @@ def test_paper_design_kept_when_already_passive(paper):
     assert not rd.redesigned and rd.design is d and rd.sampled.passive
 
 
+@pytest.mark.slow
 def test_refusal_names_the_lowest_rate(paper, capsys, tmp_path):
     cfg, d = paper
     with pytest.raises(RateInfeasibleError) as info:
@@ -298,6 +302,7 @@ def test_cli_export_bad_input(args, message, capsys, tmp_path):
     assert code == 2 and err.startswith("error:") and message in err
 
 
+@pytest.mark.slow
 def test_cli_export_json(capsys, tmp_path):
     code = main(["export", "--rate", "500", "--out", str(tmp_path), "--format", "json"])
     out = capsys.readouterr().out

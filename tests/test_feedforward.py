@@ -2,7 +2,6 @@
 
 import subprocess
 import sys
-import time
 from pathlib import Path
 
 import numpy as np
@@ -74,19 +73,7 @@ def test_paper_not_worse_than_systune(paper_case):
     assert d.lower_bound <= h
 
 
-def test_paper_design_time():
-    # Issue target: < 0.5 s after warm-up on the 2-core machine (best of three against load noise).
-    p = paper()
-    F = h2_design(p).F
-    feedforward_design(p, F)
-    times = []
-    for _ in range(3):
-        t0 = time.perf_counter()
-        feedforward_design(p, F)
-        times.append(time.perf_counter() - t0)
-    assert min(times) < 0.5
-
-
+@pytest.mark.slow
 def test_cutting_plane_agrees_with_kyp(paper_case):
     p, F, d = paper_case
     c = feedforward_design(p, F, method="cutting-plane")
@@ -175,6 +162,7 @@ def mimo_problems(draw):
     return random_actuated(rng, k, m)
 
 
+@pytest.mark.slow
 @settings(max_examples=6, deadline=None, derandomize=True, suppress_health_check=[HealthCheck.too_slow])
 @given(mimo_problems())
 def test_random_mimo_certified_and_locally_optimal(problem):
@@ -205,6 +193,7 @@ def test_random_mimo_certified_and_locally_optimal(problem):
             assert hp >= d.hinf_z1w2 * (1 - max(d.gap, 0.0) - 1e-9)
 
 
+@pytest.mark.slow
 def test_mimo_kyp_and_cutting_plane_agree():
     p = random_actuated(np.random.default_rng(3), 1, 2)
     F = h2_design(p).F
@@ -255,6 +244,7 @@ def test_result_is_frozen(paper_case):
         d.Fd[0, 0] = 0.0
 
 
+@pytest.mark.slow
 def test_benchmark_quick_runs():
     out = subprocess.run([sys.executable, str(ROOT / "benchmarks" / "bench_feedforward.py"), "--quick"],
                          capture_output=True, text=True, timeout=300, check=True).stdout
@@ -263,9 +253,10 @@ def test_benchmark_quick_runs():
 
 # --- Regressions of the certificate and the cutting-plane method (issue 3) -------------------------
 
-from test_properties import random_robot  # noqa: E402
+from _problems import random_robot  # noqa: E402
 
 
+@pytest.mark.slow
 def test_certificate_survives_rounding_noise_near_dc():
     # 3 random joints in random coordinates: a sampled passivity block near DC (w = 5e-7) was rounding
     # noise (its value at the exactly passive returned gains was -1.5 % of its size) and made the
@@ -277,6 +268,7 @@ def test_certificate_survives_rounding_noise_near_dc():
     assert d.gap < 1e-6
 
 
+@pytest.mark.slow
 def test_cutting_plane_reaches_the_optimum_when_passivity_is_active():
     # The iterates used to creep towards DC with ever smaller passivity violations and the best exactly
     # passive iterate had ||T_z1w2|| = 109.07 against a lower bound of 11.28. Cuts below the crossover
@@ -336,6 +328,7 @@ def test_anchor_is_exact_model_matching():
         assert np.allclose(T2(1j * w), want, rtol=1e-8, atol=1e-10)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("seed", [0, 1])
 def test_cutting_plane_without_anchor_keeps_the_dc_equality(seed):
     # Two joints, one actuator: no exact model matching (no anchor), so passivity is restored by

@@ -16,7 +16,7 @@ from admittance.feedforward import GAP_TARGET, feedforward_design
 from admittance.nominal import h2_design
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from random_robots import random_robot  # noqa: E402
+from _problems import random_robot  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -24,6 +24,7 @@ ROOT = Path(__file__).resolve().parents[1]
 # Found by scanning random_robot seeds with method="kyp" (issue 12 item 1): the 2-joint stable robot of
 # seed 6 gets a KYP answer certified only to a gap of 1.2e-5 (the interior-point solution of a badly
 # conditioned LMI); "auto" returned it as it was.
+@pytest.mark.slow
 def test_auto_polishes_a_kyp_answer_to_the_certified_gap():
     p = random_robot(6, 2, False)
     F = h2_design(p).F
@@ -36,6 +37,7 @@ def test_auto_polishes_a_kyp_answer_to_the_certified_gap():
 
 
 # Issue 12 item 2: a solver failure in the KYP program is a reason to fall back, not to refuse.
+@pytest.mark.slow
 def test_auto_falls_back_when_the_kyp_solver_fails(monkeypatch):
     from admittance.feedforward import drivers
     from admittance.feedforward.kyp import KYPSolution
@@ -65,6 +67,7 @@ def test_method_is_a_config_key():
         parse_config(PAPER + '\n[feedforward]\nmethod = 3\n')
 
 
+@pytest.mark.slow
 def test_method_is_a_cli_option(capsys):
     from admittance.cli import main
 

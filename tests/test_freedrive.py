@@ -133,6 +133,7 @@ def _check_every_guarantee(p, d, r):
     assert d.theorem2.ok and all(c.relative <= c.tolerance for c in d.theorem2.checks)
 
 
+@pytest.mark.slow
 def test_paper_joint_free_drive_every_guarantee(paper_free):
     p, d = paper_free
     _check_every_guarantee(p, d, 1)
@@ -142,6 +143,7 @@ def test_paper_joint_free_drive_every_guarantee(paper_free):
     assert d.robust.gamma_opt == pytest.approx(10.8788, rel=1e-4)
 
 
+@pytest.mark.slow
 def test_paper_joint_free_drive_is_the_limit_of_soft_springs(paper_free):
     # Independent path: a Hurwitz desired model (no reduction), same "holding" formulation, k_d -> 0+.
     _, d = paper_free
@@ -152,6 +154,7 @@ def test_paper_joint_free_drive_is_the_limit_of_soft_springs(paper_free):
         assert abs(h - d.feedforward.hinf_z1w2) <= 1.0 * kd * h
 
 
+@pytest.mark.slow
 def test_mixed_two_link_every_guarantee(mixed_two_link):
     p, d = mixed_two_link
     _check_every_guarantee(p, d, 1)
@@ -169,6 +172,7 @@ def test_mixed_example_file_is_the_tested_problem(mixed_two_link):
         np.testing.assert_array_equal(a, b)
 
 
+@pytest.mark.slow
 def test_fully_free_two_link():
     p = joints_problem(**TWO_LINK, desired_stiffness=np.zeros((2, 2)))
     modes = axis_modes(p.desired)
@@ -203,6 +207,7 @@ def test_undamped_free_axis_is_refused():
     assert not {c.name: c for c in assumption_checks(p)}["Assumption 2"].ok
 
 
+@pytest.mark.slow
 def test_cli_designs_the_paper_example_with_zero_desired_stiffness(capsys, tmp_path):
     text = default_config_text().replace("stiffness = 2.0", "stiffness = 0.0")
     assert parse_config(text).problem.desired.Ad[1, 0] == 0.0
@@ -236,6 +241,7 @@ def test_sampled_data_passivity_of_the_free_drive_design(paper_free):
     assert res.stable and res.passive
 
 
+@pytest.mark.slow
 def test_tip_admittance_free_drive_with_holding_effort():
     # Free drive with x_d in coordinates of its own (9'): a 1-D mass-damper of the tip velocity J q' of a
     # two-joint arm (tests/test_coordinates.py), its effort rows referred to the holding effort.
@@ -266,6 +272,7 @@ def test_an_observable_drift_is_never_removed(paper_free):
         finite_loop(p, closed_loop(p, K), d.robust.Q.A.shape[0], modes, steady_state(p, modes))
 
 
+@pytest.mark.slow
 def test_rate_aware_feedforward_for_the_mixed_two_link(mixed_two_link):
     # Sampled at 1 kHz the continuous optimum loses passivity (margin about -9.5e-6, as for two_link.toml);
     # the rate-aware feed-forward (admittance.export.rate) re-chooses the free part of (F_d, F_w2), the
@@ -283,6 +290,7 @@ def test_rate_aware_feedforward_for_the_mixed_two_link(mixed_two_link):
     assert d.feedforward.hinf_z1w2 <= rd.design.feedforward.hinf_z1w2 <= 1.001 * d.feedforward.hinf_z1w2
 
 
+@pytest.mark.slow
 def test_free_chain_splits_and_keeps_every_guarantee():
     # Three coupled joints (neighbour coupling in damping and stiffness), all free: the reduced problem
     # decouples (admittance.decomposition) and the rounding-level residue of the desired model at s = 0
@@ -301,6 +309,7 @@ def _spd(rng, k, scale):
     return scale * (X @ X.T / k + np.eye(k))
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("seed, unstable, free", [(3, False, 1), (11, True, 1), (29, False, 2)])
 def test_random_robots_in_random_coordinates(seed, unstable, free):
     # Two coupled joints, a stable or an unstable (inverted) plant, a desired stiffness of rank 2 - free,

@@ -1,14 +1,15 @@
 """Nominal H2 design (13): published gains, LQR + Kalman cross-check, closed-loop H2 norm."""
 
+import pytest
 import control
 import numpy as np
 from hypothesis import assume, given, settings
-from hypothesis import strategies as st
 
 from admittance import RiccatiError
 from admittance.examples import paper
 from admittance.nominal import h2_design
-from admittance.problem import state_space_problem
+
+from _problems import random_nominal_problem
 
 
 def test_paper_gains_to_printed_decimals():
@@ -35,31 +36,11 @@ def test_paper_h2_norm_against_python_control():
     np.testing.assert_allclose(d.h2_z1w1, ref, rtol=1e-8)
 
 
-@st.composite
-def random_problem(draw):
-    """Random problems satisfying Assumptions 1 and 3 generically (Gaussian data, full-rank D13, D31)."""
-    seed = draw(st.integers(0, 2**31 - 1))
-    n = draw(st.integers(1, 6))
-    m = draw(st.integers(1, 3))
-    p = draw(st.integers(1, 3))
-    q1 = p + draw(st.integers(0, 2))
-    q2 = draw(st.integers(1, 2))
-    rng = np.random.default_rng(seed)
-    A = rng.standard_normal((n, n))
-    if draw(st.booleans()):  # stable or unstable
-        A -= (max(np.linalg.eigvals(A).real) + 0.5) * np.eye(n)
-    C1 = rng.standard_normal((n + m, n))
-    D13 = rng.standard_normal((n + m, m))
-    Ad = -np.eye(n) - 0.1 * np.abs(rng.standard_normal((n, n)))
-    return state_space_problem(
-        A=A, B1=rng.standard_normal((n, q1)), B2=rng.standard_normal((n, q2)), B3=rng.standard_normal((n, m)),
-        C1=C1, D13=D13, C3=rng.standard_normal((p, n)), D31=rng.standard_normal((p, q1)),
-        Cd=rng.standard_normal((q2, n)), Ad=Ad, Bd=rng.standard_normal((n, q2)),
-    )
 
 
+@pytest.mark.slow
 @settings(max_examples=40, deadline=None)
-@given(random_problem())
+@given(random_nominal_problem())
 def test_h2_design_equals_lqr_plus_kalman(problem):
     # Cross-method check: F from LQR with cross term, L from the Kalman filter with correlated noise
     # (python-control lqr, slycot SB02MD when present), on random MIMO problems, stable and unstable.

@@ -272,6 +272,7 @@ def test_bad_arguments(kwargs):
 # --- H-infinity: cross-checks -----------------------------------------------------------------
 
 
+@pytest.mark.slow
 @settings(max_examples=60, deadline=None)
 @given(systems)
 def test_hinf_matches_ab13dd(sys):
@@ -285,6 +286,7 @@ def test_hinf_matches_ab13dd(sys):
     assert sigma_max(sys, w) == pytest.approx(g, rel=1e-12)
 
 
+@pytest.mark.slow
 @settings(max_examples=40, deadline=None)
 @given(systems)
 def test_hinf_bounds_any_grid_estimate(sys):
@@ -418,6 +420,7 @@ def hinf_level_set(sys: SS, candidates: list[float]):
                             candidates, lambda best: 1e-10 * best)
 
 
+@pytest.mark.slow
 @settings(max_examples=60, deadline=None)
 @given(near_feedthrough_systems)
 def test_hinf_bounds_dense_grid_near_feedthrough(case):
@@ -439,6 +442,7 @@ def badly_scaled(seed: int, n: int, p: int, m: int, c_decades: float, d_decades:
     return SS(A, B, C * 10.0 ** rng.uniform(-1.0, c_decades, n)[None, :], D * 10.0**-d_decades)
 
 
+@pytest.mark.slow
 @settings(max_examples=60, deadline=None)
 @given(st.builds(badly_scaled, seed=st.integers(0, 2**32 - 2), n=st.integers(1, 8), p=st.integers(1, 3),
                  m=st.integers(1, 3), c_decades=st.floats(0.0, 4.0), d_decades=st.floats(0.0, 3.0)))
@@ -471,6 +475,7 @@ def test_h2_second_order():
     assert h2_norm(control.tf(wn**2, [1, 2 * zeta * wn, wn**2])) ** 2 == pytest.approx(wn / (4 * zeta), rel=1e-12)
 
 
+@pytest.mark.slow
 @settings(max_examples=40, deadline=None)
 @given(st.builds(random_stable, seed=st.integers(0, 2**32 - 1), n=st.integers(1, 8),
                  p=st.integers(1, 3), m=st.integers(1, 3), with_d=st.just(False)))
@@ -503,6 +508,7 @@ def test_h2_unstable():
 # --- hinf_upper_bound: the certified check used for large Theorem 2 realizations -----------------
 
 
+@pytest.mark.slow
 @settings(max_examples=40, deadline=None)
 @given(st.integers(0, 2**31 - 1), st.integers(1, 12))
 def test_upper_bound_brackets_the_norm(seed, n):

@@ -228,6 +228,7 @@ def test_strictly_passive_survives_smaller_shift():
     assert r.margin == pytest.approx(1.8e-6, rel=1e-6)
 
 
+@pytest.mark.slow
 @settings(max_examples=30, deadline=None)
 @given(stable_systems)
 def test_verdict_flips_across_the_exact_margin(sys):
@@ -247,6 +248,7 @@ def test_verdict_flips_across_the_exact_margin(sys):
 # --- cross-checks ------------------------------------------------------------------------------
 
 
+@pytest.mark.slow
 @settings(max_examples=40, deadline=None)
 @given(stable_systems)
 def test_indices_bound_the_grid(sys):
@@ -310,6 +312,7 @@ near_feedthrough_cases = st.builds(
     frac=st.floats(0.001, 0.03), c_decades=st.sampled_from([0.0, 3.0]), sign=st.sampled_from([-1.0, 1.0]))
 
 
+@pytest.mark.slow
 @settings(max_examples=40, deadline=None)
 @given(near_feedthrough_cases)
 def test_margin_bounds_dense_grid_near_feedthrough(case):
@@ -325,6 +328,7 @@ def test_margin_bounds_dense_grid_near_feedthrough(case):
     assert np.linalg.eigvalsh(G + G.conj().T)[0] == pytest.approx(r.margin, abs=1e-9 * scale)
 
 
+@pytest.mark.slow
 @settings(max_examples=60, deadline=None)
 @given(near_feedthrough_cases)
 def test_margin_level_set_from_feedthrough_start(case):
@@ -345,6 +349,7 @@ def test_margin_level_set_from_feedthrough_start(case):
     assert res.certified
     assert -res.value <= grid_min + 1e-9 * scale
 
+@pytest.mark.slow
 @settings(max_examples=25, deadline=None)
 @given(seed=st.integers(0, 2**32 - 1), n=st.integers(1, 6), m=st.integers(1, 3), passive_case=st.booleans())
 def test_verdict_matches_lmi(seed, n, m, passive_case):
@@ -363,6 +368,7 @@ def test_verdict_matches_lmi(seed, n, m, passive_case):
     assert (r.relative_index <= 1) == passive_case
 
 
+@pytest.mark.slow
 @settings(max_examples=25, deadline=None)
 @given(seed=st.integers(0, 2**32 - 1), n=st.integers(1, 6), m=st.integers(1, 3))
 def test_output_index_is_input_index_of_inverse(seed, n, m):
@@ -520,7 +526,7 @@ def test_indices_false_gives_the_same_margin(G, monkeypatch):
     Reference: ``passivity(G)`` with the default ``indices=True`` (exact equality).
     """
     full = passivity(G)
-    module = importlib.import_module("admittance.analysis.passivity")
+    module = importlib.import_module("admittance.analysis.positive_real")
 
     def not_called(*args, **kwargs):
         raise AssertionError("an index was computed although indices=False")

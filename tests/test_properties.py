@@ -19,32 +19,11 @@ from admittance._lti import restrict_states
 from admittance.closedloop import closed_loop, loop_states, subsystem
 from admittance.problem import joints_problem, state_space_problem
 
-
-def _spd(rng, k, scale):
-    R = rng.standard_normal((k, k))
-    return scale * (R @ R.T / k + 0.5 * np.eye(k))
+from _problems import random_robot
 
 
-def random_robot(seed, k, unstable):
-    """A random ``k``-joint robot in random coordinates (module docstring); deterministic in ``seed``."""
-    rng = np.random.default_rng(seed)
-    M = _spd(rng, k, rng.uniform(0.5, 2.0))
-    Bm = _spd(rng, k, rng.uniform(1.0, 8.0))
-    S = rng.standard_normal((k, k))
-    K = (S + S.T) + (rng.uniform(-12.0, -3.0) if unstable else rng.uniform(3.0, 15.0)) * np.eye(k)
-    base = joints_problem(M, Bm, K, _spd(rng, k, 0.3), _spd(rng, k, 1.5), _spd(rng, k, 2.0),
-                          noise=rng.uniform(0.005, 0.05, k))
-    P, Dm = base.plant, base.desired
-    n = 2 * k
-    T = rng.standard_normal((n, n)) + 2 * np.eye(n)
-    Ti = np.linalg.inv(T)
-    W = rng.standard_normal((n, n)) + 3 * np.eye(n)  # random full-rank tracking weight
-    C1 = np.vstack([W @ np.diag(np.r_[np.full(k, 100.0), np.full(k, 5.0)]), np.zeros((k, n))])
-    D13 = np.vstack([np.zeros((n, k)), np.diag(rng.uniform(0.5, 2.0, k))])
-    return state_space_problem(
-        A=T @ P.A @ Ti, B1=T @ P.B1, B2=T @ P.B2, B3=T @ P.B3, C1=C1 @ Ti, D13=D13, C3=P.C3 @ Ti, D31=P.D31,
-        Cd=P.Cd @ Ti, Ad=T @ Dm.Ad @ Ti, Bd=T @ Dm.Bd, gamma="optimal",
-    )
+
+
 
 
 @st.composite
@@ -66,6 +45,7 @@ def larger_problems(draw):
     return problem, bool(np.linalg.eigvals(problem.plant.A).real.max() > 0)
 
 
+@pytest.mark.slow
 @settings(max_examples=25, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(problems())
 def test_design_guarantees_on_random_problems(drawn):
@@ -74,6 +54,7 @@ def test_design_guarantees_on_random_problems(drawn):
 
 # 3 joints (6 states, 3 inputs in every channel): (14) goes to the cutting-plane method (1-20 s per
 # design), so fewer examples.
+@pytest.mark.slow
 @settings(max_examples=8, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(larger_problems())
 def test_design_guarantees_on_random_three_joint_robots(drawn):
@@ -81,6 +62,7 @@ def test_design_guarantees_on_random_three_joint_robots(drawn):
 
 
 # 4 joints (8 states): 4-60 s per design, so two fixed draws (measured 4 s and 12 s) instead of a search.
+@pytest.mark.slow
 @pytest.mark.parametrize("seed", [0, 1])
 def test_design_guarantees_on_random_four_joint_robots(seed):
     problem = random_robot(seed, 4, seed % 2 == 1)
@@ -142,6 +124,7 @@ EXPECTED = {
 }
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name", list(_degenerate_cases()))
 def test_near_degenerate_problems_succeed_verified_or_fail_clearly(name):
     problem = _degenerate_cases()[name]
@@ -157,6 +140,7 @@ def test_near_degenerate_problems_succeed_verified_or_fail_clearly(name):
     assert d.robust.hinf_z1w1 < d.robust.gamma
 
 
+@pytest.mark.slow
 def test_statespace_interoperability_round_trip():
     # A plant given as a named control.StateSpace gives the same design as the builder, and every
     # system of the result comes back as a control.StateSpace with the same frequency response.

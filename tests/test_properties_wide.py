@@ -84,6 +84,7 @@ CASES = _cases()
 assert len(CASES) == 200
 
 
+@pytest.mark.slow
 def test_the_cases_cover_stable_and_unstable_robots_of_every_size():
     """Of the 200 draws, at least 30 % stable and 30 % unstable plants ("unstable" asks for a negative
     stiffness shift; the coupling term can flip a draw either way), and every joint count 1-4."""

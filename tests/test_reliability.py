@@ -220,6 +220,7 @@ def test_save_on_a_full_disk(tiny_fs, capsys):
 # ----------------------------------------------------------------------------- item 7: interrupted output
 
 
+@pytest.mark.slow
 def test_simulate_full_disk_is_one_line(tiny_fs, capsys):
     """Before: a full disk during simulate --out ended in a 56-line traceback."""
     out = tiny_fs / "run"
@@ -229,6 +230,7 @@ def test_simulate_full_disk_is_one_line(tiny_fs, capsys):
     assert list(tiny_fs.iterdir()) == []
 
 
+@pytest.mark.slow
 def test_write_error_is_one_line(tmp_path, capsys, monkeypatch):
     def full(sim, d):
         (d / "simulation_complementary.csv").write_text("time [s],thet")
@@ -241,6 +243,7 @@ def test_write_error_is_one_line(tmp_path, capsys, monkeypatch):
     assert not out.exists()
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("sig, code", [(signal.SIGTERM, 128 + signal.SIGTERM), (signal.SIGINT, 130)])
 def test_signal_while_writing_cleans_up(tmp_path, capsys, monkeypatch, sig, code):
     """Before: SIGTERM left a .admittance-* folder with a truncated CSV, SIGINT an empty DIR."""
@@ -259,6 +262,7 @@ def test_signal_while_writing_cleans_up(tmp_path, capsys, monkeypatch, sig, code
     assert list(tmp_path.iterdir()) == []
 
 
+@pytest.mark.slow
 def test_sigterm_real_process_removes_created_directory(tmp_path):
     out = tmp_path / "run"
     proc = subprocess.Popen([sys.executable, "-m", "admittance", "simulate", "--out", str(out)],
@@ -351,6 +355,7 @@ def test_onset_outside_the_run_refused(onset):
         parse_config(default_config_text() + f"\n[scenario]\nonset = {onset}\n")
 
 
+@pytest.mark.slow
 def test_diverged_loop_reported_not_nan(capsys, tmp_path):
     """At 5 Hz every sampled loop diverges: no NaN or 1e118 metric is printed or exported, the reason is."""
     out = tmp_path / "run"
@@ -379,6 +384,7 @@ def test_metrics_finite_when_stable():
 # ----------------------------------------------------------------------------- item 9: unstable, one threshold
 
 
+@pytest.mark.slow
 def test_unstable_sampled_loop_says_unstable(capsys):
     """Before: "not passive (margin -inf)" for a loop that diverges."""
     code, out, err = run(["simulate", "--rate", "5"], capsys)
@@ -390,6 +396,7 @@ def test_unstable_sampled_loop_says_unstable(capsys):
     assert sd["stable"] is False and sd["margin"] is None and sd["spectral_radius"] > 1
 
 
+@pytest.mark.slow
 def test_lowest_passive_rate_one_number(capsys):
     """Before: 18.44 Hz from one rate and 18.48 Hz from another. Now the bracket does not depend on the start."""
     from admittance import design
@@ -412,6 +419,7 @@ def test_lowest_passive_rate_one_number(capsys):
 # ----------------------------------------------------------------------------- item 12: help, version, provenance
 
 
+@pytest.mark.slow
 def test_help_keeps_units_and_flags():
     env = {**os.environ, "COLUMNS": "120"}
     res = subprocess.run([sys.executable, "-m", "admittance", "simulate", "--help"], capture_output=True,
@@ -432,6 +440,7 @@ def test_version(capsys):
     assert code == 0 and out.strip() == f"admittance {__version__}"
 
 
+@pytest.mark.slow
 def test_provenance_in_design_json(capsys):
     from admittance import __version__
     from admittance.provenance import problem_hash
@@ -465,6 +474,7 @@ def _state_space_paper(tmp_path):
     return f
 
 
+@pytest.mark.slow
 def test_state_space_model_can_be_plotted(tmp_path, capsys):
     """Before: "simulation needs a mechanical model" for plot; the Bode and passivity figures need none."""
     out = tmp_path / "figs"
@@ -473,6 +483,7 @@ def test_state_space_model_can_be_plotted(tmp_path, capsys):
     assert sorted(p.name for p in out.iterdir()) == ["fig7_bode.png", "fig7_bode.svg", "passivity.png", "passivity.svg"]
 
 
+@pytest.mark.slow
 def test_state_space_model_linear_simulation_matches_the_joint(tmp_path, capsys):
     """The linear simulation of the paper's matrices given as a state-space model reproduces the mechanical
     simulation's velocity error while no disturbance acts (independent integrators; rtol 1e-3 for the one

@@ -211,6 +211,7 @@ def paper_report(tmp_path_factory):
     return rep, path
 
 
+@pytest.mark.slow
 def test_report_is_self_contained(paper_report):
     rep, path = paper_report
     html = path.read_text(encoding="utf-8")
@@ -276,6 +277,7 @@ def test_cli_report_bad_out(capsys, tmp_path):
 # ------------------------------------------------------------------------------------------
 
 
+@pytest.mark.slow
 def test_browser_harness_sees_errors_and_requests(chromium, tmp_path):
     """The checks below can fail: a page with a console error, an exception and a remote image is caught."""
     bad = tmp_path / "bad.html"
@@ -288,6 +290,7 @@ def test_browser_harness_sees_errors_and_requests(chromium, tmp_path):
     assert any(p.startswith("exception") for p in problems)
 
 
+@pytest.mark.slow
 def test_report_in_chromium(chromium, paper_report, tmp_path):
     from PIL import Image
 

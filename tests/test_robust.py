@@ -6,7 +6,7 @@ test, ``control.norm`` (SB10AD's companion AB13DD) and a frequency grid for norm
 
 SB10AD as a reference. On the paper's example its gamma agrees with ours to 3e-7. On
 random plants it is not reliable by itself: in a survey of 300 plants drawn like
-``random_problem`` below, ``control.hinfsyn``'s gamma agreed with ours to 1e-5 on 2/3 of
+``random_robust_problem`` (``tests/_problems.py``), ``control.hinfsyn``'s gamma agreed with ours to 1e-5 on 2/3 of
 them; on the rest its own closed loop does not achieve its gamma (norm above it, or
 unstable), and on some (``test_sb10ad_gamma_can_be_below_the_full_information_bound``)
 its gamma is below the full-information bound, where no controller at all can reach it.
@@ -22,7 +22,6 @@ import pytest
 import scipy.linalg as sla
 import slycot
 from hypothesis import assume, event, given, settings
-from hypothesis import strategies as st
 
 from admittance import InfeasibleError, InvalidInputError, RiccatiError
 from admittance.analysis import hinf_norm
@@ -40,6 +39,8 @@ from admittance.robust import (
     hinf_riccati,
     robust_design,
 )
+
+from _problems import random_robust_problem
 
 #: SB10AD's gamma on the paper's example (control.hinfsyn, slycot 0.7.1, SB10AD job=3 from 1e100).
 SB10AD_PAPER_GAMMA = 10.878810513124272
@@ -76,26 +77,6 @@ def grid_norm(G, w=np.logspace(-4, 4, 2001)):
     return max(np.linalg.norm(G(1j * x), 2) for x in w)
 
 
-@st.composite
-def random_problem(draw):
-    """Random plants meeting the assumptions generically: n <= 6, up to 3 signals per channel,
-    D13 tall full-rank with C1'D13 != 0, D31 wide full-rank with B1 D31' != 0, stable or unstable A."""
-    seed = draw(st.integers(0, 2**31 - 1))
-    n = draw(st.integers(1, 6))
-    m = draw(st.integers(1, 3))
-    p = draw(st.integers(1, 3))
-    q1 = draw(st.integers(p, 3))
-    q3 = m + draw(st.integers(1, 2))
-    stable = draw(st.booleans())
-    rng = np.random.default_rng(seed)
-    A = rng.standard_normal((n, n))
-    if stable:
-        A -= (max(np.linalg.eigvals(A).real) + 0.5) * np.eye(n)
-    return state_space_problem(
-        A=A, B1=rng.standard_normal((n, q1)), B2=rng.standard_normal((n, 1)), B3=rng.standard_normal((n, m)),
-        C1=rng.standard_normal((q3, n)), D13=rng.standard_normal((q3, m)), C3=rng.standard_normal((p, n)),
-        D31=rng.standard_normal((p, q1)), Cd=rng.standard_normal((1, n)), Ad=-np.eye(n), Bd=np.ones((n, 1)),
-    )
 
 
 #: Draws are rejected when an assumption margin (the relative PBH / rank margins of
@@ -261,8 +242,9 @@ def sb10ad(P, gamma0):
     return out[0], control.ss(*out[5:9])
 
 
+@pytest.mark.slow
 @settings(max_examples=50, deadline=None)
-@given(random_problem())
+@given(random_robust_problem())
 def test_random_gamma_opt_against_sb10ad(problem):
     P = problem.plant
     nom, g = well_posed(problem)
@@ -292,8 +274,9 @@ def test_random_gamma_opt_against_sb10ad(problem):
         assert unstable or max(control.norm(cl, "inf"), grid_norm(cl)) > g_sly * (1 + 1e-5)
 
 
+@pytest.mark.slow
 @settings(max_examples=30, deadline=None)
-@given(random_problem())
+@given(random_robust_problem())
 def test_random_tightness(problem):
     # The existence test flips within 1e-5 of gamma_opt, and designs below it are refused.
     nom, g = well_posed(problem)

@@ -33,6 +33,7 @@ def paper_run(paper_design):
     return controllers, simulate(p, controllers, Scenario())
 
 
+@pytest.mark.slow
 def test_paper_claims_hold(paper_run):
     # Section IV, Fig. 6: before the onset Q does not change the response (Theorem 2 (i));
     # after it, Q restores the tracking the disturbance destroys.
@@ -62,6 +63,7 @@ def test_tracking_error_close_to_continuous_time(paper_run, paper_design):
     assert 0.7 * rms_continuous < r.metrics["complementary"]["rms_position_before"] < 1.3 * rms_continuous
 
 
+@pytest.mark.slow
 def test_halving_the_integration_step_changes_metrics_below_0_1_percent(paper_run):
     controllers, r1 = paper_run
     r2 = simulate(paper(), controllers, dataclasses.replace(Scenario(), substeps=2))
@@ -71,6 +73,7 @@ def test_halving_the_integration_step_changes_metrics_below_0_1_percent(paper_ru
             assert abs(a - b) <= 1e-5 * abs(b), (name, key, a, b)  # README: "less than 1e-5"
 
 
+@pytest.mark.slow
 def test_integrator_against_solve_ivp_open_loop():
     # Independent reference: scipy's adaptive solver at tight tolerance on the nonlinear robot with u = 0,
     # including the sin(theta) term, the step and the pulse train (edges on the sample grid).

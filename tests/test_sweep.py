@@ -200,6 +200,7 @@ def _tz2w2_direct(problem, fixed, w):
     return P.Cd @ x
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("params", [{"payload": 2.0, "damping_scale": 0.5}, {"payload": -1.0, "damping_scale": 1.5}])
 def test_perturbed_passivity_against_a_dense_frequency_grid(nominal, params):
     d, fixed, fam = nominal
@@ -336,6 +337,7 @@ def test_local_and_dask_localcluster_give_identical_rows(tmp_path):
     assert not any(r["error"] for r in local.rows)
 
 
+@pytest.mark.slow
 def test_failed_case_is_a_row_and_the_sweep_goes_on(tmp_path):
     # gamma = 11 is feasible for the nominal joint (gamma_opt 10.88) but not with half its friction.
     cs = grid_cases({"payload": [0.0], "damping_scale": [0.5, 1.0]})
@@ -347,6 +349,7 @@ def test_failed_case_is_a_row_and_the_sweep_goes_on(tmp_path):
     assert res.summary["regions"]["designs_checked"] == 1  # the failed case has no design to cross-check
 
 
+@pytest.mark.slow
 def test_resume_after_sigkill_loses_no_case_and_repeats_none(tmp_path):
     out = tmp_path / "s"
     args = [ADMITTANCE, "sweep", "--grid", "payload=-1:2:4", "--grid", "damping_scale=0.5,1,1.5", "--workers", "1",
@@ -382,6 +385,7 @@ def test_resume_after_sigkill_loses_no_case_and_repeats_none(tmp_path):
     assert _strip(sorted(rows, key=key)) == _strip(sorted(fresh.rows, key=key))
 
 
+@pytest.mark.slow
 def test_random_cases_from_the_command_line(tmp_path, capsys):
     out = tmp_path / "r"
     assert main(["sweep", "--grid", "payload=-1:1", "--grid", "rate=200:2000:log", "--random", "3", "--seed", "7",
@@ -393,6 +397,7 @@ def test_random_cases_from_the_command_line(tmp_path, capsys):
     assert [r["rate"] for r in sorted(rows, key=lambda r: r["case_id"])] == [c.params["rate"] for c in expected.cases]
 
 
+@pytest.mark.slow
 def test_resume_refuses_another_sweep_and_a_rerun_needs_resume(tmp_path, capsys):
     out = tmp_path / "s"
     assert main(["sweep", "--grid", "payload=0,1", "--workers", "1", "--out", str(out)]) == 0
@@ -406,6 +411,7 @@ def test_resume_refuses_another_sweep_and_a_rerun_needs_resume(tmp_path, capsys)
     assert summary["cases"] == 2 and summary["fractions"]["passive"] == 1.0
 
 
+@pytest.mark.slow
 def test_saved_design_is_evaluated_like_the_nominal_one(tmp_path, capsys):
     saved = tmp_path / "d.json"
     assert main(["design", "--save", str(saved), "--json"]) == 0
@@ -422,6 +428,7 @@ def test_saved_design_is_evaluated_like_the_nominal_one(tmp_path, capsys):
         assert x["hinf_z1w1"] == pytest.approx(y["hinf_z1w1"], rel=1e-9)
 
 
+@pytest.mark.slow
 def test_summary_files_and_figures(tmp_path):
     cs = grid_cases({"payload": [-1.0, 0.0, 2.0], "damping_scale": [0.5, 1.0]})
     res = run_sweep(None, cs, out=tmp_path / "o", workers=1)
@@ -437,6 +444,7 @@ def test_summary_files_and_figures(tmp_path):
     assert header[:4] == ["case_id", "grid_index", "payload", "damping_scale"] and header[-2:] == ["wall_time", "error"]
 
 
+@pytest.mark.slow
 def test_design_mode_schedules_and_cross_checks_neighbours(tmp_path):
     from dataclasses import replace
 
@@ -466,6 +474,7 @@ def test_design_mode_schedules_and_cross_checks_neighbours(tmp_path):
     assert g["designs_checked"] == 4 and g["neighbour_checks"] == 8
 
 
+@pytest.mark.slow
 def test_seven_joint_arm_design_sweep_explains_every_failure(tmp_path):
     # gamma = 12.9 lies between gamma_opt of the arm (12.84) and of the arm with inverted stiffness (13.0).
     from dataclasses import replace
@@ -482,6 +491,7 @@ def test_seven_joint_arm_design_sweep_explains_every_failure(tmp_path):
     assert res.summary["regions"]["designs_checked"] == 1
 
 
+@pytest.mark.slow
 def test_simulate_adds_the_time_domain_metrics_of_simulate(tmp_path, nominal):
     from admittance.simulation import Sampled, Scenario, simulate
 

@@ -18,7 +18,6 @@ import control
 import numpy as np
 import pytest
 from hypothesis import assume, given, settings
-from hypothesis import strategies as st
 
 from admittance import RiccatiError, VerificationError
 from admittance._lti import SS
@@ -27,7 +26,7 @@ from admittance.assumptions import assumption_checks
 from admittance.controller import assemble_controller
 from admittance.examples import paper
 from admittance.nominal import h2_design
-from admittance.problem import joint_problem, state_space_problem
+from admittance.problem import joint_problem
 from admittance.robust import (
     central_closed_loop,
     gamma_optimal,
@@ -36,6 +35,8 @@ from admittance.robust import (
     w1_loop,
 )
 from admittance.verification import THEOREM2_RTOL, check_theorem2, difference, embedded_difference
+
+from _problems import random_theorem2_problem
 
 #: Feed-forward gains of Section IV, found by the authors with MATLAB systune (14).
 PAPER_FD = [[989.9736, 43.0125]]
@@ -185,31 +186,11 @@ def test_difference_of_different_shapes_is_rejected():
         difference(G, H)
 
 
-@st.composite
-def random_problem(draw):
-    """Random plants (n <= 6, up to 3 signals per channel), stable or unstable, Ad Hurwitz."""
-    seed = draw(st.integers(0, 2**31 - 1))
-    n = draw(st.integers(1, 6))
-    m = draw(st.integers(1, 3))
-    p = draw(st.integers(1, 3))
-    q1 = draw(st.integers(p, 3))
-    q2 = draw(st.integers(1, 2))
-    q3 = m + draw(st.integers(1, 2))
-    rng = np.random.default_rng(seed)
-    A = rng.standard_normal((n, n))
-    if draw(st.booleans()):
-        A -= (max(np.linalg.eigvals(A).real) + 0.5) * np.eye(n)
-    N = rng.standard_normal((n, n))
-    return state_space_problem(
-        A=A, B1=rng.standard_normal((n, q1)), B2=rng.standard_normal((n, q2)), B3=rng.standard_normal((n, m)),
-        C1=rng.standard_normal((q3, n)), D13=rng.standard_normal((q3, m)), C3=rng.standard_normal((p, n)),
-        D31=rng.standard_normal((p, q1)), Cd=rng.standard_normal((q2, n)),
-        Ad=-np.eye(n) - 0.1 * N @ N.T, Bd=rng.standard_normal((n, q2)),
-    ), seed
 
 
+@pytest.mark.slow
 @settings(max_examples=40, deadline=None)
-@given(random_problem())
+@given(random_theorem2_problem())
 def test_random_theorem2(drawn):
     problem, seed = drawn
     P = problem.plant
@@ -246,6 +227,7 @@ def test_theorem2_i_catches_an_observer_that_misses_w2(paper_design, monkeypatch
     assert exc.value.report["(i) T_z1w2 = (15)"].relative > 1e-2
 
 
+@pytest.mark.slow
 def test_rounding_level_never_loosens_a_check_beyond_the_cap(monkeypatch):
     # Weights over 7 decades: the loop's rounding level (1.5 relative to the small map (15)) would have
     # excused any error. The tolerance is capped: a (15) whose z1 feed-through is 50 % off fails, and so

@@ -17,7 +17,7 @@ from admittance import design
 from admittance.analysis import passivity, passivity_verdict
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from random_robots import random_robot  # noqa: E402
+from _problems import random_robot  # noqa: E402
 
 
 def _first_order(d):
@@ -58,6 +58,7 @@ def test_tolerance_is_the_rounding_level_at_dc():
 
 # Found by scanning tests/test_properties.py random_robot seeds (issue 12 item 3): the design report said
 # "passive, margin -2.45e-13" for the 2-joint unstable robot of seed 0.
+@pytest.mark.slow
 def test_design_report_on_a_random_robot_states_the_tolerance():
     problem = random_robot(0, 2, True)
     d = design(problem, gamma="optimal", gamma_margin=0.05)
@@ -72,6 +73,7 @@ def test_design_report_on_a_random_robot_states_the_tolerance():
     assert adm["verdict"] == pas.verdict and adm["tolerance"] == pytest.approx(pas.tolerance)
 
 
+@pytest.mark.slow
 def test_cli_table_prints_the_verdict(capsys):
     from admittance.cli import main
 

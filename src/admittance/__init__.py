@@ -8,7 +8,8 @@ Complementary Passivity*. The package reads as the method, in order:
 * :mod:`~admittance.assumptions` — Assumptions 1-3, ``R1 > 0``, ``R3 > 0``;
 * :mod:`~admittance.riccati` — verified Riccati solutions;
 * :mod:`~admittance.nominal` — the H2 gains ``(F, L)`` of (13);
-* :mod:`~admittance.feedforward` — the passivity-constrained gains ``(F_d, F_w2)`` of (14);
+* :mod:`~admittance.feedforward` — the passivity-constrained gains ``(F_d, F_w2)`` of (14)
+  (a subpackage: lifted realization, KYP LMI, sampled blocks, certificate, restoration);
 * :mod:`~admittance.freedrive` — free-drive desired models (Remark 1: ``Ad`` with eigenvalues at 0);
 * :mod:`~admittance.robust` — the robustification ``Q`` of Theorem 1 and ``gamma_opt``;
 * :mod:`~admittance.controller` — the complete controller (11), continuous and sampled;
@@ -22,6 +23,18 @@ Complementary Passivity*. The package reads as the method, in order:
 * :mod:`~admittance.export`, :mod:`~admittance.report` — the hand-over: the controller a robot
   runs (sampled, passive at its rate; JSON and C99) and the HTML design report;
 * :mod:`~admittance.config`, :mod:`~admittance.cli` — the TOML format and the command line.
+
+The layers every step uses: :mod:`admittance._lti` (state-space data, frequency
+response, the stability rule, interconnection, discretization),
+:mod:`~admittance.tolerances` (every tolerance, with its reason),
+:mod:`~admittance.defaults` (user-facing defaults), :mod:`~admittance.validation`
+and :mod:`~admittance.limits` (input checks and accepted ranges),
+:mod:`~admittance.exceptions` (errors by kind).
+
+The entry points are importable from the package itself (``from admittance
+import design, h2_design, feedforward_design, robust_design, check_theorem2,
+joints_problem, hinf_norm, passivity``, ...; see ``__all__``); they are loaded on
+first use.
 """
 
 from __future__ import annotations
@@ -39,13 +52,59 @@ from .problem import __all__ as _problem_all
 from . import examples
 
 
-def __getattr__(name: str):
-    # The whole design (assumptions, (13), (14), Theorem 1, (11), Theorem 2), imported on first use:
-    # it pulls in scipy.linalg, which the CLI's --help does not need.
-    if name in ("Design", "design"):
-        from . import synthesis
+# The method's entry points, in the paper's order, imported on first use: they pull in SciPy and the
+# solvers, which ``import admittance`` and the CLI's ``--help`` do not need. Name -> defining module.
+_LAZY = {
+    # Assumptions 1-3 and the nominal H2 gains (13).
+    "check_assumptions": "assumptions",
+    "h2_design": "nominal",
+    "NominalDesign": "nominal",
+    # The feed-forward gains (14).
+    "feedforward_design": "feedforward",
+    "FeedforwardDesign": "feedforward",
+    # Theorem 1: the robustification Q and gamma_opt.
+    "robust_design": "robust",
+    "gamma_optimal": "robust",
+    "RobustDesign": "robust",
+    # The controller (11), continuous and sampled.
+    "assemble_controller": "controller",
+    "sampled_controller": "controller",
+    # The closed-loop maps (15) and the interconnection.
+    "nominal_maps": "closedloop",
+    "closed_loop": "closedloop",
+    # Theorem 2, measured.
+    "check_theorem2": "verification",
+    "Theorem2Report": "verification",
+    # The whole design.
+    "design": "synthesis",
+    "Design": "synthesis",
+    # Exact norms and the passivity test.
+    "hinf_norm": "analysis",
+    "h2_norm": "analysis",
+    "passivity": "analysis",
+    "PassivityResult": "analysis",
+    # Section IV in the time domain; sampled-data passivity.
+    "simulate": "simulation",
+    "Scenario": "simulation",
+    "sampled_passivity": "sampled",
+    # Configuration files.
+    "load_config": "config",
+}
 
-        return getattr(synthesis, name)
-    raise AttributeError(f"module 'admittance' has no attribute {name!r}")
 
-__all__ = ["__version__", "examples", "Design", "design", *_exc_all, *_problem_all]
+def __getattr__(name: str) -> object:
+    module = _LAZY.get(name)
+    if module is None:
+        raise AttributeError(f"module 'admittance' has no attribute {name!r}")
+    import importlib
+
+    value = getattr(importlib.import_module(f".{module}", __name__), name)
+    globals()[name] = value  # later look-ups skip this function
+    return value
+
+
+def __dir__() -> list[str]:
+    return sorted(set(globals()) | set(_LAZY))
+
+
+__all__ = ["__version__", "examples", *_LAZY, *_exc_all, *_problem_all]

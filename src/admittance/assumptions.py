@@ -117,6 +117,11 @@ def _axis_rank(A: Matrix, B: Matrix) -> tuple[float, float | None]:
 def assumption_checks(problem: AdmittanceProblem) -> list[AssumptionCheck]:
     """Evaluate every standing assumption and return the outcomes (none raises).
 
+    Parameters
+    ----------
+    problem : AdmittanceProblem
+        The design problem.
+
     Examples
     --------
     >>> from admittance.examples import paper
@@ -278,6 +283,11 @@ def _remark1_checks(problem: AdmittanceProblem) -> list[AssumptionCheck]:
 
 def check_assumptions(problem: AdmittanceProblem) -> list[AssumptionCheck]:
     """Check every assumption; raise on the first that fails.
+
+    Parameters
+    ----------
+    problem : AdmittanceProblem
+        The design problem.
 
     Returns
     -------

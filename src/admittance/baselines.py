@@ -32,6 +32,15 @@ __all__ = ["pd_position_controller", "force_feedforward_controller", "pd_gains"]
 def pd_gains(problem: AdmittanceProblem, omega: float = 30.0, zeta: float = 0.7) -> tuple[np.ndarray, np.ndarray]:
     """PD gains ``(Kp, Kd)`` placing ``M s^2 + (B + Kd) s + (K + Kp)`` at ``omega``, ``zeta``.
 
+    Parameters
+    ----------
+    problem : AdmittanceProblem
+        A problem built from a mechanical model.
+    omega : float
+        Closed-loop natural frequency [rad/s].
+    zeta : float
+        Closed-loop damping ratio.
+
     Examples
     --------
     >>> from admittance.examples import paper
@@ -98,5 +107,13 @@ def pd_position_controller(
 
 
 def force_feedforward_controller(problem: AdmittanceProblem, **kwargs) -> SS:
-    """PD position controller plus model-based force feed-forward (Fig. 1b); see :func:`pd_position_controller`."""
+    """PD position controller plus model-based force feed-forward (Fig. 1b); see :func:`pd_position_controller`.
+
+    Parameters
+    ----------
+    problem : AdmittanceProblem
+        A problem built from a mechanical model (:func:`~admittance.problem.joints_problem`).
+    **kwargs
+        Passed to :func:`pd_position_controller` (``Kp``, ``Kd``, ``omega``, ``zeta``).
+    """
     return pd_position_controller(problem, feedforward=True, **kwargs)

@@ -625,7 +625,13 @@ def _one_line(message: str) -> str:
 
 
 def main(argv: list[str] | None = None) -> int:
-    """Entry point of the ``admittance`` console script; returns the exit code."""
+    """Entry point of the ``admittance`` console script; returns the exit code.
+
+    Parameters
+    ----------
+    argv : list of str, optional
+        Command-line arguments (default: ``sys.argv[1:]``).
+    """
     from typer.exceptions import TyperException
 
     from .output import Interrupted, interrupts_as_exceptions

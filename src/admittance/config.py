@@ -357,6 +357,11 @@ def _scenario(body: dict[str, Any]) -> Scenario:
 def load_config(path: str | Path | None) -> DesignConfig:
     """Read a configuration file, or the embedded paper example when ``path`` is ``None``.
 
+    Parameters
+    ----------
+    path : str, Path or None
+        The TOML file, or ``None`` for the embedded paper example.
+
     Raises
     ------
     ConfigError

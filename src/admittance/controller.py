@@ -14,6 +14,8 @@ the same function gives the nominal controller (states ``[x_hat; x_d]``).
 
 from __future__ import annotations
 
+from dataclasses import dataclass, replace
+
 import numpy as np
 from numpy.typing import ArrayLike
 
@@ -23,7 +25,7 @@ from ._lti import SS, discretize, hold_matrices
 from .exceptions import InvalidInputError
 from .problem import AdmittanceProblem, as_matrix
 
-__all__ = ["assemble_controller", "controller_signal_names", "sampled_controller"]
+__all__ = ["Gains", "assemble_controller", "controller_signal_names", "sampled_controller"]
 
 
 def _gains(problem: AdmittanceProblem, F: ArrayLike, L: ArrayLike, Fd: ArrayLike, Fw2: ArrayLike) -> tuple:
@@ -112,7 +114,15 @@ def assemble_controller(
 
 
 def controller_signal_names(problem: AdmittanceProblem, nq: int) -> dict[str, list[str]]:
-    """Signal names of :func:`assemble_controller`'s realization, for export."""
+    """Signal names of :func:`assemble_controller`'s realization, for export.
+
+    Parameters
+    ----------
+    problem : AdmittanceProblem
+        The design problem.
+    nq : int
+        Order of the robustification ``Q`` (0 without it).
+    """
     P = problem.plant
     return {
         "inputs": [f"y[{i}]" for i in range(P.p)] + [f"w2[{i}]" for i in range(P.q2)],
@@ -158,6 +168,23 @@ def sampled_controller(
     sampled plant state exactly and ``f[k] = 0``: ``Q`` has no effect. For a
     smooth force the residual is of the order of the interpolation error.
 
+    Parameters
+    ----------
+    problem : AdmittanceProblem
+        The design problem.
+    F : (m, n) array
+        State-feedback gain (13).
+    L : (n, p) array
+        Observer gain (13).
+    Fd : (m, n_d) array
+        Feed-forward gain on ``x_d`` (14).
+    Fw2 : (m, q2) array
+        Feed-forward gain on ``w2`` (14).
+    Q : SS or None
+        Robustification controller (18), or ``None`` for the nominal controller.
+    Ts : float
+        Sampling period [s].
+
     Returns
     -------
     SS
@@ -192,3 +219,47 @@ def sampled_controller(
     Bu = np.vstack([G3, Z((nd + nq, m))])
     Bf = np.vstack([GL, Z((nd, p)), Bq])
     return SS(A0 + Bu @ Cu + Bf @ Cf, B0 + Bu @ Du + Bf @ Df, Cu, Du)
+
+
+@dataclass(frozen=True)
+class Gains:
+    """The gains of the controller (11), one value: ``F``, ``L`` (13), ``Fd``, ``Fw2`` (14) and ``Q`` (18).
+
+    Attributes
+    ----------
+    F : (m, n) array
+        State-feedback gain (13).
+    L : (n, p) array
+        Observer gain (13).
+    Fd : (m, n_d) array
+        Feed-forward gain on ``x_d`` (14).
+    Fw2 : (m, q2) array
+        Feed-forward gain on ``w2`` (14).
+    Q : SS or None
+        Robustification controller (18), ``None`` for the nominal controller.
+
+    Examples
+    --------
+    >>> from admittance.examples import paper
+    >>> g = Gains(F=[[-1.0, -1.0]], L=[[-1.0], [-1.0]], Fd=[[1.0, 1.0]], Fw2=[[0.5]])
+    >>> g.controller(paper()).A.shape
+    (4, 4)
+    """
+
+    F: ArrayLike
+    L: ArrayLike
+    Fd: ArrayLike
+    Fw2: ArrayLike
+    Q: SS | None = None
+
+    def without_q(self) -> "Gains":
+        """The same gains with ``Q = None`` (the nominal controller)."""
+        return replace(self, Q=None)
+
+    def controller(self, problem: AdmittanceProblem) -> SS:
+        """The continuous controller (11) (:func:`assemble_controller`)."""
+        return assemble_controller(problem, self.F, self.L, self.Fd, self.Fw2, self.Q)
+
+    def sampled(self, problem: AdmittanceProblem, Ts: float) -> SS:
+        """The controller (11) as deployed with sampling period ``Ts`` [s] (:func:`sampled_controller`)."""
+        return sampled_controller(problem, self.F, self.L, self.Fd, self.Fw2, self.Q, Ts)

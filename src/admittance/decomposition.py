@@ -217,6 +217,13 @@ def _try(problem: AdmittanceProblem, F: Matrix, V: dict[str, Matrix]) -> Split |
 def split_feedforward(problem: AdmittanceProblem, F: Matrix) -> Split | None:
     """Independent blocks of (14) for ``problem`` with state feedback ``F``, or ``None`` if it does not split.
 
+    Parameters
+    ----------
+    problem : AdmittanceProblem
+        The design problem.
+    F : (m, n) array
+        The stabilizing state-feedback gain (13).
+
     Examples
     --------
     >>> from admittance.examples import chain, paper

@@ -59,6 +59,13 @@ def chain(joints: int, *, gamma: float | str = "optimal") -> AdmittanceProblem:
     disturbance and one angle sensor (noise 0.01) per joint; weights
     (1000, 10, 1) per joint; desired model ``0.2 (M, B, K)``.
 
+    Parameters
+    ----------
+    joints : int
+        Number of joints.
+    gamma : float or str
+        The H-infinity bound of the problem, or ``"optimal"``.
+
     Examples
     --------
     >>> p = chain(3)
@@ -86,6 +93,11 @@ def chain(joints: int, *, gamma: float | str = "optimal") -> AdmittanceProblem:
 
 def by_name(spec: str) -> AdmittanceProblem:
     """An example by name: ``"paper"`` or ``"chain:N"``.
+
+    Parameters
+    ----------
+    spec : str
+        ``"paper"`` or ``"chain:N"`` (``N`` joints).
 
     Examples
     --------

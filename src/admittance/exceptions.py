@@ -9,6 +9,8 @@ expected, what was found and what to try. The CLI turns any
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 
 __all__ = [
@@ -71,7 +73,24 @@ class UnstableSystemError(InvalidInputError):
 
 
 class InfeasibleError(AdmittanceError, ValueError):
-    """A design problem has no solution for the data given (gamma too small, ...)."""
+    """A design problem has no solution for the data given (gamma too small, ...).
+
+    Parameters
+    ----------
+    message
+        What has no solution, the evidence and what to change.
+    margin
+        For an infeasible passivity constraint (14): the best achievable
+        ``min_w lambda_min(T_z2w2 + T_z2w2^H)`` (negative), if known.
+    Fd, Fw2
+        The feed-forward gains that reach ``margin``, if computed.
+    """
+
+    def __init__(self, message: str, *, margin: float | None = None, Fd: Any = None, Fw2: Any = None) -> None:
+        super().__init__(message)
+        self.margin = margin
+        self.Fd = Fd
+        self.Fw2 = Fw2
 
 
 class NumericalError(AdmittanceError, np.linalg.LinAlgError):
@@ -83,7 +102,20 @@ class RiccatiError(NumericalError):
 
 
 class VerificationError(NumericalError):
-    """A synthesis result failed its verification on the closed loop."""
+    """A synthesis result failed its verification on the closed loop.
+
+    Parameters
+    ----------
+    message
+        What failed, by how much, and what to try.
+    report
+        The full report of the verification that failed (for example the
+        :class:`~admittance.verification.Theorem2Report`), if there is one.
+    """
+
+    def __init__(self, message: str, *, report: Any = None) -> None:
+        super().__init__(message)
+        self.report = report
 
 
 class MissingExtraError(AdmittanceError, ImportError):

@@ -87,6 +87,8 @@ from numpy.typing import ArrayLike, NDArray
 from ._lti import SS
 from .exceptions import AssumptionError, VerificationError
 from .problem import AdmittanceProblem, DesiredAdmittance, GeneralizedPlant
+from .tolerances import FREE_AXIS_TOL as AXIS_TOL
+from .tolerances import LEAK_TOL
 
 if TYPE_CHECKING:
     from .feedforward import FeedforwardDesign
@@ -113,13 +115,6 @@ __all__ = [
 
 Matrix = NDArray[np.float64]
 
-#: An eigenvalue of ``Ad`` within this distance of 0, relative to ``||Ad||``, is a free axis. It
-#: decides on the data (``k_d = 0`` gives an eigenvalue exactly 0), never on a computed loop.
-AXIS_TOL = 1e-9
-#: Largest relative residual of the steady-state equations, and of the couplings of the removed
-#: drift modes, that counts as rounding: a formulation that cannot be finite has residuals of
-#: order one (the holding effort ``W_u K`` itself), the rounding of a correct one is ~1e-15.
-LEAK_TOL = 1e-8
 
 
 @dataclass(frozen=True)

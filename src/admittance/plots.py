@@ -40,7 +40,15 @@ def _save(fig: Any, out: Path, stem: str) -> list[Path]:
 
 
 def frequency_grid(*systems: SS, points: int = 2000) -> np.ndarray:
-    """Log-spaced frequencies [rad/s] covering the poles of ``systems`` with two decades to spare."""
+    """Log-spaced frequencies [rad/s] covering the poles of ``systems`` with two decades to spare.
+
+    Parameters
+    ----------
+    *systems : SS
+        The systems whose poles set the range.
+    points : int
+        Number of frequencies.
+    """
     mags = np.concatenate([np.abs(np.linalg.eigvals(G.A)) for G in systems if G.A.size] or [np.array([1.0])])
     mags = mags[mags > 0]
     lo = np.log10(mags.min()) - 2 if mags.size else -2
@@ -95,6 +103,17 @@ def plot_bode(closed: SS, desired: SS, out: Path, stem: str = "fig7_bode") -> li
 
     The band of phases in [-90°, 90°] (where a SISO positive-real function's
     phase must lie) is shaded. For several joints the diagonal entries are shown.
+
+    Parameters
+    ----------
+    closed : SS
+        The closed-loop admittance ``T_z2w2``.
+    desired : SS
+        The desired admittance (7).
+    out : Path
+        Output directory.
+    stem : str
+        File name without extension.
     """
     plt = _pyplot()
     w = frequency_grid(closed, desired)
@@ -130,6 +149,10 @@ def plot_passivity(T: SS, verdict: Any, out: Path, stem: str = "passivity") -> l
         The closed-loop admittance ``T_z2w2``.
     verdict
         A :class:`~admittance.analysis.PassivityResult` of ``T``.
+    out : Path
+        Output directory.
+    stem : str
+        File name without extension.
     """
     plt = _pyplot()
     w = frequency_grid(T)
@@ -149,7 +172,21 @@ def plot_passivity(T: SS, verdict: Any, out: Path, stem: str = "passivity") -> l
 
 
 def write_all(result: Any, closed: SS, desired: SS, verdict: Any, out: Path) -> Mapping[str, list[Path]]:
-    """All three figures into ``out``."""
+    """All three figures into ``out``.
+
+    Parameters
+    ----------
+    result : SimulationResult
+        The time-domain simulation (Fig. 6).
+    closed : SS
+        The closed-loop admittance ``T_z2w2``.
+    desired : SS
+        The desired admittance (7).
+    verdict : PassivityResult
+        The exact passivity test of ``closed``.
+    out : Path
+        Output directory.
+    """
     return {
         "fig6": plot_time_response(result, out),
         "fig7": plot_bode(closed, desired, out),

@@ -29,8 +29,9 @@ import scipy.linalg as sla
 from numpy.typing import NDArray
 
 from ._lti import unstable_pole
-from .exceptions import RiccatiError
+from .exceptions import InvalidInputError, RiccatiError
 from .tolerances import CARE_PSD_TOL, CARE_SYMMETRY_TOL, RESIDUAL_TOL, RESIDUAL_WARN
+from .validation import as_matrix
 
 __all__ = ["RiccatiSolution", "solve_care", "RESIDUAL_TOL", "RESIDUAL_WARN"]
 
@@ -107,6 +108,8 @@ def solve_care(
 
     Raises
     ------
+    InvalidInputError
+        The matrices have inconsistent shapes or non-finite entries.
     RiccatiError
         No stabilizing solution exists (the Hamiltonian has imaginary-axis
         eigenvalues), or the computed one is not symmetric, not stabilizing,
@@ -120,17 +123,27 @@ def solve_care(
     >>> round(float(sol.X[0, 0]), 12)  # 2x - x^2 + 3 = 0  ->  x = 3
     3.0
     """
-    S = np.zeros_like(B) if S is None else S
+    # Bad data is an input error, named as such, before SciPy sees it (its ValueError is not a numerical failure).
+    A = as_matrix(f"A of Riccati equation {equation}", A, (None, None))
+    n = A.shape[0]
+    A = as_matrix(f"A of Riccati equation {equation}", A, (n, n))
+    B = as_matrix(f"B of Riccati equation {equation}", B, (n, None))
+    m = B.shape[1]
+    Q = as_matrix(f"Q of Riccati equation {equation}", Q, (n, n))
+    R = as_matrix(f"R of Riccati equation {equation}", R, (m, m))
+    S = np.zeros_like(B) if S is None else as_matrix(f"S of Riccati equation {equation}", S, (n, m))
     Q = (Q + Q.T) / 2
     R = (R + R.T) / 2
     try:
         X = sla.solve_continuous_are(A, B, Q, R, s=S, balanced=True)
-    except (np.linalg.LinAlgError, ValueError) as exc:
+    except np.linalg.LinAlgError as exc:
         raise RiccatiError(
             f"Riccati equation {equation} has no stabilizing solution (scipy: {exc}); this happens "
             "when the associated Hamiltonian has eigenvalues on the imaginary axis, i.e. a "
             "stabilizability/detectability or rank assumption fails"
         ) from None
+    except ValueError as exc:  # not a LinAlgError (a ValueError subclass, caught above): SciPy refused the data
+        raise InvalidInputError(f"Riccati equation {equation}: invalid data ({exc})") from None
     if not np.all(np.isfinite(X)):
         raise RiccatiError(f"Riccati equation {equation}: the solver returned non-finite entries")
     xscale = max(np.linalg.norm(X), np.finfo(float).tiny)

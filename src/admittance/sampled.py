@@ -136,7 +136,19 @@ def sampled_admittance(problem: AdmittanceProblem, controller: SS | Sampled, rat
 def sampled_passivity(
     problem: AdmittanceProblem, controller: SS | Sampled, rate: float, method: str = "tustin"
 ) -> SampledPassivity:
-    """Stability and exact discrete-time passivity of the sampled admittance at ``rate`` Hz."""
+    """Stability and exact discrete-time passivity of the sampled admittance at ``rate`` Hz.
+
+    Parameters
+    ----------
+    problem : AdmittanceProblem
+        The design problem.
+    controller : SS or Sampled
+        A continuous controller (discretized by ``method``) or one already sampled at ``rate``.
+    rate : float
+        Sampling rate [Hz].
+    method : str
+        Controller discretization, ``"tustin"`` or ``"zoh"``.
+    """
     from .analysis import passivity
 
     from .freedrive import finite_sampled_loop, free_directions

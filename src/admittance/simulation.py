@@ -209,7 +209,13 @@ def _sine_response(A: Matrix, B: Matrix, amplitude: float, omega: float, h: floa
 
 
 def mechanics(problem: AdmittanceProblem) -> dict[str, Matrix]:
-    """The joint matrices of a mechanical problem; a clear error for a raw state-space one."""
+    """The joint matrices of a mechanical problem; a clear error for a raw state-space one.
+
+    Parameters
+    ----------
+    problem : AdmittanceProblem
+        A problem built from a mechanical model.
+    """
     mech = problem.metadata.get("mechanics")
     if mech is None:
         raise InvalidInputError(

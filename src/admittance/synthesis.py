@@ -17,17 +17,23 @@ from __future__ import annotations
 
 import time
 from dataclasses import dataclass, field
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from ._lti import SS, to_statespace
+from ._lti import SS, Sampled, to_statespace
 from .assumptions import AssumptionCheck, check_assumptions
-from .controller import assemble_controller, controller_signal_names
+from .controller import Gains, controller_signal_names
 from .nominal import NominalDesign, h2_design
 from .problem import AdmittanceProblem
+
+if TYPE_CHECKING:  # imported at run time only where used: they pull in SciPy's sparse and the solvers
+    from .analysis import PassivityResult
+    from .feedforward import FeedforwardDesign
+    from .robust import RobustDesign
+    from .verification import Theorem2Report
 from .provenance import provenance
-from .robust import DEFAULT_GAMMA_MARGIN
+from .defaults import DEFAULT_GAMMA_MARGIN
 
 __all__ = ["Design", "design"]
 
@@ -75,13 +81,13 @@ class Design:
     problem: AdmittanceProblem
     checks: list[AssumptionCheck]
     nominal: NominalDesign
-    feedforward: Any
-    robust: Any
+    feedforward: FeedforwardDesign
+    robust: RobustDesign
     controller: SS
     nominal_controller: SS
-    theorem2: Any
+    theorem2: Theorem2Report
     admittance: SS
-    admittance_passivity: Any
+    admittance_passivity: PassivityResult
     timings: dict[str, float] = field(default_factory=dict)
     gamma_requested: float | str | None = None
     gamma_margin: float | None = None
@@ -89,24 +95,25 @@ class Design:
     def theorem2_summary(self) -> tuple[float, float]:
         """Worst relative residuals of Theorem 2 (i) (nominal maps unchanged by Q) and (ii) (central loop)."""
         checks = self.theorem2.checks
-        return (max(c.relative for c in checks if c.name.startswith("(i)")),
-                max(c.relative for c in checks if c.name.startswith("(ii)")))
+        return (max(c.relative for c in checks if c.part == "i"),
+                max(c.relative for c in checks if c.part == "ii"))
 
-    def sampled_controller(self, rate: float, *, with_q: bool = True) -> Any:
+    @property
+    def gains(self) -> Gains:
+        """``(F, L, Fd, Fw2, Q)`` of the controller (11), one value."""
+        return Gains(self.nominal.F, self.nominal.L, self.feedforward.Fd, self.feedforward.Fw2, self.robust.Q)
+
+    def sampled_controller(self, rate: float, *, with_q: bool = True) -> Sampled:
         """The controller as deployed at ``rate`` Hz (:func:`admittance.controller.sampled_controller`).
 
-        Returns a :class:`~admittance.simulation.Sampled` (with ``Q`` unless ``with_q`` is false).
+        Returns a :class:`~admittance._lti.Sampled` (with ``Q`` unless ``with_q`` is false).
         """
-        from .controller import sampled_controller
-        from ._lti import Sampled
-
         from .validation import rate_value
 
         rate = rate_value("rate", rate)
-        N, FF = self.nominal, self.feedforward
         Ts = 1.0 / rate
-        Q = self.robust.Q if with_q else None
-        return Sampled(sampled_controller(self.problem, N.F, N.L, FF.Fd, FF.Fw2, Q, Ts), Ts)
+        gains = self.gains if with_q else self.gains.without_q()
+        return Sampled(gains.sampled(self.problem, Ts), Ts)
 
     def export(self, rate: float, out: Any, *, format: str = "c", precision: str = "double", **options: Any) -> Any:
         """Write the controller deployed at ``rate`` Hz to the directory ``out`` (C99 or JSON).
@@ -306,11 +313,13 @@ def design(
     rob = robust_design(problem, nominal, gamma, **kwargs)
     t4 = time.perf_counter()
     timings["robust"] = t4 - t3
-    K = assemble_controller(problem, nominal.F, nominal.L, ff.Fd, ff.Fw2, rob.Q)
-    K0 = assemble_controller(problem, nominal.F, nominal.L, ff.Fd, ff.Fw2)
-    report = check_theorem2(problem, nominal, ff.Fd, ff.Fw2, rob)
+    gains = Gains(nominal.F, nominal.L, ff.Fd, ff.Fw2, rob.Q)
+    K, K0 = gains.controller(problem), gains.without_q().controller(problem)
+    # The steps' own results are reused: the controllers just built, ||T_z1w2||_inf and the exact
+    # passivity test of T_z2w2 from the feed-forward design (the same maps (15), the same gains).
+    report = check_theorem2(problem, nominal, ff.Fd, ff.Fw2, rob, controllers=(K, K0), hinf_z1w2=ff.hinf_z1w2)
     _, T = nominal_maps(problem, nominal.F, ff.Fd, ff.Fw2)
-    pas = passivity(T)
+    pas = ff.admittance_passivity if ff.admittance_passivity is not None else passivity(T)
     t5 = time.perf_counter()
     timings["controller_and_checks"] = t5 - t4
     timings["total"] = t5 - t0

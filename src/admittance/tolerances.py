@@ -2,7 +2,7 @@
 
 One place for the numbers that decide "zero", "on the axis", "accurate enough"
 and "too large to compute exactly". The modules that use them import them from
-here (and keep their historical names, e.g. ``admittance.analysis.passivity.AXIS_TOL``).
+here (and keep their historical names, e.g. ``admittance.analysis.positive_real.AXIS_TOL``).
 Where two tests of the same kind need different values, they have different
 names and the comment says why. Tolerances are relative to the data's scale
 unless the name says otherwise. This module imports nothing, so that any layer
@@ -28,7 +28,11 @@ __all__ = [
     # feed-forward design (14)
     "SOLVER_TOL", "CERTIFICATE_TOL", "GAP_TARGET", "KYP_TRUNCATION", "NOISY_BLOCK", "BLOCK_SLACK", "OSP_LADDER",
     "AUTO_KYP_MAX_STATES", "DC_NULL_TOL", "INFEASIBLE_MARGIN_TOL", "CONSTANT_BLOCK_TOL", "VANISHING_TOL",
-    "ASSEMBLY_TOL", "RESTORATION_COST_TOL",
+    "ASSEMBLY_TOL", "RESTORATION_COST_TOL", "NORM_CROSSCHECK_RTOL", "TIGHT_BOUND_RTOL", "PEAK_BAND", "VALLEY_BAND",
+    "PINNED_RTOL", "DUAL_SUPPORT_RTOL", "CONSTANT_FAIL_TOL", "PASSIVITY_SCREEN_TOL", "CUT_MERGE_RTOL",
+    "FREQUENCY_MERGE_RTOL", "STALL_MARGIN", "MARGIN_SOLVER_TOL", "RESTORATION_BISECTION_RTOL",
+    # deployment at a rate (admittance.export.rate) and free-drive models (admittance.freedrive)
+    "RATE_TIGHTENING", "AFFINITY_RTOL", "FACE_RATIO", "FREE_AXIS_TOL", "LEAK_TOL",
     # simulation
     "MAX_STEPS",
 ]
@@ -198,6 +202,64 @@ ASSEMBLY_TOL = 1e-7
 #: A restoration towards the anchor is accepted when it costs at most this (relative) in ``||T_z1w2||``;
 #: otherwise the other restorations are tried.
 RESTORATION_COST_TOL = 1e-6
+#: No sampled gain of ``T_z1w2`` may exceed the exact norm by more than this (relative): the norm is accurate
+#: to 1e-10, so a larger excess means the level set missed a peak and the design is not certified.
+NORM_CROSSCHECK_RTOL = 1e-7
+#: A model-matching bound within this (relative) of the achieved norm is tight to rounding: the sampled
+#: relaxation cannot improve it and is not solved.
+TIGHT_BOUND_RTOL = 1e-10
+#: Local maxima of the sampled gain within this (relative) of the norm are the active frequencies of the
+#: certificate's relaxation (with neighbours at 0.1 % and 1 %, since flat maxima move with the gains).
+PEAK_BAND = 1e-2
+#: Local minima of ``lambda_min(T_z2w2 + T_z2w2^H)`` below this fraction of its size are the active passivity
+#: frequencies of the relaxation.
+VALLEY_BAND = 1e-3
+#: The sampled norm constraints pin down the gains only if the smallest singular value of their map exceeds
+#: this (relative to the largest); otherwise the dual bound has no finite radius and is not used.
+PINNED_RTOL = 1e-12
+#: A multiplier's eigen-direction (or entry) above this, relative to the largest multiplier, may be corrected
+#: when the dual equations are refined; smaller ones are left at zero (they would leave the cone).
+DUAL_SUPPORT_RTOL = 1e-9
+#: A passivity constraint that does not depend on the gains and fails by more than this (relative to the
+#: largest block) proves (14) infeasible; below it the failure is rounding.
+CONSTANT_FAIL_TOL = 1e-9
+#: The fine-grid screen of a cutting-plane iterate reports passivity violations deeper than this, relative to
+#: ``||T_z2w2||``, as cuts (shallower ones are left to the exact test).
+PASSIVITY_SCREEN_TOL = 1e-9
+#: Passivity cuts closer than this (relative) are merged: the exact test's worst frequency is refined to about
+#: 1e-8, so closer cuts repeat one constraint and upset the solver.
+CUT_MERGE_RTOL = 1e-7
+#: Default relative distance below which two candidate frequencies are one.
+FREQUENCY_MERGE_RTOL = 1e-9
+#: Exact passivity violations smaller than this (relative to ``||T_z2w2||``) that persist for three iterates
+#: trigger output-strict tightening (the iterates creep along the boundary otherwise).
+STALL_MARGIN = 1e-6
+#: Interior-point tolerance of the best-margin program (an infeasibility proof needs only the sign, and the
+#: program has no interior at the optimum of (14)).
+MARGIN_SOLVER_TOL = 1e-9
+#: Relative width to which the restoration fraction towards the anchor is bisected.
+RESTORATION_BISECTION_RTOL = 1e-2
+
+# --------------------------------------------------------------------------------------------
+# Deployment at a sampling rate (admittance.export.rate) and free-drive desired models.
+# --------------------------------------------------------------------------------------------
+
+#: Tightening of the sampled-passivity constraints of the rate-aware feed-forward, relative to each block's
+#: size, tried in order (from none to clearly inside the passive set).
+RATE_TIGHTENING = (0.0, 1e-6, 1e-4, 1e-3, 1e-2)
+#: Relative tolerance of the affinity check of the sampled admittance in the gains.
+AFFINITY_RTOL = 1e-8
+#: A sampled-passivity block whose directions differ in size by more than this (the smallest eigenvalue
+#: of ``sum H H^H`` over the largest) is scaled by a congruence: a mixed free-drive admittance vanishes at
+#: DC on its spring axes (``~w^2``) but not on its free ones, and the unscaled block has no interior.
+FACE_RATIO = 1e-3
+#: An eigenvalue of ``Ad`` within this distance of 0, relative to ``||Ad||``, is a free axis. It
+#: decides on the data (``k_d = 0`` gives an eigenvalue exactly 0), never on a computed loop.
+FREE_AXIS_TOL = 1e-9
+#: Largest relative residual of the steady-state equations, and of the couplings of the removed
+#: drift modes, that counts as rounding: a formulation that cannot be finite has residuals of
+#: order one (the holding effort ``W_u K`` itself), the rounding of a correct one is ~1e-15.
+LEAK_TOL = 1e-8
 
 # --------------------------------------------------------------------------------------------
 # Simulation.

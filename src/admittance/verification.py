@@ -48,7 +48,7 @@ from numpy.typing import ArrayLike
 from ._lti import SS, difference
 from .closedloop import closed_loop, loop_states, nominal_maps, subsystem
 from .controller import assemble_controller
-from .exceptions import VerificationError
+from .exceptions import InvalidInputError, VerificationError
 from .nominal import NominalDesign
 from .problem import AdmittanceProblem
 from .robust import RobustDesign, central_closed_loop, w1_loop
@@ -73,11 +73,19 @@ def embedded_difference(Ga: SS, Gb: SS, V: np.ndarray) -> SS:
     resolve well (its rounding scales with the branches, ``1e6`` times the
     difference for a controller with gains of order ``1e3``). ``V`` has entries
     0 and 1 here, so forming the blocks adds no rounding of its own.
+
+    Parameters
+    ----------
+    Ga, Gb : SS
+        Realizations with the same numbers of inputs and outputs.
+    V : array
+        The embedding of the states of ``Gb`` into those of ``Ga``.
     """
     Aa, Ba, Ca, Da = Ga
     Ab, Bb, Cb, Db = Gb
     if V.shape != (Aa.shape[0], Ab.shape[0]) or Da.shape != Db.shape:
-        raise ValueError(f"embedding of shape {V.shape} does not fit systems of orders {Aa.shape[0]}, {Ab.shape[0]}")
+        raise InvalidInputError(f"embedding of shape {V.shape} does not fit systems of orders {Aa.shape[0]}, "
+                                f"{Ab.shape[0]} (or their shapes differ: {Da.shape}, {Db.shape})")
     Bt, Ct, Aab = Ba - V @ Bb, Ca @ V - Cb, Aa @ V - V @ Ab
     sa, sb = _block_scales(Aa, Ab, Aab, Bt, Bb, Ca, Ct)
     A = np.block([[Aa, Aab * (sb / sa)], [np.zeros((Ab.shape[0], Aa.shape[0])), Ab]])
@@ -235,6 +243,9 @@ class Theorem2Check:
     tolerance
         What ``relative`` was held to: ``max(rtol, min(ROUNDING_CAP, rounding level))``
         (:func:`~admittance.analysis.norms.rounding_floor` of the realizations).
+    part
+        The part of Theorem 2 the check is about: ``"i"`` (the nominal maps do not
+        depend on ``Q``) or ``"ii"`` (``T_z1w1`` is the central loop's).
     """
 
     name: str
@@ -248,6 +259,8 @@ class Theorem2Check:
     tolerance: float = THEOREM2_RTOL
     """The tolerance ``relative`` was held to: the report's ``rtol``, or the rounding level of the
     realizations compared when that is larger (at most :data:`ROUNDING_CAP`)."""
+    part: str = "i"
+    """``"i"`` or ``"ii"``: the part of Theorem 2."""
 
 
 @dataclass(frozen=True)
@@ -292,13 +305,14 @@ class Theorem2Report:
                 "ok": c.ok,
                 "upper_bound": c.bound,
                 "tolerance": c.tolerance,
+                "part": c.part,
             }
             for c in self.checks
         }
 
 
 def _measure(name: str, statement: str, diff: SS, rtol: float, reference: float,
-             share: float = 1.0) -> Theorem2Check:
+             share: float = 1.0, part: str = "i") -> Theorem2Check:
     """The check ``||diff||_inf <= rtol * reference``, exact for small realizations, else a certified bound.
 
     ``share``: the fraction of the tolerance a bound may use (the two halves of a triangle inequality).
@@ -321,7 +335,7 @@ def _measure(name: str, statement: str, diff: SS, rtol: float, reference: float,
         relative = 0.0 if absolute == 0 else float("inf")
     # A certified bound at the target itself gives relative == rtol up to the rounding of the division.
     return Theorem2Check(name, statement, float(absolute), float(reference), float(relative),
-                         relative <= rtol * (1 + 1e-12), bound, float(rtol))
+                         relative <= rtol * (1 + 1e-12), bound, float(rtol), part)
 
 
 def check_theorem2(
@@ -332,6 +346,8 @@ def check_theorem2(
     robust: RobustDesign,
     *,
     rtol: float = THEOREM2_RTOL,
+    controllers: tuple[SS, SS] | None = None,
+    hinf_z1w2: float | None = None,
 ) -> Theorem2Report:
     """Measure Theorem 2 (i) and (ii) on the closed loops actually built.
 
@@ -347,6 +363,12 @@ def check_theorem2(
         The robustification (Theorem 1): ``Q`` and the central controller.
     rtol
         Largest accepted relative residual (default :data:`THEOREM2_RTOL`).
+    controllers
+        The controller (11) with and without ``Q`` for these gains, if already
+        assembled (:func:`~admittance.controller.assemble_controller`); built here otherwise.
+    hinf_z1w2
+        ``||T_z1w2||_inf`` of (15) with these gains, if already computed exactly
+        (the feed-forward design's ``hinf_z1w2``); computed here otherwise.
 
     Returns
     -------
@@ -381,8 +403,11 @@ def check_theorem2(
     q1, q3 = P.q1, P.q3
     # w2 -> (z1, z2) on the whole loop (the desired model included); w1 -> z1 on the
     # feedback states only (w1_loop drops the desired-model states, unreachable from w1).
-    K_q = assemble_controller(problem, nominal.F, nominal.L, Fd, Fw2, Q=robust.Q)
-    K_0 = assemble_controller(problem, nominal.F, nominal.L, Fd, Fw2)
+    if controllers is None:
+        K_q = assemble_controller(problem, nominal.F, nominal.L, Fd, Fw2, Q=robust.Q)
+        K_0 = assemble_controller(problem, nominal.F, nominal.L, Fd, Fw2)
+    else:
+        K_q, K_0 = controllers
     G_q, G_0 = closed_loop(problem, K_q), closed_loop(problem, K_0)
     z1, z2 = slice(0, q3), slice(q3, q3 + P.q2)
     w2 = slice(q1, q1 + P.q2)
@@ -390,7 +415,8 @@ def check_theorem2(
     central = central_closed_loop(problem, robust.central)
     # Each residual is relative to the norm of the map the statement is about, computed on its smallest
     # realization ((15) on [x; x_d], (19) on the central loop).
-    ref1, ref2, ref3 = (float(hinf_norm(G)[0]) for G in (T15_z1w2, T15_z2w2, central))
+    ref1 = float(hinf_norm(T15_z1w2)[0]) if hinf_z1w2 is None else float(hinf_z1w2)
+    ref2, ref3 = (float(hinf_norm(G)[0]) for G in (T15_z2w2, central))
     # (15) lives on [x; x_d]; in the loop it is the subspace x_hat = x, x_d(controller) = x_d, x_q = 0 of
     # the states [x; x_d; x_hat; x_d; x_q] (closed_loop, assemble_controller): the embedding V.
     n, nd = P.n, problem.nd
@@ -438,14 +464,14 @@ def check_theorem2(
         tol = max(tol_q, tol_0)
         pairs[label] = (Theorem2Check(f"(i) {label}, with vs without Q",
                                       f"{label} under (11) with Q against (11) with Q = 0 (bounded through (15))",
-                                      absolute, ref, relative, relative <= tol * (1 + 1e-12), True, tol),
+                                      absolute, ref, relative, relative <= tol * (1 + 1e-12), True, tol, "i"),
                         with_q, without_q)
     W1 = w1_loop(problem, K_q)
     checks = (
         pairs["T_z1w2"][0], pairs["T_z2w2"][0], pairs["T_z1w2"][1], pairs["T_z2w2"][1],
         pairs["T_z1w2"][2], pairs["T_z2w2"][2],
         _measure("(ii) T_z1w1 = central", "T_z1w1 under (11) with Q against (19), the central controller alone",
-                 _central_difference(W1, central, n), tolerance(ref3, W1, central), ref3),
+                 _central_difference(W1, central, n), tolerance(ref3, W1, central), ref3, part="ii"),
     )
     report = Theorem2Report(checks=checks, rtol=float(rtol))
     if not report.ok:
@@ -455,10 +481,9 @@ def check_theorem2(
             for c in checks
             if not c.ok
         )
-        err = VerificationError(
+        raise VerificationError(
             f"Theorem 2 does not hold on the closed loop to relative tolerance {rtol:g} (or the rounding level "
-            f"of the realizations, where larger): {lines}"
+            f"of the realizations, where larger): {lines}",
+            report=report,
         )
-        err.report = report  # type: ignore[attr-defined]
-        raise err
     return report

@@ -11,7 +11,8 @@ from __future__ import annotations
 # Norms: hinf_norm (level set, Bruinsma-Steinbuch), h2_norm (Gramian).
 from .norms import h2_norm, hinf_norm
 
-# Passivity: margin, input/output/relative indices, imaginary-axis poles.
-from .passivity import PassivityResult, passivity, passivity_verdict
+# Passivity: margin, input/output/relative indices, imaginary-axis poles (module positive_real: a
+# module named passivity would be shadowed by the function exported here).
+from .positive_real import PassivityResult, passivity, passivity_verdict
 
 __all__ = ["hinf_norm", "h2_norm", "passivity", "passivity_verdict", "PassivityResult"]

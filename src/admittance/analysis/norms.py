@@ -166,6 +166,13 @@ def hinf_upper_bound(G: Any, target: float) -> tuple[float | None, float]:
     (also when the first level reports more than :data:`MAX_PROBED_CROSSINGS`
     crossings, too many to probe).
 
+    Parameters
+    ----------
+    G : StateSpace, SS or (A, B, C, D)
+        A stable realization.
+    target : float
+        The bound of interest; the returned bound is certified not to exceed it when the norm is below it.
+
     Returns
     -------
     bound : float or None
@@ -238,6 +245,15 @@ def rounding_floor(G: Any, frequencies: Any = None, norm: float | None = None) -
     divided by ``||G||_inf`` (``norm``, computed when not given): two realizations of one transfer matrix cannot be
     expected to agree better than a modest multiple of it. Large feedback gains
     with lightly damped or fast poles make it large.
+
+    Parameters
+    ----------
+    G : StateSpace, SS or (A, B, C, D)
+        The realization.
+    frequencies : array_like, optional
+        Where to evaluate the first-order bound (default: the candidate frequencies of its poles).
+    norm : float, optional
+        ``||G||_inf`` if already known (computed otherwise).
 
     Examples
     --------

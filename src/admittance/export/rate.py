@@ -47,6 +47,8 @@ from numpy.typing import NDArray
 
 from .._lti import SS
 from ..exceptions import InfeasibleError, InvalidInputError, NumericalError
+from ..tolerances import AFFINITY_RTOL, FACE_RATIO
+from ..tolerances import RATE_TIGHTENING as TIGHTENING
 
 if TYPE_CHECKING:  # pragma: no cover
     from ..sampled import SampledPassivity
@@ -62,10 +64,6 @@ GRID_POINTS = 240
 NORM_POINTS = 48
 #: Cutting-plane rounds at each tightening level.
 MAX_CUTS = 3
-#: Tightening of the sampled constraints, relative to each block's size, tried in order.
-TIGHTENING = (0.0, 1e-6, 1e-4, 1e-3, 1e-2)
-#: Relative tolerance of the affinity check of the sampled admittance in the gains.
-AFFINITY_RTOL = 1e-8
 
 
 class RateInfeasibleError(InfeasibleError):
@@ -243,10 +241,6 @@ def _svec_index(k: int) -> tuple[NDArray[np.intp], NDArray[np.intp], NDArray[np.
     return r, c, np.where(r == c, 1.0, math.sqrt(2.0))
 
 
-#: A sampled-passivity block whose directions differ in size by more than this (the smallest eigenvalue
-#: of ``sum H H^H`` over the largest) is scaled by a congruence: a mixed free-drive admittance vanishes at
-#: DC on its spring axes (``~w^2``) but not on its free ones, and the unscaled block has no interior.
-FACE_RATIO = 1e-3
 
 
 def _face_scaling(H0: NDArray[np.complex128], Hi: list[NDArray[np.complex128]]) -> NDArray[np.complex128] | None:

@@ -53,7 +53,15 @@ def _stack(arrs: list[NDArray[np.float64]], p: int, shape: tuple[int, ...]) -> N
 
 
 def norm_block(ch1: Channel, w: float) -> Block:
-    """``||T_z1w2(j w; phi)|| <= t``: a second-order cone for one input, else an LMI."""
+    """``||T_z1w2(j w; phi)|| <= t``: a second-order cone for one input, else an LMI.
+
+    Parameters
+    ----------
+    ch1 : Channel
+        The ``z1`` channel.
+    w : float
+        Frequency [rad/s] (``0`` and ``inf`` allowed).
+    """
     M0, Mt = ch1.response(w)
     real, p, tag = w == 0.0 or np.isinf(w), Mt.shape[0], f"norm@{w:.6g}"
     if M0.shape[1] == 1:
@@ -81,6 +89,13 @@ def frobenius_block(ch1: Channel, w: float) -> Block:
     q2)``-dimensional PSD cone fills the KKT system). Used at frequencies where
     the norm constraint is not active; where it would be, the exact test or the
     fine-grid screen puts the LMI in. For one input it is the exact constraint.
+
+    Parameters
+    ----------
+    ch1 : Channel
+        The ``z1`` channel.
+    w : float
+        Frequency [rad/s] (``0`` and ``inf`` allowed).
     """
     M0, Mt = ch1.response(w)
     if M0.shape[1] == 1:
@@ -123,7 +138,17 @@ def _hermitian_part_blocks(H0: NDArray[Any], Ht: NDArray[Any], T0: NDArray[Any],
 
 
 def passivity_block(ch2: Channel | SplitChannel, w: float, osp: float) -> Block:
-    """``T_z2w2(j w) + T_z2w2(j w)^H >= 0`` (optionally output-strict, index ``osp``)."""
+    """``T_z2w2(j w) + T_z2w2(j w)^H >= 0`` (optionally output-strict, index ``osp``).
+
+    Parameters
+    ----------
+    ch2 : Channel or SplitChannel
+        The ``z2`` channel for passivity constraints.
+    w : float
+        Frequency [rad/s].
+    osp : float
+        Output-strict-passivity index (0: plain passivity).
+    """
     M0, Mt = ch2.response(w)
     H0 = M0 + M0.conj().T
     Ht = Mt + np.conj(np.swapaxes(Mt, 1, 2))
@@ -136,6 +161,13 @@ def asymptotic_blocks(ch2: Channel, osp: float) -> list[Block]:
     ``omega He T(j omega) -> -j (CB - (CB)^T)`` forces ``CB`` symmetric; then
     ``omega^2 He T(j omega) -> -(CAB + (CAB)^T)`` must be positive semidefinite
     (with OSP tightening: ``-(CAB + (CAB)^T) >= eps CB (CB)^T``).
+
+    Parameters
+    ----------
+    ch2 : Channel
+        The ``z2`` channel (strictly proper).
+    osp : float
+        Output-strict-passivity index (0: plain passivity).
     """
     C, A = ch2.C, ch2.A
     q2, p = C.shape[0], ch2.Bt.shape[0]
@@ -153,12 +185,26 @@ def asymptotic_blocks(ch2: Channel, osp: float) -> list[Block]:
 
 
 def block_size(block: Block) -> float:
-    """The largest coefficient of ``block`` (its scale, for relative tests)."""
+    """The largest coefficient of ``block`` (its scale, for relative tests).
+
+    Parameters
+    ----------
+    block : Block
+        The constraint.
+    """
     return max(float(np.abs(block.S0).max(initial=0.0)), float(np.abs(block.Sphi).max(initial=0.0)))
 
 
 def cone_slack(kind: str, S: NDArray[np.float64]) -> float:
-    """How far inside its cone ``S`` is (negative: outside)."""
+    """How far inside its cone ``S`` is (negative: outside).
+
+    Parameters
+    ----------
+    kind : str
+        ``"psd"``, ``"soc"``, ``"nonneg"`` or ``"eq"``.
+    S : array
+        The value of the constraint.
+    """
     if kind == "psd":
         return float(np.linalg.eigvalsh((S + S.T) / 2)[0])
     if kind == "soc":
@@ -190,6 +236,11 @@ def prepare_passivity(blocks: list[Block]) -> PreparedPassivity:
     paper's example: velocity over force vanishes at DC). A constant block that
     is not in its cone makes (14) infeasible; the worst such slack and its tag
     are returned (``inf`` and ``""`` otherwise), with the reference size.
+
+    Parameters
+    ----------
+    blocks : list of Block
+        The passivity constraints.
     """
     ref = max((block_size(b) for b in blocks), default=0.0)
     kept, worst, where = [], np.inf, ""
@@ -216,7 +267,19 @@ class SampledSolution:
 
 def solve_sampled(blocks: list[Block], pphi: int, bound_t: bool = False, tol: float = SOLVER_TOL
                    ) -> SampledSolution:
-    """min t over x = [t; phi] s.t. every block in its cone (``bound_t``: also ``t >= 0``)."""
+    """min t over x = [t; phi] s.t. every block in its cone (``bound_t``: also ``t >= 0``).
+
+    Parameters
+    ----------
+    blocks : list of Block
+        The constraints, affine in ``[t; phi]``.
+    pphi : int
+        Number of variables ``phi``.
+    bound_t : bool
+        Also impose ``t >= 0``.
+    tol : float
+        Interior-point tolerance.
+    """
     nvar = 1 + pphi
     cols = np.arange(nvar)
     cones = [make_cone(b.kind, b.S0, np.concatenate([b.St[None], b.Sphi]), cols, nvar) for b in blocks]
@@ -238,6 +301,11 @@ def dc_blocks(ch2: Channel) -> list[Block]:
     ``j omega U^T (G1 - G1^T) U - omega^2 U^T (G2 + G2^T) U + ...`` (the coupling to
     the complement only enters at order ``omega^2``, with the sign of a Schur
     complement), so ``U^T G1 U`` must be symmetric and ``-U^T (G2 + G2^T) U >= 0``.
+
+    Parameters
+    ----------
+    ch2 : Channel
+        The ``z2`` channel.
     """
     U = dc_null(ch2)
     if U is None:
@@ -262,5 +330,17 @@ def dc_blocks(ch2: Channel) -> list[Block]:
 
 def passivity_violations(ch2: Channel | SplitChannel, phi: NDArray[np.float64], grid: NDArray[np.float64], level: float
                 ) -> list[float]:
-    """Local minima of ``lambda_min(T + T^H)`` on ``grid`` below ``-level``, refined (extra cuts)."""
+    """Local minima of ``lambda_min(T + T^H)`` on ``grid`` below ``-level``, refined (extra cuts).
+
+    Parameters
+    ----------
+    ch2 : Channel or SplitChannel
+        The ``z2`` channel.
+    phi : array
+        Whitened gains.
+    grid : array
+        Frequencies [rad/s] to scan.
+    level : float
+        Violations smaller than this are ignored.
+    """
     return local_extrema(hermitian_min_curve(ch2, phi), grid, False, lambda v: v < -level)

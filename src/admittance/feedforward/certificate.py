@@ -25,7 +25,8 @@ from .blocks import (Block, asymptotic_blocks, cone_slack, dc_blocks, frobenius_
 from .channels import (Channel, SplitChannel, distinct, frequency_grid, gain_curve, hermitian_min_curve,
                        local_extrema, passivity_channel)
 from .restoration import Evaluation
-from ..tolerances import BLOCK_SLACK, CERTIFICATE_TOL, GAP_TARGET, NOISY_BLOCK
+from ..tolerances import (BLOCK_SLACK, CERTIFICATE_TOL, DUAL_SUPPORT_RTOL, GAP_TARGET, NOISY_BLOCK,
+                          NORM_CROSSCHECK_RTOL, PEAK_BAND, PINNED_RTOL, TIGHT_BOUND_RTOL, VALLEY_BAND)
 
 __all__ = ["CERTIFICATE_TOL", "GAP_TARGET", "NOISY_BLOCK", "BLOCK_SLACK", "dual_bound", "rounding_safe",
            "model_matching_bound", "refined_model_matching_bound", "LowerBound", "certify"]
@@ -107,7 +108,7 @@ def _refine_duals(blocks: list[Block], duals: list[Any], pphi: int, weights: NDA
         res = weights * _dual_residual(blocks, Zs, pphi)
         cols, where = [], []
         for j, (b, Z) in enumerate(zip(blocks, Zs)):
-            for E in _correction_directions(b.kind, Z, 1e-9 * max(lam, 1e-300)):
+            for E in _correction_directions(b.kind, Z, DUAL_SUPPORT_RTOL * max(lam, 1e-300)):
                 cols.append(-np.r_[np.sum(E * b.St), np.tensordot(b.Sphi, E, E.ndim)])
                 where.append((j, E))
         if not cols:
@@ -135,6 +136,21 @@ def dual_bound(blocks: list[Block], duals: list[Any], phi_hat: NDArray[np.float6
     at every sampled frequency, which bounds ``||phi* - phi_hat||`` through the
     smallest singular value of the sampled map; the residual ``l_phi`` is charged
     against that radius.
+
+    Parameters
+    ----------
+    blocks : list of Block
+        The constraints of the sampled relaxation.
+    duals : list of array
+        The solver's multipliers, one per block.
+    phi_hat : array
+        The returned gains, whitened.
+    gamma_hat : float
+        Their exact norm (an upper bound on the optimum).
+    norm_freqs : list of float
+        The frequencies of the norm constraints.
+    ch1 : Channel
+        The ``z1`` channel.
     """
     pphi = phi_hat.size
     if any(Z is None for Z in duals):
@@ -149,7 +165,7 @@ def dual_bound(blocks: list[Block], duals: list[Any], phi_hat: NDArray[np.float6
         if not rows:
             return -np.inf
         s = np.linalg.svd(np.vstack(rows), compute_uv=False)
-        if s.size < pphi or s[-1] <= 1e-12 * max(s[0], 1e-300):
+        if s.size < pphi or s[-1] <= PINNED_RTOL * max(s[0], 1e-300):
             return -np.inf  # the sampled map does not pin down phi: no finite radius
         r = min(ch1.C.shape[0], ch1.B0.shape[1])
         radius = 2.0 * gamma_hat * np.sqrt(r * len(norm_freqs)) / s[-1]
@@ -163,7 +179,17 @@ def dual_bound(blocks: list[Block], duals: list[Any], phi_hat: NDArray[np.float6
 
 
 def model_matching_bound(problem: AdmittanceProblem, F: Matrix, freqs: list[float]) -> float:
-    """``max_w ||(I - P_H1(jw)) G1(jw)||_2``: exact optimum of the relaxation with V(jw) unstructured."""
+    """``max_w ||(I - P_H1(jw)) G1(jw)||_2``: exact optimum of the relaxation with V(jw) unstructured.
+
+    Parameters
+    ----------
+    problem : AdmittanceProblem
+        The design problem.
+    F : (m, n) array
+        The state-feedback gain.
+    freqs : list of float
+        Frequencies [rad/s] at which the relaxation is solved (non-finite ones are skipped).
+    """
     P, Dm = problem.plant, problem.desired
     m, q2 = P.m, P.q2
     ws = np.array([w for w in freqs if np.isfinite(w)], dtype=float)
@@ -186,6 +212,17 @@ def refined_model_matching_bound(problem: AdmittanceProblem, F: Matrix, grid: ND
     The bound at any set of frequencies is a valid lower bound on (14); zooming
     in on the grid's local maxima (:func:`~admittance.feedforward.channels.local_extrema`)
     only brings it closer to the continuous maximum.
+
+    Parameters
+    ----------
+    problem : AdmittanceProblem
+        The design problem.
+    F : (m, n) array
+        The state-feedback gain.
+    grid : array
+        Frequencies [rad/s] whose local maxima are refined.
+    extra : sequence of float
+        More frequencies at which the bound is evaluated.
     """
     def curve(ws: NDArray[np.float64]) -> NDArray[np.float64]:
         return np.array([model_matching_bound(problem, F, [float(w)]) for w in ws])
@@ -193,7 +230,7 @@ def refined_model_matching_bound(problem: AdmittanceProblem, F: Matrix, grid: ND
     pts = [float(w) for w in (*grid, *extra) if np.isfinite(w)]
     vals = curve(np.asarray(grid, dtype=float))
     top = float(vals.max(initial=0.0))
-    peaks = local_extrema(curve, np.asarray(grid, dtype=float), True, lambda v: v >= (1 - 1e-2) * top)
+    peaks = local_extrema(curve, np.asarray(grid, dtype=float), True, lambda v: v >= (1 - PEAK_BAND) * top)
     return model_matching_bound(problem, F, pts + peaks)
 
 
@@ -210,6 +247,15 @@ def rounding_safe(blocks: list[Block], t_hat: float, phi_hat: NDArray[np.float64
     ``BLOCK_SLACK`` of its size). Equalities become two-sided inequalities of
     that width (charged in :func:`dual_bound`). Dropping or loosening
     constraints only lowers the relaxation's value, so the bound stays valid.
+
+    Parameters
+    ----------
+    blocks : list of Block
+        The constraints.
+    t_hat : float
+        The returned gains' exact norm.
+    phi_hat : array
+        The returned gains, whitened.
     """
     out = []
     for b in blocks:
@@ -256,7 +302,7 @@ def _gain_at(ch1: Channel, phi: NDArray[np.float64], w: float) -> float:
 
 def certify(problem: AdmittanceProblem, F: Matrix, ch1: Channel, ch2: Channel,
             phi_hat: NDArray[np.float64], ev: Evaluation, extra_norm: Sequence[float],
-            extra_pass: Sequence[float], accept: float = 1e-10) -> LowerBound:
+            extra_pass: Sequence[float], accept: float = TIGHT_BOUND_RTOL) -> LowerBound:
     """Certified lower bound on (14) and its source.
 
     The model-matching bound (refined at its local maxima) is returned alone when
@@ -266,23 +312,40 @@ def certify(problem: AdmittanceProblem, F: Matrix, ch1: Channel, ch2: Channel,
     where the returned gains come within 1 % of their peak and through the
     implied Frobenius-norm cone elsewhere (:func:`~admittance.feedforward.blocks.frobenius_block`):
     both are constraints of (14), so the bound stays valid.
+
+    Parameters
+    ----------
+    problem : AdmittanceProblem
+        The design problem.
+    F : (m, n) array
+        The state-feedback gain.
+    ch1, ch2 : Channel
+        The exact (whitened) channels ``z1`` and ``z2``.
+    phi_hat : array
+        The returned gains, whitened.
+    ev : Evaluation
+        Their exact evaluation.
+    extra_norm, extra_pass : sequence of float
+        Frequencies the method found active (cuts), added to the relaxation.
+    accept : float
+        The model-matching bound alone is returned when within this (relative) of the achieved norm.
     """
     grid = frequency_grid(ch1, ch2, 160)
     gamma_hat = ev.hinf
     pch = passivity_channel(ch2)
     l2 = hermitian_min_curve(pch, phi_hat)
     g1 = gain_curve(ch1, phi_hat)
-    peaks = local_extrema(g1, grid, True, lambda v: v >= (1 - 1e-2) * gamma_hat)
+    peaks = local_extrema(g1, grid, True, lambda v: v >= (1 - PEAK_BAND) * gamma_hat)
     # Cross-check of the exact norm: no sampled gain may exceed it.
     wk = np.array([*grid, *peaks])
     gk = g1(wk)
-    if gk.max() > gamma_hat * (1 + 1e-7):
+    if gk.max() > gamma_hat * (1 + NORM_CROSSCHECK_RTOL):
         k = int(np.argmax(gk))
         raise VerificationError(
             f"hinf_norm returned {gamma_hat:.12g} for T_z1w2 but sigma_max(T_z1w2(jw)) = {gk[k]:.12g} at "
             f"w = {wk[k]:.6g} rad/s: the exact norm missed the peak, so the design cannot be certified")
     scale2 = float(np.abs(l2(grid[::8])).max()) or 1.0
-    valleys = local_extrema(l2, grid, False, lambda v: v <= 1e-3 * scale2)
+    valleys = local_extrema(l2, grid, False, lambda v: v <= VALLEY_BAND * scale2)
     coarse = list(np.logspace(np.log10(grid[0]), np.log10(grid[-1]), 12))
     # Neighbours of each active frequency make the relaxation insensitive to where exactly the
     # returned gains touch their constraints (flat extrema move with the gains).
@@ -293,9 +356,9 @@ def certify(problem: AdmittanceProblem, F: Matrix, ch1: Channel, ch2: Channel,
                   if np.isfinite(w)]
 
     lb_mm = refined_model_matching_bound(problem, F, grid, norm_freqs)
-    if lb_mm >= gamma_hat * (1 - max(accept, 1e-10)):
+    if lb_mm >= gamma_hat * (1 - max(accept, TIGHT_BOUND_RTOL)):
         return LowerBound(lb_mm, "model matching")  # tight enough: the sampled relaxation is not needed
-    near = {w for w in norm_freqs if _gain_at(ch1, phi_hat, w) >= (1 - 1e-2) * gamma_hat}
+    near = {w for w in norm_freqs if _gain_at(ch1, phi_hat, w) >= (1 - PEAK_BAND) * gamma_hat}
     blocks = [(norm_block if w in near else frobenius_block)(ch1, w) for w in norm_freqs]
     # On a split channel, omega = 0 duplicates the exact DC block (identical rows upset the solver).
     pblocks = ([passivity_block(pch, w, 0.0) for w in pass_freqs if w > 0 or not isinstance(pch, SplitChannel)]

@@ -21,7 +21,7 @@ from numpy.typing import NDArray
 
 from .._lti import SS, frequency_response, output_resolvent
 from ..problem import AdmittanceProblem
-from ..tolerances import DC_NULL_TOL, KYP_TRUNCATION, WHITENING_RANK_TOL
+from ..tolerances import DC_NULL_TOL, FREQUENCY_MERGE_RTOL, KYP_TRUNCATION, WHITENING_RANK_TOL
 from ..tolerances import STAIRCASE_RANK_TOL as RANK_TOL
 
 __all__ = ["RANK_TOL", "KYP_TRUNCATION", "Channel", "lift", "psd_sqrt", "kyp_channel", "whitening",
@@ -69,6 +69,13 @@ def lift(problem: AdmittanceProblem, F: Matrix) -> tuple[Channel, Channel]:
     """Channels ``z1`` and ``z2`` of the lifted realization, variables ``theta = [vec(Fd); vec(Fw2)]``.
 
     ``vec`` stacks columns (Fortran order), as in ``vec(F_d c) = (c^T kron I_m) vec(F_d)``.
+
+    Parameters
+    ----------
+    problem : AdmittanceProblem
+        The design problem.
+    F : (m, n) array
+        The stabilizing state-feedback gain (13).
     """
     P, Dm = problem.plant, problem.desired
     n, m, q2, q3, nd = P.n, P.m, P.q2, P.q3, problem.nd
@@ -139,7 +146,13 @@ def _reduce(A: Matrix, C: Matrix, B0: Matrix, Bt: NDArray[np.float64], D0: Matri
 
 
 def psd_sqrt(W: Matrix) -> Matrix:
-    """A factor ``L`` with ``W = L L^T`` for a symmetric positive semidefinite ``W`` (eigenvalues clipped at 0)."""
+    """A factor ``L`` with ``W = L L^T`` for a symmetric positive semidefinite ``W`` (eigenvalues clipped at 0).
+
+    Parameters
+    ----------
+    W : (k, k) array
+        Symmetric positive semidefinite matrix.
+    """
     ev, V = np.linalg.eigh((W + W.T) / 2)
     return V * np.sqrt(np.maximum(ev, 0.0))
 
@@ -164,6 +177,11 @@ def kyp_channel(ch: Channel) -> Channel:
     exact arithmetic but so weakly that the KYP variables are unbounded along
     them and the interior-point solver fails. Only the KYP solve uses this
     channel: the gains are verified, and the lower bound computed, on the exact one.
+
+    Parameters
+    ----------
+    ch : Channel
+        The exact channel.
     """
     if ch.order == 0:
         return ch
@@ -186,6 +204,11 @@ def whitening(ch1: Channel, ch2: Channel) -> Matrix:
     ``(Ad, Bd)``) are dropped; the others are scaled so that a unit step of ``phi``
     is a unit change of the weighted input data, which keeps the programs well
     conditioned whatever the size of the gains.
+
+    Parameters
+    ----------
+    ch1, ch2 : Channel
+        The channels ``z1`` and ``z2`` in the variables ``theta``.
     """
     p = ch1.Bt.shape[0]
     R1 = psd_sqrt(_gramians(ch1)[1]).T
@@ -201,7 +224,19 @@ def whitening(ch1: Channel, ch2: Channel) -> Matrix:
 
 
 def theta_to_gains(theta: NDArray[np.float64], n: int, m: int, q2: int) -> tuple[Matrix, Matrix]:
-    """``(Fd, Fw2)`` from ``theta = [vec(Fd); vec(Fw2)]`` (columns stacked, Fortran order)."""
+    """``(Fd, Fw2)`` from ``theta = [vec(Fd); vec(Fw2)]`` (columns stacked, Fortran order).
+
+    Parameters
+    ----------
+    theta : array
+        ``[vec(Fd); vec(Fw2)]``.
+    n : int
+        Columns of ``Fd`` (desired-model states).
+    m : int
+        Rows of both gains (inputs ``u``).
+    q2 : int
+        Columns of ``Fw2`` (interaction inputs).
+    """
     Fd = theta[: n * m].reshape((m, n), order="F")
     Fw2 = theta[n * m:].reshape((m, q2), order="F")
     return Fd, Fw2
@@ -213,6 +248,11 @@ def dc_null(ch2: Channel) -> Matrix | None:
     The velocity admittance of a mechanical joint vanishes at DC whatever the
     feed-forward: ``T_z2w2(0) = 0``. The test is relative to the size of the
     Hermitian part elsewhere on the axis.
+
+    Parameters
+    ----------
+    ch2 : Channel
+        The ``z2`` channel.
     """
     M0, Mt = ch2.response(0.0)
     H = np.vstack([(M0 + M0.T).real] + [(M + M.T).real for M in Mt])
@@ -272,7 +312,13 @@ class SplitChannel:
 
 
 def passivity_channel(ch2: Channel) -> Channel | SplitChannel:
-    """The channel for passivity constraints (:class:`SplitChannel`), or ``ch2`` when ``T_z2w2(0) = 0`` is not structural."""
+    """The channel for passivity constraints (:class:`SplitChannel`), or ``ch2`` when ``T_z2w2(0) = 0`` is not structural.
+
+    Parameters
+    ----------
+    ch2 : Channel
+        The ``z2`` channel.
+    """
     U = dc_null(ch2)
     if U is None or U.shape[1] < ch2.C.shape[0]:
         return ch2
@@ -285,7 +331,15 @@ def passivity_channel(ch2: Channel) -> Channel | SplitChannel:
 
 
 def frequency_grid(ch1: Channel | SplitChannel, ch2: Channel | SplitChannel, num: int) -> NDArray[np.float64]:
-    """``num`` log-spaced frequencies from 1 % of the smallest to 100 times the largest pole magnitude."""
+    """``num`` log-spaced frequencies from 1 % of the smallest to 100 times the largest pole magnitude.
+
+    Parameters
+    ----------
+    ch1, ch2 : Channel or SplitChannel
+        The channels whose poles set the range.
+    num : int
+        Number of frequencies.
+    """
     ev = np.concatenate([np.linalg.eigvals(ch1.A), np.linalg.eigvals(ch2.A)])
     mag = np.abs(ev[np.abs(ev) > 0]) if ev.size else np.ones(1)
     if mag.size == 0:
@@ -299,6 +353,17 @@ def local_extrema(f: Any, grid: NDArray[np.float64], maximize: bool, keep: Any) 
     Each extremum is bracketed by its grid neighbours and refined by three rounds
     of a 17-point log-spaced sub-grid around the best point (the bracket shrinks
     eightfold per round).
+
+    Parameters
+    ----------
+    f : callable
+        ``w -> values``, vectorized over frequencies.
+    grid : array
+        Frequencies [rad/s].
+    maximize : bool
+        Maxima (``True``) or minima.
+    keep : callable
+        ``value -> bool``: which extrema to refine and return.
     """
     vals = f(grid)
     sgn = 1.0 if maximize else -1.0
@@ -323,8 +388,16 @@ def local_extrema(f: Any, grid: NDArray[np.float64], maximize: bool, keep: Any) 
     return out
 
 
-def distinct(freqs: list[float], rtol: float = 1e-9) -> list[float]:
-    """Sorted nonnegative frequencies (``inf`` allowed), merging those equal to ``rtol``."""
+def distinct(freqs: list[float], rtol: float = FREQUENCY_MERGE_RTOL) -> list[float]:
+    """Sorted nonnegative frequencies (``inf`` allowed), merging those equal to ``rtol``.
+
+    Parameters
+    ----------
+    freqs : list of float
+        Frequencies [rad/s].
+    rtol : float
+        Relative distance below which two frequencies are merged.
+    """
     out: list[float] = []
     for w in sorted(abs(float(w)) for w in freqs if not np.isnan(w)):
         if not out or (np.isinf(w) and not np.isinf(out[-1])) or w - out[-1] > rtol * w:
@@ -333,12 +406,28 @@ def distinct(freqs: list[float], rtol: float = 1e-9) -> list[float]:
 
 
 def gain_curve(ch: Channel | SplitChannel, phi: NDArray[np.float64]) -> Any:
-    """``w -> sigma_max(T(j w))``, vectorized."""
+    """``w -> sigma_max(T(j w))``, vectorized.
+
+    Parameters
+    ----------
+    ch : Channel or SplitChannel
+        The channel.
+    phi : array
+        Whitened gains.
+    """
     return lambda ws: np.linalg.svd(ch.values(ws, phi), compute_uv=False)[:, 0]
 
 
 def hermitian_min_curve(ch: Channel | SplitChannel, phi: NDArray[np.float64]) -> Any:
-    """``w -> lambda_min(T(j w) + T(j w)^H)``, vectorized."""
+    """``w -> lambda_min(T(j w) + T(j w)^H)``, vectorized.
+
+    Parameters
+    ----------
+    ch : Channel or SplitChannel
+        The channel.
+    phi : array
+        Whitened gains.
+    """
     def f(ws: NDArray[np.float64]) -> NDArray[np.float64]:
         T = ch.values(ws, phi)
         return np.linalg.eigvalsh(T + np.conj(np.swapaxes(T, 1, 2)))[:, 0]

@@ -9,7 +9,7 @@ method (``"auto"``: by the reduced lifted order), runs the driver
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Literal
 
 import numpy as np
@@ -26,6 +26,7 @@ from .restoration import evaluate
 from ..tolerances import ASSEMBLY_TOL, AUTO_KYP_MAX_STATES
 
 if TYPE_CHECKING:
+    from ..analysis import PassivityResult
     from ..decomposition import Split
 
 __all__ = ["METHODS", "AUTO_KYP_MAX_STATES", "FeedforwardDesign", "feedforward_design"]
@@ -75,6 +76,9 @@ class FeedforwardDesign:
         What was done to restore passivity, or ``""``.
     iterations : int
         Number of convex programs solved.
+    admittance_passivity : PassivityResult or None
+        The exact passivity test of ``T_z2w2`` behind ``passive``, ``passivity_margin`` and
+        ``passivity_frequency`` (with the passivity indices), so that a caller need not repeat it.
     """
 
     Fd: Matrix
@@ -92,6 +96,7 @@ class FeedforwardDesign:
     tightened: bool
     note: str
     iterations: int
+    admittance_passivity: PassivityResult | None = field(default=None, compare=False, repr=False)
 
     def __post_init__(self) -> None:
         for name in ("Fd", "Fw2"):
@@ -274,7 +279,7 @@ def feedforward_design(
         lower_bound_source=source, passive=bool(ev.passivity.passive),
         passivity_margin=float(ev.passivity.margin), passivity_frequency=float(ev.passivity.frequency),
         solver=solver, method=method, solver_objective=float(result.objective), tightened=result.tightened,
-        note=note, iterations=result.iterations)
+        note=note, iterations=result.iterations, admittance_passivity=ev.passivity)
 
 
 def _certified(problem: AdmittanceProblem, F: Matrix, ch1: Channel, ch2: Channel, result: DriverResult,
@@ -299,8 +304,8 @@ def _design_split(problem: AdmittanceProblem, F: Matrix, parts: Split, method: s
                                               split=False))
         except InfeasibleError as exc:
             # Compression: if no gains make block i passive, none make the whole admittance passive.
-            exc.args = (f"block {i + 1} of {len(parts.blocks)} of the decoupled problem: {exc.args[0]}",)
-            raise
+            raise InfeasibleError(f"block {i + 1} of {len(parts.blocks)} of the decoupled problem: {exc}",
+                                  margin=exc.margin, Fd=exc.Fd, Fw2=exc.Fw2) from None
     Fd, Fw2 = parts.assemble([(d.Fd, d.Fw2) for d in designs])
     theta = np.r_[Fd.ravel(order="F"), Fw2.ravel(order="F")]
     ev = evaluate(problem, F, theta)
@@ -328,4 +333,4 @@ def _design_split(problem: AdmittanceProblem, F: Matrix, parts: Split, method: s
         solver=f"{designs[best].solver}, {len(designs)} decoupled blocks", method="+".join(methods),
         solver_objective=float(max(d.solver_objective for d in designs)),
         tightened=any(d.tightened for d in designs), note="; ".join(notes),
-        iterations=sum(d.iterations for d in designs))
+        iterations=sum(d.iterations for d in designs), admittance_passivity=ev.passivity)

@@ -21,7 +21,8 @@ from .blocks import (Block, asymptotic_blocks, block_size, dc_blocks, frobenius_
 from .certificate import refined_model_matching_bound
 from .channels import Channel, SplitChannel, distinct, frequency_grid, gain_curve, local_extrema, passivity_channel
 from .kyp import best_margin_kyp, project_equality, solve_kyp
-from ..tolerances import INFEASIBLE_MARGIN_TOL, RESTORATION_COST_TOL
+from ..tolerances import (CONSTANT_FAIL_TOL, CUT_MERGE_RTOL, FREQUENCY_MERGE_RTOL, INFEASIBLE_MARGIN_TOL,
+                          PASSIVITY_SCREEN_TOL, RESTORATION_COST_TOL, STALL_MARGIN)
 from .restoration import (OSP_LADDER, VANISHING, Evaluation, admittance_scale, evaluate, model_matching_anchor,
                           restore, restored_note, vanishing)
 
@@ -89,18 +90,38 @@ def infeasible_error(margin: float, Fd: Matrix | None, Fw2: Matrix | None, detai
 
     ``margin`` is ``min_w lambda_min(T_z2w2 + T_z2w2^H)`` of the best gains found
     (``Fd``, ``Fw2``; ``None`` when no gains were computed).
+
+    Parameters
+    ----------
+    margin : float
+        The best achievable ``min_w lambda_min(T_z2w2 + T_z2w2^H)``.
+    Fd, Fw2 : array or None
+        The gains that reach it, if computed.
+    detail : str
+        How infeasibility was shown.
     """
-    exc = InfeasibleError(
+    return InfeasibleError(
         f"no feed-forward gains (Fd, Fw2) make T_z2w2 passive: {detail}. The feed-forward acts only through "
-        "B3; change the passivity output Cd, the actuation B3 or the feedback gain F")
-    exc.margin = margin  # type: ignore[attr-defined]
-    exc.Fd, exc.Fw2 = Fd, Fw2  # type: ignore[attr-defined]
-    return exc
+        "B3; change the passivity output Cd, the actuation B3 or the feedback gain F", margin=margin, Fd=Fd, Fw2=Fw2)
 
 
 def design_kyp(problem: AdmittanceProblem, F: Matrix, ch1: Channel, ch2: Channel, exact2: Channel,
                M: Matrix) -> DriverResult:
-    """The KYP program on the KYP channels, passivity restoration, infeasibility; ``exact2`` is the exact z2."""
+    """The KYP program on the KYP channels, passivity restoration, infeasibility; ``exact2`` is the exact z2.
+
+    Parameters
+    ----------
+    problem : AdmittanceProblem
+        The design problem.
+    F : (m, n) array
+        The state-feedback gain.
+    ch1, ch2 : Channel
+        The KYP channels (balanced, truncated) ``z1``, ``z2``.
+    exact2 : Channel
+        The exact ``z2`` channel.
+    M : array
+        The whitening, ``theta = M phi``.
+    """
     sol = solve_kyp(ch1, ch2)
     iters = 1
     if sol.status not in OK:
@@ -117,7 +138,8 @@ def design_kyp(problem: AdmittanceProblem, F: Matrix, ch1: Channel, ch2: Channel
         raise NumericalError(
             f"the KYP program for (14) failed (solver status {sol.status!r}) although passivity is "
             "feasible; the problem is badly conditioned, try method='cutting-plane'")
-    assert sol.phi is not None
+    if sol.phi is None:  # conic_solve returns no point only with a failed status, handled above
+        raise NumericalError(f"the KYP program for (14) returned no solution (status {sol.status!r})")
     ev = evaluate(problem, F, M @ sol.phi)
     if ev.passivity.passive:
         return DriverResult(ev, sol.phi, sol.gamma, False, "", iters)
@@ -180,7 +202,7 @@ def _with(freqs: list[float], new: list[float]) -> tuple[list[float], bool]:
 
 def _promote(coarse: set[float], new: list[float]) -> bool:
     """Remove from ``coarse`` (Frobenius cones) the frequencies a new cut coincides with: they get the LMI."""
-    hit = {w for w in coarse for v in new if w == v or (np.isfinite(w) and abs(w - v) <= 1e-9 * max(abs(v), 1e-300))}
+    hit = {w for w in coarse for v in new if w == v or (np.isfinite(w) and abs(w - v) <= FREQUENCY_MERGE_RTOL * max(abs(v), 1e-300))}
     coarse -= hit
     return bool(hit)
 
@@ -211,6 +233,23 @@ def design_cutting_plane(problem: AdmittanceProblem, F: Matrix, ch1: Channel, ch
     candidate is within ``tol`` of the larger of the relaxation value and the
     model-matching lower bound (refined on the fine grid), which for many
     robots is tight.
+
+    Parameters
+    ----------
+    problem : AdmittanceProblem
+        The design problem.
+    F : (m, n) array
+        The state-feedback gain.
+    ch1, ch2 : Channel
+        The exact channels ``z1``, ``z2`` in the whitened variables.
+    M : array
+        The whitening, ``theta = M phi``.
+    tol : float
+        Relative optimality tolerance.
+    max_iter : int
+        Largest number of programs.
+    seed : DriverResult, optional
+        A previous answer (the KYP program's) whose gains and cuts start the iteration.
     """
     pphi = ch1.Bt.shape[0]
     grid = frequency_grid(ch1, ch2, 16)
@@ -222,7 +261,7 @@ def design_cutting_plane(problem: AdmittanceProblem, F: Matrix, ch1: Channel, ch
         norm_freqs = distinct([*norm_freqs, *seed.norm_frequencies, seed.ev.peak])
         pass_freqs = distinct([*pass_freqs, *seed.passivity_frequencies,
                                *([seed.ev.passivity.frequency] if np.isfinite(seed.ev.passivity.frequency) else [])],
-                              rtol=1e-7)
+                              rtol=CUT_MERGE_RTOL)
     lower = refined_model_matching_bound(problem, F, fine)
     scale = None
     osp, ladder = 0.0, list(OSP_LADDER)
@@ -248,7 +287,7 @@ def design_cutting_plane(problem: AdmittanceProblem, F: Matrix, ch1: Channel, ch
         pblocks += [b for b in dc_blocks(ch2) if osp == 0.0 or b.kind == "eq"]
         prep = prepare_passivity(pblocks)
         kept, worst, where, ref = prep.kept, prep.worst, prep.where, prep.ref
-        if worst < -1e-9 * ref:
+        if worst < -CONSTANT_FAIL_TOL * ref:
             # At a finite frequency the slack is lambda_min(T + T^H) itself; the limits at 0 and inf only
             # say that the margin is negative.
             finite = where.startswith("passivity@") and where not in ("passivity@inf", "passivity@0+")
@@ -284,11 +323,11 @@ def design_cutting_plane(problem: AdmittanceProblem, F: Matrix, ch1: Channel, ch
         # A cheap screen on a fine grid first: its violations become cuts directly, and the exact tests
         # (far more expensive) run on the iterates the grid cannot fault.
         peaks = local_extrema(gain_curve(ch1, sol.phi), fine, True, lambda v: v > sol.t * (1 + 0.1 * tol))
-        dips = passivity_violations(pch, sol.phi, fine, 1e-9 * scale)
+        dips = passivity_violations(pch, sol.phi, fine, PASSIVITY_SCREEN_TOL * scale)
         n0 = len(pass_freqs)
         promoted = _promote(coarse, peaks)
         norm_freqs, grew = _with(norm_freqs, peaks)
-        pass_freqs = distinct([*pass_freqs, *dips], rtol=1e-7)
+        pass_freqs = distinct([*pass_freqs, *dips], rtol=CUT_MERGE_RTOL)
         if grew or promoted or len(pass_freqs) > n0:
             continue
         ev = evaluate(problem, F, M @ sol.phi)
@@ -308,13 +347,13 @@ def design_cutting_plane(problem: AdmittanceProblem, F: Matrix, ch1: Channel, ch
             added |= grew or promoted
         if not ev.passivity.passive:
             n0 = len(pass_freqs)
-            new = passivity_violations(pch, sol.phi, fine, 1e-9 * scale)
+            new = passivity_violations(pch, sol.phi, fine, PASSIVITY_SCREEN_TOL * scale)
             if np.isfinite(ev.passivity.frequency):
                 new.append(ev.passivity.frequency)
-            pass_freqs = distinct([*pass_freqs, *new], rtol=1e-7)
+            pass_freqs = distinct([*pass_freqs, *new], rtol=CUT_MERGE_RTOL)
             added |= len(pass_freqs) > n0
         if not ev.passivity.passive:
-            stall = stall + 1 if ev.passivity.margin >= -1e-6 * scale else 0
+            stall = stall + 1 if ev.passivity.margin >= -STALL_MARGIN * scale else 0
             if stall >= 3 or not added:
                 if not ladder:
                     if not added:

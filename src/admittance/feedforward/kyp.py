@@ -18,6 +18,7 @@ import scipy.linalg as sla
 from numpy.typing import NDArray
 
 from .._conic import conic_solve, make_cone, symmetric_basis
+from ..tolerances import MARGIN_SOLVER_TOL
 from .channels import Channel, dc_null
 
 __all__ = ["KYPSolution", "solve_kyp", "best_margin_kyp", "project_equality"]
@@ -47,6 +48,13 @@ def solve_kyp(ch1: Channel, ch2: Channel, osp: float = 0.0) -> KYPSolution:
     Variables ``x = [gamma; phi; Q1 (upper triangle); Q2 (upper triangle)]``. With
     ``osp > 0`` the positive-real part is tightened to output-strict passivity,
     ``[[A Q2 + Q2 A^T, B2], [B2^T, -I/osp]] <= 0`` (``T + T^H >= osp T T^H``).
+
+    Parameters
+    ----------
+    ch1, ch2 : Channel
+        The KYP channels ``z1`` and ``z2``.
+    osp : float
+        Output-strict-passivity index (0: plain passivity).
     """
     p = ch1.Bt.shape[0]
     q2, q3 = ch1.B0.shape[1], ch1.C.shape[0]
@@ -132,6 +140,11 @@ def best_margin_kyp(ch2: Channel) -> tuple[float, NDArray[np.float64] | None]:
     ``T - (mu/2) I`` is positive real iff
     ``[[AQ + QA^T, B - QC^T], [B^T - CQ, mu I]] <= 0``; ``mu <= 0`` because ``T`` is strictly proper.
     Variables ``x = [mu; phi; Q (upper triangle)]``.
+
+    Parameters
+    ----------
+    ch2 : Channel
+        The ``z2`` (KYP) channel.
     """
     p = ch2.Bt.shape[0]
     q2, N2 = ch2.B0.shape[1], ch2.order
@@ -151,14 +164,24 @@ def best_margin_kyp(ch2: Channel) -> tuple[float, NDArray[np.float64] | None]:
     cone = make_cone("psd", -S0, -np.concatenate([Sm, Sp, Sq]), np.arange(nvar), nvar)
     c = np.zeros(nvar)
     c[0] = -1.0
-    status, x, _ = conic_solve(c, [cone], 1e-9)
+    status, x, _ = conic_solve(c, [cone], MARGIN_SOLVER_TOL)
     if x is None:
         return -np.inf, None
     return float(x[0]), x[1:1 + p]
 
 
 def project_equality(ch2: Channel, phi: NDArray[np.float64], Q2: Matrix) -> NDArray[np.float64]:
-    """Smallest change of ``(Q2, phi)`` that makes ``Q2 C^T = B(phi)`` hold exactly; returns the new ``phi``."""
+    """Smallest change of ``(Q2, phi)`` that makes ``Q2 C^T = B(phi)`` hold exactly; returns the new ``phi``.
+
+    Parameters
+    ----------
+    ch2 : Channel
+        The ``z2`` (KYP) channel.
+    phi : array
+        The solver's whitened gains.
+    Q2 : array
+        The solver's Lyapunov variable.
+    """
     N = ch2.order
     Q2 = (Q2 + Q2.T) / 2
     r = Q2 @ ch2.C.T - ch2.B0 - np.tensordot(phi, ch2.Bt, 1)

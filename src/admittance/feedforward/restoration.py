@@ -18,7 +18,7 @@ from numpy.typing import NDArray
 from ..closedloop import nominal_maps
 from ..problem import AdmittanceProblem
 from .channels import Channel, SplitChannel, frequency_grid, gain_curve, theta_to_gains
-from ..tolerances import MODEL_MATCHING_TOL, OSP_LADDER, VANISHING_TOL
+from ..tolerances import MODEL_MATCHING_TOL, OSP_LADDER, RESTORATION_BISECTION_RTOL, VANISHING_TOL
 
 if TYPE_CHECKING:
     from ..analysis import PassivityResult
@@ -42,7 +42,17 @@ class Evaluation:
 
 
 def evaluate(problem: AdmittanceProblem, F: Matrix, theta: NDArray[np.float64]) -> Evaluation:
-    """The closed loop (15) with the gains ``theta = [vec(Fd); vec(Fw2)]``, measured by the exact tests."""
+    """The closed loop (15) with the gains ``theta = [vec(Fd); vec(Fw2)]``, measured by the exact tests.
+
+    Parameters
+    ----------
+    problem : AdmittanceProblem
+        The design problem.
+    F : (m, n) array
+        The state-feedback gain.
+    theta : array
+        ``[vec(Fd); vec(Fw2)]``.
+    """
     from ..analysis import hinf_norm, passivity  # local: analysis imports nothing from here
 
     P = problem.plant
@@ -69,6 +79,15 @@ def model_matching_anchor(problem: AdmittanceProblem, F: Matrix, M: Matrix) -> A
     admittance of the plant has (a mechanical plant with a desired model of the
     same order always admits it). Returns ``None`` when the equations have no exact
     solution or the result fails the exact passivity test.
+
+    Parameters
+    ----------
+    problem : AdmittanceProblem
+        The design problem.
+    F : (m, n) array
+        The state-feedback gain.
+    M : array
+        The whitening, ``theta = M phi``.
     """
     P, Dm = problem.plant, problem.desired
     if Dm.Ad.shape != P.A.shape:  # x_d in coordinates of its own (9'): no x = x_d to match
@@ -101,6 +120,19 @@ def restore(problem: AdmittanceProblem, F: Matrix, M: Matrix, phi: NDArray[np.fl
     and stays; ``||T_z1w2||`` is convex along it, so the cost of restoring is at
     most ``lam (||T_z1w2(anchor)|| - ||T_z1w2(phi)||)``. ``lam`` is found by a
     decade search from ``1e-12`` then bisection to 1 % (exact passivity tests only).
+
+    Parameters
+    ----------
+    problem : AdmittanceProblem
+        The design problem.
+    F : (m, n) array
+        The state-feedback gain.
+    M : array
+        The whitening, ``theta = M phi``.
+    phi : array
+        The non-passive whitened gains.
+    anchor : Anchor
+        The exactly passive model-matching gains.
     """
     from ..analysis import passivity
 
@@ -119,7 +151,7 @@ def restore(problem: AdmittanceProblem, F: Matrix, M: Matrix, phi: NDArray[np.fl
         lo = lam
     if hi is None:
         return None
-    while lo > 0 and hi - lo > 1e-2 * hi:  # lo = 0: the first trial (1e-12) passed, small enough
+    while lo > 0 and hi - lo > RESTORATION_BISECTION_RTOL * hi:  # lo = 0: the first trial (1e-12) passed, small enough
         mid = np.sqrt(lo * hi)
         if passive(mid):
             hi = mid
@@ -131,12 +163,28 @@ def restore(problem: AdmittanceProblem, F: Matrix, M: Matrix, phi: NDArray[np.fl
 
 
 def admittance_scale(ch2: Channel | SplitChannel, phi: NDArray[np.float64]) -> float:
-    """A size of ``T_z2w2``: the largest sampled gain."""
+    """A size of ``T_z2w2``: the largest sampled gain.
+
+    Parameters
+    ----------
+    ch2 : Channel or SplitChannel
+        The ``z2`` channel.
+    phi : array
+        Whitened gains.
+    """
     return float(max(gain_curve(ch2, phi)(frequency_grid(ch2, ch2, 24)).max(), np.finfo(float).tiny))
 
 
 def restored_note(lam: float, cost: float) -> str:
-    """The note recording a restoration by the fraction ``lam`` towards the anchor and its ``cost`` in the norm."""
+    """The note recording a restoration by the fraction ``lam`` towards the anchor and its ``cost`` in the norm.
+
+    Parameters
+    ----------
+    lam : float
+        The fraction of the way to the anchor.
+    cost : float
+        The change of ``||T_z1w2||_inf``.
+    """
     return (f"restored by moving a fraction {lam:.3g} of the way to the exactly passive model-matching gains "
             f"(cost {cost:+.3g} in the norm)")
 
@@ -149,7 +197,15 @@ VANISHING = (
 
 
 def vanishing(ch2: Channel, phi: NDArray[np.float64]) -> bool:
-    """True if ``T_z2w2`` is zero to the solver's accuracy: its input matrix is tiny next to its parts."""
+    """True if ``T_z2w2`` is zero to the solver's accuracy: its input matrix is tiny next to its parts.
+
+    Parameters
+    ----------
+    ch2 : Channel
+        The ``z2`` channel.
+    phi : array
+        Whitened gains.
+    """
     b = ch2.B0 + np.tensordot(phi, ch2.Bt, 1)
     ref = float(np.linalg.norm(ch2.B0)) + sum(abs(float(f)) * float(np.linalg.norm(B)) for f, B in zip(phi, ch2.Bt))
     return float(np.linalg.norm(b)) <= VANISHING_TOL * max(ref, np.finfo(float).tiny)

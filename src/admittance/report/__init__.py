@@ -38,9 +38,9 @@ __all__ = ["Report", "build_report", "render_report", "write_report", "tolerance
 TEMPLATE = "report.html.j2"
 
 #: Modules whose documented constants (``#:`` comments) are listed as the report's tolerances.
-_TOLERANCE_MODULES = ("admittance.tolerances", "admittance.riccati", "admittance.verification",
-                      "admittance.feedforward", "admittance.analysis.norms", "admittance.analysis.passivity",
-                      "admittance.robust", "admittance.export.rate")
+# Every tolerance of the design lives in admittance.tolerances (each with its reason); the modules that still
+# define their own are listed after it.
+_TOLERANCE_MODULES = ("admittance.tolerances", "admittance.export.rate", "admittance.freedrive")
 
 
 @dataclass(frozen=True)
