@@ -119,7 +119,19 @@ class VerificationError(NumericalError):
 
 
 class MissingExtraError(AdmittanceError, ImportError):
-    """An optional dependency (a pip extra, e.g. ``admittance[report]``) is not installed."""
+    """An optional dependency (a pip extra, e.g. ``admittance[report]``) is not installed.
+
+    Parameters
+    ----------
+    message
+        What needs it and the ``pip install "admittance[EXTRA]"`` line.
+    extra
+        Name of the extra (``"robots"``, ``"report"``), if known.
+    """
+
+    def __init__(self, message: str, extra: str | None = None) -> None:
+        super().__init__(message)
+        self.extra = extra
 
 
 class OutputError(AdmittanceError, OSError):

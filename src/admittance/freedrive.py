@@ -87,8 +87,7 @@ from numpy.typing import ArrayLike, NDArray
 from ._lti import SS
 from .exceptions import AssumptionError, VerificationError
 from .problem import AdmittanceProblem, DesiredAdmittance, GeneralizedPlant
-from .tolerances import FREE_AXIS_TOL as AXIS_TOL
-from .tolerances import LEAK_TOL
+from .tolerances import DRIFT_LEAK_TOL, FREE_AXIS_TOL
 
 if TYPE_CHECKING:
     from .feedforward import FeedforwardDesign
@@ -115,6 +114,11 @@ __all__ = [
 
 Matrix = NDArray[np.float64]
 
+#: A free axis: an eigenvalue of ``Ad`` within ``AXIS_TOL ||Ad||`` of 0 (:data:`admittance.tolerances.FREE_AXIS_TOL`).
+AXIS_TOL = FREE_AXIS_TOL
+#: Rounding level of the steady-state residual and of the removed couplings
+#: (:data:`admittance.tolerances.DRIFT_LEAK_TOL`).
+LEAK_TOL = DRIFT_LEAK_TOL
 
 
 @dataclass(frozen=True)

@@ -78,6 +78,7 @@ from numpy.typing import NDArray
 
 from ._hamiltonian import _bisect, _existence_test, _HamiltonianData
 from ._lti import SS, restrict_states, subsystem, unstable_pole
+from ._threads import problem_order, with_blas_policy
 from .closedloop import closed_loop, loop_states
 from .controller import assemble_controller
 from .defaults import DEFAULT_GAMMA_MARGIN
@@ -115,6 +116,7 @@ def _check_rtol(rtol: float) -> float:
     return relative_tolerance("rtol", rtol, 1e-12, 0.1, "below 1e-12 the test itself is not that accurate")
 
 
+@with_blas_policy(problem_order)
 def gamma_optimal(problem: AdmittanceProblem, *, rtol: float = GAMMA_RTOL) -> float:
     """Smallest feasible gamma of Theorem 1, by bisection on the existence test.
 
@@ -498,6 +500,7 @@ class RobustDesign:
         return self.Q.D
 
 
+@with_blas_policy(problem_order)
 def robust_design(
     problem: AdmittanceProblem,
     nominal: NominalDesign,

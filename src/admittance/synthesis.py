@@ -17,11 +17,13 @@ from __future__ import annotations
 
 import time
 from dataclasses import dataclass, field
+from collections.abc import Callable
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from ._lti import SS, Sampled, to_statespace
+from ._threads import problem_order, with_blas_policy
 from .assumptions import AssumptionCheck, check_assumptions
 from .controller import Gains, controller_signal_names
 from .nominal import NominalDesign, h2_design
@@ -196,7 +198,9 @@ class Design:
                 "lower_bound_source": FF.lower_bound_source,
                 "gap": FF.gap,
                 "passive": bool(FF.passive),
+                "passivity_verdict": FF.passivity_verdict,
                 "passivity_margin": FF.passivity_margin,
+                "passivity_tolerance": FF.passivity_tolerance,
                 "passivity_frequency": FF.passivity_frequency,
                 "solver": FF.solver,
                 "method": FF.method,
@@ -247,12 +251,14 @@ class Design:
         }
 
 
+@with_blas_policy(problem_order)
 def design(
     problem: AdmittanceProblem,
     *,
     gamma: float | str | None = None,
     gamma_margin: float | None = None,
     feedforward_method: str = "auto",
+    progress: Callable[[str], None] | None = None,
 ) -> Design:
     """Design the complete admittance controller for ``problem``.
 
@@ -268,6 +274,8 @@ def design(
         ``None`` for the default of :func:`admittance.robust.robust_design`.
     feedforward_method
         Method of :func:`admittance.feedforward.feedforward_design`.
+    progress
+        Called with the name of each step as it starts (the CLI shows it on a terminal).
 
     Returns
     -------
@@ -299,25 +307,32 @@ def design(
 
     check_fits(problem.plant.n, problem.description or "the design")
     timings: dict[str, float] = {}
+    step = progress or (lambda name: None)
     t0 = time.perf_counter()
+    step("assumption checks")
     checks = check_assumptions(problem)
     t1 = time.perf_counter()
     timings["assumptions"] = t1 - t0
+    step("nominal H2 gains (13)")
     nominal = h2_design(problem)
     t2 = time.perf_counter()
     timings["nominal"] = t2 - t1
+    step("feed-forward gains (14)")
     ff = feedforward_design(problem, nominal.F, method=feedforward_method)
     t3 = time.perf_counter()
     timings["feedforward"] = t3 - t2
     kwargs = {} if gamma_margin is None else {"gamma_margin": gamma_margin}
+    step("robustification Q (Theorem 1)")
     rob = robust_design(problem, nominal, gamma, **kwargs)
     t4 = time.perf_counter()
     timings["robust"] = t4 - t3
+    step("controller (11) and Theorem 2 checks")
     gains = Gains(nominal.F, nominal.L, ff.Fd, ff.Fw2, rob.Q)
     K, K0 = gains.controller(problem), gains.without_q().controller(problem)
     # The steps' own results are reused: the controllers just built, ||T_z1w2||_inf and the exact
     # passivity test of T_z2w2 from the feed-forward design (the same maps (15), the same gains).
     report = check_theorem2(problem, nominal, ff.Fd, ff.Fw2, rob, controllers=(K, K0), hinf_z1w2=ff.hinf_z1w2)
+    step("exact passivity of the admittance T_z2w2")
     _, T = nominal_maps(problem, nominal.F, ff.Fd, ff.Fw2)
     pas = ff.admittance_passivity if ff.admittance_passivity is not None else passivity(T)
     t5 = time.perf_counter()

@@ -31,8 +31,10 @@ __all__ = [
     "ASSEMBLY_TOL", "RESTORATION_COST_TOL", "NORM_CROSSCHECK_RTOL", "TIGHT_BOUND_RTOL", "PEAK_BAND", "VALLEY_BAND",
     "PINNED_RTOL", "DUAL_SUPPORT_RTOL", "CONSTANT_FAIL_TOL", "PASSIVITY_SCREEN_TOL", "CUT_MERGE_RTOL",
     "FREQUENCY_MERGE_RTOL", "STALL_MARGIN", "MARGIN_SOLVER_TOL", "RESTORATION_BISECTION_RTOL",
-    # deployment at a rate (admittance.export.rate) and free-drive models (admittance.freedrive)
-    "RATE_TIGHTENING", "AFFINITY_RTOL", "FACE_RATIO", "FREE_AXIS_TOL", "LEAK_TOL",
+    # deployment at a rate (admittance.export.rate)
+    "RATE_TIGHTENING", "AFFINITY_RTOL",
+    # free-drive desired models (Remark 1)
+    "FREE_AXIS_TOL", "DRIFT_LEAK_TOL", "DRIFT_RESIDUE_TOL", "SAMPLED_FACE_RATIO",
     # simulation
     "MAX_STEPS",
 ]
@@ -241,7 +243,7 @@ MARGIN_SOLVER_TOL = 1e-9
 RESTORATION_BISECTION_RTOL = 1e-2
 
 # --------------------------------------------------------------------------------------------
-# Deployment at a sampling rate (admittance.export.rate) and free-drive desired models.
+# Deployment at a sampling rate (admittance.export.rate).
 # --------------------------------------------------------------------------------------------
 
 #: Tightening of the sampled-passivity constraints of the rate-aware feed-forward, relative to each block's
@@ -249,17 +251,31 @@ RESTORATION_BISECTION_RTOL = 1e-2
 RATE_TIGHTENING = (0.0, 1e-6, 1e-4, 1e-3, 1e-2)
 #: Relative tolerance of the affinity check of the sampled admittance in the gains.
 AFFINITY_RTOL = 1e-8
-#: A sampled-passivity block whose directions differ in size by more than this (the smallest eigenvalue
-#: of ``sum H H^H`` over the largest) is scaled by a congruence: a mixed free-drive admittance vanishes at
-#: DC on its spring axes (``~w^2``) but not on its free ones, and the unscaled block has no interior.
-FACE_RATIO = 1e-3
-#: An eigenvalue of ``Ad`` within this distance of 0, relative to ``||Ad||``, is a free axis. It
-#: decides on the data (``k_d = 0`` gives an eigenvalue exactly 0), never on a computed loop.
+
+# --------------------------------------------------------------------------------------------
+# Free-drive desired models (Remark 1): admittance.freedrive.
+# --------------------------------------------------------------------------------------------
+
+#: An eigenvalue of ``Ad`` within ``FREE_AXIS_TOL ||Ad||`` of 0 is a free axis (zero desired stiffness). It
+#: decides on the user's data, never on a computed loop: ``k_d = 0`` gives an eigenvalue exactly 0, and a
+#: stiffness of ``1e-9 ||Ad||`` is far below any physical spring.
 FREE_AXIS_TOL = 1e-9
-#: Largest relative residual of the steady-state equations, and of the couplings of the removed
-#: drift modes, that counts as rounding: a formulation that cannot be finite has residuals of
-#: order one (the holding effort ``W_u K`` itself), the rounding of a correct one is ~1e-15.
-LEAK_TOL = 1e-8
+#: Largest relative residual of the steady-state condition ``A X + B3 U = 0``, ``C1 X + D13 U = C1d W``, and of
+#: the couplings of the removed drift modes, that counts as rounding: a formulation that cannot be finite has
+#: residuals of order one (the paper's (9) on its joint: 1.3e-3, the holding effort against the position
+#: weight), the rounding of a correct one is ~1e-15.
+DRIFT_LEAK_TOL = 1e-8
+#: The desired model's residue at ``s = 0`` (``Cdd W L Bd``) is zero below this, relative to
+#: ``||Cdd|| ||W L|| ||Bd||``: a velocity output does not see the drift, and rounding leaves ~1e-17 there,
+#: which a test relative to the residue itself would call non-symmetric.
+DRIFT_RESIDUE_TOL = 1e-12
+#: A sampled-passivity block of the rate-aware design whose directions differ in size by more than this (the
+#: smallest eigenvalue of ``sum H H^H`` over the largest) is scaled by a congruence: a mixed free-drive
+#: admittance vanishes at DC on its spring axes (``~w^2``) but not on its free ones, and the unscaled block
+#: has no interior (Clarabel failed on the mixed two-link arm; 1e-6 did not trigger at its 0.13 rad/s
+#: ratio of 1e-5; the two-link arm with springs is not scaled and its result is bit-identical).
+SAMPLED_FACE_RATIO = 1e-3
+
 
 # --------------------------------------------------------------------------------------------
 # Simulation.

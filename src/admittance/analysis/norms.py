@@ -10,6 +10,19 @@ level: either is a certificate that ``||G||_inf < (1 + rtol) * best``.
 The weight is scaled as ``diag(I/g, -g I)`` (same singular frequencies) so the
 pencil's blocks stay balanced for any ``g``.
 
+Cost (``benchmarks/bench_analysis.py`` against SLICOT AB13DD): one pencil solve
+(``dgeev`` on the ``2n`` Hamiltonian) whenever the best start is the peak, which
+is most of the time; the frequency response comes from a Hessenberg form of ``A``
+(:class:`~admittance._lti.HessenbergResponse`, cheaper to set up than a complex
+Schur form); up to :data:`SMALL_ORDER` states the iteration starts from ``0``,
+``inf`` and the least damped poles only (the grid of
+:func:`~._levelset.candidate_frequencies` if the best of those is at ``inf``),
+and a best start at ``w = 0``, a stationary point of the even gain, is not
+polished. None of this changes the certificate, only the work before it. What
+remains is the unstructured ``2n`` eigenvalue problem (AB13DD uses SLICOT's
+structure-exploiting Hamiltonian solver MB03XD, half the size) and, for small
+``n``, the Python overhead of some twenty LAPACK calls.
+
 :func:`h2_norm` is ``sqrt(trace(C P C'))`` with the controllability Gramian
 ``A P + P A' + B B' = 0`` (Zhou, Doyle & Glover 1996, Lemma 4.4).
 """
@@ -23,12 +36,15 @@ import numpy as np
 import scipy.linalg as sla
 
 from .._lti import SS, STABILITY_RTOL, ss_data, unstable_pole
+from .._threads import system_order, with_blas_policy
 from ..tolerances import H2_LYAPUNOV_TOL, MAX_PROBED_CROSSINGS
 from ..exceptions import InvalidInputError, NumericalError, UnstableSystemError
 from ._levelset import (
     FrequencyResponse,
+    HessenbergResponse,
     balance,
     complex_schur,
+    fro,
     candidate_frequencies,
     CrossingSolver,
     maximize_on_axis,
@@ -46,23 +62,43 @@ def _unstable_message(pole: complex, what: str) -> str:
             f"infinite; stabilize G first or remove the hidden unstable mode")
 
 
+#: Up to this many states, :func:`hinf_norm` starts from 0, inf and the least damped poles only.
+#: Measured (CPU time, 10 random and 10 lightly damped modal systems per size, 3x3): the short list
+#: halves the time at n = 10, ties at n = 20, and at n = 50 costs extra pencil solves on modal systems
+#: (1.5 solves on average against 1.0, 8.5 ms against 6.5 ms) that the grid's evaluations avoid.
+SMALL_ORDER = 30
+
+
+def _few_candidates(poles: np.ndarray, k: int = 3) -> list[float]:
+    """``inf``, ``0``, and the modulus and imaginary part of the ``k`` least damped poles."""
+    out = [math.inf, 0.0]
+    up = poles[(poles.imag > 0)]
+    if up.size:
+        mag = np.abs(up)
+        order = np.argsort(-up.real / mag)[:k]
+        for i in order:
+            out += [float(mag[i]), float(up[i].imag)]
+    return out
+
+
 def _hinf(sys: SS, rtol: float, unstable: str) -> tuple[float, float]:
     """:func:`hinf_norm` on validated data."""
     A, B, C, D = sys
     p, m = D.shape
     if p == 0 or m == 0:
         return 0.0, math.inf
-    sigma_d = float(np.linalg.norm(D, 2))
+    sigma_d = sigma_max(D)
     if A.shape[0] == 0:
         return sigma_d, math.inf
-    fr = FrequencyResponse(sys)
+    fr = HessenbergResponse(sys)
     pole = unstable_pole(sys.A, fr.poles)
     if pole is not None:
         if unstable == "inf":
             return math.inf, abs(pole.imag)
         raise UnstableSystemError(_unstable_message(pole, "H-infinity")
                                   + "; pass unstable='inf' to get math.inf instead")
-    if float(np.linalg.norm(B)) * float(np.linalg.norm(C)) == 0.0:
+    nb, nc = fro(B), fro(C)
+    if nb * nc == 0.0:
         return sigma_d, math.inf
     solver = CrossingSolver(balance(sys))
     Ip, Im = np.eye(p), np.eye(m)
@@ -75,10 +111,15 @@ def _hinf(sys: SS, rtol: float, unstable: str) -> tuple[float, float]:
         return solver(Ip / level, Spm, -level * Im)
 
     # Floor for the (pathological) case G(jw) = 0 at every candidate: a level above 0.
-    floor = 1e-14 * (float(np.linalg.norm(C)) * float(np.linalg.norm(B))
-                     / max(float(np.linalg.norm(A)), np.finfo(float).tiny) + sigma_d)
-    res = maximize_on_axis(value, crossings, candidate_frequencies(fr.poles),
-                           lambda best: rtol * max(best, floor))
+    floor = 1e-14 * (nc * nb / max(fro(A), np.finfo(float).tiny) + sigma_d)
+    n = A.shape[0]
+    # Starting frequencies: a pencil solve costs O(n^3), an evaluation O(n^2): for small n, where the
+    # evaluations dominate, only 0, inf and the least damped poles (the grid if the best is at inf).
+    full = lambda: candidate_frequencies(fr.poles)  # noqa: E731
+    small = n <= SMALL_ORDER
+    res = maximize_on_axis(value, crossings, _few_candidates(fr.poles) if small else full(),
+                           lambda best: rtol * max(best, floor), polish_at_zero=False,
+                           more_if_infinite=full if small else None)
     if not res.certified:
         raise NumericalError(
             f"the H-infinity level-set iteration did not converge in {res.solves} steps "
@@ -87,6 +128,7 @@ def _hinf(sys: SS, rtol: float, unstable: str) -> tuple[float, float]:
     return float(res.value), float(res.frequency)
 
 
+@with_blas_policy(system_order)
 def hinf_norm(G: Any, *, rtol: float = 1e-10, unstable: str = "raise") -> tuple[float, float]:
     """H-infinity norm of a stable continuous-time system and the frequency of its peak.
 
@@ -149,8 +191,7 @@ def hinf_norm(G: Any, *, rtol: float = 1e-10, unstable: str = "raise") -> tuple[
     return _hinf(sys, max(float(rtol), 4 * _EPS), unstable)
 
 
-
-
+@with_blas_policy(system_order)
 def hinf_upper_bound(G: Any, target: float) -> tuple[float | None, float]:
     """A certified upper bound on ``||G||_inf`` not above ``target``, from at most two pencil solves.
 
@@ -233,6 +274,7 @@ def hinf_upper_bound(G: Any, target: float) -> tuple[float | None, float]:
     return None, sampled
 
 
+@with_blas_policy(system_order)
 def rounding_floor(G: Any, frequencies: Any = None, norm: float | None = None) -> float:
     """First-order rounding level of the transfer matrix of a realization, relative to its H-infinity norm.
 
@@ -287,6 +329,7 @@ def rounding_floor(G: Any, frequencies: Any = None, norm: float | None = None) -
     return _EPS * worst / norm
 
 
+@with_blas_policy(system_order)
 def h2_norm(G: Any) -> float:
     """H2 norm of a stable, strictly proper continuous-time system.
 

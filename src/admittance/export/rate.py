@@ -47,7 +47,7 @@ from numpy.typing import NDArray
 
 from .._lti import SS
 from ..exceptions import InfeasibleError, InvalidInputError, NumericalError
-from ..tolerances import AFFINITY_RTOL, FACE_RATIO
+from ..tolerances import AFFINITY_RTOL, SAMPLED_FACE_RATIO
 from ..tolerances import RATE_TIGHTENING as TIGHTENING
 
 if TYPE_CHECKING:  # pragma: no cover
@@ -241,6 +241,8 @@ def _svec_index(k: int) -> tuple[NDArray[np.intp], NDArray[np.intp], NDArray[np.
     return r, c, np.where(r == c, 1.0, math.sqrt(2.0))
 
 
+#: Congruence scaling of unbalanced sampled-passivity blocks (:data:`admittance.tolerances.SAMPLED_FACE_RATIO`).
+FACE_RATIO = SAMPLED_FACE_RATIO
 
 
 def _face_scaling(H0: NDArray[np.complex128], Hi: list[NDArray[np.complex128]]) -> NDArray[np.complex128] | None:
@@ -368,7 +370,7 @@ def _attempt(design: "Design", rate: float) -> tuple[NDArray[np.float64], "Sampl
         "try a higher rate")
 
 
-def lowest_workable_rate(design: "Design", start: float, *, rtol: float = 0.02,
+def lowest_workable_rate(design: "Design", start: float, *, rtol: float = 0.005,
                          limit: float | None = None) -> float | None:
     """Lowest rate [Hz] at which some feed-forward makes the sampled loop passive (bisection in log rate).
 
