@@ -47,7 +47,8 @@ from numpy.typing import NDArray
 
 from .._lti import SS
 from ..exceptions import InfeasibleError, InvalidInputError, NumericalError
-from ..tolerances import SAMPLED_FACE_RATIO
+from ..tolerances import AFFINITY_RTOL, SAMPLED_FACE_RATIO
+from ..tolerances import RATE_TIGHTENING as TIGHTENING
 
 if TYPE_CHECKING:  # pragma: no cover
     from ..sampled import SampledPassivity
@@ -63,10 +64,6 @@ GRID_POINTS = 240
 NORM_POINTS = 48
 #: Cutting-plane rounds at each tightening level.
 MAX_CUTS = 3
-#: Tightening of the sampled constraints, relative to each block's size, tried in order.
-TIGHTENING = (0.0, 1e-6, 1e-4, 1e-3, 1e-2)
-#: Relative tolerance of the affinity check of the sampled admittance in the gains.
-AFFINITY_RTOL = 1e-8
 
 
 class RateInfeasibleError(InfeasibleError):

@@ -111,10 +111,12 @@ def urdf_problem(
         Interaction (force-sensor) frame; ``None`` for joint-space interaction.
     axes
         Selected Cartesian axes (default ``["x", "y", "z"]``); only with ``frame``.
-    locked_joints, rotor_inertia, gear_ratio
+    locked_joints
         As in :func:`~admittance.robots.model.load_robot`.
     joint_damping
         Viscous joint damping (default the URDF's ``<dynamics damping>``).
+    rotor_inertia, gear_ratio
+        As in :func:`~admittance.robots.model.load_robot`.
     noise
         Joint-encoder noise scale [rad], a number or one per joint.
     position_weight, velocity_weight, effort_weight, null_position_weight, null_velocity_weight
