@@ -165,6 +165,7 @@ def _panda_row(name: str, label: str, target_s: float, quick: bool) -> dict:
 
 
 def _random_rows(quick: bool) -> list[dict]:
+    from admittance.exceptions import AdmittanceError
     from admittance.feedforward import feedforward_design
     from admittance.nominal import h2_design
 
@@ -174,7 +175,13 @@ def _random_rows(quick: bool) -> list[dict]:
         p = load_case(name)
         F = h2_design(p).F
         t0 = time.perf_counter()
-        d = feedforward_design(p, F)
+        try:
+            d = feedforward_design(p, F)
+        except AdmittanceError as exc:  # a refusal is a result of the row (counted as a miss), not a crash
+            times.append(time.perf_counter() - t0)
+            gaps.append(float("inf"))
+            notes.append(f"{name}: {type(exc).__name__}: {str(exc)[:120]}")
+            continue
         times.append(time.perf_counter() - t0)
         gaps.append(d.gap)
         if not quick:

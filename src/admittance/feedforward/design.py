@@ -260,14 +260,22 @@ def feedforward_design(
             # frequencies, certified on its own; the better gains and the better bound are kept (each bound
             # is valid for (14) whatever gains it was computed at).
             kyp_result, kyp_bound = result, bound
-            cp = design_cutting_plane(problem, F, ch1, ch2, M, tol, max_iter, seed=result)
-            cp_bound = _certified(problem, F, ch1, ch2, cp, accept)
-            better = cp.ev.hinf < kyp_result.ev.hinf
-            result = cp if better else kyp_result
-            bound = max(kyp_bound, cp_bound, key=lambda b: b.value)
-            notes.append(f"the KYP answer was certified to a gap of {gap:.1e} only; polished by the cutting-plane "
-                         "method seeded with it" + ("" if better else " (the KYP gains stayed the best)"))
-            method = "cutting-plane" if better else "kyp"
+            try:
+                cp = design_cutting_plane(problem, F, ch1, ch2, M, tol, max_iter, seed=result)
+                cp_bound = _certified(problem, F, ch1, ch2, cp, accept)
+            except NumericalError as exc:
+                # The polish is an improvement, not a condition: its failure leaves the KYP answer, which
+                # is exactly passive and certified on its own (the note below states its gap).
+                notes.append(f"the KYP answer was certified to a gap of {gap:.1e} only; the cutting-plane polish "
+                             f"failed ({exc.args[0].split(';')[0]}), the KYP gains are kept")
+            else:
+                better = cp.ev.hinf < kyp_result.ev.hinf
+                result = cp if better else kyp_result
+                bound = max(kyp_bound, cp_bound, key=lambda b: b.value)
+                notes.append(f"the KYP answer was certified to a gap of {gap:.1e} only; polished by the "
+                             "cutting-plane method seeded with it"
+                             + ("" if better else " (the KYP gains stayed the best)"))
+                method = "cutting-plane" if better else "kyp"
     if method == "cutting-plane":
         if bound is None:  # not yet solved by it (the KYP answer, if any, failed: only a seed)
             result = design_cutting_plane(problem, F, ch1, ch2, M, tol, max_iter, seed=result)
