@@ -46,6 +46,7 @@ def planar_design():
     return design(problem, gamma="optimal")
 
 
+@pytest.mark.slow
 def test_planar_cartesian_loop_is_stable_and_the_admittance_passive(planar_design):
     r = planar_design
     A, B_w1, B_w2, C_z2 = _rebuilt_loop(r)
@@ -188,6 +189,7 @@ def _drift_removed(result, A, B, C):
     return (Ti @ A @ T)[r:, r:], (Ti @ B)[r:], (C @ T)[:, r:]
 
 
+@pytest.mark.slow
 def test_mixed_free_drive_cartesian_loop_is_stable_and_passive():
     # Free drive on x (zero stiffness), a spring on z: the Remark 1 formulation on a Cartesian problem.
     problem = urdf_problem(robot="planar_arm", pose=POSE, frame="tool", axes=["x", "z"], desired_inertia=1.5,

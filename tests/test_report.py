@@ -29,6 +29,9 @@ from admittance.cli import main
 from admittance.config import load_config
 from admittance.report import build_report, tolerances, write_report
 
+#: The report is built once per module (a few seconds) and Chromium is started: not for the edit-test loop.
+pytestmark = pytest.mark.slow
+
 EXAMPLES = Path(__file__).resolve().parents[1] / "examples"
 CHROMIUM_FLAGS = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
                   "--disable-background-networking", "--disable-component-update", "--disable-sync",

@@ -117,7 +117,8 @@ def test_bad_cases_file_is_one_error_line_before_any_work(tmp_path, capsys, name
     (["--grid", "payload=1", "--heatmap", "payload,rate"], "heat map"),
     (["--grid", "payload=1", "--design", "missing.json"], "design file not found"),
     ([], "no cases"),
-    (["--grid", "payload=1", "--scheduler", "tcp://127.0.0.1:9"], "cannot connect to the Dask scheduler"),
+    pytest.param(["--grid", "payload=1", "--scheduler", "tcp://127.0.0.1:9"], "cannot connect to the Dask scheduler",
+                 marks=pytest.mark.slow),  # the client waits for its connect timeout
 ])
 def test_bad_parameters_are_one_error_line(tmp_path, capsys, args, match):
     out = tmp_path / "out"
@@ -323,6 +324,7 @@ def _strip(rows):
     return [{k: v for k, v in r.items() if k != "wall_time"} for r in rows]
 
 
+@pytest.mark.slow
 def test_local_and_dask_localcluster_give_identical_rows(tmp_path):
     distributed = pytest.importorskip("distributed")
     cs = grid_cases({"payload": [-1.0, 2.0], "damping_scale": [0.5, 1.0], "rate": [200.0, 2000.0],
