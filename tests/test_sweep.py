@@ -505,3 +505,109 @@ def test_simulate_adds_the_time_domain_metrics_of_simulate(tmp_path, nominal):
     for key, value in sim.metrics["complementary"].items():
         assert row[f"sim_{key}"] == pytest.approx(value, rel=1e-12)
     assert res.rows[1]["sim_rms_position_before"] > 10 * row["sim_rms_position_before"]  # the payload shows
+
+
+# ---------------------------------------------------------------------------
+# URDF models: the joint pose as case parameters q1 ... qN
+# ---------------------------------------------------------------------------
+
+PLANAR = ROOT / "examples" / "planar_arm.toml"
+
+
+@pytest.fixture(scope="module")
+def planar():
+    pytest.importorskip("pinocchio")
+    from admittance.config import load_config
+    from admittance.synthesis import design
+
+    cfg = load_config(PLANAR)
+    d = design(cfg.problem, gamma=cfg.problem.gamma, gamma_margin=cfg.gamma_margin)
+    return cfg, d
+
+
+def _planar_at(tmp_path, pose):
+    """The planar arm's configuration with another ``plant.pose``, loaded independently of the sweep."""
+    from admittance.config import load_config
+
+    text = PLANAR.read_text().replace("pose = [0.3, 0.8, -0.5]", f"pose = {list(pose)}")
+    assert f"pose = {list(pose)}" in text
+    f = tmp_path / f"planar_{len(list(tmp_path.iterdir()))}.toml"
+    f.write_text(text)
+    return load_config(f).problem
+
+
+def test_urdf_family_relinearizes_at_the_case_pose(planar, tmp_path):
+    cfg, _ = planar
+    fam = PlantFamily(cfg.problem)
+    assert fam.problem({}) is cfg.problem and fam.problem({"q2": 0.8}) is cfg.problem  # the config's pose
+    p = fam.problem({"q2": 1.2})
+    assert list(p.metadata["robot"].linearization.pose) == [0.3, 1.2, -0.5]
+    ref = _planar_at(tmp_path, [0.3, 1.2, -0.5])
+    for name, mat in ref.plant.matrices().items():
+        assert np.array_equal(mat, getattr(p.plant, name)), name
+    assert not np.array_equal(p.plant.A, cfg.problem.plant.A)
+    with pytest.raises(CaseError, match="3 unlocked joints"):
+        fam.problem({"q4": 0.0})
+    with pytest.raises(CaseError, match="does not apply to a URDF model"):
+        fam.problem({"damping_scale": 0.5})
+    with pytest.raises(CaseError, match="needs a URDF model"):
+        PlantFamily(paper()).problem({"q1": 0.1})
+
+
+@pytest.mark.parametrize("args, match", [
+    (["--grid", "q4=0,1"], "pose parameter 'q4': the URDF model has 3 unlocked joints"),
+    (["--grid", "q0=0,1"], "unknown case parameter 'q0'"),
+    (["--grid", "payload=0,1"], "parameter 'payload' does not apply to a URDF model"),
+])
+def test_bad_pose_parameters_are_one_error_line(tmp_path, capsys, args, match):
+    pytest.importorskip("pinocchio")
+    out = tmp_path / "o"
+    code = main(["sweep", str(PLANAR), *args, "--out", str(out)])
+    err = capsys.readouterr().err
+    assert code == 2 and err.startswith("error: ") and err.count("\n") == 1 and match in err, err
+    assert not out.exists()
+
+
+def test_pose_parameter_on_a_non_urdf_config_is_one_error_line(tmp_path, capsys):
+    out = tmp_path / "o"
+    code = main(["sweep", "--grid", "q1=0,1", "--out", str(out)])
+    err = capsys.readouterr().err
+    assert code == 2 and err.startswith("error: ") and err.count("\n") == 1 and "needs a URDF model" in err, err
+    assert not out.exists()
+
+
+@pytest.mark.slow
+def test_pose_sweep_puts_the_fixed_design_on_each_linearization(planar, tmp_path):
+    cfg, d = planar
+    cs = grid_cases({"q2": [0.4, 0.8, 1.2]})
+    res = run_sweep(cfg, cs, out=tmp_path / "e", workers=1, figures=False)
+    rows = {r["q2"]: r for r in res.rows}
+    assert len(rows) == 3 and not any(r["error"] for r in res.rows)
+    # the nominal pose is the design's own certificate
+    nom = rows[0.8]
+    assert nom["stable"] and nom["passive"] and nom["robust"]
+    assert nom["hinf_z1w1"] == pytest.approx(d.robust.hinf_z1w1, rel=1e-8)
+    assert nom["hinf_z1w2"] == pytest.approx(d.feedforward.hinf_z1w2, rel=1e-8)
+    # another pose: the figures of the fixed design on the plant of a configuration written at that pose
+    fixed = FixedDesign.from_design(d)
+    for q2 in (0.4, 1.2):
+        ref = evaluate_case(fixed, PlantFamily(_planar_at(tmp_path, [0.3, q2, -0.5])), {}, rate=1000.0)
+        for key in ("stable", "passive", "passivity_margin", "hinf_z1w1", "sampled_margin"):
+            assert rows[q2][key] == pytest.approx(ref[key], rel=1e-9, abs=1e-12), (q2, key)
+    assert rows[1.2]["passive"] is False  # the design is not passive at a far pose: the sweep sees it
+
+
+@pytest.mark.slow
+def test_pose_design_sweep_schedules_a_design_per_pose(planar, tmp_path):
+    cfg, d = planar
+    cs = grid_cases({"q2": [0.8, 1.2]})
+    res = run_sweep(cfg, cs, mode="design", out=tmp_path / "d", workers=1, figures=False)
+    rows = {r["q2"]: r for r in res.rows}
+    assert len(rows) == 2 and not any(r["error"] for r in res.rows)
+    for r in rows.values():  # each pose's own design is certified at its pose
+        assert r["passive"] is True and r["theorem2_i"] <= r["theorem2_rtol"] and r["hinf_z1w1"] < r["gamma"]
+    assert rows[0.8]["gamma_opt"] == pytest.approx(d.robust.gamma_opt, rel=1e-6)
+    assert rows[1.2]["gamma_opt"] != pytest.approx(d.robust.gamma_opt, rel=1e-3)
+    sched = json.loads((tmp_path / "d" / "schedule.json").read_text())["cases"]
+    assert {v["params"]["q2"] for v in sched.values()} == {0.8, 1.2}
+    assert len(read_rows(tmp_path / "d" / "crosscheck.csv")) == 2

@@ -134,11 +134,16 @@ def urdf_problem(
     Returns
     -------
     AdmittanceProblem
-        With ``metadata["robot"]`` a :class:`RobotSetup` and
-        ``metadata["gravity_torque"]`` the compensated ``g(q0)``.
+        With ``metadata["robot"]`` a :class:`RobotSetup`,
+        ``metadata["gravity_torque"]`` the compensated ``g(q0)`` and
+        ``metadata["urdf_build"]`` the arguments of this call (``urdf_problem(**build)``
+        rebuilds the problem; :class:`~admittance.sweep.plant.PlantFamily` varies its ``pose``).
     """
     from ..taskspace import cartesian_problem, mechanical_matrix
 
+    build = dict(locals())  # every argument: a sweep rebuilds the problem at another pose with them
+    build.pop("cartesian_problem")
+    build.pop("mechanical_matrix")
     model = load_robot(urdf, robot, locked_joints=locked_joints, rotor_inertia=rotor_inertia, gear_ratio=gear_ratio)
     if frame is None and axes is not None:
         raise InvalidInputError("plant.axes needs plant.frame (the frame whose motion the axes describe)")
@@ -166,6 +171,7 @@ def urdf_problem(
             description=description or f"{name}: Cartesian admittance at {frame} on {', '.join(sel)}, {k} joints")
     problem.metadata["robot"] = RobotSetup(robot=model, linearization=lin, axes=sel)
     problem.metadata["gravity_torque"] = lin.gravity_torque
+    problem.metadata["urdf_build"] = build
     return problem
 
 

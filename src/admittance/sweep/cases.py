@@ -27,6 +27,7 @@ import hashlib
 import itertools
 import json
 import math
+import re
 import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -47,6 +48,7 @@ __all__ = [
     "read_cases",
     "parse_axis",
     "check_parameter",
+    "pose_index",
 ]
 
 #: The case parameters: name -> (meaning, unit, domain). Domains: ``"positive"`` (> 0),
@@ -65,6 +67,30 @@ PARAMETERS: dict[str, tuple[str, str, str]] = {
     "env_damping": ("damping of the environment", "N·s/m or N·m·s/rad", "nonnegative"),
     "env_stiffness": ("stiffness of the environment", "N/m or N·m/rad", "nonnegative"),
 }
+
+
+_POSE = re.compile(r"q([1-9][0-9]*)")
+
+
+def pose_index(name: str) -> int | None:
+    """The joint index ``i`` of a pose parameter ``qi`` (1-based), else ``None``.
+
+    The pose parameters ``q1 ... qN`` set the angle [rad] of joint ``i`` of a ``model = "urdf"``
+    configuration (its unlocked joints in the URDF's order); the others stay at the
+    configuration's ``plant.pose``, and the plant is linearized again at the case's pose.
+
+    Parameters
+    ----------
+    name
+        A parameter name.
+
+    Examples
+    --------
+    >>> pose_index("q2"), pose_index("payload")
+    (2, None)
+    """
+    m = _POSE.fullmatch(name)
+    return int(m.group(1)) if m else None
 
 
 class CaseError(InvalidInputError):
@@ -104,9 +130,10 @@ def check_parameter(name: str, value: Any, where: str = "") -> float:
     1.5
     """
     at = f"{where}: " if where else ""
-    if name not in PARAMETERS:
+    if name not in PARAMETERS and pose_index(name) is None:
         close = difflib.get_close_matches(name, list(PARAMETERS), n=1, cutoff=0.5)
-        hint = f"; did you mean {close[0]!r}?" if close else f"; the parameters are {', '.join(PARAMETERS)}"
+        hint = (f"; did you mean {close[0]!r}?" if close else
+                f"; the parameters are {', '.join(PARAMETERS)} and q1 ... qN (joint angles of a URDF model)")
         raise CaseError(f"{at}unknown case parameter {name!r}{hint}")
     if isinstance(value, bool):
         raise CaseError(f"{at}{name} must be a number; found {value!r}")
@@ -116,7 +143,7 @@ def check_parameter(name: str, value: Any, where: str = "") -> float:
         raise CaseError(f"{at}{name} must be a number; found {value!r}") from None
     if not math.isfinite(v):
         raise CaseError(f"{at}{name} must be finite; found {value!r}")
-    domain = PARAMETERS[name][2]
+    domain = PARAMETERS[name][2] if name in PARAMETERS else "finite"
     if domain == "positive" and v <= 0:
         raise CaseError(f"{at}{name} must be positive; found {value!r}")
     if domain == "nonnegative" and v < 0:

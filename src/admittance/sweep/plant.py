@@ -18,22 +18,28 @@ The environment on the interaction port is the impedance ``Z_h(s) = M_h s + B_h 
 the port velocity ``z2`` to the force it returns, ``w2 = -Z_h(s) z2 + f``, with ``M_h = env_mass I``,
 ``B_h = env_damping I``, ``K_h = env_stiffness I`` (:class:`Environment`).
 
-A URDF model (joint poses as case parameters) plugs in as another family with the same
-:meth:`PlantFamily.problem` method; the rest of the sweep sees only the problem it returns.
+A ``model = "urdf"`` configuration (a problem with ``metadata["urdf_build"]``, see
+:func:`~admittance.robots.problem.urdf_problem`) is a family over joint poses: the case
+parameters ``q1 ... qN`` set the angles of its unlocked joints (absent ones at the configuration's
+pose) and the problem is rebuilt by linearizing the robot again at that pose, with the same builder
+(joint space or Cartesian) and options. The nominal pose reproduces the configuration's problem
+exactly. The mechanical scale parameters do not apply to a URDF model (its mechanics come from the
+robot at the pose); ``rate`` and the environment parameters do. The rest of the sweep sees only the
+problem :meth:`PlantFamily.problem` returns.
 """
 
 from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Mapping
+from typing import Any, Mapping
 
 import numpy as np
 from numpy.typing import NDArray
 
 from ..exceptions import InvalidInputError
 from ..problem import AdmittanceProblem, joints_problem
-from .cases import CaseError, SweepSettings
+from .cases import CaseError, SweepSettings, pose_index
 
 __all__ = ["PlantFamily", "Environment", "MECHANICAL", "ENVIRONMENT"]
 
@@ -99,6 +105,15 @@ class PlantFamily:
     def __init__(self, nominal: AdmittanceProblem, settings: SweepSettings | None = None) -> None:
         self.nominal = nominal
         self.settings = settings or SweepSettings()
+        self.urdf: dict[str, Any] | None = nominal.metadata.get("urdf_build")
+        self._poses: dict[tuple[float, ...], AdmittanceProblem] = {}
+        if self.urdf is not None:
+            self.mechanics = None
+            self.pose = np.array(nominal.metadata["robot"].linearization.pose, dtype=float)
+            self.joint_names = tuple(nominal.metadata["robot"].linearization.joint_names)
+            # The family reproduces the nominal problem exactly at the nominal pose.
+            self._check_rebuilt(self._at_pose(self.pose), "the robot linearized again at the configuration's pose")
+            return
         mech = nominal.metadata.get("mechanics")
         self.mechanics = mech
         if mech is None:
@@ -111,12 +126,33 @@ class PlantFamily:
         lever, pose = self.settings.for_joints(k)
         self.payload_inertia, self.payload_stiffness = _payload_terms(lever, pose, self.settings.gravity)
         # The family reproduces the nominal plant exactly at the nominal parameters.
-        rebuilt = self.problem({})
-        for name, mat in nominal.plant.matrices().items():
-            if not np.array_equal(mat, getattr(rebuilt.plant, name)):
+        self._check_rebuilt(self.problem({}), "its mechanics")
+
+    def _check_rebuilt(self, rebuilt: AdmittanceProblem, how: str) -> None:
+        """Refuse a family whose nominal case does not reproduce the configuration's plant exactly."""
+        nominal = self.nominal
+        pairs = [*((n, m, getattr(rebuilt.plant, n)) for n, m in nominal.plant.matrices().items()),
+                 ("Ad", nominal.desired.Ad, rebuilt.desired.Ad), ("Bd", nominal.desired.Bd, rebuilt.desired.Bd)]
+        for name, mat, other in pairs:
+            if not np.array_equal(mat, other):
                 raise InvalidInputError(
-                    f"the configuration's plant cannot be rebuilt from its mechanics ({name} differs); "
-                    "a sweep needs a joint or joints model built by joints_problem")
+                    f"the configuration's plant cannot be rebuilt from {how} ({name} differs); "
+                    "a sweep needs a joint or joints model built by joints_problem, or a URDF model")
+
+    def _at_pose(self, pose: np.ndarray) -> AdmittanceProblem:
+        """The URDF problem linearized at ``pose`` (cached per pose)."""
+        from ..robots.problem import urdf_problem
+
+        key = tuple(float(v) for v in pose)
+        if key not in self._poses:
+            assert self.urdf is not None
+            build = dict(self.urdf)
+            build["pose"] = np.array(key)
+            try:
+                self._poses[key] = urdf_problem(**build)
+            except InvalidInputError as exc:
+                raise CaseError(f"the plant at pose {list(key)} is invalid: {exc}") from None
+        return self._poses[key]
 
     def check(self, params: Mapping[str, float], where: str = "") -> None:
         """Refuse parameters the model cannot take (with ``where`` in the message).
@@ -129,6 +165,21 @@ class PlantFamily:
             Location for the message (a case id).
         """
         at = f"{where}: " if where else ""
+        poses = [p for p in params if pose_index(p) is not None]
+        if self.urdf is not None:
+            mech = [p for p in params if p in MECHANICAL]
+            if mech:
+                raise CaseError(f"{at}parameter {mech[0]!r} does not apply to a URDF model (its mechanics come "
+                                "from the robot at the pose); vary the pose with q1 ... qN, or rate and env_*")
+            k = len(self.joint_names)
+            bad = [p for p in poses if pose_index(p) > k]  # type: ignore[operator]
+            if bad:
+                raise CaseError(f"{at}pose parameter {bad[0]!r}: the URDF model has {k} unlocked joints "
+                                f"(q1 ... q{k}: {', '.join(self.joint_names)})")
+            return
+        if poses:
+            raise CaseError(f"{at}pose parameter {poses[0]!r} needs a URDF model (model = \"urdf\" in the "
+                            "configuration); this configuration has no joint pose")
         mech = [p for p in params if p in MECHANICAL]
         if mech and self.mechanics is None:
             raise CaseError(f"{at}parameter {mech[0]!r} needs a joint or joints model; the configuration "
@@ -158,6 +209,13 @@ class PlantFamily:
             parameter does not apply to the model.
         """
         self.check(params)
+        if self.urdf is not None:
+            pose = self.pose.copy()
+            for p, v in params.items():
+                i = pose_index(p)
+                if i is not None:
+                    pose[i - 1] = v
+            return self.nominal if np.array_equal(pose, self.pose) else self._at_pose(pose)
         if self.mechanics is None:
             return self.nominal
         mech = self.mechanics
