@@ -595,6 +595,9 @@ def test_pose_sweep_puts_the_fixed_design_on_each_linearization(planar, tmp_path
         for key in ("stable", "passive", "passivity_margin", "hinf_z1w1", "sampled_margin"):
             assert rows[q2][key] == pytest.approx(ref[key], rel=1e-9, abs=1e-12), (q2, key)
     assert rows[1.2]["passive"] is False  # the design is not passive at a far pose: the sweep sees it
+    # the summary's range starts at the config's pose (q2 = 0.8), not at the median of the values
+    res2 = run_sweep(cfg, grid_cases({"q2": [0.8, 1.0, 1.2]}), out=tmp_path / "e2", workers=1, figures=False)
+    assert res2.summary["ranges"]["passive"]["q2"]["nominal"] == 0.8
 
 
 @pytest.mark.slow

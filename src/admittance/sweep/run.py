@@ -643,8 +643,10 @@ def _run_sweep(cfg: Any, cases: CaseSet, problem: AdmittanceProblem, *, mode: st
         extra, more, cross_times = _design_phase(spec, cases, rows, out, workers, client, progress)
         files += more
         times += cross_times
+    setup = problem.metadata.get("robot")  # a URDF model: the pose parameters' nominal values are its pose
+    pose = {} if setup is None else {f"q{i + 1}": float(v) for i, v in enumerate(setup.linearization.pose)}
     summary = summarize(rows, cases, mode, gamma=fixed.gamma if fixed is not None else None,
-                        default_rate=spec.default_rate, **extra)
+                        default_rate=spec.default_rate, nominal=pose, **extra)
     summary["seconds"] = time.perf_counter() - t_start
     summary["out"] = str(out)
     files.append(write_summary(summary, out))

@@ -50,7 +50,10 @@ def _worst_key(r: Mapping[str, Any]) -> tuple:
             sm if not math.isnan(sm) else -math.inf)
 
 
-def _nominal_value(name: str, values: Sequence[float], default_rate: float | None) -> float:
+def _nominal_value(name: str, values: Sequence[float], default_rate: float | None,
+                   nominal: Mapping[str, float] | None = None) -> float:
+    if nominal and name in nominal:
+        return float(nominal[name])
     nom = NOMINAL.get(name)
     if nom is None:
         nom = default_rate if name == "rate" and default_rate else float(np.median(values))
@@ -58,14 +61,14 @@ def _nominal_value(name: str, values: Sequence[float], default_rate: float | Non
 
 
 def _ranges(rows: Sequence[Mapping[str, Any]], params: Sequence[str], criterion: str,
-            default_rate: float | None) -> dict[str, Any]:
+            default_rate: float | None, nominal: Mapping[str, float] | None = None) -> dict[str, Any]:
     out: dict[str, Any] = {}
     for p in params:
         vals = sorted({float(r[p]) for r in rows if isinstance(r.get(p), float)})
         if not vals:
             continue
         failing = {float(r[p]) for r in rows if isinstance(r.get(p), float) and r.get(criterion) is not True}
-        nom = _nominal_value(p, vals, default_rate)
+        nom = _nominal_value(p, vals, default_rate, nominal)
         start = int(np.argmin([abs(v - nom) for v in vals]))
         if vals[start] in failing:
             note = (f"some case fails at every value of {p}" if failing >= set(vals) else
@@ -81,20 +84,21 @@ def _ranges(rows: Sequence[Mapping[str, Any]], params: Sequence[str], criterion:
     return out
 
 
-def _nearest_nominal(cases: Any, axis: str, default_rate: float | None) -> float:
+def _nearest_nominal(cases: Any, axis: str, default_rate: float | None,
+                     nominal: Mapping[str, float] | None = None) -> float:
     vs = cases.axes[axis]
-    nom = _nominal_value(axis, vs, default_rate)
+    nom = _nominal_value(axis, vs, default_rate, nominal)
     return vs[int(np.argmin([abs(v - nom) for v in vs]))]
 
 
 def _ranges_alone(rows: Sequence[Mapping[str, Any]], cases: Any, criterion: str,
-                  default_rate: float | None) -> dict[str, Any]:
+                  default_rate: float | None, nominal: Mapping[str, float] | None = None) -> dict[str, Any]:
     """Per grid axis, the range where the criterion holds with the other axes at (nearest) nominal values."""
     out: dict[str, Any] = {}
     for p in cases.axes:
-        fixed = {a: _nearest_nominal(cases, a, default_rate) for a in cases.axes if a != p}
+        fixed = {a: _nearest_nominal(cases, a, default_rate, nominal) for a in cases.axes if a != p}
         sub = [r for r in rows if all(r.get(a) == v for a, v in fixed.items())]
-        res = _ranges(sub, [p], criterion, default_rate).get(p)
+        res = _ranges(sub, [p], criterion, default_rate, nominal).get(p)
         if res is not None:
             res["others"] = fixed
             out[p] = res
@@ -102,7 +106,8 @@ def _ranges_alone(rows: Sequence[Mapping[str, Any]], cases: Any, criterion: str,
 
 
 def summarize(rows: Sequence[Mapping[str, Any]], cases: Any, mode: str, *, gamma: float | None = None,
-              regions: Sequence[Mapping[str, Any]] | None = None, default_rate: float | None = None) -> dict[str, Any]:
+              regions: Sequence[Mapping[str, Any]] | None = None, default_rate: float | None = None,
+              nominal: Mapping[str, float] | None = None) -> dict[str, Any]:
     """The summary of a sweep's rows.
 
     Parameters
@@ -119,6 +124,9 @@ def summarize(rows: Sequence[Mapping[str, Any]], cases: Any, mode: str, *, gamma
         Design mode: the cross-check regions (:func:`admittance.sweep.schedule.regions`).
     default_rate
         Sampling rate of cases that set none.
+    nominal
+        Nominal values of parameters that :data:`NOMINAL` leaves to the configuration (a URDF
+        model's pose ``q1 ... qN``); without one, the median of the values swept.
 
     Returns
     -------
@@ -152,10 +160,10 @@ def summarize(rows: Sequence[Mapping[str, Any]], cases: Any, mode: str, *, gamma
                 v, cid = pick(vals)
                 ext[col] = {"value": v, "case_id": cid}
         summary["extremes"] = ext
-        summary["ranges"] = {c: _ranges(ok, params, c, default_rate)
+        summary["ranges"] = {c: _ranges(ok, params, c, default_rate, nominal)
                              for c in ("passive", "sampled_passive", "sampled_coupled_stable")}
         if cases.kind == "grid" and len(cases.axes) > 1:
-            summary["ranges_alone"] = {c: _ranges_alone(ok, cases, c, default_rate)
+            summary["ranges_alone"] = {c: _ranges_alone(ok, cases, c, default_rate, nominal)
                                        for c in ("passive", "sampled_passive", "sampled_coupled_stable")}
     if mode == "design":
         times = [r["design_time"] for r in ok if isinstance(r.get("design_time"), float)]
