@@ -40,6 +40,7 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from .defaults import DEFAULT_EFFORT_WEIGHT, DEFAULT_GAMMA, DEFAULT_POSITION_WEIGHT, DEFAULT_VELOCITY_WEIGHT
 from .exceptions import InvalidInputError
 from .limits import check_entries, check_parameter
 from .problem import AdmittanceProblem, DesiredAdmittance, GeneralizedPlant, as_matrix
@@ -176,13 +177,13 @@ def cartesian_problem(
     desired_stiffness: ArrayLike,
     *,
     noise: ArrayLike = 0.001,
-    position_weight: ArrayLike = 1000.0,
-    velocity_weight: ArrayLike = 10.0,
-    effort_weight: ArrayLike = 1.0,
+    position_weight: ArrayLike = DEFAULT_POSITION_WEIGHT,
+    velocity_weight: ArrayLike = DEFAULT_VELOCITY_WEIGHT,
+    effort_weight: ArrayLike = DEFAULT_EFFORT_WEIGHT,
     null_position_weight: ArrayLike = 100.0,
     null_velocity_weight: ArrayLike = 10.0,
     effort_reference: str = "auto",
-    gamma: float | str = "optimal",
+    gamma: float | str = DEFAULT_GAMMA,
     description: str = "",
 ) -> AdmittanceProblem:
     """The design problem of a Cartesian admittance at a frame (module docstring).

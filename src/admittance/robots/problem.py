@@ -20,6 +20,7 @@ from typing import Sequence
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from ..defaults import DEFAULT_EFFORT_WEIGHT, DEFAULT_GAMMA, DEFAULT_POSITION_WEIGHT, DEFAULT_VELOCITY_WEIGHT
 from ..exceptions import InvalidInputError
 from ..problem import AdmittanceProblem, joints_problem
 from .linearize import Linearization, linearize
@@ -87,13 +88,13 @@ def urdf_problem(
     rotor_inertia: ArrayLike | None = None,
     gear_ratio: ArrayLike | None = None,
     noise: ArrayLike = 0.001,
-    position_weight: ArrayLike = 1000.0,
-    velocity_weight: ArrayLike = 10.0,
-    effort_weight: ArrayLike = 1.0,
+    position_weight: ArrayLike = DEFAULT_POSITION_WEIGHT,
+    velocity_weight: ArrayLike = DEFAULT_VELOCITY_WEIGHT,
+    effort_weight: ArrayLike = DEFAULT_EFFORT_WEIGHT,
     null_position_weight: ArrayLike = 100.0,
     null_velocity_weight: ArrayLike = 10.0,
     effort_reference: str = "auto",
-    gamma: float | str = "optimal",
+    gamma: float | str = DEFAULT_GAMMA,
     description: str = "",
 ) -> AdmittanceProblem:
     """Design problem of a URDF robot linearized about ``pose``.
