@@ -8,7 +8,11 @@ in the Dask workers (the LocalCluster's own start-up is excluded too: it stands 
 
 Rows (peers are the same sweep at one worker, in the same run):
 
-* local pool, 2 workers against 1 worker: speed-up, target >= 1.7x;
+* the command a user runs, end to end (``python -m admittance sweep --grid ... --workers W``, a fresh
+  process: imports, the nominal design, the workers' start-up, rows, summary and figures included),
+  2 workers against 1 worker: speed-up, target >= 1.7x; 1- and 2-worker runs interleaved, the medians
+  of ``ROUNDS`` of each and the median of the per-round ratios, with the load average before and after;
+* local pool from Python in steady state (fork server warm, design given), 2 workers against 1;
 * LocalCluster, 2 worker processes against 1: speed-up;
 * the 1,000 cases with 2 local workers: target < 60 s;
 * Dask overhead per task: ``(wall x workers - sum of the tasks' own compute times) / tasks`` on the
@@ -22,7 +26,11 @@ cores were not free (each task took longer).
 
 from __future__ import annotations
 
+import os
 import shutil
+import statistics
+import subprocess
+import sys
 import tempfile
 import time
 from pathlib import Path
@@ -38,6 +46,48 @@ def _cases(quick: bool):
     n = 2 if quick else 10
     return grid_cases({"payload": list(np.linspace(-2.0, 2.0, n)), "damping_scale": list(np.linspace(0.5, 1.5, n)),
                        "rate": list(np.geomspace(200.0, 2000.0, n))})
+
+
+#: Interleaved 1-worker / 2-worker rounds of the end-to-end command (quick: 1).
+ROUNDS = 5
+GRID = ("--grid", "payload=-2:2:10", "--grid", "damping_scale=0.5:1.5:10", "--grid", "rate=200:2000:10:log")
+QUICK_GRID = ("--grid", "payload=-2:2:2", "--grid", "damping_scale=0.5:1.5:2", "--grid", "rate=200:2000:2:log")
+
+
+def _command(tmp: Path, name: str, workers: int, quick: bool) -> float:
+    """Wall time of ``admittance sweep`` in a fresh process, as a user runs it (figures included)."""
+    out = tmp / name
+    cmd = [sys.executable, "-m", "admittance", "sweep", *(QUICK_GRID if quick else GRID), "--workers", str(workers),
+           "--out", str(out), "--json"]
+    t0 = time.perf_counter()
+    subprocess.run(cmd, check=True, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, timeout=900)
+    wall = time.perf_counter() - t0
+    shutil.rmtree(out, ignore_errors=True)
+    return wall
+
+
+def end_to_end(quick: bool, rounds: int | None = None) -> dict:
+    """The end-to-end speed-up row: interleaved 1-/2-worker runs of the command, medians."""
+    rounds = (1 if quick else ROUNDS) if rounds is None else rounds
+    tmp = Path(tempfile.mkdtemp(prefix="bench-sweep-cli-"))
+    load0 = os.getloadavg()
+    t1, t2 = [], []
+    try:
+        for i in range(rounds):
+            t1.append(_command(tmp, f"w1-{i}", 1, quick))
+            t2.append(_command(tmp, f"w2-{i}", 2, quick))
+    finally:
+        shutil.rmtree(tmp, ignore_errors=True)
+    load1 = os.getloadavg()
+    m1, m2 = statistics.median(t1), statistics.median(t2)
+    ratio = statistics.median([a / b for a, b in zip(t1, t2)])
+    n = 8 if quick else 1000
+    return row("sweep command end to end, 2 workers", f"{n} cases", m2, {"1 worker": m1},
+               accuracy={"median round ratio": ratio, "rounds": rounds, "load before": load0[0],
+                         "load after": load1[0], "1 worker runs": t1, "2 worker runs": t2},
+               target=">= 1.7x (speed-up)", met=(ratio >= 1.7) if not quick else None,
+               note=f"fresh process per run, interleaved; load average {load0[0]:.2f} -> {load1[0]:.2f} "
+                    "(2 cores shared with other jobs)")
 
 
 def _run(cases, tmp: Path, name: str, **kw):
@@ -61,7 +111,7 @@ def rows(quick: bool) -> list[dict]:
     n = len(cases)
     fixed = FixedDesign.from_design(design(paper()))  # the same design for every run, outside the timings
     tmp = Path(tempfile.mkdtemp(prefix="bench-sweep-"))
-    out = []
+    out = [end_to_end(quick)]
     try:
         batch = 2 if quick else 20
         warm = _cases(True)  # start the fork server / import in the Dask workers once, untimed (steady state)
@@ -70,8 +120,8 @@ def rows(quick: bool) -> list[dict]:
         t2, r2 = _run(cases, tmp, "local2", workers=2, design=fixed, batch=batch)
         out.append(row("sweep evaluate, local 2 workers", f"{n} cases", t2, {"1 worker": t1},
                        accuracy={"cases/s": n / t2, "cases/s 1 worker": n / t1,
-                                 "busy workers": sum(r2.task_seconds) / t2}, target=">= 1.7x (speed-up)",
-                       met=t1 / t2 >= 1.7, note="machine shared with other jobs"))
+                                 "busy workers": sum(r2.task_seconds) / t2}, target="speed-up (steady state)",
+                       note="fork server warm, design given; machine shared with other jobs"))
         out.append(row("sweep evaluate 1000 paper cases", f"{n} cases", t2, {},
                        target="< 60 s, 2 local workers", met=(t2 < 60.0) if n >= 1000 else None,
                        note="" if n >= 1000 else "quick: not the target size"))
@@ -101,3 +151,9 @@ def rows(quick: bool) -> list[dict]:
     finally:
         shutil.rmtree(tmp, ignore_errors=True)
     return out
+
+
+if __name__ == "__main__":  # the end-to-end row alone: python benchmarks/bench_sweep.py [ROUNDS]
+    import json
+
+    print(json.dumps(end_to_end(False, int(sys.argv[1]) if len(sys.argv) > 1 else None), indent=1))

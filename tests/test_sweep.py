@@ -354,7 +354,8 @@ def test_failed_case_is_a_row_and_the_sweep_goes_on(tmp_path):
 @pytest.mark.slow
 def test_resume_after_sigkill_loses_no_case_and_repeats_none(tmp_path):
     out = tmp_path / "s"
-    args = [ADMITTANCE, "sweep", "--grid", "payload=-1:2:4", "--grid", "damping_scale=0.5,1,1.5", "--workers", "1",
+    # 30 cases of ~10 ms each, killed after the first rows (the workers are ready at once: rows come fast)
+    args = [ADMITTANCE, "sweep", "--grid", "payload=-1:2:6", "--grid", "damping_scale=0.5:1.5:5", "--workers", "1",
             "--batch", "1", "--out", str(out)]
     env = {**os.environ, "OPENBLAS_NUM_THREADS": "1"}
     proc = subprocess.Popen(args, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, env=env, start_new_session=True)
@@ -362,26 +363,27 @@ def test_resume_after_sigkill_loses_no_case_and_repeats_none(tmp_path):
     deadline = time.monotonic() + 300
     try:
         while time.monotonic() < deadline:
-            if results.exists() and results.read_text().count("\n") >= 1 + 4:
+            if results.exists() and results.read_text().count("\n") >= 1 + 2:
                 break
             if proc.poll() is not None:
                 pytest.fail(f"the sweep ended before it was killed: {proc.stderr.read().decode()}")
-            time.sleep(0.05)
+            time.sleep(0.005)
         else:
             pytest.fail("the sweep wrote no rows in 300 s")
         os.killpg(proc.pid, signal.SIGKILL)  # the sweep and its worker processes
     finally:
         proc.wait(timeout=60)
     before = [r["case_id"] for r in read_rows(results)]
-    assert 4 <= len(before) < 12
+    assert 2 <= len(before) < 30
     code = subprocess.run(args + ["--resume"], capture_output=True, text=True, env=env, timeout=600)
     assert code.returncode == 0, code.stderr
     rows = read_rows(results)
     ids = [r["case_id"] for r in rows]
-    assert sorted(ids) == [f"c{i:05d}" for i in range(12)]  # none lost, none twice
+    assert sorted(ids) == [f"c{i:05d}" for i in range(30)]  # none lost, none twice
     assert ids[:len(before)] == before  # the rows written before the kill were kept as they were
     # a fresh run of the same sweep gives the same figures
-    fresh = run_sweep(None, grid_cases({"payload": list(np.linspace(-1, 2, 4)), "damping_scale": [0.5, 1.0, 1.5]}),
+    fresh = run_sweep(None, grid_cases({"payload": list(np.linspace(-1, 2, 6)),
+                                        "damping_scale": list(np.linspace(0.5, 1.5, 5))}),
                       out=tmp_path / "fresh", workers=1, figures=False)
     key = lambda r: r["case_id"]  # noqa: E731
     assert _strip(sorted(rows, key=key)) == _strip(sorted(fresh.rows, key=key))

@@ -190,6 +190,18 @@ class PlantFamily:
                 raise CaseError(f"{at}parameter {absolute[0]!r} replaces a one-joint value; the model has "
                                 f"{self.joints} joints: use {absolute[0]}_scale")
 
+    def plant_key(self, params: Mapping[str, float]) -> tuple[tuple[str, float], ...]:
+        """The parameters of a case that change its plant, sorted: equal keys, equal :meth:`problem`.
+
+        ``rate`` and the environment parameters do not change the plant; every other one does.
+
+        Parameters
+        ----------
+        params
+            Case parameters.
+        """
+        return tuple(sorted((k, float(v)) for k, v in params.items() if k != "rate" and k not in ENVIRONMENT))
+
     def problem(self, params: Mapping[str, float]) -> AdmittanceProblem:
         """The perturbed problem of a case (the nominal one for a state-space model).
 

@@ -44,6 +44,7 @@ from ..exceptions import InvalidInputError, OutputError
 from ..problem import AdmittanceProblem
 from .cases import CaseError, CaseSet
 from .evaluate import EVALUATE_COLUMNS, SIMULATION_COLUMNS, FixedDesign
+from .local import LocalPool
 from .plant import PlantFamily
 from .schedule import CROSS_COLUMNS, DESIGN_COLUMNS
 
@@ -253,13 +254,6 @@ class _Writer:
 _CACHE: dict[str, Any] = {}
 
 
-def _worker_init() -> None:
-    """Local worker initializer: one BLAS thread."""
-    from threadpoolctl import threadpool_limits
-
-    threadpool_limits(1)
-
-
 def _state(spec: SweepSpec) -> dict[str, Any]:
     """Per-worker cache of what every case of a spec shares (family, controller, sampled controllers)."""
     st = _CACHE.get(spec.token)
@@ -351,7 +345,7 @@ def _progress(total: int, enabled: bool | None, label: str) -> Any:
 
 
 def _execute(spec: SweepSpec, tasks: list[list[tuple[str, Any]]], on_rows: Callable[[list[dict[str, Any]]], None],
-             *, workers: int, client: Any, progress: bool | None, label: str) -> list[float]:
+             *, pool: LocalPool | None, client: Any, progress: bool | None, label: str) -> list[float]:
     """Run ``tasks`` and hand each task's rows to ``on_rows`` as it finishes; return the task times."""
     times: list[float] = []
     if not tasks:
@@ -369,31 +363,12 @@ def _execute(spec: SweepSpec, tasks: list[list[tuple[str, Any]]], on_rows: Calla
         if client is not None:
             _execute_dask(spec, tasks, done, client)
         else:
-            _execute_local(spec, tasks, done, workers)
+            assert pool is not None
+            pool.run(run_batch, [(spec, t) for t in tasks], lambda i, result: done(result, len(tasks[i])))
     finally:
         if bar is not None:
             bar.stop()
     return times
-
-
-def _execute_local(spec: SweepSpec, tasks: list[list[tuple[str, Any]]], done: Callable, workers: int) -> None:
-    import multiprocessing as mp
-    from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
-
-    ctx = mp.get_context("forkserver")
-    ctx.set_forkserver_preload(["admittance.sweep.run", "admittance.sweep.evaluate", "admittance.synthesis"])
-    pool = ProcessPoolExecutor(max_workers=min(workers, len(tasks)), mp_context=ctx, initializer=_worker_init)
-    try:
-        pending = {pool.submit(run_batch, spec, t): len(t) for t in tasks}
-        while pending:
-            finished, _ = wait(pending, return_when=FIRST_COMPLETED)
-            for f in finished:
-                n = pending.pop(f)
-                done(f.result(), n)
-    except BaseException:  # an interrupt or a broken pool: drop the queued tasks, keep the rows written
-        pool.shutdown(wait=False, cancel_futures=True)
-        raise
-    pool.shutdown(wait=True)
 
 
 def _connect(scheduler: Any) -> tuple[Any, bool]:
@@ -554,13 +529,21 @@ def run_sweep(
         from ..simulation import mechanics
 
         mechanics(problem)
-    # Validation before any work: every case's plant is built here.
+    # The fork server imports the numerical modules in its own process while this one validates and designs.
+    pool = LocalPool(workers).start() if scheduler is None else None
+    # Validation before any work: every case's plant is built here, once per distinct plant (the
+    # parameters that change it, PlantFamily.plant_key; rate and env_* do not).
     family = PlantFamily(problem, cases.settings)
+    built = set()
     for c in cases.cases:
+        key = family.plant_key(c.params)
+        if key in built:
+            continue
         try:
             family.problem(c.params)
         except CaseError as exc:
             raise CaseError(f"case {c.case_id} ({_fmt_params(c.params)}): {exc}") from None
+        built.add(key)
     out = Path(out)
     if not resume and ((out / "results.csv").exists() or (out / "sweep.json").exists()):
         raise InvalidInputError(f"{out} already holds a sweep; pass --resume to continue it or choose another --out")
@@ -568,19 +551,21 @@ def run_sweep(
         raise InvalidInputError(f"nothing to resume in {out}: no sweep.json (start the sweep without --resume)")
     client, own_client = _connect(scheduler) if scheduler is not None else (None, False)
     try:
-        return _run_sweep(cfg, cases, problem, mode=mode, design=design, out=out, workers=workers, client=client,
+        return _run_sweep(cfg, cases, problem, mode=mode, design=design, out=out, pool=pool, client=client,
                           resume=resume, size=size, simulate=simulate, progress=progress, heatmap=heatmap,
                           figures=figures, t_start=t_start)
     finally:
+        if pool is not None:
+            pool.close()
         if own_client:
             client.close()
 
 
 def _run_sweep(cfg: Any, cases: CaseSet, problem: AdmittanceProblem, *, mode: str, design: Any, out: Path,
-               workers: int, client: Any, resume: bool, size: int, simulate: bool, progress: bool | None,
-               heatmap: Sequence[str] | None, figures: bool, t_start: float) -> SweepResult:
+               pool: LocalPool | None, client: Any, resume: bool, size: int, simulate: bool,
+               progress: bool | None, heatmap: Sequence[str] | None, figures: bool, t_start: float) -> SweepResult:
     """:func:`run_sweep` after the checks that need no output directory."""
-    from .summary import summarize, write_figures, write_summary
+    from .summary import summarize, write_summary
 
     results_path, manifest_path = out / "results.csv", out / "sweep.json"
     if mode == "evaluate":
@@ -631,7 +616,7 @@ def _run_sweep(cfg: Any, cases: CaseSet, problem: AdmittanceProblem, *, mode: st
         writer.write(rows)
 
     try:
-        times = _execute(spec, _batches(todo, size), on_rows, workers=workers, client=client,
+        times = _execute(spec, _batches(todo, size), on_rows, pool=pool, client=client,
                          progress=progress, label="cases")
     finally:
         writer.close()
@@ -640,7 +625,7 @@ def _run_sweep(cfg: Any, cases: CaseSet, problem: AdmittanceProblem, *, mode: st
     rows = sorted(read_rows(results_path, header), key=lambda r: order.get(r["case_id"], len(order)))
     extra: dict[str, Any] = {}
     if mode == "design":
-        extra, more, cross_times = _design_phase(spec, cases, rows, out, workers, client, progress)
+        extra, more, cross_times = _design_phase(spec, cases, rows, out, pool, client, progress)
         files += more
         times += cross_times
     setup = problem.metadata.get("robot")  # a URDF model: the pose parameters' nominal values are its pose
@@ -651,15 +636,33 @@ def _run_sweep(cfg: Any, cases: CaseSet, problem: AdmittanceProblem, *, mode: st
     summary["out"] = str(out)
     files.append(write_summary(summary, out))
     if figures:
-        files += write_figures(rows, cases, out, heatmap)
+        files += _figures(rows, cases, out, heatmap, pool)
     return SweepResult(rows, summary, files, len(todo), time.perf_counter() - t_start, times)
+
+
+def _figures(rows: list[dict[str, Any]], cases: CaseSet, out: Path, heatmap: Sequence[str] | None,
+             pool: LocalPool | None) -> list[Path]:
+    """Draw the figures: side by side on the local workers, or here (a Dask sweep)."""
+    from .summary import figure_tasks
+
+    tasks = figure_tasks(rows, cases, out, heatmap)
+    if pool is None:
+        return [p for fn, args in tasks for p in fn(*args)]
+    drawn: dict[int, list[Path]] = {}
+    pool.run(_call, tasks, drawn.__setitem__)
+    return [p for i in sorted(drawn) for p in drawn[i]]
+
+
+def _call(fn: Callable[..., Any], args: tuple[Any, ...]) -> Any:
+    """``fn(*args)`` in a worker (a task of :meth:`LocalPool.run`)."""
+    return fn(*args)
 
 
 def _fmt_params(params: Mapping[str, float]) -> str:
     return ", ".join(f"{k} = {v:g}" for k, v in params.items())
 
 
-def _design_phase(spec: SweepSpec, cases: CaseSet, rows: list[dict[str, Any]], out: Path, workers: int,
+def _design_phase(spec: SweepSpec, cases: CaseSet, rows: list[dict[str, Any]], out: Path, pool: LocalPool | None,
                   client: Any, progress: bool | None) -> tuple[dict[str, Any], list[Path], list[float]]:
     """Cross-check each design at its grid neighbours; write crosscheck.csv, regions.csv, schedule.json."""
     from ..output import write_atomic
@@ -694,7 +697,7 @@ def _design_phase(spec: SweepSpec, cases: CaseSet, rows: list[dict[str, Any]], o
         writer.write(rs)
 
     try:
-        times = _execute(cross_spec, _batches(todo, DEFAULT_BATCH["cross"]), on_rows, workers=workers,
+        times = _execute(cross_spec, _batches(todo, DEFAULT_BATCH["cross"]), on_rows, pool=pool,
                          client=client, progress=progress, label="cross-checks")
     finally:
         writer.close()

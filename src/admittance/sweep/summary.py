@@ -19,11 +19,12 @@ import math
 import os
 import tempfile
 from pathlib import Path
-from typing import Any, Mapping, Sequence
+from typing import Any, Callable, Mapping, Sequence
 
 import numpy as np
 
-__all__ = ["summarize", "write_summary", "write_figures", "print_summary", "NOMINAL", "CRITERIA"]
+__all__ = ["summarize", "write_summary", "write_figures", "figure_tasks", "draw_passivity_map", "draw_histograms",
+           "print_summary", "NOMINAL", "CRITERIA"]
 
 #: The value of each parameter that leaves the plant nominal (``None``: the configuration's own).
 NOMINAL: dict[str, float | None] = {
@@ -309,6 +310,32 @@ def _finite(values: Sequence[Any]) -> np.ndarray:
     return arr[np.isfinite(arr)]
 
 
+def figure_tasks(rows: Sequence[Mapping[str, Any]], cases: Any, out: Path,
+                 heatmap: Sequence[str] | None = None) -> list[tuple[Callable[..., list[Path]], tuple[Any, ...]]]:
+    """The figures to draw, as independent tasks ``(function, args)`` (each returns the files it wrote).
+
+    :func:`write_figures` runs them in turn; a local sweep runs them side by side on its workers.
+
+    Parameters
+    ----------
+    rows
+        The rows.
+    cases
+        The cases.
+    out
+        Output directory.
+    heatmap
+        The two parameters of the map (default: the first two grid axes with several values).
+    """
+    figdir = Path(out) / "figures"
+    figdir.mkdir(parents=True, exist_ok=True)
+    keep = ("case_id", *cases.parameters, "passivity_margin", "sampled_margin", "hinf_z1w1", "hinf_z1w2",
+            "sampled_coupled_slowest_pole")
+    ok = [{k: r[k] for k in keep if k in r} for r in _ok(rows)]  # what the figures read, nothing more to send
+    axes = _axes_for(cases, heatmap)
+    return [(draw_passivity_map, (ok, cases, figdir, axes)), (draw_histograms, (ok, figdir))]
+
+
 def write_figures(rows: Sequence[Mapping[str, Any]], cases: Any, out: Path,
                   heatmap: Sequence[str] | None = None) -> list[Path]:
     """Write ``figures/passivity_map.png`` (heat map or scatter) and ``figures/histograms.png``.
@@ -329,79 +356,117 @@ def write_figures(rows: Sequence[Mapping[str, Any]], cases: Any, out: Path,
     list of Path
         The files written (none for the map if fewer than two parameters vary).
     """
+    written: list[Path] = []
+    for fn, args in figure_tasks(rows, cases, out, heatmap):
+        written += fn(*args)
+    return written
+
+
+def _pyplot() -> Any:
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
+
+    return plt
+
+
+def _save(fig: Any, figdir: Path, name: str) -> Path:
+    """Write the figure as ``figdir/name.png`` atomically and close it."""
+    plt = _pyplot()
+    fd, tmp = tempfile.mkstemp(prefix=f".{name}.", suffix=".png", dir=figdir)
+    os.close(fd)
+    fig.savefig(tmp, dpi=110)
+    plt.close(fig)
+    os.replace(tmp, figdir / f"{name}.png")
+    return figdir / f"{name}.png"
+
+
+def draw_passivity_map(ok: Sequence[Mapping[str, Any]], cases: Any, figdir: Path, axes: Sequence[str]) -> list[Path]:
+    """``figdir/passivity_map.png``: the margins over the two parameters ``axes`` (none if fewer vary).
+
+    Parameters
+    ----------
+    ok
+        The rows without error.
+    cases
+        The cases.
+    figdir
+        The figures' directory.
+    axes
+        The two parameters of the map.
+    """
+    metrics = [m for m in ("passivity_margin", "sampled_margin") if any(m in r for r in ok)]
+    if not (len(axes) == 2 and ok and metrics):
+        return []
+    import matplotlib
     from matplotlib.colors import SymLogNorm
 
-    figdir = Path(out) / "figures"
-    figdir.mkdir(parents=True, exist_ok=True)
-    ok = _ok(rows)
-    written = []
+    plt = _pyplot()
+    x, y = axes
+    fig, axs = plt.subplots(1, len(metrics), figsize=(6 * len(metrics), 4.6), squeeze=False)
+    for ax, m in zip(axs[0], metrics):
+        vals = _finite([r.get(m) for r in ok])
+        lin = max(1e-12, float(np.abs(vals).max()) * 1e-6) if vals.size else 1e-12
+        norm = SymLogNorm(linthresh=lin, vmin=min(-lin, float(vals.min()) if vals.size else -1.0),
+                          vmax=max(lin, float(vals.max()) if vals.size else 1.0))
+        if cases.kind == "grid":
+            others = [a for a in cases.axes if a not in axes]
+            fixed = {}
+            for a in others:
+                vs = cases.axes[a]
+                nom = _nominal_value(a, vs, None)
+                fixed[a] = vs[int(np.argmin([abs(v - nom) for v in vs]))]
+            xs, ys = cases.axes[x], cases.axes[y]
+            Z = np.full((len(ys), len(xs)), np.nan)
+            for r in ok:
+                if all(r.get(a) == v for a, v in fixed.items()):
+                    Z[ys.index(r[y]), xs.index(r[x])] = _num(r.get(m))
+            cmap = matplotlib.colormaps["RdYlGn"].with_extremes(bad="black")
+            Zm = np.ma.masked_invalid(np.where(np.isneginf(Z), np.nan, Z))
+            im = ax.pcolormesh(_edges(xs), _edges(ys), Zm, cmap=cmap, norm=norm, shading="flat")
+            where = ", ".join(f"{a} = {v:g}" for a, v in fixed.items())
+            ax.set_title(f"{m}" + (f" ({where})" if where else "") + "\nblack: unstable or no value", fontsize=9)
+        else:
+            xv = [r[x] for r in ok]
+            yv = [r[y] for r in ok]
+            cv = [_num(r.get(m)) for r in ok]
+            im = ax.scatter(xv, yv, c=np.where(np.isfinite(cv), cv, np.nan), cmap="RdYlGn", norm=norm, s=14)
+            bad = [i for i, v in enumerate(cv) if not np.isfinite(v)]
+            ax.scatter([xv[i] for i in bad], [yv[i] for i in bad], c="black", marker="x", s=14)
+            ax.set_title(f"{m} (x: unstable)", fontsize=9)
+        ax.set_xlabel(x)
+        ax.set_ylabel(y)
+        fig.colorbar(im, ax=ax, label="min eig of G + G^H")
+    fig.tight_layout()
+    return [_save(fig, figdir, "passivity_map")]
 
-    def save(fig: Any, name: str) -> None:
-        fd, tmp = tempfile.mkstemp(prefix=f".{name}.", suffix=".png", dir=figdir)
-        os.close(fd)
-        fig.savefig(tmp, dpi=110)
-        plt.close(fig)
-        os.replace(tmp, figdir / f"{name}.png")
-        written.append(figdir / f"{name}.png")
 
-    axes = _axes_for(cases, heatmap)
-    metrics = [m for m in ("passivity_margin", "sampled_margin") if any(m in r for r in ok)]
-    if len(axes) == 2 and ok and metrics:
-        x, y = axes
-        fig, axs = plt.subplots(1, len(metrics), figsize=(6 * len(metrics), 4.6), squeeze=False)
-        for ax, m in zip(axs[0], metrics):
-            vals = _finite([r.get(m) for r in ok])
-            lin = max(1e-12, float(np.abs(vals).max()) * 1e-6) if vals.size else 1e-12
-            norm = SymLogNorm(linthresh=lin, vmin=min(-lin, float(vals.min()) if vals.size else -1.0),
-                              vmax=max(lin, float(vals.max()) if vals.size else 1.0))
-            if cases.kind == "grid":
-                others = [a for a in cases.axes if a not in axes]
-                fixed = {}
-                for a in others:
-                    vs = cases.axes[a]
-                    nom = _nominal_value(a, vs, None)
-                    fixed[a] = vs[int(np.argmin([abs(v - nom) for v in vs]))]
-                xs, ys = cases.axes[x], cases.axes[y]
-                Z = np.full((len(ys), len(xs)), np.nan)
-                for r in ok:
-                    if all(r.get(a) == v for a, v in fixed.items()):
-                        Z[ys.index(r[y]), xs.index(r[x])] = _num(r.get(m))
-                cmap = matplotlib.colormaps["RdYlGn"].with_extremes(bad="black")
-                Zm = np.ma.masked_invalid(np.where(np.isneginf(Z), np.nan, Z))
-                im = ax.pcolormesh(_edges(xs), _edges(ys), Zm, cmap=cmap, norm=norm, shading="flat")
-                where = ", ".join(f"{a} = {v:g}" for a, v in fixed.items())
-                ax.set_title(f"{m}" + (f" ({where})" if where else "") + "\nblack: unstable or no value", fontsize=9)
-            else:
-                xv = [r[x] for r in ok]
-                yv = [r[y] for r in ok]
-                cv = [_num(r.get(m)) for r in ok]
-                im = ax.scatter(xv, yv, c=np.where(np.isfinite(cv), cv, np.nan), cmap="RdYlGn", norm=norm, s=14)
-                bad = [i for i, v in enumerate(cv) if not np.isfinite(v)]
-                ax.scatter([xv[i] for i in bad], [yv[i] for i in bad], c="black", marker="x", s=14)
-                ax.set_title(f"{m} (x: unstable)", fontsize=9)
-            ax.set_xlabel(x)
-            ax.set_ylabel(y)
-            fig.colorbar(im, ax=ax, label="min eig of G + G^H")
-        fig.tight_layout()
-        save(fig, "passivity_map")
+def draw_histograms(ok: Sequence[Mapping[str, Any]], figdir: Path) -> list[Path]:
+    """``figdir/histograms.png``: histograms of the margins, norms and the slowest coupled pole.
+
+    Parameters
+    ----------
+    ok
+        The rows without error.
+    figdir
+        The figures' directory.
+    """
     hist_cols = [c for c in ("passivity_margin", "sampled_margin", "hinf_z1w1", "hinf_z1w2",
                              "sampled_coupled_slowest_pole") if any(c in r for r in ok)]
-    if ok and hist_cols:
-        fig, axs = plt.subplots(1, len(hist_cols), figsize=(3.6 * len(hist_cols), 3.4), squeeze=False)
-        for ax, c in zip(axs[0], hist_cols):
-            vals = _finite([r.get(c) for r in ok])
-            nonfinite = len(ok) - vals.size
-            if vals.size:
-                ax.hist(vals, bins=30, color="tab:blue")
-            ax.set_title(c + (f"\n({nonfinite} not finite)" if nonfinite else ""), fontsize=9)
-            ax.set_ylabel("cases")
-        fig.tight_layout()
-        save(fig, "histograms")
-    return written
+    if not (ok and hist_cols):
+        return []
+    plt = _pyplot()
+    fig, axs = plt.subplots(1, len(hist_cols), figsize=(3.6 * len(hist_cols), 3.4), squeeze=False)
+    for ax, c in zip(axs[0], hist_cols):
+        vals = _finite([r.get(c) for r in ok])
+        nonfinite = len(ok) - vals.size
+        if vals.size:
+            ax.hist(vals, bins=30, color="tab:blue")
+        ax.set_title(c + (f"\n({nonfinite} not finite)" if nonfinite else ""), fontsize=9)
+        ax.set_ylabel("cases")
+    fig.tight_layout()
+    return [_save(fig, figdir, "histograms")]
 
 
 def _edges(v: Sequence[float]) -> np.ndarray:

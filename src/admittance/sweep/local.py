@@ -1,0 +1,116 @@
+"""Local worker processes of a sweep, started while the parent still prepares the sweep.
+
+What a local sweep does outside its cases is serial: the parent validates every case, makes the
+nominal design, then waits for the workers, and at the end draws the figures. :class:`LocalPool`
+takes the workers' start-up off that path and puts the figures on the workers:
+
+* :meth:`LocalPool.start` starts the fork server at once (it imports the numerical modules,
+  :data:`PRELOAD`, in its own process, on the core the parent does not use), *before* the parent
+  validates the cases and designs; the worker processes are then forked from it ready to compute;
+* the same worker processes run the tasks of every phase (cases, cross-checks, figures), so they
+  start once per sweep;
+* :meth:`LocalPool.run` hands each finished task's result to a callback in the parent as it
+  arrives (rows are appended there while the workers go on);
+* the two figures are drawn by two tasks, side by side on two workers.
+
+The workers run with one BLAS thread each (:func:`threadpoolctl.threadpool_limits` in the
+initializer): the matrices are small, and competing BLAS threads slow a loaded machine down.
+The tasks are the same functions the Dask path runs, so the rows do not depend on the pool.
+"""
+
+from __future__ import annotations
+
+import multiprocessing as mp
+from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
+from typing import Any, Callable, Sequence
+
+__all__ = ["LocalPool", "PRELOAD"]
+
+#: Modules the fork server imports before it forks a worker (every worker has them loaded).
+PRELOAD = ("admittance.sweep.run", "admittance.sweep.evaluate", "admittance.synthesis")
+
+
+def _worker_init() -> None:
+    """Worker initializer: one BLAS thread."""
+    from threadpoolctl import threadpool_limits
+
+    threadpool_limits(1)
+
+
+class LocalPool:
+    """Up to ``workers`` local processes for the tasks of one sweep (a context manager).
+
+    Parameters
+    ----------
+    workers
+        Largest number of worker processes; a phase with fewer tasks starts fewer.
+    """
+
+    def __init__(self, workers: int) -> None:
+        self.workers = int(workers)
+        self.ctx = mp.get_context("forkserver")
+        self._pool: ProcessPoolExecutor | None = None
+
+    def start(self) -> "LocalPool":
+        """Start the fork server now (its imports run in its own process); return ``self``."""
+        from multiprocessing import forkserver
+
+        self.ctx.set_forkserver_preload(list(PRELOAD))
+        forkserver.ensure_running()  # spawns the server and returns; it imports PRELOAD meanwhile
+        return self
+
+    def _executor(self) -> ProcessPoolExecutor:
+        if self._pool is None:  # processes are forked on demand, one per task until ``workers``
+            self._pool = ProcessPoolExecutor(max_workers=self.workers, mp_context=self.ctx,
+                                             initializer=_worker_init)
+        return self._pool
+
+    def run(self, fn: Callable[..., Any], argsets: Sequence[tuple[Any, ...]],
+            done: Callable[[int, Any], None]) -> None:
+        """Run ``fn(*args)`` for every ``args`` of ``argsets``; call ``done(i, result)`` as each finishes.
+
+        Parameters
+        ----------
+        fn
+            A module-level function (pickled by reference).
+        argsets
+            Arguments of each task.
+        done
+            Called in this process with the task's index and result, in order of completion.
+
+        Raises
+        ------
+        BaseException
+            Whatever a task or ``done`` raised, or an interrupt; the tasks still queued are
+            cancelled and the pool is shut down without waiting.
+        """
+        if not argsets:
+            return
+        pool = self._executor()
+        try:
+            pending: dict[Future, int] = {pool.submit(fn, *args): i for i, args in enumerate(argsets)}
+            while pending:
+                finished, _ = wait(pending, return_when=FIRST_COMPLETED)
+                for f in finished:
+                    done(pending.pop(f), f.result())
+        except BaseException:  # an interrupt or a broken pool: drop the queued tasks, keep what was handed on
+            self.close(cancel=True)
+            raise
+
+    def close(self, cancel: bool = False) -> None:
+        """Shut the worker processes down (``cancel``: drop queued tasks and do not wait).
+
+        Parameters
+        ----------
+        cancel
+            Cancel the queued tasks and return without waiting for the running ones.
+        """
+        pool, self._pool = self._pool, None
+        if pool is not None:
+            pool.shutdown(wait=not cancel, cancel_futures=cancel)
+
+    def __enter__(self) -> "LocalPool":
+        return self.start()
+
+    def __exit__(self, *exc: Any) -> None:
+        self.close(cancel=exc[0] is not None)
