@@ -17,6 +17,7 @@ import pytest
 
 from admittance.cli import main
 from admittance.examples import paper
+from admittance.exceptions import MissingExtraError
 from admittance.problem import joint_problem
 from admittance.sweep import (CaseError, Environment, FixedDesign, PlantFamily, SweepSettings, evaluate_case,
                               grid_cases, parse_axis, random_cases, read_cases, run_sweep)
@@ -550,8 +551,8 @@ def test_urdf_family_relinearizes_at_the_case_pose(planar, tmp_path):
     assert not np.array_equal(p.plant.A, cfg.problem.plant.A)
     with pytest.raises(CaseError, match="3 unlocked joints"):
         fam.problem({"q4": 0.0})
-    with pytest.raises(CaseError, match="does not apply to a URDF model"):
-        fam.problem({"damping_scale": 0.5})
+    with pytest.raises(CaseError, match="'stiffness_scale' does not apply to a URDF model"):
+        fam.problem({"stiffness_scale": 0.5})
     with pytest.raises(CaseError, match="needs a URDF model"):
         PlantFamily(paper()).problem({"q1": 0.1})
 
@@ -559,7 +560,9 @@ def test_urdf_family_relinearizes_at_the_case_pose(planar, tmp_path):
 @pytest.mark.parametrize("args, match", [
     (["--grid", "q4=0,1"], "pose parameter 'q4': the URDF model has 3 unlocked joints"),
     (["--grid", "q0=0,1"], "unknown case parameter 'q0'"),
-    (["--grid", "payload=0,1"], "parameter 'payload' does not apply to a URDF model"),
+    (["--grid", "stiffness_scale=0.5,1"], "parameter 'stiffness_scale' does not apply to a URDF model"),
+    (["--grid", "damping=1,2"], "parameter 'damping' replaces a one-joint value"),
+    (["--grid", "payload=-10,0"], "payload of -10 kg at tool leaves the body of joint wrist (1 kg) without mass"),
 ])
 def test_bad_pose_parameters_are_one_error_line(tmp_path, capsys, args, match):
     pytest.importorskip("pinocchio")
@@ -568,6 +571,81 @@ def test_bad_pose_parameters_are_one_error_line(tmp_path, capsys, args, match):
     err = capsys.readouterr().err
     assert code == 2 and err.startswith("error: ") and err.count("\n") == 1 and match in err, err
     assert not out.exists()
+
+
+def _tool_terms(model, q, frame, mass):
+    """Independent reference: a point mass at a frame origin adds ``m Jv' Jv`` to M(q) and ``-m Jv(q)' g0`` to g(q)."""
+    import pinocchio as pin
+
+    data = model.createData()
+    fid = model.getFrameId(frame)
+
+    def jv(x):
+        return np.array(pin.computeFrameJacobian(model, data, x, fid, pin.LOCAL_WORLD_ALIGNED))[:3]
+
+    def g(x):
+        return -mass * jv(x).T @ np.array(model.gravity.linear)
+
+    h = 1e-6  # central differences of g: truncation ~h², rounding ~1e-16/h
+    K = np.column_stack([(g(q + h * e) - g(q - h * e)) / (2 * h) for e in np.eye(q.size)])
+    return mass * jv(q).T @ jv(q), g(q), K
+
+
+@pytest.mark.parametrize("config, frame", [("planar_arm.toml", "tool"), ("panda_cartesian.toml", "panda_hand")])
+def test_urdf_payload_changes_inertia_and_gravity_like_a_point_mass_at_the_tool(config, frame):
+    pytest.importorskip("pinocchio")
+    from admittance.config import load_config
+
+    try:
+        cfg = load_config(ROOT / "examples" / config)
+    except MissingExtraError as exc:  # panda.urdf comes from example-robot-data
+        pytest.skip(str(exc))
+    fam = PlantFamily(cfg.problem)
+    assert fam.payload_frame == frame
+    assert fam.problem({"payload": 0.0}) is cfg.problem  # zero payload: the nominal plant itself
+    lin0 = cfg.problem.metadata["robot"].linearization
+    for mass in (1.5, -0.2):
+        p = fam.problem({"payload": mass})
+        lin = p.metadata["robot"].linearization
+        dM, g, dK = _tool_terms(fam.robot.model, lin0.pose, frame, mass)
+        scale = np.abs(lin0.inertia).max()
+        np.testing.assert_allclose(lin.inertia, lin0.inertia + dM, rtol=0, atol=1e-12 * scale)  # CRBA: exact to rounding
+        np.testing.assert_allclose(lin.gravity_torque, lin0.gravity_torque + g, rtol=0,
+                                   atol=1e-12 * np.abs(lin0.gravity_torque).max())
+        np.testing.assert_allclose(lin.stiffness, lin0.stiffness + dK, rtol=0,
+                                   atol=1e-7 * np.abs(lin0.stiffness).max())  # the reference is a finite difference
+        assert np.array_equal(lin.jacobian, lin0.jacobian)  # the kinematics do not change
+        # the plant the design sees moves with it: the interaction port's inertia grows with the payload
+        assert not np.array_equal(p.plant.A, cfg.problem.plant.A)
+    assert np.array_equal(cfg.problem.metadata["robot"].robot.model.inertias[len(lin0.pose)].mass,
+                          fam.robot.model.inertias[len(lin0.pose)].mass)  # the nominal model is not touched
+
+
+def test_urdf_damping_inertia_and_noise_scales(planar):
+    cfg, _ = planar
+    fam = PlantFamily(cfg.problem)
+    lin0 = cfg.problem.metadata["robot"].linearization
+    assert fam.problem({"damping_scale": 1.0, "inertia_scale": 1.0}) is cfg.problem
+    lin = fam.problem({"damping_scale": 0.5}).metadata["robot"].linearization
+    assert np.array_equal(lin.damping, 0.5 * lin0.damping) and np.array_equal(lin.inertia, lin0.inertia)
+    # every link's mass and inertia times 1.2 (the planar arm has no armature): M and the gravity terms scale
+    lin = fam.problem({"inertia_scale": 1.2}).metadata["robot"].linearization
+    np.testing.assert_allclose(lin.inertia, 1.2 * lin0.inertia, rtol=1e-13)
+    np.testing.assert_allclose(lin.stiffness, 1.2 * lin0.stiffness, rtol=1e-13)
+    np.testing.assert_allclose(lin.gravity_torque, 1.2 * lin0.gravity_torque, rtol=1e-13)
+    p = fam.problem({"noise": 0.01})
+    assert np.array_equal(p.plant.D31, 10 * cfg.problem.plant.D31) and np.array_equal(p.plant.A, cfg.problem.plant.A)
+
+
+def test_urdf_payload_sweep_evaluates_the_fixed_design(planar, tmp_path):
+    cfg, d = planar
+    cs = grid_cases({"payload": [0.0, 2.0], "damping_scale": [0.5, 1.0]})
+    res = run_sweep(cfg, cs, design=d, out=tmp_path / "p", workers=1, figures=False)
+    assert not any(r["error"] for r in res.rows), [r["error"] for r in res.rows]
+    nominal = next(r for r in res.rows if r["payload"] == 0.0 and r["damping_scale"] == 1.0)
+    assert nominal["passive"] and nominal["robust"]  # the design's own plant
+    heavy = next(r for r in res.rows if r["payload"] == 2.0 and r["damping_scale"] == 0.5)
+    assert heavy["hinf_z1w1"] != nominal["hinf_z1w1"]
 
 
 def test_pose_parameter_on_a_non_urdf_config_is_one_error_line(tmp_path, capsys):
@@ -616,3 +694,17 @@ def test_pose_design_sweep_schedules_a_design_per_pose(planar, tmp_path):
     sched = json.loads((tmp_path / "d" / "schedule.json").read_text())["cases"]
     assert {v["params"]["q2"] for v in sched.values()} == {0.8, 1.2}
     assert len(read_rows(tmp_path / "d" / "crosscheck.csv")) == 2
+
+
+def test_single_thread_limits_blas_and_restores_it():
+    from threadpoolctl import threadpool_info
+
+    from admittance._threads import single_thread
+
+    def counts():
+        return [d["num_threads"] for d in threadpool_info() if d["user_api"] == "blas"]
+
+    before = counts()
+    with single_thread():
+        assert counts() and all(c == 1 for c in counts())
+    assert counts() == before

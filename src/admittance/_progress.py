@@ -5,6 +5,9 @@ and the CLI call with the name of each step. On a terminal a transient rich stat
 title, current step) appears on stderr after :data:`DELAY` seconds and is erased
 when the work ends; with ``--json``, or when stderr is not a terminal (a pipe, a file, CI), nothing
 is written at all.
+
+:func:`count_display` is the same for work counted in items (the cases of a sweep): a rich progress
+bar with the count done and the time remaining, under the same rule (a terminal, not ``--json``).
 """
 
 from __future__ import annotations
@@ -15,7 +18,7 @@ from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from typing import Any
 
-__all__ = ["DELAY", "step_display"]
+__all__ = ["DELAY", "step_display", "count_display"]
 
 #: Seconds of work after which the status line appears (shorter work shows nothing).
 DELAY = 1.0
@@ -89,3 +92,41 @@ def step_display(title: str, *, enabled: bool = True) -> Iterator[Callable[[str]
     finally:
         timer.cancel()
         status.close()
+
+
+def _no_count(n: int) -> None:
+    """A count callback that shows nothing."""
+
+
+@contextmanager
+def count_display(title: str, total: int, *, enabled: bool | None = True) -> Iterator[Callable[[int], None]]:
+    """A callback that advances a progress bar on stderr by ``n`` items, if stderr is a terminal.
+
+    Parameters
+    ----------
+    title
+        What is counted (``"cases"``), shown before the bar.
+    total
+        Number of items.
+    enabled
+        ``False`` (``--json``) shows nothing; ``True`` or ``None`` show the bar on a terminal.
+
+    Yields
+    ------
+    Callable[[int], None]
+        Call it with the number of items just finished.
+    """
+    if enabled is False or total <= 0 or not sys.stderr.isatty():
+        yield _no_count
+        return
+    from rich.console import Console
+    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
+
+    bar = Progress(TextColumn(title), BarColumn(), MofNCompleteColumn(), TimeRemainingColumn(),
+                   console=Console(stderr=True), transient=False)
+    task = bar.add_task(title, total=total)
+    bar.start()
+    try:
+        yield lambda n: bar.advance(task, n)
+    finally:
+        bar.stop()

@@ -73,6 +73,7 @@ __all__ = [
     "state_order",
     "system_order",
     "problem_order",
+    "single_thread",
 ]
 
 #: Kernel matrix order from which the libraries' default thread count is kept; below it one
@@ -270,6 +271,29 @@ def with_blas_policy(order_of: Callable[..., int]) -> Callable[[F], F]:
         return wrapper  # type: ignore[return-value]
 
     return decorate
+
+
+@contextmanager
+def single_thread() -> Iterator[None]:
+    """Run the block with one BLAS thread, whatever the user set; restore the counts on exit.
+
+    For work that runs one process per core and whose results must not depend on the thread
+    count: the tasks of a sweep (:mod:`admittance.sweep`), and the nominal design a resumed sweep
+    must reproduce bit for bit. Entry points called inside see a limit in force and keep it
+    (:func:`blas_policy` stands aside).
+    """
+    with _REGISTRY.lock:
+        saved = [(lib, int(lib.get_num_threads())) for lib in _REGISTRY.scan()]
+        for lib, count in saved:
+            if count != 1:
+                lib.set_num_threads(1)
+    try:
+        yield
+    finally:
+        with _REGISTRY.lock:
+            for lib, count in saved:
+                if count != 1:
+                    lib.set_num_threads(count)
 
 
 # Record the libraries' defaults now, at the import of the numerical modules (before a user's limit, usually).

@@ -96,6 +96,7 @@ def urdf_problem(
     effort_reference: str = "auto",
     gamma: float | str = DEFAULT_GAMMA,
     description: str = "",
+    robot_model: RobotModel | None = None,
 ) -> AdmittanceProblem:
     """Design problem of a URDF robot linearized about ``pose``.
 
@@ -131,6 +132,10 @@ def urdf_problem(
         H-infinity bound of the robustification, or ``"optimal"``.
     description
         Free text for reports.
+    robot_model
+        The robot already loaded from ``urdf``/``robot`` with these ``locked_joints`` and rotor
+        data, possibly with changed inertias (:func:`~admittance.robots.perturb.perturbed_robot`);
+        used instead of loading the file again. Not kept in ``metadata["urdf_build"]``.
 
     Returns
     -------
@@ -145,7 +150,9 @@ def urdf_problem(
     build = dict(locals())  # every argument: a sweep rebuilds the problem at another pose with them
     build.pop("cartesian_problem")
     build.pop("mechanical_matrix")
-    model = load_robot(urdf, robot, locked_joints=locked_joints, rotor_inertia=rotor_inertia, gear_ratio=gear_ratio)
+    build.pop("robot_model")
+    model = robot_model if robot_model is not None else load_robot(
+        urdf, robot, locked_joints=locked_joints, rotor_inertia=rotor_inertia, gear_ratio=gear_ratio)
     if frame is None and axes is not None:
         raise InvalidInputError("plant.axes needs plant.frame (the frame whose motion the axes describe)")
     lin = linearize(model, pose, frame=frame, joint_damping=joint_damping)

@@ -94,7 +94,8 @@ def sweep(
             pose=floats(pose, "pose") if pose is not None else s.pose, gravity=s.gravity))
     axes_hm = [a.strip() for a in heatmap.split(",")] if heatmap else None
     result = run_sweep(cfg, case_set, mode=mode, design=design_file, out=out, workers=workers, scheduler=scheduler,
-                       resume=resume, batch=batch, simulate=simulate_, heatmap=axes_hm)
+                       resume=resume, batch=batch, simulate=simulate_, heatmap=axes_hm,
+                       progress=False if json_out else None)
     if json_out:
         sys.stdout.write(json.dumps(_jsonable(result.summary), indent=2, allow_nan=False) + "\n")
         return

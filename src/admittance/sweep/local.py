@@ -13,8 +13,9 @@ takes the workers' start-up off that path and puts the figures on the workers:
   arrives (rows are appended there while the workers go on);
 * the two figures are drawn by two tasks, side by side on two workers.
 
-The workers run with one BLAS thread each (:func:`threadpoolctl.threadpool_limits` in the
-initializer): the matrices are small, and competing BLAS threads slow a loaded machine down.
+The workers run with one BLAS thread each (:func:`admittance._threads.single_thread`, in the
+initializer and around every task): the matrices are small, and competing BLAS threads slow a
+loaded machine down.
 The tasks are the same functions the Dask path runs, so the rows do not depend on the pool.
 """
 
@@ -30,11 +31,16 @@ __all__ = ["LocalPool", "PRELOAD"]
 PRELOAD = ("admittance.sweep.run", "admittance.sweep.evaluate", "admittance.synthesis")
 
 
-def _worker_init() -> None:
-    """Worker initializer: one BLAS thread."""
-    from threadpoolctl import threadpool_limits
+_HELD: list[Any] = []  # the worker's thread limit, held (a context left by garbage collection would restore)
 
-    threadpool_limits(1)
+
+def _worker_init() -> None:
+    """Worker initializer: one BLAS thread for the process's life (:func:`admittance._threads.single_thread`)."""
+    from .._threads import single_thread
+
+    limit = single_thread()
+    limit.__enter__()  # never left: the worker exits with it
+    _HELD.append(limit)
 
 
 class LocalPool:

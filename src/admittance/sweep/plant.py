@@ -19,13 +19,24 @@ the port velocity ``z2`` to the force it returns, ``w2 = -Z_h(s) z2 + f``, with 
 ``B_h = env_damping I``, ``K_h = env_stiffness I`` (:class:`Environment`).
 
 A ``model = "urdf"`` configuration (a problem with ``metadata["urdf_build"]``, see
-:func:`~admittance.robots.problem.urdf_problem`) is a family over joint poses: the case
-parameters ``q1 ... qN`` set the angles of its unlocked joints (absent ones at the configuration's
-pose) and the problem is rebuilt by linearizing the robot again at that pose, with the same builder
-(joint space or Cartesian) and options. The nominal pose reproduces the configuration's problem
-exactly. The mechanical scale parameters do not apply to a URDF model (its mechanics come from the
-robot at the pose); ``rate`` and the environment parameters do. The rest of the sweep sees only the
-problem :meth:`PlantFamily.problem` returns.
+:func:`~admittance.robots.problem.urdf_problem`) is a family over joint poses and the robot's
+uncertain parameters: the case parameters ``q1 ... qN`` set the angles of its unlocked joints
+(absent ones at the configuration's pose), and
+
+* ``payload`` puts a point mass [kg] at the tool: the interaction frame, or for a joint-space
+  admittance the last frame of the chain (:func:`~admittance.robots.perturb.payload_frame`);
+* ``inertia_scale`` multiplies every link's mass and rotational inertia (the URDF's inertial
+  blocks; the armature stays), so inertia and gravity change together;
+* ``damping_scale`` multiplies the joint damping, ``noise`` sets the encoder noise scale;
+
+and the problem is rebuilt by linearizing the perturbed robot
+(:func:`~admittance.robots.perturb.perturbed_robot`) at that pose with the same builder (joint
+space or Cartesian) and options: ``M(q0)`` by CRBA, the gravity stiffness ``dg/dq(q0)`` and the
+torque ``g(q0)``, so a payload changes inertia and gravity consistently. The nominal pose and
+parameters reproduce the configuration's problem exactly. ``stiffness_scale`` and the one-joint
+values ``inertia``, ``damping``, ``stiffness`` do not apply (a URDF model's stiffness is the
+gravity stiffness of its links); ``rate`` and the environment parameters do. The rest of the
+sweep sees only the problem :meth:`PlantFamily.problem` returns.
 """
 
 from __future__ import annotations
@@ -108,9 +119,16 @@ class PlantFamily:
         self.urdf: dict[str, Any] | None = nominal.metadata.get("urdf_build")
         self._poses: dict[tuple[float, ...], AdmittanceProblem] = {}
         if self.urdf is not None:
+            from ..robots.perturb import payload_frame
+
             self.mechanics = None
-            self.pose = np.array(nominal.metadata["robot"].linearization.pose, dtype=float)
-            self.joint_names = tuple(nominal.metadata["robot"].linearization.joint_names)
+            setup = nominal.metadata["robot"]
+            self.robot = setup.robot
+            self.pose = np.array(setup.linearization.pose, dtype=float)
+            self.joint_names = tuple(setup.linearization.joint_names)
+            self.joint_damping = np.diag(setup.linearization.damping).copy()
+            self.payload_frame = payload_frame(self.robot, setup.linearization.frame)
+            self._robots: dict[tuple[float, float], Any] = {}
             # The family reproduces the nominal problem exactly at the nominal pose.
             self._check_rebuilt(self._at_pose(self.pose), "the robot linearized again at the configuration's pose")
             return
@@ -139,19 +157,33 @@ class PlantFamily:
                     f"the configuration's plant cannot be rebuilt from {how} ({name} differs); "
                     "a sweep needs a joint or joints model built by joints_problem, or a URDF model")
 
-    def _at_pose(self, pose: np.ndarray) -> AdmittanceProblem:
-        """The URDF problem linearized at ``pose`` (cached per pose)."""
+    def _at_pose(self, pose: np.ndarray, payload: float = 0.0, inertia_scale: float = 1.0,
+                 damping_scale: float = 1.0, noise: float | None = None) -> AdmittanceProblem:
+        """The URDF problem of the robot perturbed as given, linearized at ``pose`` (cached)."""
+        from ..robots.perturb import perturbed_robot
         from ..robots.problem import urdf_problem
 
-        key = tuple(float(v) for v in pose)
+        key = (tuple(float(v) for v in pose), float(payload), float(inertia_scale), float(damping_scale), noise)
         if key not in self._poses:
             assert self.urdf is not None
             build = dict(self.urdf)
-            build["pose"] = np.array(key)
+            build["pose"] = np.array(key[0])
+            where = f"pose {list(key[0])}" + (f" with a payload of {payload:g} kg at {self.payload_frame}"
+                                              if payload else "")
             try:
+                if (payload, inertia_scale) != (0.0, 1.0):
+                    rkey = (float(payload), float(inertia_scale))
+                    if rkey not in self._robots:
+                        self._robots[rkey] = perturbed_robot(self.robot, payload=payload, frame=self.payload_frame,
+                                                             inertia_scale=inertia_scale)
+                    build["robot_model"] = self._robots[rkey]
+                if damping_scale != 1.0:
+                    build["joint_damping"] = damping_scale * self.joint_damping
+                if noise is not None:
+                    build["noise"] = noise
                 self._poses[key] = urdf_problem(**build)
             except InvalidInputError as exc:
-                raise CaseError(f"the plant at pose {list(key)} is invalid: {exc}") from None
+                raise CaseError(f"the plant at {where} is invalid: {exc}") from None
         return self._poses[key]
 
     def check(self, params: Mapping[str, float], where: str = "") -> None:
@@ -167,10 +199,14 @@ class PlantFamily:
         at = f"{where}: " if where else ""
         poses = [p for p in params if pose_index(p) is not None]
         if self.urdf is not None:
-            mech = [p for p in params if p in MECHANICAL]
-            if mech:
-                raise CaseError(f"{at}parameter {mech[0]!r} does not apply to a URDF model (its mechanics come "
-                                "from the robot at the pose); vary the pose with q1 ... qN, or rate and env_*")
+            absolute = [p for p in ("inertia", "damping", "stiffness") if p in params]
+            if absolute:
+                raise CaseError(f"{at}parameter {absolute[0]!r} replaces a one-joint value; a URDF model's comes "
+                                f"from the robot at the pose: use {absolute[0]}_scale"
+                                + (" (stiffness: payload or inertia_scale)" if absolute[0] == "stiffness" else ""))
+            if "stiffness_scale" in params:
+                raise CaseError(f"{at}parameter 'stiffness_scale' does not apply to a URDF model: its stiffness is "
+                                "the gravity stiffness of its links at the pose, which payload and inertia_scale change")
             k = len(self.joint_names)
             bad = [p for p in poses if pose_index(p) > k]  # type: ignore[operator]
             if bad:
@@ -227,7 +263,11 @@ class PlantFamily:
                 i = pose_index(p)
                 if i is not None:
                     pose[i - 1] = v
-            return self.nominal if np.array_equal(pose, self.pose) else self._at_pose(pose)
+            pert = (float(params.get("payload", 0.0)), float(params.get("inertia_scale", 1.0)),
+                    float(params.get("damping_scale", 1.0)), None if "noise" not in params else float(params["noise"]))
+            if np.array_equal(pose, self.pose) and pert == (0.0, 1.0, 1.0, None):
+                return self.nominal
+            return self._at_pose(pose, *pert)
         if self.mechanics is None:
             return self.nominal
         mech = self.mechanics

@@ -4,10 +4,11 @@
 parameter is one error before any work), splits the cases into batches (tasks), and runs the
 batches
 
-* locally (default): a :class:`concurrent.futures.ProcessPoolExecutor` with ``workers`` processes
-  (default: every core), started by a fork server, each limited to one BLAS thread
-  (:func:`threadpoolctl.threadpool_limits` in the initializer: the matrices are small, and
-  competing BLAS threads slow a loaded machine down many times);
+* locally (default): ``workers`` processes (default: every core) forked by a fork server that
+  starts importing while the parent still validates and designs, the same processes for every
+  phase, the figures drawn on them too (:class:`~admittance.sweep.local.LocalPool`), each with one
+  BLAS thread (:func:`admittance._threads.single_thread`: the matrices are small, and competing
+  BLAS threads slow a loaded machine down many times);
 * on an existing Dask cluster (``scheduler="tcp://host:port"`` or a ``distributed.Client``),
   with the same task function and the same batches, so that the rows are the same bit for bit
   (the ``wall_time`` column aside).
@@ -286,11 +287,11 @@ def run_batch(spec: SweepSpec, batch: Sequence[tuple[str, Mapping[str, float]]])
     (rows, seconds)
         One row per case (``case_id``, figures, ``wall_time``, ``error``) and the task's compute time.
     """
-    from threadpoolctl import threadpool_limits
+    from .._threads import single_thread
 
     t_task = time.perf_counter()
     rows = []
-    with threadpool_limits(1):
+    with single_thread():
         st = _state(spec)
         family = st["family"]
         for case_id, params in batch:
@@ -330,44 +331,26 @@ def run_batch(spec: SweepSpec, batch: Sequence[tuple[str, Mapping[str, float]]])
 # Execution back-ends
 # ---------------------------------------------------------------------------
 
-def _progress(total: int, enabled: bool | None, label: str) -> Any:
-    enabled = sys.stderr.isatty() if enabled is None else enabled
-    if not enabled or total == 0:
-        return None
-    from rich.console import Console
-    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
-
-    prog = Progress(TextColumn(label), BarColumn(), MofNCompleteColumn(), TimeRemainingColumn(),
-                    console=Console(stderr=True), transient=False)
-    prog.start()
-    prog.add_task(label, total=total)
-    return prog
-
-
 def _execute(spec: SweepSpec, tasks: list[list[tuple[str, Any]]], on_rows: Callable[[list[dict[str, Any]]], None],
              *, pool: LocalPool | None, client: Any, progress: bool | None, label: str) -> list[float]:
     """Run ``tasks`` and hand each task's rows to ``on_rows`` as it finishes; return the task times."""
+    from .._progress import count_display
+
     times: list[float] = []
     if not tasks:
         return times
-    bar = _progress(sum(len(t) for t in tasks), progress, label)
+    with count_display(label, sum(len(t) for t in tasks), enabled=progress) as advance:
+        def done(result: tuple[list[dict[str, Any]], float], n: int) -> None:
+            rows, secs = result
+            times.append(secs)
+            on_rows(rows)
+            advance(n)
 
-    def done(result: tuple[list[dict[str, Any]], float], n: int) -> None:
-        rows, secs = result
-        times.append(secs)
-        on_rows(rows)
-        if bar is not None:
-            bar.advance(bar.task_ids[0], n)
-
-    try:
         if client is not None:
             _execute_dask(spec, tasks, done, client)
         else:
             assert pool is not None
             pool.run(run_batch, [(spec, t) for t in tasks], lambda i, result: done(result, len(tasks[i])))
-    finally:
-        if bar is not None:
-            bar.stop()
     return times
 
 
@@ -483,7 +466,8 @@ def run_sweep(
         Add the time-domain metrics of :func:`~admittance.simulation.simulate` (evaluate mode;
         the configuration's scenario at the case's rate).
     progress
-        Progress bar on stderr; default: when stderr is a terminal.
+        Progress bar on stderr when it is a terminal (:func:`admittance._progress.count_display`);
+        ``False``: never.
     heatmap
         Two parameters for the heat map (default: the first two grid axes with several values).
     figures
@@ -569,9 +553,9 @@ def _run_sweep(cfg: Any, cases: CaseSet, problem: AdmittanceProblem, *, mode: st
 
     results_path, manifest_path = out / "results.csv", out / "sweep.json"
     if mode == "evaluate":
-        from threadpoolctl import threadpool_limits
+        from .._threads import single_thread
 
-        with threadpool_limits(1):  # the same gains on every run: a resumed sweep recognizes its design
+        with single_thread():  # the same gains on every run: a resumed sweep recognizes its design
             fixed = _resolve_design(design, problem, problem.gamma, cfg.gamma_margin)
     else:
         fixed = None
