@@ -11,7 +11,8 @@ takes the workers' start-up off that path and puts the figures on the workers:
   start once per sweep;
 * :meth:`LocalPool.run` hands each finished task's result to a callback in the parent as it
   arrives (rows are appended there while the workers go on);
-* the two figures are drawn by two tasks, side by side on two workers.
+* the two figures are drawn by two tasks, side by side on two workers; a worker left without a
+  task at the end of the sweep imports matplotlib meanwhile (``then`` of :meth:`LocalPool.run`).
 
 The workers run with one BLAS thread each (:func:`admittance._threads.single_thread`, in the
 initializer and around every task): the matrices are small, and competing BLAS threads slow a
@@ -72,7 +73,7 @@ class LocalPool:
         return self._pool
 
     def run(self, fn: Callable[..., Any], argsets: Sequence[tuple[Any, ...]],
-            done: Callable[[int, Any], None]) -> None:
+            done: Callable[[int, Any], None], *, then: Callable[[], Any] | None = None) -> None:
         """Run ``fn(*args)`` for every ``args`` of ``argsets``; call ``done(i, result)`` as each finishes.
 
         Parameters
@@ -83,6 +84,10 @@ class LocalPool:
             Arguments of each task.
         done
             Called in this process with the task's index and result, in order of completion.
+        then
+            A module-level function queued ``workers`` times behind the tasks and not waited for:
+            a worker with no task left runs it while the others finish theirs (an import the
+            next phase needs).
 
         Raises
         ------
@@ -95,6 +100,9 @@ class LocalPool:
         pool = self._executor()
         try:
             pending: dict[Future, int] = {pool.submit(fn, *args): i for i, args in enumerate(argsets)}
+            if then is not None:
+                for _ in range(self.workers):
+                    pool.submit(then)
             while pending:
                 finished, _ = wait(pending, return_when=FIRST_COMPLETED)
                 for f in finished:

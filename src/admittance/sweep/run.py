@@ -332,7 +332,8 @@ def run_batch(spec: SweepSpec, batch: Sequence[tuple[str, Mapping[str, float]]])
 # ---------------------------------------------------------------------------
 
 def _execute(spec: SweepSpec, tasks: list[list[tuple[str, Any]]], on_rows: Callable[[list[dict[str, Any]]], None],
-             *, pool: LocalPool | None, client: Any, progress: bool | None, label: str) -> list[float]:
+             *, pool: LocalPool | None, client: Any, progress: bool | None, label: str,
+             then: Callable[[], Any] | None = None) -> list[float]:
     """Run ``tasks`` and hand each task's rows to ``on_rows`` as it finishes; return the task times."""
     from .._progress import count_display
 
@@ -350,7 +351,7 @@ def _execute(spec: SweepSpec, tasks: list[list[tuple[str, Any]]], on_rows: Calla
             _execute_dask(spec, tasks, done, client)
         else:
             assert pool is not None
-            pool.run(run_batch, [(spec, t) for t in tasks], lambda i, result: done(result, len(tasks[i])))
+            pool.run(run_batch, [(spec, t) for t in tasks], lambda i, result: done(result, len(tasks[i])), then=then)
     return times
 
 
@@ -600,8 +601,10 @@ def _run_sweep(cfg: Any, cases: CaseSet, problem: AdmittanceProblem, *, mode: st
         writer.write(rows)
 
     try:
-        times = _execute(spec, _batches(todo, size), on_rows, pool=pool, client=client,
-                         progress=progress, label="cases")
+        from .summary import prepare_figures
+
+        times = _execute(spec, _batches(todo, size), on_rows, pool=pool, client=client, progress=progress,
+                         label="cases", then=prepare_figures if figures else None)
     finally:
         writer.close()
     files = [manifest_path, results_path]

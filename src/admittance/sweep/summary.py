@@ -362,22 +362,27 @@ def write_figures(rows: Sequence[Mapping[str, Any]], cases: Any, out: Path,
     return written
 
 
-def _pyplot() -> Any:
-    import matplotlib
+def prepare_figures() -> None:
+    """Import what the figures need (a worker does it while it waits for the last rows)."""
+    import matplotlib.backends.backend_agg  # noqa: F401
+    import matplotlib.figure  # noqa: F401
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
 
-    return plt
+def _subplots(n: int, figsize: tuple[float, float]) -> tuple[Any, Any]:
+    """A figure with ``n`` axes in a row, drawn by Agg (no pyplot: no global state, a lighter import)."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    fig = Figure(figsize=figsize)
+    FigureCanvasAgg(fig)
+    return fig, fig.subplots(1, n, squeeze=False)
 
 
 def _save(fig: Any, figdir: Path, name: str) -> Path:
-    """Write the figure as ``figdir/name.png`` atomically and close it."""
-    plt = _pyplot()
+    """Write the figure as ``figdir/name.png`` atomically."""
     fd, tmp = tempfile.mkstemp(prefix=f".{name}.", suffix=".png", dir=figdir)
     os.close(fd)
     fig.savefig(tmp, dpi=110)
-    plt.close(fig)
     os.replace(tmp, figdir / f"{name}.png")
     return figdir / f"{name}.png"
 
@@ -402,9 +407,8 @@ def draw_passivity_map(ok: Sequence[Mapping[str, Any]], cases: Any, figdir: Path
     import matplotlib
     from matplotlib.colors import SymLogNorm
 
-    plt = _pyplot()
     x, y = axes
-    fig, axs = plt.subplots(1, len(metrics), figsize=(6 * len(metrics), 4.6), squeeze=False)
+    fig, axs = _subplots(len(metrics), (6 * len(metrics), 4.6))
     for ax, m in zip(axs[0], metrics):
         vals = _finite([r.get(m) for r in ok])
         lin = max(1e-12, float(np.abs(vals).max()) * 1e-6) if vals.size else 1e-12
@@ -456,8 +460,7 @@ def draw_histograms(ok: Sequence[Mapping[str, Any]], figdir: Path) -> list[Path]
                              "sampled_coupled_slowest_pole") if any(c in r for r in ok)]
     if not (ok and hist_cols):
         return []
-    plt = _pyplot()
-    fig, axs = plt.subplots(1, len(hist_cols), figsize=(3.6 * len(hist_cols), 3.4), squeeze=False)
+    fig, axs = _subplots(len(hist_cols), (3.6 * len(hist_cols), 3.4))
     for ax, c in zip(axs[0], hist_cols):
         vals = _finite([r.get(c) for r in ok])
         nonfinite = len(ok) - vals.size
