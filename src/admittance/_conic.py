@@ -6,7 +6,10 @@ no modelling layer (it costs more than the solve on problems this size). A
 program is ``min c'x`` subject to affine rows ``s = F0 + Fx x`` in a product of
 cones (:class:`Cone`); :func:`conic_solve` returns the status (in the named groups
 :data:`OK` and :data:`INFEASIBLE`), the solution and the multipliers, PSD ones as
-symmetric matrices. Clarabel is imported lazily.
+symmetric matrices. Programs with few variables and many dense rows (the
+frequency-sampled programs of coupled robots) go first to the dense
+interior-point method of :mod:`admittance._ipm`, and to Clarabel when it does
+not finish (:func:`dense_shaped`). Clarabel is imported lazily.
 """
 
 from __future__ import annotations
@@ -20,7 +23,7 @@ from numpy.typing import NDArray
 
 from .tolerances import SOLVER_TOL
 
-__all__ = ["SOLVER_TOL", "OK", "INFEASIBLE", "Cone", "make_cone", "conic_solve", "symmetric_basis"]
+__all__ = ["SOLVER_TOL", "OK", "INFEASIBLE", "Cone", "make_cone", "conic_solve", "dense_shaped", "symmetric_basis"]
 
 
 #: Nonzeros of the constraint matrix from which Clarabel's supernodal LDL (``faer``) replaces the default.
@@ -110,6 +113,10 @@ def conic_solve(c: NDArray[np.float64], cones: list[Cone], tol: float = SOLVER_T
     nvar = c.size
     A = -sp.vstack([k.Fx for k in cones]).tocsc()
     b = np.concatenate([k.F0 for k in cones])
+    if dense_shaped(nvar, b.size, A.nnz):
+        status, x, z = _dense(c, b, -A.toarray(), cones, tol)
+        if status in OK and x is not None and z is not None:
+            return status, x, _split_duals(z, cones)
     make = {"eq": clarabel.ZeroConeT, "nonneg": clarabel.NonnegativeConeT, "soc": clarabel.SecondOrderConeT,
             "psd": clarabel.PSDTriangleConeT}
     kcones = [make[k.kind](k.k if k.kind == "psd" else k.F0.size) for k in cones]
@@ -134,10 +141,43 @@ def conic_solve(c: NDArray[np.float64], cones: list[Cone], tol: float = SOLVER_T
             break
     if status not in OK or sol is None:
         return status, None, []
-    z = np.asarray(sol.z, dtype=float)
+    return status, np.asarray(sol.x, dtype=float), _split_duals(np.asarray(sol.z, dtype=float), cones)
+
+
+def dense_shaped(nvar: int, rows: int, nnz: int) -> bool:
+    """Whether a program goes to the dense interior-point method of :mod:`admittance._ipm`.
+
+    Few variables, many rows per variable, and rows that depend on most variables:
+    the frequency-sampled programs of (14) (:mod:`admittance.feedforward.blocks`).
+
+    Parameters
+    ----------
+    nvar : int
+        Number of variables.
+    rows : int
+        Number of cone rows.
+    nnz : int
+        Nonzeros of the constraint matrix.
+    """
+    from ._ipm import DENSE_MAX_VARS, DENSE_MIN_DENSITY, DENSE_MIN_ROWS_PER_VAR
+
+    return (0 < nvar <= DENSE_MAX_VARS and rows >= DENSE_MIN_ROWS_PER_VAR * nvar
+            and nnz >= DENSE_MIN_DENSITY * rows * nvar)
+
+
+def _dense(c: NDArray[np.float64], F0: NDArray[np.float64], Fx: NDArray[np.float64], cones: list[Cone],
+           tol: float) -> tuple[str, NDArray[np.float64] | None, NDArray[np.float64] | None]:
+    from ._ipm import DenseCones, dense_solve
+
+    spec = DenseCones(tuple(k.kind for k in cones), tuple(k.F0.size for k in cones), tuple(k.k for k in cones))
+    return dense_solve(np.asarray(c, dtype=float), F0, Fx, spec, tol)
+
+
+def _split_duals(z: NDArray[np.float64], cones: list[Cone]) -> list[NDArray[np.float64]]:
+    """The stacked multipliers, one per cone (PSD ones as symmetric matrices)."""
     duals, off = [], 0
     for k in cones:
         zk = z[off: off + k.F0.size]
         off += k.F0.size
         duals.append(_smat(zk, k.k) if k.kind == "psd" else zk)
-    return status, np.asarray(sol.x, dtype=float), duals
+    return duals

@@ -16,6 +16,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from .._lti import SS, unstable_pole
+from .._threads import problem_order, with_blas_policy
 from ..closedloop import nominal_maps
 from ..exceptions import AssumptionError, InfeasibleError, InvalidInputError, NumericalError, VerificationError
 from ..problem import AdmittanceProblem, as_matrix
@@ -145,6 +146,7 @@ def _validate(problem: AdmittanceProblem, F: ArrayLike, method: str) -> Matrix:
     return F
 
 
+@with_blas_policy(problem_order)
 def feedforward_design(
     problem: AdmittanceProblem,
     F: ArrayLike,
