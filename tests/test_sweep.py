@@ -708,3 +708,40 @@ def test_single_thread_limits_blas_and_restores_it():
     with single_thread():
         assert counts() and all(c == 1 for c in counts())
     assert counts() == before
+
+
+@pytest.fixture(scope="module")
+def free_elbow():
+    from admittance.config import load_config
+    from admittance.synthesis import design
+
+    cfg = load_config(ROOT / "examples" / "two_link_free_elbow.toml")
+    d = design(cfg.problem, gamma=cfg.problem.gamma, gamma_margin=cfg.gamma_margin)
+    return d, FixedDesign.from_design(d), PlantFamily(cfg.problem)
+
+
+def test_free_drive_nominal_case_reproduces_the_design_certificate(free_elbow):
+    # the drift of the free-drive desired pose (an eigenvalue 0 of Ad, in the controller's copy) is no instability
+    d, fixed, fam = free_elbow
+    row = evaluate_case(fixed, fam, {}, rate=1000.0)
+    assert row["stable"] and row["passive"] and row["robust"], row
+    assert row["hinf_z1w1"] == pytest.approx(d.robust.hinf_z1w1, rel=1e-8)
+    assert row["hinf_z1w2"] == pytest.approx(d.feedforward.hinf_z1w2, rel=1e-8)
+    assert row["passivity_margin"] == pytest.approx(d.admittance_passivity.margin, abs=1e-9)
+
+
+@pytest.mark.parametrize("params", [{"payload": 1.0}, {"damping_scale": 0.6, "stiffness_scale": 1.3}])
+def test_free_drive_perturbed_admittance_against_a_dense_frequency_grid(free_elbow, params):
+    d, fixed, fam = free_elbow
+    row = evaluate_case(fixed, fam, params, rate=1000.0)
+    problem = fam.problem(params)
+    assert row["stable"]
+    ws = np.unique(np.concatenate([np.logspace(-3, 4, 2000),
+                                   [row["passivity_frequency"]] if 0 < row["passivity_frequency"] < np.inf else []]))
+    he = np.array([np.linalg.eigvalsh(T + T.conj().T).min() for T in (_tz2w2_direct(problem, fixed, w) for w in ws)])
+    # the admittance of the loop with the drift removed is that of plant and controller solved directly
+    assert he.min() >= row["passivity_margin"] - 1e-9 * max(1.0, abs(row["passivity_margin"]))
+    if not row["passive"]:
+        assert he.min() == pytest.approx(row["passivity_margin"], rel=1e-6)
+    # a plant whose drifted pose needs another holding torque tracks the drifting desired pose with a growing error
+    assert row["hinf_z1w2"] == math.inf

@@ -191,6 +191,82 @@ def _drop_desired(problem: AdmittanceProblem, G: SS) -> SS:
     return restrict_states(G, np.r_[S.plant, S.controller])
 
 
+@dataclass(frozen=True)
+class _Finite:
+    """The admittance loop without the free-drive drift, and how far the drift shows in each output."""
+
+    loop: SS
+    leak: np.ndarray  # per output row, relative (rounding when the drift is unobservable there)
+
+
+def _merge_copy(problem: AdmittanceProblem, G: SS) -> SS | None:
+    """``G`` of :func:`~admittance.closedloop.closed_loop` on ``[x; x_d; x_hat; x_q]``: the controller's copy merged.
+
+    With ``x_dK = x_d + delta``, ``delta' = Ad delta`` is reached by no input (the copy is exact),
+    so dropping it leaves the transfer matrix unchanged. ``None`` if the copy is not exact.
+    """
+    n, nd = problem.plant.n, problem.nd
+    A, B, C, D = (np.asarray(M, dtype=float) for M in G)
+    N = A.shape[0]
+    idd, ik = np.arange(n, n + nd), np.arange(2 * n + nd, 2 * (n + nd))
+    keep = np.r_[np.arange(0, n + nd), np.arange(n + nd, 2 * n + nd), np.arange(2 * (n + nd), N)]
+    others = np.setdiff1d(np.arange(N), np.r_[idd, ik])
+    exact = (np.array_equal(A[np.ix_(ik, ik)], A[np.ix_(idd, idd)]) and np.array_equal(B[ik], B[idd])
+             and not A[np.ix_(ik, others)].any() and not A[np.ix_(idd, others)].any()
+             and not A[np.ix_(ik, idd)].any() and not A[np.ix_(idd, ik)].any())
+    if not exact:
+        return None
+    Am = A[np.ix_(keep, keep)].copy()
+    Am[:, n:n + nd] += A[np.ix_(keep, ik)]  # x_dK = x_d + delta: its columns act through x_d
+    Cm = C[:, keep].copy()
+    Cm[:, n:n + nd] += C[:, ik]
+    return SS(Am, B[keep].copy(), Cm, D.copy())
+
+
+def _without_drift(problem: AdmittanceProblem, Gr: SS, ik: np.ndarray) -> _Finite | None:
+    """Remove the drift ``eta = L x_dK`` of a free-drive desired model from ``Gr`` (``None``: none to remove).
+
+    ``Gr`` (:func:`_drop_desired`) has the states ``[x; x_hat; x_dK; x_q]`` (``ik`` those of
+    ``x_dK``; or :func:`_merge_copy` of the whole loop, ``[x; x_d; x_hat; x_q]``); the controller's copy
+    of the desired model ``x_dK`` is driven by ``w2`` only, so its free directions (eigenvalues 0
+    of ``Ad``, :func:`admittance.freedrive.axis_modes`) are modes of the loop whatever the plant.
+    They are the drift of the desired pose that free drive asks for, not an instability. With
+    ``r`` the other states, ``X_r`` their steady state under a drift (``A_rr X_r + A_rk W = 0``:
+    the plant, observer and ``Q`` at rest in the drifted pose of *this* plant) and the coordinates
+    ``r~ = r - X_r eta``, ``xi = Ls x_dK``, the drift decouples from ``[r~; xi]`` and reaches the
+    outputs only through ``C_r X_r + C_k W`` (``leak``): zero in the velocity ``z2`` (a plant at rest),
+    zero to rounding in ``z1`` for the nominal plant (the steady-state condition of
+    :mod:`admittance.freedrive`), and not zero for a perturbed plant whose drifted pose needs another
+    holding effort (``T_z1w2`` then has a pole at 0: infinite). ``w1`` never reaches the drift, so
+    ``T_z1w1`` of the reduced loop is exact. Returns ``None`` also when ``A_rr`` is singular (the
+    loop is not stable anyway).
+    """
+    from ..freedrive import axis_modes
+
+    modes = axis_modes(problem.desired)
+    if modes.r == 0:
+        return None
+    A, B, C, D = (np.asarray(M, dtype=float) for M in Gr)
+    N = A.shape[0]
+    ir = np.setdiff1d(np.arange(N), ik)
+    if np.any(A[np.ix_(ik, ir)]):  # not the copy of (11): keep the loop as it is
+        return None
+    Arr, Ark, Akk = A[np.ix_(ir, ir)], A[np.ix_(ir, ik)], A[np.ix_(ik, ik)]
+    W, Ws, L, Ls = modes.W, modes.Ws, modes.L, modes.Ls
+    try:
+        Xr = -np.linalg.solve(Arr, Ark @ W)
+    except np.linalg.LinAlgError:
+        return None
+    XL = Xr @ L
+    An = np.block([[Arr, Ark @ Ws - XL @ Akk @ Ws], [np.zeros((Ws.shape[1], ir.size)), Ls @ Akk @ Ws]])
+    Bn = np.vstack([B[ir] - XL @ B[ik], Ls @ B[ik]])
+    Cn = np.hstack([C[:, ir], C[:, ik] @ Ws])
+    xs = max(1.0, float(np.abs(Xr).max(initial=0.0)))
+    tiny = np.finfo(float).tiny
+    leak = np.abs(C[:, ir] @ Xr + C[:, ik] @ W).max(axis=1, initial=0.0) / max(float(np.abs(C).max()) * xs, tiny)
+    return _Finite(SS(An, Bn, Cn, D.copy()), leak)
+
+
 def port_position(problem: AdmittanceProblem) -> np.ndarray | None:
     """``Cp`` with ``Cp x`` the position of the interaction ports (``d/dt Cp x = z2 = Cd x``), if it exists.
 
@@ -399,14 +475,34 @@ def evaluate_case(fixed: FixedDesign, family: PlantFamily, params: Mapping[str, 
     Kd = sampled if sampled is not None else fixed.sampled(rate)
     G = closed_loop(problem, K)
     Gr = _drop_desired(problem, G)
-    lam = np.linalg.eigvals(Gr.A)
-    stable = hurwitz(lam, Gr.A)
+    n, nd = P.n, problem.nd
+    finite = _without_drift(problem, Gr, np.arange(2 * n, 2 * n + nd))  # free drive: the pose drift is no instability
+    Gs = finite.loop if finite is not None else Gr
+    lam = np.linalg.eigvals(Gs.A)
+    stable = hurwitz(lam, Gs.A)
     row: dict[str, float | bool] = {"stable": stable, "stability_margin": float(-lam.real.max())}
     if stable:
-        pas = passivity(subsystem(Gr, slice(q3, q3 + q2), slice(q1, q1 + q2)), indices=False)
-        row.update(passive=bool(pas.passive), passivity_margin=float(pas.margin), passivity_frequency=float(pas.frequency))
-        row["hinf_z1w1"] = hinf_norm(subsystem(Gr, slice(0, q3), slice(0, q1)), unstable="inf")[0]
-        row["hinf_z1w2"] = hinf_norm(subsystem(G, slice(0, q3), slice(q1, q1 + q2)), unstable="inf")[0]
+        from ..freedrive import LEAK_TOL
+
+        def drift_free(rows: slice) -> bool:  # the drift unobservable in these outputs (always without free drive)
+            return finite is None or float(finite.leak[rows].max(initial=0.0)) <= LEAK_TOL
+
+        if drift_free(slice(q3, q3 + q2)):
+            pas = passivity(subsystem(Gs, slice(q3, q3 + q2), slice(q1, q1 + q2)), indices=False)
+            row.update(passive=bool(pas.passive), passivity_margin=float(pas.margin),
+                       passivity_frequency=float(pas.frequency))
+        else:  # the admittance integrates the force: a pose error grows under a constant push
+            row.update(passive=False, passivity_margin=-math.inf, passivity_frequency=0.0)
+        row["hinf_z1w1"] = hinf_norm(subsystem(Gs, slice(0, q3), slice(0, q1)), unstable="inf")[0]
+        # z1 sees the reference model: T_z1w2 needs the whole loop, with the copy merged and the drift removed
+        merged = _merge_copy(problem, G) if finite is not None else None
+        whole = _without_drift(problem, merged, np.arange(n, n + nd)) if merged is not None else None
+        if finite is None:
+            row["hinf_z1w2"] = hinf_norm(subsystem(G, slice(0, q3), slice(q1, q1 + q2)), unstable="inf")[0]
+        elif whole is not None and float(whole.leak[:q3].max(initial=0.0)) <= LEAK_TOL:
+            row["hinf_z1w2"] = hinf_norm(subsystem(whole.loop, slice(0, q3), slice(q1, q1 + q2)), unstable="inf")[0]
+        else:  # the drifted pose of this plant needs another holding effort: the tracking error grows
+            row["hinf_z1w2"] = math.inf
     else:
         row.update(passive=False, passivity_margin=-math.inf, passivity_frequency=math.nan,
                    hinf_z1w1=math.inf, hinf_z1w2=math.inf)
