@@ -67,6 +67,10 @@ def sweep(
 
     if mode not in ("evaluate", "design"):
         raise InvalidInputError(f"--mode must be evaluate or design; found {mode!r}")
+    if scheduler is None:
+        from .local import start_fork_server
+
+        start_fork_server()  # the local workers' imports run while the configuration loads and the cases are checked
     cfg = _load(config, example)
     if cases is not None and (grid or random is not None):
         raise InvalidInputError("give --cases FILE or --grid options, not both")

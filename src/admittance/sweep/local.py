@@ -4,9 +4,11 @@ What a local sweep does outside its cases is serial: the parent validates every 
 nominal design, then waits for the workers, and at the end draws the figures. :class:`LocalPool`
 takes the workers' start-up off that path and puts the figures on the workers:
 
-* :meth:`LocalPool.start` starts the fork server at once (it imports the numerical modules,
-  :data:`PRELOAD`, in its own process, on the core the parent does not use), *before* the parent
-  validates the cases and designs; the worker processes are then forked from it ready to compute;
+* :meth:`LocalPool.start` (or :func:`start_fork_server`, which the CLI calls before it even
+  loads the configuration) starts the fork server at once (it imports the numerical modules,
+  :data:`PRELOAD`, in its own process, on the core the parent does not use), and
+  :meth:`LocalPool.prestart` has the workers forked from it by a background thread, *while* the
+  parent validates the cases and designs: they are ready to compute when the first task comes;
 * the same worker processes run the tasks of every phase (cases, cross-checks, figures), so they
   start once per sweep;
 * :meth:`LocalPool.run` hands each finished task's result to a callback in the parent as it
@@ -23,16 +25,30 @@ The tasks are the same functions the Dask path runs, so the rows do not depend o
 from __future__ import annotations
 
 import multiprocessing as mp
+import threading
 from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
 from typing import Any, Callable, Sequence
 
-__all__ = ["LocalPool", "PRELOAD"]
+__all__ = ["LocalPool", "PRELOAD", "start_fork_server"]
 
 #: Modules the fork server imports before it forks a worker (every worker has them loaded).
 PRELOAD = ("admittance.sweep.run", "admittance.sweep.evaluate", "admittance.synthesis")
 
 
 _HELD: list[Any] = []  # the worker's thread limit, held (a context left by garbage collection would restore)
+
+
+def start_fork_server() -> None:
+    """Start the fork server that forks the workers, if it is not running: it imports :data:`PRELOAD`
+    in its own process while this one goes on (the CLI calls it before it loads the configuration)."""
+    from multiprocessing import forkserver
+
+    mp.get_context("forkserver").set_forkserver_preload(list(PRELOAD))
+    forkserver.ensure_running()  # spawns the server and returns; it imports PRELOAD meanwhile
+
+
+def _noop() -> None:
+    """A task that does nothing (it makes the pool fork a worker)."""
 
 
 def _worker_init() -> None:
@@ -57,14 +73,28 @@ class LocalPool:
         self.workers = int(workers)
         self.ctx = mp.get_context("forkserver")
         self._pool: ProcessPoolExecutor | None = None
+        self._spawner: threading.Thread | None = None
 
     def start(self) -> "LocalPool":
-        """Start the fork server now (its imports run in its own process); return ``self``."""
-        from multiprocessing import forkserver
-
-        self.ctx.set_forkserver_preload(list(PRELOAD))
-        forkserver.ensure_running()  # spawns the server and returns; it imports PRELOAD meanwhile
+        """Start the fork server now (:func:`start_fork_server`); return ``self``."""
+        start_fork_server()
         return self
+
+    def prestart(self) -> None:
+        """Fork the worker processes now, from a background thread, so they are ready when the tasks come.
+
+        Forking waits for the fork server's imports; the thread waits, not the caller, which goes
+        on validating and designing meanwhile. The workers then run their own start-up (the main
+        module's import, the initializer) at the same time.
+        """
+        pool = self._executor()
+
+        def spawn() -> None:
+            for _ in range(self.workers):
+                pool.submit(_noop)
+
+        self._spawner = threading.Thread(target=spawn, name="sweep-worker-start", daemon=True)
+        self._spawner.start()
 
     def _executor(self) -> ProcessPoolExecutor:
         if self._pool is None:  # processes are forked on demand, one per task until ``workers``
@@ -97,6 +127,7 @@ class LocalPool:
         """
         if not argsets:
             return
+        self._join_spawner()
         pool = self._executor()
         try:
             pending: dict[Future, int] = {pool.submit(fn, *args): i for i, args in enumerate(argsets)}
@@ -119,9 +150,15 @@ class LocalPool:
         cancel
             Cancel the queued tasks and return without waiting for the running ones.
         """
+        self._join_spawner()
         pool, self._pool = self._pool, None
         if pool is not None:
             pool.shutdown(wait=not cancel, cancel_futures=cancel)
+
+    def _join_spawner(self) -> None:
+        spawner, self._spawner = self._spawner, None
+        if spawner is not None:
+            spawner.join()
 
     def __enter__(self) -> "LocalPool":
         return self.start()

@@ -514,8 +514,24 @@ def run_sweep(
         from ..simulation import mechanics
 
         mechanics(problem)
-    # The fork server imports the numerical modules in its own process while this one validates and designs.
+    # The workers start (imports, fork) while this process validates and designs.
     pool = LocalPool(workers).start() if scheduler is None else None
+    if pool is not None:
+        pool.prestart()
+    try:
+        return _checked_sweep(cfg, cases, problem, mode=mode, design=design, out=out, pool=pool, scheduler=scheduler,
+                              resume=resume, size=size, simulate=simulate, progress=progress, heatmap=heatmap,
+                              figures=figures, t_start=t_start)
+    finally:
+        if pool is not None:
+            pool.close()
+
+
+def _checked_sweep(cfg: Any, cases: CaseSet, problem: AdmittanceProblem, *, mode: str, design: Any, out: Any,
+                   pool: LocalPool | None, scheduler: Any, resume: bool, size: int, simulate: bool,
+                   progress: bool | None, heatmap: Sequence[str] | None, figures: bool,
+                   t_start: float) -> SweepResult:
+    """:func:`run_sweep` from the validation of the cases on (the pool, if local, already started)."""
     # Validation before any work: every case's plant is built here, once per distinct plant (the
     # parameters that change it, PlantFamily.plant_key; rate and env_* do not).
     family = PlantFamily(problem, cases.settings)
@@ -540,8 +556,6 @@ def run_sweep(
                           resume=resume, size=size, simulate=simulate, progress=progress, heatmap=heatmap,
                           figures=figures, t_start=t_start)
     finally:
-        if pool is not None:
-            pool.close()
         if own_client:
             client.close()
 
