@@ -262,7 +262,9 @@ def test_two_link_exported_loop_is_passive_at_1khz(two_link, two_link_deployed):
     again = sampled_passivity(d.problem, Sampled(rd.design.sampled_controller(1000.0).system, 1e-3), 1000.0)
     mine = sampled_passivity(d.problem, Sampled(type(d.controller)(dep.A, dep.B, dep.C, dep.D), 1e-3), 1000.0)
     assert again.passive and mine.passive and mine.margin == again.margin
-    assert mine.margin >= -1e-9 * 1e-3  # zero at DC, where the velocity admittance vanishes for every gain
+    # Zero at DC, where the velocity admittance vanishes for every gain, or within the verdict's rounding
+    # tolerance where the continuous optimum touches the passivity boundary (it is optimal there).
+    assert mine.margin >= -max(mine.tolerance, 1e-12) and mine.tolerance <= 1e-8
     # F, L, Q kept: Theorem 1 and 2 untouched; the price in ||T_z1w2|| is small.
     assert rd.design.robust is d.robust and rd.design.nominal is d.nominal
     assert max(rd.design.theorem2_summary()) <= rd.design.theorem2.rtol

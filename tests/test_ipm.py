@@ -22,7 +22,7 @@ def _clarabel(c, cones, tol=1e-10):
     """Clarabel alone (the dense route switched off)."""
     import clarabel
 
-    A = -sp.vstack([k.Fx for k in cones]).tocsc()
+    A = -sp.vstack([sp.csr_matrix(k.Fx) for k in cones]).tocsc()
     b = np.concatenate([k.F0 for k in cones])
     make = {"eq": clarabel.ZeroConeT, "nonneg": clarabel.NonnegativeConeT, "soc": clarabel.SecondOrderConeT,
             "psd": clarabel.PSDTriangleConeT}
@@ -76,7 +76,7 @@ def _random_program(seed: int, nvar: int = 12, with_eq: bool = True) -> tuple[np
 
 
 def _dense(c, cones, tol=1e-9):
-    Fx = sp.vstack([k.Fx for k in cones]).toarray()
+    Fx = np.vstack([np.asarray(sp.csr_matrix(k.Fx).todense()) for k in cones])
     F0 = np.concatenate([k.F0 for k in cones])
     spec = DenseCones(tuple(k.kind for k in cones), tuple(k.F0.size for k in cones), tuple(k.k for k in cones))
     return dense_solve(c, F0, Fx, spec, tol), Fx, F0
@@ -127,7 +127,7 @@ def test_conic_solve_routes_dense_programs_and_falls_back_to_clarabel_when_infea
     Sx[:, : rows // 2], Sx[:, rows // 2:] = u[:, None], -u[:, None]
     S0 = -np.ones(rows)
     cone = make_cone("nonneg", S0, Sx, cols, nvar)
-    assert _conic.dense_shaped(nvar, rows, cone.Fx.nnz)
+    assert _conic.dense_shaped(nvar, rows, int(np.count_nonzero(cone.Fx)))
     (status, x, _), _, _ = _dense(np.array([1.0, 0.0, 0.0]), [cone])
     assert status == "solver_error" and x is None
     status, x, duals = conic_solve(np.array([1.0, 0.0, 0.0]), [cone])
@@ -189,7 +189,7 @@ def test_dense_route_and_clarabel_agree_inside_conic_solve(seed: int) -> None:
     rows = sum(k.F0.size for k in cones)
     reps = max(1, (8 * 6) // rows + 1)
     cones = cones * reps  # repeated rows: the same optimum, a dense-shaped program
-    A = sp.vstack([k.Fx for k in cones])
+    A = sp.vstack([sp.csr_matrix(k.Fx) for k in cones])
     assert _conic.dense_shaped(6, A.shape[0], A.nnz)
     status, x, duals = conic_solve(c, cones, 1e-9)
     cstatus, _, cobj = _clarabel(c, cones)
@@ -197,3 +197,50 @@ def test_dense_route_and_clarabel_agree_inside_conic_solve(seed: int) -> None:
     assert abs(c @ x - cobj) <= 1e-6 * max(1.0, abs(cobj))
     resid = sum(k.Fx.T @ (_conic._svec(Z) if k.kind == "psd" else Z) for k, Z in zip(cones, duals)) - c
     assert np.linalg.norm(resid) <= 1e-7
+
+
+def _embed(M: np.ndarray) -> np.ndarray:
+    return np.block([[M.real, -M.imag], [M.imag, M.real]])
+
+
+@settings(max_examples=15, deadline=None)
+@given(seed=st.integers(0, 10_000))
+def test_complex_hermitian_cones_are_detected_and_solved_like_the_real_embedding(seed: int) -> None:
+    """LMIs on Hermitian matrices, posed as their real embeddings ``[[A, -B], [B, A]]`` (as (14)'s blocks are)."""
+    from admittance._ipm import _kind
+
+    rng = np.random.default_rng(seed)
+    nvar, cols = 8, np.arange(8)
+    x0 = rng.normal(size=nvar)
+    x0[0] = 0.0
+    cones = []
+    for _ in range(3):
+        N = int(rng.integers(2, 5))
+        Sx = rng.normal(size=(nvar, N, N)) + 1j * rng.normal(size=(nvar, N, N))
+        Sx = Sx + np.conj(np.swapaxes(Sx, 1, 2))
+        Sx[0] = np.eye(N)
+        B = rng.normal(size=(N, N)) + 1j * rng.normal(size=(N, N))
+        S0 = B @ B.conj().T + 0.1 * np.eye(N) - np.tensordot(x0, Sx, 1)
+        cone = make_cone("psd", _embed(S0), np.array([_embed(M) for M in Sx]), cols, nvar)
+        assert _kind("psd", cone.k, cone.F0, cone.Fx) == "hpsd"
+        cones.append(cone)
+    P = rng.normal(size=(nvar, 4, 4))
+    plain = make_cone("psd", np.eye(4), P + np.swapaxes(P, 1, 2), cols, nvar)
+    assert _kind("psd", 4, plain.F0, plain.Fx) == "psd"  # a general symmetric LMI stays real
+    c = np.zeros(nvar)
+    c[0] = 1.0
+    c[1:] = 0.1 * rng.normal(size=nvar - 1)
+    (status, x, z), Fx, F0 = _dense(c, cones)
+    cstatus, _, cobj = _clarabel(c, cones)
+    if cstatus != "Solved":
+        return
+    assert status in ("optimal", "optimal_inaccurate")
+    assert abs(c @ x - cobj) <= 1e-6 * max(1.0, abs(cobj))
+    assert np.linalg.norm(Fx.T @ z - c) <= 1e-7
+    off = 0
+    for k in cones:  # the multipliers are embeddings too, and PSD
+        Z = _conic._smat(z[off:off + k.F0.size], k.k)
+        N = k.k // 2
+        assert np.allclose(Z[:N, :N], Z[N:, N:], atol=1e-12) and np.allclose(Z[:N, N:], -Z[N:, :N], atol=1e-12)
+        assert np.linalg.eigvalsh(Z)[0] >= -1e-12
+        off += k.F0.size

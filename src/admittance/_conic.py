@@ -15,6 +15,8 @@ not finish (:func:`dense_shaped`). Clarabel is imported lazily.
 from __future__ import annotations
 
 import functools
+import threading
+from collections import Counter
 from dataclasses import dataclass
 from typing import Any
 
@@ -23,7 +25,8 @@ from numpy.typing import NDArray
 
 from .tolerances import SOLVER_TOL
 
-__all__ = ["SOLVER_TOL", "OK", "INFEASIBLE", "Cone", "make_cone", "conic_solve", "dense_shaped", "symmetric_basis"]
+__all__ = ["SOLVER_TOL", "OK", "INFEASIBLE", "Cone", "make_cone", "conic_solve", "dense_shaped", "symmetric_basis",
+           "solver_counts", "solvers_since", "DENSE_NAME", "CLARABEL_NAME"]
 
 
 #: Nonzeros of the constraint matrix from which Clarabel's supernodal LDL (``faer``) replaces the default.
@@ -77,7 +80,7 @@ class Cone:
 
     kind: str
     F0: NDArray[np.float64]
-    Fx: Any  # scipy.sparse (len, nvar)
+    Fx: Any  # scipy.sparse (len, nvar), or a dense array when the rows involve every variable
     k: int
 
 
@@ -94,9 +97,40 @@ def make_cone(kind: str, S0: NDArray[np.float64], Sx: NDArray[np.float64], cols:
         k = S0.size
         F0 = S0.ravel().astype(float)
         G = Sx.reshape(len(cols), -1).T
+    if cols.size == nvar and np.array_equal(cols, np.arange(nvar)):
+        return Cone(kind, F0, np.ascontiguousarray(G), k)  # every variable: kept dense
     G = sp.coo_matrix(G)
     Fx = sp.csc_matrix((G.data, (G.row, cols[G.col])), shape=(F0.size, nvar))
     return Cone(kind, F0, Fx, k)
+
+
+#: Names of the two solvers counted by :func:`solver_counts`.
+DENSE_NAME = "dense interior point"
+CLARABEL_NAME = "clarabel"
+_TALLY = threading.local()
+
+
+def solver_counts() -> Counter[str]:
+    """How many programs each solver has answered in this thread so far (a copy; subtract two to compare)."""
+    return Counter(getattr(_TALLY, "counter", Counter()))
+
+
+def solvers_since(before: Counter[str]) -> str:
+    """The solvers that answered programs since ``before`` (:func:`solver_counts`), e.g. ``"dense interior point"``.
+
+    Parameters
+    ----------
+    before : Counter
+        An earlier :func:`solver_counts`.
+    """
+    used = solver_counts() - before
+    return " + ".join(name for name in (DENSE_NAME, CLARABEL_NAME) if used[name]) or CLARABEL_NAME
+
+
+def _count(name: str) -> None:
+    if not hasattr(_TALLY, "counter"):
+        _TALLY.counter = Counter()
+    _TALLY.counter[name] += 1
 
 
 def conic_solve(c: NDArray[np.float64], cones: list[Cone], tol: float = SOLVER_TOL
@@ -111,12 +145,22 @@ def conic_solve(c: NDArray[np.float64], cones: list[Cone], tol: float = SOLVER_T
     import scipy.sparse as sp
 
     nvar = c.size
-    A = -sp.vstack([k.Fx for k in cones]).tocsc()
     b = np.concatenate([k.F0 for k in cones])
-    if dense_shaped(nvar, b.size, A.nnz):
-        status, x, z = _dense(c, b, -A.toarray(), cones, tol)
-        if status in OK and x is not None and z is not None:
-            return status, x, _split_duals(z, cones)
+    if all(isinstance(k.Fx, np.ndarray) for k in cones):
+        Fd = np.vstack([k.Fx for k in cones])
+        if dense_shaped(nvar, b.size, int(np.count_nonzero(Fd))):
+            status, x, z = _dense(c, b, Fd, cones, tol)
+            if status in OK and x is not None and z is not None:
+                _count(DENSE_NAME)
+                return status, x, _split_duals(z, cones)
+        A = -sp.csc_matrix(Fd)
+    else:
+        A = -sp.vstack([sp.csc_matrix(k.Fx) if isinstance(k.Fx, np.ndarray) else k.Fx for k in cones]).tocsc()
+        if dense_shaped(nvar, b.size, A.nnz):
+            status, x, z = _dense(c, b, -A.toarray(), cones, tol)
+            if status in OK and x is not None and z is not None:
+                _count(DENSE_NAME)
+                return status, x, _split_duals(z, cones)
     make = {"eq": clarabel.ZeroConeT, "nonneg": clarabel.NonnegativeConeT, "soc": clarabel.SecondOrderConeT,
             "psd": clarabel.PSDTriangleConeT}
     kcones = [make[k.kind](k.k if k.kind == "psd" else k.F0.size) for k in cones]
@@ -139,6 +183,7 @@ def conic_solve(c: NDArray[np.float64], cones: list[Cone], tol: float = SOLVER_T
         status = _STATUS.get(str(sol.status), "solver_error")
         if status in OK or status in INFEASIBLE:
             break
+    _count(CLARABEL_NAME)
     if status not in OK or sol is None:
         return status, None, []
     return status, np.asarray(sol.x, dtype=float), _split_duals(np.asarray(sol.z, dtype=float), cones)

@@ -60,6 +60,7 @@ _REFINE = 2
 #: Relative accuracy an iterate must have reached for ``"optimal_inaccurate"`` when the iteration breaks down
 #: before the requested tolerance (rounding in the normal equations near the optimum).
 INACCURATE_TOL = 1e-7
+_NO_HPSD = bool(__import__("os").environ.get("IPM_NO_HPSD"))
 _DEBUG = bool(__import__("os").environ.get("ADMITTANCE_IPM_DEBUG"))
 
 
@@ -235,22 +236,19 @@ class _PSD:
         self.rows, self.k, self.b = rows, k, rows.shape[0]
         self.nu = self.b * k
         self.I, self.J, self.sc = _svec_index(k)
+        pos = np.empty((k, k), dtype=np.intp)
+        pos[self.I, self.J] = pos[self.J, self.I] = np.arange(self.I.size)
+        self.pos = pos.ravel()  # svec position of each entry of the k x k matrix
+        self.fac = 1.0 / self.sc[self.pos]
 
     def mat(self, v: Array) -> Array:
         """``svec`` rows ``(b * kk,)`` or ``(b * kk, n)`` to matrices ``(b, k, k)`` or ``(b, n, k, k)``."""
-        kk = self.I.size
+        kk, k = self.I.size, self.k
         if v.ndim == 2:
             n = v.shape[1]
-            V = (v.reshape(self.b, kk, n) / self.sc[None, :, None]).transpose(0, 2, 1)
-            M = np.zeros((self.b, n, self.k, self.k))
-            M[:, :, self.I, self.J] = V
-            M[:, :, self.J, self.I] = V
-            return M
-        V = v.reshape(self.b, kk) / self.sc
-        M = np.zeros((self.b, self.k, self.k))
-        M[:, self.I, self.J] = V
-        M[:, self.J, self.I] = V
-        return M
+            V = v.reshape(self.b, kk, n)[:, self.pos, :] * self.fac[None, :, None]
+            return V.transpose(0, 2, 1).reshape(self.b, n, k, k)
+        return (v.reshape(self.b, kk)[:, self.pos] * self.fac).reshape(self.b, k, k)
 
     def vec(self, M: Array) -> Array:
         """Inverse of :meth:`mat` (symmetrizing)."""
@@ -323,11 +321,147 @@ class _PSD:
         return float(np.min(np.linalg.eigvalsh(self.mat(v))[:, 0], initial=np.inf))
 
 
+
+class _HPSD(_PSD):
+    """``b`` PSD cones of order ``k = 2 N`` holding real embeddings ``[[A, -B], [B, A]]`` of Hermitian matrices.
+
+    The cone of such embeddings is the image of the Hermitian PSD cone of order
+    ``N``, and the Nesterov-Todd scaling of two embeddings is an embedding
+    (the embedding is a Jordan-algebra homomorphism), so the iteration of
+    :class:`_PSD` stays in this subspace; this class computes the same steps
+    with ``N x N`` complex arithmetic (half the work of ``2N x 2N`` real). Rows,
+    inner products (``tr(S Z)`` of the embeddings) and the degree ``2 N b`` are
+    those of the real cone.
+    """
+
+    def __init__(self, rows: NDArray[np.intp], k: int) -> None:
+        super().__init__(rows, k)
+        N = self.N = k // 2
+        full = self.pos.reshape(k, k)
+        # A = S[:N, :N] and B = S[N:, :N] (= S[:N, N:]^T, off-diagonal entries of S) read from svec positions.
+        self.pa, self.fa = full[:N, :N].ravel(), self.fac.reshape(k, k)[:N, :N].ravel()
+        self.pb, self.fb = full[N:, :N].ravel(), self.fac.reshape(k, k)[N:, :N].ravel()
+        # svec entry (I, J), I <= J, of the embedding of C: Re C in the diagonal blocks, -Im C above them.
+        I, J = self.I, self.J
+        upper_right = (I < N) & (J >= N)
+        self.src = np.where(upper_right, N * N + I * N + (J - N), (I % N) * N + (J % N))
+        self.sgn = np.where(upper_right, -1.0, 1.0) * self.sc
+
+    def cmat(self, v: Array) -> NDArray[np.complex128]:
+        """``svec`` rows of embeddings to the Hermitian matrices ``A + j B`` (``(b, N, N)`` or ``(b, n, N, N)``)."""
+        kk, N = self.I.size, self.N
+        if v.ndim == 2:
+            n = v.shape[1]
+            V = v.reshape(self.b, kk, n)
+            C = V[:, self.pa, :] * self.fa[None, :, None] + 1j * (V[:, self.pb, :] * self.fb[None, :, None])
+            return C.transpose(0, 2, 1).reshape(self.b, n, N, N)
+        V = v.reshape(self.b, kk)
+        return (V[:, self.pa] * self.fa + 1j * (V[:, self.pb] * self.fb)).reshape(self.b, N, N)
+
+    def cvec(self, C: NDArray[np.complex128]) -> Array:
+        """Inverse of :meth:`cmat` (the Hermitian part of ``C``)."""
+        C = (C + _h(C)) / 2.0
+        flat = C.reshape(C.shape[:-2] + (-1,))
+        both = np.concatenate([flat.real, flat.imag], axis=-1)
+        out = both[..., self.src] * self.sgn
+        if C.ndim == 4:  # (b, n, N, N) -> rows (b * kk, n)
+            return out.transpose(0, 2, 1).reshape(-1, C.shape[1])
+        return out.ravel()
+
+    def unit(self) -> Array:
+        return self.cvec(np.broadcast_to(np.eye(self.N), (self.b, self.N, self.N)).astype(complex))
+
+    def scale(self, s: Array, z: Array) -> Array:
+        Ls = np.linalg.cholesky(self.cmat(s))
+        Lz = np.linalg.cholesky(self.cmat(z))
+        U, lam, Vh = np.linalg.svd(_h(Lz) @ Ls)
+        isq = 1.0 / np.sqrt(lam)
+        self.R = (Ls @ _h(Vh)) * isq[:, None, :]
+        self.Rinv = isq[:, :, None] * (_h(U) @ _h(Lz))
+        self.lam = lam
+        D = np.zeros((self.b, self.N, self.N), dtype=complex)
+        D[:, np.arange(self.N), np.arange(self.N)] = lam
+        return self.cvec(D)
+
+    def prepare(self, G: Array) -> None:
+        self.Gc = self.cmat(G)  # (b, n, N, N), constant
+
+    def scaled(self) -> Array:
+        """``R^{-1} G_i R^{-H}`` as ``sqrt(2) [Re, Im]`` rows, so that Gram products are the embeddings' ``tr``."""
+        X = self.Rinv[:, None] @ self.Gc @ _h(self.Rinv)[:, None]
+        n = X.shape[1]
+        X = X.transpose(1, 0, 2, 3).reshape(n, -1)
+        return np.sqrt(2.0) * np.concatenate([X.real, X.imag], axis=1)
+
+    def full(self, v: Array) -> Array:
+        C = self.cmat(v).ravel()
+        return np.sqrt(2.0) * np.concatenate([C.real, C.imag])
+
+    def packed(self, u: Array) -> Array:
+        h = u.size // 2
+        C = (u[:h] + 1j * u[h:]).reshape(self.b, self.N, self.N) / np.sqrt(2.0)
+        return self.cvec(C)
+
+    def _congruence(self, X: NDArray[np.complex128], v: Array) -> Array:  # type: ignore[override]
+        if v.ndim == 2:
+            return self.cvec(X[:, None] @ self.cmat(v) @ _h(X)[:, None])
+        return self.cvec(X @ self.cmat(v) @ _h(X))
+
+    def winv_t(self, v: Array) -> Array:
+        return self._congruence(self.Rinv, v)
+
+    def winv(self, v: Array) -> Array:
+        return self._congruence(_h(self.Rinv), v)
+
+    def w_t(self, v: Array) -> Array:
+        return self._congruence(self.R, v)
+
+    def jordan(self, u: Array, v: Array) -> Array:
+        U, V = self.cmat(u), self.cmat(v)
+        return self.cvec((U @ V + V @ U) / 2.0)
+
+    def jordan_solve(self, lam: Array, r: Array) -> Array:
+        l = self.lam
+        return self.cvec(2.0 * self.cmat(r) / (l[:, :, None] + l[:, None, :]))
+
+    def step(self, lam: Array, d: Array) -> float:
+        isq = 1.0 / np.sqrt(self.lam)
+        D = self.cmat(d) * isq[:, :, None] * isq[:, None, :]
+        return float(max(0.0, np.max(-np.linalg.eigvalsh(D)[:, 0], initial=0.0)))
+
+    def margin(self, v: Array) -> float:
+        return float(np.min(np.linalg.eigvalsh(self.cmat(v))[:, 0], initial=np.inf))
+
+
+def _h(X: NDArray[np.complex128]) -> NDArray[np.complex128]:
+    """Conjugate transpose of the last two axes."""
+    return np.conj(np.swapaxes(X, -1, -2))
+
+
+def hermitian_embedded(S: Array, rtol: float = 1e-13) -> bool:
+    """Whether the matrices ``S`` (``(..., 2N, 2N)``) are real embeddings ``[[A, -B], [B, A]]``, to ``rtol``.
+
+    Parameters
+    ----------
+    S : array
+        Symmetric matrices, stacked.
+    rtol : float
+        Allowed mismatch relative to the largest entry (rounding of the rows' transformations).
+    """
+    k = S.shape[-1]
+    if k % 2 or k < 4:
+        return False
+    N = k // 2
+    tol = rtol * max(float(np.abs(S).max(initial=0.0)), 1e-300)
+    return bool(np.abs(S[..., :N, :N] - S[..., N:, N:]).max() <= tol
+                and np.abs(S[..., :N, N:] + S[..., N:, :N]).max() <= tol)
+
+
 @dataclass
 class _Cones:
     """The cone rows grouped by kind and size, each group's rows contiguous in the internal order."""
 
-    groups: list[_Nonneg | _SOC | _PSD]
+    groups: list[_Nonneg | _SOC | _PSD | _HPSD]
     slices: list[slice]
     perm: NDArray[np.intp]  # internal order -> row of the program (cone rows only)
     nu: int = field(init=False)
@@ -372,15 +506,17 @@ class _Cones:
 def _group(kinds: list[str], sizes: list[int], orders: list[int], offsets: list[int]) -> _Cones:
     keys: dict[tuple[str, int], list[int]] = {}
     for i, kd in enumerate(kinds):
-        keys.setdefault((kd, orders[i] if kd == "psd" else (sizes[i] if kd == "soc" else 1)), []).append(i)
+        keys.setdefault((kd, orders[i] if kd in ("psd", "hpsd") else (sizes[i] if kd == "soc" else 1)), []).append(i)
     groups, slices, perm, off = [], [], [], 0
     for (kd, size), idx in sorted(keys.items()):
         rows = np.array([np.arange(offsets[i], offsets[i] + sizes[i]) for i in idx], dtype=np.intp)
         if kd == "nonneg":
             rows = np.concatenate([np.arange(offsets[i], offsets[i] + sizes[i]) for i in idx]).astype(np.intp)
-            g: _Nonneg | _SOC | _PSD = _Nonneg(rows)
+            g: _Nonneg | _SOC | _PSD | _HPSD = _Nonneg(rows)
         elif kd == "soc":
             g = _SOC(rows)
+        elif kd == "hpsd":
+            g = _HPSD(rows, size)
         else:
             g = _PSD(rows, size)
         flat = rows.ravel()
@@ -401,6 +537,17 @@ def _factor(H: Array) -> tuple[Array, bool]:
         except np.linalg.LinAlgError:
             shift = base * (1e-14 if shift == 0.0 else 100.0 * shift / base)
     return (H, True), False
+
+
+def _kind(kind: str, k: int, F0: Array, Fx: Array) -> str:
+    """``"hpsd"`` for a PSD cone whose data are all embeddings of Hermitian matrices, else ``kind``."""
+    if kind != "psd" or k % 2 or k < 4 or _NO_HPSD:
+        return kind
+    g = _HPSD(np.arange(k * (k + 1) // 2)[None, :], k)
+    D = np.c_[F0, Fx]
+    # The data are embeddings iff re-embedding their (A, B) parts reproduces them.
+    tol = 1e-13 * max(float(np.abs(D).max(initial=0.0)), 1e-300)
+    return "hpsd" if float(np.abs(g.cvec(g.cmat(D)) - D).max(initial=0.0)) <= tol else kind
 
 
 def dense_solve(c: Array, F0: Array, Fx: Array, cones: DenseCones, tol: float
@@ -441,7 +588,8 @@ def dense_solve(c: Array, F0: Array, Fx: Array, cones: DenseCones, tol: float
             return "solver_error", None, None  # inconsistent equalities: Clarabel decides
         N = Vt[r:].T
     cone_rows = np.setdiff1d(np.arange(m), eq, assume_unique=True)
-    kinds = [kd for kd in cones.kinds if kd != "eq"]
+    kinds = [_kind(kd, k, F0[o:o + sz], Fx[o:o + sz]) for kd, k, sz, o in
+             zip(cones.kinds, cones.orders, cones.sizes, offsets) if kd != "eq"]
     sizes = [sz for kd, sz in zip(cones.kinds, cones.sizes) if kd != "eq"]
     orders = [k for kd, k in zip(cones.kinds, cones.orders) if kd != "eq"]
     K = _group(kinds, sizes, orders, list(np.r_[0, np.cumsum(sizes)].astype(int)))
@@ -490,11 +638,12 @@ def _ipm(c: Array, G: Array, h: Array, K: _Cones, tol: float) -> tuple[str, _Ite
     m, n = G.shape
     e = K.unit()
     K.prepare(G)
-    try:
-        Q, Rq = np.linalg.qr(G)
-        y = sla.solve_triangular(Rq, Q.T @ h, check_finite=False)  # G y ~ h: s = h - G y small
-        z = -Q @ sla.solve_triangular(Rq, c, trans="T", check_finite=False)  # least-norm G^T z = -c
-        if not (np.all(np.isfinite(y)) and np.all(np.isfinite(z))):
+    try:  # normal equations of G (unit columns): y = argmin |G y - h|, z = least-norm solution of G^T z = -c
+        fac, ok = _factor(G.T @ G)
+        if ok:
+            y = sla.cho_solve(fac, G.T @ h, check_finite=False)
+            z = -G @ sla.cho_solve(fac, c, check_finite=False)
+        if not ok or not (np.all(np.isfinite(y)) and np.all(np.isfinite(z))):
             y = np.linalg.lstsq(G, h, rcond=None)[0]
             z = -np.linalg.lstsq(G.T, c, rcond=None)[0]
     except (np.linalg.LinAlgError, ValueError):
@@ -512,9 +661,10 @@ def _ipm(c: Array, G: Array, h: Array, K: _Cones, tol: float) -> tuple[str, _Ite
             rd = c + G.T @ z
             gap = float(s @ z)
             pcost, dcost = float(c @ y), float(-h @ z)
-            scale = max(1.0, abs(pcost))
+            # Relative residuals, complementarity s'z and the objectives' gap (they differ by residual terms).
+            scale = max(1.0, abs(pcost), abs(dcost))
             error = max(float(np.linalg.norm(rp)) / hn, float(np.linalg.norm(rd)) / cn,
-                        min(abs(gap), abs(pcost - dcost)) / scale)
+                        abs(gap) / scale, abs(pcost - dcost) / scale)
             if not np.isfinite(error):
                 break
             if best is None or error < best.error:
@@ -544,7 +694,8 @@ def _newton_step(K: _Cones, G: Array, c: Array, y: Array, s: Array, z: Array, rp
         return None
     mu = gap / K.nu
     X = K.scaled()
-    fac, ok = _factor(sum(Xg @ Xg.T for Xg in X))
+    H = sum(Xg @ Xg.T for Xg in X)
+    fac, ok = _factor(H)
     if not ok:
         return None
     wrp = K.apply("winv_t", rp)
@@ -554,9 +705,8 @@ def _newton_step(K: _Cones, G: Array, c: Array, y: Array, s: Array, z: Array, rp
         base = q + wrp
         rhs = -rd - K.rmatvec(X, base)
         dy = sla.cho_solve(fac, rhs, check_finite=False)
-        for _ in range(_REFINE):  # iterative refinement on the normal equations
-            res = rhs - K.rmatvec(X, K.matvec(X, dy))
-            dy = dy + sla.cho_solve(fac, res, check_finite=False)
+        for _ in range(_REFINE):  # iterative refinement of the (regularized, ill-conditioned) Cholesky solve
+            dy = dy + sla.cho_solve(fac, rhs - H @ dy, check_finite=False)
         dz = K.matvec(X, dy) + base
         return dy, q - dz, dz
 

@@ -25,10 +25,25 @@ __all__ = ["Block", "norm_block", "frobenius_block", "passivity_block", "asympto
 
 
 def _embed(M: NDArray[Any], real: bool) -> NDArray[np.float64]:
-    """Real representation of a complex matrix: ``[[Re, -Im], [Im, Re]]`` (or ``Re`` at a real point)."""
+    """Real representation of complex matrices ``(..., r, c)``: ``[[Re, -Im], [Im, Re]]`` (``Re`` at a real point)."""
     if real:
-        return M.real
-    return np.block([[M.real, -M.imag], [M.imag, M.real]])
+        return np.array(M.real, dtype=float)
+    r, c = M.shape[-2:]
+    out = np.empty(M.shape[:-2] + (2 * r, 2 * c))
+    out[..., :r, :c] = M.real
+    out[..., :r, c:] = -M.imag
+    out[..., r:, :c] = M.imag
+    out[..., r:, c:] = M.real
+    return out
+
+
+def _bordered(E: NDArray[Any]) -> NDArray[Any]:
+    """``[[0, E], [E^H, 0]]`` for matrices ``E`` of shape ``(..., r, c)``."""
+    r, c = E.shape[-2:]
+    out = np.zeros(E.shape[:-2] + (r + c, r + c), dtype=E.dtype)
+    out[..., :r, r:] = E
+    out[..., r:, :r] = np.conj(np.swapaxes(E, -1, -2))
+    return out
 
 
 @dataclass
@@ -87,15 +102,13 @@ def norm_block(ch1: Channel, w: float, project: bool = True) -> Block:
     if project and 0 < k < M0.shape[0]:
         Uh = U[:, :k].conj().T
         M0, Mt = Uh @ M0, np.einsum("ar,irq->iaq", Uh, Mt)
-    E0 = _embed(M0.real if real else M0, real)
-    r, c = E0.shape
-    Z = np.zeros
+    # The real embedding of the Hermitian [[0, M], [M^H, 0]] (equal, up to a permutation, to [[0, E], [E^T, 0]]
+    # with E the embedding of M): the layout [[A, -B], [B, A]] that the dense solver treats as complex.
+    def herm(M: NDArray[Any]) -> NDArray[np.float64]:
+        return _bordered(M.real) if real else _embed(_bordered(M), False)
 
-    def blk(E: NDArray[np.float64]) -> NDArray[np.float64]:
-        return np.block([[Z((r, r)), E], [E.T, Z((c, c))]])
-
-    return Block(blk(E0), np.eye(r + c), _stack([blk(_embed(M.real if real else M, real)) for M in Mt], p,
-                                                 (r + c, r + c)), "psd", tag)
+    S0 = herm(M0)
+    return Block(S0, np.eye(S0.shape[0]), herm(Mt), "psd", tag)
 
 
 def frobenius_block(ch1: Channel, w: float) -> Block:
@@ -119,13 +132,15 @@ def frobenius_block(ch1: Channel, w: float) -> Block:
         return norm_block(ch1, w)
     real, p = w == 0.0 or np.isinf(w), Mt.shape[0]
 
-    def vec(M: NDArray[Any]) -> NDArray[np.float64]:
-        return M.real.ravel() if real else np.r_[M.real.ravel(), M.imag.ravel()]
+    def vec(M: NDArray[Any]) -> NDArray[np.float64]:  # (..., r, c) -> (..., 1 + r c [+ r c]) with a leading 0
+        flat = M.reshape(M.shape[:-2] + (-1,))
+        parts = [np.zeros(flat.shape[:-1] + (1,)), flat.real] + ([] if real else [flat.imag])
+        return np.concatenate(parts, axis=-1)
 
-    v0 = np.r_[0.0, vec(M0)]
+    v0 = vec(M0)
     vt = np.zeros_like(v0)
     vt[0] = np.sqrt(min(M0.shape))
-    return Block(v0, vt, _stack([np.r_[0.0, vec(M)] for M in Mt], p, v0.shape), "soc", f"frobenius@{w:.6g}")
+    return Block(v0, vt, vec(Mt).reshape((p,) + v0.shape), "soc", f"frobenius@{w:.6g}")
 
 
 def _hermitian_part_blocks(H0: NDArray[Any], Ht: NDArray[Any], T0: NDArray[Any], Tt: NDArray[Any], real: bool,
@@ -133,24 +148,38 @@ def _hermitian_part_blocks(H0: NDArray[Any], Ht: NDArray[Any], T0: NDArray[Any],
     """``H >= 0`` (or ``H >= eps T T^H``, as ``[[H, T], [T^H, I/eps]] >= 0``) for Hermitian ``H(phi)``."""
     p, q = Ht.shape[0], H0.shape[0]
     if q == 1:
-        h = lambda H: np.array([[H[0, 0].real]])  # noqa: E731
-        tt = lambda T: T.real if real else np.hstack([T.real, T.imag])  # noqa: E731
+        def h(H: NDArray[Any]) -> NDArray[np.float64]:  # (..., 1, 1) -> real (..., 1, 1)
+            return np.array(H[..., :1, :1].real, dtype=float)
+
+        def tt(T: NDArray[Any]) -> NDArray[np.float64]:
+            return np.array(T.real, dtype=float) if real else np.concatenate([T.real, T.imag], axis=-1)
     else:
-        h = lambda H: _embed(H, real)  # noqa: E731
-        tt = lambda T: _embed(T, real)  # noqa: E731
+        def h(H: NDArray[Any]) -> NDArray[np.float64]:
+            return _embed(H, real)
+
+        def tt(T: NDArray[Any]) -> NDArray[np.float64]:
+            return _embed(T, real)
     if osp <= 0:
         if q == 1:
-            return Block(h(H0).ravel(), np.zeros(1), _stack([h(H).ravel() for H in Ht], p, (1,)), "nonneg", tag)
+            return Block(h(H0).ravel(), np.zeros(1), h(Ht).reshape(p, 1), "nonneg", tag)
         S0 = h(H0)
-        return Block(S0, np.zeros_like(S0), _stack([h(H) for H in Ht], p, S0.shape), "psd", tag)
+        return Block(S0, np.zeros_like(S0), h(Ht).reshape((p,) + S0.shape), "psd", tag)
     # [[H, sqrt(eps) T], [sqrt(eps) T^H, I]] >= 0  <=>  H >= eps T T^H; H scaled to unit size.
     a0, b0 = h(H0), tt(T0)
     hs = max(float(np.abs(a0).max(initial=0.0)), float(np.abs(Ht).max(initial=0.0)), np.finfo(float).tiny)
     g = np.sqrt(osp / hs)
     k, c = b0.shape
-    S0 = np.block([[a0 / hs, g * b0], [g * b0.T, np.eye(c)]])
-    Sphi = _stack([np.block([[h(H) / hs, g * tt(T)], [g * tt(T).T, np.zeros((c, c))]]) for H, T in zip(Ht, Tt)],
-                  p, S0.shape)
+
+    def bordered(A: NDArray[np.float64], B: NDArray[np.float64], corner: NDArray[np.float64]) -> NDArray[np.float64]:
+        out = np.zeros(A.shape[:-2] + (k + c, k + c))
+        out[..., :k, :k] = A / hs
+        out[..., :k, k:] = g * B
+        out[..., k:, :k] = g * np.swapaxes(B, -1, -2)
+        out[..., k:, k:] = corner
+        return out
+
+    S0 = bordered(a0, b0, np.eye(c))
+    Sphi = bordered(h(Ht), tt(Tt), np.zeros((c, c))).reshape((p,) + S0.shape)
     return Block(S0, np.zeros_like(S0), Sphi, "psd", tag)
 
 
@@ -331,8 +360,9 @@ def dc_blocks(ch2: Channel) -> list[Block]:
     X1 = np.linalg.solve(ch2.A.T, ch2.C.T).T  # C A^{-1}
     X2 = np.linalg.solve(ch2.A.T, X1.T).T     # C A^{-2}
     X3 = np.linalg.solve(ch2.A.T, X2.T).T     # C A^{-3}
-    G1_0, G1_t = -U.T @ X2 @ ch2.B0 @ U, -np.einsum("ar,rj,ijq,qb->iab", U.T, X2, ch2.Bt, U)
-    G2_0, G2_t = -U.T @ X3 @ ch2.B0 @ U, -np.einsum("ar,rj,ijq,qb->iab", U.T, X3, ch2.Bt, U)
+    UX2, UX3 = U.T @ X2, U.T @ X3
+    G1_0, G1_t = -UX2 @ ch2.B0 @ U, -(np.einsum("aj,ijq->iaq", UX2, ch2.Bt) @ U)
+    G2_0, G2_t = -UX3 @ ch2.B0 @ U, -(np.einsum("aj,ijq->iaq", UX3, ch2.Bt) @ U)
     blocks = []
     k = U.shape[1]
     if k > 1:

@@ -28,7 +28,7 @@ from .restoration import Evaluation
 from ..tolerances import (BLOCK_SLACK, CERTIFICATE_TOL, DUAL_SUPPORT_RTOL, GAP_TARGET, NOISY_BLOCK,
                           NORM_CROSSCHECK_RTOL, PEAK_BAND, PINNED_RTOL, TIGHT_BOUND_RTOL, VALLEY_BAND)
 
-__all__ = ["CERTIFICATE_TOL", "GAP_TARGET", "NOISY_BLOCK", "BLOCK_SLACK", "dual_bound", "rounding_safe",
+__all__ = ["CERTIFICATE_TOL", "GAP_TARGET", "NOISY_BLOCK", "BLOCK_SLACK", "dual_bound", "rounding_safe", "model_matching_curve",
            "model_matching_bound", "refined_model_matching_bound", "LowerBound", "certify"]
 
 Matrix = NDArray[np.float64]
@@ -190,11 +190,29 @@ def model_matching_bound(problem: AdmittanceProblem, F: Matrix, freqs: list[floa
     freqs : list of float
         Frequencies [rad/s] at which the relaxation is solved (non-finite ones are skipped).
     """
-    P, Dm = problem.plant, problem.desired
-    m, q2 = P.m, P.q2
     ws = np.array([w for w in freqs if np.isfinite(w)], dtype=float)
     if ws.size == 0:
         return 0.0
+    return float(model_matching_curve(problem, F, ws).max())
+
+
+def model_matching_curve(problem: AdmittanceProblem, F: Matrix, ws: NDArray[np.float64]) -> NDArray[np.float64]:
+    """``||(I - P_H1(jw)) G1(jw)||_2`` at each finite frequency of ``ws`` (:func:`model_matching_bound`).
+
+    Parameters
+    ----------
+    problem : AdmittanceProblem
+        The design problem.
+    F : (m, n) array
+        The state-feedback gain.
+    ws : array
+        Finite frequencies [rad/s].
+    """
+    P, Dm = problem.plant, problem.desired
+    m, q2 = P.m, P.q2
+    ws = np.asarray(ws, dtype=float)
+    if ws.size == 0:
+        return np.zeros(0)
     Af, Cf = P.A + P.B3 @ F, P.C1 + P.D13 @ F
     # [G_f, H1] = Cf (sI - Af)^{-1} [B2, B3] + [0, D13]; G1 = G_f - C1d (sI - Ad)^{-1} Bd.
     R = frequency_response(SS(Af, np.hstack([P.B2, P.B3]), Cf, np.hstack([np.zeros((P.q3, q2)), P.D13])), ws)
@@ -202,7 +220,7 @@ def model_matching_bound(problem: AdmittanceProblem, F: Matrix, freqs: list[floa
     H1 = R[:, :, q2:]
     U = np.linalg.svd(H1, full_matrices=False)[0][:, :, :m]
     R = G1 - U @ (np.conj(np.swapaxes(U, 1, 2)) @ G1)
-    return float(np.linalg.svd(R, compute_uv=False)[:, 0].max())
+    return np.linalg.svd(R, compute_uv=False)[:, 0]
 
 
 def refined_model_matching_bound(problem: AdmittanceProblem, F: Matrix, grid: NDArray[np.float64],
@@ -225,7 +243,11 @@ def refined_model_matching_bound(problem: AdmittanceProblem, F: Matrix, grid: ND
         More frequencies at which the bound is evaluated.
     """
     def curve(ws: NDArray[np.float64]) -> NDArray[np.float64]:
-        return np.array([model_matching_bound(problem, F, [float(w)]) for w in ws])
+        ws = np.asarray(ws, dtype=float)
+        out = np.zeros(ws.shape)
+        fin = np.isfinite(ws)
+        out[fin] = model_matching_curve(problem, F, ws[fin])
+        return out
 
     pts = [float(w) for w in (*grid, *extra) if np.isfinite(w)]
     vals = curve(np.asarray(grid, dtype=float))

@@ -12,6 +12,7 @@ channel on the imaginary axis. See :mod:`admittance.feedforward` for the derivat
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 from typing import Any
 
@@ -56,7 +57,15 @@ class Channel:
         if np.isinf(w):
             return self.D0.astype(complex), self.Dt.astype(complex)
         CX = output_resolvent(self.A, self.C, w)
-        return CX @ self.B0 + self.D0, np.einsum("rj,ijq->irq", CX, self.Bt) + self.Dt
+        p, N, q = self.Bt.shape
+        Bm = self._bt_columns  # (N, p q): one product for all the variables
+        Mt = (CX.real @ Bm + 1j * (CX.imag @ Bm)).reshape(-1, p, q).transpose(1, 0, 2)
+        return CX @ self.B0 + self.D0, Mt + self.Dt
+
+    @functools.cached_property
+    def _bt_columns(self) -> Matrix:
+        p, N, q = self.Bt.shape
+        return np.ascontiguousarray(self.Bt.transpose(1, 0, 2).reshape(N, p * q))
 
     def values(self, ws: NDArray[np.float64], phi: NDArray[np.float64]) -> NDArray[np.complex128]:
         """``T(j w; phi)`` at the finite frequencies ``ws``: an array ``(len(ws), r, q)``."""

@@ -15,6 +15,7 @@ from typing import TYPE_CHECKING, Literal
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from .._conic import solver_counts, solvers_since
 from .._lti import SS, unstable_pole
 from .._threads import problem_order, with_blas_policy
 from ..closedloop import nominal_maps
@@ -223,6 +224,7 @@ def feedforward_design(
         parts = split_feedforward(problem, F)
         if parts is not None:
             return _design_split(problem, F, parts, method, tol, max_iter)
+    before = solver_counts()
     ch1, ch2 = lift(problem, F)
     M = whitening(ch1, ch2)
     ch1, ch2 = ch1.reparametrize(M), ch2.reparametrize(M)
@@ -282,7 +284,7 @@ def feedforward_design(
         if bound is None:  # not yet solved by it (the KYP answer, if any, failed: only a seed)
             result = design_cutting_plane(problem, F, ch1, ch2, M, tol, max_iter, seed=result)
             bound = _certified(problem, F, ch1, ch2, result, accept)
-        solver = "clarabel (frequency cutting-plane)"
+        solver = f"{solvers_since(before)} (frequency cutting-plane)"
     assert result is not None and bound is not None
     ev = result.ev
     note = "; ".join([*notes, *([result.note] if result.note else [])])

@@ -279,12 +279,13 @@ def design_cutting_plane(problem: AdmittanceProblem, F: Matrix, ch1: Channel, ch
         notes = [best.how] if best.how else []
         return DriverResult(best.ev, best.phi, best.ev.hinf, False, "; ".join(notes), 0, tuple(norm_freqs),
                             tuple(pass_freqs))
+    dc = dc_blocks(ch2)  # the same in every program
     while iters < max_iter:
         pblocks = ([passivity_block(pch, w, osp) for w in pass_freqs if w > 0 or not isinstance(pch, SplitChannel) or osp > 0]
                    + asymptotic_blocks(ch2, osp))
         # The equality "G1 symmetric" stays in every program: the split channel is exact only under it
         # (without it the low-frequency cuts cannot see the skew term j w (G1 - G1^T)).
-        pblocks += [b for b in dc_blocks(ch2) if osp == 0.0 or b.kind == "eq"]
+        pblocks += [b for b in dc if osp == 0.0 or b.kind == "eq"]
         prep = prepare_passivity(pblocks)
         kept, worst, where, ref = prep.kept, prep.worst, prep.where, prep.ref
         if worst < -CONSTANT_FAIL_TOL * ref:
