@@ -745,3 +745,27 @@ def test_free_drive_perturbed_admittance_against_a_dense_frequency_grid(free_elb
         assert he.min() == pytest.approx(row["passivity_margin"], rel=1e-6)
     # a plant whose drifted pose needs another holding torque tracks the drifting desired pose with a growing error
     assert row["hinf_z1w2"] == math.inf
+
+
+@pytest.mark.parametrize("params", [{}, {"payload": 1.0}, {"damping_scale": 0.6, "stiffness_scale": 1.3}])
+def test_free_drive_sampled_admittance_against_the_unit_circle(free_elbow, params):
+    from admittance._lti import Sampled
+    from admittance.sampled import sampled_admittance, sampled_passivity
+
+    d, fixed, fam = free_elbow
+    rate = 1000.0
+    row = evaluate_case(fixed, fam, params, rate=rate)
+    problem = fam.problem(params)
+    assert row["sampled_stable"] and math.isfinite(row["sampled_margin"]), row
+    if not params:  # the nominal plant: what the design's own sampled-data test says
+        sp = sampled_passivity(problem, Sampled(fixed.sampled(rate), 1.0 / rate), rate)
+        assert row["sampled_passive"] == sp.passive and row["sampled_margin"] == pytest.approx(sp.margin, abs=1e-9)
+    # the loop with the drift is evaluated on the unit circle directly (the drift's pole at z = 1 excluded)
+    Phi, Gam, H, J = sampled_admittance(problem, Sampled(fixed.sampled(rate), 1.0 / rate), rate)
+    thetas = np.unique(np.concatenate([np.geomspace(1e-4, np.pi, 3000),
+                                       [row["sampled_frequency"] / rate] if 0 < row["sampled_frequency"] < np.inf else []]))
+    he = np.array([np.linalg.eigvalsh(T + T.conj().T).min() for T in
+                   (H @ np.linalg.solve(np.exp(1j * t) * np.eye(Phi.shape[0]) - Phi, Gam) + J for t in thetas)])
+    assert he.min() >= row["sampled_margin"] - 1e-8 * max(1.0, abs(row["sampled_margin"]))
+    if not row["sampled_passive"]:
+        assert he.min() == pytest.approx(row["sampled_margin"], rel=1e-5)

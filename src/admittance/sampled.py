@@ -41,7 +41,8 @@ from .validation import rate_value
 from .exceptions import InfeasibleError, InvalidInputError
 from .problem import AdmittanceProblem
 
-__all__ = ["SampledPassivity", "sampled_admittance", "sampled_passivity", "lowest_passive_rate", "MAX_RATE"]
+__all__ = ["SampledPassivity", "sampled_admittance", "sampled_passivity", "sampled_loop_passivity", "lowest_passive_rate",
+           "MAX_RATE"]
 
 
 @dataclass(frozen=True)
@@ -151,14 +152,29 @@ def sampled_passivity(
     method : str
         Controller discretization, ``"tustin"`` or ``"zoh"``.
     """
-    from .analysis import passivity
-
     from .freedrive import finite_sampled_loop, free_directions
 
     Gd = sampled_admittance(problem, controller, rate, method)
     if free_directions(problem.desired.Ad):
         # Free drive: the desired model's drift (eigenvalue 1) is removed when it is unobservable in ζ.
         Gd = finite_sampled_loop(problem, Gd) or Gd
+    return sampled_loop_passivity(Gd, rate)
+
+
+def sampled_loop_passivity(Gd: SS, rate: float) -> SampledPassivity:
+    """Stability and exact discrete-time passivity of a sampled admittance loop ``(Φ, Γ, H, J)`` at ``rate`` Hz.
+
+    The second half of :func:`sampled_passivity`, for a loop already built (and reduced).
+
+    Parameters
+    ----------
+    Gd : SS
+        The discrete loop ``τ[k] -> ζ[k]`` (:func:`sampled_admittance`).
+    rate : float
+        Its sampling rate [Hz] (for the frequency reported).
+    """
+    from .analysis import passivity
+
     Phi, Gam, H, J = Gd
     rho = float(np.abs(np.linalg.eigvals(Phi)).max()) if Phi.size else 0.0
     if rho >= 1.0:

@@ -223,7 +223,7 @@ def _merge_copy(problem: AdmittanceProblem, G: SS) -> SS | None:
     return SS(Am, B[keep].copy(), Cm, D.copy())
 
 
-def _without_drift(problem: AdmittanceProblem, Gr: SS, ik: np.ndarray) -> _Finite | None:
+def _without_drift(problem: AdmittanceProblem, Gr: SS, ik: np.ndarray, *, discrete: bool = False) -> _Finite | None:
     """Remove the drift ``eta = L x_dK`` of a free-drive desired model from ``Gr`` (``None``: none to remove).
 
     ``Gr`` (:func:`_drop_desired`) has the states ``[x; x_hat; x_dK; x_q]`` (``ik`` those of
@@ -239,7 +239,8 @@ def _without_drift(problem: AdmittanceProblem, Gr: SS, ik: np.ndarray) -> _Finit
     :mod:`admittance.freedrive`), and not zero for a perturbed plant whose drifted pose needs another
     holding effort (``T_z1w2`` then has a pole at 0: infinite). ``w1`` never reaches the drift, so
     ``T_z1w1`` of the reduced loop is exact. Returns ``None`` also when ``A_rr`` is singular (the
-    loop is not stable anyway).
+    loop is not stable anyway). ``discrete``: a sampled loop (:func:`~admittance.sampled.sampled_admittance`,
+    states ``[x; xi_h; xi_d; x_q]``), whose drift has the eigenvalue 1: ``X_r = A_rr X_r + A_rk W``.
     """
     from ..freedrive import axis_modes
 
@@ -254,7 +255,7 @@ def _without_drift(problem: AdmittanceProblem, Gr: SS, ik: np.ndarray) -> _Finit
     Arr, Ark, Akk = A[np.ix_(ir, ir)], A[np.ix_(ir, ik)], A[np.ix_(ik, ik)]
     W, Ws, L, Ls = modes.W, modes.Ws, modes.L, modes.Ls
     try:
-        Xr = -np.linalg.solve(Arr, Ark @ W)
+        Xr = -np.linalg.solve(Arr - np.eye(ir.size) if discrete else Arr, Ark @ W)
     except np.linalg.LinAlgError:
         return None
     XL = Xr @ L
@@ -507,7 +508,15 @@ def evaluate_case(fixed: FixedDesign, family: PlantFamily, params: Mapping[str, 
         row.update(passive=False, passivity_margin=-math.inf, passivity_frequency=math.nan,
                    hinf_z1w1=math.inf, hinf_z1w2=math.inf)
     row["robust"] = bool(stable and row["hinf_z1w1"] < fixed.gamma)
-    sp = sampled_passivity(problem, Sampled(Kd, 1.0 / rate), rate)
+    if finite is None:
+        sp = sampled_passivity(problem, Sampled(Kd, 1.0 / rate), rate)
+    else:  # free drive: the drift removed with this plant's steady state, as for the continuous loop
+        from ..freedrive import LEAK_TOL
+        from ..sampled import sampled_admittance, sampled_loop_passivity
+
+        Gd = sampled_admittance(problem, Sampled(Kd, 1.0 / rate), rate)
+        fd = _without_drift(problem, Gd, np.arange(2 * n, 2 * n + nd), discrete=True)
+        sp = sampled_loop_passivity(fd.loop if fd is not None and float(fd.leak.max()) <= LEAK_TOL else Gd, rate)
     row.update(sampled_stable=sp.stable, sampled_spectral_radius=sp.spectral_radius, sampled_passive=sp.passive,
                sampled_margin=sp.margin, sampled_frequency=sp.frequency)
     cp = coupled_poles(problem, K, Kd, Environment.from_params(params, q2), rate)
