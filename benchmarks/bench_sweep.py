@@ -12,6 +12,9 @@ Rows (peers are the same sweep at one worker, in the same run):
   process: imports, the nominal design, the workers' start-up, rows, summary and figures included),
   2 workers against 1 worker: speed-up, target >= 1.7x; 1- and 2-worker runs interleaved, the medians
   of ``ROUNDS`` of each and the median of the per-round ratios, with the load average before and after;
+  and, robust to the machine's load (every process slows down alike), the serial fraction ``s`` of the
+  1-worker run (its wall time less its cases' own compute times, over its wall time) and the speed-up
+  Amdahl's law gives on two free cores, ``1 / (s + (1 - s) / 2)``;
 * local pool from Python in steady state (fork server warm, design given), 2 workers against 1;
 * LocalCluster, 2 worker processes against 1: speed-up;
 * the 1,000 cases with 2 local workers: target < 60 s;
@@ -54,16 +57,20 @@ GRID = ("--grid", "payload=-2:2:10", "--grid", "damping_scale=0.5:1.5:10", "--gr
 QUICK_GRID = ("--grid", "payload=-2:2:2", "--grid", "damping_scale=0.5:1.5:2", "--grid", "rate=200:2000:2:log")
 
 
-def _command(tmp: Path, name: str, workers: int, quick: bool) -> float:
-    """Wall time of ``admittance sweep`` in a fresh process, as a user runs it (figures included)."""
+def _command(tmp: Path, name: str, workers: int, quick: bool) -> tuple[float, float]:
+    """Wall time of ``admittance sweep`` in a fresh process, as a user runs it (figures included),
+    and the sum of its cases' own compute times (the ``wall_time`` column)."""
+    from admittance.sweep.run import read_rows
+
     out = tmp / name
     cmd = [sys.executable, "-m", "admittance", "sweep", *(QUICK_GRID if quick else GRID), "--workers", str(workers),
            "--out", str(out), "--json"]
     t0 = time.perf_counter()
     subprocess.run(cmd, check=True, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, timeout=900)
     wall = time.perf_counter() - t0
+    work = sum(r["wall_time"] for r in read_rows(out / "results.csv"))
     shutil.rmtree(out, ignore_errors=True)
-    return wall
+    return wall, work
 
 
 def end_to_end(quick: bool, rounds: int | None = None) -> dict:
@@ -71,20 +78,24 @@ def end_to_end(quick: bool, rounds: int | None = None) -> dict:
     rounds = (1 if quick else ROUNDS) if rounds is None else rounds
     tmp = Path(tempfile.mkdtemp(prefix="bench-sweep-cli-"))
     load0 = os.getloadavg()
-    t1, t2 = [], []
+    t1, t2, serial = [], [], []
     try:
         for i in range(rounds):
-            t1.append(_command(tmp, f"w1-{i}", 1, quick))
-            t2.append(_command(tmp, f"w2-{i}", 2, quick))
+            wall, work = _command(tmp, f"w1-{i}", 1, quick)
+            t1.append(wall)
+            serial.append((wall - work) / wall)  # what the one worker did not spend on cases
+            t2.append(_command(tmp, f"w2-{i}", 2, quick)[0])
     finally:
         shutil.rmtree(tmp, ignore_errors=True)
     load1 = os.getloadavg()
     m1, m2 = statistics.median(t1), statistics.median(t2)
     ratio = statistics.median([a / b for a, b in zip(t1, t2)])
+    s = statistics.median(serial)
     n = 8 if quick else 1000
     return row("sweep command end to end, 2 workers", f"{n} cases", m2, {"1 worker": m1},
                accuracy={"median round ratio": ratio, "rounds": rounds, "load before": load0[0],
-                         "load after": load1[0], "1 worker runs": t1, "2 worker runs": t2},
+                         "load after": load1[0], "1 worker runs": t1, "2 worker runs": t2,
+                         "serial fraction (1 worker)": s, "Amdahl speed-up, 2 free cores": 1.0 / (s + (1.0 - s) / 2)},
                target=">= 1.7x (speed-up)", met=(ratio >= 1.7) if not quick else None,
                note=f"fresh process per run, interleaved; load average {load0[0]:.2f} -> {load1[0]:.2f} "
                     "(2 cores shared with other jobs)")
