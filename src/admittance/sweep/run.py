@@ -514,20 +514,29 @@ def run_sweep(
         from ..simulation import mechanics
 
         mechanics(problem)
+    out = Path(out)
+    if not resume and ((out / "results.csv").exists() or (out / "sweep.json").exists()):
+        raise InvalidInputError(f"{out} already holds a sweep; pass --resume to continue it or choose another --out")
+    if resume and not (out / "sweep.json").exists():
+        raise InvalidInputError(f"nothing to resume in {out}: no sweep.json (start the sweep without --resume)")
     # The workers start (imports, fork) while this process validates and designs.
     pool = LocalPool(workers).start() if scheduler is None else None
     if pool is not None:
         pool.prestart()
     try:
-        return _checked_sweep(cfg, cases, problem, mode=mode, design=design, out=out, pool=pool, scheduler=scheduler,
-                              resume=resume, size=size, simulate=simulate, progress=progress, heatmap=heatmap,
-                              figures=figures, t_start=t_start)
-    finally:
+        result = _checked_sweep(cfg, cases, problem, mode=mode, design=design, out=out, pool=pool,
+                                scheduler=scheduler, resume=resume, size=size, simulate=simulate, progress=progress,
+                                heatmap=heatmap, figures=figures, t_start=t_start)
+    except BaseException:
         if pool is not None:
-            pool.close()
+            pool.close(cancel=True)
+        raise
+    if pool is not None:
+        pool.close()
+    return result
 
 
-def _checked_sweep(cfg: Any, cases: CaseSet, problem: AdmittanceProblem, *, mode: str, design: Any, out: Any,
+def _checked_sweep(cfg: Any, cases: CaseSet, problem: AdmittanceProblem, *, mode: str, design: Any, out: Path,
                    pool: LocalPool | None, scheduler: Any, resume: bool, size: int, simulate: bool,
                    progress: bool | None, heatmap: Sequence[str] | None, figures: bool,
                    t_start: float) -> SweepResult:
@@ -545,11 +554,6 @@ def _checked_sweep(cfg: Any, cases: CaseSet, problem: AdmittanceProblem, *, mode
         except CaseError as exc:
             raise CaseError(f"case {c.case_id} ({_fmt_params(c.params)}): {exc}") from None
         built.add(key)
-    out = Path(out)
-    if not resume and ((out / "results.csv").exists() or (out / "sweep.json").exists()):
-        raise InvalidInputError(f"{out} already holds a sweep; pass --resume to continue it or choose another --out")
-    if resume and not (out / "sweep.json").exists():
-        raise InvalidInputError(f"nothing to resume in {out}: no sweep.json (start the sweep without --resume)")
     client, own_client = _connect(scheduler) if scheduler is not None else (None, False)
     try:
         return _run_sweep(cfg, cases, problem, mode=mode, design=design, out=out, pool=pool, client=client,

@@ -363,9 +363,16 @@ def write_figures(rows: Sequence[Mapping[str, Any]], cases: Any, out: Path,
 
 
 def prepare_figures() -> None:
-    """Import what the figures need (a worker does it while it waits for the last rows)."""
-    import matplotlib.backends.backend_agg  # noqa: F401
-    import matplotlib.figure  # noqa: F401
+    """Import and warm up what the figures need (a worker does it while the last rows are computed).
+
+    Draws a small figure with text into memory: the imports, the font loading and the glyph
+    cache then are done when the real figures come.
+    """
+    import io
+
+    fig, axs = _subplots(1, (1.0, 1.0))
+    axs[0, 0].set_title("warm-up 0123456789", fontsize=9)
+    fig.savefig(io.BytesIO(), format="png", dpi=20)
 
 
 def _subplots(n: int, figsize: tuple[float, float]) -> tuple[Any, Any]:
@@ -442,7 +449,8 @@ def draw_passivity_map(ok: Sequence[Mapping[str, Any]], cases: Any, figdir: Path
         ax.set_xlabel(x)
         ax.set_ylabel(y)
         fig.colorbar(im, ax=ax, label="min eig of G + G^H")
-    fig.tight_layout()
+    # fixed margins for the fixed figure size (tight_layout would draw the figure once more to measure it)
+    fig.subplots_adjust(left=0.06, right=0.97, bottom=0.11, top=0.86, wspace=0.28)
     return [_save(fig, figdir, "passivity_map")]
 
 
@@ -468,7 +476,7 @@ def draw_histograms(ok: Sequence[Mapping[str, Any]], figdir: Path) -> list[Path]
             ax.hist(vals, bins=30, color="tab:blue")
         ax.set_title(c + (f"\n({nonfinite} not finite)" if nonfinite else ""), fontsize=9)
         ax.set_ylabel("cases")
-    fig.tight_layout()
+    fig.subplots_adjust(left=0.045, right=0.99, bottom=0.14, top=0.84, wspace=0.3)
     return [_save(fig, figdir, "histograms")]
 
 
