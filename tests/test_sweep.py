@@ -769,3 +769,20 @@ def test_free_drive_sampled_admittance_against_the_unit_circle(free_elbow, param
     assert he.min() >= row["sampled_margin"] - 1e-8 * max(1.0, abs(row["sampled_margin"]))
     if not row["sampled_passive"]:
         assert he.min() == pytest.approx(row["sampled_margin"], rel=1e-5)
+
+
+def test_panda_urdf_joints_example_is_the_panda_of_panda_joints():
+    # two paths to the same arm: the generated joint-space TOML (scripts/panda_joints.py, rounded to 12
+    # digits) and the URDF linearized now; the pose sweep of the URDF config starts from the same plant
+    pytest.importorskip("pinocchio")
+    from admittance.config import load_config
+
+    try:
+        urdf = load_config(ROOT / "examples" / "panda_urdf_joints.toml").problem
+    except MissingExtraError as exc:
+        pytest.skip(str(exc))
+    joints = load_config(ROOT / "examples" / "panda_joints.toml").problem
+    for name, mat in joints.plant.matrices().items():
+        np.testing.assert_allclose(getattr(urdf.plant, name), mat, rtol=0, atol=1e-8 * max(1.0, np.abs(mat).max()),
+                                   err_msg=name)
+    np.testing.assert_allclose(urdf.desired.Ad, joints.desired.Ad, rtol=1e-4)  # the desired values given to 6 digits
