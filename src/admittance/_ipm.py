@@ -56,10 +56,13 @@ _STEP = 0.99
 #: Most iterations before giving up (Clarabel then decides).
 _MAX_ITER = 80
 #: Iterative-refinement steps per solve of the normal equations (their condition number grows as 1 / mu).
-_REFINE = 2
+_REFINE = 3
 #: Relative accuracy an iterate must have reached for ``"optimal_inaccurate"`` when the iteration breaks down
-#: before the requested tolerance (rounding in the normal equations near the optimum).
-INACCURATE_TOL = 1e-7
+#: before the requested tolerance (rounding in the normal equations near the optimum stalls the dual residual
+#: at 1e-7..1e-6 on badly scaled programs, e.g. the actuated Panda's, while the primal point is feasible to
+#: 1e-14 and the gap closed). Looser than Clarabel's own "almost solved" (1e-4 / 5e-5) by two decades; the
+#: feed-forward design judges iterates by exact tests and certifies its bound separately.
+INACCURATE_TOL = 1e-6
 _NO_HPSD = bool(__import__("os").environ.get("IPM_NO_HPSD"))
 _DEBUG = bool(__import__("os").environ.get("ADMITTANCE_IPM_DEBUG"))
 
@@ -705,8 +708,14 @@ def _newton_step(K: _Cones, G: Array, c: Array, y: Array, s: Array, z: Array, rp
         base = q + wrp
         rhs = -rd - K.rmatvec(X, base)
         dy = sla.cho_solve(fac, rhs, check_finite=False)
-        for _ in range(_REFINE):  # iterative refinement of the (regularized, ill-conditioned) Cholesky solve
-            dy = dy + sla.cho_solve(fac, rhs - H @ dy, check_finite=False)
+        # Iterative refinement with the residual of the exact operator G_hat^T G_hat (not of the rounded or
+        # regularized H): near the optimum H's condition number grows as 1 / mu.
+        rn = float(np.linalg.norm(rhs))
+        for _ in range(_REFINE):
+            res = rhs - K.rmatvec(X, K.matvec(X, dy))
+            if float(np.linalg.norm(res)) <= 1e-14 * rn:
+                break
+            dy = dy + sla.cho_solve(fac, res, check_finite=False)
         dz = K.matvec(X, dy) + base
         return dy, q - dz, dz
 

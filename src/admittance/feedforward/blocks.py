@@ -164,22 +164,34 @@ def _hermitian_part_blocks(H0: NDArray[Any], Ht: NDArray[Any], T0: NDArray[Any],
             return Block(h(H0).ravel(), np.zeros(1), h(Ht).reshape(p, 1), "nonneg", tag)
         S0 = h(H0)
         return Block(S0, np.zeros_like(S0), h(Ht).reshape((p,) + S0.shape), "psd", tag)
-    # [[H, sqrt(eps) T], [sqrt(eps) T^H, I]] >= 0  <=>  H >= eps T T^H; H scaled to unit size.
-    a0, b0 = h(H0), tt(T0)
-    hs = max(float(np.abs(a0).max(initial=0.0)), float(np.abs(Ht).max(initial=0.0)), np.finfo(float).tiny)
+    # [[H, sqrt(eps) T], [sqrt(eps) T^H, I]] >= 0  <=>  H >= eps T T^H; H scaled to unit size. Posed as the real
+    # embedding of the complex Hermitian matrix (the layout the dense solver treats as complex), or real at a
+    # real frequency (and for one output, where the embedding of T is its real and imaginary parts).
+    hs = max(float(np.abs(h(H0)).max(initial=0.0)), float(np.abs(Ht).max(initial=0.0)), np.finfo(float).tiny)
     g = np.sqrt(osp / hs)
-    k, c = b0.shape
+    complex_form = not real and q > 1
 
-    def bordered(A: NDArray[np.float64], B: NDArray[np.float64], corner: NDArray[np.float64]) -> NDArray[np.float64]:
-        out = np.zeros(A.shape[:-2] + (k + c, k + c))
-        out[..., :k, :k] = A / hs
-        out[..., :k, k:] = g * B
-        out[..., k:, :k] = g * np.swapaxes(B, -1, -2)
+    def bordered(A: NDArray[Any], B: NDArray[Any], corner: NDArray[Any]) -> NDArray[np.float64]:
+        if complex_form:
+            k, c = A.shape[-1], B.shape[-1]
+            out = np.zeros(A.shape[:-2] + (k + c, k + c), dtype=complex)
+            out[..., :k, :k] = A / hs
+            out[..., :k, k:] = g * B
+            out[..., k:, :k] = g * np.conj(np.swapaxes(B, -1, -2))
+            out[..., k:, k:] = corner
+            return _embed(out, False)
+        a, b = h(A), tt(B)
+        k, c = b.shape[-2:]
+        out = np.zeros(a.shape[:-2] + (k + c, k + c))
+        out[..., :k, :k] = a / hs
+        out[..., :k, k:] = g * b
+        out[..., k:, :k] = g * np.swapaxes(b, -1, -2)
         out[..., k:, k:] = corner
         return out
 
-    S0 = bordered(a0, b0, np.eye(c))
-    Sphi = bordered(h(Ht), tt(Tt), np.zeros((c, c))).reshape((p,) + S0.shape)
+    c_t = T0.shape[-1] if complex_form else tt(T0).shape[-1]
+    S0 = bordered(H0, T0, np.eye(c_t))
+    Sphi = bordered(Ht, Tt, np.zeros((c_t, c_t))).reshape((p,) + S0.shape)
     return Block(S0, np.zeros_like(S0), Sphi, "psd", tag)
 
 

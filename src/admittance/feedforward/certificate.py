@@ -28,7 +28,7 @@ from .restoration import Evaluation
 from ..tolerances import (BLOCK_SLACK, CERTIFICATE_TOL, DUAL_SUPPORT_RTOL, GAP_TARGET, NOISY_BLOCK,
                           NORM_CROSSCHECK_RTOL, PEAK_BAND, PINNED_RTOL, TIGHT_BOUND_RTOL, VALLEY_BAND)
 
-__all__ = ["CERTIFICATE_TOL", "GAP_TARGET", "NOISY_BLOCK", "BLOCK_SLACK", "dual_bound", "rounding_safe", "model_matching_curve",
+__all__ = ["CERTIFICATE_TOL", "GAP_TARGET", "NOISY_BLOCK", "BLOCK_SLACK", "dual_bound", "rounding_safe", "model_matching_curve", "model_matching_peaks",
            "model_matching_bound", "refined_model_matching_bound", "LowerBound", "certify"]
 
 Matrix = NDArray[np.float64]
@@ -242,6 +242,25 @@ def refined_model_matching_bound(problem: AdmittanceProblem, F: Matrix, grid: ND
     extra : sequence of float
         More frequencies at which the bound is evaluated.
     """
+    pts = [float(w) for w in (*grid, *extra) if np.isfinite(w)]
+    return model_matching_bound(problem, F, pts + model_matching_peaks(problem, F, grid))
+
+
+def model_matching_peaks(problem: AdmittanceProblem, F: Matrix, grid: NDArray[np.float64]) -> list[float]:
+    """The refined local maxima of :func:`model_matching_curve` on ``grid`` within ``PEAK_BAND`` of its top.
+
+    Where the bound peaks, the optimum of (14) usually does too: these are the
+    frequencies at which the norm constraint is likely active.
+
+    Parameters
+    ----------
+    problem : AdmittanceProblem
+        The design problem.
+    F : (m, n) array
+        The state-feedback gain.
+    grid : array
+        Frequencies [rad/s] whose local maxima are refined.
+    """
     def curve(ws: NDArray[np.float64]) -> NDArray[np.float64]:
         ws = np.asarray(ws, dtype=float)
         out = np.zeros(ws.shape)
@@ -249,11 +268,9 @@ def refined_model_matching_bound(problem: AdmittanceProblem, F: Matrix, grid: ND
         out[fin] = model_matching_curve(problem, F, ws[fin])
         return out
 
-    pts = [float(w) for w in (*grid, *extra) if np.isfinite(w)]
     vals = curve(np.asarray(grid, dtype=float))
     top = float(vals.max(initial=0.0))
-    peaks = local_extrema(curve, np.asarray(grid, dtype=float), True, lambda v: v >= (1 - PEAK_BAND) * top)
-    return model_matching_bound(problem, F, pts + peaks)
+    return local_extrema(curve, np.asarray(grid, dtype=float), True, lambda v: v >= (1 - PEAK_BAND) * top)
 
 
 def rounding_safe(blocks: list[Block], t_hat: float, phi_hat: NDArray[np.float64]) -> list[Block]:

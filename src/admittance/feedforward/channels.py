@@ -128,7 +128,7 @@ def lift(problem: AdmittanceProblem, F: Matrix) -> tuple[Channel, Channel]:
 def _observable_basis(A: Matrix, C: Matrix) -> Matrix:
     """Orthonormal basis of the observable subspace of ``(C, A)`` (block Krylov staircase on ``A^T``)."""
     N = A.shape[0]
-    scale = max(float(np.linalg.norm(A, 2)), np.finfo(float).tiny)
+    scale = max(_norm2_estimate(A), np.finfo(float).tiny)
     cn = float(np.linalg.norm(C, 2))
     U = np.zeros((N, 0))
     if cn == 0.0:
@@ -147,11 +147,35 @@ def _observable_basis(A: Matrix, C: Matrix) -> Matrix:
     return U
 
 
+def _norm2_estimate(A: Matrix, steps: int = 60) -> float:
+    """``||A||_2`` within a fraction of a percent, by power iteration on ``A^T A`` (a scale, not a verdict).
+
+    The lifted realization of a 7-joint arm has hundreds of states; its exact
+    2-norm (an SVD) cost more than the whole staircase it scales. The estimate
+    is the larger of the power iterate (from below) and the largest column norm.
+    """
+    if A.size == 0:
+        return 0.0
+    x = np.linspace(1.0, 2.0, A.shape[1])
+    x /= np.linalg.norm(x)
+    est = 0.0
+    for _ in range(steps):
+        x = A.T @ (A @ x)
+        nx = float(np.linalg.norm(x))
+        if nx == 0.0:
+            break
+        prev, est = est, np.sqrt(nx)
+        x /= nx
+        if abs(est - prev) <= 1e-6 * est:
+            break
+    return max(est, float(np.linalg.norm(A, axis=0).max()))
+
+
 def _reduce(A: Matrix, C: Matrix, B0: Matrix, Bt: NDArray[np.float64], D0: Matrix,
             Dt: NDArray[np.float64]) -> Channel:
     """Observable part of ``(C, A)`` in orthonormal coordinates: the same transfer matrix for every ``phi``."""
     U = _observable_basis(A, C)
-    return Channel(U.T @ A @ U, C @ U, U.T @ B0, np.einsum("ji,pjk->pik", U, Bt), D0, Dt)
+    return Channel(U.T @ A @ U, C @ U, U.T @ B0, U.T @ Bt, D0, Dt)
 
 
 def psd_sqrt(W: Matrix) -> Matrix:

@@ -18,7 +18,7 @@ from ..exceptions import InfeasibleError, NumericalError, VerificationError
 from ..problem import AdmittanceProblem
 from .blocks import (Block, asymptotic_blocks, block_size, dc_blocks, frobenius_block, norm_block, passivity_block,
                      passivity_violations, prepare_passivity, solve_sampled)
-from .certificate import refined_model_matching_bound
+from .certificate import model_matching_peaks, refined_model_matching_bound
 from .channels import Channel, SplitChannel, distinct, frequency_grid, gain_curve, local_extrema, passivity_channel
 from .kyp import best_margin_kyp, project_equality, solve_kyp
 from ..tolerances import (CONSTANT_FAIL_TOL, CUT_MERGE_RTOL, FREQUENCY_MERGE_RTOL, INFEASIBLE_MARGIN_TOL,
@@ -263,6 +263,10 @@ def design_cutting_plane(problem: AdmittanceProblem, F: Matrix, ch1: Channel, ch
                                *([seed.ev.passivity.frequency] if np.isfinite(seed.ev.passivity.frequency) else [])],
                               rtol=CUT_MERGE_RTOL)
     lower = refined_model_matching_bound(problem, F, fine)
+    # The norm LMI from the first program at the peaks of the model-matching bound, where the optimum's norm
+    # usually peaks too: fewer programs than learning them from a Frobenius-only first iterate (the Panda of
+    # issue 14: one program instead of four).
+    norm_freqs = distinct([*norm_freqs, *model_matching_peaks(problem, F, fine)])
     scale = None
     osp, ladder = 0.0, list(OSP_LADDER)
     best: _Candidate | None = None
