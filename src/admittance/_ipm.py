@@ -33,6 +33,8 @@ is reported as ``"solver_error"``.
 
 from __future__ import annotations
 
+import functools
+import logging
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -57,14 +59,15 @@ _STEP = 0.99
 _MAX_ITER = 80
 #: Iterative-refinement steps per solve of the normal equations (their condition number grows as 1 / mu).
 _REFINE = 3
+#: Iterates this close to optimal (relative residuals and gap) refine their Newton systems with the exact operator.
+_PRECISE_BELOW = 1e-5
 #: Relative accuracy an iterate must have reached for ``"optimal_inaccurate"`` when the iteration breaks down
 #: before the requested tolerance (rounding in the normal equations near the optimum stalls the dual residual
 #: at 1e-7..1e-6 on badly scaled programs, e.g. the actuated Panda's, while the primal point is feasible to
 #: 1e-14 and the gap closed). Looser than Clarabel's own "almost solved" (1e-4 / 5e-5) by two decades; the
 #: feed-forward design judges iterates by exact tests and certifies its bound separately.
 INACCURATE_TOL = 1e-6
-_NO_HPSD = bool(__import__("os").environ.get("IPM_NO_HPSD"))
-_DEBUG = bool(__import__("os").environ.get("ADMITTANCE_IPM_DEBUG"))
+_LOG = logging.getLogger(__name__)
 
 
 
@@ -233,11 +236,19 @@ class _SOC:
 
 
 class _PSD:
-    """``b`` PSD cones of order ``k`` (``svec`` rows): ``W^{-T}(X) = R^{-1} X R^{-T}`` (Nesterov-Todd)."""
+    """``b`` PSD cones of order ``k`` (``svec`` rows): ``W^{-T}(X) = R^{-1} X R^{-T}`` (Nesterov-Todd).
+
+    The algebra is written once on the cones' matrices: :meth:`_m` and :meth:`_v`
+    convert ``svec`` rows to matrices and back and :meth:`_t` is the adjoint;
+    :class:`_HPSD` swaps them for complex Hermitian ones.
+    """
+
+    _dtype: type = float
 
     def __init__(self, rows: NDArray[np.intp], k: int) -> None:
         self.rows, self.k, self.b = rows, k, rows.shape[0]
         self.nu = self.b * k
+        self.n = k  # order of the matrices of the algebra
         self.I, self.J, self.sc = _svec_index(k)
         pos = np.empty((k, k), dtype=np.intp)
         pos[self.I, self.J] = pos[self.J, self.I] = np.arange(self.I.size)
@@ -261,38 +272,58 @@ class _PSD:
         S = (M + np.swapaxes(M, -1, -2)) / 2.0
         return (S[:, self.I, self.J] * self.sc).ravel()
 
+    def _m(self, v: Array) -> NDArray[np.generic]:
+        return self.mat(v)
+
+    def _v(self, M: NDArray[np.generic]) -> Array:
+        return self.vec(M)
+
+    @staticmethod
+    def _t(X: NDArray[np.generic]) -> NDArray[np.generic]:
+        return np.swapaxes(X, -1, -2)
+
     def unit(self) -> Array:
-        return self.vec(np.broadcast_to(np.eye(self.k), (self.b, self.k, self.k)).copy())
+        return self._v(np.broadcast_to(np.eye(self.n), (self.b, self.n, self.n)).astype(self._dtype))
 
     def scale(self, s: Array, z: Array) -> Array:
-        Ls = np.linalg.cholesky(self.mat(s))
-        Lz = np.linalg.cholesky(self.mat(z))
-        U, lam, Vt = np.linalg.svd(np.swapaxes(Lz, -1, -2) @ Ls)
+        Ls = np.linalg.cholesky(self._m(s))
+        Lz = np.linalg.cholesky(self._m(z))
+        U, lam, Vt = np.linalg.svd(self._t(Lz) @ Ls)
         isq = 1.0 / np.sqrt(lam)
-        self.R = (Ls @ np.swapaxes(Vt, -1, -2)) * isq[:, None, :]
-        self.Rinv = isq[:, :, None] * (np.swapaxes(U, -1, -2) @ np.swapaxes(Lz, -1, -2))
+        self.R = (Ls @ self._t(Vt)) * isq[:, None, :]
+        self.Rinv = isq[:, :, None] * (self._t(U) @ self._t(Lz))
         self.lam = lam
-        D = np.zeros((self.b, self.k, self.k))
-        D[:, np.arange(self.k), np.arange(self.k)] = lam
-        return self.vec(D)
+        D = np.zeros((self.b, self.n, self.n), dtype=self._dtype)
+        D[:, np.arange(self.n), np.arange(self.n)] = lam
+        return self._v(D)
 
-    def _congruence(self, X: Array, v: Array) -> Array:
-        """``X V X^T`` for the matrices ``V`` of ``v`` (``svec`` rows in, ``svec`` rows out)."""
+    def _congruence(self, X: NDArray[np.generic], v: Array) -> Array:
+        """``X V X^T`` (``X V X^H``) for the matrices ``V`` of ``v`` (``svec`` rows in, ``svec`` rows out)."""
         if v.ndim == 2:
-            M = self.mat(v)
-            return self.vec(X[:, None] @ M @ np.swapaxes(X, -1, -2)[:, None])
-        return self.vec(X @ self.mat(v) @ np.swapaxes(X, -1, -2))
+            return self._v(X[:, None] @ self._m(v) @ self._t(X)[:, None])
+        return self._v(X @ self._m(v) @ self._t(X))
 
     def winv_t(self, v: Array) -> Array:
         return self._congruence(self.Rinv, v)
 
+    def winv(self, v: Array) -> Array:
+        return self._congruence(self._t(self.Rinv), v)
+
+    def w_t(self, v: Array) -> Array:
+        return self._congruence(self.R, v)
+
     def prepare(self, G: Array) -> None:
-        self.Gm = self.mat(G)  # (b, n, k, k), constant
+        self.Gm = self._m(G)  # (b, n, k, k), constant
+
+    def _scaled_matrices(self) -> NDArray[np.generic]:
+        """``R^{-1} G_i R^{-T}``, ``(n, b, k, k)``."""
+        X = self.Rinv[:, None] @ self.Gm @ self._t(self.Rinv)[:, None]
+        return X.transpose(1, 0, 2, 3)
 
     def scaled(self) -> Array:
-        """``W^{-T} G`` as full matrices ``R^{-1} G_i R^{-T}``, flattened to ``(n, b k^2)`` (Frobenius = svec)."""
-        X = self.Rinv[:, None] @ self.Gm @ np.swapaxes(self.Rinv, -1, -2)[:, None]
-        return X.transpose(1, 0, 2, 3).reshape(X.shape[1], -1)
+        """``W^{-T} G`` as full matrices, flattened to ``(n, b k^2)`` (their Frobenius products are svec ones)."""
+        X = self._scaled_matrices()
+        return X.reshape(X.shape[0], -1)
 
     def full(self, v: Array) -> Array:
         return self.mat(v).ravel()
@@ -300,29 +331,22 @@ class _PSD:
     def packed(self, u: Array) -> Array:
         return self.vec(u.reshape(self.b, self.k, self.k))
 
-    def winv(self, v: Array) -> Array:
-        return self._congruence(np.swapaxes(self.Rinv, -1, -2), v)
-
-    def w_t(self, v: Array) -> Array:
-        return self._congruence(self.R, v)
-
     def jordan(self, u: Array, v: Array) -> Array:
-        U, V = self.mat(u), self.mat(v)
-        return self.vec((U @ V + V @ U) / 2.0)
+        U, V = self._m(u), self._m(v)
+        return self._v((U @ V + V @ U) / 2.0)
 
     def jordan_solve(self, lam: Array, r: Array) -> Array:
         # lam is diagonal (the scaled point): (L X + X L) / 2 = R  ->  X_ij = 2 R_ij / (l_i + l_j)
         l = self.lam
-        return self.vec(2.0 * self.mat(r) / (l[:, :, None] + l[:, None, :]))
+        return self._v(2.0 * self._m(r) / (l[:, :, None] + l[:, None, :]))
 
     def step(self, lam: Array, d: Array) -> float:
         isq = 1.0 / np.sqrt(self.lam)
-        D = self.mat(d) * isq[:, :, None] * isq[:, None, :]
+        D = self._m(d) * isq[:, :, None] * isq[:, None, :]
         return float(max(0.0, np.max(-np.linalg.eigvalsh(D)[:, 0], initial=0.0)))
 
     def margin(self, v: Array) -> float:
-        return float(np.min(np.linalg.eigvalsh(self.mat(v))[:, 0], initial=np.inf))
-
+        return float(np.min(np.linalg.eigvalsh(self._m(v))[:, 0], initial=np.inf))
 
 
 class _HPSD(_PSD):
@@ -337,9 +361,11 @@ class _HPSD(_PSD):
     those of the real cone.
     """
 
+    _dtype = complex
+
     def __init__(self, rows: NDArray[np.intp], k: int) -> None:
         super().__init__(rows, k)
-        N = self.N = k // 2
+        N = self.N = self.n = k // 2
         full = self.pos.reshape(k, k)
         # A = S[:N, :N] and B = S[N:, :N] (= S[:N, N:]^T, off-diagonal entries of S) read from svec positions.
         self.pa, self.fa = full[:N, :N].ravel(), self.fac.reshape(k, k)[:N, :N].ravel()
@@ -371,29 +397,20 @@ class _HPSD(_PSD):
             return out.transpose(0, 2, 1).reshape(-1, C.shape[1])
         return out.ravel()
 
-    def unit(self) -> Array:
-        return self.cvec(np.broadcast_to(np.eye(self.N), (self.b, self.N, self.N)).astype(complex))
+    def _m(self, v: Array) -> NDArray[np.complex128]:
+        return self.cmat(v)
 
-    def scale(self, s: Array, z: Array) -> Array:
-        Ls = np.linalg.cholesky(self.cmat(s))
-        Lz = np.linalg.cholesky(self.cmat(z))
-        U, lam, Vh = np.linalg.svd(_h(Lz) @ Ls)
-        isq = 1.0 / np.sqrt(lam)
-        self.R = (Ls @ _h(Vh)) * isq[:, None, :]
-        self.Rinv = isq[:, :, None] * (_h(U) @ _h(Lz))
-        self.lam = lam
-        D = np.zeros((self.b, self.N, self.N), dtype=complex)
-        D[:, np.arange(self.N), np.arange(self.N)] = lam
-        return self.cvec(D)
+    def _v(self, M: NDArray[np.generic]) -> Array:
+        return self.cvec(M)
 
-    def prepare(self, G: Array) -> None:
-        self.Gc = self.cmat(G)  # (b, n, N, N), constant
+    @staticmethod
+    def _t(X: NDArray[np.generic]) -> NDArray[np.generic]:
+        return _h(X)
 
     def scaled(self) -> Array:
         """``R^{-1} G_i R^{-H}`` as ``sqrt(2) [Re, Im]`` rows, so that Gram products are the embeddings' ``tr``."""
-        X = self.Rinv[:, None] @ self.Gc @ _h(self.Rinv)[:, None]
-        n = X.shape[1]
-        X = X.transpose(1, 0, 2, 3).reshape(n, -1)
+        X = self._scaled_matrices()
+        X = X.reshape(X.shape[0], -1)
         return np.sqrt(2.0) * np.concatenate([X.real, X.imag], axis=1)
 
     def full(self, v: Array) -> Array:
@@ -402,38 +419,7 @@ class _HPSD(_PSD):
 
     def packed(self, u: Array) -> Array:
         h = u.size // 2
-        C = (u[:h] + 1j * u[h:]).reshape(self.b, self.N, self.N) / np.sqrt(2.0)
-        return self.cvec(C)
-
-    def _congruence(self, X: NDArray[np.complex128], v: Array) -> Array:  # type: ignore[override]
-        if v.ndim == 2:
-            return self.cvec(X[:, None] @ self.cmat(v) @ _h(X)[:, None])
-        return self.cvec(X @ self.cmat(v) @ _h(X))
-
-    def winv_t(self, v: Array) -> Array:
-        return self._congruence(self.Rinv, v)
-
-    def winv(self, v: Array) -> Array:
-        return self._congruence(_h(self.Rinv), v)
-
-    def w_t(self, v: Array) -> Array:
-        return self._congruence(self.R, v)
-
-    def jordan(self, u: Array, v: Array) -> Array:
-        U, V = self.cmat(u), self.cmat(v)
-        return self.cvec((U @ V + V @ U) / 2.0)
-
-    def jordan_solve(self, lam: Array, r: Array) -> Array:
-        l = self.lam
-        return self.cvec(2.0 * self.cmat(r) / (l[:, :, None] + l[:, None, :]))
-
-    def step(self, lam: Array, d: Array) -> float:
-        isq = 1.0 / np.sqrt(self.lam)
-        D = self.cmat(d) * isq[:, :, None] * isq[:, None, :]
-        return float(max(0.0, np.max(-np.linalg.eigvalsh(D)[:, 0], initial=0.0)))
-
-    def margin(self, v: Array) -> float:
-        return float(np.min(np.linalg.eigvalsh(self.cmat(v))[:, 0], initial=np.inf))
+        return self.cvec((u[:h] + 1j * u[h:]).reshape(self.b, self.N, self.N) / np.sqrt(2.0))
 
 
 def _h(X: NDArray[np.complex128]) -> NDArray[np.complex128]:
@@ -530,23 +516,32 @@ def _group(kinds: list[str], sizes: list[int], orders: list[int], offsets: list[
     return _Cones(groups, slices, np.concatenate(perm) if perm else np.zeros(0, dtype=np.intp))
 
 
-def _factor(H: Array) -> tuple[Array, bool]:
-    """Cholesky factor of ``H`` (lower), regularized by the smallest diagonal shift that makes it succeed."""
+def _factor(H: Array) -> tuple[Array, bool, bool]:
+    """Cholesky factor of ``H`` (lower), regularized by the smallest diagonal shift that makes it succeed.
+
+    Returns the factor, whether it succeeded and whether a shift was needed.
+    """
     shift = 0.0
     base = max(float(np.max(np.abs(np.diag(H)), initial=0.0)), 1e-300)
     for _ in range(12):
         try:
-            return sla.cho_factor(H + shift * np.eye(H.shape[0]), lower=True, check_finite=False), True
+            return sla.cho_factor(H + shift * np.eye(H.shape[0]), lower=True, check_finite=False), True, shift > 0
         except np.linalg.LinAlgError:
             shift = base * (1e-14 if shift == 0.0 else 100.0 * shift / base)
-    return (H, True), False
+    return (H, True), False, True
+
+
+@functools.lru_cache(maxsize=32)
+def _probe(k: int) -> _HPSD:
+    """A one-cone :class:`_HPSD` of order ``k`` (its index maps), for :func:`_kind`."""
+    return _HPSD(np.arange(k * (k + 1) // 2)[None, :], k)
 
 
 def _kind(kind: str, k: int, F0: Array, Fx: Array) -> str:
     """``"hpsd"`` for a PSD cone whose data are all embeddings of Hermitian matrices, else ``kind``."""
-    if kind != "psd" or k % 2 or k < 4 or _NO_HPSD:
+    if kind != "psd" or k % 2 or k < 4:
         return kind
-    g = _HPSD(np.arange(k * (k + 1) // 2)[None, :], k)
+    g = _probe(k)
     D = np.c_[F0, Fx]
     # The data are embeddings iff re-embedding their (A, B) parts reproduces them.
     tol = 1e-13 * max(float(np.abs(D).max(initial=0.0)), 1e-300)
@@ -642,7 +637,7 @@ def _ipm(c: Array, G: Array, h: Array, K: _Cones, tol: float) -> tuple[str, _Ite
     e = K.unit()
     K.prepare(G)
     try:  # normal equations of G (unit columns): y = argmin |G y - h|, z = least-norm solution of G^T z = -c
-        fac, ok = _factor(G.T @ G)
+        fac, ok, _ = _factor(G.T @ G)
         if ok:
             y = sla.cho_solve(fac, G.T @ h, check_finite=False)
             z = -G @ sla.cho_solve(fac, c, check_finite=False)
@@ -672,13 +667,13 @@ def _ipm(c: Array, G: Array, h: Array, K: _Cones, tol: float) -> tuple[str, _Ite
                 break
             if best is None or error < best.error:
                 best = _Iterate(y, s, z, error)
-            if _DEBUG:
-                print(f"ipm {it:2d} pcost {pcost:.10g} dcost {dcost:.10g} gap {gap:.2e} pres "
-                      f"{np.linalg.norm(rp) / hn:.2e} dres {np.linalg.norm(rd) / cn:.2e}")
+            if _LOG.isEnabledFor(logging.DEBUG):
+                _LOG.debug("ipm %2d pcost %.10g dcost %.10g gap %.2e pres %.2e dres %.2e", it, pcost, dcost, gap,
+                           np.linalg.norm(rp) / hn, np.linalg.norm(rd) / cn)
             if error <= tol:
                 return "optimal", best
             try:
-                step = _newton_step(K, G, c, y, s, z, rp, rd, gap, e)
+                step = _newton_step(K, G, c, y, s, z, rp, rd, gap, e, precise=error <= _PRECISE_BELOW)
             except (np.linalg.LinAlgError, ValueError, FloatingPointError):
                 break
             if step is None:
@@ -690,17 +685,21 @@ def _ipm(c: Array, G: Array, h: Array, K: _Cones, tol: float) -> tuple[str, _Ite
 
 
 def _newton_step(K: _Cones, G: Array, c: Array, y: Array, s: Array, z: Array, rp: Array, rd: Array, gap: float,
-                 e: Array) -> tuple[Array, Array, Array] | None:
-    """One predictor-corrector step from ``(y, s, z)``; ``None`` when it cannot make progress."""
+                 e: Array, precise: bool) -> tuple[Array, Array, Array] | None:
+    """One predictor-corrector step from ``(y, s, z)``; ``None`` when it cannot make progress.
+
+    ``precise``: refine the normal equations with the exact operator (near the optimum).
+    """
     lam = K.pair("scale", s, z)
     if not np.all(np.isfinite(lam)):
         return None
     mu = gap / K.nu
     X = K.scaled()
     H = sum(Xg @ Xg.T for Xg in X)
-    fac, ok = _factor(H)
+    fac, ok, shifted = _factor(H)
     if not ok:
         return None
+    exact = precise or shifted
     wrp = K.apply("winv_t", rp)
 
     def direction(rc: Array) -> tuple[Array, Array, Array]:
@@ -708,10 +707,13 @@ def _newton_step(K: _Cones, G: Array, c: Array, y: Array, s: Array, z: Array, rp
         base = q + wrp
         rhs = -rd - K.rmatvec(X, base)
         dy = sla.cho_solve(fac, rhs, check_finite=False)
-        # Iterative refinement with the residual of the exact operator G_hat^T G_hat (not of the rounded or
-        # regularized H): near the optimum H's condition number grows as 1 / mu.
+        # Iterative refinement. Near the optimum (or after a regularizing shift), with the residual of the exact
+        # operator G_hat^T G_hat, not of the rounded H: H's condition number grows as 1 / mu. Before, one step
+        # with H (each exact residual is two passes over G_hat, the largest array of the method).
+        if not exact:
+            dy = dy + sla.cho_solve(fac, rhs - H @ dy, check_finite=False)
         rn = float(np.linalg.norm(rhs))
-        for _ in range(_REFINE):
+        for _ in range(_REFINE if exact else 0):
             res = rhs - K.rmatvec(X, K.matvec(X, dy))
             if float(np.linalg.norm(res)) <= 1e-14 * rn:
                 break
@@ -731,8 +733,8 @@ def _newton_step(K: _Cones, G: Array, c: Array, y: Array, s: Array, z: Array, rp
     # Separate primal and dual step lengths: the primal residual involves only (y, s), the dual only z.
     ap = min(1.0, _STEP / tp) if tp > 0 else 1.0
     ad = min(1.0, _STEP / td) if td > 0 else 1.0
-    if _DEBUG:
-        print(f"    sigma {sigma:.2e} alpha {ap:.3f} {ad:.3f}")
+    if _LOG.isEnabledFor(logging.DEBUG):
+        _LOG.debug("    sigma %.2e steps %.3f %.3f", sigma, ap, ad)
     if not (np.isfinite(ap) and np.isfinite(ad)) or min(ap, ad) < 1e-12:
         return None
     return y + ap * dy, s + ap * K.apply("w_t", ds), z + ad * K.apply("winv", dz)
