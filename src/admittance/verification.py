@@ -442,13 +442,21 @@ def check_theorem2(
         V[n:n + ns, n:] = np.eye(ns)
         V0 = V[: G_0.A.shape[0]]
     pairs = {}
+    floors: dict[tuple[int, float], float] = {}  # (15) and (19) enter two checks each: their floor once
+
+    def floor(G: SS, ref: float) -> float:
+        key = (id(G), ref)
+        if key not in floors:
+            floors[key] = rounding_floor(G, norm=ref)
+        return floors[key]
+
     def tolerance(ref: float, *maps: SS) -> float:
         # Two realizations of one map agree only to their rounding level (ill-conditioned loops: weights
         # over many decades, gains of 1e5); large loops use (15) or (19) as a proxy for the cost.
         small = [G for G in maps if G.A.shape[0] <= EXACT_MAX_STATES] or [maps[-1]]
         if ref <= 0:
             return rtol
-        return max(rtol, min(ROUNDING_CAP, max(rounding_floor(G, norm=ref) for G in small)))
+        return max(rtol, min(ROUNDING_CAP, max(floor(G, ref) for G in small)))
 
     for out, T15, ref in ((z1, T15_z1w2, ref1), (z2, T15_z2w2, ref2)):
         label = "T_z1w2" if out is z1 else "T_z2w2"

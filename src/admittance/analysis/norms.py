@@ -320,12 +320,16 @@ def rounding_floor(G: Any, frequencies: Any = None, norm: float | None = None) -
           if math.isfinite(w)]
     worst = nd
     N = A.shape[0]
-    for w in ws:
-        M = 1j * w * np.eye(N) - T
-        RB = solve_triangular(M, Bz)
-        CR = solve_triangular(M, Cz.T, trans="T").T
-        a, b = float(np.linalg.norm(CR, 2)), float(np.linalg.norm(RB, 2))
-        worst = max(worst, na * a * b + nb * a + nc * b + nd)
+    if ws:
+        RBs, CRs = [], []
+        for w in ws:
+            M = 1j * w * np.eye(N) - T
+            RBs.append(solve_triangular(M, Bz))
+            CRs.append(solve_triangular(M, Cz.T, trans="T").T)
+        # Spectral norms of all frequencies in two batched calls.
+        a_all = np.linalg.svd(np.array(CRs), compute_uv=False)[:, 0]
+        b_all = np.linalg.svd(np.array(RBs), compute_uv=False)[:, 0]
+        worst = max(worst, float(np.max(na * a_all * b_all + nb * a_all + nc * b_all + nd)))
     return _EPS * worst / norm
 
 
