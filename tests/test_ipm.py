@@ -244,3 +244,22 @@ def test_complex_hermitian_cones_are_detected_and_solved_like_the_real_embedding
         assert np.allclose(Z[:N, :N], Z[N:, N:], atol=1e-12) and np.allclose(Z[:N, N:], -Z[N:, :N], atol=1e-12)
         assert np.linalg.eigvalsh(Z)[0] >= -1e-12
         off += k.F0.size
+
+
+@pytest.mark.parametrize("defective", [False, True])
+def test_resolvent_family_agrees_with_dense_lu(defective: bool) -> None:
+    """Modal evaluation (well-conditioned eigenvectors) and the Hessenberg path (a Jordan block) against LU."""
+    from admittance._lti import SS, ResolventFamily, frequency_response
+
+    rng = np.random.default_rng(7)
+    n = 30
+    A = rng.normal(size=(n, n)) - 6.0 * np.eye(n)
+    if defective:  # a 3 x 3 Jordan block: eigenvectors numerically dependent
+        A[:3, :3] = np.array([[-1.0, 1.0, 0.0], [0.0, -1.0, 1.0], [0.0, 0.0, -1.0]])
+        A[3:, :3] = 0.0
+    B, C, D = rng.normal(size=(n, 4)), rng.normal(size=(3, n)), rng.normal(size=(3, 4))
+    ws = np.r_[0.0, np.logspace(-2, 3, 50), np.inf]
+    fam = ResolventFamily(A, C)
+    assert fam._modal is not defective
+    ref = frequency_response(SS(A, B, C, D), ws)
+    np.testing.assert_allclose(fam.values(B, D, ws), ref, rtol=0, atol=1e-9 * np.abs(ref).max())

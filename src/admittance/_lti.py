@@ -35,7 +35,7 @@ from .exceptions import InvalidInputError
 from .tolerances import STABILITY_RTOL
 
 __all__ = ["SS", "ss_data", "to_statespace", "frequency_response", "output_resolvent", "FrequencyResponse",
-           "HessenbergResponse",
+           "HessenbergResponse", "ResolventFamily",
            "complex_schur", "STABILITY_RTOL", "pole_margin", "unstable_pole", "is_stable", "subsystem",
            "restrict_states", "difference", "Sampled", "discretize", "hold_matrices"]
 
@@ -350,6 +350,85 @@ class HessenbergResponse:
         ab[self._diag] += 1j * w
         X, info = self._gbsv(1, self._ku, ab, self._B, overwrite_ab=1)[2:4]
         return self.D + (self._C @ X if info == 0 else np.nan)
+
+
+#: Largest condition number of the eigenvector matrix for which :class:`ResolventFamily` evaluates modally
+#: (errors about ``cond(V) eps`` relative, far below what its users, fine-grid screens, resolve).
+MODAL_COND_MAX = 1e8
+
+
+class ResolventFamily:
+    """``C (jwI - A)^{-1} B + D`` for many input matrices ``B`` and frequencies, ``(A, C)`` fixed.
+
+    The family ``T(jw; phi)`` of the feed-forward design (14) shares ``(A, C)`` and
+    changes ``B`` with the gains; its fine-grid screens evaluate hundreds of
+    frequencies per iterate. Set up once:
+
+    * modal, when ``A = V diag(l) V^{-1}`` with ``cond(V) <= MODAL_COND_MAX``:
+      ``(C V) diag(1 / (jw - l)) (V^{-1} B)``, all frequencies in one product;
+    * else from a Hessenberg form ``A = Q H Q^T``, one banded LU of ``jwI - H``
+      per frequency (``O(n^2)``, as :class:`HessenbergResponse`).
+
+    Parameters
+    ----------
+    A : (n, n) array
+        State matrix.
+    C : (p, n) array
+        Output matrix.
+    """
+
+    def __init__(self, A: Matrix, C: Matrix) -> None:
+        import scipy.linalg as sla  # deferred: keeps `import admittance` light
+        from scipy.linalg.lapack import zgbsv
+
+        self.n = n = A.shape[0]
+        self._modal = False
+        if n:
+            lam, V = np.linalg.eig(A)
+            sv = np.linalg.svd(V, compute_uv=False)
+            if sv[-1] > 0 and sv[0] / sv[-1] <= MODAL_COND_MAX:
+                self._modal, self._lam, self._CV, self._Vinv = True, lam, C @ V, np.linalg.inv(V)
+                return
+        self._gbsv = zgbsv
+        H, Q = sla.hessenberg(A, calc_q=True, check_finite=False)
+        ku = max(n - 1, 0)
+        rows, cols, brow = _band_indices(n)
+        band = np.zeros((2 + ku + 1, n), dtype=complex)
+        band[brow, cols] = -H[rows, cols]
+        self._band, self._ku, self._diag = band, ku, 1 + ku
+        self._Qt, self._C = Q.T, C @ Q
+
+    def values(self, B: Matrix, D: Matrix, w: ArrayLike) -> NDArray[np.complex128]:
+        """``C (jwI - A)^{-1} B + D`` at the frequencies ``w``: ``(len(w), p, m)`` (``inf`` gives ``D``).
+
+        Parameters
+        ----------
+        B : (n, m) array
+            Input matrix.
+        D : (p, m) array
+            Feed-through.
+        w : array_like
+            Frequencies [rad/s].
+        """
+        ws = np.asarray(w, dtype=float).ravel()
+        out = np.empty((ws.size,) + D.shape, dtype=complex)
+        fin = np.isfinite(ws)
+        out[~fin] = D
+        if self.n == 0:
+            out[fin] = D
+            return out
+        if self._modal:
+            R = 1.0 / (1j * ws[fin, None] - self._lam[None, :])  # (k, n)
+            VB = self._Vinv @ B
+            out[fin] = np.einsum("pn,kn,nm->kpm", self._CV, R, VB, optimize=True) + D
+            return out
+        Bq = np.asfortranarray((self._Qt @ B).astype(complex))
+        for k in np.flatnonzero(fin):
+            ab = self._band.copy()
+            ab[self._diag] += 1j * ws[k]
+            X, info = self._gbsv(1, self._ku, ab, Bq, overwrite_ab=1)[2:4]
+            out[k] = D + (self._C @ X if info == 0 else np.nan)
+        return out
 
 
 def pole_margin(poles: NDArray[np.complex128], A: Matrix, rtol: float = STABILITY_RTOL) -> NDArray[np.float64]:

@@ -20,7 +20,7 @@ import numpy as np
 import scipy.linalg as sla
 from numpy.typing import NDArray
 
-from .._lti import SS, frequency_response, output_resolvent
+from .._lti import SS, ResolventFamily, frequency_response, output_resolvent
 from ..problem import AdmittanceProblem
 from ..tolerances import DC_NULL_TOL, FREQUENCY_MERGE_RTOL, KYP_TRUNCATION, WHITENING_RANK_TOL
 from ..tolerances import STAIRCASE_RANK_TOL as RANK_TOL
@@ -30,6 +30,9 @@ __all__ = ["RANK_TOL", "KYP_TRUNCATION", "Channel", "lift", "psd_sqrt", "kyp_cha
            "distinct", "gain_curve", "hermitian_min_curve"]
 
 Matrix = NDArray[np.float64]
+#: Order from which the fine-grid screens evaluate a channel through :class:`~admittance._lti.ResolventFamily`
+#: (set up once per channel) rather than by dense LUs per call (cheaper below it, where call overheads dominate).
+HESSENBERG_MIN_ORDER = 24
 
 
 @dataclass(frozen=True)
@@ -71,7 +74,13 @@ class Channel:
         """``T(j w; phi)`` at the finite frequencies ``ws``: an array ``(len(ws), r, q)``."""
         B = self.B0 + np.tensordot(phi, self.Bt, 1)
         D = self.D0 + np.tensordot(phi, self.Dt, 1)
+        if self.order >= HESSENBERG_MIN_ORDER:
+            return self._resolvent.values(B, D, ws)
         return frequency_response(SS(self.A, B, self.C, D), ws)
+
+    @functools.cached_property
+    def _resolvent(self) -> ResolventFamily:
+        return ResolventFamily(self.A, self.C)
 
 
 def lift(problem: AdmittanceProblem, F: Matrix) -> tuple[Channel, Channel]:
