@@ -57,6 +57,9 @@ DENSE_MIN_DENSITY = 0.3
 _STEP = 0.99
 #: Most iterations before giving up (Clarabel then decides).
 _MAX_ITER = 80
+#: Largest order of the cones' matrices whose scaled columns are formed by one Kronecker product per cone
+#: (fewer, larger matrix products; above it the ``k^4`` Kronecker matrix costs more than two ``k^3`` products).
+KRON_MAX_ORDER = 10
 #: Iterative-refinement steps per solve of the normal equations (their condition number grows as 1 / mu).
 _REFINE = 3
 #: Iterates this close to optimal (relative residuals and gap) refine their Newton systems with the exact operator.
@@ -90,6 +93,9 @@ def _svec_index(k: int) -> tuple[NDArray[np.intp], NDArray[np.intp], Array]:
 
 class _Nonneg:
     """The nonnegative orthant of dimension ``d``: ``W = diag(w)``, ``w = sqrt(s / z)``."""
+
+    #: ``G_hat^T G_hat = sum_g gram_weight X_g X_g^T`` over the groups' :meth:`scaled` columns.
+    gram_weight = 1.0
 
     def __init__(self, rows: NDArray[np.intp]) -> None:
         self.rows, self.nu = rows, rows.size
@@ -140,6 +146,8 @@ class _Nonneg:
 
 class _SOC:
     """``b`` second-order cones of dimension ``d``: ``W = beta (2 w w^T - J)`` (Nesterov-Todd)."""
+
+    gram_weight = 1.0
 
     def __init__(self, rows: NDArray[np.intp]) -> None:
         self.rows, self.nu = rows, rows.shape[0]
@@ -312,18 +320,30 @@ class _PSD:
     def w_t(self, v: Array) -> Array:
         return self._congruence(self.R, v)
 
+    gram_weight = 1.0
+
     def prepare(self, G: Array) -> None:
-        self.Gm = self._m(G)  # (b, n, k, k), constant
+        Gm = self._m(G)  # (b, n, k, k), constant
+        if self.n <= KRON_MAX_ORDER:
+            # vec(R G R^H) = (R kron conj(R)) vec(G) (row-major): one product per cone for all the columns.
+            self.Gv = np.ascontiguousarray(Gm.reshape(Gm.shape[0], Gm.shape[1], -1).transpose(0, 2, 1))
+        else:
+            self.Gm = Gm
 
     def _scaled_matrices(self) -> NDArray[np.generic]:
-        """``R^{-1} G_i R^{-T}``, ``(n, b, k, k)``."""
-        X = self.Rinv[:, None] @ self.Gm @ self._t(self.Rinv)[:, None]
-        return X.transpose(1, 0, 2, 3)
+        """``R^{-1} G_i R^{-T}`` flattened row-major, ``(n_columns, b k^2)``."""
+        R = self.Rinv
+        if self.n <= KRON_MAX_ORDER:
+            b, n = R.shape[0], self.n
+            Kr = (R[:, :, None, :, None] * np.conj(R)[:, None, :, None, :]).reshape(b, n * n, n * n)
+            Y = Kr @ self.Gv  # (b, k^2, n_columns)
+            return Y.transpose(2, 0, 1).reshape(Y.shape[2], -1)
+        X = R[:, None] @ self.Gm @ self._t(R)[:, None]
+        return X.transpose(1, 0, 2, 3).reshape(X.shape[1], -1)
 
     def scaled(self) -> Array:
         """``W^{-T} G`` as full matrices, flattened to ``(n, b k^2)`` (their Frobenius products are svec ones)."""
-        X = self._scaled_matrices()
-        return X.reshape(X.shape[0], -1)
+        return self._scaled_matrices()
 
     def full(self, v: Array) -> Array:
         return self.mat(v).ravel()
@@ -407,19 +427,20 @@ class _HPSD(_PSD):
     def _t(X: NDArray[np.generic]) -> NDArray[np.generic]:
         return _h(X)
 
+    #: ``tr(S Z)`` of two embeddings is ``2 Re tr(S_c^H Z_c)``.
+    gram_weight = 2.0
+
     def scaled(self) -> Array:
-        """``R^{-1} G_i R^{-H}`` as ``sqrt(2) [Re, Im]`` rows, so that Gram products are the embeddings' ``tr``."""
-        X = self._scaled_matrices()
-        X = X.reshape(X.shape[0], -1)
-        return np.sqrt(2.0) * np.concatenate([X.real, X.imag], axis=1)
+        """``R^{-1} G_i R^{-H}`` as interleaved real and imaginary parts (a view), ``(n, 2 b N^2)``."""
+        X = np.ascontiguousarray(self._scaled_matrices())
+        return X.view(np.float64)
 
     def full(self, v: Array) -> Array:
-        C = self.cmat(v).ravel()
-        return np.sqrt(2.0) * np.concatenate([C.real, C.imag])
+        """``v``'s matrices in the layout of :meth:`scaled`, times :attr:`gram_weight`."""
+        return 2.0 * np.ascontiguousarray(self.cmat(v)).ravel().view(np.float64)
 
     def packed(self, u: Array) -> Array:
-        h = u.size // 2
-        return self.cvec((u[:h] + 1j * u[h:]).reshape(self.b, self.N, self.N) / np.sqrt(2.0))
+        return self.cvec(np.ascontiguousarray(u).view(np.complex128).reshape(self.b, self.N, self.N))
 
 
 def _h(X: NDArray[np.complex128]) -> NDArray[np.complex128]:
@@ -695,7 +716,7 @@ def _newton_step(K: _Cones, G: Array, c: Array, y: Array, s: Array, z: Array, rp
         return None
     mu = gap / K.nu
     X = K.scaled()
-    H = sum(Xg @ Xg.T for Xg in X)
+    H = sum(g.gram_weight * (Xg @ Xg.T) for g, Xg in zip(K.groups, X))
     fac, ok, shifted = _factor(H)
     if not ok:
         return None
