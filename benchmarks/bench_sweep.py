@@ -14,7 +14,10 @@ Rows (peers are the same sweep at one worker, in the same run):
   of ``ROUNDS`` of each and the median of the per-round ratios, with the load average before and after;
   and, robust to the machine's load (every process slows down alike), the serial fraction ``s`` of the
   1-worker run (its wall time less its cases' own compute times, over its wall time) and the speed-up
-  Amdahl's law gives on two free cores, ``1 / (s + (1 - s) / 2)``;
+  Amdahl's law gives on two free cores, ``1 / (s + (1 - s) / 2)``; and the peer that says what the
+  machine gives: two independent busy loops against one, before and after each round (2 on two
+  free cores, about 1 when other jobs hold a core), and the sweep's speed-up over it (1: the sweep
+  is as parallel as two independent processes are on the machine at that time);
 * local pool from Python in steady state (fork server warm, design given), 2 workers against 1;
 * LocalCluster, 2 worker processes against 1: speed-up;
 * the 1,000 cases with 2 local workers: target < 60 s;
@@ -73,18 +76,36 @@ def _command(tmp: Path, name: str, workers: int, quick: bool) -> tuple[float, fl
     return wall, work
 
 
+#: A pure-Python busy loop (about 1 s): the reference for what two processes can get from the machine.
+_LOOP = "s = 0\nfor i in range(15_000_000):\n    s += i"
+
+
+def _parallelism() -> float:
+    """Speed-up two independent busy processes get over one, now (2 on two free cores, 1 on one)."""
+    def run(k: int) -> float:
+        t0 = time.perf_counter()
+        procs = [subprocess.Popen([sys.executable, "-c", _LOOP]) for _ in range(k)]
+        for p in procs:
+            p.wait()
+        return time.perf_counter() - t0
+
+    return 2.0 * run(1) / run(2)
+
+
 def end_to_end(quick: bool, rounds: int | None = None) -> dict:
     """The end-to-end speed-up row: interleaved 1-/2-worker runs of the command, medians."""
     rounds = (1 if quick else ROUNDS) if rounds is None else rounds
     tmp = Path(tempfile.mkdtemp(prefix="bench-sweep-cli-"))
     load0 = os.getloadavg()
-    t1, t2, serial = [], [], []
+    t1, t2, serial, par = [], [], [], []
     try:
         for i in range(rounds):
+            par.append(_parallelism())
             wall, work = _command(tmp, f"w1-{i}", 1, quick)
             t1.append(wall)
             serial.append((wall - work) / wall)  # what the one worker did not spend on cases
             t2.append(_command(tmp, f"w2-{i}", 2, quick)[0])
+            par.append(_parallelism())
     finally:
         shutil.rmtree(tmp, ignore_errors=True)
     load1 = os.getloadavg()
@@ -95,7 +116,9 @@ def end_to_end(quick: bool, rounds: int | None = None) -> dict:
     return row("sweep command end to end, 2 workers", f"{n} cases", m2, {"1 worker": m1},
                accuracy={"median round ratio": ratio, "rounds": rounds, "load before": load0[0],
                          "load after": load1[0], "1 worker runs": t1, "2 worker runs": t2,
-                         "serial fraction (1 worker)": s, "Amdahl speed-up, 2 free cores": 1.0 / (s + (1.0 - s) / 2)},
+                         "serial fraction (1 worker)": s, "Amdahl speed-up, 2 free cores": 1.0 / (s + (1.0 - s) / 2),
+                         "machine parallelism (2 busy loops)": statistics.median(par),
+                         "speed-up / machine parallelism": ratio / statistics.median(par)},
                target=">= 1.7x (speed-up)", met=(ratio >= 1.7) if not quick else None,
                note=f"fresh process per run, interleaved; load average {load0[0]:.2f} -> {load1[0]:.2f} "
                     "(2 cores shared with other jobs)")
