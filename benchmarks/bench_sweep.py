@@ -76,15 +76,17 @@ def _command(tmp: Path, name: str, workers: int, quick: bool) -> tuple[float, fl
     return wall, work
 
 
-#: A pure-Python busy loop (about 1 s): the reference for what two processes can get from the machine.
-_LOOP = "s = 0\nfor i in range(15_000_000):\n    s += i"
+#: A pure-Python busy loop (about 1 s; a tenth with --quick): what two processes can get from the machine.
+_LOOP = "s = 0\nfor i in range({n}):\n    s += i"
 
 
-def _parallelism() -> float:
+def _parallelism(quick: bool = False) -> float:
     """Speed-up two independent busy processes get over one, now (2 on two free cores, 1 on one)."""
+    loop = _LOOP.format(n=1_500_000 if quick else 15_000_000)
+
     def run(k: int) -> float:
         t0 = time.perf_counter()
-        procs = [subprocess.Popen([sys.executable, "-c", _LOOP]) for _ in range(k)]
+        procs = [subprocess.Popen([sys.executable, "-c", loop]) for _ in range(k)]
         for p in procs:
             p.wait()
         return time.perf_counter() - t0
@@ -100,12 +102,12 @@ def end_to_end(quick: bool, rounds: int | None = None) -> dict:
     t1, t2, serial, par = [], [], [], []
     try:
         for i in range(rounds):
-            par.append(_parallelism())
+            par.append(_parallelism(quick))
             wall, work = _command(tmp, f"w1-{i}", 1, quick)
             t1.append(wall)
             serial.append((wall - work) / wall)  # what the one worker did not spend on cases
             t2.append(_command(tmp, f"w2-{i}", 2, quick)[0])
-            par.append(_parallelism())
+            par.append(_parallelism(quick))
     finally:
         shutil.rmtree(tmp, ignore_errors=True)
     load1 = os.getloadavg()
