@@ -25,7 +25,7 @@ from .blocks import (Block, asymptotic_blocks, cone_slack, dc_blocks, frobenius_
 from .channels import (Channel, SplitChannel, distinct, frequency_grid, gain_curve, hermitian_min_curve,
                        local_extrema, passivity_channel)
 from .restoration import Evaluation
-from ..tolerances import (BLOCK_SLACK, CERTIFICATE_TOL, DUAL_SUPPORT_RTOL, GAP_TARGET, NOISY_BLOCK,
+from ..tolerances import (BLOCK_SLACK, CERTIFICATE_TOL, DUAL_PURIFY_LEVELS, DUAL_SUPPORT_RTOL, GAP_TARGET, NOISY_BLOCK,
                           NORM_CROSSCHECK_RTOL, PEAK_BAND, PINNED_RTOL, TIGHT_BOUND_RTOL, VALLEY_BAND)
 
 __all__ = ["CERTIFICATE_TOL", "GAP_TARGET", "NOISY_BLOCK", "BLOCK_SLACK", "dual_bound", "rounding_safe",
@@ -54,31 +54,6 @@ def _project_cone(kind: str, Z: NDArray[np.float64]) -> NDArray[np.float64]:
     return np.asarray(Z, dtype=float)
 
 
-def _correction_directions(kind: str, Z: NDArray[np.float64], tiny: float) -> list[NDArray[np.float64]]:
-    """Directions in which a multiplier may move and (for a small step) stay in its cone."""
-    if kind == "psd":
-        ev, V = np.linalg.eigh(Z)
-        Vk = V[:, ev > tiny]
-        out = []
-        for a in range(Vk.shape[1]):
-            for c in range(a, Vk.shape[1]):
-                E = np.outer(Vk[:, a], Vk[:, c])
-                out.append(E + E.T if a != c else E)
-        return out
-    if kind == "nonneg":
-        idx = np.flatnonzero(Z > tiny)
-    elif kind == "soc":
-        idx = np.arange(Z.size) if Z[0] > tiny else np.zeros(0, dtype=int)
-    else:
-        idx = np.arange(Z.size)
-    out = []
-    for i in idx:
-        E = np.zeros(Z.shape)
-        E.flat[i] = 1.0
-        out.append(E)
-    return out
-
-
 def _dual_residual(blocks: list[Block], Zs: list[NDArray[np.float64]], pphi: int) -> NDArray[np.float64]:
     """``[l_t; l_phi]``: the coefficients of ``t`` and ``phi`` in the Lagrangian (zero at dual feasibility)."""
     res = np.zeros(1 + pphi)
@@ -89,36 +64,120 @@ def _dual_residual(blocks: list[Block], Zs: list[NDArray[np.float64]], pphi: int
     return res
 
 
-def _refine_duals(blocks: list[Block], duals: list[Any], pphi: int, weights: NDArray[np.float64],
-                  rounds: int = 3) -> list[NDArray[np.float64]]:
-    """Multipliers with (nearly) zero residual in the dual equations, still exactly in their cones.
+def _purify(blocks: list[Block], Zs: list[NDArray[np.float64]], rel: float) -> list[NDArray[np.float64]]:
+    """The multipliers with their parts below ``rel`` times the largest one set to zero (cone members still).
 
-    The solver's multipliers satisfy the dual equations (``l_t = 0``,
-    ``l_phi = 0``) only to its tolerance. The least-norm correction that zeroes
-    the residual is sought along directions that keep each multiplier in its
-    cone for a small step (the range of a PSD multiplier, the positive entries of
-    a nonnegative one, anything for an equality), then the result is projected
-    onto the cones again. Any multipliers in the cones give a valid bound in
-    :func:`dual_bound`; this only tightens it. ``weights`` scale the residual
-    entries by what they cost in the bound.
+    An interior-point solver stopped at a barrier parameter ``mu`` leaves a multiplier of
+    about ``mu / s`` on every direction of every constraint, ``s`` its slack there: on the
+    many inactive directions this padding costs ``sum <Z, S> ~ N mu`` in the dual
+    objective, which is what an early stop loses. Removing it keeps each multiplier in
+    its cone (an eigenvalue, an entry or a whole second-order cone multiplier dropped);
+    the dual equations it breaks are repaired by :func:`_refine_duals`.
     """
-    Zs = [_project_cone(b.kind, np.asarray(Z, dtype=float)) for b, Z in zip(blocks, duals)]
     lam = max((float(np.abs(Z).max(initial=0.0)) for b, Z in zip(blocks, Zs) if b.kind != "eq"), default=0.0)
+    cut = rel * lam
+    out = []
+    for b, Z in zip(blocks, Zs):
+        if b.kind == "psd":
+            ev, V = np.linalg.eigh(Z)
+            keep = ev > cut
+            out.append((V[:, keep] * ev[keep]) @ V[:, keep].T)
+        elif b.kind == "soc":
+            out.append(Z.copy() if Z[0] > cut else np.zeros_like(Z))
+        elif b.kind == "nonneg":
+            out.append(np.where(Z > cut, Z, 0.0))
+        else:
+            out.append(Z.copy())
+    return out
+
+
+def _coefficients(b: Block) -> NDArray[np.float64]:
+    """``(1 + p, ...)``: the block's coefficients of ``t`` and ``phi``."""
+    return np.concatenate([b.St[None], b.Sphi])
+
+
+def _refine_duals(blocks: list[Block], Zs: list[NDArray[np.float64]], pphi: int, weights: NDArray[np.float64],
+                  rounds: int = 6) -> list[NDArray[np.float64]]:
+    """Multipliers that solve the dual equations (``l_t = 0``, ``l_phi = 0``) to rounding, in their cones.
+
+    The correction is sought in coordinates scaled by each multiplier, so that it
+    stays inside the multiplier's face of its cone: ``Z = V D V^T`` becomes
+    ``V D^(1/2) (I + E) D^(1/2) V^T`` (PSD; in the cone while ``I + E >= 0``),
+    ``z -> z (1 + e)`` (nonnegative entries), ``z -> z + d e`` with ``d`` the
+    distance to the boundary over ``sqrt(2)`` (second-order cones, ``|e| < 1``),
+    ``z -> z + lam e`` (equalities, free). The least-norm ``E`` that zeroes the
+    (weighted) residual is a small linear least-squares problem (``1 + p`` rows);
+    its step is shortened where it would leave a cone, and repeated. Corrections
+    are large where the multiplier is large, so the padding the solver leaves on
+    inactive directions is not inflated (``l_0`` keeps the solver's optimality).
+    Any multipliers in the cones give a valid bound in :func:`dual_bound`; this
+    only tightens it. ``weights`` scale the residual entries by what they cost in
+    the bound.
+    """
+    lam = max((float(np.abs(Z).max(initial=0.0)) for b, Z in zip(blocks, Zs) if b.kind != "eq"), default=0.0)
+    tiny = DUAL_SUPPORT_RTOL * max(lam, 1e-300)
+    Zs = [Z.copy() for Z in Zs]
     for _ in range(rounds):
-        res = weights * _dual_residual(blocks, Zs, pphi)
-        cols, where = [], []
+        res = _dual_residual(blocks, Zs, pphi)
+        if not np.any(res):
+            break
+        cols, params = [], []
         for j, (b, Z) in enumerate(zip(blocks, Zs)):
-            for E in _correction_directions(b.kind, Z, DUAL_SUPPORT_RTOL * max(lam, 1e-300)):
-                cols.append(-np.r_[np.sum(E * b.St), np.tensordot(b.Sphi, E, E.ndim)])
-                where.append((j, E))
+            G = _coefficients(b)
+            if b.kind == "psd":
+                ev, V = np.linalg.eigh(Z)
+                keep = ev > tiny
+                if not keep.any():
+                    continue
+                R = V[:, keep] * np.sqrt(ev[keep])  # Z = R R^T on its face
+                RA = np.einsum("ka,ikl,lb->iab", R, G, R)
+                I, J = np.triu_indices(R.shape[1])
+                cols.append(-np.where(I == J, 1.0, 2.0) * RA[:, I, J])
+                params.append((j, "psd", R, I, J))
+            elif b.kind == "soc":
+                d = float(Z[0] - np.linalg.norm(Z[1:])) / np.sqrt(2.0)
+                if d <= tiny:
+                    continue
+                cols.append(-d * G.reshape(1 + pphi, -1))
+                params.append((j, "soc", d))
+            elif b.kind == "nonneg":
+                if not (Z > tiny).any():
+                    continue
+                cols.append(-G.reshape(1 + pphi, -1) * np.where(Z > tiny, Z, 0.0).ravel()[None])
+                params.append((j, "nonneg", np.where(Z > tiny, Z, 0.0)))
+            else:
+                cols.append(-max(lam, 1.0) * G.reshape(1 + pphi, -1))
+                params.append((j, "eq", max(lam, 1.0)))
         if not cols:
             break
-        delta = -np.linalg.lstsq(weights[:, None] * np.array(cols).T, res, rcond=None)[0]
+        e = -np.linalg.lstsq(weights[:, None] * np.hstack(cols), weights * res, rcond=None)[0]
+        steps, alpha, off = [], 1.0, 0
+        for c, (j, kind, *data) in zip(cols, params):
+            ej = e[off: off + c.shape[1]]
+            off += c.shape[1]
+            if kind == "psd":
+                R, I, J = data
+                E = np.zeros((R.shape[1], R.shape[1]))
+                E[I, J] = ej
+                E[J, I] = ej
+                low = float(np.linalg.eigvalsh(E)[0])
+                dZ = R @ E @ R.T
+            elif kind == "soc":
+                low = -float(np.linalg.norm(ej))
+                dZ = data[0] * ej
+            elif kind == "nonneg":
+                low = float(ej.min(initial=0.0))
+                dZ = data[0] * ej.reshape(data[0].shape)
+            else:
+                low, dZ = 0.0, data[0] * ej
+            if low < -0.9:
+                alpha = min(alpha, 0.9 / -low)
+            steps.append((j, dZ))
         new = [Z.copy() for Z in Zs]
-        for d, (j, E) in zip(delta, where):
-            new[j] += d * E
+        for j, dZ in steps:
+            new[j] = new[j] + alpha * dZ.reshape(new[j].shape)
         new = [_project_cone(b.kind, Z) for b, Z in zip(blocks, new)]
-        if np.linalg.norm(weights * _dual_residual(blocks, new, pphi)) >= np.linalg.norm(res):
+        if np.linalg.norm(weights * _dual_residual(blocks, new, pphi)) >= np.linalg.norm(weights * res):
             break
         Zs = new
     return Zs
@@ -170,12 +229,21 @@ def dual_bound(blocks: list[Block], duals: list[Any], phi_hat: NDArray[np.float6
         r = min(ch1.C.shape[0], ch1.B0.shape[1])
         radius = 2.0 * gamma_hat * np.sqrt(r * len(norm_freqs)) / s[-1]
     weights = np.r_[gamma_hat, np.full(pphi, max(radius, 1.0))]
-    Zs = _refine_duals(blocks, duals, pphi, weights)
-    # An equality may be off by its allowance at the optimum: |<Z, S>| <= allowance * |Z|_1.
-    l0 = -sum(float(np.sum(Z * b.S0)) + b.allowance * float(np.abs(Z).sum()) for b, Z in zip(blocks, Zs))
-    res = _dual_residual(blocks, Zs, pphi)
-    lt, lphi = float(res[0]), res[1:]
-    return float(l0 + min(0.0, lt * gamma_hat) + lphi @ phi_hat - np.linalg.norm(lphi) * radius)
+    base = [_project_cone(b.kind, np.asarray(Z, dtype=float)) for b, Z in zip(blocks, duals)]
+
+    def bound(Zs: list[NDArray[np.float64]]) -> float:
+        # Any multipliers in the cones: project once more (the refinement's last step already did) and charge
+        # the residual of the dual equations. An equality may be off by its allowance at the optimum:
+        # |<Z, S>| <= allowance * |Z|_1.
+        Zs = [_project_cone(b.kind, Z) for b, Z in zip(blocks, Zs)]
+        l0 = -sum(float(np.sum(Z * b.S0)) + b.allowance * float(np.abs(Z).sum()) for b, Z in zip(blocks, Zs))
+        res = _dual_residual(blocks, Zs, pphi)
+        lt, lphi = float(res[0]), res[1:]
+        return float(l0 + min(0.0, lt * gamma_hat) + lphi @ phi_hat - np.linalg.norm(lphi) * radius)
+
+    # Each purification level gives valid multipliers; the best bound is kept (the right level depends on how
+    # far the solver's barrier parameter was from zero when it stopped).
+    return max(bound(_refine_duals(blocks, _purify(blocks, base, rel), pphi, weights)) for rel in DUAL_PURIFY_LEVELS)
 
 
 def model_matching_bound(problem: AdmittanceProblem, F: Matrix, freqs: list[float]) -> float:
