@@ -9,7 +9,7 @@ See :mod:`admittance.feedforward` ("Certificate").
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from collections.abc import Sequence
 from typing import Any
 
@@ -356,10 +356,16 @@ def rounding_safe(blocks: list[Block], t_hat: float, phi_hat: NDArray[np.float64
 
 @dataclass(frozen=True)
 class LowerBound:
-    """A certified lower bound on the optimal value of (14) and the relaxation that gave it."""
+    """A certified lower bound on the optimal value of (14) and the relaxation that gave it.
+
+    ``point`` is the minimizer of the sampled relaxation (whitened gains), when it was
+    solved: gains that meet every sampled constraint and often the exact ones nearly,
+    a candidate for the design (:mod:`~admittance.feedforward.design`).
+    """
 
     value: float
     source: str
+    point: NDArray[np.float64] | None = field(default=None, compare=False, repr=False)
 
 
 def _gain_at(ch1: Channel, phi: NDArray[np.float64], w: float) -> float:
@@ -436,6 +442,7 @@ def certify(problem: AdmittanceProblem, F: Matrix, ch1: Channel, ch2: Channel,
     lb_dual = -np.inf
     if sol.status in OK:
         lb_dual = dual_bound(blocks, sol.duals, phi_hat, gamma_hat, norm_freqs, ch1)
+    point = sol.phi if sol.status in OK else None
     if lb_dual > lb_mm:
-        return LowerBound(lb_dual, "sampled relaxation (dual)")
-    return LowerBound(lb_mm, "model matching")
+        return LowerBound(lb_dual, "sampled relaxation (dual)", point)
+    return LowerBound(lb_mm, "model matching", point)

@@ -22,7 +22,7 @@ from ..problem import AdmittanceProblem, as_matrix
 from .certificate import CERTIFICATE_TOL, GAP_TARGET, LowerBound, certify
 from .channels import Channel, kyp_channel, lift, whitening
 from .drivers import DriverResult, design_cutting_plane, design_kyp
-from .restoration import evaluate
+from .restoration import Anchor, certification_limit, evaluate, model_matching_anchor, restore
 from ..tolerances import ASSEMBLY_TOL, AUTO_KYP_MAX_STATES
 
 if TYPE_CHECKING:
@@ -278,10 +278,19 @@ def feedforward_design(
                 method = "cutting-plane" if better else "kyp"
     if method == "cutting-plane":
         if bound is None:  # not yet solved by it (the KYP answer, if any, failed: only a seed)
-            result = design_cutting_plane(problem, F, ch1, ch2, M, tol, max_iter, seed=result)
+            try:
+                result = design_cutting_plane(problem, F, ch1, ch2, M, tol, max_iter, seed=result)
+            except NumericalError as exc:
+                # Last in the fallback order: say whether any gains could pass the exact test here at all.
+                limit = certification_limit(problem, F, M)
+                if limit is None:
+                    raise
+                raise NumericalError(f"{limit} ({exc.args[0].split(';')[0]})") from exc
             bound = _certified(problem, F, ch1, ch2, result, accept)
         solver = "clarabel (frequency cutting-plane)"
     assert result is not None and bound is not None
+    if auto:
+        result, bound = _polish_with_relaxation(problem, F, ch1, ch2, M, result, bound, accept, notes)
     ev = result.ev
     note = "; ".join([*notes, *([result.note] if result.note else [])])
     lb, source = bound.value, bound.source
@@ -312,6 +321,48 @@ def _certified(problem: AdmittanceProblem, F: Matrix, ch1: Channel, ch2: Channel
             f"{ev.passivity.margin:.3g} at w = {ev.passivity.frequency:.6g} rad/s); {result.note}")
     return certify(problem, F, ch1, ch2, result.phi, ev, result.norm_frequencies, result.passivity_frequencies,
                    accept=accept)
+
+
+def _polish_with_relaxation(problem: AdmittanceProblem, F: Matrix, ch1: Channel, ch2: Channel, M: Matrix,
+                            result: DriverResult, bound: LowerBound, accept: float, notes: list[str],
+                            rounds: int = 2) -> tuple[DriverResult, LowerBound]:
+    """Gains from the certificate's own relaxation, when they beat the driver's and the gap is above target.
+
+    The minimizer of the sampled relaxation solved by :func:`certify` meets every
+    sampled constraint; where the returned gains are not optimal (a KYP answer a
+    little inside the passive set, say) it is closer to the optimum, and usually
+    passive to within the exact test's tolerance, or a tiny step towards the
+    model-matching anchor away from it (:func:`~admittance.feedforward.restoration.restore`).
+    Such gains, when exactly passive and better, replace the driver's and are certified
+    in turn; every bound computed stays valid, the best is kept.
+    """
+    anchor: Anchor | None | bool = False
+    for _ in range(rounds):
+        gap = (result.ev.hinf - bound.value) / max(result.ev.hinf, np.finfo(float).tiny)
+        if gap <= GAP_TARGET or bound.point is None:
+            break
+        phi = np.asarray(bound.point, dtype=float)
+        ev = evaluate(problem, F, M @ phi)
+        how = "the certificate's relaxation minimizer"
+        if not ev.passivity.passive:
+            if anchor is False:
+                anchor = model_matching_anchor(problem, F, M)
+            restored = restore(problem, F, M, phi, anchor) if isinstance(anchor, Anchor) else None
+            if restored is None:
+                break
+            ev, phi = restored.ev, restored.phi
+            how += f" moved a fraction {restored.fraction:.3g} towards the model-matching gains"
+        if not ev.passivity.passive or ev.hinf >= result.ev.hinf:
+            break
+        candidate = DriverResult(ev, phi, result.objective, result.tightened, result.note, result.iterations + 1,
+                                 result.norm_frequencies, result.passivity_frequencies)
+        try:
+            new = _certified(problem, F, ch1, ch2, candidate, accept)
+        except VerificationError:
+            break
+        notes.append(f"polished with {how} (||T_z1w2|| {result.ev.hinf:.10g} -> {ev.hinf:.10g})")
+        result, bound = candidate, max(bound, new, key=lambda b: b.value)
+    return result, bound
 
 
 def _design_split(problem: AdmittanceProblem, F: Matrix, parts: Split, method: str, tol: float,

@@ -23,7 +23,8 @@ from ..tolerances import MODEL_MATCHING_TOL, OSP_LADDER, RESTORATION_BISECTION_R
 if TYPE_CHECKING:
     from ..analysis import PassivityResult
 
-__all__ = ["OSP_LADDER", "Evaluation", "evaluate", "Anchor", "model_matching_anchor", "Restored", "restore",
+__all__ = ["OSP_LADDER", "Evaluation", "evaluate", "Anchor", "model_matching_anchor", "model_matching_gains",
+           "certification_limit", "Restored", "restore",
            "admittance_scale", "restored_note", "VANISHING", "vanishing"]
 
 Matrix = NDArray[np.float64]
@@ -89,6 +90,27 @@ def model_matching_anchor(problem: AdmittanceProblem, F: Matrix, M: Matrix) -> A
     M : array
         The whitening, ``theta = M phi``.
     """
+    matched = model_matching_gains(problem, F, M)
+    return matched if matched is not None and matched.ev.passivity.passive else None
+
+
+def model_matching_gains(problem: AdmittanceProblem, F: Matrix, M: Matrix) -> Anchor | None:
+    """The exact model-matching gains of :func:`model_matching_anchor` and their exact test, passive or not.
+
+    ``None`` when the actuators cannot impose the desired dynamics exactly. Their
+    ``T_z2w2`` is the desired admittance in exact arithmetic, so an exact test that
+    fails on them measures the rounding of the loop's realization, not the gains
+    (:func:`certification_limit`).
+
+    Parameters
+    ----------
+    problem : AdmittanceProblem
+        The design problem.
+    F : (m, n) array
+        The state-feedback gain.
+    M : array
+        The whitening, ``theta = M phi``.
+    """
     P, Dm = problem.plant, problem.desired
     if Dm.Ad.shape != P.A.shape:  # x_d in coordinates of its own (9'): no x = x_d to match
         return None
@@ -99,8 +121,42 @@ def model_matching_anchor(problem: AdmittanceProblem, F: Matrix, M: Matrix) -> A
     Fd, Fw2 = X[:, : P.n] - F, X[:, P.n:]
     theta = np.r_[Fd.ravel(order="F"), Fw2.ravel(order="F")]
     phi = np.linalg.lstsq(M, theta, rcond=None)[0]
-    ev = evaluate(problem, F, M @ phi)
-    return Anchor(phi, ev) if ev.passivity.passive else None
+    return Anchor(phi, evaluate(problem, F, M @ phi))
+
+
+def certification_limit(problem: AdmittanceProblem, F: Matrix, M: Matrix) -> str | None:
+    """Why no gains can pass the exact passivity test of the loop (15), if that is provably so; else ``None``.
+
+    When the exact model-matching gains exist, their admittance ``T_z2w2`` *is* the
+    desired one (passive by Assumption 2) in exact arithmetic. If the exact test
+    still fails on them, the loop's realization evaluates ``T_z2w2`` with a rounding
+    error larger than the test's tolerance where it fails (typically at ``w = 0``,
+    where ``T_z2w2`` of a mechanical plant vanishes for every gain while its terms
+    do not: badly conditioned state coordinates). Every other gain is judged
+    through the same realization, so whether gains pass there is decided by
+    rounding (a limit of double precision in these coordinates), and a design that
+    found none says so.
+
+    Parameters
+    ----------
+    problem : AdmittanceProblem
+        The design problem.
+    F : (m, n) array
+        The state-feedback gain.
+    M : array
+        The whitening, ``theta = M phi``.
+    """
+    matched = model_matching_gains(problem, F, M)
+    if matched is None or matched.ev.passivity.passive:
+        return None
+    pr = matched.ev.passivity
+    where = "at w = 0" if pr.frequency == 0 else f"at w = {pr.frequency:.4g} rad/s"
+    cond = float(np.linalg.cond(problem.plant.A))
+    return (f"the feed-forward design found no gains that pass the exact passivity test, and in these state "
+            f"coordinates that test is decided by rounding: the exact model-matching gains, whose T_z2w2 is the "
+            f"desired (passive) admittance in exact arithmetic, fail it by {-pr.margin:.2g} {where}, where the loop's "
+            f"realization evaluates T_z2w2 with a rounding error of about {pr.tolerance:.2g} (cond(A) = {cond:.2g}); "
+            "pose the problem in better-conditioned (physical or balanced) state coordinates")
 
 
 @dataclass(frozen=True)
