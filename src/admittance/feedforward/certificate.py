@@ -20,7 +20,7 @@ from .._conic import OK
 from .._lti import SS, frequency_response
 from ..exceptions import VerificationError
 from ..problem import AdmittanceProblem
-from .blocks import (Block, asymptotic_blocks, cone_slack, dc_blocks, frobenius_block, norm_block,
+from .blocks import (Block, SampledSolution, asymptotic_blocks, cone_slack, dc_blocks, frobenius_block, norm_block,
                      passivity_block, prepare_passivity, solve_sampled)
 from .channels import (Channel, SplitChannel, distinct, frequency_grid, gain_curve, hermitian_min_curve,
                        local_extrema, passivity_channel)
@@ -29,7 +29,7 @@ from ..tolerances import (BLOCK_SLACK, CERTIFICATE_TOL, DUAL_PURIFY_LEVELS, DUAL
                           NORM_CROSSCHECK_RTOL, PEAK_BAND, PINNED_RTOL, TIGHT_BOUND_RTOL, VALLEY_BAND)
 
 __all__ = ["CERTIFICATE_TOL", "GAP_TARGET", "NOISY_BLOCK", "BLOCK_SLACK", "dual_bound", "rounding_safe",
-           "model_matching_bound", "refined_model_matching_bound", "LowerBound", "certify"]
+           "model_matching_bound", "refined_model_matching_bound", "SampledRelaxation", "LowerBound", "certify"]
 
 Matrix = NDArray[np.float64]
 
@@ -355,6 +355,16 @@ def rounding_safe(blocks: list[Block], t_hat: float, phi_hat: NDArray[np.float64
 
 
 @dataclass(frozen=True)
+class SampledRelaxation:
+    """The frequency-sampled relaxation behind a dual bound: its constraints (valid in floating point), the
+    frequencies of its norm constraints, and the solver's solution (for independent re-solves in tests)."""
+
+    blocks: list[Block]
+    norm_frequencies: tuple[float, ...]
+    solution: SampledSolution
+
+
+@dataclass(frozen=True)
 class LowerBound:
     """A certified lower bound on the optimal value of (14) and the relaxation that gave it.
 
@@ -366,6 +376,7 @@ class LowerBound:
     value: float
     source: str
     point: NDArray[np.float64] | None = field(default=None, compare=False, repr=False)
+    relaxation: SampledRelaxation | None = field(default=None, compare=False, repr=False)
 
 
 def _gain_at(ch1: Channel, phi: NDArray[np.float64], w: float) -> float:
@@ -443,6 +454,7 @@ def certify(problem: AdmittanceProblem, F: Matrix, ch1: Channel, ch2: Channel,
     if sol.status in OK:
         lb_dual = dual_bound(blocks, sol.duals, phi_hat, gamma_hat, norm_freqs, ch1)
     point = sol.phi if sol.status in OK else None
+    relaxation = SampledRelaxation(blocks, tuple(norm_freqs), sol)
     if lb_dual > lb_mm:
-        return LowerBound(lb_dual, "sampled relaxation (dual)", point)
-    return LowerBound(lb_mm, "model matching", point)
+        return LowerBound(lb_dual, "sampled relaxation (dual)", point, relaxation)
+    return LowerBound(lb_mm, "model matching", point, relaxation)
