@@ -19,6 +19,11 @@ not on the design's own report:
   1e-6; the toolkit's own, tighter check is also asserted);
 * ``gamma_opt`` is tight: ``(1 + 1e-5) gamma_opt`` passes the existence test, ``(1 - 1e-5) gamma_opt`` fails;
 * every Riccati residual is below ``1e-8``.
+
+The only refusal accepted is the one that says the exact passivity test is decided by rounding in the
+draw's coordinates, and only where that is verified here: the exactly model-matching gains fail the exact
+test on a loop built in this file (two draws seen through a badly conditioned similarity, 2035 and 3002,
+with one BLAS thread).
 """
 
 import numpy as np
@@ -27,6 +32,8 @@ import pytest
 from admittance import design
 from admittance.analysis import hinf_norm, passivity
 from admittance.closedloop import closed_loop, subsystem
+from admittance.exceptions import NumericalError
+from admittance.nominal import h2_design
 from admittance.problem import joints_problem, state_space_problem
 from admittance.robust import hinf_feasible
 
@@ -64,21 +71,28 @@ def wide_robot(seed, k, unstable, coordinates):
     )
 
 
-#: Draws on which (14) misses the target today (measured 2026-12-15 with one BLAS thread, the suite's
-#: setting; issue 12 item 1 stays open for them). Not strict: the misses sit within a factor 2 of the
-#: target, and the rounding of another BLAS thread count can move a draw across it. Every other
-#: guarantee of these draws is asserted when the design succeeds.
-KNOWN_MISSES = {
-    2035: "the KYP gains fail the exact test at DC by 1.2e-8 after restoration and the cutting plane finds no "
-          "exactly passive gains",
-    2037: "certified gap 1.6e-6 > 1e-6 (KYP, polished)",
-    2058: "certified gap 1.5e-6 > 1e-6 (cutting plane)",
-    2060: "certified gap 1.4e-6 > 1e-6 (cutting plane)",
-    3001: "certified gap 1.3e-6 > 1e-6 (cutting plane)",
-    3002: "the KYP program fails (solver_error) and the cutting plane finds no exactly passive gains with one BLAS "
-          "thread (it succeeds, gap 1.6e-10, with the default threads)",
-    3003: "certified gap 1.7e-6 > 1e-6 (cutting plane)",
-}
+#: Draws on which (14) misses the target today, with the reason (issue 12 item 1 stays open for them). Not
+#: strict: the rounding of another BLAS thread count can move a draw across the target. Empty since the dual
+#: bound is built from purified multipliers (certificate.dual_bound) and the certificate's relaxation
+#: minimizer polishes the gains (design._polish_with_relaxation).
+KNOWN_MISSES: dict[int, str] = {}
+
+
+def _rounding_decides(problem, F):
+    """True if the exact passivity test fails on the exact model-matching gains of ``problem``.
+
+    Their admittance is the desired one in exact arithmetic (``B3 (F + Fd) = Ad - A``, ``B3 Fw2 = Bd - B2``),
+    so such a failure is the rounding of the loop's realization (this loop is built here, not by the
+    toolkit), and no design can be certified passive in these coordinates except by the luck of rounding.
+    """
+    P, Dm = problem.plant, problem.desired
+    X = np.linalg.lstsq(P.B3, np.hstack([Dm.Ad - P.A, Dm.Bd - P.B2]), rcond=None)[0]
+    Fd, Fw2 = X[:, :P.n] - F, X[:, P.n:]
+    n, nd = P.n, Dm.Ad.shape[0]
+    A = np.block([[P.A + P.B3 @ F, P.B3 @ Fd], [np.zeros((nd, n)), Dm.Ad]])
+    B = np.vstack([P.B2 + P.B3 @ Fw2, Dm.Bd])
+    C = np.hstack([P.Cd, np.zeros((P.Cd.shape[0], nd))])
+    return not passivity((A, B, C, np.zeros((C.shape[0], B.shape[1])))).passive
 
 
 def _cases():
@@ -116,7 +130,15 @@ def test_the_cases_cover_stable_and_unstable_robots_of_every_size():
 @pytest.mark.parametrize("seed, k, unstable, coordinates", CASES)
 def test_every_guarantee_on_the_rebuilt_loop(seed, k, unstable, coordinates):
     problem = wide_robot(seed, k, unstable, coordinates)
-    d = design(problem)
+    try:
+        d = design(problem)
+    except NumericalError as exc:
+        # The one refusal accepted: the exact passivity test is decided by rounding in these coordinates (even
+        # the exactly model-matching gains fail it, checked here on a loop built independently), and the message
+        # says so. With another BLAS thread count the rounding can fall the other way and the design pass.
+        assert "decided by rounding" in str(exc), str(exc)
+        assert _rounding_decides(problem, h2_design(problem).F)
+        return
     P = problem.plant
     G = closed_loop(problem, d.controller)
     assert np.linalg.eigvals(G.A).real.max() < 0, "closed loop not stable"
