@@ -20,7 +20,7 @@ from numpy.typing import ArrayLike, NDArray
 from .defaults import (DEFAULT_EFFORT_WEIGHT, DEFAULT_GAMMA, DEFAULT_NOISE, DEFAULT_POSITION_WEIGHT,
                        DEFAULT_VELOCITY_WEIGHT)
 from .exceptions import InvalidInputError
-from .limits import check_parameter
+from .limits import check_inertia, check_parameter, check_weight_ratio
 from .problem import AdmittanceProblem, DesiredAdmittance, GeneralizedPlant
 from .validation import as_matrix, finite_number, positive_number
 
@@ -38,7 +38,7 @@ def _spd(name: str, value: ArrayLike, k: int | None = None) -> Matrix:
     eig = np.linalg.eigvalsh(M)
     if eig.min() > 0:  # positive: its range first (1e-300 is positive, but out of range)
         for which, e in (("smallest", eig.min()), ("largest", eig.max())):
-            check_parameter(f"{name} ({which} eigenvalue)" if M.shape[0] > 1 else name, e)
+            check_inertia(f"{name} ({which} eigenvalue)" if M.shape[0] > 1 else name, e)
     if eig.min() <= 1e-12 * max(1.0, abs(eig).max()):
         raise InvalidInputError(
             f"{name} must be positive definite; its smallest eigenvalue is {eig.min():.6g}"
@@ -152,6 +152,7 @@ def joints_problem(
     wp = per_joint("position weight", position_weight, True)
     wv = per_joint("velocity weight", velocity_weight, True)
     wu = per_joint("effort weight", effort_weight, True)
+    check_weight_ratio(wp, wv, wu)
 
     A, Bf = _second_order(M, Bm, Km)
     Ad, Bd = _second_order(Md, Bmd, Kmd)

@@ -22,6 +22,13 @@ looks like an uncontrollable mode).
   largest eigenvalue (``1e-10``); thirteen decades between parameters keep the
   products of (13), (17) well inside the range of doubles and the time scales
   of the loop within what those relative tests resolve.
+* Inertia eigenvalues (plant and desired model) at least ``INERTIA_MIN = 1e-6``:
+  below it (with the other parameters of order one) the feed-forward design
+  (14) finds no gains that pass the exact passivity test. The tracking weights
+  (position, velocity) at most ``WEIGHT_RATIO_MAX = 1e7`` times the smallest
+  effort weight: the H2 gains grow with that ratio and the feed-forward must
+  cancel them, beyond which the loop's realization rounds ``T_z2w2`` and the
+  Theorem 2 residuals past what the exact tests resolve.
 * Entries of a state-space model: magnitude at most ``ENTRY_MAX = 1e100``, so
   the products of three matrices formed by (13) and (17) (``C1'C1``,
   ``P B R^{-1} B' P``) stay finite.
@@ -45,9 +52,13 @@ __all__ = [
     "PARAMETER_MIN",
     "PARAMETER_MAX",
     "ENTRY_MAX",
+    "INERTIA_MIN",
+    "WEIGHT_RATIO_MAX",
     "check_gamma",
     "check_gamma_margin",
     "check_parameter",
+    "check_inertia",
+    "check_weight_ratio",
     "check_entries",
 ]
 
@@ -60,6 +71,17 @@ GAMMA_MAX = 1e150
 PARAMETER_MIN = 1e-7
 #: Largest magnitude of a physical parameter [SI units].
 PARAMETER_MAX = 1e6
+#: Smallest eigenvalue of an inertia (plant or desired model) [SI units]: ``M^{-1}`` puts ``1/inertia`` into ``A``,
+#: and below 1e-6 (with the other parameters of order one) the feed-forward design (14) can no longer certify
+#: passivity: measured on the paper's joint, 1e-6 designs (gap 1e-12), 5e-7 and 2e-7 find no gains passing the
+#: exact test.
+INERTIA_MIN = 1e-6
+#: Largest ratio of a tracking weight (position or velocity) to the smallest effort weight: the H2 gains (13)
+#: grow like that ratio, the feed-forward gains of (14) cancel them, and the loop's realization then rounds
+#: ``T_z2w2`` and the Theorem 2 residuals beyond what the exact tests resolve. Measured on the paper's joint
+#: (position weight 1000): effort weight 3e-5 (ratio 3.3e7) designs, 1e-5 (1e8) fails the Theorem 2 check and
+#: 1e-6 (1e9) finds no exactly passive feed-forward; effort weight 1e-6 designs with position weight 10 or 1.
+WEIGHT_RATIO_MAX = 1e7
 #: Largest magnitude of a state-space entry.
 ENTRY_MAX = 1e100
 
@@ -169,6 +191,60 @@ def check_parameter(name: str, value: float, *, small_ok: bool = False) -> float
             "time, angle or torque) or give it as a state-space model"
         )
     return v
+
+
+def check_inertia(name: str, value: float) -> float:
+    """An inertia eigenvalue in ``[INERTIA_MIN, PARAMETER_MAX]``, or a clear :class:`InvalidInputError`.
+
+    Parameters
+    ----------
+    name
+        Its name in the message.
+    value
+        The eigenvalue (positive).
+
+    Returns
+    -------
+    float
+
+    Examples
+    --------
+    >>> check_inertia("inertia", 1e-6)
+    1e-06
+    """
+    v = check_parameter(name, value)
+    if v < INERTIA_MIN:
+        raise InvalidInputError(
+            f"{name} = {v:.6g} is outside the accepted range [{INERTIA_MIN:.0e}, {PARAMETER_MAX:.0e}] (SI units): "
+            "1/inertia enters the state matrix, and below it the feed-forward design (14) cannot certify passivity "
+            "in double precision; rescale the model (units of time, angle or torque)"
+        )
+    return v
+
+
+def check_weight_ratio(position: NDArray[np.float64], velocity: NDArray[np.float64],
+                       effort: NDArray[np.float64]) -> None:
+    """Refuse tracking weights more than :data:`WEIGHT_RATIO_MAX` times the smallest effort weight.
+
+    Parameters
+    ----------
+    position, velocity, effort
+        The per-joint weights of ``z1`` (9), positive.
+
+    Examples
+    --------
+    >>> check_weight_ratio(np.array([1000.0]), np.array([10.0]), np.array([1e-4]))
+    """
+    track = max(float(np.max(position)), float(np.max(velocity)))
+    low = float(np.min(effort))
+    if track > WEIGHT_RATIO_MAX * low:
+        raise InvalidInputError(
+            f"effort weight = {low:.6g} is too small next to the tracking weight {track:.6g} (ratio "
+            f"{track / low:.2g} > {WEIGHT_RATIO_MAX:.0e}): the H2 gains (13) grow with that ratio and the "
+            "feed-forward (14) must cancel them, so the loop's realization rounds T_z2w2 beyond what its exact "
+            "passivity and Theorem 2 tests resolve in double precision; raise the effort weight or lower the "
+            "position and velocity weights"
+        )
 
 
 def check_entries(name: str, M: NDArray[np.float64]) -> None:

@@ -138,10 +138,35 @@ def _observable_basis(A: Matrix, C: Matrix) -> Matrix:
     return U
 
 
+def _balanced_observable_basis(A: Matrix, C: Matrix) -> Matrix:
+    """:func:`_observable_basis`, also computed after a diagonal balancing of ``A``; the larger one is returned.
+
+    The staircase decides rank relative to ``||A||``; a slow subsystem coupled
+    through entries many decades below it (an inertia of ``1e-6`` makes ``A``
+    ``1e7`` while the desired model's states move at ``1``) falls below that
+    after two Krylov steps and would be dropped as unobservable. In the
+    coordinates of :func:`scipy.linalg.matrix_balance` (a diagonal similarity
+    ``D``, powers of 2, exact) the couplings are comparable; the subspace found
+    there is mapped back by ``D^{-1}`` (the observable subspace of ``(C D, D^{-1} A D)``
+    is ``D^{-1}`` times that of ``(C, A)``) and made orthonormal. Where the plain
+    staircase finds the whole space or balancing finds no more, its basis is kept.
+    """
+    from scipy.linalg import matrix_balance
+
+    U = _observable_basis(A, C)
+    if U.shape[1] == A.shape[0] or not np.all(np.isfinite(A)):
+        return U
+    _, (d, _) = matrix_balance(A, permute=False, separate=True)
+    Ub = _observable_basis(A * d[None, :] / d[:, None], C * d[None, :])
+    if Ub.shape[1] <= U.shape[1]:
+        return U
+    return np.linalg.qr(Ub / d[:, None])[0]
+
+
 def _reduce(A: Matrix, C: Matrix, B0: Matrix, Bt: NDArray[np.float64], D0: Matrix,
             Dt: NDArray[np.float64]) -> Channel:
     """Observable part of ``(C, A)`` in orthonormal coordinates: the same transfer matrix for every ``phi``."""
-    U = _observable_basis(A, C)
+    U = _balanced_observable_basis(A, C)
     return Channel(U.T @ A @ U, C @ U, U.T @ B0, np.einsum("ji,pjk->pik", U, Bt), D0, Dt)
 
 

@@ -129,7 +129,7 @@ def certification_limit(problem: AdmittanceProblem, F: Matrix, M: Matrix) -> str
 
     When the exact model-matching gains exist, their admittance ``T_z2w2`` *is* the
     desired one (passive by Assumption 2) in exact arithmetic. If the exact test
-    still fails on them, the loop's realization evaluates ``T_z2w2`` with a rounding
+    still fails on them, by less than its own rounding level there, the loop's realization evaluates ``T_z2w2`` with a rounding
     error larger than the test's tolerance where it fails (typically at ``w = 0``,
     where ``T_z2w2`` of a mechanical plant vanishes for every gain while its terms
     do not: badly conditioned state coordinates). Every other gain is judged
@@ -150,6 +150,8 @@ def certification_limit(problem: AdmittanceProblem, F: Matrix, M: Matrix) -> str
     if matched is None or matched.ev.passivity.passive:
         return None
     pr = matched.ev.passivity
+    if not -pr.margin <= pr.tolerance:  # a failure beyond the test's own rounding level: not a rounding verdict
+        return None
     where = "at w = 0" if pr.frequency == 0 else f"at w = {pr.frequency:.4g} rad/s"
     cond = float(np.linalg.cond(problem.plant.A))
     return (f"the feed-forward design found no gains that pass the exact passivity test, and in these state "
