@@ -6,12 +6,17 @@ no modelling layer (it costs more than the solve on problems this size). A
 program is ``min c'x`` subject to affine rows ``s = F0 + Fx x`` in a product of
 cones (:class:`Cone`); :func:`conic_solve` returns the status (in the named groups
 :data:`OK` and :data:`INFEASIBLE`), the solution and the multipliers, PSD ones as
-symmetric matrices. Clarabel is imported lazily.
+symmetric matrices. Programs with few variables and many dense rows (the
+frequency-sampled programs of coupled robots) go first to the dense
+interior-point method of :mod:`admittance._ipm`, and to Clarabel when it does
+not finish (:func:`dense_shaped`). Clarabel is imported lazily.
 """
 
 from __future__ import annotations
 
 import functools
+import threading
+from collections import Counter
 from dataclasses import dataclass
 from typing import Any
 
@@ -20,7 +25,8 @@ from numpy.typing import NDArray
 
 from .tolerances import SOLVER_TOL
 
-__all__ = ["SOLVER_TOL", "OK", "INFEASIBLE", "Cone", "make_cone", "conic_solve", "symmetric_basis"]
+__all__ = ["SOLVER_TOL", "OK", "INFEASIBLE", "Cone", "make_cone", "conic_solve", "dense_shaped", "symmetric_basis",
+           "solver_counts", "solvers_since", "DENSE_NAME", "CLARABEL_NAME"]
 
 
 #: Nonzeros of the constraint matrix from which Clarabel's supernodal LDL (``faer``) replaces the default.
@@ -74,7 +80,7 @@ class Cone:
 
     kind: str
     F0: NDArray[np.float64]
-    Fx: Any  # scipy.sparse (len, nvar)
+    Fx: Any  # scipy.sparse (len, nvar), or a dense array when the rows involve every variable
     k: int
 
 
@@ -91,9 +97,40 @@ def make_cone(kind: str, S0: NDArray[np.float64], Sx: NDArray[np.float64], cols:
         k = S0.size
         F0 = S0.ravel().astype(float)
         G = Sx.reshape(len(cols), -1).T
+    if cols.size == nvar and np.array_equal(cols, np.arange(nvar)):
+        return Cone(kind, F0, np.ascontiguousarray(G), k)  # every variable: kept dense
     G = sp.coo_matrix(G)
     Fx = sp.csc_matrix((G.data, (G.row, cols[G.col])), shape=(F0.size, nvar))
     return Cone(kind, F0, Fx, k)
+
+
+#: Names of the two solvers counted by :func:`solver_counts`.
+DENSE_NAME = "dense interior point"
+CLARABEL_NAME = "clarabel"
+_TALLY = threading.local()
+
+
+def solver_counts() -> Counter[str]:
+    """How many programs each solver has answered in this thread so far (a copy; subtract two to compare)."""
+    return Counter(getattr(_TALLY, "counter", Counter()))
+
+
+def solvers_since(before: Counter[str]) -> str:
+    """The solvers that answered programs since ``before`` (:func:`solver_counts`), e.g. ``"dense interior point"``.
+
+    Parameters
+    ----------
+    before : Counter
+        An earlier :func:`solver_counts`.
+    """
+    used = solver_counts() - before
+    return " + ".join(name for name in (DENSE_NAME, CLARABEL_NAME) if used[name]) or CLARABEL_NAME
+
+
+def _count(name: str) -> None:
+    if not hasattr(_TALLY, "counter"):
+        _TALLY.counter = Counter()
+    _TALLY.counter[name] += 1
 
 
 def conic_solve(c: NDArray[np.float64], cones: list[Cone], tol: float = SOLVER_TOL
@@ -108,8 +145,22 @@ def conic_solve(c: NDArray[np.float64], cones: list[Cone], tol: float = SOLVER_T
     import scipy.sparse as sp
 
     nvar = c.size
-    A = -sp.vstack([k.Fx for k in cones]).tocsc()
     b = np.concatenate([k.F0 for k in cones])
+    if all(isinstance(k.Fx, np.ndarray) for k in cones):
+        Fd = np.vstack([k.Fx for k in cones])
+        if dense_shaped(nvar, b.size, int(np.count_nonzero(Fd))):
+            status, x, z = _dense(c, b, Fd, cones, tol)
+            if status in OK and x is not None and z is not None:
+                _count(DENSE_NAME)
+                return status, x, _split_duals(z, cones)
+        A = -sp.csc_matrix(Fd)
+    else:
+        A = -sp.vstack([sp.csc_matrix(k.Fx) if isinstance(k.Fx, np.ndarray) else k.Fx for k in cones]).tocsc()
+        if dense_shaped(nvar, b.size, A.nnz):
+            status, x, z = _dense(c, b, -A.toarray(), cones, tol)
+            if status in OK and x is not None and z is not None:
+                _count(DENSE_NAME)
+                return status, x, _split_duals(z, cones)
     make = {"eq": clarabel.ZeroConeT, "nonneg": clarabel.NonnegativeConeT, "soc": clarabel.SecondOrderConeT,
             "psd": clarabel.PSDTriangleConeT}
     kcones = [make[k.kind](k.k if k.kind == "psd" else k.F0.size) for k in cones]
@@ -132,12 +183,46 @@ def conic_solve(c: NDArray[np.float64], cones: list[Cone], tol: float = SOLVER_T
         status = _STATUS.get(str(sol.status), "solver_error")
         if status in OK or status in INFEASIBLE:
             break
+    _count(CLARABEL_NAME)
     if status not in OK or sol is None:
         return status, None, []
-    z = np.asarray(sol.z, dtype=float)
+    return status, np.asarray(sol.x, dtype=float), _split_duals(np.asarray(sol.z, dtype=float), cones)
+
+
+def dense_shaped(nvar: int, rows: int, nnz: int) -> bool:
+    """Whether a program goes to the dense interior-point method of :mod:`admittance._ipm`.
+
+    Few variables, many rows per variable, and rows that depend on most variables:
+    the frequency-sampled programs of (14) (:mod:`admittance.feedforward.blocks`).
+
+    Parameters
+    ----------
+    nvar : int
+        Number of variables.
+    rows : int
+        Number of cone rows.
+    nnz : int
+        Nonzeros of the constraint matrix.
+    """
+    from ._ipm import DENSE_MAX_VARS, DENSE_MIN_DENSITY, DENSE_MIN_ROWS_PER_VAR
+
+    return (0 < nvar <= DENSE_MAX_VARS and rows >= DENSE_MIN_ROWS_PER_VAR * nvar
+            and nnz >= DENSE_MIN_DENSITY * rows * nvar)
+
+
+def _dense(c: NDArray[np.float64], F0: NDArray[np.float64], Fx: NDArray[np.float64], cones: list[Cone],
+           tol: float) -> tuple[str, NDArray[np.float64] | None, NDArray[np.float64] | None]:
+    from ._ipm import DenseCones, dense_solve
+
+    spec = DenseCones(tuple(k.kind for k in cones), tuple(k.F0.size for k in cones), tuple(k.k for k in cones))
+    return dense_solve(np.asarray(c, dtype=float), F0, Fx, spec, tol)
+
+
+def _split_duals(z: NDArray[np.float64], cones: list[Cone]) -> list[NDArray[np.float64]]:
+    """The stacked multipliers, one per cone (PSD ones as symmetric matrices)."""
     duals, off = [], 0
     for k in cones:
         zk = z[off: off + k.F0.size]
         off += k.F0.size
         duals.append(_smat(zk, k.k) if k.kind == "psd" else zk)
-    return status, np.asarray(sol.x, dtype=float), duals
+    return duals

@@ -15,7 +15,9 @@ from typing import TYPE_CHECKING, Literal
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from .._conic import solver_counts, solvers_since
 from .._lti import SS, unstable_pole
+from .._threads import problem_order, with_blas_policy
 from ..closedloop import nominal_maps
 from ..exceptions import AssumptionError, InfeasibleError, InvalidInputError, NumericalError, VerificationError
 from ..problem import AdmittanceProblem, as_matrix
@@ -145,6 +147,7 @@ def _validate(problem: AdmittanceProblem, F: ArrayLike, method: str) -> Matrix:
     return F
 
 
+@with_blas_policy(problem_order)
 def feedforward_design(
     problem: AdmittanceProblem,
     F: ArrayLike,
@@ -221,6 +224,7 @@ def feedforward_design(
         parts = split_feedforward(problem, F)
         if parts is not None:
             return _design_split(problem, F, parts, method, tol, max_iter)
+    before = solver_counts()
     ch1, ch2 = lift(problem, F)
     M = whitening(ch1, ch2)
     ch1, ch2 = ch1.reparametrize(M), ch2.reparametrize(M)
@@ -287,7 +291,7 @@ def feedforward_design(
                     raise
                 raise NumericalError(f"{limit} ({exc.args[0].split(';')[0]})") from exc
             bound = _certified(problem, F, ch1, ch2, result, accept)
-        solver = "clarabel (frequency cutting-plane)"
+        solver = f"{solvers_since(before)} (frequency cutting-plane)"
     assert result is not None and bound is not None
     if auto:
         result, bound = _polish_with_relaxation(problem, F, ch1, ch2, M, result, bound, accept, notes)
