@@ -29,7 +29,7 @@ __all__ = [
     "SOLVER_TOL", "CERTIFICATE_TOL", "GAP_TARGET", "KYP_TRUNCATION", "NOISY_BLOCK", "BLOCK_SLACK", "OSP_LADDER",
     "AUTO_KYP_MAX_STATES", "DC_NULL_TOL", "INFEASIBLE_MARGIN_TOL", "CONSTANT_BLOCK_TOL", "VANISHING_TOL",
     "ASSEMBLY_TOL", "RESTORATION_COST_TOL", "NORM_CROSSCHECK_RTOL", "TIGHT_BOUND_RTOL", "PEAK_BAND", "VALLEY_BAND",
-    "PINNED_RTOL", "DUAL_SUPPORT_RTOL", "DUAL_PURIFY_LEVELS", "CONSTANT_FAIL_TOL", "PASSIVITY_SCREEN_TOL", "CUT_MERGE_RTOL",
+    "PINNED_RTOL", "DUAL_SUPPORT_RTOL", "DUAL_PURIFY_LEVELS", "ROUNDING_VERDICT_FACTOR", "CONSTANT_FAIL_TOL", "PASSIVITY_SCREEN_TOL", "CUT_MERGE_RTOL",
     "FREQUENCY_MERGE_RTOL", "STALL_MARGIN", "MARGIN_SOLVER_TOL", "RESTORATION_BISECTION_RTOL",
     # deployment at a rate (admittance.export.rate)
     "RATE_TIGHTENING", "AFFINITY_RTOL",
@@ -227,6 +227,9 @@ DUAL_SUPPORT_RTOL = 1e-9
 #: barrier parameter mu pads every inactive direction with about mu / slack, which costs N mu in the bound;
 #: 1e-4 is well below the active multipliers of the sampled relaxations seen (1e-3 .. 1 of the largest).
 DUAL_PURIFY_LEVELS = (0.0, 1e-8, 1e-7, 1e-6, 1e-5, 1e-4)
+#: An exact passivity test that fails by less than this many times its own rounding-level estimate is decided by
+#: rounding (the estimate is an order of magnitude: 8 (n + 1) eps times the size of the terms that cancel).
+ROUNDING_VERDICT_FACTOR = 10.0
 #: A passivity constraint that does not depend on the gains and fails by more than this (relative to the
 #: largest block) proves (14) infeasible; below it the failure is rounding.
 CONSTANT_FAIL_TOL = 1e-9

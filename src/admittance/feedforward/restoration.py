@@ -18,7 +18,8 @@ from numpy.typing import NDArray
 from ..closedloop import nominal_maps
 from ..problem import AdmittanceProblem
 from .channels import Channel, SplitChannel, frequency_grid, gain_curve, theta_to_gains
-from ..tolerances import MODEL_MATCHING_TOL, OSP_LADDER, RESTORATION_BISECTION_RTOL, VANISHING_TOL
+from ..tolerances import (MODEL_MATCHING_TOL, OSP_LADDER, RESTORATION_BISECTION_RTOL, ROUNDING_VERDICT_FACTOR,
+                          VANISHING_TOL)
 
 if TYPE_CHECKING:
     from ..analysis import PassivityResult
@@ -125,15 +126,16 @@ def model_matching_gains(problem: AdmittanceProblem, F: Matrix, M: Matrix) -> An
 
 
 def certification_limit(problem: AdmittanceProblem, F: Matrix, M: Matrix) -> str | None:
-    """Why no gains can pass the exact passivity test of the loop (15), if that is provably so; else ``None``.
+    """Why the exact passivity test of the loop (15) is decided by rounding in these coordinates, or ``None``.
 
     When the exact model-matching gains exist, their admittance ``T_z2w2`` *is* the
     desired one (passive by Assumption 2) in exact arithmetic. If the exact test
-    still fails on them, by less than its own rounding level there, the loop's realization evaluates ``T_z2w2`` with a rounding
-    error larger than the test's tolerance where it fails (typically at ``w = 0``,
-    where ``T_z2w2`` of a mechanical plant vanishes for every gain while its terms
-    do not: badly conditioned state coordinates). Every other gain is judged
-    through the same realization, so whether gains pass there is decided by
+    still fails on them, by less than ``ROUNDING_VERDICT_FACTOR`` times its own
+    rounding level there, the loop's realization evaluates ``T_z2w2`` with a
+    rounding error larger than the test's tolerance where it fails (typically at
+    ``w = 0``, where ``T_z2w2`` of a mechanical plant vanishes for every gain while
+    its terms do not: badly conditioned state coordinates). Every other gain is
+    judged through the same realization, so whether gains pass there is decided by
     rounding (a limit of double precision in these coordinates), and a design that
     found none says so.
 
@@ -150,7 +152,7 @@ def certification_limit(problem: AdmittanceProblem, F: Matrix, M: Matrix) -> str
     if matched is None or matched.ev.passivity.passive:
         return None
     pr = matched.ev.passivity
-    if not -pr.margin <= pr.tolerance:  # a failure beyond the test's own rounding level: not a rounding verdict
+    if not -pr.margin <= ROUNDING_VERDICT_FACTOR * pr.tolerance:  # beyond the test's rounding: a real verdict
         return None
     where = "at w = 0" if pr.frequency == 0 else f"at w = {pr.frequency:.4g} rad/s"
     cond = float(np.linalg.cond(problem.plant.A))
