@@ -98,10 +98,14 @@ any gains:
   coarse grid, and the exact necessary conditions of passivity in the limits
   ``omega -> inf`` (``C B`` symmetric, ``-(C A B + (C A B)^T) >= 0``) and, when
   ``T_z2w2(0) = 0``, ``omega -> 0``. It is bounded through weak duality: the
-  solver's multipliers are projected onto their cones, and the residual of the
-  dual equations is charged against a proven bound on the distance from the
-  returned gains to any optimum, so the bound is valid whatever the solver's
-  accuracy. The sampled constraints themselves carry rounding errors, which
+  solver's multipliers are projected onto their cones, purified of the padding
+  an interior-point method stopped early leaves on inactive directions (which
+  costs ``N mu`` in the bound), repaired to solve the dual equations to rounding
+  by a correction scaled by each multiplier (so it stays in the cone's face),
+  and the remaining residual is charged against a proven bound on the distance
+  from the returned gains to any optimum, so the bound is valid whatever the
+  solver's accuracy (``tests/test_certificate.py`` checks it against CVXOPT's
+  value of the same program). The sampled constraints themselves carry rounding errors, which
   near DC (where ``T_z2w2 + T_z2w2^H`` vanishes to second order while its terms
   do not) can be as large as the constraint: every constraint is evaluated at
   the returned, exactly feasible gains, those that fail there by more than
@@ -147,8 +151,13 @@ size (``AUTO_KYP_MAX_STATES``) and promises the certified gap ``GAP_TARGET``
 (1e-6): a KYP answer certified only to a larger gap (the interior-point solution
 of a badly conditioned LMI sits up to 1e-4 from the optimum) is polished by the
 cutting-plane method seeded with it; a KYP solver failure falls back to the
-cutting-plane method; either is recorded in ``note``, as is a gap that stays
-above the target. The cutting-plane programs impose the norm as an LMI only at
+cutting-plane method; a gap still above the target is polished with the
+minimizer of the certificate's own relaxation (restored towards the
+model-matching gains if needed); each is recorded in ``note``, as is a gap that
+stays above the target. When the last method finds no gains that pass the exact
+passivity test, and even the exact model-matching gains (whose admittance is the
+desired one) fail it within its rounding level, the error says that the test is
+decided by rounding in the given state coordinates. The cutting-plane programs impose the norm as an LMI only at
 the frequencies the iterates made active (elsewhere through the implied
 Frobenius-norm cone, which the solver handles far more cheaply), start from the
 exactly passive model-matching gains and any seed, and stop as soon as the best
