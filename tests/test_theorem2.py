@@ -235,8 +235,15 @@ def test_rounding_level_never_loosens_a_check_beyond_the_cap(monkeypatch):
     import admittance.verification as ver
     from admittance.verification import ROUNDING_CAP
 
-    p = joint_problem(1.2, 7.232, 10.0, 0.24, 1.4464, 2.0, position_weight=1e6, velocity_weight=1e-1,
-                      effort_weight=1e-2)
+    # joint_problem refuses this weight ratio (1e8 > limits.WEIGHT_RATIO_MAX, for this very reason): the same
+    # joint with these weights as a state-space model.
+    from admittance.problem import state_space_problem
+
+    j = joint_problem(1.2, 7.232, 10.0, 0.24, 1.4464, 2.0)
+    P0, D0 = j.plant, j.desired
+    p = state_space_problem(A=P0.A, B1=P0.B1, B2=P0.B2, B3=P0.B3, C1=np.diag([1e6, 1e-1, 0.0])[:, :2],
+                            D13=np.array([[0.0], [0.0], [1e-2]]), C3=P0.C3, D31=P0.D31, Cd=P0.Cd, Ad=D0.Ad,
+                            Bd=D0.Bd, gamma=j.gamma)
     nom = h2_design(p)
     rd = robust_design(p, nom, "optimal")
     P, D = p.plant, p.desired
