@@ -286,6 +286,7 @@ class FrequencyResponse:
 
 
 _BAND: dict[int, tuple[NDArray[np.intp], NDArray[np.intp], NDArray[np.intp]]] = {}
+_HESS_LWORK: dict[int, tuple[int, int]] = {}
 
 
 def _band_indices(n: int) -> tuple[NDArray[np.intp], NDArray[np.intp], NDArray[np.intp]]:
@@ -315,7 +316,7 @@ class HessenbergResponse:
 
     def __init__(self, sys: SS) -> None:
         import scipy.linalg as sla  # deferred: keeps `import admittance` light
-        from scipy.linalg.lapack import dgeev, zgbsv
+        from scipy.linalg.lapack import dgeev, dgehrd, dorghr, zgbsv
 
         self._gbsv = zgbsv
         A, B, C, D = sys
@@ -330,8 +331,26 @@ class HessenbergResponse:
             self.poles = sla.eigvals(A, check_finite=False)
         else:
             self.poles = wr + 1j * wi
-        H, Q = sla.hessenberg(A, calc_q=True, check_finite=False)
-        # LAPACK band storage of -H (kl = 1, ku = n - 1), with kl extra rows for the LU's fill-in.
+        # LAPACK directly, workspace sizes cached per order (scipy.linalg.hessenberg queries them and
+        # checks its input on every call: a third of the set-up at n = 10).
+        lw = _HESS_LWORK.get(n)
+        if lw is None:
+            from scipy.linalg.lapack import dgehrd_lwork, dorghr_lwork
+
+            w1, i1 = dgehrd_lwork(n)
+            w2, i2 = dorghr_lwork(n)
+            lw = _HESS_LWORK[n] = (max(int(w1.real) if i1 == 0 else n, n, 1),
+                                   max(int(w2.real) if i2 == 0 else n, n, 1))
+        if n == 1:
+            H, Q = A, np.ones((1, 1))
+        else:
+            H, tau, info = dgehrd(A, lwork=lw[0])
+            if info == 0:
+                Q, info = dorghr(H, tau, lwork=lw[1])
+            if info != 0:  # an illegal argument: not expected; the general routine decides
+                H, Q = sla.hessenberg(A, calc_q=True, check_finite=False)
+        # LAPACK band storage of -H (kl = 1, ku = n - 1), with kl extra rows for the LU's fill-in
+        # (the entries of H below its subdiagonal hold the reflectors and are not read).
         ku = max(n - 1, 0)
         rows, cols, brow = _band_indices(n)
         band = np.zeros((2 + ku + 1, n), dtype=complex)

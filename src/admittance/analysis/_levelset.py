@@ -75,7 +75,7 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.linalg as sla
 from numpy.typing import NDArray
-from scipy.linalg.lapack import dgeev, dgeev_lwork, zgesdd, zheevd
+from scipy.linalg.lapack import dgeev, dgeev_lwork, dsyevd, zgesdd, zheevd
 
 from .._lti import SS, FrequencyResponse, HessenbergResponse, complex_schur
 from ..tolerances import COLLISION_RTOL, CROSSING_AXIS_RTOL as AXIS_RTOL, ELIMINATION_LIMIT
@@ -85,6 +85,7 @@ __all__ = [
     "HessenbergResponse",
     "LevelSetResult",
     "CrossingSolver",
+    "GainCrossingSolver",
     "crossing_frequencies",
     "candidate_frequencies",
     "brent_maximize",
@@ -92,6 +93,8 @@ __all__ = [
     "balance",
     "complex_schur",
     "sigma_max",
+    "gains",
+    "BATCH_ORDER",
     "min_eig_hermitian_part",
 ]
 
@@ -132,6 +135,44 @@ def sigma_max(G: NDArray[np.complex128]) -> float:
         return math.nan
     s, info = zgesdd(G, compute_uv=0)[1:4:2]
     return float(s[0]) if info == 0 else float(np.linalg.svd(G, compute_uv=False)[0])
+
+
+#: Up to this order :func:`gains` evaluates its frequencies with one batched dense LU of ``jwI - A``
+#: (numpy) instead of one banded LU of the Hessenberg form each: measured (CPU time, 8 and 30
+#: frequencies) 1.8x and 2.5x cheaper at n = 10, 1.1-1.5x at n = 20, even at n = 30, slower at 50.
+BATCH_ORDER = 20
+
+
+def gains(fr: HessenbergResponse, ws: Sequence[float]) -> list[float]:
+    """``sigma_max(G(jw))`` at each ``w >= 0`` of ``ws`` (``inf`` allowed; ``nan`` where not computable).
+
+    Up to :data:`BATCH_ORDER` states one batched LU (partial pivoting, backward stable, as the
+    banded LU of :class:`~admittance._lti.HessenbergResponse`) and one batched SVD; above it, or
+    if some ``jwI - A`` is exactly singular, ``fr`` at each frequency.
+    """
+    n = fr.n
+    if n == 0 or n > BATCH_ORDER or len(ws) < 2:
+        return [sigma_max(fr(w)) for w in ws]
+    A, B, C, D = fr.sys
+    w = np.asarray(ws, dtype=float)
+    fin = np.isfinite(w)
+    out = np.empty(w.size)
+    if not fin.all():
+        out[~fin] = sigma_max(fr.D)
+    wf = w[fin]
+    if wf.size:
+        M = (1j * wf)[:, None, None] * np.eye(n) - A
+        try:
+            X = np.linalg.solve(M, B.astype(complex))
+        except np.linalg.LinAlgError:  # an exactly singular jwI - A: one at a time, nan there
+            return [sigma_max(fr(x)) for x in ws]
+        G = C @ X + D
+        ok = np.isfinite(G).all(axis=(1, 2))
+        s = np.full(wf.size, np.nan)
+        if ok.any():
+            s[ok] = np.linalg.svd(G[ok], compute_uv=False)[:, 0]
+        out[fin] = s
+    return out.tolist()
 
 
 def min_eig_hermitian_part(G: NDArray[np.complex128]) -> float:
@@ -294,11 +335,86 @@ class CrossingSolver:
                 # (alpha, beta) = (0, 0) marks a singular pencil (Psi singular at every s).
                 fin = (np.abs(beta) > 0) & (np.abs(alpha) <= 1e12 * max(scale, 1.0) * np.abs(beta))
                 w, _ = _axis_frequencies(alpha[fin] / beta[fin], scale)
-        w = np.sort(w)
-        if w.size > 1:
-            keep = np.concatenate(([True], np.diff(w) > 1e-12 * np.maximum(w[1:], 1e-300)))
-            w = w[keep]
-        return w
+        return _distinct(w)
+
+
+def _distinct(w: NDArray[np.float64]) -> NDArray[np.float64]:
+    """Sorted frequencies with near-duplicates (relative ``1e-12``) removed."""
+    w = np.sort(w)
+    if w.size > 1:
+        keep = np.concatenate(([True], np.diff(w) > 1e-12 * np.maximum(w[1:], 1e-300)))
+        w = w[keep]
+    return w
+
+
+class GainCrossingSolver:
+    """Frequencies ``w >= 0`` where ``level`` is a singular value of ``G(jw)``: the H-infinity pencil.
+
+    The same pencil, routes and eigenvalue tests as :class:`CrossingSolver` with
+    the weight ``diag(I / level, -level I)`` (``Pi`` scaled as in
+    :mod:`~admittance.analysis.norms`), with the level-independent products
+    ``C'C``, ``C'D`` and the eigen-decomposition ``D'D = V diag(s^2) V'`` formed
+    once: then ``R' = V diag((s^2 - level^2) / level) V'`` and the elimination
+    route builds the ``2n`` Hamiltonian from ``n x m`` blocks, with no
+    ``(2n + m)`` block matrix, no symmetric eigensolver and no norm of a
+    ``2n x 2n`` block per level (at ``n = 10`` those were half the cost of a
+    level). Where that route is not well conditioned the call goes to
+    :class:`CrossingSolver` (reciprocal system, QZ), unchanged.
+
+    Parameters
+    ----------
+    sys
+        Realization of ``G`` with ``n >= 1`` states (balanced, :func:`balance`).
+
+    Attributes
+    ----------
+    routes
+        The route taken by each call (as :attr:`CrossingSolver.routes`).
+    """
+
+    def __init__(self, sys: SS) -> None:
+        A, B, C, D = sys
+        self.n = A.shape[0]
+        self.p, self.m = D.shape
+        self.general = CrossingSolver(sys)
+        self.routes = self.general.routes
+        self._A = A
+        self._mAt = -A.T
+        self._CtC = C.T @ C
+        s2, V, info = dsyevd(D.T @ D, compute_v=1)[:3]
+        if info != 0:
+            s2, V = np.linalg.eigh(D.T @ D)
+        self._s2 = s2
+        CtDV = C.T @ (D @ V)
+        self._top = np.vstack([B @ V, -CtDV])           # Mzu V, the C'D part times 1 / level
+        self._left = np.hstack([CtDV.T, (B @ V).T])      # V' Muz, the D'C part times 1 / level
+        self._fa2, self._fctc2 = fro(A) ** 2, fro(self._CtC) ** 2
+        self._fb2, self._fctd2 = fro(B) ** 2, fro(CtDV) ** 2
+
+    def __call__(self, level: float) -> NDArray[np.float64]:
+        """Sorted distinct crossing frequencies of ``level`` (a superset, as :meth:`CrossingSolver.__call__`)."""
+        n, g = self.n, level
+        r = (self._s2 - g * g) / g  # eigenvalues of R' = D'D / g - g I
+        rmin = float(np.min(np.abs(r))) if r.size else math.inf
+        nzz = max(math.sqrt(2.0 * self._fa2 + self._fctc2 / (g * g)), _TINY)
+        fz = math.sqrt(self._fb2 + self._fctd2 / (g * g))  # ||Mzu||_F = ||Muz||_F
+        coupling = fz * fz
+        if not (rmin > 0 and coupling <= ELIMINATION_LIMIT * rmin * nzz):
+            return self.general(np.eye(self.p) / g, np.zeros((self.p, self.m)), -g * np.eye(self.m))
+        H = np.empty((2 * n, 2 * n))
+        H[:n, :n] = self._A
+        H[:n, n:] = 0.0
+        np.multiply(self._CtC, -1.0 / g, out=H[n:, :n])
+        H[n:, n:] = self._mAt
+        top = self._top.copy()
+        top[n:] /= g
+        left = self._left.copy()
+        left[:, :n] /= g
+        H -= (top / r) @ left
+        scale = max(fro(H), nzz, coupling / rmin)
+        self.routes.append("hamiltonian")
+        w, _ = _axis_frequencies(_eigvals(H), scale)
+        return _distinct(w)
 
 
 def crossing_frequencies(sys: SS, Q: Matrix, S: Matrix, R: Matrix) -> NDArray[np.float64]:
@@ -444,7 +560,8 @@ def maximize_on_axis(value: Callable[[float], float],
                      candidates: Sequence[float],
                      delta: Callable[[float], float],
                      *, max_iter: int = 30, xrtol: float = 1e-9, polish_at_zero: bool = True,
-                     more_if_infinite: Callable[[], Sequence[float]] | None = None) -> LevelSetResult:
+                     more_if_infinite: Callable[[], Sequence[float]] | None = None,
+                     values: Callable[[Sequence[float]], Sequence[float]] | None = None) -> LevelSetResult:
     """Maximize ``g(w)`` over ``w in [0, inf]`` by the level-set iteration.
 
     Parameters
@@ -471,6 +588,10 @@ def maximize_on_axis(value: Callable[[float], float],
     more_if_infinite
         Extra starting frequencies, evaluated only if the best start is ``w = inf``
         (a level at ``g(inf)`` is where a crossing near infinity is hardest to resolve).
+    values
+        ``[w1, w2, ...] -> [g(w1), g(w2), ...]`` (``w >= 0``), the same values as ``value``
+        computed together (cheaper for small systems); used for the candidates and the
+        midpoints between crossings. ``None``: ``value`` at each point.
 
     Only the cost depends on the candidates and the polish: the stop is the same
     certificate whatever they are.
@@ -487,14 +608,20 @@ def maximize_on_axis(value: Callable[[float], float],
         nev += 1
         return value(abs(w))
 
+    def gs(ws: Sequence[float]) -> Sequence[float]:
+        nonlocal nev
+        if values is None:
+            return [g(w) for w in ws]
+        nev += len(ws)
+        return values([abs(w) for w in ws])
+
     best, best_w = -math.inf, math.nan
     finite: list[tuple[float, float]] = []
     inf_known = False
     todo = list(candidates)
     extended = more_if_infinite is None
     while todo:
-        for w in todo:
-            v = g(w)
+        for w, v in zip(todo, gs(todo)):
             if math.isfinite(w):
                 finite.append((w, v))
             elif v == v:
@@ -539,12 +666,14 @@ def maximize_on_axis(value: Callable[[float], float],
         # a crossing near infinity is the one most easily lost (module docstring).
         pts = np.append(pts, 2.0 * pts[-1] + 1.0)
         improved = (-math.inf, 0.0, 0.0, 0.0)
-        for a, b in zip(pts[:-1], pts[1:]):
-            for t in (0.5, 0.25, 0.75):  # the quarter points only if the midpoint is unreliable
-                x = a + t * (b - a)
-                v = g(x)
-                if v == v:
-                    break
+        mids = 0.5 * (pts[:-1] + pts[1:])
+        for a, b, x, v in zip(pts[:-1], pts[1:], mids.tolist(), gs(mids.tolist())):
+            if v != v:  # the quarter points only if the midpoint is unreliable
+                for t in (0.25, 0.75):
+                    x = a + t * (b - a)
+                    v = g(x)
+                    if v == v:
+                        break
             if v == v and v > improved[0]:
                 improved = (v, x, a, b)
         if not improved[0] > level:

@@ -47,6 +47,8 @@ from ._levelset import (
     fro,
     candidate_frequencies,
     CrossingSolver,
+    GainCrossingSolver,
+    gains,
     maximize_on_axis,
     sigma_max,
 )
@@ -100,15 +102,10 @@ def _hinf(sys: SS, rtol: float, unstable: str) -> tuple[float, float]:
     nb, nc = fro(B), fro(C)
     if nb * nc == 0.0:
         return sigma_d, math.inf
-    solver = CrossingSolver(balance(sys))
-    Ip, Im = np.eye(p), np.eye(m)
-    Spm = np.zeros((p, m))
+    crossings = GainCrossingSolver(balance(sys))
 
     def value(w: float) -> float:
         return sigma_max(fr(w))
-
-    def crossings(level: float) -> np.ndarray:
-        return solver(Ip / level, Spm, -level * Im)
 
     # Floor for the (pathological) case G(jw) = 0 at every candidate: a level above 0.
     floor = 1e-14 * (nc * nb / max(fro(A), np.finfo(float).tiny) + sigma_d)
@@ -119,7 +116,7 @@ def _hinf(sys: SS, rtol: float, unstable: str) -> tuple[float, float]:
     small = n <= SMALL_ORDER
     res = maximize_on_axis(value, crossings, _few_candidates(fr.poles) if small else full(),
                            lambda best: rtol * max(best, floor), polish_at_zero=False,
-                           more_if_infinite=full if small else None)
+                           more_if_infinite=full if small else None, values=lambda ws: gains(fr, ws))
     if not res.certified:
         raise NumericalError(
             f"the H-infinity level-set iteration did not converge in {res.solves} steps "
