@@ -64,22 +64,28 @@ def _unstable_message(pole: complex, what: str) -> str:
             f"infinite; stabilize G first or remove the hidden unstable mode")
 
 
-#: Up to this many states, :func:`hinf_norm` starts from 0, inf and the least damped poles only.
-#: Measured (CPU time, 10 random and 10 lightly damped modal systems per size, 3x3): the short list
-#: halves the time at n = 10, ties at n = 20, and at n = 50 costs extra pencil solves on modal systems
-#: (1.5 solves on average against 1.0, 8.5 ms against 6.5 ms) that the grid's evaluations avoid.
-SMALL_ORDER = 30
+def _start_frequencies(poles: np.ndarray) -> list[float]:
+    """``inf``, ``0``, the resonance of every lightly damped pole and five points across the poles.
 
-
-def _few_candidates(poles: np.ndarray, k: int = 3) -> list[float]:
-    """``inf``, ``0``, and the modulus and imaginary part of the ``k`` least damped poles."""
+    A pole ``p`` (``Im p > 0``) with damping ratio ``zeta = -Re p / |p| < 1/sqrt(2)`` gives
+    ``|p| sqrt(1 - 2 zeta^2)``, where a second-order mode with that pole peaks (SLICOT AB13DD
+    evaluates this at every pole, with ``1/4`` for the better damped ones, which have no peak
+    of their own); five log-spaced points from the smallest to the largest pole modulus cover
+    the rest. Measured (CPU time and pencil solves, 10 random and 10 lightly damped modal 3x3
+    systems at n = 20, 50, 100, one BLAS thread): 1.0-1.1
+    solves on average for both families at every size, against 1.1-2.1 for the three least damped
+    poles alone and 1.0-1.3 for the log grid of :func:`~._levelset.candidate_frequencies`, with the
+    fewest evaluations of the three on random systems.
+    """
     out = [math.inf, 0.0]
-    up = poles[(poles.imag > 0)]
+    up = poles[(poles.imag >= 0) & (poles != 0)]
     if up.size:
         mag = np.abs(up)
-        order = np.argsort(-up.real / mag)[:k]
-        for i in order:
-            out += [float(mag[i]), float(up[i].imag)]
+        zeta = -up.real / mag
+        light = (up.imag > 0) & (zeta * zeta < 0.5)
+        out += np.unique(mag[light] * np.sqrt(1.0 - 2.0 * zeta[light] ** 2)).tolist()
+        lo, hi = float(mag.min()), float(mag.max())
+        out += np.geomspace(lo, hi, 5).tolist() if hi > lo else [lo]
     return out
 
 
@@ -109,14 +115,12 @@ def _hinf(sys: SS, rtol: float, unstable: str) -> tuple[float, float]:
 
     # Floor for the (pathological) case G(jw) = 0 at every candidate: a level above 0.
     floor = 1e-14 * (nc * nb / max(fro(A), np.finfo(float).tiny) + sigma_d)
-    n = A.shape[0]
-    # Starting frequencies: a pencil solve costs O(n^3), an evaluation O(n^2): for small n, where the
-    # evaluations dominate, only 0, inf and the least damped poles (the grid if the best is at inf).
-    full = lambda: candidate_frequencies(fr.poles)  # noqa: E731
-    small = n <= SMALL_ORDER
-    res = maximize_on_axis(value, crossings, _few_candidates(fr.poles) if small else full(),
+    # Starting frequencies: a pencil solve costs O(n^3), an evaluation O(n^2): 0, inf, the resonances of
+    # the lightly damped poles and five points across the poles (the log grid too if the best is at inf).
+    res = maximize_on_axis(value, crossings, _start_frequencies(fr.poles),
                            lambda best: rtol * max(best, floor), polish_at_zero=False,
-                           more_if_infinite=full if small else None, values=lambda ws: gains(fr, ws))
+                           more_if_infinite=lambda: candidate_frequencies(fr.poles),
+                           values=lambda ws: gains(fr, ws))
     if not res.certified:
         raise NumericalError(
             f"the H-infinity level-set iteration did not converge in {res.solves} steps "
