@@ -167,10 +167,13 @@ def gains(fr: HessenbergResponse, ws: Sequence[float]) -> list[float]:
         except np.linalg.LinAlgError:  # an exactly singular jwI - A: one at a time, nan there
             return [sigma_max(fr(x)) for x in ws]
         G = C @ X + D
-        ok = np.isfinite(G).all(axis=(1, 2))
-        s = np.full(wf.size, np.nan)
-        if ok.any():
-            s[ok] = np.linalg.svd(G[ok], compute_uv=False)[:, 0]
+        try:
+            s = np.linalg.svd(G, compute_uv=False)[:, 0]
+        except np.linalg.LinAlgError:
+            s = np.full(wf.size, np.nan)
+        bad = ~np.isfinite(s)
+        if bad.any():  # overflow or no convergence: one at a time (nan where G(jw) is not finite)
+            s[bad] = [sigma_max(g) for g in G[bad]]
         out[fin] = s
     return out.tolist()
 
@@ -395,7 +398,7 @@ class GainCrossingSolver:
         """Sorted distinct crossing frequencies of ``level`` (a superset, as :meth:`CrossingSolver.__call__`)."""
         n, g = self.n, level
         r = (self._s2 - g * g) / g  # eigenvalues of R' = D'D / g - g I
-        rmin = float(np.min(np.abs(r))) if r.size else math.inf
+        rmin = min(abs(x) for x in r.tolist())
         nzz = max(math.sqrt(2.0 * self._fa2 + self._fctc2 / (g * g)), _TINY)
         fz = math.sqrt(self._fb2 + self._fctd2 / (g * g))  # ||Mzu||_F = ||Muz||_F
         coupling = fz * fz

@@ -83,9 +83,9 @@ def _start_frequencies(poles: np.ndarray) -> list[float]:
         mag = np.abs(up)
         zeta = -up.real / mag
         light = (up.imag > 0) & (zeta * zeta < 0.5)
-        out += np.unique(mag[light] * np.sqrt(1.0 - 2.0 * zeta[light] ** 2)).tolist()
+        out += (mag[light] * np.sqrt(1.0 - 2.0 * zeta[light] ** 2)).tolist()
         lo, hi = float(mag.min()), float(mag.max())
-        out += np.geomspace(lo, hi, 5).tolist() if hi > lo else [lo]
+        out += [lo * (hi / lo) ** (k / 4) for k in range(5)] if hi > lo else [lo]
     return out
 
 
