@@ -2,13 +2,16 @@
 
 * H-infinity norm, 3 inputs / 3 outputs, D != 0, n = 10, 50, 100, 200: ours against slycot AB13DD
   (tol 1e-10) and python-control without slycot (its Hamiltonian bisection). Accuracy: relative
-  difference from a tight reference (AB13DD at tol 1e-14). Target: <= 1.5x AB13DD, accuracy 1e-9.
+  difference from a tight reference (AB13DD at tol 1e-14). Target: CPU time <= 1.5x AB13DD (median
+  of interleaved rounds, in the note with the load average), accuracy 1e-9.
 * Exact passivity test with all indices, n = 10, 50, 100, 200: ours against python-control's
   ``ispassive`` (cvxopt LMI) where it answers in reasonable time (n <= 50). Target: >= 100x faster at
   n = 50, n = 200 under 0.5 s, the same verdict wherever the LMI answers.
 """
 
 from __future__ import annotations
+
+import os
 
 import numpy as np
 
@@ -53,13 +56,16 @@ def _hinf_rows(sizes, repeat):
         for _ in range(1 if repeat == 1 else 3):
             t_ours = min(t_ours, median_time(lambda: hinf_norm((A, B, C, D)), repeat=repeat))
             t_slycot = min(t_slycot, median_time(lambda: ab13dd(1e-10), repeat=repeat))
-        # CPU time of this process as well (time.process_time, best of interleaved rounds): on a machine
-        # loaded by other jobs the wall-clock ratio swings by a factor 2 between runs, this one hardly.
-        cpu_ours = cpu_slycot = float("inf")
+        # The target is on CPU time (time.process_time of this process: on a machine loaded by other
+        # jobs the wall-clock ratio swings by a factor 2 between runs, this one much less): k calls of
+        # ours, then k of AB13DD, alternating, 7 rounds; the median of the per-round ratios.
         k = max(3, int(4000 / n**1.5)) if repeat > 1 else 1
-        for _ in range(1 if repeat == 1 else 5):
-            cpu_ours = min(cpu_ours, _cpu_time(lambda: hinf_norm((A, B, C, D)), k))
-            cpu_slycot = min(cpu_slycot, _cpu_time(lambda: ab13dd(1e-10), k))
+        cpu_ratios, cpus_ours, cpus_slycot = [], [], []
+        for _ in range(1 if repeat == 1 else 7):
+            cpus_ours.append(_cpu_time(lambda: hinf_norm((A, B, C, D)), k))
+            cpus_slycot.append(_cpu_time(lambda: ab13dd(1e-10), k))
+            cpu_ratios.append(cpus_ours[-1] / cpus_slycot[-1])
+        cpu_ratio = float(np.median(cpu_ratios))
         t_pc = median_time(lambda: control.norm(sys, p="inf", method="scipy", print_warning=False), repeat=1, warmup=0)
         ours = hinf_norm((A, B, C, D))[0]
         pc = control.norm(sys, p="inf", method="scipy", print_warning=False)
@@ -68,9 +74,12 @@ def _hinf_rows(sizes, repeat):
                        {"slycot AB13DD": t_slycot, "python-control (no slycot)": t_pc},
                        accuracy={"ours": acc_ours, "AB13DD@1e-10": abs(ab13dd(1e-10) - ref) / ref,
                                  "python-control": abs(pc - ref) / ref},
-                       target="<= 1.5x AB13DD, acc 1e-9",
-                       met=bool(t_ours <= 1.5 * t_slycot and acc_ours <= 1e-9),
-                       note=f"CPU time ours/AB13DD {cpu_ours / cpu_slycot:.2f}"))
+                       target="CPU <= 1.5x AB13DD, acc 1e-9",
+                       met=bool(cpu_ratio <= 1.5 and acc_ours <= 1e-9),
+                       note=(f"CPU time ours/AB13DD {cpu_ratio:.2f} (median of {len(cpu_ratios)} interleaved "
+                             f"rounds, range {min(cpu_ratios):.2f}-{max(cpu_ratios):.2f}; ours "
+                             f"{1e3 * float(np.median(cpus_ours)):.3g} ms, AB13DD "
+                             f"{1e3 * float(np.median(cpus_slycot)):.3g} ms); load {os.getloadavg()[0]:.1f}")))
     return out
 
 

@@ -105,7 +105,8 @@ def _print(rows: list[dict], default_rows: list[dict]) -> None:
         print(f"{r['task']:<34} {r['size']:<16} {_fmt(one['ours'] if one else None):>11} {peers:<44} "
               f"{_fmt(one['ratio'] if one else None):>7}  {_fmt(dflt):>11} {_fmt(d['ratio'] if d else None):>7} "
               f"{_fmt(rel):>7}  {acc:<34} {r['target']} {', '.join(mets)}"
-              + (f"  [{r['note']}]" if r.get("note") else ""))
+              + (f"  [{r['note']}]" if r.get("note") else "")
+              + (f"  [default: {d['note']}]" if d is not None and d is not r and d.get("note") else ""))
 
 
 def main(argv: list[str] | None = None) -> int:
