@@ -18,10 +18,14 @@ from hypothesis import strategies as st
 from admittance import InvalidInputError, UnstableSystemError
 from admittance._lti import SS
 from admittance.analysis import h2_norm, hinf_norm
+from admittance._lti import HessenbergResponse
 from admittance.analysis._levelset import (
+    BATCH_ORDER,
     CrossingSolver,
     FrequencyResponse,
+    GainCrossingSolver,
     balance,
+    gains,
     maximize_on_axis,
 )
 from admittance.analysis._levelset import sigma_max as sigma_max_of
@@ -295,6 +299,75 @@ def test_hinf_bounds_any_grid_estimate(sys):
     grid = np.concatenate(([0.0], np.geomspace(1e-3, 1e3, 400), [math.inf]))
     est = max(sigma_max(sys, w) for w in grid)
     assert g >= est * (1 - 1e-12)
+
+
+@pytest.mark.parametrize("n, p, m, with_d", [(1, 1, 1, True), (6, 2, 3, True), (12, 3, 1, False),
+                                            (30, 3, 3, True), (45, 1, 2, True)])
+def test_gain_crossings_match_the_general_pencil(n, p, m, with_d):
+    """The H-infinity crossing solver equals CrossingSolver with the weight diag(I/g, -g I) (rtol 1e-8).
+
+    Levels below, near and above the norm, and below sigma_max(D) (R' indefinite or nearly singular:
+    then both take the same fallback route).
+    """
+    sys = balance(random_stable(100 + n, n, p, m, with_d))
+    g = ab13dd(sys)[0]
+    sd = float(np.linalg.norm(sys.D, 2))
+    fast, ref = GainCrossingSolver(sys), CrossingSolver(sys)
+    for level in (0.3 * g, 0.9 * g, g * (1 + 1e-6), 1.5 * g, 0.5 * sd + 1e-3, sd * (1 + 1e-9)):
+        if not level > 0:
+            continue
+        w = fast(level)
+        w_ref = ref(np.eye(p) / level, np.zeros((p, m)), -level * np.eye(m))
+        assert fast.routes[-1] == ref.routes[-1]
+        assert w.shape == w_ref.shape, (level, w, w_ref)
+        np.testing.assert_allclose(w, w_ref, rtol=1e-8)
+    assert fast(g * (1 + 1e-6)).size == 0 or all(
+        sigma_max(sys, x) < g * (1 + 1e-6) for x in fast(g * (1 + 1e-6)))
+
+
+@pytest.mark.parametrize("n", [1, 3, BATCH_ORDER, BATCH_ORDER + 1, 40])
+def test_batched_gains_match_pointwise(n):
+    """gains() (batched dense LU up to BATCH_ORDER states) equals sigma_max(G(jw)) one at a time, rtol 1e-12."""
+    sys = random_stable(7 * n, n, 2, 3, with_d=True)
+    fr = HessenbergResponse(sys)
+    ws = [math.inf, 0.0, 1e-3, 0.37, 1.0, 12.5, 1e4]
+    got = gains(fr, ws)
+    assert got == pytest.approx([sigma_max(sys, w) for w in ws], rel=1e-12)
+
+
+def test_batched_gains_at_an_exactly_singular_frequency():
+    """A pole at +-j (not stable, but the evaluator must not fail): nan at w = 1, values elsewhere."""
+    sys = SS(np.array([[0.0, 1.0], [-1.0, 0.0]]), np.array([[0.0], [1.0]]), np.array([[1.0, 0.0]]),
+             np.zeros((1, 1)))
+    got = gains(HessenbergResponse(sys), [0.0, 1.0, 2.0, math.inf])
+    assert math.isnan(got[1])
+    assert [got[0], got[2], got[3]] == pytest.approx([1.0, 1.0 / 3.0, 0.0], rel=1e-14, abs=1e-300)
+
+
+def _modal(seed: int, n: int) -> SS:
+    """Lightly damped modes (damping 0.01..0.2, 0.1..100 rad/s) in a random well-conditioned basis."""
+    rng = np.random.default_rng(seed)
+    A = np.zeros((n, n))
+    for i in range(n // 2):
+        w, z = 10 ** rng.uniform(-1, 2), 10 ** rng.uniform(-2, -0.7)
+        A[2 * i:2 * i + 2, 2 * i:2 * i + 2] = [[0.0, 1.0], [-w * w, -2 * z * w]]
+    if n % 2:
+        A[-1, -1] = -rng.uniform(0.1, 10)
+    Q = np.linalg.qr(rng.standard_normal((n, n)))[0]
+    return SS(Q @ A @ Q.T, rng.standard_normal((n, 3)), rng.standard_normal((3, n)), rng.standard_normal((3, 3)))
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("family", ["random", "modal"])
+@pytest.mark.parametrize("n", [25, 60, 100])
+def test_hinf_matches_ab13dd_at_benchmark_orders(family, n):
+    """The orders of ``benchmarks/bench_analysis.py`` (per-frequency Hessenberg evaluations, resonance
+    starts), random and lightly damped: SLICOT AB13DD, rtol 1e-9; the frequency reproduces the value."""
+    for seed in range(3):
+        sys = random_stable(seed, n, 3, 3, with_d=True) if family == "random" else _modal(seed, n)
+        g, w = hinf_norm(sys)
+        assert g == pytest.approx(ab13dd(sys)[0], rel=1e-9)
+        assert sigma_max(sys, w) == pytest.approx(g, rel=1e-10)
 
 
 def test_hinf_matches_python_control_with_slycot():

@@ -399,8 +399,8 @@ class GainCrossingSolver:
         n, g = self.n, level
         r = (self._s2 - g * g) / g  # eigenvalues of R' = D'D / g - g I
         rmin = min(abs(x) for x in r.tolist())
-        nzz = max(math.sqrt(2.0 * self._fa2 + self._fctc2 / (g * g)), _TINY)
-        fz = math.sqrt(self._fb2 + self._fctd2 / (g * g))  # ||Mzu||_F = ||Muz||_F
+        nzz = max(math.sqrt(2.0 * self._fa2 + self._fctc2 / g / g), _TINY)
+        fz = math.sqrt(self._fb2 + self._fctd2 / g / g)  # ||Mzu||_F = ||Muz||_F
         coupling = fz * fz
         if not (rmin > 0 and coupling <= ELIMINATION_LIMIT * rmin * nzz):
             return self.general(np.eye(self.p) / g, np.zeros((self.p, self.m)), -g * np.eye(self.m))
