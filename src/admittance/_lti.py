@@ -316,7 +316,7 @@ class HessenbergResponse:
 
     def __init__(self, sys: SS) -> None:
         import scipy.linalg as sla  # deferred: keeps `import admittance` light
-        from scipy.linalg.lapack import dgeev, dgehrd, dorghr, zgbsv
+        from scipy.linalg.lapack import dgeev, zgbsv
 
         self._gbsv = zgbsv
         A, B, C, D = sys
@@ -331,6 +331,19 @@ class HessenbergResponse:
             self.poles = sla.eigvals(A, check_finite=False)
         else:
             self.poles = wr + 1j * wi
+        self._band: NDArray[np.complex128] | None = None  # the Hessenberg form, at the first evaluation
+
+    def _setup(self) -> None:
+        """Hessenberg form of ``A`` in LAPACK band storage, ``Q^T B`` and ``C Q``.
+
+        Deferred to the first evaluation: the H-infinity norm of a small system often needs none
+        (its batches of frequencies are evaluated from ``A`` directly).
+        """
+        import scipy.linalg as sla  # deferred: keeps `import admittance` light
+        from scipy.linalg.lapack import dgehrd, dorghr
+
+        A, B, C, _ = self.sys
+        n = self.n
         # LAPACK directly, workspace sizes cached per order (scipy.linalg.hessenberg queries them and
         # checks its input on every call: a third of the set-up at n = 10).
         lw = _HESS_LWORK.get(n)
@@ -365,6 +378,8 @@ class HessenbergResponse:
         """``G(jw)``; ``w = inf`` gives ``D``; ``nan`` entries if ``jw I - A`` is exactly singular."""
         if self.n == 0 or math.isinf(w):
             return self.D
+        if self._band is None:
+            self._setup()
         ab = self._band.copy()
         ab[self._diag] += 1j * w
         X, info = self._gbsv(1, self._ku, ab, self._B, overwrite_ab=1)[2:4]
