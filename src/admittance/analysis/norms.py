@@ -10,18 +10,22 @@ level: either is a certificate that ``||G||_inf < (1 + rtol) * best``.
 The weight is scaled as ``diag(I/g, -g I)`` (same singular frequencies) so the
 pencil's blocks stay balanced for any ``g``.
 
-Cost (``benchmarks/bench_analysis.py`` against SLICOT AB13DD): one pencil solve
-(``dgeev`` on the ``2n`` Hamiltonian) whenever the best start is the peak, which
-is most of the time; the frequency response comes from a Hessenberg form of ``A``
-(:class:`~admittance._lti.HessenbergResponse`, cheaper to set up than a complex
-Schur form); up to :data:`SMALL_ORDER` states the iteration starts from ``0``,
-``inf`` and the least damped poles only (the grid of
-:func:`~._levelset.candidate_frequencies` if the best of those is at ``inf``),
-and a best start at ``w = 0``, a stationary point of the even gain, is not
-polished. None of this changes the certificate, only the work before it. What
-remains is the unstructured ``2n`` eigenvalue problem (AB13DD uses SLICOT's
-structure-exploiting Hamiltonian solver MB03XD, half the size) and, for small
-``n``, the Python overhead of some twenty LAPACK calls.
+Cost (``benchmarks/bench_analysis.py`` against SLICOT AB13DD; ``scripts/hinf_cost_study.py``):
+one pencil solve (``dgeev`` on the ``2n`` Hamiltonian, :class:`~._levelset.GainCrossingSolver`,
+which forms the level-independent blocks once) whenever the best start is the peak, which is most
+of the time; the starts are ``0``, ``inf``, the resonances of the lightly damped poles and five
+points across the poles (:func:`_start_frequencies`, the log grid as well if the best of those is
+at ``inf``), evaluated together (:func:`~._levelset.gains`: one batched LU for small systems, the
+Hessenberg form of ``A`` otherwise, :class:`~admittance._lti.HessenbergResponse`); a best start at
+``w = 0``, a stationary point of the even gain, is not polished. None of this changes the
+certificate, only the work before it. What remains is the unstructured ``2n`` eigenvalue problem:
+AB13DD uses SLICOT's structure-exploiting Hamiltonian solver MB03XD, and ``dgeev`` on the ``2n``
+Hamiltonian plus ``dgeev`` on ``A`` (the poles) alone take 1.3-1.7 times AB13DD's whole time at
+``n = 50`` and ``100`` (one BLAS thread, loaded 2-core machine); for small ``n``, the Python overhead
+of some twenty LAPACK calls. Van Loan's square-reduced method (eigenvalues of ``H^2``, half the
+order) has no LAPACK routine for its reduction; written with numpy it took twice ``dgeev``'s time
+at ``n = 50, 100`` and lost four digits on the eigenvalues of small modulus, where the crossings
+of a peak at ``w = 0`` are.
 
 :func:`h2_norm` is ``sqrt(trace(C P C'))`` with the controllability Gramian
 ``A P + P A' + B B' = 0`` (Zhou, Doyle & Glover 1996, Lemma 4.4).
