@@ -112,7 +112,7 @@ def ss_data(G: Any, name: str = "G") -> SS:
             f"{name} has inconsistent shapes: A {A.shape}, B {B.shape}, C {C.shape}, D {D.shape}"
         )
     for k, M in zip("ABCD", (A, B, C, D)):
-        if not np.all(np.isfinite(M)):
+        if not np.isfinite(M).all():
             raise InvalidInputError(f"{name}.{k} has non-finite entries")
     return SS(A, B, C, D)
 

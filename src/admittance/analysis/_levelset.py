@@ -141,6 +141,7 @@ def sigma_max(G: NDArray[np.complex128]) -> float:
 #: (numpy) instead of one banded LU of the Hessenberg form each: measured (CPU time, 8 and 30
 #: frequencies) 1.8x and 2.5x cheaper at n = 10, 1.1-1.5x at n = 20, even at n = 30, slower at 50.
 BATCH_ORDER = 20
+_EYE: dict[int, Matrix] = {}
 
 
 def gains(fr: HessenbergResponse, ws: Sequence[float]) -> list[float]:
@@ -161,7 +162,11 @@ def gains(fr: HessenbergResponse, ws: Sequence[float]) -> list[float]:
         out[~fin] = sigma_max(fr.D)
     wf = w[fin]
     if wf.size:
-        M = (1j * wf)[:, None, None] * np.eye(n) - A
+        eye = _EYE.get(n)
+        if eye is None:
+            eye = _EYE[n] = np.eye(n)
+            eye.flags.writeable = False
+        M = (1j * wf)[:, None, None] * eye - A
         try:
             X = np.linalg.solve(M, B.astype(complex))
         except np.linalg.LinAlgError:  # an exactly singular jwI - A: one at a time, nan there
