@@ -112,7 +112,7 @@ def ss_data(G: Any, name: str = "G") -> SS:
             f"{name} has inconsistent shapes: A {A.shape}, B {B.shape}, C {C.shape}, D {D.shape}"
         )
     for k, M in zip("ABCD", (A, B, C, D)):
-        if not np.all(np.isfinite(M)):
+        if not np.isfinite(M).all():
             raise InvalidInputError(f"{name}.{k} has non-finite entries")
     return SS(A, B, C, D)
 
@@ -286,6 +286,7 @@ class FrequencyResponse:
 
 
 _BAND: dict[int, tuple[NDArray[np.intp], NDArray[np.intp], NDArray[np.intp]]] = {}
+_HESS_LWORK: dict[int, tuple[int, int]] = {}
 
 
 def _band_indices(n: int) -> tuple[NDArray[np.intp], NDArray[np.intp], NDArray[np.intp]]:
@@ -330,8 +331,39 @@ class HessenbergResponse:
             self.poles = sla.eigvals(A, check_finite=False)
         else:
             self.poles = wr + 1j * wi
-        H, Q = sla.hessenberg(A, calc_q=True, check_finite=False)
-        # LAPACK band storage of -H (kl = 1, ku = n - 1), with kl extra rows for the LU's fill-in.
+        self._band: NDArray[np.complex128] | None = None  # the Hessenberg form, at the first evaluation
+
+    def _setup(self) -> None:
+        """Hessenberg form of ``A`` in LAPACK band storage, ``Q^T B`` and ``C Q``.
+
+        Deferred to the first evaluation: the H-infinity norm of a small system often needs none
+        (its batches of frequencies are evaluated from ``A`` directly).
+        """
+        import scipy.linalg as sla  # deferred: keeps `import admittance` light
+        from scipy.linalg.lapack import dgehrd, dorghr
+
+        A, B, C, _ = self.sys
+        n = self.n
+        # LAPACK directly, workspace sizes cached per order (scipy.linalg.hessenberg queries them and
+        # checks its input on every call: a third of the set-up at n = 10).
+        lw = _HESS_LWORK.get(n)
+        if lw is None:
+            from scipy.linalg.lapack import dgehrd_lwork, dorghr_lwork
+
+            w1, i1 = dgehrd_lwork(n)
+            w2, i2 = dorghr_lwork(n)
+            lw = _HESS_LWORK[n] = (max(int(w1.real) if i1 == 0 else n, n, 1),
+                                   max(int(w2.real) if i2 == 0 else n, n, 1))
+        if n == 1:
+            H, Q = A, np.ones((1, 1))
+        else:
+            H, tau, info = dgehrd(A, lwork=lw[0])
+            if info == 0:
+                Q, info = dorghr(H, tau, lwork=lw[1])
+            if info != 0:  # an illegal argument: not expected; the general routine decides
+                H, Q = sla.hessenberg(A, calc_q=True, check_finite=False)
+        # LAPACK band storage of -H (kl = 1, ku = n - 1), with kl extra rows for the LU's fill-in
+        # (the entries of H below its subdiagonal hold the reflectors and are not read).
         ku = max(n - 1, 0)
         rows, cols, brow = _band_indices(n)
         band = np.zeros((2 + ku + 1, n), dtype=complex)
@@ -346,6 +378,8 @@ class HessenbergResponse:
         """``G(jw)``; ``w = inf`` gives ``D``; ``nan`` entries if ``jw I - A`` is exactly singular."""
         if self.n == 0 or math.isinf(w):
             return self.D
+        if self._band is None:
+            self._setup()
         ab = self._band.copy()
         ab[self._diag] += 1j * w
         X, info = self._gbsv(1, self._ku, ab, self._B, overwrite_ab=1)[2:4]
