@@ -35,7 +35,7 @@ from .exceptions import InvalidInputError
 from .tolerances import STABILITY_RTOL
 
 __all__ = ["SS", "ss_data", "to_statespace", "frequency_response", "output_resolvent", "FrequencyResponse",
-           "HessenbergResponse", "ResolventFamily",
+           "HessenbergResponse", "ResolventFamily", "hessenberg_band",
            "complex_schur", "STABILITY_RTOL", "pole_margin", "unstable_pole", "is_stable", "subsystem",
            "restrict_states", "difference", "Sampled", "discretize", "hold_matrices"]
 
@@ -298,6 +298,46 @@ def _band_indices(n: int) -> tuple[NDArray[np.intp], NDArray[np.intp], NDArray[n
     return idx
 
 
+def hessenberg_band(A: Matrix) -> tuple[NDArray[np.complex128], int, Matrix]:
+    """``-H`` in LAPACK band storage for ``zgbsv`` (``kl = 1``, ``ku = n - 1``), ``ku`` and ``Q``: ``A = Q H Q^T``.
+
+    LAPACK directly, workspace sizes cached per order (``scipy.linalg.hessenberg``
+    queries them and checks its input on every call: a third of the set-up at ``n = 10``).
+    The band has ``kl`` extra rows for the LU's fill-in; the entries of ``H`` below its
+    subdiagonal hold the reflectors and are not read.
+
+    Parameters
+    ----------
+    A : (n, n) array
+        The matrix.
+    """
+    import scipy.linalg as sla  # deferred: keeps `import admittance` light
+    from scipy.linalg.lapack import dgehrd, dorghr
+
+    n = A.shape[0]
+    lw = _HESS_LWORK.get(n)
+    if lw is None:
+        from scipy.linalg.lapack import dgehrd_lwork, dorghr_lwork
+
+        w1, i1 = dgehrd_lwork(n)
+        w2, i2 = dorghr_lwork(n)
+        lw = _HESS_LWORK[n] = (max(int(w1.real) if i1 == 0 else n, n, 1),
+                               max(int(w2.real) if i2 == 0 else n, n, 1))
+    if n <= 1:
+        H, Q = A, np.ones((n, n))
+    else:
+        H, tau, info = dgehrd(A, lwork=lw[0])
+        if info == 0:
+            Q, info = dorghr(H, tau, lwork=lw[1])
+        if info != 0:  # an illegal argument: not expected; the general routine decides
+            H, Q = sla.hessenberg(A, calc_q=True, check_finite=False)
+    ku = max(n - 1, 0)
+    rows, cols, brow = _band_indices(n)
+    band = np.zeros((2 + ku + 1, n), dtype=complex)
+    band[brow, cols] = -H[rows, cols]
+    return band, ku, Q
+
+
 class HessenbergResponse:
     """Evaluation of ``G(jw)`` from a Hessenberg form of ``A``: cheaper to set up than :class:`FrequencyResponse`.
 
@@ -339,38 +379,9 @@ class HessenbergResponse:
         Deferred to the first evaluation: the H-infinity norm of a small system often needs none
         (its batches of frequencies are evaluated from ``A`` directly).
         """
-        import scipy.linalg as sla  # deferred: keeps `import admittance` light
-        from scipy.linalg.lapack import dgehrd, dorghr
-
         A, B, C, _ = self.sys
-        n = self.n
-        # LAPACK directly, workspace sizes cached per order (scipy.linalg.hessenberg queries them and
-        # checks its input on every call: a third of the set-up at n = 10).
-        lw = _HESS_LWORK.get(n)
-        if lw is None:
-            from scipy.linalg.lapack import dgehrd_lwork, dorghr_lwork
-
-            w1, i1 = dgehrd_lwork(n)
-            w2, i2 = dorghr_lwork(n)
-            lw = _HESS_LWORK[n] = (max(int(w1.real) if i1 == 0 else n, n, 1),
-                                   max(int(w2.real) if i2 == 0 else n, n, 1))
-        if n == 1:
-            H, Q = A, np.ones((1, 1))
-        else:
-            H, tau, info = dgehrd(A, lwork=lw[0])
-            if info == 0:
-                Q, info = dorghr(H, tau, lwork=lw[1])
-            if info != 0:  # an illegal argument: not expected; the general routine decides
-                H, Q = sla.hessenberg(A, calc_q=True, check_finite=False)
-        # LAPACK band storage of -H (kl = 1, ku = n - 1), with kl extra rows for the LU's fill-in
-        # (the entries of H below its subdiagonal hold the reflectors and are not read).
-        ku = max(n - 1, 0)
-        rows, cols, brow = _band_indices(n)
-        band = np.zeros((2 + ku + 1, n), dtype=complex)
-        band[brow, cols] = -H[rows, cols]
-        self._band = band
-        self._ku = ku
-        self._diag = 1 + ku
+        self._band, self._ku, Q = hessenberg_band(A)
+        self._diag = 1 + self._ku
         self._B = np.asfortranarray((Q.T @ B).astype(complex))
         self._C = C @ Q
 
@@ -412,8 +423,7 @@ class ResolventFamily:
     """
 
     def __init__(self, A: Matrix, C: Matrix) -> None:
-        import scipy.linalg as sla  # deferred: keeps `import admittance` light
-        from scipy.linalg.lapack import zgbsv
+        from scipy.linalg.lapack import zgbsv  # deferred: keeps `import admittance` light
 
         self.n = n = A.shape[0]
         self._modal = False
@@ -424,12 +434,8 @@ class ResolventFamily:
                 self._modal, self._lam, self._CV, self._Vinv = True, lam, C @ V, np.linalg.inv(V)
                 return
         self._gbsv = zgbsv
-        H, Q = sla.hessenberg(A, calc_q=True, check_finite=False)
-        ku = max(n - 1, 0)
-        rows, cols, brow = _band_indices(n)
-        band = np.zeros((2 + ku + 1, n), dtype=complex)
-        band[brow, cols] = -H[rows, cols]
-        self._band, self._ku, self._diag = band, ku, 1 + ku
+        self._band, self._ku, Q = hessenberg_band(A)
+        self._diag = 1 + self._ku
         self._Qt, self._C = Q.T, C @ Q
 
     def values(self, B: Matrix, D: Matrix, w: ArrayLike) -> NDArray[np.complex128]:
