@@ -35,7 +35,7 @@ from .exceptions import InvalidInputError
 from .tolerances import STABILITY_RTOL
 
 __all__ = ["SS", "ss_data", "to_statespace", "frequency_response", "output_resolvent", "FrequencyResponse",
-           "HessenbergResponse",
+           "HessenbergResponse", "ResolventFamily", "hessenberg_band",
            "complex_schur", "STABILITY_RTOL", "pole_margin", "unstable_pole", "is_stable", "subsystem",
            "restrict_states", "difference", "Sampled", "discretize", "hold_matrices"]
 
@@ -112,7 +112,7 @@ def ss_data(G: Any, name: str = "G") -> SS:
             f"{name} has inconsistent shapes: A {A.shape}, B {B.shape}, C {C.shape}, D {D.shape}"
         )
     for k, M in zip("ABCD", (A, B, C, D)):
-        if not np.all(np.isfinite(M)):
+        if not np.isfinite(M).all():
             raise InvalidInputError(f"{name}.{k} has non-finite entries")
     return SS(A, B, C, D)
 
@@ -286,6 +286,7 @@ class FrequencyResponse:
 
 
 _BAND: dict[int, tuple[NDArray[np.intp], NDArray[np.intp], NDArray[np.intp]]] = {}
+_HESS_LWORK: dict[int, tuple[int, int]] = {}
 
 
 def _band_indices(n: int) -> tuple[NDArray[np.intp], NDArray[np.intp], NDArray[np.intp]]:
@@ -295,6 +296,46 @@ def _band_indices(n: int) -> tuple[NDArray[np.intp], NDArray[np.intp], NDArray[n
         rows, cols = np.triu_indices(n, -1)
         idx = _BAND[n] = (rows, cols, n + rows - cols)  # 1 + ku + i - j with ku = n - 1
     return idx
+
+
+def hessenberg_band(A: Matrix) -> tuple[NDArray[np.complex128], int, Matrix]:
+    """``-H`` in LAPACK band storage for ``zgbsv`` (``kl = 1``, ``ku = n - 1``), ``ku`` and ``Q``: ``A = Q H Q^T``.
+
+    LAPACK directly, workspace sizes cached per order (``scipy.linalg.hessenberg``
+    queries them and checks its input on every call: a third of the set-up at ``n = 10``).
+    The band has ``kl`` extra rows for the LU's fill-in; the entries of ``H`` below its
+    subdiagonal hold the reflectors and are not read.
+
+    Parameters
+    ----------
+    A : (n, n) array
+        The matrix.
+    """
+    import scipy.linalg as sla  # deferred: keeps `import admittance` light
+    from scipy.linalg.lapack import dgehrd, dorghr
+
+    n = A.shape[0]
+    lw = _HESS_LWORK.get(n)
+    if lw is None:
+        from scipy.linalg.lapack import dgehrd_lwork, dorghr_lwork
+
+        w1, i1 = dgehrd_lwork(n)
+        w2, i2 = dorghr_lwork(n)
+        lw = _HESS_LWORK[n] = (max(int(w1.real) if i1 == 0 else n, n, 1),
+                               max(int(w2.real) if i2 == 0 else n, n, 1))
+    if n <= 1:
+        H, Q = A, np.ones((n, n))
+    else:
+        H, tau, info = dgehrd(A, lwork=lw[0])
+        if info == 0:
+            Q, info = dorghr(H, tau, lwork=lw[1])
+        if info != 0:  # an illegal argument: not expected; the general routine decides
+            H, Q = sla.hessenberg(A, calc_q=True, check_finite=False)
+    ku = max(n - 1, 0)
+    rows, cols, brow = _band_indices(n)
+    band = np.zeros((2 + ku + 1, n), dtype=complex)
+    band[brow, cols] = -H[rows, cols]
+    return band, ku, Q
 
 
 class HessenbergResponse:
@@ -330,15 +371,17 @@ class HessenbergResponse:
             self.poles = sla.eigvals(A, check_finite=False)
         else:
             self.poles = wr + 1j * wi
-        H, Q = sla.hessenberg(A, calc_q=True, check_finite=False)
-        # LAPACK band storage of -H (kl = 1, ku = n - 1), with kl extra rows for the LU's fill-in.
-        ku = max(n - 1, 0)
-        rows, cols, brow = _band_indices(n)
-        band = np.zeros((2 + ku + 1, n), dtype=complex)
-        band[brow, cols] = -H[rows, cols]
-        self._band = band
-        self._ku = ku
-        self._diag = 1 + ku
+        self._band: NDArray[np.complex128] | None = None  # the Hessenberg form, at the first evaluation
+
+    def _setup(self) -> None:
+        """Hessenberg form of ``A`` in LAPACK band storage, ``Q^T B`` and ``C Q``.
+
+        Deferred to the first evaluation: the H-infinity norm of a small system often needs none
+        (its batches of frequencies are evaluated from ``A`` directly).
+        """
+        A, B, C, _ = self.sys
+        self._band, self._ku, Q = hessenberg_band(A)
+        self._diag = 1 + self._ku
         self._B = np.asfortranarray((Q.T @ B).astype(complex))
         self._C = C @ Q
 
@@ -346,10 +389,86 @@ class HessenbergResponse:
         """``G(jw)``; ``w = inf`` gives ``D``; ``nan`` entries if ``jw I - A`` is exactly singular."""
         if self.n == 0 or math.isinf(w):
             return self.D
+        if self._band is None:
+            self._setup()
         ab = self._band.copy()
         ab[self._diag] += 1j * w
         X, info = self._gbsv(1, self._ku, ab, self._B, overwrite_ab=1)[2:4]
         return self.D + (self._C @ X if info == 0 else np.nan)
+
+
+#: Largest condition number of the eigenvector matrix for which :class:`ResolventFamily` evaluates modally
+#: (errors about ``cond(V) eps`` relative, far below what its users, fine-grid screens, resolve).
+MODAL_COND_MAX = 1e8
+
+
+class ResolventFamily:
+    """``C (jwI - A)^{-1} B + D`` for many input matrices ``B`` and frequencies, ``(A, C)`` fixed.
+
+    The family ``T(jw; phi)`` of the feed-forward design (14) shares ``(A, C)`` and
+    changes ``B`` with the gains; its fine-grid screens evaluate hundreds of
+    frequencies per iterate. Set up once:
+
+    * modal, when ``A = V diag(l) V^{-1}`` with ``cond(V) <= MODAL_COND_MAX``:
+      ``(C V) diag(1 / (jw - l)) (V^{-1} B)``, all frequencies in one product;
+    * else from a Hessenberg form ``A = Q H Q^T``, one banded LU of ``jwI - H``
+      per frequency (``O(n^2)``, as :class:`HessenbergResponse`).
+
+    Parameters
+    ----------
+    A : (n, n) array
+        State matrix.
+    C : (p, n) array
+        Output matrix.
+    """
+
+    def __init__(self, A: Matrix, C: Matrix) -> None:
+        from scipy.linalg.lapack import zgbsv  # deferred: keeps `import admittance` light
+
+        self.n = n = A.shape[0]
+        self._modal = False
+        if n:
+            lam, V = np.linalg.eig(A)
+            sv = np.linalg.svd(V, compute_uv=False)
+            if sv[-1] > 0 and sv[0] / sv[-1] <= MODAL_COND_MAX:
+                self._modal, self._lam, self._CV, self._Vinv = True, lam, C @ V, np.linalg.inv(V)
+                return
+        self._gbsv = zgbsv
+        self._band, self._ku, Q = hessenberg_band(A)
+        self._diag = 1 + self._ku
+        self._Qt, self._C = Q.T, C @ Q
+
+    def values(self, B: Matrix, D: Matrix, w: ArrayLike) -> NDArray[np.complex128]:
+        """``C (jwI - A)^{-1} B + D`` at the frequencies ``w``: ``(len(w), p, m)`` (``inf`` gives ``D``).
+
+        Parameters
+        ----------
+        B : (n, m) array
+            Input matrix.
+        D : (p, m) array
+            Feed-through.
+        w : array_like
+            Frequencies [rad/s].
+        """
+        ws = np.asarray(w, dtype=float).ravel()
+        out = np.empty((ws.size,) + D.shape, dtype=complex)
+        fin = np.isfinite(ws)
+        out[~fin] = D
+        if self.n == 0:
+            out[fin] = D
+            return out
+        if self._modal:
+            R = 1.0 / (1j * ws[fin, None] - self._lam[None, :])  # (k, n)
+            VB = self._Vinv @ B
+            out[fin] = np.einsum("pn,kn,nm->kpm", self._CV, R, VB, optimize=True) + D
+            return out
+        Bq = np.asfortranarray((self._Qt @ B).astype(complex))
+        for k in np.flatnonzero(fin):
+            ab = self._band.copy()
+            ab[self._diag] += 1j * ws[k]
+            X, info = self._gbsv(1, self._ku, ab, Bq, overwrite_ab=1)[2:4]
+            out[k] = D + (self._C @ X if info == 0 else np.nan)
+        return out
 
 
 def pole_margin(poles: NDArray[np.complex128], A: Matrix, rtol: float = STABILITY_RTOL) -> NDArray[np.float64]:

@@ -20,7 +20,7 @@ import numpy as np
 import scipy.linalg as sla
 from numpy.typing import NDArray
 
-from .._lti import SS, frequency_response, output_resolvent
+from .._lti import SS, ResolventFamily, frequency_response, output_resolvent
 from ..problem import AdmittanceProblem
 from ..tolerances import DC_NULL_TOL, FREQUENCY_MERGE_RTOL, KYP_TRUNCATION, WHITENING_RANK_TOL
 from ..tolerances import STAIRCASE_RANK_TOL as RANK_TOL
@@ -30,6 +30,9 @@ __all__ = ["RANK_TOL", "KYP_TRUNCATION", "Channel", "lift", "psd_sqrt", "kyp_cha
            "distinct", "gain_curve", "hermitian_min_curve"]
 
 Matrix = NDArray[np.float64]
+#: Order from which the fine-grid screens evaluate a channel through :class:`~admittance._lti.ResolventFamily`
+#: (set up once per channel) rather than by dense LUs per call (cheaper below it, where call overheads dominate).
+HESSENBERG_MIN_ORDER = 24
 
 
 @dataclass(frozen=True)
@@ -71,7 +74,13 @@ class Channel:
         """``T(j w; phi)`` at the finite frequencies ``ws``: an array ``(len(ws), r, q)``."""
         B = self.B0 + np.tensordot(phi, self.Bt, 1)
         D = self.D0 + np.tensordot(phi, self.Dt, 1)
+        if self.order >= HESSENBERG_MIN_ORDER:
+            return self._resolvent.values(B, D, ws)
         return frequency_response(SS(self.A, B, self.C, D), ws)
+
+    @functools.cached_property
+    def _resolvent(self) -> ResolventFamily:
+        return ResolventFamily(self.A, self.C)
 
 
 def lift(problem: AdmittanceProblem, F: Matrix) -> tuple[Channel, Channel]:
@@ -128,7 +137,7 @@ def lift(problem: AdmittanceProblem, F: Matrix) -> tuple[Channel, Channel]:
 def _observable_basis(A: Matrix, C: Matrix) -> Matrix:
     """Orthonormal basis of the observable subspace of ``(C, A)`` (block Krylov staircase on ``A^T``)."""
     N = A.shape[0]
-    scale = max(float(np.linalg.norm(A, 2)), np.finfo(float).tiny)
+    scale = max(_norm2_estimate(A), np.finfo(float).tiny)
     cn = float(np.linalg.norm(C, 2))
     U = np.zeros((N, 0))
     if cn == 0.0:
@@ -172,11 +181,35 @@ def _balanced_observable_basis(A: Matrix, C: Matrix) -> Matrix:
     return np.linalg.qr(Ub / d[:, None])[0]
 
 
+def _norm2_estimate(A: Matrix, steps: int = 60) -> float:
+    """``||A||_2`` within a fraction of a percent, by power iteration on ``A^T A`` (a scale, not a verdict).
+
+    The lifted realization of a 7-joint arm has hundreds of states; its exact
+    2-norm (an SVD) cost more than the whole staircase it scales. The estimate
+    is the larger of the power iterate (from below) and the largest column norm.
+    """
+    if A.size == 0:
+        return 0.0
+    x = np.linspace(1.0, 2.0, A.shape[1])
+    x /= np.linalg.norm(x)
+    est = 0.0
+    for _ in range(steps):
+        x = A.T @ (A @ x)
+        nx = float(np.linalg.norm(x))
+        if nx == 0.0:
+            break
+        prev, est = est, np.sqrt(nx)
+        x /= nx
+        if abs(est - prev) <= 1e-6 * est:
+            break
+    return max(est, float(np.linalg.norm(A, axis=0).max()))
+
+
 def _reduce(A: Matrix, C: Matrix, B0: Matrix, Bt: NDArray[np.float64], D0: Matrix,
             Dt: NDArray[np.float64]) -> Channel:
     """Observable part of ``(C, A)`` in orthonormal coordinates: the same transfer matrix for every ``phi``."""
     U = _balanced_observable_basis(A, C)
-    return Channel(U.T @ A @ U, C @ U, U.T @ B0, np.einsum("ji,pjk->pik", U, Bt), D0, Dt)
+    return Channel(U.T @ A @ U, C @ U, U.T @ B0, U.T @ Bt, D0, Dt)
 
 
 def psd_sqrt(W: Matrix) -> Matrix:
