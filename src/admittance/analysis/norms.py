@@ -10,18 +10,22 @@ level: either is a certificate that ``||G||_inf < (1 + rtol) * best``.
 The weight is scaled as ``diag(I/g, -g I)`` (same singular frequencies) so the
 pencil's blocks stay balanced for any ``g``.
 
-Cost (``benchmarks/bench_analysis.py`` against SLICOT AB13DD): one pencil solve
-(``dgeev`` on the ``2n`` Hamiltonian) whenever the best start is the peak, which
-is most of the time; the frequency response comes from a Hessenberg form of ``A``
-(:class:`~admittance._lti.HessenbergResponse`, cheaper to set up than a complex
-Schur form); up to :data:`SMALL_ORDER` states the iteration starts from ``0``,
-``inf`` and the least damped poles only (the grid of
-:func:`~._levelset.candidate_frequencies` if the best of those is at ``inf``),
-and a best start at ``w = 0``, a stationary point of the even gain, is not
-polished. None of this changes the certificate, only the work before it. What
-remains is the unstructured ``2n`` eigenvalue problem (AB13DD uses SLICOT's
-structure-exploiting Hamiltonian solver MB03XD, half the size) and, for small
-``n``, the Python overhead of some twenty LAPACK calls.
+Cost (``benchmarks/bench_analysis.py`` against SLICOT AB13DD; ``scripts/hinf_cost_study.py``):
+one pencil solve (``dgeev`` on the ``2n`` Hamiltonian, :class:`~._levelset.GainCrossingSolver`,
+which forms the level-independent blocks once) whenever the best start is the peak, which is most
+of the time; the starts are ``0``, ``inf``, the resonances of the lightly damped poles and five
+points across the poles (:func:`_start_frequencies`, the log grid as well if the best of those is
+at ``inf``), evaluated together (:func:`~._levelset.gains`: one batched LU for small systems, the
+Hessenberg form of ``A`` otherwise, :class:`~admittance._lti.HessenbergResponse`); a best start at
+``w = 0``, a stationary point of the even gain, is not polished. None of this changes the
+certificate, only the work before it. What remains is the unstructured ``2n`` eigenvalue problem:
+AB13DD uses SLICOT's structure-exploiting Hamiltonian solver MB03XD, and ``dgeev`` on the ``2n``
+Hamiltonian plus ``dgeev`` on ``A`` (the poles) alone take 1.3-1.7 times AB13DD's whole time at
+``n = 50`` and ``100`` (one BLAS thread, loaded 2-core machine); for small ``n``, the Python overhead
+of some twenty LAPACK calls. Van Loan's square-reduced method (eigenvalues of ``H^2``, half the
+order) has no LAPACK routine for its reduction; written with numpy it took twice ``dgeev``'s time
+at ``n = 50, 100`` and lost four digits on the eigenvalues of small modulus, where the crossings
+of a peak at ``w = 0`` are.
 
 :func:`h2_norm` is ``sqrt(trace(C P C'))`` with the controllability Gramian
 ``A P + P A' + B B' = 0`` (Zhou, Doyle & Glover 1996, Lemma 4.4).
@@ -47,6 +51,8 @@ from ._levelset import (
     fro,
     candidate_frequencies,
     CrossingSolver,
+    GainCrossingSolver,
+    gains,
     maximize_on_axis,
     sigma_max,
 )
@@ -62,22 +68,28 @@ def _unstable_message(pole: complex, what: str) -> str:
             f"infinite; stabilize G first or remove the hidden unstable mode")
 
 
-#: Up to this many states, :func:`hinf_norm` starts from 0, inf and the least damped poles only.
-#: Measured (CPU time, 10 random and 10 lightly damped modal systems per size, 3x3): the short list
-#: halves the time at n = 10, ties at n = 20, and at n = 50 costs extra pencil solves on modal systems
-#: (1.5 solves on average against 1.0, 8.5 ms against 6.5 ms) that the grid's evaluations avoid.
-SMALL_ORDER = 30
+def _start_frequencies(poles: np.ndarray) -> list[float]:
+    """``inf``, ``0``, the resonance of every lightly damped pole and five points across the poles.
 
-
-def _few_candidates(poles: np.ndarray, k: int = 3) -> list[float]:
-    """``inf``, ``0``, and the modulus and imaginary part of the ``k`` least damped poles."""
+    A pole ``p`` (``Im p > 0``) with damping ratio ``zeta = -Re p / |p| < 1/sqrt(2)`` gives
+    ``|p| sqrt(1 - 2 zeta^2)``, where a second-order mode with that pole peaks (SLICOT AB13DD
+    evaluates this at every pole, with ``1/4`` for the better damped ones, which have no peak
+    of their own); five log-spaced points from the smallest to the largest pole modulus cover
+    the rest. Measured (CPU time and pencil solves, 10 random and 10 lightly damped modal 3x3
+    systems at n = 20, 50, 100, one BLAS thread): 1.0-1.1
+    solves on average for both families at every size, against 1.1-2.1 for the three least damped
+    poles alone and 1.0-1.3 for the log grid of :func:`~._levelset.candidate_frequencies`, with the
+    fewest evaluations of the three on random systems.
+    """
     out = [math.inf, 0.0]
-    up = poles[(poles.imag > 0)]
+    up = poles[(poles.imag >= 0) & (poles != 0)]
     if up.size:
         mag = np.abs(up)
-        order = np.argsort(-up.real / mag)[:k]
-        for i in order:
-            out += [float(mag[i]), float(up[i].imag)]
+        zeta = -up.real / mag
+        light = (up.imag > 0) & (zeta * zeta < 0.5)
+        out += (mag[light] * np.sqrt(1.0 - 2.0 * zeta[light] ** 2)).tolist()
+        lo, hi = float(mag.min()), float(mag.max())
+        out += [lo * (hi / lo) ** (k / 4) for k in range(5)] if hi > lo else [lo]
     return out
 
 
@@ -100,26 +112,19 @@ def _hinf(sys: SS, rtol: float, unstable: str) -> tuple[float, float]:
     nb, nc = fro(B), fro(C)
     if nb * nc == 0.0:
         return sigma_d, math.inf
-    solver = CrossingSolver(balance(sys))
-    Ip, Im = np.eye(p), np.eye(m)
-    Spm = np.zeros((p, m))
+    crossings = GainCrossingSolver(balance(sys))
 
     def value(w: float) -> float:
         return sigma_max(fr(w))
 
-    def crossings(level: float) -> np.ndarray:
-        return solver(Ip / level, Spm, -level * Im)
-
     # Floor for the (pathological) case G(jw) = 0 at every candidate: a level above 0.
     floor = 1e-14 * (nc * nb / max(fro(A), np.finfo(float).tiny) + sigma_d)
-    n = A.shape[0]
-    # Starting frequencies: a pencil solve costs O(n^3), an evaluation O(n^2): for small n, where the
-    # evaluations dominate, only 0, inf and the least damped poles (the grid if the best is at inf).
-    full = lambda: candidate_frequencies(fr.poles)  # noqa: E731
-    small = n <= SMALL_ORDER
-    res = maximize_on_axis(value, crossings, _few_candidates(fr.poles) if small else full(),
+    # Starting frequencies: a pencil solve costs O(n^3), an evaluation O(n^2): 0, inf, the resonances of
+    # the lightly damped poles and five points across the poles (the log grid too if the best is at inf).
+    res = maximize_on_axis(value, crossings, _start_frequencies(fr.poles),
                            lambda best: rtol * max(best, floor), polish_at_zero=False,
-                           more_if_infinite=full if small else None)
+                           more_if_infinite=lambda: candidate_frequencies(fr.poles),
+                           values=lambda ws: gains(fr, ws))
     if not res.certified:
         raise NumericalError(
             f"the H-infinity level-set iteration did not converge in {res.solves} steps "
