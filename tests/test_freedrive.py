@@ -121,8 +121,9 @@ def _check_every_guarantee(p, d, r):
     gains = [np.linalg.norm(ev_full(T12, 1j * w), 2) for w in ws]
     assert max(gains) <= h12 * (1 + 1e-7)
     assert max(gains) >= h12 * (1 - 1e-2)
-    for w in (0.01, 1.0, 30.0):
-        assert np.allclose(_tf(T12, 1j * w), _tf(subsystem(R, z1, w2), 1j * w), rtol=1e-9, atol=1e-9 * h12)
+    for w in (0.01, 1.0, 30.0):  # in double precision, with the integrators' coupling allowed as above (1e-9 / w)
+        assert np.allclose(_tf(T12, 1j * w), _tf(subsystem(R, z1, w2), 1j * w), rtol=1e-9,
+                           atol=1e-9 * h12 / min(w, 1.0))
     # Passivity of T_z2w2: exact test on the reduced loop, positive-real condition on the full one.
     assert passivity(subsystem(R, z2, w2)).passive and d.admittance_passivity.passive
     herm = np.array([np.linalg.eigvalsh(H + H.conj().T).min() for H in (ev_full(T22, 1j * w) for w in ws)])
