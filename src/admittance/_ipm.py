@@ -23,12 +23,17 @@ scaling ``W``, ``W z = W^{-T} s = lambda``, and Mehrotra's predictor-corrector:
 * the equality rows are eliminated first (``x = x0 + N y`` on their null space);
 * per iteration, ``G_hat = W^{-T} G`` (``G = -Fx`` on the cone rows), the normal
   matrix ``H = G_hat^T G_hat`` by one product, its Cholesky factorization with
-  one step of iterative refinement, two solves (affine and combined directions);
-* step lengths from the scaled directions, 0.99 of the largest feasible step.
+  iterative refinement (with the exact operator near the optimum), two solves
+  (affine and combined directions);
+* separate primal and dual step lengths, 0.99 of the largest feasible steps;
+* PSD cones whose data are real embeddings of Hermitian matrices (the blocks of
+  (14) at finite frequencies) computed in complex arithmetic (:class:`_HPSD`).
 
-Every returned solution is checked on the unscaled data (primal and dual
-residuals and the duality gap against the requested tolerance); anything else
-is reported as ``"solver_error"``.
+A solution is returned as ``"optimal"`` when the relative primal and dual
+residuals, the complementarity and the objectives' gap of the reduced program
+meet the tolerance, as ``"optimal_inaccurate"`` when the iteration stalled in
+rounding after reaching :data:`~admittance.tolerances.IPM_INACCURATE_TOL`;
+anything else is ``"solver_error"`` (and Clarabel answers instead).
 """
 
 from __future__ import annotations
@@ -40,6 +45,8 @@ from dataclasses import dataclass, field
 import numpy as np
 import scipy.linalg as sla
 from numpy.typing import NDArray
+
+from .tolerances import IPM_INACCURATE_TOL as INACCURATE_TOL
 
 __all__ = ["DenseCones", "dense_solve", "DENSE_MAX_VARS", "DENSE_MIN_ROWS_PER_VAR", "DENSE_MIN_DENSITY", "INACCURATE_TOL"]
 
@@ -64,12 +71,6 @@ KRON_MAX_ORDER = 10
 _REFINE = 3
 #: Iterates this close to optimal (relative residuals and gap) refine their Newton systems with the exact operator.
 _PRECISE_BELOW = 1e-5
-#: Relative accuracy an iterate must have reached for ``"optimal_inaccurate"`` when the iteration breaks down
-#: before the requested tolerance (rounding in the normal equations near the optimum stalls the dual residual
-#: at 1e-7..1e-6 on badly scaled programs, e.g. the actuated Panda's, while the primal point is feasible to
-#: 1e-14 and the gap closed). Looser than Clarabel's own "almost solved" (1e-4 / 5e-5) by two decades; the
-#: feed-forward design judges iterates by exact tests and certifies its bound separately.
-INACCURATE_TOL = 1e-6
 _LOG = logging.getLogger(__name__)
 
 
@@ -478,9 +479,6 @@ class _Cones:
 
     def __post_init__(self) -> None:
         self.nu = int(sum(g.nu for g in self.groups))
-
-    def each(self, v: Array):
-        return [v[sl] for sl in self.slices]
 
     def apply(self, name: str, v: Array) -> Array:
         return np.concatenate([getattr(g, name)(v[sl]) for g, sl in zip(self.groups, self.slices)])

@@ -32,7 +32,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from .exceptions import InvalidInputError
-from .tolerances import STABILITY_RTOL
+from .tolerances import MODAL_COND_MAX, STABILITY_RTOL
 
 __all__ = ["SS", "ss_data", "to_statespace", "frequency_response", "output_resolvent", "FrequencyResponse",
            "HessenbergResponse", "ResolventFamily", "hessenberg_band",
@@ -397,9 +397,6 @@ class HessenbergResponse:
         return self.D + (self._C @ X if info == 0 else np.nan)
 
 
-#: Largest condition number of the eigenvector matrix for which :class:`ResolventFamily` evaluates modally
-#: (errors about ``cond(V) eps`` relative, far below what its users, fine-grid screens, resolve).
-MODAL_COND_MAX = 1e8
 
 
 class ResolventFamily:

@@ -31,6 +31,7 @@ __all__ = [
     "ASSEMBLY_TOL", "RESTORATION_COST_TOL", "NORM_CROSSCHECK_RTOL", "TIGHT_BOUND_RTOL", "PEAK_BAND", "VALLEY_BAND",
     "PINNED_RTOL", "DUAL_SUPPORT_RTOL", "DUAL_PURIFY_LEVELS", "ROUNDING_VERDICT_FACTOR", "CONSTANT_FAIL_TOL", "PASSIVITY_SCREEN_TOL", "CUT_MERGE_RTOL",
     "FREQUENCY_MERGE_RTOL", "STALL_MARGIN", "MARGIN_SOLVER_TOL", "RESTORATION_BISECTION_RTOL",
+    "IPM_INACCURATE_TOL", "MODAL_COND_MAX",
     # deployment at a rate (admittance.export.rate)
     "RATE_TIGHTENING", "AFFINITY_RTOL",
     # free-drive desired models (Remark 1)
@@ -247,6 +248,16 @@ STALL_MARGIN = 1e-6
 #: Interior-point tolerance of the best-margin program (an infeasibility proof needs only the sign, and the
 #: program has no interior at the optimum of (14)).
 MARGIN_SOLVER_TOL = 1e-9
+#: Relative accuracy an iterate of the dense interior-point method (:mod:`admittance._ipm`) must have reached for
+#: ``"optimal_inaccurate"`` when it stalls before the requested tolerance: rounding in the normal equations stalls
+#: the dual residual at 1e-7..1e-6 on badly scaled programs (the actuated Panda's, t ~ 8000) while the primal
+#: point is feasible to 1e-14 and the gap is closed. Two decades tighter than Clarabel's own "almost solved"
+#: (1e-4 / 5e-5); the design judges iterates by exact tests and certifies its bound separately.
+IPM_INACCURATE_TOL = 1e-6
+#: Largest condition number of the eigenvector matrix for which :class:`admittance._lti.ResolventFamily`
+#: evaluates modally: errors about ``cond(V) eps`` relative, far below what its users (fine-grid screens whose
+#: findings the exact tests confirm) resolve.
+MODAL_COND_MAX = 1e8
 #: Relative width to which the restoration fraction towards the anchor is bisected.
 RESTORATION_BISECTION_RTOL = 1e-2
 
