@@ -786,3 +786,17 @@ def test_panda_urdf_joints_example_is_the_panda_of_panda_joints():
         np.testing.assert_allclose(getattr(urdf.plant, name), mat, rtol=0, atol=1e-8 * max(1.0, np.abs(mat).max()),
                                    err_msg=name)
     np.testing.assert_allclose(urdf.desired.Ad, joints.desired.Ad, rtol=1e-4)  # the desired values given to 6 digits
+
+
+def test_cartesian_panda_pose_where_the_riccati_pencil_cannot_be_reordered_still_designs():
+    """At q2 = -0.985, q4 = -2.556 SciPy's QZ reordering of the filter Riccati pencils (13), (17) fails; the
+    real Schur route of the Hamiltonian solves them, verified like any other solution (residual, stabilizing)."""
+    pytest.importorskip("pinocchio")
+    from admittance import design
+    from admittance.config import load_config
+
+    cfg = load_config(PLANAR.parent / "panda_cartesian.toml")
+    p = PlantFamily(cfg.problem).problem({"q2": -0.985, "q4": -2.556})
+    d = design(p, gamma="optimal", gamma_margin=cfg.gamma_margin)
+    assert d.admittance_passivity.passive and d.robust.gamma > 0
+    assert max(d.theorem2_summary()) <= d.theorem2.rtol

@@ -142,8 +142,27 @@ def solve_care(
             "when the associated Hamiltonian has eigenvalues on the imaginary axis, i.e. a "
             "stabilizability/detectability or rank assumption fails"
         ) from None
-    except ValueError as exc:  # not a LinAlgError (a ValueError subclass, caught above): SciPy refused the data
-        raise InvalidInputError(f"Riccati equation {equation}: invalid data ({exc})") from None
+    except ValueError as exc:  # not a LinAlgError (a ValueError subclass, caught above)
+        if "reorder" not in str(exc).lower():  # SciPy refused the data
+            raise InvalidInputError(f"Riccati equation {equation}: invalid data ({exc})") from None
+        # The QZ reordering of the Hamiltonian pencil failed (a numerical failure, not bad data): the
+        # pencil without balancing is another route; its answer is verified below like any other.
+        try:
+            X = sla.solve_continuous_are(A, B, Q, R, s=S, balanced=False)
+        except ValueError as exc2:
+            # Last route: the ordered real Schur form of the (symplectically balanced) Hamiltonian.
+            from ._hamiltonian import _stable_solution
+
+            Ri = np.linalg.inv(R)
+            Xh, why = _stable_solution(A - B @ Ri @ S.T, B @ Ri @ B.T, Q - S @ Ri @ S.T)
+            if Xh is None:
+                raise RiccatiError(
+                    f"Riccati equation {equation}: the Hamiltonian pencil is too ill-conditioned to order its "
+                    f"stable eigenvalues, with or without balancing (scipy: {exc2}), and its real Schur form "
+                    f"gives no solution either ({why}); this happens when the plant has modes very close to "
+                    "the imaginary axis or its data span many decades: rescale the states or move the weights "
+                    "away from the rank limits") from None
+            X = Xh
     if not np.all(np.isfinite(X)):
         raise RiccatiError(f"Riccati equation {equation}: the solver returned non-finite entries")
     xscale = max(np.linalg.norm(X), np.finfo(float).tiny)
