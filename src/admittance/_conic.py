@@ -146,21 +146,20 @@ def conic_solve(c: NDArray[np.float64], cones: list[Cone], tol: float = SOLVER_T
 
     nvar = c.size
     b = np.concatenate([k.F0 for k in cones])
+    A = Fd = None  # the rows for Clarabel (sparse) and for the dense method, each built when needed
     if all(isinstance(k.Fx, np.ndarray) for k in cones):
         Fd = np.vstack([k.Fx for k in cones])
-        if dense_shaped(nvar, b.size, int(np.count_nonzero(Fd))):
-            status, x, z = _dense(c, b, Fd, cones, tol)
-            if status in OK and x is not None and z is not None:
-                _count(DENSE_NAME)
-                return status, x, _split_duals(z, cones)
-        A = -sp.csc_matrix(Fd)
+        nnz = int(np.count_nonzero(Fd))
     else:
         A = -sp.vstack([sp.csc_matrix(k.Fx) if isinstance(k.Fx, np.ndarray) else k.Fx for k in cones]).tocsc()
-        if dense_shaped(nvar, b.size, A.nnz):
-            status, x, z = _dense(c, b, -A.toarray(), cones, tol)
-            if status in OK and x is not None and z is not None:
-                _count(DENSE_NAME)
-                return status, x, _split_duals(z, cones)
+        nnz = A.nnz
+    if dense_shaped(nvar, b.size, nnz):
+        status, x, z = _dense(c, b, Fd if Fd is not None else -A.toarray(), cones, tol)
+        if status in OK and x is not None and z is not None:
+            _count(DENSE_NAME)
+            return status, x, _split_duals(z, cones)
+    if A is None:
+        A = -sp.csc_matrix(Fd)
     make = {"eq": clarabel.ZeroConeT, "nonneg": clarabel.NonnegativeConeT, "soc": clarabel.SecondOrderConeT,
             "psd": clarabel.PSDTriangleConeT}
     kcones = [make[k.kind](k.k if k.kind == "psd" else k.F0.size) for k in cones]

@@ -449,25 +449,6 @@ def _h(X: NDArray[np.complex128]) -> NDArray[np.complex128]:
     return np.conj(np.swapaxes(X, -1, -2))
 
 
-def hermitian_embedded(S: Array, rtol: float = 1e-13) -> bool:
-    """Whether the matrices ``S`` (``(..., 2N, 2N)``) are real embeddings ``[[A, -B], [B, A]]``, to ``rtol``.
-
-    Parameters
-    ----------
-    S : array
-        Symmetric matrices, stacked.
-    rtol : float
-        Allowed mismatch relative to the largest entry (rounding of the rows' transformations).
-    """
-    k = S.shape[-1]
-    if k % 2 or k < 4:
-        return False
-    N = k // 2
-    tol = rtol * max(float(np.abs(S).max(initial=0.0)), 1e-300)
-    return bool(np.abs(S[..., :N, :N] - S[..., N:, N:]).max() <= tol
-                and np.abs(S[..., :N, N:] + S[..., N:, :N]).max() <= tol)
-
-
 @dataclass
 class _Cones:
     """The cone rows grouped by kind and size, each group's rows contiguous in the internal order."""

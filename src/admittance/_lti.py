@@ -35,7 +35,7 @@ from .exceptions import InvalidInputError
 from .tolerances import MODAL_COND_MAX, STABILITY_RTOL
 
 __all__ = ["SS", "ss_data", "to_statespace", "frequency_response", "output_resolvent", "FrequencyResponse",
-           "HessenbergResponse", "ResolventFamily", "hessenberg_band",
+           "HessenbergResponse", "ResolventFamily", "hessenberg_band", "band_resolvent",
            "complex_schur", "STABILITY_RTOL", "pole_margin", "unstable_pole", "is_stable", "subsystem",
            "restrict_states", "difference", "Sampled", "discretize", "hold_matrices"]
 
@@ -338,6 +338,33 @@ def hessenberg_band(A: Matrix) -> tuple[NDArray[np.complex128], int, Matrix]:
     return band, ku, Q
 
 
+def band_resolvent(band: NDArray[np.complex128], ku: int, w: float, B: NDArray[np.complex128],
+                   C: Matrix) -> NDArray[np.complex128]:
+    """``C (jwI - H)^{-1} B`` from ``-H`` in the band storage of :func:`hessenberg_band` (one banded LU).
+
+    ``nan`` entries if ``jwI - H`` is exactly singular.
+
+    Parameters
+    ----------
+    band : array
+        ``-H`` in LAPACK band storage (:func:`hessenberg_band`).
+    ku : int
+        Its number of superdiagonals.
+    w : float
+        Frequency [rad/s], finite.
+    B : array
+        Input matrix in the Hessenberg coordinates (complex, Fortran order).
+    C : array
+        Output matrix in the Hessenberg coordinates.
+    """
+    from scipy.linalg.lapack import zgbsv
+
+    ab = band.copy()
+    ab[1 + ku] += 1j * w
+    X, info = zgbsv(1, ku, ab, B, overwrite_ab=1)[2:4]
+    return C @ X if info == 0 else np.full((C.shape[0], B.shape[1]), np.nan, dtype=complex)
+
+
 class HessenbergResponse:
     """Evaluation of ``G(jw)`` from a Hessenberg form of ``A``: cheaper to set up than :class:`FrequencyResponse`.
 
@@ -356,9 +383,8 @@ class HessenbergResponse:
 
     def __init__(self, sys: SS) -> None:
         import scipy.linalg as sla  # deferred: keeps `import admittance` light
-        from scipy.linalg.lapack import dgeev, zgbsv
+        from scipy.linalg.lapack import dgeev
 
-        self._gbsv = zgbsv
         A, B, C, D = sys
         self.sys = sys
         self.n = n = A.shape[0]
@@ -381,7 +407,6 @@ class HessenbergResponse:
         """
         A, B, C, _ = self.sys
         self._band, self._ku, Q = hessenberg_band(A)
-        self._diag = 1 + self._ku
         self._B = np.asfortranarray((Q.T @ B).astype(complex))
         self._C = C @ Q
 
@@ -391,10 +416,7 @@ class HessenbergResponse:
             return self.D
         if self._band is None:
             self._setup()
-        ab = self._band.copy()
-        ab[self._diag] += 1j * w
-        X, info = self._gbsv(1, self._ku, ab, self._B, overwrite_ab=1)[2:4]
-        return self.D + (self._C @ X if info == 0 else np.nan)
+        return self.D + band_resolvent(self._band, self._ku, w, self._B, self._C)
 
 
 
@@ -420,8 +442,6 @@ class ResolventFamily:
     """
 
     def __init__(self, A: Matrix, C: Matrix) -> None:
-        from scipy.linalg.lapack import zgbsv  # deferred: keeps `import admittance` light
-
         self.n = n = A.shape[0]
         self._modal = False
         if n:
@@ -430,9 +450,7 @@ class ResolventFamily:
             if sv[-1] > 0 and sv[0] / sv[-1] <= MODAL_COND_MAX:
                 self._modal, self._lam, self._CV, self._Vinv = True, lam, C @ V, np.linalg.inv(V)
                 return
-        self._gbsv = zgbsv
         self._band, self._ku, Q = hessenberg_band(A)
-        self._diag = 1 + self._ku
         self._Qt, self._C = Q.T, C @ Q
 
     def values(self, B: Matrix, D: Matrix, w: ArrayLike) -> NDArray[np.complex128]:
@@ -461,10 +479,7 @@ class ResolventFamily:
             return out
         Bq = np.asfortranarray((self._Qt @ B).astype(complex))
         for k in np.flatnonzero(fin):
-            ab = self._band.copy()
-            ab[self._diag] += 1j * ws[k]
-            X, info = self._gbsv(1, self._ku, ab, Bq, overwrite_ab=1)[2:4]
-            out[k] = D + (self._C @ X if info == 0 else np.nan)
+            out[k] = D + band_resolvent(self._band, self._ku, ws[k], Bq, self._C)
         return out
 
 
