@@ -64,6 +64,10 @@ DENSE_MIN_DENSITY = 0.3
 _STEP = 0.99
 #: Most iterations before giving up (Clarabel then decides).
 _MAX_ITER = 80
+#: Iterations without a better iterate after which an iteration that has reached :data:`INACCURATE_TOL` stops:
+#: past that point rounding only degrades the dual residual (the sampled programs of (14) lost 10 to 15
+#: iterations each that way).
+_STALL_ITER = 3
 #: Largest order of the cones' matrices whose scaled columns are formed by one Kronecker product per cone
 #: (fewer, larger matrix products; above it the ``k^4`` Kronecker matrix costs more than two ``k^3`` products).
 KRON_MAX_ORDER = 10
@@ -653,6 +657,7 @@ def _ipm(c: Array, G: Array, h: Array, K: _Cones, tol: float) -> tuple[str, _Ite
             v += (1.0 + max(a, 0.0)) * e
     hn, cn = max(1.0, float(np.linalg.norm(h))), max(1.0, float(np.linalg.norm(c)))
     best: _Iterate | None = None
+    since = 0
     with np.errstate(all="ignore"):
         for it in range(_MAX_ITER):
             rp = G @ y + s - h
@@ -666,10 +671,14 @@ def _ipm(c: Array, G: Array, h: Array, K: _Cones, tol: float) -> tuple[str, _Ite
             if not np.isfinite(error):
                 break
             if best is None or error < best.error:
-                best = _Iterate(y, s, z, error)
+                best, since = _Iterate(y, s, z, error), 0
+            else:
+                since += 1
+                if since >= _STALL_ITER and best.error <= max(tol, INACCURATE_TOL):
+                    break
             if _LOG.isEnabledFor(logging.DEBUG):
-                _LOG.debug("ipm %2d pcost %.10g dcost %.10g gap %.2e pres %.2e dres %.2e", it, pcost, dcost, gap,
-                           np.linalg.norm(rp) / hn, np.linalg.norm(rd) / cn)
+                _LOG.debug("ipm %2d pcost %.10g dcost %.10g gap %.2e pres %.2e dres %.2e err %.2e", it, pcost, dcost,
+                           gap, np.linalg.norm(rp) / hn, np.linalg.norm(rd) / cn, error)
             if error <= tol:
                 return "optimal", best
             try:

@@ -22,7 +22,7 @@ from ..exceptions import VerificationError
 from ..problem import AdmittanceProblem
 from .blocks import (Block, SampledSolution, asymptotic_blocks, cone_slack, dc_blocks, frobenius_block, norm_block,
                      passivity_block, prepare_passivity, solve_sampled)
-from .channels import (Channel, SplitChannel, distinct, frequency_grid, gain_curve, hermitian_min_curve,
+from .channels import (Channel, SplitChannel, distinct, frequency_grid, gain_at, gain_curve, hermitian_min_curve,
                        local_extrema, passivity_channel)
 from .restoration import Evaluation
 from ..tolerances import (BLOCK_SLACK, CERTIFICATE_TOL, DUAL_PURIFY_LEVELS, DUAL_SUPPORT_RTOL, GAP_TARGET, NOISY_BLOCK,
@@ -131,7 +131,7 @@ def _refine_duals(blocks: list[Block], Zs: list[NDArray[np.float64]], pphi: int,
                 if not keep.any():
                     continue
                 R = V[:, keep] * np.sqrt(ev[keep])  # Z = R R^T on its face
-                RA = np.einsum("ka,ikl,lb->iab", R, G, R)
+                RA = R.T @ G @ R  # (1 + p, r, r), one product per coefficient
                 I, J = np.triu_indices(R.shape[1])
                 cols.append(-np.where(I == J, 1.0, 2.0) * RA[:, I, J])
                 params.append((j, "psd", R, I, J))
@@ -365,8 +365,13 @@ def rounding_safe(blocks: list[Block], t_hat: float, phi_hat: NDArray[np.float64
     phi_hat : array
         The returned gains, whitened.
     """
+    return [b for _, b in _rounding_safe(blocks, t_hat, phi_hat)]
+
+
+def _rounding_safe(blocks: list[Block], t_hat: float, phi_hat: NDArray[np.float64]) -> list[tuple[int, Block]]:
+    """:func:`rounding_safe`, each kept block with its index in ``blocks`` (to carry its multiplier)."""
     out = []
-    for b in blocks:
+    for i, b in enumerate(blocks):
         S = b.S0 + t_hat * b.St + np.tensordot(phi_hat, b.Sphi, 1)
         mag = float(np.abs(b.S0).max(initial=0.0) + abs(t_hat) * np.abs(b.St).max(initial=0.0)
                     + np.abs(phi_hat) @ np.abs(b.Sphi).reshape(phi_hat.size, -1).max(axis=1, initial=0.0))
@@ -378,7 +383,7 @@ def rounding_safe(blocks: list[Block], t_hat: float, phi_hat: NDArray[np.float64
                 continue
             # Kept as an equality (a thin two-sided slab is hard for interior-point solvers); its error
             # allowance is charged in the dual bound instead.
-            out.append(Block(b.S0, b.St, b.Sphi, "eq", b.tag, max(2.0 * err, BLOCK_SLACK * mag)))
+            out.append((i, Block(b.S0, b.St, b.Sphi, "eq", b.tag, max(2.0 * err, BLOCK_SLACK * mag))))
             continue
         slack = cone_slack(b.kind, S)
         if slack < -NOISY_BLOCK * mag:
@@ -390,7 +395,7 @@ def rounding_safe(blocks: list[Block], t_hat: float, phi_hat: NDArray[np.float64
             S0 = b.S0 + d * np.eye(b.S0.size)[0]
         else:
             S0 = b.S0 + d
-        out.append(Block(S0, b.St, b.Sphi, b.kind, b.tag))
+        out.append((i, Block(S0, b.St, b.Sphi, b.kind, b.tag)))
     return out
 
 
@@ -419,21 +424,21 @@ class LowerBound:
     relaxation: SampledRelaxation | None = field(default=None, compare=False, repr=False)
 
 
-def _gain_at(ch1: Channel, phi: NDArray[np.float64], w: float) -> float:
-    """``sigma_max(T_z1w2(j w; phi))``, ``w = inf`` included."""
-    M0, Mt = ch1.response(w)
-    return float(np.linalg.svd(M0 + np.tensordot(phi, Mt, 1), compute_uv=False)[0])
-
-
 def certify(problem: AdmittanceProblem, F: Matrix, ch1: Channel, ch2: Channel,
             phi_hat: NDArray[np.float64], ev: Evaluation, extra_norm: Sequence[float],
-            extra_pass: Sequence[float], accept: float = TIGHT_BOUND_RTOL) -> LowerBound:
+            extra_pass: Sequence[float], accept: float = TIGHT_BOUND_RTOL,
+            previous: SampledRelaxation | None = None) -> LowerBound:
     """Certified lower bound on (14) and its source.
 
     The model-matching bound (refined at its local maxima) is returned alone when
     it is within the relative ``accept`` of the achieved norm: the sampled
     relaxation, far more expensive, could only tighten a gap that is already
-    below what was asked. In the sampled relaxation the norm is imposed as an LMI
+    below what was asked. Next, the dual bound of ``previous`` (a relaxation the
+    design method already solved, made valid in floating point at the returned
+    gains by :func:`rounding_safe`) is returned when it is within ``accept``, or within
+    :data:`~admittance.tolerances.GAP_TARGET` and within ``accept`` of that relaxation's own value (the
+    promised gap is met, and what remains lies between that value and the achieved norm).
+    Otherwise the certificate solves its own relaxation, in which the norm is imposed as an LMI
     where the returned gains come within 1 % of their peak and through the
     implied Frobenius-norm cone elsewhere (:func:`~admittance.feedforward.blocks.frobenius_block`):
     both are constraints of (14), so the bound stays valid.
@@ -454,6 +459,9 @@ def certify(problem: AdmittanceProblem, F: Matrix, ch1: Channel, ch2: Channel,
         Frequencies the method found active (cuts), added to the relaxation.
     accept : float
         The model-matching bound alone is returned when within this (relative) of the achieved norm.
+    previous : SampledRelaxation, optional
+        A sampled relaxation of (14) already solved (the exchange method's last program before any
+        tightening), whose multipliers are tried first.
     """
     grid = frequency_grid(ch1, ch2, 160)
     gamma_hat = ev.hinf
@@ -483,7 +491,20 @@ def certify(problem: AdmittanceProblem, F: Matrix, ch1: Channel, ch2: Channel,
     lb_mm = refined_model_matching_bound(problem, F, grid, norm_freqs)
     if lb_mm >= gamma_hat * (1 - max(accept, TIGHT_BOUND_RTOL)):
         return LowerBound(lb_mm, "model matching")  # tight enough: the sampled relaxation is not needed
-    near = {w for w in norm_freqs if _gain_at(ch1, phi_hat, w) >= (1 - PEAK_BAND) * gamma_hat}
+    if previous is not None and previous.solution.status in OK:
+        kept = _rounding_safe(previous.blocks, gamma_hat, phi_hat)
+        blocks = [b for _, b in kept]
+        duals = [previous.solution.duals[i] for i, _ in kept]
+        lb_prev = dual_bound(blocks, duals, phi_hat, gamma_hat, list(previous.norm_frequencies), ch1)
+        # Enough when within ``accept``, or when within the promised GAP_TARGET and as tight as that
+        # relaxation allows (its own value).
+        t_prev = previous.solution.t
+        if lb_prev > lb_mm and (lb_prev >= gamma_hat * (1 - accept)
+                                or (lb_prev >= gamma_hat * (1 - GAP_TARGET) and lb_prev >= t_prev * (1 - accept))):
+            sol = SampledSolution(previous.solution.status, previous.solution.t, previous.solution.phi, duals)
+            return LowerBound(lb_prev, "sampled relaxation (dual) of the design's last program", sol.phi,
+                              SampledRelaxation(blocks, previous.norm_frequencies, sol))
+    near = {w for w in norm_freqs if gain_at(ch1, phi_hat, w) >= (1 - PEAK_BAND) * gamma_hat}
     blocks = [norm_block(ch1, w, project=False) if w in near else frobenius_block(ch1, w) for w in norm_freqs]
     # On a split channel, omega = 0 duplicates the exact DC block (identical rows upset the solver).
     pblocks = ([passivity_block(pch, w, 0.0) for w in pass_freqs if w > 0 or not isinstance(pch, SplitChannel)]

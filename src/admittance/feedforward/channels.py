@@ -27,7 +27,7 @@ from ..tolerances import STAIRCASE_RANK_TOL as RANK_TOL
 
 __all__ = ["RANK_TOL", "KYP_TRUNCATION", "Channel", "lift", "psd_sqrt", "kyp_channel", "whitening",
            "theta_to_gains", "dc_null", "SplitChannel", "passivity_channel", "frequency_grid", "local_extrema",
-           "distinct", "gain_curve", "hermitian_min_curve"]
+           "distinct", "gain_at", "gain_curve", "hermitian_min_curve"]
 
 Matrix = NDArray[np.float64]
 #: Order from which the fine-grid screens evaluate a channel through :class:`~admittance._lti.ResolventFamily`
@@ -483,6 +483,22 @@ def gain_curve(ch: Channel | SplitChannel, phi: NDArray[np.float64]) -> Any:
         Whitened gains.
     """
     return lambda ws: np.linalg.svd(ch.values(ws, phi), compute_uv=False)[:, 0]
+
+
+def gain_at(ch: Channel, phi: NDArray[np.float64], w: float) -> float:
+    """``sigma_max(T(j w; phi))`` at one frequency, ``w = inf`` included.
+
+    Parameters
+    ----------
+    ch : Channel
+        The channel.
+    phi : array
+        Whitened gains.
+    w : float
+        Frequency [rad/s], ``0`` and ``inf`` allowed.
+    """
+    M0, Mt = ch.response(w)
+    return float(np.linalg.svd(M0 + np.tensordot(phi, Mt, 1), compute_uv=False)[0])
 
 
 def hermitian_min_curve(ch: Channel | SplitChannel, phi: NDArray[np.float64]) -> Any:

@@ -324,7 +324,7 @@ def _certified(problem: AdmittanceProblem, F: Matrix, ch1: Channel, ch2: Channel
             "the feed-forward gains fail the exact passivity test after restoration (margin "
             f"{ev.passivity.margin:.3g} at w = {ev.passivity.frequency:.6g} rad/s); {result.note}")
     return certify(problem, F, ch1, ch2, result.phi, ev, result.norm_frequencies, result.passivity_frequencies,
-                   accept=accept)
+                   accept=accept, previous=result.relaxation)
 
 
 def _polish_with_relaxation(problem: AdmittanceProblem, F: Matrix, ch1: Channel, ch2: Channel, M: Matrix,

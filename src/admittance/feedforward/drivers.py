@@ -8,6 +8,7 @@ is the exchange method for large lifted orders. Both return a
 
 from __future__ import annotations
 
+import logging
 from dataclasses import dataclass
 
 import numpy as np
@@ -18,8 +19,9 @@ from ..exceptions import InfeasibleError, NumericalError, VerificationError
 from ..problem import AdmittanceProblem
 from .blocks import (Block, asymptotic_blocks, block_size, dc_blocks, frobenius_block, norm_block, passivity_block,
                      passivity_violations, prepare_passivity, solve_sampled)
-from .certificate import model_matching_peaks, refined_model_matching_bound
-from .channels import Channel, SplitChannel, distinct, frequency_grid, gain_curve, local_extrema, passivity_channel
+from .certificate import SampledRelaxation, model_matching_peaks, refined_model_matching_bound
+from .channels import (Channel, SplitChannel, distinct, frequency_grid, gain_at, gain_curve, local_extrema,
+                       passivity_channel)
 from .kyp import best_margin_kyp, project_equality, solve_kyp
 from ..tolerances import (CONSTANT_FAIL_TOL, CUT_MERGE_RTOL, FREQUENCY_MERGE_RTOL, INFEASIBLE_MARGIN_TOL,
                           PASSIVITY_SCREEN_TOL, RESTORATION_COST_TOL, STALL_MARGIN)
@@ -29,6 +31,7 @@ from .restoration import (OSP_LADDER, VANISHING, Evaluation, admittance_scale, e
 __all__ = ["DriverResult", "infeasible_error", "design_kyp", "design_cutting_plane"]
 
 Matrix = NDArray[np.float64]
+_LOG = logging.getLogger(__name__)
 
 
 @dataclass(frozen=True)
@@ -51,6 +54,9 @@ class DriverResult:
         Number of convex programs solved.
     norm_frequencies, passivity_frequencies : tuple of float
         The cutting-plane method's final cuts (empty for the KYP program), reused by the certificate.
+    relaxation : SampledRelaxation or None
+        The cutting-plane method's last program before any output-strict tightening (a relaxation of
+        (14)), whose multipliers the certificate tries first.
     """
 
     ev: Evaluation
@@ -61,6 +67,7 @@ class DriverResult:
     iterations: int
     norm_frequencies: tuple[float, ...] = ()
     passivity_frequencies: tuple[float, ...] = ()
+    relaxation: SampledRelaxation | None = None
 
 
 @dataclass(frozen=True)
@@ -219,8 +226,11 @@ def design_cutting_plane(problem: AdmittanceProblem, F: Matrix, ch1: Channel, ch
     as cuts without the (expensive) exact tests. Iterates approach the optimum from outside the passive set, so once the
     objective has converged the passivity cuts are tightened to output-strict
     passivity ``T + T^H >= eps T T^H`` (small ``eps``), which makes later iterates
-    exactly passive after finitely many cuts. The best exactly passive iterate is
-    returned.
+    exactly passive after finitely many cuts; it is applied after three stalled
+    programs, or after the first once the objective has settled (changed by less
+    than ``tol``). The best exactly passive iterate is returned, with the last
+    program solved before any tightening (a relaxation of (14), whose multipliers
+    the certificate tries before solving its own).
 
     Three things keep it short. The norm is imposed as an LMI only at the
     frequencies the iterates made active (the cuts); on the initial coarse grid
@@ -284,8 +294,10 @@ def design_cutting_plane(problem: AdmittanceProblem, F: Matrix, ch1: Channel, ch
         return DriverResult(best.ev, best.phi, best.ev.hinf, False, "; ".join(notes), 0, tuple(norm_freqs),
                             tuple(pass_freqs))
     dc = dc_blocks(ch2)  # the same in every program
+    relaxation: SampledRelaxation | None = None
     while iters < max_iter:
-        pblocks = ([passivity_block(pch, w, osp) for w in pass_freqs if w > 0 or not isinstance(pch, SplitChannel) or osp > 0]
+        pblocks = ([passivity_block(pch, w, osp) for w in pass_freqs
+                    if w > 0 or not isinstance(pch, SplitChannel) or osp > 0]
                    + asymptotic_blocks(ch2, osp))
         # The equality "G1 symmetric" stays in every program: the split channel is exact only under it
         # (without it the low-frequency cuts cannot see the skew term j w (G1 - G1^T)).
@@ -304,6 +316,8 @@ def design_cutting_plane(problem: AdmittanceProblem, F: Matrix, ch1: Channel, ch
         # them, and the certificate solves its own program tightly).
         sol = solve_sampled(blocks, pphi, tol=max(SOLVER_TOL, 0.1 * tol))
         iters += 1
+        if osp == 0.0 and sol.status in OK:
+            relaxation = SampledRelaxation(blocks, tuple(norm_freqs), sol)
         if sol.status not in OK or sol.phi is None:
             if osp > 0.0 and sol.status in INFEASIBLE:
                 osp = 0.0  # the tightening is too strong: fall back to the plain cuts
@@ -322,7 +336,7 @@ def design_cutting_plane(problem: AdmittanceProblem, F: Matrix, ch1: Channel, ch
                                   f"{ev.passivity.margin:.6g} (exact test)")
             raise NumericalError(f"the sampled program for (14) failed (solver status {sol.status!r}) although "
                                  "the sampled passivity constraints are feasible; try method='kyp'")
-        last_t = sol.t
+        prev_t, last_t = last_t, sol.t
         if scale is None:
             scale = admittance_scale(pch, sol.phi)
         # A cheap screen on a fine grid first: its violations become cuts directly, and the exact tests
@@ -330,9 +344,14 @@ def design_cutting_plane(problem: AdmittanceProblem, F: Matrix, ch1: Channel, ch
         peaks = local_extrema(gain_curve(ch1, sol.phi), fine, True, lambda v: v > sol.t * (1 + 0.1 * tol))
         dips = passivity_violations(pch, sol.phi, fine, PASSIVITY_SCREEN_TOL * scale)
         n0 = len(pass_freqs)
+        # The coarse (Frobenius) frequencies 0 and inf are not interior extrema of the grid: their exact gain
+        # is checked directly (the actuated Panda's norm peaks at DC; found here, not by an exact test).
+        peaks += [w for w in (0.0, np.inf) if w in coarse and gain_at(ch1, sol.phi, w) > sol.t * (1 + 0.1 * tol)]
         promoted = _promote(coarse, peaks)
         norm_freqs, grew = _with(norm_freqs, peaks)
         pass_freqs = distinct([*pass_freqs, *dips], rtol=CUT_MERGE_RTOL)
+        _LOG.debug("program %d: t %.10g osp %.3g, screen: %d peaks %s, %d dips %s", iters, sol.t, osp, len(peaks),
+                   np.round(peaks, 4), len(dips), np.round(dips, 4))
         if grew or promoted or len(pass_freqs) > n0:
             continue
         ev = evaluate(problem, F, M @ sol.phi)
@@ -343,6 +362,9 @@ def design_cutting_plane(problem: AdmittanceProblem, F: Matrix, ch1: Channel, ch
             if restored is not None and (best is None or restored.ev.hinf < best.ev.hinf):
                 best = _Candidate(restored.ev, restored.phi, sol.t,
                                   restored_note(restored.fraction, restored.ev.hinf - ev.hinf))
+        _LOG.debug("  exact: hinf %.10g at %.4g, margin %.3g at %.4g; best %s, lower %.10g", ev.hinf, ev.peak,
+                   ev.passivity.margin, ev.passivity.frequency, None if best is None else f"{best.ev.hinf:.10g}",
+                   lower)
         if best is not None and best.ev.hinf <= max(sol.t, lower) * (1 + tol):
             break
         added = False
@@ -352,14 +374,18 @@ def design_cutting_plane(problem: AdmittanceProblem, F: Matrix, ch1: Channel, ch
             added |= grew or promoted
         if not ev.passivity.passive:
             n0 = len(pass_freqs)
-            new = passivity_violations(pch, sol.phi, fine, PASSIVITY_SCREEN_TOL * scale)
+            # Every violation the fine grid shows, however small: the exact test has already failed, and
+            # one cut per program converges slowly where the passivity margin is flat near zero.
+            new = passivity_violations(pch, sol.phi, fine, 0.0)
             if np.isfinite(ev.passivity.frequency):
                 new.append(ev.passivity.frequency)
             pass_freqs = distinct([*pass_freqs, *new], rtol=CUT_MERGE_RTOL)
             added |= len(pass_freqs) > n0
         if not ev.passivity.passive:
             stall = stall + 1 if ev.passivity.margin >= -STALL_MARGIN * scale else 0
-            if stall >= 3 or not added:
+            # Tiny violations once the objective has settled: the cuts alone would converge slowly.
+            settled = abs(sol.t - prev_t) <= tol * abs(sol.t)
+            if stall >= 3 or not added or (settled and stall >= 1):
                 if not ladder:
                     if not added:
                         break
@@ -379,4 +405,4 @@ def design_cutting_plane(problem: AdmittanceProblem, F: Matrix, ch1: Channel, ch
     if best.how:
         notes.append(best.how)
     return DriverResult(best.ev, best.phi, best.t, tightened, "; ".join(notes), iters, tuple(norm_freqs),
-                        tuple(pass_freqs))
+                        tuple(pass_freqs), relaxation)
