@@ -115,6 +115,33 @@ def test_dense_method_matches_clarabel_and_returns_feasible_multipliers(seed: in
     assert abs(-F0 @ z - c @ x) <= 1e-6 * max(1.0, abs(cobj))
 
 
+@settings(max_examples=20, deadline=None)
+@given(seed=st.integers(0, 10_000), with_eq=st.booleans())
+def test_a_warm_start_from_the_program_without_its_last_cones_reaches_the_same_optimum(seed: int,
+                                                                                    with_eq: bool) -> None:
+    # The cutting-plane use: the solution of the program with fewer cones (on their boundary, infeasible
+    # for the added ones) starts the full program; the start changes the path, not the answer.
+    c, cones = _random_program(seed, with_eq=with_eq)
+    cstatus, _, cobj = _clarabel(c, cones)
+    if cstatus != "Solved":
+        return
+    fewer = [k for k in cones if k.kind != "psd"] + [k for k in cones if k.kind == "psd"][:1]
+    (st0, x0, _), _, _ = _dense(c, fewer)
+    if x0 is None:  # the smaller program may be unbounded: no start to give
+        return
+    Fx = np.vstack([np.asarray(sp.csr_matrix(k.Fx).todense()) for k in cones])
+    F0 = np.concatenate([k.F0 for k in cones])
+    spec = DenseCones(tuple(k.kind for k in cones), tuple(k.F0.size for k in cones), tuple(k.k for k in cones))
+    status, x, z = dense_solve(c, F0, Fx, spec, 1e-9, start=x0)
+    assert status in ("optimal", "optimal_inaccurate")
+    assert abs(c @ x - cobj) <= 1e-6 * max(1.0, abs(cobj))
+    s, off = F0 + Fx @ x, 0
+    for k in cones:
+        d = k.F0.size
+        assert _in_cone(k.kind, s[off:off + d], k.k, 1e-7)
+        off += d
+
+
 def test_conic_solve_routes_dense_programs_and_falls_back_to_clarabel_when_infeasible() -> None:
     nvar, cols = 3, np.arange(3)
     assert not _conic.dense_shaped(nvar, 10, 30)  # too few rows per variable

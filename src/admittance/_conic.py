@@ -133,13 +133,16 @@ def _count(name: str) -> None:
     _TALLY.counter[name] += 1
 
 
-def conic_solve(c: NDArray[np.float64], cones: list[Cone], tol: float = SOLVER_TOL
-                 ) -> tuple[str, NDArray[np.float64] | None, list[NDArray[np.float64]]]:
+def conic_solve(c: NDArray[np.float64], cones: list[Cone], tol: float = SOLVER_TOL,
+                start: NDArray[np.float64] | None = None
+                ) -> tuple[str, NDArray[np.float64] | None, list[NDArray[np.float64]]]:
     """``min c'x`` s.t. every cone; returns the status, ``x`` and the multipliers.
 
     The multipliers ``Z_j`` (matrices for PSD cones) satisfy ``c = sum_j Fx_j^T z_j`` at
     optimality, so ``c'x - sum_j <Z_j, S_j(x)>`` is a constant: the Lagrangian used
     by the certificate. The tight tolerance is loosened if the solver stalls.
+    ``start``: a primal point to start from (the dense method uses it, for example the
+    solution of a program with fewer rows; Clarabel starts on its own).
     """
     import clarabel
     import scipy.sparse as sp
@@ -154,7 +157,7 @@ def conic_solve(c: NDArray[np.float64], cones: list[Cone], tol: float = SOLVER_T
         A = -sp.vstack([sp.csc_matrix(k.Fx) if isinstance(k.Fx, np.ndarray) else k.Fx for k in cones]).tocsc()
         nnz = A.nnz
     if dense_shaped(nvar, b.size, nnz):
-        status, x, z = _dense(c, b, Fd if Fd is not None else -A.toarray(), cones, tol)
+        status, x, z = _dense(c, b, Fd if Fd is not None else -A.toarray(), cones, tol, start)
         if status in OK and x is not None and z is not None:
             _count(DENSE_NAME)
             return status, x, _split_duals(z, cones)
@@ -210,11 +213,12 @@ def dense_shaped(nvar: int, rows: int, nnz: int) -> bool:
 
 
 def _dense(c: NDArray[np.float64], F0: NDArray[np.float64], Fx: NDArray[np.float64], cones: list[Cone],
-           tol: float) -> tuple[str, NDArray[np.float64] | None, NDArray[np.float64] | None]:
+           tol: float, start: NDArray[np.float64] | None
+           ) -> tuple[str, NDArray[np.float64] | None, NDArray[np.float64] | None]:
     from ._ipm import DenseCones, dense_solve
 
     spec = DenseCones(tuple(k.kind for k in cones), tuple(k.F0.size for k in cones), tuple(k.k for k in cones))
-    return dense_solve(np.asarray(c, dtype=float), F0, Fx, spec, tol)
+    return dense_solve(np.asarray(c, dtype=float), F0, Fx, spec, tol, start)
 
 
 def _split_duals(z: NDArray[np.float64], cones: list[Cone]) -> list[NDArray[np.float64]]:

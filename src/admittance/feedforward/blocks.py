@@ -323,8 +323,8 @@ class SampledSolution:
     duals: list[NDArray[np.float64] | None]
 
 
-def solve_sampled(blocks: list[Block], pphi: int, bound_t: bool = False, tol: float = SOLVER_TOL
-                   ) -> SampledSolution:
+def solve_sampled(blocks: list[Block], pphi: int, bound_t: bool = False, tol: float = SOLVER_TOL,
+                  start: SampledSolution | None = None) -> SampledSolution:
     """min t over x = [t; phi] s.t. every block in its cone (``bound_t``: also ``t >= 0``).
 
     Parameters
@@ -337,6 +337,8 @@ def solve_sampled(blocks: list[Block], pphi: int, bound_t: bool = False, tol: fl
         Also impose ``t >= 0``.
     tol : float
         Interior-point tolerance.
+    start : SampledSolution, optional
+        The solution of a program with fewer blocks (the previous cutting-plane program), to start from.
     """
     nvar = 1 + pphi
     cols = np.arange(nvar)
@@ -345,7 +347,8 @@ def solve_sampled(blocks: list[Block], pphi: int, bound_t: bool = False, tol: fl
         cones.append(make_cone("nonneg", np.zeros(1), np.ones((1, 1)), [0], nvar))
     c = np.zeros(nvar)
     c[0] = 1.0
-    status, x, duals = conic_solve(c, cones, tol)
+    x0 = None if start is None or start.phi is None else np.r_[start.t, start.phi]
+    status, x, duals = conic_solve(c, cones, tol, x0)
     if x is None:
         return SampledSolution(status, np.nan, None, [None] * len(blocks))
     return SampledSolution(status, float(x[0]), x[1:], list(duals[: len(blocks)]))

@@ -17,8 +17,8 @@ from numpy.typing import NDArray
 from .._conic import INFEASIBLE, OK, SOLVER_TOL
 from ..exceptions import InfeasibleError, NumericalError, VerificationError
 from ..problem import AdmittanceProblem
-from .blocks import (Block, asymptotic_blocks, block_size, dc_blocks, frobenius_block, norm_block, passivity_block,
-                     passivity_violations, prepare_passivity, solve_sampled)
+from .blocks import (Block, SampledSolution, asymptotic_blocks, block_size, dc_blocks, frobenius_block, norm_block,
+                     passivity_block, passivity_violations, prepare_passivity, solve_sampled)
 from .certificate import SampledRelaxation, model_matching_peaks, refined_model_matching_bound
 from .channels import (Channel, SplitChannel, distinct, frequency_grid, gain_at, gain_curve, local_extrema,
                        passivity_channel)
@@ -265,7 +265,7 @@ def design_cutting_plane(problem: AdmittanceProblem, F: Matrix, ch1: Channel, ch
     grid = frequency_grid(ch1, ch2, 16)
     fine = frequency_grid(ch1, ch2, 240)
     norm_freqs = distinct([0.0, np.inf, *grid[1::2]])
-    coarse = set(norm_freqs)
+    coarse = set(norm_freqs) - {0.0}  # DC exactly from the start (where passivity often makes the norm peak)
     pass_freqs = distinct([0.0, *grid])
     if seed is not None:
         norm_freqs = distinct([*norm_freqs, *seed.norm_frequencies, seed.ev.peak])
@@ -295,6 +295,7 @@ def design_cutting_plane(problem: AdmittanceProblem, F: Matrix, ch1: Channel, ch
                             tuple(pass_freqs))
     dc = dc_blocks(ch2)  # the same in every program
     relaxation: SampledRelaxation | None = None
+    previous: SampledSolution | None = None
     while iters < max_iter:
         pblocks = ([passivity_block(pch, w, osp) for w in pass_freqs
                     if w > 0 or not isinstance(pch, SplitChannel) or osp > 0]
@@ -314,7 +315,9 @@ def design_cutting_plane(problem: AdmittanceProblem, F: Matrix, ch1: Channel, ch
         blocks = [(frobenius_block if w in coarse else norm_block)(ch1, w) for w in norm_freqs] + kept
         # Iterates need the relaxation only to a fraction of the optimality tolerance (the exact tests judge
         # them, and the certificate solves its own program tightly).
-        sol = solve_sampled(blocks, pphi, tol=max(SOLVER_TOL, 0.1 * tol))
+        # Each program starts from the previous one's solution (feasible but for the new cuts).
+        sol = solve_sampled(blocks, pphi, tol=max(SOLVER_TOL, 0.1 * tol), start=previous)
+        previous = sol if sol.status in OK else None
         iters += 1
         if osp == 0.0 and sol.status in OK:
             relaxation = SampledRelaxation(blocks, tuple(norm_freqs), sol)
