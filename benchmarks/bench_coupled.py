@@ -143,7 +143,7 @@ def peer(name: str, kind: str) -> tuple[float, str, float | None]:
         return float("nan"), f"failed: {last[0][:80]}", None
 
 
-def _panda_row(name: str, label: str, target_s: float, quick: bool) -> dict:
+def _panda_row(name: str, label: str, target_s: float, quick: bool, peers_too: bool = True) -> dict:
     from admittance import design
 
     p = load_case(name)
@@ -152,7 +152,7 @@ def _panda_row(name: str, label: str, target_s: float, quick: bool) -> dict:
     ours = time.perf_counter() - t0
     ff = d.feedforward
     peers, notes, acc = {}, [f"ours: {ff.solver}, {ff.iterations} programs"], {"certified gap": ff.gap}
-    if not quick:
+    if not quick and peers_too:
         for kind, label_p in (("kyp", "cvxpy KYP LMI"), (str(GRID_FREQS), f"gridded SOCP ({GRID_FREQS} freqs)")):
             s, note, h = peer(name, kind)
             peers[label_p] = s
@@ -164,7 +164,7 @@ def _panda_row(name: str, label: str, target_s: float, quick: bool) -> dict:
                target=f"< {target_s:g} s, gap <= {GAP:g}", met=met, note="; ".join(notes))
 
 
-def _random_rows(quick: bool) -> list[dict]:
+def _random_rows(quick: bool, peers_too: bool = True) -> list[dict]:
     from admittance.exceptions import AdmittanceError
     from admittance.feedforward import feedforward_design
     from admittance.nominal import h2_design
@@ -184,7 +184,7 @@ def _random_rows(quick: bool) -> list[dict]:
             continue
         times.append(time.perf_counter() - t0)
         gaps.append(d.gap)
-        if not quick:
+        if not quick and peers_too:
             s, note, h = peer(name, "kyp")
             peer_times.append(s)
             if h is not None and h < d.hinf_z1w2 * (1 - 1e-9):
@@ -192,12 +192,23 @@ def _random_rows(quick: bool) -> list[dict]:
             elif h is None:
                 notes.append(f"{name}: cvxpy KYP {note}")
     finite = [t for t in peer_times if t == t]
-    peers = {} if quick else {"cvxpy KYP LMI (median)": statistics.median(finite) if finite else float("nan")}
+    peers = {} if quick or not peers_too else {
+        "cvxpy KYP LMI (median)": statistics.median(finite) if finite else float("nan")}
     med = statistics.median(times)
     met = None if quick else bool(med < 1.0 and max(gaps) <= GAP)
     return [row("coupled (14), random robots", f"{len(draws)} draws, k = {', '.join(sorted({d.split(':')[1] for d in draws}))}", med, peers,
                 accuracy={"worst gap": max(gaps), "slowest [s]": max(times)},
                 target=f"median < 1 s, every gap <= {GAP:g}", met=met, note="; ".join(notes[:4]))]
+
+
+def key_rows(quick: bool) -> list[dict]:
+    """The same rows in the default environment (``benchmarks/run.py``), ours only: the peers ran in the
+    one-thread run (a cvxpy KYP peer takes its whole budget there)."""
+    if quick:
+        return _random_rows(quick, peers_too=False)
+    return [_panda_row("panda", "Panda 7 joints (n = 14)", 2.0, quick, peers_too=False),
+            _panda_row("panda_actuated", "Panda + actuators (n = 21)", 5.0, quick, peers_too=False)
+            ] + _random_rows(quick, peers_too=False)
 
 
 def rows(quick: bool) -> list[dict]:

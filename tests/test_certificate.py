@@ -98,3 +98,34 @@ def test_dual_bound_is_below_an_independent_solve_of_its_relaxation(seed):
             spoiled.append(Z * rng.uniform(0.5, 1.5) + noise if rng.uniform() > 0.1 else 0 * Z)
         b = dual_bound(rel.blocks, spoiled, phi, ev.hinf, list(rel.norm_frequencies), ch1)
         assert b <= value * (1 + CVX_RTOL)
+
+
+@pytest.mark.slow
+def test_bound_from_the_cutting_plane_programs_multipliers_is_below_an_independent_solve():
+    """The certificate's first try: the multipliers of the exchange method's last untightened program.
+
+    A coupled 3-joint robot (``tests/_problems.random_robot(6, 3)``) whose model-matching bound is not
+    tight, so that the bound comes from that program (made rounding-safe at the returned gains); it must
+    lie below CVXOPT's value of the same (loosened) program and that value below the achieved norm.
+    """
+    from admittance.feedforward.certificate import REUSED_SOURCE
+    from admittance.feedforward.drivers import design_cutting_plane
+
+    from _problems import random_robot
+
+    problem = random_robot(6, 3, False)
+    F = h2_design(problem).F
+    ch1, ch2 = lift(problem, F)
+    M = whitening(ch1, ch2)
+    ch1, ch2 = ch1.reparametrize(M), ch2.reparametrize(M)
+    result = design_cutting_plane(problem, F, ch1, ch2, M, 1e-7, 60)
+    assert result.relaxation is not None
+    lb = certify(problem, F, ch1, ch2, result.phi, result.ev, result.norm_frequencies,
+                 result.passivity_frequencies, accept=1e-7, previous=result.relaxation)
+    assert lb.source == REUSED_SOURCE
+    rel = lb.relaxation
+    value, status = _cvx_value(rel.blocks, result.phi.size)
+    assert status in ("optimal", "optimal_inaccurate"), status
+    assert value <= result.ev.hinf * (1 + 1e-8)
+    assert lb.value <= value * (1 + CVX_RTOL), f"bound {lb.value:.12g} above the relaxation's value {value:.12g}"
+    assert lb.value >= result.ev.hinf * (1 - 1e-6)  # and it certifies the target gap

@@ -157,7 +157,10 @@ def conic_solve(c: NDArray[np.float64], cones: list[Cone], tol: float = SOLVER_T
         A = -sp.vstack([sp.csc_matrix(k.Fx) if isinstance(k.Fx, np.ndarray) else k.Fx for k in cones]).tocsc()
         nnz = A.nnz
     if dense_shaped(nvar, b.size, nnz):
-        status, x, z = _dense(c, b, Fd if Fd is not None else -A.toarray(), cones, tol, start)
+        Fdense = Fd if Fd is not None else -A.toarray()
+        status, x, z = _dense(c, b, Fdense, cones, tol, start)
+        if start is not None and not (status in OK and x is not None):  # the start did not help: once cold
+            status, x, z = _dense(c, b, Fdense, cones, tol, None)
         if status in OK and x is not None and z is not None:
             _count(DENSE_NAME)
             return status, x, _split_duals(z, cones)

@@ -611,7 +611,8 @@ def dense_solve(c: Array, F0: Array, Fx: Array, cones: DenseCones, tol: float, s
     cs = np.where(cs > 0, 1.0 / np.maximum(cs, 1e-300), 1.0)
     Fy, cy = Fy * cs, cy * cs
     G = -Fy
-    y0 = None if start is None else (N.T @ (np.asarray(start, dtype=float) - x0)) / cs
+    start = None if start is None else np.asarray(start, dtype=float)
+    y0 = None if start is None or start.shape != (n,) else (N.T @ (start - x0)) / cs
     status, best = _ipm(cy, G, h, K, tol, y0)
     if best is None:
         return status, None, None
@@ -643,8 +644,9 @@ def _ipm(c: Array, G: Array, h: Array, K: _Cones, tol: float, y0: Array | None =
     ``y0``: the primal start (else the least-squares point); the dual start is the least-norm one.
 
     Returns ``("optimal", it)`` when the relative residuals and gap meet ``tol``;
-    ``("optimal_inaccurate", it)`` when the iteration broke down (rounding) after
-    reaching :data:`INACCURATE_TOL`; else ``("solver_error", None)``.
+    ``("optimal_inaccurate", it)`` when the iteration broke down (rounding), or made
+    no better iterate in :data:`_STALL_ITER` iterations, after reaching
+    :data:`INACCURATE_TOL`; else ``("solver_error", None)``.
     """
     m, n = G.shape
     e = K.unit()

@@ -113,6 +113,11 @@ any gains:
   their measured error (:func:`~admittance.feedforward.certificate.rounding_safe`). Below a crossover frequency the
   passivity constraints are imposed on ``T_z2w2 / omega^2``, computed without
   that cancellation (:class:`~admittance.feedforward.channels.SplitChannel`).
+  The cutting-plane method's last program before any output-strict tightening is
+  such a relaxation too: its multipliers are tried first, through the same
+  rounding safeguards and weak-duality bound, and the certificate solves a
+  relaxation of its own only when they fall short of the gap asked for
+  (:func:`~admittance.feedforward.certificate.certify`).
 
 **Passivity restoration.** When the actuators can impose the desired dynamics
 exactly (``B3 (F + F_d) = A_d - A``, ``B3 F_w2 = B_d - B_2``: every mechanical

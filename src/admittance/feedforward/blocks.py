@@ -347,8 +347,8 @@ def solve_sampled(blocks: list[Block], pphi: int, bound_t: bool = False, tol: fl
         cones.append(make_cone("nonneg", np.zeros(1), np.ones((1, 1)), [0], nvar))
     c = np.zeros(nvar)
     c[0] = 1.0
-    x0 = None if start is None or start.phi is None else np.r_[start.t, start.phi]
-    status, x, duals = conic_solve(c, cones, tol, x0)
+    x_start = None if start is None or start.phi is None else np.r_[start.t, start.phi]
+    status, x, duals = conic_solve(c, cones, tol, x_start)
     if x is None:
         return SampledSolution(status, np.nan, None, [None] * len(blocks))
     return SampledSolution(status, float(x[0]), x[1:], list(duals[: len(blocks)]))

@@ -28,11 +28,13 @@ from .restoration import Evaluation
 from ..tolerances import (BLOCK_SLACK, CERTIFICATE_TOL, DUAL_PURIFY_LEVELS, DUAL_SUPPORT_RTOL, GAP_TARGET, NOISY_BLOCK,
                           NORM_CROSSCHECK_RTOL, PEAK_BAND, PINNED_RTOL, TIGHT_BOUND_RTOL, VALLEY_BAND)
 
-__all__ = ["CERTIFICATE_TOL", "GAP_TARGET", "NOISY_BLOCK", "BLOCK_SLACK", "dual_bound", "rounding_safe", "model_matching_curve",
+__all__ = ["CERTIFICATE_TOL", "GAP_TARGET", "REUSED_SOURCE", "NOISY_BLOCK", "BLOCK_SLACK", "dual_bound", "rounding_safe", "model_matching_curve",
            "model_matching_peaks", "model_matching_bound", "refined_model_matching_bound", "SampledRelaxation",
            "LowerBound", "certify"]
 
 Matrix = NDArray[np.float64]
+#: ``LowerBound.source`` of a bound from the multipliers of the cutting-plane method's own program.
+REUSED_SOURCE = "sampled relaxation (dual) of the cutting-plane method's last untightened program"
 
 
 def _project_cone(kind: str, Z: NDArray[np.float64]) -> NDArray[np.float64]:
@@ -402,7 +404,11 @@ def _rounding_safe(blocks: list[Block], t_hat: float, phi_hat: NDArray[np.float6
 @dataclass(frozen=True)
 class SampledRelaxation:
     """The frequency-sampled relaxation behind a dual bound: its constraints (valid in floating point), the
-    frequencies of its norm constraints, and the solver's solution (for independent re-solves in tests)."""
+    frequencies of its norm constraints, and the solver's solution (for independent re-solves in tests).
+
+    For a program reused from the cutting-plane method (source :data:`REUSED_SOURCE`) the solution is that
+    of the same constraints before :func:`rounding_safe` loosened or dropped some (its multipliers are
+    those of the kept ones); the constraints here are the loosened ones the bound was computed on."""
 
     blocks: list[Block]
     norm_frequencies: tuple[float, ...]
@@ -458,10 +464,12 @@ def certify(problem: AdmittanceProblem, F: Matrix, ch1: Channel, ch2: Channel,
     extra_norm, extra_pass : sequence of float
         Frequencies the method found active (cuts), added to the relaxation.
     accept : float
-        The model-matching bound alone is returned when within this (relative) of the achieved norm.
+        The model-matching bound alone, or the bound from ``previous``, is returned when within this
+        (relative) of the achieved norm; the bound from ``previous`` also when within
+        :data:`~admittance.tolerances.GAP_TARGET` and within ``accept`` of that relaxation's own value.
     previous : SampledRelaxation, optional
-        A sampled relaxation of (14) already solved (the exchange method's last program before any
-        tightening), whose multipliers are tried first.
+        A sampled relaxation of (14) already solved (the exchange method's last untightened program),
+        whose multipliers are tried first.
     """
     grid = frequency_grid(ch1, ch2, 160)
     gamma_hat = ev.hinf
@@ -491,6 +499,7 @@ def certify(problem: AdmittanceProblem, F: Matrix, ch1: Channel, ch2: Channel,
     lb_mm = refined_model_matching_bound(problem, F, grid, norm_freqs)
     if lb_mm >= gamma_hat * (1 - max(accept, TIGHT_BOUND_RTOL)):
         return LowerBound(lb_mm, "model matching")  # tight enough: the sampled relaxation is not needed
+    lb_prev, reused = -np.inf, None
     if previous is not None and previous.solution.status in OK:
         kept = _rounding_safe(previous.blocks, gamma_hat, phi_hat)
         blocks = [b for _, b in kept]
@@ -499,11 +508,11 @@ def certify(problem: AdmittanceProblem, F: Matrix, ch1: Channel, ch2: Channel,
         # Enough when within ``accept``, or when within the promised GAP_TARGET and as tight as that
         # relaxation allows (its own value).
         t_prev = previous.solution.t
+        sol = SampledSolution(previous.solution.status, previous.solution.t, previous.solution.phi, duals)
+        reused = LowerBound(lb_prev, REUSED_SOURCE, sol.phi, SampledRelaxation(blocks, previous.norm_frequencies, sol))
         if lb_prev > lb_mm and (lb_prev >= gamma_hat * (1 - accept)
                                 or (lb_prev >= gamma_hat * (1 - GAP_TARGET) and lb_prev >= t_prev * (1 - accept))):
-            sol = SampledSolution(previous.solution.status, previous.solution.t, previous.solution.phi, duals)
-            return LowerBound(lb_prev, "sampled relaxation (dual) of the design's last program", sol.phi,
-                              SampledRelaxation(blocks, previous.norm_frequencies, sol))
+            return reused
     near = {w for w in norm_freqs if gain_at(ch1, phi_hat, w) >= (1 - PEAK_BAND) * gamma_hat}
     blocks = [norm_block(ch1, w, project=False) if w in near else frobenius_block(ch1, w) for w in norm_freqs]
     # On a split channel, omega = 0 duplicates the exact DC block (identical rows upset the solver).
@@ -516,6 +525,8 @@ def certify(problem: AdmittanceProblem, F: Matrix, ch1: Channel, ch2: Channel,
         lb_dual = dual_bound(blocks, sol.duals, phi_hat, gamma_hat, norm_freqs, ch1)
     point = sol.phi if sol.status in OK else None
     relaxation = SampledRelaxation(blocks, tuple(norm_freqs), sol)
+    if reused is not None and lb_prev > max(lb_dual, lb_mm):  # a valid bound either way: the best is kept
+        return reused
     if lb_dual > lb_mm:
         return LowerBound(lb_dual, "sampled relaxation (dual)", point, relaxation)
     return LowerBound(lb_mm, "model matching", point, relaxation)

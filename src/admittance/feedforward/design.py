@@ -57,8 +57,10 @@ class FeedforwardDesign:
     lower_bound : float
         Certified lower bound on the optimal value of (14).
     lower_bound_source : str
-        Which relaxation gave ``lower_bound`` (``"model matching"`` or
-        ``"sampled relaxation (dual)"``).
+        Which relaxation gave ``lower_bound``: ``"model matching"``, ``"sampled relaxation (dual)"``
+        (the certificate's own program) or
+        :data:`~admittance.feedforward.certificate.REUSED_SOURCE` (the cutting-plane method's last
+        untightened program).
     passive : bool
         Verdict of the exact positive-real test of ``T_z2w2`` (always true).
     passivity_margin : float

@@ -55,7 +55,7 @@ class DriverResult:
     norm_frequencies, passivity_frequencies : tuple of float
         The cutting-plane method's final cuts (empty for the KYP program), reused by the certificate.
     relaxation : SampledRelaxation or None
-        The cutting-plane method's last program before any output-strict tightening (a relaxation of
+        The cutting-plane method's last untightened program (plain passivity cuts: a relaxation of
         (14)), whose multipliers the certificate tries first.
     """
 
@@ -228,13 +228,15 @@ def design_cutting_plane(problem: AdmittanceProblem, F: Matrix, ch1: Channel, ch
     passivity ``T + T^H >= eps T T^H`` (small ``eps``), which makes later iterates
     exactly passive after finitely many cuts; it is applied after three stalled
     programs, or after the first once the objective has settled (changed by less
-    than ``tol``). The best exactly passive iterate is returned, with the last
-    program solved before any tightening (a relaxation of (14), whose multipliers
-    the certificate tries before solving its own).
+    than ``tol``, relative). The best exactly passive iterate is returned, with the
+    last untightened program (a relaxation of (14), whose multipliers the
+    certificate tries before solving its own). Each program starts the
+    interior-point method from the previous program's solution.
 
     Three things keep it short. The norm is imposed as an LMI only at the
-    frequencies the iterates made active (the cuts); on the initial coarse grid
-    it enters through the implied Frobenius-norm cone
+    frequencies the iterates made active (the cuts), at the peaks of the
+    model-matching bound and at DC (where passivity often makes it peak); on the
+    rest of the initial coarse grid it enters through the implied Frobenius-norm cone
     (:func:`~admittance.feedforward.blocks.frobenius_block`), which is what the
     interior-point solver handles cheaply. The exactly passive model-matching
     gains (:func:`~admittance.feedforward.restoration.model_matching_anchor`) and
@@ -315,7 +317,8 @@ def design_cutting_plane(problem: AdmittanceProblem, F: Matrix, ch1: Channel, ch
         blocks = [(frobenius_block if w in coarse else norm_block)(ch1, w) for w in norm_freqs] + kept
         # Iterates need the relaxation only to a fraction of the optimality tolerance (the exact tests judge
         # them, and the certificate solves its own program tightly).
-        # Each program starts from the previous one's solution (feasible but for the new cuts).
+        # Each program starts from the previous one's solution (the interior-point method shifts it inside
+        # the new cuts' cones).
         sol = solve_sampled(blocks, pphi, tol=max(SOLVER_TOL, 0.1 * tol), start=previous)
         previous = sol if sol.status in OK else None
         iters += 1
@@ -347,14 +350,15 @@ def design_cutting_plane(problem: AdmittanceProblem, F: Matrix, ch1: Channel, ch
         peaks = local_extrema(gain_curve(ch1, sol.phi), fine, True, lambda v: v > sol.t * (1 + 0.1 * tol))
         dips = passivity_violations(pch, sol.phi, fine, PASSIVITY_SCREEN_TOL * scale)
         n0 = len(pass_freqs)
-        # The coarse (Frobenius) frequencies 0 and inf are not interior extrema of the grid: their exact gain
-        # is checked directly (the actuated Panda's norm peaks at DC; found here, not by an exact test).
-        peaks += [w for w in (0.0, np.inf) if w in coarse and gain_at(ch1, sol.phi, w) > sol.t * (1 + 0.1 * tol)]
+        # w = inf is not an interior extremum of the grid and has only the Frobenius cone: its exact gain is
+        # checked directly (DC has the exact LMI from the first program).
+        if np.inf in coarse and gain_at(ch1, sol.phi, np.inf) > sol.t * (1 + 0.1 * tol):
+            peaks.append(np.inf)
         promoted = _promote(coarse, peaks)
         norm_freqs, grew = _with(norm_freqs, peaks)
         pass_freqs = distinct([*pass_freqs, *dips], rtol=CUT_MERGE_RTOL)
         _LOG.debug("program %d: t %.10g osp %.3g, screen: %d peaks %s, %d dips %s", iters, sol.t, osp, len(peaks),
-                   np.round(peaks, 4), len(dips), np.round(dips, 4))
+                   peaks, len(dips), dips)
         if grew or promoted or len(pass_freqs) > n0:
             continue
         ev = evaluate(problem, F, M @ sol.phi)
