@@ -187,7 +187,7 @@ def _refine_duals(blocks: list[Block], Zs: list[NDArray[np.float64]], pphi: int,
 
 
 def dual_bound(blocks: list[Block], duals: list[Any], phi_hat: NDArray[np.float64], gamma_hat: float,
-                norm_freqs: list[float], ch1: Channel) -> float:
+                norm_freqs: list[float], ch1: Channel, enough: float = np.inf) -> float:
     """A valid lower bound on (14) from any multipliers of the sampled relaxation (weak duality).
 
     With ``Z_j`` the multipliers, in their (self-dual) cones or free for the
@@ -213,6 +213,9 @@ def dual_bound(blocks: list[Block], duals: list[Any], phi_hat: NDArray[np.float6
         The frequencies of the norm constraints.
     ch1 : Channel
         The ``z1`` channel.
+    enough : float
+        Stop at the first purification level whose bound reaches this (default: try them all and
+        return the best).
     """
     pphi = phi_hat.size
     if any(Z is None for Z in duals):
@@ -246,7 +249,12 @@ def dual_bound(blocks: list[Block], duals: list[Any], phi_hat: NDArray[np.float6
 
     # Each purification level gives valid multipliers; the best bound is kept (the right level depends on how
     # far the solver's barrier parameter was from zero when it stopped).
-    return max(bound(_refine_duals(blocks, _purify(blocks, base, rel), pphi, weights)) for rel in DUAL_PURIFY_LEVELS)
+    best = -np.inf
+    for rel in DUAL_PURIFY_LEVELS:
+        best = max(best, bound(_refine_duals(blocks, _purify(blocks, base, rel), pphi, weights)))
+        if best >= enough:
+            break
+    return best
 
 
 def model_matching_bound(problem: AdmittanceProblem, F: Matrix, freqs: list[float]) -> float:
@@ -504,14 +512,15 @@ def certify(problem: AdmittanceProblem, F: Matrix, ch1: Channel, ch2: Channel,
         kept = _rounding_safe(previous.blocks, gamma_hat, phi_hat)
         blocks = [b for _, b in kept]
         duals = [previous.solution.duals[i] for i, _ in kept]
-        lb_prev = dual_bound(blocks, duals, phi_hat, gamma_hat, list(previous.norm_frequencies), ch1)
-        # Enough when within ``accept``, or when within the promised GAP_TARGET and as tight as that
-        # relaxation allows (its own value).
+        # Enough when above model matching and within ``accept``, or within the promised GAP_TARGET and as
+        # tight as that relaxation allows (its own value); the purification levels stop there.
         t_prev = previous.solution.t
+        enough = max(min(gamma_hat * (1 - accept), max(gamma_hat * (1 - GAP_TARGET), t_prev * (1 - accept))),
+                     float(np.nextafter(lb_mm, np.inf)))
+        lb_prev = dual_bound(blocks, duals, phi_hat, gamma_hat, list(previous.norm_frequencies), ch1, enough)
         sol = SampledSolution(previous.solution.status, previous.solution.t, previous.solution.phi, duals)
         reused = LowerBound(lb_prev, REUSED_SOURCE, sol.phi, SampledRelaxation(blocks, previous.norm_frequencies, sol))
-        if lb_prev > lb_mm and (lb_prev >= gamma_hat * (1 - accept)
-                                or (lb_prev >= gamma_hat * (1 - GAP_TARGET) and lb_prev >= t_prev * (1 - accept))):
+        if lb_prev >= enough:
             return reused
     near = {w for w in norm_freqs if gain_at(ch1, phi_hat, w) >= (1 - PEAK_BAND) * gamma_hat}
     blocks = [norm_block(ch1, w, project=False) if w in near else frobenius_block(ch1, w) for w in norm_freqs]
