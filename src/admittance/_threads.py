@@ -25,9 +25,9 @@ threads (2 to 35 times slower); matrix products and LU solves sometimes gained
 up to a factor 0.55 at orders 200-400 and as often lost. ``admittance.design(
 examples.chain(25), gamma="optimal")`` (50 states, kernels up to order about
 400) took 22.2 s with the default threads against 5.3 s with one (issue 14, a
-quiet machine); with this policy, 34.9 s in the default environment against 37.3 s
-with ``OPENBLAS_NUM_THREADS=1`` (fresh processes, interleaved, best of two, machine
-loaded: ``make bench``). The policy therefore runs one BLAS thread below
+quiet machine); with this policy, 5.14 s in the default environment against 4.85 s
+with ``OPENBLAS_NUM_THREADS=1`` (fresh processes, interleaved, best of two: ``make
+bench``, a quiet machine). The policy therefore runs one BLAS thread below
 :data:`ONE_THREAD_BELOW` (the order of the largest matrix a call works on,
 estimated by each entry point from its state dimension), which is above every
 size measured, and leaves the libraries' default above it, where the large
