@@ -347,7 +347,8 @@ def design_cutting_plane(problem: AdmittanceProblem, F: Matrix, ch1: Channel, ch
             scale = admittance_scale(pch, sol.phi)
         # A cheap screen on a fine grid first: its violations become cuts directly, and the exact tests
         # (far more expensive) run on the iterates the grid cannot fault.
-        peaks = local_extrema(gain_curve(ch1, sol.phi), fine, True, lambda v: v > sol.t * (1 + 0.1 * tol))
+        gain = gain_curve(ch1, sol.phi)
+        peaks = local_extrema(gain, fine, True, lambda v: v > sol.t * (1 + 0.1 * tol))
         dips = passivity_violations(pch, sol.phi, fine, PASSIVITY_SCREEN_TOL * scale)
         n0 = len(pass_freqs)
         # w = inf is not an interior extremum of the grid and has only the Frobenius cone: its exact gain is
@@ -359,7 +360,12 @@ def design_cutting_plane(problem: AdmittanceProblem, F: Matrix, ch1: Channel, ch
         pass_freqs = distinct([*pass_freqs, *dips], rtol=CUT_MERGE_RTOL)
         _LOG.debug("program %d: t %.10g osp %.3g, screen: %d peaks %s, %d dips %s", iters, sol.t, osp, len(peaks),
                    peaks, len(dips), dips)
-        if grew or promoted or len(pass_freqs) > n0:
+        screened = grew or promoted or len(pass_freqs) > n0
+        # Only norm peaks within tol of t (no passivity dip): the exact test may already meet the stopping
+        # rule, so it runs (the peaks are cuts for the next program either way).
+        minor = (not dips and bool(peaks) and np.inf not in peaks
+                 and float(gain(np.array(peaks)).max()) <= sol.t * (1 + tol))
+        if screened and not minor:
             continue
         ev = evaluate(problem, F, M @ sol.phi)
         if ev.passivity.passive and (best is None or ev.hinf < best.ev.hinf):
@@ -374,7 +380,7 @@ def design_cutting_plane(problem: AdmittanceProblem, F: Matrix, ch1: Channel, ch
                    lower)
         if best is not None and best.ev.hinf <= max(sol.t, lower) * (1 + tol):
             break
-        added = False
+        added = screened
         if ev.hinf > sol.t * (1 + 0.1 * tol):
             promoted = _promote(coarse, [ev.peak])
             norm_freqs, grew = _with(norm_freqs, [ev.peak])
