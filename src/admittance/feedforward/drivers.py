@@ -223,7 +223,9 @@ def design_cutting_plane(problem: AdmittanceProblem, F: Matrix, ch1: Channel, ch
     conditions at ``w -> 0`` and ``w -> inf``; the exact norm and passivity test of
     its gains supply the next cuts (peak frequency, worst passivity frequency);
     an iterate whose violations already show on a fine frequency grid gets those
-    as cuts without the (expensive) exact tests. Iterates approach the optimum from outside the passive set, so once the
+    as cuts without the (expensive) exact tests, unless they are only norm peaks
+    within ``tol`` of ``t`` (the exact test may then already meet the stopping
+    rule). Iterates approach the optimum from outside the passive set, so once the
     objective has converged the passivity cuts are tightened to output-strict
     passivity ``T + T^H >= eps T T^H`` (small ``eps``), which makes later iterates
     exactly passive after finitely many cuts; it is applied after three stalled
