@@ -79,13 +79,23 @@ def env_row(quick: bool) -> dict:
 
 
 def key_rows(quick: bool) -> list[dict]:
-    """The rows run also in the default environment: the paper design, warm."""
+    """The rows run also in the default environment: the paper design, warm, and chains of 10 and 50 joints
+    (the sizes the README quotes), each in a fresh process."""
     from admittance import design
     from admittance.examples import paper
 
     t_paper = median_time(lambda: design(paper()), repeat=1 if quick else 5)
-    return [row("complete design + all checks", "paper (n = 2)", t_paper, {"SB10AD (H-inf step only)": _hinfsyn_time(paper())},
-                target="< 0.5 s warm", met=None if quick else t_paper < 0.5)]
+    out = [row("complete design + all checks", "paper (n = 2)", t_paper, {"SB10AD (H-inf step only)": _hinfsyn_time(paper())},
+               target="< 0.5 s warm", met=None if quick else t_paper < 0.5)]
+    for N, limit in ((2, None),) if quick else ((10, 3.0), (50, 60.0)):
+        proc = subprocess.run([sys.executable, "-c", _CHILD, str(N)], capture_output=True, text=True, timeout=300,
+                              check=True)
+        res = json.loads(proc.stdout.strip().splitlines()[-1])
+        steps = ", ".join(f"{k} {v:.2f}" for k, v in res["timings"].items() if k != "total")
+        out.append(row("complete design + all checks", f"chain {N} (n = {2 * N})", res["seconds"], {},
+                       target="" if limit is None else f"< {limit:g} s",
+                       met=None if limit is None else res["seconds"] < limit, note=steps))
+    return out
 
 
 def rows(quick: bool) -> list[dict]:

@@ -43,9 +43,9 @@ _PROBE = textwrap.dedent("""
     label = "small"; norms.hinf_norm(G)
     label = "after"; seen[label] = [counts()]
     label = "large"
-    _threads.ONE_THREAD_BELOW = 6
+    threshold, _threads.ONE_THREAD_BELOW = _threads.ONE_THREAD_BELOW, 6
     norms.hinf_norm(G)
-    _threads.ONE_THREAD_BELOW = 1000
+    _threads.ONE_THREAD_BELOW = threshold
     label = "user limit"
     with threadpool_limits(limits=3, user_api="blas"):
         norms.hinf_norm(G)

@@ -30,8 +30,10 @@ with ``OPENBLAS_NUM_THREADS=1`` (fresh processes, interleaved, best of two: ``ma
 bench``, a quiet machine). The policy therefore runs one BLAS thread below
 :data:`ONE_THREAD_BELOW` (the order of the largest matrix a call works on,
 estimated by each entry point from its state dimension), which is above every
-size measured, and leaves the libraries' default above it, where the large
-matrix products of a bigger problem may gain from threads on a quiet machine.
+size measured (the largest, ``chain(50)`` at an estimated order of 1000, was
+2.3 times slower with threads: 34.1 s against 14.6 s), and leaves the libraries'
+default above it, where the large matrix products of a bigger problem may gain
+from threads on a quiet machine.
 
 The policy is applied by :func:`with_blas_policy` at the public entry points
 (:func:`admittance.design`, :func:`admittance.simulation.simulate`, the analysis
@@ -77,8 +79,10 @@ __all__ = [
 ]
 
 #: Kernel matrix order from which the libraries' default thread count is kept; below it one
-#: BLAS thread runs (measured: threads never paid off up to order 800, module docstring).
-ONE_THREAD_BELOW = 1000
+#: BLAS thread runs (measured: threads never paid off up to kernel order 800, module docstring, and the
+#: design of ``chain(50)``, estimated order 1000, took 34.1 s with the default threads against 14.6 s
+#: with one: ``make bench``).
+ONE_THREAD_BELOW = 2000
 
 #: Environment variables by which a user sets BLAS threads explicitly (any one set: hands off).
 THREAD_VARIABLES = ("OPENBLAS_NUM_THREADS", "GOTO_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS",
