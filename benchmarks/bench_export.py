@@ -138,6 +138,10 @@ def _case(label: str, problem, cc: str, quick: bool) -> list[dict]:
     return out
 
 
+#: Both environments (``benchmarks/run.py``): the README quotes the default one.
+ENVIRONMENTS = ("one", "default")
+
+
 def rows(quick: bool) -> list[dict]:
     from admittance.examples import by_name, paper
 

@@ -138,6 +138,10 @@ def _run(cases, tmp: Path, name: str, **kw):
     return wall, res
 
 
+#: Both environments (``benchmarks/run.py``): the README quotes the default one.
+ENVIRONMENTS = ("one", "default")
+
+
 def rows(quick: bool) -> list[dict]:
     from admittance.sweep import FixedDesign
     from admittance.examples import paper
