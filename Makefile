@@ -6,7 +6,7 @@ VENV   := .venv
 BIN    := $(VENV)/bin
 OUT    := out
 
-.PHONY: demo test test-fast bench clean
+.PHONY: demo test test-fast test-other-cpu bench clean
 
 $(BIN)/python:
 	$(PYTHON) -m venv $(VENV)
@@ -16,8 +16,9 @@ $(VENV)/.installed: pyproject.toml | $(BIN)/python
 	$(BIN)/python -m pip install --quiet -e ".[report]"
 	touch $@
 
-$(VENV)/.installed-test: pyproject.toml | $(BIN)/python
-	$(BIN)/python -m pip install --quiet -e ".[test,bench,distributed,report,robots]"
+# The test extras install from constraints/test.txt: versions known to pass (upgraded on purpose).
+$(VENV)/.installed-test: pyproject.toml constraints/test.txt | $(BIN)/python
+	$(BIN)/python -m pip install --quiet -e ".[test,bench,distributed,report,robots]" -c constraints/test.txt
 	touch $@ $(VENV)/.installed
 
 demo: $(VENV)/.installed
@@ -35,6 +36,11 @@ test: $(VENV)/.installed-test
 # The edit-test loop: every test not marked slow (under 30 s); `make test` and CI run everything.
 test-fast: $(VENV)/.installed-test
 	$(BIN)/python -m pytest -q -m "not slow"
+
+# The fast subset again under another CPU's BLAS kernels (scripts/other_coretype.py): CI runs it after
+# `make test`, so that a result decided by this machine's rounding is caught before it lands.
+test-other-cpu: $(VENV)/.installed-test
+	OPENBLAS_CORETYPE=$$($(BIN)/python scripts/other_coretype.py) $(BIN)/python -m pytest -q -m "not slow"
 
 bench: $(VENV)/.installed-test
 	mkdir -p $(OUT)

@@ -3,6 +3,7 @@ failure, the method is a config key and a CLI option, and the Panda example is r
 
 import importlib.util
 import json
+import re
 import subprocess
 import sys
 from pathlib import Path
@@ -88,7 +89,30 @@ def test_panda_example_is_regenerated_from_the_urdf(tmp_path):
         out = tmp_path / name
         subprocess.run([sys.executable, str(ROOT / "scripts" / "panda_joints.py"), *extra, "--out", str(out)],
                        check=True, capture_output=True)
-        assert out.read_text() == (ROOT / "examples" / name).read_text()
+        _assert_same_toml(out.read_text(), (ROOT / "examples" / name).read_text())
+
+
+#: The script prints 12 decimals; another CPU's rounding can move the last one (Sandybridge kernels:
+#: ``...7063`` against ``...706299``), so numbers agree to one unit there, relative 1e-12 beyond.
+_NUMBER = re.compile(r"-?\d+\.\d+(?:[eE][-+]?\d+)?|-?\d+[eE][-+]?\d+")
+
+
+def _assert_same_toml(new: str, committed: str) -> None:
+    """Same text with every number masked, and the numbers equal to the last printed digit."""
+    assert _NUMBER.sub("#", new) == _NUMBER.sub("#", committed)
+    a = np.array([float(x) for x in _NUMBER.findall(new)])
+    b = np.array([float(x) for x in _NUMBER.findall(committed)])
+    assert a.shape == b.shape and a.size > 100
+    np.testing.assert_allclose(a, b, rtol=1e-12, atol=1.01e-12)
+
+
+def test_toml_comparison_catches_a_changed_digit():
+    text = "[plant]\ninertia = [[0.530214182845, -0.022563988233]]\n# note 1.5 rad\n" + "x = 1.0\n" * 101
+    _assert_same_toml(text.replace("0.530214182845", "0.530214182846"), text)
+    for changed in (text.replace("0.530214182845", "0.530214182848"), text.replace("note", "nite"),
+                    text.replace("-0.022563988233", "0.022563988233")):
+        with pytest.raises(AssertionError):
+            _assert_same_toml(changed, text)
 
 
 def test_panda_examples_load():

@@ -26,6 +26,7 @@ from admittance.analysis._levelset import (
     GainCrossingSolver,
     balance,
     gains,
+    _pencil_blocks,
     maximize_on_axis,
 )
 from admittance.analysis._levelset import sigma_max as sigma_max_of
@@ -479,8 +480,19 @@ def test_crossing_near_infinity_is_kept():
     assert solver.routes == ["qz"]
     assert np.min(np.abs(w - 1.59014)) <= 1e-4
     assert np.min(np.abs(w / 46750.0 - 1)) <= 1e-3
-    w_rec = CrossingSolver(balance(sys), route="reciprocal")(*args)
-    assert 46750.0 / 3 <= w_rec.max() <= 3 * 46750.0
+    # The forced reciprocal route: there the far crossing is the pair +/- j/46750 colliding at the
+    # origin, which rounding moves by up to sqrt(eps) * scale (module docstring; ``scale`` the
+    # rounding scale of the reciprocal Hamiltonian). It must be reported, at a modulus within that
+    # radius: where in it depends on the BLAS kernels (measured 1/|lambda| = 1.3e4 .. 6.1e5 rad/s
+    # under Prescott, Sandybridge, Haswell; radius 1.1e-4 against deviations up to 5.6e-5).
+    forced = CrossingSolver(balance(sys), route="reciprocal")
+    w_rec = forced(*args)
+    _, scale = forced._eliminate(_pencil_blocks(forced._reciprocal(), *args), True)
+    radius = math.sqrt(np.finfo(float).eps) * scale
+    assert 1 / 46750.0 < radius < 1e-2  # the test means something: the crossing is in the zone
+    far = w_rec[w_rec > 100.0]
+    assert far.size >= 1
+    assert np.all(np.abs(1.0 / far - 1 / 46750.0) <= radius)
 
 
 def hinf_level_set(sys: SS, candidates: list[float]):

@@ -295,9 +295,13 @@ def test_random_tightness(problem):
 
 
 def test_sb10ad_gamma_can_be_below_the_full_information_bound():
-    # A plant where SB10AD's gamma is wrong, shown without our code: at 1.01 times its gamma the
-    # H-infinity control Hamiltonian (17) has imaginary-axis eigenvalues, so even full-information
-    # control cannot reach it; SB10AD's own closed loop has a norm above its gamma.
+    """SB10AD (slycot's ``hinfsyn``) answers this plant wrongly; the test holds for any wrong answer.
+
+    Seen so far: gamma 0.767 with a closed loop of norm 0.806 (Zen kernels) or above 0.84 (others),
+    against our gamma_opt. The answer is wrong if its gamma is below what full-information control
+    can reach, or if its own closed loop is unstable or above its gamma; each is shown here without
+    our synthesis code. Where SB10AD's answer is right the test skips and says so.
+    """
     rng = np.random.default_rng(16)
     n, m, q1, p, q3 = 3, 2, 3, 2, 3
     A = rng.standard_normal((n, n))
@@ -308,14 +312,32 @@ def test_sb10ad_gamma_can_be_below_the_full_information_bound():
                                rng.standard_normal((1, n)), Ad=-np.eye(n), Bd=np.ones((n, 1)))
     _, CL, g_sly, _ = control.hinfsyn(standard_plant(prob.plant), p, m)
     g = gamma_optimal(prob)
-    if abs(g_sly - g) <= 1e-5 * g:
-        return  # a future SB10AD that gets it right
-    gt = 1.01 * g_sly
-    R1i = np.linalg.inv(D13.T @ D13)
-    Ab = A - B3 @ R1i @ D13.T @ C1
-    Ham = np.block([[Ab, gt**-2 * B1 @ B1.T - B3 @ R1i @ B3.T],
-                    [-C1.T @ (np.eye(q3) - D13 @ R1i @ D13.T) @ C1, -Ab.T]])
-    ev = np.linalg.eigvals(Ham)
-    assert np.abs(ev.real).min() < 1e-9 * np.abs(ev).max()
-    assert control.norm(CL, "inf") > g_sly * 1.1
-    assert g > gt
+    stable = bool(np.linalg.eigvals(CL.A).real.max() < 0)
+    # A lower bound of its closed loop's norm that needs no norm code: a dense grid.
+    cl_lower = grid_norm(CL) if stable else math.inf
+    misses_its_gamma = cl_lower > g_sly * (1 + 1e-6)
+
+    def full_information_fails(gt: float) -> bool:
+        # The H-infinity control Hamiltonian (17) at gt: imaginary-axis eigenvalues, or a stabilizing
+        # solution that is not positive semidefinite, mean no controller reaches gt (Zhou-Doyle-Glover,
+        # Thm 16.4); its stable subspace from scipy's ordered Schur form, not from our Riccati code.
+        R1i = np.linalg.inv(D13.T @ D13)
+        Ab = A - B3 @ R1i @ D13.T @ C1
+        Ham = np.block([[Ab, gt**-2 * B1 @ B1.T - B3 @ R1i @ B3.T],
+                        [-C1.T @ (np.eye(q3) - D13 @ R1i @ D13.T) @ C1, -Ab.T]])
+        ev = np.linalg.eigvals(Ham)
+        if np.abs(ev.real).min() < 1e-9 * np.abs(ev).max():
+            return True
+        T, U, sdim = sla.schur(Ham, sort="lhp")
+        X = U[n:, :n] @ np.linalg.inv(U[:n, :n])
+        return bool(np.linalg.eigvalsh(0.5 * (X + X.T)).min() < -1e-9 * np.abs(X).max())
+
+    below_optimum = g_sly < g * (1 - 1e-5) and full_information_fails(g_sly)
+    if not (misses_its_gamma or below_optimum):
+        pytest.skip(f"SB10AD answers this plant right here: gamma {g_sly:.6g} (ours {g:.6g}), its closed "
+                    f"loop {'stable' if stable else 'unstable'} with norm >= {cl_lower:.6g}")
+    # Whatever shape the wrong answer takes, ours is consistent: our gamma_opt is reachable by our own
+    # loop (test_gamma_optimal_is_tight) and not below what full information needs.
+    assert not full_information_fails(g * (1 + 1e-6))
+    if g_sly < g * (1 - 1e-5):
+        assert below_optimum
