@@ -1,7 +1,9 @@
 """The README's set-up commands are the ones the Makefile and CI run."""
 
+import os
 import re
 import subprocess
+import sys
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -16,8 +18,22 @@ def test_readme_starts_with_the_two_commands():
 
 
 def test_ci_runs_the_readme_test_command():
+    """CI runs the README's `make test`, then the fast subset under another CPU's BLAS kernels."""
     ci = (ROOT / ".ci" / "run").read_text()
-    assert [ln for ln in ci.splitlines() if ln.strip() and not ln.startswith("#")][-1].strip() == "make test"
+    commands = [ln.strip() for ln in ci.splitlines() if ln.strip() and not ln.startswith("#")]
+    assert commands[-2:] == ["make test", "make test-other-cpu"]
+    proc = subprocess.run(["make", "-n", "test-other-cpu"], cwd=ROOT, capture_output=True, text=True)
+    assert proc.returncode == 0, proc.stderr
+    assert "OPENBLAS_CORETYPE=" in proc.stdout and '-m "not slow"' in proc.stdout
+
+
+def test_other_coretype_differs_from_the_machines():
+    """The second CI run's core type is not the one the first ran (threadpoolctl's report)."""
+    script = str(ROOT / "scripts" / "other_coretype.py")
+    for forced, expected in (("Prescott", "Haswell"), ("Haswell", "Prescott")):
+        env = {**os.environ, "OPENBLAS_CORETYPE": forced}
+        out = subprocess.run([sys.executable, script], capture_output=True, text=True, env=env, check=True)
+        assert out.stdout.strip() == expected
 
 
 def test_makefile_targets_exist_and_demo_writes_figures():
