@@ -13,7 +13,9 @@ One module owns the state-space basics every other module uses:
   complex Schur form (:func:`complex_schur`) with an estimate of its rounding
   error (the level-set algorithms of :mod:`admittance.analysis` need both);
 * stability — one rule, scaled to the data (:data:`STABILITY_RTOL`,
-  :func:`pole_margin`, :func:`unstable_pole`, :func:`is_stable`);
+  :func:`pole_margin`, :func:`unstable_pole`, :func:`is_stable`), three-way where the
+  poles' rounding is known (:func:`stability_verdict`: stable, unstable, or undecided at
+  this rounding, with :func:`eigenvalue_rounding` estimating it from the data);
 * interconnection — :func:`subsystem` (inputs and outputs), :func:`restrict_states`
   (dropping states that are uncontrollable or unobservable by construction),
   :func:`difference` (parallel connection);
@@ -32,11 +34,13 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from .exceptions import InvalidInputError
-from .tolerances import MODAL_COND_MAX, STABILITY_RTOL
+from .tolerances import MODAL_COND_MAX, ROUNDING_VERDICT_FACTOR, STABILITY_RTOL
+from .validation import real_array
 
 __all__ = ["SS", "ss_data", "to_statespace", "frequency_response", "output_resolvent", "FrequencyResponse",
            "HessenbergResponse", "ResolventFamily", "hessenberg_band", "band_resolvent",
-           "complex_schur", "STABILITY_RTOL", "pole_margin", "unstable_pole", "is_stable", "subsystem",
+           "complex_schur", "STABILITY_RTOL", "pole_margin", "unstable_pole", "is_stable", "StabilityVerdict",
+           "stability_verdict", "eigenvalue_rounding", "subsystem",
            "restrict_states", "difference", "Sampled", "discretize", "hold_matrices"]
 
 Matrix = NDArray[np.float64]
@@ -83,7 +87,7 @@ def ss_data(G: Any, name: str = "G") -> SS:
     Raises
     ------
     InvalidInputError
-        If ``G`` is discrete-time, has inconsistent shapes or non-finite entries.
+        If ``G`` is discrete-time, has complex data, inconsistent shapes or non-finite entries.
     """
     if isinstance(G, SS):
         A, B, C, D = G
@@ -101,7 +105,7 @@ def ss_data(G: Any, name: str = "G") -> SS:
             except Exception as exc:  # python-control raises many kinds here
                 raise InvalidInputError(f"{name} cannot be converted to a state-space system: {exc}") from None
         A, B, C, D = G.A, G.B, G.C, G.D
-    A, B, C, D = (np.atleast_2d(np.asarray(M, dtype=float)) for M in (A, B, C, D))
+    A, B, C, D = (np.atleast_2d(real_array(f"{name}.{k}", M)) for k, M in zip("ABCD", (A, B, C, D)))
     n = A.shape[0] if A.size else 0
     if n == 0:
         A = np.zeros((0, 0))
@@ -503,11 +507,137 @@ def pole_margin(poles: NDArray[np.complex128], A: Matrix, rtol: float = STABILIT
     return rtol * np.abs(poles) + 100 * _EPS * (float(np.abs(A).sum(axis=0).max()) if A.size else 0.0)
 
 
+class StabilityVerdict(NamedTuple):
+    """Outcome of :func:`stability_verdict`.
+
+    Attributes
+    ----------
+    verdict
+        ``"stable"``, ``"unstable"`` or ``"undecided"`` (some pole within its rounding level of the axis).
+    pole
+        The deciding pole (the unstable or undecided one with the largest real part); ``None`` if stable.
+    threshold
+        The distance from the axis below which that pole counts as undecided (``nan`` if stable).
+    """
+
+    verdict: str
+    pole: complex | None
+    threshold: float
+
+    @property
+    def stable(self) -> bool:
+        """Whether every pole is safely in the open left half-plane."""
+        return self.verdict == "stable"
+
+
+def stability_verdict(A: Matrix, poles: NDArray[np.complex128] | None = None,
+                      rounding: ArrayLike | None = None) -> StabilityVerdict:
+    """The stability rule, three-way: stable, unstable, or undecided at this rounding.
+
+    Each pole ``p`` gets a threshold ``t_p``: ``p`` is stable when ``Re p < -t_p``,
+    unstable when ``Re p > t_p``, and undecided otherwise; ``A`` is stable when every pole
+    is, unstable when one is. Without ``rounding`` the threshold is the package's margin
+    :func:`pole_margin` (``STABILITY_RTOL |p| + 100 eps ||A||_1``), which makes poles
+    that close to the axis not stable. With ``rounding`` (per pole, an estimate of the
+    absolute error of ``Re p`` from the data, e.g. :func:`eigenvalue_rounding`) it is
+    ``ROUNDING_VERDICT_FACTOR`` times that estimate, at least ``100 eps ||A||_1``: the
+    rule the passivity verdicts use (a sign within a few rounding levels is not known).
+
+    Parameters
+    ----------
+    A : (n, n) array
+        The state matrix.
+    poles : array, optional
+        Its eigenvalues, if already computed.
+    rounding : array_like, optional
+        Per-pole rounding estimates (same order as ``poles``), or one number for all.
+
+    Returns
+    -------
+    StabilityVerdict
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> A = np.array([[-1e-9, 1.0], [-1.0, -1e-9]])
+    >>> stability_verdict(A).verdict, stability_verdict(A, rounding=1e-15).verdict
+    ('undecided', 'stable')
+    >>> stability_verdict(A, rounding=1e-6).verdict
+    'undecided'
+    """
+    A = np.asarray(A, dtype=float)
+    if poles is None:
+        poles = np.linalg.eigvals(A) if A.size else np.zeros(0, dtype=complex)
+    poles = np.asarray(poles, dtype=complex)
+    if poles.size == 0:
+        return StabilityVerdict("stable", None, math.nan)
+    if rounding is None:
+        t = pole_margin(poles, A, STABILITY_RTOL)
+    else:
+        floor = 100 * _EPS * (float(np.abs(A).sum(axis=0).max()) if A.size else 0.0)
+        r = np.broadcast_to(np.asarray(rounding, dtype=float), poles.shape)
+        t = np.maximum(ROUNDING_VERDICT_FACTOR * np.where(np.isnan(r), np.inf, r), floor)
+    unstable = poles.real > t
+    undecided = ~unstable & (poles.real >= -t)
+    for verdict, bad in (("unstable", unstable), ("undecided", undecided)):
+        if np.any(bad):
+            k = int(np.argmax(np.where(bad, poles.real, -np.inf)))
+            return StabilityVerdict(verdict, complex(poles[k]), float(t[k]))
+    return StabilityVerdict("stable", None, math.nan)
+
+
+def eigenvalue_rounding(M: Matrix) -> tuple[NDArray[np.complex128], NDArray[np.float64]]:
+    """Eigenvalues of ``M`` and an estimate of their absolute rounding errors, ``eps ||M_b||_F kappa_i``.
+
+    ``M_b = D^{-1} M D`` is ``M`` balanced by a diagonal similarity (exact in binary
+    arithmetic; an entrywise rounding of the data is invariant under it) and
+    ``kappa_i = ||x_i|| ||y_i|| / |y_i^H x_i|`` the condition number of eigenvalue ``i``
+    of ``M_b`` (right and left eigenvectors ``x_i``, ``y_i``): a perturbation of the data
+    at the level of its own rounding moves eigenvalue ``i`` by about that much to first
+    order. Near a multiple eigenvalue the computed ones split and their condition numbers
+    grow like the inverse of the split, so the estimate stays of the size of the actual
+    error (``sqrt(eps)`` for a 2x2 Jordan block), never below it by a large factor.
+
+    Parameters
+    ----------
+    M : (n, n) array
+        The matrix.
+
+    Returns
+    -------
+    eigenvalues : ndarray
+        Complex, length ``n``.
+    rounding : ndarray
+        One nonnegative estimate per eigenvalue (``inf`` where an eigenvalue is defective to
+        working precision).
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> lam, err = eigenvalue_rounding(np.array([[-1.0, 1e6], [0.0, -2.0]]))
+    >>> bool(err.max() < 1e-8), bool(err.max() > 1e-12)   # cond ~ 1e6 after balancing: ~2e-10
+    (True, True)
+    """
+    import scipy.linalg as sla  # deferred: keeps `import admittance` light
+
+    M = np.asarray(M, dtype=float)
+    if M.size == 0:
+        return np.zeros(0, dtype=complex), np.zeros(0)
+    Mb = sla.matrix_balance(M, permute=False)[0]
+    lam, vl, vr = sla.eig(Mb, left=True, right=True, check_finite=False)
+    dots = np.abs(np.einsum("ij,ij->j", vl.conj(), vr))
+    norms = np.linalg.norm(vl, axis=0) * np.linalg.norm(vr, axis=0)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        kappa = np.where(dots > 0, norms / dots, np.inf)
+    return lam, _EPS * float(np.linalg.norm(Mb)) * kappa
+
+
 def unstable_pole(A: Matrix, poles: NDArray[np.complex128] | None = None) -> complex | None:
     """The pole with the largest real part among those not safely in the open left half-plane, or ``None``.
 
-    The one stability rule of the package: ``p`` is stable when
-    ``Re p < -(STABILITY_RTOL |p| + 100 eps ||A||_1)`` (:func:`pole_margin`).
+    The one stability rule of the package (:func:`stability_verdict` without a rounding
+    estimate): ``p`` is stable when ``Re p < -(STABILITY_RTOL |p| + 100 eps ||A||_1)``
+    (:func:`pole_margin`).
 
     Parameters
     ----------
@@ -521,16 +651,7 @@ def unstable_pole(A: Matrix, poles: NDArray[np.complex128] | None = None) -> com
     complex or None
         The offending pole, or ``None`` if ``A`` is Hurwitz.
     """
-    A = np.asarray(A, dtype=float)
-    if poles is None:
-        poles = np.linalg.eigvals(A) if A.size else np.zeros(0, dtype=complex)
-    if poles.size == 0:
-        return None
-    bad = poles.real >= -pole_margin(poles, A, STABILITY_RTOL)
-    if not np.any(bad):
-        return None
-    k = int(np.argmax(np.where(bad, poles.real, -np.inf)))
-    return complex(poles[k])
+    return stability_verdict(A, poles).pole
 
 
 def is_stable(A: Matrix) -> bool:

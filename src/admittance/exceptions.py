@@ -22,6 +22,7 @@ __all__ = [
     "InfeasibleError",
     "NumericalError",
     "RiccatiError",
+    "UndecidedStabilityError",
     "VerificationError",
     "MissingExtraError",
     "OutputError",
@@ -99,6 +100,27 @@ class NumericalError(AdmittanceError, np.linalg.LinAlgError):
 
 class RiccatiError(NumericalError):
     """A Riccati equation has no acceptable (stabilizing, accurate) solution."""
+
+
+class UndecidedStabilityError(RiccatiError):
+    """Whether a Riccati solution is stabilizing is decided by rounding: a closed-loop pole lies within
+    its rounding level (estimated from the data) of the imaginary axis, so neither "stabilizing" nor
+    "not stabilizing" can be told from the computed solution.
+
+    Parameters
+    ----------
+    message
+        The equation, the pole, its rounding level and what to try.
+    pole
+        The closed-loop pole that is undecided.
+    threshold
+        Its distance from the axis below which the sign of its real part is not known.
+    """
+
+    def __init__(self, message: str, *, pole: complex | None = None, threshold: float | None = None) -> None:
+        super().__init__(message)
+        self.pole = pole
+        self.threshold = threshold
 
 
 class VerificationError(NumericalError):

@@ -4,6 +4,8 @@ Every public function validates its arguments at the boundary with these
 helpers, so that one kind of value is checked by one rule everywhere and the
 message names the argument, what was expected and what was found:
 
+* :func:`real_array` — an array of real numbers (complex data is refused: the method is
+  for real systems, and a cast would drop the imaginary parts silently);
 * :func:`as_matrix` — a finite real matrix of a given shape;
 * :func:`finite_number`, :func:`positive_number`, :func:`nonnegative_number` — scalars;
 * :func:`check_gamma` — the H-infinity bound, and :func:`check_gamma_margin` — the relative
@@ -27,10 +29,58 @@ from numpy.typing import ArrayLike, NDArray
 from .exceptions import InvalidInputError
 from .limits import check_gamma, check_gamma_margin
 
-__all__ = ["as_matrix", "finite_number", "positive_number", "nonnegative_number", "check_gamma",
+__all__ = ["real_array", "as_matrix", "finite_number", "positive_number", "nonnegative_number", "check_gamma",
            "check_gamma_margin", "relative_tolerance", "rate_value"]
 
 Matrix = NDArray[np.float64]
+
+
+def real_array(name: str, value: ArrayLike) -> NDArray[np.float64]:
+    """``value`` as a float array (any shape), refusing complex data.
+
+    A complex array whose imaginary parts are all exactly zero is real data and is
+    accepted; anything else complex is refused, since casting it to float would drop the
+    imaginary parts (NumPy only warns) and every result would belong to another system.
+
+    Parameters
+    ----------
+    name : str
+        The array's name, for messages.
+    value : array_like
+        The data.
+
+    Returns
+    -------
+    ndarray
+        A float array.
+
+    Raises
+    ------
+    InvalidInputError
+        If ``value`` has a nonzero imaginary part or is not numeric.
+
+    Examples
+    --------
+    >>> real_array("A", [[1.0, 2.0 + 0j]]).dtype
+    dtype('float64')
+    """
+    try:
+        arr = np.asarray(value)
+        if np.iscomplexobj(arr):
+            bad = np.argwhere(arr.imag != 0)  # nan counts as nonzero
+            if bad.size:
+                k = tuple(int(i) for i in bad[0])
+                where = f"{name}[{', '.join(map(str, k))}]" if k else name
+                raise InvalidInputError(
+                    f"{name} has complex entries ({where} = {complex(arr[k])}); complex state-space data are "
+                    "not supported: the method is for real systems (a complex realization would be made real "
+                    "by dropping its imaginary parts)")
+            arr = arr.real
+        return np.array(arr, dtype=float)
+    except (TypeError, ValueError) as exc:
+        if isinstance(exc, InvalidInputError):
+            raise
+        raise InvalidInputError(f"{name} must be a real matrix of numbers: {exc}") from None
 
 
 def as_matrix(name: str, value: ArrayLike, shape: tuple[int | None, int | None]) -> Matrix:
@@ -64,10 +114,7 @@ def as_matrix(name: str, value: ArrayLike, shape: tuple[int | None, int | None])
     >>> as_matrix("F", [[1.0, 2.0]], (1, 2)).shape
     (1, 2)
     """
-    try:
-        arr = np.array(value, dtype=float)
-    except (TypeError, ValueError) as exc:
-        raise InvalidInputError(f"{name} must be a real matrix of numbers: {exc}") from None
+    arr = real_array(name, value)
     if arr.ndim == 0:
         arr = arr.reshape(1, 1)
     elif arr.ndim == 1:
