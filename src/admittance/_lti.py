@@ -559,7 +559,7 @@ def stability_verdict(A: Matrix, poles: NDArray[np.complex128] | None = None,
     Examples
     --------
     >>> import numpy as np
-    >>> A = np.array([[-1e-9, 1.0], [-1.0, -1e-9]])
+    >>> A = np.array([[-1e-11, 1.0], [-1.0, -1e-11]])
     >>> stability_verdict(A).verdict, stability_verdict(A, rounding=1e-15).verdict
     ('undecided', 'stable')
     >>> stability_verdict(A, rounding=1e-6).verdict
@@ -614,9 +614,12 @@ def eigenvalue_rounding(M: Matrix) -> tuple[NDArray[np.complex128], NDArray[np.f
     Examples
     --------
     >>> import numpy as np
-    >>> lam, err = eigenvalue_rounding(np.array([[-1.0, 1e6], [0.0, -2.0]]))
-    >>> bool(err.max() < 1e-8), bool(err.max() > 1e-12)   # cond ~ 1e6 after balancing: ~2e-10
-    (True, True)
+    >>> lam, err = eigenvalue_rounding(np.diag([-1.0, -2.0]))
+    >>> bool(err.max() < 1e-15)
+    True
+    >>> lam, err = eigenvalue_rounding(np.array([[-1.0, 1.0], [1e-10, -1.0]]))  # -1 +- 1e-5, nearly defective
+    >>> bool(1e-12 < err.max() < 1e-10)
+    True
     """
     import scipy.linalg as sla  # deferred: keeps `import admittance` light
 

@@ -32,7 +32,7 @@ from .problem import AdmittanceProblem
 from .tolerances import DRIFT_RESIDUE_TOL, RESIDUE_TOL
 from .tolerances import MODE_AXIS_TOL as AXIS_TOL, PBH_RANK_TOL as RANK_TOL
 
-__all__ = ["AssumptionCheck", "assumption_checks", "check_assumptions"]
+__all__ = ["AssumptionCheck", "assumption_checks", "check_assumptions", "check_weights"]
 
 Matrix = NDArray[np.float64]
 
@@ -130,10 +130,7 @@ def assumption_checks(problem: AdmittanceProblem) -> list[AssumptionCheck]:
     [True, True, True, True, True, True]
     """
     P = problem.plant
-    checks = [
-        _pd_check("R1 > 0", P.R1, "R1 = D13'D13", "D13 needs full column rank: weight every control input in z1"),
-        _pd_check("R3 > 0", P.R3, "R3 = D31 D31'", "D31 needs full row rank: every measurement needs noise"),
-    ]
+    checks = _weight_checks(problem)
 
     # Assumption 1 by the PBH test on the closed right half-plane eigenvalues.
     s_ctrl, lam_c = _pbh(P.A, P.B3, unstable_only=True)
@@ -281,6 +278,45 @@ def _remark1_checks(problem: AdmittanceProblem) -> list[AssumptionCheck]:
             f"||T_z1w2|| can be finite: a steady posture of the plant holds every drift direction of x_d "
             f"(residual {st.residual:.1e}); the drift is unobservable in z2", float(1.0 - st.residual)))
     return out
+
+
+def _weight_checks(problem: AdmittanceProblem) -> list[AssumptionCheck]:
+    P = problem.plant
+    return [
+        _pd_check("R1 > 0", P.R1, "R1 = D13'D13", "D13 needs full column rank: weight every control input in z1"),
+        _pd_check("R3 > 0", P.R3, "R3 = D31 D31'", "D31 needs full row rank: every measurement needs noise"),
+    ]
+
+
+def check_weights(problem: AdmittanceProblem) -> list[AssumptionCheck]:
+    """Check ``R1 > 0`` and ``R3 > 0`` only (cheap; every Riccati equation of the method inverts both).
+
+    Parameters
+    ----------
+    problem : AdmittanceProblem
+        The design problem.
+
+    Returns
+    -------
+    list of AssumptionCheck
+        The two outcomes (both ``ok``).
+
+    Raises
+    ------
+    AssumptionError
+        Naming the weight that is singular.
+
+    Examples
+    --------
+    >>> from admittance.examples import paper
+    >>> [c.name for c in check_weights(paper())]
+    ['R1 > 0', 'R3 > 0']
+    """
+    checks = _weight_checks(problem)
+    for c in checks:
+        if not c.ok:
+            raise AssumptionError(c.detail, c.name)
+    return checks
 
 
 def check_assumptions(problem: AdmittanceProblem) -> list[AssumptionCheck]:

@@ -248,6 +248,12 @@ def solve_care(
                 f"Riccati equation {equation}: the solution is not symmetric (relative asymmetry {asym:.2e}, "
                 f"{effect:.2e} relative to the terms of the equation)"
             )
+    res = care_residual(A, B, Q, R, S, X)
+    if not res <= residual_tol:
+        raise RiccatiError(
+            f"Riccati equation {equation}: relative residual {res:.2e} exceeds {residual_tol:.0e}; "
+            "the problem is badly scaled or nearly violates an assumption"
+        )
     poles = np.linalg.eigvals(Acl)
     # The closed-loop poles are the stable eigenvalues of the Hamiltonian: their rounding is that of the
     # matching Hamiltonian eigenvalues (from the data) plus the distance to them (from the computed X).
@@ -277,10 +283,4 @@ def solve_care(
                 f"Riccati equation {equation}: the stabilizing solution is not positive semidefinite "
                 f"(smallest eigenvalue {eig.min():.6g})"
             )
-    res = care_residual(A, B, Q, R, S, X)
-    if not res <= residual_tol:
-        raise RiccatiError(
-            f"Riccati equation {equation}: relative residual {res:.2e} exceeds {residual_tol:.0e}; "
-            "the problem is badly scaled or nearly violates an assumption"
-        )
     return RiccatiSolution(X=X, K=K, residual=res, closed_loop_poles=poles, equation=equation)

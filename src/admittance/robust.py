@@ -79,6 +79,7 @@ from numpy.typing import NDArray
 from ._hamiltonian import _bisect, _existence_test, _HamiltonianData
 from ._lti import SS, restrict_states, subsystem, unstable_pole
 from ._threads import problem_order, with_blas_policy
+from .assumptions import check_weights
 from .closedloop import closed_loop, loop_states
 from .controller import assemble_controller
 from .defaults import DEFAULT_GAMMA_MARGIN
@@ -110,6 +111,12 @@ Matrix = NDArray[np.float64]
 
 
 # --------------------------------------------------------------------------- public API
+
+
+def _hamiltonian_data(problem: AdmittanceProblem) -> _HamiltonianData:
+    """The data of (17), after the check that ``R1 > 0`` and ``R3 > 0`` (both are inverted)."""
+    check_weights(problem)
+    return _HamiltonianData.of(problem.plant)
 
 
 def _check_rtol(rtol: float) -> float:
@@ -146,6 +153,8 @@ def gamma_optimal(problem: AdmittanceProblem, *, rtol: float = GAMMA_RTOL) -> fl
     ------
     InfeasibleError
         If no gamma up to 1e150 is feasible (an assumption fails).
+    AssumptionError
+        If ``R1 = D13'D13`` or ``R3 = D31 D31'`` is singular (for example ``D31 = 0``).
 
     Notes
     -----
@@ -160,7 +169,7 @@ def gamma_optimal(problem: AdmittanceProblem, *, rtol: float = GAMMA_RTOL) -> fl
     >>> round(gamma_optimal(paper()), 4)
     10.8788
     """
-    return _bisect(_HamiltonianData.of(problem.plant), _check_rtol(rtol))
+    return _bisect(_hamiltonian_data(problem), _check_rtol(rtol))
 
 
 def hinf_feasible(problem: AdmittanceProblem, gamma: float) -> bool:
@@ -179,7 +188,7 @@ def hinf_feasible(problem: AdmittanceProblem, gamma: float) -> bool:
     >>> hinf_feasible(paper(), 11.0), hinf_feasible(paper(), 10.0)
     (True, False)
     """
-    return _existence_test(_HamiltonianData.of(problem.plant), _check_gamma(gamma)).feasible
+    return _existence_test(_hamiltonian_data(problem), _check_gamma(gamma)).feasible
 
 
 def _infeasible(gamma: float, reason: str, gamma_opt: float) -> InfeasibleError:
@@ -258,7 +267,7 @@ def hinf_riccati(problem: AdmittanceProblem, gamma: float) -> HinfRiccati:
     (True, True)
     """
     g = _check_gamma(gamma)
-    H = _HamiltonianData.of(problem.plant)
+    H = _hamiltonian_data(problem)
     test = _existence_test(H, g)
     if not test.feasible:
         raise _infeasible(g, test.reason, _bisect(H, GAMMA_RTOL))
@@ -551,7 +560,7 @@ def robust_design(
     from .limits import check_gamma_margin
 
     margin = check_gamma_margin(gamma_margin)
-    H = _HamiltonianData.of(problem.plant)
+    H = _hamiltonian_data(problem)
     g_opt = _bisect(H, GAMMA_RTOL)
     if isinstance(g_req, str):
         if g_req != "optimal":

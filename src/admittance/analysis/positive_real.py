@@ -404,6 +404,8 @@ class _AxisCluster:
     residue_norm: float
     zero: bool             # residue zero: an uncontrollable or unobservable (hidden) mode
     detail: float          # the failing measure (relative)
+    residue: np.ndarray | None = None   # the residue at +j omega (m x m, complex)
+    scale: float = 0.0     # ||C_k|| ||B_k|| of the cluster, the residue's rounding scale
 
 
 _Block = tuple[np.ndarray, np.ndarray, np.ndarray]
@@ -477,16 +479,46 @@ def _axis_clusters(T11: np.ndarray, B1: np.ndarray, C1: np.ndarray, normA: float
                 status, detail = "nonhermitian", herr / max(rn, _TINY)
             elif lmin < -RESIDUE_TOL * sc:
                 status, detail = "indefinite", lmin
-        out.append(_AxisCluster(wc, status, rn, status == "ok" and rn <= RESIDUE_TOL * sc, detail))
+        out.append(_AxisCluster(wc, status, rn, status == "ok" and rn <= RESIDUE_TOL * sc, detail, Rk, sc))
     return out
 
 
-def _drop_modes(sys: SS, select: Any) -> SS:
-    """Realization without the modes ``select`` picks (they must be uncoupled from the rest)."""
-    A, B, C, D = sys
-    T, Z, k = _schur_select(A, select, "real")
-    _, (T22, B2, C2) = _ordered_split(T, Z, k, B, C)
-    return SS(T22, B2, C2, D)
+def _residue_factor(cl: _AxisCluster) -> np.ndarray:
+    """``W`` with ``W W^H`` the residue of an admissible cluster, its rank cut at :data:`RESIDUE_TOL`."""
+    R = cl.residue if cl.residue is not None else np.zeros((0, 0), dtype=complex)
+    R = 0.5 * _he(R.real.astype(complex) if cl.omega == 0.0 else R)
+    lam, V = np.linalg.eigh(R)
+    keep = lam > RESIDUE_TOL * cl.scale
+    return V[:, keep] * np.sqrt(lam[keep])
+
+
+def _lossless_part(clusters: list[_AxisCluster], m: int) -> SS:
+    """Minimal real realization of the axis part ``sum R_k / (s - j w_k)`` (with the conjugate terms).
+
+    Each admissible cluster has ``R = W W^H`` of rank ``r``: ``r`` integrator states at
+    ``w = 0`` (``A = 0``, ``B = W'``, ``C = W``) and ``2 r`` states at ``w > 0``
+    (``A = [[0, -w I], [w I, 0]]``, ``B = sqrt(2) [Re W'; -Im W']``, ``C = sqrt(2) [Re W, -Im W]``:
+    twice the real part of ``W (s - j w)^{-1} W^H``).
+    """
+    As, Bs, Cs = [], [], []
+    for cl in clusters:
+        W = _residue_factor(cl)
+        r = W.shape[1]
+        if r == 0:
+            continue
+        if cl.omega == 0.0:
+            Wr = W.real
+            As.append(np.zeros((r, r)))
+            Bs.append(Wr.T)
+            Cs.append(Wr)
+        else:
+            Wr, Wi, I = W.real, W.imag, np.eye(r)
+            As.append(np.block([[np.zeros((r, r)), -cl.omega * I], [cl.omega * I, np.zeros((r, r))]]))
+            Bs.append(math.sqrt(2.0) * np.vstack([Wr.T, -Wi.T]))
+            Cs.append(math.sqrt(2.0) * np.hstack([Wr, -Wi]))
+    if not As:
+        return SS(np.zeros((0, 0)), np.zeros((0, m)), np.zeros((m, 0)), np.zeros((m, m)))
+    return SS(sla.block_diag(*As), np.vstack(Bs), np.hstack(Cs), np.zeros((m, m)))
 
 
 # ---------------------------------------------------------------------------
@@ -636,13 +668,18 @@ def passivity(G: Any, *, tol: float = 1e-9, axis_tol: float = AXIS_TOL,
                                         f"{_fmt_pole(cl.omega)} is Hermitian but not positive semidefinite "
                                         f"(lambda_min = {cl.detail:.3g}).")
         lossless = [cl for cl in clusters if not cl.zero]
-        hidden = [cl for cl in clusters if cl.zero]
         if not lossless:
             cayley_sys = stable_part
-        elif hidden:
-            def is_hidden(re: float, im: float) -> bool:
-                return on_axis(re, im) and any(abs(abs(im) - cl.omega) <= ctol for cl in hidden)
-            cayley_sys = _drop_modes(sys, is_hidden)
+        else:
+            # The relative index is a norm of the Cayley transform of G: realized from G's own axis block,
+            # any mode of it that G does not need (uncontrollable or unobservable: a zero residue, or an
+            # axis state beyond the rank of its residue, e.g. an uncontrollable integrator beside a
+            # controllable one) stays a pole on the axis there and the norm is inf. The axis part is then
+            # rebuilt from its residues, minimal, in parallel with the stable part (G = G_axis + G_s).
+            axis = _lossless_part(lossless, m)
+            if axis.A.shape[0] < T11.shape[0]:
+                cayley_sys = SS(sla.block_diag(axis.A, stable_part.A), np.vstack([axis.B, stable_part.B]),
+                                np.hstack([axis.C, stable_part.C]), D)
 
     fr_s = fr if stable_part is sys else None
     margin, freq, scale = _margin(stable_part, tol, fr_s)
