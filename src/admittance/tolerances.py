@@ -46,7 +46,9 @@ __all__ = [
 
 #: A pole ``p`` counts as stable when ``Re p < -(STABILITY_RTOL |p| + 100 eps ||A||_1)``: relative to the pole
 #: itself, so that slow lightly damped modes of stiff systems stay stable, plus the rounding level of the
-#: eigenvalue computation. The one stability rule (:func:`admittance._lti.unstable_pole`).
+#: eigenvalue computation. The one stability rule (:func:`admittance._lti.unstable_pole`); where the poles'
+#: rounding is estimated from the data (Riccati closed loops), :func:`admittance._lti.stability_verdict`
+#: compares with :data:`ROUNDING_VERDICT_FACTOR` times that estimate instead (three-way: undecided between).
 STABILITY_RTOL = 1e-10
 #: Hamiltonian eigenvalues with ``|Re l| <= HAMILTONIAN_AXIS_TOL max|l|`` count as imaginary (no stabilizing
 #: solution of (17)): the Hamiltonian's eigenvalues come in pairs ``+-l``, so the test is against the spectrum.
@@ -229,7 +231,9 @@ DUAL_SUPPORT_RTOL = 1e-9
 #: 1e-4 is well below the active multipliers of the sampled relaxations seen (1e-3 .. 1 of the largest).
 DUAL_PURIFY_LEVELS = (0.0, 1e-8, 1e-7, 1e-6, 1e-5, 1e-4)
 #: An exact passivity test that fails by less than this many times its own rounding-level estimate is decided by
-#: rounding (the estimate is an order of magnitude: 8 (n + 1) eps times the size of the terms that cancel).
+#: rounding (the estimate is an order of magnitude: 8 (n + 1) eps times the size of the terms that cancel). The
+#: same factor makes a pole within this many times its rounding estimate of the axis "undecided"
+#: (:func:`admittance._lti.stability_verdict`; the estimate, eps ||H|| kappa, is first order too).
 ROUNDING_VERDICT_FACTOR = 10.0
 #: A passivity constraint that does not depend on the gains and fails by more than this (relative to the
 #: largest block) proves (14) infeasible; below it the failure is rounding.
