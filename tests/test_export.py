@@ -109,11 +109,16 @@ def _inputs(cfg, d, dep, duration: float | None = None):
 @pytest.mark.parametrize("name", ["paper", "two_link"])
 def test_c_double_equals_python_sampled_controller(name, paper, two_link, two_link_deployed, tmp_path):
     cfg, d = paper if name == "paper" else two_link
-    dep = deploy(d, 1000.0, measure_float=False) if name == "paper" else two_link_deployed
-    d.export(1000.0, tmp_path) if name == "paper" else None
-    from admittance.export import render_c, write_files
+    if name == "paper":  # the public path: Design.export writes the files that are compiled
+        res = d.export(1000.0, tmp_path)
+        dep = res.controller
+        assert sorted(p.name for p in res.files) == sorted([HEADER, SOURCE])
+        assert all(p.parent == tmp_path and p.is_file() for p in res.files)
+    else:
+        from admittance.export import render_c, write_files
 
-    write_files(tmp_path, render_c(dep, "double"))
+        dep = two_link_deployed
+        write_files(tmp_path, render_c(dep, "double"))
     y, w2 = _inputs(cfg, d, dep)
     u_c = _run_c(tmp_path, y, w2)
     u_py = dep.run(y, w2, "double")
@@ -244,10 +249,13 @@ def test_json_export(paper, tmp_path):
     assert cert["theorem2"]["nominal_unchanged"] <= cert["theorem2"]["rtol"]
     assert data["problem_sha256"] == problem_hash(d.problem)
     np.testing.assert_array_equal(np.array(K["A"]), res.controller.A)  # exact round trip of doubles
-    # The hash identifies the problem: a changed parameter changes it, a rebuilt identical one does not.
+    # The hash identifies the problem: a changed matrix entry changes it, a rebuilt identical one does not,
+    # and a design setting (gamma) is no part of it (the certificates state gamma).
     same = load_config(EXAMPLES / "paper.toml").problem
     assert problem_hash(same) == data["problem_sha256"]
-    assert problem_hash(replace(same, gamma=12.0)) != data["problem_sha256"]
+    assert problem_hash(replace(same, gamma=12.0)) == data["problem_sha256"]
+    bumped = replace(same, plant=replace(same.plant, A=same.plant.A + np.diag([0.0, 1e-12])))
+    assert problem_hash(bumped) != data["problem_sha256"]
 
 
 def test_two_link_exported_loop_is_passive_at_1khz(two_link, two_link_deployed):

@@ -29,8 +29,8 @@ from admittance.cli import main
 from admittance.config import load_config
 from admittance.report import build_report, tolerances, write_report
 
-#: The report is built once per module (a few seconds) and Chromium is started: not for the edit-test loop.
-pytestmark = pytest.mark.slow
+# The report is built once per module (about 10 s) and Chromium is started: the tests that use them are
+# marked slow, the others run in the edit-test loop (`make test-fast`).
 
 EXAMPLES = Path(__file__).resolve().parents[1] / "examples"
 CHROMIUM_FLAGS = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
@@ -226,6 +226,7 @@ def test_report_is_self_contained(paper_report):
     assert html.count("<svg") >= 3 and "<?xml" not in html and "<!DOCTYPE svg" not in html
 
 
+@pytest.mark.slow
 def test_report_content(paper_report):
     rep, path = paper_report
     html = rep.html
@@ -244,6 +245,25 @@ def test_report_content(paper_report):
     assert f"{rep.lowest_passive_rate:.4g} Hz" in html
     for m in rep.simulation.metrics.values():
         assert f"{m['rms_position_after']:.4g}" in html
+
+
+@pytest.mark.slow
+def test_design_export_and_report_agree_on_the_problem_hash(paper_report, capsys, tmp_path):
+    """Issue 21 section 2: one problem, one hash, whichever command wrote it (the paper's problem)."""
+    from admittance.provenance import problem_hash
+
+    rep, path = paper_report
+    expected = problem_hash(load_config(EXAMPLES / "paper.toml").problem)
+    assert main(["design", "--json"]) == 0
+    designed = json.loads(capsys.readouterr().out)["provenance"]["problem_sha256"]
+    assert main(["export", "--rate", "1000", "--out", str(tmp_path / "json"), "--format", "json"]) == 0
+    exported = json.loads((tmp_path / "json" / "admittance_controller.json").read_text())["problem_sha256"]
+    assert main(["export", "--rate", "1000", "--out", str(tmp_path / "c")]) == 0
+    header = re.search(r"Problem SHA-256:\s*([0-9a-f]{64})", (tmp_path / "c" / "admittance_controller.h").read_text())
+    reported = re.search(r'id="problem-hash">([0-9a-f]{64})<', path.read_text(encoding="utf-8"))
+    capsys.readouterr()
+    assert header and reported
+    assert designed == exported == header.group(1) == reported.group(1) == expected
 
 
 def test_report_tolerances_are_documented():

@@ -4,9 +4,12 @@ The design JSON carries a ``provenance`` object so that a stored controller can 
 the problem and the request that produced it:
 
 * ``toolkit``, ``version``: this package;
-* ``problem_sha256``: SHA-256 of the problem's matrices (plant (6), (9), (10) and desired model
-  (7)), each as its name, its shape and its float64 little-endian bytes, in the paper's order:
-  equal for equal matrices, whatever file or builder they came from;
+* ``problem_sha256``: :func:`problem_hash`, SHA-256 of the problem's matrices (plant (6), (9),
+  (10), desired model (7), and ``C1d`` of (9') when it is not the paper's ``C1d = C1``), each as
+  its name, its shape and its float64 little-endian bytes, in the paper's order: equal for equal
+  matrices, whatever file or builder they came from. It is the one problem hash of the package:
+  the export (JSON and C header) and the report write the same value. Design settings (gamma,
+  its margin) are not part of it; they are recorded as they are, below;
 * ``gamma_requested``: the gamma asked for (a number or ``"optimal"``), and ``gamma_margin``
   when it applies (the gamma designed for is in ``robust.gamma``);
 * ``python``, ``numpy``, ``scipy``: the versions of the numerical stack.
@@ -29,6 +32,11 @@ __all__ = ["problem_hash", "provenance"]
 def problem_hash(problem: AdmittanceProblem) -> str:
     """SHA-256 (hex) of the problem's matrices, names and shapes included.
 
+    The plant's matrices, the desired model's, and ``C1d`` when it differs from the
+    plant's ``C1`` (so that the paper's problems keep the hash they had before (9')
+    existed); not ``gamma`` or any other design setting. The one definition used by
+    ``design --json``, ``export`` and ``report``.
+
     Parameters
     ----------
     problem
@@ -46,7 +54,10 @@ def problem_hash(problem: AdmittanceProblem) -> str:
     True
     """
     h = hashlib.sha256()
-    for name, M in [*problem.plant.matrices().items(), *(("desired." + k, v) for k, v in problem.desired.matrices().items())]:
+    items = [*problem.plant.matrices().items(), *(("desired." + k, v) for k, v in problem.desired.matrices().items())]
+    if not np.array_equal(problem.C1d, problem.plant.C1):  # (9'): only when it is not the paper's C1d = C1
+        items.append(("C1d", problem.C1d))
+    for name, M in items:
         arr = np.ascontiguousarray(M, dtype="<f8")
         h.update(f"{name}:{arr.shape[0]}x{arr.shape[1] if arr.ndim > 1 else 1};".encode())
         h.update(arr.tobytes())

@@ -22,10 +22,10 @@ from numpy.typing import NDArray
 
 from .._lti import SS
 from ..exceptions import InvalidInputError
+from ..provenance import problem_hash  # the one problem hash (design --json, export, report)
 from .rate import RateDesign, rate_aware_design
 
 if TYPE_CHECKING:  # pragma: no cover
-    from ..problem import AdmittanceProblem
     from ..simulation import Scenario
     from ..synthesis import Design
 
@@ -48,28 +48,6 @@ def _hash_arrays(items: Sequence[tuple[str, Any]]) -> str:
         h.update(f"{name}={arr.shape};".encode())
         h.update(arr.tobytes())
     return h.hexdigest()
-
-
-def problem_hash(problem: "AdmittanceProblem") -> str:
-    """SHA-256 of a problem: every plant and desired-model matrix (exact bits) and ``gamma``.
-
-    Parameters
-    ----------
-    problem
-        The design problem.
-
-    Returns
-    -------
-    str
-        64 hexadecimal digits; equal problems give equal hashes on every machine.
-    """
-    items: list[tuple[str, Any]] = [(f"plant.{k}", v) for k, v in problem.plant.matrices().items()]
-    items += [(f"desired.{k}", v) for k, v in problem.desired.matrices().items()]
-    if not np.array_equal(problem.C1d, problem.plant.C1):  # (9'): only when it is not the paper's C1d = C1
-        items.append(("C1d", problem.C1d))
-    g = problem.gamma
-    items.append(("gamma", g if isinstance(g, str) else float(g)))
-    return _hash_arrays(items)
 
 
 @dataclass(frozen=True)
@@ -113,7 +91,8 @@ class DeployedController:
     rate_design
         The rate-aware design behind it (its ``design``, sampled passivity, note).
     problem_sha256
-        :func:`problem_hash` of the problem.
+        :func:`admittance.provenance.problem_hash` of the problem (the design JSON's
+        ``provenance.problem_sha256``).
     float_deviation
         Measured single-precision deviation on the scenario, or ``None`` if not measured.
     """
