@@ -697,17 +697,26 @@ def test_pose_design_sweep_schedules_a_design_per_pose(planar, tmp_path):
 
 
 def test_single_thread_limits_blas_and_restores_it():
-    from threadpoolctl import threadpool_info
+    # The session already runs one BLAS thread (conftest): set a known other count first, so that a
+    # single_thread that did nothing, or did not restore, is seen.
+    from threadpoolctl import threadpool_info, threadpool_limits
 
     from admittance._threads import single_thread
 
     def counts():
         return [d["num_threads"] for d in threadpool_info() if d["user_api"] == "blas"]
 
-    before = counts()
-    with single_thread():
-        assert counts() and all(c == 1 for c in counts())
-    assert counts() == before
+    with threadpool_limits(limits=2, user_api="blas"):
+        before = counts()
+        if not before or any(c != 2 for c in before):
+            pytest.skip(f"the BLAS libraries here do not take a limit of 2 threads (counts {before})")
+        with single_thread():
+            assert all(c == 1 for c in counts())
+        assert counts() == before
+        with pytest.raises(RuntimeError), single_thread():  # restored when the block raises, too
+            assert all(c == 1 for c in counts())
+            raise RuntimeError("inside")
+        assert counts() == before
 
 
 @pytest.fixture(scope="module")

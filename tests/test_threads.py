@@ -11,6 +11,7 @@ import subprocess
 import sys
 import textwrap
 
+import numpy as np
 import pytest
 
 from admittance import _threads
@@ -108,5 +109,26 @@ def test_order_estimates():
 
 
 def test_policy_is_a_noop_under_the_test_sessions_variable():
-    # conftest sets OPENBLAS_NUM_THREADS=1 before anything loads: the policy stands aside.
-    assert _threads.user_setting() is not None
+    # conftest sets OPENBLAS_NUM_THREADS=1 before anything loads: the policy stands aside. The session's
+    # one thread cannot show that (setting one thread changes nothing), so a known other count is set
+    # first and must survive an entry point (the children above test the policy where it acts).
+    from threadpoolctl import threadpool_info, threadpool_limits
+
+    from admittance.analysis.norms import hinf_norm
+
+    assert _threads.user_setting() == f"OPENBLAS_NUM_THREADS={os.environ['OPENBLAS_NUM_THREADS']}"
+    seen = []
+    real = _threads._REGISTRY.exit
+
+    def counts():
+        return [d["num_threads"] for d in threadpool_info() if d["user_api"] == "blas"]
+
+    with threadpool_limits(limits=2, user_api="blas"):
+        if any(c != 2 for c in counts()):
+            pytest.skip(f"the BLAS libraries here do not take a limit of 2 threads (counts {counts()})")
+        _threads._REGISTRY.exit = lambda: (seen.append(counts()), real())[1]  # the counts inside the call
+        try:
+            hinf_norm((-np.eye(3), np.ones((3, 1)), np.ones((1, 3)), np.zeros((1, 1))))
+        finally:
+            _threads._REGISTRY.exit = real
+        assert seen and all(c == [2] * len(c) for c in seen)
