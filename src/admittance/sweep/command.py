@@ -29,7 +29,8 @@ def sweep(
     grid: Annotated[Optional[list[str]], typer.Option(
         "--grid", help="A grid axis NAME=a,b,c or NAME=lo:hi:num[:log] (repeat for more axes); with --random a "
         "range NAME=lo:hi[:log] or a list. Names: inertia_scale, damping_scale, stiffness_scale, payload, noise, "
-        "rate, env_mass, env_damping, env_stiffness, (one joint) inertia, damping, stiffness.",
+        "rate, env_mass, env_damping, env_stiffness, (one joint) inertia, damping, stiffness, (model = "
+        "\"urdf\") q1 ... qN: the angle [rad] of unlocked joint i in URDF order, e.g. --grid q2=0.4,0.8,1.2.",
         show_default=False)] = None,
     random: Annotated[Optional[int], typer.Option("--random", help="Draw N random cases from the --grid ranges.",
                                                   show_default=False)] = None,
