@@ -1,8 +1,13 @@
-"""The README's set-up commands are the ones the Makefile and CI run."""
+"""The README against the program: its set-up commands are the ones the Makefile and CI run, and its numbers are
+what the commands it shows compute (section below)."""
 
+import math
 import re
 import subprocess
 from pathlib import Path
+
+import numpy as np
+import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -37,17 +42,316 @@ def test_readme_documents_every_command_and_example():
 
 
 def test_readme_design_output_matches_the_cli(capsys, monkeypatch):
-    # The README shows the human output of `admittance design`; its stable rows must be what the CLI prints.
+    # The README shows the human output of `admittance design`: every line must be what the CLI prints, but
+    # for the rows the README names: the rounding-level figures (gap, Theorem 2 and Riccati residuals) only
+    # below 1e-10 in both, the feed-forward gains (not unique: the optimal set of (14) is not a point) to 1e-5
+    # relative, and the design time (a measured time; `make bench`, row `complete design + all checks`).
     from admittance.cli import main
 
     monkeypatch.setenv("COLUMNS", "120")
     assert main(["design"]) == 0
-    actual = capsys.readouterr().out
+    actual = capsys.readouterr().out.rstrip("\n").splitlines()
     text = (ROOT / "README.md").read_text(encoding="utf-8")
-    block = text.split("$ admittance design\n", 1)[1].split("```", 1)[0]
-    labels = ("F  (state feedback)", "L  (observer)", "||T_z1w2||_inf (exact)", "gamma  (gamma_opt)",
-              "||T_z1w1||_inf with Q", "||T_z1w1||_inf without Q", "exact passivity test", "Assumption 1 ")
-    rows = [ln for ln in block.splitlines() if any(lab in ln for lab in labels)]
-    assert len(rows) == len(labels)
-    for ln in rows:
-        assert ln in actual, ln
+    block = text.split("$ admittance design\n", 1)[1].split("```", 1)[0].rstrip("\n").splitlines()
+    assert len(block) == len(actual)
+    number = r"-?[0-9]+(?:\.[0-9]+)?(?:e[-+][0-9]+)?"
+    gains = rounding = 0
+    for ours, theirs in zip(block, actual):
+        if ours == theirs:
+            continue
+        label = theirs.split("│")[2].strip() if theirs.count("│") >= 3 else ""
+        assert ours.split("│")[:3] == theirs.split("│")[:3], (ours, theirs)
+        a, b = ([float(x) for x in re.findall(number, row.split("│")[3])] for row in (ours, theirs))
+        if label in ("F_d", "F_w2", ""):  # "" : the second line of a matrix
+            np.testing.assert_allclose(a, b, rtol=1e-5)
+            gains += 1
+        elif label == "certified lower bound":
+            assert a[0] == b[0] and a[1] < 1e-10 and b[1] < 1e-10, (ours, theirs)
+            rounding += 1
+        elif label.startswith(("(i) ", "(ii) ", "largest Riccati residual")):
+            assert a[0] < 1e-10 and b[0] < 1e-10 and a[1:] == b[1:], (ours, theirs)
+            rounding += 1
+        else:
+            assert label == "design time", (ours, theirs)
+    assert gains <= 3 and rounding <= 4
+
+
+
+# ------------------------------------------------------------------------------------------
+# The numbers the README states (issue 21 section 5). Each is produced by a command the README
+# shows and compared here with what the program computes now, to the digits the README prints
+# (`printed`: the computed value rounds to the stated text, half a unit of its last digit), or,
+# for a figure decided by rounding (a certified gap, a Theorem 2 residual, a margin that is zero
+# to rounding), as the bound the README states. Times are the README's measured figures with
+# their `make bench` rows and are not checked here. The commands run through the functions the
+# CLI calls (shared by several checks, so that each design and simulation runs once).
+# ------------------------------------------------------------------------------------------
+
+EXAMPLES = ROOT / "examples"
+#: The README's prose, whitespace collapsed (a number may sit across a line break).
+PROSE = " ".join((ROOT / "README.md").read_text(encoding="utf-8").split())
+
+
+def stated(pattern: str) -> tuple[str, ...]:
+    """The groups of the one README passage that matches ``pattern`` (a regex on :data:`PROSE`)."""
+    found = re.findall(pattern, PROSE)
+    assert len(found) == 1, f"{pattern!r} matches {len(found)} passages of the README"
+    return found[0] if isinstance(found[0], tuple) else (found[0],)
+
+
+def printed(text: str, value: float, scale: float = 1.0) -> None:
+    """``value * scale`` rounds to ``text`` (``"1.54795596"``, ``"-2.1e-5"``, ``"2,827"``): within half its last digit."""
+    text = text.replace(",", "")
+    mantissa, _, exponent = text.lower().partition("e")
+    decimals = len(mantissa.split(".")[1]) if "." in mantissa else 0
+    half_unit = 0.5 * 10.0 ** (int(exponent or 0) - decimals)
+    actual = value * scale
+    assert abs(actual - float(text)) <= half_unit * (1 + 1e-9), f"README says {text}, the program gives {actual!r}"
+
+
+def _design(path):
+    from admittance.cli import _run_design
+    from admittance.config import load_config
+
+    cfg = load_config(path)
+    return cfg, _run_design(cfg)
+
+
+@pytest.fixture(scope="module")
+def paper_design():
+    return _design(EXAMPLES / "paper.toml")
+
+
+def test_readme_paper_design_prose(paper_design):
+    _, d = paper_design
+    ff, r = d.feedforward, d.robust
+    (hinf,) = stated(r"gains reach `\|\|T_z1w2\|\|_inf = ([0-9.]+)`, certified optimal")
+    printed(hinf, ff.hinf_z1w2)
+    (gap,) = stated(r"certified optimal to a relative gap below ([0-9.e-]+) \(the paper")
+    assert ff.gap < float(gap)
+    without, with_q, gamma, gamma_opt = stated(
+        r"brings `\|\|T_z1w1\|\|_inf` from ([0-9.]+) to ([0-9.]+) < gamma = ([0-9.]+) \(the smallest feasible gamma is ([0-9.]+)\)")
+    printed(without, r.hinf_z1w1_without_q)
+    printed(with_q, r.hinf_z1w1)
+    printed(gamma, r.gamma)
+    printed(gamma_opt, r.gamma_opt)
+
+
+def test_readme_pd_gains_and_size_estimate():
+    from admittance.baselines import pd_gains
+    from admittance.config import load_config
+    from admittance.resources import estimate
+
+    Kp, Kd = stated(r"`Kp = ([0-9.]+)`, `Kd = ([0-9.]+)` for the paper's joint")
+    kp, kd = pd_gains(load_config(EXAMPLES / "paper.toml").problem)
+    printed(Kp, float(kp[0, 0]))
+    printed(Kd, float(kd[0, 0]))
+    gib, days = stated(r"\(`chain:1000`: about ([0-9.]+) GiB and ([0-9.]+) days\)")
+    e = estimate(2000)  # chain:1000: 2 states per joint
+    printed(gib, e.memory / 2**30)
+    printed(days, e.seconds / 86400)
+
+
+@pytest.mark.slow
+def test_readme_simulation_figures(paper_design):
+    """Tustin's map against the observer-consistent discretization, and the lowest passive rate."""
+    from admittance.sampled import lowest_passive_rate
+    from admittance.simulation import simulate
+
+    cfg, d = paper_design
+    (factor,) = stated(r"change the nominal tracking by a factor ([0-9.]+) at 1 kHz")
+    m = simulate(cfg.problem, {"c": d.controller, "n": d.nominal_controller}, cfg.scenario, method="tustin").metrics
+    printed(factor, m["n"]["rms_position_before"] / m["c"]["rms_position_before"])
+    (lowest,) = stated(r"whatever `--rate` the search started from \(([0-9.]+) Hz for the paper's design\)")
+    rate = lowest_passive_rate(cfg.problem, d.sampled_controller, cfg.scenario.rate)
+    printed(lowest, rate)
+
+
+@pytest.mark.slow
+def test_readme_free_drive_figures():
+    from admittance import design, joint_problem
+
+    p = joint_problem(inertia=1.2, damping=7.232, stiffness=10.0, desired_inertia=0.24, desired_damping=1.4464,
+                      desired_stiffness=0.0)
+    d = design(p, gamma=11.0)
+    hinf, gap, gamma_opt, with_q = stated(
+        r"`stiffness = 0.0`: `\|\|T_z1w2\|\|_inf = ([0-9.]+)` \(the same as with the spring: the effort beyond "
+        r"holding at DC is still `4 τ`\), certified gap below `([0-9.e-]+)`, `T_z2w2` passive \(margin 0 at "
+        r"infinity\), `gamma_opt = ([0-9.]+)`, `\|\|T_z1w1\|\|_inf = ([0-9.]+) < 11`")
+    printed(hinf, d.feedforward.hinf_z1w2)
+    assert d.feedforward.gap < float(gap)
+    assert d.admittance_passivity.passive and d.admittance_passivity.margin == 0 and d.admittance_passivity.frequency == math.inf
+    printed(gamma_opt, d.robust.gamma_opt)
+    printed(with_q, d.robust.hinf_z1w1)
+
+    _, d = _design(EXAMPLES / "two_link_free_elbow.toml")
+    hinf, gap, gamma_opt, with_q, gamma = stated(
+        r"free elbow\): `\|\|T_z1w2\|\|_inf = ([0-9.]+)`, certified gap `([0-9.e-]+)`, `T_z2w2` passive, "
+        r"`gamma_opt = ([0-9.]+)`, `\|\|T_z1w1\|\|_inf = ([0-9.]+) < gamma = ([0-9.]+)`")
+    printed(hinf, d.feedforward.hinf_z1w2)
+    # The gap of the sampled relaxation's dual bound is decided by the solver's rounding: within a factor 3.
+    assert float(gap) / 3 <= d.feedforward.gap <= 3 * float(gap), d.feedforward.gap
+    assert d.admittance_passivity.passive
+    printed(gamma_opt, d.robust.gamma_opt)
+    printed(with_q, d.robust.hinf_z1w1)
+    printed(gamma, d.robust.gamma)
+
+
+@pytest.mark.slow
+def test_readme_export_figures(paper_design):
+    from admittance.export import deploy
+    from admittance.export.rate import lowest_workable_rate
+    from admittance.sampled import sampled_passivity
+
+    _, d = paper_design
+    cfg2, d2 = _design(EXAMPLES / "two_link.toml")
+    # --precision float: the deviation the header states, for the paper's joint and the two-link arm.
+    (pa, pr, ta, tr) = stated(r"`max \|u_float - u_double\|` = ([0-9.e-]+) N·m \(([0-9.e-]+) of `max \|u\|`\) for the "
+                              r"paper's joint, ([0-9.e-]+) N·m \(([0-9.e-]+)\) for `examples/two_link.toml`, at 1 kHz")
+    dev = deploy(d, 1000.0).float_deviation
+    printed(pa, dev.max_abs)
+    printed(pr, dev.max_relative)
+    dep2 = deploy(d2, 1000.0)
+    printed(ta, dep2.float_deviation.max_abs)
+    printed(tr, dep2.float_deviation.max_relative)
+    # The continuous optimum sampled at 1 kHz, and the rate-aware redesign.
+    margin, freq = stated(r"`examples/two_link.toml` sampled at 1 kHz has margin ([0-9.e-]+) at ([0-9]+) rad/s")
+    s = sampled_passivity(cfg2.problem, d2.sampled_controller(1000.0), 1000.0)
+    assert s.stable and not s.passive
+    printed(margin, s.margin)
+    printed(freq, s.frequency)
+    (order, tol) = stated(r"the sampled margin becomes zero to rounding \(of order ([0-9.e-]+), within the exact "
+                          r"test's rounding tolerance of about ([0-9.e-]+), near DC")
+    sp = dep2.rate_design.sampled
+    assert sp.passive and dep2.rate_design.redesigned
+    assert abs(sp.margin) <= 10 * float(order) and sp.margin >= -sp.tolerance and sp.tolerance <= 3 * float(tol)
+    assert sp.frequency < 1e-3
+    before, after = stated(r"at a cost of `\|\|T_z1w2\|\|_inf` ([0-9.]+) -> ([0-9.]+)\.")
+    printed(before, dep2.rate_design.hinf_z1w2_continuous_design)
+    printed(after, dep2.rate_design.design.feedforward.hinf_z1w2)
+    (lowest,) = stated(r"says `the lowest rate at which a passive design exists is ([0-9.]+) Hz`")
+    printed(lowest, lowest_workable_rate(d, 5.0))
+
+
+def _robot_run(path, nominal=True, **scenario_changes):
+    """``admittance simulate CONFIG`` for a URDF robot, as :func:`admittance.robots.cli.simulate_robot_command` runs it."""
+    from dataclasses import replace
+
+    from admittance.robots.simulate import simulate_robot
+    from admittance.sampled import sampled_passivity
+
+    cfg, d = _design(path)
+    sc = replace(cfg.scenario, **scenario_changes)
+    controllers = {"complementary": d.sampled_controller(sc.rate)}
+    if nominal:
+        controllers["nominal"] = d.sampled_controller(sc.rate, with_q=False)
+    sim = simulate_robot(cfg.problem, controllers, sc)
+    return cfg, d, sim, sampled_passivity(cfg.problem, controllers["complementary"], sc.rate)
+
+
+@pytest.mark.slow
+def test_readme_robot_figures():
+    pytest.importorskip("pinocchio")
+    cfg, d, sim, at = _robot_run(EXAMPLES / "panda_cartesian.toml")
+    ff, r = d.feedforward, d.robust
+    hinf, peak, gap = stated(r"design: `\|\|T_z1w2\|\|_inf = ([0-9.]+)` \(at ([0-9.]+) rad/s\), certified gap below ([0-9.e-]+)")
+    printed(hinf, ff.hinf_z1w2)
+    printed(peak, ff.peak_frequency)
+    assert ff.gap < float(gap)
+    assert "free drive: 2 drift direction(s) of the desired model removed" in (ff.note or "")
+    assert "cutting" in ff.method, ff.method
+    gamma_opt, gamma, without, with_q, t2 = stated(
+        r"`gamma_opt = ([0-9.]+)` \(design at `gamma = ([0-9.]+)`\); `\|\|T_z1w1\|\|_inf` ([0-9.]+) without `Q`, "
+        r"([0-9.]+) with `Q`; `T_z2w2` passive \(exact test, margin 0 at infinity\); Theorem 2 residuals below ([0-9.e-]+);")
+    printed(gamma_opt, r.gamma_opt)
+    printed(gamma, r.gamma)
+    printed(without, r.hinf_z1w1_without_q)
+    printed(with_q, r.hinf_z1w1)
+    pas = d.admittance_passivity
+    assert pas.passive and pas.margin == 0 and pas.frequency == math.inf
+    assert max(d.theorem2_summary()) < float(t2)
+    c, n = sim.metrics["complementary"], sim.metrics["nominal"]
+    before, rel, nom_before, after, nom_after = stated(
+        r"simulation: RMS admittance error ([0-9.]+) mm before the payload \(([0-9]+) % of the desired motion; nominal "
+        r"([0-9.]+) mm\), ([0-9.]+) mm after \(nominal ([0-9.]+) mm\)")
+    printed(before, c["rms_position_before"], 1e3)
+    printed(rel, c["relative_position_error"], 100)
+    printed(nom_before, n["rms_position_before"], 1e3)
+    printed(after, c["rms_position_after"], 1e3)
+    printed(nom_after, n["rms_position_after"], 1e3)
+    torques, limits, ratio, joint, g, hand, joints = stated(
+        r"peak torques \[([0-9. ]+)\] N·m against the effort limits \[([0-9 ]+)\] \(largest ratio ([0-9.]+), joint "
+        r"([0-9]), of which g\(q0\) = ([0-9.]+) N·m\); the hand moved up to ([0-9]+) cm, the joints up to ([0-9.]+) rad")
+    assert len(torques.split()) == len(c["peak_torque"])
+    for text, value in zip(torques.split(), c["peak_torque"]):
+        printed(text, value)
+    assert [float(v) for v in limits.split()] == list(c["effort_limit"])
+    printed(ratio, c["peak_torque_ratio"])
+    k = int(np.argmax(np.asarray(c["peak_torque"]) / np.asarray(c["effort_limit"])))
+    assert int(joint) == k + 1
+    printed(g, float(np.asarray(cfg.problem.metadata["gravity_torque"])[k]))
+    printed(hand, c["max_frame_excursion"], 100)
+    printed(joints, c["max_joint_excursion"])
+    # The sampled-data loop at 1 kHz, Panda and planar arm.
+    nyquist, pm, pf, am, af = stated(
+        r"near the Nyquist frequency \(([0-9,]+) rad/s\): ([0-9.e-]+) at ([0-9,]+) rad/s for the Panda, ([0-9.e-]+) at "
+        r"([0-9,]+) rad/s for the planar arm")
+    printed(nyquist, math.pi * 1000.0)
+    assert at.stable and not at.passive
+    printed(pm, at.margin)
+    printed(pf, at.frequency)
+    _, _, arm, arm_at = _robot_run(EXAMPLES / "planar_arm.toml", nominal=False)
+    assert arm_at.stable and not arm_at.passive
+    printed(am, arm_at.margin)
+    printed(af, arm_at.frequency)
+    big, motion, small = stated(r"`examples/planar_arm.toml` follows the desired model to ([0-9.]+) % with its 5 N "
+                                r"pushes \(([0-9.]+) cm of motion\) and to ([0-9.]+) % with 10 times smaller ones")
+    printed(big, arm.metrics["complementary"]["relative_position_error"], 100)
+    printed(motion, arm.metrics["complementary"]["max_frame_excursion"], 100)
+    _, _, gentle, _ = _robot_run(EXAMPLES / "planar_arm.toml", nominal=False, force_amplitude=0.5)
+    printed(small, gentle.metrics["complementary"]["relative_position_error"], 100)
+
+
+@pytest.mark.slow
+def test_readme_paper_sweep_figures(tmp_path):
+    """The paper's 1,000-case sweep (`admittance sweep --grid payload=-2:2:10 --grid damping_scale=0.5:1.5:10
+    --grid rate=200:2000:10:log --workers 2`), run through :func:`admittance.sweep.run_sweep` as the command does."""
+    from admittance.sweep import grid_cases, run_sweep
+    from admittance.sweep.cases import parse_axis
+
+    (command,) = stated(r"\*\*The paper's example.\*\* `(admittance sweep [^`]+)` \(1,000 cases, payload at 0.3 m\)")
+    axes = dict(parse_axis(g) for g in re.findall(r"--grid (\S+)", command))
+    rows = run_sweep(None, grid_cases(axes), out=tmp_path / "sweep", workers=2, progress=False, figures=False).rows
+    assert len(rows) == 1000 and not any(r.get("error") for r in rows)
+    assert all(r["stable"] and r["coupled_stable"] for r in rows)
+    payload_ok, damping_ok, worst_payload, worst_margin, worst_freq = stated(
+        r"every case with payload <= ([0-9.]+) kg is passive at every friction scale in \[0.5, 1.5\], every case with "
+        r"damping scale >= ([0-9.]+) at every payload in \[-2, 2\]; the worst case is payload ([0-9]+) kg with half the "
+        r"friction \(margin ([0-9.e-]+) at ([0-9]+) rad/s\)")
+    payloads = sorted({r["payload"] for r in rows})
+    scales = sorted({r["damping_scale"] for r in rows})
+    # The largest payload (smallest damping scale) of the grid up to which every case is passive.
+    passing = [p for p in payloads if all(r["passive"] for r in rows if r["payload"] <= p)]
+    printed(payload_ok, max(passing))
+    assert not all(r["passive"] for r in rows)  # and beyond it, not
+    passing = [s for s in scales if all(r["passive"] for r in rows if r["damping_scale"] >= s)]
+    printed(damping_ok, min(passing))
+    worst = min(rows, key=lambda r: r["passivity_margin"])
+    assert worst["payload"] == float(worst_payload) and worst["damping_scale"] == 0.5
+    printed(worst_margin, worst["passivity_margin"])
+    printed(worst_freq, worst["passivity_frequency"])
+    first, m_first, m_last, last_passive = stated(
+        r"fail only from ([0-9]+) Hz up \(margins ([0-9.e-]+) at [0-9]+ Hz to ([0-9.e-]+) at 2 kHz, nearing the "
+        r"continuous one\); at ([0-9]+) Hz and below the sample-and-hold delay makes them passive")
+    corner = sorted((r for r in rows if r["payload"] == 2.0 and r["damping_scale"] == 0.5), key=lambda r: r["rate"])
+    failing = [r for r in corner if not r["sampled_passive"]]
+    assert failing and all(not r["sampled_passive"] for r in corner if r["rate"] >= failing[0]["rate"])
+    printed(first, failing[0]["rate"])
+    printed(m_first, failing[0]["sampled_margin"])
+    printed(m_last, corner[-1]["sampled_margin"])
+    passive = [r for r in corner if r["sampled_passive"]]
+    printed(last_passive, passive[-1]["rate"])
+    assert passive[-1]["rate"] < failing[0]["rate"]
+    assert all(abs(r["sampled_frequency"]) < 1e-3 or r["sampled_margin"] >= 0 for r in passive)  # 0 to rounding, at DC
+    (robust,) = stated(r"`\|\|T_z1w1\|\|_inf < 11` holds in ([0-9]+) % of the cases")
+    printed(robust, 100 * sum(bool(r["robust"]) for r in rows) / len(rows))
