@@ -355,3 +355,64 @@ def test_readme_paper_sweep_figures(tmp_path):
     assert all(abs(r["sampled_frequency"]) < 1e-3 or r["sampled_margin"] >= 0 for r in passive)  # 0 to rounding, at DC
     (robust,) = stated(r"`\|\|T_z1w1\|\|_inf < 11` holds in ([0-9]+) % of the cases")
     printed(robust, 100 * sum(bool(r["robust"]) for r in rows) / len(rows))
+
+
+@pytest.mark.slow
+def test_readme_finer_grid_and_person_on_the_port(tmp_path, paper_design):
+    from admittance.sweep import grid_cases, run_sweep
+    from admittance.sweep.cases import parse_axis
+
+    def sweep(command, name):
+        axes = dict(parse_axis(g) for g in re.findall(r"--grid (\S+)", command))
+        rows = run_sweep(None, grid_cases(axes), out=tmp_path / name, workers=2, progress=False, figures=False).rows
+        assert rows and not any(r.get("error") for r in rows)
+        return rows
+
+    # The finer grid: the largest payload passing at each friction scale.
+    (command, passes) = stated(r"A finer grid \((`--grid payload=0:6:13 --grid damping_scale=0.2:1:9`), 1 kHz\) puts "
+                               r"the passivity boundary near payload = 5 \(damping_scale - 0.2\) kg: (.+?) \(the friction")
+    rows = sweep(command.strip("`"), "finer")
+
+    def largest_passing(scale):
+        at = sorted((r for r in rows if r["damping_scale"] == pytest.approx(scale)), key=lambda r: r["payload"])
+        ok = [r["payload"] for i, r in enumerate(at) if all(q["passive"] for q in at[: i + 1])]
+        return max(ok) if ok else None
+
+    claims = re.findall(r"([0-9.]+) kg (?:passes )?with (?:the nominal friction|half of it|([0-9]+) %)", passes)
+    scales = {0: 1.0, 1: 0.5}
+    for i, (kg, percent) in enumerate(claims):
+        scale = float(percent) / 100 if percent else scales[i]
+        printed(kg, largest_passing(scale))
+    assert len(claims) == 3 and passes.endswith("nothing with 20 %") and largest_passing(0.2) is None
+    for scale in sorted({r["damping_scale"] for r in rows}):
+        p = largest_passing(scale)
+        assert p is None or abs(p - 5 * (scale - 0.2)) <= 1.0, (scale, p)  # "near": within two grid steps of 0.5 kg
+
+    # A person on the port.
+    (command,) = stated(r"With a person on the port \((`--grid env_mass=[^`]+`)\)")
+    rows = sweep(command.strip("`"), "person")
+    assert all(r["coupled_stable"] for r in rows)  # continuous: stable in every case
+
+    def sampled_stable(mass, stiffness, rate):
+        (r,) = [r for r in rows if (r["env_mass"], r["env_stiffness"], r["rate"]) == (mass, stiffness, rate)]
+        return bool(r["sampled_coupled_stable"])
+
+    rates = sorted({r["rate"] for r in rows})
+    k3, below, k4 = stated(r"a stiff contact without mass \(([0-9e]+) N·m/rad below ([0-9]+) Hz, ([0-9e]+) at every rate "
+                           r"up to 2 kHz")
+    assert [sampled_stable(0.0, float(k3), f) for f in rates] == [f >= float(below) for f in rates]
+    assert not any(sampled_stable(0.0, float(k4), f) for f in rates)
+    ratio, fw2, stable_mass = stated(r"an arm inertia above `m / \(F_w2 - 1\)` \(([0-9.]+) kg·m² here\) at \*any\* rate, "
+                                     r"because the force feed-forward `F_w2 ≈ ([0-9]+)` then amplifies the one-sample-late "
+                                     r"reaction of that mass \(between the two, ([0-9.]+) kg·m² is stable with every spring")
+    _, d = paper_design
+    m = float(np.asarray(d.problem.metadata["mechanics"]["inertia"])[0, 0])  # the joint's inertia, 1.2
+    Fw2 = float(d.feedforward.Fw2[0, 0])
+    printed(fw2, Fw2)
+    printed(ratio, m / (Fw2 - 1))
+    masses = sorted({r["env_mass"] for r in rows})
+    stiffnesses = sorted({r["env_stiffness"] for r in rows})
+    for mass in masses:
+        if mass > float(ratio):
+            assert not any(sampled_stable(mass, k, f) for k in stiffnesses for f in rates), mass
+    assert all(sampled_stable(float(stable_mass), k, f) for k in stiffnesses for f in rates)
