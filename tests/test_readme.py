@@ -416,3 +416,37 @@ def test_readme_finer_grid_and_person_on_the_port(tmp_path, paper_design):
         if mass > float(ratio):
             assert not any(sampled_stable(mass, k, f) for k in stiffnesses for f in rates), mass
     assert all(sampled_stable(float(stable_mass), k, f) for k in stiffnesses for f in rates)
+
+
+def test_readme_accepted_ranges_are_the_checks():
+    """The table of accepted ranges against the checks of :mod:`admittance.limits` (boundary in, beyond out)."""
+    from admittance import limits, resources
+    from admittance.exceptions import InvalidInputError
+    from admittance.simulation import Scenario
+
+    table = PROSE.split("### Accepted ranges", 1)[1].split("## Python API", 1)[0]
+    lo, hi = (float(x) for x in re.search(r"`([0-9e.-]+) <= gamma <= ([0-9e.-]+)`", table).groups())
+    assert limits.check_gamma(lo) == lo and limits.check_gamma(hi) == hi
+    for beyond in (lo / 10, hi * 10):
+        with pytest.raises(InvalidInputError):
+            limits.check_gamma(beyond)
+    (m,) = re.search(r"`0 < M <= ([0-9e.]+)`", table).groups()
+    assert limits.check_gamma_margin(float(m)) == float(m)
+    for beyond in (0.0, float(m) * (1 + 1e-9)):
+        with pytest.raises(InvalidInputError):
+            limits.check_gamma_margin(beyond)
+    pmin, pmax = re.search(r"noise, weights \| `([0-9e.-]+) \.\.\. ([0-9e.-]+)` \(SI units\)", table).groups()
+    assert (float(pmin), float(pmax)) == (limits.PARAMETER_MIN, limits.PARAMETER_MAX)
+    inertia, ratio = re.search(r"inertia `>= ([0-9e.-]+)`; position and velocity weights `<= ([0-9e.-]+)` times", table).groups()
+    assert (float(inertia), float(ratio)) == (limits.INERTIA_MIN, limits.WEIGHT_RATIO_MAX)
+    (entries,) = re.search(r"damping, stiffness \(entries\) \| magnitude `<= ([0-9e.-]+)`", table).groups()
+    assert float(entries) == limits.PARAMETER_MAX
+    (ss,) = re.search(r"state-space entries \| magnitude `<= ([0-9e.-]+)`", table).groups()
+    assert float(ss) == limits.ENTRY_MAX
+    (noise,) = re.search(r"`scenario.noise` \| `0 \.\.\. ([0-9e.-]+)` rad", table).groups()
+    Scenario(noise=float(noise))
+    with pytest.raises(InvalidInputError):
+        Scenario(noise=float(noise) * 1.001)
+    base, per, sec = re.search(r"memory `≈ ([0-9.]+) GB \+ ([0-9]+) n²` bytes .* time `≈ ([0-9.e-]+) n³` s", table).groups()
+    assert (float(base) * 1e9, float(per), float(sec)) == (
+        resources.MEMORY_BASE, resources.MEMORY_PER_STATE2, resources.SECONDS_PER_STATE3)
