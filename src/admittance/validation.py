@@ -9,7 +9,8 @@ message names the argument, what was expected and what was found:
 * :func:`check_gamma` — the H-infinity bound, and :func:`check_gamma_margin` — the relative
   margin above ``gamma_opt`` (defined with the accepted ranges in :mod:`admittance.limits`);
 * :func:`relative_tolerance` — a relative tolerance in a stated range;
-* :func:`rate_value` — a sampling rate [Hz] (positive, finite).
+* :func:`rate_value` — a sampling rate [Hz] (positive, finite);
+* :func:`positive_numbers` — one positive number or a list of them (per-joint limits).
 
 ``name`` is what the user wrote: a keyword (``"gamma"``), a configuration key
 (``"robust.gamma"``) or a command-line flag (``"--gamma"``). The configuration
@@ -28,7 +29,7 @@ from .exceptions import InvalidInputError
 from .limits import check_gamma, check_gamma_margin
 
 __all__ = ["as_matrix", "finite_number", "positive_number", "nonnegative_number", "check_gamma",
-           "check_gamma_margin", "relative_tolerance", "rate_value"]
+           "check_gamma_margin", "relative_tolerance", "rate_value", "positive_numbers"]
 
 Matrix = NDArray[np.float64]
 
@@ -242,3 +243,40 @@ def rate_value(name: str, value: Any) -> float:
     if not (math.isfinite(v) and v > 0):
         raise InvalidInputError(f"{name} must be a positive number of Hz; found {value!r}")
     return v
+
+
+def positive_numbers(name: str, value: Any) -> tuple[float, ...]:
+    """One positive finite number, or a non-empty list of them (e.g. one limit per joint).
+
+    Parameters
+    ----------
+    name : str
+        The argument's name, for messages.
+    value : Any
+        A number or a list of numbers.
+
+    Returns
+    -------
+    tuple of float
+        The numbers (one element for a single number).
+
+    Raises
+    ------
+    InvalidInputError
+        If it is not a number or a non-empty list of positive finite numbers.
+
+    Examples
+    --------
+    >>> positive_numbers("guard.torque_limit", [87, 12.5])
+    (87.0, 12.5)
+    """
+    items = list(value) if isinstance(value, (list, tuple, np.ndarray)) else [value]
+    if not items:
+        raise InvalidInputError(f"{name} must be a positive number or a non-empty list of them; found {value!r}")
+    out = []
+    for i, v in enumerate(items):
+        label = name if len(items) == 1 and not isinstance(value, (list, tuple, np.ndarray)) else f"{name}[{i}]"
+        if isinstance(v, (bool, np.bool_)):
+            raise InvalidInputError(f"{label} must be a positive number; found {v!r}")
+        out.append(positive_number(label, v))
+    return tuple(out)

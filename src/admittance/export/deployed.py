@@ -6,7 +6,9 @@
 :func:`admittance.controller.sampled_controller` (the observer-consistent
 discretization that keeps Theorem 2 (i), not a Tustin copy of (11)), signal names
 and units, the initial state, optional saturation limits, the certificates, and the
-SHA-256 hashes of the problem and of the controller. The JSON and C99 writers
+SHA-256 hashes of the problem and of the controller, the wiring contract
+(:func:`wiring`: each signal's unit, frame and offset, ``q0``, ``g(q0)``) and the
+run-time guard's settings (:mod:`~admittance.export.runtime`). The JSON and C99 writers
 (:mod:`~admittance.export.json`, :mod:`~admittance.export.c`) only format it.
 """
 
@@ -23,13 +25,14 @@ from numpy.typing import NDArray
 from .._lti import SS
 from ..exceptions import InvalidInputError
 from .rate import RateDesign, rate_aware_design
+from .runtime import GuardSettings, PortMap, port_map
 
 if TYPE_CHECKING:  # pragma: no cover
     from ..problem import AdmittanceProblem
     from ..simulation import Scenario
     from ..synthesis import Design
 
-__all__ = ["DeployedController", "FloatDeviation", "deploy", "problem_hash", "scenario_inputs", "PRECISIONS"]
+__all__ = ["DeployedController", "FloatDeviation", "deploy", "problem_hash", "scenario_inputs", "wiring", "PRECISIONS"]
 
 Matrix = NDArray[np.float64]
 
@@ -116,6 +119,15 @@ class DeployedController:
         :func:`problem_hash` of the problem.
     float_deviation
         Measured single-precision deviation on the scenario, or ``None`` if not measured.
+    wiring
+        The wiring contract (:func:`wiring`): per signal its name, quantity, unit, frame
+        and offset; ``q0``, ``g(q0)``, the frame and axes of a robot.
+    guard
+        The run-time guard's settings (:class:`~admittance.export.runtime.GuardSettings`).
+    torque_rate_limit
+        Per-control torque-rate limit [units of ``u`` per second], or ``None``.
+    port
+        The interaction port for the passivity observer, or ``None`` (no observer).
     """
 
     A: Matrix
@@ -134,6 +146,10 @@ class DeployedController:
     rate_design: RateDesign
     problem_sha256: str
     float_deviation: FloatDeviation | None = field(default=None)
+    wiring: dict[str, Any] = field(default_factory=dict)
+    guard: GuardSettings = field(default_factory=GuardSettings)
+    torque_rate_limit: Matrix | None = None
+    port: PortMap | None = None
 
     @property
     def period(self) -> float:
@@ -157,6 +173,10 @@ class DeployedController:
                                         ("rate", self.rate), ("x0", self.x0)]
         if self.u_min is not None and self.u_max is not None:
             items += [("u_min", self.u_min), ("u_max", self.u_max)]
+        if self.torque_rate_limit is not None:
+            items.append(("torque_rate_limit", self.torque_rate_limit))
+        if self.guard.period_tolerance != GuardSettings().period_tolerance:
+            items.append(("period_tolerance", self.guard.period_tolerance))
         return _hash_arrays(items)
 
     def run(self, y: Matrix, w2: Matrix, precision: str = "double") -> Matrix:
@@ -282,6 +302,97 @@ def _limits(value: float | Sequence[float] | None, m: int, name: str) -> Matrix 
     return arr
 
 
+#: Units of the selected Cartesian axes: (force, position, velocity).
+_AXIS_UNITS = {"x": ("N", "m", "m/s"), "y": ("N", "m", "m/s"), "z": ("N", "m", "m/s"),
+               "rx": ("N·m", "rad", "rad/s"), "ry": ("N·m", "rad", "rad/s"), "rz": ("N·m", "rad", "rad/s")}
+
+
+def _joint_units(setup: Any, k: int) -> list[tuple[str, str]]:
+    """(position, effort) unit of each joint: ``("m", "N")`` for a prismatic joint, else ``("rad", "N·m")``."""
+    if setup is None:
+        return [("rad", "N·m")] * k
+    model = setup.robot.model
+    kinds = [str(model.joints[i].shortname()) for i in range(1, model.njoints)]
+    return [("m", "N") if ("Prismatic" in kd or kd.startswith("JointModelP")) else ("rad", "N·m") for kd in kinds]
+
+
+def wiring(problem: "AdmittanceProblem") -> dict[str, Any]:
+    """The wiring contract of a problem's controller: what each input and output is, in which unit and frame.
+
+    Parameters
+    ----------
+    problem
+        The design problem.
+
+    Returns
+    -------
+    dict
+        ``y``, ``w2``, ``u``: one entry per signal (``index``, ``name``, ``quantity``, ``unit``);
+        ``y_offset`` (``"q - q0"``, ``"q"`` or ``null`` for a raw model), ``u_offset``
+        (``"g(q0)"``: apply ``tau = g(q0) + u``; ``null``: apply ``u``), ``q0``, ``g_q0``,
+        ``joints``, ``frame``, ``axes``, ``wrench_axes`` and ``port`` (the port velocity
+        ``z2`` the passivity certificate and the run-time guard use, with its units).
+    """
+    from ..robots.problem import RobotSetup
+
+    P = problem.plant
+    setup = problem.metadata.get("robot")
+    setup = setup if isinstance(setup, RobotSetup) else None
+    cart = problem.metadata.get("cartesian")
+    mech = problem.metadata.get("mechanics")
+    if setup is None and cart is None and mech is None:
+        raw = "as defined by the state-space model (no physical units known)"
+        return {
+            "y": [{"index": i, "name": f"y[{i}]", "quantity": f"measurement y = C3 x + D31 w1, {raw}", "unit": ""}
+                  for i in range(P.p)],
+            "w2": [{"index": i, "name": f"w2[{i}]", "quantity": f"interaction input, {raw}", "unit": ""}
+                   for i in range(P.q2)],
+            "u": [{"index": i, "name": f"u[{i}]", "quantity": f"control input, {raw}", "unit": ""} for i in range(P.m)],
+            "y_offset": None, "u_offset": None, "q0": None, "g_q0": None, "joints": None, "frame": None,
+            "axes": None, "wrench_axes": None,
+            "port": {"velocity": "z2 = Cd x", "units": [""] * P.q2},
+        }
+    k = P.m
+    units = _joint_units(setup, k)
+    lin = None if setup is None else setup.linearization
+    joints = [f"joint{i}" for i in range(k)] if lin is None else list(lin.joint_names)
+    robot = lin is not None
+    ypos = "joint position minus its design pose, q - q0" if robot else "joint position of the linear model, q"
+    uq = ("joint torque on top of the holding torque: apply tau = g(q0) + u" if robot
+          else "actuator joint torque: apply tau = u")
+    y = [{"index": i, "name": joints[i], "quantity": ypos, "unit": units[i][0]} for i in range(P.p)]
+    u = [{"index": i, "name": joints[i], "quantity": uq, "unit": units[i][1]} for i in range(P.m)]
+    axes = None
+    frame = None if lin is None else lin.frame
+    if cart is not None:
+        axes = list(cart["axes"])
+        where = f"at the origin of frame {frame!r}" if frame else "at the interaction frame"
+        w2 = [{"index": i, "name": a, "unit": _AXIS_UNITS[a][0],
+               "quantity": (f"{'force' if a in ('x', 'y', 'z') else 'moment'} applied on the robot {where}, "
+                            f"along world axis {a[-1]} (pinocchio LOCAL_WORLD_ALIGNED)")}
+              for i, a in enumerate(axes)]
+        port_units = [_AXIS_UNITS[a][2] for a in axes]
+        port = (f"z2 = J_s(q0) dq/dt: the frame's {'twist' if any(a.startswith('r') for a in axes) else 'velocity'} "
+                f"on the selected axes, world axes")
+    else:
+        w2 = [{"index": i, "name": joints[i], "unit": units[i][1],
+               "quantity": "external torque applied on the joint by the person or the environment"}
+              for i in range(P.q2)]
+        port_units = [f"{units[i][0]}/s" for i in range(P.q2)]
+        port = "z2 = dq/dt: the joint velocities"
+    return {
+        "y": y, "w2": w2, "u": u,
+        "y_offset": "q - q0" if robot else "q",
+        "u_offset": "g(q0)" if robot else None,
+        "q0": None if lin is None else np.asarray(lin.pose, dtype=float).tolist(),
+        "g_q0": None if lin is None else np.asarray(lin.gravity_torque, dtype=float).tolist(),
+        "joints": joints, "frame": frame, "axes": axes,
+        "wrench_axes": None if axes is None else "world axes at the frame origin (LOCAL_WORLD_ALIGNED)",
+        "port": {"velocity": port, "units": port_units,
+                 "power": "w2 . z2 = power flowing into the robot from the person or the environment"},
+    }
+
+
 def deploy(
     design: "Design",
     rate: float,
@@ -290,6 +401,7 @@ def deploy(
     u_min: float | Sequence[float] | None = None,
     scenario: "Scenario | None" = None,
     measure_float: bool = True,
+    guard: GuardSettings | None = None,
 ) -> DeployedController:
     """The controller to deploy at ``rate`` Hz, passive there, with its certificates.
 
@@ -307,6 +419,9 @@ def deploy(
         ignored for a non-mechanical problem.
     measure_float
         Measure the single-precision deviation on the scenario.
+    guard
+        The run-time guard's limits (the config's ``[guard]`` table); its
+        ``torque_limit`` saturates ``u`` too (the tighter of it and ``u_max`` applies).
 
     Returns
     -------
@@ -325,7 +440,8 @@ def deploy(
     S = d.sampled_controller(rd.rate)
     A, B, C, D = (np.array(M, dtype=float) for M in S.system)
     mech = d.problem.metadata.get("mechanics")
-    ang, force = ("rad", "N·m") if mech is not None else ("", "")
+    g = guard or GuardSettings()
+    wire = wiring(d.problem)
     nq = A.shape[0] - P.n - d.problem.nd
     hi = _limits(u_max, P.m, "u_max")
     lo = _limits(u_min, P.m, "u_min") if u_min is not None else (None if hi is None else -hi)
@@ -333,14 +449,22 @@ def deploy(
         raise InvalidInputError(f"u_min must be below u_max for every output; found {lo} and {hi}")
     if (hi is None) != (lo is None):
         raise InvalidInputError("give u_max (and optionally u_min) for a saturation, not u_min alone")
+    tl = _limits(g.torque_limit, P.m, "guard.torque_limit")
+    if tl is not None:
+        hi = tl if hi is None else np.minimum(hi, tl)
+        lo = -tl if lo is None else np.maximum(lo, -tl)
+        if not np.all(lo < hi):
+            raise InvalidInputError(f"u_min must be below guard.torque_limit for every output; found {lo} and {hi}")
     dep = DeployedController(
         A=A, B=B, C=C, D=D, rate=rd.rate,
         inputs=[f"y[{i}]" for i in range(P.p)] + [f"w2[{i}]" for i in range(P.q2)],
-        input_units=[ang] * P.p + [force] * P.q2,
-        outputs=[f"u[{i}]" for i in range(P.m)], output_units=[force] * P.m,
+        input_units=[s_["unit"] for s_ in wire["y"]] + [s_["unit"] for s_ in wire["w2"]],
+        outputs=[f"u[{i}]" for i in range(P.m)], output_units=[s_["unit"] for s_ in wire["u"]],
         states=[f"xi[{i}]" for i in range(P.n)] + [f"xi_d[{i}]" for i in range(d.problem.nd)]
         + [f"x_q[{i}]" for i in range(nq)],
-        x0=np.zeros(A.shape[0]), u_min=lo, u_max=hi, rate_design=rd, problem_sha256=problem_hash(d.problem))
+        x0=np.zeros(A.shape[0]), u_min=lo, u_max=hi, rate_design=rd, problem_sha256=problem_hash(d.problem),
+        wiring=wire, guard=g, torque_rate_limit=_limits(g.torque_rate_limit, P.m, "guard.torque_rate_limit"),
+        port=port_map(d.problem, 1.0 / rd.rate))
     if measure_float and mech is not None:
         from ..simulation import Scenario
 
