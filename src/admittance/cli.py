@@ -627,7 +627,7 @@ def export_cmd(
     from dataclasses import replace
 
     res = export(result, rate, out_dir, format=fmt, precision=precision, u_max=u_max,
-                 scenario=replace(cfg.scenario, rate=rate))
+                 scenario=replace(cfg.scenario, rate=rate), guard=cfg.guard)
     sp = res.controller.rate_design.sampled
     sys.stdout.write(
         f"sampled-data admittance at {rate:g} Hz: {sp.verdict} "

@@ -46,6 +46,15 @@ number or a list of ``k`` numbers.
 ``model = "urdf"`` — a robot from a URDF file linearized about a pose, with a
 joint-space or a Cartesian admittance at a frame (see :mod:`admittance.robots.config`).
 
+Every model takes an optional ``[guard]`` table, the run-time guard of the exported
+controller (:class:`~admittance.export.runtime.GuardSettings`; absent: the guard is on,
+with no saturation and no rate limit)::
+
+    [guard]
+    torque_limit = 87.0        # |u| <= limit [N·m]: a number or one per joint
+    torque_rate_limit = 1000.0 # |du/dt| <= limit [N·m/s]: a number or one per joint
+    period_tolerance = 0.5     # a step with |dt - T| > tolerance·T holds the state
+
 ``model = "state-space"`` — the matrices of (6), (7), (9), (10) given directly
 (``[plant]`` takes ``A, B1, B2, B3, C1, D13, C3, D31, Cd``; ``[desired]`` takes
 ``Ad, Bd``; there is no ``[weights]`` section).
@@ -59,7 +68,7 @@ from __future__ import annotations
 import difflib
 import math
 import tomllib
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from importlib import resources
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -67,6 +76,7 @@ from typing import TYPE_CHECKING, Any
 from .defaults import (DEFAULT_EFFORT_WEIGHT, DEFAULT_FEEDFORWARD_METHOD, DEFAULT_GAMMA, DEFAULT_GAMMA_MARGIN,
                        DEFAULT_NOISE, DEFAULT_POSITION_WEIGHT, DEFAULT_VELOCITY_WEIGHT)
 from .exceptions import ConfigError, InvalidInputError
+from .export.runtime import GuardSettings
 from .limits import check_gamma, check_gamma_margin
 from .problem import AdmittanceProblem, joint_problem, joints_problem, state_space_problem
 from .robots.config import URDF_KEYS
@@ -100,6 +110,7 @@ _SS_KEYS = {
 }
 _JOINTS_KEYS = _JOINT_KEYS  # the same keys; matrices (lists of rows) instead of numbers
 _URDF_KEYS = URDF_KEYS  # a robot from a URDF file (admittance.robots.config)
+_GUARD_KEYS = {"torque_limit", "torque_rate_limit", "period_tolerance"}  # every model (GuardSettings)
 _MODELS = {"joint": _JOINT_KEYS, "joints": _JOINTS_KEYS, "state-space": _SS_KEYS, "urdf": _URDF_KEYS}
 _OPTIONAL = {("plant", "noise"), ("weights", "position"), ("weights", "velocity"), ("weights", "effort"),
              ("robust", "gamma"), ("robust", "gamma_margin"), ("feedforward", "method")}
@@ -127,6 +138,8 @@ class DesignConfig:
     feedforward_method
         Method of the feed-forward design (14) (``[feedforward] method``: ``"auto"``,
         ``"kyp"`` or ``"cutting-plane"``; see :func:`admittance.feedforward.feedforward_design`).
+    guard
+        The exported controller's run-time guard (``[guard]``; the defaults when absent).
     """
 
     problem: AdmittanceProblem
@@ -134,6 +147,7 @@ class DesignConfig:
     source: str
     scenario: "Scenario | RobotScenario"
     feedforward_method: str = DEFAULT_FEEDFORWARD_METHOD
+    guard: GuardSettings = field(default_factory=GuardSettings)
 
 
 def default_config_text() -> str:
@@ -203,7 +217,7 @@ def parse_config(text: str, source: str = "<string>") -> DesignConfig:
             + (_suggest(str(model), set(_MODELS)) if isinstance(model, str) else ""),
             "plant.model",
         )
-    schema = _MODELS[model]
+    schema = {**_MODELS[model], "guard": _GUARD_KEYS}
     for section, body in data.items():
         if section not in schema:
             raise ConfigError(f"unknown section [{section}] for model {model!r}" + _suggest(section, set(schema)), section)
@@ -311,8 +325,12 @@ def parse_config(text: str, source: str = "<string>") -> DesignConfig:
     else:
         scenario = _scenario(data.get("scenario", {}))
     method = feedforward_method(get("feedforward", "method"), "feedforward.method")
+    try:
+        guard = GuardSettings.from_table(data.get("guard", {}))
+    except InvalidInputError as exc:
+        raise ConfigError(str(exc), "guard") from None
     return DesignConfig(problem=problem, gamma_margin=margin, source=source, scenario=scenario,
-                        feedforward_method=method)
+                        feedforward_method=method, guard=guard)
 
 
 def feedforward_method(value: Any, name: str) -> str:

@@ -5,6 +5,9 @@
 * :mod:`~admittance.export.deployed` — :func:`deploy`: the sampled controller
   (:func:`admittance.controller.sampled_controller`) with names, units, limits,
   certificates and hashes;
+* :mod:`~admittance.export.runtime` — the run-time guard (passivity observer and
+  controller, period check, torque-rate limit, saturation, bumpless start, status word)
+  and :class:`~admittance.export.runtime.Runtime`, the Python model of the C step;
 * :mod:`~admittance.export.json`, :mod:`~admittance.export.c` — the two file formats;
 * :func:`export` — all of it, written atomically to a directory.
 """
@@ -17,10 +20,11 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Sequence
 
 from ..exceptions import InvalidInputError
-from .c import HEADER, SOURCE, render_c
-from .deployed import PRECISIONS, DeployedController, FloatDeviation, deploy, problem_hash, scenario_inputs
+from .c import HEADER, SOURCE, header_example, render_c
+from .deployed import PRECISIONS, DeployedController, FloatDeviation, deploy, problem_hash, scenario_inputs, wiring
 from .json import JSON_FILE, controller_dict, render_json
 from .rate import RateDesign, RateInfeasibleError, lowest_workable_rate, rate_aware_design
+from .runtime import GuardSettings, Runtime, RuntimeRun, status_names
 
 if TYPE_CHECKING:  # pragma: no cover
     from ..simulation import Scenario
@@ -30,6 +34,7 @@ __all__ = [
     "export", "ExportResult", "FORMATS", "PRECISIONS", "deploy", "DeployedController", "FloatDeviation",
     "problem_hash", "scenario_inputs", "write_files", "render_c", "render_json", "controller_dict", "RateDesign",
     "RateInfeasibleError", "rate_aware_design", "lowest_workable_rate", "HEADER", "SOURCE", "JSON_FILE",
+    "GuardSettings", "Runtime", "RuntimeRun", "status_names", "header_example", "wiring",
 ]
 
 #: Accepted output formats.
@@ -95,6 +100,7 @@ def export(
     u_max: float | Sequence[float] | None = None,
     u_min: float | Sequence[float] | None = None,
     scenario: "Scenario | None" = None,
+    guard: GuardSettings | None = None,
 ) -> ExportResult:
     """Export the controller for deployment at ``rate`` Hz into the directory ``out``.
 
@@ -115,6 +121,9 @@ def export(
         Optional saturation of ``u``.
     scenario
         Scenario for the single-precision measurement (Section IV's by default).
+    guard
+        The run-time guard's limits (the config's ``[guard]`` table; defaults: no
+        saturation or rate limit, period tolerance 0.5).
 
     Returns
     -------
@@ -134,6 +143,7 @@ def export(
         raise InvalidInputError(f"precision must be one of {PRECISIONS}; found {precision!r}")
     if format == "json" and precision != "double":
         raise InvalidInputError("precision applies to the C code only; the JSON file holds doubles")
-    dep = deploy(design, rate, u_max=u_max, u_min=u_min, scenario=scenario, measure_float=precision == "float")
+    dep = deploy(design, rate, u_max=u_max, u_min=u_min, scenario=scenario, measure_float=precision == "float",
+                 guard=guard)
     files = render_c(dep, precision) if format == "c" else render_json(dep)
     return ExportResult(dep, write_files(Path(out), files))

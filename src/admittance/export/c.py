@@ -223,7 +223,7 @@ def _guard_arrays(K: DeployedController) -> str:
         out.append("/* run-time guard: torque-rate limit [units of u per second] */")
         out.append(f"static const double ADMITTANCE_TORQUE_RATE_LIMIT[ADMITTANCE_NU] = "
                    f"{_doubles(K.torque_rate_limit)};")
-    return "\n".join(out) + ("\n" if out else "")
+    return "#if ADMITTANCE_GUARD\n" + "\n".join(out) + "\n#endif\n" if out else ""
 
 
 def render_c(controller: DeployedController, precision: str = "double") -> dict[str, str]:

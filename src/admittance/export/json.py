@@ -10,7 +10,16 @@ One object (matrices as nested lists, row-major; non-finite numbers as the strin
                       "sampled_passivity", "theorem2"},
      "feedforward": {"Fd", "Fw2", "redesigned_for_rate"},
      "float_deviation": {...} | null,
+     "wiring": {"y", "w2", "u" (per signal: index, name, quantity, unit), "y_offset", "u_offset",
+                "q0", "g_q0", "joints", "frame", "axes", "wrench_axes", "port"},
+     "guard": {"enabled_by_default", "period_tolerance", "torque_limit", "torque_rate_limit",
+               "passivity_observer": {"port_position", "force_to_torque", "damping_limit"} | null,
+               "status_bits", "order"},
      "problem_sha256": ..., "controller_sha256": ...}
+
+``wiring`` is the contract a robot programmer wires up (``y = q - q0`` or ``q``; apply
+``tau = g(q0) + u`` or ``u``; the wrench's frame and axes); ``guard`` the run-time guard
+of :mod:`~admittance.export.runtime` that the C step function runs.
 """
 
 from __future__ import annotations
@@ -22,6 +31,7 @@ from typing import Any
 import numpy as np
 
 from .deployed import DeployedController
+from .runtime import STATUS_BITS
 
 __all__ = ["controller_dict", "render_json", "JSON_FILE", "FORMAT"]
 
@@ -86,6 +96,23 @@ def controller_dict(controller: DeployedController) -> dict[str, Any]:
                         "redesigned_for_rate": K.rate_design.redesigned},
         "float_deviation": None if dev is None else {"max_abs": dev.max_abs, "max_relative": dev.max_relative,
                                                      "samples": dev.samples, "scenario": dev.scenario},
+        "wiring": K.wiring,
+        "guard": {
+            "enabled_by_default": True,
+            "period_tolerance": K.guard.period_tolerance,
+            "torque_limit": None if K.u_max is None else {"u_min": K.u_min.tolist(), "u_max": K.u_max.tolist()},
+            "torque_rate_limit": None if K.torque_rate_limit is None else K.torque_rate_limit.tolist(),
+            "passivity_observer": None if K.port is None else {
+                "port_position": _mat(K.port.position), "force_to_torque": _mat(K.port.force_to_torque),
+                "damping_limit": K.port.damping_limit,
+                "energy": "E[k] = sum_j (w2[j] + w2[j-1]) / 2 . (p[j] - p[j-1]), p = port_position y",
+                "damper": "while E < 0: u += force_to_torque (-alpha v), v = (p[k] - p[k-1]) / dt, "
+                          "alpha = min(-E / (dt |v|^2), damping_limit)"},
+            "status_bits": dict(STATUS_BITS),
+            "order": ["start", "input check", "passivity observer", "period check", "linear controller",
+                      "passivity controller", "torque-rate limit", "saturation"],
+            "runtime": "admittance.export.runtime.Runtime",
+        },
         "problem_sha256": K.problem_sha256,
         "controller_sha256": K.controller_sha256,
     })

@@ -20,11 +20,17 @@ default, which at each sample does, in this order:
    coordinates, ``z2 = Pi dq/dt`` with the design's sign: ``w2`` is the force *on* the
    robot, ``w2 . z2`` the power flowing *into* it) and the energy
 
-   .. math:: E[k] = \\sum_{j \\le k} w_2[j] \\cdot v[j]\\, \\Delta t_j,
+   .. math:: E[k] = \\sum_{j \\le k} \\bar w_2[j] \\cdot v[j]\\, \\Delta t_j,
              \\qquad v[j] = (p[j] - p[j-1]) / \\Delta t_j,
+             \\qquad \\bar w_2[j] = (w_2[j] + w_2[j-1]) / 2,
 
-   i.e. ``E[k] = sum_j w2[j] . (p[j] - p[j-1])`` (independent of the measured period).
-   ``E >= 0`` is what a passive robot, started at rest, can show at its port.
+   i.e. ``E[k] = sum_j (w2[j] + w2[j-1])/2 . (p[j] - p[j-1])`` (independent of the measured
+   period): the exact work of the design's first-order hold of ``w2`` over a sample at the
+   sample-averaged velocity of the sampled-data certificate
+   (:func:`admittance.sampled.sampled_passivity`). The trapezoid matters: with the force at
+   the end of the sample alone, a lossless spring at the port would show a spurious
+   deficit ``k sum (dp)^2 / 2``. ``E >= 0`` is what a passive robot, started at rest, can
+   show at its port.
 4. **Period check**: ``|dt - T| > period_tolerance * T`` (a lost, late or early sample)
    holds the controller state and the previous torque (status :data:`STATUS_PERIOD`);
    the observer still counts the energy that flowed.
@@ -312,6 +318,7 @@ class Runtime:
         self.x = K.x0.astype(float).copy()
         self.u_prev = np.zeros(self.C.shape[0])
         self.p_prev = np.zeros(0 if self.port is None else self.port.position.shape[0])
+        self.w2_prev = np.zeros(self.controller.nw2)
         self.energy = 0.0
         self.dissipated = 0.0
         self.started = False
@@ -364,12 +371,14 @@ class Runtime:
             self.u_prev = np.zeros_like(self.u_prev)
             if self.port is not None:
                 self.p_prev = self.port.position @ y
+                self.w2_prev = w2.copy()
         dp = np.zeros(0)
         if self.port is not None:
             p = self.port.position @ y
             dp = p - self.p_prev
-            self.energy += float(w2 @ dp)
+            self.energy += float(((w2 + self.w2_prev) * 0.5) @ dp)
             self.p_prev = p
+            self.w2_prev = w2.copy()
         if first:
             h = self.period
         elif not abs(h - self.period) <= self.tolerance * self.period:
