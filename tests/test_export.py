@@ -161,7 +161,8 @@ def test_generated_code_is_plain_c99(paper, tmp_path):
     src, hdr = (tmp_path / SOURCE).read_text(), (tmp_path / HEADER).read_text()
     assert re.findall(r"^#include\s+(\S+)", src, re.M) == ['"admittance_controller.h"']
     assert not re.findall(r"^\s*#include", hdr, re.M)  # only in the usage comment
-    for word in ("malloc", "calloc", "free(", "static admittance_real", "double ADMITTANCE"):
+    for word in ("malloc", "calloc", "free(", "static admittance_real",
+                 *(f"double ADMITTANCE_{m}[" for m in ("A", "B", "C", "D", "X0"))):  # the guard's constants are double
         assert word not in src
     assert src.count("static const admittance_real") == 5
     for name in ("ADMITTANCE_NX", "ADMITTANCE_NY", "ADMITTANCE_NW2", "ADMITTANCE_NU"):

@@ -100,7 +100,13 @@ def planar():
 @pytest.fixture(scope="module")
 def panda():
     pytest.importorskip("pinocchio")
-    pytest.importorskip("example_robot_data")
+    from admittance.exceptions import MissingExtraError
+    from admittance.robots.model import robot_urdf
+
+    try:
+        robot_urdf("panda")
+    except MissingExtraError:
+        pytest.skip("example-robot-data (the Panda's URDF) is not installed")
     return _design("panda_cartesian")
 
 
