@@ -397,3 +397,35 @@ def test_export_cli_carries_the_guard_table(tmp_path, capsys):
     assert main(["export", str(bad), "--rate", "1000", "--out", str(tmp_path / "x")]) == 2
     err = capsys.readouterr().err
     assert err.startswith("error:") and "guard.torque_limit" in err and not (tmp_path / "x").exists()
+
+
+@needs_cc
+def test_raw_state_space_model_has_no_observer_and_compiles(paper, tmp_path):
+    """The paper's plant in other state coordinates: no port map from y, so no observer; the rest of the guard runs."""
+    from admittance.problem import state_space_problem
+
+    pb = paper[1].problem
+    P = pb.plant
+    S = np.array([[1.0, 0.5], [-0.3, 2.0]])  # x' = S x: the velocity is no longer a state
+    Si = np.linalg.inv(S)
+    raw = state_space_problem(
+        A=S @ P.A @ Si, B1=S @ P.B1, B2=S @ P.B2, B3=S @ P.B3, C1=P.C1 @ Si, D13=P.D13, C3=P.C3 @ Si, D31=P.D31,
+        Cd=P.Cd @ Si, Ad=pb.desired.Ad, Bd=pb.desired.Bd, C1d=P.C1, Cdd=pb.desired.Cd, gamma=11.0)
+    dep = deploy(design(raw, gamma=11.0), 1000.0, measure_float=False,
+                 guard=GuardSettings(torque_limit=2.0, torque_rate_limit=100.0))
+    assert dep.port is None and dep.wiring["y_offset"] is None and dep.input_units == ["", ""]
+    files = render_c(dep)
+    assert "#define ADMITTANCE_NP 0 " in files[HEADER] and "no observer" in files[HEADER]
+    write_files(tmp_path, files)
+    exe = _compile(tmp_path, GUARD_DRIVER, "guard")
+    t = np.arange(300) * T
+    rows = np.column_stack([np.full(300, T), 0.01 * np.sin(20 * t), 5.0 * np.cos(3 * t)])
+    rows[100, 0] = 2 * T
+    ref = Runtime(dep).run(rows[:, 1:2], rows[:, 2:3], rows[:, 0])
+    assert ref.status[100] == STATUS_PERIOD and not np.any(ref.status & STATUS_PASSIVITY)
+    assert np.any(ref.status & STATUS_SATURATED) and np.any(ref.status & STATUS_RATE_LIMITED)
+    text = "\n".join(" ".join(f"{v:.17g}" for v in row) for row in rows)
+    out = subprocess.run([str(exe)], input=text + "\n", check=True, capture_output=True, text=True).stdout
+    got = np.array([[float(v) for v in line.split()] for line in out.strip().splitlines()])
+    np.testing.assert_array_equal(got[:, 1].astype(int), ref.status)
+    np.testing.assert_allclose(got[:, 0], ref.u[:, 0], rtol=0, atol=1e-12 * np.abs(ref.u).max())
