@@ -3,14 +3,16 @@
 The controller of ``admittance export`` (double and float) is compiled with the system
 compiler (``cc -std=c99 -O2``) together with a timing driver that calls
 ``admittance_controller_step`` on a precomputed input sequence (a sinusoidal force and
-a measured angle) and reports nanoseconds per call; the peer is
-:meth:`admittance.export.DeployedController.run`, one NumPy matrix-vector product per
-sample (what a Python control loop would do), timed on the same inputs.
+a measured angle) and reports nanoseconds per call (the step with its run-time guard, the
+default); the peer is :meth:`admittance.export.DeployedController.run`, one NumPy
+matrix-vector product per sample (what a Python control loop would do), timed on the same
+inputs.
 
 Cases: the paper's joint (8 controller states) and ``chain:7`` (14 plant states, 7
 joints; 56 controller states). Target: a step in under 10 µs (1 % of a 1 kHz period).
-Accuracy: the largest deviation of the C double output from the Python one, relative to
-``max |u|`` (the export's own test holds it to 1e-12).
+Accuracy: the largest deviation of the C double output from the Python runtime model
+(:class:`admittance.export.Runtime`, the same guarded step), relative to ``max |u|``
+(the export's own tests hold it to 1e-12).
 """
 
 from __future__ import annotations
@@ -103,7 +105,7 @@ def _build(cc: str, directory: Path, driver: str, name: str) -> Path:
 
 
 def _case(label: str, problem, cc: str, quick: bool) -> list[dict]:
-    from admittance.export import deploy, render_c, write_files
+    from admittance.export import Runtime, deploy, render_c, write_files
     from admittance.synthesis import design
 
     d = design(problem)
@@ -116,6 +118,7 @@ def _case(label: str, problem, cc: str, quick: bool) -> list[dict]:
     t0 = time.perf_counter()
     u_py = dep.run(y, w2)
     t_py = (time.perf_counter() - t0) / N
+    u_py = Runtime(dep).run(y, w2).u  # what the C step runs: the guarded controller
     size = f"{label}, {dep.A.shape[0]} states"
     out = []
     with tempfile.TemporaryDirectory(prefix="bench-export-") as tmp:
