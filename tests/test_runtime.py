@@ -27,14 +27,28 @@ import numpy as np
 import pytest
 import scipy.linalg as sla
 
-from admittance.config import load_config, parse_config, default_config_text
+from admittance.config import default_config_text, load_config, parse_config
 from admittance.exceptions import ConfigError, InvalidInputError
 from admittance.export import (
-    HEADER, JSON_FILE, SOURCE, GuardSettings, Runtime, deploy, header_example, render_c, render_json, status_names,
+    HEADER,
+    JSON_FILE,
+    SOURCE,
+    GuardSettings,
+    Runtime,
+    deploy,
+    header_example,
+    render_c,
+    render_json,
+    status_names,
     write_files,
 )
 from admittance.export.runtime import (
-    STATUS_DAMPER_LIMIT, STATUS_INPUT, STATUS_PASSIVITY, STATUS_PERIOD, STATUS_RATE_LIMITED, STATUS_SATURATED,
+    STATUS_DAMPER_LIMIT,
+    STATUS_INPUT,
+    STATUS_PASSIVITY,
+    STATUS_PERIOD,
+    STATUS_RATE_LIMITED,
+    STATUS_SATURATED,
     STATUS_START,
 )
 from admittance.synthesis import design
@@ -206,13 +220,14 @@ def test_wiring_of_the_urdf_robots(planar, panda):
 def _contact_loop(rt: Runtime, d, steps: int, *, tap: float = 10.0, dts=None, nan_at=()):
     """The joint against a spring ``CONTACT`` at ``q = 0``, tapped by a ``tap`` N·m disturbance for 50 ms.
 
-    Returns the controller's inputs (dt, y, w2), the joint angles and the disturbance's work.
+    Returns the controller's inputs (dt, y, w2), the joint angles, the disturbance's work and the
+    observer's port energy after each step.
     """
     P = d.problem.plant
     Ac = P.A - CONTACT * P.B2 @ np.hstack([np.eye(1), np.zeros((1, 1))])
     Phi, Gam = _zoh(Ac, np.hstack([P.B3, P.B1[:, :1]]), T)
     x = np.zeros(2)
-    rows, q, work = [], np.empty(steps), 0.0
+    rows, q, energy, work = [], np.empty(steps), np.empty(steps), 0.0
     for k in range(steps):
         dt = T if dts is None else dts[k]
         y = x[:1].copy()
@@ -225,8 +240,8 @@ def _contact_loop(rt: Runtime, d, steps: int, *, tap: float = 10.0, dts=None, na
         work += dist * (x_next[0] - x[0])  # exact: d is constant over the sample
         x = x_next
         rows.append(np.concatenate([[dt], y, w2]))
-        q[k] = x[0]
-    return np.array(rows), q, work
+        q[k], energy[k] = x[0], rt.energy
+    return np.array(rows), q, work, energy
 
 
 def test_the_contact_loop_is_unstable_without_the_guard(paper):
@@ -251,19 +266,8 @@ def test_guard_bounds_the_port_energy_on_a_stiff_contact(paper):
     d = paper[1]
     dep = deploy(d, 1000.0, measure_float=False)
     steps = 4000
-    _, q_lin, _ = _contact_loop(Runtime(dep, guard=False), d, steps)
-    rt = Runtime(dep)
-    energy = np.empty(steps)
-    orig = rt.step
-
-    def logged(y, w2, dt=None, _k=[0]):
-        u = orig(y, w2, dt)
-        energy[_k[0]] = rt.energy
-        _k[0] += 1
-        return u
-
-    rt.step = logged  # type: ignore[method-assign]
-    _, q_g, work = _contact_loop(rt, d, steps)
+    _, q_lin, _, _ = _contact_loop(Runtime(dep, guard=False), d, steps)
+    _, q_g, work, energy = _contact_loop(Runtime(dep), d, steps)
     peak_tap = np.abs(q_g[:100]).max()
     # Without the guard the loop diverges (1.0053^4000 ~ 1e9 growth); with it the motion decays.
     assert np.abs(q_lin[-500:]).max() > 1e6 * np.abs(q_lin[:100]).max()
@@ -305,7 +309,7 @@ def test_c_step_equals_python_runtime_with_the_guard_active(paper, tmp_path):
     rng = np.random.default_rng(1)
     dts = T * (1 + 0.05 * rng.standard_normal(steps))
     dts[[300, 301, 700]] = [2 * T, 0.5 * T, 3 * T]  # a lost sample, an early one, two lost
-    rows, _, _ = _contact_loop(Runtime(dep), d, steps, tap=40.0, dts=dts, nan_at=(900,))
+    rows, _, _, _ = _contact_loop(Runtime(dep), d, steps, tap=40.0, dts=dts, nan_at=(900,))
     ref = Runtime(dep).run(rows[:, 1:2], rows[:, 2:3], rows[:, 0])
     seen = int(np.bitwise_or.reduce(ref.status))
     for bit in (STATUS_START, STATUS_INPUT, STATUS_PERIOD, STATUS_PASSIVITY, STATUS_DAMPER_LIMIT, STATUS_SATURATED,
@@ -340,7 +344,7 @@ def _free_motion(rt: Runtime, d, duration: float, onset: float) -> float:
     Phi, Gam = _zoh(P.A, np.hstack([P.B3, P.B2, P.B1[:, :1]]), T)
     PhiD, GamD = _zoh(Dm.Ad, Dm.Bd, T)
     x, xd = np.zeros(2), np.zeros(2)
-    steps = int(round(duration / T))
+    steps = round(duration / T)
     err = np.empty(steps)
     for k in range(steps):
         t = k * T

@@ -104,7 +104,7 @@ def _example(K: DeployedController) -> str:
     """The header's "how to call it" program (``//`` comments: it lives inside a ``/* */`` block)."""
     w = K.wiring
     robot = w.get("q0") is not None
-    ny, nw2 = K.ny, K.nw2
+    ny = K.ny
     yu = (w["y"][0]["unit"] if w.get("y") else "") or "unspecified"
     uu = (w["u"][0]["unit"] if w.get("u") else "") or "unspecified"
     if w.get("axes"):
@@ -282,9 +282,10 @@ def render_c(controller: DeployedController, precision: str = "double") -> dict[
     uu = _units(K.output_units)
     rate_limit_doc = ("none ([guard] torque_rate_limit not set)" if K.torque_rate_limit is None else
                       f"|u[k] - u[k-1]| <= [{', '.join(f'{v:g}' for v in K.torque_rate_limit)}] {uu}/s * dt")
-    saturation_doc = ("none ([guard] torque_limit and --u-max not set)" if not saturated else
-                      f"u_min <= u <= u_max, u_min = [{', '.join(f'{v:g}' for v in K.u_min)}], "
-                      f"u_max = [{', '.join(f'{v:g}' for v in K.u_max)}] {uu}")
+    saturation_doc = "none ([guard] torque_limit and --u-max not set)"
+    if K.u_min is not None and K.u_max is not None:
+        saturation_doc = (f"u_min <= u <= u_max, u_min = [{', '.join(f'{v:g}' for v in K.u_min)}], "
+                          f"u_max = [{', '.join(f'{v:g}' for v in K.u_max)}] {uu}")
     port_note = (" no observer: the port velocity is not a function of y (a raw state-space model), "
                  "so no passivity controller either" if K.port is None else "")
     damping_limit = "n/a" if K.port is None else f"alpha_max = {K.port.damping_limit:.6g} (1 / (T lambda_max(Cd B2)))"

@@ -100,7 +100,7 @@ def controller_dict(controller: DeployedController) -> dict[str, Any]:
         "guard": {
             "enabled_by_default": True,
             "period_tolerance": K.guard.period_tolerance,
-            "torque_limit": None if K.u_max is None else {"u_min": K.u_min.tolist(), "u_max": K.u_max.tolist()},
+            "torque_limit": sat,
             "torque_rate_limit": None if K.torque_rate_limit is None else K.torque_rate_limit.tolist(),
             "passivity_observer": None if K.port is None else {
                 "port_position": _mat(K.port.position), "force_to_torque": _mat(K.port.force_to_torque),

@@ -163,8 +163,6 @@ class GuardSettings:
                 object.__setattr__(self, key, positive_numbers(f"guard.{key}", value))
         tol = relative_tolerance("guard.period_tolerance", self.period_tolerance, 1e-6, 1.0,
                                  "a fraction of the design period")
-        if tol <= 0:
-            raise InvalidInputError(f"guard.period_tolerance must be positive; found {self.period_tolerance!r}")
         object.__setattr__(self, "period_tolerance", tol)
 
     @classmethod
@@ -253,7 +251,7 @@ def port_map(problem: "AdmittanceProblem", period: float) -> PortMap | None:
     lam = float(np.linalg.eigvalsh((P.Cd @ P.B2 + (P.Cd @ P.B2).T) / 2).max())
     if not lam > 0:
         return None
-    return PortMap(position=Pi, force_to_torque=G, damping_limit=1.0 / (period * lam))
+    return PortMap(position=Pi, force_to_torque=np.asarray(G, dtype=float), damping_limit=1.0 / (period * lam))
 
 
 @dataclass(frozen=True)
