@@ -302,3 +302,20 @@ SAMPLED_FACE_RATIO = 1e-3
 
 #: Largest number of integration steps a scenario may ask for (memory grows linearly with it).
 MAX_STEPS = 2e7
+
+
+# --------------------------------------------------------------------------------------------
+# The deployed loop (admittance.envelope).
+# --------------------------------------------------------------------------------------------
+
+#: Rounding allowance of the envelope's stability decisions, relative (to 1 for a spectral radius, to
+#: ``1 + ||A||`` for a singular value of ``zI - A``): the transition matrices are ~10 x 10 products of a
+#: matrix exponential (relative accuracy ~1e-15), and 1e-12 leaves a factor ~100 above that while staying far
+#: below any margin that matters physically (a spectral radius of 1 - 1e-12 at 1 kHz is a pole at -1e-9 /s).
+ENVELOPE_ROUNDING = 1e-12
+#: Relative change of the lifted port-passivity margin between the two finest liftings below which the margin is
+#: called converged in the number of sub-samples N (the lifting's error is O(1/N): a change of 5 % between N and
+#: 2N puts the N -> infinity limit within ~5 % of the finest value).
+LIFTING_CONVERGENCE_RTOL = 0.05
+
+__all__ += ["ENVELOPE_ROUNDING", "LIFTING_CONVERGENCE_RTOL"]

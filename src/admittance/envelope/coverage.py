@@ -1,0 +1,433 @@
+"""Coupled stability over a whole environment box, certified cell by cell (issue #23, item 2).
+
+The box of environments ``p = (m_1..m_q, d_1..d_q, k_1..k_q)`` is covered by cells (boxes with
+centre ``p0`` and half-widths ``h``). On a cell, the transition matrix of the sampled coupled loop
+(:class:`~admittance.envelope.loop.SampledCoupledLoop`; in a diagonally balanced basis ``S``, fixed
+per cell) is written exactly as
+
+.. math::
+
+    A(p) = A_0 + \sum_j \delta_j M_j + R(p), \qquad |\delta_j| = |p_j - p_{0,j}| \le h_j,
+    \qquad \|R(p)\|_2 \le \varepsilon,
+
+with ``A_0 = A(p0)`` Schur stable, ``M_j = dA/dp_j`` at ``p0`` (computed exactly: the Fréchet
+derivative of the matrix exponential from the doubled exponential, and the derivative of the force
+map) and ``epsilon`` a computed bound of the remainder over the whole cell. With ``M_j = U_j V_j``
+(an SVD), the cell is **certified** when the small-gain condition
+
+.. math::
+
+    \max_{|z|=1} \| \mathcal V (zI - A_0)^{-1} \mathcal U \|_2 < 1, \quad
+    \mathcal U = [\sqrt{h_1} U_1, \dots, \sqrt{\varepsilon} I], \;
+    \mathcal V = [\sqrt{h_1} V_1; \dots; \sqrt{\varepsilon} I]
+
+holds (decided exactly: the bilinear image and :func:`admittance.analysis.hinf_norm`, whose value
+``g`` satisfies ``g <= ||.|| < (1 + rtol) g``). Why this covers the cell: ``A(p) - A_0 = U Δ V`` with
+``Δ = diag(δ_1 I, ..., R/ε)`` of norm at most 1 after the weights; for ``|z| >= 1``,
+``(zI - A_0)^{-1}`` is analytic (``A_0`` is Schur) and vanishes at infinity, so by the maximum
+modulus principle the gain is at most its maximum on the circle there, and
+``det(zI - A(p)) = det(zI - A_0) det(I - Δ V (zI - A_0)^{-1} U) != 0``: no eigenvalue of ``A(p)`` on or
+outside the unit circle. (This is the structured form of the complex stability radius
+``r(A_0) = 1 / max ||(zI - A_0)^{-1}||``: the plain radius certifies nothing useful here, since the
+deployed paper loop's slowest poles, the desired model's copy at 0.998, leave ``r ≈ 5e-4``.)
+
+**The remainder bound** ``epsilon`` uses only exact identities and norms, no sampling: with
+``w2 = W(p) [chi; u]``, ``W = -N (M Va + D Vv + K Vp)``, ``N = (I + M G)^{-1}``, ``G = Cd B2``,
+
+* ``||N(M)|| <= n0 / (1 - n0 ||G|| dm)`` (Neumann series; ``n0 = ||N(M0)||``; a cell with
+  ``n0 ||G|| dm >= 1`` is not certified), ``N - N0 = -N ΔM G N0`` and
+  ``W - W0 = -N ΔM (I + G M0)^{-1} (Va - G (D0 Vv + K0 Vp)) - N (ΔD Vv + ΔK Vp)``, so both
+  ``W - W0`` and its second-order part are bounded;
+* the exponential of the generator ``Z = Z0 + T Bw W`` (balanced by ``Sc``):
+  ``||e^{X+Δ} - e^X - L(X, Δ)|| <= e^{μ(X)} (e^{||Δ||} - 1 - ||Δ||)`` and ``||L(X, Δ)|| <= e^{μ(X)} ||Δ||``
+  (``L`` the Fréchet derivative, ``μ`` the logarithmic 2-norm; from the Dyson series and
+  ``||e^{tX}|| <= e^{t μ(X)}``);
+* the transition matrix is ``J E R(W) + Lw W Rw`` with ``R`` affine in ``W`` (the held input when
+  the force sample sees it), whose product terms are bounded by the above.
+
+**What it assumes**: the environment is ``w2 = -(M v' + D v + K p)`` with ``M, D, K`` diagonal
+(per port) and each entry in its range; the plant, the controller, the rate, the delay and the
+filter are exactly the model's; the loop is linear (no saturation, no quantization); floating-point
+rounding of the ~10 x 10 matrices is below :data:`~admittance.tolerances.ENVELOPE_ROUNDING`. A cell
+that is not certified is bisected along the parameter with the largest ``h_j ||M_j||``, down to
+``max_depth`` levels and at most ``max_cells`` evaluated cells in all.
+
+**The verdict** is three-way: ``"stable"`` (every cell certified: every environment of the box,
+not only the evaluated centres), ``"unstable"`` (a centre with spectral radius above
+``1 + ENVELOPE_ROUNDING``: a named environment that destabilizes the loop), or ``"undecided"``
+(cells neither certified nor shown unstable, named). Measured cost on the paper joint at 1 kHz:
+about 20 ms per cell; the mass range ``[0, 0.3]`` kg m^2 needs 65 certified cells, the stiffness
+range ``[0, 100]`` N m/rad 130 (cells shrink where the loop is close to the unit circle).
+"""
+
+from __future__ import annotations
+
+import heapq
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+import scipy.linalg as sla
+from numpy.typing import NDArray
+
+from .._lti import SS, Sampled
+from ..exceptions import InvalidInputError
+from ..problem import AdmittanceProblem
+from ..tolerances import ENVELOPE_ROUNDING
+from .box import Deployment, EnvironmentBox
+from .loop import SampledCoupledLoop
+
+__all__ = ["discrete_hinf_below", "Cell", "BoxStability", "perturbation_bound", "box_stability"]
+
+Matrix = NDArray[np.float64]
+_EPS = float(np.finfo(float).eps)
+
+
+def _bilinear(A: Matrix, B: Matrix, C: Matrix) -> SS:
+    """``C (zI - A)^{-1} B`` mapped by ``z = (1 + s)/(1 - s)`` (unit circle -> imaginary axis, same peak)."""
+    n = A.shape[0]
+    W = np.eye(n) + A  # invertible: A is Schur stable
+    WiB = np.linalg.solve(W, B)
+    CWi = np.linalg.solve(W.T, C.T).T
+    return SS(np.linalg.solve(W, A - np.eye(n)), math.sqrt(2) * WiB, math.sqrt(2) * CWi, -C @ WiB)
+
+
+def discrete_hinf_below(A: Matrix, B: Matrix, C: Matrix, level: float = 1.0) -> tuple[bool, float]:
+    """Whether ``max_{|z|=1} ||C (zI - A)^{-1} B||_2 < level`` for a Schur-stable ``A`` (exact, certified).
+
+    The bilinear map ``z = (1 + s)/(1 - s)`` takes the unit circle onto the imaginary axis, and
+    :func:`admittance.analysis.hinf_norm` bounds the continuous image's norm ``g <= ||.|| < (1 + rtol) g``.
+
+    Parameters
+    ----------
+    A, B, C
+        The discrete system (no direct term).
+    level
+        The level to stay below.
+
+    Returns
+    -------
+    (bool, float)
+        The decision (``(1 + rtol) g`` below ``level``) and ``g``.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> ok, g = discrete_hinf_below(np.array([[0.5]]), np.array([[1.0]]), np.array([[1.0]]), 2.5)  # peak 1/(1-0.5)
+    >>> bool(ok), round(g, 6)
+    (True, 2.0)
+    """
+    from ..analysis import hinf_norm
+
+    if A.shape[0] == 0 or not B.size or not C.size:
+        return True, 0.0
+    g, _ = hinf_norm(_bilinear(A, B, C), rtol=_HINF_RTOL)
+    return bool((1 + _HINF_RTOL) * g * (1 + ENVELOPE_ROUNDING) < level), float(g)
+
+
+#: Relative accuracy of the H-infinity norms of the small-gain test (the decision adds it to the value).
+_HINF_RTOL = 1e-6
+
+
+def _balance(A: Matrix) -> NDArray[np.float64]:
+    """Diagonal scaling ``s`` with ``diag(s)^{-1} A diag(s)`` balanced (powers of 2: exact)."""
+    if A.size == 0:
+        return np.ones(0)
+    _, (s, _) = sla.matrix_balance(A, permute=False, separate=True)
+    return np.asarray(s, dtype=float)
+
+
+def _frechet(Z: Matrix, D: Matrix) -> Matrix:
+    """Fréchet derivative of ``expm`` at ``Z`` in the direction ``D`` (upper-right block of the doubled exponential)."""
+    n = Z.shape[0]
+    big = np.zeros((2 * n, 2 * n))
+    big[:n, :n], big[:n, n:], big[n:, n:] = Z, D, Z
+    return sla.expm(big)[:n, n:]
+
+
+@dataclass(frozen=True)
+class _Centre:
+    """What a cell's test needs at its centre (module docstring)."""
+
+    As: Matrix                       # balanced transition matrix S^-1 A0 S
+    rho: float
+    directions: tuple[Matrix, ...]   # balanced first-order directions S^-1 dA/dp_j S, j over (m, d, k) per port
+    mu: float                        # logarithmic norm of the balanced generator (times T)
+    n0: float                        # ||N(M0)||
+    g0: float                        # ||(I + G M0)^{-1}||
+    norms: dict = field(default_factory=dict)
+
+
+def _centre(loop: SampledCoupledLoop, m0: NDArray[np.float64], d0: NDArray[np.float64],
+            k0: NDArray[np.float64]) -> _Centre:
+    T = loop.deployment.period
+    pc = loop.pieces
+    q2, nc, m, nz = loop.ports, loop.nc, loop.m, loop.nz
+    M0, D0, K0 = np.diag(m0), np.diag(d0), np.diag(k0)
+    W = loop.force_map(M0, D0, K0)
+    Z = loop.generator(W) * T
+    E = sla.expm(Z)
+    A = loop.closed(E, W)
+    rho = float(np.abs(np.linalg.eigvals(A)).max()) if A.size else 0.0
+    s = _balance(A)
+    c = _balance(Z)
+    N0 = np.linalg.inv(np.eye(q2) + M0 @ pc.G)
+    g0 = float(np.linalg.norm(np.linalg.inv(np.eye(q2) + pc.G @ M0), 2))
+    Ak, Bk, Ck, Dk = loop.controller
+    p = Bk.shape[1] - q2
+    Bkw, Dkw = Bk[:, p:], Dk[:, p:]
+    two = lambda X: float(np.linalg.norm(X, 2)) if X.size else 0.0  # noqa: E731
+    delay0 = loop.deployment.delay_samples == 0
+    Cmeas = pc.Cfix + (np.vstack([np.zeros((p, nz)), W @ pc.Rw]) if loop.direct else 0.0)
+    Uz = Ck @ loop._Ss + Dk @ Cmeas
+    R0 = np.vstack([loop._Schi, Uz if delay0 else loop._Sa])
+    Lw = np.zeros((nz, q2))
+    Lb = np.zeros((nc + m, q2))
+    if loop.direct:
+        Lw[nc:nc + loop.ns] = Bkw  # the controller state sees the force sample
+        # The memory row that stores u[k] (u[k-1] with no delay, a with one sample of delay) sees it through D.
+        Lw[nc + loop.ns:nc + loop.ns + m] = Dkw
+        if delay0:
+            Lw[:nc] += E[:nc, nc:] @ Dkw
+            Lb[nc:] = Dkw
+    # First-order directions: dW/dp_j, then dA/dp_j = J L(Z, T Bw dW) R0 + Lw dW Rw.
+    Vm = pc.Va + pc.G @ W
+    dirs = []
+    for kind in range(3):
+        for i in range(q2):
+            Eii = np.zeros((q2, q2))
+            Eii[i, i] = 1.0
+            dW = -N0 @ Eii @ (Vm, pc.Vv, pc.Vp)[kind]
+            dA = np.zeros((nz, nz))
+            dA[:nc] = _frechet(Z, T * pc.Bw @ dW)[:nc] @ R0
+            dA += Lw @ dW @ pc.Rw
+            dirs.append(dA / s[:, None] * s[None, :])
+    Zs = Z / c[:, None] * c[None, :]
+    mu = float(np.linalg.eigvalsh((Zs + Zs.T) / 2).max())
+    Vshift = pc.Va - pc.G @ (D0 @ pc.Vv + K0 @ pc.Vp)
+    Jc = np.eye(nz)[:, :nc] / s[:, None] * c[None, :nc]      # S^-1 J Sc_top
+    R0s = R0 / c[:, None] * s[None, :]                        # Sc^-1 R0 S
+    Rws = pc.Rw * s[None, :]                                  # Rw S
+    norms = {"G": two(pc.G), "J": two(Jc), "R0": two(R0s), "Lb": two(Lb / c[:, None]), "Lw": two(Lw / s[:, None]),
+             "Bw": two(pc.Bw / c[:, None]),
+             "Va_c": two(Vshift * c[None, :]), "Vv_c": two(pc.Vv * c[None, :]), "Vp_c": two(pc.Vp * c[None, :]),
+             "Va_w": two(Vshift @ Rws), "Vv_w": two(pc.Vv @ Rws), "Vp_w": two(pc.Vp @ Rws), "T": T}
+    return _Centre(A / s[:, None] * s[None, :], rho, tuple(dirs), mu, float(np.linalg.norm(N0, 2)), g0, norms)
+
+
+def perturbation_bound(centre: _Centre, dm: float, dd: float, dk: float) -> float:
+    """Bound on the balanced remainder ``||S^{-1}(A(p) - A0 - sum_j (p_j - p0_j) dA/dp_j) S||`` over the cell.
+
+    Parameters
+    ----------
+    centre
+        The cell centre's data (computed by :func:`box_stability`).
+    dm, dd, dk
+        Largest half-widths of the cell in mass, damping and stiffness over the ports.
+
+    Returns
+    -------
+    float
+        The bound (module docstring); ``inf`` where the Neumann series of ``(I + M G)^{-1}`` is not
+        guaranteed or the exponential bound overflows.
+    """
+    nm = centre.norms
+    T = nm["T"]
+    t = centre.n0 * nm["G"] * dm
+    if t >= 1.0:
+        return math.inf
+    Nsup = centre.n0 / (1.0 - t)
+    dH = Nsup * dm * centre.g0
+    dN = Nsup * dm * nm["G"] * centre.n0  # ||N(M) - N(M0)||
+
+    def dW(sfx: str) -> float:  # ||(W(p) - W0) R||
+        return dH * nm["Va" + sfx] + Nsup * (dd * nm["Vv" + sfx] + dk * nm["Vp" + sfx])
+
+    def dW2(sfx: str) -> float:  # ||(W(p) - W0 - first order) R||
+        return dN * (dm * centre.g0 * nm["Va" + sfx] + dd * nm["Vv" + sfx] + dk * nm["Vp" + sfx])
+
+    x = T * nm["Bw"] * dW("_c")          # ||Sc^-1 dZ Sc||
+    if centre.mu + x > 700:
+        return math.inf
+    emu = math.exp(centre.mu)
+    R1 = nm["Lb"] * dW("_w")             # ||Sc^-1 (R' - R0) S||
+    r1 = emu * (math.expm1(x) - x) * (nm["R0"] + R1)          # second-order exponential remainder
+    r2 = emu * x * R1                                          # first-order exponential times the input change
+    r3 = emu * T * nm["Bw"] * dW2("_c") * nm["R0"]             # force map's own curvature, through the exponential
+    return nm["J"] * (r1 + r2 + r3) + nm["Lw"] * dW2("_w")
+
+
+def _certified(centre: _Centre, half: NDArray[np.float64], eps: float) -> bool:
+    """Small gain: ``||diag(sqrt(h)) V (zI - A0)^{-1} U diag(sqrt(h))||_inf < 1`` (module docstring)."""
+    if not math.isfinite(eps):
+        return False
+    Us, Vs = [], []
+    for h, Mj in zip(half, centre.directions):
+        if h == 0 or not Mj.any():
+            continue
+        u, sv, vt = np.linalg.svd(Mj)
+        r = int((sv > 1e-14 * sv[0]).sum())
+        w = np.sqrt(h * sv[:r])
+        Us.append(u[:, :r] * w[None, :])
+        Vs.append(w[:, None] * vt[:r])
+    n = centre.As.shape[0]
+    if eps > 0:
+        Us.append(math.sqrt(eps) * np.eye(n))
+        Vs.append(math.sqrt(eps) * np.eye(n))
+    if not Us:
+        return True
+    return discrete_hinf_below(centre.As, np.hstack(Us), np.vstack(Vs))[0]
+
+
+@dataclass(frozen=True)
+class Cell:
+    """A cell of the environment box: centre and half-widths per parameter ``(m_1..m_q, d_1..d_q, k_1..k_q)``.
+
+    Attributes
+    ----------
+    centre, half
+        Centre and half-widths.
+    spectral_radius
+        Of the loop at the centre.
+    """
+
+    centre: tuple[float, ...]
+    half: tuple[float, ...]
+    spectral_radius: float
+
+    @property
+    def low(self) -> tuple[float, ...]:
+        """Lower corner."""
+        return tuple(c - h for c, h in zip(self.centre, self.half))
+
+    @property
+    def high(self) -> tuple[float, ...]:
+        """Upper corner."""
+        return tuple(c + h for c, h in zip(self.centre, self.half))
+
+
+@dataclass(frozen=True)
+class BoxStability:
+    """Coupled stability over an environment box (three-way verdict, module docstring).
+
+    Attributes
+    ----------
+    verdict
+        ``"stable"``, ``"unstable"`` or ``"undecided"``.
+    box, deployment
+        What was analysed.
+    certified
+        Number of certified cells (they cover the box when the verdict is ``"stable"``).
+    evaluated
+        Number of cells evaluated.
+    unstable_point
+        ``(mass, damping, stiffness)`` per port where the loop is unstable, or ``None``.
+    unstable_radius
+        Spectral radius there (``nan`` if none).
+    undecided
+        Cells neither certified nor shown unstable.
+    worst_radius
+        Largest spectral radius over the evaluated centres.
+    """
+
+    verdict: str
+    box: EnvironmentBox
+    deployment: Deployment
+    certified: int
+    evaluated: int
+    unstable_point: tuple[tuple[float, ...], tuple[float, ...], tuple[float, ...]] | None
+    unstable_radius: float
+    undecided: tuple[Cell, ...]
+    worst_radius: float
+
+    @property
+    def stable(self) -> bool:
+        """Certified stable over the whole box."""
+        return self.verdict == "stable"
+
+    def describe(self) -> str:
+        """One sentence: the verdict and what it covers."""
+        if self.verdict == "stable":
+            return (f"stable with every environment of the box at {self.deployment.describe()} "
+                    f"({self.certified} cells certified by the small-gain test)")
+        if self.verdict == "unstable":
+            m, d, k = self.unstable_point  # type: ignore[misc]
+            return (f"unstable with mass {list(m)}, damping {list(d)}, stiffness {list(k)} "
+                    f"(spectral radius {self.unstable_radius:.6g}) at {self.deployment.describe()}")
+        return (f"undecided: {len(self.undecided)} cells neither certified nor shown unstable "
+                f"(largest spectral radius seen {self.worst_radius:.6g})")
+
+
+def box_stability(problem: AdmittanceProblem, controller: SS | Sampled, deployment: Deployment,
+                  box: EnvironmentBox, *, max_depth: int = 24, max_cells: int = 20000) -> BoxStability:
+    """Certify the sampled coupled loop stable over the whole environment box (module docstring).
+
+    Parameters
+    ----------
+    problem
+        The problem (its plant is the robot).
+    controller
+        The deployed discrete controller at the deployment rate.
+    deployment
+        Rate, delay, filter, hold.
+    box
+        The environment box (one range per port).
+    max_depth
+        Largest number of bisections of one cell.
+    max_cells
+        Largest number of cells evaluated.
+
+    Returns
+    -------
+    BoxStability
+
+    Raises
+    ------
+    InvalidInputError
+        If the box's port count is not the problem's.
+    """
+    q2 = problem.plant.q2
+    if box.ports != q2:
+        raise InvalidInputError(f"the environment box has {box.ports} ports; the problem has {q2}")
+    spring = any(hi > 0 for _, hi in box.stiffness)
+    loop = SampledCoupledLoop(problem, controller, deployment, stiffness=spring)
+    lo, hi = (np.array(b, dtype=float) for b in box.bounds())
+    unit = 1.0 + ENVELOPE_ROUNDING
+
+    def split(p: NDArray[np.float64]) -> tuple[Matrix, Matrix, Matrix]:
+        return p[:q2], p[q2:2 * q2], p[2 * q2:]
+
+    stack = [((lo + hi) / 2, (hi - lo) / 2, 0)]
+    certified = evaluated = 0
+    undecided: list[Cell] = []
+    worst = 0.0
+    while stack:
+        c, h, depth = stack.pop()
+        evaluated += 1
+        cen = _centre(loop, *split(c))
+        worst = max(worst, cen.rho)
+        if cen.rho > unit:
+            m, d, k = (tuple(float(v) for v in x) for x in split(c))
+            return BoxStability("unstable", box, deployment, certified, evaluated, (m, d, k), cen.rho,
+                                tuple(undecided), worst)
+        hm, hd, hk = (float(x.max(initial=0.0)) for x in split(h))
+        ok = False
+        if cen.rho < 1.0 - ENVELOPE_ROUNDING:
+            ok = _certified(cen, h, perturbation_bound(cen, hm, hd, hk)) if h.any() else True
+        if ok:
+            certified += 1
+            continue
+        if depth >= max_depth or evaluated + len(stack) + 2 > max_cells or not h.any():
+            undecided.append(Cell(tuple(map(float, c)), tuple(map(float, h)), cen.rho))
+            continue
+        # Bisect the parameter whose first-order direction, times its half-width, is largest.
+        gains = [hj * float(np.linalg.norm(Mj, 2)) for hj, Mj in zip(h, cen.directions)]
+        j = int(np.argmax(gains))
+        h2 = h.copy()
+        h2[j] /= 2
+        for sign in (-1.0, 1.0):
+            c2 = c.copy()
+            c2[j] += sign * h2[j]
+            stack.append((c2, h2, depth + 1))
+    verdict = "stable" if not undecided else "undecided"
+    return BoxStability(verdict, box, deployment, certified, evaluated, None, math.nan, tuple(undecided), worst)
