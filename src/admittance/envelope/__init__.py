@@ -5,13 +5,18 @@ Issue #23 (items 1 and 2). One module per concern:
 * :mod:`~admittance.envelope.box` — :class:`EnvironmentBox`, :class:`Deployment`;
 * :mod:`~admittance.envelope.loop` — the exact sampled coupled loop and its spectral radius;
 * :mod:`~admittance.envelope.coverage` — coupled stability certified over a whole environment box;
+* :mod:`~admittance.envelope.port` — passivity of the sampled robot's physical port (fast-sampled lifting);
+* :mod:`~admittance.envelope.zwidth` — the Z-width map (stable region in mass and stiffness);
+* :mod:`~admittance.envelope.plots` — its figure.
 """
 
 from __future__ import annotations
 
 from .box import Deployment, EnvironmentBox
 from .coverage import BoxStability, Cell, box_stability
+from .port import PortPassivity, lifted_port, port_passivity
+from .zwidth import ZWidthMap, zwidth_map
 from .loop import SampledCoupledLoop, coupled_transition, port_position, spectral_radius
 
-__all__ = ["BoxStability", "Cell", "box_stability", "Deployment", "EnvironmentBox", "SampledCoupledLoop", "coupled_transition", "port_position",
+__all__ = ["BoxStability", "Cell", "box_stability", "Deployment", "EnvironmentBox", "SampledCoupledLoop", "coupled_transition", "port_position", "PortPassivity", "lifted_port", "port_passivity", "ZWidthMap", "zwidth_map",
            "spectral_radius"]
