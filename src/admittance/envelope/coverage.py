@@ -1,4 +1,4 @@
-"""Coupled stability over a whole environment box, certified cell by cell (issue #23, item 2).
+r"""Coupled stability over a whole environment box, certified cell by cell (issue #23, item 2).
 
 The box of environments ``p = (m_1..m_q, d_1..d_q, k_1..k_q)`` is covered by cells (boxes with
 centre ``p0`` and half-widths ``h``). On a cell, the transition matrix of the sampled coupled loop
@@ -185,8 +185,9 @@ def _centre(loop: SampledCoupledLoop, m0: NDArray[np.float64], d0: NDArray[np.fl
     Lb = np.zeros((nc + m, q2))
     if loop.direct:
         Lw[nc:nc + loop.ns] = Bkw  # the controller state sees the force sample
-        # The memory row that stores u[k] (u[k-1] with no delay, a with one sample of delay) sees it through D.
-        Lw[nc + loop.ns:nc + loop.ns + m] = Dkw
+        if loop.memory or not delay0:
+            # The memory row that stores u[k] (u[k-1] with no delay, a with one sample of delay) sees it through D.
+            Lw[nc + loop.ns:nc + loop.ns + m] = Dkw
         if delay0:
             Lw[:nc] += E[:nc, nc:] @ Dkw
             Lb[nc:] = Dkw
@@ -390,7 +391,8 @@ def box_stability(problem: AdmittanceProblem, controller: SS | Sampled, deployme
     if box.ports != q2:
         raise InvalidInputError(f"the environment box has {box.ports} ports; the problem has {q2}")
     spring = any(hi > 0 for _, hi in box.stiffness)
-    loop = SampledCoupledLoop(problem, controller, deployment, stiffness=spring)
+    heavy = any(hi > 0 for _, hi in box.mass)
+    loop = SampledCoupledLoop(problem, controller, deployment, stiffness=spring, mass=heavy)
     lo, hi = (np.array(b, dtype=float) for b in box.bounds())
     unit = 1.0 + ENVELOPE_ROUNDING
 

@@ -21,8 +21,9 @@ matrix exponential of the generator augmented with the held input, as
 before the new ``u``: without a filter and with ``M > 0`` it sees the input held over the previous
 sample, kept as a state. The state of the discrete loop is ``z = [chi; s; mem]`` with
 ``chi = [x; xi; x_f]`` (integrators and filter states where present), ``s`` the controller's and
-``mem`` the held inputs the loop remembers: ``u[k-1]`` without a filter (delay 0); ``a = u[k-1]``,
-the input applied now, with one sample of delay, and ``b = u[k-2]`` as well without a filter.
+``mem`` the held inputs the loop remembers: ``u[k-1]`` without a filter and with a mass (delay 0);
+``a = u[k-1]``, the input applied now, with one sample of delay, and ``b = u[k-2]`` as well without
+a filter and with a mass.
 
 The same construction with ``M = D = K = 0``, no filter and no delay is the sweep's
 ``sampled_coupled_*`` column (:func:`admittance.sweep.evaluate.sampled_coupled_loop` calls it).
@@ -162,16 +163,19 @@ class SampledCoupledLoop:
     stiffness
         Whether springs may act: without a port position (:func:`port_position`) this adds an
         integrator per port, whose eigenvalue 1 remains when the spring is zero.
+    mass
+        Whether a mass may act: without a force filter this adds the memory of the input held over
+        the previous sample (the force sample sees it); without a mass that state is not needed.
 
     Notes
     -----
-    The structure (hence the state dimension) does not depend on the environment: the held-input
-    memory is there whenever there is no force filter, so that every point of an environment box
-    has a transition matrix of the same size (what :mod:`admittance.envelope.coverage` needs).
+    The structure (hence the state dimension) depends on these two flags, not on the values: every
+    point of an environment box has a transition matrix of the same size (what
+    :mod:`admittance.envelope.coverage` needs).
     """
 
     def __init__(self, problem: AdmittanceProblem, controller: SS | Sampled, deployment: Deployment,
-                 *, stiffness: bool = True) -> None:
+                 *, stiffness: bool = True, mass: bool = True) -> None:
         P = problem.plant
         n, m, p, q2 = P.n, P.m, P.p, P.q2
         self.problem, self.deployment = problem, deployment
@@ -207,22 +211,23 @@ class SampledCoupledLoop:
         self.spring = Cp is not None or nxi > 0
         # Discrete state z = [chi; s; mem].
         ns = K.A.shape[0]
-        direct = filt is None  # the force sample sees the input held over the previous sample
-        self.direct = direct
+        direct = filt is None  # the force sample is the environment's force itself
+        memory = direct and mass  # ... and sees the input held over the previous sample
+        self.direct, self.memory, self.massive = direct, memory, mass
         delay = deployment.delay_samples
-        nmem = (m if direct else 0) if delay == 0 else (2 * m if direct else m)
+        nmem = (m if memory else 0) if delay == 0 else (2 * m if memory else m)
         nz = nc + ns + nmem
         self.nz, self.ns = nz, ns
         I = np.eye(nz)
         self._Schi, self._Ss = I[:nc], I[nc:nc + ns]
         mem = I[nc + ns:]
         if delay == 0:
-            self._Sup = mem[:m] if direct else None     # u[k-1]
+            self._Sup = mem[:m] if memory else None     # u[k-1]
             self._Sa = None
         else:
             self._Sa = mem[:m]                           # u[k-1], applied now
-            self._Sup = mem[m:2 * m] if direct else None  # u[k-2], applied over the last sample
-        Rw = np.vstack([self._Schi, self._Sup if direct else np.zeros((m, nz))])
+            self._Sup = mem[m:2 * m] if memory else None  # u[k-2], applied over the last sample
+        Rw = np.vstack([self._Schi, self._Sup if memory else np.zeros((m, nz))])
         Cfix = np.zeros((p + q2, nz))
         Cfix[:p] = P.C3 @ Sx @ self._Schi
         if filt is not None:
@@ -249,6 +254,8 @@ class SampledCoupledLoop:
         pc = self.pieces
         if K.any() and not self.spring:
             raise InvalidInputError("a spring acts on a loop built without springs (stiffness=False)")
+        if M.any() and not self.massive:
+            raise InvalidInputError("a mass acts on a loop built without masses (mass=False)")
         E = np.eye(q2) + M @ pc.G
         if np.linalg.cond(E) > 1e12:
             raise InvalidInputError("the environment's mass makes the interaction loop ill-posed "
@@ -283,11 +290,11 @@ class SampledCoupledLoop:
         Uapp = Uz if self._Sa is None else self._Sa
         rows = [E[:nc] @ np.vstack([self._Schi, Uapp]), Ak @ self._Ss + Bk @ Cmeas]
         if self.deployment.delay_samples == 0:
-            if self.direct:
+            if self.memory:
                 rows.append(Uz)
         else:
             rows.append(Uz)
-            if self.direct:
+            if self.memory:
                 rows.append(self._Sa)
         return np.vstack(rows)
 
@@ -330,7 +337,9 @@ def coupled_transition(problem: AdmittanceProblem, controller: SS | Sampled, dep
         The transition matrix.
     """
     spring = bool(np.any(np.asarray(stiffness, dtype=float)))
-    return SampledCoupledLoop(problem, controller, deployment, stiffness=spring).transition(mass, damping, stiffness)
+    heavy = bool(np.any(np.asarray(mass, dtype=float)))
+    return SampledCoupledLoop(problem, controller, deployment, stiffness=spring, mass=heavy).transition(
+        mass, damping, stiffness)
 
 
 def spectral_radius(problem: AdmittanceProblem, controller: SS | Sampled, deployment: Deployment,

@@ -23,7 +23,7 @@ from ..problem import AdmittanceProblem
 from .box import Deployment, EnvironmentBox
 from .loop import SampledCoupledLoop
 
-__all__ = ["ZWidthMap", "zwidth_map"]
+__all__ = ["ZWidthMap", "zwidth_map", "stability_limit"]
 
 
 @dataclass(frozen=True)
@@ -108,7 +108,7 @@ def zwidth_map(problem: AdmittanceProblem, controller: SS | Sampled, deployment:
         if v.size == 0 or not np.all(np.isfinite(v)) or np.any(v < 0):
             raise InvalidInputError(f"{name} must be a non-empty list of finite non-negative values")
     ms, ks, ds = axes
-    loop = SampledCoupledLoop(problem, controller, deployment, stiffness=bool(ks.any()))
+    loop = SampledCoupledLoop(problem, controller, deployment, stiffness=bool(ks.any()), mass=bool(ms.any()))
     T = deployment.period
     rho = np.empty((ds.size, ms.size, ks.size))
     for a, d in enumerate(ds):
@@ -118,3 +118,65 @@ def zwidth_map(problem: AdmittanceProblem, controller: SS | Sampled, deployment:
                 A = loop.closed(sla.expm(loop.generator(W) * T), W)
                 rho[a, i, j] = np.abs(np.linalg.eigvals(A)).max()
     return ZWidthMap(ms, ks, ds, rho, deployment, box)
+
+
+def stability_limit(problem: AdmittanceProblem, controller: SS | Sampled, deployment: Deployment, parameter: str,
+                    upper: float, *, mass: float = 0.0, damping: float = 0.0, stiffness: float = 0.0,
+                    points: int = 200, rtol: float = 1e-6) -> float:
+    """The first value of one environment parameter, from 0 up, at which the sampled coupled loop loses stability.
+
+    A grid of ``points`` values on ``[0, upper]`` finds the first unstable one (spectral radius at
+    least 1); the crossing is then bisected to ``rtol``. Stable values beyond a gap of the grid are
+    not looked for: the result is the end of the first stable interval, measured, not certified
+    (:func:`~admittance.envelope.coverage.box_stability` certifies a box).
+
+    Parameters
+    ----------
+    problem
+        The problem (its plant is the robot).
+    controller
+        The deployed discrete controller at the deployment rate.
+    deployment
+        Rate, delay, filter, hold.
+    parameter
+        ``"mass"``, ``"damping"`` or ``"stiffness"`` (the same on every port).
+    upper
+        End of the search.
+    mass, damping, stiffness
+        The other parameters' values (the one searched is ignored).
+    points
+        Grid points of the first scan.
+    rtol
+        Relative accuracy of the bisection.
+
+    Returns
+    -------
+    float
+        The threshold; ``inf`` if the whole range is stable, ``0.0`` if already 0 is unstable.
+    """
+    if parameter not in ("mass", "damping", "stiffness"):
+        raise InvalidInputError(f'parameter must be "mass", "damping" or "stiffness"; found {parameter!r}')
+    env = {"mass": mass, "damping": damping, "stiffness": stiffness}
+    loop = SampledCoupledLoop(problem, controller, deployment, stiffness=True)
+    T = deployment.period
+
+    def rho(v: float) -> float:
+        e = dict(env, **{parameter: v})
+        W = loop.force_map(e["mass"], e["damping"], e["stiffness"])
+        return float(np.abs(np.linalg.eigvals(loop.closed(sla.expm(loop.generator(W) * T), W))).max())
+
+    grid = np.linspace(0.0, float(upper), int(points))
+    if rho(0.0) >= 1.0:
+        return 0.0
+    lo = 0.0
+    for v in grid[1:]:
+        if rho(v) >= 1.0:
+            hi = float(v)
+            break
+        lo = float(v)
+    else:
+        return float("inf")
+    while hi - lo > rtol * hi:
+        mid = (lo + hi) / 2
+        lo, hi = (mid, hi) if rho(mid) < 1.0 else (lo, mid)
+    return lo

@@ -354,7 +354,7 @@ def coupled_loop(problem: AdmittanceProblem, controller: SS, env: Environment) -
 def sampled_coupled_loop(problem: AdmittanceProblem, controller: SS, env: Environment, rate: float) -> np.ndarray:
     """Transition matrix of the sampled loop with the environment, the controller running at ``rate``.
 
-    The robot and the environment evolve in continuous time under the held ``u`` (zero-order
+    :class:`admittance.envelope.SampledCoupledLoop` with no delay and no force filter. The robot and the environment evolve in continuous time under the held ``u`` (zero-order
     hold, exact matrix exponential); at ``t_k`` the controller samples the angle and the force,
     taken just before its new output (with an environment mass the force depends on ``u``: the
     sample sees ``u[k-1]``, kept as a state), and applies ``u[k]``.
@@ -375,25 +375,11 @@ def sampled_coupled_loop(problem: AdmittanceProblem, controller: SS, env: Enviro
     ndarray
         Transition matrix on ``[x; xi; s]`` (and ``u[k-1]`` when the environment has mass).
     """
-    Ae, Be, Cy, Cw, Dwu = _environment_feedback(problem, env)
-    T = 1.0 / rate
-    ne, m = Be.shape
-    M = np.zeros((ne + m, ne + m))
-    M[:ne, :ne], M[:ne, ne:] = Ae, Be
-    E = sla.expm(M * T)
-    Phi, Gam = E[:ne, :ne], E[:ne, ne:]
-    Ak, Bk, Ck, Dk = controller
-    p = Cy.shape[0]
-    Bky, Bkw, Dky, Dkw = Bk[:, :p], Bk[:, p:], Dk[:, :p], Dk[:, p:]
-    ns = Ak.shape[0]
-    Cm = Dky @ Cy + Dkw @ Cw  # u = Cm xe + Ck s + Dkw Dwu u_prev
-    Bm = Bky @ Cy + Bkw @ Cw
-    if not Dwu.any():
-        return np.block([[Phi + Gam @ Cm, Gam @ Ck], [Bm, Ak]])
-    Up = Dkw @ Dwu
-    return np.block([[Phi + Gam @ Cm, Gam @ Ck, Gam @ Up],
-                     [Bm, Ak, Bkw @ Dwu],
-                     [Cm, Ck, Up]])
+    from ..envelope import Deployment, SampledCoupledLoop  # the one construction (issue #23)
+
+    loop = SampledCoupledLoop(problem, controller, Deployment(rate), stiffness=bool(env.stiffness.any()),
+                              mass=bool(env.mass.any()))
+    return loop.transition(env.mass, env.damping, env.stiffness)
 
 
 @dataclass(frozen=True)
