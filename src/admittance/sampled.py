@@ -13,7 +13,9 @@ and the admittance output is the **sample-averaged velocity**
     ζ[k] = (1/T) ∫_{kT}^{(k+1)T} z2(t) dt,
 
 which makes the discrete-time passivity inequality exact in energy terms:
-``Σ τ[k]' ζ[k] T = ∫ τ(t)' z2(t) dt`` for a held force. (The point sample
+``Σ τ[k]' ζ[k] T = ∫ τ(t)' z2(t) dt`` for a held force. The verdict is therefore about forces
+held over each sample; a person's force is not, and passivity of the physical port for continuous
+forces is :func:`admittance.envelope.port_passivity`. (The point sample
 ``z2(kT)`` would be strictly proper in discrete time, and a strictly proper
 discrete-time system is never positive real: sampled at the instants, no
 sampled admittance is passive.)

@@ -62,7 +62,6 @@ range ``[0, 100]`` N m/rad 130 (cells shrink where the loop is close to the unit
 
 from __future__ import annotations
 
-import heapq
 import math
 from dataclasses import dataclass, field
 
@@ -173,7 +172,7 @@ def _centre(loop: SampledCoupledLoop, m0: NDArray[np.float64], d0: NDArray[np.fl
     c = _balance(Z)
     N0 = np.linalg.inv(np.eye(q2) + M0 @ pc.G)
     g0 = float(np.linalg.norm(np.linalg.inv(np.eye(q2) + pc.G @ M0), 2))
-    Ak, Bk, Ck, Dk = loop.controller
+    _, Bk, Ck, Dk = loop.controller
     p = Bk.shape[1] - q2
     Bkw, Dkw = Bk[:, p:], Dk[:, p:]
     two = lambda X: float(np.linalg.norm(X, 2)) if X.size else 0.0  # noqa: E731

@@ -358,7 +358,8 @@ def _attempt(design: "Design", rate: float) -> tuple[NDArray[np.float64], "Sampl
             if sp_.passive:
                 how = "" if eps == 0.0 else f", sampled constraints tightened by {eps:g} of their size"
                 return theta, sp_, (f"feed-forward re-chosen for {rate:g} Hz: T_z1w2 nearest the continuous optimum subject to "
-                                    f"sampled-data passivity at that rate ({len(aff.wd)} frequencies{how})")
+                                    "sampled-data passivity at that rate for forces held over each sample "
+                                    f"({len(aff.wd)} frequencies{how})")
             if not sp_.stable:
                 break
             aff.add(sp_.frequency)
@@ -454,7 +455,8 @@ def rate_aware_design(design: "Design", rate: float) -> RateDesign:
     base = design.feedforward.hinf_z1w2
     sp0 = sampled_passivity(design.problem, design.sampled_controller(rate), rate)
     if sp0.passive:
-        return RateDesign(design, rate, sp0, False, base, f"the continuous design is passive sampled at {rate:g} Hz")
+        return RateDesign(design, rate, sp0, False, base,
+                          f"the continuous design is passive sampled at {rate:g} Hz for forces held over each sample")
     found = _attempt(design, rate) if sp0.stable else None
     if found is None:
         lowest = lowest_workable_rate(design, rate)

@@ -28,7 +28,6 @@ from dataclasses import dataclass, replace
 from typing import Any, Mapping
 
 import numpy as np
-import scipy.linalg as sla
 
 from .._lti import SS, restrict_states, unstable_pole
 from ..closedloop import LoopStates
