@@ -169,7 +169,6 @@ def _centre(loop: SampledCoupledLoop, m0: NDArray[np.float64], d0: NDArray[np.fl
     A = loop.closed(E, W)
     rho = float(np.abs(np.linalg.eigvals(A)).max()) if A.size else 0.0
     s = _balance(A)
-    c = _balance(Z)
     N0 = np.linalg.inv(np.eye(q2) + M0 @ pc.G)
     g0 = float(np.linalg.norm(np.linalg.inv(np.eye(q2) + pc.G @ M0), 2))
     _, Bk, Ck, Dk = loop.controller
@@ -202,9 +201,23 @@ def _centre(loop: SampledCoupledLoop, m0: NDArray[np.float64], d0: NDArray[np.fl
             dA[:nc] = _frechet(Z, T * pc.Bw @ dW)[:nc] @ R0
             dA += Lw @ dW @ pc.Rw
             dirs.append(dA / s[:, None] * s[None, :])
-    Zs = Z / c[:, None] * c[None, :]
-    mu = float(np.linalg.eigvalsh((Zs + Zs.T) / 2).max())
     Vshift = pc.Va - pc.G @ (D0 @ pc.Vv + K0 @ pc.Vp)
+    # The continuous basis Sc: the discrete one on chi (so that S^-1 J Sc = J), and the power of 2 on u that
+    # makes the remainder's product of norms smallest (a choice of basis: any choice gives a valid bound).
+    def cost(c_: NDArray[np.float64]) -> tuple[float, float]:
+        Zs = Z / c_[:, None] * c_[None, :]
+        mu_ = float(np.linalg.eigvalsh((Zs + Zs.T) / 2).max())
+        if mu_ > 20:
+            return math.inf, mu_
+        J_ = two(np.eye(nz)[:, :nc] / s[:, None] * c_[None, :nc])
+        return (J_ * math.exp(mu_) * two(R0 / c_[:, None] * s[None, :]) * two(pc.Bw / c_[:, None])
+                * max(two(Vshift * c_[None, :]), two(pc.Vv * c_[None, :]), two(pc.Vp * c_[None, :])), mu_)
+
+    cz = _balance(Z)
+    cands = [cz] + [np.concatenate([s[:nc], np.full(m, 2.0 ** e)]) for e in range(-30, 31, 2)]
+    scored = [(cost(c_), i) for i, c_ in enumerate(cands)]
+    (_, mu), i = min(scored, key=lambda t: t[0][0])
+    c = cands[i]
     Jc = np.eye(nz)[:, :nc] / s[:, None] * c[None, :nc]      # S^-1 J Sc_top
     R0s = R0 / c[:, None] * s[None, :]                        # Sc^-1 R0 S
     Rws = pc.Rw * s[None, :]                                  # Rw S
@@ -255,6 +268,15 @@ def perturbation_bound(centre: _Centre, dm: float, dd: float, dk: float) -> floa
     r2 = emu * x * R1                                          # first-order exponential times the input change
     r3 = emu * T * nm["Bw"] * dW2("_c") * nm["R0"]             # force map's own curvature, through the exponential
     return nm["J"] * (r1 + r2 + r3) + nm["Lw"] * dW2("_w")
+
+
+def _gain_estimate(A: Matrix, M: Matrix) -> float:
+    """``max ||(zI - A)^{-1} M||`` over a coarse grid of the unit circle and the eigenvalues' angles (an estimate)."""
+    lam = np.linalg.eigvals(A)
+    theta = np.unique(np.concatenate([np.linspace(0.0, math.pi, 33), np.abs(np.angle(lam))]))
+    n = A.shape[0]
+    Z = np.exp(1j * theta)[:, None, None] * np.eye(n)[None] - A[None]
+    return float(np.linalg.norm(np.linalg.solve(Z, np.broadcast_to(M, Z.shape)), 2, axis=(1, 2)).max())
 
 
 def _certified(centre: _Centre, half: NDArray[np.float64], eps: float) -> bool:
@@ -421,9 +443,9 @@ def box_stability(problem: AdmittanceProblem, controller: SS | Sampled, deployme
         if depth >= max_depth or evaluated + len(stack) + 2 > max_cells or not h.any():
             undecided.append(Cell(tuple(map(float, c)), tuple(map(float, h)), cen.rho))
             continue
-        # Bisect the parameter whose first-order direction, times its half-width, is largest.
-        gains = [hj * float(np.linalg.norm(Mj, 2)) for hj, Mj in zip(h, cen.directions)]
-        j = int(np.argmax(gains))
+        # Bisect the parameter with the largest half-width times its first-order gain (estimated on a coarse
+        # grid of the circle: this only chooses the split, the test above decides).
+        j = int(np.argmax([hj * _gain_estimate(cen.As, Mj) if hj > 0 else 0.0 for hj, Mj in zip(h, cen.directions)]))
         h2 = h.copy()
         h2[j] /= 2
         for sign in (-1.0, 1.0):
