@@ -696,7 +696,8 @@ def main(argv: list[str] | None = None) -> int:
     except (KeyboardInterrupt, Interrupted) as exc:
         _remove_created()
         name = "SIGINT" if isinstance(exc, KeyboardInterrupt) else str(exc)
-        sys.stderr.write(f"error: interrupted ({name}); partial output removed\n")
+        kept = getattr(exc, "kept", None)  # a sweep keeps its finished rows for --resume
+        sys.stderr.write(f"error: interrupted ({name}); {kept or 'partial output removed'}\n")
         return 130 if isinstance(exc, KeyboardInterrupt) else 128 + exc.signum
     except AdmittanceError as exc:
         _remove_created()
@@ -704,9 +705,10 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     except typer.Exit as exc:
         return exc.exit_code
-    except typer.Abort:  # end of input at a prompt, or SIGINT in older typer versions
+    except typer.Abort as exc:  # end of input at a prompt, or SIGINT in older typer versions
         _remove_created()
-        sys.stderr.write("error: interrupted (SIGINT); partial output removed\n")
+        kept = getattr(exc.__cause__ or exc.__context__, "kept", None)
+        sys.stderr.write(f"error: interrupted (SIGINT); {kept or 'partial output removed'}\n")
         return 130
     except TyperException as exc:  # usage errors: unknown option, bad value, ...
         message = _one_line(exc.format_message())

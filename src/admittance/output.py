@@ -125,7 +125,7 @@ def check_output_file(path: str | os.PathLike[str], what: str) -> Path:
     return given
 
 
-def write_atomic(path: str | os.PathLike[str], text: str) -> Path:
+def write_atomic(path: str | os.PathLike[str], text: str | bytes) -> Path:
     """Write ``text`` to ``path`` atomically, through symlinks, keeping an existing file's mode.
 
     Parameters
@@ -134,7 +134,7 @@ def write_atomic(path: str | os.PathLike[str], text: str) -> Path:
         A regular file (replaced), a new path (created with the usual
         permissions, ``0666 & ~umask``) or a symlink to either (its target is written).
     text
-        The contents, written as UTF-8.
+        The contents: a string (written as UTF-8) or bytes (written as they are).
 
     Returns
     -------
@@ -163,7 +163,7 @@ def write_atomic(path: str | os.PathLike[str], text: str) -> Path:
     except OSError as exc:
         raise _error(given, exc) from None
     try:
-        with os.fdopen(fd, "w", encoding="utf-8") as fh:
+        with (os.fdopen(fd, "wb") if isinstance(text, bytes) else os.fdopen(fd, "w", encoding="utf-8")) as fh:
             fh.write(text)
             fh.flush()
             os.fsync(fh.fileno())

@@ -49,7 +49,13 @@ __all__ = [
     "parse_axis",
     "check_parameter",
     "pose_index",
+    "MAX_CASES",
 ]
+
+#: Most cases in one sweep. The parent builds and checks every case's plant before any work and keeps
+#: every case and row in memory; beyond this a sweep would spend minutes before its first row (a
+#: 1,000,000-case grid did, silently). Larger studies: several sweeps (each its own --out) or --random N.
+MAX_CASES = 100_000
 
 #: The case parameters: name -> (meaning, unit, domain). Domains: ``"positive"`` (> 0),
 #: ``"nonnegative"`` (>= 0), ``"finite"``.
@@ -339,6 +345,11 @@ def grid_cases(axes: Mapping[str, Sequence[float]], settings: SweepSettings | No
             raise CaseError(f"grid axis {name} repeats a value: {list(vals)}")
         clean[name] = vals
     names = list(clean)
+    count = math.prod(len(v) for v in clean.values())
+    if count > MAX_CASES:
+        raise CaseError(f"the grid has {count:,} cases ({' x '.join(str(len(v)) for v in clean.values())}); a sweep "
+                        f"takes at most {MAX_CASES:,}: split it into several sweeps (each with its own --out) or "
+                        "sample the ranges with --random N")
     cases = []
     for i, idx in enumerate(itertools.product(*(range(len(clean[n])) for n in names))):
         params = {n: clean[n][j] for n, j in zip(names, idx)}
@@ -384,6 +395,9 @@ def random_cases(ranges: Mapping[str, Any], samples: int, seed: int = 0, setting
     """
     if isinstance(samples, bool) or not isinstance(samples, (int, np.integer)) or samples < 1:
         raise CaseError(f"the number of random samples must be a positive integer; found {samples!r}")
+    if samples > MAX_CASES:
+        raise CaseError(f"{samples:,} random samples; a sweep takes at most {MAX_CASES:,} cases: split the study "
+                        "into several sweeps (each with its own --out and --seed)")
     if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
         raise CaseError(f"the seed must be a non-negative integer; found {seed!r}")
     if not ranges:
@@ -477,6 +491,8 @@ def parse_axis(text: str, *, random: bool = False) -> tuple[str, Any]:
             raise CaseError(f"--grid {text!r}: the number of points {parts[2]!r} is not an integer") from None
         if count < 1:
             raise CaseError(f"--grid {text!r}: the number of points must be >= 1")
+        if count > MAX_CASES:
+            raise CaseError(f"--grid {text!r}: {count:,} points; a sweep takes at most {MAX_CASES:,} cases")
         if log:
             if lo <= 0 or hi <= 0:
                 raise CaseError(f"--grid {text!r}: a log range needs positive bounds")
@@ -519,6 +535,8 @@ def _toml_axis(name: str, spec: Any, where: str, random: bool) -> Any:
         num = spec["num"]
         if isinstance(num, bool) or not isinstance(num, int) or num < 1:
             raise CaseError(f"{where}: grid.{name}.num must be a positive integer; found {num!r}")
+        if num > MAX_CASES:
+            raise CaseError(f"{where}: grid.{name}.num = {num:,}; a sweep takes at most {MAX_CASES:,} cases")
         lo = check_parameter(name, spec["start"], f"{where}: grid.{name}.start")
         hi = check_parameter(name, spec["stop"], f"{where}: grid.{name}.stop")
         if spec.get("log", False):
@@ -571,6 +589,8 @@ def _read_toml(path: Path, text: str) -> CaseSet:
 def _explicit(rows: list[tuple[str, dict[str, Any]]], settings: SweepSettings, where: str) -> CaseSet:
     if not rows:
         raise CaseError(f"{where}: no cases")
+    if len(rows) > MAX_CASES:
+        raise CaseError(f"{where}: {len(rows):,} cases; a sweep takes at most {MAX_CASES:,}: split the file")
     cases = []
     ids: set[str] = set()
     for i, (at, row) in enumerate(rows):

@@ -97,9 +97,18 @@ def sweep(
             lever=floats(lever, "lever") if lever is not None else s.lever,
             pose=floats(pose, "pose") if pose is not None else s.pose, gravity=s.gravity))
     axes_hm = [a.strip() for a in heatmap.split(",")] if heatmap else None
-    result = run_sweep(cfg, case_set, mode=mode, design=design_file, out=out, workers=workers, scheduler=scheduler,
-                       resume=resume, batch=batch, simulate=simulate_, heatmap=axes_hm,
-                       progress=False if json_out else None)
+    try:
+        result = run_sweep(cfg, case_set, mode=mode, design=design_file, out=out, workers=workers,
+                           scheduler=scheduler, resume=resume, batch=batch, simulate=simulate_, heatmap=axes_hm,
+                           progress=False if json_out else None)
+    except KeyboardInterrupt as exc:  # typer would turn it into exit code 130 and lose what the sweep kept
+        import signal
+
+        from ..output import Interrupted
+
+        stop = Interrupted(signal.SIGINT)
+        stop.kept = getattr(exc, "kept", None)  # type: ignore[attr-defined]
+        raise stop from None
     if json_out:
         sys.stdout.write(json.dumps(_jsonable(result.summary), indent=2, allow_nan=False) + "\n")
         return

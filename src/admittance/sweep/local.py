@@ -20,19 +20,117 @@ The workers run with one BLAS thread each (:func:`admittance._threads.single_thr
 initializer and around every task): the matrices are small, and competing BLAS threads slow a
 loaded machine down.
 The tasks are the same functions the Dask path runs, so the rows do not depend on the pool.
+
+No process outlives the sweep, however it ends:
+
+* the workers ignore SIGINT (a Ctrl-C reaches the whole process group; the parent alone handles
+  it, so one line is printed, not a traceback per worker);
+* on an interrupt or an error the parent terminates the workers (:meth:`LocalPool.close` with
+  ``cancel``) instead of waiting for their running tasks;
+* if the parent is killed (SIGKILL, which it cannot handle), the fork server and the workers
+  notice and exit: on Linux through ``PR_SET_PDEATHSIG`` (the kernel sends them SIGKILL when
+  their parent dies: the fork server's parent is the sweep, a worker's the fork server), elsewhere
+  through a thread that checks every :data:`WATCH_PERIOD` seconds whether the sweep's process is
+  still alive (:func:`guard_parent`).
 """
 
 from __future__ import annotations
 
 import multiprocessing as mp
+import os
+import signal
+import sys
 import threading
+import time
 from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
 from typing import Any, Callable, Sequence
 
-__all__ = ["LocalPool", "PRELOAD", "start_fork_server"]
+__all__ = ["LocalPool", "PRELOAD", "start_fork_server", "guard_parent", "worker_limit", "PARENT_ENV", "WATCH_PERIOD"]
 
-#: Modules the fork server imports before it forks a worker (every worker has them loaded).
-PRELOAD = ("admittance.sweep.run", "admittance.sweep.evaluate", "admittance.synthesis")
+#: Modules the fork server imports before it forks a worker (every worker has them loaded); the first,
+#: :mod:`admittance.sweep._forkserver`, ties the fork server's life to the sweep's (:func:`guard_parent`).
+PRELOAD = ("admittance.sweep._forkserver", "admittance.sweep.run", "admittance.sweep.evaluate",
+           "admittance.synthesis")
+#: Environment variable holding the process id of the sweep that started the fork server.
+PARENT_ENV = "ADMITTANCE_SWEEP_PARENT"
+#: Seconds between two checks of the parent's life where ``PR_SET_PDEATHSIG`` is not available.
+WATCH_PERIOD = 0.5
+_PR_SET_PDEATHSIG = 1  # <linux/prctl.h>
+
+
+def guard_parent(parent: int) -> None:
+    """End this process when the process ``parent`` (its parent) dies, even by SIGKILL.
+
+    On Linux the kernel does it (``prctl(PR_SET_PDEATHSIG, SIGKILL)``, through ctypes); elsewhere a
+    daemon thread checks every :data:`WATCH_PERIOD` seconds that this process's parent is still
+    ``parent`` and exits at once (``os._exit``) when it is not. A parent already gone (the race
+    before the call) ends the process now.
+
+    Parameters
+    ----------
+    parent
+        Process id of the parent whose death must end this process.
+    """
+    if sys.platform.startswith("linux"):
+        try:
+            import ctypes
+
+            libc = ctypes.CDLL(None, use_errno=True)
+            if libc.prctl(_PR_SET_PDEATHSIG, int(signal.SIGKILL), 0, 0, 0) == 0:
+                if os.getppid() != parent:  # died before the call: no signal will come
+                    os._exit(1)
+                return
+        except (OSError, AttributeError):  # no usable libc: fall back on the thread
+            pass
+
+    def watch() -> None:
+        while os.getppid() == parent:
+            time.sleep(WATCH_PERIOD)
+        os._exit(1)
+
+    threading.Thread(target=watch, name="sweep-parent-watch", daemon=True).start()
+
+
+def worker_limit(requested: int | None, tasks: int, cpus: int | None = None) -> tuple[int, str]:
+    """The number of local workers to start, and why it is fewer than requested ("" if it is not).
+
+    More workers than tasks would idle, and more than the machine's cores only compete for them (each
+    case is a CPU-bound computation on one core, and every worker holds its own copy of the modules);
+    so the count is capped at both (at least 1).
+
+    Parameters
+    ----------
+    requested
+        ``--workers`` (``None``: every core).
+    tasks
+        Number of tasks of the sweep's first phase.
+    cpus
+        Cores available (default: those this process may run on).
+
+    Returns
+    -------
+    (int, str)
+
+    Examples
+    --------
+    >>> worker_limit(1000, 3, cpus=2)
+    (2, '--workers 1000 is more than the 2 cores of this machine; using 2')
+    >>> worker_limit(None, 1, cpus=8)
+    (1, '')
+    """
+    if cpus is None:
+        try:
+            cpus = len(os.sched_getaffinity(0))
+        except (AttributeError, OSError):
+            cpus = os.cpu_count() or 1
+    cpus = max(1, int(cpus))
+    want = cpus if requested is None else int(requested)
+    n = max(1, min(want, cpus, max(1, tasks)))
+    if requested is None or n == want:
+        return n, ""
+    if want > cpus and cpus <= max(1, tasks):
+        return n, f"--workers {want} is more than the {cpus} cores of this machine; using {n}"
+    return n, f"--workers {want} is more than the sweep's {tasks} task{'s' if tasks != 1 else ''}; using {n}"
 
 
 _HELD: list[Any] = []  # the worker's thread limit, held (a context left by garbage collection would restore)
@@ -43,6 +141,9 @@ def start_fork_server() -> None:
     in its own process while this one goes on (the CLI calls it before it loads the configuration)."""
     from multiprocessing import forkserver
 
+    if threading.current_thread() is not threading.main_thread():
+        return  # PR_SET_PDEATHSIG watches the thread that forks: the server must come from the main one
+    os.environ[PARENT_ENV] = str(os.getpid())  # read by admittance.sweep._forkserver in the server
     mp.get_context("forkserver").set_forkserver_preload(list(PRELOAD))
     forkserver.ensure_running()  # spawns the server and returns; it imports PRELOAD meanwhile
 
@@ -51,10 +152,19 @@ def _noop() -> None:
     """A task that does nothing (it makes the pool fork a worker)."""
 
 
-def _worker_init() -> None:
-    """Worker initializer: one BLAS thread for the process's life (:func:`admittance._threads.single_thread`)."""
+def _worker_init(parent: int) -> None:
+    """Worker initializer: ignore SIGINT, exit with the fork server (``parent``), one BLAS thread for life.
+
+    Parameters
+    ----------
+    parent
+        Process id of the fork server that forked this worker (0: unknown, no guard).
+    """
     from .._threads import single_thread
 
+    signal.signal(signal.SIGINT, signal.SIG_IGN)  # the parent handles a Ctrl-C and ends the workers
+    if parent:
+        guard_parent(parent)
     limit = single_thread()
     limit.__enter__()  # never left: the worker exits with it
     _HELD.append(limit)
@@ -98,8 +208,12 @@ class LocalPool:
 
     def _executor(self) -> ProcessPoolExecutor:
         if self._pool is None:  # processes are forked on demand, one per task until ``workers``
+            from multiprocessing import forkserver
+
+            start_fork_server()
+            server = getattr(forkserver._forkserver, "_forkserver_pid", None)
             self._pool = ProcessPoolExecutor(max_workers=self.workers, mp_context=self.ctx,
-                                             initializer=_worker_init)
+                                             initializer=_worker_init, initargs=(int(server or 0),))
         return self._pool
 
     def run(self, fn: Callable[..., Any], argsets: Sequence[tuple[Any, ...]],
@@ -152,8 +266,15 @@ class LocalPool:
         """
         self._join_spawner()
         pool, self._pool = self._pool, None
-        if pool is not None:
-            pool.shutdown(wait=not cancel, cancel_futures=cancel)
+        if pool is None:
+            return
+        if cancel:  # the running tasks are not waited for: their workers are ended now
+            for proc in list(getattr(pool, "_processes", {}).values()):
+                try:
+                    proc.terminate()
+                except (OSError, AttributeError, ValueError):
+                    pass
+        pool.shutdown(wait=not cancel, cancel_futures=cancel)
 
     def _join_spawner(self) -> None:
         spawner, self._spawner = self._spawner, None

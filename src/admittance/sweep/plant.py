@@ -121,6 +121,11 @@ class PlantFamily:
         if self.urdf is not None:
             from ..robots.perturb import payload_frame
 
+            if self.settings != SweepSettings():
+                raise CaseError(
+                    "--lever, --pose and [settings] place the payload on a planar arm model (a joint or joints "
+                    "configuration); a URDF model takes the geometry from the URDF (the payload hangs at its frame) "
+                    "and its pose from plant.pose or the case parameters q1 ... qN: drop them")
             self.mechanics = None
             setup = nominal.metadata["robot"]
             self.robot = setup.robot

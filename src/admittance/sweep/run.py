@@ -42,10 +42,11 @@ from pathlib import Path
 from typing import Any, Callable, Iterable, Mapping, Sequence
 
 from ..exceptions import InvalidInputError, OutputError
+from ..output import Interrupted
 from ..problem import AdmittanceProblem
 from .cases import CaseError, CaseSet
 from .evaluate import EVALUATE_COLUMNS, SIMULATION_COLUMNS, FixedDesign
-from .local import LocalPool
+from .local import LocalPool, worker_limit
 from .plant import PlantFamily
 from .schedule import CROSS_COLUMNS, DESIGN_COLUMNS
 
@@ -179,6 +180,57 @@ def parse_value(text: str) -> Any:
         return text
 
 
+def _records(path: Path, header: Sequence[str] | None = None) -> list[tuple[int, dict[str, Any]]]:
+    """:func:`read_rows` with each row's line number in the file."""
+    if not path.exists():
+        return []
+    try:
+        raw = path.read_bytes()
+    except OSError as exc:
+        raise InvalidInputError(f"cannot read {path}: {exc.strerror or exc}") from None
+    end = raw.rfind(b"\n") + 1
+    if end < len(raw):  # a line cut by an interruption: its cases will run again
+        try:
+            with open(path, "r+b") as fh:
+                fh.truncate(end)
+        except OSError as exc:
+            raise OutputError(f"cannot repair {path} (a line cut by an interruption): {exc.strerror or exc}") from None
+        raw = raw[:end]
+    try:
+        text = raw.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        line = raw[:exc.start].count(b"\n") + 1
+        raise InvalidInputError(f"{path} line {line}: not UTF-8 text; the file was changed by something other "
+                                "than a sweep (remove that line or choose another --out)") from None
+    reader = csv.reader(io.StringIO(text))
+    try:
+        head = next(reader)
+    except StopIteration:
+        return []
+    except csv.Error as exc:
+        raise InvalidInputError(f"{path} line 1: not a CSV header ({exc})") from None
+    if header is not None and list(head) != list(header):
+        raise InvalidInputError(f"{path} has other columns than this sweep writes; it belongs to another sweep "
+                                "(choose another --out)")
+    rows = []
+    while True:
+        try:
+            rec = next(reader)
+        except StopIteration:
+            break
+        except csv.Error as exc:
+            raise InvalidInputError(f"{path} line {reader.line_num}: not a CSV row ({exc}); the file was changed by "
+                                    "something other than a sweep (remove that line or choose another --out)") from None
+        if len(rec) != len(head):  # never written by a sweep: every row it writes has every column
+            shown = ",".join(rec)
+            shown = shown if len(shown) <= 60 else shown[:57] + "..."
+            raise InvalidInputError(
+                f"{path} line {reader.line_num}: {len(rec)} fields where the header has {len(head)} ({shown!r}); "
+                "the file was changed by something other than a sweep (remove that line, or choose another --out)")
+        rows.append((reader.line_num, {h: parse_value(v) for h, v in zip(head, rec)}))
+    return rows
+
+
 def read_rows(path: Path, header: Sequence[str] | None = None) -> list[dict[str, Any]]:
     """The complete rows of a results table (a half-written last line is dropped and truncated away).
 
@@ -192,29 +244,36 @@ def read_rows(path: Path, header: Sequence[str] | None = None) -> list[dict[str,
     Raises
     ------
     InvalidInputError
-        If the header differs from ``header``.
+        If the header differs from ``header``, or a line is not a row of the table (a line a sweep
+        cannot have written: wrong number of fields, not CSV, not UTF-8), naming its line number.
     """
-    if not path.exists():
-        return []
-    raw = path.read_bytes()
-    end = raw.rfind(b"\n") + 1
-    if end < len(raw):  # a line cut by an interruption: its cases will run again
-        with open(path, "r+b") as fh:
-            fh.truncate(end)
-        raw = raw[:end]
-    reader = csv.reader(io.StringIO(raw.decode("utf-8")))
-    try:
-        head = next(reader)
-    except StopIteration:
-        return []
-    if header is not None and list(head) != list(header):
-        raise InvalidInputError(f"{path} has other columns than this sweep writes; it belongs to another sweep "
-                                "(choose another --out)")
+    return [r for _, r in _records(path, header)]
+
+
+def _check_resumed(path: Path, header: Sequence[str], cases: CaseSet) -> list[dict[str, Any]]:
+    """The rows already in ``path`` of a resumed sweep, each checked against the sweep's cases.
+
+    Every row must be a case of the sweep, once, with that case's parameters (a line of another
+    sweep, a hand-edited or a duplicated line is refused with its line number: resuming would keep it).
+    """
+    by_id = {c.case_id: c for c in cases.cases}
+    seen: dict[Any, int] = {}
     rows = []
-    for rec in reader:
-        if len(rec) != len(head):
-            continue  # cannot happen after the truncation above, unless edited by hand
-        rows.append({h: parse_value(v) for h, v in zip(head, rec)})
+    for line, r in _records(path, header):
+        cid = r.get("case_id")
+        case = by_id.get(cid) if isinstance(cid, str) else None
+        if case is None:
+            raise InvalidInputError(f"{path} line {line}: case_id {cid!r} is not a case of this sweep; the file was "
+                                    "changed by something other than this sweep (remove that line or choose another --out)")
+        if cid in seen:
+            raise InvalidInputError(f"{path} line {line}: case {cid} is already on line {seen[cid]}; a case is written "
+                                    "once (remove one of the lines or choose another --out)")
+        for name, value in case.params.items():
+            if not (isinstance(r.get(name), float) and r[name] == float(value)):
+                raise InvalidInputError(f"{path} line {line}: case {cid} has {name} = {r.get(name)!r} where this sweep "
+                                        f"has {float(value)!r} (remove that line or choose another --out)")
+        seen[cid] = line
+        rows.append(r)
     return rows
 
 
@@ -355,6 +414,77 @@ def _execute(spec: SweepSpec, tasks: list[list[tuple[str, Any]]], on_rows: Calla
     return times
 
 
+#: Seconds a connection to a Dask scheduler may take, its first message included.
+CONNECT_TIMEOUT = 10.0
+#: Largest first message [bytes] a Dask scheduler sends (its handshake: a few hundred bytes); a longer announced
+#: length is another protocol's bytes read as one (an SSH banner reads as 2.8 EiB).
+_HANDSHAKE_MAX = 1 << 20
+
+
+def _probe_scheduler(address: str, timeout: float) -> None:
+    """Refuse, within ``timeout`` seconds, a ``tcp://`` address where no Dask scheduler answers.
+
+    A Dask scheduler speaks first: on a new connection it sends its handshake, framed by an
+    8-byte little-endian length (``distributed.comm.tcp``). A server that sends nothing (an HTTP
+    server waits for a request) or a length no handshake has (an SSH banner) is not one: without
+    this check the client waits without end for the first, and tries to allocate exabytes for the
+    second.
+    """
+    import socket
+    import struct
+
+    text = address.strip()
+    scheme, sep, rest = text.partition("://")
+    if not sep:
+        scheme, rest = "tcp", text
+    if scheme != "tcp":
+        return  # tls, ws, ucx, inproc: left to distributed
+    host, _, port_text = rest.rpartition(":")
+    host = host.strip("[]")
+    try:
+        port = int(port_text.split("/")[0])
+    except ValueError:
+        raise InvalidInputError(f"the scheduler address must be tcp://HOST:PORT; found {address!r}") from None
+    if not host or not 0 < port < 65536:
+        raise InvalidInputError(f"the scheduler address must be tcp://HOST:PORT; found {address!r}")
+    deadline = time.monotonic() + timeout
+    where = f"the Dask scheduler at {address}"
+    try:
+        sock = socket.create_connection((host, port), timeout=timeout)
+    except socket.timeout:
+        raise InvalidInputError(f"cannot connect to {where}: no answer within {timeout:g} s") from None
+    except OSError as exc:
+        raise InvalidInputError(f"cannot connect to {where}: {exc.strerror or exc}") from None
+    try:
+        data = b""
+        while len(data) < 8:
+            left = deadline - time.monotonic()
+            if left <= 0:
+                raise InvalidInputError(
+                    f"cannot connect to {where}: a server listens there but sent nothing within {timeout:g} s, as "
+                    "a Dask scheduler does at once; is it another service (an HTTP server, the dashboard port "
+                    "8787)? The scheduler's address is printed by dask scheduler (default port 8786)")
+            sock.settimeout(left)
+            try:
+                chunk = sock.recv(8 - len(data))
+            except socket.timeout:
+                continue
+            except OSError as exc:
+                raise InvalidInputError(f"cannot connect to {where}: {exc.strerror or exc}") from None
+            if not chunk:
+                raise InvalidInputError(f"cannot connect to {where}: the server closed the connection without the "
+                                        "handshake a Dask scheduler sends; is it another service?")
+            data += chunk
+        (length,) = struct.unpack("<Q", data)
+        if not 0 < length <= _HANDSHAKE_MAX:
+            shown = data.decode("ascii", "replace")
+            raise InvalidInputError(
+                f"cannot connect to {where}: the server speaks another protocol (it sent {shown!r}, not a Dask "
+                "handshake); give the address of a Dask scheduler (default port 8786)")
+    finally:
+        sock.close()
+
+
 def _connect(scheduler: Any) -> tuple[Any, bool]:
     """A ``distributed.Client`` for ``scheduler`` (an address or a client) and whether this call opened it."""
     try:
@@ -365,9 +495,10 @@ def _connect(scheduler: Any) -> tuple[Any, bool]:
         return scheduler, False
     if not isinstance(scheduler, str) or not scheduler.strip():
         raise InvalidInputError(f"the scheduler must be an address such as tcp://host:8786; found {scheduler!r}")
+    _probe_scheduler(scheduler, CONNECT_TIMEOUT)
     try:
-        return Client(scheduler, timeout=10), True
-    except (OSError, TimeoutError, ValueError) as exc:
+        return Client(scheduler, timeout=CONNECT_TIMEOUT), True
+    except (OSError, TimeoutError, ValueError, MemoryError) as exc:
         raise InvalidInputError(f"cannot connect to the Dask scheduler at {scheduler}: {' '.join(str(exc).split())}") from None
 
 
@@ -456,7 +587,8 @@ def run_sweep(
     out
         Output directory.
     workers
-        Local worker processes (default: every core). Ignored with ``scheduler``.
+        Local worker processes (default: every core); capped at the cores and the sweep's tasks
+        (with a warning on stderr when the request was larger). Refused with ``scheduler``.
     scheduler
         Address of a Dask scheduler (``tcp://host:port``) or a ``distributed.Client``.
     resume
@@ -481,7 +613,11 @@ def run_sweep(
     Raises
     ------
     InvalidInputError
-        Bad cases, options or output directory, before any case runs.
+        Bad cases, options or output directory, or another sweep writing into ``out`` now (the
+        directory is locked for the whole run), before any case runs.
+    KeyboardInterrupt, Interrupted
+        An interrupt (SIGINT, SIGTERM); the workers are ended, the rows written stay for ``resume``
+        and the exception's ``kept`` attribute says so (``None`` if nothing of this sweep was written).
     """
     from ..config import DesignConfig, load_config
 
@@ -497,9 +633,11 @@ def run_sweep(
     else:
         cfg = load_config(config)
     problem = cfg.problem
-    workers = (os.cpu_count() or 1) if workers is None else workers
-    if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
+    if workers is not None and (isinstance(workers, bool) or not isinstance(workers, int) or workers < 1):
         raise InvalidInputError(f"workers must be a positive integer; found {workers!r}")
+    if workers is not None and scheduler is not None:
+        raise InvalidInputError("--workers sets the local worker processes; with --scheduler the cluster's workers "
+                                "run the cases: drop --workers (the cluster's size is set where it is started)")
     size = DEFAULT_BATCH[mode] if batch is None else batch
     if isinstance(size, bool) or not isinstance(size, int) or size < 1:
         raise InvalidInputError(f"batch must be a positive integer; found {batch!r}")
@@ -511,29 +649,123 @@ def run_sweep(
 
     _axes_for(cases, heatmap)  # a bad --heatmap is an error now, not after the run
     if simulate:
+        if problem.metadata.get("urdf_build") is not None:
+            raise InvalidInputError(
+                "sweep --simulate runs the linear time-domain scenario of a joint or joints model; a URDF model "
+                "(model = \"urdf\") is simulated on the nonlinear robot by `admittance simulate CONFIG`, one pose "
+                "at a time: sweep without --simulate, or simulate the poses of interest")
         from ..simulation import mechanics
 
         mechanics(problem)
     out = Path(out)
+    _check_out(out, resume)
+    tasks = -(-len(cases) // size) if mode == "evaluate" else len(cases)
+    workers, why = worker_limit(workers, max(tasks, 2 if figures else 1))
+    if why:
+        sys.stderr.write(f"warning: {why}\n")
+    with _OutLock(out, create=not resume):
+        _check_out(out, resume)  # again, under the lock: a sweep may have written there meanwhile
+        # The workers start (imports, fork) while this process validates and designs.
+        pool = LocalPool(workers).start() if scheduler is None else None
+        if pool is not None:
+            pool.prestart()
+        try:
+            result = _checked_sweep(cfg, cases, problem, mode=mode, design=design, out=out, pool=pool,
+                                    scheduler=scheduler, resume=resume, size=size, simulate=simulate,
+                                    progress=progress, heatmap=heatmap, figures=figures, t_start=t_start)
+        except BaseException as exc:
+            if pool is not None:
+                pool.close(cancel=True)
+            if isinstance(exc, (KeyboardInterrupt, Interrupted)):
+                exc.kept = _kept(out, len(cases))  # type: ignore[attr-defined]
+            raise
+        if pool is not None:
+            pool.close()
+    return result
+
+
+def _check_out(out: Path, resume: bool) -> None:
+    """Refuse an ``out`` that holds a sweep (without ``resume``) or none (with it)."""
     if not resume and ((out / "results.csv").exists() or (out / "sweep.json").exists()):
         raise InvalidInputError(f"{out} already holds a sweep; pass --resume to continue it or choose another --out")
     if resume and not (out / "sweep.json").exists():
         raise InvalidInputError(f"nothing to resume in {out}: no sweep.json (start the sweep without --resume)")
-    # The workers start (imports, fork) while this process validates and designs.
-    pool = LocalPool(workers).start() if scheduler is None else None
-    if pool is not None:
-        pool.prestart()
+
+
+def _kept(out: Path, total: int) -> str | None:
+    """What an interrupted sweep leaves in ``out`` for ``--resume`` (``None``: nothing of this sweep)."""
+    path = out / "results.csv"
+    if not (out / "sweep.json").exists():
+        return None
     try:
-        result = _checked_sweep(cfg, cases, problem, mode=mode, design=design, out=out, pool=pool,
-                                scheduler=scheduler, resume=resume, size=size, simulate=simulate, progress=progress,
-                                heatmap=heatmap, figures=figures, t_start=t_start)
-    except BaseException:
-        if pool is not None:
-            pool.close(cancel=True)
-        raise
-    if pool is not None:
-        pool.close()
-    return result
+        with open(path, "rb") as fh:
+            n = max(0, sum(1 for line in fh if line.endswith(b"\n")) - 1)
+    except OSError:
+        n = 0
+    return (f"{n} of {total} case rows kept in {path}; run the same command with --resume to compute the "
+            "others")
+
+
+class _OutLock:
+    """An exclusive lock on the output directory for the whole sweep (``flock`` on the directory itself).
+
+    A second sweep into the same directory, started while one runs, is refused at once instead of
+    writing every row a second time. The lock is the kernel's (no lock file is left behind; it is
+    released when the process ends, however it ends). Without ``fcntl`` (Windows) there is no lock.
+
+    Parameters
+    ----------
+    out
+        The output directory.
+    create
+        Create it if missing (removed again on exit if this run created it and left it empty).
+    """
+
+    def __init__(self, out: Path, create: bool) -> None:
+        self.out, self.create, self.fd, self.created = out, create, None, False
+
+    def __enter__(self) -> "_OutLock":
+        if self.create and not self.out.is_dir():
+            try:
+                self.out.mkdir(parents=True)
+                self.created = True
+            except FileExistsError:
+                pass
+            except OSError as exc:
+                raise InvalidInputError(f"output directory {self.out} cannot be created: {exc.strerror or exc}") from None
+        try:
+            import fcntl
+        except ImportError:
+            return self
+        try:
+            self.fd = os.open(self.out, os.O_RDONLY)
+        except NotADirectoryError:
+            raise InvalidInputError(f"--out {self.out} is not a directory") from None
+        except OSError as exc:
+            raise InvalidInputError(f"output directory {self.out} cannot be opened: {exc.strerror or exc}") from None
+        try:
+            fcntl.flock(self.fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError:
+            os.close(self.fd)
+            self.fd = None
+            self._remove_if_created()
+            raise InvalidInputError(f"another sweep is writing into {self.out} now; wait for it to end (then --resume "
+                                    "if it was interrupted) or choose another --out") from None
+        return self
+
+    def _remove_if_created(self) -> None:
+        if self.created:
+            try:
+                self.out.rmdir()  # only if empty
+            except OSError:
+                pass
+
+    def __exit__(self, *exc: Any) -> None:
+        if self.fd is not None:
+            os.close(self.fd)  # releases the lock
+            self.fd = None
+        if exc[0] is not None:
+            self._remove_if_created()
 
 
 def _checked_sweep(cfg: Any, cases: CaseSet, problem: AdmittanceProblem, *, mode: str, design: Any, out: Path,
@@ -604,7 +836,7 @@ def _run_sweep(cfg: Any, cases: CaseSet, problem: AdmittanceProblem, *, mode: st
             raise InvalidInputError(f"output directory {out} cannot be created: {exc.strerror or exc}") from None
         write_atomic(manifest_path, json.dumps(manifest, indent=2) + "\n")
 
-    done_rows = read_rows(results_path, header)
+    done_rows = _check_resumed(results_path, header, cases)
     done_ids = {r["case_id"] for r in done_rows}
     by_id = {c.case_id: c for c in cases.cases}
     todo = [(c.case_id, dict(c.params)) for c in cases.cases if c.case_id not in done_ids]
@@ -650,17 +882,20 @@ def _figures(rows: list[dict[str, Any]], cases: CaseSet, out: Path, heatmap: Seq
     """Draw the figures: side by side on the local workers, or here (a Dask sweep)."""
     from .summary import figure_tasks
 
+    from ..output import write_atomic
+    from .summary import render_figure
+
     tasks = figure_tasks(rows, cases, out, heatmap)
     if pool is None:
         return [p for fn, args in tasks for p in fn(*args)]
-    drawn: dict[int, list[Path]] = {}
-    pool.run(_call, tasks, drawn.__setitem__)
-    return [p for i in sorted(drawn) for p in drawn[i]]
-
-
-def _call(fn: Callable[..., Any], args: tuple[Any, ...]) -> Any:
-    """``fn(*args)`` in a worker (a task of :meth:`LocalPool.run`)."""
-    return fn(*args)
+    drawn: dict[int, list[tuple[Path, bytes]]] = {}
+    pool.run(render_figure, tasks, drawn.__setitem__)  # drawn there, written here: no worker leaves a temporary file
+    written = []
+    for i in sorted(drawn):
+        for path, png in drawn[i]:
+            write_atomic(path, png)
+            written.append(path)
+    return written
 
 
 def _fmt_params(params: Mapping[str, float]) -> str:

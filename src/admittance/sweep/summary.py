@@ -16,14 +16,13 @@ from __future__ import annotations
 
 import json
 import math
-import os
-import tempfile
 from pathlib import Path
 from typing import Any, Callable, Mapping, Sequence
 
 import numpy as np
 
-__all__ = ["summarize", "write_summary", "write_figures", "figure_tasks", "draw_passivity_map", "draw_histograms",
+__all__ = ["summarize", "write_summary", "write_figures", "figure_tasks", "render_figure", "draw_passivity_map",
+           "draw_histograms",
            "print_summary", "NOMINAL", "CRITERIA"]
 
 #: The value of each parameter that leaves the plant nominal (``None``: the configuration's own).
@@ -328,7 +327,12 @@ def figure_tasks(rows: Sequence[Mapping[str, Any]], cases: Any, out: Path,
         The two parameters of the map (default: the first two grid axes with several values).
     """
     figdir = Path(out) / "figures"
-    figdir.mkdir(parents=True, exist_ok=True)
+    try:
+        figdir.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        from ..exceptions import OutputError
+
+        raise OutputError(f"cannot create {figdir}: {exc.strerror or exc}") from None
     keep = ("case_id", *cases.parameters, "passivity_margin", "sampled_margin", "hinf_z1w1", "hinf_z1w2",
             "sampled_coupled_slowest_pole")
     ok = [{k: r[k] for k in keep if k in r} for r in _ok(rows)]  # what the figures read, nothing more to send
@@ -385,13 +389,43 @@ def _subplots(n: int, figsize: tuple[float, float]) -> tuple[Any, Any]:
     return fig, fig.subplots(1, n, squeeze=False)
 
 
+_RENDERED: list[tuple[Path, bytes]] | None = None  # set by render_figure: _save hands the PNG back
+
+
 def _save(fig: Any, figdir: Path, name: str) -> Path:
-    """Write the figure as ``figdir/name.png`` atomically."""
-    fd, tmp = tempfile.mkstemp(prefix=f".{name}.", suffix=".png", dir=figdir)
-    os.close(fd)
-    fig.savefig(tmp, dpi=110)
-    os.replace(tmp, figdir / f"{name}.png")
-    return figdir / f"{name}.png"
+    """Write the figure as ``figdir/name.png`` atomically (or hand it to :func:`render_figure`)."""
+    import io
+
+    from ..output import write_atomic
+
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png", dpi=110)
+    path = figdir / f"{name}.png"
+    if _RENDERED is not None:
+        _RENDERED.append((path, buf.getvalue()))
+    else:
+        write_atomic(path, buf.getvalue())
+    return path
+
+
+def render_figure(fn: Callable[..., list[Path]], args: tuple[Any, ...]) -> list[tuple[Path, bytes]]:
+    """Run a figure task of :func:`figure_tasks` without writing: the ``(path, PNG bytes)`` it would write.
+
+    A local sweep draws on its workers and writes in the parent (:func:`admittance.output.write_atomic`), so
+    that a worker ended by an interrupt leaves no temporary file and a full disk is one error.
+
+    Parameters
+    ----------
+    fn, args
+        One task of :func:`figure_tasks`.
+    """
+    global _RENDERED
+    _RENDERED = []
+    try:
+        fn(*args)
+        return _RENDERED
+    finally:
+        _RENDERED = None
 
 
 def draw_passivity_map(ok: Sequence[Mapping[str, Any]], cases: Any, figdir: Path, axes: Sequence[str]) -> list[Path]:
