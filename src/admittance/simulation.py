@@ -118,6 +118,9 @@ class Scenario:
                 "(shorten the duration or lower the rate)")
         if round(self.duration * self.rate) < 2:
             raise InvalidInputError("duration * rate must give at least 2 samples")
+        from .validation import below_nyquist
+
+        below_nyquist("force_frequency", abs(self.force_frequency), self.rate)
         from .limits import PARAMETER_MAX
 
         if self.noise > PARAMETER_MAX:

@@ -9,7 +9,8 @@ message names the argument, what was expected and what was found:
 * :func:`check_gamma` — the H-infinity bound, and :func:`check_gamma_margin` — the relative
   margin above ``gamma_opt`` (defined with the accepted ranges in :mod:`admittance.limits`);
 * :func:`relative_tolerance` — a relative tolerance in a stated range;
-* :func:`rate_value` — a sampling rate [Hz] (positive, finite).
+* :func:`rate_value` — a sampling rate [Hz] (positive, finite);
+* :func:`below_nyquist` — a signal frequency the sampling rate can represent.
 
 ``name`` is what the user wrote: a keyword (``"gamma"``), a configuration key
 (``"robust.gamma"``) or a command-line flag (``"--gamma"``). The configuration
@@ -28,7 +29,7 @@ from .exceptions import InvalidInputError
 from .limits import check_gamma, check_gamma_margin
 
 __all__ = ["as_matrix", "finite_number", "positive_number", "nonnegative_number", "check_gamma",
-           "check_gamma_margin", "relative_tolerance", "rate_value"]
+           "check_gamma_margin", "relative_tolerance", "rate_value", "below_nyquist"]
 
 Matrix = NDArray[np.float64]
 
@@ -242,3 +243,43 @@ def rate_value(name: str, value: Any) -> float:
     if not (math.isfinite(v) and v > 0):
         raise InvalidInputError(f"{name} must be a positive number of Hz; found {value!r}")
     return v
+
+
+def below_nyquist(name: str, frequency: float, rate: float, rate_name: str = "rate") -> float:
+    """A frequency [Hz] of a sampled signal: below half the sampling rate (Nyquist), else refused.
+
+    A sinusoid at or above ``rate / 2`` is aliased by the sampling: the controller would see
+    another frequency than the one asked for (``1e6`` Hz sampled at 1 kHz is a constant).
+
+    Parameters
+    ----------
+    name : str
+        The frequency's name, for messages (``"scenario.force_frequency"``).
+    frequency : float
+        The frequency [Hz] (finite, >= 0).
+    rate : float
+        The sampling rate [Hz] (positive).
+    rate_name : str
+        The rate's name, for messages.
+
+    Returns
+    -------
+    float
+        The frequency.
+
+    Raises
+    ------
+    InvalidInputError
+        If ``frequency >= rate / 2``.
+
+    Examples
+    --------
+    >>> below_nyquist("force_frequency", 0.5, 1000.0)
+    0.5
+    """
+    f, r = float(frequency), float(rate)
+    if f >= r / 2:
+        raise InvalidInputError(
+            f"{name} = {f:g} Hz is at or above the Nyquist frequency {r / 2:g} Hz of {rate_name} = {r:g} Hz: the "
+            "sampled signal would alias to another frequency; give a frequency below rate / 2 (or raise the rate)")
+    return f

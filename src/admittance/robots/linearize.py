@@ -21,15 +21,17 @@ finite differences of pinocchio's forward dynamics (ABA).
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from ..exceptions import InvalidInputError
+from ..limits import PARAMETER_MAX
 from .model import RobotModel, require_pinocchio
 
-__all__ = ["Linearization", "linearize", "frame_jacobian", "frame_placement"]
+__all__ = ["Linearization", "linearize", "frame_jacobian", "frame_placement", "pose_error", "POSE_MAX"]
 
 Matrix = NDArray[np.float64]
 
@@ -80,6 +82,48 @@ class Linearization:
         return len(self.joint_names)
 
 
+#: Largest pose entry [rad or m] of a joint whose URDF gives no position limits (``lower = upper``): 100 rad
+#: is 16 turns, 100 m beyond any arm; a larger entry is a typing error, not a pose.
+POSE_MAX = 100.0
+
+
+def pose_error(robot: RobotModel, index: int, value: float, name: str) -> str | None:
+    """Why ``value`` cannot be the position of joint ``index``, or ``None`` if it can.
+
+    A position must lie within the joint's URDF limits (``<limit lower upper>``); a joint without
+    them (both zero) takes magnitudes up to :data:`POSE_MAX`.
+
+    Parameters
+    ----------
+    robot
+        The robot.
+    index
+        The joint's index in ``q`` (0-based).
+    value
+        The position [rad or m].
+    name
+        How the value is named in the message (``"plant.pose[1]"``, ``"q2"``).
+
+    Returns
+    -------
+    str or None
+    """
+    joint = robot.joint_names[index]
+    lo = float(robot.model.lowerPositionLimit[index])
+    hi = float(robot.model.upperPositionLimit[index])
+    if not math.isfinite(value):
+        return f"{name} ({joint}) must be finite; found {value!r}"
+    if lo < hi and math.isfinite(lo) and math.isfinite(hi) and max(abs(lo), abs(hi)) < 1e300:
+        if not lo <= value <= hi:
+            return (f"{name} = {value:g} is outside the URDF limits of joint {joint}, [{lo:g}, {hi:g}]; "
+                    "give a pose the robot can take")
+        return None
+    if abs(value) > POSE_MAX:
+        return (f"{name} = {value:g} for joint {joint} (no URDF limits) is beyond {POSE_MAX:g} rad or m; "
+                "give a pose the robot can take")
+    return None
+
+
 def _pose(robot: RobotModel, pose: ArrayLike) -> Matrix:
     q = np.atleast_1d(np.asarray(pose, dtype=float))
     k = robot.nv
@@ -88,6 +132,10 @@ def _pose(robot: RobotModel, pose: ArrayLike) -> Matrix:
             f"plant.pose must list {k} joint positions ({', '.join(robot.joint_names)}); found {q.size}")
     if not np.all(np.isfinite(q)):
         raise InvalidInputError(f"plant.pose must be finite; found {q.tolist()}")
+    for i, v in enumerate(q):
+        why = pose_error(robot, i, float(v), f"plant.pose[{i}]")
+        if why is not None:
+            raise InvalidInputError(why)
     return q
 
 
@@ -176,10 +224,15 @@ def linearize(
     M = np.array(pin.crba(model, data, q0))
     M = np.triu(M) + np.triu(M, 1).T  # CRBA fills the upper triangle
     eig = np.linalg.eigvalsh(M)
-    if eig.min() <= 1e-12 * max(1.0, eig.max()):
+    if eig.min() <= 0:
         raise InvalidInputError(
             f"the mass matrix M(q0) is not positive definite (smallest eigenvalue {eig.min():.3g}): a joint moves "
             "no inertia; check the URDF's <inertial> blocks or add plant.rotor_inertia")
+    if eig.min() <= 1e-12 * max(1.0, eig.max()):
+        raise InvalidInputError(
+            f"the mass matrix M(q0) is too ill-conditioned to design with (eigenvalues from {eig.min():.3g} to "
+            f"{eig.max():.3g}, a ratio above 1e12): a joint moves almost no inertia next to another's; check the "
+            "URDF's <inertial> blocks, plant.rotor_inertia and plant.gear_ratio")
     K = np.array(pin.computeGeneralizedGravityDerivatives(model, data, q0))
     K = (K + K.T) / 2  # exactly symmetric in exact arithmetic (a Hessian); remove rounding
     g = np.array(pin.computeGeneralizedGravity(model, data, q0))
@@ -192,6 +245,13 @@ def linearize(
         damp = np.broadcast_to(arr, (k,)).astype(float)
     if np.any(damp < 0):
         raise InvalidInputError(f"plant.joint_damping must be >= 0; found {damp.tolist()}")
+    for i, d in enumerate(damp):
+        if d > PARAMETER_MAX:
+            origin = "plant.joint_damping" if joint_damping is not None else "the URDF's <dynamics damping>"
+            raise InvalidInputError(
+                f"{origin} of joint {robot.joint_names[i]} = {d:.6g} N·m·s/rad (or N·s/m) is outside the accepted "
+                f"range (at most {PARAMETER_MAX:.0e}, SI units): such damping locks the joint, and the design's "
+                "matrices would span more decades than double precision resolves; give the joint's real damping")
     J = pos = None
     if frame is not None:
         fid = robot.frame_id(frame)

@@ -21,19 +21,26 @@ the model's armature, which pinocchio's CRBA and ABA both include.
 from __future__ import annotations
 
 import difflib
+import math
+import os
+import sys
+import tempfile
+from contextlib import contextmanager
 from dataclasses import dataclass
 from functools import lru_cache
 from importlib import resources
 from pathlib import Path
 from types import ModuleType
-from typing import Any, Sequence
+from typing import Any, Iterator, Sequence
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from ..exceptions import InvalidInputError, MissingExtraError
+from ..limits import PARAMETER_MAX
 
-__all__ = ["RobotModel", "load_robot", "robot_urdf", "available_robots", "require_pinocchio", "SHIPPED_ROBOTS"]
+__all__ = ["RobotModel", "load_robot", "robot_urdf", "available_robots", "require_pinocchio", "check_urdf",
+           "SHIPPED_ROBOTS"]
 
 Vector = NDArray[np.float64]
 
@@ -196,6 +203,102 @@ def _per_joint(name: str, value: ArrayLike, k: int, *, positive: bool = False) -
     return arr
 
 
+@contextmanager
+def _stderr_captured() -> Iterator[list[str]]:
+    """Send file descriptor 2 to a temporary file inside the block; the list gets what was written there.
+
+    urdfdom (pinocchio's URDF parser, C++) prints its diagnostics on the process's stderr, not into
+    the exception; they would come before the program's one ``error:`` line. The text is kept for
+    the message instead.
+    """
+    got: list[str] = []
+    try:
+        sys.stderr.flush()
+        saved = os.dup(2)
+    except (OSError, ValueError, AttributeError):  # no usable fd 2 (an embedded interpreter): leave it
+        yield got
+        return
+    with tempfile.TemporaryFile() as tmp:
+        os.dup2(tmp.fileno(), 2)
+        try:
+            yield got
+        finally:
+            os.dup2(saved, 2)
+            os.close(saved)
+            tmp.seek(0)
+            got.append(tmp.read().decode("utf-8", "replace"))
+
+
+def _parser_message(captured: list[str]) -> str:
+    """The parser's own words from captured stderr, on one line (its source locations left out)."""
+    text = "".join(captured)
+    lines = [ln.strip() for ln in text.splitlines() if ln.strip() and not ln.strip().startswith("at line")]
+    said = " ".join(" ".join(ln.split()) for ln in lines)
+    said = said.removeprefix("Error:").strip()
+    return said if len(said) <= 300 else said[:297] + "..."
+
+
+def check_urdf(path: Path) -> None:
+    """Refuse a file that is not URDF, or a link whose inertia no body has, naming the link.
+
+    Checked before pinocchio parses the file: XML syntax (with the line), the root element
+    ``<robot>``, and each link's ``<inertial>``: a finite mass >= 0 and a rotational inertia
+    ``ixx ... izz`` that is finite and positive semidefinite (a negative mass otherwise shows up
+    later as a mass matrix with eigenvalue -1e94 and a wrong diagnosis).
+
+    Parameters
+    ----------
+    path
+        The URDF file.
+
+    Raises
+    ------
+    InvalidInputError
+        Not XML, not a URDF, or a link with an impossible inertia.
+    """
+    import xml.etree.ElementTree as ET
+
+    try:
+        root = ET.parse(path).getroot()
+    except ET.ParseError as exc:
+        raise InvalidInputError(f"{path} is not valid XML ({exc}); a URDF is an XML file with a <robot> "
+                                "element") from None
+    except OSError as exc:
+        raise InvalidInputError(f"cannot read the URDF {path}: {exc.strerror or exc}") from None
+    if root.tag != "robot":
+        raise InvalidInputError(f"{path} is not a URDF: its root element is <{root.tag}>, a URDF's is <robot>")
+    for link in root.iter("link"):
+        name = link.get("name", "?")
+        inertial = link.find("inertial")
+        if inertial is None:
+            continue
+        mass_el = inertial.find("mass")
+        try:
+            mass = float(mass_el.get("value", "0")) if mass_el is not None else 0.0
+        except ValueError:
+            raise InvalidInputError(f"{path}: link {name}: <mass value> must be a number; "
+                                    f"found {mass_el.get('value')!r}") from None  # type: ignore[union-attr]
+        if not (math.isfinite(mass) and mass >= 0):
+            raise InvalidInputError(f"{path}: link {name} has mass {mass:g} kg in its <inertial> block; a mass must "
+                                    "be a finite number >= 0")
+        inertia_el = inertial.find("inertia")
+        if inertia_el is None:
+            continue
+        try:
+            c = {k: float(inertia_el.get(k, "0")) for k in ("ixx", "ixy", "ixz", "iyy", "iyz", "izz")}
+        except ValueError:
+            raise InvalidInputError(f"{path}: link {name}: the <inertia> entries must be numbers") from None
+        inertia = np.array([[c["ixx"], c["ixy"], c["ixz"]], [c["ixy"], c["iyy"], c["iyz"]],
+                            [c["ixz"], c["iyz"], c["izz"]]])
+        if not np.all(np.isfinite(inertia)):
+            raise InvalidInputError(f"{path}: link {name}: the <inertia> entries must be finite")
+        eig = np.linalg.eigvalsh(inertia)
+        if eig.min() < -1e-9 * max(1.0, float(np.abs(eig).max())):
+            raise InvalidInputError(
+                f"{path}: link {name} has a rotational inertia that no body has (eigenvalues "
+                f"{', '.join(f'{e:.3g}' for e in eig)} kg·m²; they must be >= 0)")
+
+
 def load_robot(
     urdf: str | Path | None = None,
     robot: str | None = None,
@@ -245,10 +348,14 @@ def load_robot(
     path = robot_urdf(robot) if robot is not None else Path(urdf)  # type: ignore[arg-type]
     if not path.is_file():
         raise InvalidInputError(f"URDF file not found: {path}")
+    check_urdf(path)
     try:
-        model = pin.buildModelFromUrdf(str(path))
+        with _stderr_captured() as captured:
+            model = pin.buildModelFromUrdf(str(path))
     except (RuntimeError, ValueError) as exc:
-        raise InvalidInputError(f"cannot read the URDF {path}: {' '.join(str(exc).split())}") from None
+        said = _parser_message(captured)
+        raise InvalidInputError(f"cannot read the URDF {path}: {' '.join(str(exc).split())}"
+                                + (f" (the URDF parser: {said})" if said else "")) from None
     names = [str(n) for n in list(model.names)[1:]]
     locked = tuple(str(j) for j in locked_joints)
     for j in locked:
@@ -269,7 +376,15 @@ def load_robot(
     if rotor_inertia is not None:
         rotor = _per_joint("plant.rotor_inertia", rotor_inertia, model.nv)
         gear = np.ones(model.nv) if gear_ratio is None else _per_joint("plant.gear_ratio", gear_ratio, model.nv, positive=True)
-        model.armature = np.array(model.armature, dtype=float) + rotor * gear**2
+        reflected = rotor * gear**2
+        for i, r in enumerate(reflected):
+            if r > PARAMETER_MAX:
+                raise InvalidInputError(
+                    f"joint {model.names[i + 1]}: the reflected rotor inertia "
+                    f"plant.rotor_inertia * plant.gear_ratio**2 = {rotor[i]:.6g} * {gear[i]:.6g}**2 = {r:.6g} kg·m² "
+                    f"is outside the accepted range (at most {PARAMETER_MAX:.0e}, SI units); check the gear ratio "
+                    "(real gears are below about 1e3) and the rotor inertia (kg·m², at the motor)")
+        model.armature = np.array(model.armature, dtype=float) + reflected
     elif gear_ratio is not None:
         raise InvalidInputError("plant.gear_ratio needs plant.rotor_inertia (the reflected inertia is rotor_inertia * gear_ratio**2)")
     return RobotModel(model=model, source=path, locked_joints=locked)

@@ -37,6 +37,7 @@ from numpy.typing import NDArray
 from .._lti import SS
 from ..exceptions import InvalidInputError, NumericalError
 from ..problem import AdmittanceProblem
+from ..validation import below_nyquist
 from .linearize import frame_placement
 from .model import require_pinocchio
 from .problem import RobotSetup, robot_setup
@@ -105,6 +106,7 @@ class RobotScenario:
             raise InvalidInputError(f"scenario.substeps must be a positive integer; found {self.substeps!r}")
         if not (isinstance(self.seed, int) and self.seed >= 0):
             raise InvalidInputError(f"scenario.seed must be a non-negative integer; found {self.seed!r}")
+        below_nyquist("scenario.force_frequency", self.force_frequency, self.rate, "scenario.rate")
 
     def onset(self, axes: int) -> float:
         """Time the payload is hung [s]: after ``axes`` pushes.
@@ -275,6 +277,14 @@ def simulate_robot(
         raise InvalidInputError(
             f"scenario: {N * sc.substeps:.3g} integration steps; at most {MAX_STEPS:.0e} (shorten it or lower the rate)")
     onset = sc.onset(na)
+    if N <= int(math.ceil(onset * sc.rate - 1e-9)):  # no sample at or after the onset: no "after" metrics
+        given = (f"scenario.duration = {sc.duration:g} s" if sc.duration is not None
+                 else f"the pushes and scenario.hold = {sc.hold:g} s")
+        raise InvalidInputError(
+            f"scenario: the simulation ends at {T:g} s ({given}), before the payload is hung at {onset:g} s (after "
+            f"{na} pushes of scenario.push_duration = {sc.push_duration:g} s), so the metrics after it would be "
+            f"empty; give a duration above {onset:g} s (or leave it out: pushes + hold)"
+            + (" and a hold above 0" if sc.duration is None else ""))
     h = Ts / sc.substeps
     q0, g0, D = lin.pose, lin.gravity_torque, np.diag(lin.damping)
     weight = np.array([0.0, 0.0, -sc.payload * GRAVITY])
@@ -353,7 +363,9 @@ def simulate_robot(
             if not (np.all(np.isfinite(q)) and np.all(np.isfinite(v))):
                 raise NumericalError(
                     f"controller {nm!r}: the simulated robot diverged at t = {time[i]:.3g} s (non-finite state); "
-                    "try more substeps or a higher rate")
+                    f"the push (scenario.force_amplitude = {sc.force_amplitude:g}) or the payload (scenario.payload "
+                    f"= {sc.payload:g} kg) may drive it far from the design pose, or the integration is too coarse: "
+                    "try smaller ones, a larger scenario.substeps, or a higher rate (simulate --rate)")
         if cart:
             motion, twist = np.zeros((N, na)), np.zeros((N, na))
             for i in range(N):

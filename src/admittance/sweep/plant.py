@@ -217,6 +217,12 @@ class PlantFamily:
             if bad:
                 raise CaseError(f"{at}pose parameter {bad[0]!r}: the URDF model has {k} unlocked joints "
                                 f"(q1 ... q{k}: {', '.join(self.joint_names)})")
+            from ..robots.linearize import pose_error
+
+            for p in poses:
+                why = pose_error(self.robot, pose_index(p) - 1, float(params[p]), p)  # type: ignore[operator]
+                if why is not None:
+                    raise CaseError(f"{at}{why}")
             return
         if poses:
             raise CaseError(f"{at}pose parameter {poses[0]!r} needs a URDF model (model = \"urdf\" in the "
