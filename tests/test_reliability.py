@@ -500,3 +500,111 @@ def test_state_space_model_linear_simulation_matches_the_joint(tmp_path, capsys)
     sc = Scenario(duration=12.0, rate=1000.0, onset=11.999)
     mech = simulate(p, {"complementary": d.sampled_controller(1000.0)}, sc).metrics["complementary"]
     assert math.isclose(lin["rms_admittance_error"], mech["rms_velocity_before"], rel_tol=1e-3)
+
+
+# ---------------------------------------------------------------------------
+# Sweeps under abuse (issue 21, section 3): no process outlives a sweep, one writer per --out
+# ---------------------------------------------------------------------------
+
+ADMITTANCE = str(Path(sys.executable).with_name("admittance"))
+SWEEP_ENV = {**os.environ, "OPENBLAS_NUM_THREADS": "1"}
+
+
+def _group(pgid):
+    """The live (not zombie) processes of the process group ``pgid``: the sweep and everything it started."""
+    psutil = pytest.importorskip("psutil")
+    found = []
+    for p in psutil.process_iter(["pid", "status"]):
+        try:
+            if os.getpgid(p.pid) == pgid and p.info["status"] != psutil.STATUS_ZOMBIE:
+                found.append(p.pid)
+        except (ProcessLookupError, PermissionError):
+            pass
+    return found
+
+
+def _wait_for(condition, seconds, what):
+    deadline = time.monotonic() + seconds
+    while time.monotonic() < deadline:
+        if condition():
+            return
+        time.sleep(0.05)
+    pytest.fail(f"{what} within {seconds} s")
+
+
+def _sweep(out, *extra, grid=("payload=-1:2:20", "damping_scale=0.5:1.5:10")):
+    args = [ADMITTANCE, "sweep", *(a for g in grid for a in ("--grid", g)), "--batch", "1", "--out", str(out), *extra]
+    return subprocess.Popen(args, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, env=SWEEP_ENV,
+                            start_new_session=True)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("sig", ["SIGKILL", "SIGTERM", "SIGINT"])
+def test_no_process_outlives_a_sweep_after_a_signal(tmp_path, sig):
+    pytest.importorskip("psutil")
+    out = tmp_path / "s"
+    proc = _sweep(out, "--workers", "2")
+    results = out / "results.csv"
+    try:
+        # the fork server and both workers are up, and rows are being written
+        _wait_for(lambda: len(_group(proc.pid)) >= 4 and results.exists() and results.read_text().count("\n") >= 3,
+                  300, "no rows")
+        if sig == "SIGINT":
+            os.killpg(proc.pid, signal.SIGINT)  # a Ctrl-C reaches the whole group
+        else:
+            os.kill(proc.pid, getattr(signal, sig))  # the sweep alone
+        proc.wait(timeout=60)
+        _wait_for(lambda: not _group(proc.pid), 10, f"orphans {_group(proc.pid)} still alive")
+    finally:
+        for pid in _group(proc.pid):  # never leave them to the next test
+            os.kill(pid, signal.SIGKILL)
+    err = proc.stderr.read().decode()  # only now: an orphan would hold the pipe open and the read would block
+    kept = results.read_text().count("\n") - 1
+    if sig == "SIGKILL":
+        assert proc.returncode == -signal.SIGKILL
+        return
+    assert proc.returncode == 128 + getattr(signal, sig), err
+    assert err.count("\n") == 1 and "Traceback" not in err, err  # one line, no worker's traceback
+    assert err.startswith(f"error: interrupted ({sig}); {kept} of 200 case rows kept in {results}; run the same "
+                          "command with --resume"), err
+
+
+@pytest.mark.slow
+def test_more_workers_than_cores_and_cases_are_capped(tmp_path):
+    pytest.importorskip("psutil")
+    out = tmp_path / "s"
+    proc = _sweep(out, "--workers", "1000", grid=("payload=0:1:3",))
+    most = 0
+    try:
+        while proc.poll() is None:
+            most = max(most, len(_group(proc.pid)))
+            time.sleep(0.05)
+    finally:
+        for pid in _group(proc.pid):
+            os.kill(pid, signal.SIGKILL)
+    err = proc.stderr.read().decode()
+    assert proc.returncode == 0, err
+    cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count()
+    workers = min(cores, 3)
+    assert err.startswith("warning: --workers 1000 is more than the "), err
+    assert most <= 1 + 2 + workers  # the sweep, the fork server, the resource tracker and the workers
+
+
+@pytest.mark.slow
+def test_two_sweeps_into_the_same_out_at_once_one_is_refused(tmp_path):
+    from admittance.sweep.run import read_rows
+
+    out = tmp_path / "s"
+    grid = ("payload=-1:2:6", "damping_scale=0.5:1.5:5")
+    procs = [_sweep(out, "--workers", "1", grid=grid) for _ in range(2)]
+    errs = []
+    for p in procs:
+        p.wait(timeout=600)
+        errs.append(p.stderr.read().decode())
+    codes = sorted(p.returncode for p in procs)
+    assert codes == [0, 2], errs
+    refused = errs[[p.returncode for p in procs].index(2)]
+    assert refused.startswith("error: ") and refused.count("\n") == 1, refused
+    assert "another sweep is writing into" in refused or "already holds a sweep" in refused, refused
+    ids = [r["case_id"] for r in read_rows(out / "results.csv")]
+    assert sorted(ids) == [f"c{i:05d}" for i in range(30)]  # every case once
