@@ -121,6 +121,11 @@ class PlantFamily:
         if self.urdf is not None:
             from ..robots.perturb import payload_frame
 
+            if self.settings != SweepSettings():
+                raise CaseError(
+                    "--lever, --pose and [settings] place the payload on a planar arm model (a joint or joints "
+                    "configuration); a URDF model takes the geometry from the URDF (the payload hangs at its frame) "
+                    "and its pose from plant.pose or the case parameters q1 ... qN: drop them")
             self.mechanics = None
             setup = nominal.metadata["robot"]
             self.robot = setup.robot
@@ -212,6 +217,12 @@ class PlantFamily:
             if bad:
                 raise CaseError(f"{at}pose parameter {bad[0]!r}: the URDF model has {k} unlocked joints "
                                 f"(q1 ... q{k}: {', '.join(self.joint_names)})")
+            from ..robots.linearize import pose_error
+
+            for p in poses:
+                why = pose_error(self.robot, pose_index(p) - 1, float(params[p]), p)  # type: ignore[operator]
+                if why is not None:
+                    raise CaseError(f"{at}{why}")
             return
         if poses:
             raise CaseError(f"{at}pose parameter {poses[0]!r} needs a URDF model (model = \"urdf\" in the "
