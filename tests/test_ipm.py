@@ -15,7 +15,8 @@ from hypothesis import given, settings, strategies as st
 
 from admittance import _conic
 from admittance._conic import Cone, conic_solve, make_cone
-from admittance._ipm import DenseCones, _PSD, _SOC, _Nonneg, dense_solve
+from admittance._ipm import DenseCones, dense_solve
+from admittance._ipm_cones import PSD as _PSD, SOC as _SOC, Nonneg as _Nonneg
 
 
 def _clarabel(c, cones, tol=1e-10):

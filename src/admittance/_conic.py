@@ -14,7 +14,6 @@ not finish (:func:`dense_shaped`). Clarabel is imported lazily.
 
 from __future__ import annotations
 
-import functools
 import threading
 from collections import Counter
 from dataclasses import dataclass
@@ -23,6 +22,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from ._svec import svec_index
 from .tolerances import SOLVER_TOL
 
 __all__ = ["SOLVER_TOL", "OK", "INFEASIBLE", "Cone", "make_cone", "conic_solve", "dense_shaped", "symmetric_basis",
@@ -40,22 +40,14 @@ _STATUS = {"Solved": "optimal", "AlmostSolved": "optimal_inaccurate", "PrimalInf
            "AlmostDualInfeasible": "unbounded_inaccurate"}
 
 
-@functools.lru_cache(maxsize=64)
-def _triu(k: int) -> tuple[NDArray[np.intp], NDArray[np.intp], NDArray[np.float64]]:
-    """Clarabel's ``PSDTriangleConeT`` order: upper triangle by columns, off-diagonals scaled by sqrt(2)."""
-    I = np.array([i for j in range(k) for i in range(j + 1)], dtype=np.intp)
-    J = np.array([j for j in range(k) for i in range(j + 1)], dtype=np.intp)
-    return I, J, np.where(I == J, 1.0, np.sqrt(2.0))
-
-
 def _svec(S: NDArray[np.float64]) -> NDArray[np.float64]:
     """``(..., k, k)`` symmetric -> ``(..., k(k+1)/2)``."""
-    I, J, sc = _triu(S.shape[-1])
+    I, J, sc = svec_index(S.shape[-1])
     return S[..., I, J] * sc
 
 
 def _smat(v: NDArray[np.float64], k: int) -> NDArray[np.float64]:
-    I, J, sc = _triu(k)
+    I, J, sc = svec_index(k)
     Z = np.zeros((k, k))
     Z[I, J] = v / sc
     Z[J, I] = v / sc
