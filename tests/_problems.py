@@ -21,7 +21,7 @@ The module is not collected by pytest (no ``test_`` prefix), so importing it run
 import numpy as np
 from hypothesis import strategies as st
 
-from admittance.problem import joints_problem, state_space_problem
+from admittance.builders import joints_problem, state_space_problem
 
 __all__ = ["random_nominal_problem", "random_robust_problem", "random_theorem2_problem", "random_robot"]
 

@@ -6,7 +6,7 @@ import pytest
 from admittance import AssumptionError
 from admittance.assumptions import assumption_checks, check_assumptions
 from admittance.examples import paper
-from admittance.problem import state_space_problem
+from admittance.builders import state_space_problem
 
 
 def _paper_mats(**changes):

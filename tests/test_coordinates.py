@@ -24,7 +24,8 @@ from admittance.config import parse_config
 from admittance.examples import paper
 from admittance.feedforward import feedforward_design
 from admittance.nominal import h2_design
-from admittance.problem import AdmittanceProblem, DesiredAdmittance, state_space_problem
+from admittance.builders import state_space_problem
+from admittance.problem import AdmittanceProblem, DesiredAdmittance
 from admittance.synthesis import design
 
 

@@ -7,7 +7,7 @@ from admittance.decomposition import split_feedforward
 from admittance.examples import chain, paper
 from admittance.feedforward import feedforward_design
 from admittance.nominal import h2_design
-from admittance.problem import joints_problem
+from admittance.builders import joints_problem
 
 from _problems import random_robot
 

@@ -23,7 +23,8 @@ from admittance.cli import main
 from admittance.config import load_config
 from admittance.controller import sampled_controller
 from admittance.export import (
-    HEADER, JSON_FILE, SOURCE, RateInfeasibleError, deploy, problem_hash, rate_aware_design, scenario_inputs,
+    HEADER, JSON_FILE, SOURCE, RateInfeasibleError, deploy, export_controller, problem_hash, rate_aware_design,
+    scenario_inputs,
 )
 from admittance.exceptions import InvalidInputError
 from admittance.sampled import sampled_passivity
@@ -110,7 +111,7 @@ def _inputs(cfg, d, dep, duration: float | None = None):
 def test_c_double_equals_python_sampled_controller(name, paper, two_link, two_link_deployed, tmp_path):
     cfg, d = paper if name == "paper" else two_link
     dep = deploy(d, 1000.0, measure_float=False) if name == "paper" else two_link_deployed
-    d.export(1000.0, tmp_path) if name == "paper" else None
+    export_controller(d, 1000.0, tmp_path) if name == "paper" else None
     from admittance.export import render_c, write_files
 
     write_files(tmp_path, render_c(dep, "double"))
@@ -156,7 +157,7 @@ def test_c_float_deviation_is_the_stated_one(name, paper, two_link, two_link_dep
 
 def test_generated_code_is_plain_c99(paper, tmp_path):
     cfg, d = paper
-    res = d.export(1000.0, tmp_path)
+    res = export_controller(d, 1000.0, tmp_path)
     assert [p.name for p in res.files] == [HEADER, SOURCE]
     src, hdr = (tmp_path / SOURCE).read_text(), (tmp_path / HEADER).read_text()
     assert re.findall(r"^#include\s+(\S+)", src, re.M) == ['"admittance_controller.h"']
@@ -230,7 +231,7 @@ def test_reset_restarts_from_the_initial_state(two_link_deployed, tmp_path):
 
 def test_json_export(paper, tmp_path):
     cfg, d = paper
-    res = d.export(1000.0, tmp_path, format="json")
+    res = export_controller(d, 1000.0, tmp_path, format="json")
     data = json.loads((tmp_path / JSON_FILE).read_text())
     K = data["controller"]
     assert data["rate"] == 1000.0 and data["period"] == 1e-3

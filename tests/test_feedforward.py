@@ -16,7 +16,7 @@ from admittance.examples import paper
 from admittance.feedforward import feedforward_design
 from admittance.feedforward.channels import lift, whitening
 from admittance.nominal import h2_design
-from admittance.problem import joints_problem, state_space_problem
+from admittance.builders import joints_problem, state_space_problem
 
 ROOT = Path(__file__).resolve().parents[1]
 

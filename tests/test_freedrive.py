@@ -35,7 +35,8 @@ from admittance.config import default_config_text, parse_config
 from admittance.feedforward import feedforward_design
 from admittance.freedrive import axis_modes, finite_loop, steady_state, with_holding_effort
 from admittance.nominal import h2_design
-from admittance.problem import DesiredAdmittance, joint_problem, joints_problem
+from admittance.builders import joint_problem, joints_problem
+from admittance.problem import DesiredAdmittance
 from admittance.synthesis import design
 
 PAPER = dict(inertia=1.2, damping=7.232, stiffness=10.0, desired_inertia=0.24, desired_damping=1.4464)
@@ -316,7 +317,7 @@ def test_random_robots_in_random_coordinates(seed, unstable, free):
     # Two coupled joints, a stable or an unstable (inverted) plant, a desired stiffness of rank 2 - free,
     # everything in random state coordinates with a random full-rank tracking weight (as
     # tests/test_properties.py): the effort referred to the holding effort by with_holding_effort.
-    from admittance.problem import state_space_problem
+    from admittance.builders import state_space_problem
 
     rng = np.random.default_rng(seed)
     k = 2

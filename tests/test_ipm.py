@@ -277,7 +277,8 @@ def test_complex_hermitian_cones_are_detected_and_solved_like_the_real_embedding
 @pytest.mark.parametrize("defective", [False, True])
 def test_resolvent_family_agrees_with_dense_lu(defective: bool) -> None:
     """Modal evaluation (well-conditioned eigenvectors) and the Hessenberg path (a Jordan block) against LU."""
-    from admittance._lti import SS, ResolventFamily, frequency_response
+    from admittance._lti import SS, frequency_response
+    from admittance._response import ResolventFamily
 
     rng = np.random.default_rng(7)
     n = 30

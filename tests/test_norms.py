@@ -18,7 +18,7 @@ from hypothesis import strategies as st
 from admittance import InvalidInputError, UnstableSystemError
 from admittance._lti import SS
 from admittance.analysis import h2_norm, hinf_norm
-from admittance._lti import HessenbergResponse
+from admittance._response import HessenbergResponse
 from admittance.analysis._levelset import (
     BATCH_ORDER,
     CrossingSolver,

@@ -17,7 +17,7 @@ from admittance import AdmittanceError, design
 from admittance.analysis import hinf_norm, passivity
 from admittance._lti import restrict_states
 from admittance.closedloop import closed_loop, loop_states, subsystem
-from admittance.problem import joints_problem, state_space_problem
+from admittance.builders import joints_problem, state_space_problem
 
 from _problems import random_robot
 
@@ -147,7 +147,7 @@ def test_statespace_interoperability_round_trip():
     import control
 
     from admittance.examples import paper
-    from admittance.problem import problem_from_statespace
+    from admittance.builders import problem_from_statespace
 
     ref = paper()
     P = ref.plant

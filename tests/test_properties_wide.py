@@ -34,7 +34,7 @@ from admittance.analysis import hinf_norm, passivity
 from admittance.closedloop import closed_loop, subsystem
 from admittance.exceptions import NumericalError
 from admittance.nominal import h2_design
-from admittance.problem import joints_problem, state_space_problem
+from admittance.builders import joints_problem, state_space_problem
 from admittance.robust import hinf_feasible
 
 #: Certified relative gap of (14) every design must reach.

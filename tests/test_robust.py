@@ -28,7 +28,7 @@ from admittance.analysis import hinf_norm
 from admittance.assumptions import assumption_checks
 from admittance.examples import paper
 from admittance.nominal import h2_design
-from admittance.problem import joint_problem, state_space_problem
+from admittance.builders import joint_problem, state_space_problem
 from admittance.verification import THEOREM2_RTOL
 from admittance.robust import (
     DEFAULT_GAMMA_MARGIN,

@@ -178,7 +178,7 @@ def test_scenario_validation(kwargs, match):
 
 
 def test_state_space_problem_is_refused_with_reason(paper_design):
-    from admittance.problem import state_space_problem
+    from admittance.builders import state_space_problem
 
     P = paper()
     q = state_space_problem(**P.plant.matrices(), Ad=P.desired.Ad, Bd=P.desired.Bd)

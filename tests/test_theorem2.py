@@ -26,7 +26,7 @@ from admittance.assumptions import assumption_checks
 from admittance.controller import assemble_controller
 from admittance.examples import paper
 from admittance.nominal import h2_design
-from admittance.problem import joint_problem
+from admittance.builders import joint_problem
 from admittance.robust import (
     central_closed_loop,
     gamma_optimal,
@@ -237,7 +237,7 @@ def test_rounding_level_never_loosens_a_check_beyond_the_cap(monkeypatch):
 
     # joint_problem refuses this weight ratio (1e8 > limits.WEIGHT_RATIO_MAX, for this very reason): the same
     # joint with these weights as a state-space model.
-    from admittance.problem import state_space_problem
+    from admittance.builders import state_space_problem
 
     j = joint_problem(1.2, 7.232, 10.0, 0.24, 1.4464, 2.0)
     P0, D0 = j.plant, j.desired

@@ -35,21 +35,27 @@ and :mod:`~admittance.limits` (input checks and accepted ranges),
 
 The entry points are importable from the package itself (``from admittance
 import design, h2_design, feedforward_design, robust_design, check_theorem2,
-joints_problem, hinf_norm, passivity``, ...; see ``__all__``); they are loaded on
-first use.
+joints_problem, hinf_norm, passivity``, ...; see ``__all__``, which ``dir(admittance)``
+lists exactly); they are loaded on first use. The hand-over and the add-ons are there
+too, loaded on first use as well (those marked need an extra only when they run):
+``export_controller`` and ``deploy`` (:mod:`admittance.export`), ``report`` (the
+module :mod:`admittance.report`; ``report`` extra), ``run_sweep``
+(:mod:`admittance.sweep`; ``distributed`` extra for a Dask cluster) and
+``urdf_problem`` (:mod:`admittance.robots`; ``robots`` extra).
+:class:`StateSpaceData` is the type of the realizations the package returns
+(``Design.controller``, ``Design.admittance``).
 """
-
-from __future__ import annotations
 
 __version__ = "0.1.0"
 
 # Errors, by kind.
-from .exceptions import *  # noqa: F403
-from .exceptions import __all__ as _exc_all
+from .exceptions import (AdmittanceError, AssumptionError, ConfigError, InfeasibleError, InvalidInputError,
+                         MissingExtraError, NumericalError, OutputError, RiccatiError, UnstableSystemError,
+                         VerificationError)
 
-# Problem model (6), (7), (9), (10) and builders.
-from .problem import *  # noqa: F403
-from .problem import __all__ as _problem_all
+# Problem model (6), (7), (9), (10) and its builders from physical parameters.
+from .problem import AdmittanceProblem, DesiredAdmittance, GeneralizedPlant
+from .builders import joint_problem, joints_problem, problem_from_statespace, state_space_problem
 
 from . import examples
 
@@ -57,6 +63,8 @@ from . import examples
 # The method's entry points, in the paper's order, imported on first use: they pull in SciPy and the
 # solvers, which ``import admittance`` and the CLI's ``--help`` do not need. Name -> defining module.
 _LAZY = {
+    # State-space data: the type of the realizations the package returns.
+    "StateSpaceData": "_lti",
     # Assumptions 1-3 and the nominal H2 gains (13).
     "check_assumptions": "assumptions",
     "h2_design": "nominal",
@@ -91,22 +99,42 @@ _LAZY = {
     "sampled_passivity": "sampled",
     # Configuration files.
     "load_config": "config",
+    # The hand-over: the controller a robot runs, and the design report (a module; Jinja2 when rendered).
+    "export_controller": "export",
+    "deploy": "export",
+    "report": None,
+    # Add-ons: robustness sweeps (Dask for a cluster) and robots from URDF (pinocchio).
+    "run_sweep": "sweep",
+    "urdf_problem": "robots.problem",
 }
+
+__all__ = [
+    "__version__",
+    # Errors.
+    "AdmittanceError", "InvalidInputError", "ConfigError", "AssumptionError", "UnstableSystemError",
+    "InfeasibleError", "NumericalError", "RiccatiError", "VerificationError", "MissingExtraError", "OutputError",
+    # The problem and its builders.
+    "GeneralizedPlant", "DesiredAdmittance", "AdmittanceProblem",
+    "joint_problem", "joints_problem", "state_space_problem", "problem_from_statespace",
+    "examples",
+    *_LAZY,
+]
 
 
 def __getattr__(name: str) -> object:
-    module = _LAZY.get(name)
-    if module is None:
+    if name not in _LAZY:
         raise AttributeError(f"module 'admittance' has no attribute {name!r}")
     import importlib
 
-    value = getattr(importlib.import_module(f".{module}", __name__), name)
+    module = _LAZY[name]
+    if module is None:  # a subpackage: importing it binds it here
+        value: object = importlib.import_module(f".{name}", __name__)
+    else:
+        value = getattr(importlib.import_module(f".{module}", __name__), name)
     globals()[name] = value  # later look-ups skip this function
     return value
 
 
 def __dir__() -> list[str]:
-    return sorted(set(globals()) | set(_LAZY))
-
-
-__all__ = ["__version__", "examples", *_LAZY, *_exc_all, *_problem_all]
+    """The public names, exactly ``__all__`` (the modules' internals stay out)."""
+    return sorted(__all__)

@@ -428,6 +428,24 @@ class Cones:
 
 
 def group_cones(kinds: list[str], sizes: list[int], orders: list[int], offsets: list[int]) -> Cones:
+    """The program's cones grouped by kind and size (one group object each), rows contiguous per group.
+
+    Parameters
+    ----------
+    kinds : list of str
+        Each cone's kind: ``"nonneg"``, ``"soc"``, ``"psd"`` or ``"hpsd"``.
+    sizes : list of int
+        Each cone's number of rows.
+    orders : list of int
+        Each PSD cone's matrix order (ignored for the other kinds).
+    offsets : list of int
+        Each cone's first row in the program.
+
+    Returns
+    -------
+    Cones
+        The groups, their slices in the internal order and the permutation to the program's rows.
+    """
     keys: dict[tuple[str, int], list[int]] = {}
     for i, kd in enumerate(kinds):
         keys.setdefault((kd, orders[i] if kd in ("psd", "hpsd") else (sizes[i] if kd == "soc" else 1)), []).append(i)

@@ -112,7 +112,7 @@ def force_feedforward_controller(problem: AdmittanceProblem, **kwargs) -> SS:
     Parameters
     ----------
     problem : AdmittanceProblem
-        A problem built from a mechanical model (:func:`~admittance.problem.joints_problem`).
+        A problem built from a mechanical model (:func:`~admittance.builders.joints_problem`).
     **kwargs
         Passed to :func:`pd_position_controller` (``Kp``, ``Kd``, ``omega``, ``zeta``).
     """

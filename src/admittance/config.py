@@ -68,7 +68,8 @@ from .defaults import (DEFAULT_EFFORT_WEIGHT, DEFAULT_FEEDFORWARD_METHOD, DEFAUL
                        DEFAULT_NOISE, DEFAULT_POSITION_WEIGHT, DEFAULT_VELOCITY_WEIGHT)
 from .exceptions import ConfigError, InvalidInputError
 from .limits import check_gamma, check_gamma_margin
-from .problem import AdmittanceProblem, joint_problem, joints_problem, state_space_problem
+from .builders import joint_problem, joints_problem, state_space_problem
+from .problem import AdmittanceProblem
 from .robots.config import URDF_KEYS
 from .simulation import Scenario
 

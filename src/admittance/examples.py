@@ -14,7 +14,8 @@ from __future__ import annotations
 import numpy as np
 
 from .exceptions import InvalidInputError
-from .problem import AdmittanceProblem, joint_problem, joints_problem
+from .builders import joint_problem, joints_problem
+from .problem import AdmittanceProblem
 from .resources import check_fits
 
 __all__ = ["paper", "chain", "by_name", "PAPER_JOINT"]

@@ -41,7 +41,7 @@ effort ``u = K q_d`` that grows without bound.
 **The formulation chosen: effort relative to the holding effort.** The effort row penalises
 ``W_u (u - K q_d)``, the effort beyond the static effort that holds the desired pose (a ``C1d``
 term of (9'), ``C1d = C1 + [0; 0; W_u K, 0]``; see
-:func:`admittance.problem.joints_problem`, ``effort_reference``). The steady-state condition then
+:func:`admittance.builders.joints_problem`, ``effort_reference``). The steady-state condition then
 holds with ``X = [v_q; 0]``, ``U = K v_q`` for every free direction ``v_q`` (the plant at rest in
 the drifted pose, held by its own spring torque), so the norm is finite for every plant. The
 same term is harmless where the desired model has springs (mixed case: it only redefines the
@@ -79,7 +79,6 @@ realization of the same transfer matrix.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -88,9 +87,6 @@ from ._lti import SS
 from .exceptions import AssumptionError, VerificationError
 from .problem import AdmittanceProblem, DesiredAdmittance, GeneralizedPlant
 from .tolerances import DRIFT_LEAK_TOL, FREE_AXIS_TOL
-
-if TYPE_CHECKING:
-    from .feedforward import FeedforwardDesign
 
 __all__ = [
     "AXIS_TOL",
@@ -106,7 +102,6 @@ __all__ = [
     "finite_loop",
     "finite_sampled_loop",
     "FiniteLoop",
-    "free_drive_feedforward",
     "GainMap",
     "gain_map",
     "with_holding_effort",
@@ -564,7 +559,7 @@ def with_holding_effort(problem: AdmittanceProblem, effort_rows: ArrayLike | Non
 
     Examples
     --------
-    >>> from admittance.problem import joint_problem
+    >>> from admittance.builders import joint_problem
     >>> p = with_holding_effort(joint_problem(1.2, 7.232, 10.0, 0.24, 1.4464, 0.0, effort_reference="absolute"))
     >>> p.C1d.round(4).tolist()  # effort row: 1 * (u - k (theta_d + (m_d / b_d) theta_d'))
     [[1000.0, 0.0], [0.0, 10.0], [10.0, 1.6593]]
@@ -656,52 +651,3 @@ def gain_map(problem: AdmittanceProblem, F: ArrayLike) -> GainMap:
     steady = steady_state(problem, modes)
     fixed = (steady.U - np.asarray(F, dtype=float) @ steady.X) @ modes.L
     return GainMap(P.m, P.q2, modes.Ws, modes.Ls, fixed)
-
-
-def free_drive_feedforward(problem: AdmittanceProblem, F: Matrix, **options: Any) -> "FeedforwardDesign":
-    """(14) for a free-drive problem: solved on :func:`reduced_problem`, mapped back, verified on the full maps.
-
-    Parameters
-    ----------
-    problem
-        The design problem, ``Ad`` with eigenvalues at 0.
-    F : (m, n) array
-        Stabilizing state feedback.
-    **options
-        Passed to :func:`~admittance.feedforward.feedforward_design` (``method``, ``tol``, ...).
-
-    Returns
-    -------
-    FeedforwardDesign
-        ``Fd`` on the full ``x_d``; norm and passivity measured on the full maps (15) with the
-        drift removed by :func:`finite_nominal_maps`, and the certificate of the reduced problem
-        (the constraint ``F_d W = U - F X`` is forced for every finite design, so its lower bound
-        bounds the full problem's optimum).
-    """
-    from dataclasses import replace
-
-    from .analysis import hinf_norm, passivity
-    from .feedforward import feedforward_design
-    from .feedforward.certificate import CERTIFICATE_TOL
-
-    modes = axis_modes(problem.desired)
-    steady = steady_state(problem, modes)
-    red = reduced_problem(problem, modes, steady)
-    d = feedforward_design(red, F, **options)
-    Fd = expand_gains(modes, steady, F, d.Fd)
-    T1, T2 = finite_nominal_maps(problem, F, Fd, d.Fw2, modes, steady)
-    h, wpk = hinf_norm(T1)
-    pas = passivity(T2)
-    if not pas.passive:
-        raise VerificationError(
-            f"the free-drive feed-forward gains fail the exact passivity test on the full maps (margin "
-            f"{pas.margin:.3g} at w = {pas.frequency:.6g} rad/s) although they pass it on the reduced problem")
-    if abs(h - d.hinf_z1w2) > 1e-7 * max(h, d.hinf_z1w2) or d.lower_bound > h * (1 + CERTIFICATE_TOL):
-        raise VerificationError(
-            f"free drive: the full ||T_z1w2||_inf {h:.12g} disagrees with the reduced problem's {d.hinf_z1w2:.12g} "
-            f"(lower bound {d.lower_bound:.12g})")
-    note = (f"free drive: {modes.r} drift direction(s) of the desired model removed (gain on the drift fixed by "
-            f"the steady state, residual {steady.residual:.1e})")
-    return replace(d, Fd=Fd, hinf_z1w2=float(h), peak_frequency=float(wpk), passive=True,
-                   passivity_margin=float(pas.margin), passivity_frequency=float(pas.frequency),
-                   note=f"{note}; {d.note}" if d.note else note)

@@ -31,9 +31,10 @@ model's own output matrix (``DesiredAdmittance.Cd``, also available as
 unchanged. Everything downstream (15), (11), (14), Theorem 2 uses ``C1d`` and
 ``Cdd``; nothing assumes ``x`` and ``x_d`` share coordinates.
 
-This module holds the matrices (math names, as in the paper) and the builders
-that make them from physical parameters (descriptive names). Shapes are checked
-once, here, with messages that name the matrix and its expected shape.
+This module holds the matrices (math names, as in the paper); the builders
+that make them from physical parameters (descriptive names) are in
+:mod:`admittance.builders`. Shapes are checked once, here, with messages that
+name the matrix and its expected shape.
 """
 
 from __future__ import annotations
@@ -53,10 +54,6 @@ __all__ = [
     "GeneralizedPlant",
     "DesiredAdmittance",
     "AdmittanceProblem",
-    "joint_problem",
-    "joints_problem",
-    "state_space_problem",
-    "problem_from_statespace",
 ]
 
 Matrix = NDArray[np.float64]
@@ -306,7 +303,3 @@ class AdmittanceProblem:
             return bool(np.allclose(X, Y, rtol=1e-12, atol=1e-12 * max(1.0, float(np.abs(Y).max(initial=0.0)))))
 
         return same(self.C1d, P.C1) and same(self.desired.Cd, P.Cd)
-
-
-# The builders live in admittance.builders (imported last: they build the types above).
-from .builders import joint_problem, joints_problem, problem_from_statespace, state_space_problem  # noqa: E402

@@ -239,8 +239,8 @@ def simulate(
     Parameters
     ----------
     problem
-        A mechanical problem (:func:`~admittance.problem.joint_problem` or
-        :func:`~admittance.problem.joints_problem`).
+        A mechanical problem (:func:`~admittance.builders.joint_problem` or
+        :func:`~admittance.builders.joints_problem`).
     controllers
         Name -> controller with inputs ``[y; τ]`` and output ``u``: a
         continuous-time :class:`SS` (discretized here by ``method``) or a

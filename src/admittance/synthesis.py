@@ -22,7 +22,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from ._lti import SS, Sampled, to_statespace
+from ._lti import Sampled, StateSpaceData, to_statespace
 from ._threads import problem_order, with_blas_policy
 from .assumptions import AssumptionCheck, check_assumptions
 from .controller import Gains, controller_signal_names
@@ -63,7 +63,9 @@ class Design:
         The robustification of Theorem 1.
     controller
         The complete controller (11): inputs ``[y; w2]``, output ``u``,
-        states ``[x_hat; x_d; x_q]``.
+        states ``[x_hat; x_d; x_q]`` (a :class:`~admittance.StateSpaceData`; named
+        signals: :meth:`controller_statespace`). Deployed at a rate by
+        :func:`admittance.export_controller`.
     nominal_controller
         The same without ``Q``.
     theorem2
@@ -85,10 +87,10 @@ class Design:
     nominal: NominalDesign
     feedforward: FeedforwardDesign
     robust: RobustDesign
-    controller: SS
-    nominal_controller: SS
+    controller: StateSpaceData
+    nominal_controller: StateSpaceData
     theorem2: Theorem2Report
-    admittance: SS
+    admittance: StateSpaceData
     admittance_passivity: PassivityResult
     timings: dict[str, float] = field(default_factory=dict)
     gamma_requested: float | str | None = None
@@ -116,34 +118,6 @@ class Design:
         Ts = 1.0 / rate
         gains = self.gains if with_q else self.gains.without_q()
         return Sampled(gains.sampled(self.problem, Ts), Ts)
-
-    def export(self, rate: float, out: Any, *, format: str = "c", precision: str = "double", **options: Any) -> Any:
-        """Write the controller deployed at ``rate`` Hz to the directory ``out`` (C99 or JSON).
-
-        A thin call into :func:`admittance.export.export` (see there for ``options``:
-        ``u_max``, ``u_min``, ``scenario``): the sampled controller that keeps Theorem 2,
-        with the feed-forward re-chosen if needed so that the sampled loop is passive at ``rate``.
-
-        Parameters
-        ----------
-        rate
-            Sampling rate [Hz].
-        out
-            Output directory.
-        format
-            ``"c"`` or ``"json"``.
-        precision
-            ``"double"`` or ``"float"`` (C only).
-        **options
-            Passed on.
-
-        Returns
-        -------
-        admittance.export.ExportResult
-        """
-        from .export import export
-
-        return export(self, rate, out, format=format, precision=precision, **options)
 
     def controller_statespace(self) -> Any:
         """The complete controller (11) as a named :class:`control.StateSpace`."""

@@ -254,7 +254,7 @@ MARGIN_SOLVER_TOL = 1e-9
 #: point is feasible to 1e-14 and the gap is closed. Two decades tighter than Clarabel's own "almost solved"
 #: (1e-4 / 5e-5); the design judges iterates by exact tests and certifies its bound separately.
 IPM_INACCURATE_TOL = 1e-6
-#: Largest condition number of the eigenvector matrix for which :class:`admittance._lti.ResolventFamily`
+#: Largest condition number of the eigenvector matrix for which :class:`admittance._response.ResolventFamily`
 #: evaluates modally: errors about ``cond(V) eps`` relative, far below what its users (fine-grid screens whose
 #: findings the exact tests confirm) resolve.
 MODAL_COND_MAX = 1e8

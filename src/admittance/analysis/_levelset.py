@@ -77,7 +77,8 @@ import scipy.linalg as sla
 from numpy.typing import NDArray
 from scipy.linalg.lapack import dgeev, dgeev_lwork, dsyevd, zgesdd, zheevd
 
-from .._lti import SS, FrequencyResponse, HessenbergResponse, complex_schur
+from .._lti import SS
+from .._response import FrequencyResponse, HessenbergResponse, complex_schur
 from ..tolerances import COLLISION_RTOL, CROSSING_AXIS_RTOL as AXIS_RTOL, ELIMINATION_LIMIT
 
 __all__ = [
@@ -148,7 +149,7 @@ def gains(fr: HessenbergResponse, ws: Sequence[float]) -> list[float]:
     """``sigma_max(G(jw))`` at each ``w >= 0`` of ``ws`` (``inf`` allowed; ``nan`` where not computable).
 
     Up to :data:`BATCH_ORDER` states one batched LU (partial pivoting, backward stable, as the
-    banded LU of :class:`~admittance._lti.HessenbergResponse`) and one batched SVD; above it, or
+    banded LU of :class:`~admittance._response.HessenbergResponse`) and one batched SVD; above it, or
     if some ``jwI - A`` is exactly singular, ``fr`` at each frequency.
     """
     n = fr.n

@@ -16,7 +16,7 @@ which forms the level-independent blocks once) whenever the best start is the pe
 of the time; the starts are ``0``, ``inf``, the resonances of the lightly damped poles and five
 points across the poles (:func:`_start_frequencies`, the log grid as well if the best of those is
 at ``inf``), evaluated together (:func:`~._levelset.gains`: one batched LU for small systems, the
-Hessenberg form of ``A`` otherwise, :class:`~admittance._lti.HessenbergResponse`); a best start at
+Hessenberg form of ``A`` otherwise, :class:`~admittance._response.HessenbergResponse`); a best start at
 ``w = 0``, a stationary point of the even gain, is not polished. None of this changes the
 certificate, only the work before it. What remains is the unstructured ``2n`` eigenvalue problem:
 AB13DD uses SLICOT's structure-exploiting Hamiltonian solver MB03XD, and ``dgeev`` on the ``2n``

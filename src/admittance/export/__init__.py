@@ -27,7 +27,7 @@ if TYPE_CHECKING:  # pragma: no cover
     from ..synthesis import Design
 
 __all__ = [
-    "export", "ExportResult", "FORMATS", "PRECISIONS", "deploy", "DeployedController", "FloatDeviation",
+    "export", "export_controller", "ExportResult", "FORMATS", "PRECISIONS", "deploy", "DeployedController", "FloatDeviation",
     "problem_hash", "scenario_inputs", "write_files", "render_c", "render_json", "controller_dict", "RateDesign",
     "RateInfeasibleError", "rate_aware_design", "lowest_workable_rate", "HEADER", "SOURCE", "JSON_FILE",
 ]
@@ -137,3 +137,7 @@ def export(
     dep = deploy(design, rate, u_max=u_max, u_min=u_min, scenario=scenario, measure_float=precision == "float")
     files = render_c(dep, precision) if format == "c" else render_json(dep)
     return ExportResult(dep, write_files(Path(out), files))
+
+
+#: The entry point under its package-level name, :func:`admittance.export_controller` (``export`` is the CLI's).
+export_controller = export

@@ -179,6 +179,8 @@ candidate is within ``tol`` of the model-matching lower bound.
 * :mod:`~admittance.feedforward.restoration` — exact evaluation, the model-matching anchor, restoration;
 * :mod:`~admittance.feedforward.certificate` — the certified lower bound (model matching, dual bound);
 * :mod:`~admittance.feedforward.drivers` — the KYP and cutting-plane methods, each returning a ``DriverResult``;
+* :mod:`~admittance.feedforward.free_drive` — the free-drive strategy (Remark 1): (14) on the problem with the
+  desired model's drift removed (:mod:`admittance.freedrive`), mapped back and verified;
 * :mod:`~admittance.feedforward.design` — :func:`feedforward_design` and :class:`FeedforwardDesign`.
 """
 

@@ -20,7 +20,8 @@ import numpy as np
 import scipy.linalg as sla
 from numpy.typing import NDArray
 
-from .._lti import SS, ResolventFamily, frequency_response, output_resolvent
+from .._lti import SS, frequency_response, output_resolvent
+from .._response import ResolventFamily
 from ..problem import AdmittanceProblem
 from ..tolerances import DC_NULL_TOL, FREQUENCY_MERGE_RTOL, KYP_TRUNCATION, WHITENING_RANK_TOL
 from ..tolerances import STAIRCASE_RANK_TOL as RANK_TOL
@@ -30,7 +31,7 @@ __all__ = ["RANK_TOL", "KYP_TRUNCATION", "Channel", "lift", "psd_sqrt", "kyp_cha
            "distinct", "gain_at", "gain_curve", "hermitian_min_curve"]
 
 Matrix = NDArray[np.float64]
-#: Order from which the fine-grid screens evaluate a channel through :class:`~admittance._lti.ResolventFamily`
+#: Order from which the fine-grid screens evaluate a channel through :class:`~admittance._response.ResolventFamily`
 #: (set up once per channel) rather than by dense LUs per call (cheaper below it, where call overheads dominate).
 HESSENBERG_MIN_ORDER = 24
 

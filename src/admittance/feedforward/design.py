@@ -20,10 +20,12 @@ from .._lti import SS, unstable_pole
 from .._threads import problem_order, with_blas_policy
 from ..closedloop import nominal_maps
 from ..exceptions import AssumptionError, InfeasibleError, InvalidInputError, NumericalError, VerificationError
+from ..freedrive import free_directions
 from ..problem import AdmittanceProblem, as_matrix
 from .certificate import CERTIFICATE_TOL, GAP_TARGET, LowerBound, certify
 from .channels import Channel, kyp_channel, lift, whitening
 from .drivers import DriverResult, design_cutting_plane, design_kyp
+from .free_drive import free_drive_feedforward
 from .restoration import Anchor, certification_limit, evaluate, model_matching_anchor, restore
 from ..tolerances import ASSEMBLY_TOL, AUTO_KYP_MAX_STATES
 
@@ -211,14 +213,11 @@ def feedforward_design(
     >>> round(d.hinf_z1w2, 6), d.passive, d.gap < 1e-5
     (3.9998, True, True)
     """
-    from ..freedrive import free_directions
-
     if isinstance(problem, AdmittanceProblem) and free_directions(problem.desired.Ad):
         # Remark 1, free drive: (14) on the problem with the desired model's drift removed.
-        from ..freedrive import free_drive_feedforward
-
         F = as_matrix("F", F, (problem.plant.m, problem.plant.n))
-        return free_drive_feedforward(problem, F, method=method, tol=tol, max_iter=max_iter, split=split)
+        return free_drive_feedforward(problem, F, feedforward_design, method=method, tol=tol, max_iter=max_iter,
+                                      split=split)
     F = _validate(problem, F, method)
     if split:
         from ..decomposition import split_feedforward

@@ -3,7 +3,7 @@
 :func:`urdf_problem` loads and linearizes the robot
 (:mod:`~admittance.robots.model`, :mod:`~admittance.robots.linearize`) and hands
 the matrices to the builders that know nothing of pinocchio:
-:func:`~admittance.problem.joints_problem` for a joint-space admittance
+:func:`~admittance.builders.joints_problem` for a joint-space admittance
 (``w2`` the joint torques, the desired model per joint) or
 :func:`~admittance.taskspace.cartesian_problem` for a Cartesian admittance at
 ``frame`` (``w2`` the wrench on the selected axes). The problem's
@@ -22,7 +22,8 @@ from numpy.typing import ArrayLike, NDArray
 
 from ..defaults import DEFAULT_EFFORT_WEIGHT, DEFAULT_GAMMA, DEFAULT_POSITION_WEIGHT, DEFAULT_VELOCITY_WEIGHT
 from ..exceptions import InvalidInputError
-from ..problem import AdmittanceProblem, joints_problem
+from ..builders import joints_problem
+from ..problem import AdmittanceProblem
 from .linearize import Linearization, linearize
 from .model import RobotModel, load_robot
 

@@ -33,7 +33,8 @@ import scipy.linalg as sla
 from .._lti import SS, restrict_states, unstable_pole
 from ..closedloop import LoopStates
 from ..exceptions import InvalidInputError
-from ..problem import AdmittanceProblem, as_matrix, state_space_problem
+from ..builders import state_space_problem
+from ..problem import AdmittanceProblem, as_matrix
 from .plant import Environment, PlantFamily
 
 __all__ = ["FixedDesign", "evaluate_case", "coupled_loop", "sampled_coupled_loop", "CoupledPoles",

@@ -49,7 +49,8 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ..exceptions import InvalidInputError
-from ..problem import AdmittanceProblem, joints_problem
+from ..builders import joints_problem
+from ..problem import AdmittanceProblem
 from .cases import CaseError, SweepSettings, pose_index
 
 __all__ = ["PlantFamily", "Environment", "MECHANICAL", "ENVIRONMENT"]
