@@ -50,3 +50,37 @@ def test_passivity_module_is_not_shadowed():
 
     module = importlib.import_module("admittance.analysis.positive_real")
     assert inspect.ismodule(module) and module.passivity is passivity
+
+
+def test_public_surface_is_exactly_all():
+    # dir(admittance) lists __all__ and nothing else: no table of lazy names, no helper, no `annotations`.
+    assert dir(admittance) == sorted(admittance.__all__)
+    assert len(set(admittance.__all__)) == len(admittance.__all__)
+    for hidden in ("_LAZY", "_exc_all", "_problem_all", "annotations", "importlib", "exceptions", "problem"):
+        assert hidden not in dir(admittance), hidden
+    for name in admittance.__all__:  # every listed name resolves (the lazy ones on first use)
+        assert getattr(admittance, name) is not None, name
+    assert dir(admittance) == sorted(admittance.__all__)  # loading them added nothing
+    with pytest.raises(AttributeError, match="no attribute 'not_a_name'"):
+        admittance.not_a_name
+
+
+def test_entry_points_of_the_add_ons_are_reachable_from_the_top():
+    # The hand-over and the add-ons, loaded on first use (their extras only when they run).
+    assert admittance.export_controller is importlib.import_module("admittance.export").export_controller
+    assert admittance.deploy is importlib.import_module("admittance.export").deploy
+    assert admittance.report is importlib.import_module("admittance.report")
+    assert admittance.run_sweep is importlib.import_module("admittance.sweep.run").run_sweep
+    assert admittance.urdf_problem is importlib.import_module("admittance.robots.problem").urdf_problem
+
+
+def test_design_fields_have_a_public_type():
+    # Design.controller and Design.admittance are StateSpaceData, exported by the package; py.typed is shipped.
+    import dataclasses
+    from pathlib import Path
+
+    fields = {f.name: f.type for f in dataclasses.fields(admittance.Design)}
+    assert fields["controller"] == fields["admittance"] == "StateSpaceData"
+    assert "StateSpaceData" in admittance.__all__
+    assert admittance.StateSpaceData is importlib.import_module("admittance._lti").SS
+    assert (Path(admittance.__file__).parent / "py.typed").is_file()
