@@ -62,7 +62,7 @@ def test_public_surface_is_exactly_all():
         assert getattr(admittance, name) is not None, name
     assert dir(admittance) == sorted(admittance.__all__)  # loading them added nothing
     with pytest.raises(AttributeError, match="no attribute 'not_a_name'"):
-        admittance.not_a_name
+        _ = admittance.not_a_name
 
 
 def test_entry_points_of_the_add_ons_are_reachable_from_the_top():

@@ -37,7 +37,7 @@ __all__ = ["StateSpaceData", "SS", "ss_data", "to_statespace", "frequency_respon
            "STABILITY_RTOL", "pole_margin", "unstable_pole", "is_stable", "subsystem", "restrict_states", "difference",
            "Sampled", "discretize", "hold_matrices"]
 
-Matrix = NDArray[np.float64]
+Matrix = NDArray[np.floating[Any]]
 _EPS = float(np.finfo(float).eps)
 
 
@@ -78,11 +78,11 @@ class StateSpaceData(NamedTuple):
         """Number of states."""
         return self.A.shape[0]
 
-    def __call__(self, s: complex) -> NDArray[np.complex128]:
-        """Frequency response at the complex point ``s``."""
+    def __call__(self, s: complex) -> NDArray[np.inexact[Any]]:
+        """Frequency response at the complex point ``s`` (real for a real ``s`` and a system with states)."""
         n = self.A.shape[0]
         if n == 0:
-            return self.D.astype(complex)
+            return self.D.astype(np.complex128)
         return self.C @ np.linalg.solve(s * np.eye(n) - self.A, self.B) + self.D
 
 
@@ -106,7 +106,7 @@ def ss_data(G: Any, name: str = "G") -> SS:
     InvalidInputError
         If ``G`` is discrete-time, has inconsistent shapes or non-finite entries.
     """
-    if isinstance(G, SS):
+    if isinstance(G, StateSpaceData):
         A, B, C, D = G
     elif isinstance(G, tuple) and len(G) == 4:
         A, B, C, D = G
@@ -184,12 +184,12 @@ def frequency_response(G: SS, w: ArrayLike) -> NDArray[np.complex128]:
     ws = np.asarray(w, dtype=float).ravel()
     n = A.shape[0]
     if n == 0:
-        return np.broadcast_to(D.astype(complex), (ws.size,) + D.shape).copy()
+        return np.broadcast_to(D.astype(np.complex128), (ws.size,) + D.shape).copy()
     fin = np.isfinite(ws)
     if fin.all():
         Mw = 1j * ws[:, None, None] * np.eye(n) - A
         X = np.linalg.solve(Mw, np.broadcast_to(B.astype(complex), (ws.size,) + B.shape))
-        return C @ X + D
+        return np.asarray(C @ X + D, dtype=np.complex128)
     out = np.empty((ws.size,) + D.shape, dtype=complex)
     out[~fin] = D
     if fin.any():
@@ -215,10 +215,10 @@ def output_resolvent(A: Matrix, C: Matrix, w: float) -> NDArray[np.complex128]:
         Complex ``(p, n)`` array.
     """
     n = A.shape[0]
-    return np.linalg.solve((1j * w * np.eye(n) - A).T, C.T).T
+    return np.asarray(np.linalg.solve((1j * w * np.eye(n) - A).T, C.T).T, dtype=np.complex128)
 
 
-def pole_margin(poles: NDArray[np.complex128], A: Matrix, rtol: float = STABILITY_RTOL) -> NDArray[np.float64]:
+def pole_margin(poles: NDArray[np.inexact[Any]], A: Matrix, rtol: float = STABILITY_RTOL) -> NDArray[np.float64]:
     """Per-pole threshold ``rtol |p| + 100 eps ||A||_1`` for "on the imaginary axis".
 
     Parameters
@@ -238,7 +238,7 @@ def pole_margin(poles: NDArray[np.complex128], A: Matrix, rtol: float = STABILIT
     return rtol * np.abs(poles) + 100 * _EPS * (float(np.abs(A).sum(axis=0).max()) if A.size else 0.0)
 
 
-def unstable_pole(A: Matrix, poles: NDArray[np.complex128] | None = None) -> complex | None:
+def unstable_pole(A: Matrix, poles: NDArray[np.inexact[Any]] | None = None) -> complex | None:
     """The pole with the largest real part among those not safely in the open left half-plane, or ``None``.
 
     The one stability rule of the package: ``p`` is stable when

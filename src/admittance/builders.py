@@ -186,8 +186,9 @@ def joints_problem(
         "desired_inertia": Md, "desired_damping": Bmd, "desired_stiffness": Kmd,
         "noise": noise_v, "effort_reference": effort_reference,
     }
+    # C1d None: the default C1d = C1, set by AdmittanceProblem.__post_init__.
     return AdmittanceProblem(plant=plant, desired=desired, gamma=gamma, description=description,
-                             metadata={"mechanics": mechanics}, C1d=C1d)
+                             metadata={"mechanics": mechanics}, C1d=C1d)  # type: ignore[arg-type]
 
 
 def joint_problem(
@@ -302,7 +303,8 @@ def state_space_problem(
     >>> p.plant.n, p.plant.q1, p.plant.q3
     (1, 2, 2)
     """
-    plant = GeneralizedPlant(A=A, B1=B1, B2=B2, B3=B3, C1=C1, D13=D13, C3=C3, D31=D31, Cd=Cd)
+    # The dataclasses check and convert their array-like fields in __post_init__ (validation.as_matrix).
+    plant = GeneralizedPlant(A=A, B1=B1, B2=B2, B3=B3, C1=C1, D13=D13, C3=C3, D31=D31, Cd=Cd)  # type: ignore[arg-type]
     Ad_m = as_matrix("Ad", Ad, (None, None))
     if Cdd is None:
         if Ad_m.shape[0] != plant.n:
@@ -310,8 +312,9 @@ def state_space_problem(
                 f"the desired model has {Ad_m.shape[0]} states and the plant {plant.n}: give its output "
                 f"matrix Cdd ({plant.q2}, {Ad_m.shape[0]}) (y_d = Cdd x_d) and the tracking weight C1d")
         Cdd = plant.Cd
-    desired = DesiredAdmittance(Ad=Ad_m, Bd=Bd, Cd=Cdd)
-    return AdmittanceProblem(plant=plant, desired=desired, gamma=gamma, description=description, C1d=C1d)
+    desired = DesiredAdmittance(Ad=Ad_m, Bd=Bd, Cd=Cdd)  # type: ignore[arg-type]
+    return AdmittanceProblem(plant=plant, desired=desired, gamma=gamma, description=description,
+                             C1d=C1d)  # type: ignore[arg-type]
 
 
 def _indices(sys: Any, labels: Any, kind: str, group: str) -> list[int]:

@@ -178,7 +178,8 @@ class LoopStates:
     def feedback(self) -> NDArray[np.intp]:
         """``[x; x_hat; x_q]``: the states a ``w1`` can reach under (11) (both copies of ``x_d`` are driven by
         ``w2`` only)."""
-        return np.r_[self.plant, self.observer, self.robustifier]
+        states: NDArray[np.intp] = np.r_[self.plant, self.observer, self.robustifier]
+        return states
 
 
 def loop_states(problem: AdmittanceProblem, controller: SS) -> LoopStates:

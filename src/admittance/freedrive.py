@@ -274,7 +274,7 @@ def steady_state(problem: AdmittanceProblem, modes: AxisModes) -> SteadyState:
         (``Cd X != 0``): the closed-loop admittance would have a pole at 0.
     """
     P = problem.plant
-    n, m, r = P.n, P.m, modes.r
+    n, r = P.n, modes.r
     M = np.block([[P.A, P.B3], [P.C1, P.D13]])
     rhs = np.vstack([np.zeros((n, r)), problem.C1d @ modes.W])
     sol = np.linalg.lstsq(M, rhs, rcond=None)[0]

@@ -17,6 +17,7 @@ The printed formulas check out; the design is verified on the closed loop
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -56,7 +57,7 @@ class NominalDesign:
     control: RiccatiSolution
     filter: RiccatiSolution
     h2_z1w1: float
-    closed_loop_poles: NDArray[np.complex128]
+    closed_loop_poles: NDArray[np.inexact[Any]]
 
     @property
     def Pi1(self) -> Matrix:

@@ -131,32 +131,32 @@ class GeneralizedPlant:
     @property
     def n(self) -> int:
         """Number of plant states."""
-        return self.A.shape[0]
+        return int(self.A.shape[0])
 
     @property
     def m(self) -> int:
         """Number of control inputs ``u``."""
-        return self.B3.shape[1]
+        return int(self.B3.shape[1])
 
     @property
     def p(self) -> int:
         """Number of measurements ``y``."""
-        return self.C3.shape[0]
+        return int(self.C3.shape[0])
 
     @property
     def q1(self) -> int:
         """Number of disturbance inputs ``w1``."""
-        return self.B1.shape[1]
+        return int(self.B1.shape[1])
 
     @property
     def q2(self) -> int:
         """Number of interaction inputs ``w2`` (and of passivity outputs ``z2``)."""
-        return self.B2.shape[1]
+        return int(self.B2.shape[1])
 
     @property
     def q3(self) -> int:
         """Number of performance outputs ``z1``."""
-        return self.C1.shape[0]
+        return int(self.C1.shape[0])
 
     @property
     def R1(self) -> Matrix:
@@ -208,7 +208,7 @@ class DesiredAdmittance:
     @property
     def nd(self) -> int:
         """Number of desired-model states ``n_d``."""
-        return self.Ad.shape[0]
+        return int(self.Ad.shape[0])
 
     @property
     def Cdd(self) -> Matrix:
@@ -250,7 +250,8 @@ class AdmittanceProblem:
     """Builder-specific data; the mechanical builders store ``"mechanics"``: the
     joint matrices ``inertia``, ``damping``, ``stiffness`` and their desired
     counterparts, used by the time-domain simulation."""
-    C1d: Matrix | None = None
+    # ``None`` (the default C1d = C1) is replaced by the array in __post_init__: never None afterwards.
+    C1d: Matrix = None  # type: ignore[assignment]
 
     def __post_init__(self) -> None:
         n, q2, q3 = self.plant.n, self.plant.q2, self.plant.q3

@@ -35,7 +35,7 @@ from typing import Callable
 import numpy as np
 import scipy.linalg as sla
 
-from ._lti import SS, Sampled, discretize
+from ._lti import SS, Sampled, StateSpaceData, discretize
 from ._threads import problem_order, with_blas_policy
 from .validation import rate_value
 from .exceptions import InfeasibleError, InvalidInputError
@@ -244,7 +244,7 @@ def lowest_passive_rate(
         zero, as for a strictly proper admittance, and sampling leaves it negative).
     """
     def ok(rate: float) -> bool:
-        K = controller if isinstance(controller, SS) else controller(rate)
+        K = controller if isinstance(controller, StateSpaceData) else controller(rate)
         return sampled_passivity(problem, K, rate, method).passive
 
     if not (math.isfinite(start) and start > 0):

@@ -131,7 +131,7 @@ class Scenario:
                 f"after the disturbance's onset, so it must lie in (0, {last:g}] s (the last sample of "
                 f"duration = {self.duration:g} s); lengthen the duration or move the onset")
 
-    def force(self, t: NDArray[np.float64]) -> NDArray[np.float64]:
+    def force(self, t: NDArray[np.floating[Any]]) -> NDArray[np.floating[Any]]:
         """Interaction force ``τ(t)`` (same on every joint)."""
         return self.force_amplitude * np.sin(2 * np.pi * self.force_frequency * t)
 
@@ -179,7 +179,7 @@ class SimulationResult:
         at which it was detected; their time series are ``nan`` from then on.
     """
 
-    time: Matrix
+    time: NDArray[np.floating[Any]]
     q_desired: Matrix
     dq_desired: Matrix
     tau: Matrix
@@ -192,7 +192,8 @@ class SimulationResult:
     diverged: dict[str, float] = field(default_factory=dict)
 
 
-def _sine_response(A: Matrix, B: Matrix, amplitude: float, omega: float, h: float, t: Matrix) -> Matrix:
+def _sine_response(A: Matrix, B: Matrix, amplitude: float, omega: float, h: float, t: NDArray[np.floating[Any]]
+                   ) -> Matrix:
     """Exact contribution ``∫ e^{A(h-s)} B τ(t_i + s) ds`` of ``τ = amplitude · sin(omega t)`` over each step.
 
     The sinusoid is the output of the oscillator ``w' = [[0, ω], [-ω, 0]] w``,

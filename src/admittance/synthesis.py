@@ -32,6 +32,7 @@ from .problem import AdmittanceProblem
 if TYPE_CHECKING:  # imported at run time only where used: they pull in SciPy's sparse and the solvers
     from .analysis import PassivityResult
     from .feedforward import FeedforwardDesign
+    from .feedforward.design import FeedforwardMethod
     from .robust import RobustDesign
     from .verification import Theorem2Report
 from .provenance import provenance
@@ -42,7 +43,8 @@ __all__ = ["Design", "design"]
 
 def _mat(M: Any) -> list[list[float]]:
     """Row-major nested lists of floats, for JSON."""
-    return np.atleast_2d(np.asarray(M, dtype=float)).tolist()
+    rows: list[list[float]] = np.atleast_2d(np.asarray(M, dtype=float)).tolist()
+    return rows
 
 
 @dataclass(frozen=True)
@@ -231,7 +233,7 @@ def design(
     *,
     gamma: float | str | None = None,
     gamma_margin: float | None = None,
-    feedforward_method: str = "auto",
+    feedforward_method: FeedforwardMethod = "auto",
     progress: Callable[[str], None] | None = None,
 ) -> Design:
     """Design the complete admittance controller for ``problem``.

@@ -626,15 +626,12 @@ def maximize_on_axis(value: Callable[[float], float],
 
     best, best_w = -math.inf, math.nan
     finite: list[tuple[float, float]] = []
-    inf_known = False
     todo = list(candidates)
     extended = more_if_infinite is None
     while todo:
         for w, v in zip(todo, gs(todo)):
             if math.isfinite(w):
                 finite.append((w, v))
-            elif v == v:
-                inf_known = True
             if v == v and (best_w != best_w or improves(v, best)):
                 best, best_w = v, w
         todo = []

@@ -33,13 +33,15 @@ if TYPE_CHECKING:
     from ..analysis import PassivityResult
     from ..decomposition import Split
 
-__all__ = ["METHODS", "AUTO_KYP_MAX_STATES", "FeedforwardDesign", "feedforward_design"]
+__all__ = ["METHODS", "FeedforwardMethod", "AUTO_KYP_MAX_STATES", "FeedforwardDesign", "feedforward_design"]
 
 Matrix = NDArray[np.float64]
 
 
 #: Accepted values of ``method``.
 METHODS = ("kyp", "cutting-plane", "auto")
+#: Their type.
+FeedforwardMethod = Literal["kyp", "cutting-plane", "auto"]
 
 
 @dataclass(frozen=True)
@@ -156,7 +158,7 @@ def feedforward_design(
     problem: AdmittanceProblem,
     F: ArrayLike,
     *,
-    method: Literal["kyp", "cutting-plane", "auto"] = "auto",
+    method: FeedforwardMethod = "auto",
     tol: float = 1e-7,
     max_iter: int = 60,
     split: bool = True,
@@ -370,7 +372,7 @@ def _polish_with_relaxation(problem: AdmittanceProblem, F: Matrix, ch1: Channel,
     return result, bound
 
 
-def _design_split(problem: AdmittanceProblem, F: Matrix, parts: Split, method: str, tol: float,
+def _design_split(problem: AdmittanceProblem, F: Matrix, parts: Split, method: FeedforwardMethod, tol: float,
                   max_iter: int) -> FeedforwardDesign:
     """(14) block by block (:mod:`admittance.decomposition`), assembled and verified on the whole loop."""
     designs = []

@@ -302,7 +302,7 @@ def _environment_feedback(problem: AdmittanceProblem, env: Environment) -> tuple
     Returns ``(Ae, Be, Cy, Cw, Dwu)``: measurement ``y = Cy xe``, force ``w2 = Cw xe + Dwu u``.
     """
     P = problem.plant
-    n, q2 = P.n, P.q2
+    q2 = P.q2
     E = np.eye(q2) + env.mass @ P.Cd @ P.B2
     if np.linalg.cond(E) > 1e12:
         raise InvalidInputError("the environment's mass makes the interaction loop ill-posed (I + M_h Cd B2 is singular)")
@@ -386,7 +386,6 @@ def sampled_coupled_loop(problem: AdmittanceProblem, controller: SS, env: Enviro
     Ak, Bk, Ck, Dk = controller
     p = Cy.shape[0]
     Bky, Bkw, Dky, Dkw = Bk[:, :p], Bk[:, p:], Dk[:, :p], Dk[:, p:]
-    ns = Ak.shape[0]
     Cm = Dky @ Cy + Dkw @ Cw  # u = Cm xe + Ck s + Dkw Dwu u_prev
     Bm = Bky @ Cy + Bkw @ Cw
     if not Dwu.any():
