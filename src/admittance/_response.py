@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import cmath
 import math
+from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -30,7 +31,7 @@ from .tolerances import MODAL_COND_MAX
 __all__ = ["FrequencyResponse", "HessenbergResponse", "ResolventFamily", "hessenberg_band", "band_resolvent",
            "complex_schur"]
 
-Matrix = NDArray[np.float64]
+Matrix = NDArray[np.floating[Any]]
 _EPS = float(np.finfo(float).eps)
 
 
@@ -236,7 +237,7 @@ class HessenbergResponse:
             self.poles = wr + 1j * wi
         self._band: NDArray[np.complex128] | None = None  # the Hessenberg form, at the first evaluation
 
-    def _setup(self) -> None:
+    def _setup(self) -> NDArray[np.complex128]:
         """Hessenberg form of ``A`` in LAPACK band storage, ``Q^T B`` and ``C Q``.
 
         Deferred to the first evaluation: the H-infinity norm of a small system often needs none
@@ -246,14 +247,14 @@ class HessenbergResponse:
         self._band, self._ku, Q = hessenberg_band(A)
         self._B = np.asfortranarray((Q.T @ B).astype(complex))
         self._C = C @ Q
+        return self._band
 
     def __call__(self, w: float) -> NDArray[np.complex128]:
         """``G(jw)``; ``w = inf`` gives ``D``; ``nan`` entries if ``jw I - A`` is exactly singular."""
         if self.n == 0 or math.isinf(w):
             return self.D
-        if self._band is None:
-            self._setup()
-        return self.D + band_resolvent(self._band, self._ku, w, self._B, self._C)
+        band = self._setup() if self._band is None else self._band
+        return self.D + band_resolvent(band, self._ku, w, self._B, self._C)
 
 
 class ResolventFamily:

@@ -25,7 +25,8 @@ from numpy.typing import ArrayLike, NDArray
 
 from ._lti import SS, subsystem
 from .exceptions import InvalidInputError
-from .problem import AdmittanceProblem, as_matrix
+from .problem import AdmittanceProblem
+from .validation import as_matrix
 
 __all__ = ["nominal_maps", "closed_loop", "subsystem", "LoopStates", "loop_states"]
 

@@ -17,18 +17,22 @@ from __future__ import annotations
 from dataclasses import dataclass, replace
 
 import numpy as np
-from numpy.typing import ArrayLike
+from numpy.typing import ArrayLike, NDArray
 
 import scipy.linalg as sla
 
 from ._lti import SS, discretize, hold_matrices
 from .exceptions import InvalidInputError
-from .problem import AdmittanceProblem, as_matrix
+from .problem import AdmittanceProblem
+from .validation import as_matrix
 
 __all__ = ["Gains", "assemble_controller", "controller_signal_names", "sampled_controller"]
 
+Matrix = NDArray[np.float64]
 
-def _gains(problem: AdmittanceProblem, F: ArrayLike, L: ArrayLike, Fd: ArrayLike, Fw2: ArrayLike) -> tuple:
+
+def _gains(problem: AdmittanceProblem, F: ArrayLike, L: ArrayLike, Fd: ArrayLike, Fw2: ArrayLike
+           ) -> tuple[Matrix, Matrix, Matrix, Matrix]:
     """The gains of (11) as checked matrices: ``F`` (m, n), ``L`` (n, p), ``Fd`` (m, n_d), ``Fw2`` (m, q2)."""
     P = problem.plant
     n, m, p, q2 = P.n, P.m, P.p, P.q2

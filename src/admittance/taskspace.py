@@ -43,7 +43,8 @@ from numpy.typing import ArrayLike, NDArray
 from .defaults import DEFAULT_EFFORT_WEIGHT, DEFAULT_GAMMA, DEFAULT_POSITION_WEIGHT, DEFAULT_VELOCITY_WEIGHT
 from .exceptions import InvalidInputError
 from .limits import check_entries, check_parameter
-from .problem import AdmittanceProblem, DesiredAdmittance, GeneralizedPlant, as_matrix
+from .problem import AdmittanceProblem, DesiredAdmittance, GeneralizedPlant
+from .validation import as_matrix
 
 __all__ = ["AXES", "axis_selection", "null_space_basis", "cartesian_problem", "mechanical_matrix"]
 

@@ -104,7 +104,9 @@ def _block_scales(Aa: np.ndarray, Ab: np.ndarray, Aab: np.ndarray, Bt: np.ndarra
     whose rounding scales with ``|C|^2 / level``, is then well scaled at levels
     near the norm. Without coupling each block is balanced on its own.
     """
-    nrm = lambda M: float(np.linalg.norm(M))  # noqa: E731
+    def nrm(M: np.ndarray) -> float:
+        return float(np.linalg.norm(M))
+
     a, alpha = max(nrm(Aa), nrm(Ab)), nrm(Aab)
     beta, gamma = nrm(Bb), nrm(Ca)
     if alpha > 0 and a > 0 and beta > 0 and gamma > 0:

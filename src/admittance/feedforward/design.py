@@ -21,7 +21,8 @@ from .._threads import problem_order, with_blas_policy
 from ..closedloop import nominal_maps
 from ..exceptions import AssumptionError, InfeasibleError, InvalidInputError, NumericalError, VerificationError
 from ..freedrive import free_directions
-from ..problem import AdmittanceProblem, as_matrix
+from ..problem import AdmittanceProblem
+from ..validation import as_matrix
 from .certificate import CERTIFICATE_TOL, GAP_TARGET, LowerBound, certify
 from .channels import Channel, kyp_channel, lift, whitening
 from .drivers import DriverResult, design_cutting_plane, design_kyp

@@ -34,7 +34,8 @@ from .._lti import SS, restrict_states, unstable_pole
 from ..closedloop import LoopStates
 from ..exceptions import InvalidInputError
 from ..builders import state_space_problem
-from ..problem import AdmittanceProblem, as_matrix
+from ..problem import AdmittanceProblem
+from ..validation import as_matrix
 from .plant import Environment, PlantFamily
 
 __all__ = ["FixedDesign", "evaluate_case", "coupled_loop", "sampled_coupled_loop", "CoupledPoles",
