@@ -35,7 +35,7 @@ from admittance.analysis.norms import rounding_floor
 from admittance.closedloop import closed_loop, subsystem
 from admittance.exceptions import NumericalError
 from admittance.nominal import h2_design
-from admittance.problem import joints_problem, state_space_problem
+from admittance.builders import joints_problem, state_space_problem
 from admittance.robust import hinf_feasible
 from admittance.tolerances import ROUNDING_CAP
 

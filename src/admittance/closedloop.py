@@ -25,7 +25,8 @@ from numpy.typing import ArrayLike, NDArray
 
 from ._lti import SS, subsystem
 from .exceptions import InvalidInputError
-from .problem import AdmittanceProblem, as_matrix
+from .problem import AdmittanceProblem
+from .validation import as_matrix
 
 __all__ = ["nominal_maps", "closed_loop", "subsystem", "LoopStates", "loop_states"]
 
@@ -178,7 +179,8 @@ class LoopStates:
     def feedback(self) -> NDArray[np.intp]:
         """``[x; x_hat; x_q]``: the states a ``w1`` can reach under (11) (both copies of ``x_d`` are driven by
         ``w2`` only)."""
-        return np.r_[self.plant, self.observer, self.robustifier]
+        states: NDArray[np.intp] = np.r_[self.plant, self.observer, self.robustifier]
+        return states
 
 
 def loop_states(problem: AdmittanceProblem, controller: SS) -> LoopStates:

@@ -31,9 +31,10 @@ model's own output matrix (``DesiredAdmittance.Cd``, also available as
 unchanged. Everything downstream (15), (11), (14), Theorem 2 uses ``C1d`` and
 ``Cdd``; nothing assumes ``x`` and ``x_d`` share coordinates.
 
-This module holds the matrices (math names, as in the paper) and the builders
-that make them from physical parameters (descriptive names). Shapes are checked
-once, here, with messages that name the matrix and its expected shape.
+This module holds the matrices (math names, as in the paper); the builders
+that make them from physical parameters (descriptive names) are in
+:mod:`admittance.builders`. Shapes are checked once, here, with messages that
+name the matrix and its expected shape.
 """
 
 from __future__ import annotations
@@ -53,10 +54,6 @@ __all__ = [
     "GeneralizedPlant",
     "DesiredAdmittance",
     "AdmittanceProblem",
-    "joint_problem",
-    "joints_problem",
-    "state_space_problem",
-    "problem_from_statespace",
 ]
 
 Matrix = NDArray[np.float64]
@@ -134,32 +131,32 @@ class GeneralizedPlant:
     @property
     def n(self) -> int:
         """Number of plant states."""
-        return self.A.shape[0]
+        return int(self.A.shape[0])
 
     @property
     def m(self) -> int:
         """Number of control inputs ``u``."""
-        return self.B3.shape[1]
+        return int(self.B3.shape[1])
 
     @property
     def p(self) -> int:
         """Number of measurements ``y``."""
-        return self.C3.shape[0]
+        return int(self.C3.shape[0])
 
     @property
     def q1(self) -> int:
         """Number of disturbance inputs ``w1``."""
-        return self.B1.shape[1]
+        return int(self.B1.shape[1])
 
     @property
     def q2(self) -> int:
         """Number of interaction inputs ``w2`` (and of passivity outputs ``z2``)."""
-        return self.B2.shape[1]
+        return int(self.B2.shape[1])
 
     @property
     def q3(self) -> int:
         """Number of performance outputs ``z1``."""
-        return self.C1.shape[0]
+        return int(self.C1.shape[0])
 
     @property
     def R1(self) -> Matrix:
@@ -211,7 +208,7 @@ class DesiredAdmittance:
     @property
     def nd(self) -> int:
         """Number of desired-model states ``n_d``."""
-        return self.Ad.shape[0]
+        return int(self.Ad.shape[0])
 
     @property
     def Cdd(self) -> Matrix:
@@ -253,7 +250,8 @@ class AdmittanceProblem:
     """Builder-specific data; the mechanical builders store ``"mechanics"``: the
     joint matrices ``inertia``, ``damping``, ``stiffness`` and their desired
     counterparts, used by the time-domain simulation."""
-    C1d: Matrix | None = None
+    # ``None`` (the default C1d = C1) is replaced by the array in __post_init__: never None afterwards.
+    C1d: Matrix = None  # type: ignore[assignment]
 
     def __post_init__(self) -> None:
         n, q2, q3 = self.plant.n, self.plant.q2, self.plant.q3
@@ -306,7 +304,3 @@ class AdmittanceProblem:
             return bool(np.allclose(X, Y, rtol=1e-12, atol=1e-12 * max(1.0, float(np.abs(Y).max(initial=0.0)))))
 
         return same(self.C1d, P.C1) and same(self.desired.Cd, P.Cd)
-
-
-# The builders live in admittance.builders (imported last: they build the types above).
-from .builders import joint_problem, joints_problem, problem_from_statespace, state_space_problem  # noqa: E402

@@ -77,7 +77,8 @@ import scipy.linalg as sla
 from numpy.typing import NDArray
 from scipy.linalg.lapack import dgeev, dgeev_lwork, dsyevd, zgesdd, zheevd
 
-from .._lti import SS, FrequencyResponse, HessenbergResponse, complex_schur
+from .._lti import SS
+from .._response import FrequencyResponse, HessenbergResponse, complex_schur
 from ..tolerances import COLLISION_RTOL, CROSSING_AXIS_RTOL as AXIS_RTOL, ELIMINATION_LIMIT
 
 __all__ = [
@@ -148,7 +149,7 @@ def gains(fr: HessenbergResponse, ws: Sequence[float]) -> list[float]:
     """``sigma_max(G(jw))`` at each ``w >= 0`` of ``ws`` (``inf`` allowed; ``nan`` where not computable).
 
     Up to :data:`BATCH_ORDER` states one batched LU (partial pivoting, backward stable, as the
-    banded LU of :class:`~admittance._lti.HessenbergResponse`) and one batched SVD; above it, or
+    banded LU of :class:`~admittance._response.HessenbergResponse`) and one batched SVD; above it, or
     if some ``jwI - A`` is exactly singular, ``fr`` at each frequency.
     """
     n = fr.n
@@ -625,15 +626,12 @@ def maximize_on_axis(value: Callable[[float], float],
 
     best, best_w = -math.inf, math.nan
     finite: list[tuple[float, float]] = []
-    inf_known = False
     todo = list(candidates)
     extended = more_if_infinite is None
     while todo:
         for w, v in zip(todo, gs(todo)):
             if math.isfinite(w):
                 finite.append((w, v))
-            elif v == v:
-                inf_known = True
             if v == v and (best_w != best_w or improves(v, best)):
                 best, best_w = v, w
         todo = []

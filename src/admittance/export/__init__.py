@@ -31,7 +31,7 @@ if TYPE_CHECKING:  # pragma: no cover
     from ..synthesis import Design
 
 __all__ = [
-    "export", "ExportResult", "FORMATS", "PRECISIONS", "deploy", "DeployedController", "FloatDeviation",
+    "export", "export_controller", "ExportResult", "FORMATS", "PRECISIONS", "deploy", "DeployedController", "FloatDeviation",
     "problem_hash", "scenario_inputs", "write_files", "render_c", "render_json", "controller_dict", "RateDesign",
     "RateInfeasibleError", "rate_aware_design", "lowest_workable_rate", "HEADER", "SOURCE", "JSON_FILE",
     "GuardSettings", "Runtime", "RuntimeRun", "status_names", "header_example", "wiring",
@@ -147,3 +147,7 @@ def export(
                  guard=guard)
     files = render_c(dep, precision) if format == "c" else render_json(dep)
     return ExportResult(dep, write_files(Path(out), files))
+
+
+#: The entry point under its package-level name, :func:`admittance.export_controller` (``export`` is the CLI's).
+export_controller = export

@@ -32,7 +32,9 @@ import numpy as np
 from .._lti import SS, restrict_states, unstable_pole
 from ..closedloop import LoopStates
 from ..exceptions import InvalidInputError
-from ..problem import AdmittanceProblem, as_matrix, state_space_problem
+from ..builders import state_space_problem
+from ..problem import AdmittanceProblem
+from ..validation import as_matrix
 from .plant import Environment, PlantFamily
 
 __all__ = ["FixedDesign", "evaluate_case", "coupled_loop", "sampled_coupled_loop", "CoupledPoles",
@@ -300,7 +302,7 @@ def _environment_feedback(problem: AdmittanceProblem, env: Environment) -> tuple
     Returns ``(Ae, Be, Cy, Cw, Dwu)``: measurement ``y = Cy xe``, force ``w2 = Cw xe + Dwu u``.
     """
     P = problem.plant
-    n, q2 = P.n, P.q2
+    q2 = P.q2
     E = np.eye(q2) + env.mass @ P.Cd @ P.B2
     if np.linalg.cond(E) > 1e12:
         raise InvalidInputError("the environment's mass makes the interaction loop ill-posed (I + M_h Cd B2 is singular)")
