@@ -5,8 +5,8 @@ import pytest
 
 from admittance import AssumptionError
 from admittance.assumptions import assumption_checks, check_assumptions
-from admittance.examples import paper
 from admittance.builders import state_space_problem
+from admittance.examples import paper
 
 
 def _paper_mats(**changes):

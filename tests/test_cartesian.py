@@ -213,7 +213,6 @@ def test_mixed_free_drive_cartesian_loop_is_stable_and_passive():
 
 def test_absolute_effort_with_free_drive_is_refused_with_the_reason():
     from admittance.exceptions import AssumptionError
-
     from admittance.robots import linearize, load_robot
 
     lin = linearize(load_robot(robot="planar_arm"), POSE, frame="tool")

@@ -18,7 +18,6 @@ from admittance.feedforward.channels import lift, whitening
 from admittance.feedforward.design import feedforward_design
 from admittance.feedforward.restoration import evaluate
 from admittance.nominal import h2_design
-
 from test_properties_wide import CASES, wide_robot
 
 cp = pytest.importorskip("cvxpy")
@@ -108,10 +107,9 @@ def test_bound_from_the_cutting_plane_programs_multipliers_is_below_an_independe
     tight, so that the bound comes from that program (made rounding-safe at the returned gains); it must
     lie below CVXOPT's value of the same (loosened) program and that value below the achieved norm.
     """
+    from _problems import random_robot
     from admittance.feedforward.certificate import REUSED_SOURCE
     from admittance.feedforward.drivers import design_cutting_plane
-
-    from _problems import random_robot
 
     problem = random_robot(6, 3, False)
     F = h2_design(problem).F

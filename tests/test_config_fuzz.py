@@ -8,11 +8,11 @@ accepted (a validated configuration) or refused with a :class:`~admittance.excep
 A few documents are also run through the CLI's loader, which must print one ``error:`` line.
 """
 
-import pytest
 import datetime as dt
 import json
 import math
 
+import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 

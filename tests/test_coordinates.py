@@ -19,12 +19,12 @@ import numpy as np
 import pytest
 
 from admittance.analysis import hinf_norm, passivity
+from admittance.builders import state_space_problem
 from admittance.closedloop import closed_loop, nominal_maps, subsystem
 from admittance.config import parse_config
 from admittance.examples import paper
 from admittance.feedforward import feedforward_design
 from admittance.nominal import h2_design
-from admittance.builders import state_space_problem
 from admittance.problem import AdmittanceProblem, DesiredAdmittance
 from admittance.synthesis import design
 

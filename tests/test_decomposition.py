@@ -3,13 +3,12 @@
 import numpy as np
 import pytest
 
+from _problems import random_robot
+from admittance.builders import joints_problem
 from admittance.decomposition import split_feedforward
 from admittance.examples import chain, paper
 from admittance.feedforward import feedforward_design
 from admittance.nominal import h2_design
-from admittance.builders import joints_problem
-
-from _problems import random_robot
 
 
 def _rotated_chain(k, seed):

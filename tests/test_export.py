@@ -22,13 +22,20 @@ import pytest
 from admittance.cli import main
 from admittance.config import load_config
 from admittance.controller import sampled_controller
+from admittance.exceptions import InvalidInputError
 from admittance.export import (
-    HEADER, JSON_FILE, SOURCE, RateInfeasibleError, deploy, export_controller, problem_hash, rate_aware_design,
+    HEADER,
+    JSON_FILE,
+    SOURCE,
+    RateInfeasibleError,
+    deploy,
+    export_controller,
+    problem_hash,
+    rate_aware_design,
     scenario_inputs,
 )
-from admittance.exceptions import InvalidInputError
 from admittance.sampled import sampled_passivity
-from admittance.simulation import Sampled, Scenario
+from admittance.simulation import Sampled
 from admittance.synthesis import design
 
 EXAMPLES = Path(__file__).resolve().parents[1] / "examples"

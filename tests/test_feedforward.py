@@ -11,12 +11,12 @@ from hypothesis import strategies as st
 
 from admittance import InfeasibleError, InvalidInputError
 from admittance.analysis import hinf_norm, passivity
+from admittance.builders import joints_problem, state_space_problem
 from admittance.closedloop import nominal_maps
 from admittance.examples import paper
 from admittance.feedforward import feedforward_design
 from admittance.feedforward.channels import lift, whitening
 from admittance.nominal import h2_design
-from admittance.builders import joints_problem, state_space_problem
 
 ROOT = Path(__file__).resolve().parents[1]
 

@@ -29,13 +29,13 @@ import pytest
 from admittance import AssumptionError
 from admittance.analysis import hinf_norm, passivity
 from admittance.assumptions import assumption_checks, check_assumptions
+from admittance.builders import joint_problem, joints_problem
 from admittance.cli import main
 from admittance.closedloop import closed_loop, subsystem
 from admittance.config import default_config_text, parse_config
 from admittance.feedforward import feedforward_design
 from admittance.freedrive import axis_modes, finite_loop, steady_state, with_holding_effort
 from admittance.nominal import h2_design
-from admittance.builders import joint_problem, joints_problem
 from admittance.problem import DesiredAdmittance
 from admittance.synthesis import design
 

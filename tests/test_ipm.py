@@ -11,12 +11,15 @@ from __future__ import annotations
 import numpy as np
 import pytest
 import scipy.sparse as sp
-from hypothesis import given, settings, strategies as st
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from admittance import _conic
 from admittance._conic import Cone, conic_solve, make_cone
 from admittance._ipm import DenseCones, dense_solve
-from admittance._ipm_cones import PSD as _PSD, SOC as _SOC, Nonneg as _Nonneg
+from admittance._ipm_cones import PSD as _PSD
+from admittance._ipm_cones import SOC as _SOC
+from admittance._ipm_cones import Nonneg as _Nonneg
 
 
 def _clarabel(c, cones, tol=1e-10):

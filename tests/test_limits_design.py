@@ -11,13 +11,13 @@ import numpy as np
 import pytest
 
 from admittance import design, joint_problem
+from admittance._lti import frequency_response
 from admittance.analysis import hinf_norm, passivity
 from admittance.closedloop import nominal_maps
 from admittance.exceptions import InvalidInputError
 from admittance.feedforward.channels import lift
 from admittance.limits import INERTIA_MIN, WEIGHT_RATIO_MAX
 from admittance.nominal import h2_design
-from admittance._lti import frequency_response
 
 PAPER = dict(inertia=1.2, damping=7.232, stiffness=10.0, desired_inertia=0.24, desired_damping=1.4464,
              desired_stiffness=2.0, gamma="optimal")

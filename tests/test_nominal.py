@@ -1,15 +1,14 @@
 """Nominal H2 design (13): published gains, LQR + Kalman cross-check, closed-loop H2 norm."""
 
-import pytest
 import control
 import numpy as np
+import pytest
 from hypothesis import assume, given, settings
 
+from _problems import random_nominal_problem
 from admittance import RiccatiError
 from admittance.examples import paper
 from admittance.nominal import h2_design
-
-from _problems import random_nominal_problem
 
 
 def test_paper_gains_to_printed_decimals():

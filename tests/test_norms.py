@@ -11,22 +11,22 @@ import control
 import numpy as np
 import pytest
 import slycot
-from scipy.optimize import minimize_scalar
 from hypothesis import given, settings
 from hypothesis import strategies as st
+from scipy.optimize import minimize_scalar
 
 from admittance import InvalidInputError, UnstableSystemError
 from admittance._lti import SS
-from admittance.analysis import h2_norm, hinf_norm
 from admittance._response import HessenbergResponse
+from admittance.analysis import h2_norm, hinf_norm
 from admittance.analysis._levelset import (
     BATCH_ORDER,
     CrossingSolver,
     FrequencyResponse,
     GainCrossingSolver,
+    _pencil_blocks,
     balance,
     gains,
-    _pencil_blocks,
     maximize_on_axis,
 )
 from admittance.analysis._levelset import sigma_max as sigma_max_of

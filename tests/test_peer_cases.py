@@ -15,8 +15,14 @@ from admittance._lti import SS
 from admittance.analysis import h2_norm, hinf_norm, passivity
 from admittance.nominal import h2_design
 from admittance.problem import state_space_problem
-from admittance.robust import (central_closed_loop, central_controller, gamma_optimal, hinf_feasible,
-                               hinf_riccati, robust_design)
+from admittance.robust import (
+    central_closed_loop,
+    central_controller,
+    gamma_optimal,
+    hinf_feasible,
+    hinf_riccati,
+    robust_design,
+)
 
 # ----------------------------------------------------------------------------- active suspension
 # RobustAndOptimalControl.jl, test/test_hinf_design.jl ("Active suspension model", commit 1b49d9e,

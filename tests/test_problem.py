@@ -142,8 +142,8 @@ def test_statespace_plant_signals_in_no_group_are_an_error_unless_unused():
     import control
 
     from admittance import InvalidInputError
-    from admittance.examples import paper
     from admittance.builders import problem_from_statespace
+    from admittance.examples import paper
 
     P = paper().plant
     B = np.hstack([P.B1, P.B2, P.B3, np.ones((2, 1))])  # an extra input "spare"

@@ -13,17 +13,12 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from admittance import AdmittanceError, design
-from admittance.analysis import hinf_norm, passivity
-from admittance._lti import restrict_states
-from admittance.closedloop import closed_loop, loop_states, subsystem
-from admittance.builders import joints_problem, state_space_problem
-
 from _problems import random_robot
-
-
-
-
+from admittance import AdmittanceError, design
+from admittance._lti import restrict_states
+from admittance.analysis import hinf_norm, passivity
+from admittance.builders import joints_problem, state_space_problem
+from admittance.closedloop import closed_loop, loop_states, subsystem
 
 
 @st.composite
@@ -146,8 +141,8 @@ def test_statespace_interoperability_round_trip():
     # system of the result comes back as a control.StateSpace with the same frequency response.
     import control
 
-    from admittance.examples import paper
     from admittance.builders import problem_from_statespace
+    from admittance.examples import paper
 
     ref = paper()
     P = ref.plant

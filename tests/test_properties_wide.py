@@ -32,10 +32,10 @@ import pytest
 from admittance import design
 from admittance.analysis import hinf_norm, passivity
 from admittance.analysis.norms import rounding_floor
+from admittance.builders import joints_problem, state_space_problem
 from admittance.closedloop import closed_loop, subsystem
 from admittance.exceptions import NumericalError
 from admittance.nominal import h2_design
-from admittance.builders import joints_problem, state_space_problem
 from admittance.robust import hinf_feasible
 from admittance.tolerances import ROUNDING_CAP
 

@@ -8,10 +8,9 @@ paper's problem.
 from __future__ import annotations
 
 from dataclasses import replace
+from pathlib import Path
 
 import numpy as np
-
-from pathlib import Path
 
 from admittance import export
 from admittance.config import load_config

@@ -93,8 +93,8 @@ def test_physical_parameter_outside_range_refused(tmp_path, capsys, old, new, pa
 
 
 def test_state_space_entries_outside_range_refused():
-    from admittance.exceptions import InvalidInputError
     from admittance.builders import state_space_problem
+    from admittance.exceptions import InvalidInputError
 
     p = paper()
     mats = {**p.plant.matrices(), "Ad": p.desired.Ad, "Bd": p.desired.Bd}

@@ -23,13 +23,13 @@ import scipy.linalg as sla
 import slycot
 from hypothesis import assume, event, given, settings
 
+from _problems import random_robust_problem
 from admittance import InfeasibleError, InvalidInputError, RiccatiError
 from admittance.analysis import hinf_norm
 from admittance.assumptions import assumption_checks
+from admittance.builders import joint_problem, state_space_problem
 from admittance.examples import paper
 from admittance.nominal import h2_design
-from admittance.builders import joint_problem, state_space_problem
-from admittance.verification import THEOREM2_RTOL
 from admittance.robust import (
     DEFAULT_GAMMA_MARGIN,
     central_closed_loop,
@@ -39,8 +39,7 @@ from admittance.robust import (
     hinf_riccati,
     robust_design,
 )
-
-from _problems import random_robust_problem
+from admittance.verification import THEOREM2_RTOL
 
 #: SB10AD's gamma on the paper's example (control.hinfsyn, slycot 0.7.1, SB10AD job=3 from 1e100).
 SB10AD_PAPER_GAMMA = 10.878810513124272

@@ -189,7 +189,7 @@ def test_wiring_of_the_urdf_robots(planar, panda):
     """q0, g(q0), frame, axes and units in the JSON and the header; the header's state sizes are the JSON's."""
     from admittance.robots.problem import robot_summary
 
-    for (cfg, d), axes, frame in ((planar, ["x", "z"], "tool"), (panda, ["x", "y", "z"], "panda_hand")):
+    for (_cfg, d), axes, frame in ((planar, ["x", "z"], "tool"), (panda, ["x", "y", "z"], "panda_hand")):
         dep = deploy(d, 1000.0, measure_float=False)
         data = json.loads(render_json(dep)[JSON_FILE])
         w, robot = data["wiring"], robot_summary(d.problem)

@@ -10,10 +10,10 @@ from scipy.integrate import solve_ivp
 from admittance import InvalidInputError
 from admittance._lti import SS
 from admittance.baselines import force_feedforward_controller, pd_position_controller
-from admittance.synthesis import design
 from admittance.examples import paper
 from admittance.sampled import lowest_passive_rate, sampled_admittance, sampled_passivity
 from admittance.simulation import METRIC_KEYS, Scenario, discretize, simulate
+from admittance.synthesis import design
 
 
 @pytest.fixture(scope="module")

@@ -19,10 +19,20 @@ import pytest
 from admittance.cli import main
 from admittance.examples import paper
 from admittance.exceptions import MissingExtraError
-from admittance.builders import joint_problem
-from admittance.sweep import (CaseError, Environment, FixedDesign, PlantFamily, SweepSettings, evaluate_case,
-                              grid_cases, parse_axis, random_cases, read_cases, run_sweep)
-from admittance.sweep.evaluate import coupled_loop, coupled_poles, sampled_coupled_loop, port_position
+from admittance.sweep import (
+    CaseError,
+    Environment,
+    FixedDesign,
+    PlantFamily,
+    SweepSettings,
+    evaluate_case,
+    grid_cases,
+    parse_axis,
+    random_cases,
+    read_cases,
+    run_sweep,
+)
+from admittance.sweep.evaluate import coupled_loop, coupled_poles, port_position, sampled_coupled_loop
 from admittance.sweep.run import read_rows
 
 ROOT = Path(__file__).resolve().parents[1]

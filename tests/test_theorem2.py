@@ -19,14 +19,15 @@ import numpy as np
 import pytest
 from hypothesis import assume, given, settings
 
+from _problems import random_theorem2_problem
 from admittance import RiccatiError, VerificationError
 from admittance._lti import SS
 from admittance.analysis import hinf_norm
 from admittance.assumptions import assumption_checks
+from admittance.builders import joint_problem
 from admittance.controller import assemble_controller
 from admittance.examples import paper
 from admittance.nominal import h2_design
-from admittance.builders import joint_problem
 from admittance.robust import (
     central_closed_loop,
     gamma_optimal,
@@ -35,8 +36,6 @@ from admittance.robust import (
     w1_loop,
 )
 from admittance.verification import THEOREM2_RTOL, check_theorem2, difference, embedded_difference
-
-from _problems import random_theorem2_problem
 
 #: Feed-forward gains of Section IV, found by the authors with MATLAB systune (14).
 PAPER_FD = [[989.9736, 43.0125]]
@@ -233,11 +232,11 @@ def test_rounding_level_never_loosens_a_check_beyond_the_cap(monkeypatch):
     # excused any error. The tolerance is capped: a (15) whose z1 feed-through is 50 % off fails, and so
     # does the correct design, whose rounding (2e-3) is beyond what can be certified.
     import admittance.verification as ver
-    from admittance.verification import ROUNDING_CAP
 
     # joint_problem refuses this weight ratio (1e8 > limits.WEIGHT_RATIO_MAX, for this very reason): the same
     # joint with these weights as a state-space model.
     from admittance.builders import state_space_problem
+    from admittance.verification import ROUNDING_CAP
 
     j = joint_problem(1.2, 7.232, 10.0, 0.24, 1.4464, 2.0)
     P0, D0 = j.plant, j.desired

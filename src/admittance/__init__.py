@@ -49,16 +49,24 @@ module :mod:`admittance.report`; ``report`` extra), ``run_sweep``
 __version__ = "0.1.0"
 
 # Errors, by kind.
-from .exceptions import (AdmittanceError, AssumptionError, ConfigError, InfeasibleError, InvalidInputError,
-                         MissingExtraError, NumericalError, OutputError, RiccatiError, UnstableSystemError,
-                         VerificationError)
+from . import examples
+from .builders import joint_problem, joints_problem, problem_from_statespace, state_space_problem
+from .exceptions import (
+    AdmittanceError,
+    AssumptionError,
+    ConfigError,
+    InfeasibleError,
+    InvalidInputError,
+    MissingExtraError,
+    NumericalError,
+    OutputError,
+    RiccatiError,
+    UnstableSystemError,
+    VerificationError,
+)
 
 # Problem model (6), (7), (9), (10) and its builders from physical parameters.
 from .problem import AdmittanceProblem, DesiredAdmittance, GeneralizedPlant
-from .builders import joint_problem, joints_problem, problem_from_statespace, state_space_problem
-
-from . import examples
-
 
 # The method's entry points, in the paper's order, imported on first use: they pull in SciPy and the
 # solvers, which ``import admittance`` and the CLI's ``--help`` do not need. Name -> defining module.

@@ -26,6 +26,7 @@ One module owns the state-space basics every other module uses:
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from typing import Any, NamedTuple
 

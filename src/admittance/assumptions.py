@@ -30,7 +30,8 @@ from ._lti import unstable_pole
 from .exceptions import AssumptionError
 from .problem import AdmittanceProblem
 from .tolerances import DRIFT_RESIDUE_TOL, RESIDUE_TOL
-from .tolerances import MODE_AXIS_TOL as AXIS_TOL, PBH_RANK_TOL as RANK_TOL
+from .tolerances import MODE_AXIS_TOL as AXIS_TOL
+from .tolerances import PBH_RANK_TOL as RANK_TOL
 
 __all__ = ["AssumptionCheck", "assumption_checks", "check_assumptions", "check_weights"]
 

@@ -24,8 +24,8 @@ import numpy as np
 from ._lti import SS
 from .exceptions import InvalidInputError
 from .problem import AdmittanceProblem
-from .validation import as_matrix
 from .simulation import mechanics as _mech
+from .validation import as_matrix
 
 __all__ = ["pd_position_controller", "force_feedforward_controller", "pd_gains"]
 

@@ -17,8 +17,13 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from .defaults import (DEFAULT_EFFORT_WEIGHT, DEFAULT_GAMMA, DEFAULT_NOISE, DEFAULT_POSITION_WEIGHT,
-                       DEFAULT_VELOCITY_WEIGHT)
+from .defaults import (
+    DEFAULT_EFFORT_WEIGHT,
+    DEFAULT_GAMMA,
+    DEFAULT_NOISE,
+    DEFAULT_POSITION_WEIGHT,
+    DEFAULT_VELOCITY_WEIGHT,
+)
 from .exceptions import InvalidInputError
 from .limits import check_inertia, check_parameter, check_weight_ratio
 from .problem import AdmittanceProblem, DesiredAdmittance, GeneralizedPlant

@@ -61,7 +61,6 @@ def _jsonable(obj: Any) -> Any:
 
 from .output import write_atomic  # noqa: E402  (re-exported: the CLI's atomic writer)
 
-
 #: Largest matrix the human table prints entry by entry (rows, columns); larger ones are summarised.
 SMALL_MATRIX = (4, 6)
 
@@ -610,8 +609,8 @@ def export_cmd(
     ] = None,
 ) -> None:
     """Export the controller sampled at --rate (passive there) as C99 code or JSON, with its certificates."""
-    from .export import FORMATS, PRECISIONS, export
     from .exceptions import InvalidInputError
+    from .export import FORMATS, PRECISIONS, export
 
     if fmt not in FORMATS:
         raise InvalidInputError(f"--format must be one of {', '.join(FORMATS)}; found {fmt!r}")

@@ -73,12 +73,19 @@ from importlib import resources
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-from .defaults import (DEFAULT_EFFORT_WEIGHT, DEFAULT_FEEDFORWARD_METHOD, DEFAULT_GAMMA, DEFAULT_GAMMA_MARGIN,
-                       DEFAULT_NOISE, DEFAULT_POSITION_WEIGHT, DEFAULT_VELOCITY_WEIGHT)
+from .builders import joint_problem, joints_problem, state_space_problem
+from .defaults import (
+    DEFAULT_EFFORT_WEIGHT,
+    DEFAULT_FEEDFORWARD_METHOD,
+    DEFAULT_GAMMA,
+    DEFAULT_GAMMA_MARGIN,
+    DEFAULT_NOISE,
+    DEFAULT_POSITION_WEIGHT,
+    DEFAULT_VELOCITY_WEIGHT,
+)
 from .exceptions import ConfigError, InvalidInputError
 from .export.runtime import GuardSettings
 from .limits import check_gamma, check_gamma_margin
-from .builders import joint_problem, joints_problem, state_space_problem
 from .problem import AdmittanceProblem
 from .robots.config import URDF_KEYS
 from .simulation import Scenario

@@ -17,9 +17,8 @@ from __future__ import annotations
 from dataclasses import dataclass, replace
 
 import numpy as np
-from numpy.typing import ArrayLike, NDArray
-
 import scipy.linalg as sla
+from numpy.typing import ArrayLike, NDArray
 
 from ._lti import SS, discretize, hold_matrices
 from .exceptions import InvalidInputError

@@ -13,8 +13,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from .exceptions import InvalidInputError
 from .builders import joint_problem, joints_problem
+from .exceptions import InvalidInputError
 from .problem import AdmittanceProblem
 from .resources import check_fits
 

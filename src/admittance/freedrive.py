@@ -215,8 +215,8 @@ def axis_modes(desired: DesiredAdmittance) -> AxisModes:
     k = nd - r
     if k > 0 and s[k - 1] <= AXIS_TOL * scale or s[k:].max(initial=0.0) > AXIS_TOL * scale:
         raise AssumptionError(
-            f"Remark 1: Ad has a repeated eigenvalue 0 that is not semisimple (a free axis with neither "
-            f"stiffness nor damping: its velocity drifts too); give every free axis damping", "Assumption 2")
+            "Remark 1: Ad has a repeated eigenvalue 0 that is not semisimple (a free axis with neither "
+            "stiffness nor damping: its velocity drifts too); give every free axis damping", "Assumption 2")
     W, Ws = Vt[k:].T, U[:, :k]
     W = W * np.sign(W[np.argmax(np.abs(W), axis=0), np.arange(r)])  # sign convention: largest entry positive
     T = np.hstack([Ws, W])

@@ -39,9 +39,9 @@ import scipy.linalg as sla
 
 from ._lti import SS, Sampled, StateSpaceData, discretize
 from ._threads import problem_order, with_blas_policy
-from .validation import rate_value
 from .exceptions import InfeasibleError, InvalidInputError
 from .problem import AdmittanceProblem
+from .validation import rate_value
 
 __all__ = ["SampledPassivity", "sampled_admittance", "sampled_passivity", "sampled_loop_passivity", "lowest_passive_rate",
            "MAX_RATE"]

@@ -16,8 +16,8 @@ Each step verifies its own result on the closed loop before returning it, so a
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass, field
 from collections.abc import Callable
+from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
@@ -35,8 +35,8 @@ if TYPE_CHECKING:  # imported at run time only where used: they pull in SciPy's 
     from .feedforward.design import FeedforwardMethod
     from .robust import RobustDesign
     from .verification import Theorem2Report
-from .provenance import provenance
 from .defaults import DEFAULT_GAMMA_MARGIN
+from .provenance import provenance
 
 __all__ = ["Design", "design"]
 
@@ -276,10 +276,9 @@ def design(
     from .analysis import passivity
     from .closedloop import nominal_maps
     from .feedforward import feedforward_design
+    from .resources import check_fits
     from .robust import robust_design
     from .verification import check_theorem2
-
-    from .resources import check_fits
 
     check_fits(problem.plant.n, problem.description or "the design")
     timings: dict[str, float] = {}

@@ -79,7 +79,8 @@ from scipy.linalg.lapack import dgeev, dgeev_lwork, dsyevd, zgesdd, zheevd
 
 from .._lti import SS
 from .._response import FrequencyResponse, HessenbergResponse, complex_schur
-from ..tolerances import COLLISION_RTOL, CROSSING_AXIS_RTOL as AXIS_RTOL, ELIMINATION_LIMIT
+from ..tolerances import COLLISION_RTOL, ELIMINATION_LIMIT
+from ..tolerances import CROSSING_AXIS_RTOL as AXIS_RTOL
 
 __all__ = [
     "FrequencyResponse",

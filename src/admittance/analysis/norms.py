@@ -41,17 +41,17 @@ import scipy.linalg as sla
 
 from .._lti import SS, STABILITY_RTOL, ss_data, unstable_pole
 from .._threads import system_order, with_blas_policy
-from ..tolerances import H2_LYAPUNOV_TOL, MAX_PROBED_CROSSINGS
 from ..exceptions import InvalidInputError, NumericalError, UnstableSystemError
+from ..tolerances import H2_LYAPUNOV_TOL, MAX_PROBED_CROSSINGS
 from ._levelset import (
+    CrossingSolver,
     FrequencyResponse,
+    GainCrossingSolver,
     HessenbergResponse,
     balance,
+    candidate_frequencies,
     complex_schur,
     fro,
-    candidate_frequencies,
-    CrossingSolver,
-    GainCrossingSolver,
     gains,
     maximize_on_axis,
     sigma_max,

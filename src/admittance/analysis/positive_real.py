@@ -42,24 +42,23 @@ from typing import Any
 import numpy as np
 import scipy.linalg as sla
 
-from .._lti import SS, ss_data
+from .._lti import SS, pole_margin, ss_data
 from .._threads import system_order, with_blas_policy
 from ..exceptions import InvalidInputError, NumericalError
-from ._levelset import (
-    FrequencyResponse,
-    balance,
-    candidate_frequencies,
-    CrossingSolver,
-    maximize_on_axis,
-    min_eig_hermitian_part,
-    sigma_max,
-)
-from .._lti import pole_margin
-from .norms import _hinf
 from ..tolerances import LEVELSET_RTOL as _RTOL
 from ..tolerances import PASSIVITY_AXIS_TOL as AXIS_TOL
 from ..tolerances import RESIDUE_TOL
 from ..tolerances import TRUSTED_ERROR as _TRUST
+from ._levelset import (
+    CrossingSolver,
+    FrequencyResponse,
+    balance,
+    candidate_frequencies,
+    maximize_on_axis,
+    min_eig_hermitian_part,
+    sigma_max,
+)
+from .norms import _hinf
 
 __all__ = ["PassivityResult", "passivity", "passivity_verdict", "AXIS_TOL", "RESIDUE_TOL"]
 

@@ -14,9 +14,9 @@ from __future__ import annotations
 
 from .box import Deployment, EnvironmentBox
 from .coverage import BoxStability, Cell, box_stability
+from .loop import SampledCoupledLoop, coupled_transition, port_position, spectral_radius
 from .port import PortPassivity, lifted_port, port_passivity
 from .zwidth import ZWidthMap, stability_limit, zwidth_map
-from .loop import SampledCoupledLoop, coupled_transition, port_position, spectral_radius
 
 __all__ = ["BoxStability", "Cell", "box_stability", "Deployment", "EnvironmentBox", "SampledCoupledLoop", "coupled_transition", "port_position", "PortPassivity", "lifted_port", "port_passivity", "ZWidthMap", "zwidth_map", "stability_limit",
            "spectral_radius"]

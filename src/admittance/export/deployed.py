@@ -29,6 +29,7 @@ from .rate import RateDesign, rate_aware_design
 from .runtime import GuardSettings, PortMap, port_map
 
 if TYPE_CHECKING:  # pragma: no cover
+    from ..problem import AdmittanceProblem
     from ..simulation import Scenario
     from ..synthesis import Design
 

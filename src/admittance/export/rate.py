@@ -148,10 +148,10 @@ class _Affine:
     """Frequency responses affine in the gains: ``G(theta) = G0 + sum_i theta_i G_i`` on a grid."""
 
     def __init__(self, design: "Design", rate: float) -> None:
+        from .._lti import Sampled
         from ..closedloop import nominal_maps
         from ..controller import sampled_controller
         from ..sampled import sampled_admittance
-        from .._lti import Sampled
 
         self.design, self.rate = design, rate
         pb = design.problem
@@ -336,9 +336,9 @@ def _with_gains(design: "Design", theta: NDArray[np.float64], note: str) -> "Des
 
 def _attempt(design: "Design", rate: float) -> tuple[NDArray[np.float64], "SampledPassivity", str] | None:
     """Gains exactly passive at ``rate`` by the cutting-plane grid program; ``None`` if the relaxation is infeasible."""
+    from .._lti import Sampled
     from ..controller import sampled_controller
     from ..sampled import sampled_passivity
-    from .._lti import Sampled
 
     aff = _Affine(design, rate)
     pb, N, R = design.problem, design.nominal, design.robust

@@ -9,8 +9,8 @@ See :mod:`admittance.feedforward` ("Certificate").
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
 from collections.abc import Sequence
+from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
@@ -20,13 +20,43 @@ from .._conic import OK
 from .._lti import SS, frequency_response
 from ..exceptions import VerificationError
 from ..problem import AdmittanceProblem
-from .blocks import (Block, SampledSolution, asymptotic_blocks, cone_slack, dc_blocks, frobenius_block, norm_block,
-                     passivity_block, prepare_passivity, solve_sampled)
-from .channels import (Channel, SplitChannel, distinct, frequency_grid, gain_at, gain_curve, hermitian_min_curve,
-                       local_extrema, passivity_channel)
+from ..tolerances import (
+    BLOCK_SLACK,
+    CERTIFICATE_TOL,
+    DUAL_PURIFY_LEVELS,
+    DUAL_SUPPORT_RTOL,
+    GAP_TARGET,
+    NOISY_BLOCK,
+    NORM_CROSSCHECK_RTOL,
+    PEAK_BAND,
+    PINNED_RTOL,
+    TIGHT_BOUND_RTOL,
+    VALLEY_BAND,
+)
+from .blocks import (
+    Block,
+    SampledSolution,
+    asymptotic_blocks,
+    cone_slack,
+    dc_blocks,
+    frobenius_block,
+    norm_block,
+    passivity_block,
+    prepare_passivity,
+    solve_sampled,
+)
+from .channels import (
+    Channel,
+    SplitChannel,
+    distinct,
+    frequency_grid,
+    gain_at,
+    gain_curve,
+    hermitian_min_curve,
+    local_extrema,
+    passivity_channel,
+)
 from .restoration import Evaluation
-from ..tolerances import (BLOCK_SLACK, CERTIFICATE_TOL, DUAL_PURIFY_LEVELS, DUAL_SUPPORT_RTOL, GAP_TARGET, NOISY_BLOCK,
-                          NORM_CROSSCHECK_RTOL, PEAK_BAND, PINNED_RTOL, TIGHT_BOUND_RTOL, VALLEY_BAND)
 
 __all__ = ["CERTIFICATE_TOL", "GAP_TARGET", "REUSED_SOURCE", "NOISY_BLOCK", "BLOCK_SLACK", "dual_bound", "rounding_safe", "model_matching_curve",
            "model_matching_peaks", "model_matching_bound", "refined_model_matching_bound", "SampledRelaxation",

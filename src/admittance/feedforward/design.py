@@ -22,13 +22,13 @@ from ..closedloop import nominal_maps
 from ..exceptions import AssumptionError, InfeasibleError, InvalidInputError, NumericalError, VerificationError
 from ..freedrive import free_directions
 from ..problem import AdmittanceProblem
+from ..tolerances import ASSEMBLY_TOL, AUTO_KYP_MAX_STATES
 from ..validation import as_matrix
 from .certificate import CERTIFICATE_TOL, GAP_TARGET, LowerBound, certify
 from .channels import Channel, kyp_channel, lift, whitening
 from .drivers import DriverResult, design_cutting_plane, design_kyp
 from .free_drive import free_drive_feedforward
 from .restoration import Anchor, certification_limit, evaluate, model_matching_anchor, restore
-from ..tolerances import ASSEMBLY_TOL, AUTO_KYP_MAX_STATES
 
 if TYPE_CHECKING:
     from ..analysis import PassivityResult

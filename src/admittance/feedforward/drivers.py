@@ -17,16 +17,51 @@ from numpy.typing import NDArray
 from .._conic import INFEASIBLE, OK, SOLVER_TOL
 from ..exceptions import InfeasibleError, NumericalError, VerificationError
 from ..problem import AdmittanceProblem
-from .blocks import (Block, SampledSolution, asymptotic_blocks, block_size, dc_blocks, frobenius_block, norm_block,
-                     passivity_block, passivity_violations, prepare_passivity, solve_sampled)
+from ..tolerances import (
+    CONSTANT_FAIL_TOL,
+    CUT_MERGE_RTOL,
+    FREQUENCY_MERGE_RTOL,
+    INFEASIBLE_MARGIN_TOL,
+    PASSIVITY_SCREEN_TOL,
+    RESTORATION_COST_TOL,
+    STALL_MARGIN,
+)
+from .blocks import (
+    Block,
+    SampledSolution,
+    asymptotic_blocks,
+    block_size,
+    dc_blocks,
+    frobenius_block,
+    norm_block,
+    passivity_block,
+    passivity_violations,
+    prepare_passivity,
+    solve_sampled,
+)
 from .certificate import SampledRelaxation, model_matching_peaks, refined_model_matching_bound
-from .channels import (Channel, SplitChannel, distinct, frequency_grid, gain_at, gain_curve, local_extrema,
-                       passivity_channel)
+from .channels import (
+    Channel,
+    SplitChannel,
+    distinct,
+    frequency_grid,
+    gain_at,
+    gain_curve,
+    local_extrema,
+    passivity_channel,
+)
 from .kyp import best_margin_kyp, project_equality, solve_kyp
-from ..tolerances import (CONSTANT_FAIL_TOL, CUT_MERGE_RTOL, FREQUENCY_MERGE_RTOL, INFEASIBLE_MARGIN_TOL,
-                          PASSIVITY_SCREEN_TOL, RESTORATION_COST_TOL, STALL_MARGIN)
-from .restoration import (OSP_LADDER, VANISHING, Evaluation, admittance_scale, evaluate, model_matching_anchor,
-                          restore, restored_note, vanishing)
+from .restoration import (
+    OSP_LADDER,
+    VANISHING,
+    Evaluation,
+    admittance_scale,
+    evaluate,
+    model_matching_anchor,
+    restore,
+    restored_note,
+    vanishing,
+)
 
 __all__ = ["DriverResult", "infeasible_error", "design_kyp", "design_cutting_plane"]
 

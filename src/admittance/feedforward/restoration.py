@@ -17,9 +17,14 @@ from numpy.typing import NDArray
 
 from ..closedloop import nominal_maps
 from ..problem import AdmittanceProblem
+from ..tolerances import (
+    MODEL_MATCHING_TOL,
+    OSP_LADDER,
+    RESTORATION_BISECTION_RTOL,
+    ROUNDING_VERDICT_FACTOR,
+    VANISHING_TOL,
+)
 from .channels import Channel, SplitChannel, frequency_grid, gain_curve, theta_to_gains
-from ..tolerances import (MODEL_MATCHING_TOL, OSP_LADDER, RESTORATION_BISECTION_RTOL, ROUNDING_VERDICT_FACTOR,
-                          VANISHING_TOL)
 
 if TYPE_CHECKING:
     from ..analysis import PassivityResult

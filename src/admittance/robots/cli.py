@@ -35,8 +35,16 @@ def simulate_robot_command(cfg: Any, duration: Optional[float], rate: Optional[f
     """
     from dataclasses import replace
 
-    from ..cli import _console, _fmt_vector, _jsonable, _prepare_out, _run_design, _sampled_verdict, \
-        _scenario_changes, _write_outputs
+    from ..cli import (
+        _console,
+        _fmt_vector,
+        _jsonable,
+        _prepare_out,
+        _run_design,
+        _sampled_verdict,
+        _scenario_changes,
+        _write_outputs,
+    )
     from ..sampled import sampled_passivity
     from .simulate import simulate_robot
 

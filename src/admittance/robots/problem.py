@@ -20,9 +20,9 @@ from typing import Sequence
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from ..builders import joints_problem
 from ..defaults import DEFAULT_EFFORT_WEIGHT, DEFAULT_GAMMA, DEFAULT_POSITION_WEIGHT, DEFAULT_VELOCITY_WEIGHT
 from ..exceptions import InvalidInputError
-from ..builders import joints_problem
 from ..problem import AdmittanceProblem
 from .linearize import Linearization, linearize
 from .model import RobotModel, load_robot

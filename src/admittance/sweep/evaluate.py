@@ -30,9 +30,9 @@ from typing import Any, Mapping
 import numpy as np
 
 from .._lti import SS, restrict_states, unstable_pole
+from ..builders import state_space_problem
 from ..closedloop import LoopStates
 from ..exceptions import InvalidInputError
-from ..builders import state_space_problem
 from ..problem import AdmittanceProblem
 from ..validation import as_matrix
 from .plant import Environment, PlantFamily
@@ -180,7 +180,6 @@ def hurwitz(poles: np.ndarray, A: np.ndarray) -> bool:
     A
         The state matrix (its norm sets the rounding level).
     """
-    from .._lti import unstable_pole
 
     return unstable_pole(A, np.asarray(poles, dtype=complex)) is None
 
@@ -451,10 +450,10 @@ def evaluate_case(fixed: FixedDesign, family: PlantFamily, params: Mapping[str, 
     dict
         :data:`EVALUATE_COLUMNS` (and :data:`SIMULATION_COLUMNS`) -> value.
     """
+    from .._lti import Sampled
     from ..analysis import hinf_norm, passivity
     from ..closedloop import closed_loop, subsystem
     from ..sampled import sampled_passivity
-    from .._lti import Sampled
 
     problem = family.problem(params)
     P = problem.plant

@@ -48,8 +48,8 @@ from typing import Any, Mapping
 import numpy as np
 from numpy.typing import NDArray
 
-from ..exceptions import InvalidInputError
 from ..builders import joints_problem
+from ..exceptions import InvalidInputError
 from ..problem import AdmittanceProblem
 from .cases import CaseError, SweepSettings, pose_index
 

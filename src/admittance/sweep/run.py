@@ -32,7 +32,6 @@ import csv
 import hashlib
 import io
 import json
-import math
 import os
 import pickle
 import sys
@@ -880,10 +879,8 @@ def _run_sweep(cfg: Any, cases: CaseSet, problem: AdmittanceProblem, *, mode: st
 def _figures(rows: list[dict[str, Any]], cases: CaseSet, out: Path, heatmap: Sequence[str] | None,
              pool: LocalPool | None) -> list[Path]:
     """Draw the figures: side by side on the local workers, or here (a Dask sweep)."""
-    from .summary import figure_tasks
-
     from ..output import write_atomic
-    from .summary import render_figure
+    from .summary import figure_tasks, render_figure
 
     tasks = figure_tasks(rows, cases, out, heatmap)
     if pool is None:

@@ -21,7 +21,7 @@ from typing import Any, Mapping
 import numpy as np
 
 from .._lti import SS
-from .evaluate import FixedDesign, evaluate_case, hurwitz, _drop_desired
+from .evaluate import FixedDesign, _drop_desired, evaluate_case, hurwitz
 from .plant import PlantFamily
 
 __all__ = ["design_case", "cross_check", "regions", "DESIGN_COLUMNS", "CROSS_COLUMNS"]
@@ -99,10 +99,10 @@ def cross_check(gains: Mapping[str, Any], family: PlantFamily, own: Mapping[str,
     dict
         :data:`CROSS_COLUMNS` -> value.
     """
+    from .._lti import Sampled
     from ..analysis import passivity
     from ..closedloop import closed_loop, subsystem
     from ..sampled import sampled_passivity
-    from .._lti import Sampled
 
     fixed = _fixed(gains, family.problem(own))
     problem = family.problem(at)
