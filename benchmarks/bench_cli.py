@@ -6,11 +6,11 @@ Each command runs in a fresh process (median of several runs).
 
 from __future__ import annotations
 
+import statistics
 import subprocess
 import sys
 import time
 from pathlib import Path
-import statistics
 
 from _harness import row
 

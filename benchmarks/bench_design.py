@@ -14,7 +14,6 @@ import subprocess
 import sys
 
 import numpy as np
-
 from _harness import child_env, median_time, row
 
 #: The complete design of this size is compared between the default environment and one BLAS thread.

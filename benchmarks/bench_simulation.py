@@ -13,14 +13,13 @@ continuous-time solve_ivp value (what sampling at 1 kHz costs).
 from __future__ import annotations
 
 import numpy as np
-
 from _harness import median_time, row
 
 
 def _setup():
     from admittance.baselines import force_feedforward_controller, pd_position_controller
-    from admittance.synthesis import design
     from admittance.examples import paper
+    from admittance.synthesis import design
 
     p = paper()
     d = design(p)

@@ -42,7 +42,6 @@ import time
 from pathlib import Path
 
 import numpy as np
-
 from _harness import row
 
 
@@ -143,8 +142,8 @@ ENVIRONMENTS = ("one", "default")
 
 
 def rows(quick: bool) -> list[dict]:
-    from admittance.sweep import FixedDesign
     from admittance.examples import paper
+    from admittance.sweep import FixedDesign
     from admittance.synthesis import design
 
     cases = _cases(quick)

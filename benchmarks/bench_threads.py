@@ -27,7 +27,6 @@ import argparse
 import time
 
 import numpy as np
-
 from _harness import row
 
 #: Run by benchmarks/run.py only in the default-environment child.

@@ -6,9 +6,8 @@ verdict depends on this machine's rounding fails before it lands: Prescott (SSE3
 machine already runs it, then Haswell (AVX2).
 """
 
-from threadpoolctl import threadpool_info
-
 import numpy  # noqa: F401  (loads OpenBLAS so that threadpoolctl sees it)
+from threadpoolctl import threadpool_info
 
 current = {str(info.get("architecture", "")).lower() for info in threadpool_info()
            if info.get("internal_api") == "openblas"}

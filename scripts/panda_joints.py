@@ -115,7 +115,7 @@ def joints_toml(M: np.ndarray, B: np.ndarray, K: np.ndarray) -> str:
 
 def actuated_toml(M: np.ndarray, B: np.ndarray, K: np.ndarray, tau: float) -> str:
     """The ``model = "state-space"`` document with first-order actuators ``tau u_a' = u - u_a`` (21 states)."""
-    from admittance.problem import joints_problem
+    from admittance.builders import joints_problem
 
     Md, Bd, Kd = desired(M)
     k = M.shape[0]

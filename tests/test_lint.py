@@ -22,7 +22,7 @@ def _run(tool: str, *args: str) -> subprocess.CompletedProcess[str]:
 
 
 def test_ruff_is_clean():
-    res = _run("ruff", "check", "--no-fix", "src", "tests")
+    res = _run("ruff", "check", "--no-fix", "src", "tests", "scripts", "benchmarks")
     assert res.returncode == 0, res.stdout + res.stderr
 
 

@@ -13,8 +13,8 @@ import slycot
 from admittance import AssumptionError, InvalidInputError
 from admittance._lti import SS
 from admittance.analysis import h2_norm, hinf_norm, passivity
+from admittance.builders import state_space_problem
 from admittance.nominal import h2_design
-from admittance.problem import state_space_problem
 from admittance.robust import (
     central_closed_loop,
     central_controller,

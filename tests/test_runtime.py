@@ -406,7 +406,7 @@ def test_export_cli_carries_the_guard_table(tmp_path, capsys):
 @needs_cc
 def test_raw_state_space_model_has_no_observer_and_compiles(paper, tmp_path):
     """The paper's plant in other state coordinates: no port map from y, so no observer; the rest of the guard runs."""
-    from admittance.problem import state_space_problem
+    from admittance.builders import state_space_problem
 
     pb = paper[1].problem
     P = pb.plant

@@ -61,6 +61,7 @@ from .exceptions import (
     NumericalError,
     OutputError,
     RiccatiError,
+    UndecidedStabilityError,
     UnstableSystemError,
     VerificationError,
 )
@@ -120,7 +121,7 @@ __all__ = [
     "__version__",
     # Errors.
     "AdmittanceError", "InvalidInputError", "ConfigError", "AssumptionError", "UnstableSystemError",
-    "InfeasibleError", "NumericalError", "RiccatiError", "VerificationError", "MissingExtraError", "OutputError",
+    "InfeasibleError", "NumericalError", "RiccatiError", "UndecidedStabilityError", "VerificationError", "MissingExtraError", "OutputError",
     # The problem and its builders.
     "GeneralizedPlant", "DesiredAdmittance", "AdmittanceProblem",
     "joint_problem", "joints_problem", "state_space_problem", "problem_from_statespace",

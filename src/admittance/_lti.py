@@ -266,7 +266,7 @@ class StabilityVerdict(NamedTuple):
         return self.verdict == "stable"
 
 
-def stability_verdict(A: Matrix, poles: NDArray[np.complex128] | None = None,
+def stability_verdict(A: Matrix, poles: NDArray[np.inexact[Any]] | None = None,
                       rounding: ArrayLike | None = None) -> StabilityVerdict:
     """The stability rule, three-way: stable, unstable, or undecided at this rounding.
 

@@ -163,8 +163,9 @@ def write_atomic(path: str | os.PathLike[str], text: str | bytes) -> Path:
     except OSError as exc:
         raise _error(given, exc) from None
     try:
-        with (os.fdopen(fd, "wb") if isinstance(text, bytes) else os.fdopen(fd, "w", encoding="utf-8")) as fh:
-            fh.write(text)
+        data = text if isinstance(text, bytes) else text.encode("utf-8")
+        with os.fdopen(fd, "wb") as fh:
+            fh.write(data)
             fh.flush()
             os.fsync(fh.fileno())
         if st is not None:
