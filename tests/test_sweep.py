@@ -731,8 +731,8 @@ def test_single_thread_limits_blas_and_restores_it():
 
     with threadpool_limits(limits=2, user_api="blas"):
         before = counts()
-        if not before or any(c != 2 for c in before):
-            pytest.skip(f"the BLAS libraries here do not take a limit of 2 threads (counts {before})")
+        if 2 not in before:  # a library built single-threaded (cvxopt's OpenBLAS) stays at 1; one at 2 suffices
+            pytest.skip(f"no BLAS library here takes a limit of 2 threads (counts {before})")
         with single_thread():
             assert all(c == 1 for c in counts())
         assert counts() == before

@@ -124,11 +124,12 @@ def test_policy_is_a_noop_under_the_test_sessions_variable():
         return [d["num_threads"] for d in threadpool_info() if d["user_api"] == "blas"]
 
     with threadpool_limits(limits=2, user_api="blas"):
-        if any(c != 2 for c in counts()):
-            pytest.skip(f"the BLAS libraries here do not take a limit of 2 threads (counts {counts()})")
+        before = counts()
+        if 2 not in before:  # a library built single-threaded (cvxopt's OpenBLAS) stays at 1; one at 2 suffices
+            pytest.skip(f"no BLAS library here takes a limit of 2 threads (counts {before})")
         _threads._REGISTRY.exit = lambda: (seen.append(counts()), real())[1]  # the counts inside the call
         try:
             hinf_norm((-np.eye(3), np.ones((3, 1)), np.ones((1, 3)), np.zeros((1, 1))))
         finally:
             _threads._REGISTRY.exit = real
-        assert seen and all(c == [2] * len(c) for c in seen)
+        assert seen and all(c == before for c in seen)
