@@ -49,6 +49,7 @@ from ..tolerances import LEVELSET_RTOL as _RTOL
 from ..tolerances import PASSIVITY_AXIS_TOL as AXIS_TOL
 from ..tolerances import RESIDUE_TOL
 from ..tolerances import TRUSTED_ERROR as _TRUST
+from ._axis_poles import AxisCluster, axis_clusters, hermitian_part, lossless_part, ordered_split, schur_select
 from ._levelset import (
     CrossingSolver,
     FrequencyResponse,
@@ -192,10 +193,6 @@ def _rounding_level(sys: SS, w: float, accuracy: float) -> float:
     return 8.0 * (n + 1) * _EPS * terms + accuracy
 
 
-def _he(M: np.ndarray) -> np.ndarray:
-    return M + M.conj().T
-
-
 def _fmt_pole(w: float) -> str:
     return "s = 0" if w == 0 else f"s = +/-{w:.6g}j"
 
@@ -291,7 +288,7 @@ def _laurent_limit(M: list[np.ndarray], zero_tol: list[float]) -> float:
         W = -Xi @ (Y + Y.T) @ Xi
         return float(np.linalg.eigvalsh(0.5 * (W + W.T))[0]) / 2.0
     H = (-1j) ** (k + 1) * Mk
-    h = np.linalg.eigvalsh(_he(H))
+    h = np.linalg.eigvalsh(hermitian_part(H))
     if h[0] < -1e-8 * sx[0]:
         return -math.inf
     if h[0] > 1e-8 * sx[0]:
@@ -390,134 +387,6 @@ def _relative_index(sys: SS) -> tuple[float, float]:
     E = np.linalg.inv(F)
     T = SS(A - B @ E @ C, B @ E, -2.0 * E @ C, 2.0 * E - np.eye(m))
     return _hinf(T, _RTOL, "inf")
-
-
-# ---------------------------------------------------------------------------
-# Imaginary-axis poles
-# ---------------------------------------------------------------------------
-
-@dataclass(frozen=True)
-class _AxisCluster:
-    omega: float           # >= 0
-    status: str            # "ok", "nonsimple", "nonhermitian", "indefinite"
-    residue_norm: float
-    zero: bool             # residue zero: an uncontrollable or unobservable (hidden) mode
-    detail: float          # the failing measure (relative)
-    residue: np.ndarray | None = None   # the residue at +j omega (m x m, complex)
-    scale: float = 0.0     # ||C_k|| ||B_k|| of the cluster, the residue's rounding scale
-
-
-_Block = tuple[np.ndarray, np.ndarray, np.ndarray]
-
-
-def _ordered_split(T: np.ndarray, Z: np.ndarray, k: int, B: np.ndarray,
-                   C: np.ndarray) -> tuple[_Block, _Block]:
-    """Split an ordered Schur form ``A = Z T Z^H`` after its leading ``k x k`` block.
-
-    ``T11 X - X T22 = -T12`` makes ``[[I, X], [0, I]]`` block-diagonalize ``T``.
-    """
-    T11, T12, T22 = T[:k, :k], T[:k, k:], T[k:, k:]
-    if k < T.shape[0]:
-        X = sla.solve_sylvester(T11, -T22, -T12)
-    else:
-        X = np.zeros((k, 0), dtype=T.dtype)
-    Bt, Ct = Z.conj().T @ B, C @ Z
-    B1, B2 = Bt[:k] - X @ Bt[k:], Bt[k:]
-    C1, C2 = Ct[:, :k], Ct[:, :k] @ X + Ct[:, k:]
-    return (T11, B1, C1), (T22, B2, C2)
-
-
-def _schur_select(A: np.ndarray, select: Any, output: str) -> tuple[np.ndarray, np.ndarray, int]:
-    try:
-        return sla.schur(A, output=output, sort=select)
-    except (np.linalg.LinAlgError, ValueError) as exc:
-        raise NumericalError(
-            f"reordering the Schur form to split off the imaginary-axis poles failed ({exc}); "
-            "the axis poles are too close to other poles: try a larger axis_tol or a minimal realization"
-        ) from None
-
-
-def _axis_clusters(T11: np.ndarray, B1: np.ndarray, C1: np.ndarray, normA: float,
-                   ctol: float) -> list[_AxisCluster]:
-    """Group the axis eigenvalues by frequency and test each group's Laurent coefficients."""
-    lam = np.linalg.eigvals(T11)
-    order = np.argsort(lam.imag)
-    im = lam.imag[order]
-    groups: list[list[float]] = [[float(im[0])]]
-    for v in im[1:]:
-        if v - groups[-1][-1] <= ctol:
-            groups[-1].append(float(v))
-        else:
-            groups.append([float(v)])
-    out = []
-    T11c = T11.astype(complex)
-    for grp in groups:
-        wc = float(np.mean(grp))
-        radius = 0.5 * (grp[-1] - grp[0]) + ctol
-        if wc < -radius:
-            continue  # the conjugate of a group at +|wc|
-        wc = max(wc, 0.0) if abs(wc) <= radius else wc
-        Tc, Zc, kc = _schur_select(T11c, lambda z, wc=wc, r=radius: abs(z - 1j * wc) <= r, "complex")
-        (Tk, Bk, Ck), _ = _ordered_split(Tc, Zc, kc, B1.astype(complex), C1.astype(complex))
-        sc = float(np.linalg.norm(Ck, 2)) * float(np.linalg.norm(Bk, 2))
-        N = Tk - 1j * wc * np.eye(kc)
-        status, detail = "ok", 0.0
-        P = Bk
-        for j in range(1, kc):
-            P = N @ P
-            lj = float(np.linalg.norm(Ck @ P, 2))
-            if lj > 1e-6 * sc * max(normA, _TINY) ** j:
-                status, detail = "nonsimple", lj / max(sc, _TINY)
-                break
-        Rk = Ck @ Bk
-        rn = float(np.linalg.norm(Rk, 2))
-        if status == "ok":
-            herr = float(np.linalg.norm(Rk - Rk.conj().T, 2))
-            lmin = float(np.linalg.eigvalsh(0.5 * _he(Rk))[0])
-            if herr > RESIDUE_TOL * sc:
-                status, detail = "nonhermitian", herr / max(rn, _TINY)
-            elif lmin < -RESIDUE_TOL * sc:
-                status, detail = "indefinite", lmin
-        out.append(_AxisCluster(wc, status, rn, status == "ok" and rn <= RESIDUE_TOL * sc, detail, Rk, sc))
-    return out
-
-
-def _residue_factor(cl: _AxisCluster) -> np.ndarray:
-    """``W`` with ``W W^H`` the residue of an admissible cluster, its rank cut at :data:`RESIDUE_TOL`."""
-    R = cl.residue if cl.residue is not None else np.zeros((0, 0), dtype=complex)
-    R = 0.5 * _he(R.real.astype(complex) if cl.omega == 0.0 else R)
-    lam, V = np.linalg.eigh(R)
-    keep = lam > RESIDUE_TOL * cl.scale
-    return V[:, keep] * np.sqrt(lam[keep])
-
-
-def _lossless_part(clusters: list[_AxisCluster], m: int) -> SS:
-    """Minimal real realization of the axis part ``sum R_k / (s - j w_k)`` (with the conjugate terms).
-
-    Each admissible cluster has ``R = W W^H`` of rank ``r``: ``r`` integrator states at
-    ``w = 0`` (``A = 0``, ``B = W'``, ``C = W``) and ``2 r`` states at ``w > 0``
-    (``A = [[0, -w I], [w I, 0]]``, ``B = sqrt(2) [Re W'; -Im W']``, ``C = sqrt(2) [Re W, -Im W]``:
-    twice the real part of ``W (s - j w)^{-1} W^H``).
-    """
-    As, Bs, Cs = [], [], []
-    for cl in clusters:
-        W = _residue_factor(cl)
-        r = W.shape[1]
-        if r == 0:
-            continue
-        if cl.omega == 0.0:
-            Wr = W.real
-            As.append(np.zeros((r, r)))
-            Bs.append(Wr.T)
-            Cs.append(Wr)
-        else:
-            Wr, Wi, I = W.real, W.imag, np.eye(r)
-            As.append(np.block([[np.zeros((r, r)), -cl.omega * I], [cl.omega * I, np.zeros((r, r))]]))
-            Bs.append(math.sqrt(2.0) * np.vstack([Wr.T, -Wi.T]))
-            Cs.append(math.sqrt(2.0) * np.hstack([Wr, -Wi]))
-    if not As:
-        return SS(np.zeros((0, 0)), np.zeros((0, m)), np.zeros((m, 0)), np.zeros((m, m)))
-    return SS(sla.block_diag(*As), np.vstack(Bs), np.hstack(Cs), np.zeros((m, m)))
 
 
 # ---------------------------------------------------------------------------
@@ -645,15 +514,15 @@ def passivity(G: Any, *, tol: float = 1e-9, axis_tol: float = AXIS_TOL,
 
     on = np.abs(poles.real) <= pm
     stable_part, cayley_sys = sys, sys
-    lossless: list[_AxisCluster] = []
+    lossless: list[AxisCluster] = []
     if np.any(on):
         def on_axis(re: float, im: float) -> bool:
             return bool(abs(re) <= pole_margin(np.array([complex(re, im)]), A, axis_tol)[0])
-        T, Z, k = _schur_select(A, on_axis, "real")
-        (T11, B1, C1), (T22, B2, C2) = _ordered_split(T, Z, k, B, C)
+        T, Z, k = schur_select(A, on_axis, "real")
+        (T11, B1, C1), (T22, B2, C2) = ordered_split(T, Z, k, B, C)
         stable_part = SS(T22, B2, C2, D)
         ctol = max(thr, 1e-6 * max(normA, _TINY))  # axis frequencies closer than this merge
-        clusters = _axis_clusters(T11, B1, C1, normA, ctol)
+        clusters = axis_clusters(T11, B1, C1, normA, ctol)
         for cl in clusters:
             if cl.status == "nonsimple":
                 return failed(cl.omega, f"G is not passive: its imaginary-axis pole at {_fmt_pole(cl.omega)} "
@@ -675,7 +544,7 @@ def passivity(G: Any, *, tol: float = 1e-9, axis_tol: float = AXIS_TOL,
             # axis state beyond the rank of its residue, e.g. an uncontrollable integrator beside a
             # controllable one) stays a pole on the axis there and the norm is inf. The axis part is then
             # rebuilt from its residues, minimal, in parallel with the stable part (G = G_axis + G_s).
-            axis = _lossless_part(lossless, m)
+            axis = lossless_part(lossless, m)
             if axis.A.shape[0] < T11.shape[0]:
                 cayley_sys = SS(sla.block_diag(axis.A, stable_part.A), np.vstack([axis.B, stable_part.B]),
                                 np.hstack([axis.C, stable_part.C]), D)
