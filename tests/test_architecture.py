@@ -7,9 +7,14 @@ a dependency of the code (``feedforward/free_drive.py`` names the ``FeedforwardD
 ``feedforward/design.py``, its caller, defines).
 
 The front ends (the command line, the TOML format, robots, sweeps, export, report) sit on top of the
-core. Three circles among them remain until their refactor (issue #22, item 2: a ``cli/`` package with
-a shared output layer, one ``config/`` package); they are listed in :data:`KNOWN_FRONT_END_CIRCLES`,
-so that a new circle fails, and so does a listed one that is gone (then remove it from the list).
+core, and in layers among themselves: the command line (the ``cli/`` package, one module per command)
+on top; the add-on commands it dispatches to (``robots/cli.py``, ``sweep/command.py``) below it; the
+shared front-end layer (``frontend.py``: console, JSON encoding, output directories, verdict wording,
+table formatting) below them all. Nothing imports a layer above its own.
+
+One circle remains until its refactor (issue #22, item 2: one ``config/`` package); it is listed in
+:data:`KNOWN_FRONT_END_CIRCLES`, so that a new circle fails, and so does a listed one that is gone
+(then remove it from the list: the test then asserts that there is no circle at all).
 """
 
 from __future__ import annotations
@@ -24,12 +29,17 @@ PACKAGE = SRC / "admittance"
 
 #: The front ends: modules and subpackages built on the core (everything else is the core). The package's
 #: ``__init__`` reaches the add-ons only through its table of lazy names (``importlib``, not an import statement).
-FRONT_ENDS = ("admittance.__main__", "admittance.cli", "admittance.config", "admittance.robots", "admittance.sweep", "admittance.report",
-              "admittance.export")
+FRONT_ENDS = ("admittance.__main__", "admittance.cli", "admittance.frontend", "admittance.config", "admittance.robots",
+              "admittance.sweep", "admittance.report", "admittance.export")
+
+#: The layers of the command line, top first: the ``cli`` package (and ``python -m admittance``), the add-on
+#: commands it hands robots and sweeps to, the shared front-end layer they all import.
+COMMAND_LINE = ("admittance.__main__", "admittance.cli")
+ADD_ON_COMMANDS = ("admittance.robots.cli", "admittance.sweep.command")
+SHARED_LAYER = "admittance.frontend"
 
 #: Circles among the front ends still to be removed (issue #22, item 2), each as the set of its modules.
 KNOWN_FRONT_END_CIRCLES = {
-    frozenset({"admittance.cli", "admittance.robots.cli", "admittance.sweep.command"}),
     frozenset({"admittance.config", "admittance.robots.config"}),
 }
 
@@ -129,8 +139,24 @@ def circles(graph: dict[str, set[str]]) -> list[frozenset[str]]:
     return found
 
 
+def _within(module: str, packages: tuple[str, ...]) -> bool:
+    return any(module == f or module.startswith(f + ".") for f in packages)
+
+
 def is_front_end(module: str) -> bool:
-    return any(module == f or module.startswith(f + ".") for f in FRONT_ENDS)
+    return _within(module, FRONT_ENDS)
+
+
+def reachable(graph: dict[str, set[str]], start: str) -> set[str]:
+    """Every module ``start`` imports, directly or through others."""
+    seen: set[str] = set()
+    todo = [start]
+    while todo:
+        for w in graph[todo.pop()]:
+            if w not in seen:
+                seen.add(w)
+                todo.append(w)
+    return seen
 
 
 @pytest.fixture(scope="module")
@@ -162,3 +188,26 @@ def test_only_the_known_front_end_circles(graph):
 def test_the_core_does_not_import_a_front_end(graph):
     upward = sorted((m, d) for m, deps in graph.items() if not is_front_end(m) for d in deps if is_front_end(d))
     assert upward == []
+
+
+def test_the_command_line_is_the_top_layer(graph):
+    # Only the ``cli`` package itself (and ``python -m admittance``) imports a module of the ``cli`` package.
+    assert "admittance.cli.commands" in graph["admittance.cli"]  # the graph sees the package's modules
+    upward = sorted((m, d) for m, deps in graph.items() if not _within(m, COMMAND_LINE)
+                    for d in deps if _within(d, COMMAND_LINE))
+    assert upward == []
+
+
+def test_the_add_on_commands_are_imported_by_the_command_line_only(graph):
+    assert "admittance.sweep.command" in graph["admittance.cli.commands"]
+    upward = sorted((m, d) for m, deps in graph.items() if not _within(m, COMMAND_LINE + ADD_ON_COMMANDS)
+                    for d in deps if d in ADD_ON_COMMANDS)
+    assert upward == []
+
+
+def test_the_shared_layer_is_below_every_command(graph):
+    # The add-ons use the shared layer, and it reaches none of the commands, not even through other modules.
+    for add_on in ADD_ON_COMMANDS:
+        assert SHARED_LAYER in graph[add_on], add_on
+    above = sorted(m for m in reachable(graph, SHARED_LAYER) if _within(m, COMMAND_LINE + ADD_ON_COMMANDS))
+    assert above == []

@@ -166,13 +166,13 @@ def test_cli_loader_one_line(doc):
     import tempfile
     from pathlib import Path
 
-    from admittance.cli import _load
     from admittance.exceptions import AdmittanceError
+    from admittance.frontend import load_config_or_example
 
     with tempfile.TemporaryDirectory() as d:
         f = Path(d) / "c.toml"
         f.write_text(to_toml(doc), encoding="utf-8")
         try:
-            _load(f, None)
+            load_config_or_example(f, None)
         except AdmittanceError as exc:
             assert isinstance(exc, InvalidInputError) and str(exc).strip()

@@ -126,11 +126,11 @@ def printed(text: str, value: float, scale: float = 1.0) -> None:
 
 
 def _design(path):
-    from admittance.cli import _run_design
     from admittance.config import load_config
+    from admittance.frontend import run_design
 
     cfg = load_config(path)
-    return cfg, _run_design(cfg)
+    return cfg, run_design(cfg)
 
 
 @pytest.fixture(scope="module")

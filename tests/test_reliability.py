@@ -19,8 +19,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from admittance import cli
 from admittance.cli import main
+from admittance.cli import simulate as simulate_command
 from admittance.config import default_config_text, parse_config
 from admittance.examples import paper
 from admittance.limits import GAMMA_MAX
@@ -236,7 +236,7 @@ def test_write_error_is_one_line(tmp_path, capsys, monkeypatch):
         (d / "simulation_complementary.csv").write_text("time [s],thet")
         raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))
 
-    monkeypatch.setattr(cli, "_write_csv", full)
+    monkeypatch.setattr(simulate_command, "write_csv", full)
     out = tmp_path / "run"
     code, _, err = run(["simulate", "--duration", "12", "--rate", "200", "--out", str(out)], capsys)
     one_error(code, err, "No space left on device")
@@ -253,7 +253,7 @@ def test_signal_while_writing_cleans_up(tmp_path, capsys, monkeypatch, sig, code
         time.sleep(5)  # the handler raises here
         pytest.fail("signal not delivered")
 
-    monkeypatch.setattr(cli, "_write_csv", interrupted)
+    monkeypatch.setattr(simulate_command, "write_csv", interrupted)
     out = tmp_path / "run"
     rc, _, err = run(["simulate", "--duration", "12", "--rate", "200", "--out", str(out)], capsys)
     assert rc == code, err
@@ -284,7 +284,7 @@ def test_existing_output_directory_is_kept(tmp_path, capsys, monkeypatch):
     def interrupted(sim, d):
         raise KeyboardInterrupt
 
-    monkeypatch.setattr(cli, "_write_csv", interrupted)
+    monkeypatch.setattr(simulate_command, "write_csv", interrupted)
     (tmp_path / "mine.txt").write_text("keep")
     rc, _, _ = run(["simulate", "--duration", "12", "--rate", "200", "--out", str(tmp_path)], capsys)
     assert rc == 130

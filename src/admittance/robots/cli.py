@@ -9,7 +9,6 @@ motion against the desired model's) and one CSV per controller.
 
 from __future__ import annotations
 
-import json
 import math
 import sys
 from pathlib import Path
@@ -35,22 +34,22 @@ def simulate_robot_command(cfg: Any, duration: Optional[float], rate: Optional[f
     """
     from dataclasses import replace
 
-    from ..cli import (
-        _console,
-        _fmt_vector,
-        _jsonable,
-        _prepare_out,
-        _run_design,
-        _sampled_verdict,
-        _scenario_changes,
-        _write_outputs,
+    from ..frontend import (
+        console,
+        format_vector,
+        json_text,
+        prepare_out,
+        run_design,
+        sampled_verdict,
+        scenario_changes,
+        write_outputs,
     )
     from ..sampled import sampled_passivity
     from .simulate import simulate_robot
 
-    scenario = replace(cfg.scenario, **_scenario_changes(duration, rate, noise))
-    out_dir = None if out is None else _prepare_out(out)
-    result = _run_design(cfg)
+    scenario = replace(cfg.scenario, **scenario_changes(duration, rate, noise))
+    out_dir = None if out is None else prepare_out(out)
+    result = run_design(cfg)
     problem = cfg.problem
     controllers = {"complementary": result.sampled_controller(scenario.rate),
                    "nominal": result.sampled_controller(scenario.rate, with_q=False)}
@@ -61,12 +60,12 @@ def simulate_robot_command(cfg: Any, duration: Optional[float], rate: Optional[f
                "frequency": at.frequency if at.stable else None, "output": "sample-averaged twist"}
     if not at.passive:
         sys.stderr.write(f"warning: at {scenario.rate:g} Hz the sampled closed-loop admittance is "
-                         f"{_sampled_verdict(sampled)}\n")
+                         f"{sampled_verdict(sampled)}\n")
     written: list[Path] = []
     if out_dir is not None:
         from ..plots import plot_robot_motion
 
-        written = _write_outputs(out_dir, lambda d: write_robot_csv(sim, d) + plot_robot_motion(sim, d))
+        written = write_outputs(out_dir, lambda d: write_robot_csv(sim, d) + plot_robot_motion(sim, d))
     report = {"controllers": sim.metrics, "scenario": scenario.to_dict(), "onset": sim.onset, "axes": list(sim.axes),
               "sampled_data": sampled,
               "design": {"gamma_opt": result.robust.gamma_opt, "gamma": result.robust.gamma,
@@ -74,11 +73,11 @@ def simulate_robot_command(cfg: Any, duration: Optional[float], rate: Optional[f
                          "passive": result.admittance_passivity.passive, "design_time": result.timings["total"]},
               "files": [str(p) for p in written]}
     if json_out:
-        sys.stdout.write(json.dumps(_jsonable(report), indent=2, allow_nan=False) + "\n")
+        sys.stdout.write(json_text(report) + "\n")
         return
     from rich.table import Table
 
-    console = _console()
+    screen = console()
     unit = "m" if any(a in ("x", "y", "z") for a in sim.axes) else "rad"
     table = Table(title=f"Nonlinear robot (pinocchio ABA): {sim.time[-1] + 1 / scenario.rate:g} s at "
                         f"{scenario.rate:g} Hz, pushes on {', '.join(sim.axes)}, payload {scenario.payload:g} kg "
@@ -93,13 +92,13 @@ def simulate_robot_command(cfg: Any, duration: Optional[float], rate: Optional[f
                                                       "rms_velocity_before", "rms_velocity_after",
                                                       "relative_position_error", "peak_torque_ratio")),
                       "-" if math.isnan(exc) else f"{exc:.4g}", f"{m['max_joint_excursion']:.4g}")
-    console.print(table)
+    screen.print(table)
     m = sim.metrics["complementary"]
-    console.print("peak joint torques [N·m] (complementary): " + _fmt_vector(m["peak_torque"])
-                  + "  limits " + _fmt_vector(m["effort_limit"]), markup=False)
-    console.print(f"sampled-data admittance at {scenario.rate:g} Hz: {_sampled_verdict(sampled)}", markup=False)
+    screen.print("peak joint torques [N·m] (complementary): " + format_vector(m["peak_torque"])
+                  + "  limits " + format_vector(m["effort_limit"]), markup=False)
+    screen.print(f"sampled-data admittance at {scenario.rate:g} Hz: {sampled_verdict(sampled)}", markup=False)
     for p in written:
-        console.print(f"wrote {p}")
+        screen.print(f"wrote {p}")
 
 
 def plot_robot_command(cfg: Any, out: str) -> None:
@@ -115,16 +114,16 @@ def plot_robot_command(cfg: Any, out: str) -> None:
     import numpy as np
 
     from .._lti import SS
-    from ..cli import _prepare_out, _run_design, _write_outputs
+    from ..frontend import prepare_out, run_design, write_outputs
     from ..plots import plot_bode, plot_passivity, plot_robot_motion
     from .simulate import simulate_robot
 
-    out_dir = _prepare_out(out)
-    result = _run_design(cfg)
+    out_dir = prepare_out(out)
+    result = run_design(cfg)
     sim = simulate_robot(cfg.problem, {"complementary": result.sampled_controller(cfg.scenario.rate)}, cfg.scenario)
     Dm, q2 = cfg.problem.desired, cfg.problem.plant.q2
     desired = SS(Dm.Ad, Dm.Bd, Dm.Cd, np.zeros((q2, q2)))
-    files = _write_outputs(out_dir, lambda d: plot_robot_motion(sim, d) + plot_bode(result.admittance, desired, d)
+    files = write_outputs(out_dir, lambda d: plot_robot_motion(sim, d) + plot_bode(result.admittance, desired, d)
                            + plot_passivity(result.admittance, result.admittance_passivity, d))
     for p in files:
         sys.stdout.write(f"wrote {p}\n")

@@ -1,4 +1,4 @@
-"""The ``admittance sweep`` command (registered in :mod:`admittance.cli`).
+"""The ``admittance sweep`` command (registered in :mod:`admittance.cli.commands`).
 
 ``admittance sweep [CONFIG] [--cases FILE | --grid NAME=VALUES ... [--random N --seed S]]
 [--mode evaluate|design] [--design FILE] [--out DIR] [--workers N] [--scheduler ADDRESS] [--resume]``
@@ -9,7 +9,6 @@ directory is one ``error:`` line and exit code 2.
 
 from __future__ import annotations
 
-import json
 import sys
 from pathlib import Path
 from typing import Annotated, Optional
@@ -60,11 +59,11 @@ def sweep(
     """Sweep operating points and uncertain parameters: passivity, robustness and coupled stability per case."""
     from dataclasses import replace
 
-    from ..cli import _console, _load
     from ..exceptions import InvalidInputError
+    from ..frontend import console, json_text, load_config_or_example
     from .cases import SweepSettings, grid_cases, parse_axis, random_cases, read_cases
     from .run import run_sweep
-    from .summary import _jsonable, print_summary
+    from .summary import print_summary
 
     if mode not in ("evaluate", "design"):
         raise InvalidInputError(f"--mode must be evaluate or design; found {mode!r}")
@@ -72,7 +71,7 @@ def sweep(
         from .local import start_fork_server
 
         start_fork_server()  # the local workers' imports run while the configuration loads and the cases are checked
-    cfg = _load(config, example)
+    cfg = load_config_or_example(config, example)
     if cases is not None and (grid or random is not None):
         raise InvalidInputError("give --cases FILE or --grid options, not both")
     if cases is not None:
@@ -111,8 +110,8 @@ def sweep(
         stop.kept = getattr(exc, "kept", None)  # type: ignore[attr-defined]
         raise stop from None
     if json_out:
-        sys.stdout.write(json.dumps(_jsonable(result.summary), indent=2, allow_nan=False) + "\n")
+        sys.stdout.write(json_text(result.summary) + "\n")
         return
-    console = _console()
-    print_summary(result.summary, console)
-    console.print(f"{result.ran} cases run in {result.seconds:.1f} s; wrote {', '.join(str(p) for p in result.files)}")
+    screen = console()
+    print_summary(result.summary, screen)
+    screen.print(f"{result.ran} cases run in {result.seconds:.1f} s; wrote {', '.join(str(p) for p in result.files)}")

@@ -14,7 +14,6 @@ the figures; for a random or listed set of cases, a scatter plot instead of the 
 
 from __future__ import annotations
 
-import json
 import math
 from pathlib import Path
 from typing import Any, Callable, Mapping, Sequence
@@ -185,20 +184,6 @@ def summarize(rows: Sequence[Mapping[str, Any]], cases: Any, mode: str, *, gamma
     return summary
 
 
-def _jsonable(obj: Any) -> Any:
-    if isinstance(obj, float):
-        if math.isfinite(obj):
-            return obj
-        return "nan" if math.isnan(obj) else ("inf" if obj > 0 else "-inf")
-    if isinstance(obj, dict):
-        return {k: _jsonable(v) for k, v in obj.items()}
-    if isinstance(obj, (list, tuple)):
-        return [_jsonable(v) for v in obj]
-    if isinstance(obj, np.generic):
-        return _jsonable(obj.item())
-    return obj
-
-
 def write_summary(summary: Mapping[str, Any], out: Path) -> Path:
     """Write ``summary.json`` atomically (non-finite numbers as the strings ``"inf"``, ``"-inf"``, ``"nan"``).
 
@@ -209,10 +194,11 @@ def write_summary(summary: Mapping[str, Any], out: Path) -> Path:
     out
         Output directory.
     """
+    from ..frontend import json_text
     from ..output import write_atomic
 
     path = Path(out) / "summary.json"
-    write_atomic(path, json.dumps(_jsonable(dict(summary)), indent=2, allow_nan=False) + "\n")
+    write_atomic(path, json_text(dict(summary)) + "\n")
     return path
 
 
