@@ -502,6 +502,19 @@ def test_state_space_model_linear_simulation_matches_the_joint(tmp_path, capsys)
     assert math.isclose(lin["rms_admittance_error"], mech["rms_velocity_before"], rel_tol=1e-3)
 
 
+def test_state_space_model_simulation_table_names_the_sampled_verdict(tmp_path, capsys):
+    """Before: the table of a linear simulation whose sampled loop is passive ended in an internal error
+    (KeyError 'verdict': its report had no three-way verdict); now the verdict of the mechanical simulation's."""
+    config = _state_space_paper(tmp_path)
+    config.write_text(config.read_text() + "[scenario]\nonset = 1.0\n")
+    code, stdout, err = run(["simulate", str(config), "--duration", "2"], capsys)
+    assert code == 0, err
+    assert "sampled-data admittance at 1000 Hz: passive" in stdout
+    code, stdout, err = run(["simulate", str(config), "--duration", "2", "--json"], capsys)
+    sd = json.loads(stdout)["sampled_data"]
+    assert sd["verdict"].startswith("passive") and sd["tolerance"] > 0
+
+
 # ---------------------------------------------------------------------------
 # Sweeps under abuse (issue 21, section 3): no process outlives a sweep, one writer per --out
 # ---------------------------------------------------------------------------

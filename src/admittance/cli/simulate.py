@@ -298,6 +298,7 @@ def _simulate_linear(cfg: DesignConfig, result: Design, scenario: Scenario, out_
     at = sampled_passivity(cfg.problem, compared["complementary"], scenario.rate)
     sampled = {"rate": scenario.rate, "stable": at.stable, "spectral_radius": at.spectral_radius,
                "passive": at.passive, "margin": at.margin if at.stable else None,
+               "verdict": at.verdict if at.stable else "unstable", "tolerance": at.tolerance if at.stable else None,
                "frequency": at.frequency if at.stable else None}
     for name, t in sim.diverged.items():
         sys.stderr.write(f"warning: the loop with controller {name!r} diverged (a state beyond "

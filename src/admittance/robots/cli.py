@@ -57,6 +57,7 @@ def simulate_robot_command(cfg: Any, duration: Optional[float], rate: Optional[f
     at = sampled_passivity(problem, controllers["complementary"], scenario.rate)
     sampled = {"rate": scenario.rate, "stable": at.stable, "spectral_radius": at.spectral_radius,
                "passive": at.passive, "margin": at.margin if at.stable else None,
+               "verdict": at.verdict if at.stable else "unstable", "tolerance": at.tolerance if at.stable else None,
                "frequency": at.frequency if at.stable else None, "output": "sample-averaged twist"}
     if not at.passive:
         sys.stderr.write(f"warning: at {scenario.rate:g} Hz the sampled closed-loop admittance is "
