@@ -24,7 +24,8 @@ Complementary Passivity*. The package reads as the method, in order:
   robots from URDF through pinocchio (the ``robots`` extra), validated on the nonlinear robot;
 * :mod:`~admittance.export`, :mod:`~admittance.report` — the hand-over: the controller a robot
   runs (sampled, passive at its rate; JSON and C99) and the HTML design report;
-* :mod:`~admittance.config`, :mod:`~admittance.cli` — the TOML format and the command line.
+* :mod:`~admittance.config`, :mod:`~admittance.cli` — the TOML format and the command line (one module
+  per command), over :mod:`~admittance.frontend`, the layer its add-ons share (console, JSON, outputs).
 
 The layers every step uses: :mod:`admittance._lti` (state-space data, frequency
 response, the stability rule, interconnection, discretization),
