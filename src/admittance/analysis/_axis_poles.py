@@ -64,6 +64,7 @@ def ordered_split(T: np.ndarray, Z: np.ndarray, k: int, B: np.ndarray,
 
 
 def schur_select(A: np.ndarray, select: Any, output: str) -> tuple[np.ndarray, np.ndarray, int]:
+    """Schur form of ``A`` with the eigenvalues ``select`` accepts leading; a failed reordering is a NumericalError."""
     try:
         return sla.schur(A, output=output, sort=select)
     except (np.linalg.LinAlgError, ValueError) as exc:
