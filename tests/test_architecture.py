@@ -7,7 +7,7 @@ a dependency of the code (``feedforward/free_drive.py`` names the ``FeedforwardD
 ``feedforward/design.py``, its caller, defines).
 
 The front ends (the command line, the TOML format, robots, sweeps, export, report) sit on top of the
-core. Three circles among them remain until their refactor (issue #22, item 2: a ``cli/`` package with
+core. Circles among them remain until their refactor (issue #22, item 2: a ``cli/`` package with
 a shared output layer, one ``config/`` package); they are listed in :data:`KNOWN_FRONT_END_CIRCLES`,
 so that a new circle fails, and so does a listed one that is gone (then remove it from the list).
 """
@@ -30,7 +30,6 @@ FRONT_ENDS = ("admittance.__main__", "admittance.cli", "admittance.config", "adm
 #: Circles among the front ends still to be removed (issue #22, item 2), each as the set of its modules.
 KNOWN_FRONT_END_CIRCLES = {
     frozenset({"admittance.cli", "admittance.robots.cli", "admittance.sweep.command"}),
-    frozenset({"admittance.config", "admittance.robots.config"}),
 }
 
 

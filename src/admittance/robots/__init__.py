@@ -15,7 +15,7 @@ hands to the rest of the package is plain matrices.
   joint-space or Cartesian at a frame (:func:`~admittance.taskspace.cartesian_problem`);
 * :mod:`~admittance.robots.simulate` — the sampled controller against
   pinocchio's forward dynamics (ABA);
-* :mod:`~admittance.robots.config`, :mod:`~admittance.robots.cli` — the
+* :mod:`~admittance.config.robot` (the configuration), :mod:`~admittance.robots.cli` — the
   ``model = "urdf"`` configuration and the ``simulate`` / ``plot`` commands for robots.
 """
 

@@ -1,5 +1,8 @@
 """The ``model = "urdf"`` configuration: a robot from a URDF file, linearized about a pose.
 
+The keys are :data:`~admittance.config.keys.URDF_KEYS`; the ``[scenario]`` table is read by
+:func:`~admittance.config.scenario.scenario_from_table`.
+
 ::
 
     [plant]
@@ -52,42 +55,12 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any
 
-from ..exceptions import ConfigError, InvalidInputError
+from ..exceptions import ConfigError
 from ..problem import AdmittanceProblem
+from .keys import EFFORT_REFERENCES
+from .values import choice, keyed, numbers, strings
 
-__all__ = ["URDF_KEYS", "urdf_problem_from_config", "robot_scenario_from_config"]
-
-_SCENARIO = {"rate", "force_amplitude", "force_frequency", "push_duration", "payload", "hold", "duration", "noise",
-             "seed", "substeps"}
-#: The sections and keys of a ``model = "urdf"`` configuration.
-URDF_KEYS = {
-    "plant": {"model", "urdf", "robot", "pose", "locked_joints", "joint_damping", "rotor_inertia", "gear_ratio",
-              "noise", "frame", "axes"},
-    "desired": {"inertia", "damping", "stiffness"},
-    "weights": {"position", "velocity", "effort", "null_position", "null_velocity", "effort_reference"},
-    "robust": {"gamma", "gamma_margin"},
-    "feedforward": {"method"},
-    "scenario": _SCENARIO,
-}
-
-
-def _numbers(key: str, value: Any) -> Any:
-    """A number, a list of numbers or a matrix (list of rows), validated."""
-    from ..config import _matrix, _number
-
-    if isinstance(value, list) and value and all(isinstance(r, list) for r in value):
-        return _matrix(key, value)
-    if isinstance(value, list):
-        if not value:
-            raise ConfigError(f"{key} is an empty list", key)
-        return [_number(f"{key}[{i}]", v) for i, v in enumerate(value)]
-    return _number(key, value)
-
-
-def _strings(key: str, value: Any) -> list[str]:
-    if not isinstance(value, list) or not all(isinstance(v, str) for v in value):
-        raise ConfigError(f"{key} must be a list of names, e.g. [\"x\", \"y\"]; found {value!r}", key)
-    return list(value)
+__all__ = ["urdf_problem_from_config"]
 
 
 def urdf_problem_from_config(data: dict[str, Any], source: str, gamma: float | str | None) -> AdmittanceProblem:
@@ -96,7 +69,8 @@ def urdf_problem_from_config(data: dict[str, Any], source: str, gamma: float | s
     Parameters
     ----------
     data
-        The parsed TOML (sections and keys already checked against :data:`URDF_KEYS`).
+        The parsed TOML (sections and keys already checked against
+        :data:`~admittance.config.keys.URDF_KEYS`).
     source
         The configuration's file name (relative URDF paths are resolved against its directory).
     gamma
@@ -113,7 +87,7 @@ def urdf_problem_from_config(data: dict[str, Any], source: str, gamma: float | s
     MissingExtraError
         pinocchio is not installed.
     """
-    from .problem import urdf_problem
+    from ..robots.problem import urdf_problem
 
     plant, desired, weights = data.get("plant", {}), data.get("desired", {}), data.get("weights", {})
     if ("urdf" in plant) == ("robot" in plant):
@@ -131,63 +105,28 @@ def urdf_problem_from_config(data: dict[str, Any], source: str, gamma: float | s
         raise ConfigError(f"plant.robot must be a name; found {robot!r}", "plant.robot")
     if "pose" not in plant:
         raise ConfigError("missing key plant.pose (the design pose, one joint position per joint [rad])", "plant.pose")
-    pose = _numbers("plant.pose", plant["pose"])
+    pose = numbers("plant.pose", plant["pose"])
     if not isinstance(pose, list):
         pose = [pose]
     frame = plant.get("frame")
     if frame is not None and not isinstance(frame, str):
         raise ConfigError(f"plant.frame must be a frame name; found {frame!r}", "plant.frame")
-    axes = _strings("plant.axes", plant["axes"]) if "axes" in plant else None
-    locked = _strings("plant.locked_joints", plant["locked_joints"]) if "locked_joints" in plant else ()
+    axes = strings("plant.axes", plant["axes"]) if "axes" in plant else None
+    locked = strings("plant.locked_joints", plant["locked_joints"]) if "locked_joints" in plant else ()
     kwargs: dict[str, Any] = {}
     for key in ("joint_damping", "rotor_inertia", "gear_ratio", "noise"):
         if key in plant:
-            kwargs[key] = _numbers(f"plant.{key}", plant[key])
+            kwargs[key] = numbers(f"plant.{key}", plant[key])
     for key in ("inertia", "damping", "stiffness"):
         if key not in desired:
             raise ConfigError(f"missing key desired.{key}", f"desired.{key}")
-        kwargs[f"desired_{key}"] = _numbers(f"desired.{key}", desired[key])
+        kwargs[f"desired_{key}"] = numbers(f"desired.{key}", desired[key])
     for key in ("position", "velocity", "effort", "null_position", "null_velocity"):
         if key in weights:
-            kwargs[f"{key}_weight"] = _numbers(f"weights.{key}", weights[key])
+            kwargs[f"{key}_weight"] = numbers(f"weights.{key}", weights[key])
     if "effort_reference" in weights:
-        from ..config import _effort_reference
-
-        kwargs["effort_reference"] = _effort_reference(data)
-    try:
+        kwargs["effort_reference"] = choice("weights.effort_reference", weights["effort_reference"], EFFORT_REFERENCES)
+    with keyed(None, f"{source}: "):
         return urdf_problem(urdf=urdf, robot=robot, pose=pose, frame=frame, axes=axes, locked_joints=locked,
                             gamma="optimal" if gamma is None else gamma, **kwargs)
-    except ConfigError:
-        raise
-    except InvalidInputError as exc:
-        raise ConfigError(f"{source}: {exc}") from None
 
-
-def robot_scenario_from_config(body: dict[str, Any]) -> Any:
-    """The :class:`~admittance.robots.simulate.RobotScenario` of a ``[scenario]`` table.
-
-    Parameters
-    ----------
-    body
-        The table (keys already checked).
-
-    Returns
-    -------
-    RobotScenario
-    """
-    from ..config import _number
-    from .simulate import RobotScenario
-
-    values: dict[str, Any] = {}
-    for key, raw in body.items():
-        name = f"scenario.{key}"
-        if key in ("seed", "substeps"):
-            if isinstance(raw, bool) or not isinstance(raw, int):
-                raise ConfigError(f"{name} must be an integer; found {raw!r}", name)
-            values[key] = raw
-        else:
-            values[key] = _number(name, raw)
-    try:
-        return RobotScenario(**values)
-    except InvalidInputError as exc:
-        raise ConfigError(str(exc), "scenario") from None
