@@ -55,6 +55,27 @@ with no saturation and no rate limit)::
     torque_rate_limit = 1000.0 # |du/dt| <= limit [N·m/s]: a number or one per joint
     period_tolerance = 0.5     # a step with |dt - T| > tolerance·T holds the state
 
+Every model takes the optional tables of the declared operating envelope (issue #23;
+:mod:`admittance.config.envelope`): ``[environment]`` (ranges of the mass, damping and stiffness
+on each interaction port), ``[uncertainty]`` (ranges of the sweep's parameters ``payload`` with
+its ``lever``, ``inertia_scale``, ``damping_scale``, ``stiffness_scale``, and for a URDF model a
+``pose`` box around ``plant.pose``) and ``[deployment]`` (``rate``, ``delay_samples`` 0 or 1,
+the force-sensor low-pass ``filter_cutoff`` and ``filter_order``, ``hold = "zoh"``). They become
+:attr:`DesignConfig.envelope` (an :class:`~admittance.envelope.declared.Envelope`; ``None``
+without any of them, and then nothing changes)::
+
+    [deployment]
+    rate = 1000.0
+    delay_samples = 0
+    [environment]
+    mass = [0.0, 1.0]          # [low, high] on every port, or [[low, high], ...] one per port
+    damping = [0.0, 5.0]
+    stiffness = [0.0, 1e3]
+    [uncertainty]
+    payload = [-2.0, 2.0]      # [kg]
+    lever = 0.3                # [m]
+    damping_scale = [0.5, 1.5]
+
 ``model = "state-space"`` — the matrices of (6), (7), (9), (10) given directly
 (``[plant]`` takes ``A, B1, B2, B3, C1, D13, C3, D31, Cd``; ``[desired]`` takes
 ``Ad, Bd``; there is no ``[weights]`` section).
@@ -70,6 +91,8 @@ One module per concern:
   :mod:`admittance.validation`);
 * :mod:`~admittance.config.scenario` — the one ``[scenario]`` parser (joint models and robots);
 * :mod:`~admittance.config.robot` — the ``model = "urdf"`` problem;
+* :mod:`~admittance.config.envelope` — the envelope's ``[environment]``, ``[uncertainty]``,
+  ``[deployment]`` tables;
 * :mod:`~admittance.config.core` — :class:`DesignConfig`, :func:`parse_config`, :func:`load_config`.
 """
 

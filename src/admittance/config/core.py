@@ -15,11 +15,13 @@ from typing import TYPE_CHECKING, Any
 
 from ..builders import joint_problem, joints_problem, state_space_problem
 from ..defaults import DEFAULT_FEEDFORWARD_METHOD, DEFAULT_GAMMA_MARGIN
+from ..envelope.declared import Envelope
 from ..exceptions import ConfigError
 from ..export.runtime import GuardSettings
 from ..limits import check_gamma, check_gamma_margin
 from ..problem import AdmittanceProblem
 from ..simulation import Scenario
+from .envelope import envelope_from_tables
 from .keys import DEFAULTS, EFFORT_REFERENCES, MODELS, OPTIONAL, check_keys, suggest
 from .robot import urdf_problem_from_config
 from .scenario import scenario_from_table
@@ -52,6 +54,9 @@ class DesignConfig:
         ``"kyp"`` or ``"cutting-plane"``; see :func:`admittance.feedforward.feedforward_design`).
     guard
         The exported controller's run-time guard (``[guard]``; the defaults when absent).
+    envelope
+        The declared operating envelope (``[environment]``, ``[uncertainty]``, ``[deployment]``;
+        :mod:`admittance.config.envelope`), or ``None`` when none of its tables is given.
     """
 
     problem: AdmittanceProblem
@@ -60,6 +65,7 @@ class DesignConfig:
     scenario: "Scenario | RobotScenario"
     feedforward_method: str = DEFAULT_FEEDFORWARD_METHOD
     guard: GuardSettings = field(default_factory=GuardSettings)
+    envelope: Envelope | None = None
 
 
 def default_config_text() -> str:
@@ -193,8 +199,9 @@ def parse_config(text: str, source: str = "<string>") -> DesignConfig:
     method = feedforward_method(get("feedforward", "method"), "feedforward.method")
     with keyed("guard"):
         guard = GuardSettings.from_table(data.get("guard", {}))
+    envelope = envelope_from_tables(data, problem, model)
     return DesignConfig(problem=problem, gamma_margin=margin, source=source, scenario=scenario,
-                        feedforward_method=method, guard=guard)
+                        feedforward_method=method, guard=guard, envelope=envelope)
 
 
 def feedforward_method(value: Any, name: str) -> str:

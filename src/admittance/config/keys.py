@@ -2,7 +2,8 @@
 
 One table for every model (SciPy's one validator, dask's one table of schedulers): the core models
 (``joint``, ``joints``, ``state-space``), the robot model (``urdf``) and the tables every model
-takes (``[guard]``). :func:`check_keys` refuses an unknown section or key with the closest valid one.
+takes (``[guard]`` and the envelope's ``[environment]``, ``[uncertainty]``, ``[deployment]``).
+:func:`check_keys` refuses an unknown section or key with the closest valid one.
 """
 
 from __future__ import annotations
@@ -20,9 +21,11 @@ from ..defaults import (
     DEFAULT_VELOCITY_WEIGHT,
 )
 from ..exceptions import ConfigError
+from ..parameters import UNCERTAIN_PARAMETERS
 
 __all__ = ["SCENARIO_KEYS", "ROBOT_SCENARIO_KEYS", "GUARD_KEYS", "JOINT_KEYS", "JOINTS_KEYS", "SS_KEYS",
-           "URDF_KEYS", "EFFORT_REFERENCES", "COMMON_KEYS", "MODELS", "OPTIONAL", "DEFAULTS", "suggest", "check_keys"]
+           "URDF_KEYS", "ENVIRONMENT_KEYS", "UNCERTAINTY_KEYS", "DEPLOYMENT_KEYS",
+           "ENVELOPE_KEYS", "EFFORT_REFERENCES", "COMMON_KEYS", "MODELS", "OPTIONAL", "DEFAULTS", "suggest", "check_keys"]
 
 #: ``[scenario]`` of the joint models (:class:`~admittance.simulation.Scenario`).
 SCENARIO_KEYS = {
@@ -64,10 +67,21 @@ URDF_KEYS = {
     "feedforward": {"method"},
     "scenario": ROBOT_SCENARIO_KEYS,
 }
+#: ``[environment]``: ranges of the environment on the interaction ports
+#: (:class:`~admittance.envelope.box.EnvironmentBox`).
+ENVIRONMENT_KEYS = {"mass", "damping", "stiffness"}
+#: ``[uncertainty]``: ranges of the sweep's parameters (:data:`~admittance.parameters.UNCERTAIN_PARAMETERS`),
+#: the payload's lever and a pose box (:class:`~admittance.envelope.declared.Uncertainty`).
+UNCERTAINTY_KEYS = {*UNCERTAIN_PARAMETERS, "lever", "pose"}
+#: ``[deployment]``: how the controller runs (:class:`~admittance.envelope.box.Deployment`).
+DEPLOYMENT_KEYS = {"rate", "delay_samples", "filter_cutoff", "filter_order", "hold"}
+#: The tables of the declared operating envelope (each optional).
+ENVELOPE_KEYS = {"environment": ENVIRONMENT_KEYS, "uncertainty": UNCERTAINTY_KEYS, "deployment": DEPLOYMENT_KEYS}
+
 #: The values of ``weights.effort_reference`` (default ``"auto"``).
 EFFORT_REFERENCES = ("auto", "absolute", "holding")
 #: The tables every model takes.
-COMMON_KEYS = {"guard": GUARD_KEYS}
+COMMON_KEYS = {"guard": GUARD_KEYS, **ENVELOPE_KEYS}
 #: ``plant.model`` -> its sections and keys (without :data:`COMMON_KEYS`).
 MODELS = {"joint": JOINT_KEYS, "joints": JOINTS_KEYS, "state-space": SS_KEYS, "urdf": URDF_KEYS}
 #: Keys that may be left out, with their :data:`DEFAULTS`.

@@ -3,6 +3,8 @@
 Issue #23 (items 1 and 2). One module per concern:
 
 * :mod:`~admittance.envelope.box` — :class:`EnvironmentBox`, :class:`Deployment`;
+* :mod:`~admittance.envelope.declared` — :class:`Uncertainty`, and :class:`Envelope` grouping the three
+  (the configuration's ``[environment]``, ``[uncertainty]``, ``[deployment]``);
 * :mod:`~admittance.envelope.loop` — the exact sampled coupled loop and its spectral radius;
 * :mod:`~admittance.envelope.coverage` — coupled stability certified over a whole environment box;
 * :mod:`~admittance.envelope.port` — passivity of the sampled robot's physical port (fast-sampled lifting);
@@ -14,9 +16,10 @@ from __future__ import annotations
 
 from .box import Deployment, EnvironmentBox
 from .coverage import BoxStability, Cell, box_stability
+from .declared import Envelope, Uncertainty
 from .loop import SampledCoupledLoop, coupled_transition, port_position, spectral_radius
 from .port import PortPassivity, lifted_port, port_passivity
 from .zwidth import ZWidthMap, stability_limit, zwidth_map
 
-__all__ = ["BoxStability", "Cell", "box_stability", "Deployment", "EnvironmentBox", "SampledCoupledLoop", "coupled_transition", "port_position", "PortPassivity", "lifted_port", "port_passivity", "ZWidthMap", "zwidth_map", "stability_limit",
+__all__ = ["BoxStability", "Cell", "box_stability", "Deployment", "EnvironmentBox", "Envelope", "Uncertainty", "SampledCoupledLoop", "coupled_transition", "port_position", "PortPassivity", "lifted_port", "port_passivity", "ZWidthMap", "zwidth_map", "stability_limit",
            "spectral_radius"]

@@ -1,7 +1,7 @@
 """Sweep cases: a grid, a seeded random sample or an explicit list, validated before any work.
 
 A *case* is a set of named parameters of the operating point and of the uncertain plant
-(:data:`PARAMETERS`); every parameter not given keeps its nominal value. A
+(:data:`~admittance.parameters.PARAMETERS`, shared with the envelope's declared uncertainty); every parameter not given keeps its nominal value. A
 :class:`CaseSet` holds the cases in a fixed order with stable identifiers (``c00000``, ...), so
 that a sweep can be resumed and its rows compared wherever they were computed. A grid also
 keeps its axes and each case's grid index, from which the design mode finds each case's
@@ -27,7 +27,6 @@ import hashlib
 import itertools
 import json
 import math
-import re
 import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -36,6 +35,7 @@ from typing import Any, Iterable, Mapping, Sequence
 import numpy as np
 
 from ..exceptions import InvalidInputError
+from ..parameters import PARAMETERS, parameter_value, pose_index
 
 __all__ = [
     "PARAMETERS",
@@ -56,47 +56,6 @@ __all__ = [
 #: every case and row in memory; beyond this a sweep would spend minutes before its first row (a
 #: 1,000,000-case grid did, silently). Larger studies: several sweeps (each its own --out) or --random N.
 MAX_CASES = 100_000
-
-#: The case parameters: name -> (meaning, unit, domain). Domains: ``"positive"`` (> 0),
-#: ``"nonnegative"`` (>= 0), ``"finite"``.
-PARAMETERS: dict[str, tuple[str, str, str]] = {
-    "inertia": ("joint inertia m (one-joint model only), replaces the nominal", "N·m·s²/rad", "positive"),
-    "damping": ("joint damping b (one-joint model only), replaces the nominal", "N·m·s/rad", "finite"),
-    "stiffness": ("joint stiffness k (one-joint model only), replaces the nominal", "N·m/rad", "finite"),
-    "inertia_scale": ("factor on the inertia matrix M", "1", "positive"),
-    "damping_scale": ("factor on the damping (friction) matrix B", "1", "nonnegative"),
-    "stiffness_scale": ("factor on the stiffness matrix K", "1", "finite"),
-    "payload": ("point mass added at the tool (negative: lighter than the model)", "kg", "finite"),
-    "noise": ("angle-sensor noise scale of every joint (D31)", "rad", "positive"),
-    "rate": ("controller sampling rate", "Hz", "positive"),
-    "env_mass": ("mass of the human arm / environment on each interaction port", "kg or kg·m²", "nonnegative"),
-    "env_damping": ("damping of the environment", "N·s/m or N·m·s/rad", "nonnegative"),
-    "env_stiffness": ("stiffness of the environment", "N/m or N·m/rad", "nonnegative"),
-}
-
-
-_POSE = re.compile(r"q([1-9][0-9]*)")
-
-
-def pose_index(name: str) -> int | None:
-    """The joint index ``i`` of a pose parameter ``qi`` (1-based), else ``None``.
-
-    The pose parameters ``q1 ... qN`` set the angle [rad] of joint ``i`` of a ``model = "urdf"``
-    configuration (its unlocked joints in the URDF's order); the others stay at the
-    configuration's ``plant.pose``, and the plant is linearized again at the case's pose.
-
-    Parameters
-    ----------
-    name
-        A parameter name.
-
-    Examples
-    --------
-    >>> pose_index("q2"), pose_index("payload")
-    (2, None)
-    """
-    m = _POSE.fullmatch(name)
-    return int(m.group(1)) if m else None
 
 
 class CaseError(InvalidInputError):
@@ -135,26 +94,10 @@ def check_parameter(name: str, value: Any, where: str = "") -> float:
     >>> check_parameter("payload", "1.5")
     1.5
     """
-    at = f"{where}: " if where else ""
-    if name not in PARAMETERS and pose_index(name) is None:
-        close = difflib.get_close_matches(name, list(PARAMETERS), n=1, cutoff=0.5)
-        hint = (f"; did you mean {close[0]!r}?" if close else
-                f"; the parameters are {', '.join(PARAMETERS)} and q1 ... qN (joint angles of a URDF model)")
-        raise CaseError(f"{at}unknown case parameter {name!r}{hint}")
-    if isinstance(value, bool):
-        raise CaseError(f"{at}{name} must be a number; found {value!r}")
     try:
-        v = float(value)
-    except (TypeError, ValueError):
-        raise CaseError(f"{at}{name} must be a number; found {value!r}") from None
-    if not math.isfinite(v):
-        raise CaseError(f"{at}{name} must be finite; found {value!r}")
-    domain = PARAMETERS[name][2] if name in PARAMETERS else "finite"
-    if domain == "positive" and v <= 0:
-        raise CaseError(f"{at}{name} must be positive; found {value!r}")
-    if domain == "nonnegative" and v < 0:
-        raise CaseError(f"{at}{name} must be >= 0; found {value!r}")
-    return v
+        return parameter_value(name, value)
+    except InvalidInputError as exc:
+        raise CaseError(f"{where}: {exc}" if where else str(exc)) from None
 
 
 @dataclass(frozen=True)
