@@ -12,9 +12,7 @@ on top; the add-on commands it dispatches to (``robots/cli.py``, ``sweep/command
 shared front-end layer (``frontend.py``: console, JSON encoding, output directories, verdict wording,
 table formatting) below them all. Nothing imports a layer above its own.
 
-One circle remains until its refactor (issue #22, item 2: one ``config/`` package); it is listed in
-:data:`KNOWN_FRONT_END_CIRCLES`, so that a new circle fails, and so does a listed one that is gone
-(then remove it from the list: the test then asserts that there is no circle at all).
+There is no circle among the front ends either (:data:`KNOWN_FRONT_END_CIRCLES` is empty: a new circle fails).
 """
 
 from __future__ import annotations
@@ -39,9 +37,7 @@ ADD_ON_COMMANDS = ("admittance.robots.cli", "admittance.sweep.command")
 SHARED_LAYER = "admittance.frontend"
 
 #: Circles among the front ends still to be removed (issue #22, item 2), each as the set of its modules.
-KNOWN_FRONT_END_CIRCLES = {
-    frozenset({"admittance.config", "admittance.robots.config"}),
-}
+KNOWN_FRONT_END_CIRCLES: set[frozenset[str]] = set()
 
 
 def _module_name(path: Path) -> str:
