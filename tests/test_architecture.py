@@ -12,7 +12,7 @@ on top; the add-on commands it dispatches to (``robots/cli.py``, ``sweep/command
 shared front-end layer (``frontend.py``: console, JSON encoding, output directories, verdict wording,
 table formatting) below them all. Nothing imports a layer above its own.
 
-There is no circle among the front ends either (:data:`KNOWN_FRONT_END_CIRCLES` is empty: a new circle fails).
+There is no circle among the front ends either.
 """
 
 from __future__ import annotations
@@ -36,8 +36,6 @@ COMMAND_LINE = ("admittance.__main__", "admittance.cli")
 ADD_ON_COMMANDS = ("admittance.robots.cli", "admittance.sweep.command")
 SHARED_LAYER = "admittance.frontend"
 
-#: Circles among the front ends still to be removed (issue #22, item 2), each as the set of its modules.
-KNOWN_FRONT_END_CIRCLES: set[frozenset[str]] = set()
 
 
 def _module_name(path: Path) -> str:
@@ -174,11 +172,10 @@ def test_no_circle_in_the_core(graph):
     assert circles(core) == []
 
 
-def test_only_the_known_front_end_circles(graph):
-    found = set(circles(graph))
-    assert all(all(is_front_end(m) for m in c) for c in found), "a circle reaches into the core"
-    assert found - KNOWN_FRONT_END_CIRCLES == set(), "a new import circle"
-    assert KNOWN_FRONT_END_CIRCLES - found == set(), "a listed circle is gone: remove it from KNOWN_FRONT_END_CIRCLES"
+def test_no_circle_anywhere(graph):
+    # the front ends too (issue #22: the cli <-> robots/cli <-> sweep/command and config <-> robots/config
+    # circles are gone)
+    assert circles(graph) == []
 
 
 def test_the_core_does_not_import_a_front_end(graph):
