@@ -25,6 +25,7 @@ __all__ = [
     "UndecidedStabilityError",
     "VerificationError",
     "MissingExtraError",
+    "CompilerUnavailableError",
     "OutputError",
 ]
 
@@ -154,6 +155,20 @@ class MissingExtraError(AdmittanceError, ImportError):
     def __init__(self, message: str, extra: str | None = None) -> None:
         super().__init__(message)
         self.extra = extra
+
+
+class CompilerUnavailableError(MissingExtraError):
+    """The exported C step function cannot be built on the fly: no C compiler (``$CC``, ``cc``,
+    ``gcc``) was found, or it failed; the message says which, with the compiler's output.
+
+    Parameters
+    ----------
+    message
+        Why, and what to do (install a C compiler, set ``CC``, or use the Python runtime model).
+    """
+
+    def __init__(self, message: str) -> None:
+        super().__init__(message, None)
 
 
 class OutputError(AdmittanceError, OSError):

@@ -23,6 +23,7 @@ from ..exceptions import InvalidInputError
 from .c import HEADER, SOURCE, header_example, render_c
 from .deployed import PRECISIONS, DeployedController, FloatDeviation, deploy, problem_hash, scenario_inputs, wiring
 from .json import JSON_FILE, controller_dict, render_json
+from .native import NativeRuntime, find_compiler, runtime_for
 from .rate import RateDesign, RateInfeasibleError, lowest_workable_rate, rate_aware_design
 from .runtime import GuardSettings, Runtime, RuntimeRun, status_names
 
@@ -35,6 +36,7 @@ __all__ = [
     "problem_hash", "scenario_inputs", "write_files", "render_c", "render_json", "controller_dict", "RateDesign",
     "RateInfeasibleError", "rate_aware_design", "lowest_workable_rate", "HEADER", "SOURCE", "JSON_FILE",
     "GuardSettings", "Runtime", "RuntimeRun", "status_names", "header_example", "wiring",
+    "NativeRuntime", "runtime_for", "find_compiler",
 ]
 
 #: Accepted output formats.
