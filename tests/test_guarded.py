@@ -251,11 +251,11 @@ def test_guard_keeps_the_nonlinear_arm_bounded_on_a_stiff_contact(planar):
                          lost=0.01, seed=1)
     runs = simulate_guarded(cfg.problem, ctrls, sc, backend=backend)
     g, u = runs["guarded"].metrics, runs["unguarded"].metrics
-    assert u["diverged"] and u["max_joint_excursion"] > 1.0  # measured: 1 rad after 0.89 s
+    assert u["diverged"] and u["max_joint_excursion"] > 1.0  # measured: 1 rad after 0.91 s
     assert not g["diverged"] and g["lost_calls"] > 0 and g["held_calls"] >= g["lost_calls"]
     assert g["passivity_calls"] > 0
-    assert g["max_port_excursion"] < 1e-3  # measured: 1.8e-4 m
-    assert g["final_port_excursion"] < 0.6 * g["max_port_excursion"]  # measured: 7.9e-5 m at the end of 2 s
+    assert g["max_port_excursion"] < 1e-3  # measured: 2.6e-4 m
+    assert g["final_port_excursion"] < 0.6 * g["max_port_excursion"]  # measured: 5.6e-5 m in the last 0.15 s
     assert np.all(np.diff(runs["guarded"].time) > 0)
 
 
@@ -297,3 +297,29 @@ def test_simulate_guarded_refuses_a_problem_without_a_robot(paper):
         simulate_guarded(paper.problem, {"guarded": rt})
     with pytest.raises(InvalidInputError, match="no controller"):
         simulate_guarded(paper.problem, {})
+
+
+def test_simulate_guarded_cli_refuses_a_model_without_a_robot(capsys):
+    from admittance.cli import main
+
+    assert main(["simulate", "--guarded", "push=5"]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("error:") and "URDF robot" in err
+
+
+@pytest.mark.slow
+def test_simulate_guarded_cli_on_the_planar_arm(capsys):
+    import json
+
+    from admittance.cli import main
+
+    pytest.importorskip("pinocchio")
+    cfg = str(EXAMPLES / "planar_arm.toml")
+    assert main(["simulate", cfg, "--guarded", "contact=8e4 tap=5 lost=0.01", "--duration", "0.3", "--json"]) == 0
+    report = json.loads(capsys.readouterr().out)
+    assert report["backend"] == ("python" if NO_CC else "c")
+    assert report["scenario"]["environment"]["stiffness"] == ARM_CONTACT and report["scenario"]["duration"] == 0.3
+    g, u = report["controllers"]["guarded"], report["controllers"]["unguarded"]
+    assert g["passivity_calls"] > 0 and u["passivity_calls"] == 0 and g["calls"] + g["lost_calls"] == 300
+    assert main(["simulate", cfg, "--guarded", "contact=abc"]) == 2
+    assert "contact must be a number" in capsys.readouterr().err

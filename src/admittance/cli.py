@@ -444,12 +444,21 @@ def simulate(
     noise: Annotated[Optional[float], typer.Option("--noise", help="Angle-sensor noise standard deviation [rad].", show_default=False)] = None,
     out: Annotated[Optional[str], typer.Option("--out", help="Write CSV time series and figures to this directory.", show_default=False)] = None,
     json_out: Annotated[bool, typer.Option("--json", help="Print one JSON object on stdout.")] = False,
+    guarded: Annotated[Optional[str], typer.Option("--guarded", help="URDF robot: the exported step function (C via ctypes) with and without its guard; SPEC e.g. 'contact=8e4 tap=5 jitter=0.05 lost=0.01', 'person=M,B,K push=F', 'push=5'.", show_default=False)] = None,
 ) -> None:
     """Simulate Section IV: the complementary controller against nominal and classical controllers.
 
     A state-space model gets the linear simulation (interaction force only, no joint disturbance).
     """
     cfg = _load(config, example)
+    if guarded is not None:  # admittance.robots.guarded_cli
+        from .exceptions import InvalidInputError
+        from .robots.guarded_cli import simulate_guarded_command
+
+        if "robot" not in cfg.problem.metadata:
+            raise InvalidInputError("--guarded runs the step function on a URDF robot (model = \"urdf\")")
+        simulate_guarded_command(cfg, _run_design(cfg), guarded, rate, duration, json_out)
+        return
     if "robot" in cfg.problem.metadata:  # a URDF robot: the nonlinear multibody simulation
         from .robots.cli import simulate_robot_command
 
