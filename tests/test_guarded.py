@@ -323,3 +323,25 @@ def test_simulate_guarded_cli_on_the_planar_arm(capsys):
     assert g["passivity_calls"] > 0 and u["passivity_calls"] == 0 and g["calls"] + g["lost_calls"] == 300
     assert main(["simulate", cfg, "--guarded", "contact=abc"]) == 2
     assert "contact must be a number" in capsys.readouterr().err
+
+
+def test_readme_states_the_linear_limits_of_the_paper_joint(paper):
+    """The README's guard table: the contact's spectral radius and the stability limits it quotes."""
+    import re
+
+    from admittance._lti import SS
+    from admittance.envelope.box import Deployment
+    from admittance.envelope.loop import spectral_radius
+    from admittance.envelope.zwidth import stability_limit
+
+    prose = " ".join((EXAMPLES.parent / "README.md").read_text(encoding="utf-8").split())
+    rho, limit = re.search(r"\| paper joint \| 1e4 N·m/rad contact \(([0-9.]+); stable below ([0-9]+)\)", prose).groups()
+    inertia, rho_limb, below = re.search(r"a rigid limb of ([0-9.]+) kg·m² \(spectral radius ([0-9.]+); the loop is "
+                                         r"stable below ([0-9.]+)\)", prose).groups()
+    dep = deploy(paper, 1000.0, measure_float=False)
+    K, at = SS(dep.A, dep.B, dep.C, dep.D), Deployment(1000.0)
+    pb = paper.problem
+    assert f"{spectral_radius(pb, K, at, stiffness=CONTACT):.4f}" == rho
+    assert f"{stability_limit(pb, K, at, 'stiffness', 1e5):.0f}" == limit
+    assert f"{spectral_radius(pb, K, at, mass=float(inertia)):.3f}" == rho_limb
+    assert f"{stability_limit(pb, K, at, 'mass', 10.0):.3f}" == below
