@@ -345,3 +345,25 @@ def test_readme_states_the_linear_limits_of_the_paper_joint(paper):
     assert f"{stability_limit(pb, K, at, 'stiffness', 1e5):.0f}" == limit
     assert f"{spectral_radius(pb, K, at, mass=float(inertia)):.3f}" == rho_limb
     assert f"{stability_limit(pb, K, at, 'mass', 10.0):.3f}" == below
+
+
+@pytest.mark.slow
+def test_the_port_models_cross_the_linear_stability_limits(planar):
+    """Unguarded, the nonlinear arm is stable or not where the linearized sampled loop says.
+
+    envelope.loop (its own interconnection) puts the limits at 0.0283 kg and 6.71e4 N/m: a hand of
+    0.02 kg and a 5e4 N/m contact decay, a hand of 0.035 kg (spectral radius 1.133) diverges. This
+    checks the limb model (the rigid mass, the force sample's late reaction) and the contact.
+    """
+    from admittance.robots.guarded import GuardedScenario, PortEnvironment, guarded_controllers, simulate_guarded
+
+    cfg, _, dep = planar
+    ctrls, backend = guarded_controllers(dep)
+    lin = {"unguarded": ctrls["unguarded"]}
+    for env, diverges in ((PortEnvironment(mass=0.02), False), (PortEnvironment(stiffness=5e4), False),
+                          (PortEnvironment(mass=0.035), True)):
+        m = simulate_guarded(cfg.problem, lin, GuardedScenario(duration=1.0, environment=env, tap=2.0),
+                             backend=backend)["unguarded"].metrics
+        assert m["diverged"] is diverges, env
+        if not diverges:
+            assert m["final_port_excursion"] < 0.2 * m["max_port_excursion"], env
