@@ -1,6 +1,6 @@
 """The run-time guard in the loop (issue 24 item 4): the numbers of the README's "guard on the robot" section.
 
-Run from the repository root (about 1 min; ``--panda`` adds the Panda, about 1 min more)::
+Run from the repository root (about 40 s; ``--panda`` adds the Panda, about 2 min more)::
 
     PYTHONPATH=src python scripts/guarded_robot.py [--panda]
 
