@@ -33,7 +33,7 @@ FRONT_ENDS = ("admittance.__main__", "admittance.cli", "admittance.frontend", "a
 #: The layers of the command line, top first: the ``cli`` package (and ``python -m admittance``), the add-on
 #: commands it hands robots and sweeps to, the shared front-end layer they all import.
 COMMAND_LINE = ("admittance.__main__", "admittance.cli")
-ADD_ON_COMMANDS = ("admittance.robots.cli", "admittance.sweep.command")
+ADD_ON_COMMANDS = ("admittance.robots.cli", "admittance.robots.guarded_cli", "admittance.sweep.command")
 SHARED_LAYER = "admittance.frontend"
 
 
