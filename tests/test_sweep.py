@@ -911,9 +911,9 @@ class _FakeServer:
 def test_a_scheduler_address_where_no_dask_scheduler_answers_is_refused_in_time(monkeypatch, tmp_path, capsys,
                                                                                 banner, match):
     pytest.importorskip("distributed")
-    import admittance.sweep.run as run_module
+    import admittance.sweep.dask as dask_backend
 
-    monkeypatch.setattr(run_module, "CONNECT_TIMEOUT", 1.0)
+    monkeypatch.setattr(dask_backend, "CONNECT_TIMEOUT", 1.0)
     server = _FakeServer(None if banner == b"" else banner)
     try:
         if banner == b"":  # a server that accepts and hangs up

@@ -11,15 +11,16 @@ takes the workers' start-up off that path and puts the figures on the workers:
   parent validates the cases and designs: they are ready to compute when the first task comes;
 * the same worker processes run the tasks of every phase (cases, cross-checks, figures), so they
   start once per sweep;
-* :meth:`LocalPool.run` hands each finished task's result to a callback in the parent as it
+* :meth:`LocalPool.map` hands each finished task's result to a callback in the parent as it
   arrives (rows are appended there while the workers go on);
 * the two figures are drawn by two tasks, side by side on two workers; a worker left without a
-  task at the end of the sweep imports matplotlib meanwhile (``then`` of :meth:`LocalPool.run`).
+  task at the end of the sweep imports matplotlib meanwhile (``then`` of :meth:`LocalPool.map`).
 
 The workers run with one BLAS thread each (:func:`admittance._threads.single_thread`, in the
 initializer and around every task): the matrices are small, and competing BLAS threads slow a
 loaded machine down.
-The tasks are the same functions the Dask path runs, so the rows do not depend on the pool.
+The tasks are the same functions the Dask backend runs (:mod:`admittance.sweep.dask`; both implement
+:class:`~admittance.sweep.backend.Backend`), so the rows do not depend on the pool.
 
 No process outlives the sweep, however it ends:
 
@@ -43,13 +44,18 @@ import sys
 import threading
 import time
 from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
-from typing import Any, Callable, Sequence
+from typing import TYPE_CHECKING, Any, Callable, Sequence
+
+from .backend import Backend
+
+if TYPE_CHECKING:
+    from .options import SweepOptions
 
 __all__ = ["LocalPool", "PRELOAD", "start_fork_server", "guard_parent", "worker_limit", "PARENT_ENV", "WATCH_PERIOD"]
 
 #: Modules the fork server imports before it forks a worker (every worker has them loaded); the first,
 #: :mod:`admittance.sweep._forkserver`, ties the fork server's life to the sweep's (:func:`guard_parent`).
-PRELOAD = ("admittance.sweep._forkserver", "admittance.sweep.run", "admittance.sweep.evaluate",
+PRELOAD = ("admittance.sweep._forkserver", "admittance.sweep.tasks", "admittance.sweep.evaluate",
            "admittance.synthesis")
 #: Environment variable holding the process id of the sweep that started the fork server.
 PARENT_ENV = "ADMITTANCE_SWEEP_PARENT"
@@ -170,8 +176,8 @@ def _worker_init(parent: int) -> None:
     _HELD.append(limit)
 
 
-class LocalPool:
-    """Up to ``workers`` local processes for the tasks of one sweep (a context manager).
+class LocalPool(Backend):
+    """Up to ``workers`` local processes for the tasks of one sweep (a context manager): the ``"local"`` backend.
 
     Parameters
     ----------
@@ -184,6 +190,24 @@ class LocalPool:
         self.ctx = mp.get_context("forkserver")
         self._pool: ProcessPoolExecutor | None = None
         self._spawner: threading.Thread | None = None
+
+    #: The figures are drawn side by side on the workers.
+    draws_figures = True
+
+    @classmethod
+    def from_options(cls, options: SweepOptions) -> LocalPool:
+        """A pool of ``options.workers`` processes (not started).
+
+        Parameters
+        ----------
+        options
+            The sweep's options (``workers`` already capped at the cores and the tasks).
+        """
+        return cls(options.workers)
+
+    def prepare(self) -> None:
+        """Start the fork server and fork the workers in the background (:meth:`start`, :meth:`prestart`)."""
+        self.start().prestart()
 
     def start(self) -> "LocalPool":
         """Start the fork server now (:func:`start_fork_server`); return ``self``."""
@@ -216,7 +240,7 @@ class LocalPool:
                                              initializer=_worker_init, initargs=(int(server or 0),))
         return self._pool
 
-    def run(self, fn: Callable[..., Any], argsets: Sequence[tuple[Any, ...]],
+    def map(self, fn: Callable[..., Any], argsets: Sequence[tuple[Any, ...]],
             done: Callable[[int, Any], None], *, then: Callable[[], Any] | None = None) -> None:
         """Run ``fn(*args)`` for every ``args`` of ``argsets``; call ``done(i, result)`` as each finishes.
 
