@@ -15,15 +15,29 @@ test sees):
   every matrix is dense (the whole design: ``test_properties.py``, ``test_feedforward.py``,
   ``test_decomposition.py``, ``test_ffnum.py``, ``test_verdict.py``, ``benchmarks/bench_coupled.py``).
 
+It also holds the paths the test modules share: :data:`ROOT` (the repository), :data:`EXAMPLES` (its
+example configurations) and :data:`ADMITTANCE` (the console script of the environment running the tests).
+
 The module is not collected by pytest (no ``test_`` prefix), so importing it runs no tests.
 """
+
+import sys
+from pathlib import Path
 
 import numpy as np
 from hypothesis import strategies as st
 
 from admittance.builders import joints_problem, state_space_problem
 
-__all__ = ["random_nominal_problem", "random_robust_problem", "random_theorem2_problem", "random_robot"]
+__all__ = ["random_nominal_problem", "random_robust_problem", "random_theorem2_problem", "random_robot", "ROOT",
+           "EXAMPLES", "ADMITTANCE"]
+
+#: The repository's root directory.
+ROOT = Path(__file__).resolve().parents[1]
+#: The shipped example configurations.
+EXAMPLES = ROOT / "examples"
+#: The ``admittance`` console script next to the running interpreter (the subprocess tests run it).
+ADMITTANCE = str(Path(sys.executable).with_name("admittance"))
 
 
 @st.composite

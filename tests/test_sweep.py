@@ -1,24 +1,22 @@
 """Sweeps: cases and their validation, the perturbed plant, the fixed-design figures checked against
 independent computations, the loop coupled with an environment, and the execution (local pool against a
-Dask LocalCluster row for row, resume after SIGKILL, design mode with its neighbour cross-checks)."""
+Dask LocalCluster row for row, resume after SIGKILL). Design mode and URDF pose sweeps: test_sweep_design.py;
+sweeps under abuse: test_sweep_abuse.py."""
 
 import csv
-import errno
 import json
 import math
 import os
 import signal
 import subprocess
-import sys
 import time
-from pathlib import Path
 
 import numpy as np
 import pytest
 
+from _problems import ADMITTANCE, EXAMPLES
 from admittance.cli import main
 from admittance.examples import paper
-from admittance.exceptions import MissingExtraError
 from admittance.sweep import (
     CaseError,
     Environment,
@@ -33,10 +31,7 @@ from admittance.sweep import (
     run_sweep,
 )
 from admittance.sweep.evaluate import coupled_loop, coupled_poles, port_position, sampled_coupled_loop
-from admittance.sweep.run import read_rows
-
-ROOT = Path(__file__).resolve().parents[1]
-ADMITTANCE = str(Path(sys.executable).with_name("admittance"))
+from admittance.sweep.table import read_rows
 
 
 @pytest.fixture(scope="module")
@@ -357,16 +352,61 @@ def test_local_and_dask_localcluster_give_identical_rows(tmp_path):
     assert not any(r["error"] for r in local.rows)
 
 
-@pytest.mark.slow
-def test_failed_case_is_a_row_and_the_sweep_goes_on(tmp_path):
-    # gamma = 11 is feasible for the nominal joint (gamma_opt 10.88) but not with half its friction.
-    cs = grid_cases({"payload": [0.0], "damping_scale": [0.5, 1.0]})
-    res = run_sweep(None, cs, mode="design", out=tmp_path / "o", workers=1, figures=False)
-    bad, good = res.rows
-    assert bad["error"].startswith("InfeasibleError: gamma = 11 is below the optimum") and bad["passive"] is None
-    assert not good["error"] and good["passive"] is True and good["gamma_opt"] < 11
-    assert res.summary["failed"] == 1 and res.summary["errors"][0]["case_id"] == "c00000"
-    assert res.summary["regions"]["designs_checked"] == 1  # the failed case has no design to cross-check
+def test_the_backend_is_picked_by_name_from_the_table_and_closed_however_the_run_ends(monkeypatch, tmp_path):
+    # the run sees only the Backend interface: one registered under "local" runs every task, here in this process
+    from admittance.sweep import execute
+    from admittance.sweep.backend import Backend
+    from admittance.sweep.options import Mode
+
+    calls = []
+
+    class InProcess(Backend):
+        fail = False
+
+        @classmethod
+        def from_options(cls, options):
+            calls.append(("from_options", options.backend, options.workers, options.mode, options.batch))
+            return cls()
+
+        def prepare(self):
+            calls.append("prepare")
+
+        def open(self):
+            calls.append("open")
+
+        def map(self, fn, argsets, done, *, then=None):
+            calls.append(("map", fn.__name__, len(argsets)))
+            if InProcess.fail:
+                raise RuntimeError("the cluster went away")
+            for i, args in enumerate(argsets):
+                done(i, fn(*args))
+
+        def close(self, cancel=False):
+            calls.append(("close", cancel))
+
+    monkeypatch.setitem(execute.BACKENDS, "local", InProcess)
+    cs = grid_cases({"payload": [0.0, 1.0, 2.0]})
+    res = run_sweep(None, cs, out=tmp_path / "a", workers=1, batch=2, figures=False)
+    assert calls == [("from_options", "local", 1, Mode.EVALUATE, 2), "prepare", "open", ("map", "run_batch", 2),
+                     ("close", False)]
+    assert [r["payload"] for r in res.rows] == [0.0, 1.0, 2.0] and not any(r["error"] for r in res.rows)
+    calls.clear()
+    InProcess.fail = True
+    with pytest.raises(RuntimeError, match="the cluster went away"):
+        run_sweep(None, cs, out=tmp_path / "b", workers=1, figures=False)
+    assert calls[-2:] == [("map", "run_batch", 1), ("close", True)]  # closed without waiting
+
+
+def test_the_cross_check_mode_is_no_mode_of_a_user_sweep(tmp_path):
+    from admittance.exceptions import InvalidInputError
+    from admittance.sweep.options import DEFAULT_BATCH, Mode
+
+    cs = grid_cases({"payload": [0.0]})
+    for mode in ("cross", Mode.CROSS, "Evaluate", None):
+        with pytest.raises(InvalidInputError, match="mode must be 'evaluate' or 'design'"):
+            run_sweep(None, cs, mode=mode, out=tmp_path / "o")
+    assert not (tmp_path / "o").exists()
+    assert DEFAULT_BATCH["evaluate"] == 20 and DEFAULT_BATCH[Mode.DESIGN] == 1  # the names still index the table
 
 
 @pytest.mark.slow
@@ -467,53 +507,6 @@ def test_summary_files_and_figures(tmp_path):
 
 
 @pytest.mark.slow
-def test_design_mode_schedules_and_cross_checks_neighbours(tmp_path):
-    from dataclasses import replace
-
-    cs = grid_cases({"payload": [0.0, 3.0], "damping_scale": [0.5, 1.0]})
-    res = run_sweep(replace(paper(), gamma="optimal"), cs, mode="design", out=tmp_path / "d", workers=2,
-                    figures=False)
-    assert len(res.rows) == 4 and not any(r["error"] for r in res.rows)
-    for r in res.rows:
-        assert r["passive"] is True and r["theorem2_i"] <= r["theorem2_rtol"] and r["hinf_z1w1"] < r["gamma"]
-    sched = json.loads((tmp_path / "d" / "schedule.json").read_text())["cases"]
-    assert set(sched) == {c.case_id for c in cs.cases}
-    with open(tmp_path / "d" / "regions.csv") as fh:
-        regions = {r["case_id"]: r for r in csv.DictReader(fh)}
-    assert all(r["neighbours"] == "2.0" for r in regions.values())
-    cross = read_rows(tmp_path / "d" / "crosscheck.csv")
-    assert len(cross) == 8
-    # a cross-check is the evaluate figure of that design on the neighbour's plant
-    from admittance.sweep.schedule import _fixed
-
-    fam = PlantFamily(replace(paper(), gamma="optimal"))
-    r = next(r for r in cross if r["design_case"] == "c00003" and r["at_case"] == "c00001")
-    fixed = _fixed(sched["c00003"]["gains"], fam.problem(sched["c00003"]["params"]))
-    ev = evaluate_case(fixed, fam, sched["c00001"]["params"], rate=1000.0)
-    assert (r["passive"], r["passivity_margin"], r["sampled_margin"]) == (ev["passive"], ev["passivity_margin"],
-                                                                          ev["sampled_margin"])
-    g = res.summary["regions"]
-    assert g["designs_checked"] == 4 and g["neighbour_checks"] == 8
-
-
-@pytest.mark.slow
-def test_seven_joint_arm_design_sweep_explains_every_failure(tmp_path):
-    # gamma = 12.9 lies between gamma_opt of the arm (12.84) and of the arm with inverted stiffness (13.0).
-    from dataclasses import replace
-
-    from admittance.config import load_config
-
-    cfg = load_config(ROOT / "examples" / "arm7.toml")
-    cfg = replace(cfg, problem=replace(cfg.problem, gamma=12.9))
-    cs = grid_cases({"stiffness_scale": [1.0, -1.0]})
-    res = run_sweep(cfg, cs, mode="design", out=tmp_path / "a", workers=2, figures=False)
-    ok, bad = res.rows
-    assert not ok["error"] and ok["passive"] is True and ok["gamma_opt"] < 12.9
-    assert bad["error"].startswith("InfeasibleError: gamma = 12.9 is below the optimum")
-    assert res.summary["regions"]["designs_checked"] == 1
-
-
-@pytest.mark.slow
 def test_simulate_adds_the_time_domain_metrics_of_simulate(tmp_path, nominal):
     from admittance.simulation import Sampled, Scenario, simulate
 
@@ -525,198 +518,6 @@ def test_simulate_adds_the_time_domain_metrics_of_simulate(tmp_path, nominal):
     for key, value in sim.metrics["complementary"].items():
         assert row[f"sim_{key}"] == pytest.approx(value, rel=1e-12)
     assert res.rows[1]["sim_rms_position_before"] > 10 * row["sim_rms_position_before"]  # the payload shows
-
-
-# ---------------------------------------------------------------------------
-# URDF models: the joint pose as case parameters q1 ... qN
-# ---------------------------------------------------------------------------
-
-PLANAR = ROOT / "examples" / "planar_arm.toml"
-
-
-@pytest.fixture(scope="module")
-def planar():
-    pytest.importorskip("pinocchio")
-    from admittance.config import load_config
-    from admittance.synthesis import design
-
-    cfg = load_config(PLANAR)
-    d = design(cfg.problem, gamma=cfg.problem.gamma, gamma_margin=cfg.gamma_margin)
-    return cfg, d
-
-
-def _planar_at(tmp_path, pose):
-    """The planar arm's configuration with another ``plant.pose``, loaded independently of the sweep."""
-    from admittance.config import load_config
-
-    text = PLANAR.read_text().replace("pose = [0.3, 0.8, -0.5]", f"pose = {list(pose)}")
-    assert f"pose = {list(pose)}" in text
-    f = tmp_path / f"planar_{len(list(tmp_path.iterdir()))}.toml"
-    f.write_text(text)
-    return load_config(f).problem
-
-
-def test_urdf_family_relinearizes_at_the_case_pose(planar, tmp_path):
-    cfg, _ = planar
-    fam = PlantFamily(cfg.problem)
-    assert fam.problem({}) is cfg.problem and fam.problem({"q2": 0.8}) is cfg.problem  # the config's pose
-    p = fam.problem({"q2": 1.2})
-    assert list(p.metadata["robot"].linearization.pose) == [0.3, 1.2, -0.5]
-    ref = _planar_at(tmp_path, [0.3, 1.2, -0.5])
-    for name, mat in ref.plant.matrices().items():
-        assert np.array_equal(mat, getattr(p.plant, name)), name
-    assert not np.array_equal(p.plant.A, cfg.problem.plant.A)
-    with pytest.raises(CaseError, match="3 unlocked joints"):
-        fam.problem({"q4": 0.0})
-    with pytest.raises(CaseError, match="'stiffness_scale' does not apply to a URDF model"):
-        fam.problem({"stiffness_scale": 0.5})
-    with pytest.raises(CaseError, match="needs a URDF model"):
-        PlantFamily(paper()).problem({"q1": 0.1})
-
-
-@pytest.mark.parametrize("args, match", [
-    (["--grid", "q4=0,1"], "pose parameter 'q4': the URDF model has 3 unlocked joints"),
-    (["--grid", "q0=0,1"], "unknown case parameter 'q0'"),
-    (["--grid", "stiffness_scale=0.5,1"], "parameter 'stiffness_scale' does not apply to a URDF model"),
-    (["--grid", "damping=1,2"], "parameter 'damping' replaces a one-joint value"),
-    (["--grid", "payload=-10,0"], "payload of -10 kg at tool leaves the body of joint wrist (1 kg) without mass"),
-    # issue 21: a pose outside the joint's URDF limits, and options a URDF model has no use for
-    (["--grid", "q2=0.5,10"], "case c00001 (q2 = 10): q2 = 10 is outside the URDF limits of joint elbow, [-2.6, 2.6]"),
-    (["--grid", "q1=1e300"], "q1 = 1e+300 is outside the URDF limits of joint shoulder"),
-    (["--grid", "payload=0,1", "--lever", "0.5"], "a URDF model takes the geometry from the URDF"),
-    (["--grid", "payload=0,1", "--pose", "0.5"], "a URDF model takes the geometry from the URDF"),
-    (["--grid", "payload=0,1", "--simulate"], "is simulated on the nonlinear robot by `admittance simulate CONFIG`"),
-])
-def test_bad_pose_parameters_are_one_error_line(tmp_path, capsys, args, match):
-    pytest.importorskip("pinocchio")
-    out = tmp_path / "o"
-    code = main(["sweep", str(PLANAR), *args, "--out", str(out)])
-    err = capsys.readouterr().err
-    assert code == 2 and err.startswith("error: ") and err.count("\n") == 1 and match in err, err
-    assert not out.exists()
-
-
-def _tool_terms(model, q, frame, mass):
-    """Independent reference: a point mass at a frame origin adds ``m Jv' Jv`` to M(q) and ``-m Jv(q)' g0`` to g(q)."""
-    import pinocchio as pin
-
-    data = model.createData()
-    fid = model.getFrameId(frame)
-
-    def jv(x):
-        return np.array(pin.computeFrameJacobian(model, data, x, fid, pin.LOCAL_WORLD_ALIGNED))[:3]
-
-    def g(x):
-        return -mass * jv(x).T @ np.array(model.gravity.linear)
-
-    h = 1e-6  # central differences of g: truncation ~h², rounding ~1e-16/h
-    K = np.column_stack([(g(q + h * e) - g(q - h * e)) / (2 * h) for e in np.eye(q.size)])
-    return mass * jv(q).T @ jv(q), g(q), K
-
-
-@pytest.mark.parametrize("config, frame", [("planar_arm.toml", "tool"), ("panda_cartesian.toml", "panda_hand")])
-def test_urdf_payload_changes_inertia_and_gravity_like_a_point_mass_at_the_tool(config, frame):
-    pytest.importorskip("pinocchio")
-    from admittance.config import load_config
-
-    try:
-        cfg = load_config(ROOT / "examples" / config)
-    except MissingExtraError as exc:  # panda.urdf comes from example-robot-data
-        pytest.skip(str(exc))
-    fam = PlantFamily(cfg.problem)
-    assert fam.payload_frame == frame
-    assert fam.problem({"payload": 0.0}) is cfg.problem  # zero payload: the nominal plant itself
-    lin0 = cfg.problem.metadata["robot"].linearization
-    for mass in (1.5, -0.2):
-        p = fam.problem({"payload": mass})
-        lin = p.metadata["robot"].linearization
-        dM, g, dK = _tool_terms(fam.robot.model, lin0.pose, frame, mass)
-        scale = np.abs(lin0.inertia).max()
-        np.testing.assert_allclose(lin.inertia, lin0.inertia + dM, rtol=0, atol=1e-12 * scale)  # CRBA: exact to rounding
-        np.testing.assert_allclose(lin.gravity_torque, lin0.gravity_torque + g, rtol=0,
-                                   atol=1e-12 * np.abs(lin0.gravity_torque).max())
-        np.testing.assert_allclose(lin.stiffness, lin0.stiffness + dK, rtol=0,
-                                   atol=1e-7 * np.abs(lin0.stiffness).max())  # the reference is a finite difference
-        assert np.array_equal(lin.jacobian, lin0.jacobian)  # the kinematics do not change
-        # the plant the design sees moves with it: the interaction port's inertia grows with the payload
-        assert not np.array_equal(p.plant.A, cfg.problem.plant.A)
-    assert np.array_equal(cfg.problem.metadata["robot"].robot.model.inertias[len(lin0.pose)].mass,
-                          fam.robot.model.inertias[len(lin0.pose)].mass)  # the nominal model is not touched
-
-
-def test_urdf_damping_inertia_and_noise_scales(planar):
-    cfg, _ = planar
-    fam = PlantFamily(cfg.problem)
-    lin0 = cfg.problem.metadata["robot"].linearization
-    assert fam.problem({"damping_scale": 1.0, "inertia_scale": 1.0}) is cfg.problem
-    lin = fam.problem({"damping_scale": 0.5}).metadata["robot"].linearization
-    assert np.array_equal(lin.damping, 0.5 * lin0.damping) and np.array_equal(lin.inertia, lin0.inertia)
-    # every link's mass and inertia times 1.2 (the planar arm has no armature): M and the gravity terms scale
-    lin = fam.problem({"inertia_scale": 1.2}).metadata["robot"].linearization
-    np.testing.assert_allclose(lin.inertia, 1.2 * lin0.inertia, rtol=1e-13)
-    np.testing.assert_allclose(lin.stiffness, 1.2 * lin0.stiffness, rtol=1e-13)
-    np.testing.assert_allclose(lin.gravity_torque, 1.2 * lin0.gravity_torque, rtol=1e-13)
-    p = fam.problem({"noise": 0.01})
-    assert np.array_equal(p.plant.D31, 10 * cfg.problem.plant.D31) and np.array_equal(p.plant.A, cfg.problem.plant.A)
-
-
-def test_urdf_payload_sweep_evaluates_the_fixed_design(planar, tmp_path):
-    cfg, d = planar
-    cs = grid_cases({"payload": [0.0, 2.0], "damping_scale": [0.5, 1.0]})
-    res = run_sweep(cfg, cs, design=d, out=tmp_path / "p", workers=1, figures=False)
-    assert not any(r["error"] for r in res.rows), [r["error"] for r in res.rows]
-    nominal = next(r for r in res.rows if r["payload"] == 0.0 and r["damping_scale"] == 1.0)
-    assert nominal["passive"] and nominal["robust"]  # the design's own plant
-    heavy = next(r for r in res.rows if r["payload"] == 2.0 and r["damping_scale"] == 0.5)
-    assert heavy["hinf_z1w1"] != nominal["hinf_z1w1"]
-
-
-def test_pose_parameter_on_a_non_urdf_config_is_one_error_line(tmp_path, capsys):
-    out = tmp_path / "o"
-    code = main(["sweep", "--grid", "q1=0,1", "--out", str(out)])
-    err = capsys.readouterr().err
-    assert code == 2 and err.startswith("error: ") and err.count("\n") == 1 and "needs a URDF model" in err, err
-    assert not out.exists()
-
-
-@pytest.mark.slow
-def test_pose_sweep_puts_the_fixed_design_on_each_linearization(planar, tmp_path):
-    cfg, d = planar
-    cs = grid_cases({"q2": [0.4, 0.8, 1.2]})
-    res = run_sweep(cfg, cs, out=tmp_path / "e", workers=1, figures=False)
-    rows = {r["q2"]: r for r in res.rows}
-    assert len(rows) == 3 and not any(r["error"] for r in res.rows)
-    # the nominal pose is the design's own certificate
-    nom = rows[0.8]
-    assert nom["stable"] and nom["passive"] and nom["robust"]
-    assert nom["hinf_z1w1"] == pytest.approx(d.robust.hinf_z1w1, rel=1e-8)
-    assert nom["hinf_z1w2"] == pytest.approx(d.feedforward.hinf_z1w2, rel=1e-8)
-    # another pose: the figures of the fixed design on the plant of a configuration written at that pose
-    fixed = FixedDesign.from_design(d)
-    for q2 in (0.4, 1.2):
-        ref = evaluate_case(fixed, PlantFamily(_planar_at(tmp_path, [0.3, q2, -0.5])), {}, rate=1000.0)
-        for key in ("stable", "passive", "passivity_margin", "hinf_z1w1", "sampled_margin"):
-            assert rows[q2][key] == pytest.approx(ref[key], rel=1e-9, abs=1e-12), (q2, key)
-    assert rows[1.2]["passive"] is False  # the design is not passive at a far pose: the sweep sees it
-    # the summary's range starts at the config's pose (q2 = 0.8), not at the median of the values
-    res2 = run_sweep(cfg, grid_cases({"q2": [0.8, 1.0, 1.2]}), out=tmp_path / "e2", workers=1, figures=False)
-    assert res2.summary["ranges"]["passive"]["q2"]["nominal"] == 0.8
-
-
-@pytest.mark.slow
-def test_pose_design_sweep_schedules_a_design_per_pose(planar, tmp_path):
-    cfg, d = planar
-    cs = grid_cases({"q2": [0.8, 1.2]})
-    res = run_sweep(cfg, cs, mode="design", out=tmp_path / "d", workers=1, figures=False)
-    rows = {r["q2"]: r for r in res.rows}
-    assert len(rows) == 2 and not any(r["error"] for r in res.rows)
-    for r in rows.values():  # each pose's own design is certified at its pose
-        assert r["passive"] is True and r["theorem2_i"] <= r["theorem2_rtol"] and r["hinf_z1w1"] < r["gamma"]
-    assert rows[0.8]["gamma_opt"] == pytest.approx(d.robust.gamma_opt, rel=1e-6)
-    assert rows[1.2]["gamma_opt"] != pytest.approx(d.robust.gamma_opt, rel=1e-3)
-    sched = json.loads((tmp_path / "d" / "schedule.json").read_text())["cases"]
-    assert {v["params"]["q2"] for v in sched.values()} == {0.8, 1.2}
-    assert len(read_rows(tmp_path / "d" / "crosscheck.csv")) == 2
 
 
 def test_single_thread_limits_blas_and_restores_it():
@@ -742,12 +543,16 @@ def test_single_thread_limits_blas_and_restores_it():
         assert counts() == before
 
 
+# ---------------------------------------------------------------------------
+# Free-drive models (an eigenvalue 0 of Ad: the drift of the desired pose)
+# ---------------------------------------------------------------------------
+
 @pytest.fixture(scope="module")
 def free_elbow():
     from admittance.config import load_config
     from admittance.synthesis import design
 
-    cfg = load_config(ROOT / "examples" / "two_link_free_elbow.toml")
+    cfg = load_config(EXAMPLES / "two_link_free_elbow.toml")
     d = design(cfg.problem, gamma=cfg.problem.gamma, gamma_margin=cfg.gamma_margin)
     return d, FixedDesign.from_design(d), PlantFamily(cfg.problem)
 
@@ -801,194 +606,3 @@ def test_free_drive_sampled_admittance_against_the_unit_circle(free_elbow, param
     assert he.min() >= row["sampled_margin"] - 1e-8 * max(1.0, abs(row["sampled_margin"]))
     if not row["sampled_passive"]:
         assert he.min() == pytest.approx(row["sampled_margin"], rel=1e-5)
-
-
-def test_panda_urdf_joints_example_is_the_panda_of_panda_joints():
-    # two paths to the same arm: the generated joint-space TOML (scripts/panda_joints.py, rounded to 12
-    # digits) and the URDF linearized now; the pose sweep of the URDF config starts from the same plant
-    pytest.importorskip("pinocchio")
-    from admittance.config import load_config
-
-    try:
-        urdf = load_config(ROOT / "examples" / "panda_urdf_joints.toml").problem
-    except MissingExtraError as exc:
-        pytest.skip(str(exc))
-    joints = load_config(ROOT / "examples" / "panda_joints.toml").problem
-    for name, mat in joints.plant.matrices().items():
-        np.testing.assert_allclose(getattr(urdf.plant, name), mat, rtol=0, atol=1e-8 * max(1.0, np.abs(mat).max()),
-                                   err_msg=name)
-    np.testing.assert_allclose(urdf.desired.Ad, joints.desired.Ad, rtol=1e-4)  # the desired values given to 6 digits
-
-
-def test_cartesian_panda_pose_where_the_riccati_pencil_cannot_be_reordered_still_designs():
-    """At q2 = -0.985, q4 = -2.556 SciPy's QZ reordering of the filter Riccati pencils (13), (17) fails; the
-    real Schur route of the Hamiltonian solves them, verified like any other solution (residual, stabilizing)."""
-    pytest.importorskip("pinocchio")
-    from admittance import design
-    from admittance.config import load_config
-
-    cfg = load_config(PLANAR.parent / "panda_cartesian.toml")
-    p = PlantFamily(cfg.problem).problem({"q2": -0.985, "q4": -2.556})
-    d = design(p, gamma="optimal", gamma_margin=cfg.gamma_margin)
-    assert d.admittance_passivity.passive and d.robust.gamma > 0
-    assert max(d.theorem2_summary()) <= d.theorem2.rtol
-
-
-# ---------------------------------------------------------------------------
-# Sweeps under abuse (issue 21, section 3)
-# ---------------------------------------------------------------------------
-
-def _one_error(code, err, match):
-    assert code == 2 and err.startswith("error: ") and err.count("\n") == 1 and match in err, err
-
-
-def test_a_sweep_into_an_out_another_sweep_holds_is_refused(tmp_path, capsys):
-    fcntl = pytest.importorskip("fcntl")
-    out = tmp_path / "o"
-    out.mkdir()
-    fd = os.open(out, os.O_RDONLY)
-    fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)  # what a running sweep holds on its directory
-    try:
-        for extra in ([], ["--resume"]):
-            (out / "sweep.json").write_text("{}") if extra else None
-            code = main(["sweep", "--grid", "payload=0,1", "--workers", "1", "--out", str(out), *extra])
-            _one_error(code, capsys.readouterr().err, f"another sweep is writing into {out} now")
-    finally:
-        os.close(fd)
-    assert sorted(p.name for p in out.iterdir()) == ["sweep.json"]  # nothing written next to the other sweep
-
-
-def test_a_line_no_sweep_writes_is_refused_with_its_line_number(tmp_path):
-    from admittance.exceptions import InvalidInputError
-
-    f = tmp_path / "results.csv"
-    f.write_text("case_id,payload,error\nc00000,0.0,\nthis is not a row\nc00001,1.0,\n")
-    with pytest.raises(InvalidInputError, match=r"results.csv line 3: 1 fields where the header has 3 "
-                                                r"\('this is not a row'\)"):
-        read_rows(f)
-    f.write_text('case_id,payload,error\nc00000,0.0,\n"c00001,1.0,\n')  # an unterminated quote
-    with pytest.raises(InvalidInputError, match="results.csv line 3"):
-        read_rows(f)
-    f.write_text("case_id,payload,error\nc00000,0.0,\nc000")  # a line cut by an interruption is still dropped
-    assert [r["case_id"] for r in read_rows(f)] == ["c00000"] and f.read_text().endswith("c00000,0.0,\n")
-
-
-class _FakeServer:
-    """A loopback TCP server that greets with ``banner`` (None: says nothing, as an HTTP server)."""
-
-    def __init__(self, banner):
-        import socket
-        import threading
-
-        self.sock = socket.socket()
-        self.sock.bind(("127.0.0.1", 0))
-        self.sock.listen(8)
-        self.address = f"tcp://127.0.0.1:{self.sock.getsockname()[1]}"
-        self.banner, self.conns = banner, []
-        threading.Thread(target=self._serve, daemon=True).start()
-
-    def _serve(self):
-        while True:
-            try:
-                c, _ = self.sock.accept()
-            except OSError:
-                return
-            self.conns.append(c)
-            if self.banner is not None:
-                c.sendall(self.banner)
-
-    def close(self):
-        for c in self.conns:
-            c.close()
-        self.sock.close()
-
-
-@pytest.mark.parametrize("banner, match", [
-    (b"SSH-2.0-OpenSSH_9.6p1 Ubuntu-3ubuntu13\r\n", "speaks another protocol (it sent 'SSH-2.0-'"),
-    (None, "a server listens there but sent nothing within 1 s"),  # an HTTP server waits for a request
-    (b"", None),  # closes at once
-])
-def test_a_scheduler_address_where_no_dask_scheduler_answers_is_refused_in_time(monkeypatch, tmp_path, capsys,
-                                                                                banner, match):
-    pytest.importorskip("distributed")
-    import admittance.sweep.dask as dask_backend
-
-    monkeypatch.setattr(dask_backend, "CONNECT_TIMEOUT", 1.0)
-    server = _FakeServer(None if banner == b"" else banner)
-    try:
-        if banner == b"":  # a server that accepts and hangs up
-            import threading
-
-            def hang_up():
-                while not server.conns:
-                    time.sleep(0.01)
-                server.conns[0].close()
-            threading.Thread(target=hang_up, daemon=True).start()
-            match = "closed the connection without the handshake"
-        t0 = time.monotonic()
-        code = main(["sweep", "--grid", "payload=0", "--scheduler", server.address, "--out", str(tmp_path / "o")])
-        took = time.monotonic() - t0
-    finally:
-        server.close()
-    _one_error(code, capsys.readouterr().err, match)
-    assert took < 30  # the plant checks and the 1 s timeout, not a hang
-    assert not (tmp_path / "o").exists()
-
-
-def test_workers_are_capped_at_the_cores_and_the_tasks():
-    from admittance.sweep.local import worker_limit
-
-    assert worker_limit(1000, 3, cpus=2) == (2, "--workers 1000 is more than the 2 cores of this machine; using 2")
-    assert worker_limit(8, 3, cpus=16) == (3, "--workers 8 is more than the sweep's 3 tasks; using 3")
-    assert worker_limit(2, 3, cpus=16) == (2, "")
-    assert worker_limit(None, 1, cpus=8) == (1, "")  # the default is capped silently
-    assert worker_limit(None, 100, cpus=8) == (8, "")
-
-
-@pytest.mark.slow
-def test_a_garbage_line_in_results_is_refused_on_resume_with_its_line_number(tmp_path, capsys):
-    out = tmp_path / "s"
-    args = ["sweep", "--grid", "payload=0,1", "--workers", "1", "--out", str(out)]
-    assert main(args) == 0
-    capsys.readouterr()
-    results = out / "results.csv"
-    good = results.read_text()
-    lines = good.splitlines(keepends=True)
-    header_fields = lines[0].count(",") + 1
-    for bad, match in [
-        ("garbage\n", f"results.csv line 4: 1 fields where the header has {header_fields}"),
-        (lines[1], "results.csv line 4: case c00000 is already on line 2"),
-        (lines[1].replace("c00000", "c00099", 1), "results.csv line 4: case_id 'c00099' is not a case of this sweep"),
-        (lines[1].replace("c00000,0,", "c00001,1,", 1), None),  # a case with another case's parameters
-    ]:
-        results.write_text(lines[0] + lines[1] + "".join(lines[2:]) + bad if match else lines[0] + bad)
-        code = main(args + ["--resume"])
-        err = capsys.readouterr().err
-        _one_error(code, err, match or "results.csv line 2: case c00001 has payload = 0.0 where this sweep has 1.0")
-    results.write_text(good)
-    assert main(args + ["--resume", "--json"]) == 0
-
-
-@pytest.mark.slow
-def test_a_full_disk_while_the_figures_are_written_is_one_error_and_no_temporary_file(tmp_path, capsys,
-                                                                                       monkeypatch):
-    if not Path("/proc/self/fd").is_dir():
-        pytest.skip("needs /proc to tell which file is being synced")
-    import admittance.output as output
-
-    real_fsync = output.os.fsync
-
-    def full(fd):
-        if "figures" in os.readlink(f"/proc/self/fd/{fd}"):
-            raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))
-        return real_fsync(fd)
-
-    monkeypatch.setattr(output.os, "fsync", full)
-    out = tmp_path / "s"
-    code = main(["sweep", "--grid", "payload=0,1", "--grid", "damping_scale=0.5,1", "--workers", "2",
-                 "--out", str(out)])
-    err = capsys.readouterr().err
-    _one_error(code, err, ".png: No space left on device")
-    assert f"cannot write {out / 'figures'}/" in err, err  # the first figure written names itself
-    assert [p.name for p in (out / "figures").iterdir()] == []  # no temporary file, no half figure
-    assert len(read_rows(out / "results.csv")) == 4  # the rows stay (a --resume redraws)
