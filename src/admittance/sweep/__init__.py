@@ -10,9 +10,13 @@ scales, sensor noise, sampling rate, the environment on the interaction port) in
 * ``design`` (:mod:`~admittance.sweep.schedule`) — a design per case (a gain schedule) with its
   certificate, and each design checked at its grid neighbours.
 
-:mod:`~admittance.sweep.run` executes the cases in batches on local worker processes or a Dask
-cluster and writes the rows as they finish (resumable); :mod:`~admittance.sweep.summary` makes
-the summary and the figures.
+:mod:`~admittance.sweep.run` executes the cases in batches (:mod:`~admittance.sweep.tasks`) on an
+execution backend picked by name from :data:`admittance.sweep.execute.BACKENDS` (local worker
+processes, :mod:`~admittance.sweep.local`, or a Dask cluster, :mod:`~admittance.sweep.dask`, both
+behind :class:`~admittance.sweep.backend.Backend`) and writes the rows as they finish
+(:mod:`~admittance.sweep.table`), resumable (:mod:`~admittance.sweep.manifest`); in design mode
+:mod:`~admittance.sweep.design_phase` cross-checks the schedule; :mod:`~admittance.sweep.summary`
+makes the summary and the figures. The modes are :class:`~admittance.sweep.options.Mode`.
 
 Examples
 --------
@@ -33,7 +37,7 @@ _WHERE = {
     "PlantFamily": "plant", "Environment": "plant",
     "FixedDesign": "evaluate", "evaluate_case": "evaluate", "coupled_poles": "evaluate",
     "design_case": "schedule", "cross_check": "schedule",
-    "run_sweep": "run", "SweepResult": "run",
+    "run_sweep": "run", "SweepResult": "run", "Mode": "options",
     "summarize": "summary", "print_summary": "summary",
 }
 
