@@ -202,7 +202,8 @@ class OutLock:
     """
 
     def __init__(self, out: Path, create: bool) -> None:
-        self.out, self.create, self.fd, self.created = out, create, None, False
+        self.out, self.create, self.created = out, create, False
+        self.fd: int | None = None
 
     def __enter__(self) -> "OutLock":
         if self.create and not self.out.is_dir():
@@ -218,19 +219,19 @@ class OutLock:
         except ImportError:
             return self
         try:
-            self.fd = os.open(self.out, os.O_RDONLY)
+            fd = os.open(self.out, os.O_RDONLY)
         except NotADirectoryError:
             raise InvalidInputError(f"--out {self.out} is not a directory") from None
         except OSError as exc:
             raise InvalidInputError(f"output directory {self.out} cannot be opened: {exc.strerror or exc}") from None
         try:
-            fcntl.flock(self.fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
         except OSError:
-            os.close(self.fd)
-            self.fd = None
+            os.close(fd)
             self._remove_if_created()
             raise InvalidInputError(f"another sweep is writing into {self.out} now; wait for it to end (then --resume "
                                     "if it was interrupted) or choose another --out") from None
+        self.fd = fd  # held until __exit__
         return self
 
     def _remove_if_created(self) -> None:

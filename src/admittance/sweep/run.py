@@ -214,7 +214,7 @@ def run_sweep(
         except BaseException as exc:
             backend.close(cancel=True)
             if isinstance(exc, (KeyboardInterrupt, Interrupted)):
-                exc.kept = kept(out, len(cases))  # type: ignore[attr-defined]
+                exc.kept = kept(out, len(cases))  # type: ignore[union-attr]
             raise
         backend.close()
     return result

@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import time
 from dataclasses import dataclass
-from typing import Any, Mapping, Sequence
+from typing import Any, Mapping, Sequence, cast
 
 from .._threads import single_thread
 from ..problem import AdmittanceProblem
@@ -78,7 +78,7 @@ def _failed(exc: BaseException) -> str:
     return f"{type(exc).__name__}: {' '.join(str(exc).split())}"
 
 
-def run_batch(spec: SweepSpec, batch: Sequence[tuple[str, Mapping[str, float]]]) -> tuple[list[dict[str, Any]], float]:
+def run_batch(spec: SweepSpec, batch: Sequence[tuple[str, Mapping[str, Any]]]) -> tuple[list[dict[str, Any]], float]:
     """Run one task: the cases of ``batch`` in order, each row with its figures or its error.
 
     Parameters
@@ -109,12 +109,13 @@ def run_batch(spec: SweepSpec, batch: Sequence[tuple[str, Mapping[str, float]]])
                 else:
                     rate = family.rate(params, spec.default_rate)
                     if spec.mode is Mode.EVALUATE:
+                        fixed = cast(FixedDesign, spec.fixed)  # an evaluate spec carries its design
                         sampled = st["sampled"].get(rate)
                         if sampled is None:
-                            sampled = st["sampled"][rate] = spec.fixed.sampled(rate)
+                            sampled = st["sampled"][rate] = fixed.sampled(rate)
                             if len(st["sampled"]) > 256:
                                 st["sampled"].pop(next(iter(st["sampled"])))
-                        row.update(evaluate_case(spec.fixed, family, params, rate=rate, controller=st["controller"],
+                        row.update(evaluate_case(fixed, family, params, rate=rate, controller=st["controller"],
                                                  sampled=sampled, scenario=spec.scenario))
                     else:
                         row.update(design_case(family, params, gamma=spec.gamma, gamma_margin=spec.gamma_margin,
