@@ -222,20 +222,22 @@ def test_readme_export_figures(paper_design):
     _, d = paper_design
     cfg2, d2 = _design(EXAMPLES / "two_link.toml")
     # --precision float: the deviation the header states, for the paper's joint and the two-link arm.
-    (pa, pr, ta, tr) = stated(r"`max \|u_float - u_double\|` = ([0-9.e-]+) N·m \(([0-9.e-]+) of `max \|u\|`\) for the "
-                              r"paper's joint, ([0-9.e-]+) N·m \(([0-9.e-]+)\) for `examples/two_link.toml`, at 1 kHz")
+    # These are single-precision rounding levels: their digits depend on the CPU's double kernels too (3.29e-5
+    # under Prescott for the README's 3.4e-5), so the README says so and the test holds them to a factor 1.5.
+    (pa, pr, ta, tr) = stated(r"`max \|u_float - u_double\|` ≈ ([0-9.e-]+) N·m \(([0-9.e-]+) of `max \|u\|`\) for the "
+                              r"paper's joint, ≈ ([0-9.e-]+) N·m \(([0-9.e-]+)\) for `examples/two_link.toml`, at 1 kHz")
     dev = deploy(d, 1000.0).float_deviation
-    printed(pa, dev.max_abs)
-    printed(pr, dev.max_relative)
     dep2 = deploy(d2, 1000.0)
-    printed(ta, dep2.float_deviation.max_abs)
-    printed(tr, dep2.float_deviation.max_relative)
+    for text, value in ((pa, dev.max_abs), (pr, dev.max_relative), (ta, dep2.float_deviation.max_abs),
+                        (tr, dep2.float_deviation.max_relative)):
+        assert float(text) / 1.5 <= value <= 1.5 * float(text), f"README says about {text}, the program gives {value!r}"
     # The continuous optimum sampled at 1 kHz, and the rate-aware redesign.
     margin, freq = stated(r"`examples/two_link.toml` sampled at 1 kHz has margin ([0-9.e-]+) at ([0-9]+) rad/s")
     s = sampled_passivity(cfg2.problem, d2.sampled_controller(1000.0), 1000.0)
     assert s.stable and not s.passive
-    printed(margin, s.margin)
-    printed(freq, s.frequency)
+    # the margin of a point of the (non-unique) optimal set: its digits move with the CPU's kernels (README)
+    assert abs(s.margin - float(margin)) <= 0.05 * abs(float(margin)), (margin, s.margin)
+    assert abs(s.frequency - float(freq)) <= 0.1 * float(freq), (freq, s.frequency)
     (order, tol) = stated(r"the sampled margin becomes zero to rounding \(of order ([0-9.e-]+), within the exact "
                           r"test's rounding tolerance of about ([0-9.e-]+), near DC")
     sp = dep2.rate_design.sampled
