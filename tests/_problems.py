@@ -29,7 +29,7 @@ from hypothesis import strategies as st
 
 from admittance.builders import joints_problem, state_space_problem
 
-__all__ = ["random_nominal_problem", "random_robust_problem", "random_theorem2_problem", "random_robot", "ROOT",
+__all__ = ["random_nominal_problem", "random_robust_problem", "random_theorem2_problem", "random_robot", "has_panda", "ROOT",
            "EXAMPLES", "ADMITTANCE"]
 
 #: The repository's root directory.
@@ -133,3 +133,14 @@ def random_robot(seed, k, unstable):
         A=T @ P.A @ Ti, B1=T @ P.B1, B2=T @ P.B2, B3=T @ P.B3, C1=C1 @ Ti, D13=D13, C3=P.C3 @ Ti, D31=P.D31,
         Cd=P.Cd @ Ti, Ad=T @ Dm.Ad @ Ti, Bd=T @ Dm.Bd, gamma="optimal",
     )
+
+
+def has_panda() -> bool:
+    """Whether the Panda's URDF can be found (example-robot-data installed with its meshes' package)."""
+    from admittance.robots import robot_urdf
+
+    try:
+        robot_urdf("panda")
+    except Exception:
+        return False
+    return True

@@ -28,3 +28,18 @@ settings.register_profile("repro", derandomize=True, deadline=None, print_blob=T
                           suppress_health_check=[HealthCheck.filter_too_much, HealthCheck.too_slow])
 settings.register_profile("explore", deadline=None, print_blob=True)
 settings.load_profile(os.environ.get("HYPOTHESIS_PROFILE", "repro"))
+
+
+import pytest  # noqa: E402
+
+
+@pytest.fixture(scope="session")
+def paper_gamma11():
+    """The paper's problem, its H2 design (13) and the robust design at gamma = 11 (Section IV)."""
+    from admittance.examples import paper
+    from admittance.nominal import h2_design
+    from admittance.robust import robust_design
+
+    p = paper()
+    nom = h2_design(p)
+    return p, nom, robust_design(p, nom, 11.0)

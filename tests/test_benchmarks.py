@@ -7,11 +7,10 @@ produces rows with its peers measured in the same run, and writes the JSON table
 import json
 import subprocess
 import sys
-from pathlib import Path
 
 import pytest
 
-ROOT = Path(__file__).resolve().parents[1]
+from _problems import ROOT
 
 
 @pytest.mark.slow

@@ -17,6 +17,7 @@ pytest.importorskip("pinocchio", reason="the robots extra (pip install 'admittan
 
 import control  # noqa: E402
 
+from _problems import has_panda
 from admittance import design  # noqa: E402
 from admittance.analysis import hinf_norm, passivity  # noqa: E402
 from admittance.exceptions import InvalidInputError  # noqa: E402
@@ -225,18 +226,10 @@ def test_absolute_effort_with_free_drive_is_refused_with_the_reason():
 PANDA = Path(__file__).resolve().parents[1] / "examples" / "panda_cartesian.toml"
 
 
-def _has_panda() -> bool:
-    from admittance.robots import robot_urdf
-
-    try:
-        robot_urdf("panda")
-    except Exception:
-        return False
-    return True
 
 
 @pytest.mark.slow
-@pytest.mark.skipif(not _has_panda(), reason="example-robot-data (the Panda's URDF) is not installed")
+@pytest.mark.skipif(not has_panda(), reason="example-robot-data (the Panda's URDF) is not installed")
 def test_panda_example_loop_is_stable_and_the_cartesian_admittance_passive():
     # The shipped example: 7 joints, 3 translational axes (4 null-space directions), free drive on x, y.
     from admittance.config import load_config

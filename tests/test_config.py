@@ -1,15 +1,13 @@
 """Config format: the shipped example, and one error message per kind of bad input."""
 
-from pathlib import Path
 
 import numpy as np
 import pytest
 
+from _problems import ROOT
 from admittance import ConfigError
 from admittance.config import default_config_text, load_config, parse_config
 from admittance.examples import paper
-
-ROOT = Path(__file__).resolve().parents[1]
 
 
 def test_shipped_example_is_the_embedded_default():

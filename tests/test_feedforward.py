@@ -2,13 +2,13 @@
 
 import subprocess
 import sys
-from pathlib import Path
 
 import numpy as np
 import pytest
 from hypothesis import HealthCheck, assume, event, given, settings
 from hypothesis import strategies as st
 
+from _problems import ROOT
 from admittance import InfeasibleError, InvalidInputError
 from admittance.analysis import hinf_norm, passivity
 from admittance.builders import joints_problem, state_space_problem
@@ -17,8 +17,6 @@ from admittance.examples import paper
 from admittance.feedforward import feedforward_design
 from admittance.feedforward.channels import lift, whitening
 from admittance.nominal import h2_design
-
-ROOT = Path(__file__).resolve().parents[1]
 
 #: ||T_z1w2(0)|| cannot go below 4 / sqrt(1 + 1e-4): at DC the joint needs u = k theta - tau and
 #: theta_d = tau / k_d, so z1(0) = [100 (u - 4), 0, u] per unit force (k = 10, k_d = 2, weight 1000);

@@ -17,9 +17,10 @@ from admittance.feedforward import GAP_TARGET, feedforward_design
 from admittance.nominal import h2_design
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from _problems import random_robot  # noqa: E402
-
-ROOT = Path(__file__).resolve().parents[1]
+from _problems import (
+    ROOT,
+    random_robot,  # noqa: E402
+)
 
 
 # Found by scanning random_robot seeds with method="kyp" (issue 12 item 1): the 2-joint stable robot of

@@ -8,11 +8,10 @@ from __future__ import annotations
 import importlib.util
 import subprocess
 import sys
-from pathlib import Path
 
 import pytest
 
-ROOT = Path(__file__).resolve().parents[1]
+from _problems import ROOT
 
 
 def _run(tool: str, *args: str) -> subprocess.CompletedProcess[str]:

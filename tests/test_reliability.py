@@ -19,6 +19,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from _problems import ADMITTANCE, ROOT
 from admittance.cli import main
 from admittance.cli import simulate as simulate_command
 from admittance.config import default_config_text, parse_config
@@ -26,8 +27,6 @@ from admittance.examples import paper
 from admittance.limits import GAMMA_MAX
 from admittance.nominal import h2_design
 from admittance.robust import robust_design
-
-ROOT = Path(__file__).resolve().parents[1]
 
 
 def run(args, capsys):
@@ -519,7 +518,6 @@ def test_state_space_model_simulation_table_names_the_sampled_verdict(tmp_path, 
 # Sweeps under abuse (issue 21, section 3): no process outlives a sweep, one writer per --out
 # ---------------------------------------------------------------------------
 
-ADMITTANCE = str(Path(sys.executable).with_name("admittance"))
 SWEEP_ENV = {**os.environ, "OPENBLAS_NUM_THREADS": "1"}
 
 

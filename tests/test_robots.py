@@ -7,6 +7,7 @@ import pytest
 
 pin = pytest.importorskip("pinocchio", reason="the robots extra (pip install 'admittance[robots]') is not installed")
 
+from _problems import has_panda  # noqa: E402
 from admittance.exceptions import InvalidInputError  # noqa: E402
 from admittance.robots import linearize, load_robot, robot_urdf  # noqa: E402
 
@@ -14,15 +15,9 @@ PANDA_READY = [0.0, -0.785, 0.0, -2.356, 0.0, 1.571, 0.785]
 PANDA_FINGERS = ["panda_finger_joint1", "panda_finger_joint2"]
 
 
-def _has_erd() -> bool:
-    try:
-        robot_urdf("panda")
-    except Exception:
-        return False
-    return True
 
 
-needs_erd = pytest.mark.skipif(not _has_erd(), reason="example-robot-data is not installed")
+needs_erd = pytest.mark.skipif(not has_panda(), reason="example-robot-data is not installed")
 
 
 def _fd_state_matrix(robot, lin, h: float = 1e-6) -> tuple[np.ndarray, np.ndarray]:

@@ -10,9 +10,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from _problems import EXAMPLES
 from admittance.cli import main
 
-EXAMPLES = Path(__file__).resolve().parents[1] / "examples"
 needs_pin = pytest.mark.skipif(
     __import__("importlib").util.find_spec("pinocchio") is None,
     reason="the robots extra (pip install 'admittance[robots]') is not installed")

@@ -104,16 +104,9 @@ def well_posed(problem):
 # ----------------------------------------------------------------------------- paper example
 
 
-@pytest.fixture(scope="module")
-def paper_design():
-    p = paper()
-    nom = h2_design(p)
-    return p, nom, robust_design(p, nom, 11.0)
-
-
-def test_paper_gamma_11_closed_loop(paper_design):
+def test_paper_gamma_11_closed_loop(paper_gamma11):
     # Section IV designs at gamma = 11: the complete loop must be stable with ||T_z1w1|| < 11.
-    p, _, rd = paper_design
+    p, _, rd = paper_gamma11
     assert rd.gamma == 11.0
     assert np.all(rd.closed_loop_poles.real < 0)
     assert rd.hinf_z1w1 < 11.0
@@ -129,10 +122,10 @@ def test_paper_gamma_11_closed_loop(paper_design):
     assert np.all(np.linalg.eigvals(rd.Aq).real < 0)
 
 
-def test_paper_closed_loop_norm_against_python_control(paper_design):
+def test_paper_closed_loop_norm_against_python_control(paper_gamma11):
     # Independent interconnection: python-control's lft of the standard plant with the complete
     # controller's y -> u part (w2 = 0), and AB13DD's norm.
-    p, nom, rd = paper_design
+    p, nom, rd = paper_gamma11
     P = p.plant
     Q = control.ss(*rd.Q)
     # complete controller, w2 = 0: x_hat' = (A + B3 F + L C3) x_hat - L y + B3 u_f, u = F x_hat + u_f, u_f = Q(C3 x_hat - y)

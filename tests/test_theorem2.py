@@ -26,7 +26,6 @@ from admittance.analysis import hinf_norm
 from admittance.assumptions import assumption_checks
 from admittance.builders import joint_problem
 from admittance.controller import assemble_controller
-from admittance.examples import paper
 from admittance.nominal import h2_design
 from admittance.robust import (
     central_closed_loop,
@@ -42,15 +41,8 @@ PAPER_FD = [[989.9736, 43.0125]]
 PAPER_FW2 = [[3.9982]]
 
 
-@pytest.fixture(scope="module")
-def paper_design():
-    p = paper()
-    nom = h2_design(p)
-    return p, nom, robust_design(p, nom, 11.0)
-
-
-def test_paper_theorem2_with_systune_gains(paper_design):
-    p, nom, rd = paper_design
+def test_paper_theorem2_with_systune_gains(paper_gamma11):
+    p, nom, rd = paper_gamma11
     rep = check_theorem2(p, nom, PAPER_FD, PAPER_FW2, rd)
     assert rep.ok and rep.rtol == THEOREM2_RTOL
     assert len(rep.checks) == 7
@@ -65,18 +57,18 @@ def test_paper_theorem2_with_systune_gains(paper_design):
     assert rep["(i) T_z2w2 = (15)"].reference_norm > 0
 
 
-def test_paper_theorem2_other_feedforward(paper_design):
+def test_paper_theorem2_other_feedforward(paper_gamma11):
     # (ii) does not depend on (Fd, Fw2): any gains, same T_z1w1; (i) holds for any gains.
-    p, nom, rd = paper_design
+    p, nom, rd = paper_gamma11
     rng = np.random.default_rng(1)
     rep = check_theorem2(p, nom, rng.standard_normal((1, 2)) * 100, rng.standard_normal((1, 1)), rd)
     assert rep.worst_relative < 1e-9
 
 
-def test_theorem2_ii_independent_of_f_and_l(paper_design):
+def test_theorem2_ii_independent_of_f_and_l(paper_gamma11):
     # (ii): T_z1w1 equals the central loop (19) for any stabilizing (F, L), with Q rebuilt by (18)
     # from that (F, L). Here (F, L) come from pole placement instead of the H2 design.
-    p, _, rd = paper_design
+    p, _, rd = paper_gamma11
     P = p.plant
     F = -control.place(P.A, P.B3, [-3.0, -4.0])
     L = -control.place(P.A.T, P.C3.T, [-20.0, -25.0]).T
@@ -88,9 +80,9 @@ def test_theorem2_ii_independent_of_f_and_l(paper_design):
     assert diff < THEOREM2_RTOL * hinf_norm(ref)[0]
 
 
-def test_theorem2_i_holds_for_any_q_but_ii_needs_q_of_18(paper_design):
+def test_theorem2_i_holds_for_any_q_but_ii_needs_q_of_18(paper_gamma11):
     # (i) holds whatever Q is (w2 never reaches the residual f); (ii) needs the Q of (18).
-    p, nom, rd = paper_design
+    p, nom, rd = paper_gamma11
     rng = np.random.default_rng(3)
     Aq = -np.eye(3) - 0.3 * rng.standard_normal((3, 3)) @ rng.standard_normal((3, 3)).T
     other = SS(Aq, rng.standard_normal((3, 1)), rng.standard_normal((1, 3)), np.zeros((1, 1)))
@@ -102,9 +94,9 @@ def test_theorem2_i_holds_for_any_q_but_ii_needs_q_of_18(paper_design):
 
 
 @pytest.mark.parametrize("block", ["L", "Bh", "F"])
-def test_sign_errors_in_18_are_caught(paper_design, block):
+def test_sign_errors_in_18_are_caught(paper_gamma11, block):
     # Mutation: flip the sign of one block of (18); (ii) must fail by an order-one residual.
-    p, nom, rd = paper_design
+    p, nom, rd = paper_gamma11
     n = p.plant.n
     Bq, Cq = rd.Bq.copy(), rd.Cq.copy()
     if block == "L":
@@ -145,12 +137,12 @@ def test_embedded_difference_realizes_the_difference_for_any_embedding():
         embedded_difference(Ga, Gb, V[:3])
 
 
-def test_theorem2_large_realizations_use_certified_bounds(paper_design, monkeypatch):
+def test_theorem2_large_realizations_use_certified_bounds(paper_gamma11, monkeypatch):
     # Above EXACT_MAX_STATES the residuals are certified upper bounds: still far below the tolerance,
     # and a wrong Q still fails (ii) with the exact residual.
     import admittance.verification as ver
 
-    p, nom, rd = paper_design
+    p, nom, rd = paper_gamma11
     exact = check_theorem2(p, nom, PAPER_FD, PAPER_FW2, rd)
     monkeypatch.setattr(ver, "EXACT_MAX_STATES", 0)
     rep = check_theorem2(p, nom, PAPER_FD, PAPER_FW2, rd)
@@ -205,12 +197,12 @@ def test_random_theorem2(drawn):
     assert rep.ok and rep.worst_relative <= THEOREM2_RTOL
 
 
-def test_theorem2_i_catches_an_observer_that_misses_w2(paper_design, monkeypatch):
+def test_theorem2_i_catches_an_observer_that_misses_w2(paper_gamma11, monkeypatch):
     # Mutation of the controller (11): the observer ignores the measured interaction force w2. Then the
     # residual f no longer vanishes under w2 and (i) must fail by an order-one residual.
     import admittance.verification as ver
 
-    p, nom, rd = paper_design
+    p, nom, rd = paper_gamma11
     real = ver.assemble_controller
 
     def broken(problem, F, L, Fd, Fw2, Q=None):
@@ -263,13 +255,13 @@ def test_rounding_level_never_loosens_a_check_beyond_the_cap(monkeypatch):
     assert exc.value.report["(i) T_z1w2 = (15)"].relative > 0.1
 
 
-def test_central_difference_is_a_realization_of_the_difference(paper_design):
+def test_central_difference_is_a_realization_of_the_difference(paper_gamma11):
     # Coordinates [x; x_h; x_hat - x_a; x_hat], the central loop embedded, groups balanced and exactly
     # uncontrollable/unobservable groups removed: the transfer matrix is still w1_loop - central. Checked
     # against a *different* central loop (gamma 15), whose difference from the loop is of order one.
     from admittance.verification import _central_difference
 
-    p, nom, rd = paper_design
+    p, nom, rd = paper_gamma11
     K = assemble_controller(p, nom.F, nom.L, np.zeros((1, 2)), np.zeros((1, 1)), Q=rd.Q)
     w1 = w1_loop(p, K)
     other = central_closed_loop(p, robust_design(p, nom, 15.0).central)
