@@ -298,32 +298,32 @@ def _prepare_out(out: str) -> Path:
 
 from .sampled import MAX_RATE  # noqa: E402
 from .simulation import DIVERGENCE_LIMIT  # noqa: E402
+from .export.simulated import ran_text  # noqa: E402
 
 
 def _controllers(problem: Any, result: Any, rate: float) -> dict[str, Any]:
-    """The four compared controllers, by their report names, as deployed at ``rate`` Hz."""
-    from .baselines import force_feedforward_controller, pd_position_controller
+    """The four compared controllers, by their report names, as deployed at ``rate`` Hz (the exported one)."""
+    from .export.simulated import simulation_controllers
 
-    return {
-        "complementary": result.sampled_controller(rate),
-        "nominal": result.sampled_controller(rate, with_q=False),
-        "pd_position": pd_position_controller(problem),
-        "force_feedforward": force_feedforward_controller(problem),
-    }
+    return simulation_controllers(result, rate, baselines=True).controllers
 
 
 def _simulation(cfg: Any, result: Any, scenario: Any, step: Any = None) -> tuple[Any, dict[str, Any]]:
-    from .sampled import lowest_passive_rate, sampled_passivity
+    from .sampled import lowest_passive_rate
     from .simulation import simulate
 
     step = step or (lambda name: None)
     problem = cfg.problem
+    from .export.simulated import simulation_controllers
+
+    step(f"deploying at {scenario.rate:g} Hz (the exported controller)")
+    ran = simulation_controllers(result, scenario.rate, baselines=True)
     step(f"simulating the four controllers ({scenario.duration:g} s at {scenario.rate:g} Hz)")
-    sim = simulate(problem, _controllers(problem, result, scenario.rate), scenario)
+    sim = simulate(problem, ran.controllers, scenario)
     from .exceptions import InfeasibleError
 
     step("sampled-data passivity and the lowest passive rate")
-    at_rate = sampled_passivity(problem, result.sampled_controller(scenario.rate), scenario.rate)
+    at_rate = ran.sampled
     try:
         lowest: float | None = lowest_passive_rate(problem, result.sampled_controller, start=scenario.rate)
     except InfeasibleError:  # a diagnostic, not a failure of the run: report that none was found
@@ -341,6 +341,7 @@ def _simulation(cfg: Any, result: Any, scenario: Any, step: Any = None) -> tuple
         "lowest_passive_rate": lowest,
         "output": "sample-averaged velocity",
         "controller_discretization": "observer-consistent (admittance.controller.sampled_controller)",
+        "controller": ran.info,
     }
     return sim, sampled
 
@@ -501,6 +502,7 @@ def simulate(
     console.print(table)
     console.print(f"sampled-data admittance at {scenario.rate:g} Hz: {_sampled_verdict(sampled)}; {lowest_text}",
                   markup=False)
+    console.print(ran_text(sampled["controller"]), markup=False)
     for p in written:
         console.print(f"wrote {p}")
 
@@ -510,17 +512,17 @@ def _simulate_linear(cfg: Any, result: Any, scenario: Any, out_dir: Optional[Pat
     import numpy as np
 
     from .linear_simulation import LINEAR_METRIC_KEYS, simulate_linear
-    from .sampled import sampled_passivity
 
     sys.stderr.write("note: a state-space model identifies no joint torque: linear simulation with the "
                      "interaction force only (no disturbance), complementary and nominal controllers\n")
-    controllers = {"complementary": result.sampled_controller(scenario.rate),
-                   "nominal": result.sampled_controller(scenario.rate, with_q=False)}
-    sim = simulate_linear(cfg.problem, controllers, scenario)
-    at = sampled_passivity(cfg.problem, controllers["complementary"], scenario.rate)
+    from .export.simulated import simulation_controllers
+
+    ran = simulation_controllers(result, scenario.rate)
+    sim = simulate_linear(cfg.problem, ran.controllers, scenario)
+    at = ran.sampled
     sampled = {"rate": scenario.rate, "stable": at.stable, "spectral_radius": at.spectral_radius,
                "passive": at.passive, "margin": at.margin if at.stable else None,
-               "frequency": at.frequency if at.stable else None}
+               "frequency": at.frequency if at.stable else None, "controller": ran.info}
     for name, t in sim.diverged.items():
         sys.stderr.write(f"warning: the loop with controller {name!r} diverged (a state beyond "
                          f"{DIVERGENCE_LIMIT:.0e} at t = {t:.4g} s): no metrics for it\n")
@@ -560,6 +562,7 @@ def _simulate_linear(cfg: Any, result: Any, scenario: Any, out_dir: Optional[Pat
             table.add_row(name, *(f"{mm[k]:.4g}" for k in LINEAR_METRIC_KEYS))
     console.print(table)
     console.print(f"sampled-data admittance at {scenario.rate:g} Hz: {_sampled_verdict(sampled)}", markup=False)
+    console.print(ran_text(sampled["controller"]), markup=False)
     for p in written:
         console.print(f"wrote {p}")
 

@@ -8,6 +8,8 @@
 * :mod:`~admittance.export.runtime` — the run-time guard (passivity observer and
   controller, period check, torque-rate limit, saturation, bumpless start, status word)
   and :class:`~admittance.export.runtime.Runtime`, the Python model of the C step;
+* :mod:`~admittance.export.simulated` — :func:`simulation_controllers`: the deployed controller
+  in ``admittance simulate`` and the report (the simulated controller is the exported one);
 * :mod:`~admittance.export.json`, :mod:`~admittance.export.c` — the two file formats;
 * :func:`export` — all of it, written atomically to a directory.
 """
@@ -25,6 +27,7 @@ from .deployed import PRECISIONS, DeployedController, FloatDeviation, deploy, pr
 from .json import JSON_FILE, controller_dict, render_json
 from .rate import RateDesign, RateInfeasibleError, lowest_workable_rate, rate_aware_design
 from .runtime import GuardSettings, Runtime, RuntimeRun, status_names
+from .simulated import SimulationControllers, controller_info, simulation_controllers
 
 if TYPE_CHECKING:  # pragma: no cover
     from ..simulation import Scenario
@@ -35,6 +38,7 @@ __all__ = [
     "problem_hash", "scenario_inputs", "write_files", "render_c", "render_json", "controller_dict", "RateDesign",
     "RateInfeasibleError", "rate_aware_design", "lowest_workable_rate", "HEADER", "SOURCE", "JSON_FILE",
     "GuardSettings", "Runtime", "RuntimeRun", "status_names", "header_example", "wiring",
+    "SimulationControllers", "simulation_controllers", "controller_info",
 ]
 
 #: Accepted output formats.

@@ -54,7 +54,7 @@ if TYPE_CHECKING:  # pragma: no cover
     from ..sampled import SampledPassivity
     from ..synthesis import Design
 
-__all__ = ["RateDesign", "RateInfeasibleError", "rate_aware_design", "lowest_workable_rate"]
+__all__ = ["RateDesign", "RateInfeasibleError", "rate_aware_design", "lowest_workable_rate", "change_text"]
 
 Matrix = NDArray[np.float64]
 
@@ -64,6 +64,36 @@ GRID_POINTS = 240
 NORM_POINTS = 48
 #: Cutting-plane rounds at each tightening level.
 MAX_CUTS = 3
+
+
+def change_text(before: float, after: float, digits: int = 6) -> str:
+    """``"before -> after"`` with enough significant digits to show that they differ (at least ``digits``, at most 17).
+
+    Parameters
+    ----------
+    before, after
+        The two values.
+    digits
+        Fewest significant digits.
+
+    Returns
+    -------
+    str
+
+    Examples
+    --------
+    >>> change_text(1.577471, 1.577474)
+    '1.577471 -> 1.577474'
+    >>> change_text(2.0, 2.0)
+    '2 -> 2 (unchanged)'
+    """
+    if before == after:
+        return f"{before:.{digits}g} -> {after:.{digits}g} (unchanged)"
+    for n in range(digits, 18):
+        a, b = f"{before:.{n}g}", f"{after:.{n}g}"
+        if a != b:
+            return f"{a} -> {b}"
+    return f"{before!r} -> {after!r}"
 
 
 class RateInfeasibleError(InfeasibleError):
@@ -471,4 +501,4 @@ def rate_aware_design(design: "Design", rate: float) -> RateDesign:
             rate, lowest)
     theta, sp1, note = found
     new = _with_gains(design, theta, note)
-    return RateDesign(new, rate, sp1, True, base, note + f"; ||T_z1w2||_inf {base:.6g} -> {new.feedforward.hinf_z1w2:.6g}")
+    return RateDesign(new, rate, sp1, True, base, note + f"; ||T_z1w2||_inf {change_text(base, new.feedforward.hinf_z1w2)}")

@@ -45,20 +45,20 @@ def simulate_robot_command(cfg: Any, duration: Optional[float], rate: Optional[f
         _scenario_changes,
         _write_outputs,
     )
-    from ..sampled import sampled_passivity
+    from ..export.simulated import ran_text, simulation_controllers
     from .simulate import simulate_robot
 
     scenario = replace(cfg.scenario, **_scenario_changes(duration, rate, noise))
     out_dir = None if out is None else _prepare_out(out)
     result = _run_design(cfg)
     problem = cfg.problem
-    controllers = {"complementary": result.sampled_controller(scenario.rate),
-                   "nominal": result.sampled_controller(scenario.rate, with_q=False)}
-    sim = simulate_robot(problem, controllers, scenario)
-    at = sampled_passivity(problem, controllers["complementary"], scenario.rate)
+    ran = simulation_controllers(result, scenario.rate)  # the exported controller, and its gains without Q
+    sim = simulate_robot(problem, ran.controllers, scenario)
+    at = ran.sampled
     sampled = {"rate": scenario.rate, "stable": at.stable, "spectral_radius": at.spectral_radius,
                "passive": at.passive, "margin": at.margin if at.stable else None,
-               "frequency": at.frequency if at.stable else None, "output": "sample-averaged twist"}
+               "frequency": at.frequency if at.stable else None, "output": "sample-averaged twist",
+               "controller": ran.info}
     if not at.passive:
         sys.stderr.write(f"warning: at {scenario.rate:g} Hz the sampled closed-loop admittance is "
                          f"{_sampled_verdict(sampled)}\n")
@@ -98,6 +98,7 @@ def simulate_robot_command(cfg: Any, duration: Optional[float], rate: Optional[f
     console.print("peak joint torques [N·m] (complementary): " + _fmt_vector(m["peak_torque"])
                   + "  limits " + _fmt_vector(m["effort_limit"]), markup=False)
     console.print(f"sampled-data admittance at {scenario.rate:g} Hz: {_sampled_verdict(sampled)}", markup=False)
+    console.print(ran_text(ran.info), markup=False)
     for p in written:
         console.print(f"wrote {p}")
 
@@ -121,7 +122,10 @@ def plot_robot_command(cfg: Any, out: str) -> None:
 
     out_dir = _prepare_out(out)
     result = _run_design(cfg)
-    sim = simulate_robot(cfg.problem, {"complementary": result.sampled_controller(cfg.scenario.rate)}, cfg.scenario)
+    from ..export.simulated import simulation_controllers
+
+    ran = simulation_controllers(result, cfg.scenario.rate)
+    sim = simulate_robot(cfg.problem, {"complementary": ran.controllers["complementary"]}, cfg.scenario)
     Dm, q2 = cfg.problem.desired, cfg.problem.plant.q2
     desired = SS(Dm.Ad, Dm.Bd, Dm.Cd, np.zeros((q2, q2)))
     files = _write_outputs(out_dir, lambda d: plot_robot_motion(sim, d) + plot_bode(result.admittance, desired, d)

@@ -17,9 +17,12 @@ The scenario generalizes Section IV: a sinusoidal push along each selected
 axis in turn (a wrench at the frame, expressed in world axes, entering through
 the Jacobian at the *current* configuration; joint torques for a joint-space
 admittance), ``push_duration`` seconds each, and from the onset (the end of the
-pushes) a payload of ``payload`` kg hanging at the frame, a force
-``(0, 0, -payload * 9.81)`` the force sensor does not measure (a disturbance).
-The desired model is driven by the same measured force. Reported: the RMS
+pushes) a payload of ``payload`` kg held at the frame, which the force sensor does not
+measure (a disturbance): a point mass at the frame's origin added to the body that
+carries it (:func:`~admittance.robots.perturb.perturbed_robot`, ``pinocchio.Inertia``
+addition on a copy of the model), so the robot feels its weight *and* its inertia from
+the onset (``payload_inertia = False``: its weight ``(0, 0, -payload * 9.81)`` N at the
+frame only, the earlier model). The desired model is driven by the same measured force. Reported: the RMS
 admittance error (the frame's displacement and twist on the selected axes
 against the desired model's), the peak joint torques against the URDF's
 effort limits, and how far the robot moved from the design pose.
@@ -40,6 +43,7 @@ from ..problem import AdmittanceProblem
 from ..validation import below_nyquist
 from .linearize import frame_placement
 from .model import require_pinocchio
+from .perturb import payload_frame, perturbed_robot
 from .problem import RobotSetup, robot_setup
 
 __all__ = ["RobotScenario", "RobotSimulation", "simulate_robot", "GRAVITY"]
@@ -78,6 +82,9 @@ class RobotScenario:
         Seed of the noise generator.
     substeps
         Runge-Kutta steps per sample.
+    payload_inertia
+        ``True``: the payload is a point mass on the link (weight and inertia); ``False``: its
+        weight only, a force ``-payload * 9.81`` N along world z at the frame.
     """
 
     rate: float = 1000.0
@@ -90,6 +97,7 @@ class RobotScenario:
     noise: float = 0.0
     seed: int = 0
     substeps: int = 2
+    payload_inertia: bool = True
 
     def __post_init__(self) -> None:
         for name in ("rate", "push_duration"):
@@ -106,6 +114,8 @@ class RobotScenario:
             raise InvalidInputError(f"scenario.substeps must be a positive integer; found {self.substeps!r}")
         if not (isinstance(self.seed, int) and self.seed >= 0):
             raise InvalidInputError(f"scenario.seed must be a non-negative integer; found {self.seed!r}")
+        if not isinstance(self.payload_inertia, bool):
+            raise InvalidInputError(f"scenario.payload_inertia must be true or false; found {self.payload_inertia!r}")
         below_nyquist("scenario.force_frequency", self.force_frequency, self.rate, "scenario.rate")
 
     def onset(self, axes: int) -> float:
@@ -264,7 +274,13 @@ def simulate_robot(
     else:
         S = None
         names = tuple(lin.joint_names)
-        fid = model.nframes - 1  # the payload hangs at the last frame of the chain
+    # The payload's frame: the interaction frame, or the tool (the last frame of the chain) in joint space.
+    pframe = payload_frame(setup.robot, lin.frame if cart else None)
+    fid = setup.robot.frame_id(pframe)
+    loaded = model
+    if sc.payload > 0 and sc.payload_inertia:  # a point mass on the link: weight and inertia, from the onset
+        loaded = perturbed_robot(setup.robot, payload=sc.payload, frame=pframe).model
+    loaded_data = loaded.createData()
     na = len(names)
     if P.q2 != na:
         raise InvalidInputError(f"the problem has {P.q2} interaction inputs but the robot setup {na}")
@@ -308,14 +324,17 @@ def simulate_robot(
         ext = tau - D * v
         fh = sc.force(t, na)
         payload_on = t >= onset and sc.payload > 0
-        if cart or payload_on:
+        weight_only = payload_on and not sc.payload_inertia
+        if cart or weight_only:
             J = np.array(pin.computeFrameJacobian(model, data, q, fid, pin.LOCAL_WORLD_ALIGNED))
             if cart:
                 ext = ext + J.T @ (S.T @ fh)
-            if payload_on:
+            if weight_only:
                 ext = ext + J[:3].T @ weight
         if not cart:
             ext = ext + fh
+        if payload_on and sc.payload_inertia:
+            return np.array(pin.aba(loaded, loaded_data, q, v, ext))
         return np.array(pin.aba(model, data, q, v, ext))
 
     # The desired model (linear), driven by the same force, with the same Runge-Kutta steps.
