@@ -298,7 +298,6 @@ def _prepare_out(out: str) -> Path:
 
 from .sampled import MAX_RATE  # noqa: E402
 from .simulation import DIVERGENCE_LIMIT  # noqa: E402
-from .export.simulated import ran_text  # noqa: E402
 
 
 def _controllers(problem: Any, result: Any, rate: float) -> dict[str, Any]:
@@ -395,7 +394,10 @@ def _figures(result: Any, sim: Any, directory: Path) -> list[Path]:
     Dm = result.problem.desired
     q2 = result.problem.plant.q2
     desired = SS(Dm.Ad, Dm.Bd, Dm.Cd, np.zeros((q2, q2)))
-    figs = write_all(sim, result.admittance, desired, result.admittance_passivity, directory)
+    from .export.deployed import port_channels
+
+    names, unit = port_channels(result.problem)
+    figs = write_all(sim, result.admittance, desired, result.admittance_passivity, directory, channels=names, unit=unit)
     return [p for paths in figs.values() for p in paths]
 
 
@@ -409,8 +411,11 @@ def _frequency_figures(result: Any, directory: Path) -> list[Path]:
     Dm = result.problem.desired
     q2 = result.problem.plant.q2
     desired = SS(Dm.Ad, Dm.Bd, Dm.Cd, np.zeros((q2, q2)))
-    return (plot_bode(result.admittance, desired, directory)
-            + plot_passivity(result.admittance, result.admittance_passivity, directory))
+    from .export.deployed import port_channels
+
+    names, unit = port_channels(result.problem)
+    return (plot_bode(result.admittance, desired, directory, channels=names, unit=unit)
+            + plot_passivity(result.admittance, result.admittance_passivity, directory, unit=unit))
 
 
 def _scenario_from(cfg: Any, duration: Optional[float], rate: Optional[float], noise: Optional[float]) -> Any:
@@ -502,6 +507,8 @@ def simulate(
     console.print(table)
     console.print(f"sampled-data admittance at {scenario.rate:g} Hz: {_sampled_verdict(sampled)}; {lowest_text}",
                   markup=False)
+    from .export.simulated import ran_text
+
     console.print(ran_text(sampled["controller"]), markup=False)
     for p in written:
         console.print(f"wrote {p}")
@@ -512,6 +519,7 @@ def _simulate_linear(cfg: Any, result: Any, scenario: Any, out_dir: Optional[Pat
     import numpy as np
 
     from .linear_simulation import LINEAR_METRIC_KEYS, simulate_linear
+    from .output import csv_column
 
     sys.stderr.write("note: a state-space model identifies no joint torque: linear simulation with the "
                      "interaction force only (no disturbance), complementary and nominal controllers\n")
@@ -533,8 +541,8 @@ def _simulate_linear(cfg: Any, result: Any, scenario: Any, out_dir: Optional[Pat
             if name in sim.diverged:
                 continue
             q2, m = sim.tau.shape[1], sim.u[name].shape[1]
-            cols = (["time [s]"] + [f"tau[{i}]" for i in range(q2)] + [f"z2[{i}]" for i in range(q2)]
-                    + [f"y_d[{i}]" for i in range(q2)] + [f"u[{i}]" for i in range(m)])
+            cols = ([csv_column("time", "s")] + [csv_column(s, "", i) for s in ("tau", "z2", "y_d") for i in range(q2)]
+                    + [csv_column("u", "", i) for i in range(m)])  # a raw model: units unspecified
             path = d / f"simulation_{name}.csv"
             np.savetxt(path, np.hstack([sim.time[:, None], sim.tau, sim.z2[name], sim.y_desired, sim.u[name]]),
                        delimiter=",", header=",".join(cols), comments="", fmt="%.9g")
@@ -562,6 +570,8 @@ def _simulate_linear(cfg: Any, result: Any, scenario: Any, out_dir: Optional[Pat
             table.add_row(name, *(f"{mm[k]:.4g}" for k in LINEAR_METRIC_KEYS))
     console.print(table)
     console.print(f"sampled-data admittance at {scenario.rate:g} Hz: {_sampled_verdict(sampled)}", markup=False)
+    from .export.simulated import ran_text
+
     console.print(ran_text(sampled["controller"]), markup=False)
     for p in written:
         console.print(f"wrote {p}")

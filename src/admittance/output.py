@@ -14,6 +14,11 @@ interrupt (SIGINT) or a termination (SIGTERM, turned into :class:`Interrupted`
 by :func:`interrupts_as_exceptions`) the folder is removed, and so is the
 output directory if this run created it and left it empty.
 
+CSV columns are named by one scheme, :func:`csv_column`: ``signal [unit]`` for a single
+channel, ``signal_channel [unit]`` for a named one (an axis ``x`` ... ``rz`` or a joint's
+URDF name: ``p_x [m]``, ``w2_x [N]``, ``tau_elbow [N·m]``), ``signal[i] [unit]`` for an
+unnamed one; ``[unspecified]`` where the model has no units (a raw state-space model).
+
 Every ``OSError`` while writing (a full disk, a read-only file system) is an
 :class:`~admittance.exceptions.OutputError`: one ``error:`` line and exit
 code 2 in the CLI.
@@ -32,8 +37,33 @@ from typing import Callable, Iterator
 
 from .exceptions import InvalidInputError, OutputError
 
-__all__ = ["Interrupted", "write_atomic", "check_output_file", "output_path", "prepare_directory", "remove_created",
+__all__ = ["csv_column", "Interrupted", "write_atomic", "check_output_file", "output_path", "prepare_directory", "remove_created",
            "staged_directory", "interrupts_as_exceptions"]
+
+
+def csv_column(signal: str, unit: str, channel: str | int | None = None) -> str:
+    """A CSV column name by the package's one scheme (module docstring).
+
+    Parameters
+    ----------
+    signal
+        The signal (``"p"``, ``"w2"``, ``"theta"``).
+    unit
+        Its unit (``""``: unknown, written ``unspecified``).
+    channel
+        The channel's name (an axis or a joint), its index (unnamed), or ``None`` (a single channel).
+
+    Returns
+    -------
+    str
+
+    Examples
+    --------
+    >>> csv_column("p", "m", "x"), csv_column("tau", "N·m", 1), csv_column("time", "s")
+    ('p_x [m]', 'tau[1] [N·m]', 'time [s]')
+    """
+    name = signal if channel is None else f"{signal}[{channel}]" if isinstance(channel, int) else f"{signal}_{channel}"
+    return f"{name} [{unit or 'unspecified'}]"
 
 
 class Interrupted(BaseException):

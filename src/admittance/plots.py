@@ -8,7 +8,7 @@ the package starts without it.
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Any, Mapping
+from typing import Any, Mapping, Sequence
 
 import numpy as np
 
@@ -98,11 +98,19 @@ def plot_time_response(result: Any, out: Path, stem: str = "fig6_time_response")
     return _save(fig, out, stem)
 
 
-def plot_bode(closed: SS, desired: SS, out: Path, stem: str = "fig7_bode") -> list[Path]:
-    """Fig. 7: Bode plot of the closed-loop admittance ``T_θ'τ`` against the desired ``T_θd'τ``.
+def _channel_names(k: int, channels: Sequence[str] | None) -> list[str]:
+    if channels is not None and len(channels) == k:
+        return list(channels)
+    return [f"w2[{i}]" for i in range(k)] if k > 1 else [""]
+
+
+def plot_bode(closed: SS, desired: SS, out: Path, stem: str = "fig7_bode", *, channels: Sequence[str] | None = None,
+              unit: str = "") -> list[Path]:
+    """Fig. 7: Bode plot of the closed-loop admittance ``T_z2w2`` against the desired one, per channel.
 
     The band of phases in [-90°, 90°] (where a SISO positive-real function's
-    phase must lie) is shaded. For several joints the diagonal entries are shown.
+    phase must lie) is shaded. For several channels the diagonal entries are shown, one
+    colour per channel (the closed loop solid, the desired model dashed in the same colour).
 
     Parameters
     ----------
@@ -114,33 +122,40 @@ def plot_bode(closed: SS, desired: SS, out: Path, stem: str = "fig7_bode") -> li
         Output directory.
     stem : str
         File name without extension.
+    channels
+        The channels' names (axes ``x``, ``z`` or joint names); ``w2[i]`` by default.
+    unit
+        The admittance's unit (``"m/s per N"``, ``"rad/s per N·m"``); ``""``: unspecified.
     """
     plt = _pyplot()
     w = frequency_grid(closed, desired)
     Hc, Hd = frequency_response(closed, w), frequency_response(desired, w)
     k = Hc.shape[1]
+    names = _channel_names(k, channels)
     fig, (ax_m, ax_p) = plt.subplots(2, 1, figsize=(8, 7), sharex=True)
     for i in range(k):
-        lab = f"[{i},{i}]" if k > 1 else ""
-        ax_m.semilogx(w, 20 * np.log10(np.abs(Hc[:, i, i]) + 1e-300), "C0", label=f"closed loop T_θ'τ {lab}")
-        ax_m.semilogx(w, 20 * np.log10(np.abs(Hd[:, i, i]) + 1e-300), "k--", label=f"desired T_θd'τ {lab}")
-        ax_p.semilogx(w, np.degrees(np.angle(Hc[:, i, i])), "C0")
-        ax_p.semilogx(w, np.degrees(np.angle(Hd[:, i, i])), "k--")
-    ax_p.axhspan(-90, 90, color="C2", alpha=0.12, label="passivity band ±90°")
+        c = f"C{i % 10}"
+        lab = f" {names[i]}" if names[i] else ""
+        ax_m.semilogx(w, 20 * np.log10(np.abs(Hd[:, i, i]) + 1e-300), color=c, ls="--", lw=1.6, alpha=0.7,
+                      label=f"desired{lab}")
+        ax_m.semilogx(w, 20 * np.log10(np.abs(Hc[:, i, i]) + 1e-300), color=c, lw=1.0, label=f"closed loop{lab}")
+        ax_p.semilogx(w, np.degrees(np.angle(Hd[:, i, i])), color=c, ls="--", lw=1.6, alpha=0.7)
+        ax_p.semilogx(w, np.degrees(np.angle(Hc[:, i, i])), color=c, lw=1.0)
+    ax_p.axhspan(-90, 90, color="0.5", alpha=0.12, label="passivity band ±90°")
     ax_p.set_ylim(-180, 180)
     ax_p.set_yticks([-180, -90, 0, 90, 180])
-    ax_m.set_ylabel("magnitude [dB] (rad/s per N·m)")
+    ax_m.set_ylabel(f"magnitude [dB] ({unit or 'unspecified units'})")
     ax_p.set_ylabel("phase [deg]")
     ax_p.set_xlabel("frequency ω [rad/s]")
-    ax_m.legend(fontsize=8)
+    ax_m.legend(fontsize=8, ncol=2 if k > 1 else 1)
     ax_p.legend(fontsize=8, loc="lower left")
     for ax in (ax_m, ax_p):
         ax.grid(alpha=0.3, which="both")
-    fig.suptitle("Closed-loop admittance against the desired admittance (cf. Fig. 7)")
+    fig.suptitle("Closed-loop admittance T_z2w2 against the desired admittance (cf. Fig. 7)")
     return _save(fig, out, stem)
 
 
-def plot_passivity(T: SS, verdict: Any, out: Path, stem: str = "passivity") -> list[Path]:
+def plot_passivity(T: SS, verdict: Any, out: Path, stem: str = "passivity", *, unit: str = "") -> list[Path]:
     """Smallest eigenvalue of ``T(jω) + T(jω)^H`` over frequency, with the exact test's verdict.
 
     Parameters
@@ -153,6 +168,8 @@ def plot_passivity(T: SS, verdict: Any, out: Path, stem: str = "passivity") -> l
         Output directory.
     stem : str
         File name without extension.
+    unit
+        The admittance's unit (``"m/s per N"``); ``""``: unspecified.
     """
     plt = _pyplot()
     w = frequency_grid(T)
@@ -163,7 +180,7 @@ def plot_passivity(T: SS, verdict: Any, out: Path, stem: str = "passivity") -> l
     ax.axhline(0, color="k", lw=0.8)
     ax.fill_between(w, lam, 0, where=lam < 0, color="C3", alpha=0.3, label="not passive")
     ax.set_xlabel("frequency ω [rad/s]")
-    ax.set_ylabel("λ_min of the Hermitian part [rad/s per N·m]")
+    ax.set_ylabel(f"λ_min of the Hermitian part [{unit or 'unspecified units'}]")
     status = verdict.verdict if verdict.passive else "NOT passive"
     ax.set_title(f"T_z2w2: {status} (exact test); margin {verdict.margin:.3g} at ω = {verdict.frequency:.3g} rad/s")
     ax.grid(alpha=0.3, which="both")
@@ -187,18 +204,23 @@ def plot_robot_motion(sim: Any, out: Path, stem: str = "robot_motion") -> list[P
     t = sim.time
     na = len(sim.axes)
     fig, axes = plt.subplots(na + 1, 1, figsize=(10, 2.2 * (na + 1)), sharex=True, squeeze=False)
-    rotational = [a.startswith("r") for a in sim.axes]
+    units = getattr(sim, "units", ()) or tuple(("", "rad" if a.startswith("r") else "m", "") for a in sim.axes)
+    # Drawn last and on top: the complementary controller; the others dashed, so that none hides another.
+    order = sorted(sim.motion, key=lambda nm: nm == "complementary")
     for j, name in enumerate(sim.axes):
         ax = axes[j, 0]
-        ax.plot(t, sim.desired[:, j], "k--", lw=1.2, label="desired model")
-        for nm, motion in sim.motion.items():
-            ax.plot(t, motion[:, j], color=_COLORS.get(nm), lw=0.9, label=nm)
-        unit = "rad" if rotational[j] else ("m" if name in ("x", "y", "z") else "rad")
-        ax.set_ylabel(f"{name} [{unit}]")
+        ax.plot(t, sim.desired[:, j], color="k", ls=":", lw=1.6, label="desired model", zorder=2)
+        for nm in order:
+            top = nm == "complementary"
+            ax.plot(t, sim.motion[nm][:, j], color=_COLORS.get(nm), lw=1.0 if top else 1.4, ls="-" if top else "--",
+                    label=nm, zorder=4 if top else 3)
+        ax.set_ylabel(f"{name} [{units[j][1] or 'unspecified'}]")
     axf = axes[na, 0]
     for j, name in enumerate(sim.axes):
-        axf.plot(t, sim.force[:, j], lw=0.9, label=f"w2 {name}")
-    axf.set_ylabel("measured force")
+        f_unit = units[j][0] or "unspecified"
+        axf.plot(t, sim.force[:, j], color=f"C{(j + 4) % 10}", lw=0.9, label=f"w2 {name} [{f_unit}]")
+    f_units = sorted({u[0] for u in units if u[0]})
+    axf.set_ylabel(f"measured force [{', '.join(f_units) or 'unspecified'}]")
     axf.set_xlabel("time t [s]")
     for ax in axes[:, 0]:
         if sim.onset < t[-1]:
@@ -207,11 +229,12 @@ def plot_robot_motion(sim: Any, out: Path, stem: str = "robot_motion") -> list[P
     axes[0, 0].legend(loc="upper right", fontsize=8, ncol=3)
     axf.legend(loc="upper right", fontsize=8, ncol=min(na, 6))
     fig.suptitle("Nonlinear robot (pinocchio ABA): frame displacement against the desired model; "
-                 "payload from the dotted line")
+                 "payload from the vertical line")
     return _save(fig, out, stem)
 
 
-def write_all(result: Any, closed: SS, desired: SS, verdict: Any, out: Path) -> Mapping[str, list[Path]]:
+def write_all(result: Any, closed: SS, desired: SS, verdict: Any, out: Path, *, channels: Sequence[str] | None = None,
+              unit: str = "") -> Mapping[str, list[Path]]:
     """All three figures into ``out``.
 
     Parameters
@@ -226,9 +249,11 @@ def write_all(result: Any, closed: SS, desired: SS, verdict: Any, out: Path) -> 
         The exact passivity test of ``closed``.
     out : Path
         Output directory.
+    channels, unit
+        The channels' names and the admittance's unit (:func:`plot_bode`).
     """
     return {
         "fig6": plot_time_response(result, out),
-        "fig7": plot_bode(closed, desired, out),
-        "passivity": plot_passivity(closed, verdict, out),
+        "fig7": plot_bode(closed, desired, out, channels=channels, unit=unit),
+        "passivity": plot_passivity(closed, verdict, out, unit=unit),
     }

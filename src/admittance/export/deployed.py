@@ -33,7 +33,7 @@ if TYPE_CHECKING:  # pragma: no cover
     from ..simulation import Scenario
     from ..synthesis import Design
 
-__all__ = ["DeployedController", "FloatDeviation", "deploy", "problem_hash", "scenario_inputs", "wiring", "PRECISIONS"]
+__all__ = ["DeployedController", "FloatDeviation", "deploy", "port_channels", "problem_hash", "scenario_inputs", "wiring", "PRECISIONS"]
 
 Matrix = NDArray[np.float64]
 
@@ -282,18 +282,18 @@ def _limits(value: float | Sequence[float] | None, m: int, name: str) -> Matrix 
     return arr
 
 
-#: Units of the selected Cartesian axes: (force, position, velocity).
-_AXIS_UNITS = {"x": ("N", "m", "m/s"), "y": ("N", "m", "m/s"), "z": ("N", "m", "m/s"),
-               "rx": ("N·m", "rad", "rad/s"), "ry": ("N·m", "rad", "rad/s"), "rz": ("N·m", "rad", "rad/s")}
+def _axis_units(axis: str) -> tuple[str, str, str]:
+    """(force, position, velocity) units of a Cartesian axis (:data:`admittance.robots.units.AXIS_UNITS`)."""
+    from ..robots.units import axis_units
+
+    return axis_units(axis)
 
 
 def _joint_units(setup: Any, k: int) -> list[tuple[str, str]]:
-    """(position, effort) unit of each joint: ``("m", "N")`` for a prismatic joint, else ``("rad", "N·m")``."""
-    if setup is None:
-        return [("rad", "N·m")] * k
-    model = setup.robot.model
-    kinds = [str(model.joints[i].shortname()) for i in range(1, model.njoints)]
-    return [("m", "N") if ("Prismatic" in kd or kd.startswith("JointModelP")) else ("rad", "N·m") for kd in kinds]
+    """(position, effort) unit of each joint (:func:`admittance.robots.units.joint_units`)."""
+    from ..robots.units import joint_units
+
+    return joint_units(None if setup is None else setup.robot.model, k)
 
 
 def wiring(problem: "AdmittanceProblem") -> dict[str, Any]:
@@ -347,11 +347,11 @@ def wiring(problem: "AdmittanceProblem") -> dict[str, Any]:
     if cart is not None:
         axes = list(cart["axes"])
         where = f"at the origin of frame {frame!r}" if frame else "at the interaction frame"
-        w2 = [{"index": i, "name": a, "unit": _AXIS_UNITS[a][0],
+        w2 = [{"index": i, "name": a, "unit": _axis_units(a)[0],
                "quantity": (f"{'force' if a in ('x', 'y', 'z') else 'moment'} applied on the robot {where}, "
                             f"along world axis {a[-1]} (pinocchio LOCAL_WORLD_ALIGNED)")}
               for i, a in enumerate(axes)]
-        port_units = [_AXIS_UNITS[a][2] for a in axes]
+        port_units = [_axis_units(a)[2] for a in axes]
         port = (f"z2 = J_s(q0) dq/dt: the frame's {'twist' if any(a.startswith('r') for a in axes) else 'velocity'} "
                 f"on the selected axes, world axes")
     else:
@@ -371,6 +371,30 @@ def wiring(problem: "AdmittanceProblem") -> dict[str, Any]:
         "port": {"velocity": port, "units": port_units,
                  "power": "w2 . z2 = power flowing into the robot from the person or the environment"},
     }
+
+
+def port_channels(problem: "AdmittanceProblem") -> tuple[list[str], str]:
+    """The interaction channels' names and the admittance's unit, for figures: ``(["x", "z"], "m/s per N")``.
+
+    Parameters
+    ----------
+    problem
+        The design problem.
+
+    Returns
+    -------
+    names, unit
+        One name per channel of ``w2`` (an axis, a joint name, ``w2[i]`` for a raw model) and the
+        unit of ``T_z2w2`` (several joined by ``", "`` when the axes mix translations and rotations;
+        ``""`` for a raw model).
+    """
+    from ..robots.units import admittance_unit
+
+    w = wiring(problem)
+    names = [sig["name"] for sig in w["w2"]]
+    units = [admittance_unit(sig["unit"], v) for sig, v in zip(w["w2"], w["port"]["units"])]
+    seen = [u for i, u in enumerate(units) if u and u not in units[:i]]
+    return names, ", ".join(seen)
 
 
 def deploy(

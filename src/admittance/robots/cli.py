@@ -128,14 +128,22 @@ def plot_robot_command(cfg: Any, out: str) -> None:
     sim = simulate_robot(cfg.problem, {"complementary": ran.controllers["complementary"]}, cfg.scenario)
     Dm, q2 = cfg.problem.desired, cfg.problem.plant.q2
     desired = SS(Dm.Ad, Dm.Bd, Dm.Cd, np.zeros((q2, q2)))
-    files = _write_outputs(out_dir, lambda d: plot_robot_motion(sim, d) + plot_bode(result.admittance, desired, d)
-                           + plot_passivity(result.admittance, result.admittance_passivity, d))
+    from ..export.deployed import port_channels
+
+    names, unit = port_channels(cfg.problem)
+    files = _write_outputs(out_dir, lambda d: plot_robot_motion(sim, d)
+                           + plot_bode(result.admittance, desired, d, channels=names, unit=unit)
+                           + plot_passivity(result.admittance, result.admittance_passivity, d, unit=unit))
     for p in files:
         sys.stdout.write(f"wrote {p}\n")
 
 
 def write_robot_csv(sim: Any, out: Path) -> list[Path]:
     """One CSV per controller: time, force, desired and actual motion and twist, joints, torques.
+
+    Columns by :func:`admittance.output.csv_column`: ``time [s]``, then per selected axis (or joint)
+    ``w2_x [N]``, ``p_d_x [m]``, ``p_x [m]``, ``v_d_x [m/s]``, ``v_x [m/s]``, then per joint
+    ``q_<joint> [rad]`` and ``tau_<joint> [N·m]`` (the applied torque ``g(q0) + u``).
 
     Parameters
     ----------
@@ -150,15 +158,23 @@ def write_robot_csv(sim: Any, out: Path) -> list[Path]:
     """
     import numpy as np
 
+    from ..output import csv_column
+
+    units = sim.units or tuple(("", "", "") for _ in sim.axes)
+    joints = sim.joints or tuple(range(sim.q[next(iter(sim.q))].shape[1])) if sim.q else ()
+    junits = sim.joint_units or tuple(("", "") for _ in joints)
     paths = []
     for name in sim.motion:
-        k = sim.q[name].shape[1]
-        cols = (["time [s]"] + [f"w2_{a}" for a in sim.axes] + [f"p_d_{a}" for a in sim.axes]
-                + [f"p_{a}" for a in sim.axes] + [f"v_d_{a}" for a in sim.axes] + [f"v_{a}" for a in sim.axes]
-                + [f"q[{i}] [rad]" for i in range(k)] + [f"tau[{i}] [N m]" for i in range(k)])
+        cols = ([csv_column("time", "s")] + [csv_column("w2", u[0], a) for a, u in zip(sim.axes, units)]
+                + [csv_column("p_d", u[1], a) for a, u in zip(sim.axes, units)]
+                + [csv_column("p", u[1], a) for a, u in zip(sim.axes, units)]
+                + [csv_column("v_d", u[2], a) for a, u in zip(sim.axes, units)]
+                + [csv_column("v", u[2], a) for a, u in zip(sim.axes, units)]
+                + [csv_column("q", u[0], j) for j, u in zip(joints, junits)]
+                + [csv_column("tau", u[1], j) for j, u in zip(joints, junits)])
         data = np.hstack([sim.time[:, None], sim.force, sim.desired, sim.motion[name], sim.desired_velocity,
                           sim.velocity[name], sim.q[name], sim.torque[name]])
         path = out / f"robot_{name}.csv"
-        np.savetxt(path, data, delimiter=",", header=",".join(cols), comments="", fmt="%.9g")
+        np.savetxt(path, data, delimiter=",", header=",".join(cols), comments="", fmt="%.9g", encoding="utf-8")
         paths.append(path)
     return paths

@@ -45,6 +45,7 @@ from .linearize import frame_placement
 from .model import require_pinocchio
 from .perturb import payload_frame, perturbed_robot
 from .problem import RobotSetup, robot_setup
+from .units import axis_units, joint_units
 
 __all__ = ["RobotScenario", "RobotSimulation", "simulate_robot", "GRAVITY"]
 
@@ -199,6 +200,11 @@ class RobotSimulation:
         Names of the selected axes (or joints).
     scenario
         The scenario run.
+    units
+        Per selected axis (or joint) its ``(force, position, velocity)`` units
+        (:mod:`admittance.robots.units`).
+    joints
+        The joint names (of ``q`` and ``torque``), with ``joint_units``: ``(position, effort)`` per joint.
     """
 
     time: Matrix
@@ -213,6 +219,9 @@ class RobotSimulation:
     onset: float
     axes: tuple[str, ...]
     scenario: RobotScenario = field(repr=False)
+    units: tuple[tuple[str, str, str], ...] = ()
+    joints: tuple[str, ...] = ()
+    joint_units: tuple[tuple[str, str], ...] = ()
 
 
 def _rms(e: Matrix) -> float:
@@ -302,6 +311,7 @@ def simulate_robot(
             f"empty; give a duration above {onset:g} s (or leave it out: pushes + hold)"
             + (" and a hold above 0" if sc.duration is None else ""))
     h = Ts / sc.substeps
+    junits = joint_units(model, k)
     q0, g0, D = lin.pose, lin.gravity_torque, np.diag(lin.damping)
     weight = np.array([0.0, 0.0, -sc.payload * GRAVITY])
 
@@ -421,4 +431,6 @@ def simulate_robot(
     return RobotSimulation(
         time=time, force=force, desired=pd, desired_velocity=vd, motion=out_motion, velocity=out_vel, q=out_q,
         torque=out_tau, metrics=metrics, onset=onset, axes=tuple(names), scenario=sc,
+        units=tuple(axis_units(a) for a in names) if cart else tuple((e, p, f"{p}/s") for p, e in junits),
+        joints=tuple(lin.joint_names), joint_units=tuple(junits),
     )
