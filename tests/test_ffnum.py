@@ -50,7 +50,9 @@ def test_auto_falls_back_when_the_kyp_solver_fails(monkeypatch):
         feedforward_design(p, F, method="kyp")
     d = feedforward_design(p, F)
     assert d.method == "cutting-plane" and d.passive and d.gap <= GAP_TARGET
-    assert "the KYP program failed" in d.note and "fell back to the cutting-plane method" in d.note
+    assert "the KYP program for (14) failed (solver status 'solver_error')" in d.note
+    assert "fell back to the cutting-plane method" in d.note
+    assert d.note.count("KYP program") == 1, d.note  # said once (issue 24 item 5), not "failed (... failed ...)"
 
 
 PAPER = (ROOT / "examples" / "paper.toml").read_text()

@@ -7,7 +7,8 @@ rate) and hands the simulations its matrices, so that the simulated controller i
 exported one, matrix for matrix (the same ``controller_sha256``). The ``nominal``
 companion is the deployed gains without ``Q``. At a rate where no feed-forward makes
 the sampled loop passive (:class:`~admittance.export.rate.RateInfeasibleError`: export
-refuses it) the continuous design's sampled controller runs instead, and
+refuses it), or where the rate-aware program fails (:class:`~admittance.exceptions.NumericalError`:
+export fails too), the continuous design's sampled controller runs instead, and
 :attr:`SimulationControllers.info` says so.
 """
 
@@ -16,6 +17,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
 
+from ..exceptions import NumericalError
 from .deployed import DeployedController, deploy
 from .rate import RateInfeasibleError, change_text
 
@@ -95,7 +97,7 @@ def simulation_controllers(design: "Design", rate: float, *, baselines: bool = F
 
     try:
         dep: DeployedController | None = deploy(design, rate, measure_float=False)
-    except RateInfeasibleError as exc:
+    except (RateInfeasibleError, NumericalError) as exc:  # export refuses (or fails at) this rate: said in info
         dep, why = None, str(exc)
     if dep is not None:
         d = dep.rate_design.design

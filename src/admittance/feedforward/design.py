@@ -246,8 +246,10 @@ def feedforward_design(
             if not auto:
                 raise
             # A solver failure on a feasible problem is a reason to take the other method, not to refuse.
-            notes.append(f"the KYP program failed ({exc.args[0].split(';')[0]}); fell back to the cutting-plane "
-                         "method")
+            why = exc.args[0].split(";")[0]
+            # Said once: a message that already names the KYP program is not wrapped in the same words again.
+            notes.append(f"{why if why.startswith('the KYP program') else f'the KYP program failed ({why})'}; "
+                         "fell back to the cutting-plane method")
             method = "cutting-plane"
         else:
             if auto and not result.ev.passivity.passive:

@@ -29,6 +29,8 @@ from ..exceptions import InfeasibleError, MissingExtraError
 if TYPE_CHECKING:  # pragma: no cover
     from ..config import DesignConfig
     from ..export import DeployedController
+    from ..linear_simulation import LinearSimulationResult
+    from ..robots.simulate import RobotSimulation
     from ..simulation import SimulationResult
     from ..synthesis import Design
 
@@ -57,11 +59,15 @@ class Report:
         The controller deployed at the report's rate (its ``rate_design.design`` is the
         design the rest of the report describes).
     simulation
-        Section IV with the deployed controller and the baselines.
+        Section IV with the deployed controller and the baselines (a mechanical joint model).
     lowest_passive_rate
         Lowest rate [Hz] at which the continuous design's sampled loop is passive, or ``None``.
     html
         The rendered page.
+    robot_simulation
+        The nonlinear robot simulation (a URDF robot), with the deployed controller.
+    linear_simulation
+        The linear simulation of a raw state-space model (interaction force only).
     """
 
     config: "DesignConfig"
@@ -70,6 +76,8 @@ class Report:
     simulation: "SimulationResult | None"
     lowest_passive_rate: float | None
     html: str
+    robot_simulation: "RobotSimulation | None" = None
+    linear_simulation: "LinearSimulationResult | None" = None
 
 
 def tolerances() -> list[dict[str, str]]:
@@ -159,18 +167,51 @@ def _svg(path: Path) -> str:
     return svg
 
 
-def _figures(design: "Design", sim: "SimulationResult | None", directory: Path) -> dict[str, str]:
+def _figures(design: "Design", sim: "SimulationResult | None", robot_sim: "RobotSimulation | None",
+             directory: Path) -> dict[str, str]:
     from .._lti import SS
-    from ..plots import plot_bode, plot_passivity, plot_time_response
+    from ..export.deployed import port_channels
+    from ..plots import plot_bode, plot_passivity, plot_robot_motion, plot_time_response
 
     Dm = design.problem.desired
     q2 = design.problem.plant.q2
     desired = SS(Dm.Ad, Dm.Bd, Dm.Cd, np.zeros((q2, q2)))
-    figs = {"passivity": plot_passivity(design.admittance, design.admittance_passivity, directory)}
+    names, unit = port_channels(design.problem)
+    figs = {"passivity": plot_passivity(design.admittance, design.admittance_passivity, directory, unit=unit),
+            "fig7": plot_bode(design.admittance, desired, directory, channels=names, unit=unit)}
     if sim is not None:
         figs["fig6"] = plot_time_response(sim, directory)
-        figs["fig7"] = plot_bode(design.admittance, desired, directory)
+    if robot_sim is not None:
+        figs["robot_motion"] = plot_robot_motion(robot_sim, directory)
     return {k: _svg(next(p for p in v if p.suffix == ".svg")) for k, v in figs.items()}
+
+
+def _robot(problem: Any) -> dict[str, Any] | None:
+    """The robot section: pose, ``g(q0)``, joints and their units, frame, axes, effort limits (``None``: no robot)."""
+    from ..export.deployed import wiring
+
+    setup = problem.metadata.get("robot")
+    if setup is None:
+        return None
+    w = wiring(problem)
+    lin = setup.linearization
+    return {"joints": w["joints"], "units": [s_["unit"] for s_ in w["u"]], "pose": w["q0"], "g_q0": w["g_q0"],
+            "pose_units": [s_["unit"] for s_ in w["y"]], "effort_limit": np.asarray(lin.effort_limit, float).tolist(),
+            "frame": w["frame"], "axes": w["axes"], "wrench_axes": w["wrench_axes"], "source": str(setup.robot.source),
+            "w2": w["w2"], "port": w["port"]}
+
+
+_RST_ROLE = re.compile(r":(?:func|data|class|meth|mod|attr|exc):`~?([^`]+)`")
+_RST_CODE = re.compile(r"``([^`]+)``")
+
+
+def _rst(text: str) -> str:
+    """A tolerance's reStructuredText comment as HTML: ``code`` in ``<code>``, a role by its last name, escaped."""
+    from markupsafe import escape
+
+    out = str(escape(text))
+    out = _RST_ROLE.sub(lambda m: f"<code>{m.group(1).split('.')[-1]}</code>", out)
+    return _RST_CODE.sub(lambda m: f"<code>{m.group(1)}</code>", out)
 
 
 def _numeric(mech: dict[str, Any] | None) -> dict[str, Any] | None:
@@ -210,6 +251,7 @@ def build_report(config: "DesignConfig", *, rate: float | None = None, design: "
         No feed-forward makes the sampled loop passive at ``rate``.
     """
     from .. import __version__
+    from .._lti import SS, Sampled
     from ..baselines import force_feedforward_controller, pd_position_controller
     from ..export import deploy
     from ..sampled import lowest_passive_rate
@@ -226,14 +268,26 @@ def build_report(config: "DesignConfig", *, rate: float | None = None, design: "
         lowest: float | None = lowest_passive_rate(d0.problem, d0.sampled_controller, start=sc.rate)
     except InfeasibleError:
         lowest = None
-    sim = None
+    # The deployed controller itself (its matrices, not a re-discretization) and its gains without Q.
+    K = Sampled(SS(dep.A, dep.B, dep.C, dep.D), dep.period)
+    ctrls: dict[str, Any] = {"complementary": K, "nominal": d.sampled_controller(sc.rate, with_q=False)}
+    sim = robot_sim = linear_sim = None
+    robot = _robot(d.problem)
     if mech is not None:
-        ctrls = {"complementary": d.sampled_controller(sc.rate), "nominal": d.sampled_controller(sc.rate, with_q=False),
-                 "pd_position": pd_position_controller(d.problem), "force_feedforward": force_feedforward_controller(d.problem)}
+        ctrls.update(pd_position=pd_position_controller(d.problem), force_feedforward=force_feedforward_controller(d.problem))
         sim = simulate(d.problem, ctrls, sc)
+    elif robot is not None:
+        from ..robots.simulate import simulate_robot
+
+        robot_sim = simulate_robot(d.problem, ctrls, replace(config.scenario, rate=sc.rate))
+    else:
+        from ..linear_simulation import simulate_linear
+
+        linear_sim = simulate_linear(d.problem, ctrls, sc)
     with tempfile.TemporaryDirectory(prefix="admittance-report-") as tmp:
-        svgs = {k: Markup(v) for k, v in _figures(d, sim, Path(tmp)).items()}
+        svgs = {k: Markup(v) for k, v in _figures(d, sim, robot_sim, Path(tmp)).items()}
     from ..export import controller_dict
+    from ..export.rate import change_text
 
     cert = dep.certificates()
     pas = d.admittance_passivity
@@ -248,10 +302,15 @@ def build_report(config: "DesignConfig", *, rate: float | None = None, design: "
         sampled=dep.rate_design.sampled, rate_design=dep.rate_design,
         sampled_verdict=dep.rate_design.sampled.verdict,
         lowest=lowest, sim=sim, scenario=sc.to_dict(), svgs=svgs, dep=dep, export=controller_dict(dep),
-        tolerances=tolerances(), timings=d0.timings,
+        tolerances=[dict(t, why=Markup(_rst(t["why"]))) for t in tolerances()], timings=d0.timings,
+        robot=robot, robot_sim=robot_sim, linear_sim=linear_sim,
+        C1d=d.problem.C1d if d.problem.desired.Ad.shape[0] != d.problem.plant.n
+        or not np.array_equal(d.problem.C1d, d.problem.plant.C1) else None,
+        hinf_change=change_text(d0.feedforward.hinf_z1w2, FF.hinf_z1w2, 10),
     )
     html = template.render(**ctx)
-    return Report(config=config, continuous=d0, deployed=dep, simulation=sim, lowest_passive_rate=lowest, html=html)
+    return Report(config=config, continuous=d0, deployed=dep, simulation=sim, lowest_passive_rate=lowest, html=html,
+                  robot_simulation=robot_sim, linear_simulation=linear_sim)
 
 
 def render_report(report: Report) -> str:

@@ -488,6 +488,12 @@ def draw_passivity_map(ok: Sequence[Mapping[str, Any]], cases: Any, figdir: Path
     return [_save(fig, figdir, "passivity_map")]
 
 
+#: Relative spread (of the largest magnitude) at or below which a histogram would show rounding only: a note instead.
+HISTOGRAM_ROUNDING = 1e-9
+#: Relative spread below which values are plotted relative to their median (no offset on the tick labels).
+HISTOGRAM_OFFSET = 1e-3
+
+
 def draw_histograms(ok: Sequence[Mapping[str, Any]], figdir: Path) -> list[Path]:
     """``figdir/histograms.png``: histograms of the margins, norms and the slowest coupled pole.
 
@@ -502,15 +508,34 @@ def draw_histograms(ok: Sequence[Mapping[str, Any]], figdir: Path) -> list[Path]
                              "sampled_coupled_slowest_pole") if any(c in r for r in ok)]
     if not (ok and hist_cols):
         return []
+    from matplotlib.ticker import MaxNLocator
+
     fig, axs = _subplots(len(hist_cols), (3.6 * len(hist_cols), 3.4))
     for ax, c in zip(axs[0], hist_cols):
         vals = _finite([r.get(c) for r in ok])
         nonfinite = len(ok) - vals.size
+        note = ""
         if vals.size:
-            ax.hist(vals, bins=30, color="tab:blue")
-        ax.set_title(c + (f"\n({nonfinite} not finite)" if nonfinite else ""), fontsize=9)
+            med = float(np.median(vals))
+            spread = float(vals.max() - vals.min())
+            scale = max(abs(med), float(np.abs(vals).max()), 1e-300)
+            if spread <= HISTOGRAM_ROUNDING * scale:  # every case the same value to rounding: no histogram of noise
+                ax.text(0.5, 0.5, f"every case {med:.8g}\n(spread {spread:.2g}: rounding)", ha="center", va="center",
+                        transform=ax.transAxes, fontsize=9)
+                ax.set_xticks([])
+                ax.set_yticks([])
+            elif spread <= HISTOGRAM_OFFSET * scale:  # a narrow spread around an offset: shown relative to the median
+                ax.hist(vals - med, bins=30, color="tab:blue")
+                note = f"\nminus its median {med:.8g}"
+            else:
+                ax.hist(vals, bins=30, color="tab:blue")
+        ax.xaxis.set_major_locator(MaxNLocator(nbins=4))
+        ax.ticklabel_format(axis="x", style="sci", scilimits=(-3, 4), useOffset=False)
+        ax.yaxis.set_major_locator(MaxNLocator(integer=True))
+        ax.tick_params(axis="x", labelsize=8)
+        ax.set_title(c + note + (f"\n({nonfinite} not finite)" if nonfinite else ""), fontsize=9)
         ax.set_ylabel("cases")
-    fig.subplots_adjust(left=0.045, right=0.99, bottom=0.14, top=0.84, wspace=0.3)
+    fig.subplots_adjust(left=0.045, right=0.99, bottom=0.14, top=0.80, wspace=0.3)
     return [_save(fig, figdir, "histograms")]
 
 
