@@ -37,8 +37,31 @@ from typing import Callable, Iterator
 
 from .exceptions import InvalidInputError, OutputError
 
-__all__ = ["csv_column", "Interrupted", "write_atomic", "check_output_file", "output_path", "prepare_directory", "remove_created",
+__all__ = ["csv_column", "new_file_mode", "Interrupted", "write_atomic", "check_output_file", "output_path", "prepare_directory", "remove_created",
            "staged_directory", "interrupts_as_exceptions"]
+
+
+def new_file_mode() -> int:
+    """The mode ``open()`` would give a new file: ``0o666 & ~umask``.
+
+    The umask is read from ``/proc/self/status`` where there is one (Linux): setting it to read it
+    (``os.umask``) would change it for a moment for every thread of the process, and a file another
+    thread (a sweep's writer, a progress display) created in that moment would get mode 0666.
+
+    Returns
+    -------
+    int
+    """
+    try:
+        with open("/proc/self/status", encoding="ascii") as fh:
+            for line in fh:
+                if line.startswith("Umask:"):
+                    return 0o666 & ~int(line.split()[1], 8)
+    except (OSError, ValueError, IndexError):
+        pass
+    umask = os.umask(0o022)
+    os.umask(umask)
+    return 0o666 & ~umask
 
 
 def csv_column(signal: str, unit: str, channel: str | int | None = None) -> str:
@@ -203,9 +226,7 @@ def write_atomic(path: str | os.PathLike[str], text: str | bytes) -> Path:
             if os.geteuid() == 0 and (st.st_uid, st.st_gid) != (os.getuid(), os.getgid()):
                 os.chown(tmp, st.st_uid, st.st_gid)
         else:
-            umask = os.umask(0)
-            os.umask(umask)
-            os.chmod(tmp, 0o666 & ~umask)  # mkstemp creates 0600; give a new file the usual permissions
+            os.chmod(tmp, new_file_mode())  # mkstemp creates 0600; give a new file the usual permissions
         os.replace(tmp, target)
     except OSError as exc:
         Path(tmp).unlink(missing_ok=True)

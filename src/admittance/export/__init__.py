@@ -76,7 +76,7 @@ def write_files(out: Path, files: dict[str, str]) -> list[Path]:
     list of Path
         The written paths.
     """
-    from ..output import prepare_directory, staged_directory
+    from ..output import new_file_mode, prepare_directory, staged_directory
 
     out = prepare_directory(out, [])
 
@@ -85,9 +85,7 @@ def write_files(out: Path, files: dict[str, str]) -> list[Path]:
         for name, text in files.items():
             p = tmp / name
             p.write_text(text, encoding="utf-8")
-            umask = os.umask(0)
-            os.umask(umask)
-            os.chmod(p, 0o666 & ~umask)  # mkdtemp's folder is private; the files get the usual mode
+            os.chmod(p, new_file_mode())  # mkdtemp's folder is private; the files get the usual mode
             paths.append(p)
         return paths
 
