@@ -341,3 +341,44 @@ def test_report_in_chromium(chromium, paper_report, tmp_path):
     out = Path(os.environ.get("ADMITTANCE_SCREENSHOT_DIR", tmp_path))
     out.mkdir(parents=True, exist_ok=True)
     img.save(out / "report_screenshot.png")
+
+
+@pytest.mark.slow
+def test_paper_report_reads_as_a_report(paper_report):
+    """Issue 24 item 5: tolerances in an appendix in plain words (no raw reStructuredText), z1 as the plant has it."""
+    rep, _ = paper_report
+    html = rep.html
+    assert "``" not in html and not re.search(r":(func|data|class|mod|meth|attr):`", html)
+    assert html.index('id="tolerances"') > html.index('id="sampled"')  # an appendix, after the deployment
+    assert 'id="z1-form">z1 = C1 (x − x_d) + D13 u<' in html and 'id="C1d"' not in html  # same sizes, C1d = C1
+    assert 'id="robot"' not in html
+
+
+@pytest.fixture(scope="module")
+def arm_report():
+    pytest.importorskip("pinocchio")
+    return build_report(load_config(EXAMPLES / "planar_arm.toml"))
+
+
+@pytest.mark.slow
+def test_robot_report_has_the_robot_and_its_simulation(arm_report):
+    """The planar arm: robot section (pose, g(q0), frame, axes), C1d for a 6-state plant and a 4-state desired
+    model, the nonlinear simulation with the deployed controller, enough digits for the rate's change."""
+    rep = arm_report
+    html = rep.html
+    setup = rep.deployed.rate_design.design.problem.metadata["robot"]
+    lin = setup.linearization
+    assert 'id="robot-frame">tool<' in html and 'id="robot-axes">x, z<' in html
+    for j, q, g in zip(lin.joint_names, lin.pose, lin.gravity_torque):
+        assert f"<td>{j}</td>" in html and f"{q:.6g} rad" in html and f"{g:.6g} N·m" in html
+    assert 'id="z1-form">z1 = C1 x − C1d x_d + D13 u<' in html and 'id="C1d"' in html
+    assert "No simulation" not in html and 'id="robot-simulation"' in html
+    sim = rep.robot_simulation
+    assert sim is not None and sim.scenario.payload_inertia
+    for m in sim.metrics.values():
+        assert f"{m['rms_position_after']:.4g}" in html
+    assert html.count("<svg") >= 3  # passivity, robot motion, Bode
+    # The rate's change of ||T_z1w2|| shown with the digits that differ (not "1.57747 -> 1.57747").
+    before, after = re.search(r"\|\|T_z1w2\|\|_inf ([0-9.]+) -&gt; ([0-9.]+)", html).groups()
+    assert before != after
+    assert "failed (the KYP program" not in html
