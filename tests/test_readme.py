@@ -256,13 +256,17 @@ def _robot_run(path, nominal=True, **scenario_changes):
     from admittance.robots.simulate import simulate_robot
     from admittance.sampled import sampled_passivity
 
+    from admittance.export.simulated import simulation_controllers
+
     cfg, d = _design(path)
     sc = replace(cfg.scenario, **scenario_changes)
-    controllers = {"complementary": d.sampled_controller(sc.rate)}
+    ran = simulation_controllers(d, sc.rate)  # the exported controller, as simulate runs it
+    controllers = {"complementary": ran.controllers["complementary"]}
     if nominal:
-        controllers["nominal"] = d.sampled_controller(sc.rate, with_q=False)
+        controllers["nominal"] = ran.controllers["nominal"]
     sim = simulate_robot(cfg.problem, controllers, sc)
-    return cfg, d, sim, sampled_passivity(cfg.problem, controllers["complementary"], sc.rate)
+    # The README's sampled-data margins are the continuous design's (the reason export re-chooses the feed-forward).
+    return cfg, d, sim, sampled_passivity(cfg.problem, d.sampled_controller(sc.rate), sc.rate)
 
 
 @pytest.mark.slow
