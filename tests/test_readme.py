@@ -253,10 +253,9 @@ def _robot_run(path, nominal=True, **scenario_changes):
     """``admittance simulate CONFIG`` for a URDF robot, as :func:`admittance.robots.cli.simulate_robot_command` runs it."""
     from dataclasses import replace
 
+    from admittance.export.simulated import simulation_controllers
     from admittance.robots.simulate import simulate_robot
     from admittance.sampled import sampled_passivity
-
-    from admittance.export.simulated import simulation_controllers
 
     cfg, d = _design(path)
     sc = replace(cfg.scenario, **scenario_changes)
