@@ -108,3 +108,19 @@ def test_payload_is_a_point_mass_on_the_link():
     # And the mass is really there: without a payload the two models are one.
     none = simulate_robot(cfg.problem, K, replace(sc, payload=0.0))
     assert np.abs(none.motion["complementary"][-1]).max() < 0.1 * np.abs(pw).max()
+
+
+def test_the_simulations_take_the_deployed_controller_itself():
+    """``simulate(problem, {"complementary": deployed})``: the exported matrices run, as ``deployed.sampled()``."""
+    from admittance.export import deploy
+    from admittance.linear_simulation import simulate_linear
+    from admittance.simulation import Scenario, simulate
+
+    cfg = load_config(EXAMPLES / "paper.toml")
+    dep = deploy(design(cfg.problem), 1000.0, measure_float=False)
+    sc = Scenario(duration=11.0)
+    a = simulate(cfg.problem, {"c": dep}, sc).u["c"]
+    b = simulate(cfg.problem, {"c": dep.sampled()}, sc).u["c"]
+    assert np.array_equal(a, b)
+    la = simulate_linear(cfg.problem, {"c": dep}, sc).u["c"]
+    assert np.array_equal(la, simulate_linear(cfg.problem, {"c": dep.sampled()}, sc).u["c"])

@@ -29,7 +29,7 @@ from numpy.typing import NDArray
 from ._lti import SS, hold_matrices
 from .exceptions import InvalidInputError
 from .problem import AdmittanceProblem
-from .simulation import DIVERGENCE_LIMIT, Sampled, Scenario, _sine_response, discretize
+from .simulation import DIVERGENCE_LIMIT, Sampled, Scenario, _sine_response, as_sampled, discretize
 
 __all__ = ["LinearSimulationResult", "simulate_linear", "LINEAR_METRIC_KEYS"]
 
@@ -84,7 +84,8 @@ def simulate_linear(
         Any design problem (mechanical or state-space).
     controllers
         Name -> controller with inputs ``[y; w2]`` and output ``u``: continuous
-        (discretized by ``method``) or :class:`~admittance.simulation.Sampled` at the scenario's rate.
+        (discretized by ``method``), :class:`~admittance.simulation.Sampled` at the scenario's rate,
+        or a deployed controller (:class:`admittance.export.DeployedController`: the exported matrices).
     scenario
         Duration, rate, force, sensor noise and seed are used; the disturbance keys are not (see above).
     method
@@ -104,7 +105,7 @@ def simulate_linear(
     names = list(controllers)
     disc = []
     for nm in names:
-        K = controllers[nm]
+        K = as_sampled(controllers[nm])
         if isinstance(K, Sampled):
             if abs(K.period - Ts) > 1e-12 * Ts:
                 raise InvalidInputError(f"controller {nm!r} is sampled at {1 / K.period:g} Hz, the scenario at {sc.rate:g} Hz")

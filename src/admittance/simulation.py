@@ -41,7 +41,7 @@ from .exceptions import InvalidInputError
 from .problem import AdmittanceProblem
 from .tolerances import MAX_STEPS
 
-__all__ = ["Scenario", "SimulationResult", "Sampled", "simulate", "discretize", "mechanics", "METRIC_KEYS",
+__all__ = ["Scenario", "SimulationResult", "Sampled", "as_sampled", "simulate", "discretize", "mechanics", "METRIC_KEYS",
            "DIVERGENCE_LIMIT"]
 
 Matrix = NDArray[np.float64]
@@ -213,6 +213,24 @@ def _sine_response(A: Matrix, B: Matrix, amplitude: float, omega: float, h: floa
     return W @ Psi.T
 
 
+def as_sampled(controller: Any) -> Any:
+    """A controller as the simulations take it: a deployed controller (anything with a ``sampled()`` method,
+    :meth:`admittance.export.DeployedController.sampled`) becomes its :class:`Sampled` matrices; anything
+    else is returned as it is.
+
+    Parameters
+    ----------
+    controller
+        A continuous :class:`SS`, a :class:`Sampled`, or a deployed controller.
+
+    Returns
+    -------
+    SS or Sampled
+    """
+    to_sampled = getattr(controller, "sampled", None)
+    return to_sampled() if callable(to_sampled) else controller
+
+
 def mechanics(problem: AdmittanceProblem) -> dict[str, Matrix]:
     """The joint matrices of a mechanical problem; a clear error for a raw state-space one.
 
@@ -247,8 +265,9 @@ def simulate(
         :func:`~admittance.builders.joints_problem`).
     controllers
         Name -> controller with inputs ``[y; τ]`` and output ``u``: a
-        continuous-time :class:`SS` (discretized here by ``method``) or a
-        :class:`Sampled` discrete-time one at the scenario's rate.
+        continuous-time :class:`SS` (discretized here by ``method``), a
+        :class:`Sampled` discrete-time one at the scenario's rate, or a deployed
+        controller (:class:`admittance.export.DeployedController`: the exported matrices).
     scenario
         The scenario; the paper's by default.
     method
@@ -279,7 +298,7 @@ def simulate(
     # Controllers, discretized, stacked into one block-diagonal system with the shared input τ.
     disc = []
     for nm in names:
-        K = controllers[nm]
+        K = as_sampled(controllers[nm])
         if isinstance(K, Sampled):
             if abs(K.period - Ts) > 1e-12 * Ts:
                 raise InvalidInputError(f"controller {nm!r} is sampled at {1 / K.period:g} Hz, the scenario at {sc.rate:g} Hz")

@@ -29,6 +29,7 @@ from .rate import RateDesign, rate_aware_design
 from .runtime import GuardSettings, PortMap, port_map
 
 if TYPE_CHECKING:  # pragma: no cover
+    from .._lti import Sampled
     from ..problem import AdmittanceProblem
     from ..simulation import Scenario
     from ..synthesis import Design
@@ -135,6 +136,21 @@ class DeployedController:
     def period(self) -> float:
         """Sampling period [s]."""
         return 1.0 / self.rate
+
+    def sampled(self) -> "Sampled":
+        """The deployed matrices as a :class:`~admittance._lti.Sampled` controller, for the simulations.
+
+        :func:`admittance.simulation.simulate`, :func:`admittance.linear_simulation.simulate_linear` and
+        :func:`admittance.robots.simulate.simulate_robot` take this (or the controller itself) and run
+        exactly the matrices the generated code holds (without the run-time guard and saturation).
+
+        Returns
+        -------
+        Sampled
+        """
+        from .._lti import Sampled
+
+        return Sampled(SS(self.A, self.B, self.C, self.D), self.period)
 
     @property
     def ny(self) -> int:

@@ -91,7 +91,6 @@ def simulation_controllers(design: "Design", rate: float, *, baselines: bool = F
     -------
     SimulationControllers
     """
-    from .._lti import SS, Sampled
     from ..provenance import problem_hash
     from ..sampled import sampled_passivity
 
@@ -101,7 +100,7 @@ def simulation_controllers(design: "Design", rate: float, *, baselines: bool = F
         dep, why = None, str(exc)
     if dep is not None:
         d = dep.rate_design.design
-        K = Sampled(SS(dep.A, dep.B, dep.C, dep.D), dep.period)
+        K = dep.sampled()
         sampled = dep.rate_design.sampled
         info = controller_info(dep)
     else:

@@ -251,7 +251,6 @@ def build_report(config: "DesignConfig", *, rate: float | None = None, design: "
         No feed-forward makes the sampled loop passive at ``rate``.
     """
     from .. import __version__
-    from .._lti import SS, Sampled
     from ..baselines import force_feedforward_controller, pd_position_controller
     from ..export import deploy
     from ..sampled import lowest_passive_rate
@@ -269,8 +268,7 @@ def build_report(config: "DesignConfig", *, rate: float | None = None, design: "
     except InfeasibleError:
         lowest = None
     # The deployed controller itself (its matrices, not a re-discretization) and its gains without Q.
-    K = Sampled(SS(dep.A, dep.B, dep.C, dep.D), dep.period)
-    ctrls: dict[str, Any] = {"complementary": K, "nominal": d.sampled_controller(sc.rate, with_q=False)}
+    ctrls: dict[str, Any] = {"complementary": dep.sampled(), "nominal": d.sampled_controller(sc.rate, with_q=False)}
     sim = robot_sim = linear_sim = None
     robot = _robot(d.problem)
     if mech is not None:

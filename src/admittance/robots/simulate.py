@@ -241,7 +241,8 @@ def simulate_robot(
         Built by :func:`~admittance.robots.problem.urdf_problem`.
     controllers
         Name -> :class:`~admittance.simulation.Sampled` controller at the
-        scenario's rate (inputs ``[y; w2]``, output ``u``), e.g.
+        scenario's rate (inputs ``[y; w2]``, output ``u``), e.g. the deployed one
+        (:class:`admittance.export.DeployedController`, taken as it is) or
         ``design.sampled_controller(rate)``.
     scenario
         The scenario (defaults of :class:`RobotScenario`).
@@ -265,7 +266,7 @@ def simulate_robot(
         The simulated robot diverged (non-finite state).
     """
     pin = require_pinocchio()
-    from ..simulation import Sampled
+    from ..simulation import Sampled, as_sampled
 
     sc = scenario or RobotScenario()
     setup: RobotSetup = robot_setup(problem)
@@ -317,6 +318,7 @@ def simulate_robot(
 
     disc: dict[str, SS] = {}
     for nm, K in controllers.items():
+        K = as_sampled(K)
         if not isinstance(K, Sampled):
             raise InvalidInputError(f"controller {nm!r} must be sampled (Design.sampled_controller(rate))")
         if abs(K.period - Ts) > 1e-12 * Ts:
