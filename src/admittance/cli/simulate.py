@@ -56,16 +56,12 @@ def controllers(problem: AdmittanceProblem, result: Design, rate: float) -> dict
     Returns
     -------
     dict
-        ``complementary`` (with Q), ``nominal`` (without), ``pd_position`` and ``force_feedforward``.
+        ``complementary`` (with Q: the exported controller, :func:`admittance.export.deploy`), ``nominal``
+        (its gains without Q), ``pd_position`` and ``force_feedforward``.
     """
-    from ..baselines import force_feedforward_controller, pd_position_controller
+    from ..export.simulated import simulation_controllers
 
-    return {
-        "complementary": result.sampled_controller(rate),
-        "nominal": result.sampled_controller(rate, with_q=False),
-        "pd_position": pd_position_controller(problem),
-        "force_feedforward": force_feedforward_controller(problem),
-    }
+    return simulation_controllers(result, rate, baselines=True).controllers
 
 
 def simulation_and_sampled(cfg: DesignConfig, result: Design, scenario: Scenario,
@@ -88,17 +84,20 @@ def simulation_and_sampled(cfg: DesignConfig, result: Design, scenario: Scenario
     tuple
         The :class:`~admittance.simulation.SimulationResult` and the report's ``sampled_data`` entry.
     """
-    from ..sampled import lowest_passive_rate, sampled_passivity
+    from ..export.simulated import simulation_controllers
+    from ..sampled import lowest_passive_rate
     from ..simulation import simulate as run_simulation
 
     step = step or (lambda name: None)
     problem = cfg.problem
+    step(f"deploying at {scenario.rate:g} Hz (the exported controller)")
+    ran = simulation_controllers(result, scenario.rate, baselines=True)
     step(f"simulating the four controllers ({scenario.duration:g} s at {scenario.rate:g} Hz)")
-    sim = run_simulation(problem, controllers(problem, result, scenario.rate), scenario)
+    sim = run_simulation(problem, ran.controllers, scenario)
     from ..exceptions import InfeasibleError
 
     step("sampled-data passivity and the lowest passive rate")
-    at_rate = sampled_passivity(problem, result.sampled_controller(scenario.rate), scenario.rate)
+    at_rate = ran.sampled
     try:
         lowest: float | None = lowest_passive_rate(problem, result.sampled_controller, start=scenario.rate)
     except InfeasibleError:  # a diagnostic, not a failure of the run: report that none was found
@@ -116,6 +115,7 @@ def simulation_and_sampled(cfg: DesignConfig, result: Design, scenario: Scenario
         "lowest_passive_rate": lowest,
         "output": "sample-averaged velocity",
         "controller_discretization": "observer-consistent (admittance.controller.sampled_controller)",
+        "controller": ran.info,
     }
     return sim, sampled
 
@@ -182,7 +182,10 @@ def figures(result: Design, sim: SimulationResult, directory: Path) -> list[Path
     Dm = result.problem.desired
     q2 = result.problem.plant.q2
     desired = SS(Dm.Ad, Dm.Bd, Dm.Cd, np.zeros((q2, q2)))
-    figs = write_all(sim, result.admittance, desired, result.admittance_passivity, directory)
+    from ..export.deployed import port_channels
+
+    names, unit = port_channels(result.problem)
+    figs = write_all(sim, result.admittance, desired, result.admittance_passivity, directory, channels=names, unit=unit)
     return [p for paths in figs.values() for p in paths]
 
 
@@ -208,8 +211,11 @@ def frequency_figures(result: Design, directory: Path) -> list[Path]:
     Dm = result.problem.desired
     q2 = result.problem.plant.q2
     desired = SS(Dm.Ad, Dm.Bd, Dm.Cd, np.zeros((q2, q2)))
-    return (plot_bode(result.admittance, desired, directory)
-            + plot_passivity(result.admittance, result.admittance_passivity, directory))
+    from ..export.deployed import port_channels
+
+    names, unit = port_channels(result.problem)
+    return (plot_bode(result.admittance, desired, directory, channels=names, unit=unit)
+            + plot_passivity(result.admittance, result.admittance_passivity, directory, unit=unit))
 
 
 def simulate(
@@ -287,6 +293,9 @@ def simulate(
     screen.print(table)
     screen.print(f"sampled-data admittance at {scenario.rate:g} Hz: {sampled_verdict(sampled)}; {lowest_text}",
                  markup=False)
+    from ..export.simulated import ran_text
+
+    screen.print(ran_text(sampled["controller"]), markup=False)
     for p in written:
         screen.print(f"wrote {p}")
 
@@ -296,19 +305,19 @@ def _simulate_linear(cfg: DesignConfig, result: Design, scenario: Scenario, out_
     """``simulate`` for a state-space model: :func:`admittance.linear_simulation.simulate_linear`."""
     import numpy as np
 
+    from ..export.simulated import simulation_controllers
     from ..linear_simulation import LINEAR_METRIC_KEYS, simulate_linear
-    from ..sampled import sampled_passivity
+    from ..output import csv_column
 
     sys.stderr.write("note: a state-space model identifies no joint torque: linear simulation with the "
                      "interaction force only (no disturbance), complementary and nominal controllers\n")
-    compared = {"complementary": result.sampled_controller(scenario.rate),
-                "nominal": result.sampled_controller(scenario.rate, with_q=False)}
-    sim = simulate_linear(cfg.problem, compared, scenario)
-    at = sampled_passivity(cfg.problem, compared["complementary"], scenario.rate)
+    ran = simulation_controllers(result, scenario.rate)
+    sim = simulate_linear(cfg.problem, ran.controllers, scenario)
+    at = ran.sampled
     sampled = {"rate": scenario.rate, "stable": at.stable, "spectral_radius": at.spectral_radius,
                "passive": at.passive, "margin": at.margin if at.stable else None,
                "verdict": at.verdict if at.stable else "unstable", "tolerance": at.tolerance if at.stable else None,
-               "frequency": at.frequency if at.stable else None}
+               "frequency": at.frequency if at.stable else None, "controller": ran.info}
     for name, t in sim.diverged.items():
         sys.stderr.write(f"warning: the loop with controller {name!r} diverged (a state beyond "
                          f"{DIVERGENCE_LIMIT:.0e} at t = {t:.4g} s): no metrics for it\n")
@@ -319,8 +328,8 @@ def _simulate_linear(cfg: DesignConfig, result: Design, scenario: Scenario, out_
             if name in sim.diverged:
                 continue
             q2, m = sim.tau.shape[1], sim.u[name].shape[1]
-            cols = (["time [s]"] + [f"tau[{i}]" for i in range(q2)] + [f"z2[{i}]" for i in range(q2)]
-                    + [f"y_d[{i}]" for i in range(q2)] + [f"u[{i}]" for i in range(m)])
+            cols = ([csv_column("time", "s")] + [csv_column(s, "", i) for s in ("tau", "z2", "y_d") for i in range(q2)]
+                    + [csv_column("u", "", i) for i in range(m)])  # a raw model: units unspecified
             path = d / f"simulation_{name}.csv"
             np.savetxt(path, np.hstack([sim.time[:, None], sim.tau, sim.z2[name], sim.y_desired, sim.u[name]]),
                        delimiter=",", header=",".join(cols), comments="", fmt="%.9g")
@@ -348,5 +357,8 @@ def _simulate_linear(cfg: DesignConfig, result: Design, scenario: Scenario, out_
     screen = console()
     screen.print(table)
     screen.print(f"sampled-data admittance at {scenario.rate:g} Hz: {sampled_verdict(sampled)}", markup=False)
+    from ..export.simulated import ran_text
+
+    screen.print(ran_text(sampled["controller"]), markup=False)
     for p in written:
         screen.print(f"wrote {p}")

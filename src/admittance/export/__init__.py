@@ -8,6 +8,8 @@
 * :mod:`~admittance.export.runtime` — the run-time guard (passivity observer and
   controller, period check, torque-rate limit, saturation, bumpless start, status word)
   and :class:`~admittance.export.runtime.Runtime`, the Python model of the C step;
+* :mod:`~admittance.export.simulated` — :func:`simulation_controllers`: the deployed controller
+  in ``admittance simulate`` and the report (the simulated controller is the exported one);
 * :mod:`~admittance.export.json`, :mod:`~admittance.export.c` — the two file formats;
 * :func:`export` — all of it, written atomically to a directory.
 """
@@ -26,6 +28,7 @@ from .json import JSON_FILE, controller_dict, render_json
 from .native import NativeRuntime, find_compiler, runtime_for
 from .rate import RateDesign, RateInfeasibleError, lowest_workable_rate, rate_aware_design
 from .runtime import GuardSettings, Runtime, RuntimeRun, status_names
+from .simulated import SimulationControllers, controller_info, simulation_controllers
 
 if TYPE_CHECKING:  # pragma: no cover
     from ..simulation import Scenario
@@ -37,6 +40,7 @@ __all__ = [
     "RateInfeasibleError", "rate_aware_design", "lowest_workable_rate", "HEADER", "SOURCE", "JSON_FILE",
     "GuardSettings", "Runtime", "RuntimeRun", "status_names", "header_example", "wiring",
     "NativeRuntime", "runtime_for", "find_compiler",
+    "SimulationControllers", "simulation_controllers", "controller_info",
 ]
 
 #: Accepted output formats.
@@ -74,7 +78,7 @@ def write_files(out: Path, files: dict[str, str]) -> list[Path]:
     list of Path
         The written paths.
     """
-    from ..output import prepare_directory, staged_directory
+    from ..output import new_file_mode, prepare_directory, staged_directory
 
     out = prepare_directory(out, [])
 
@@ -83,9 +87,7 @@ def write_files(out: Path, files: dict[str, str]) -> list[Path]:
         for name, text in files.items():
             p = tmp / name
             p.write_text(text, encoding="utf-8")
-            umask = os.umask(0)
-            os.umask(umask)
-            os.chmod(p, 0o666 & ~umask)  # mkdtemp's folder is private; the files get the usual mode
+            os.chmod(p, new_file_mode())  # mkdtemp's folder is private; the files get the usual mode
             paths.append(p)
         return paths
 

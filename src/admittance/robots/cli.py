@@ -34,6 +34,7 @@ def simulate_robot_command(cfg: Any, duration: Optional[float], rate: Optional[f
     """
     from dataclasses import replace
 
+    from ..export.simulated import ran_text, simulation_controllers
     from ..frontend import (
         console,
         format_vector,
@@ -44,21 +45,20 @@ def simulate_robot_command(cfg: Any, duration: Optional[float], rate: Optional[f
         scenario_changes,
         write_outputs,
     )
-    from ..sampled import sampled_passivity
     from .simulate import simulate_robot
 
     scenario = replace(cfg.scenario, **scenario_changes(duration, rate, noise))
     out_dir = None if out is None else prepare_out(out)
     result = run_design(cfg)
     problem = cfg.problem
-    controllers = {"complementary": result.sampled_controller(scenario.rate),
-                   "nominal": result.sampled_controller(scenario.rate, with_q=False)}
-    sim = simulate_robot(problem, controllers, scenario)
-    at = sampled_passivity(problem, controllers["complementary"], scenario.rate)
+    ran = simulation_controllers(result, scenario.rate)  # the exported controller, and its gains without Q
+    sim = simulate_robot(problem, ran.controllers, scenario)
+    at = ran.sampled
     sampled = {"rate": scenario.rate, "stable": at.stable, "spectral_radius": at.spectral_radius,
                "passive": at.passive, "margin": at.margin if at.stable else None,
                "verdict": at.verdict if at.stable else "unstable", "tolerance": at.tolerance if at.stable else None,
-               "frequency": at.frequency if at.stable else None, "output": "sample-averaged twist"}
+               "frequency": at.frequency if at.stable else None, "output": "sample-averaged twist",
+               "controller": ran.info}
     if not at.passive:
         sys.stderr.write(f"warning: at {scenario.rate:g} Hz the sampled closed-loop admittance is "
                          f"{sampled_verdict(sampled)}\n")
@@ -98,6 +98,7 @@ def simulate_robot_command(cfg: Any, duration: Optional[float], rate: Optional[f
     screen.print("peak joint torques [N·m] (complementary): " + format_vector(m["peak_torque"])
                   + "  limits " + format_vector(m["effort_limit"]), markup=False)
     screen.print(f"sampled-data admittance at {scenario.rate:g} Hz: {sampled_verdict(sampled)}", markup=False)
+    screen.print(ran_text(ran.info), markup=False)
     for p in written:
         screen.print(f"wrote {p}")
 
@@ -121,17 +122,28 @@ def plot_robot_command(cfg: Any, out: str) -> None:
 
     out_dir = prepare_out(out)
     result = run_design(cfg)
-    sim = simulate_robot(cfg.problem, {"complementary": result.sampled_controller(cfg.scenario.rate)}, cfg.scenario)
+    from ..export.simulated import simulation_controllers
+
+    ran = simulation_controllers(result, cfg.scenario.rate)
+    sim = simulate_robot(cfg.problem, {"complementary": ran.controllers["complementary"]}, cfg.scenario)
     Dm, q2 = cfg.problem.desired, cfg.problem.plant.q2
     desired = SS(Dm.Ad, Dm.Bd, Dm.Cd, np.zeros((q2, q2)))
-    files = write_outputs(out_dir, lambda d: plot_robot_motion(sim, d) + plot_bode(result.admittance, desired, d)
-                           + plot_passivity(result.admittance, result.admittance_passivity, d))
+    from ..export.deployed import port_channels
+
+    names, unit = port_channels(cfg.problem)
+    files = write_outputs(out_dir, lambda d: plot_robot_motion(sim, d)
+                          + plot_bode(result.admittance, desired, d, channels=names, unit=unit)
+                          + plot_passivity(result.admittance, result.admittance_passivity, d, unit=unit))
     for p in files:
         sys.stdout.write(f"wrote {p}\n")
 
 
 def write_robot_csv(sim: Any, out: Path) -> list[Path]:
     """One CSV per controller: time, force, desired and actual motion and twist, joints, torques.
+
+    Columns by :func:`admittance.output.csv_column`: ``time [s]``, then per selected axis (or joint)
+    ``w2_x [N]``, ``p_d_x [m]``, ``p_x [m]``, ``v_d_x [m/s]``, ``v_x [m/s]``, then per joint
+    ``q_<joint> [rad]`` and ``tau_<joint> [N·m]`` (the applied torque ``g(q0) + u``).
 
     Parameters
     ----------
@@ -146,15 +158,23 @@ def write_robot_csv(sim: Any, out: Path) -> list[Path]:
     """
     import numpy as np
 
+    from ..output import csv_column
+
+    units = sim.units or tuple(("", "", "") for _ in sim.axes)
+    joints = sim.joints or tuple(range(sim.q[next(iter(sim.q))].shape[1])) if sim.q else ()
+    junits = sim.joint_units or tuple(("", "") for _ in joints)
     paths = []
     for name in sim.motion:
-        k = sim.q[name].shape[1]
-        cols = (["time [s]"] + [f"w2_{a}" for a in sim.axes] + [f"p_d_{a}" for a in sim.axes]
-                + [f"p_{a}" for a in sim.axes] + [f"v_d_{a}" for a in sim.axes] + [f"v_{a}" for a in sim.axes]
-                + [f"q[{i}] [rad]" for i in range(k)] + [f"tau[{i}] [N m]" for i in range(k)])
+        cols = ([csv_column("time", "s")] + [csv_column("w2", u[0], a) for a, u in zip(sim.axes, units)]
+                + [csv_column("p_d", u[1], a) for a, u in zip(sim.axes, units)]
+                + [csv_column("p", u[1], a) for a, u in zip(sim.axes, units)]
+                + [csv_column("v_d", u[2], a) for a, u in zip(sim.axes, units)]
+                + [csv_column("v", u[2], a) for a, u in zip(sim.axes, units)]
+                + [csv_column("q", u[0], j) for j, u in zip(joints, junits)]
+                + [csv_column("tau", u[1], j) for j, u in zip(joints, junits)])
         data = np.hstack([sim.time[:, None], sim.force, sim.desired, sim.motion[name], sim.desired_velocity,
                           sim.velocity[name], sim.q[name], sim.torque[name]])
         path = out / f"robot_{name}.csv"
-        np.savetxt(path, data, delimiter=",", header=",".join(cols), comments="", fmt="%.9g")
+        np.savetxt(path, data, delimiter=",", header=",".join(cols), comments="", fmt="%.9g", encoding="utf-8")
         paths.append(path)
     return paths

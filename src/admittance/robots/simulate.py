@@ -17,9 +17,12 @@ The scenario generalizes Section IV: a sinusoidal push along each selected
 axis in turn (a wrench at the frame, expressed in world axes, entering through
 the Jacobian at the *current* configuration; joint torques for a joint-space
 admittance), ``push_duration`` seconds each, and from the onset (the end of the
-pushes) a payload of ``payload`` kg hanging at the frame, a force
-``(0, 0, -payload * 9.81)`` the force sensor does not measure (a disturbance).
-The desired model is driven by the same measured force. Reported: the RMS
+pushes) a payload of ``payload`` kg held at the frame, which the force sensor does not
+measure (a disturbance): a point mass at the frame's origin added to the body that
+carries it (:func:`~admittance.robots.perturb.perturbed_robot`, ``pinocchio.Inertia``
+addition on a copy of the model), so the robot feels its weight *and* its inertia from
+the onset (``payload_inertia = False``: its weight ``(0, 0, -payload * 9.81)`` N at the
+frame only, the earlier model). The desired model is driven by the same measured force. Reported: the RMS
 admittance error (the frame's displacement and twist on the selected axes
 against the desired model's), the peak joint torques against the URDF's
 effort limits, and how far the robot moved from the design pose.
@@ -40,7 +43,9 @@ from ..problem import AdmittanceProblem
 from ..validation import below_nyquist
 from .linearize import frame_placement
 from .model import require_pinocchio
+from .perturb import payload_frame, perturbed_robot
 from .problem import RobotSetup, robot_setup
+from .units import axis_units, joint_units
 
 __all__ = ["RobotScenario", "RobotSimulation", "simulate_robot", "GRAVITY"]
 
@@ -78,6 +83,9 @@ class RobotScenario:
         Seed of the noise generator.
     substeps
         Runge-Kutta steps per sample.
+    payload_inertia
+        ``True``: the payload is a point mass on the link (weight and inertia); ``False``: its
+        weight only, a force ``-payload * 9.81`` N along world z at the frame.
     """
 
     rate: float = 1000.0
@@ -90,6 +98,7 @@ class RobotScenario:
     noise: float = 0.0
     seed: int = 0
     substeps: int = 2
+    payload_inertia: bool = True
 
     def __post_init__(self) -> None:
         for name in ("rate", "push_duration"):
@@ -106,6 +115,8 @@ class RobotScenario:
             raise InvalidInputError(f"scenario.substeps must be a positive integer; found {self.substeps!r}")
         if not (isinstance(self.seed, int) and self.seed >= 0):
             raise InvalidInputError(f"scenario.seed must be a non-negative integer; found {self.seed!r}")
+        if not isinstance(self.payload_inertia, bool):
+            raise InvalidInputError(f"scenario.payload_inertia must be true or false; found {self.payload_inertia!r}")
         below_nyquist("scenario.force_frequency", self.force_frequency, self.rate, "scenario.rate")
 
     def onset(self, axes: int) -> float:
@@ -189,6 +200,11 @@ class RobotSimulation:
         Names of the selected axes (or joints).
     scenario
         The scenario run.
+    units
+        Per selected axis (or joint) its ``(force, position, velocity)`` units
+        (:mod:`admittance.robots.units`).
+    joints
+        The joint names (of ``q`` and ``torque``), with ``joint_units``: ``(position, effort)`` per joint.
     """
 
     time: Matrix
@@ -203,6 +219,9 @@ class RobotSimulation:
     onset: float
     axes: tuple[str, ...]
     scenario: RobotScenario = field(repr=False)
+    units: tuple[tuple[str, str, str], ...] = ()
+    joints: tuple[str, ...] = ()
+    joint_units: tuple[tuple[str, str], ...] = ()
 
 
 def _rms(e: Matrix) -> float:
@@ -222,7 +241,8 @@ def simulate_robot(
         Built by :func:`~admittance.robots.problem.urdf_problem`.
     controllers
         Name -> :class:`~admittance.simulation.Sampled` controller at the
-        scenario's rate (inputs ``[y; w2]``, output ``u``), e.g.
+        scenario's rate (inputs ``[y; w2]``, output ``u``), e.g. the deployed one
+        (:class:`admittance.export.DeployedController`, taken as it is) or
         ``design.sampled_controller(rate)``.
     scenario
         The scenario (defaults of :class:`RobotScenario`).
@@ -246,7 +266,7 @@ def simulate_robot(
         The simulated robot diverged (non-finite state).
     """
     pin = require_pinocchio()
-    from ..simulation import Sampled
+    from ..simulation import Sampled, as_sampled
 
     sc = scenario or RobotScenario()
     setup: RobotSetup = robot_setup(problem)
@@ -264,7 +284,13 @@ def simulate_robot(
     else:
         S = None
         names = tuple(lin.joint_names)
-        fid = model.nframes - 1  # the payload hangs at the last frame of the chain
+    # The payload's frame: the interaction frame, or the tool (the last frame of the chain) in joint space.
+    pframe = payload_frame(setup.robot, lin.frame if cart else None)
+    fid = setup.robot.frame_id(pframe)
+    loaded = model
+    if sc.payload > 0 and sc.payload_inertia:  # a point mass on the link: weight and inertia, from the onset
+        loaded = perturbed_robot(setup.robot, payload=sc.payload, frame=pframe).model
+    loaded_data = loaded.createData()
     na = len(names)
     if P.q2 != na:
         raise InvalidInputError(f"the problem has {P.q2} interaction inputs but the robot setup {na}")
@@ -286,11 +312,13 @@ def simulate_robot(
             f"empty; give a duration above {onset:g} s (or leave it out: pushes + hold)"
             + (" and a hold above 0" if sc.duration is None else ""))
     h = Ts / sc.substeps
+    junits = joint_units(model, k)
     q0, g0, D = lin.pose, lin.gravity_torque, np.diag(lin.damping)
     weight = np.array([0.0, 0.0, -sc.payload * GRAVITY])
 
     disc: dict[str, SS] = {}
     for nm, K in controllers.items():
+        K = as_sampled(K)
         if not isinstance(K, Sampled):
             raise InvalidInputError(f"controller {nm!r} must be sampled (Design.sampled_controller(rate))")
         if abs(K.period - Ts) > 1e-12 * Ts:
@@ -308,14 +336,17 @@ def simulate_robot(
         ext = tau - D * v
         fh = sc.force(t, na)
         payload_on = t >= onset and sc.payload > 0
-        if cart or payload_on:
+        weight_only = payload_on and not sc.payload_inertia
+        if cart or weight_only:
             J = np.array(pin.computeFrameJacobian(model, data, q, fid, pin.LOCAL_WORLD_ALIGNED))
             if cart:
                 ext = ext + J.T @ (S.T @ fh)
-            if payload_on:
+            if weight_only:
                 ext = ext + J[:3].T @ weight
         if not cart:
             ext = ext + fh
+        if payload_on and sc.payload_inertia:
+            return np.array(pin.aba(loaded, loaded_data, q, v, ext))
         return np.array(pin.aba(model, data, q, v, ext))
 
     # The desired model (linear), driven by the same force, with the same Runge-Kutta steps.
@@ -402,4 +433,6 @@ def simulate_robot(
     return RobotSimulation(
         time=time, force=force, desired=pd, desired_velocity=vd, motion=out_motion, velocity=out_vel, q=out_q,
         torque=out_tau, metrics=metrics, onset=onset, axes=tuple(names), scenario=sc,
+        units=tuple(axis_units(a) for a in names) if cart else tuple((e, p, f"{p}/s") for p, e in junits),
+        joints=tuple(lin.joint_names), joint_units=tuple(junits),
     )
