@@ -29,7 +29,7 @@ from .limits import check_inertia, check_parameter, check_weight_ratio
 from .problem import AdmittanceProblem, DesiredAdmittance, GeneralizedPlant
 from .validation import as_matrix, finite_number, positive_number
 
-__all__ = ["joint_problem", "joints_problem", "state_space_problem", "problem_from_statespace"]
+__all__ = ["joint_problem", "joints_problem", "planar_payload_terms", "state_space_problem", "problem_from_statespace"]
 
 Matrix = NDArray[np.float64]
 
@@ -457,3 +457,40 @@ def problem_from_statespace(
         A=A, B1=B[:, w1], B2=B[:, w2], B3=B[:, u], C1=C[z1], D13=D[np.ix_(z1, u)], C3=C[y], D31=D[np.ix_(y, w1)],
         Cd=Cd, Ad=Yd.A, Bd=Yd.B, gamma=gamma, description=description, C1d=C1d, Cdd=Yd.C,
     )
+
+
+def planar_payload_terms(lever: NDArray[np.float64], pose: NDArray[np.float64], gravity: float
+                         ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """Inertia ``J' J`` and gravity stiffness ``K_g`` per kilogram of a point mass at the tool of a planar arm.
+
+    The tool is at ``p(q) = sum_i l_i [sin phi_i, -cos phi_i]`` with ``phi_i = q_1 + ... + q_i``
+    (angles from hanging down), so the potential of a unit mass is ``V = -g sum_i l_i cos phi_i`` and
+    ``K_g = d^2 V / dq^2 = g sum_i l_i cos(phi_i) a_i a_i'`` with ``a_i[j] = 1`` for ``j <= i``. For one
+    joint: ``l^2`` and ``g l cos(pose)``.
+
+    Parameters
+    ----------
+    lever
+        Link lengths [m], one per joint.
+    pose
+        Joint angles [rad], one per joint.
+    gravity
+        Gravitational acceleration [m/s^2].
+
+    Examples
+    --------
+    >>> J, K = planar_payload_terms(np.array([0.3]), np.array([0.0]), 9.81)
+    >>> round(float(J[0, 0]), 6), round(float(K[0, 0]), 6)
+    (0.09, 2.943)
+    """
+    import math
+
+    k = lever.size
+    phi = np.cumsum(pose)
+    J = np.zeros((2, k))
+    Kg = np.zeros((k, k))
+    for i in range(k):
+        a = (np.arange(k) <= i).astype(float)
+        J += lever[i] * np.outer([math.cos(phi[i]), math.sin(phi[i])], a)
+        Kg += gravity * lever[i] * math.cos(phi[i]) * np.outer(a, a)
+    return J.T @ J, Kg

@@ -23,6 +23,7 @@ __all__ = [
     "NumericalError",
     "RiccatiError",
     "UndecidedStabilityError",
+    "EnvelopeError",
     "VerificationError",
     "MissingExtraError",
     "OutputError",
@@ -92,6 +93,31 @@ class InfeasibleError(AdmittanceError, ValueError):
         self.margin = margin
         self.Fd = Fd
         self.Fw2 = Fw2
+
+
+class EnvelopeError(InfeasibleError):
+    """The declared operating envelope cannot be certified at the deployment rate (issue #23, item 3).
+
+    Parameters
+    ----------
+    message
+        What failed, the largest envelope that is certified and what would buy the rest.
+    largest_mass
+        Largest environment (limb) mass per port certified with the declared damping and the lowest
+        stiffness, or ``None`` if not searched.
+    largest_stiffness
+        Largest contact stiffness certified with the declared damping and the lowest mass, or ``None``.
+    design
+        The best envelope design found (an :class:`~admittance.envelope.design.EnvelopeDesign` whose
+        verdicts say what failed), if any.
+    """
+
+    def __init__(self, message: str, *, largest_mass: float | None = None, largest_stiffness: float | None = None,
+                 design: Any = None) -> None:
+        super().__init__(message)
+        self.largest_mass = largest_mass
+        self.largest_stiffness = largest_stiffness
+        self.design = design
 
 
 class NumericalError(AdmittanceError, np.linalg.LinAlgError):

@@ -323,3 +323,10 @@ ENVELOPE_ROUNDING = 1e-12
 LIFTING_CONVERGENCE_RTOL = 0.05
 
 __all__ += ["ENVELOPE_ROUNDING", "LIFTING_CONVERGENCE_RTOL"]
+
+#: Relative shortfall of a member's exact output-strict passivity index below the declared one that the envelope
+#: design calls "undecided" rather than "fails": the index comes from the level-set test (relative accuracy ~1e-9),
+#: and 1e-6 keeps the verdict off the rounding while far below any damping that matters physically.
+ENVELOPE_INDEX_RTOL = 1e-6
+
+__all__ += ["ENVELOPE_INDEX_RTOL"]

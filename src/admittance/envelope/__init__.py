@@ -1,13 +1,15 @@
 """Analysis of the deployed loop: the environment box, the sampled coupled loop, port passivity, Z-width.
 
-Issue #23 (items 1 and 2). One module per concern:
+Issue #23 (items 1, 2 and 3). One module per concern:
 
 * :mod:`~admittance.envelope.box` — :class:`EnvironmentBox`, :class:`Deployment`;
 * :mod:`~admittance.envelope.loop` — the exact sampled coupled loop and its spectral radius;
 * :mod:`~admittance.envelope.coverage` — coupled stability certified over a whole environment box;
 * :mod:`~admittance.envelope.port` — passivity of the sampled robot's physical port (fast-sampled lifting);
 * :mod:`~admittance.envelope.zwidth` — the Z-width map (stable region in mass and stiffness);
-* :mod:`~admittance.envelope.plots` — its figure.
+* :mod:`~admittance.envelope.plots` — its figure;
+* :mod:`~admittance.envelope.uncertainty` — :class:`Uncertainty`, parameter ranges turned into vertex plants;
+* :mod:`~admittance.envelope.design` — :func:`design_for_envelope`, (14) carrying the envelope (item 3).
 """
 
 from __future__ import annotations
@@ -16,7 +18,10 @@ from .box import Deployment, EnvironmentBox
 from .coverage import BoxStability, Cell, box_stability
 from .loop import SampledCoupledLoop, coupled_transition, port_position, spectral_radius
 from .port import PortPassivity, lifted_port, port_passivity
+from .design import EnvelopeDesign, MemberCertificate, design_for_envelope, screen_radius
+from .uncertainty import Uncertainty
 from .zwidth import ZWidthMap, stability_limit, zwidth_map
 
 __all__ = ["BoxStability", "Cell", "box_stability", "Deployment", "EnvironmentBox", "SampledCoupledLoop", "coupled_transition", "port_position", "PortPassivity", "lifted_port", "port_passivity", "ZWidthMap", "zwidth_map", "stability_limit",
-           "spectral_radius"]
+           "spectral_radius", "EnvelopeDesign", "MemberCertificate", "design_for_envelope", "screen_radius",
+           "Uncertainty"]

@@ -26,7 +26,7 @@ from ..problem import AdmittanceProblem
 from ..tolerances import DC_NULL_TOL, FREQUENCY_MERGE_RTOL, KYP_TRUNCATION, WHITENING_RANK_TOL
 from ..tolerances import STAIRCASE_RANK_TOL as RANK_TOL
 
-__all__ = ["RANK_TOL", "KYP_TRUNCATION", "Channel", "lift", "psd_sqrt", "kyp_channel", "whitening",
+__all__ = ["RANK_TOL", "KYP_TRUNCATION", "Channel", "lift", "observable_channel", "psd_sqrt", "kyp_channel", "whitening",
            "theta_to_gains", "dc_null", "SplitChannel", "passivity_channel", "frequency_grid", "local_extrema",
            "distinct", "gain_at", "gain_curve", "hermitian_min_curve"]
 
@@ -211,6 +211,22 @@ def _reduce(A: Matrix, C: Matrix, B0: Matrix, Bt: NDArray[np.float64], D0: Matri
     """Observable part of ``(C, A)`` in orthonormal coordinates: the same transfer matrix for every ``phi``."""
     U = _balanced_observable_basis(A, C)
     return Channel(U.T @ A @ U, C @ U, U.T @ B0, U.T @ Bt, D0, Dt)
+
+
+def observable_channel(A: Matrix, C: Matrix, B0: Matrix, Bt: NDArray[np.float64], D0: Matrix,
+                       Dt: NDArray[np.float64]) -> Channel:
+    """The channel ``C (sI - A)^{-1} (B0 + sum_i phi_i Bt[i]) + D0 + sum_i phi_i Dt[i]`` reduced to its observable part.
+
+    Parameters
+    ----------
+    A, C : array
+        State and output matrices.
+    B0, Bt : array
+        Input matrix and its variable parts ``(p, N, q2)``.
+    D0, Dt : array
+        Feed-through and its variable parts ``(p, r, q2)``.
+    """
+    return _reduce(A, C, B0, Bt, D0, Dt)
 
 
 def psd_sqrt(W: Matrix) -> Matrix:

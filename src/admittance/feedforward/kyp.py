@@ -17,11 +17,11 @@ import numpy as np
 import scipy.linalg as sla
 from numpy.typing import NDArray
 
-from .._conic import conic_solve, make_cone, symmetric_basis
+from .._conic import Cone, conic_solve, make_cone, symmetric_basis
 from ..tolerances import MARGIN_SOLVER_TOL
 from .channels import Channel, dc_null
 
-__all__ = ["KYPSolution", "solve_kyp", "best_margin_kyp", "project_equality"]
+__all__ = ["KYPSolution", "solve_kyp", "bounded_real_cone", "positive_real_cones", "best_margin_kyp", "project_equality"]
 
 Matrix = NDArray[np.float64]
 
@@ -57,16 +57,47 @@ def solve_kyp(ch1: Channel, ch2: Channel, osp: float = 0.0) -> KYPSolution:
         Output-strict-passivity index (0: plain passivity).
     """
     p = ch1.Bt.shape[0]
-    q2, q3 = ch1.B0.shape[1], ch1.C.shape[0]
     N1, N2 = ch1.order, ch2.order
     E1, E2 = symmetric_basis(N1), symmetric_basis(N2)
     o1 = 1 + p
     o2 = o1 + E1.shape[0]
     nvar = o2 + E2.shape[0]
-    gcol, pcols = [0], np.arange(1, 1 + p)
+    pcols = np.arange(1, 1 + p)
     c1cols, c2cols = np.arange(o1, o2), np.arange(o2, nvar)
-    cones = []
-    # -L1 >= 0, L1 = [[A Q1 + Q1 A^T, B1, Q1 C^T], [B1^T, -g I, D1^T], [C Q1, D1, -g I]].
+    cones = [bounded_real_cone(ch1, 0, pcols, c1cols, nvar, E1)]
+    cones += positive_real_cones(ch2, pcols, c2cols, nvar, E2, osp)
+    c = np.zeros(nvar)
+    c[0] = 1.0
+    status, x, _ = conic_solve(c, cones)
+    if x is None:
+        return KYPSolution(status, None, np.nan, None)
+    Q2 = np.tensordot(x[o2:], E2, 1) if N2 else None
+    return KYPSolution(status, x[1:1 + p], float(x[0]), Q2)
+
+
+def bounded_real_cone(ch1: Channel, gcol: int, pcols: NDArray[np.int_], qcols: NDArray[np.int_], nvar: int,
+                      E1: NDArray[np.float64]) -> Cone:
+    """The dual bounded-real LMI ``-L1 >= 0`` of ``||T_z1w2||_inf <= gamma`` as one PSD cone.
+
+    ``L1 = [[A Q1 + Q1 A^T, B1, Q1 C^T], [B1^T, -g I, D1^T], [C Q1, D1, -g I]]``, linear in
+    ``(gamma, phi, Q1)``.
+
+    Parameters
+    ----------
+    ch1 : Channel
+        The KYP channel ``z1``.
+    gcol : int
+        Column of ``gamma`` in the variables.
+    pcols, qcols : array of int
+        Columns of ``phi`` and of ``Q1`` (in the basis ``E1``).
+    nvar : int
+        Number of variables.
+    E1 : array
+        :func:`~admittance._conic.symmetric_basis` of ``Q1``.
+    """
+    p = ch1.Bt.shape[0]
+    q2, q3 = ch1.B0.shape[1], ch1.C.shape[0]
+    N1 = ch1.order
     K = N1 + q2 + q3
     sb, sd = slice(N1, N1 + q2), slice(N1 + q2, K)
 
@@ -86,35 +117,58 @@ def solve_kyp(ch1: Channel, ch2: Channel, osp: float = 0.0) -> KYPSolution:
     Sq[:, :N1, :N1] = _lyapunov_terms(ch1.A, E1)
     ECt = E1 @ ch1.C.T
     Sq[:, :N1, sd], Sq[:, sd, :N1] = ECt, np.swapaxes(ECt, 1, 2)
-    cones.append(make_cone("psd", -S0, -np.concatenate([Sg, Sp, Sq]), np.r_[gcol, pcols, c1cols], nvar))
-    if N2:
-        # Q2 C^T - B2(phi) = 0  (the positive-real LMI with D + D^T = 0).
-        cones.append(make_cone("eq", -ch2.B0, np.concatenate([-ch2.Bt, E2 @ ch2.C.T]), np.r_[pcols, c2cols], nvar))
-        L2 = _lyapunov_terms(ch2.A, E2)
-        V = _dc_face(ch2)
-        W = np.eye(N2) if V is None else sla.null_space(V.T)
-        if V is not None:
-            cones.append(make_cone("eq", np.zeros((N2, V.shape[1])), L2 @ V, c2cols, nvar))
-        if W.shape[1]:
-            L2w = np.einsum("ia,kij,jb->kab", W, L2, W)
-            if osp > 0:
-                kw = W.shape[1]
-                WB0, WBt = W.T @ ch2.B0, np.einsum("ia,kiq->kaq", W, ch2.Bt)
-                T0 = np.block([[np.zeros((kw, kw)), WB0], [WB0.T, -np.eye(q2) / osp]])
-                Tp = np.zeros((p, kw + q2, kw + q2))
-                Tp[:, :kw, kw:], Tp[:, kw:, :kw] = WBt, np.swapaxes(WBt, 1, 2)
-                Tq = np.zeros((E2.shape[0], kw + q2, kw + q2))
-                Tq[:, :kw, :kw] = L2w
-                cones.append(make_cone("psd", -T0, -np.concatenate([Tp, Tq]), np.r_[pcols, c2cols], nvar))
-            else:
-                cones.append(make_cone("psd", np.zeros(L2w.shape[1:]), -L2w, c2cols, nvar))
-    c = np.zeros(nvar)
-    c[0] = 1.0
-    status, x, _ = conic_solve(c, cones)
-    if x is None:
-        return KYPSolution(status, None, np.nan, None)
-    Q2 = np.tensordot(x[o2:], E2, 1) if N2 else None
-    return KYPSolution(status, x[1:1 + p], float(x[0]), Q2)
+    return make_cone("psd", -S0, -np.concatenate([Sg, Sp, Sq]), np.r_[[gcol], pcols, qcols], nvar)
+
+
+def positive_real_cones(ch2: Channel, pcols: NDArray[np.int_], qcols: NDArray[np.int_], nvar: int,
+                        E2: NDArray[np.float64], osp: float = 0.0) -> list[Cone]:
+    """The dual positive-real LMI of ``T_z2w2`` (output-strict with ``osp > 0``), DC face as an equality.
+
+    ``Q2 C^T = B(phi)``, ``(A Q2 + Q2 A^T) V = 0`` on the DC face (:func:`_dc_face`) and
+    ``W^T (A Q2 + Q2 A^T) W <= 0`` on its complement, or with ``osp > 0`` the Schur complement
+    ``[[W^T (A Q2 + Q2 A^T) W, W^T B], [B^T W, -I/osp]] <= 0`` (``T + T^H >= osp T T^H``).
+
+    Parameters
+    ----------
+    ch2 : Channel
+        The KYP channel ``z2``.
+    pcols, qcols : array of int
+        Columns of ``phi`` and of ``Q2`` (in the basis ``E2``).
+    nvar : int
+        Number of variables.
+    E2 : array
+        :func:`~admittance._conic.symmetric_basis` of ``Q2``.
+    osp : float
+        Output-strict-passivity index (0: plain passivity).
+    """
+    p = ch2.Bt.shape[0]
+    q2 = ch2.B0.shape[1]
+    N2 = ch2.order
+    cones: list[Cone] = []
+    if not N2:
+        return cones
+    c2cols = qcols
+    # Q2 C^T - B2(phi) = 0  (the positive-real LMI with D + D^T = 0).
+    cones.append(make_cone("eq", -ch2.B0, np.concatenate([-ch2.Bt, E2 @ ch2.C.T]), np.r_[pcols, c2cols], nvar))
+    L2 = _lyapunov_terms(ch2.A, E2)
+    V = _dc_face(ch2)
+    W = np.eye(N2) if V is None else sla.null_space(V.T)
+    if V is not None:
+        cones.append(make_cone("eq", np.zeros((N2, V.shape[1])), L2 @ V, c2cols, nvar))
+    if W.shape[1]:
+        L2w = np.einsum("ia,kij,jb->kab", W, L2, W)
+        if osp > 0:
+            kw = W.shape[1]
+            WB0, WBt = W.T @ ch2.B0, np.einsum("ia,kiq->kaq", W, ch2.Bt)
+            T0 = np.block([[np.zeros((kw, kw)), WB0], [WB0.T, -np.eye(q2) / osp]])
+            Tp = np.zeros((p, kw + q2, kw + q2))
+            Tp[:, :kw, kw:], Tp[:, kw:, :kw] = WBt, np.swapaxes(WBt, 1, 2)
+            Tq = np.zeros((E2.shape[0], kw + q2, kw + q2))
+            Tq[:, :kw, :kw] = L2w
+            cones.append(make_cone("psd", -T0, -np.concatenate([Tp, Tq]), np.r_[pcols, c2cols], nvar))
+        else:
+            cones.append(make_cone("psd", np.zeros(L2w.shape[1:]), -L2w, c2cols, nvar))
+    return cones
 
 
 def _dc_face(ch2: Channel) -> Matrix | None:

@@ -1,0 +1,518 @@
+r"""Design to the envelope: (14) carrying the uncertainty set and the environment box (issue #23, item 3).
+
+:func:`design_for_envelope` keeps the paper's method (nominal gains ``(F, L)`` (13), robustification
+``Q`` (Theorem 1), both from :func:`admittance.synthesis.design`) and changes only the feed-forward
+program (14), which stays convex (:mod:`admittance.feedforward.vertices` shows why ``T_z2w2`` of every
+plant is affine in ``(F_d, F_w2)`` for fixed ``F, L, Q``):
+
+* **uncertainty**: one dual positive-real KYP constraint per vertex plant (and the nominal one), with
+  a declared output-strict passivity index ``index`` (for a one-port admittance: the least damping
+  the port renders, ``min_omega Re Z``); afterwards every member (the vertices and a grid over the
+  ranges, ``certify_points`` per parameter) is certified by the exact test on the closed loop built
+  with :func:`~admittance.controller.assemble_controller` (:func:`~admittance.feedforward.vertices.closed_admittance`),
+  three-way: ``"certified"``, ``"undecided"`` (within :data:`~admittance.tolerances.ENVELOPE_INDEX_RTOL`
+  or passive only within the test's tolerance), ``"fails"``;
+* **environment box at the rate**: the analysis of item 2 shows what works. A limb of inertia
+  ``m_h`` on a port whose sampled force is fed forward by ``F_w2`` closes a sample-late loop of gain
+  about ``F_w2 m_h / (m + m_h)``, unstable above ``m_h = m / (F_w2 - 1)`` at every rate (issue #23);
+  so (14) gets the bound ``||F_w2||_2 <= c``. ``c`` is the largest value (bisection, ``bisection_steps``)
+  for which the sampled coupled loop (:class:`~admittance.envelope.loop.SampledCoupledLoop`) of every
+  program plant has spectral radius below 1 on a screening grid of the box (corners, edge midpoints,
+  centre): a screen that only chooses ``c``. The result is then **verified** with
+  :func:`~admittance.envelope.coverage.box_stability` (every environment of the box, three-way) on the
+  nominal plant and, with ``box_members="all"``, on every vertex plant, and with
+  :func:`~admittance.envelope.port.port_passivity` when the deployment has a force filter (without one
+  the sampled force is point-sampled and any feed-forward of it makes the port non-passive: not
+  evaluated, said so);
+* **the price**: ``||T_z1w2||_inf`` of the nominal design against the envelope design, and the
+  margins bought (the worst output index over the members, the worst screened spectral radius).
+
+If the verification does not certify the box (``"unstable"`` or ``"undecided"``) or a member fails,
+:class:`~admittance.exceptions.EnvelopeError` names the largest limb mass and contact stiffness that
+:func:`~admittance.envelope.coverage.box_stability` certifies (bisection on the screen, then shrinking
+until the verified analysis certifies it) and what would buy the rest.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field, replace
+from typing import Any, Literal, Sequence
+
+import numpy as np
+from numpy.typing import NDArray
+
+from .._lti import SS
+from ..controller import sampled_controller
+from ..exceptions import EnvelopeError, InfeasibleError, InvalidInputError
+from ..problem import AdmittanceProblem
+from ..synthesis import Design, design
+from ..tolerances import ENVELOPE_INDEX_RTOL
+from .box import Deployment, EnvironmentBox
+from .coverage import BoxStability, box_stability
+from .loop import SampledCoupledLoop
+from .port import PortPassivity, port_passivity
+from .uncertainty import Uncertainty
+
+__all__ = ["MemberCertificate", "EnvelopeDesign", "design_for_envelope", "screen_radius"]
+
+Matrix = NDArray[np.float64]
+
+
+@dataclass(frozen=True)
+class MemberCertificate:
+    """The exact passivity certificate of one plant of the uncertainty set under the envelope controller.
+
+    Attributes
+    ----------
+    label
+        ``"nominal"``, the parameters (``"payload=2, damping_scale=0.5"``) or ``"plant i"``.
+    verdict
+        ``"certified"`` (passive and output index at least the declared one), ``"undecided"``
+        (within the rounding of either), ``"fails"``.
+    passive
+        The exact passivity verdict of ``T_z2w2`` (:func:`admittance.analysis.passivity`).
+    output_index
+        Its output-strict index (of the transposed map; the rendered damping for one port).
+    in_program
+        Whether this plant carried a KYP constraint of the program.
+    """
+
+    label: str
+    verdict: str
+    passive: bool
+    output_index: float
+    in_program: bool
+
+
+@dataclass(frozen=True)
+class EnvelopeDesign:
+    """Result of :func:`design_for_envelope`.
+
+    Attributes
+    ----------
+    design
+        The envelope design, a :class:`~admittance.synthesis.Design` (``F, L, Q`` of the nominal design,
+        the envelope's ``F_d, F_w2``): export and simulation take it as any design.
+    nominal
+        The nominal design (the price's reference).
+    environment, deployment
+        The declared box and how the controller runs.
+    uncertainty
+        The declared ranges (``None`` for a list of plants or none).
+    index
+        The declared output-strict passivity index.
+    feedthrough
+        The bound on ``||F_w2||_2`` used (``None``: none needed).
+    members
+        The exact certificate of every member.
+    box
+        :func:`~admittance.envelope.coverage.box_stability` per verified plant (label -> result).
+    port
+        :func:`~admittance.envelope.port.port_passivity` of the nominal plant, or ``None`` (no force filter).
+    screen_radius
+        Largest spectral radius on the screening grid over the program plants.
+    nominal_screen_radius
+        The same for the nominal design.
+    timings
+        Seconds per step.
+    """
+
+    design: Design
+    nominal: Design
+    environment: EnvironmentBox
+    deployment: Deployment
+    uncertainty: Uncertainty | None
+    index: float
+    feedthrough: float | None
+    members: tuple[MemberCertificate, ...]
+    box: dict[str, BoxStability]
+    port: PortPassivity | None
+    screen_radius: float
+    nominal_screen_radius: float
+    timings: dict[str, float] = field(default_factory=dict)
+
+    @property
+    def hinf_nominal(self) -> float:
+        """``||T_z1w2||_inf`` of the nominal design."""
+        return float(self.nominal.feedforward.hinf_z1w2)
+
+    @property
+    def hinf_envelope(self) -> float:
+        """``||T_z1w2||_inf`` of the envelope design."""
+        return float(self.design.feedforward.hinf_z1w2)
+
+    @property
+    def price(self) -> float:
+        """``hinf_envelope / hinf_nominal``."""
+        return self.hinf_envelope / self.hinf_nominal
+
+    @property
+    def certified(self) -> bool:
+        """Every member certified and every verified box stable."""
+        return all(m.verdict == "certified" for m in self.members) and all(b.stable for b in self.box.values())
+
+    def worst_index(self) -> float:
+        """Smallest output index over the members."""
+        return min(m.output_index for m in self.members)
+
+    def describe(self) -> str:
+        """A few lines: the price, the margins and the verdicts."""
+        boxes = "; ".join(f"{k}: {b.describe()}" for k, b in self.box.items())
+        ok = sum(m.verdict == "certified" for m in self.members)
+        return (f"envelope design at {self.deployment.describe()}: ||T_z1w2||_inf {self.hinf_nominal:.6g} (nominal) -> "
+                f"{self.hinf_envelope:.6g} (x{self.price:.3g}); |F_w2| <= "
+                f"{'none' if self.feedthrough is None else f'{self.feedthrough:.6g}'}; {ok}/{len(self.members)} "
+                f"plants certified passive with output index >= {self.index:g} (worst {self.worst_index():.4g}); "
+                f"screened spectral radius {self.nominal_screen_radius:.6g} (nominal design) -> {self.screen_radius:.6g}; "
+                f"box {boxes}" + ("" if self.port is None else f"; {self.port.describe()}"))
+
+    def to_dict(self) -> dict[str, Any]:
+        """The JSON ``envelope`` object: rate, delay, filter, environment, uncertainty, verdicts, price."""
+        d = self.deployment
+        env = self.environment
+
+        def box_dict(b: BoxStability) -> dict[str, Any]:
+            return {"verdict": b.verdict, "certified_cells": b.certified, "evaluated_cells": b.evaluated,
+                    "worst_radius": b.worst_radius, "unstable_point": None if b.unstable_point is None else
+                    [list(x) for x in b.unstable_point], "unstable_radius": b.unstable_radius,
+                    "describe": b.describe()}
+
+        return {
+            "rate": d.rate, "delay_samples": d.delay_samples, "hold": d.hold,
+            "filter": None if d.filter_cutoff is None else {"cutoff": d.filter_cutoff, "order": d.filter_order},
+            "environment": [{"mass": list(env.mass[i]), "damping": list(env.damping[i]),
+                             "stiffness": list(env.stiffness[i])} for i in range(env.ports)],
+            "uncertainty": None if self.uncertainty is None else self.uncertainty.to_dict(),
+            "index": self.index,
+            "feedthrough_bound": self.feedthrough,
+            "Fd": self.design.feedforward.Fd.tolist(), "Fw2": self.design.feedforward.Fw2.tolist(),
+            "members": [{"label": m.label, "verdict": m.verdict, "passive": m.passive, "output_index": m.output_index,
+                         "in_program": m.in_program} for m in self.members],
+            "box_stability": {k: box_dict(b) for k, b in self.box.items()},
+            "port_passivity": None if self.port is None else {"verdict": self.port.verdict, "margin": self.port.margin,
+                                                              "describe": self.port.describe()},
+            "price": {"hinf_z1w2_nominal": self.hinf_nominal, "hinf_z1w2_envelope": self.hinf_envelope,
+                      "ratio": self.price},
+            "margins": {"worst_output_index": self.worst_index(),
+                        "screen_radius_nominal_design": self.nominal_screen_radius,
+                        "screen_radius_envelope_design": self.screen_radius},
+            "certified": self.certified,
+            "timings": dict(self.timings),
+        }
+
+
+def _screen_points(box: EnvironmentBox) -> list[tuple[Matrix, Matrix, Matrix]]:
+    """Corners, edge midpoints and centre of the box (three values per parameter; every port alike)."""
+    lo, hi = (np.array(b) for b in box.bounds())
+    q = box.ports
+    pts = []
+    for t in ((0.0, 0.5, 1.0),):
+        for a in t:
+            for b in (0.0, 1.0):
+                for c in t:
+                    v = lo + np.r_[np.full(q, a), np.full(q, b), np.full(q, c)] * (hi - lo)
+                    pts.append((v[:q], v[q:2 * q], v[2 * q:]))
+    return pts
+
+
+def screen_radius(problem: AdmittanceProblem, controller: SS, deployment: Deployment, box: EnvironmentBox) -> float:
+    """Largest spectral radius of the sampled coupled loop on the screening grid of ``box`` (a screen, not a proof).
+
+    Parameters
+    ----------
+    problem
+        The plant.
+    controller
+        The deployed discrete controller.
+    deployment
+        Rate, delay, filter, hold.
+    box
+        The environment box.
+    """
+    spring = any(hi > 0 for _, hi in box.stiffness)
+    heavy = any(hi > 0 for _, hi in box.mass)
+    loop = SampledCoupledLoop(problem, controller, deployment, stiffness=spring, mass=heavy)
+    worst = 0.0
+    for m, d, k in _screen_points(box):
+        A = loop.transition(m, d, k)
+        worst = max(worst, float(np.abs(np.linalg.eigvals(A)).max()) if A.size else 0.0)
+    return worst
+
+
+def _members(problem: AdmittanceProblem, uncertainty: Uncertainty | Sequence[AdmittanceProblem] | None,
+             certify_points: int) -> tuple[list[tuple[str, AdmittanceProblem]], list[tuple[str, AdmittanceProblem]]]:
+    """``(program plants, certified plants)``: the nominal and the vertices; those and the grid."""
+    if uncertainty is None:
+        return [("nominal", problem)], [("nominal", problem)]
+    if isinstance(uncertainty, Uncertainty):
+        def label(c: dict[str, float]) -> str:
+            return ", ".join(f"{k}={v:g}" for k, v in c.items())
+        verts = [(label(c), p) for c, p in uncertainty.plants(problem, 2)]
+        grid = [(label(c), p) for c, p in uncertainty.plants(problem, max(certify_points, 2))]
+        prog = [("nominal", problem), *verts]
+        seen = {lb for lb, _ in prog}
+        return prog, prog + [(lb, p) for lb, p in grid if lb not in seen]
+    plants = list(uncertainty)
+    if not all(isinstance(p, AdmittanceProblem) for p in plants):
+        raise InvalidInputError("uncertainty must be an Uncertainty (parameter ranges) or a list of AdmittanceProblem")
+    prog = [("nominal", problem), *((f"plant {i + 1}", p) for i, p in enumerate(plants))]
+    return prog, prog
+
+
+def _certify(problem: AdmittanceProblem, plant: AdmittanceProblem, K: SS, index: float, label: str,
+             in_program: bool) -> MemberCertificate:
+    """The exact three-way certificate of one member on the loop built with ``K``."""
+    from ..feedforward.vertices import closed_admittance, transposed_output_index
+
+    T = closed_admittance(problem, plant, K)
+    if np.abs(np.linalg.eigvals(T.A)).size and np.linalg.eigvals(T.A).real.max() >= 0:
+        return MemberCertificate(label, "fails", False, -math.inf, in_program)
+    passive, rho, _, verdict = transposed_output_index(T)
+    if not passive:
+        v = "fails"
+    elif verdict != "passive" or rho < index:
+        v = "undecided" if (verdict != "passive" or rho >= index * (1 - ENVELOPE_INDEX_RTOL)) else "fails"
+    else:
+        v = "certified"
+    return MemberCertificate(label, v, passive, rho, in_program)
+
+
+def design_for_envelope(
+    problem: AdmittanceProblem,
+    environment: EnvironmentBox,
+    deployment: Deployment,
+    uncertainty: Uncertainty | Sequence[AdmittanceProblem] | None = None,
+    *,
+    gamma: float | str | None = None,
+    index: float = 0.0,
+    feedthrough: float | None = None,
+    certify_points: int = 3,
+    box_members: Literal["all", "nominal"] = "all",
+    max_cells: int = 400,
+    bisection_steps: int = 10,
+    nominal: Design | None = None,
+) -> EnvelopeDesign:
+    """Design the controller (11) for the declared envelope and certify it (module docstring).
+
+    Parameters
+    ----------
+    problem
+        The nominal problem.
+    environment
+        The environment box on the ports.
+    deployment
+        Rate, delay, force filter and hold.
+    uncertainty
+        Parameter ranges (:class:`~admittance.envelope.uncertainty.Uncertainty`, turned into vertex plants)
+        or a list of plants, or ``None``.
+    gamma
+        As :func:`admittance.synthesis.design` (the robustification ``Q``).
+    index
+        Declared output-strict passivity index of every member, ``>= 0`` (rendered damping).
+    feedthrough
+        Bound on ``||F_w2||_2``; ``None`` to find the largest that passes the screen.
+    certify_points
+        Grid points per uncertain parameter for the members' exact certificates (vertices included).
+    box_members
+        ``"all"``: verify the box on the nominal and every vertex plant; ``"nominal"``: on the nominal one.
+    max_cells
+        Cell budget of each :func:`~admittance.envelope.coverage.box_stability`.
+    bisection_steps
+        Steps of the bisection on the feed-through bound.
+    nominal
+        The nominal design, if already computed (``design(problem, gamma=gamma)``).
+
+    Returns
+    -------
+    EnvelopeDesign
+
+    Raises
+    ------
+    EnvelopeError
+        If the box or a member is not certified; names the largest certified limb mass and stiffness.
+    InfeasibleError
+        If no feed-forward gains make every program plant passive with the declared index.
+    InvalidInputError
+        If the box's ports are not the problem's, or ``index`` is negative.
+    """
+    from ..feedforward.channels import lift, theta_to_gains, whitening
+    from ..feedforward.vertices import loop_channel, vertex_program
+
+    if environment.ports != problem.plant.q2:
+        raise InvalidInputError(f"the environment box has {environment.ports} ports; the problem has {problem.plant.q2}")
+    if not (isinstance(index, (int, float)) and math.isfinite(index) and index >= 0):
+        raise InvalidInputError(f"index must be a finite number >= 0; found {index!r}")
+    timings: dict[str, float] = {}
+    t0 = time.perf_counter()
+    nom = nominal if nominal is not None else design(problem, gamma=gamma)
+    t1 = time.perf_counter()
+    timings["nominal_design"] = t1 - t0
+    P = problem.plant
+    F, L, Q = nom.nominal.F, nom.nominal.L, nom.robust.Q
+    prog, certs = _members(problem, uncertainty, certify_points)
+    ch1, ch2 = lift(problem, F)
+    M = whitening(ch1, ch2)
+    ch1w = ch1.reparametrize(M)
+    vch = [loop_channel(problem, pl, F, L, Q).reparametrize(M) for _, pl in prog]
+    T = deployment.period
+
+    def solve(c: float | None) -> tuple[Matrix, Matrix] | None:
+        sol = vertex_program(ch1w, vch, M, index=float(index), feedthrough=c, m=P.m, q2=P.q2)
+        return None if sol.phi is None else theta_to_gains(M @ sol.phi, problem.nd, P.m, P.q2)
+
+    def screen(gains: tuple[Matrix, Matrix]) -> float:
+        Kd = sampled_controller(problem, F, L, gains[0], gains[1], Q, T)
+        return max(screen_radius(pl, Kd, deployment, environment) for _, pl in prog)
+
+    nominal_screen = screen((nom.feedforward.Fd, nom.feedforward.Fw2))
+    gains = solve(feedthrough)
+    if gains is None:
+        raise InfeasibleError(f"no feed-forward gains make every one of the {len(prog)} program plants passive with "
+                              f"output index {index:g}" + ("" if feedthrough is None else
+                                                          f" and ||F_w2|| <= {feedthrough:g}")
+                              + "; lower the index, narrow the uncertainty or raise the feed-through bound")
+    bound = feedthrough
+    radius = screen(gains)
+    if feedthrough is None and radius >= 1.0:
+        lo, hi = 0.0, float(np.linalg.norm(gains[1], 2))
+        best: tuple[tuple[Matrix, Matrix], float] | None = None
+        for _ in range(bisection_steps):
+            c = 0.5 * (lo + hi)
+            g = solve(c)
+            r = screen(g) if g is not None else math.inf
+            if g is not None and r < 1.0:
+                lo, best = c, (g, r)
+            else:
+                hi = c
+        if best is None:
+            g = solve(0.0)
+            if g is not None:
+                best, lo = (g, screen(g)), 0.0
+        if best is not None:
+            gains, radius = best
+            bound = lo
+    t2 = time.perf_counter()
+    timings["program_and_screen"] = t2 - t1
+    Fd, Fw2 = gains
+    env_design = _design_with(nom, problem, Fd, Fw2, feedthrough=bound, index=index, programs=len(prog))
+    K = env_design.controller
+    members = tuple(_certify(problem, pl, K, float(index), lb, any(lb == q for q, _ in prog)) for lb, pl in certs)
+    t3 = time.perf_counter()
+    timings["members_exact"] = t3 - t2
+    Kd = sampled_controller(problem, F, L, Fd, Fw2, Q, T)
+    verified = prog if box_members == "all" else prog[:1]
+    boxes = {lb: box_stability(pl, Kd, deployment, environment, max_cells=max_cells) for lb, pl in verified}
+    t4 = time.perf_counter()
+    timings["box_stability"] = t4 - t3
+    port = port_passivity(problem, Kd, deployment) if deployment.filter_cutoff is not None else None
+    timings["port_passivity"] = time.perf_counter() - t4
+    timings["total"] = time.perf_counter() - t0
+    result = EnvelopeDesign(env_design, nom, environment, deployment,
+                            uncertainty if isinstance(uncertainty, Uncertainty) else None, float(index), bound,
+                            members, boxes, port, radius, nominal_screen, timings)
+    if not result.certified:
+        raise _refusal(result, problem, Kd, max_cells)
+    return result
+
+
+def _design_with(nom: Design, problem: AdmittanceProblem, Fd: Matrix, Fw2: Matrix, *, feedthrough: float | None,
+                 index: float, programs: int) -> Design:
+    """The nominal :class:`~admittance.synthesis.Design` with the envelope's ``(F_d, F_w2)``, re-verified."""
+    from ..analysis import hinf_norm, passivity
+    from ..closedloop import nominal_maps
+    from ..controller import Gains
+    from ..feedforward.design import FeedforwardDesign
+    from ..verification import check_theorem2
+
+    F, L, rob = nom.nominal.F, nom.nominal.L, nom.robust
+    T1, T2 = nominal_maps(problem, F, Fd, Fw2)
+    h, wpk = hinf_norm(T1)
+    pas = passivity(T2)
+    lb = nom.feedforward.lower_bound
+    ff = FeedforwardDesign(
+        Fd=Fd, Fw2=Fw2, hinf_z1w2=float(h), peak_frequency=float(wpk), lower_bound=float(lb),
+        lower_bound_source=f"{nom.feedforward.lower_bound_source} (of the unconstrained (14): a valid lower bound)",
+        passive=bool(pas.passive), passivity_margin=float(pas.margin), passivity_frequency=float(pas.frequency),
+        solver="clarabel (KYP LMI, one positive-real constraint per plant)", method="envelope", solver_objective=float(h),
+        tightened=False, note=(f"envelope design: {programs} plants, output index >= {index:g}"
+                               + ("" if feedthrough is None else f", ||F_w2|| <= {feedthrough:.6g}")),
+        iterations=1, passivity_tolerance=float(pas.tolerance), admittance_passivity=pas)
+    gains = Gains(F, L, Fd, Fw2, rob.Q)
+    K, K0 = gains.controller(problem), gains.without_q().controller(problem)
+    report = check_theorem2(problem, nom.nominal, Fd, Fw2, rob, controllers=(K, K0), hinf_z1w2=float(h))
+    return replace(nom, feedforward=ff, controller=K, nominal_controller=K0, theorem2=report, admittance=T2,
+                   admittance_passivity=pas)
+
+
+def _largest(problem: AdmittanceProblem, K: SS, dep: Deployment, box: EnvironmentBox, which: str,
+             max_cells: int) -> float:
+    """Largest upper end of the mass (``which="mass"``) or stiffness range certified by :func:`box_stability`.
+
+    The other of the two at its lower end, the damping range as declared; bisection on the screen
+    (:func:`screen_radius`), then shrinking by 0.7 until the verified analysis certifies.
+    """
+    top = max(hi for _, hi in getattr(box, which))
+
+    def sub(v: float) -> EnvironmentBox:
+        lo_m = tuple((lo, lo) for lo, _ in box.mass)
+        lo_k = tuple((lo, lo) for lo, _ in box.stiffness)
+        rng = tuple((min(lo, v), v) for lo, _ in getattr(box, which))
+        return EnvironmentBox(rng if which == "mass" else lo_m, box.damping, lo_k if which == "mass" else rng)
+
+    lo, hi = 0.0, top
+    if screen_radius(problem, K, dep, sub(top)) < 1.0:
+        lo = top
+    else:
+        for _ in range(12):
+            mid = 0.5 * (lo + hi)
+            if screen_radius(problem, K, dep, sub(mid)) < 1.0:
+                lo = mid
+            else:
+                hi = mid
+    v = lo
+    for _ in range(6):
+        if v <= 0 or box_stability(problem, K, dep, sub(v), max_cells=max_cells).stable:
+            return v
+        v *= 0.7
+    return 0.0
+
+
+def _refusal(result: EnvelopeDesign, problem: AdmittanceProblem, Kd: SS, max_cells: int) -> EnvelopeError:
+    """The error naming the largest certified envelope and what would buy the rest."""
+    env, dep = result.environment, result.deployment
+    failed = [m for m in result.members if m.verdict != "certified"]
+    bad = {k: b for k, b in result.box.items() if not b.stable}
+    mass = _largest(problem, Kd, dep, env, "mass", max_cells)
+    stiff = _largest(problem, Kd, dep, env, "stiffness", max_cells)
+    m_hi = max(hi for _, hi in env.mass)
+    k_hi = max(hi for _, hi in env.stiffness)
+    what = []
+    if failed:
+        what.append(f"{len(failed)} plant(s) of the uncertainty set not certified passive with output index "
+                    f">= {result.index:g} (first: {failed[0].label}, {failed[0].verdict}, index {failed[0].output_index:.4g})")
+    for k, b in bad.items():
+        what.append(f"box on {k}: {b.describe()}")
+    hints = []
+    mech = problem.metadata.get("mechanics")
+    fw2 = float(np.linalg.norm(result.design.feedforward.Fw2, 2))
+    if mass < m_hi and mech is not None:
+        m = float(np.linalg.eigvalsh(mech["inertia"]).min())
+        md = m / (2.0 + m / m_hi)
+        hints.append(f"the limb threshold m/(F_w2 - 1) does not change with the rate; a desired inertia of at least "
+                     f"{md:.3g} (the DC force gain m/m_d - 1 then stays below 1 + m/m_h = {1 + m / max(m_hi, 1e-300):.3g}; "
+                     f"now ||F_w2|| = {fw2:.3g}) or a force filter state the gains act on")
+    if stiff < k_hi:
+        rate = dep.rate * k_hi / max(stiff, 1e-300) if stiff > 0 else math.inf
+        hints.append(f"a contact of {k_hi:g}: about {rate:.3g} Hz (the certified stiffness of a sampled contact grows "
+                     "about linearly with the rate) or more desired damping")
+    if dep.delay_samples:
+        hints.append("no computational delay (delay_samples = 0)")
+    msg = (f"the envelope cannot be certified at {dep.describe()}: " + "; ".join(what)
+           + f". Largest certified: limb mass {mass:.4g} (declared {m_hi:g}) with the declared damping and the lowest "
+           f"stiffness; contact stiffness {stiff:.4g} (declared {k_hi:g}) with the lowest mass"
+           + (". What would buy the rest: " + "; ".join(hints) if hints else "")
+           + f". Price so far: ||T_z1w2||_inf {result.hinf_nominal:.6g} -> {result.hinf_envelope:.6g}")
+    return EnvelopeError(msg, largest_mass=mass, largest_stiffness=stiff, design=result)
+

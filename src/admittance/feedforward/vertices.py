@@ -1,0 +1,235 @@
+r"""Problem (14) over a set of plants: one positive-real KYP constraint per vertex plant (issue #23, item 3).
+
+With the nominal gains ``(F, L)`` and the robustification ``Q`` fixed, the controller (11)
+(:func:`admittance.controller.assemble_controller`) computes
+
+.. math:: u = F \hat x + \tilde Q(f) + r, \qquad r = F_d x_d + F_{w_2} w_2 = V(s)\, w_2,
+
+and ``x_d`` is driven by ``w2`` alone (``x_d' = A_d x_d + B_d w_2``). So for *any* plant ``P_i``
+(the observer and ``Q`` keep the nominal model), the loop from ``(w2, r)`` to ``z2`` does not depend on
+``(F_d, F_w2)``, and
+
+.. math:: T^{(i)}_{z_2 w_2}(s) = G_i(s) + H_i(s)\, V(s), \qquad V(s) = F_d (sI - A_d)^{-1} B_d + F_{w_2},
+
+affine in ``theta = (F_d, F_w2)`` (this is where the code shows it: ``assemble_controller``'s output
+row ``Cu = [F + Dq C3, Fd, Cq]``, ``Du = [-Dq, Fw2]``, and its ``x_d`` rows, which read ``w2`` only).
+:func:`loop_channel` realizes it as :func:`~admittance.feedforward.channels.lift` realizes (15) for the
+nominal plant: the gains in the input and feed-through matrices only, so that each vertex's
+dual positive-real LMI is linear in ``(Q2_i, theta)`` and the program stays convex, one
+Lyapunov variable per plant. For the nominal plant the observer error is decoupled from ``w2``
+and ``loop_channel`` has the transfer matrix of (15)'s ``T_z2w2`` (checked in the tests).
+
+:func:`vertex_program` solves
+
+.. math::
+
+    \min_{\theta} \|T_{z_1 w_2}\|_\infty \ \text{(nominal plant)} \quad\text{s.t.}\quad
+    T^{(i)} + T^{(i)H} \succeq 2\rho\, T^{(i)} T^{(i)H} \ \forall \omega, \ \forall i, \qquad
+    \|F_{w_2}\|_2 \le c,
+
+with ``rho >= 0`` the declared output-strict passivity index (for a one-port admittance
+``T = 1/Z`` it is ``min_omega Re Z(j omega)``: the least damping the port renders, in the
+port's damping units) and ``c`` an optional bound on the direct force feed-through (an LMI
+``[[c I, F_w2], [F_w2^T, c I]] >= 0``). The index is imposed in the dual form
+(``A Q + Q A^T + 2 rho B B^T <= 0``, :func:`~admittance.feedforward.kyp.positive_real_cones`), which is
+the output index of the *transposed* map; :func:`transposed_output_index` is what verifies it.
+The solution is a candidate: the caller verifies it on each closed loop actually built.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Sequence
+
+import numpy as np
+from numpy.typing import NDArray
+
+from .._conic import OK, conic_solve, make_cone, symmetric_basis
+from .._lti import SS
+from ..problem import AdmittanceProblem
+from .channels import Channel, kyp_channel, observable_channel
+from .kyp import bounded_real_cone, positive_real_cones
+
+__all__ = ["loop_channel", "closed_admittance", "VertexSolution", "vertex_program", "transposed_output_index"]
+
+Matrix = NDArray[np.float64]
+
+
+def _loop(problem: AdmittanceProblem, plant: AdmittanceProblem, F: Matrix, L: Matrix, Q: SS | None
+          ) -> tuple[Matrix, Matrix, Matrix, Matrix]:
+    """``(Acl, Bw, Br, Cz)`` of plant ``plant`` with the controller (11) of ``problem``, ``r`` an input."""
+    P, Pi = problem.plant, plant.plant
+    n, m, p = P.n, P.m, P.p
+    if (Pi.n, Pi.m, Pi.p, Pi.q2) != (n, m, p, P.q2):
+        raise ValueError("the plants of an uncertainty set must have the nominal plant's dimensions")
+    if Q is None:
+        Aq, Bq, Cq, Dq = np.zeros((0, 0)), np.zeros((0, p)), np.zeros((m, 0)), np.zeros((m, p))
+    else:
+        Aq, Bq, Cq, Dq = (np.atleast_2d(np.asarray(X, dtype=float)) for X in Q)
+    nq = Aq.shape[0]
+    Bq, Cq = Bq.reshape(nq, p), Cq.reshape(m, nq)
+    N = 2 * n + nq
+    fX = np.hstack([-Pi.C3, P.C3, np.zeros((p, nq))])            # f = C3 x_hat - y (w1 = 0)
+    uX = np.hstack([np.zeros((m, n)), F, Cq]) + Dq @ fX          # u = F x_hat + Q(f) + r
+    A = np.zeros((N, N))
+    A[:n, :n] = Pi.A
+    A[n:2 * n, n:2 * n] = P.A
+    A[2 * n:, 2 * n:] = Aq
+    Br = np.vstack([Pi.B3, P.B3, np.zeros((nq, m))])
+    A += Br @ uX
+    A[n:2 * n] += L @ fX
+    A[2 * n:] += Bq @ fX
+    Bw = np.vstack([Pi.B2, P.B2, np.zeros((nq, P.q2))])
+    Cz = np.hstack([Pi.Cd, np.zeros((P.q2, n + nq))])
+    return A, Bw, Br, Cz
+
+
+def loop_channel(problem: AdmittanceProblem, plant: AdmittanceProblem, F: Matrix, L: Matrix, Q: SS | None) -> Channel:
+    """``T_z2w2`` of ``plant`` under the controller (11) of ``problem``, the gains ``theta`` in ``(B, D)`` only.
+
+    States ``[x; x_hat; x_q; zeta_1; ...; zeta_q2]``, variables ``theta = [vec(Fd); vec(Fw2)]`` as in
+    :func:`~admittance.feedforward.channels.lift` (module docstring); reduced to its observable part.
+
+    Parameters
+    ----------
+    problem
+        The nominal problem (the controller's model, ``A_d``, ``B_d``).
+    plant
+        The plant the controller runs on (same dimensions).
+    F, L
+        The nominal gains (13).
+    Q
+        The robustification (18), or ``None``.
+    """
+    P, Dm = problem.plant, problem.desired
+    m, q2, nd = P.m, P.q2, problem.nd
+    Acl, Bw, Br, Cz = _loop(problem, plant, F, L, Q)
+    Nc = Acl.shape[0]
+    nz = nd * m
+    N = Nc + q2 * nz
+    A = np.zeros((N, N))
+    A[:Nc, :Nc] = Acl
+    C = np.zeros((q2, N))
+    C[:, :Nc] = Cz
+    AdTm = np.kron(Dm.Ad.T, np.eye(m))
+    for j in range(q2):
+        K = np.kron(Dm.Bd[:, j][None, :], np.eye(m))
+        zj = slice(Nc + j * nz, Nc + (j + 1) * nz)
+        A[:Nc, zj] = Br @ K
+        A[zj, zj] = AdTm
+    B0 = np.zeros((N, q2))
+    B0[:Nc] = Bw
+    pv = nz + m * q2
+    Bt = np.zeros((pv, N, q2))
+    for i in range(nz):
+        for j in range(q2):
+            Bt[i, Nc + j * nz + i, j] = 1.0
+    for r in range(m):
+        for j in range(q2):
+            Bt[nz + r + m * j, :Nc, j] = Br[:, r]
+    return observable_channel(A, C, B0, Bt, np.zeros((q2, q2)), np.zeros((pv, q2, q2)))
+
+
+def closed_admittance(problem: AdmittanceProblem, plant: AdmittanceProblem, controller: SS) -> SS:
+    """``T_z2w2`` of ``plant`` in feedback with a controller ``[y; w2] -> u`` (the loop actually built, ``w1 = 0``).
+
+    Parameters
+    ----------
+    problem
+        The nominal problem (dimensions).
+    plant
+        The plant the controller runs on.
+    controller
+        The controller, e.g. :func:`~admittance.controller.assemble_controller`'s.
+    """
+    Pi = plant.plant
+    Ak, Bk, Ck, Dk = (np.atleast_2d(np.asarray(X, dtype=float)) for X in controller)
+    p = Pi.p
+    Bky, Bkw, Dky, Dkw = Bk[:, :p], Bk[:, p:], Dk[:, :p], Dk[:, p:]
+    A = np.block([[Pi.A + Pi.B3 @ Dky @ Pi.C3, Pi.B3 @ Ck], [Bky @ Pi.C3, Ak]])
+    B = np.vstack([Pi.B2 + Pi.B3 @ Dkw, Bkw])
+    C = np.hstack([Pi.Cd, np.zeros((Pi.q2, Ak.shape[0]))])
+    return SS(A, B, C, np.zeros((Pi.q2, Pi.q2)))
+
+
+def transposed_output_index(T: SS) -> tuple[bool, float, float, str]:
+    """Exact passivity of ``T`` and the output index ``rho`` of ``T^T`` (``T + T^H >= 2 rho T T^H``).
+
+    For one port the transpose is the map itself. Returns ``(passive, rho, tolerance, verdict)``
+    from :func:`admittance.analysis.passivity` (``tolerance`` that of the margin).
+
+    Parameters
+    ----------
+    T
+        A square stable system.
+    """
+    from ..analysis import passivity
+
+    A, B, C, D = T
+    res = passivity(SS(A.T, C.T, B.T, D.T))
+    return bool(res.passive), float(res.output_index), float(res.tolerance), res.verdict
+
+
+@dataclass(frozen=True)
+class VertexSolution:
+    """:func:`vertex_program`: the solver's status, the whitened gains ``phi`` and its value of ``gamma``."""
+
+    status: str
+    phi: NDArray[np.float64] | None
+    gamma: float
+
+
+def vertex_program(ch1: Channel, vertices: Sequence[Channel], M: Matrix, *, index: float = 0.0,
+                   feedthrough: float | None = None, m: int = 1, q2: int = 1) -> VertexSolution:
+    """min ``||T_z1w2||`` s.t. one output-strict positive-real LMI per vertex and ``||F_w2|| <= feedthrough``.
+
+    Parameters
+    ----------
+    ch1
+        The exact ``z1`` channel of the nominal plant in the whitened variables ``phi``.
+    vertices
+        The ``z2`` channels (:func:`loop_channel`) of the vertex plants, in the variables ``phi``.
+    M
+        The whitening, ``theta = M phi``.
+    index
+        Output-strict passivity index ``rho`` imposed at every vertex (0: plain passivity).
+    feedthrough
+        Bound on the spectral norm of ``F_w2``, or ``None``.
+    m, q2
+        Shape of ``F_w2``.
+
+    Returns
+    -------
+    VertexSolution
+    """
+    k1 = kyp_channel(ch1)
+    ks = [kyp_channel(v) for v in vertices]
+    p = ch1.Bt.shape[0]
+    E1 = symmetric_basis(k1.order)
+    Es = [symmetric_basis(k.order) for k in ks]
+    pcols = np.arange(1, 1 + p)
+    start = 1 + p
+    c1 = np.arange(start, start + E1.shape[0])
+    start += E1.shape[0]
+    cols = []
+    for E in Es:
+        cols.append(np.arange(start, start + E.shape[0]))
+        start += E.shape[0]
+    nvar = start
+    cones = [bounded_real_cone(k1, 0, pcols, c1, nvar, E1)]
+    for k, E, c in zip(ks, Es, cols):
+        cones += positive_real_cones(k, pcols, c, nvar, E, 2.0 * index)
+    if feedthrough is not None:
+        Mw = M[M.shape[0] - m * q2:]  # vec(F_w2) = Mw phi
+        S0 = np.eye(m + q2) * float(feedthrough)
+        Sp = np.zeros((p, m + q2, m + q2))
+        for i in range(p):
+            G = Mw[:, i].reshape((m, q2), order="F")
+            Sp[i, :m, m:], Sp[i, m:, :m] = G, G.T
+        cones.append(make_cone("psd", S0, Sp, pcols, nvar))
+    c = np.zeros(nvar)
+    c[0] = 1.0
+    status, x, _ = conic_solve(c, cones)
+    if x is None or status not in OK:
+        return VertexSolution(status, None, np.nan)
+    return VertexSolution(status, x[1:1 + p], float(x[0]))
