@@ -472,7 +472,7 @@ def _largest(problem: AdmittanceProblem, K: SS, dep: Deployment, box: Environmen
             else:
                 hi = mid
     v = lo
-    for _ in range(6):
+    for _ in range(3):
         if v <= 0 or box_stability(problem, K, dep, sub(v), max_cells=max_cells).stable:
             return v
         v *= 0.7
