@@ -19,7 +19,7 @@ from admittance.envelope import Deployment, EnvironmentBox, Uncertainty, design_
 from admittance.envelope.design import EnvelopeDesign
 from admittance.examples import paper
 from admittance.exceptions import EnvelopeError, InvalidInputError
-from admittance.feedforward.channels import lift, theta_to_gains, whitening
+from admittance.feedforward.channels import theta_to_gains
 from admittance.feedforward.vertices import loop_channel
 from admittance.synthesis import design
 

@@ -16,9 +16,9 @@ from __future__ import annotations
 
 from .box import Deployment, EnvironmentBox
 from .coverage import BoxStability, Cell, box_stability
+from .design import EnvelopeDesign, MemberCertificate, design_for_envelope, screen_radius
 from .loop import SampledCoupledLoop, coupled_transition, port_position, spectral_radius
 from .port import PortPassivity, lifted_port, port_passivity
-from .design import EnvelopeDesign, MemberCertificate, design_for_envelope, screen_radius
 from .uncertainty import Uncertainty
 from .zwidth import ZWidthMap, stability_limit, zwidth_map
 

@@ -447,11 +447,12 @@ def _design_with(nom: Design, problem: AdmittanceProblem, Fd: Matrix, Fw2: Matri
 
 
 def _largest(problem: AdmittanceProblem, K: SS, dep: Deployment, box: EnvironmentBox, which: str,
-             max_cells: int) -> float:
+             max_cells: int, steps: int = 4) -> float:
     """Largest upper end of the mass (``which="mass"``) or stiffness range certified by :func:`box_stability`.
 
     The other of the two at its lower end, the damping range as declared; bisection on the screen
-    (:func:`screen_radius`), then shrinking by 0.7 until the verified analysis certifies.
+    (:func:`screen_radius`), then, if the verified analysis does not certify the screened value, ``steps``
+    bisection steps between 0 and it with :func:`box_stability` itself (what is returned is certified).
     """
     top = max(hi for _, hi in getattr(box, which))
 
@@ -471,12 +472,19 @@ def _largest(problem: AdmittanceProblem, K: SS, dep: Deployment, box: Environmen
                 lo = mid
             else:
                 hi = mid
-    v = lo
-    for _ in range(3):
-        if v <= 0 or box_stability(problem, K, dep, sub(v), max_cells=max_cells).stable:
-            return v
-        v *= 0.7
-    return 0.0
+    # Then bisection with the verified analysis between 0 and the screened value.
+    if lo > 0 and box_stability(problem, K, dep, sub(lo), max_cells=max_cells).stable:
+        return lo
+    good, bad = 0.0, lo
+    for _ in range(steps):
+        if bad <= 0:
+            break
+        mid = 0.5 * (good + bad)
+        if box_stability(problem, K, dep, sub(mid), max_cells=max_cells).stable:
+            good = mid
+        else:
+            bad = mid
+    return good
 
 
 def _refusal(result: EnvelopeDesign, problem: AdmittanceProblem, Kd: SS, max_cells: int) -> EnvelopeError:
@@ -504,9 +512,12 @@ def _refusal(result: EnvelopeDesign, problem: AdmittanceProblem, Kd: SS, max_cel
                      f"{md:.3g} (the DC force gain m/m_d - 1 then stays below 1 + m/m_h = {1 + m / max(m_hi, 1e-300):.3g}; "
                      f"now ||F_w2|| = {fw2:.3g}) or a force filter state the gains act on")
     if stiff < k_hi:
-        rate = dep.rate * k_hi / max(stiff, 1e-300) if stiff > 0 else math.inf
-        hints.append(f"a contact of {k_hi:g}: about {rate:.3g} Hz (the certified stiffness of a sampled contact grows "
-                     "about linearly with the rate) or more desired damping")
+        if stiff > 0:
+            hints.append(f"a contact of {k_hi:g}: about {dep.rate * k_hi / stiff:.3g} Hz (the certified stiffness of a "
+                         "sampled contact grows about linearly with the rate) or more desired damping")
+        else:
+            hints.append("a stiffer contact: more desired damping, or a higher rate (no contact stiffness is certified "
+                         "at this rate with this design)")
     if dep.delay_samples:
         hints.append("no computational delay (delay_samples = 0)")
     msg = (f"the envelope cannot be certified at {dep.describe()}: " + "; ".join(what)
