@@ -16,7 +16,7 @@ import scipy.linalg as sla
 
 from admittance.controller import assemble_controller, sampled_controller
 from admittance.envelope import Deployment, EnvironmentBox, Uncertainty, design_for_envelope
-from admittance.envelope.design import EnvelopeDesign
+from admittance.envelope.design import EnvelopeDesign, certify_member
 from admittance.examples import paper
 from admittance.exceptions import EnvelopeError, InvalidInputError
 from admittance.feedforward.channels import theta_to_gains
@@ -105,6 +105,37 @@ def test_hand_radius_agrees_with_the_nominal_numbers_of_the_issue(nominal):
     Kd = nominal.sampled_controller(RATE).system
     assert hand_radius(Kd, joint(0, 1), 0.39, 0, 0) == pytest.approx(0.99885, abs=2e-5)
     assert hand_radius(Kd, joint(0, 1), 0.41, 0, 0) == pytest.approx(1.034, abs=1e-3)
+
+
+def test_member_verdicts_agree_with_a_dense_frequency_grid(nominal):
+    # The nominal design is not passive on the heavy, low-friction vertex (issue #23: 1 % of the sweep fails).
+    p = paper()
+    ws = np.logspace(-3, 5, 4000)
+    heavy = certify_member(p, UNCERTAINTY.plant(p, {"payload": 2.0, "damping_scale": 0.5}), nominal.controller, 0.0, "heavy")
+    assert heavy.verdict == "fails" and not heavy.passive
+    assert hand_admittance(nominal.controller, joint(2.0, 0.5), ws).real.min() < 0
+    light = certify_member(p, p, nominal.controller, 0.0, "nominal")
+    assert light.verdict == "certified" and light.output_index > 1.0
+    assert hand_admittance(nominal.controller, joint(0.0, 1.0), ws).real.min() >= 0
+    # The index is the rendered damping min Re(1/T): declared above it, the verdict is "fails".
+    re_z = (1 / hand_admittance(nominal.controller, joint(0.0, 1.0), ws)).real.min()
+    assert light.output_index == pytest.approx(re_z, rel=1e-3)
+    assert certify_member(p, p, nominal.controller, 1.1 * re_z, "nominal").verdict == "fails"
+
+
+def test_uncertainty_ranges_become_vertex_plants():
+    p = paper()
+    plants = UNCERTAINTY.plants(p)
+    assert len(plants) == 4 and len(UNCERTAINTY.plants(p, 3)) == 9
+    for params, pl in plants:
+        m, b, k = joint(params["payload"], params["damping_scale"])
+        np.testing.assert_allclose(pl.plant.A, [[0, 1], [-k / m, -b / m]], rtol=1e-12)
+    assert all(np.array_equal(a, b) for a, b in zip(UNCERTAINTY.plant(p, {}).plant.matrices().values(),
+                                                    p.plant.matrices().values()))
+    with pytest.raises(InvalidInputError, match="scale factor"):
+        Uncertainty(damping_scale=(-1.0, 1.0))
+    with pytest.raises(InvalidInputError, match="positive definite"):
+        Uncertainty(payload=(-20.0, 0.0)).plants(p)
 
 
 def test_bad_input_is_refused(nominal):

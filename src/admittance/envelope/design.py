@@ -55,7 +55,7 @@ from .loop import SampledCoupledLoop
 from .port import PortPassivity, port_passivity
 from .uncertainty import Uncertainty
 
-__all__ = ["MemberCertificate", "EnvelopeDesign", "design_for_envelope", "screen_radius"]
+__all__ = ["MemberCertificate", "EnvelopeDesign", "design_for_envelope", "certify_member", "screen_radius"]
 
 Matrix = NDArray[np.float64]
 
@@ -261,9 +261,25 @@ def _members(problem: AdmittanceProblem, uncertainty: Uncertainty | Sequence[Adm
     return prog, prog
 
 
-def _certify(problem: AdmittanceProblem, plant: AdmittanceProblem, K: SS, index: float, label: str,
-             in_program: bool) -> MemberCertificate:
-    """The exact three-way certificate of one member on the loop built with ``K``."""
+def certify_member(problem: AdmittanceProblem, plant: AdmittanceProblem, K: SS, index: float, label: str,
+                   in_program: bool = False) -> MemberCertificate:
+    """The exact three-way certificate of one plant under the continuous controller ``K`` (:class:`MemberCertificate`).
+
+    Parameters
+    ----------
+    problem
+        The nominal problem (dimensions).
+    plant
+        The plant of the uncertainty set.
+    K
+        The controller (11), ``[y; w2] -> u``.
+    index
+        The declared output-strict index.
+    label
+        The member's name.
+    in_program
+        Whether it carried a constraint of the program.
+    """
     from ..feedforward.vertices import closed_admittance, transposed_output_index
 
     T = closed_admittance(problem, plant, K)
@@ -398,7 +414,7 @@ def design_for_envelope(
     Fd, Fw2 = gains
     env_design = _design_with(nom, problem, Fd, Fw2, feedthrough=bound, index=index, programs=len(prog))
     K = env_design.controller
-    members = tuple(_certify(problem, pl, K, float(index), lb, any(lb == q for q, _ in prog)) for lb, pl in certs)
+    members = tuple(certify_member(problem, pl, K, float(index), lb, any(lb == q for q, _ in prog)) for lb, pl in certs)
     t3 = time.perf_counter()
     timings["members_exact"] = t3 - t2
     Kd = sampled_controller(problem, F, L, Fd, Fw2, Q, T)

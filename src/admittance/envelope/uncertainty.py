@@ -60,8 +60,8 @@ class Uncertainty:
     --------
     >>> from admittance.examples import paper
     >>> u = Uncertainty(payload=(-2.0, 2.0), damping_scale=(0.5, 1.5))
-    >>> [round(p.plant.A[1, 0], 4) for _, p in u.plants(paper())][:2]  # -K/M at payload -2 kg
-    [-3.4608, -3.4608]
+    >>> [round(float(p.plant.A[1, 0]), 4) for _, p in u.plants(paper())][:2]  # -K/M at payload -2 kg
+    [-4.0333, -4.0333]
     """
 
     payload: Range = (0.0, 0.0)
