@@ -27,6 +27,20 @@ plant is affine in ``(F_d, F_w2)`` for fixed ``F, L, Q``):
 * **the price**: ``||T_z1w2||_inf`` of the nominal design against the envelope design, and the
   margins bought (the worst output index over the members, the worst screened spectral radius).
 
+**Measured** (the paper joint at 1 kHz, no delay, payload +-2 kg at 0.3 m, friction x 0.5-1.5, four
+vertex plants): a limb box ``[0, 0.6]`` kg m^2 is certified on all five program plants with
+``||F_w2|| <= 2.65`` at a price of ``||T_z1w2||_inf`` 4.00 -> 138.6; the issue's target box
+(limb ``[0, 1]``, damping ``[0, 5]``, contact ``[0, 1e3]``) is refused: the screen stays at or above 1
+for every bound (at ``c = 1.5`` the vertex with payload +2 kg and friction x 0.5, whose rendered
+damping the program drives to zero, has radius 1.00002 with the stiffest contact; at ``c = 2`` the
+light, low-friction vertex 1.008), and :func:`~admittance.envelope.coverage.box_stability` leaves a
+box with both a mass and a damping range undecided within hundreds of cells (its cells shrink where
+the coupled loop is near the unit circle, which a heavy limb with the desired damping of 1.45 N m s/rad
+makes it: ``exp(-b_d T / (2 (m_d + m_h)))`` = 0.9994 at 1 kHz). An output-strict index > 0 would
+move those poles inward, but the program's output-strict LMIs on the balanced, truncated vertex
+channels fail in the solver for the paper's vertices (measured for 1e-3 ... 0.3), so ``index``
+defaults to 0 (plain passivity, verified exactly).
+
 If the verification does not certify the box (``"unstable"`` or ``"undecided"``) or a member fails,
 :class:`~admittance.exceptions.EnvelopeError` names the largest limb mass and contact stiffness that
 :func:`~admittance.envelope.coverage.box_stability` certifies (bisection on the screen, then shrinking
@@ -44,6 +58,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from .._lti import SS
+from .._threads import problem_order, with_blas_policy
 from ..controller import sampled_controller
 from ..exceptions import EnvelopeError, InfeasibleError, InvalidInputError
 from ..problem import AdmittanceProblem
@@ -204,16 +219,22 @@ class EnvelopeDesign:
 
 
 def _screen_points(box: EnvironmentBox) -> list[tuple[Matrix, Matrix, Matrix]]:
-    """Corners, edge midpoints and centre of the box (three values per parameter; every port alike)."""
+    """Corners, edge midpoints and centre of the box in mass and stiffness, both damping ends (every port alike).
+
+    A parameter whose range is a point contributes one value.
+    """
     lo, hi = (np.array(b) for b in box.bounds())
     q = box.ports
+
+    def values(j: int, fractions: tuple[float, ...]) -> tuple[float, ...]:
+        return fractions if np.any(hi[j * q:(j + 1) * q] > lo[j * q:(j + 1) * q]) else (0.0,)
+
     pts = []
-    for t in ((0.0, 0.5, 1.0),):
-        for a in t:
-            for b in (0.0, 1.0):
-                for c in t:
-                    v = lo + np.r_[np.full(q, a), np.full(q, b), np.full(q, c)] * (hi - lo)
-                    pts.append((v[:q], v[q:2 * q], v[2 * q:]))
+    for a in values(0, (0.0, 0.5, 1.0)):
+        for b in values(1, (0.0, 1.0)):
+            for c in values(2, (0.0, 0.5, 1.0)):
+                v = lo + np.r_[np.full(q, a), np.full(q, b), np.full(q, c)] * (hi - lo)
+                pts.append((v[:q], v[q:2 * q], v[2 * q:]))
     return pts
 
 
@@ -295,6 +316,7 @@ def certify_member(problem: AdmittanceProblem, plant: AdmittanceProblem, K: SS, 
     return MemberCertificate(label, v, passive, rho, in_program)
 
 
+@with_blas_policy(problem_order)
 def design_for_envelope(
     problem: AdmittanceProblem,
     environment: EnvironmentBox,
@@ -307,7 +329,7 @@ def design_for_envelope(
     certify_points: int = 3,
     box_members: Literal["all", "nominal"] = "all",
     max_cells: int = 400,
-    bisection_steps: int = 10,
+    bisection_steps: int = 7,
     nominal: Design | None = None,
 ) -> EnvelopeDesign:
     """Design the controller (11) for the declared envelope and certify it (module docstring).
@@ -374,8 +396,11 @@ def design_for_envelope(
     vch = [loop_channel(problem, pl, F, L, Q).reparametrize(M) for _, pl in prog]
     T = deployment.period
 
+    status: list[str] = []
+
     def solve(c: float | None) -> tuple[Matrix, Matrix] | None:
         sol = vertex_program(ch1w, vch, M, index=float(index), feedthrough=c, m=P.m, q2=P.q2)
+        status.append(sol.status)
         return None if sol.phi is None else theta_to_gains(M @ sol.phi, problem.nd, P.m, P.q2)
 
     def screen(gains: tuple[Matrix, Matrix]) -> float:
@@ -385,10 +410,11 @@ def design_for_envelope(
     nominal_screen = screen((nom.feedforward.Fd, nom.feedforward.Fw2))
     gains = solve(feedthrough)
     if gains is None:
-        raise InfeasibleError(f"no feed-forward gains make every one of the {len(prog)} program plants passive with "
-                              f"output index {index:g}" + ("" if feedthrough is None else
-                                                          f" and ||F_w2|| <= {feedthrough:g}")
-                              + "; lower the index, narrow the uncertainty or raise the feed-through bound")
+        raise InfeasibleError(f"the program found no feed-forward gains that make every one of the {len(prog)} program "
+                              f"plants passive with output index {index:g}" + ("" if feedthrough is None else
+                                                                              f" and ||F_w2|| <= {feedthrough:g}")
+                              + f" (solver status {status[-1]!r}; a failed solve is not a proof of infeasibility); "
+                              "lower the index, narrow the uncertainty or raise the feed-through bound")
     bound = feedthrough
     radius = screen(gains)
     if feedthrough is None and radius >= 1.0:
