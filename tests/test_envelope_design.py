@@ -223,3 +223,22 @@ def test_the_paper_target_is_refused_with_the_largest_certified_envelope(nominal
     assert exc.largest_mass is not None and 0.0 <= exc.largest_mass < 1.0
     assert exc.largest_stiffness is not None and 0.0 <= exc.largest_stiffness <= 1e3
     _check_against_rebuild(res, box, 9)
+
+
+@pytest.mark.slow
+def test_a_contact_box_is_certified_and_a_sweep_over_payload_friction_stiffness_agrees(nominal):
+    # Contact up to 100 N m/rad, no limb: no feed-through bound is needed, only passivity at every vertex (the
+    # nominal design fails it at payload +2 kg, friction x0.5), certified after the smallest step towards theta = 0.
+    box = EnvironmentBox(mass=(0.0, 0.0), damping=(0.0, 0.0), stiffness=(0.0, 100.0))
+    res, exc = _outcome(box, nominal, box_members="all", max_cells=300)
+    assert exc is None, str(exc)
+    assert res.certified and res.feedthrough is None and res.worst_index() > 0
+    assert res.hinf_nominal <= res.hinf_envelope < 1.05 * res.hinf_nominal
+    _check_against_rebuild(res, box, 41)
+    Kc, Kd = res.design.controller, res.design.sampled_controller(RATE).system
+    ws = np.logspace(-3, 5, 2000)
+    for pay in (-2.0, -1.0, 0.0, 1.0, 2.0):
+        for fr in (0.5, 0.75, 1.0, 1.25, 1.5):
+            assert hand_admittance(Kc, joint(pay, fr), ws).real.min() >= 0, (pay, fr)
+            for kh in np.linspace(0.0, 100.0, 11):
+                assert hand_radius(Kd, joint(pay, fr), 0.0, 0.0, kh) < 1.0, (pay, fr, kh)

@@ -11,7 +11,10 @@ plant is affine in ``(F_d, F_w2)`` for fixed ``F, L, Q``):
   ranges, ``certify_points`` per parameter) is certified by the exact test on the closed loop built
   with :func:`~admittance.controller.assemble_controller` (:func:`~admittance.feedforward.vertices.closed_admittance`),
   three-way: ``"certified"``, ``"undecided"`` (within :data:`~admittance.tolerances.ENVELOPE_INDEX_RTOL`
-  or passive only within the test's tolerance), ``"fails"``;
+  or passive only within the test's tolerance), ``"fails"``. The optimum sits on the passivity boundary of
+  some plant; when a member is not certified the gains are moved the smallest fraction
+  (:data:`RESTORE_FRACTIONS`) towards ``theta = 0``, the robot under ``F`` alone, strictly passive for every
+  plant here and inside any feed-through bound (the passive sets are convex);
 * **environment box at the rate**: the analysis of item 2 shows what works. A limb of inertia
   ``m_h`` on a port whose sampled force is fed forward by ``F_w2`` closes a sample-late loop of gain
   about ``F_w2 m_h / (m + m_h)``, unstable above ``m_h = m / (F_w2 - 1)`` at every rate (issue #23);
@@ -59,7 +62,7 @@ from numpy.typing import NDArray
 
 from .._lti import SS
 from .._threads import problem_order, with_blas_policy
-from ..controller import sampled_controller
+from ..controller import assemble_controller, sampled_controller
 from ..exceptions import EnvelopeError, InfeasibleError, InvalidInputError
 from ..problem import AdmittanceProblem
 from ..synthesis import Design, design
@@ -73,6 +76,10 @@ from .uncertainty import Uncertainty
 __all__ = ["MemberCertificate", "EnvelopeDesign", "design_for_envelope", "certify_member", "screen_radius"]
 
 Matrix = NDArray[np.float64]
+
+#: Fractions of the way from the program's gains towards ``theta = 0`` tried, in order, when a member's exact
+#: verdict is not "certified" (the optimum on a passivity boundary).
+RESTORE_FRACTIONS = (1e-6, 1e-5, 1e-4, 1e-3, 1e-2, 0.03, 0.1, 0.3)
 
 
 @dataclass(frozen=True)
@@ -438,9 +445,25 @@ def design_for_envelope(
     t2 = time.perf_counter()
     timings["program_and_screen"] = t2 - t1
     Fd, Fw2 = gains
-    env_design = _design_with(nom, problem, Fd, Fw2, feedthrough=bound, index=index, programs=len(prog))
-    K = env_design.controller
-    members = tuple(certify_member(problem, pl, K, float(index), lb, any(lb == q for q, _ in prog)) for lb, pl in certs)
+
+    def judged(fd: Matrix, fw2: Matrix) -> tuple[MemberCertificate, ...]:
+        K = assemble_controller(problem, F, L, fd, fw2, Q)
+        return tuple(certify_member(problem, pl, K, float(index), lb, any(lb == q for q, _ in prog)) for lb, pl in certs)
+
+    members = judged(Fd, Fw2)
+    fraction = 0.0
+    if any(m.verdict != "certified" for m in members):
+        # The optimum sits on the passivity boundary of some plant, where the exact verdict is decided by
+        # rounding. theta = 0 (no feed-forward: the robot under the stabilizing feedback F alone) is strictly
+        # inside every plant's passive set and inside any feed-through bound; the passive sets are convex, so
+        # the smallest step towards it that every exact test certifies costs at most that fraction of the norm.
+        for lam in RESTORE_FRACTIONS:
+            trial = judged((1 - lam) * Fd, (1 - lam) * Fw2)
+            if all(m.verdict == "certified" for m in trial):
+                Fd, Fw2, members, fraction = (1 - lam) * Fd, (1 - lam) * Fw2, trial, lam
+                break
+    env_design = _design_with(nom, problem, Fd, Fw2, feedthrough=bound, index=index, programs=len(prog),
+                              fraction=fraction)
     t3 = time.perf_counter()
     timings["members_exact"] = t3 - t2
     Kd = sampled_controller(problem, F, L, Fd, Fw2, Q, T)
@@ -460,7 +483,7 @@ def design_for_envelope(
 
 
 def _design_with(nom: Design, problem: AdmittanceProblem, Fd: Matrix, Fw2: Matrix, *, feedthrough: float | None,
-                 index: float, programs: int) -> Design:
+                 index: float, programs: int, fraction: float = 0.0) -> Design:
     """The nominal :class:`~admittance.synthesis.Design` with the envelope's ``(F_d, F_w2)``, re-verified."""
     from ..analysis import hinf_norm, passivity
     from ..closedloop import nominal_maps
@@ -479,7 +502,9 @@ def _design_with(nom: Design, problem: AdmittanceProblem, Fd: Matrix, Fw2: Matri
         passive=bool(pas.passive), passivity_margin=float(pas.margin), passivity_frequency=float(pas.frequency),
         solver="clarabel (KYP LMI, one positive-real constraint per plant)", method="envelope", solver_objective=float(h),
         tightened=False, note=(f"envelope design: {programs} plants, output index >= {index:g}"
-                               + ("" if feedthrough is None else f", ||F_w2|| <= {feedthrough:.6g}")),
+                               + ("" if feedthrough is None else f", ||F_w2|| <= {feedthrough:.6g}")
+                               + ("" if not fraction else f"; moved a fraction {fraction:g} towards theta = 0 so that "
+                                  "every member's exact test certifies it")),
         iterations=1, passivity_tolerance=float(pas.tolerance), admittance_passivity=pas)
     gains = Gains(F, L, Fd, Fw2, rob.Q)
     K, K0 = gains.controller(problem), gains.without_q().controller(problem)
