@@ -10,6 +10,8 @@ out by hand as well.
 
 from __future__ import annotations
 
+import json
+
 import numpy as np
 import pytest
 import scipy.linalg as sla
@@ -205,7 +207,8 @@ def test_a_limb_box_is_designed_certified_and_the_sweep_agrees(nominal):
         for fr in (0.5, 1.0, 1.5):
             for mh in np.linspace(0.0, 0.6, 13):
                 assert hand_radius(Kd, joint(pay, fr), mh, 0.0, 0.0) < 1.0, (pay, fr, mh)
-    d = res.to_dict()
+    d = json.loads(json.dumps(res.to_dict()))
+    assert d["certified"] == res.certified and len(d["members"]) == len(res.members)
     assert d["price"]["hinf_z1w2_envelope"] == pytest.approx(res.hinf_envelope)
     assert d["rate"] == RATE and d["environment"][0]["mass"] == [0.0, 0.6]
     if exc is None:
