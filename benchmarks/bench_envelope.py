@@ -2,8 +2,8 @@
 
 One row: :func:`admittance.envelope.design_for_envelope` on the paper joint at 1 kHz, no delay, payload
 +-2 kg at 0.3 m and friction x 0.5-1.5, for a limb of up to 0.6 kg m^2 (the largest box this controller
-structure certifies in reasonable time; the issue's full target box is refused, see the README of the
-branch report). The time is the whole call (nominal design, the vertex program and its bisection on the
+structure certifies in reasonable time; the issue's full target box is refused, see
+:mod:`admittance.envelope.design`). The time is the whole call (nominal design, the vertex program and its bisection on the
 feed-through bound, the members' exact certificates, the verified box on the five program plants); the
 design steps alone are in the note. Target (issue #23): the paper envelope design < 5 s.
 """
