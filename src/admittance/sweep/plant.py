@@ -41,7 +41,6 @@ sweep sees only the problem :meth:`PlantFamily.problem` returns.
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 from typing import Any, Mapping
 
@@ -148,7 +147,7 @@ class PlantFamily:
         self.weights = (np.diag(P.C1[:k, :k]).copy(), np.diag(P.C1[k:2 * k, k:2 * k]).copy(),
                         np.diag(P.D13[2 * k:3 * k, :]).copy())
         lever, pose = self.settings.for_joints(k)
-        self.payload_inertia, self.payload_stiffness = _payload_terms(lever, pose, self.settings.gravity)
+        self.payload_inertia, self.payload_stiffness = planar_payload_terms(lever, pose, self.settings.gravity)
         # The family reproduces the nominal plant exactly at the nominal parameters.
         self._check_rebuilt(self.problem({}), "its mechanics")
 
@@ -326,19 +325,3 @@ class PlantFamily:
         return float(params.get("rate", default))
 
 
-def _payload_terms(lever: np.ndarray, pose: np.ndarray, g: float) -> tuple[Matrix, Matrix]:
-    """Inertia ``J' J`` and gravity stiffness ``K_g`` per kilogram at the tool of a planar arm.
-
-    The tool is at ``p(q) = sum_i l_i [sin phi_i, -cos phi_i]`` with ``phi_i = q_1 + ... + q_i``
-    (angles from hanging down), so the potential of a unit mass is ``V = -g sum_i l_i cos phi_i``
-    and ``K_g = d²V/dq² = g sum_i l_i cos(phi_i) a_i a_i'`` with ``a_i[j] = 1`` for ``j <= i``.
-    """
-    k = lever.size
-    phi = np.cumsum(pose)
-    J = np.zeros((2, k))
-    Kg = np.zeros((k, k))
-    for i in range(k):
-        a = (np.arange(k) <= i).astype(float)
-        J += lever[i] * np.outer([math.cos(phi[i]), math.sin(phi[i])], a)
-        Kg += g * lever[i] * math.cos(phi[i]) * np.outer(a, a)
-    return J.T @ J, Kg
