@@ -164,7 +164,7 @@ def test_family_rebuilds_nominal_and_applies_perturbations():
 
 def test_payload_terms_match_finite_differences_of_a_planar_arm():
     # Independent reference: tool position and potential of a 3-link planar arm, differentiated numerically.
-    from admittance.sweep.plant import _payload_terms
+    from admittance.builders import planar_payload_terms as _payload_terms
 
     lever, pose, g = np.array([0.5, 0.4, 0.2]), np.array([0.3, -0.7, 1.1]), 9.81
 

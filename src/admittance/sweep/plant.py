@@ -47,7 +47,7 @@ from typing import Any, Mapping
 import numpy as np
 from numpy.typing import NDArray
 
-from ..builders import joints_problem
+from ..builders import joints_problem, planar_payload_terms
 from ..exceptions import InvalidInputError
 from ..problem import AdmittanceProblem
 from .cases import CaseError, SweepSettings, pose_index
