@@ -322,4 +322,9 @@ ENVELOPE_ROUNDING = 1e-12
 #: 2N puts the N -> infinity limit within ~5 % of the finest value).
 LIFTING_CONVERGENCE_RTOL = 0.05
 
-__all__ += ["ENVELOPE_ROUNDING", "LIFTING_CONVERGENCE_RTOL"]
+#: Fraction below a measured stability crossing (limb inertia, contact stiffness) where the certified range of the
+#: deployed-loop certificate ends: at the crossing the spectral radius is 1 and no cell around it can be certified;
+#: 1 % leaves the small-gain test a margin while naming a limit within 1 % of the measured one.
+ENVELOPE_LIMIT_BACKOFF = 0.01
+
+__all__ += ["ENVELOPE_ROUNDING", "LIFTING_CONVERGENCE_RTOL", "ENVELOPE_LIMIT_BACKOFF"]

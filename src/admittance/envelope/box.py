@@ -124,7 +124,8 @@ class Deployment:
         ``t_k`` is applied at ``t_k``) or 1 (applied at ``t_{k+1}``).
     filter_cutoff
         Cut-off [Hz] of the force sensor's continuous low-pass (a Butterworth filter of
-        ``filter_order``, unit DC gain, before the sampler), or ``None`` for none.
+        ``filter_order``, unit DC gain, before the sampler), below the Nyquist frequency
+        ``rate / 2``, or ``None`` for none.
     filter_order
         Order of that filter (ignored without a cut-off).
     hold
@@ -148,6 +149,9 @@ class Deployment:
             raise InvalidInputError(f"delay_samples must be 0 or 1; found {self.delay_samples!r}")
         if self.filter_cutoff is not None:
             object.__setattr__(self, "filter_cutoff", rate_value("filter_cutoff", self.filter_cutoff))
+            if self.filter_cutoff >= self.rate / 2:
+                raise InvalidInputError(f"filter_cutoff must be below the Nyquist frequency (rate / 2 = {self.rate / 2:g} Hz); "
+                                        f"found {self.filter_cutoff:g} Hz")
         if not isinstance(self.filter_order, int) or isinstance(self.filter_order, bool) or not 1 <= self.filter_order <= 8:
             raise InvalidInputError(f"filter_order must be an integer from 1 to 8; found {self.filter_order!r}")
         if self.hold not in HOLDS:

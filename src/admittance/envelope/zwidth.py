@@ -15,7 +15,7 @@ from typing import Sequence
 
 import numpy as np
 import scipy.linalg as sla
-from numpy.typing import NDArray
+from numpy.typing import ArrayLike, NDArray
 
 from .._lti import SS, Sampled
 from ..exceptions import InvalidInputError
@@ -121,7 +121,7 @@ def zwidth_map(problem: AdmittanceProblem, controller: SS | Sampled, deployment:
 
 
 def stability_limit(problem: AdmittanceProblem, controller: SS | Sampled, deployment: Deployment, parameter: str,
-                    upper: float, *, mass: float = 0.0, damping: float = 0.0, stiffness: float = 0.0,
+                    upper: float, *, mass: ArrayLike = 0.0, damping: ArrayLike = 0.0, stiffness: ArrayLike = 0.0,
                     points: int = 200, rtol: float = 1e-6) -> float:
     """The first value of one environment parameter, from 0 up, at which the sampled coupled loop loses stability.
 
@@ -143,7 +143,8 @@ def stability_limit(problem: AdmittanceProblem, controller: SS | Sampled, deploy
     upper
         End of the search.
     mass, damping, stiffness
-        The other parameters' values (the one searched is ignored).
+        The other parameters' values (the one searched is ignored); a scalar applies to every port, a
+        vector is per port.
     points
         Grid points of the first scan.
     rtol
