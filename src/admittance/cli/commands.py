@@ -17,6 +17,7 @@ from ..exceptions import AdmittanceError
 from ..frontend import clear_created, remove_created
 from ..sweep.command import sweep
 from .design import design
+from .envelope import envelope
 from .export import export_cmd
 from .plot import plot
 from .report import report
@@ -54,6 +55,8 @@ app.command()(design)
 app.command()(simulate)
 app.command(short_help="Write the figures alone: time response (Fig. 6), Bode (Fig. 7), passivity.")(plot)
 app.command("export")(export_cmd)
+app.command(short_help="The deployed loop with a person or a contact on the port: coupled stability over the "
+                       "environment box, port passivity, Z-width map.")(envelope)
 app.command()(report)
 app.command(name="sweep")(sweep)
 

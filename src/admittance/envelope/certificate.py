@@ -179,8 +179,8 @@ class EnvelopeCertificate:
             },
         }
 
-    def lines(self, units: dict[str, str] | None = None) -> list[str]:
-        """One line per verdict (and per named limit), each saying what it assumes.
+    def header(self, units: dict[str, str] | None = None) -> list[str]:
+        """Two lines: the deployment, and the environment box per port.
 
         Parameters
         ----------
@@ -191,49 +191,77 @@ class EnvelopeCertificate:
         -------
         list of str
         """
-        u = {k: (f" {v}" if v else "") for k, v in (units or {}).items()}
+        u = _units(units)
+        return [f"deployment: {self.deployment.describe()}",
+                "environment box: " + "; ".join(
+                    f"port {i}: mass {_pair(self.box.mass[i])}{u['mass']}, damping {_pair(self.box.damping[i])}"
+                    f"{u['damping']}, stiffness {_pair(self.box.stiffness[i])}{u['stiffness']}"
+                    for i in range(self.box.ports))]
+
+    def rows(self, units: dict[str, str] | None = None) -> list[tuple[str, str, str]]:
+        """One row per verdict and per named limit: ``(what, result, what it assumes)``.
+
+        Parameters
+        ----------
+        units
+            Unit of ``"mass"``, ``"damping"`` and ``"stiffness"`` for the text (empty: none).
+
+        Returns
+        -------
+        list of (str, str, str)
+        """
+        u = _units(units)
         c = self.coupled
-        out = [f"deployment: {self.deployment.describe()}",
-               "environment box: " + "; ".join(
-                   f"port {i}: mass {list(self.box.mass[i])}{u.get('mass', '')}, damping {list(self.box.damping[i])}"
-                   f"{u.get('damping', '')}, stiffness {list(self.box.stiffness[i])}{u.get('stiffness', '')}"
-                   for i in range(self.box.ports))]
         if c.verdict == "stable":
-            out.append(f"coupled stability over the box: stable with every environment of the box "
-                       f"({c.certified} cells certified by the small-gain test)")
+            result = f"stable with every environment of the box ({c.certified} cells certified by the small-gain test)"
         elif c.verdict == "unstable":
             m, d, k = c.unstable_point  # type: ignore[misc]
-            out.append(f"coupled stability over the box: unstable with mass {_values(m)}{u.get('mass', '')}, "
-                       f"damping {_values(d)}{u.get('damping', '')}, stiffness {_values(k)}{u.get('stiffness', '')} "
-                       f"(spectral radius {c.unstable_radius:.6g})")
+            result = (f"unstable with mass {_values(m)}{u['mass']}, damping {_values(d)}{u['damping']}, stiffness "
+                      f"{_values(k)}{u['stiffness']} (spectral radius {c.unstable_radius:.6g})")
         else:
-            out.append(f"coupled stability over the box: undecided ({len(c.undecided)} cells neither certified nor "
-                       f"shown unstable, {c.certified} certified; largest spectral radius seen {c.worst_radius:.6g}; "
-                       "raise --max-cells)")
+            result = (f"undecided: {len(c.undecided)} cells neither certified nor shown unstable, {c.certified} "
+                      f"certified (largest spectral radius seen {c.worst_radius:.6g}; raise max_cells)")
+        rows = [("coupled stability over the box", result,
+                 "every environment of the box on the port; the loop linear, exactly as modelled")]
         for lim in self.limits:
             name = {"mass": "largest limb inertia", "stiffness": "largest contact stiffness"}[lim.parameter]
             others = " and ".join(f"{q} {_values(r[0] for r in getattr(self.box, q))}"
                                   for q in ("mass", "damping", "stiffness") if q != lim.parameter)
-            unit = u.get(lim.parameter, "")
-            crossing = (f"stable beyond the search's end {lim.searched:.6g}{unit}" if math.isinf(lim.crossing)
-                        else f"loses stability at {lim.crossing:.6g}{unit}")
+            unit = u[lim.parameter]
+            crossing = (f"stable up to the search's end {lim.searched:.6g}{unit}" if math.isinf(lim.crossing)
+                        else f"unstable from {lim.crossing:.6g}{unit} (measured)")
             if lim.certified is None:
                 cert = "nothing of the declared range certified"
             elif lim.certified.stable:
                 lo = min(r[0] for r in getattr(lim.certified.box, lim.parameter))
                 cert = f"certified stable on [{lo:.6g}, {lim.certified_upper:.6g}]{unit}"
             else:
-                cert = f"range below the crossing {lim.certified.verdict}"
-            out.append(f"  {name} ({others}): {cert}; {crossing}")
-        out.append(f"port passivity of the sampled robot: {_port_text(self.port)}; implies stability with every "
-                   "passive person")
+                cert = f"the range below the crossing is {lim.certified.verdict}"
+            rows.append((f"  {name}", f"{cert}; {crossing}", f"at {others}, the box's lower corner"))
+        rows.append(("port passivity of the sampled robot", _port_text(self.port),
+                     "continuous force and velocity, intersample behaviour included; implies stability with "
+                     "every passive person"))
         h = self.held
         held = (f"unstable (spectral radius {h.spectral_radius:.6g})" if not h.stable else
                 f"{h.verdict} (margin {h.margin:.3g} at {h.frequency:.4g} rad/s)")
         extra = ("" if self.deployment.delay_samples == 0 and self.deployment.filter_cutoff is None else
                  "; without the delay and the filter, which that test does not model")
-        out.append(f"held-force sampled passivity: {held}, for forces held over each sample{extra}")
-        return out
+        rows.append(("held-force sampled passivity", held, f"for forces held over each sample{extra}"))
+        return rows
+
+    def lines(self, units: dict[str, str] | None = None) -> list[str]:
+        """The certificate as text: :meth:`header`, then one line per row of :meth:`rows` (its assumption in brackets).
+
+        Parameters
+        ----------
+        units
+            Unit of ``"mass"``, ``"damping"`` and ``"stiffness"`` for the text (empty: none).
+
+        Returns
+        -------
+        list of str
+        """
+        return self.header(units) + [f"{a}: {b} [{c}]" for a, b, c in self.rows(units)]
 
     def zwidth(self, points: int = 30) -> ZWidthMap:
         """The Z-width map around the box: one damping level per panel (the box's lower end, middle, upper end).
@@ -269,6 +297,15 @@ class EnvelopeCertificate:
         with blas_policy(problem_order(problem)):
             return zwidth_map(problem, controller, self.deployment, np.linspace(0.0, ext["mass"], points).tolist(),
                               np.linspace(0.0, ext["stiffness"], points).tolist(), levels, self.box)
+
+
+def _units(units: dict[str, str] | None) -> dict[str, str]:
+    given = units or {}
+    return {q: (f" {given[q]}" if given.get(q) else "") for q in ("mass", "damping", "stiffness")}
+
+
+def _pair(r: tuple[float, float]) -> str:
+    return f"[{r[0]:g}, {r[1]:g}]"
 
 
 def _values(v: Any) -> str:
