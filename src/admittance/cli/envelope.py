@@ -190,7 +190,7 @@ def envelope_from_options(
 
 
 def port_units(problem: AdmittanceProblem) -> dict[str, str]:
-    """Units of the environment's mass, damping and stiffness on the ports (empty when unknown or mixed).
+    """Units of the environment's mass, damping and stiffness on the ports (:func:`admittance.export.environment_units`).
 
     Parameters
     ----------
@@ -200,16 +200,10 @@ def port_units(problem: AdmittanceProblem) -> dict[str, str]:
     Returns
     -------
     dict
-        ``{"mass": ..., "damping": ..., "stiffness": ...}``: ``kg·m²``, ``N·m·s/rad``, ``N·m/rad`` for
-        rotational ports, ``kg``, ``N·s/m``, ``N/m`` for translational ones.
     """
-    from ..export import wiring
+    from ..export import environment_units, wiring
 
-    units = set(wiring(problem)["port"]["units"])
-    table = {"rad/s": {"mass": "kg·m²", "damping": "N·m·s/rad", "stiffness": "N·m/rad"},
-             "m/s": {"mass": "kg", "damping": "N·s/m", "stiffness": "N/m"}}
-    return table[units.pop()] if len(units) == 1 and next(iter(units)) in table else {
-        "mass": "", "damping": "", "stiffness": ""}
+    return environment_units(wiring(problem))
 
 
 def write_zwidth(cert: EnvelopeCertificate, units: dict[str, str], directory: Path, points: int = 30) -> list[Path]:

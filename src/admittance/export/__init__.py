@@ -9,6 +9,8 @@
   controller, period check, torque-rate limit, saturation, bumpless start, status word)
   and :class:`~admittance.export.runtime.Runtime`, the Python model of the C step;
 * :mod:`~admittance.export.json`, :mod:`~admittance.export.c` — the two file formats;
+* :func:`with_envelope` — the deployed loop certified with a declared environment and deployment
+  (:mod:`admittance.envelope`);
 * :func:`export` — all of it, written atomically to a directory.
 """
 
@@ -21,12 +23,22 @@ from typing import TYPE_CHECKING, Sequence
 
 from ..exceptions import InvalidInputError
 from .c import HEADER, SOURCE, header_example, render_c
-from .deployed import PRECISIONS, DeployedController, FloatDeviation, deploy, problem_hash, scenario_inputs, wiring
+from .deployed import (
+    PRECISIONS,
+    DeployedController,
+    FloatDeviation,
+    deploy,
+    environment_units,
+    problem_hash,
+    scenario_inputs,
+    wiring,
+)
 from .json import JSON_FILE, controller_dict, render_json
 from .rate import RateDesign, RateInfeasibleError, lowest_workable_rate, rate_aware_design
 from .runtime import GuardSettings, Runtime, RuntimeRun, status_names
 
 if TYPE_CHECKING:  # pragma: no cover
+    from ..envelope import Deployment, EnvironmentBox
     from ..simulation import Scenario
     from ..synthesis import Design
 
@@ -34,7 +46,8 @@ __all__ = [
     "export", "export_controller", "ExportResult", "FORMATS", "PRECISIONS", "deploy", "DeployedController", "FloatDeviation",
     "problem_hash", "scenario_inputs", "write_files", "render_c", "render_json", "controller_dict", "RateDesign",
     "RateInfeasibleError", "rate_aware_design", "lowest_workable_rate", "HEADER", "SOURCE", "JSON_FILE",
-    "GuardSettings", "Runtime", "RuntimeRun", "status_names", "header_example", "wiring",
+    "GuardSettings", "Runtime", "RuntimeRun", "status_names", "header_example", "wiring", "with_envelope",
+    "environment_units",
 ]
 
 #: Accepted output formats.
@@ -101,6 +114,9 @@ def export(
     u_min: float | Sequence[float] | None = None,
     scenario: "Scenario | None" = None,
     guard: GuardSettings | None = None,
+    environment: "EnvironmentBox | None" = None,
+    deployment: "Deployment | None" = None,
+    max_cells: int | None = None,
 ) -> ExportResult:
     """Export the controller for deployment at ``rate`` Hz into the directory ``out``.
 
@@ -124,6 +140,15 @@ def export(
     guard
         The run-time guard's limits (the config's ``[guard]`` table; defaults: no
         saturation or rate limit, period tolerance 0.5).
+    environment, deployment
+        The declared environment box and deployment (delay, force filter; its rate must be
+        ``rate``). When either is given, the deployed loop is certified with them
+        (:func:`admittance.envelope.certify_envelope`; a missing box is the robot alone, a missing
+        deployment ``Deployment(rate)``) and the files state it (``certificates.envelope``, the
+        header's comment); without them the files are exactly what they were.
+    max_cells
+        Cells each box certification may evaluate (default
+        :data:`admittance.envelope.certificate.DEFAULT_MAX_CELLS`).
 
     Returns
     -------
@@ -145,8 +170,52 @@ def export(
         raise InvalidInputError("precision applies to the C code only; the JSON file holds doubles")
     dep = deploy(design, rate, u_max=u_max, u_min=u_min, scenario=scenario, measure_float=precision == "float",
                  guard=guard)
+    if environment is not None or deployment is not None:
+        dep = with_envelope(dep, environment, deployment, max_cells)
     files = render_c(dep, precision) if format == "c" else render_json(dep)
     return ExportResult(dep, write_files(Path(out), files))
+
+
+def with_envelope(controller: DeployedController, environment: "EnvironmentBox | None" = None,
+                  deployment: "Deployment | None" = None, max_cells: int | None = None) -> DeployedController:
+    """``controller`` with the certificate of its deployed loop (:func:`admittance.envelope.certify_envelope`).
+
+    Parameters
+    ----------
+    controller
+        The deployed controller (:func:`deploy`).
+    environment
+        The environment box (``None``: nothing on the ports).
+    deployment
+        Delay, force filter and hold at the controller's rate (``None``: none, zero-order hold).
+    max_cells
+        Cells each box certification may evaluate (``None``: the default).
+
+    Returns
+    -------
+    DeployedController
+        With ``envelope`` set.
+
+    Raises
+    ------
+    InvalidInputError
+        A deployment at another rate than the controller's; a box with the wrong number of ports.
+    """
+    from dataclasses import replace
+
+    from .._lti import SS
+    from ..envelope import Deployment, EnvironmentBox, certify_envelope
+    from ..envelope.certificate import DEFAULT_MAX_CELLS
+
+    K = controller
+    problem = K.rate_design.design.problem
+    dep = deployment if deployment is not None else Deployment(K.rate)
+    if abs(dep.rate - K.rate) > 1e-12 * K.rate:
+        raise InvalidInputError(f"the deployment runs at {dep.rate:g} Hz; the controller is exported at {K.rate:g} Hz")
+    box = environment if environment is not None else EnvironmentBox.uniform(problem.plant.q2)
+    cert = certify_envelope(problem, SS(K.A, K.B, K.C, K.D), dep, box, held=K.rate_design.sampled,
+                            max_cells=DEFAULT_MAX_CELLS if max_cells is None else max_cells)
+    return replace(K, envelope=cert)
 
 
 #: The entry point under its package-level name, :func:`admittance.export_controller` (``export`` is the CLI's).

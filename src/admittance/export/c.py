@@ -27,7 +27,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ..exceptions import InvalidInputError
-from .deployed import PRECISIONS, DeployedController
+from .deployed import PRECISIONS, DeployedController, environment_units
 
 __all__ = ["render_c", "header_example", "HEADER", "SOURCE"]
 
@@ -209,6 +209,18 @@ def header_example(header: str) -> str:
     return "\n".join(ln[3:] if ln.startswith(" * ") else ln[2:] for ln in lines[a + 1:b]) + "\n"
 
 
+def _envelope_doc(K: DeployedController) -> str:
+    """The header's deployed-loop lines (the JSON's ``certificates.envelope``), or ``""`` when none was declared."""
+    if K.envelope is None:
+        return ""
+    import textwrap
+
+    lines = ["Deployed loop (admittance envelope; certificates.envelope of the JSON export):"]
+    for ln in K.envelope.lines(environment_units(K.wiring)):
+        lines += textwrap.wrap(ln, 104, initial_indent="  ", subsequent_indent="      ", break_on_hyphens=False)
+    return "".join(" * " + ln.replace("*/", "* /") + "\n" for ln in lines)
+
+
 def _guard_arrays(K: DeployedController) -> str:
     out = []
     if K.port is not None:
@@ -310,7 +322,7 @@ def render_c(controller: DeployedController, precision: str = "double") -> dict[
         wiring_doc=_wiring_doc(K), example=_example(K), port_note=port_note, damping_limit=damping_limit,
         rate_limit_doc=rate_limit_doc, saturation_doc=saturation_doc,
         period_tolerance=f"{K.guard.period_tolerance:g}", period_tolerance_c=_number(K.guard.period_tolerance, "double"),
-        np=npo, np_storage=max(npo, 1), rate_limited=int(K.torque_rate_limit is not None), pose_macros=pose_macros,
+        envelope_doc=_envelope_doc(K), np=npo, np_storage=max(npo, 1), rate_limited=int(K.torque_rate_limit is not None), pose_macros=pose_macros,
     )
     return {HEADER: _template(HEADER + ".in").substitute(values),
             SOURCE: _template(SOURCE + ".in").substitute(values)}

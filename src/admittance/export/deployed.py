@@ -29,11 +29,13 @@ from .rate import RateDesign, rate_aware_design
 from .runtime import GuardSettings, PortMap, port_map
 
 if TYPE_CHECKING:  # pragma: no cover
+    from ..envelope import EnvelopeCertificate
     from ..problem import AdmittanceProblem
     from ..simulation import Scenario
     from ..synthesis import Design
 
-__all__ = ["DeployedController", "FloatDeviation", "deploy", "problem_hash", "scenario_inputs", "wiring", "PRECISIONS"]
+__all__ = ["DeployedController", "FloatDeviation", "deploy", "problem_hash", "scenario_inputs", "wiring",
+           "environment_units", "PRECISIONS"]
 
 Matrix = NDArray[np.float64]
 
@@ -108,6 +110,9 @@ class DeployedController:
         Per-control torque-rate limit [units of ``u`` per second], or ``None``.
     port
         The interaction port for the passivity observer, or ``None`` (no observer).
+    envelope
+        The deployed loop's certificate with the declared environment and deployment
+        (:func:`admittance.envelope.certify_envelope`), or ``None`` when none was declared.
     """
 
     A: Matrix
@@ -130,6 +135,7 @@ class DeployedController:
     guard: GuardSettings = field(default_factory=GuardSettings)
     torque_rate_limit: Matrix | None = None
     port: PortMap | None = None
+    envelope: EnvelopeCertificate | None = None
 
     @property
     def period(self) -> float:
@@ -222,7 +228,7 @@ class DeployedController:
         pas = d.admittance_passivity
         unchanged, central = d.theorem2_summary()
         s = rd.sampled
-        return {
+        out: dict[str, Any] = {
             "gamma": d.robust.gamma,
             "gamma_opt": d.robust.gamma_opt,
             "hinf_z1w1": d.robust.hinf_z1w1,
@@ -239,6 +245,9 @@ class DeployedController:
             "theorem2": {"nominal_unchanged": unchanged, "equals_central": central, "rtol": d.theorem2.rtol,
                          "checks": d.theorem2.as_dict()},
         }
+        if self.envelope is not None:  # only when declared: without it, the certificates are what they were
+            out["envelope"] = self.envelope.as_dict()
+        return out
 
 
 def scenario_inputs(design: "Design", controller: DeployedController, scenario: "Scenario") -> tuple[Matrix, Matrix]:
@@ -371,6 +380,31 @@ def wiring(problem: "AdmittanceProblem") -> dict[str, Any]:
         "port": {"velocity": port, "units": port_units,
                  "power": "w2 . z2 = power flowing into the robot from the person or the environment"},
     }
+
+
+#: Units of an environment's mass, damping and stiffness on a port, by the port velocity's unit.
+_ENVIRONMENT_UNITS = {"rad/s": {"mass": "kg·m²", "damping": "N·m·s/rad", "stiffness": "N·m/rad"},
+                      "m/s": {"mass": "kg", "damping": "N·s/m", "stiffness": "N/m"}}
+
+
+def environment_units(wire: dict[str, Any]) -> dict[str, str]:
+    """Units of the environment's mass, damping and stiffness on the ports (empty when unknown or mixed).
+
+    Parameters
+    ----------
+    wire
+        The wiring contract (:func:`wiring`).
+
+    Returns
+    -------
+    dict
+        ``{"mass", "damping", "stiffness"}``: ``kg·m²``, ``N·m·s/rad``, ``N·m/rad`` on rotational
+        ports, ``kg``, ``N·s/m``, ``N/m`` on translational ones.
+    """
+    units = set(wire["port"]["units"])
+    if len(units) == 1 and (u := units.pop()) in _ENVIRONMENT_UNITS:
+        return dict(_ENVIRONMENT_UNITS[u])
+    return {"mass": "", "damping": "", "stiffness": ""}
 
 
 def deploy(

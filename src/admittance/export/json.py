@@ -7,7 +7,7 @@ One object (matrices as nested lists, row-major; non-finite numbers as the strin
      "controller": {"A", "B", "C", "D", "inputs", "input_units", "outputs", "output_units",
                     "states", "x0", "saturation": {"u_min", "u_max"} | null},
      "certificates": {"gamma", "hinf_z1w1", "hinf_z1w2", "continuous_passivity",
-                      "sampled_passivity", "theorem2"},
+                      "sampled_passivity", "theorem2", "envelope" (only when declared)},
      "feedforward": {"Fd", "Fw2", "redesigned_for_rate"},
      "float_deviation": {...} | null,
      "wiring": {"y", "w2", "u" (per signal: index, name, quantity, unit), "y_offset", "u_offset",
@@ -17,7 +17,10 @@ One object (matrices as nested lists, row-major; non-finite numbers as the strin
                "status_bits", "order"},
      "problem_sha256": ..., "controller_sha256": ...}
 
-``wiring`` is the contract a robot programmer wires up (``y = q - q0`` or ``q``; apply
+``certificates.envelope`` (present only when an environment box or deployment options were
+given; :meth:`admittance.envelope.EnvelopeCertificate.as_dict`) states the rate, delay, filter
+and environment box the deployed loop was certified for, and each verdict with its margins and
+what it assumes. ``wiring`` is the contract a robot programmer wires up (``y = q - q0`` or ``q``; apply
 ``tau = g(q0) + u`` or ``u``; the wrench's frame and axes); ``guard`` the run-time guard
 of :mod:`~admittance.export.runtime` that the C step function runs.
 """
