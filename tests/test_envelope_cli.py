@@ -190,7 +190,7 @@ def test_the_paper_limb_box_fails_and_the_limits_are_tight(capsys, tmp_path, pap
     text = cells(stdout)
     assert "| coupled stability over the box | unstable with mass 0.5 kg·m², damping 2.5 N·m·s/rad, stiffness " \
            "500 N·m/rad" in text
-    assert f"| largest limb inertia | certified stable on [0, {0.99 * m['crossing']:.6g}] kg·m²" in text
+    assert f"| largest limb inertia | certified stable on [0, {0.99 * m['crossing']:.4g}] kg·m²" in text
     assert "| largest contact stiffness | certified stable on [0, 1000] N·m/rad;" in text
     assert "wrote" not in text
 

@@ -466,3 +466,41 @@ def test_readme_accepted_ranges_are_the_checks():
     base, per, sec = re.search(r"memory `≈ ([0-9.]+) GB \+ ([0-9]+) n²` bytes .* time `≈ ([0-9.e-]+) n³` s", table).groups()
     assert (float(base) * 1e9, float(per), float(sec)) == (
         resources.MEMORY_BASE, resources.MEMORY_PER_STATE2, resources.SECONDS_PER_STATE3)
+
+
+@pytest.mark.slow
+def test_readme_envelope_output_and_prose(capsys, monkeypatch, tmp_path):
+    """The deployed-loop section: its output block is what `admittance envelope` prints (120 columns), numbers
+    to 1e-3 relative (the feed-forward gains are not unique: the limits move in the sixth digit) and the
+    rounding-level held-force margin and tolerance below 1e-10 in both; its prose numbers are the block's."""
+    from admittance.cli import main
+
+    command = "admittance envelope --mass 0:1 --damping 0:5 --stiffness 0:1e3 --out out/envelope"
+    text = (ROOT / "README.md").read_text(encoding="utf-8")
+    block = text.split(f"$ {command}\n", 1)[1].split("```", 1)[0].rstrip("\n").splitlines()
+    monkeypatch.setenv("COLUMNS", "120")
+    monkeypatch.chdir(tmp_path)
+    assert main(command.split()[1:]) == 0
+    actual = capsys.readouterr().out.rstrip("\n").splitlines()
+    assert len(block) == len(actual)
+    number = r"-?[0-9]+(?:\.[0-9]+)?(?:e[-+][0-9]+)?"
+    for ours, theirs in zip(block, actual):
+        if ours == theirs:
+            continue
+        assert re.sub(number, "#", ours) == re.sub(number, "#", theirs), (ours, theirs)
+        for a, b in zip(*(map(float, re.findall(number, row)) for row in (ours, theirs))):
+            if abs(a) < 1e-10 or abs(b) < 1e-10:
+                assert abs(a) < 1e-10 and abs(b) < 1e-10, (ours, theirs)
+            else:
+                assert b == pytest.approx(a, rel=1e-3), (ours, theirs)
+    shown = " ".join(" ".join(block).split())
+    radius, crossing_m, crossing_k, certified_m = stated(
+        r"the spectral radius is ([0-9.]+) — the force feed-forward amplifies .*?`admittance.envelope.stability_limit`: "
+        r"([0-9.]+) kg·m² and ([0-9]+) N·m/rad\).*? a limb of up to ([0-9.]+) kg·m² alone")
+    assert f"spectral radius {radius})" in shown
+    assert f"unstable from {crossing_m} kg·m²" in shown and f"unstable from {crossing_k} N·m/rad" in shown
+    assert f"certified stable on [0, {certified_m}] kg·m²" in shown
+    assert "certified stable on [0, 1000] N·m/rad" in shown
+    margin, freq = stated(r"It fails here \(lifted margin ([0-9.-]+) at ([0-9.]+) rad/s, a force held over `T/4`")
+    assert f"(lifted margin {margin} at {freq} rad/s)" in shown
+    assert (tmp_path / "out" / "envelope" / "zwidth.svg").is_file()

@@ -228,13 +228,13 @@ class EnvelopeCertificate:
             others = " and ".join(f"{q} {_values(r[0] for r in getattr(self.box, q))}"
                                   for q in ("mass", "damping", "stiffness") if q != lim.parameter)
             unit = u[lim.parameter]
-            crossing = (f"stable up to the search's end {lim.searched:.6g}{unit}" if math.isinf(lim.crossing)
-                        else f"unstable from {lim.crossing:.6g}{unit} (measured)")
+            crossing = (f"stable up to the search's end {lim.searched:.4g}{unit}" if math.isinf(lim.crossing)
+                        else f"unstable from {lim.crossing:.4g}{unit} (measured)")
             if lim.certified is None:
                 cert = "nothing of the declared range certified"
             elif lim.certified.stable:
                 lo = min(r[0] for r in getattr(lim.certified.box, lim.parameter))
-                cert = f"certified stable on [{lo:.6g}, {lim.certified_upper:.6g}]{unit}"
+                cert = f"certified stable on [{lo:.4g}, {lim.certified_upper:.4g}]{unit}"
             else:
                 cert = f"the range below the crossing is {lim.certified.verdict}"
             rows.append((f"  {name}", f"{cert}; {crossing}", f"at {others}, the box's lower corner"))
