@@ -265,3 +265,23 @@ def test_export_command_without_envelope_prints_no_envelope(capsys, tmp_path):
     j = json.loads((tmp_path / "b" / "admittance_controller.json").read_text())
     assert j["certificates"]["envelope"]["environment"]["mass"] == [[0.0, 0.1]]
     assert np.isfinite(j["certificates"]["envelope"]["port_passivity"]["margin"])
+
+
+@pytest.mark.slow
+def test_the_report_shows_the_envelope_only_when_declared(paper_design):
+    pytest.importorskip("jinja2")
+    from admittance.config import load_config
+    from admittance.report import build_report
+
+    cfg = load_config(None)
+    box = EnvironmentBox(mass=(0.0, 0.1), damping=(0.0, 0.0), stiffness=(0.0, 0.0))
+    with_env = build_report(cfg, design=paper_design, environment=box, deployment=Deployment(RATE, delay_samples=1))
+    html = with_env.html
+    section = html.split('<h3 id="envelope">', 1)[1].split("</table>", 1)[0]
+    assert "1 sample(s) of delay" in section and "mass [0, 0.1] kg·m²" in section
+    for verdict in ("coupled stability over the box", "port passivity of the sampled robot",
+                    "held-force sampled passivity"):
+        assert f"<td>{verdict}</td>" in section
+    assert "for forces held over each sample; without the delay and the filter" in section
+    assert with_env.deployed.envelope is not None
+    assert 'id="envelope"' not in build_report(cfg, design=paper_design).html

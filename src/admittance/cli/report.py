@@ -1,4 +1,8 @@
-"""``admittance report``: the design report, one self-contained HTML file (:mod:`admittance.report`)."""
+"""``admittance report``: the design report, one self-contained HTML file (:mod:`admittance.report`).
+
+With the envelope's options (as ``admittance envelope`` takes them) the report shows the deployed
+loop's certificate too.
+"""
 
 from __future__ import annotations
 
@@ -9,7 +13,17 @@ from typing import Annotated, Optional
 import typer
 
 from ..frontend import load_config_or_example
-from .options import ConfigArg, ExampleOpt
+from .envelope import envelope_from_options
+from .options import (
+    ConfigArg,
+    DampingOpt,
+    DelayOpt,
+    ExampleOpt,
+    FilterCutoffOpt,
+    FilterOrderOpt,
+    MassOpt,
+    StiffnessOpt,
+)
 
 __all__ = ["report"]
 
@@ -21,6 +35,12 @@ def report(
     rate: Annotated[
         Optional[float], typer.Option("--rate", help="Deployment rate [Hz] (default: the scenario's).", show_default=False)
     ] = None,
+    delay: DelayOpt = None,
+    filter_cutoff: FilterCutoffOpt = None,
+    filter_order: FilterOrderOpt = None,
+    mass: MassOpt = None,
+    damping: DampingOpt = None,
+    stiffness: StiffnessOpt = None,
 ) -> None:
     """Write the design report: one self-contained HTML file (figures inline, no network, no JavaScript)."""
     from ..exceptions import InvalidInputError
@@ -34,5 +54,9 @@ def report(
     target = check_output_file(out, "--out")
     if target.suffix.lower() not in (".html", ".htm"):
         raise InvalidInputError(f"--out must name an .html file; found {out}")
-    path = write_report(build_report(cfg, rate=rate), target)
+    env = envelope_from_options(cfg.problem.plant.q2, rate=rate, delay=delay, filter_cutoff=filter_cutoff,
+                                filter_order=filter_order, mass=mass, damping=damping, stiffness=stiffness,
+                                default_rate=getattr(cfg.scenario, "rate", None))
+    declared = {"environment": env.box, "deployment": env.deployment} if env.given else {}
+    path = write_report(build_report(cfg, rate=rate, **declared), target)
     sys.stdout.write(f"wrote {path}\n")

@@ -28,6 +28,7 @@ from ..exceptions import InfeasibleError, MissingExtraError
 
 if TYPE_CHECKING:  # pragma: no cover
     from ..config import DesignConfig
+    from ..envelope import Deployment, EnvironmentBox
     from ..export import DeployedController
     from ..simulation import SimulationResult
     from ..synthesis import Design
@@ -186,7 +187,8 @@ def _numeric(mech: dict[str, Any] | None) -> dict[str, Any] | None:
     return out
 
 
-def build_report(config: "DesignConfig", *, rate: float | None = None, design: "Design | None" = None) -> Report:
+def build_report(config: "DesignConfig", *, rate: float | None = None, design: "Design | None" = None,
+                 environment: "EnvironmentBox | None" = None, deployment: "Deployment | None" = None) -> Report:
     """Design, deploy at ``rate`` and simulate ``config``, and render the HTML report.
 
     Parameters
@@ -197,6 +199,10 @@ def build_report(config: "DesignConfig", *, rate: float | None = None, design: "
         Deployment rate [Hz]; the scenario's rate by default.
     design
         A design of ``config.problem`` already computed (designed here if omitted).
+    environment, deployment
+        A declared environment box and deployment (delay, filter; at ``rate``): the report then shows
+        the deployed loop's certificate (:func:`admittance.export.with_envelope`); without them, no
+        such section.
 
     Returns
     -------
@@ -221,6 +227,11 @@ def build_report(config: "DesignConfig", *, rate: float | None = None, design: "
     d0 = design or run_design(config.problem, gamma=config.problem.gamma, gamma_margin=config.gamma_margin)
     mech = config.problem.metadata.get("mechanics")
     dep = deploy(d0, sc.rate, scenario=sc, measure_float=mech is not None)
+    if environment is not None or deployment is not None:
+        from ..export import environment_units, with_envelope
+
+        dep = with_envelope(dep, environment, deployment)
+    units = environment_units(dep.wiring) if dep.envelope is not None else {}
     d = dep.rate_design.design
     try:
         lowest: float | None = lowest_passive_rate(d0.problem, d0.sampled_controller, start=sc.rate)
@@ -249,6 +260,8 @@ def build_report(config: "DesignConfig", *, rate: float | None = None, design: "
         sampled_verdict=dep.rate_design.sampled.verdict,
         lowest=lowest, sim=sim, scenario=sc.to_dict(), svgs=svgs, dep=dep, export=controller_dict(dep),
         tolerances=tolerances(), timings=d0.timings,
+        envelope_header=dep.envelope.header(units) if dep.envelope is not None else [],
+        envelope_rows=dep.envelope.rows(units) if dep.envelope is not None else [],
     )
     html = template.render(**ctx)
     return Report(config=config, continuous=d0, deployed=dep, simulation=sim, lowest_passive_rate=lowest, html=html)
