@@ -285,3 +285,16 @@ def test_the_report_shows_the_envelope_only_when_declared(paper_design):
     assert "for forces held over each sample; without the delay and the filter" in section
     assert with_env.deployed.envelope is not None
     assert 'id="envelope"' not in build_report(cfg, design=paper_design).html
+
+
+@pytest.mark.slow
+def test_plot_draws_the_zwidth_map_only_with_the_envelope_options(capsys, tmp_path):
+    code, stdout, err = run(capsys, "plot", "--out", str(tmp_path / "a"), "--stiffness", "0:2000", "--points", "5")
+    assert code == 0, err
+    svg = tmp_path / "a" / "zwidth.svg"
+    assert f"wrote {svg}" in stdout and (tmp_path / "a" / "fig7_bode.svg").is_file()
+    texts = svg_texts(svg)
+    assert "environment stiffness [N·m/rad]" in texts and "environment mass [kg·m²]" in texts
+    code, stdout, err = run(capsys, "plot", "--out", str(tmp_path / "b"))
+    assert code == 0, err
+    assert "zwidth.svg" not in stdout and not (tmp_path / "b" / "zwidth.svg").exists()

@@ -35,7 +35,7 @@ from .options import (
 if TYPE_CHECKING:
     from pathlib import Path
 
-    from ..envelope import Deployment, EnvelopeCertificate, EnvironmentBox
+    from ..envelope import Deployment, EnvelopeCertificate, EnvironmentBox, ZWidthMap
     from ..problem import AdmittanceProblem
 
 __all__ = ["EnvelopeOptions", "envelope_from_options", "parse_ranges", "port_units", "envelope", "write_zwidth"]
@@ -206,19 +206,18 @@ def port_units(problem: AdmittanceProblem) -> dict[str, str]:
     return environment_units(wiring(problem))
 
 
-def write_zwidth(cert: EnvelopeCertificate, units: dict[str, str], directory: Path, points: int = 30) -> list[Path]:
-    """The Z-width map of a certificate as ``zwidth.png`` and ``zwidth.svg`` (one panel per damping level).
+def write_zwidth(zmap: ZWidthMap, units: dict[str, str], directory: Path) -> list[Path]:
+    """A Z-width map as ``zwidth.png`` and ``zwidth.svg`` (one panel per damping level, the box drawn).
 
     Parameters
     ----------
-    cert
-        The certificate (:func:`admittance.envelope.certify_envelope`).
+    zmap
+        The map (:meth:`admittance.envelope.EnvelopeCertificate.zwidth`,
+        :func:`admittance.envelope.certificate.zwidth_around`).
     units
         :func:`port_units`.
     directory
         Where the files go.
-    points
-        Grid points per axis.
 
     Returns
     -------
@@ -226,7 +225,7 @@ def write_zwidth(cert: EnvelopeCertificate, units: dict[str, str], directory: Pa
     """
     from ..envelope.plots import plot_zwidth
 
-    fig = plot_zwidth(cert.zwidth(points), mass_unit=units["mass"], stiffness_unit=units["stiffness"])
+    fig = plot_zwidth(zmap, mass_unit=units["mass"], stiffness_unit=units["stiffness"])
     paths = []
     for ext in ("png", "svg"):
         path = directory / f"{ZWIDTH_STEM}.{ext}"
@@ -304,7 +303,7 @@ def envelope(
     cert = certify_envelope(result.problem, SS(dep.A, dep.B, dep.C, dep.D), opts.deployment, box,
                             held=dep.rate_design.sampled, max_cells=max_cells)
     units = port_units(result.problem)
-    files = [] if out_dir is None else write_outputs(out_dir, lambda d: write_zwidth(cert, units, d, points))
+    files = [] if out_dir is None else write_outputs(out_dir, lambda d: write_zwidth(cert.zwidth(points), units, d))
     if json_out:
         report = {"envelope": cert.as_dict(), "controller_sha256": dep.controller_sha256,
                   "files": [str(p) for p in files]}

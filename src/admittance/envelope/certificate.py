@@ -21,7 +21,7 @@ deployment and the declared environment box, and decides:
 
 :meth:`EnvelopeCertificate.as_dict` is the ``certificates.envelope`` object of the export's JSON
 (and of ``admittance envelope --json``); :meth:`EnvelopeCertificate.lines` its wording, one line
-per verdict; :meth:`EnvelopeCertificate.zwidth` the Z-width map for the figure.
+per verdict; :meth:`EnvelopeCertificate.zwidth` (:func:`zwidth_around`) the Z-width map for the figure.
 """
 
 from __future__ import annotations
@@ -41,7 +41,7 @@ from .coverage import BoxStability, box_stability
 from .port import PortPassivity, port_passivity
 from .zwidth import ZWidthMap, stability_limit, zwidth_map
 
-__all__ = ["ParameterLimit", "EnvelopeCertificate", "certify_envelope", "DEFAULT_MAX_CELLS", "LIMIT_PARAMETERS"]
+__all__ = ["ParameterLimit", "EnvelopeCertificate", "certify_envelope", "zwidth_around", "DEFAULT_MAX_CELLS", "LIMIT_PARAMETERS"]
 
 #: Cells each ``box_stability`` call may evaluate (about 20 ms each on the paper joint: 40 s at most).
 DEFAULT_MAX_CELLS = 2000
@@ -264,10 +264,7 @@ class EnvelopeCertificate:
         return self.header(units) + [f"{a}: {b} [{c}]" for a, b, c in self.rows(units)]
 
     def zwidth(self, points: int = 30) -> ZWidthMap:
-        """The Z-width map around the box: one damping level per panel (the box's lower end, middle, upper end).
-
-        The mass and stiffness axes run from 0 to 1.25 times the larger of the box's upper end and the
-        measured crossing (the crossing alone where the box does not range over the parameter).
+        """The Z-width map around the box (:func:`zwidth_around`, with the limits found here).
 
         Parameters
         ----------
@@ -278,25 +275,52 @@ class EnvelopeCertificate:
         -------
         ZWidthMap
         """
-        from .._threads import blas_policy, problem_order
+        return zwidth_around(self.problem, self.controller, self.deployment, self.box, points, self.limits)
 
-        problem, controller = self.problem, self.controller
+
+def zwidth_around(problem: AdmittanceProblem, controller: SS | Sampled, deployment: Deployment, box: EnvironmentBox,
+                  points: int = 30, limits: tuple[ParameterLimit, ...] = ()) -> ZWidthMap:
+    """The Z-width map around a box: one damping level per panel (the box's lower end, middle, upper end).
+
+    The mass and stiffness axes run from 0 to 1.25 times the larger of the box's upper end and the
+    measured crossing (from ``limits``; measured here where the box does not range over the parameter).
+
+    Parameters
+    ----------
+    problem
+        The problem (its plant is the robot).
+    controller
+        The deployed discrete controller at the deployment rate.
+    deployment
+        Rate, delay, filter, hold.
+    box
+        The declared box (drawn).
+    points
+        Grid points per axis.
+    limits
+        Crossings already measured (:attr:`EnvelopeCertificate.limits`).
+
+    Returns
+    -------
+    ZWidthMap
+    """
+    from .._threads import blas_policy, problem_order
+
+    with blas_policy(problem_order(problem)):
         ext = {}
         for name, default in LIMIT_PARAMETERS.items():
-            hi = max(r[1] for r in getattr(self.box, name))
-            lim = self.limit(name)
+            hi = max(r[1] for r in getattr(box, name))
+            lim = next((x for x in limits if x.parameter == name), None)
             crossing = lim.crossing if lim is not None else math.nan
             if hi == 0 and lim is None:
-                with blas_policy(problem_order(problem)):
-                    crossing = stability_limit(problem, controller, self.deployment, name, default)
+                crossing = stability_limit(problem, controller, deployment, name, default)
             top = max(hi, crossing if math.isfinite(crossing) else 0.0)
             ext[name] = 1.25 * top if top > 0 else default
-        dlo = min(r[0] for r in self.box.damping)
-        dhi = max(r[1] for r in self.box.damping)
+        dlo = min(r[0] for r in box.damping)
+        dhi = max(r[1] for r in box.damping)
         levels = sorted({dlo, (dlo + dhi) / 2, dhi})
-        with blas_policy(problem_order(problem)):
-            return zwidth_map(problem, controller, self.deployment, np.linspace(0.0, ext["mass"], points).tolist(),
-                              np.linspace(0.0, ext["stiffness"], points).tolist(), levels, self.box)
+        return zwidth_map(problem, controller, deployment, np.linspace(0.0, ext["mass"], points).tolist(),
+                          np.linspace(0.0, ext["stiffness"], points).tolist(), levels, box)
 
 
 def _units(units: dict[str, str] | None) -> dict[str, str]:
