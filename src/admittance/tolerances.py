@@ -329,4 +329,9 @@ __all__ += ["ENVELOPE_ROUNDING", "LIFTING_CONVERGENCE_RTOL"]
 #: and 1e-6 keeps the verdict off the rounding while far below any damping that matters physically.
 ENVELOPE_INDEX_RTOL = 1e-6
 
-__all__ += ["ENVELOPE_INDEX_RTOL"]
+#: Fraction below a measured stability crossing (limb inertia, contact stiffness) where the certified range of the
+#: deployed-loop certificate ends: at the crossing the spectral radius is 1 and no cell around it can be certified;
+#: 1 % leaves the small-gain test a margin while naming a limit within 1 % of the measured one.
+ENVELOPE_LIMIT_BACKOFF = 0.01
+
+__all__ += ["ENVELOPE_INDEX_RTOL", "ENVELOPE_LIMIT_BACKOFF"]
