@@ -38,7 +38,6 @@ from ..envelope.declared import Envelope, Uncertainty
 from ..exceptions import ConfigError
 from ..parameters import UNCERTAIN_PARAMETERS
 from ..problem import AdmittanceProblem
-from ..validation import below_nyquist
 from .keys import ENVELOPE_KEYS, ENVIRONMENT_KEYS
 from .values import integer, keyed, number, numbers
 
@@ -149,10 +148,7 @@ def _deployment(body: dict[str, Any]) -> Deployment:
         changes: dict[str, Any] = {key: value}
         with keyed(name, "deployment."):  # the deployment's own rule for this key
             deployment = replace(deployment, **changes)
-    if deployment.filter_cutoff is not None:
-        with keyed("deployment.filter_cutoff"):
-            below_nyquist("deployment.filter_cutoff", deployment.filter_cutoff, deployment.rate, "deployment.rate")
-    return deployment
+    return deployment  # the cut-off below Nyquist: Deployment's own rule
 
 
 def envelope_from_tables(data: dict[str, Any], problem: AdmittanceProblem, model: str) -> Envelope | None:

@@ -19,7 +19,7 @@ from dataclasses import dataclass
 from typing import Sequence
 
 from ..exceptions import InvalidInputError
-from ..validation import rate_value
+from ..validation import below_nyquist, rate_value
 
 __all__ = ["EnvironmentBox", "Deployment", "HOLDS", "Range"]
 
@@ -148,10 +148,8 @@ class Deployment:
         if self.delay_samples not in (0, 1) or isinstance(self.delay_samples, bool):
             raise InvalidInputError(f"delay_samples must be 0 or 1; found {self.delay_samples!r}")
         if self.filter_cutoff is not None:
-            object.__setattr__(self, "filter_cutoff", rate_value("filter_cutoff", self.filter_cutoff))
-            if self.filter_cutoff >= self.rate / 2:
-                raise InvalidInputError(f"filter_cutoff must be below the Nyquist frequency (rate / 2 = {self.rate / 2:g} Hz); "
-                                        f"found {self.filter_cutoff:g} Hz")
+            object.__setattr__(self, "filter_cutoff", below_nyquist(
+                "filter_cutoff", rate_value("filter_cutoff", self.filter_cutoff), self.rate))
         if not isinstance(self.filter_order, int) or isinstance(self.filter_order, bool) or not 1 <= self.filter_order <= 8:
             raise InvalidInputError(f"filter_order must be an integer from 1 to 8; found {self.filter_order!r}")
         if self.hold not in HOLDS:
