@@ -35,6 +35,7 @@ from .options import (
 if TYPE_CHECKING:
     from pathlib import Path
 
+    from ..config import DesignConfig
     from ..envelope import Deployment, EnvelopeCertificate, EnvironmentBox, ZWidthMap
     from ..problem import AdmittanceProblem
 
@@ -108,6 +109,25 @@ def parse_ranges(option: str, text: str, ports: int) -> tuple[tuple[float, float
         raise InvalidInputError(f"{option} gives {len(out)} ranges; the problem has {ports} interaction port(s): "
                                 "give one range for every port, or one per port")
     return tuple(out)
+
+
+def declared_envelope(cfg: "DesignConfig") -> tuple[EnvironmentBox | None, Deployment | None]:
+    """The configuration's ``[environment]`` and ``[deployment]`` tables (``None`` where absent).
+
+    Parameters
+    ----------
+    cfg
+        The loaded configuration (:attr:`~admittance.config.DesignConfig.envelope`).
+
+    Returns
+    -------
+    tuple
+        ``(box, deployment)``: what :func:`envelope_from_options` takes as ``declared``.
+    """
+    env = getattr(cfg, "envelope", None)
+    if env is None:
+        return None, None
+    return env.environment, env.deployment
 
 
 def envelope_from_options(
@@ -295,7 +315,7 @@ def envelope(
     q2 = cfg.problem.plant.q2
     opts = envelope_from_options(q2, rate=rate, delay=delay, filter_cutoff=filter_cutoff, filter_order=filter_order,
                                  mass=mass, damping=damping, stiffness=stiffness,
-                                 default_rate=getattr(cfg.scenario, "rate", None))
+                                 default_rate=getattr(cfg.scenario, "rate", None), declared=declared_envelope(cfg))
     out_dir = None if out is None else prepare_out(out)
     result = run_design(cfg)
     dep = deploy(result, opts.deployment.rate, measure_float=False, guard=cfg.guard)

@@ -13,7 +13,7 @@ from typing import Annotated, Optional
 import typer
 
 from ..frontend import load_config_or_example
-from .envelope import envelope_from_options
+from .envelope import declared_envelope, envelope_from_options
 from .options import (
     ConfigArg,
     DampingOpt,
@@ -56,7 +56,7 @@ def report(
         raise InvalidInputError(f"--out must name an .html file; found {out}")
     env = envelope_from_options(cfg.problem.plant.q2, rate=rate, delay=delay, filter_cutoff=filter_cutoff,
                                 filter_order=filter_order, mass=mass, damping=damping, stiffness=stiffness,
-                                default_rate=getattr(cfg.scenario, "rate", None))
+                                default_rate=getattr(cfg.scenario, "rate", None), declared=declared_envelope(cfg))
     declared = {"environment": env.box, "deployment": env.deployment} if env.given else {}
     path = write_report(build_report(cfg, rate=rate, **declared), target)
     sys.stdout.write(f"wrote {path}\n")
