@@ -32,11 +32,12 @@ if TYPE_CHECKING:
     from rich.console import Console
 
     from .config import DesignConfig
+    from .envelope import EnvelopeDesign
     from .synthesis import Design
 
 __all__ = ["console", "jsonable", "json_text", "SMALL_MATRIX", "format_matrix", "format_vector", "format_frequency",
            "sampled_verdict", "prepare_out", "write_outputs", "remove_created", "clear_created",
-           "load_config_or_example", "gamma_option", "run_design", "scenario_changes"]
+           "load_config_or_example", "gamma_option", "run_design", "envelope_design", "scenario_changes"]
 
 
 def console() -> Console:
@@ -285,7 +286,8 @@ def gamma_option(value: Optional[str]) -> float | str | None:
 
 
 def run_design(cfg: DesignConfig, gamma: Optional[str] = None, gamma_margin: Optional[float] = None,
-               method: Optional[str] = None, progress: Optional[Callable[[str], None]] = None) -> Design:
+               method: Optional[str] = None, progress: Optional[Callable[[str], None]] = None,
+               for_envelope: bool = True) -> Design:
     """The design of a configuration, with the command-line overrides (:func:`admittance.synthesis.design`).
 
     A design estimated to take more than a minute gets a note on stderr; one that does not fit in
@@ -303,6 +305,9 @@ def run_design(cfg: DesignConfig, gamma: Optional[str] = None, gamma_margin: Opt
         ``--method`` of the feed-forward design (14) (``None``: the configuration's).
     progress
         Called with the name of each step as it starts.
+    for_envelope
+        With a declared envelope (``[environment]`` and ``[deployment]``), return the design made for it
+        (:func:`envelope_design`); ``False``: the nominal design.
 
     Returns
     -------
@@ -331,7 +336,51 @@ def run_design(cfg: DesignConfig, gamma: Optional[str] = None, gamma_margin: Opt
     from .config import feedforward_method
 
     ff_method: Any = cfg.feedforward_method if method is None else feedforward_method(method, "--method")
-    return design(cfg.problem, gamma=g, gamma_margin=margin, feedforward_method=ff_method, progress=progress)
+    result = design(cfg.problem, gamma=g, gamma_margin=margin, feedforward_method=ff_method, progress=progress)
+    if not for_envelope:
+        return result
+    made = envelope_design(cfg, result, progress)
+    return result if made is None else made.design
+
+
+def envelope_design(cfg: DesignConfig, result: Design,
+                    progress: Optional[Callable[[str], None]] = None) -> EnvelopeDesign | None:
+    """The design for the configuration's declared envelope (issue #23 item 3), or ``None`` without one.
+
+    It needs both ``[environment]`` and ``[deployment]`` (``[uncertainty]`` adds its vertex plants):
+    :func:`admittance.envelope.design_for_envelope` on top of ``result``. Every command that deploys the
+    design (export, simulate, envelope, plot, report) runs this one, so they all use what ``design`` prints.
+
+    Parameters
+    ----------
+    cfg
+        The configuration.
+    result
+        Its nominal design (:func:`admittance.synthesis.design`).
+    progress
+        Called with the name of the step as it starts.
+
+    Returns
+    -------
+    EnvelopeDesign or None
+
+    Raises
+    ------
+    EnvelopeError
+        If the box cannot be certified at the rate: the message names the largest envelope that can.
+    """
+    env = getattr(cfg, "envelope", None)
+    if env is None or env.environment is None or env.deployment is None:
+        if env is not None and env.environment is not None:
+            sys.stderr.write("note: [environment] without [deployment]: the design is not made for the envelope "
+                             "(give the rate in [deployment])\n")
+        return None
+    from .envelope import design_for_envelope
+
+    if progress is not None:
+        progress(f"design for the envelope at {env.deployment.rate:g} Hz (every plant of the uncertainty, "
+                 "the box verified)")
+    return design_for_envelope(cfg.problem, env.environment, env.deployment, env.uncertainty, nominal=result)
 
 
 def scenario_changes(duration: Optional[float], rate: Optional[float], noise: Optional[float]) -> dict[str, float]:

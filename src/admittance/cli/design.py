@@ -15,6 +15,7 @@ import typer
 from .._progress import step_display
 from ..frontend import (
     console,
+    envelope_design,
     format_frequency,
     format_matrix,
     format_vector,
@@ -127,8 +128,14 @@ def design(
     save_path = None if save is None else check_output_file(save, "--save")
     cfg = load_config_or_example(config, example)
     with step_display("design", enabled=not json_out) as step:
-        result = run_design(cfg, gamma, gamma_margin, method, progress=step)
+        nominal = run_design(cfg, gamma, gamma_margin, method, progress=step, for_envelope=False)
+        envelope = envelope_design(cfg, nominal, step)
+    result = nominal
+    if envelope is not None:  # the design that carries the declared envelope is the one reported and saved
+        result = envelope.design
     report = result.to_dict()
+    if envelope is not None:
+        report["envelope"] = envelope.to_dict()
     from ..robots.problem import robot_summary
 
     robot = robot_summary(result.problem)
@@ -136,7 +143,7 @@ def design(
         report["robot"] = robot
     report = jsonable(report)
     _warn_residuals(report["checks"]["riccati_residuals"])
-    _warn_gap(result.feedforward)
+    _warn_gap(nominal.feedforward)  # the envelope's program has its own optimum: the nominal (14) is the one
     text = json_text(report)
     if save_path is not None:
         write_atomic(save_path, text + "\n")
@@ -144,6 +151,9 @@ def design(
         sys.stdout.write(text + "\n")
     else:
         print_design(result)
+        if envelope is not None:
+            console().print(envelope.describe(), markup=False)
+
 
 
 def _warn_gap(ff: Any) -> None:
