@@ -1,4 +1,4 @@
-"""The envelope design from the command line (issue #23 items 3-5): examples/paper_limb.toml designed, saved,
+"""The envelope design from the command line (issue #23 items 3-5): examples/paper_limb_envelope.toml designed, saved,
 swept over its declared box at the rate, against the nominal design on the same grid; the README's figures.
 """
 
@@ -20,7 +20,7 @@ GRID = ["--grid", "payload=-2:2:5", "--grid", "damping_scale=0.5:1.5:5", "--grid
 def limb_design(tmp_path_factory):
     d = tmp_path_factory.mktemp("limb")
     saved = d / "d.json"
-    assert main(["design", str(EXAMPLES / "paper_limb.toml"), "--save", str(saved), "--json"]) == 0
+    assert main(["design", str(EXAMPLES / "paper_limb_envelope.toml"), "--save", str(saved), "--json"]) == 0
     return saved, json.loads(saved.read_text())
 
 
@@ -47,7 +47,7 @@ def test_the_envelope_design_is_certified_and_priced(limb_design, capsys):
 def test_the_sweep_of_the_declared_box_passes_everywhere_on_the_envelope_design(limb_design, tmp_path, capsys):
     saved, _ = limb_design
     fractions = {}
-    for name, cfg, extra in (("envelope", "paper_limb.toml", ["--design", str(saved)]), ("nominal", "paper.toml", [])):
+    for name, cfg, extra in (("envelope", "paper_limb_envelope.toml", ["--design", str(saved)]), ("nominal", "paper.toml", [])):
         capsys.readouterr()
         assert main(["sweep", str(EXAMPLES / cfg), *extra, *GRID, "--out", str(tmp_path / name), "--workers", "2",
                      "--json"]) == 0
