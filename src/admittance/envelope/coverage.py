@@ -70,6 +70,7 @@ import scipy.linalg as sla
 from numpy.typing import NDArray
 
 from .._lti import SS, Sampled
+from .._threads import problem_order, with_blas_policy
 from ..exceptions import InvalidInputError
 from ..problem import AdmittanceProblem
 from ..tolerances import ENVELOPE_ROUNDING
@@ -380,6 +381,7 @@ class BoxStability:
                 f"(largest spectral radius seen {self.worst_radius:.6g})")
 
 
+@with_blas_policy(problem_order)
 def box_stability(problem: AdmittanceProblem, controller: SS | Sampled, deployment: Deployment,
                   box: EnvironmentBox, *, max_depth: int = 24, max_cells: int = 20000) -> BoxStability:
     """Certify the sampled coupled loop stable over the whole environment box (module docstring).

@@ -39,6 +39,7 @@ import scipy.linalg as sla
 from numpy.typing import ArrayLike, NDArray
 
 from .._lti import SS, Sampled
+from .._threads import problem_order, with_blas_policy
 from ..exceptions import InvalidInputError
 from ..problem import AdmittanceProblem
 from .box import Deployment
@@ -342,6 +343,7 @@ def coupled_transition(problem: AdmittanceProblem, controller: SS | Sampled, dep
         mass, damping, stiffness)
 
 
+@with_blas_policy(problem_order)
 def spectral_radius(problem: AdmittanceProblem, controller: SS | Sampled, deployment: Deployment,
                     mass: ArrayLike = 0.0, damping: ArrayLike = 0.0, stiffness: ArrayLike = 0.0) -> float:
     """Spectral radius of the sampled coupled loop (below 1: stable).

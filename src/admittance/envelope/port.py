@@ -47,6 +47,7 @@ import numpy as np
 import scipy.linalg as sla
 
 from .._lti import SS, Sampled
+from .._threads import problem_order, with_blas_policy
 from ..exceptions import InvalidInputError
 from ..problem import AdmittanceProblem
 from ..tolerances import LIFTING_CONVERGENCE_RTOL
@@ -214,6 +215,7 @@ class PortPassivity:
                 "or within rounding)")
 
 
+@with_blas_policy(problem_order)
 def port_passivity(problem: AdmittanceProblem, controller: SS | Sampled, deployment: Deployment,
                    subsamples: Sequence[int] = DEFAULT_SUBSAMPLES) -> PortPassivity:
     """Passivity of the physical port of the sampled robot, by fast-sampled lifting (module docstring).

@@ -18,6 +18,7 @@ import scipy.linalg as sla
 from numpy.typing import ArrayLike, NDArray
 
 from .._lti import SS, Sampled
+from .._threads import problem_order, with_blas_policy
 from ..exceptions import InvalidInputError
 from ..problem import AdmittanceProblem
 from .box import Deployment, EnvironmentBox
@@ -79,6 +80,7 @@ class ZWidthMap:
             float(self.stiffness[-1]) if ok.all() else float("nan"))
 
 
+@with_blas_policy(problem_order)
 def zwidth_map(problem: AdmittanceProblem, controller: SS | Sampled, deployment: Deployment,
                mass: Sequence[float], stiffness: Sequence[float], damping: Sequence[float] = (0.0,),
                box: EnvironmentBox | None = None) -> ZWidthMap:
@@ -120,6 +122,7 @@ def zwidth_map(problem: AdmittanceProblem, controller: SS | Sampled, deployment:
     return ZWidthMap(ms, ks, ds, rho, deployment, box)
 
 
+@with_blas_policy(problem_order)
 def stability_limit(problem: AdmittanceProblem, controller: SS | Sampled, deployment: Deployment, parameter: str,
                     upper: float, *, mass: ArrayLike = 0.0, damping: ArrayLike = 0.0, stiffness: ArrayLike = 0.0,
                     points: int = 200, rtol: float = 1e-6) -> float:
