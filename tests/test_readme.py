@@ -125,6 +125,23 @@ def printed(text: str, value: float, scale: float = 1.0) -> None:
     assert abs(actual - float(text)) <= half_unit * (1 + 1e-9), f"README says {text}, the program gives {actual!r}"
 
 
+def among(texts: tuple[str, ...], value: float, scale: float = 1.0) -> None:
+    """``value * scale`` lies between the figures ``texts`` (each to half its last digit, as :func:`printed`).
+
+    For a figure the CPU's kernels decide (a point of the non-unique optimal set of (14)): the README states it with
+    its value under the other ``OPENBLAS_CORETYPE`` kernels measured, and the program must give one in that range.
+    """
+    ends = []
+    for text in texts:
+        text = text.replace(",", "")
+        mantissa, _, exponent = text.lower().partition("e")
+        decimals = len(mantissa.split(".")[1]) if "." in mantissa else 0
+        half_unit = 0.5 * 10.0 ** (int(exponent or 0) - decimals) * (1 + 1e-9)
+        ends += [float(text) - half_unit, float(text) + half_unit]
+    actual = value * scale
+    assert min(ends) <= actual <= max(ends), f"README says {' to '.join(texts)}, the program gives {actual!r}"
+
+
 def _design(path):
     from admittance.config import load_config
     from admittance.frontend import run_design
@@ -221,32 +238,54 @@ def test_readme_export_figures(paper_design):
 
     _, d = paper_design
     cfg2, d2 = _design(EXAMPLES / "two_link.toml")
-    # --precision float: the deviation the header states, for the paper's joint and the two-link arm.
-    # These are single-precision rounding levels: their digits depend on the CPU's double kernels too (3.29e-5
-    # under Prescott for the README's 3.4e-5), so the README says so and the test holds them to a factor 1.5.
-    (pa, pr, ta, tr) = stated(r"`max \|u_float - u_double\|` ≈ ([0-9.e-]+) N·m \(([0-9.e-]+) of `max \|u\|`\) for the "
-                              r"paper's joint, ≈ ([0-9.e-]+) N·m \(([0-9.e-]+)\) for `examples/two_link.toml`, at 1 kHz")
+    # --precision float: the deviation the header states, for the paper's joint and the two-link arm. Measured
+    # under OPENBLAS_CORETYPE = Haswell (default), Zen, Prescott, Sandybridge: the paper's joint 1.291e-3 to
+    # 1.314e-3 N·m (1.402e-5 to 1.426e-5), within its printed digits; the two-link arm 2.819e-3 to 2.928e-3 N·m
+    # (3.242e-5 to 3.368e-5, Sandybridge the lowest), which the README states as that range.
+    (pa, pr, ta, tr, ta_other, tr_other) = stated(
+        r"`max \|u_float - u_double\|` = ([0-9.e-]+) N·m \(([0-9.e-]+) of `max \|u\|`\) for the paper's joint, "
+        r"([0-9.e-]+) N·m \(([0-9.e-]+)\) for `examples/two_link.toml`, at 1 kHz \(single-precision rounding of gains "
+        r"that are a point of the non-unique optimal set of \(14\), so the two-link digits depend on the CPU's "
+        r"kernels: ([0-9.e-]+) N·m \(([0-9.e-]+)\) under `OPENBLAS_CORETYPE=Sandybridge`\)")
     dev = deploy(d, 1000.0).float_deviation
     dep2 = deploy(d2, 1000.0)
-    for text, value in ((pa, dev.max_abs), (pr, dev.max_relative), (ta, dep2.float_deviation.max_abs),
-                        (tr, dep2.float_deviation.max_relative)):
-        assert float(text) / 1.5 <= value <= 1.5 * float(text), f"README says about {text}, the program gives {value!r}"
+    printed(pa, dev.max_abs)
+    printed(pr, dev.max_relative)
+    among((ta, ta_other), dep2.float_deviation.max_abs)
+    among((tr, tr_other), dep2.float_deviation.max_relative)
     # The continuous optimum sampled at 1 kHz, and the rate-aware redesign.
     margin, freq = stated(r"`examples/two_link.toml` sampled at 1 kHz has margin ([0-9.e-]+) at ([0-9]+) rad/s")
     s = sampled_passivity(cfg2.problem, d2.sampled_controller(1000.0), 1000.0)
     assert s.stable and not s.passive
-    # the margin of a point of the (non-unique) optimal set: its digits move with the CPU's kernels (README)
+    # the margin of a point of the (non-unique) optimal set: its digits move with the CPU's kernels (README);
+    # measured -2.1167e-5 to -2.1503e-5 (2.4 %) at 507.1 to 525.4 rad/s (3.4 %) across the four kernels
     assert abs(s.margin - float(margin)) <= 0.05 * abs(float(margin)), (margin, s.margin)
     assert abs(s.frequency - float(freq)) <= 0.1 * float(freq), (freq, s.frequency)
-    (order, tol) = stated(r"the sampled margin becomes zero to rounding \(of order ([0-9.e-]+), within the exact "
-                          r"test's rounding tolerance of about ([0-9.e-]+), near DC")
+    # The redesign's margin is zero to rounding: the test's three-way verdict says "passive within tolerance T"
+    # (-T <= margin < 0). Which point of the optimal set it lands on depends on the kernels: measured -7.3e-13
+    # (Haswell, Zen) and -4.2e-13 (Sandybridge) at 8e-7 rad/s with T = 1.0e-10, -9.7e-10 at 1,612 rad/s with
+    # T = 9.9e-10 (Prescott); the cost 4.7779943 -> 4.7782005 (Haswell, Zen, Prescott to 5e-7) and
+    # 4.7779977 -> 4.7781512 (Sandybridge, certified gap 8.3e-7; the others 2.4e-8 and 3.2e-8).
+    (m_dc, tol_dc, before, after, m_other, tol_other, f_other, before_other, after_other) = stated(
+        r"the sampled margin becomes zero to rounding: ([0-9.e-]+) within the exact test's rounding tolerance of "
+        r"([0-9.e-]+), near DC .*?at a cost of `\|\|T_z1w2\|\|_inf` ([0-9.]+) -> ([0-9.]+)\. The redesign is a point "
+        r"of a non-unique optimal set too, so these digits depend on the CPU's kernels: under "
+        r"`OPENBLAS_CORETYPE=Prescott` the margin is ([0-9.e-]+) within a tolerance of ([0-9.e-]+) at ([0-9,]+) rad/s, "
+        r"under `OPENBLAS_CORETYPE=Sandybridge` the cost is ([0-9.]+) -> ([0-9.]+) \(the continuous optimum, to its "
+        r"certified gap below 1e-6\)")
     sp = dep2.rate_design.sampled
     assert sp.passive and dep2.rate_design.redesigned
-    assert abs(sp.margin) <= 10 * float(order) and sp.margin >= -sp.tolerance and sp.tolerance <= 3 * float(tol)
-    assert sp.frequency < 1e-3
-    before, after = stated(r"at a cost of `\|\|T_z1w2\|\|_inf` ([0-9.]+) -> ([0-9.]+)\.")
-    printed(before, dep2.rate_design.hinf_z1w2_continuous_design)
-    printed(after, dep2.rate_design.design.feedforward.hinf_z1w2)
+    assert -sp.tolerance <= sp.margin <= 0, sp
+    if sp.frequency < 1e-3:  # near DC: a margin of the stated order, within the stated tolerance
+        assert abs(sp.margin) <= 10 * abs(float(m_dc)), sp
+        printed(tol_dc, sp.tolerance)
+    else:
+        printed(m_other, sp.margin)
+        printed(tol_other, sp.tolerance)
+        printed(f_other, sp.frequency)
+    assert d2.feedforward.gap < 1e-6
+    among((before, before_other), dep2.rate_design.hinf_z1w2_continuous_design)
+    among((after, after_other), dep2.rate_design.design.feedforward.hinf_z1w2)
     (lowest,) = stated(r"says `the lowest rate at which a passive design exists is ([0-9.]+) Hz`")
     printed(lowest, lowest_workable_rate(d, 5.0))
 
@@ -278,30 +317,47 @@ def test_readme_robot_figures():
     assert ff.gap < float(gap)
     assert "free drive: 2 drift direction(s) of the desired model removed" in (ff.note or "")
     assert "cutting" in ff.method, ff.method
-    gamma_opt, gamma, without, with_q, t2 = stated(
+    gamma_opt, gamma, without, with_q, m_dc, tol_dc, t2 = stated(
         r"`gamma_opt = ([0-9.]+)` \(design at `gamma = ([0-9.]+)`\); `\|\|T_z1w1\|\|_inf` ([0-9.]+) without `Q`, "
-        r"([0-9.]+) with `Q`; `T_z2w2` passive \(exact test, margin 0 at infinity\); Theorem 2 residuals below ([0-9.e-]+);")
+        r"([0-9.]+) with `Q`; `T_z2w2` passive \(exact test, margin 0 at infinity; ([0-9.e-]+) at DC within its "
+        r"tolerance of ([0-9.e-]+) under `OPENBLAS_CORETYPE=Prescott`\); Theorem 2 residuals below ([0-9.e-]+);")
     printed(gamma_opt, r.gamma_opt)
     printed(gamma, r.gamma)
     printed(without, r.hinf_z1w1_without_q)
     printed(with_q, r.hinf_z1w1)
+    # Zero to rounding: the exact test's three-way verdict (passive, passive within tolerance T, not passive).
+    # Measured: margin 0 at infinity (Haswell, Zen, Sandybridge), -7.54e-15 at w = 0 with T = 7.52e-12 (Prescott).
     pas = d.admittance_passivity
-    assert pas.passive and pas.margin == 0 and pas.frequency == math.inf
+    assert pas.passive and -pas.tolerance <= pas.margin <= 0, pas
+    if pas.margin == 0:
+        assert pas.frequency == math.inf, pas
+    else:
+        printed(m_dc, pas.margin)
+        printed(tol_dc, pas.tolerance)
+        assert pas.frequency == 0.0, pas
     assert max(d.theorem2_summary()) < float(t2)
     c, n = sim.metrics["complementary"], sim.metrics["nominal"]
     before, rel, nom_before, after, nom_after = stated(
         r"simulation: RMS admittance error ([0-9.]+) mm before the payload \(([0-9]+) % of the desired motion; nominal "
         r"([0-9.]+) mm\), ([0-9.]+) mm after \(nominal ([0-9.]+) mm\)")
+    # The gains are a point of the non-unique optimal set of (14), so the simulation moves with the kernels;
+    # measured across Haswell, Zen, Prescott, Sandybridge: 5.694 to 5.712 mm (15.59 to 15.64 %), nominal
+    # 5.736 to 5.754 mm (Prescott the lowest), 8.7305 to 8.7325 mm (nominal 9.7647 to 9.7666 mm), joint 1 peak
+    # torque 1.248 to 1.260 N·m (Prescott the lowest), the others within their printed digits; the README
+    # states the two that cross a printed digit with their Prescott value.
+    nom_low, torque_low = stated(r"so the simulation's digits depend on the CPU's kernels: nominal ([0-9.]+) mm and a "
+                                 r"joint 1 peak torque of ([0-9.]+) N·m under `OPENBLAS_CORETYPE=Prescott`")
     printed(before, c["rms_position_before"], 1e3)
     printed(rel, c["relative_position_error"], 100)
-    printed(nom_before, n["rms_position_before"], 1e3)
+    among((nom_before, nom_low), n["rms_position_before"], 1e3)
     printed(after, c["rms_position_after"], 1e3)
     printed(nom_after, n["rms_position_after"], 1e3)
     torques, limits, ratio, joint, g, hand, joints = stated(
         r"peak torques \[([0-9. ]+)\] N·m against the effort limits \[([0-9 ]+)\] \(largest ratio ([0-9.]+), joint "
         r"([0-9]), of which g\(q0\) = ([0-9.]+) N·m\); the hand moved up to ([0-9]+) cm, the joints up to ([0-9.]+) rad")
     assert len(torques.split()) == len(c["peak_torque"])
-    for text, value in zip(torques.split(), c["peak_torque"]):
+    among((torques.split()[0], torque_low), c["peak_torque"][0])
+    for text, value in zip(torques.split()[1:], c["peak_torque"][1:]):
         printed(text, value)
     assert [float(v) for v in limits.split()] == list(c["effort_limit"])
     printed(ratio, c["peak_torque_ratio"])
@@ -311,23 +367,32 @@ def test_readme_robot_figures():
     printed(hand, c["max_frame_excursion"], 100)
     printed(joints, c["max_joint_excursion"])
     # The sampled-data loop at 1 kHz, Panda and planar arm.
-    nyquist, pm, pf, am, af = stated(
+    # The sampled margins of a point of the optimal set, measured: the Panda -1.86e-5 (Sandybridge) to -4.03e-5
+    # (Prescott) at 2,805 to 2,842 rad/s (Haswell, Zen -2.10e-5 at 2,827), the planar arm -1.19e-6 (Prescott) to
+    # -1.38e-6 (Haswell, Zen) at 2,965 to 2,968 rad/s; the README states each end's kernel.
+    nyquist, pm, pf, am, af, pm_p, pf_p, am_p, af_p, pm_s, pf_s = stated(
         r"near the Nyquist frequency \(([0-9,]+) rad/s\): ([0-9.e-]+) at ([0-9,]+) rad/s for the Panda, ([0-9.e-]+) at "
-        r"([0-9,]+) rad/s for the planar arm")
+        r"([0-9,]+) rad/s for the planar arm \(`simulate` says so on stderr; these digits depend on the CPU's kernels, "
+        r"as the gains are a point of a non-unique optimal set: ([0-9.e-]+) at ([0-9,]+) rad/s and ([0-9.e-]+) at "
+        r"([0-9,]+) rad/s under `OPENBLAS_CORETYPE=Prescott`, ([0-9.e-]+) at ([0-9,]+) rad/s for the Panda under "
+        r"`OPENBLAS_CORETYPE=Sandybridge`\)")
     printed(nyquist, math.pi * 1000.0)
     assert at.stable and not at.passive
-    printed(pm, at.margin)
-    printed(pf, at.frequency)
+    among((pm, pm_p, pm_s), at.margin)
+    among((pf, pf_p, pf_s), at.frequency)
     _, _, arm, arm_at = _robot_run(EXAMPLES / "planar_arm.toml", nominal=False)
     assert arm_at.stable and not arm_at.passive
-    printed(am, arm_at.margin)
-    printed(af, arm_at.frequency)
-    big, motion, small = stated(r"`examples/planar_arm.toml` follows the desired model to ([0-9.]+) % with its 5 N "
-                                r"pushes \(([0-9.]+) cm of motion\) and to ([0-9.]+) % with 10 times smaller ones")
+    among((am, am_p), arm_at.margin)
+    among((af, af_p), arm_at.frequency)
+    # measured 14.591 to 14.606 % (6.2651 to 6.2673 cm), and 5.837 (Prescott) to 5.892 % (Haswell, Zen) with small pushes
+    big, motion, small, small_p = stated(
+        r"`examples/planar_arm.toml` follows the desired model to ([0-9.]+) % with its 5 N pushes \(([0-9.]+) cm of "
+        r"motion\) and to ([0-9.]+) % with 10 times smaller ones \(`force_amplitude = 0.5` in its `\[scenario\]`; "
+        r"([0-9.]+) % under `OPENBLAS_CORETYPE=Prescott`\)")
     printed(big, arm.metrics["complementary"]["relative_position_error"], 100)
     printed(motion, arm.metrics["complementary"]["max_frame_excursion"], 100)
     _, _, gentle, _ = _robot_run(EXAMPLES / "planar_arm.toml", nominal=False, force_amplitude=0.5)
-    printed(small, gentle.metrics["complementary"]["relative_position_error"], 100)
+    among((small, small_p), gentle.metrics["complementary"]["relative_position_error"], 100)
 
 
 @pytest.mark.slow
