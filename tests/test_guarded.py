@@ -230,13 +230,22 @@ def test_c_guard_costs_under_one_percent_in_free_motion_of_the_paper_joint(paper
 @pytest.mark.slow
 def test_the_arm_contact_is_unstable_for_the_linear_sampled_loop(planar):
     """Reference for the next test: the linearized sampled loop's spectral radius against the contact."""
+    import re
+
     from admittance._lti import SS
     from admittance.envelope.box import Deployment
     from admittance.envelope.loop import spectral_radius
 
     cfg, _, dep = planar
     K = SS(dep.A, dep.B, dep.C, dep.D)
-    assert spectral_radius(cfg.problem, K, Deployment(1000.0), stiffness=ARM_CONTACT) == pytest.approx(1.0074, abs=2e-4)
+    # The deployed gains are a point of the non-unique optimal set of (14), so the radius depends on the CPU's
+    # kernels: measured 1.007434 (Haswell), 1.007341 (Sandybridge), 1.007190 (Prescott); the README says so (4
+    # decimals: each end to half its last digit).
+    prose = " ".join((EXAMPLES.parent / "README.md").read_text(encoding="utf-8").split())
+    rho, rho_p = re.search(r"\| planar arm \| 8e4 N/m contact \(([0-9.]+), ([0-9.]+) under `OPENBLAS_CORETYPE=Prescott`;",
+                           prose).groups()
+    radius = spectral_radius(cfg.problem, K, Deployment(1000.0), stiffness=ARM_CONTACT)
+    assert radius > 1.0 and float(rho_p) - 5e-5 <= radius <= float(rho) + 5e-5, (rho, rho_p, radius)
     assert spectral_radius(cfg.problem, K, Deployment(1000.0), stiffness=5e4) < 1.0
 
 
