@@ -254,8 +254,13 @@ def test_signal_while_writing_cleans_up(tmp_path, capsys, monkeypatch, sig, code
         pytest.fail("signal not delivered")
 
     monkeypatch.setattr(simulate_command, "write_csv", interrupted)
+    # SIGINT raises KeyboardInterrupt even if this run inherited it ignored (started as `cmd &` by a script)
+    previous = signal.signal(signal.SIGINT, signal.default_int_handler)
     out = tmp_path / "run"
-    rc, _, err = run(["simulate", "--duration", "12", "--rate", "200", "--out", str(out)], capsys)
+    try:
+        rc, _, err = run(["simulate", "--duration", "12", "--rate", "200", "--out", str(out)], capsys)
+    finally:
+        signal.signal(signal.SIGINT, previous)
     assert rc == code, err
     assert "interrupted" in err and "Traceback" not in err
     assert not out.exists()
@@ -545,10 +550,17 @@ def _wait_for(condition, seconds, what):
     pytest.fail(f"{what} within {seconds} s")
 
 
+def _ctrl_c_as_at_a_terminal() -> None:
+    """SIGINT back to its default in a child: a test run started in the background of a non-interactive shell
+    (``cmd &``) inherits SIGINT ignored (POSIX), Python then installs no KeyboardInterrupt, and a Ctrl-C test
+    would see the run finish (measured: exit 0 instead of 130)."""
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
 def _sweep(out, *extra, grid=("payload=-1:2:20", "damping_scale=0.5:1.5:10")):
     args = [ADMITTANCE, "sweep", *(a for g in grid for a in ("--grid", g)), "--batch", "1", "--out", str(out), *extra]
     return subprocess.Popen(args, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, env=SWEEP_ENV,
-                            start_new_session=True)
+                            start_new_session=True, preexec_fn=_ctrl_c_as_at_a_terminal)
 
 
 @pytest.mark.slow
