@@ -344,10 +344,10 @@ def test_readme_robot_figures():
         r"simulation: RMS admittance error ([0-9.]+) mm before the payload \(([0-9]+) % of the desired motion; nominal "
         r"([0-9.]+) mm\), ([0-9.]+) mm after \(nominal ([0-9.]+) mm\)")
     # The gains are a point of the non-unique optimal set of (14), so the simulation moves with the kernels;
-    # measured across Haswell, Zen, Prescott, Sandybridge: 5.694 to 5.712 mm (15.59 to 15.64 %), nominal
-    # 5.736 to 5.754 mm (Prescott the lowest), 8.7305 to 8.7325 mm (nominal 9.7647 to 9.7666 mm), joint 1 peak
-    # torque 1.248 to 1.260 N·m (Prescott the lowest), the others within their printed digits; the README
-    # states the two that cross a printed digit with their Prescott value.
+    # the deployed controller (simulate runs it), measured across Haswell, Zen, Prescott, Sandybridge: 5.689 to
+    # 5.712 mm (15.57 to 15.64 %), nominal 5.7306 to 5.7540 mm (Prescott the lowest), 8.726 to 8.728 mm (nominal
+    # 9.761 to 9.762 mm), joint 1 peak torque 1.248 to 1.260 N·m (Prescott the lowest), the others within their
+    # printed digits; the README states the two that cross a printed digit with their Prescott value.
     nom_low, torque_low = stated(r"so the simulation's digits depend on the CPU's kernels: nominal ([0-9.]+) mm and a "
                                  r"joint 1 peak torque of ([0-9.]+) N·m under `OPENBLAS_CORETYPE=Prescott`")
     printed(before, c["rms_position_before"], 1e3)
@@ -375,7 +375,7 @@ def test_readme_robot_figures():
     # -1.38e-6 (Haswell, Zen) at 2,965 to 2,968 rad/s; the README states each end's kernel.
     nyquist, pm, pf, am, af, pm_p, pf_p, am_p, af_p, pm_s, pf_s = stated(
         r"near the Nyquist frequency \(([0-9,]+) rad/s\): ([0-9.e-]+) at ([0-9,]+) rad/s for the Panda, ([0-9.e-]+) at "
-        r"([0-9,]+) rad/s for the planar arm \(`simulate` says so on stderr; these digits depend on the CPU's kernels, "
+        r"([0-9,]+) rad/s for the planar arm \(these digits depend on the CPU's kernels, "
         r"as the gains are a point of a non-unique optimal set: ([0-9.e-]+) at ([0-9,]+) rad/s and ([0-9.e-]+) at "
         r"([0-9,]+) rad/s under `OPENBLAS_CORETYPE=Prescott`, ([0-9.e-]+) at ([0-9,]+) rad/s for the Panda under "
         r"`OPENBLAS_CORETYPE=Sandybridge`\)")
@@ -552,6 +552,21 @@ def test_readme_envelope_output_and_prose(capsys, monkeypatch, tmp_path):
     monkeypatch.chdir(tmp_path)
     assert main(command.split()[1:]) == 0
     actual = capsys.readouterr().out.rstrip("\n").splitlines()
+
+    def without_held_row(lines):
+        """The lines without the held-force row, and that row's verdict cell. Its margin is at rounding level
+        (-1.28e-13 within its tolerance here, +1.5e-13 under Prescott), so its wording is the three-way rule's
+        "passive within tolerance" or "passive", and the row one line or two: only "passive" is compared."""
+        start = next(i for i, line in enumerate(lines) if line.startswith("│ held-force sampled passivity"))
+        end = start + 1
+        while lines[end].startswith("│ ") and lines[end].split("│")[1].strip() == "":
+            end += 1
+        cell = " ".join(line.split("│")[2].strip() for line in lines[start:end])
+        return lines[:start] + lines[end:], cell
+
+    block, held_ours = without_held_row(block)
+    actual, held_theirs = without_held_row(actual)
+    assert held_ours.startswith("passive") and held_theirs.startswith("passive"), (held_ours, held_theirs)
     assert len(block) == len(actual)
     number = r"-?[0-9]+(?:\.[0-9]+)?(?:e[-+][0-9]+)?"
     for ours, theirs in zip(block, actual):
