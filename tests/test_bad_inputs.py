@@ -12,6 +12,7 @@ import pytest
 from admittance.cli import main
 from admittance.config import default_config_text
 from admittance.examples import paper
+from admittance.exceptions import InvalidInputError
 
 PAPER = default_config_text()
 
@@ -191,3 +192,16 @@ def test_real_process_exit_codes(tmp_path):
         assert proc.returncode == 2
         assert proc.stderr.startswith("error: ") and pattern in proc.stderr and "Traceback" not in proc.stderr
         assert proc.stdout == ""
+
+
+@pytest.mark.parametrize("value", [True, False, np.bool_(True)])
+def test_a_boolean_is_not_a_number(value):
+    # float(True) is 1.0: a boolean where a number belongs is refused by the one validator, not read as 1 or 0
+    from admittance.robots.guarded import GuardedScenario
+    from admittance.validation import finite_number, nonnegative_number, positive_number
+
+    for check in (finite_number, positive_number, nonnegative_number):
+        with pytest.raises(InvalidInputError, match="must be"):
+            check("x", value)
+    with pytest.raises(InvalidInputError, match="scenario.rate"):
+        GuardedScenario(rate=value)

@@ -513,7 +513,9 @@ def test_state_space_model_simulation_table_names_the_sampled_verdict(tmp_path, 
     config.write_text(config.read_text() + "[scenario]\nonset = 1.0\n")
     code, stdout, err = run(["simulate", str(config), "--duration", "2"], capsys)
     assert code == 0, err
-    assert "sampled-data admittance at 1000 Hz: passive" in stdout
+    said = " ".join(stdout.split())  # the console wraps the line
+    assert ("sampled-data admittance at 1000 Hz (zero-order hold on u, the force held over each sample, no "
+            "computational delay): passive") in said
     code, stdout, err = run(["simulate", str(config), "--duration", "2", "--json"], capsys)
     sd = json.loads(stdout)["sampled_data"]
     assert sd["verdict"].startswith("passive") and sd["tolerance"] > 0

@@ -36,7 +36,7 @@ if TYPE_CHECKING:
     from .synthesis import Design
 
 __all__ = ["console", "jsonable", "json_text", "SMALL_MATRIX", "format_matrix", "format_vector", "format_frequency",
-           "sampled_verdict", "prepare_out", "write_outputs", "remove_created", "clear_created",
+           "sampled_verdict", "SAMPLED_ASSUMES", "prepare_out", "write_outputs", "remove_created", "clear_created",
            "load_config_or_example", "gamma_option", "run_design", "envelope_design", "scenario_changes"]
 
 
@@ -156,6 +156,10 @@ def format_frequency(w: float) -> str:
     str
     """
     return "∞" if math.isinf(w) else f"{w:.4g} rad/s"
+
+
+#: What the sampled-data passivity test of :func:`admittance.sampled.sampled_passivity` assumes, said with its verdict.
+SAMPLED_ASSUMES = "zero-order hold on u, the force held over each sample, no computational delay"
 
 
 def sampled_verdict(sampled: Mapping[str, Any]) -> str:

@@ -143,6 +143,8 @@ def as_matrix(name: str, value: ArrayLike, shape: tuple[int | None, int | None])
 
 
 def _float(name: str, value: Any, what: str) -> float:
+    if isinstance(value, (bool, np.bool_)):  # True is 1.0 to float(), never a number the user meant
+        raise InvalidInputError(f"{name} must be {what}; found {value!r}")
     try:
         return float(value)
     except (TypeError, ValueError):

@@ -39,7 +39,7 @@ if TYPE_CHECKING:
     from ..envelope import Deployment, EnvelopeCertificate, EnvironmentBox, ZWidthMap
     from ..problem import AdmittanceProblem
 
-__all__ = ["EnvelopeOptions", "envelope_from_options", "parse_ranges", "port_units", "envelope", "write_zwidth"]
+__all__ = ["EnvelopeOptions", "envelope_from_options", "config_envelope", "parse_ranges", "port_units", "envelope", "write_zwidth"]
 
 #: Files of the Z-width figure in ``--out``.
 ZWIDTH_STEM = "zwidth"
@@ -111,23 +111,30 @@ def parse_ranges(option: str, text: str, ports: int) -> tuple[tuple[float, float
     return tuple(out)
 
 
-def declared_envelope(cfg: "DesignConfig") -> tuple[EnvironmentBox | None, Deployment | None]:
-    """The configuration's ``[environment]`` and ``[deployment]`` tables (``None`` where absent).
+def config_envelope(cfg: "DesignConfig", *, rate: float | None, delay: int | None, filter_cutoff: float | None,
+                    filter_order: int | None, mass: str | None, damping: str | None,
+                    stiffness: str | None) -> EnvelopeOptions:
+    """The envelope options of a command over the configuration's declared tables (:func:`envelope_from_options`).
+
+    The ports are the problem's, the default rate the scenario's, and the declared box and deployment
+    the configuration's ``[environment]`` and ``[deployment]`` tables (``DesignConfig.envelope``).
 
     Parameters
     ----------
     cfg
-        The loaded configuration (:attr:`~admittance.config.DesignConfig.envelope`).
+        The loaded configuration.
+    rate, delay, filter_cutoff, filter_order, mass, damping, stiffness
+        The command's options (``None``: not given), as :func:`envelope_from_options` takes them.
 
     Returns
     -------
-    tuple
-        ``(box, deployment)``: what :func:`envelope_from_options` takes as ``declared``.
+    EnvelopeOptions
     """
     env = getattr(cfg, "envelope", None)
-    if env is None:
-        return None, None
-    return env.environment, env.deployment
+    declared = (None, None) if env is None else (env.environment, env.deployment)
+    return envelope_from_options(cfg.problem.plant.q2, rate=rate, delay=delay, filter_cutoff=filter_cutoff,
+                                 filter_order=filter_order, mass=mass, damping=damping, stiffness=stiffness,
+                                 default_rate=getattr(cfg.scenario, "rate", None), declared=declared)
 
 
 def envelope_from_options(
@@ -313,9 +320,8 @@ def envelope(
             raise InvalidInputError(f"{name} must be an integer >= {low}; found {value}")
     cfg = load_config_or_example(config, example)
     q2 = cfg.problem.plant.q2
-    opts = envelope_from_options(q2, rate=rate, delay=delay, filter_cutoff=filter_cutoff, filter_order=filter_order,
-                                 mass=mass, damping=damping, stiffness=stiffness,
-                                 default_rate=getattr(cfg.scenario, "rate", None), declared=declared_envelope(cfg))
+    opts = config_envelope(cfg, rate=rate, delay=delay, filter_cutoff=filter_cutoff, filter_order=filter_order,
+                           mass=mass, damping=damping, stiffness=stiffness)
     out_dir = None if out is None else prepare_out(out)
     result = run_design(cfg)
     dep = deploy(result, opts.deployment.rate, measure_float=False, guard=cfg.guard)

@@ -16,7 +16,7 @@ from typing import Annotated, Optional
 import typer
 
 from ..frontend import load_config_or_example, prepare_out, run_design
-from .envelope import declared_envelope, envelope_from_options, port_units
+from .envelope import config_envelope, port_units
 from .options import (
     ConfigArg,
     DampingOpt,
@@ -67,9 +67,8 @@ def export_cmd(
     if max_cells is not None and max_cells < 1:
         raise InvalidInputError(f"--max-cells must be an integer >= 1; found {max_cells}")
     cfg = load_config_or_example(config, example)
-    env = envelope_from_options(cfg.problem.plant.q2, rate=rate, delay=delay, filter_cutoff=filter_cutoff,
-                                filter_order=filter_order, mass=mass, damping=damping, stiffness=stiffness,
-                                declared=declared_envelope(cfg))
+    env = config_envelope(cfg, rate=rate, delay=delay, filter_cutoff=filter_cutoff, filter_order=filter_order,
+                          mass=mass, damping=damping, stiffness=stiffness)
     if max_cells is not None and not env.given:
         raise InvalidInputError("--max-cells applies to the envelope: give --mass, --damping, --stiffness, --delay "
                                 "or --filter-cutoff too")

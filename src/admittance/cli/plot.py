@@ -15,7 +15,7 @@ import typer
 
 from .._progress import step_display
 from ..frontend import load_config_or_example, prepare_out, run_design, write_outputs
-from .envelope import EnvelopeOptions, declared_envelope, envelope_from_options, port_units, write_zwidth
+from .envelope import EnvelopeOptions, config_envelope, port_units, write_zwidth
 from .options import (
     ConfigArg,
     DampingOpt,
@@ -72,9 +72,8 @@ def plot(
     if points < 2:
         raise InvalidInputError(f"--points must be an integer >= 2; found {points}")
     cfg = load_config_or_example(config, example)
-    env = envelope_from_options(cfg.problem.plant.q2, rate=rate, delay=delay, filter_cutoff=filter_cutoff,
-                                filter_order=filter_order, mass=mass, damping=damping, stiffness=stiffness,
-                                default_rate=getattr(cfg.scenario, "rate", None), declared=declared_envelope(cfg))
+    env = config_envelope(cfg, rate=rate, delay=delay, filter_cutoff=filter_cutoff, filter_order=filter_order,
+                          mass=mass, damping=damping, stiffness=stiffness)
     zmap = env.given or rate is not None
     if "robot" in cfg.problem.metadata:  # a URDF robot: its motion on the nonlinear model, Bode, passivity
         if zmap:

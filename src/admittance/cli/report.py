@@ -13,7 +13,7 @@ from typing import Annotated, Optional
 import typer
 
 from ..frontend import load_config_or_example
-from .envelope import declared_envelope, envelope_from_options
+from .envelope import config_envelope
 from .options import (
     ConfigArg,
     DampingOpt,
@@ -54,9 +54,8 @@ def report(
     target = check_output_file(out, "--out")
     if target.suffix.lower() not in (".html", ".htm"):
         raise InvalidInputError(f"--out must name an .html file; found {out}")
-    env = envelope_from_options(cfg.problem.plant.q2, rate=rate, delay=delay, filter_cutoff=filter_cutoff,
-                                filter_order=filter_order, mass=mass, damping=damping, stiffness=stiffness,
-                                default_rate=getattr(cfg.scenario, "rate", None), declared=declared_envelope(cfg))
+    env = config_envelope(cfg, rate=rate, delay=delay, filter_cutoff=filter_cutoff, filter_order=filter_order,
+                          mass=mass, damping=damping, stiffness=stiffness)
     declared = {"environment": env.box, "deployment": env.deployment} if env.given else {}
     path = write_report(build_report(cfg, rate=rate, **declared), target)
     sys.stdout.write(f"wrote {path}\n")

@@ -19,6 +19,7 @@ import typer
 
 from .._progress import step_display
 from ..frontend import (
+    SAMPLED_ASSUMES,
     console,
     json_text,
     load_config_or_example,
@@ -262,7 +263,7 @@ def simulate(
     lowest_text = (f"the lowest stable and passive rate is {lowest:.4g} Hz" if lowest is not None
                    else f"no rate up to {MAX_RATE:.4g} Hz makes it stable and passive")
     if not sampled["passive"]:
-        sys.stderr.write(f"warning: at {scenario.rate:g} Hz the sampled closed-loop admittance is "
+        sys.stderr.write(f"warning: at {scenario.rate:g} Hz ({SAMPLED_ASSUMES}) the sampled closed-loop admittance is "
                          f"{sampled_verdict(sampled)}; {lowest_text}\n")
     for name, t in sim.diverged.items():
         sys.stderr.write(f"warning: the loop with controller {name!r} diverged (a joint state beyond "
@@ -291,7 +292,7 @@ def simulate(
                                                       "rms_velocity_before", "rms_velocity_after", "peak_u")))
     screen = console()
     screen.print(table)
-    screen.print(f"sampled-data admittance at {scenario.rate:g} Hz: {sampled_verdict(sampled)}; {lowest_text}",
+    screen.print(f"sampled-data admittance at {scenario.rate:g} Hz ({SAMPLED_ASSUMES}): {sampled_verdict(sampled)}; {lowest_text}",
                  markup=False)
     from ..export.simulated import ran_text
 
@@ -356,7 +357,7 @@ def _simulate_linear(cfg: DesignConfig, result: Design, scenario: Scenario, out_
             table.add_row(name, *(f"{mm[k]:.4g}" for k in LINEAR_METRIC_KEYS))
     screen = console()
     screen.print(table)
-    screen.print(f"sampled-data admittance at {scenario.rate:g} Hz: {sampled_verdict(sampled)}", markup=False)
+    screen.print(f"sampled-data admittance at {scenario.rate:g} Hz ({SAMPLED_ASSUMES}): {sampled_verdict(sampled)}", markup=False)
     from ..export.simulated import ran_text
 
     screen.print(ran_text(sampled["controller"]), markup=False)

@@ -35,7 +35,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from ..exceptions import CompilerUnavailableError, InvalidInputError
 from .c import HEADER, SOURCE, render_c
-from .runtime import Runtime, RuntimeRun
+from .runtime import Runtime, RuntimeRun, run_steps
 
 if TYPE_CHECKING:  # pragma: no cover
     from .deployed import DeployedController
@@ -264,22 +264,7 @@ class NativeRuntime:
         -------
         RuntimeRun
         """
-        ys = np.atleast_2d(np.asarray(y, dtype=float))
-        ws = np.atleast_2d(np.asarray(w2, dtype=float))
-        if ys.shape[0] != ws.shape[0]:
-            raise InvalidInputError(f"y and w2 must have one row per sample; found {ys.shape[0]} and {ws.shape[0]}")
-        N = ys.shape[0]
-        dts: list[float | None] = [None] * N if dt is None else [float(v) for v in np.asarray(dt).reshape(-1)]
-        if len(dts) != N:
-            raise InvalidInputError(f"dt must have one entry per sample ({N}); found {len(dts)}")
-        u = np.empty((N, self._nu))
-        status = np.empty(N, dtype=np.int64)
-        energy, diss = np.empty(N), np.empty(N)
-        for k in range(N):
-            u[k] = self.step(ys[k], ws[k], dts[k])
-            f = self._fields()
-            status[k], energy[k], diss[k] = self.status, f[0], f[1]
-        return RuntimeRun(u, status, energy, diss)
+        return run_steps(self, self._nu, y, w2, dt)
 
 
 def runtime_for(controller: "DeployedController", *, guard: bool = True,

@@ -81,8 +81,9 @@ from ..validation import positive_numbers, relative_tolerance
 if TYPE_CHECKING:  # pragma: no cover
     from ..problem import AdmittanceProblem
     from .deployed import DeployedController
+    from .native import NativeRuntime
 
-__all__ = [
+__all__ = ["run_steps",
     "GuardSettings", "PortMap", "port_map", "Runtime", "RuntimeRun", "STATUS_BITS", "STATUS_START", "STATUS_INPUT",
     "STATUS_PERIOD", "STATUS_PASSIVITY", "STATUS_DAMPER_LIMIT", "STATUS_SATURATED", "STATUS_RATE_LIMITED",
     "DEFAULT_PERIOD_TOLERANCE", "status_names",
@@ -423,18 +424,43 @@ class Runtime:
         -------
         RuntimeRun
         """
-        y = np.atleast_2d(np.asarray(y, dtype=float))
-        w2 = np.atleast_2d(np.asarray(w2, dtype=float))
-        if y.shape[0] != w2.shape[0]:
-            raise InvalidInputError(f"y and w2 must have one row per sample; found {y.shape[0]} and {w2.shape[0]}")
-        N = y.shape[0]
-        dts: Sequence[float | None] = [None] * N if dt is None else list(np.asarray(dt, dtype=float).reshape(-1))
-        if len(dts) != N:
-            raise InvalidInputError(f"dt must have one entry per sample ({N}); found {len(dts)}")
-        u = np.empty((N, self.C.shape[0]))
-        status = np.empty(N, dtype=np.int64)
-        energy, diss = np.empty(N), np.empty(N)
-        for k in range(N):
-            u[k] = self.step(y[k], w2[k], dts[k])
-            status[k], energy[k], diss[k] = self.status, self.energy, self.dissipated
-        return RuntimeRun(u, status, energy, diss)
+        return run_steps(self, self.C.shape[0], y, w2, dt)
+
+
+def run_steps(runtime: "Runtime | NativeRuntime", nu: int, y: ArrayLike, w2: ArrayLike,
+              dt: ArrayLike | None = None) -> RuntimeRun:
+    """Step ``runtime`` through input sequences from its present state (``run`` of both step functions).
+
+    Parameters
+    ----------
+    runtime
+        A :class:`Runtime` or a :class:`~admittance.export.native.NativeRuntime` (``step``, ``status``,
+        ``energy``, ``dissipated``).
+    nu
+        Number of torques.
+    y : (N, p) array
+        Measurements.
+    w2 : (N, q2) array
+        Interaction forces.
+    dt : (N,) array, optional
+        Measured periods (the design period by default).
+
+    Returns
+    -------
+    RuntimeRun
+    """
+    ys = np.atleast_2d(np.asarray(y, dtype=float))
+    ws = np.atleast_2d(np.asarray(w2, dtype=float))
+    if ys.shape[0] != ws.shape[0]:
+        raise InvalidInputError(f"y and w2 must have one row per sample; found {ys.shape[0]} and {ws.shape[0]}")
+    N = ys.shape[0]
+    dts: Sequence[float | None] = [None] * N if dt is None else [float(v) for v in np.asarray(dt, dtype=float).reshape(-1)]
+    if len(dts) != N:
+        raise InvalidInputError(f"dt must have one entry per sample ({N}); found {len(dts)}")
+    u = np.empty((N, nu))
+    status = np.empty(N, dtype=np.int64)
+    energy, diss = np.empty(N), np.empty(N)
+    for k in range(N):
+        u[k] = runtime.step(ys[k], ws[k], dts[k])
+        status[k], energy[k], diss[k] = runtime.status, runtime.energy, runtime.dissipated
+    return RuntimeRun(u, status, energy, diss)

@@ -36,6 +36,7 @@ def simulate_robot_command(cfg: Any, duration: Optional[float], rate: Optional[f
 
     from ..export.simulated import ran_text, simulation_controllers
     from ..frontend import (
+    SAMPLED_ASSUMES,
         console,
         format_vector,
         json_text,
@@ -60,7 +61,7 @@ def simulate_robot_command(cfg: Any, duration: Optional[float], rate: Optional[f
                "frequency": at.frequency if at.stable else None, "output": "sample-averaged twist",
                "controller": ran.info}
     if not at.passive:
-        sys.stderr.write(f"warning: at {scenario.rate:g} Hz the sampled closed-loop admittance is "
+        sys.stderr.write(f"warning: at {scenario.rate:g} Hz ({SAMPLED_ASSUMES}) the sampled closed-loop admittance is "
                          f"{sampled_verdict(sampled)}\n")
     written: list[Path] = []
     if out_dir is not None:
@@ -97,7 +98,7 @@ def simulate_robot_command(cfg: Any, duration: Optional[float], rate: Optional[f
     m = sim.metrics["complementary"]
     screen.print("peak joint torques [N·m] (complementary): " + format_vector(m["peak_torque"])
                   + "  limits " + format_vector(m["effort_limit"]), markup=False)
-    screen.print(f"sampled-data admittance at {scenario.rate:g} Hz: {sampled_verdict(sampled)}", markup=False)
+    screen.print(f"sampled-data admittance at {scenario.rate:g} Hz ({SAMPLED_ASSUMES}): {sampled_verdict(sampled)}", markup=False)
     screen.print(ran_text(ran.info), markup=False)
     for p in written:
         screen.print(f"wrote {p}")

@@ -43,6 +43,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from ..exceptions import InvalidInputError
 from ..problem import AdmittanceProblem
+from ..validation import finite_number, nonnegative_number, positive_number
 from .linearize import frame_placement
 from .model import require_pinocchio
 from .problem import robot_setup
@@ -141,19 +142,14 @@ class GuardedScenario:
 
     def __post_init__(self) -> None:
         for name in ("rate", "duration", "tap_duration", "divergence", "force_frequency"):
-            v = getattr(self, name)
-            if isinstance(v, bool) or not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
-                raise InvalidInputError(f"scenario.{name} must be a positive finite number; found {v!r}")
-        for name in ("force_amplitude", "tap", "jitter", "noise"):
-            v = getattr(self, name)
-            if isinstance(v, bool) or not (isinstance(v, (int, float)) and math.isfinite(v)):
-                raise InvalidInputError(f"scenario.{name} must be a finite number; found {v!r}")
-        if not 0 <= self.jitter <= 0.5:
+            positive_number(f"scenario.{name}", getattr(self, name))
+        for name in ("force_amplitude", "tap"):
+            finite_number(f"scenario.{name}", getattr(self, name))
+        nonnegative_number("scenario.noise", self.noise)
+        if not 0 <= nonnegative_number("scenario.jitter", self.jitter) <= 0.5:
             raise InvalidInputError(f"scenario.jitter must be in [0, 0.5] (relative to the period); found {self.jitter!r}")
-        if not 0 <= self.lost < 1:
+        if not 0 <= finite_number("scenario.lost", self.lost) < 1:
             raise InvalidInputError(f"scenario.lost must be a probability in [0, 1); found {self.lost!r}")
-        if self.noise < 0:
-            raise InvalidInputError(f"scenario.noise must be >= 0; found {self.noise!r}")
         for name in ("seed", "substeps"):
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, int) or v < (1 if name == "substeps" else 0):
