@@ -12,7 +12,7 @@ from typing import Annotated, Optional
 
 import typer
 
-from ..frontend import load_config_or_example
+from ..frontend import load_config_or_example, run_design
 from .envelope import config_envelope
 from .options import (
     ConfigArg,
@@ -57,5 +57,6 @@ def report(
     env = config_envelope(cfg, rate=rate, delay=delay, filter_cutoff=filter_cutoff, filter_order=filter_order,
                           mass=mass, damping=damping, stiffness=stiffness)
     declared = {"environment": env.box, "deployment": env.deployment} if env.given else {}
-    path = write_report(build_report(cfg, rate=rate, **declared), target)
+    # the design every command deploys: the envelope design when the configuration declares an envelope
+    path = write_report(build_report(cfg, rate=rate, design=run_design(cfg), **declared), target)
     sys.stdout.write(f"wrote {path}\n")
