@@ -31,13 +31,14 @@ from dataclasses import dataclass
 from typing import Any, NamedTuple
 
 import numpy as np
+import scipy.linalg as sla
 from numpy.typing import ArrayLike, NDArray
 
 from .exceptions import InvalidInputError
 from .tolerances import ROUNDING_VERDICT_FACTOR, STABILITY_RTOL
 from .validation import real_array
 
-__all__ = ["StateSpaceData", "SS", "ss_data", "to_statespace", "frequency_response", "output_resolvent",
+__all__ = ["butterworth", "StateSpaceData", "SS", "ss_data", "to_statespace", "frequency_response", "output_resolvent",
            "STABILITY_RTOL", "pole_margin", "unstable_pole", "is_stable", "StabilityVerdict", "stability_verdict",
            "eigenvalue_rounding", "subsystem", "restrict_states", "difference",
            "Sampled", "discretize", "hold_matrices"]
@@ -565,3 +566,39 @@ def hold_matrices(A: Matrix, B: Matrix, h: float) -> tuple[Matrix, Matrix, Matri
     M[:n, :n], M[:n, n : n + m], M[n : n + m, n + m :] = A, B, np.eye(m) / h
     E = sla.expm(M * h)
     return E[:n, :n], E[:n, n : n + m], E[:n, n + m :]
+
+
+def butterworth(cutoff: float, order: int, ports: int) -> SS:
+    """A Butterworth low-pass per channel: unit DC gain, cut-off ``cutoff`` Hz, strictly proper, balanced.
+
+    Parameters
+    ----------
+    cutoff
+        Cut-off frequency [Hz].
+    order
+        Filter order.
+    ports
+        Number of channels (one filter each, block diagonal).
+
+    Returns
+    -------
+    SS
+        The realization, ``ports`` inputs and outputs (``D = 0``).
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> f = butterworth(10.0, 1, 1)
+    >>> round(float(f.A[0, 0]), 4), round(float((-f.C @ np.linalg.solve(f.A, f.B))[0, 0]), 12)  # pole, DC gain
+    (-62.8319, 1.0)
+    """
+    from scipy import signal
+
+    b, a = signal.butter(order, 2 * math.pi * cutoff, analog=True)
+    A, B, C, D = signal.tf2ss(b, a)
+    # Scale the realization (a controllable canonical form has entries ~ wc^order).
+    A, B, C = np.asarray(A, float), np.asarray(B, float), np.asarray(C, float)
+    _, (sc, _) = sla.matrix_balance(A, permute=False, separate=True)
+    A, B, C = A * (1 / sc)[:, None] * sc[None, :], B / sc[:, None], C * sc[None, :]
+    eye = np.eye(ports)
+    return SS(np.kron(eye, A), np.kron(eye, B), np.kron(eye, C), np.kron(eye, np.asarray(D, float)))

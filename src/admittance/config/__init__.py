@@ -23,6 +23,8 @@ A configuration describes one design problem. Two plant models exist:
     gamma_margin = 0.01    # used with "optimal": design at (1 + margin)·gamma_opt, > 0
     [feedforward]          # the feed-forward design (14)
     method = "auto"        # "auto" (default), "kyp" or "cutting-plane"
+    # force_filter = 20.0  # optional: the feed-forward acts on a low-pass of the force, cut-off [Hz] (issue #23)
+    # force_filter_order = 1  # its Butterworth order (1 to 4)
     [scenario]             # simulation (admittance simulate); Section IV's values by default
     duration = 20.0        # [s]
     rate = 1000.0          # controller sampling rate [Hz]

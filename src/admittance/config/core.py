@@ -18,6 +18,7 @@ from ..defaults import DEFAULT_FEEDFORWARD_METHOD, DEFAULT_GAMMA_MARGIN
 from ..envelope.declared import Envelope
 from ..exceptions import ConfigError
 from ..export.runtime import GuardSettings
+from ..feedforward.force_filter import with_force_filter
 from ..limits import check_gamma, check_gamma_margin
 from ..problem import AdmittanceProblem
 from ..simulation import Scenario
@@ -25,7 +26,7 @@ from .envelope import envelope_from_tables
 from .keys import DEFAULTS, EFFORT_REFERENCES, MODELS, OPTIONAL, check_keys, suggest
 from .robot import urdf_problem_from_config
 from .scenario import scenario_from_table
-from .values import choice, keyed, matrix, number
+from .values import choice, integer, keyed, matrix, number
 
 if TYPE_CHECKING:  # pinocchio's module is imported only for a URDF model
     from ..robots.simulate import RobotScenario
@@ -197,6 +198,18 @@ def parse_config(text: str, source: str = "<string>") -> DesignConfig:
             problem = state_space_problem(**mats, gamma=gamma, description=f"state-space model from {source}")
     scenario = scenario_from_table(data.get("scenario", {}), robot=model == "urdf")
     method = feedforward_method(get("feedforward", "method"), "feedforward.method")
+    ff = data.get("feedforward", {})
+    if "force_filter" in ff:  # the feed-forward acts on a low-pass of the force (admittance.feedforward.force_filter)
+        with keyed("feedforward.force_filter"):
+            cutoff = number("feedforward.force_filter", ff["force_filter"])
+            order = integer("feedforward.force_filter_order", ff.get("force_filter_order", 1))
+            if cutoff <= 0:
+                raise ConfigError(f"feedforward.force_filter is the filter's cut-off [Hz] and must be positive; "
+                                  f"found {cutoff!r}", "feedforward.force_filter")
+            problem = with_force_filter(problem, cutoff, order)
+    elif "force_filter_order" in ff:
+        raise ConfigError("feedforward.force_filter_order needs feedforward.force_filter (the cut-off [Hz])",
+                          "feedforward.force_filter_order")
     with keyed("guard"):
         guard = GuardSettings.from_table(data.get("guard", {}))
     envelope = envelope_from_tables(data, problem, model)

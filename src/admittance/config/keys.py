@@ -44,7 +44,7 @@ JOINT_KEYS = {
     "desired": {"inertia", "damping", "stiffness"},
     "weights": {"position", "velocity", "effort", "effort_reference"},
     "robust": {"gamma", "gamma_margin"},
-    "feedforward": {"method"},
+    "feedforward": {"method", "force_filter", "force_filter_order"},
     "scenario": SCENARIO_KEYS,
 }
 #: ``model = "joints"``: the same keys; matrices (lists of rows) instead of numbers.
@@ -54,7 +54,7 @@ SS_KEYS = {
     "plant": {"model", "A", "B1", "B2", "B3", "C1", "D13", "C3", "D31", "Cd"},
     "desired": {"Ad", "Bd", "C1d", "Cdd"},
     "robust": {"gamma", "gamma_margin"},
-    "feedforward": {"method"},
+    "feedforward": {"method", "force_filter", "force_filter_order"},
     "scenario": SCENARIO_KEYS,
 }
 #: ``model = "urdf"``: a robot from a URDF file (:mod:`admittance.config.robot`).
@@ -64,7 +64,7 @@ URDF_KEYS = {
     "desired": {"inertia", "damping", "stiffness"},
     "weights": {"position", "velocity", "effort", "null_position", "null_velocity", "effort_reference"},
     "robust": {"gamma", "gamma_margin"},
-    "feedforward": {"method"},
+    "feedforward": {"method", "force_filter", "force_filter_order"},
     "scenario": ROBOT_SCENARIO_KEYS,
 }
 #: ``[environment]``: ranges of the environment on the interaction ports

@@ -156,15 +156,21 @@ class _Centre:
     n0: float                        # ||N(M0)||
     g0: float                        # ||(I + G M0)^{-1}||
     norms: dict = field(default_factory=dict)
+    linear: bool = False             # the cell is in the coordinates (a, e, f) where W is linear (module docstring)
 
 
 def _centre(loop: SampledCoupledLoop, m0: NDArray[np.float64], d0: NDArray[np.float64],
-            k0: NDArray[np.float64]) -> _Centre:
+            k0: NDArray[np.float64], linear: bool = False) -> _Centre:
+    """The centre's data; with ``linear``, ``(m0, d0, k0)`` are the coordinates ``(a, e, f)`` (module docstring)."""
     T = loop.deployment.period
     pc = loop.pieces
     q2, nc, m, nz = loop.ports, loop.nc, loop.m, loop.nz
     M0, D0, K0 = np.diag(m0), np.diag(d0), np.diag(k0)
-    W = loop.force_map(M0, D0, K0)
+    if linear:  # W = -(A Va + E Vv + F Vp); the environment's force map at the physical (M, D, K) is this one
+        W = -(M0 @ pc.Va + D0 @ pc.Vv + K0 @ pc.Vp)
+        M0 = D0 = K0 = np.zeros((q2, q2))  # the Neumann and Möbius terms of the bound vanish
+    else:
+        W = loop.force_map(M0, D0, K0)
     Z = loop.generator(W) * T
     E = sla.expm(Z)
     A = loop.closed(E, W)
@@ -197,7 +203,7 @@ def _centre(loop: SampledCoupledLoop, m0: NDArray[np.float64], d0: NDArray[np.fl
         for i in range(q2):
             Eii = np.zeros((q2, q2))
             Eii[i, i] = 1.0
-            dW = -N0 @ Eii @ (Vm, pc.Vv, pc.Vp)[kind]
+            dW = -Eii @ (pc.Va, pc.Vv, pc.Vp)[kind] if linear else -N0 @ Eii @ (Vm, pc.Vv, pc.Vp)[kind]
             dA = np.zeros((nz, nz))
             dA[:nc] = _frechet(Z, T * pc.Bw @ dW)[:nc] @ R0
             dA += Lw @ dW @ pc.Rw
@@ -205,20 +211,19 @@ def _centre(loop: SampledCoupledLoop, m0: NDArray[np.float64], d0: NDArray[np.fl
     Vshift = pc.Va - pc.G @ (D0 @ pc.Vv + K0 @ pc.Vp)
     # The continuous basis Sc: the discrete one on chi (so that S^-1 J Sc = J), and the power of 2 on u that
     # makes the remainder's product of norms smallest (a choice of basis: any choice gives a valid bound).
-    def cost(c_: NDArray[np.float64]) -> tuple[float, float]:
-        Zs = Z / c_[:, None] * c_[None, :]
-        mu_ = float(np.linalg.eigvalsh((Zs + Zs.T) / 2).max())
-        if mu_ > 20:
-            return math.inf, mu_
-        J_ = two(np.eye(nz)[:, :nc] / s[:, None] * c_[None, :nc])
-        return (J_ * math.exp(mu_) * two(R0 / c_[:, None] * s[None, :]) * two(pc.Bw / c_[:, None])
-                * max(two(Vshift * c_[None, :]), two(pc.Vv * c_[None, :]), two(pc.Vp * c_[None, :])), mu_)
-
+    # Candidates scored together with Frobenius norms (cheap; only the choice), the bound then uses 2-norms.
     cz = _balance(Z)
-    cands = [cz] + [np.concatenate([s[:nc], np.full(m, 2.0 ** e)]) for e in range(-30, 31, 2)]
-    scored = [(cost(c_), i) for i, c_ in enumerate(cands)]
-    (_, mu), i = min(scored, key=lambda t: t[0][0])
-    c = cands[i]
+    C = np.vstack([cz] + [np.concatenate([s[:nc], np.full(m, 2.0 ** e)]) for e in range(-30, 31, 2)])
+    Zs = Z[None] / C[:, :, None] * C[:, None, :]
+    mus = np.linalg.eigvalsh((Zs + np.swapaxes(Zs, 1, 2)) / 2)[:, -1]
+    fro = lambda X: np.sqrt((X * X).sum(axis=(1, 2)))  # noqa: E731 - one Frobenius norm per candidate
+    Jn = np.abs(C[:, :nc] / s[None, :nc]).max(axis=1)  # the norm of a selection scaled by a diagonal
+    score = (Jn * np.exp(np.minimum(mus, 20.0)) * fro(R0[None] / C[:, :, None] * s[None, None, :])
+             * fro(pc.Bw[None] / C[:, :, None])
+             * np.maximum.reduce([fro(V[None] * C[:, None, :]) for V in (Vshift, pc.Vv, pc.Vp)]))
+    score[mus > 20] = np.inf
+    i = int(np.argmin(score))
+    c, mu = C[i], float(mus[i])
     Jc = np.eye(nz)[:, :nc] / s[:, None] * c[None, :nc]      # S^-1 J Sc_top
     R0s = R0 / c[:, None] * s[None, :]                        # Sc^-1 R0 S
     Rws = pc.Rw * s[None, :]                                  # Rw S
@@ -226,7 +231,7 @@ def _centre(loop: SampledCoupledLoop, m0: NDArray[np.float64], d0: NDArray[np.fl
              "Bw": two(pc.Bw / c[:, None]),
              "Va_c": two(Vshift * c[None, :]), "Vv_c": two(pc.Vv * c[None, :]), "Vp_c": two(pc.Vp * c[None, :]),
              "Va_w": two(Vshift @ Rws), "Vv_w": two(pc.Vv @ Rws), "Vp_w": two(pc.Vp @ Rws), "T": T}
-    return _Centre(A / s[:, None] * s[None, :], rho, tuple(dirs), mu, float(np.linalg.norm(N0, 2)), g0, norms)
+    return _Centre(A / s[:, None] * s[None, :], rho, tuple(dirs), mu, float(np.linalg.norm(N0, 2)), g0, norms, linear)
 
 
 def perturbation_bound(centre: _Centre, dm: float, dd: float, dk: float) -> float:
@@ -247,12 +252,15 @@ def perturbation_bound(centre: _Centre, dm: float, dd: float, dk: float) -> floa
     """
     nm = centre.norms
     T = nm["T"]
-    t = centre.n0 * nm["G"] * dm
-    if t >= 1.0:
-        return math.inf
-    Nsup = centre.n0 / (1.0 - t)
-    dH = Nsup * dm * centre.g0
-    dN = Nsup * dm * nm["G"] * centre.n0  # ||N(M) - N(M0)||
+    if centre.linear:  # W is linear in (a, e, f): W - W0 = -(da Va + de Vv + df Vp) exactly, no second-order part
+        Nsup, dH, dN = 1.0, dm, 0.0
+    else:
+        t = centre.n0 * nm["G"] * dm
+        if t >= 1.0:
+            return math.inf
+        Nsup = centre.n0 / (1.0 - t)
+        dH = Nsup * dm * centre.g0
+        dN = Nsup * dm * nm["G"] * centre.n0  # ||N(M) - N(M0)||
 
     def dW(sfx: str) -> float:  # ||(W(p) - W0) R||
         return dH * nm["Va" + sfx] + Nsup * (dd * nm["Vv" + sfx] + dk * nm["Vp" + sfx])
@@ -271,13 +279,21 @@ def perturbation_bound(centre: _Centre, dm: float, dd: float, dk: float) -> floa
     return nm["J"] * (r1 + r2 + r3) + nm["Lw"] * dW2("_w")
 
 
-def _gain_estimate(A: Matrix, M: Matrix) -> float:
-    """``max ||(zI - A)^{-1} M||`` over a coarse grid of the unit circle and the eigenvalues' angles (an estimate)."""
+def _gain_estimates(A: Matrix, directions: tuple[Matrix, ...]) -> list[float]:
+    """``max ||(zI - A)^{-1} M_j||_F`` per direction over a coarse grid of the unit circle and the eigenvalues' angles.
+
+    An estimate that only chooses which parameter to split (the small-gain test decides).
+    """
     lam = np.linalg.eigvals(A)
     theta = np.unique(np.concatenate([np.linspace(0.0, math.pi, 33), np.abs(np.angle(lam))]))
     n = A.shape[0]
     Z = np.exp(1j * theta)[:, None, None] * np.eye(n)[None] - A[None]
-    return float(np.linalg.norm(np.linalg.solve(Z, np.broadcast_to(M, Z.shape)), 2, axis=(1, 2)).max())
+    R = np.linalg.inv(Z)
+    out = []
+    for M in directions:
+        X = R @ M
+        out.append(float(np.sqrt((X.real ** 2 + X.imag ** 2).sum(axis=(1, 2))).max()))
+    return out
 
 
 def _certified(centre: _Centre, half: NDArray[np.float64], eps: float) -> bool:
@@ -299,7 +315,15 @@ def _certified(centre: _Centre, half: NDArray[np.float64], eps: float) -> bool:
         Vs.append(math.sqrt(eps) * np.eye(n))
     if not Us:
         return True
-    return discrete_hinf_below(centre.As, np.hstack(Us), np.vstack(Vs))[0]
+    U, V = np.hstack(Us), np.vstack(Vs)
+    # A lower bound first: the gain at the angles of the eigenvalues (and at z = +-1). If it reaches 1 the exact
+    # test fails too (its value is at least any sampled one), so the cell is split without it.
+    lam = np.linalg.eigvals(centre.As)
+    z = np.exp(1j * np.unique(np.concatenate([[0.0, math.pi], np.abs(np.angle(lam))])))
+    R = np.linalg.solve(z[:, None, None] * np.eye(n)[None] - centre.As[None], np.broadcast_to(U, (z.size, *U.shape)))
+    if float(np.linalg.norm(V[None] @ R, 2, axis=(1, 2)).max()) >= 1.0:
+        return False
+    return discrete_hinf_below(centre.As, U, V)[0]
 
 
 @dataclass(frozen=True)
@@ -381,6 +405,38 @@ class BoxStability:
                 f"(largest spectral radius seen {self.worst_radius:.6g})")
 
 
+def _linear_gains(loop: SampledCoupledLoop) -> NDArray[np.float64] | None:
+    """``g_i = (Cd B2)_ii`` when ``Cd B2`` is diagonal with a positive diagonal (the coordinates ``(a, e, f)`` exist)."""
+    G = loop.pieces.G
+    d = np.diag(G).copy()
+    off = G - np.diag(d)
+    if d.size == 0 or np.any(d <= 0) or np.abs(off).max(initial=0.0) > 1e-14 * float(np.abs(d).max()):
+        return None
+    return d
+
+
+def _image(c: NDArray[np.float64], h: NDArray[np.float64], g: NDArray[np.float64]
+           ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """Centre and half-widths of a box containing the image of the cell ``c +- h`` under ``(m, d, k) -> (a, e, f)``.
+
+    ``a = m / (1 + g m)`` is increasing in ``m``, ``nu = 1 / (1 + g m)`` decreasing; ``e = nu d`` and
+    ``f = nu k`` with ``d, k >= 0`` lie between the products of the ends.
+    """
+    q = g.size
+    m_lo, m_hi = c[:q] - h[:q], c[:q] + h[:q]
+    nu_hi, nu_lo = 1.0 / (1.0 + g * m_lo), 1.0 / (1.0 + g * m_hi)
+    lo = np.concatenate([m_lo * nu_hi, nu_lo * (c[q:2 * q] - h[q:2 * q]), nu_lo * (c[2 * q:] - h[2 * q:])])
+    hi = np.concatenate([m_hi * nu_lo, nu_hi * (c[q:2 * q] + h[q:2 * q]), nu_hi * (c[2 * q:] + h[2 * q:])])
+    return (lo + hi) / 2, np.maximum(hi - lo, 0.0) / 2
+
+
+def _physical(x: NDArray[np.float64], g: NDArray[np.float64]) -> NDArray[np.float64]:
+    """The environment ``(m, d, k)`` whose coordinates are ``x = (a, e, f)`` (``nu = 1 - g a``)."""
+    q = g.size
+    nu = 1.0 - g * x[:q]
+    return np.concatenate([x[:q] / nu, x[q:2 * q] / nu, x[2 * q:] / nu])
+
+
 @with_blas_policy(problem_order)
 def box_stability(problem: AdmittanceProblem, controller: SS | Sampled, deployment: Deployment,
                   box: EnvironmentBox, *, max_depth: int = 24, max_cells: int = 20000) -> BoxStability:
@@ -422,6 +478,7 @@ def box_stability(problem: AdmittanceProblem, controller: SS | Sampled, deployme
     def split(p: NDArray[np.float64]) -> tuple[Matrix, Matrix, Matrix]:
         return p[:q2], p[q2:2 * q2], p[2 * q2:]
 
+    g = _linear_gains(loop)
     stack = [((lo + hi) / 2, (hi - lo) / 2, 0)]
     certified = evaluated = 0
     undecided: list[Cell] = []
@@ -429,16 +486,23 @@ def box_stability(problem: AdmittanceProblem, controller: SS | Sampled, deployme
     while stack:
         c, h, depth = stack.pop()
         evaluated += 1
-        cen = _centre(loop, *split(c))
+        if g is None:
+            cl, hl, point = c, h, c
+        else:  # the cell's image in (a, e, f), where W is linear, and the environment at its centre
+            cl, hl = _image(c, h, g)
+            point = _physical(cl, g)
+        cen = _centre(loop, *split(cl), linear=g is not None)
         worst = max(worst, cen.rho)
-        if cen.rho > unit:
-            m, d, k = (tuple(float(v) for v in x) for x in split(c))
+        inside = bool(np.all(point >= lo - 1e-12 * np.maximum(1.0, abs(lo)))
+                      and np.all(point <= hi + 1e-12 * np.maximum(1.0, abs(hi))))
+        if cen.rho > unit and inside:
+            m, d, k = (tuple(float(v) for v in x) for x in split(point))
             return BoxStability("unstable", box, deployment, certified, evaluated, (m, d, k), cen.rho,
                                 tuple(undecided), worst)
-        hm, hd, hk = (float(x.max(initial=0.0)) for x in split(h))
+        hm, hd, hk = (float(x.max(initial=0.0)) for x in split(hl))
         ok = False
         if cen.rho < 1.0 - ENVELOPE_ROUNDING:
-            ok = _certified(cen, h, perturbation_bound(cen, hm, hd, hk)) if h.any() else True
+            ok = _certified(cen, hl, perturbation_bound(cen, hm, hd, hk)) if hl.any() else True
         if ok:
             certified += 1
             continue
@@ -447,7 +511,8 @@ def box_stability(problem: AdmittanceProblem, controller: SS | Sampled, deployme
             continue
         # Bisect the parameter with the largest half-width times its first-order gain (estimated on a coarse
         # grid of the circle: this only chooses the split, the test above decides).
-        j = int(np.argmax([hj * _gain_estimate(cen.As, Mj) if hj > 0 else 0.0 for hj, Mj in zip(h, cen.directions)]))
+        est = _gain_estimates(cen.As, cen.directions)
+        j = int(np.argmax([hj * e if hj > 0 else 0.0 for hj, e in zip(h, est)]))
         h2 = h.copy()
         h2[j] /= 2
         for sign in (-1.0, 1.0):

@@ -180,11 +180,21 @@ class EnvelopeDesign:
         """Smallest output index over the members."""
         return min(m.output_index for m in self.members)
 
+    @property
+    def force_filter(self) -> dict[str, Any] | None:
+        """The controller's force-filter state the feed-forward acts on (:mod:`admittance.feedforward.force_filter`)."""
+        from ..feedforward.force_filter import force_filter_of
+
+        return force_filter_of(self.design.problem)
+
     def describe(self) -> str:
         """A few lines: the price, the margins and the verdicts."""
         boxes = "; ".join(f"{k}: {b.describe()}" for k, b in self.box.items())
         ok = sum(m.verdict == "certified" for m in self.members)
-        return (f"envelope design at {self.deployment.describe()}: ||T_z1w2||_inf {self.hinf_nominal:.6g} (nominal) -> "
+        ff = self.force_filter
+        state = "" if ff is None else (f"; the feed-forward acts on a {ff['cutoff']:g} Hz low-pass of the force "
+                                       f"(order {ff['order']}, a state of the controller)")
+        return (f"envelope design at {self.deployment.describe()}{state}: ||T_z1w2||_inf {self.hinf_nominal:.6g} (nominal) -> "
                 f"{self.hinf_envelope:.6g} (x{self.price:.3g}); |F_w2| <= "
                 f"{'none' if self.feedthrough is None else f'{self.feedthrough:.6g}'}; {ok}/{len(self.members)} "
                 f"plants certified passive with output index >= {self.index:g} (worst {self.worst_index():.4g}); "
@@ -205,6 +215,8 @@ class EnvelopeDesign:
         return {
             "rate": d.rate, "delay_samples": d.delay_samples, "hold": d.hold,
             "filter": None if d.filter_cutoff is None else {"cutoff": d.filter_cutoff, "order": d.filter_order},
+            "feedforward_filter": None if self.force_filter is None else {
+                "cutoff": self.force_filter["cutoff"], "order": self.force_filter["order"]},
             "environment": [{"mass": list(env.mass[i]), "damping": list(env.damping[i]),
                              "stiffness": list(env.stiffness[i])} for i in range(env.ports)],
             "uncertainty": None if self.uncertainty is None else self.uncertainty.to_dict(),
@@ -574,6 +586,8 @@ def _refusal(result: EnvelopeDesign, problem: AdmittanceProblem, Kd: SS, max_cel
                     f">= {result.index:g} (first: {failed[0].label}, {failed[0].verdict}, index {failed[0].output_index:.4g})")
     for k, b in bad.items():
         what.append(f"box on {k}: {b.describe()}")
+    from ..feedforward.force_filter import force_filter_of
+
     hints = []
     mech = problem.metadata.get("mechanics")
     fw2 = float(np.linalg.norm(result.design.feedforward.Fw2, 2))
@@ -582,7 +596,10 @@ def _refusal(result: EnvelopeDesign, problem: AdmittanceProblem, Kd: SS, max_cel
         md = m / (2.0 + m / m_hi)
         hints.append(f"the limb threshold m/(F_w2 - 1) does not change with the rate; a desired inertia of at least "
                      f"{md:.3g} (the DC force gain m/m_d - 1 then stays below 1 + m/m_h = {1 + m / max(m_hi, 1e-300):.3g}; "
-                     f"now ||F_w2|| = {fw2:.3g}) or a force filter state the gains act on")
+                     f"now ||F_w2|| = {fw2:.3g})" + (" or a force-filter state the gains act on ([feedforward] "
+                                                       "force_filter = cut-off in Hz, e.g. 20)"
+                                                       if force_filter_of(problem) is None else
+                                                       " or a lower cut-off of the force-filter state"))
     if stiff < k_hi:
         if stiff > 0:
             hints.append(f"a contact of {k_hi:g}: about {dep.rate * k_hi / stiff:.3g} Hz (the certified stiffness of a "

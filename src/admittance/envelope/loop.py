@@ -31,14 +31,13 @@ The same construction with ``M = D = K = 0``, no filter and no delay is the swee
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 
 import numpy as np
 import scipy.linalg as sla
 from numpy.typing import ArrayLike, NDArray
 
-from .._lti import SS, Sampled
+from .._lti import SS, Sampled, butterworth
 from .._threads import problem_order, with_blas_policy
 from ..exceptions import InvalidInputError
 from ..problem import AdmittanceProblem
@@ -77,6 +76,9 @@ def port_position(problem: AdmittanceProblem) -> Matrix | None:
 def force_filter(cutoff: float, order: int, ports: int) -> SS:
     """The force sensor's low-pass on each port: Butterworth, unit DC gain, cut-off ``cutoff`` Hz.
 
+    The realization is :func:`admittance._lti.butterworth`'s (the one the controller's force-filter
+    state of :func:`admittance.feedforward.force_filter.with_force_filter` uses too).
+
     Parameters
     ----------
     cutoff
@@ -91,16 +93,7 @@ def force_filter(cutoff: float, order: int, ports: int) -> SS:
     SS
         Strictly proper realization, ``ports`` inputs and outputs.
     """
-    from scipy import signal
-
-    b, a = signal.butter(order, 2 * math.pi * cutoff, analog=True)
-    A, B, C, D = signal.tf2ss(b, a)
-    # Scale the realization (a controllable canonical form has entries ~ wc^order).
-    A, B, C = np.asarray(A, float), np.asarray(B, float), np.asarray(C, float)
-    _, (sc, _) = sla.matrix_balance(A, permute=False, separate=True)
-    A, B, C = A * (1 / sc)[:, None] * sc[None, :], B / sc[:, None], C * sc[None, :]
-    eye = np.eye(ports)
-    return SS(np.kron(eye, A), np.kron(eye, B), np.kron(eye, C), np.kron(eye, np.asarray(D, float)))
+    return butterworth(cutoff, order, ports)
 
 
 def _controller(controller: SS | Sampled, deployment: Deployment, p: int, q2: int, m: int) -> SS:

@@ -21,6 +21,7 @@ from numpy.typing import NDArray
 
 from ..builders import joints_problem, planar_payload_terms
 from ..exceptions import InvalidInputError
+from ..feedforward.force_filter import same_structure
 from ..problem import AdmittanceProblem
 from .box import Range
 
@@ -173,10 +174,11 @@ class ParameterBox:
         def one(a: NDArray[np.float64]) -> Any:
             return float(a.ravel()[0]) if k == 1 else a
 
-        return joints_problem(one(M), one(B), one(K), one(mech["desired_inertia"]), one(mech["desired_damping"]),
-                              one(mech["desired_stiffness"]), noise=one(mech["noise"]), position_weight=one(wp),
-                              velocity_weight=one(wv), effort_weight=one(wu), gamma=problem.gamma,
-                              description=problem.description, effort_reference=mech["effort_reference"])
+        rebuilt = joints_problem(one(M), one(B), one(K), one(mech["desired_inertia"]), one(mech["desired_damping"]),
+                                 one(mech["desired_stiffness"]), noise=one(mech["noise"]), position_weight=one(wp),
+                                 velocity_weight=one(wv), effort_weight=one(wu), gamma=problem.gamma,
+                                 description=problem.description, effort_reference=mech["effort_reference"])
+        return same_structure(problem, rebuilt)  # the controller's force-filter state, if the nominal has one
 
     def plants(self, problem: AdmittanceProblem, points: int = 2) -> list[tuple[dict[str, float], AdmittanceProblem]]:
         """The plants on a grid of ``points`` values per varying parameter (2: the vertices).

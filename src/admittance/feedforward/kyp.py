@@ -160,9 +160,12 @@ def positive_real_cones(ch2: Channel, pcols: NDArray[np.int_], qcols: NDArray[np
         if osp > 0:
             kw = W.shape[1]
             WB0, WBt = W.T @ ch2.B0, np.einsum("ia,kiq->kaq", W, ch2.Bt)
-            T0 = np.block([[np.zeros((kw, kw)), WB0], [WB0.T, -np.eye(q2) / osp]])
+            # The congruence diag(I, sqrt(osp) I) of [[., W^T B], [B^T W, -I/osp]]: the same cone, scaled so that
+            # a small index does not put 1/osp beside entries of order one (Clarabel failed for osp = 0.02).
+            r = float(np.sqrt(osp))
+            T0 = np.block([[np.zeros((kw, kw)), r * WB0], [r * WB0.T, -np.eye(q2)]])
             Tp = np.zeros((p, kw + q2, kw + q2))
-            Tp[:, :kw, kw:], Tp[:, kw:, :kw] = WBt, np.swapaxes(WBt, 1, 2)
+            Tp[:, :kw, kw:], Tp[:, kw:, :kw] = r * WBt, r * np.swapaxes(WBt, 1, 2)
             Tq = np.zeros((E2.shape[0], kw + q2, kw + q2))
             Tq[:, :kw, :kw] = L2w
             cones.append(make_cone("psd", -T0, -np.concatenate([Tp, Tq]), np.r_[pcols, c2cols], nvar))

@@ -49,6 +49,7 @@ from numpy.typing import NDArray
 
 from ..builders import joints_problem, planar_payload_terms
 from ..exceptions import InvalidInputError
+from ..feedforward.force_filter import same_structure
 from ..problem import AdmittanceProblem
 from .cases import CaseError, SweepSettings, pose_index
 
@@ -268,6 +269,11 @@ class PlantFamily:
             parameter does not apply to the model.
         """
         self.check(params)
+        # Plants rebuilt from the mechanics keep the controller's force-filter state, if the nominal has one.
+        return same_structure(self.nominal, self._rebuilt(params))
+
+    def _rebuilt(self, params: Mapping[str, float]) -> AdmittanceProblem:
+        """The perturbed problem as the mechanics give it (see :meth:`problem`)."""
         if self.urdf is not None:
             pose = self.pose.copy()
             for p, v in params.items():
