@@ -10,6 +10,8 @@ import os
 
 for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
     os.environ.setdefault(_var, "1")
+# Box certificates are computed, never read from a user's cache (tests/test_envelope_cache.py turns it on).
+os.environ["ADMITTANCE_CACHE"] = "off"
 
 try:  # libraries already loaded by plugins: limit them too
     from threadpoolctl import threadpool_limits

@@ -153,7 +153,8 @@ def test_lever_per_joint_on_a_joints_model():
 def test_uncertainty_names_are_the_sweeps():
     # One table of parameters: the [uncertainty] keys are the sweep's names, and its ranges are sweep cases.
     assert set(UNCERTAIN_PARAMETERS) <= set(PARAMETERS)
-    assert UNCERTAINTY_KEYS == {*UNCERTAIN_PARAMETERS, "lever", "pose"}
+    # passivity_index is the margin every plant keeps (not a range of the plant): the Envelope's own.
+    assert UNCERTAINTY_KEYS == {*UNCERTAIN_PARAMETERS, "lever", "pose", "passivity_index"}
     unc = load_config(EXAMPLES / "paper_envelope.toml").envelope.uncertainty
     ranges = unc.ranges()
     assert ranges == {"payload": (-2.0, 2.0), "damping_scale": (0.5, 1.5)}
@@ -316,3 +317,18 @@ def test_random_envelope_tables_never_traceback(tables):
         assert str(exc).strip() and len(str(exc).splitlines()) == 1 and exc.key
         return
     assert (cfg.envelope is None) == (not tables)
+
+
+def test_the_passivity_index_is_declared_with_the_uncertainty_and_bad_values_are_refused():
+    cfg = parse_config(PAPER + "\n[uncertainty]\ndamping_scale = [0.5, 1.5]\npassivity_index = 1.5\n")
+    env = cfg.envelope
+    assert env.passivity_index == 1.5 and env.uncertainty.ranges() == {"damping_scale": (0.5, 1.5)}
+    assert env.to_dict()["uncertainty"]["passivity_index"] == 1.5
+    alone = parse_config(PAPER + "\n[uncertainty]\npassivity_index = 2\n").envelope
+    assert alone.uncertainty is None and alone.passivity_index == 2.0
+    assert parse_config(PAPER + "\n[uncertainty]\ndamping_scale = [0.5, 1.5]\n").envelope.passivity_index == 0.0
+    for bad in ("-1.0", '"high"', "nan", "[1, 2]"):
+        with pytest.raises(ConfigError, match="uncertainty.passivity_index"):
+            parse_config(PAPER + f"\n[uncertainty]\npassivity_index = {bad}\n")
+    with pytest.raises(InvalidInputError, match="passivity_index"):
+        Envelope(passivity_index=-0.5)

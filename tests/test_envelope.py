@@ -341,3 +341,48 @@ def test_paper_limb_and_contact_limits(deployed):
     t = time.perf_counter()
     zwidth_map(paper(), deployed, dep, np.linspace(0, 1, 50), np.linspace(0, 2e4, 50))
     assert time.perf_counter() - t < 10.0  # issue #23's target for a 50 x 50 map
+
+
+# --------------------------------------------------------------------------------------------
+# The coordinates in which the force map is linear (coverage.py) and the physical ones give one verdict.
+# --------------------------------------------------------------------------------------------
+
+from hypothesis import given, settings  # noqa: E402
+from hypothesis import strategies as st  # noqa: E402
+
+
+@settings(max_examples=200, deadline=None)
+@given(st.floats(0.0, 3.0), st.floats(0.0, 2.0), st.floats(0.0, 10.0), st.floats(0.0, 5.0), st.floats(0.0, 1e3),
+       st.floats(0.0, 1e3), st.floats(0.1, 5.0), st.tuples(st.floats(0, 1), st.floats(0, 1), st.floats(0, 1)))
+def test_the_image_box_contains_every_environment_of_the_cell(m, hm, d, hd, k, hk, g, t):
+    from admittance.envelope.coverage import _image, _physical
+
+    c, h, gg = np.array([m + hm, d + hd, k + hk]), np.array([hm, hd, hk]), np.array([g])
+    cl, hl = _image(c, h, gg)
+    p = c - h + 2 * h * np.array(t)  # a point of the cell
+    nu = 1 / (1 + g * p[0])
+    x = np.array([p[0] * nu, p[1] * nu, p[2] * nu])  # its coordinates (a, e, f)
+    assert np.all(x >= cl - hl - 1e-12 * (1 + abs(x))) and np.all(x <= cl + hl + 1e-12 * (1 + abs(x)))
+    np.testing.assert_allclose(_physical(x, gg), p, rtol=1e-9, atol=1e-9)
+
+
+def test_linear_coordinates_give_the_force_map_and_the_physical_verdict(monkeypatch, deployed):
+    """The force map at (a, e, f) is the physical one; both coverings certify the same box (and the grid agrees)."""
+    from admittance.envelope import coverage
+    from admittance.envelope.loop import SampledCoupledLoop
+
+    loop = SampledCoupledLoop(paper(), deployed, Deployment(RATE), stiffness=True, mass=True)
+    g = coverage._linear_gains(loop)
+    assert g is not None and g[0] == pytest.approx(1 / M_ROBOT)
+    m, d, k = 0.7, 2.0, 300.0
+    nu = 1 / (1 + g[0] * m)
+    pc = loop.pieces
+    np.testing.assert_allclose(-(m * nu * pc.Va + d * nu * pc.Vv + k * nu * pc.Vp), loop.force_map(m, d, k),
+                               rtol=1e-12, atol=1e-12)
+    box = EnvironmentBox(mass=(0.0, 0.3), damping=(0.0, 0.0), stiffness=(0.0, 50.0))
+    lin = box_stability(paper(), deployed, Deployment(RATE), box, max_cells=3000)  # measured: 557 cells
+    monkeypatch.setattr(coverage, "_linear_gains", lambda loop: None)
+    phys = box_stability(paper(), deployed, Deployment(RATE), box, max_cells=3000)  # 847 cells
+    assert lin.verdict == phys.verdict == "stable", (lin.describe(), phys.describe())
+    assert lin.evaluated < phys.evaluated  # the linear coordinates' remainder is second order in the exponential only
+    assert grid_radii(deployed, box, 21).max() < 1.0

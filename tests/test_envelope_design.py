@@ -223,7 +223,9 @@ def test_the_paper_target_is_refused_with_the_largest_certified_envelope(nominal
     assert exc is not None, res.describe()
     msg = str(exc)
     assert "Largest certified: limb mass" in msg and "contact stiffness" in msg and "What would buy the rest" in msg
-    assert exc.largest_mass is not None and 0.0 <= exc.largest_mass < 1.0
+    # Each range alone may be certified (the limb alone is, up to 1) while the box as a whole is not.
+    assert exc.largest_mass is not None and 0.0 <= exc.largest_mass <= 1.0
+    assert "passivity index" in msg  # what buys an undecided box: rendered damping (or a larger cell budget)
     assert exc.largest_stiffness is not None and 0.0 <= exc.largest_stiffness <= 1e3
     _check_against_rebuild(res, box, 9)
 
@@ -259,3 +261,22 @@ def test_the_declared_uncertainty_gives_the_same_vertex_plants():
         assert c1 == c2 and np.array_equal(p1.plant.A, p2.plant.A)
     with pytest.raises(InvalidInputError, match="pose box"):
         ParameterBox.from_declared(Uncertainty(pose=((-0.1, 0.1),)))
+
+
+@pytest.mark.slow
+def test_a_declared_passivity_index_is_bought_and_checked_on_the_hand_built_loops(nominal):
+    # The output-strict LMIs fail in the solver on these vertex channels; the index is then bought by moving the
+    # gains towards theta = 0, and every member must render at least that damping: Re Z = Re 1/T >= index.
+    box = EnvironmentBox(mass=(0.0, 0.0), damping=(0.0, 0.0), stiffness=(0.0, 100.0))
+    plain, _ = _outcome(box, nominal, box_members="nominal", max_cells=300)
+    res, exc = _outcome(box, nominal, box_members="nominal", max_cells=300, index=1.0)
+    assert exc is None, str(exc)
+    assert res.certified and min(m.output_index for m in res.members) >= 1.0
+    assert res.to_dict()["index"] == 1.0 and res.hinf_envelope >= plain.hinf_envelope * (1 - 1e-9)
+    ff = res.design.feedforward
+    K = assemble_controller(paper(), res.design.nominal.F, res.design.nominal.L, ff.Fd, ff.Fw2, res.design.robust.Q)
+    ws = np.logspace(-3, 5, 3000)
+    for pay in (-2.0, 0.0, 2.0):
+        for fr in (0.5, 1.0, 1.5):
+            Z = 1 / hand_admittance(K, joint(pay, fr), ws)
+            assert Z.real.min() >= 1.0 * (1 - 1e-6), (pay, fr, Z.real.min())

@@ -384,7 +384,8 @@ def envelope_design(cfg: DesignConfig, result: Design,
     if progress is not None:
         progress(f"design for the envelope at {env.deployment.rate:g} Hz (every plant of the uncertainty, "
                  "the box verified)")
-    return design_for_envelope(cfg.problem, env.environment, env.deployment, env.uncertainty, nominal=result)
+    return design_for_envelope(cfg.problem, env.environment, env.deployment, env.uncertainty,
+                               index=env.passivity_index, nominal=result, progress=progress)
 
 
 def scenario_changes(duration: Optional[float], rate: Optional[float], noise: Optional[float]) -> dict[str, float]:

@@ -177,6 +177,13 @@ def envelope_from_tables(data: dict[str, Any], problem: AdmittanceProblem, model
     if not any(table in data for table in ENVELOPE_KEYS):
         return None
     environment = _environment(data["environment"], problem.plant.q2) if "environment" in data else None
-    uncertainty = _uncertainty(data["uncertainty"], data, problem, model) if "uncertainty" in data else None
+    body = dict(data.get("uncertainty", {}))
+    index = 0.0
+    if "passivity_index" in body:  # the margin every plant keeps, not a range of the plant: the Envelope's own
+        index = number("uncertainty.passivity_index", body.pop("passivity_index"))
+        if index < 0:
+            raise ConfigError("uncertainty.passivity_index is the least damping the port renders (output-strict "
+                              f"passivity index) and must be >= 0; found {index!r}", "uncertainty.passivity_index")
+    uncertainty = _uncertainty(body, data, problem, model) if body else None
     deployment = _deployment(data["deployment"]) if "deployment" in data else None
-    return Envelope(environment=environment, uncertainty=uncertainty, deployment=deployment)
+    return Envelope(environment=environment, uncertainty=uncertainty, deployment=deployment, passivity_index=index)

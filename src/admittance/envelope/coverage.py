@@ -64,6 +64,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from typing import Any, Callable
 
 import numpy as np
 import scipy.linalg as sla
@@ -437,10 +438,31 @@ def _physical(x: NDArray[np.float64], g: NDArray[np.float64]) -> NDArray[np.floa
     return np.concatenate([x[:q] / nu, x[q:2 * q] / nu, x[2 * q:] / nu])
 
 
-@with_blas_policy(problem_order)
+def _encode(r: BoxStability) -> dict[str, Any]:
+    return {"verdict": r.verdict, "certified": r.certified, "evaluated": r.evaluated,
+            "unstable_point": None if r.unstable_point is None else [list(x) for x in r.unstable_point],
+            "unstable_radius": r.unstable_radius, "worst_radius": r.worst_radius,
+            "undecided": [[list(c.centre), list(c.half), c.spectral_radius] for c in r.undecided]}
+
+
+def _decoder(box: EnvironmentBox, deployment: Deployment) -> Callable[[dict[str, Any]], BoxStability]:
+    def decode(d: dict[str, Any]) -> BoxStability:
+        pt = d["unstable_point"]
+        point = None if pt is None else tuple(tuple(float(v) for v in x) for x in pt)
+        cells = tuple(Cell(tuple(map(float, c)), tuple(map(float, h)), float(r)) for c, h, r in d["undecided"])
+        if d["verdict"] not in ("stable", "unstable", "undecided"):
+            raise ValueError("not a verdict")
+        return BoxStability(str(d["verdict"]), box, deployment, int(d["certified"]), int(d["evaluated"]),
+                            point, float(d["unstable_radius"]), cells, float(d["worst_radius"]))  # type: ignore[arg-type]
+    return decode
+
+
 def box_stability(problem: AdmittanceProblem, controller: SS | Sampled, deployment: Deployment,
                   box: EnvironmentBox, *, max_depth: int = 24, max_cells: int = 20000) -> BoxStability:
     """Certify the sampled coupled loop stable over the whole environment box (module docstring).
+
+    The result is stored in the cache of :mod:`admittance.envelope.cache`, keyed by every input and
+    the code, and read back when the same box is certified again (``ADMITTANCE_CACHE=off``: never).
 
     Parameters
     ----------
@@ -466,6 +488,26 @@ def box_stability(problem: AdmittanceProblem, controller: SS | Sampled, deployme
     InvalidInputError
         If the box's port count is not the problem's.
     """
+    from .cache import cached
+
+    if box.ports != problem.plant.q2:
+        raise InvalidInputError(f"the environment box has {box.ports} ports; the problem has {problem.plant.q2}")
+    K = controller.system if isinstance(controller, Sampled) else controller
+    period = controller.period if isinstance(controller, Sampled) else None
+    parts = {"plant": [np.asarray(v, dtype=float) for v in problem.plant.matrices().values()],
+             "controller": [np.asarray(M, dtype=float) for M in K], "period": period,
+             "deployment": [deployment.rate, deployment.delay_samples, deployment.filter_cutoff,
+                            deployment.filter_order, deployment.hold],
+             "box": [list(b) for b in box.bounds()], "max_depth": int(max_depth), "max_cells": int(max_cells)}
+    return cached("box", parts, lambda: _box_stability(problem, controller, deployment, box, max_depth=max_depth,
+                                                       max_cells=max_cells),
+                  _encode, _decoder(box, deployment))
+
+
+@with_blas_policy(problem_order)
+def _box_stability(problem: AdmittanceProblem, controller: SS | Sampled, deployment: Deployment,
+                   box: EnvironmentBox, *, max_depth: int = 24, max_cells: int = 20000) -> BoxStability:
+    """:func:`box_stability` without the cache (its parameters)."""
     q2 = problem.plant.q2
     if box.ports != q2:
         raise InvalidInputError(f"the environment box has {box.ports} ports; the problem has {q2}")

@@ -18,7 +18,7 @@ from typing import Any, Sequence
 
 from ..exceptions import InvalidInputError
 from ..parameters import UNCERTAIN_PARAMETERS, parameter_value
-from ..validation import finite_number, positive_numbers
+from ..validation import finite_number, nonnegative_number, positive_numbers
 from .box import Deployment, EnvironmentBox, Range
 
 __all__ = ["Uncertainty", "Envelope"]
@@ -191,6 +191,10 @@ class Envelope:
         The model's uncertainty (``[uncertainty]``), or ``None``.
     deployment
         How the controller runs (``[deployment]``), or ``None``.
+    passivity_index
+        The output-strict passivity index every plant of the uncertainty set keeps under the envelope
+        design (``[uncertainty] passivity_index``; for one port the least damping the port renders,
+        ``min_omega Re Z``, in the port's damping units); 0: plain passivity.
 
     Examples
     --------
@@ -202,12 +206,14 @@ class Envelope:
     environment: EnvironmentBox | None = None
     uncertainty: Uncertainty | None = None
     deployment: Deployment | None = None
+    passivity_index: float = 0.0
 
     def __post_init__(self) -> None:
         for f, kind in zip(fields(self), (EnvironmentBox, Uncertainty, Deployment)):
             value = getattr(self, f.name)
             if value is not None and not isinstance(value, kind):
                 raise InvalidInputError(f"{f.name} must be a {kind.__name__} or None; found {type(value).__name__}")
+        object.__setattr__(self, "passivity_index", nonnegative_number("passivity_index", self.passivity_index))
 
     def to_dict(self) -> dict[str, Any]:
         """JSON form, one entry per declared table, with the configuration's keys.
@@ -223,8 +229,9 @@ class Envelope:
         if self.environment is not None:
             box = self.environment
             out["environment"] = {k: [list(r) for r in getattr(box, k)] for k in ("mass", "damping", "stiffness")}
-        if self.uncertainty is not None:
-            out["uncertainty"] = self.uncertainty.to_dict()
+        if self.uncertainty is not None or self.passivity_index:
+            out["uncertainty"] = {**({} if self.uncertainty is None else self.uncertainty.to_dict()),
+                                  **({"passivity_index": self.passivity_index} if self.passivity_index else {})}
         if self.deployment is not None:
             d = self.deployment
             dep: dict[str, Any] = {"rate": d.rate, "delay_samples": d.delay_samples}

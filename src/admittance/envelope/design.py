@@ -30,19 +30,33 @@ plant is affine in ``(F_d, F_w2)`` for fixed ``F, L, Q``):
 * **the price**: ``||T_z1w2||_inf`` of the nominal design against the envelope design, and the
   margins bought (the worst output index over the members, the worst screened spectral radius).
 
+**The declared index.** The output-strict LMIs fail in Clarabel on the paper's vertex channels
+(measured: index 0.01 and 0.05, ``solver_error`` on each of the four vertices; plain passivity gives
+``optimal_inaccurate`` there), so when the program with the index fails (and does not prove
+infeasibility) it carries plain passivity and the index is bought by the move towards ``theta = 0``:
+the smallest fraction of :data:`RESTORE_FRACTIONS` at which every member's *exact* index reaches it.
+The move is made before the screen judges a bound ``c`` too (on the program plants), so the bisection
+chooses ``c`` for the gains that are deployed.
+
 **Measured** (the paper joint at 1 kHz, no delay, payload +-2 kg at 0.3 m, friction x 0.5-1.5, four
-vertex plants): a limb box ``[0, 0.6]`` kg m^2 is certified on all five program plants with
-``||F_w2|| <= 2.65`` at a price of ``||T_z1w2||_inf`` 4.00 -> 138.6; the issue's target box
-(limb ``[0, 1]``, damping ``[0, 5]``, contact ``[0, 1e3]``) is refused: the screen stays at or above 1
-for every bound (at ``c = 1.5`` the vertex with payload +2 kg and friction x 0.5, whose rendered
-damping the program drives to zero, has radius 1.00002 with the stiffest contact; at ``c = 2`` the
-light, low-friction vertex 1.008), and :func:`~admittance.envelope.coverage.box_stability` leaves a
-box with both a mass and a damping range undecided within hundreds of cells (its cells shrink where
-the coupled loop is near the unit circle, which a heavy limb with the desired damping of 1.45 N m s/rad
-makes it: ``exp(-b_d T / (2 (m_d + m_h)))`` = 0.9994 at 1 kHz). An output-strict index > 0 would
-move those poles inward, but the program's output-strict LMIs on the balanced, truncated vertex
-channels fail in the solver for the paper's vertices (measured for 1e-3 ... 0.3), so ``index``
-defaults to 0 (plain passivity, verified exactly).
+vertex plants): a limb box ``[0, 0.6]`` kg m^2 is certified with ``||F_w2|| <= 2.64`` at a price of
+``||T_z1w2||_inf`` 4.00 -> 140.2. The issue's full box (limb ``[0, 1]``, damping ``[0, 5]``, contact
+``[0, 1e3]``) with plain passivity is refused: the vertex with payload +2 kg and friction x 0.5, whose
+rendered damping the program drives to zero, keeps a coupled pole within 1e-4 of the unit circle with a
+heavy, undamped limb (the screen 1.00002 at ``c = 1.5``; the box undecided after 20,000 cells). With a
+declared index of 1 N m s/rad it is certified: the bisection ends at ``c = 3.78`` (the gains then moved
+to every member's index >= 1, worst 1.77), ``||T_z1w2||_inf`` 4.00 -> 263.0, and every one of the five
+program plants' boxes is certified stable (11,891 / 16,176 / 8,536 / 41,675 / 10,186 cells; 578 s of
+the 582 s call, the design steps 4.4 s).
+
+**A force-filter state** (:mod:`admittance.feedforward.force_filter`, ``[feedforward] force_filter``)
+gives the gains a low-pass of the force to act on. Measured on the same program (20 Hz, first order): it
+lowers the price by 1 % to 7 % at a given bound (``c = 0``: 401.0 -> 396.4; ``c = 1``: 302.0 -> 292.9;
+``c = 2``: 203.0 -> 189.3) and no more, because a low-passed force feedback that lowers the inertia is
+not passive: on a mass ``m``, ``u = K w_c / (s + w_c) f`` renders ``Re Z(j omega) = -m K w_c omega^2 /
+(omega^2 + (1 + K)^2 w_c^2)``, down to ``-m K w_c`` (600 N m s/rad for ``K = 4`` at 20 Hz on the paper
+joint), far beyond the plant's own damping. The direct feed-through stays the only passive way to render
+less inertia, and the limb bound is on it.
 
 If the verification does not certify the box (``"unstable"`` or ``"undecided"``) or a member fails,
 :class:`~admittance.exceptions.EnvelopeError` names the largest limb mass and contact stiffness that
@@ -55,11 +69,12 @@ from __future__ import annotations
 import math
 import time
 from dataclasses import dataclass, field, replace
-from typing import Any, Literal, Sequence
+from typing import Any, Callable, Literal, Sequence
 
 import numpy as np
 from numpy.typing import NDArray
 
+from .._conic import INFEASIBLE
 from .._lti import SS
 from .._threads import problem_order, with_blas_policy
 from ..controller import assemble_controller, sampled_controller
@@ -80,7 +95,7 @@ Matrix = NDArray[np.float64]
 
 #: Fractions of the way from the program's gains towards ``theta = 0`` tried, in order, when a member's exact
 #: verdict is not "certified" (the optimum on a passivity boundary).
-RESTORE_FRACTIONS = (1e-6, 1e-5, 1e-4, 1e-3, 1e-2, 0.03, 0.1, 0.3)
+RESTORE_FRACTIONS = (1e-6, 1e-5, 1e-4, 1e-3, 1e-2, 0.03, 0.05, 0.1, 0.2, 0.3, 0.5)
 
 
 @dataclass(frozen=True)
@@ -195,8 +210,9 @@ class EnvelopeDesign:
         state = "" if ff is None else (f"; the feed-forward acts on a {ff['cutoff']:g} Hz low-pass of the force "
                                        f"(order {ff['order']}, a state of the controller)")
         return (f"envelope design at {self.deployment.describe()}{state}: ||T_z1w2||_inf {self.hinf_nominal:.6g} (nominal) -> "
-                f"{self.hinf_envelope:.6g} (x{self.price:.3g}); |F_w2| <= "
-                f"{'none' if self.feedthrough is None else f'{self.feedthrough:.6g}'}; {ok}/{len(self.members)} "
+                f"{self.hinf_envelope:.6g} (x{self.price:.3g}); ||F_w2|| = "
+                f"{float(np.linalg.norm(self.design.feedforward.Fw2, 2)):.6g} (bound "
+                f"{'none' if self.feedthrough is None else f'{self.feedthrough:.6g}'}); {ok}/{len(self.members)} "
                 f"plants certified passive with output index >= {self.index:g} (worst {self.worst_index():.4g}); "
                 f"screened spectral radius {self.nominal_screen_radius:.6g} (nominal design) -> {self.screen_radius:.6g}; "
                 f"box {boxes}" + ("" if self.port is None else f"; {self.port.describe()}"))
@@ -349,7 +365,8 @@ def design_for_envelope(
     feedthrough: float | None = None,
     certify_points: int = 3,
     box_members: Literal["all", "nominal"] = "all",
-    max_cells: int = 400,
+    max_cells: int = 200000,
+    progress: Callable[[str], None] | None = None,
     bisection_steps: int = 7,
     nominal: Design | None = None,
 ) -> EnvelopeDesign:
@@ -378,11 +395,15 @@ def design_for_envelope(
     box_members
         ``"all"``: verify the box on the nominal and every vertex plant; ``"nominal"``: on the nominal one.
     max_cells
-        Cell budget of each :func:`~admittance.envelope.coverage.box_stability`.
+        Cell budget of each :func:`~admittance.envelope.coverage.box_stability` (the refusal's largest
+        certified envelope uses a twentieth of it per bisection step). The paper's full box of issue
+        #23 needs 83,000 on its worst vertex plant (measured).
     bisection_steps
         Steps of the bisection on the feed-through bound.
     nominal
         The nominal design, if already computed (``design(problem, gamma=gamma)``).
+    progress
+        Called with one line as each plant's box is verified (the verification is the long part).
 
     Returns
     -------
@@ -421,18 +442,52 @@ def design_for_envelope(
     T = deployment.period
 
     status: list[str] = []
+    program_index = [float(index)]  # the index the program carried (0 when the output-strict LMIs fail)
 
     def solve(c: float | None) -> tuple[Matrix, Matrix] | None:
-        sol = vertex_program(ch1w, vch, M, index=float(index), feedthrough=c, m=P.m, q2=P.q2)
+        sol = vertex_program(ch1w, vch, M, index=program_index[0], feedthrough=c, m=P.m, q2=P.q2)
         status.append(sol.status)
+        if sol.phi is None and program_index[0] > 0 and sol.status not in INFEASIBLE:
+            # The output-strict LMIs are ill-conditioned on some vertex channels (the solver fails, it does not
+            # prove infeasibility): carry plain passivity and buy the index by moving towards theta = 0 below.
+            program_index[0] = 0.0
+            sol = vertex_program(ch1w, vch, M, index=0.0, feedthrough=c, m=P.m, q2=P.q2)
+            status.append(sol.status)
         return None if sol.phi is None else theta_to_gains(M @ sol.phi, problem.nd, P.m, P.q2)
+
+    def judged(fd: Matrix, fw2: Matrix, plants: Sequence[tuple[str, AdmittanceProblem]]
+               ) -> tuple[MemberCertificate, ...]:
+        K = assemble_controller(problem, F, L, fd, fw2, Q)
+        return tuple(certify_member(problem, pl, K, float(index), lb, any(lb == q for q, _ in prog))
+                     for lb, pl in plants)
+
+    def restored(gains: tuple[Matrix, Matrix], plants: Sequence[tuple[str, AdmittanceProblem]]
+                 ) -> tuple[tuple[Matrix, Matrix], tuple[MemberCertificate, ...], float] | None:
+        # The optimum sits on the passivity boundary of some plant (the exact verdict there is decided by
+        # rounding) or below a declared index the program could not carry. theta = 0 (no feed-forward: the robot
+        # under the stabilizing feedback F alone) is strictly passive for every plant here and inside any
+        # feed-through bound; the passive sets are convex, so a small step towards it is certified at a price of
+        # at most that fraction of the gains. The smallest fraction every exact test certifies is taken.
+        fd, fw2 = gains
+        for lam in (0.0, *RESTORE_FRACTIONS):
+            trial = judged((1 - lam) * fd, (1 - lam) * fw2, plants)
+            if all(m.verdict == "certified" for m in trial):
+                return ((1 - lam) * fd, (1 - lam) * fw2), trial, lam
+        return None
+
+    def candidate(c: float | None) -> tuple[Matrix, Matrix] | None:
+        g = solve(c)
+        if g is None:
+            return None
+        r = restored(g, prog)  # the program plants certified (with the index) before the screen judges the gains
+        return g if r is None else r[0]
 
     def screen(gains: tuple[Matrix, Matrix]) -> float:
         Kd = sampled_controller(problem, F, L, gains[0], gains[1], Q, T)
         return max(screen_radius(pl, Kd, deployment, environment) for _, pl in prog)
 
     nominal_screen = screen((nom.feedforward.Fd, nom.feedforward.Fw2))
-    gains = solve(feedthrough)
+    gains = candidate(feedthrough)
     if gains is None:
         raise InfeasibleError(f"the program found no feed-forward gains that make every one of the {len(prog)} program "
                               f"plants passive with output index {index:g}" + ("" if feedthrough is None else
@@ -446,14 +501,14 @@ def design_for_envelope(
         best: tuple[tuple[Matrix, Matrix], float] | None = None
         for _ in range(bisection_steps):
             c = 0.5 * (lo + hi)
-            g = solve(c)
+            g = candidate(c)
             r = screen(g) if g is not None else math.inf
             if g is not None and r < 1.0:
                 lo, best = c, (g, r)
             else:
                 hi = c
         if best is None:
-            g = solve(0.0)
+            g = candidate(0.0)
             if g is not None:
                 best, lo = (g, screen(g)), 0.0
         if best is not None:
@@ -462,30 +517,27 @@ def design_for_envelope(
     t2 = time.perf_counter()
     timings["program_and_screen"] = t2 - t1
     Fd, Fw2 = gains
-
-    def judged(fd: Matrix, fw2: Matrix) -> tuple[MemberCertificate, ...]:
-        K = assemble_controller(problem, F, L, fd, fw2, Q)
-        return tuple(certify_member(problem, pl, K, float(index), lb, any(lb == q for q, _ in prog)) for lb, pl in certs)
-
-    members = judged(Fd, Fw2)
+    members = judged(Fd, Fw2, certs)
     fraction = 0.0
     if any(m.verdict != "certified" for m in members):
-        # The optimum sits on the passivity boundary of some plant, where the exact verdict is decided by
-        # rounding. theta = 0 (no feed-forward: the robot under the stabilizing feedback F alone) is strictly
-        # inside every plant's passive set and inside any feed-through bound; the passive sets are convex, so
-        # the smallest step towards it that every exact test certifies costs at most that fraction of the norm.
-        for lam in RESTORE_FRACTIONS:
-            trial = judged((1 - lam) * Fd, (1 - lam) * Fw2)
-            if all(m.verdict == "certified" for m in trial):
-                Fd, Fw2, members, fraction = (1 - lam) * Fd, (1 - lam) * Fw2, trial, lam
-                break
+        moved = restored((Fd, Fw2), certs)
+        if moved is not None:
+            (Fd, Fw2), members, fraction = moved
     env_design = _design_with(nom, problem, Fd, Fw2, feedthrough=bound, index=index, programs=len(prog),
-                              fraction=fraction)
+                              fraction=fraction, program_index=program_index[0])
     t3 = time.perf_counter()
     timings["members_exact"] = t3 - t2
     Kd = sampled_controller(problem, F, L, Fd, Fw2, Q, T)
     verified = prog if box_members == "all" else prog[:1]
-    boxes = {lb: box_stability(pl, Kd, deployment, environment, max_cells=max_cells) for lb, pl in verified}
+    boxes = {}
+    for i, (lb, pl) in enumerate(verified):
+        if progress is not None:
+            progress(f"box {i + 1}/{len(verified)} ({lb}): certifying every environment of the box")
+        tb = time.perf_counter()
+        boxes[lb] = box_stability(pl, Kd, deployment, environment, max_cells=max_cells)
+        if progress is not None:
+            progress(f"box {i + 1}/{len(verified)} ({lb}): {boxes[lb].verdict}, {boxes[lb].evaluated} cells, "
+                     f"{time.perf_counter() - tb:.1f} s")
     t4 = time.perf_counter()
     timings["box_stability"] = t4 - t3
     port = port_passivity(problem, Kd, deployment) if deployment.filter_cutoff is not None else None
@@ -495,12 +547,12 @@ def design_for_envelope(
                             uncertainty if isinstance(uncertainty, ParameterBox) else None, float(index), bound,
                             members, boxes, port, radius, nominal_screen, timings)
     if not result.certified:
-        raise _refusal(result, problem, Kd, max_cells)
+        raise _refusal(result, problem, Kd, max(2000, max_cells // 20))
     return result
 
 
 def _design_with(nom: Design, problem: AdmittanceProblem, Fd: Matrix, Fw2: Matrix, *, feedthrough: float | None,
-                 index: float, programs: int, fraction: float = 0.0) -> Design:
+                 index: float, programs: int, fraction: float = 0.0, program_index: float | None = None) -> Design:
     """The nominal :class:`~admittance.synthesis.Design` with the envelope's ``(F_d, F_w2)``, re-verified."""
     from ..analysis import hinf_norm, passivity
     from ..closedloop import nominal_maps
@@ -519,6 +571,8 @@ def _design_with(nom: Design, problem: AdmittanceProblem, Fd: Matrix, Fw2: Matri
         passive=bool(pas.passive), passivity_margin=float(pas.margin), passivity_frequency=float(pas.frequency),
         solver="clarabel (KYP LMI, one positive-real constraint per plant)", method="envelope", solver_objective=float(h),
         tightened=False, note=(f"envelope design: {programs} plants, output index >= {index:g}"
+                               + ("" if program_index is None or program_index == index else
+                                  f" (the program carried {program_index:g}; the index bought by the move below)")
                                + ("" if feedthrough is None else f", ||F_w2|| <= {feedthrough:.6g}")
                                + ("" if not fraction else f"; moved a fraction {fraction:g} towards theta = 0 so that "
                                   "every member's exact test certifies it")),
@@ -586,8 +640,6 @@ def _refusal(result: EnvelopeDesign, problem: AdmittanceProblem, Kd: SS, max_cel
                     f">= {result.index:g} (first: {failed[0].label}, {failed[0].verdict}, index {failed[0].output_index:.4g})")
     for k, b in bad.items():
         what.append(f"box on {k}: {b.describe()}")
-    from ..feedforward.force_filter import force_filter_of
-
     hints = []
     mech = problem.metadata.get("mechanics")
     fw2 = float(np.linalg.norm(result.design.feedforward.Fw2, 2))
@@ -596,10 +648,7 @@ def _refusal(result: EnvelopeDesign, problem: AdmittanceProblem, Kd: SS, max_cel
         md = m / (2.0 + m / m_hi)
         hints.append(f"the limb threshold m/(F_w2 - 1) does not change with the rate; a desired inertia of at least "
                      f"{md:.3g} (the DC force gain m/m_d - 1 then stays below 1 + m/m_h = {1 + m / max(m_hi, 1e-300):.3g}; "
-                     f"now ||F_w2|| = {fw2:.3g})" + (" or a force-filter state the gains act on ([feedforward] "
-                                                       "force_filter = cut-off in Hz, e.g. 20)"
-                                                       if force_filter_of(problem) is None else
-                                                       " or a lower cut-off of the force-filter state"))
+                     f"now ||F_w2|| = {fw2:.3g})")
     if stiff < k_hi:
         if stiff > 0:
             hints.append(f"a contact of {k_hi:g}: about {dep.rate * k_hi / stiff:.3g} Hz (the certified stiffness of a "
@@ -607,6 +656,11 @@ def _refusal(result: EnvelopeDesign, problem: AdmittanceProblem, Kd: SS, max_cel
         else:
             hints.append("a stiffer contact: more desired damping, or a higher rate (no contact stiffness is certified "
                          "at this rate with this design)")
+    if any(b.verdict == "undecided" for b in bad.values()):
+        hints.append(("a passivity index ([uncertainty] passivity_index, e.g. 1: the rendered damping that moves the "
+                      "slow coupled poles off the unit circle)" if result.index == 0 else
+                      f"a larger passivity index than {result.index:g}")
+                     + f" or a larger cell budget (max_cells; {max_cells} per bisection step here)")
     if dep.delay_samples:
         hints.append("no computational delay (delay_samples = 0)")
     msg = (f"the envelope cannot be certified at {dep.describe()}: " + "; ".join(what)
