@@ -2,20 +2,53 @@
 
 One row: :func:`admittance.envelope.design_for_envelope` on the paper joint at 1 kHz, no delay, payload
 +-2 kg at 0.3 m and friction x 0.5-1.5, for a limb of up to 0.6 kg m^2 (the largest box this controller
-structure certifies in reasonable time; the issue's full target box is refused, see
+structure certifies in seconds; the full box is the second row, see
 :mod:`admittance.envelope.design`). The time is the whole call (nominal design, the vertex program and its bisection on the
 feed-through bound, the members' exact certificates, the verified box on the five program plants); the
 design steps alone are in the note. Target (issue #23): the paper envelope design < 5 s.
 
-A second row: the 50 x 50 Z-width map of the exported paper controller at 1 kHz (limb mass 0-1 kg m^2 x
+A second row (full runs only): the issue's full box (limb to 1 kg m^2, damping to 5, contact to 1e3
+N m/rad) with a passivity index of 1, ``examples/paper_envelope.toml``: certified, and minutes long (the
+box certificates of five plants; they are cached on disk for later commands, not here).
+
+A third row: the 50 x 50 Z-width map of the exported paper controller at 1 kHz (limb mass 0-1 kg m^2 x
 contact stiffness 0-1e3 N m/rad, no damping; :func:`admittance.envelope.zwidth_map`). Target (issue #23): < 10 s.
 """
 
 from __future__ import annotations
 
+import os
 import time
 
 from _harness import row
+
+
+def _full_box() -> dict:
+    """The issue's full box on the paper joint with a passivity index of 1 (examples/paper_envelope.toml), uncached."""
+    from admittance.envelope import Deployment, EnvironmentBox, ParameterBox, design_for_envelope
+    from admittance.examples import paper
+
+    box = EnvironmentBox(mass=(0.0, 1.0), damping=(0.0, 5.0), stiffness=(0.0, 1e3))
+    unc = ParameterBox(payload=(-2.0, 2.0), damping_scale=(0.5, 1.5))
+    old = os.environ.get("ADMITTANCE_CACHE")
+    os.environ["ADMITTANCE_CACHE"] = "off"  # the box certificates computed, not read back
+    try:
+        t0 = time.perf_counter()
+        res = design_for_envelope(paper(), box, Deployment(1000.0), unc, index=1.0)
+        t = time.perf_counter() - t0
+    finally:
+        if old is None:
+            os.environ.pop("ADMITTANCE_CACHE", None)
+        else:
+            os.environ["ADMITTANCE_CACHE"] = old
+    design_s = res.timings["nominal_design"] + res.timings["program_and_screen"] + res.timings["members_exact"]
+    cells = sum(b.evaluated for b in res.box.values())
+    return row("paper envelope design (issue #23 box)", "paper, 1 kHz, limb [0, 1], damping [0, 5], contact [0, 1e3], "
+               "index 1, 4 vertex plants", t, {},
+               accuracy={"price ||T_z1w2||": res.price, "certified": float(res.certified), "cells": float(cells)},
+               target="< 5 s", met=t < 5.0,
+               note=f"design steps {design_s:.2f} s (target met by these alone: {design_s < 5.0}), box "
+                    f"verification {res.timings['box_stability']:.1f} s over {cells} cells")
 
 
 def rows(quick: bool) -> list[dict]:
@@ -36,6 +69,8 @@ def rows(quick: bool) -> list[dict]:
                 target="design < 5 s", met=None if quick else design_s < 5.0,
                 note=f"design steps {design_s:.2f} s, box verification {res.timings['box_stability']:.2f} s; "
                      f"||T_z1w2|| {res.hinf_nominal:.4g} -> {res.hinf_envelope:.4g}")]
+    if not quick:
+        rows_.append(_full_box())
     import numpy as np
 
     from admittance._lti import SS

@@ -10,7 +10,7 @@ module imports nothing.
 from __future__ import annotations
 
 __all__ = ["DEFAULT_GAMMA", "DEFAULT_GAMMA_MARGIN", "DEFAULT_NOISE", "DEFAULT_POSITION_WEIGHT",
-           "DEFAULT_VELOCITY_WEIGHT", "DEFAULT_EFFORT_WEIGHT", "DEFAULT_FEEDFORWARD_METHOD"]
+           "DEFAULT_VELOCITY_WEIGHT", "DEFAULT_EFFORT_WEIGHT", "DEFAULT_FEEDFORWARD_METHOD", "DEFAULT_MAX_CELLS"]
 
 #: The H-infinity bound requested when none is given: the smallest feasible one, ``gamma_opt``, plus
 #: :data:`DEFAULT_GAMMA_MARGIN` (Section IV's example uses ``gamma = 11``, just above its ``gamma_opt = 10.88``).
@@ -28,3 +28,8 @@ DEFAULT_VELOCITY_WEIGHT = 10.0
 DEFAULT_EFFORT_WEIGHT = 1.0
 #: Method of the feed-forward design (14): ``"auto"`` picks the KYP program or the cutting-plane method by size.
 DEFAULT_FEEDFORWARD_METHOD = "auto"
+
+#: Cells a box certificate (:func:`admittance.envelope.box_stability`) may evaluate by default: the paper's full
+#: box of issue #23 needs 83,000 on its worst vertex plant (about 3 ms each); an unstable box is usually named
+#: within its first cells.
+DEFAULT_MAX_CELLS = 200_000

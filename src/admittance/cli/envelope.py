@@ -20,6 +20,7 @@ from typing import TYPE_CHECKING, Annotated, Any, Optional
 
 import typer
 
+from ..defaults import DEFAULT_MAX_CELLS
 from ..frontend import console, json_text, load_config_or_example, prepare_out, run_design, write_outputs
 from .options import (
     ConfigArg,
@@ -303,7 +304,7 @@ def envelope(
     damping: DampingOpt = None,
     stiffness: StiffnessOpt = None,
     max_cells: Annotated[int, typer.Option("--max-cells", help="Cells each box certification may evaluate "
-                                           "(about 20 ms each for one joint).")] = 2000,
+                                           "(about 3 ms each for one joint).")] = DEFAULT_MAX_CELLS,
     points: Annotated[int, typer.Option("--points", help="Grid points per axis of the Z-width map.")] = 30,
     out: Annotated[Optional[str], typer.Option("--out", help="Directory for the Z-width map (zwidth.png, .svg).",
                                                show_default=False)] = None,

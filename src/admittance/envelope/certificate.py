@@ -37,14 +37,12 @@ from ..problem import AdmittanceProblem
 from ..sampled import SampledPassivity
 from ..tolerances import ENVELOPE_LIMIT_BACKOFF
 from .box import Deployment, EnvironmentBox
-from .coverage import BoxStability, box_stability
+from .coverage import DEFAULT_MAX_CELLS, BoxStability, box_stability, limit_cells
 from .port import PortPassivity, port_passivity
 from .zwidth import ZWidthMap, stability_limit, zwidth_map
 
 __all__ = ["ParameterLimit", "EnvelopeCertificate", "certify_envelope", "zwidth_around", "DEFAULT_MAX_CELLS", "LIMIT_PARAMETERS"]
 
-#: Cells each ``box_stability`` call may evaluate (about 20 ms each on the paper joint: 40 s at most).
-DEFAULT_MAX_CELLS = 2000
 #: The parameters whose largest stable value is named when the box is not certified, and the end of their
 #: search when the box does not range over them (port units: kg or kg m^2; N/m or N m/rad).
 LIMIT_PARAMETERS = {"mass": 10.0, "stiffness": 1e5}
@@ -409,7 +407,7 @@ def certify_envelope(problem: AdmittanceProblem, controller: SS | Sampled, deplo
         if not coupled.stable:
             for name in LIMIT_PARAMETERS:
                 if any(hi > lo for lo, hi in getattr(box, name)):
-                    limits.append(_limit(problem, controller, deployment, box, name, max_cells))
+                    limits.append(_limit(problem, controller, deployment, box, name, limit_cells(max_cells)))
         port = port_passivity(problem, controller, deployment)
         if held is None:
             K = controller if isinstance(controller, Sampled) else Sampled(controller, deployment.period)

@@ -45,6 +45,17 @@ deployed paper loop's slowest poles, the desired model's copy at 0.998, leave ``
 * the transition matrix is ``J E R(W) + Lw W Rw`` with ``R`` affine in ``W`` (the held input when
   the force sample sees it), whose product terms are bounded by the above.
 
+**Coordinates in which the force map is linear.** When ``G = Cd B2`` is diagonal with a positive
+diagonal (every one-port plant; decoupled ports), ``N M = a``, ``N D = e``, ``N K = f`` per port with
+``a = m / (1 + g m)``, ``e = nu d``, ``f = nu k``, ``nu = 1 / (1 + g m)``, and ``W = -(a Va + e Vv + f Vp)``
+is linear in ``(a, e, f)``. A cell ``[m] x [d] x [k]`` maps into the box ``[a(m_lo), a(m_hi)] x
+[nu_min d_lo, nu_max d_hi] x [nu_min k_lo, nu_max k_hi]`` (``a`` increasing, ``nu`` decreasing in ``m``,
+``d, k >= 0``); the test above is applied to that box with the derivatives in ``(a, e, f)``, so the
+remainder has no Neumann or Möbius part (the exponential's second order only: measured about 100 times
+smaller on the paper's box, 5 times fewer cells). A centre is reported unstable only when its environment
+``(a / nu, e / nu, f / nu)`` lies in the declared box. Before the exact H-infinity test a cell is
+rejected when the gain at the eigenvalues' angles already reaches 1 (a lower bound of the same maximum).
+
 **What it assumes**: the environment is ``w2 = -(M v' + D v + K p)`` with ``M, D, K`` diagonal
 (per port) and each entry in its range; the plant, the controller, the rate, the delay and the
 filter are exactly the model's; the loop is linear (no saturation, no quantization); floating-point
@@ -56,8 +67,10 @@ that is not certified is bisected along the parameter with the largest ``h_j ||M
 not only the evaluated centres), ``"unstable"`` (a centre with spectral radius above
 ``1 + ENVELOPE_ROUNDING``: a named environment that destabilizes the loop), or ``"undecided"``
 (cells neither certified nor shown unstable, named). Measured cost on the paper joint at 1 kHz:
-about 20 ms per cell; the mass range ``[0, 0.3]`` kg m^2 needs 65 certified cells, the stiffness
-range ``[0, 100]`` N m/rad 130 (cells shrink where the loop is close to the unit circle).
+about 3 ms per cell; the issue's full box (limb ``[0, 1]``, damping ``[0, 5]``, contact ``[0, 1e3]``) on the
+envelope design of ``examples/paper_envelope.toml`` needs 8,500 to 42,000 certified cells per plant (cells
+shrink where the loop is close to the unit circle: a heavy limb on a lightly damped port). Results are
+cached on disk (:mod:`admittance.envelope.cache`).
 """
 
 from __future__ import annotations
@@ -72,16 +85,30 @@ from numpy.typing import NDArray
 
 from .._lti import SS, Sampled
 from .._threads import problem_order, with_blas_policy
+from ..defaults import DEFAULT_MAX_CELLS
 from ..exceptions import InvalidInputError
 from ..problem import AdmittanceProblem
 from ..tolerances import ENVELOPE_ROUNDING
 from .box import Deployment, EnvironmentBox
 from .loop import SampledCoupledLoop
 
-__all__ = ["discrete_hinf_below", "Cell", "BoxStability", "perturbation_bound", "box_stability"]
+__all__ = ["discrete_hinf_below", "Cell", "BoxStability", "perturbation_bound", "box_stability", "DEFAULT_MAX_CELLS",
+           "limit_cells"]
 
 Matrix = NDArray[np.float64]
 _EPS = float(np.finfo(float).eps)
+
+
+
+def limit_cells(max_cells: int) -> int:
+    """The budget of each step of a bisection for a largest certified range: a twentieth, at least 2000.
+
+    Parameters
+    ----------
+    max_cells
+        The budget of the whole box.
+    """
+    return max(2000, int(max_cells) // 20)
 
 
 def _bilinear(A: Matrix, B: Matrix, C: Matrix) -> SS:
@@ -458,7 +485,7 @@ def _decoder(box: EnvironmentBox, deployment: Deployment) -> Callable[[dict[str,
 
 
 def box_stability(problem: AdmittanceProblem, controller: SS | Sampled, deployment: Deployment,
-                  box: EnvironmentBox, *, max_depth: int = 24, max_cells: int = 20000) -> BoxStability:
+                  box: EnvironmentBox, *, max_depth: int = 24, max_cells: int = DEFAULT_MAX_CELLS) -> BoxStability:
     """Certify the sampled coupled loop stable over the whole environment box (module docstring).
 
     The result is stored in the cache of :mod:`admittance.envelope.cache`, keyed by every input and
@@ -506,7 +533,7 @@ def box_stability(problem: AdmittanceProblem, controller: SS | Sampled, deployme
 
 @with_blas_policy(problem_order)
 def _box_stability(problem: AdmittanceProblem, controller: SS | Sampled, deployment: Deployment,
-                   box: EnvironmentBox, *, max_depth: int = 24, max_cells: int = 20000) -> BoxStability:
+                   box: EnvironmentBox, *, max_depth: int = 24, max_cells: int = DEFAULT_MAX_CELLS) -> BoxStability:
     """:func:`box_stability` without the cache (its parameters)."""
     q2 = problem.plant.q2
     if box.ports != q2:

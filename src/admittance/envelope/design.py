@@ -83,7 +83,7 @@ from ..problem import AdmittanceProblem
 from ..synthesis import Design, design
 from ..tolerances import ENVELOPE_INDEX_RTOL
 from .box import Deployment, EnvironmentBox
-from .coverage import BoxStability, box_stability
+from .coverage import DEFAULT_MAX_CELLS, BoxStability, box_stability, limit_cells
 from .declared import Uncertainty
 from .loop import SampledCoupledLoop
 from .port import PortPassivity, port_passivity
@@ -365,10 +365,10 @@ def design_for_envelope(
     feedthrough: float | None = None,
     certify_points: int = 3,
     box_members: Literal["all", "nominal"] = "all",
-    max_cells: int = 200000,
-    progress: Callable[[str], None] | None = None,
+    max_cells: int = DEFAULT_MAX_CELLS,
     bisection_steps: int = 7,
     nominal: Design | None = None,
+    progress: Callable[[str], None] | None = None,
 ) -> EnvelopeDesign:
     """Design the controller (11) for the declared envelope and certify it (module docstring).
 
@@ -396,8 +396,7 @@ def design_for_envelope(
         ``"all"``: verify the box on the nominal and every vertex plant; ``"nominal"``: on the nominal one.
     max_cells
         Cell budget of each :func:`~admittance.envelope.coverage.box_stability` (the refusal's largest
-        certified envelope uses a twentieth of it per bisection step). The paper's full box of issue
-        #23 needs 83,000 on its worst vertex plant (measured).
+        certified envelope uses :func:`~admittance.envelope.coverage.limit_cells` of it per bisection step).
     bisection_steps
         Steps of the bisection on the feed-through bound.
     nominal
@@ -547,7 +546,7 @@ def design_for_envelope(
                             uncertainty if isinstance(uncertainty, ParameterBox) else None, float(index), bound,
                             members, boxes, port, radius, nominal_screen, timings)
     if not result.certified:
-        raise _refusal(result, problem, Kd, max(2000, max_cells // 20))
+        raise _refusal(result, problem, Kd, limit_cells(max_cells))
     return result
 
 
