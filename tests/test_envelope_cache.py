@@ -108,3 +108,24 @@ def test_a_file_in_the_way_leaves_the_result_uncached(tmp_path, monkeypatch):
     t = time.perf_counter()
     r = box_stability(paper(), wall(3000.0, 1.0), Deployment(1000.0), BOX, max_cells=400)
     assert r.verdict == "stable" and time.perf_counter() - t < 60
+
+
+def test_export_reads_back_the_boxes_design_certified(cache_dir, tmp_path, monkeypatch, capsys):
+    """``design`` then ``export`` of one configuration: the export's design and certificate recompute no box."""
+    from _problems import EXAMPLES
+
+    from admittance.cli import main
+    from admittance.envelope import coverage
+
+    cfg = str(EXAMPLES / "paper_limb_envelope.toml")
+    assert main(["design", cfg, "--json"]) == 0
+    stored = len(list(cache_dir.glob("box-*.json")))
+    assert stored >= 5  # the nominal plant and the four vertex plants
+    calls = []
+    real = coverage._box_stability
+    monkeypatch.setattr(coverage, "_box_stability", lambda *a, **k: calls.append(1) or real(*a, **k))
+    capsys.readouterr()
+    assert main(["export", cfg, "--rate", "1000", "--out", str(tmp_path / "out"), "--format", "json"]) == 0
+    doc = json.loads((tmp_path / "out" / "admittance_controller.json").read_text())
+    assert doc["certificates"]["envelope"]["coupled_stability"]["verdict"] == "stable"
+    assert not calls, f"{len(calls)} box(es) recomputed"

@@ -63,3 +63,97 @@ def test_the_sweep_of_the_declared_box_passes_everywhere_on_the_envelope_design(
     assert m, "the README's sweep sentence"
     assert float(m.group(1)) == pytest.approx(100 * nominal["passive"], abs=0.05)
     assert float(m.group(2)) == pytest.approx(100 * nominal["sampled_coupled_stable"], abs=0.05)
+
+
+# --------------------------------------------------------------------------------------------
+# examples/paper_envelope.toml: the issue's full box with a passivity index of 1.
+# --------------------------------------------------------------------------------------------
+
+FULL_GRID = ["--grid", "payload=-2:2:3", "--grid", "damping_scale=0.5:1.5:3", "--grid", "env_mass=0:1:5",
+             "--grid", "env_damping=0:5:3", "--grid", "env_stiffness=0:1000:5", "--grid", "rate=1000"]
+
+
+@pytest.fixture(scope="module")
+def full_design(tmp_path_factory):
+    """``design --save`` of examples/paper_envelope.toml with the box certificate skipped.
+
+    The certificate itself (five boxes, about 83,000 cells on the worst plant, ten minutes) is the bench row
+    ``paper envelope design (issue #23 box)``; here the gains, which do not depend on it, are checked against
+    hand-built loops and the README's sweep.
+    """
+    import math
+
+    from admittance.envelope import design as envelope_design
+    from admittance.envelope.coverage import BoxStability
+
+    mp = pytest.MonkeyPatch()
+    mp.setattr(envelope_design, "box_stability", lambda problem, K, dep, box, **kw: BoxStability(
+        "stable", box, dep, 0, 0, None, math.nan, (), 0.0))
+    try:
+        d = tmp_path_factory.mktemp("full")
+        saved = d / "d.json"
+        assert main(["design", str(EXAMPLES / "paper_envelope.toml"), "--save", str(saved), "--json"]) == 0
+    finally:
+        mp.undo()
+    return saved, json.loads(saved.read_text())
+
+
+@pytest.mark.slow
+def test_the_full_box_gains_are_stable_and_passive_on_hand_built_loops(full_design):
+    import numpy as np
+    from test_envelope_design import hand_admittance, hand_radius, joint
+
+    from admittance.controller import assemble_controller, sampled_controller
+    from admittance.examples import paper
+    from admittance.synthesis import design
+
+    _, report = full_design
+    env = report["envelope"]
+    assert env["index"] == 1.0 and env["environment"][0] == {"mass": [0.0, 1.0], "damping": [0.0, 5.0],
+                                                           "stiffness": [0.0, 1000.0]}
+    assert all(m["verdict"] == "certified" and m["output_index"] >= 1.0 for m in env["members"])
+    Fd, Fw2 = np.array(env["Fd"]), np.array(env["Fw2"])
+    nom = design(paper())
+    p = paper()
+    K = assemble_controller(p, nom.nominal.F, nom.nominal.L, Fd, Fw2, nom.robust.Q)
+    Kd = sampled_controller(p, nom.nominal.F, nom.nominal.L, Fd, Fw2, nom.robust.Q, 1e-3)
+    ws = np.logspace(-3, 5, 2000)
+    worst = 0.0
+    for pay in (-2.0, 0.0, 2.0):
+        for fr in (0.5, 1.0, 1.5):
+            mbk = joint(pay, fr)
+            assert (1 / hand_admittance(K, mbk, ws)).real.min() >= 1.0 * (1 - 1e-6), (pay, fr)  # the index
+            for mh in np.linspace(0.0, 1.0, 6):
+                for dh in (0.0, 2.5, 5.0):
+                    for kh in (0.0, 10.0, 100.0, 500.0, 1000.0):
+                        r = hand_radius(Kd, mbk, mh, dh, kh)
+                        worst = max(worst, r)
+                        assert r < 1.0, (pay, fr, mh, dh, kh, r)
+    # The README's figures of this design.
+    text = (ROOT / "README.md").read_text(encoding="utf-8")
+    block = text[text.index("$ admittance design examples/paper_envelope.toml"):]
+    stated = re.search(r"\|\|T_z1w2\|\|_inf ([0-9.]+) \(nominal\)\n-> ([0-9.]+) \(x([0-9.]+)\); \|\|F_w2\|\| = ([0-9.]+)",
+                       block)
+    assert stated, "the README's full-box design block"
+    assert float(stated.group(2)) == pytest.approx(env["price"]["hinf_z1w2_envelope"], rel=1e-3)
+    assert float(stated.group(4)) == pytest.approx(float(np.linalg.norm(Fw2, 2)), rel=1e-3)
+
+
+@pytest.mark.slow
+def test_the_readme_sweep_of_the_full_box_passes_everywhere(full_design, tmp_path, capsys):
+    saved, _ = full_design
+    fractions = {}
+    for name, cfg, extra in (("envelope", "paper_envelope.toml", ["--design", str(saved)]), ("nominal", "paper.toml", [])):
+        capsys.readouterr()
+        assert main(["sweep", str(EXAMPLES / cfg), *extra, *FULL_GRID, "--out", str(tmp_path / name), "--workers",
+                     "2", "--json"]) == 0
+        out = json.loads(capsys.readouterr().out)
+        assert out["cases"] == 675
+        fractions[name] = out["fractions"]
+    assert fractions["envelope"]["passive"] == 1.0 and fractions["envelope"]["sampled_coupled_stable"] == 1.0
+    text = (ROOT / "README.md").read_text(encoding="utf-8")
+    m = re.search(r"nominal design of `examples/paper.toml` on the same grid\nis ([0-9.]+) % passive and ([0-9.]+) % "
+                  r"sampled-coupled-stable", text)
+    assert m, "the README's full-box sweep sentence"
+    assert float(m.group(1)) == pytest.approx(100 * fractions["nominal"]["passive"], abs=0.05)
+    assert float(m.group(2)) == pytest.approx(100 * fractions["nominal"]["sampled_coupled_stable"], abs=0.05)
