@@ -113,7 +113,6 @@ def test_a_file_in_the_way_leaves_the_result_uncached(tmp_path, monkeypatch):
 def test_export_reads_back_the_boxes_design_certified(cache_dir, tmp_path, monkeypatch, capsys):
     """``design`` then ``export`` of one configuration: the export's design and certificate recompute no box."""
     from _problems import EXAMPLES
-
     from admittance.cli import main
     from admittance.envelope import coverage
 

@@ -101,11 +101,11 @@ def full_design(tmp_path_factory):
 @pytest.mark.slow
 def test_the_full_box_gains_are_stable_and_passive_on_hand_built_loops(full_design):
     import numpy as np
-    from test_envelope_design import hand_admittance, hand_radius, joint
 
     from admittance.controller import assemble_controller, sampled_controller
     from admittance.examples import paper
     from admittance.synthesis import design
+    from test_envelope_design import hand_admittance, hand_radius, joint
 
     _, report = full_design
     env = report["envelope"]
@@ -157,3 +157,28 @@ def test_the_readme_sweep_of_the_full_box_passes_everywhere(full_design, tmp_pat
     assert m, "the README's full-box sweep sentence"
     assert float(m.group(1)) == pytest.approx(100 * fractions["nominal"]["passive"], abs=0.05)
     assert float(m.group(2)) == pytest.approx(100 * fractions["nominal"]["sampled_coupled_stable"], abs=0.05)
+
+
+@pytest.mark.slow
+def test_the_envelope_command_draws_the_nominal_design_beside_the_envelope_design(tmp_path, monkeypatch, capsys):
+    import numpy as np
+
+    from admittance.cli import envelope as envelope_cli
+
+    drawn = {}
+    real = envelope_cli.write_zwidth_comparison
+
+    def spy(maps, units, directory):
+        drawn.update(maps)
+        return real(maps, units, directory)
+
+    monkeypatch.setattr(envelope_cli, "write_zwidth_comparison", spy)
+    assert main(["envelope", str(EXAMPLES / "paper_limb_envelope.toml"), "--out", str(tmp_path), "--points", "12"]) == 0
+    for ext in ("png", "svg"):
+        assert (tmp_path / f"zwidth_compare.{ext}").stat().st_size > 0
+    (nl, nmap), (el, emap) = drawn.items()
+    assert nl.startswith("nominal design") and el.startswith("envelope design")
+    assert np.array_equal(nmap.mass, emap.mass) and np.array_equal(nmap.stiffness, emap.stiffness)
+    # At a limb of 0.6 kg m^2 with no contact the nominal design is unstable and the envelope design stable.
+    i = int(np.argmin(abs(nmap.mass - 0.6)))
+    assert nmap.spectral_radius[0][i, 0] > 1.0 > emap.spectral_radius[0][i, 0]

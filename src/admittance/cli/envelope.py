@@ -21,7 +21,15 @@ from typing import TYPE_CHECKING, Annotated, Any, Optional
 import typer
 
 from ..defaults import DEFAULT_MAX_CELLS
-from ..frontend import console, json_text, load_config_or_example, prepare_out, run_design, write_outputs
+from ..frontend import (
+    console,
+    envelope_design,
+    json_text,
+    load_config_or_example,
+    prepare_out,
+    run_design,
+    write_outputs,
+)
 from .options import (
     ConfigArg,
     DampingOpt,
@@ -40,7 +48,8 @@ if TYPE_CHECKING:
     from ..envelope import Deployment, EnvelopeCertificate, EnvironmentBox, ZWidthMap
     from ..problem import AdmittanceProblem
 
-__all__ = ["EnvelopeOptions", "envelope_from_options", "config_envelope", "parse_ranges", "port_units", "envelope", "write_zwidth"]
+__all__ = ["EnvelopeOptions", "envelope_from_options", "config_envelope", "parse_ranges", "port_units", "envelope", "write_zwidth",
+           "write_zwidth_comparison"]
 
 #: Files of the Z-width figure in ``--out``.
 ZWIDTH_STEM = "zwidth"
@@ -265,6 +274,36 @@ def write_zwidth(zmap: ZWidthMap, units: dict[str, str], directory: Path) -> lis
     return paths
 
 
+def write_zwidth_comparison(maps: list[tuple[str, ZWidthMap]], units: dict[str, str], directory: Path) -> list[Path]:
+    """The Z-width maps of the nominal and the envelope design as ``zwidth_compare.png`` and ``.svg``.
+
+    Parameters
+    ----------
+    maps
+        ``(label, map)`` per design, on one grid.
+    units
+        :func:`port_units`.
+    directory
+        Where the files go.
+
+    Returns
+    -------
+    list of Path
+    """
+    from ..envelope.plots import plot_zwidth_comparison
+
+    fig = plot_zwidth_comparison(maps, mass_unit=units["mass"], stiffness_unit=units["stiffness"])
+    paths = []
+    for ext in ("png", "svg"):
+        path = directory / f"{ZWIDTH_STEM}_compare.{ext}"
+        fig.savefig(path, dpi=150 if ext == "png" else None, bbox_inches="tight")
+        paths.append(path)
+    import matplotlib.pyplot as plt
+
+    plt.close(fig)
+    return paths
+
+
 def print_certificate(cert: EnvelopeCertificate, units: dict[str, str], title: str) -> None:
     """The certificate as a table: one row per verdict, with its result and what it assumes.
 
@@ -312,7 +351,7 @@ def envelope(
 ) -> None:
     """The deployed loop with a person or a contact on the port: coupled stability over the box, port passivity."""
     from .._lti import SS
-    from ..envelope import EnvironmentBox, certify_envelope
+    from ..envelope import EnvironmentBox, certify_envelope, zwidth_map
     from ..exceptions import InvalidInputError
     from ..export import deploy
 
@@ -324,13 +363,29 @@ def envelope(
     opts = config_envelope(cfg, rate=rate, delay=delay, filter_cutoff=filter_cutoff, filter_order=filter_order,
                            mass=mass, damping=damping, stiffness=stiffness)
     out_dir = None if out is None else prepare_out(out)
-    result = run_design(cfg)
+    nominal = run_design(cfg, for_envelope=False)
+    made = envelope_design(cfg, nominal)  # the envelope design when the configuration declares one
+    result = nominal if made is None else made.design
     dep = deploy(result, opts.deployment.rate, measure_float=False, guard=cfg.guard)
     box = opts.box if opts.box is not None else EnvironmentBox.uniform(q2)
     cert = certify_envelope(result.problem, SS(dep.A, dep.B, dep.C, dep.D), opts.deployment, box,
                             held=dep.rate_design.sampled, max_cells=max_cells)
     units = port_units(result.problem)
-    files = [] if out_dir is None else write_outputs(out_dir, lambda d: write_zwidth(cert.zwidth(points), units, d))
+    zmap = None if out_dir is None else cert.zwidth(points)
+
+    def figures(d: Path) -> list[Path]:
+        assert zmap is not None
+        paths = write_zwidth(zmap, units, d)
+        if made is not None:  # the trade-off: the nominal design's map beside the envelope design's, same grid
+            nom = deploy(made.nominal, opts.deployment.rate, measure_float=False, guard=cfg.guard)
+            other = zwidth_map(result.problem, SS(nom.A, nom.B, nom.C, nom.D), opts.deployment, zmap.mass,
+                               zmap.stiffness, zmap.damping, zmap.box)
+            paths += write_zwidth_comparison([(f"nominal design (||T_z1w2|| {made.hinf_nominal:.4g})", other),
+                                              (f"envelope design (||T_z1w2|| {made.hinf_envelope:.4g})", zmap)],
+                                             units, d)
+        return paths
+
+    files = [] if out_dir is None else write_outputs(out_dir, figures)
     if json_out:
         report = {"envelope": cert.as_dict(), "controller_sha256": dep.controller_sha256,
                   "files": [str(p) for p in files]}

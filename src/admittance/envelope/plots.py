@@ -8,7 +8,7 @@ import numpy as np
 
 from .zwidth import ZWidthMap
 
-__all__ = ["plot_zwidth"]
+__all__ = ["plot_zwidth", "plot_zwidth_comparison"]
 
 
 def plot_zwidth(zmap: ZWidthMap, *, mass_unit: str = "", stiffness_unit: str = "", axes: Any = None) -> Any:
@@ -53,5 +53,34 @@ def plot_zwidth(zmap: ZWidthMap, *, mass_unit: str = "", stiffness_unit: str = "
         ax.set_xlabel("environment stiffness" + (f" [{stiffness_unit}]" if stiffness_unit else ""))
         ax.set_ylabel("environment mass" + (f" [{mass_unit}]" if mass_unit else ""))
         ax.set_title(f"damping {d:g}; green: stable at {zmap.deployment.rate:g} Hz", fontsize=9)
+    fig.tight_layout()
+    return fig
+
+
+def plot_zwidth_comparison(maps: list[tuple[str, ZWidthMap]], *, mass_unit: str = "", stiffness_unit: str = "") -> Any:
+    """The Z-width maps of several designs on the same grid, one row each (titled), one column per damping level.
+
+    Parameters
+    ----------
+    maps
+        ``(label, map)`` per design, e.g. the nominal and the envelope design; the same grid for all.
+    mass_unit, stiffness_unit
+        Units for the axis labels.
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+    """
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    nd = max(m.damping.size for _, m in maps)
+    fig, axes = plt.subplots(len(maps), nd, figsize=(4.2 * nd, 3.6 * len(maps)), squeeze=False)
+    for row, (label, zmap) in zip(axes, maps):
+        plot_zwidth(zmap, mass_unit=mass_unit, stiffness_unit=stiffness_unit, axes=row[:zmap.damping.size])
+        for ax in row[:zmap.damping.size]:
+            ax.set_title(f"{label}\n{ax.get_title()}", fontsize=9)
     fig.tight_layout()
     return fig
