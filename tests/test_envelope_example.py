@@ -11,6 +11,7 @@ import pytest
 
 from _problems import EXAMPLES, ROOT
 from admittance.cli import main
+from test_readme import among
 
 GRID = ["--grid", "payload=-2:2:5", "--grid", "damping_scale=0.5:1.5:5", "--grid", "env_mass=0:0.6:7",
         "--grid", "rate=1000"]
@@ -135,8 +136,12 @@ def test_the_full_box_gains_are_stable_and_passive_on_hand_built_loops(full_desi
     stated = re.search(r"\|\|T_z1w2\|\|_inf ([0-9.]+) \(nominal\)\n-> ([0-9.]+) \(x([0-9.]+)\); \|\|F_w2\|\| = ([0-9.]+)",
                        block)
     assert stated, "the README's full-box design block"
-    assert float(stated.group(2)) == pytest.approx(env["price"]["hinf_z1w2_envelope"], rel=1e-3)
-    assert float(stated.group(4)) == pytest.approx(float(np.linalg.norm(Fw2, 2)), rel=1e-3)
+    # The kernels land on different points of the vertex program's optimal set, and the move to the index and the
+    # bisection make the difference large: the README states the value here and under the other kernels.
+    spread = re.search(r"\(Sandybridge ([0-9.]+), Prescott ([0-9.]+); `\|\|F_w2\|\|` ([0-9.]+) and ([0-9.]+)\)", text)
+    assert spread, "the README's spread of the full-box design"
+    among((stated.group(2), spread.group(1), spread.group(2)), env["price"]["hinf_z1w2_envelope"])
+    among((stated.group(4), spread.group(3), spread.group(4)), float(np.linalg.norm(Fw2, 2)))
 
 
 @pytest.mark.slow
