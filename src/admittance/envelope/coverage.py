@@ -53,7 +53,8 @@ is linear in ``(a, e, f)``. A cell ``[m] x [d] x [k]`` maps into the box ``[a(m_
 ``d, k >= 0``); the test above is applied to that box with the derivatives in ``(a, e, f)``, so the
 remainder has no Neumann or Möbius part (the exponential's second order only: measured about 100 times
 smaller on the paper's box, 5 times fewer cells). A centre is reported unstable only when its environment
-``(a / nu, e / nu, f / nu)`` lies in the declared box. Before the exact H-infinity test a cell is
+``(a / nu, e / nu, f / nu)`` lies in the declared box (the box's own centre is tried first, so an
+unstable box is named by its centre where that is unstable). Before the exact H-infinity test a cell is
 rejected when the gain at the eigenvalues' angles already reaches 1 (a lower bound of the same maximum).
 
 **What it assumes**: the environment is ``w2 = -(M v' + D v + K p)`` with ``M, D, K`` diagonal
@@ -548,6 +549,13 @@ def _box_stability(problem: AdmittanceProblem, controller: SS | Sampled, deploym
         return p[:q2], p[q2:2 * q2], p[2 * q2:]
 
     g = _linear_gains(loop)
+    if g is not None:  # the box's own centre first: where it is unstable it is the natural environment to name
+        c0 = (lo + hi) / 2
+        A0 = loop.transition(*split(c0))
+        r0 = float(np.abs(np.linalg.eigvals(A0)).max()) if A0.size else 0.0
+        if r0 > unit:
+            m, d, k = (tuple(float(v) for v in x) for x in split(c0))
+            return BoxStability("unstable", box, deployment, 0, 1, (m, d, k), r0, (), r0)
     stack = [((lo + hi) / 2, (hi - lo) / 2, 0)]
     certified = evaluated = 0
     undecided: list[Cell] = []
