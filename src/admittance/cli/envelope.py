@@ -262,10 +262,14 @@ def write_zwidth(zmap: ZWidthMap, units: dict[str, str], directory: Path) -> lis
     """
     from ..envelope.plots import plot_zwidth
 
-    fig = plot_zwidth(zmap, mass_unit=units["mass"], stiffness_unit=units["stiffness"])
+    return _save(plot_zwidth(zmap, mass_unit=units["mass"], stiffness_unit=units["stiffness"]), directory, ZWIDTH_STEM)
+
+
+def _save(fig: Any, directory: Path, stem: str) -> list[Path]:
+    """``fig`` as ``stem.png`` and ``stem.svg`` in ``directory``, then closed."""
     paths = []
     for ext in ("png", "svg"):
-        path = directory / f"{ZWIDTH_STEM}.{ext}"
+        path = directory / f"{stem}.{ext}"
         fig.savefig(path, dpi=150 if ext == "png" else None, bbox_inches="tight")
         paths.append(path)
     import matplotlib.pyplot as plt
@@ -293,15 +297,7 @@ def write_zwidth_comparison(maps: list[tuple[str, ZWidthMap]], units: dict[str, 
     from ..envelope.plots import plot_zwidth_comparison
 
     fig = plot_zwidth_comparison(maps, mass_unit=units["mass"], stiffness_unit=units["stiffness"])
-    paths = []
-    for ext in ("png", "svg"):
-        path = directory / f"{ZWIDTH_STEM}_compare.{ext}"
-        fig.savefig(path, dpi=150 if ext == "png" else None, bbox_inches="tight")
-        paths.append(path)
-    import matplotlib.pyplot as plt
-
-    plt.close(fig)
-    return paths
+    return _save(fig, directory, f"{ZWIDTH_STEM}_compare")
 
 
 def print_certificate(cert: EnvelopeCertificate, units: dict[str, str], title: str) -> None:
