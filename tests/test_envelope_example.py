@@ -137,7 +137,14 @@ def test_the_full_box_gains_are_stable_and_passive_on_hand_built_loops(full_desi
                        block)
     assert stated, "the README's full-box design block"
     # The kernels land on different points of the vertex program's optimal set, and the move to the index and the
-    # bisection make the difference large: the README states the value here and under the other kernels.
+    # bisection make the difference large: the README states the value under the kernels measured (Haswell = Zen,
+    # Sandybridge = Excavator, Prescott (reported "Katmai"); Nehalem lands inside that range). Under another kernel
+    # the verdicts above are what is checked, not the digits.
+    from threadpoolctl import threadpool_info
+
+    kernels = {i.get("architecture") for i in threadpool_info() if i.get("internal_api") == "openblas"}
+    if not kernels <= {"Haswell", "Sandybridge", "Katmai", "Prescott", "Nehalem"}:
+        return
     spread = re.search(r"\(Sandybridge ([0-9.]+), Prescott ([0-9.]+); `\|\|F_w2\|\|` ([0-9.]+) and ([0-9.]+)\)", text)
     assert spread, "the README's spread of the full-box design"
     among((stated.group(2), spread.group(1), spread.group(2)), env["price"]["hinf_z1w2_envelope"])
