@@ -17,6 +17,11 @@ controller whose force path to ``u`` is strictly proper (through the filter and 
 Everything downstream (controller (11), export, simulation, the certificates) sees a desired model with
 ``n_d + n_f`` states and needs nothing else.
 
+What it buys, measured on the paper joint (:mod:`admittance.envelope.design`): 1 % to 7 % of the envelope
+design's price at a given feed-through bound, no more. A low-passed force feedback that lowers the rendered
+inertia is not passive (on a mass ``m``, ``u = K w_c / (s + w_c) f`` renders ``Re Z`` down to ``-m K w_c``),
+so it does not replace the direct feed-through, whose bound is what the limb needs.
+
 The problem records the filter in ``metadata["force_filter"]`` (cut-off, order, the index of its first
 state) so that plants rebuilt from the mechanics (the uncertainty set's vertices, a sweep's cases)
 get the same structure: :func:`same_structure`.
