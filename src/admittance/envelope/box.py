@@ -21,7 +21,7 @@ from typing import Sequence
 from ..exceptions import InvalidInputError
 from ..validation import below_nyquist, rate_value
 
-__all__ = ["EnvironmentBox", "Deployment", "HOLDS", "Range"]
+__all__ = ["EnvironmentBox", "Deployment", "HOLDS", "Range", "unit_suffixes"]
 
 #: A closed interval ``(low, high)``.
 Range = tuple[float, float]
@@ -53,6 +53,18 @@ def _ranges(name: str, value: Range | Sequence[Range], ports: int | None) -> tup
     if ports is not None and len(out) != ports:
         raise InvalidInputError(f"{name} has {len(out)} ranges; expected one per port ({ports})")
     return tuple(out)
+
+
+def unit_suffixes(units: dict[str, str] | None) -> dict[str, str]:
+    """``" kg"``-style suffixes for ``"mass"``, ``"damping"``, ``"stiffness"`` (empty where no unit is given).
+
+    Parameters
+    ----------
+    units
+        Unit per quantity, or ``None``.
+    """
+    given = units or {}
+    return {q: (f" {given[q]}" if given.get(q) else "") for q in ("mass", "damping", "stiffness")}
 
 
 @dataclass(frozen=True)
@@ -104,6 +116,23 @@ class EnvironmentBox:
     def ports(self) -> int:
         """Number of interaction ports."""
         return len(self.mass)
+
+    def describe(self, units: dict[str, str] | None = None) -> str:
+        """One line: the ranges per port (``port 0: mass [0, 1] kg, damping [0, 5] N s/m, ...``).
+
+        Parameters
+        ----------
+        units
+            Unit of ``"mass"``, ``"damping"`` and ``"stiffness"`` (empty or absent: none).
+        """
+        u = unit_suffixes(units)
+
+        def pair(r: Range) -> str:
+            return f"[{r[0]:g}, {r[1]:g}]"
+
+        return "; ".join(f"port {i}: mass {pair(self.mass[i])}{u['mass']}, damping {pair(self.damping[i])}"
+                         f"{u['damping']}, stiffness {pair(self.stiffness[i])}{u['stiffness']}"
+                         for i in range(self.ports))
 
     def bounds(self) -> tuple[tuple[float, ...], tuple[float, ...]]:
         """Lower and upper corners as ``(m_1..m_q, d_1..d_q, k_1..k_q)``."""

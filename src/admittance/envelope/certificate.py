@@ -36,7 +36,7 @@ from .._lti import SS, Sampled
 from ..problem import AdmittanceProblem
 from ..sampled import SampledPassivity
 from ..tolerances import ENVELOPE_LIMIT_BACKOFF
-from .box import Deployment, EnvironmentBox
+from .box import Deployment, EnvironmentBox, unit_suffixes
 from .coverage import DEFAULT_MAX_CELLS, BoxStability, box_stability, limit_cells
 from .port import PortPassivity, port_passivity
 from .zwidth import ZWidthMap, stability_limit, zwidth_map
@@ -189,12 +189,7 @@ class EnvelopeCertificate:
         -------
         list of str
         """
-        u = _units(units)
-        return [f"deployment: {self.deployment.describe()}",
-                "environment box: " + "; ".join(
-                    f"port {i}: mass {_pair(self.box.mass[i])}{u['mass']}, damping {_pair(self.box.damping[i])}"
-                    f"{u['damping']}, stiffness {_pair(self.box.stiffness[i])}{u['stiffness']}"
-                    for i in range(self.box.ports))]
+        return [f"deployment: {self.deployment.describe()}", f"environment box: {self.box.describe(units)}"]
 
     def rows(self, units: dict[str, str] | None = None) -> list[tuple[str, str, str]]:
         """One row per verdict and per named limit: ``(what, result, what it assumes)``.
@@ -208,7 +203,7 @@ class EnvelopeCertificate:
         -------
         list of (str, str, str)
         """
-        u = _units(units)
+        u = unit_suffixes(units)
         c = self.coupled
         if c.verdict == "stable":
             result = f"stable with every environment of the box ({c.certified} cells certified by the small-gain test)"
@@ -319,15 +314,6 @@ def zwidth_around(problem: AdmittanceProblem, controller: SS | Sampled, deployme
         levels = sorted({dlo, (dlo + dhi) / 2, dhi})
         return zwidth_map(problem, controller, deployment, np.linspace(0.0, ext["mass"], points).tolist(),
                           np.linspace(0.0, ext["stiffness"], points).tolist(), levels, box)
-
-
-def _units(units: dict[str, str] | None) -> dict[str, str]:
-    given = units or {}
-    return {q: (f" {given[q]}" if given.get(q) else "") for q in ("mass", "damping", "stiffness")}
-
-
-def _pair(r: tuple[float, float]) -> str:
-    return f"[{r[0]:g}, {r[1]:g}]"
 
 
 def _values(v: Any) -> str:

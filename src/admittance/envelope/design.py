@@ -215,7 +215,8 @@ class EnvelopeDesign:
                 f"{'none' if self.feedthrough is None else f'{self.feedthrough:.6g}'}); {ok}/{len(self.members)} "
                 f"plants certified passive with output index >= {self.index:g} (worst {self.worst_index():.4g}); "
                 f"screened spectral radius {self.nominal_screen_radius:.6g} (nominal design) -> {self.screen_radius:.6g}; "
-                f"box {boxes}" + ("" if self.port is None else f"; {self.port.describe()}"))
+                f"box {boxes}" + ("" if self.port is None else f"; {self.port.describe()}")
+                + f"; environment box {self.environment.describe()}; the loop linear, exactly as modelled")
 
     def to_dict(self) -> dict[str, Any]:
         """The JSON ``envelope`` object: rate, delay, filter, environment, uncertainty, verdicts, price."""
