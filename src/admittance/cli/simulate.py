@@ -175,19 +175,24 @@ def figures(result: Design, sim: SimulationResult, directory: Path) -> list[Path
     -------
     list of Path
     """
+    from ..plots import write_all
+
+    desired, names, unit = _desired_and_channels(result)
+    figs = write_all(sim, result.admittance, desired, result.admittance_passivity, directory, channels=names, unit=unit)
+    return [p for paths in figs.values() for p in paths]
+
+
+def _desired_and_channels(result: Design) -> tuple[Any, list[str], str]:
+    """The desired admittance as a system, and the port's channel names and velocity unit (the figures' labels)."""
     import numpy as np
 
     from .._lti import SS
-    from ..plots import write_all
+    from ..export.deployed import port_channels
 
     Dm = result.problem.desired
     q2 = result.problem.plant.q2
-    desired = SS(Dm.Ad, Dm.Bd, Dm.Cd, np.zeros((q2, q2)))
-    from ..export.deployed import port_channels
-
     names, unit = port_channels(result.problem)
-    figs = write_all(sim, result.admittance, desired, result.admittance_passivity, directory, channels=names, unit=unit)
-    return [p for paths in figs.values() for p in paths]
+    return SS(Dm.Ad, Dm.Bd, Dm.Cd, np.zeros((q2, q2))), names, unit
 
 
 def frequency_figures(result: Design, directory: Path) -> list[Path]:
@@ -204,17 +209,9 @@ def frequency_figures(result: Design, directory: Path) -> list[Path]:
     -------
     list of Path
     """
-    import numpy as np
-
-    from .._lti import SS
     from ..plots import plot_bode, plot_passivity
 
-    Dm = result.problem.desired
-    q2 = result.problem.plant.q2
-    desired = SS(Dm.Ad, Dm.Bd, Dm.Cd, np.zeros((q2, q2)))
-    from ..export.deployed import port_channels
-
-    names, unit = port_channels(result.problem)
+    desired, names, unit = _desired_and_channels(result)
     return (plot_bode(result.admittance, desired, directory, channels=names, unit=unit)
             + plot_passivity(result.admittance, result.admittance_passivity, directory, unit=unit))
 

@@ -517,12 +517,11 @@ def design_for_envelope(
     t2 = time.perf_counter()
     timings["program_and_screen"] = t2 - t1
     Fd, Fw2 = gains
-    members = judged(Fd, Fw2, certs)
-    fraction = 0.0
-    if any(m.verdict != "certified" for m in members):
-        moved = restored((Fd, Fw2), certs)
-        if moved is not None:
-            (Fd, Fw2), members, fraction = moved
+    moved = restored((Fd, Fw2), certs)  # every member certified as they are (fraction 0) or after the move
+    if moved is not None:
+        (Fd, Fw2), members, fraction = moved
+    else:  # no fraction certifies them all: the verdicts of the gains as they are, for the refusal
+        members, fraction = judged(Fd, Fw2, certs), 0.0
     env_design = _design_with(nom, problem, Fd, Fw2, feedthrough=bound, index=index, programs=len(prog),
                               fraction=fraction, program_index=program_index[0])
     t3 = time.perf_counter()
