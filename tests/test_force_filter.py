@@ -119,3 +119,17 @@ def test_the_feed_forward_reaches_u_through_the_filter_only_when_fw2_is_zero():
             assert np.abs(Hk).max() < 1e-2 * np.abs(frequency_response(K, np.array([1.0]))[:, :, p:]).max()
     # The filter state is freedom the program may use: the bound F_w2 = 0 costs no more with it.
     assert best["filtered"] <= best["plain"] * (1 + 1e-6)
+
+
+def test_low_passed_force_feedback_renders_the_negative_damping_the_docstrings_state():
+    """A mass ``m`` with ``u = K wc/(s + wc) f``: ``Re Z = -m K wc w^2 / (w^2 + (1 + K)^2 wc^2)``, built as a loop here."""
+    m, K, wc = 1.2, 4.0, 2 * math.pi * 20.0
+    # states [v, x_f]: m v' = f + K x_f, x_f' = wc (f - x_f); input f, output v
+    A = np.array([[0.0, K / m], [0.0, -wc]])
+    B = np.array([[1 / m], [wc]])
+    C = np.array([[1.0, 0.0]])
+    ws = np.logspace(-1, 5, 400)
+    Y = np.array([(C @ np.linalg.solve(1j * w * np.eye(2) - A, B))[0, 0] for w in ws])
+    Z = 1 / Y
+    np.testing.assert_allclose(Z.real, -m * K * wc * ws**2 / (ws**2 + (1 + K) ** 2 * wc**2), rtol=1e-9, atol=1e-9)
+    assert Z.real.min() == pytest.approx(-m * K * wc, rel=1e-3)  # its high-frequency end: ~600 N m s/rad here
