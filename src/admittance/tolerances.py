@@ -334,4 +334,15 @@ ENVELOPE_INDEX_RTOL = 1e-6
 #: 1 % leaves the small-gain test a margin while naming a limit within 1 % of the measured one.
 ENVELOPE_LIMIT_BACKOFF = 0.01
 
-__all__ += ["ENVELOPE_INDEX_RTOL", "ENVELOPE_LIMIT_BACKOFF"]
+#: A member whose passivity margin is negative only at rounding level (``T_z2w2(0) = 0`` for every gain on a
+#: model with stiffness: the margin at DC is the rounding of a vanishing response, -7e-11 on the 7-joint arm) is
+#: still certified when its output index ``rho`` (computed with the Laurent expansion at DC, so unaffected by that
+#: rounding) is positive beyond rounding, ``rho * ||T|| >= ENVELOPE_INDEX_FLOOR``: ``T + T^H >= 2 rho T T^H >= 0``.
+#: 1e-8 is ten times the level-set test's relative accuracy.
+ENVELOPE_INDEX_FLOOR = 1e-8
+
+#: Relative tolerance of the exact passivity verdict (:func:`admittance.analysis.passivity`'s default ``tol``):
+#: the margin may be ``-PASSIVITY_RTOL * ||G||`` (rounding of a response evaluated as ``C (jwI - A)^-1 B``).
+PASSIVITY_RTOL = 1e-9
+
+__all__ += ["ENVELOPE_INDEX_RTOL", "ENVELOPE_LIMIT_BACKOFF", "ENVELOPE_INDEX_FLOOR", "PASSIVITY_RTOL"]

@@ -47,7 +47,7 @@ from .._threads import system_order, with_blas_policy
 from ..exceptions import InvalidInputError, NumericalError
 from ..tolerances import LEVELSET_RTOL as _RTOL
 from ..tolerances import PASSIVITY_AXIS_TOL as AXIS_TOL
-from ..tolerances import RESIDUE_TOL
+from ..tolerances import PASSIVITY_RTOL, RESIDUE_TOL
 from ..tolerances import TRUSTED_ERROR as _TRUST
 from ._axis_poles import AxisCluster, axis_clusters, hermitian_part, lossless_part, ordered_split, schur_select
 from ._levelset import (
@@ -394,7 +394,7 @@ def _relative_index(sys: SS) -> tuple[float, float]:
 # ---------------------------------------------------------------------------
 
 @with_blas_policy(system_order)
-def passivity(G: Any, *, tol: float = 1e-9, axis_tol: float = AXIS_TOL,
+def passivity(G: Any, *, tol: float = PASSIVITY_RTOL, axis_tol: float = AXIS_TOL,
                indices: bool = True) -> PassivityResult:
     """Exact passivity verdict, margin and input, output and relative passivity indices.
 

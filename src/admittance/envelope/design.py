@@ -11,7 +11,8 @@ plant is affine in ``(F_d, F_w2)`` for fixed ``F, L, Q``):
   ranges, ``certify_points`` per parameter) is certified by the exact test on the closed loop built
   with :func:`~admittance.controller.assemble_controller` (:func:`~admittance.feedforward.vertices.closed_admittance`),
   three-way: ``"certified"``, ``"undecided"`` (within :data:`~admittance.tolerances.ENVELOPE_INDEX_RTOL`
-  or passive only within the test's tolerance), ``"fails"``. The optimum sits on the passivity boundary of
+  or passive only within the test's tolerance, unless the output index is positive beyond rounding,
+  :data:`~admittance.tolerances.ENVELOPE_INDEX_FLOOR`), ``"fails"``. The optimum sits on the passivity boundary of
   some plant; when a member is not certified the gains are moved the smallest fraction
   (:data:`RESTORE_FRACTIONS`) towards ``theta = 0``, the robot under ``F`` alone, strictly passive for every
   plant here and inside any feed-through bound (the passive sets are convex);
@@ -69,7 +70,7 @@ from __future__ import annotations
 import math
 import time
 from dataclasses import dataclass, field, replace
-from typing import Any, Callable, Literal, Sequence
+from typing import Any, Callable, Literal, Mapping, Sequence
 
 import numpy as np
 from numpy.typing import NDArray
@@ -81,7 +82,7 @@ from ..controller import assemble_controller, sampled_controller
 from ..exceptions import EnvelopeError, InfeasibleError, InvalidInputError
 from ..problem import AdmittanceProblem
 from ..synthesis import Design, design
-from ..tolerances import ENVELOPE_INDEX_RTOL
+from ..tolerances import ENVELOPE_INDEX_FLOOR, ENVELOPE_INDEX_RTOL, PASSIVITY_RTOL
 from .box import Deployment, EnvironmentBox
 from .coverage import DEFAULT_MAX_CELLS, BoxStability, box_stability, limit_cells
 from .declared import Uncertainty
@@ -299,7 +300,8 @@ def screen_radius(problem: AdmittanceProblem, controller: SS, deployment: Deploy
     return worst
 
 
-def _members(problem: AdmittanceProblem, uncertainty: ParameterBox | Sequence[AdmittanceProblem] | None,
+def _members(problem: AdmittanceProblem,
+             uncertainty: ParameterBox | Sequence[AdmittanceProblem] | Mapping[str, AdmittanceProblem] | None,
              certify_points: int) -> tuple[list[tuple[str, AdmittanceProblem]], list[tuple[str, AdmittanceProblem]]]:
     """``(program plants, certified plants)``: the nominal and the vertices; those and the grid."""
     if uncertainty is None:
@@ -312,11 +314,12 @@ def _members(problem: AdmittanceProblem, uncertainty: ParameterBox | Sequence[Ad
         prog = [("nominal", problem), *verts]
         seen = {lb for lb, _ in prog}
         return prog, prog + [(lb, p) for lb, p in grid if lb not in seen]
-    plants = list(uncertainty)
-    if not all(isinstance(p, AdmittanceProblem) for p in plants):
-        raise InvalidInputError("uncertainty must be an Uncertainty or a ParameterBox (parameter ranges) or a list of "
-                                "AdmittanceProblem")
-    prog = [("nominal", problem), *((f"plant {i + 1}", p) for i, p in enumerate(plants))]
+    named = (list(uncertainty.items()) if isinstance(uncertainty, Mapping) else
+             [(f"plant {i + 1}", p) for i, p in enumerate(uncertainty)])
+    if not all(isinstance(p, AdmittanceProblem) for _, p in named):
+        raise InvalidInputError("uncertainty must be an Uncertainty or a ParameterBox (parameter ranges), a list of "
+                                "AdmittanceProblem or a mapping label -> AdmittanceProblem")
+    prog = [("nominal", problem), *((str(lb), p) for lb, p in named)]
     return prog, prog
 
 
@@ -344,11 +347,15 @@ def certify_member(problem: AdmittanceProblem, plant: AdmittanceProblem, K: SS, 
     T = closed_admittance(problem, plant, K)
     if np.abs(np.linalg.eigvals(T.A)).size and np.linalg.eigvals(T.A).real.max() >= 0:
         return MemberCertificate(label, "fails", False, -math.inf, in_program)
-    passive, rho, _, verdict = transposed_output_index(T)
+    passive, rho, tolerance, verdict = transposed_output_index(T)
+    # Passive within the test's tolerance only (a margin at rounding level, e.g. at DC where T_z2w2 vanishes for
+    # every gain) but with an output index clearly positive: T + T^H >= 2 rho T T^H >= 0 decides it.
+    scale = tolerance / PASSIVITY_RTOL if math.isfinite(tolerance) else 0.0
+    strict = verdict == "passive" or (math.isfinite(rho) and rho * scale >= ENVELOPE_INDEX_FLOOR)
     if not passive:
         v = "fails"
-    elif verdict != "passive" or rho < index:
-        v = "undecided" if (verdict != "passive" or rho >= index * (1 - ENVELOPE_INDEX_RTOL)) else "fails"
+    elif not strict or rho < index:
+        v = "undecided" if (not strict or rho >= index * (1 - ENVELOPE_INDEX_RTOL)) else "fails"
     else:
         v = "certified"
     return MemberCertificate(label, v, passive, rho, in_program)
@@ -359,7 +366,7 @@ def design_for_envelope(
     problem: AdmittanceProblem,
     environment: EnvironmentBox,
     deployment: Deployment,
-    uncertainty: Uncertainty | ParameterBox | Sequence[AdmittanceProblem] | None = None,
+    uncertainty: Uncertainty | ParameterBox | Sequence[AdmittanceProblem] | Mapping[str, AdmittanceProblem] | None = None,
     *,
     gamma: float | str | None = None,
     index: float = 0.0,
@@ -383,8 +390,8 @@ def design_for_envelope(
         Rate, delay, force filter and hold.
     uncertainty
         Parameter ranges (the declared :class:`~admittance.envelope.declared.Uncertainty` or a
-        :class:`~admittance.envelope.uncertainty.ParameterBox`, turned into vertex plants)
-        or a list of plants, or ``None``.
+        :class:`~admittance.envelope.uncertainty.ParameterBox`, turned into vertex plants), a list of
+        plants, a mapping label -> plant (the labels name them in the verdicts), or ``None``.
     gamma
         As :func:`admittance.synthesis.design` (the robustification ``Q``).
     index
@@ -419,7 +426,13 @@ def design_for_envelope(
         If the box's ports are not the problem's, or ``index`` is negative.
     """
     from ..feedforward.channels import lift, theta_to_gains, whitening
-    from ..feedforward.vertices import loop_channel, vertex_program
+    from ..feedforward.vertices import (
+        KYP_MAX_ENTRIES,
+        kyp_entries,
+        loop_channel,
+        sampled_vertex_program,
+        vertex_program,
+    )
 
     if environment.ports != problem.plant.q2:
         raise InvalidInputError(f"the environment box has {environment.ports} ports; the problem has {problem.plant.q2}")
@@ -444,14 +457,24 @@ def design_for_envelope(
     status: list[str] = []
     program_index = [float(index)]  # the index the program carried (0 when the output-strict LMIs fail)
 
+    # The KYP program while its Lyapunov variables are few; frequency cuts for large coupled models.
+    program = vertex_program if kyp_entries(ch1w, vch) <= KYP_MAX_ENTRIES else sampled_vertex_program
+    solver = ("clarabel (KYP LMI, one positive-real constraint per plant)" if program is vertex_program else
+              "frequency cuts (every plant's passivity sampled, the cuts from a fine grid; exact tests after)")
+
     def solve(c: float | None) -> tuple[Matrix, Matrix] | None:
-        sol = vertex_program(ch1w, vch, M, index=program_index[0], feedthrough=c, m=P.m, q2=P.q2)
+        sol = program(ch1w, vch, M, index=program_index[0], feedthrough=c, m=P.m, q2=P.q2)
         status.append(sol.status)
+        if sol.phi is None and program is vertex_program and sol.status not in INFEASIBLE:
+            # The KYP solve failed without proving infeasibility (Clarabel's solver_error on ill-conditioned
+            # channels): the same program by frequency cuts.
+            sol = sampled_vertex_program(ch1w, vch, M, index=program_index[0], feedthrough=c, m=P.m, q2=P.q2)
+            status.append(sol.status)
         if sol.phi is None and program_index[0] > 0 and sol.status not in INFEASIBLE:
             # The output-strict LMIs are ill-conditioned on some vertex channels (the solver fails, it does not
             # prove infeasibility): carry plain passivity and buy the index by moving towards theta = 0 below.
             program_index[0] = 0.0
-            sol = vertex_program(ch1w, vch, M, index=0.0, feedthrough=c, m=P.m, q2=P.q2)
+            sol = program(ch1w, vch, M, index=0.0, feedthrough=c, m=P.m, q2=P.q2)
             status.append(sol.status)
         return None if sol.phi is None else theta_to_gains(M @ sol.phi, problem.nd, P.m, P.q2)
 
@@ -523,7 +546,7 @@ def design_for_envelope(
     else:  # no fraction certifies them all: the verdicts of the gains as they are, for the refusal
         members, fraction = judged(Fd, Fw2, certs), 0.0
     env_design = _design_with(nom, problem, Fd, Fw2, feedthrough=bound, index=index, programs=len(prog),
-                              fraction=fraction, program_index=program_index[0])
+                              fraction=fraction, program_index=program_index[0], solver=solver)
     t3 = time.perf_counter()
     timings["members_exact"] = t3 - t2
     Kd = sampled_controller(problem, F, L, Fd, Fw2, Q, T)
@@ -551,7 +574,8 @@ def design_for_envelope(
 
 
 def _design_with(nom: Design, problem: AdmittanceProblem, Fd: Matrix, Fw2: Matrix, *, feedthrough: float | None,
-                 index: float, programs: int, fraction: float = 0.0, program_index: float | None = None) -> Design:
+                 index: float, programs: int, fraction: float = 0.0, program_index: float | None = None,
+                 solver: str = "clarabel (KYP LMI, one positive-real constraint per plant)") -> Design:
     """The nominal :class:`~admittance.synthesis.Design` with the envelope's ``(F_d, F_w2)``, re-verified."""
     from ..analysis import hinf_norm, passivity
     from ..closedloop import nominal_maps
@@ -568,7 +592,7 @@ def _design_with(nom: Design, problem: AdmittanceProblem, Fd: Matrix, Fw2: Matri
         Fd=Fd, Fw2=Fw2, hinf_z1w2=float(h), peak_frequency=float(wpk), lower_bound=float(lb),
         lower_bound_source=f"{nom.feedforward.lower_bound_source} (of the unconstrained (14): a valid lower bound)",
         passive=bool(pas.passive), passivity_margin=float(pas.margin), passivity_frequency=float(pas.frequency),
-        solver="clarabel (KYP LMI, one positive-real constraint per plant)", method="envelope", solver_objective=float(h),
+        solver=solver, method="envelope", solver_objective=float(h),
         tightened=False, note=(f"envelope design: {programs} plants, output index >= {index:g}"
                                + ("" if program_index is None or program_index == index else
                                   f" (the program carried {program_index:g}; the index bought by the move below)")

@@ -50,7 +50,8 @@ from ..problem import AdmittanceProblem
 from .channels import Channel, kyp_channel, observable_channel
 from .kyp import bounded_real_cone, positive_real_cones
 
-__all__ = ["loop_channel", "closed_admittance", "VertexSolution", "vertex_program", "transposed_output_index"]
+__all__ = ["loop_channel", "closed_admittance", "VertexSolution", "vertex_program", "sampled_vertex_program", "kyp_entries",
+           "KYP_MAX_ENTRIES", "transposed_output_index"]
 
 Matrix = NDArray[np.float64]
 
@@ -233,3 +234,128 @@ def vertex_program(ch1: Channel, vertices: Sequence[Channel], M: Matrix, *, inde
     if x is None or status not in OK:
         return VertexSolution(status, None, np.nan)
     return VertexSolution(status, x[1:1 + p], float(x[0]))
+
+
+#: Largest number of Lyapunov-variable entries (``sum N_i (N_i + 1) / 2`` over the channels) for which
+#: :func:`vertex_program` is posed with the KYP LMIs; above it :func:`sampled_vertex_program` (frequency cuts)
+#: is used: the KYP program's interior-point KKT system grows as the square of that count (the 7-joint arm's
+#: 15 channels of order about 60, 28,000 entries, exhausted 24 GiB), the sampled one's with the gains only.
+KYP_MAX_ENTRIES = 6000
+
+
+def kyp_entries(ch1: Channel, vertices: Sequence[Channel]) -> int:
+    """The Lyapunov-variable entries :func:`vertex_program` would carry (its size; :data:`KYP_MAX_ENTRIES`).
+
+    Parameters
+    ----------
+    ch1
+        The ``z1`` channel.
+    vertices
+        The ``z2`` channels of the plants.
+    """
+    return sum(k * (k + 1) // 2 for k in (ch1.order, *(v.order for v in vertices)))
+
+
+def sampled_vertex_program(ch1: Channel, vertices: Sequence[Channel], M: Matrix, *, index: float = 0.0,
+                           feedthrough: float | None = None, m: int = 1, q2: int = 1, max_iter: int = 40,
+                           tol: float = 1e-4) -> VertexSolution:
+    """:func:`vertex_program` by frequency cuts: an exchange method over sampled constraints of every plant.
+
+    Each iterate solves ``min t`` subject to ``||T_z1w2(j w)|| <= t`` at the norm cuts (nominal plant),
+    ``T_i + T_i^H >= 2 rho T_i T_i^H`` at each plant's passivity cuts, the exact necessary conditions
+    of passivity at ``omega -> 0`` and ``omega -> inf`` of every plant
+    (:func:`~admittance.feedforward.blocks.asymptotic_blocks`, :func:`~admittance.feedforward.blocks.dc_blocks`)
+    and the feed-through bound; a fine grid then supplies the next cuts (norm peaks above ``t``, passivity
+    dips of any plant), until it finds none. The result is a candidate like :func:`vertex_program`'s (a
+    relaxation between the cuts): the caller certifies every plant by the exact test on the loop it builds
+    and moves the gains towards ``theta = 0`` where one is not certified.
+
+    Parameters
+    ----------
+    ch1
+        The exact ``z1`` channel of the nominal plant in the whitened variables ``phi``.
+    vertices
+        The ``z2`` channels (:func:`loop_channel`) of the plants, in the variables ``phi``.
+    M
+        The whitening, ``theta = M phi``.
+    index
+        Output-strict passivity index ``rho`` at every plant (0: plain passivity).
+    feedthrough
+        Bound on the spectral norm of ``F_w2``, or ``None``.
+    m, q2
+        Shape of ``F_w2``.
+    max_iter
+        Largest number of programs.
+    tol
+        Relative level above ``t`` at which a norm peak becomes a cut.
+
+    Returns
+    -------
+    VertexSolution
+        Status ``"infeasible"`` when a constraint that does not depend on the gains fails.
+    """
+    from ..tolerances import CONSTANT_FAIL_TOL, CUT_MERGE_RTOL, PASSIVITY_SCREEN_TOL
+    from .blocks import (
+        Block,
+        asymptotic_blocks,
+        dc_blocks,
+        norm_block,
+        passivity_block,
+        passivity_violations,
+        prepare_passivity,
+        solve_sampled,
+    )
+    from .channels import SplitChannel, distinct, frequency_grid, gain_curve, local_extrema, passivity_channel
+    from .restoration import admittance_scale
+
+    pphi = ch1.Bt.shape[0]
+    osp = 2.0 * float(index)
+    pchs = [passivity_channel(v) for v in vertices]
+    grids = [frequency_grid(ch1, v, 16) for v in vertices]
+    fines = [frequency_grid(ch1, v, 240) for v in vertices]
+    fine1 = frequency_grid(ch1, ch1, 240)
+    norm_freqs = distinct([0.0, np.inf, *frequency_grid(ch1, ch1, 16)[1::2]])
+    pass_freqs = [distinct([0.0, *g]) for g in grids]
+    fixed: list[Block] = []
+    for v in vertices:
+        fixed += asymptotic_blocks(v, osp) + [b for b in dc_blocks(v) if osp == 0.0 or b.kind == "eq"]
+    extra: list[Block] = []
+    if feedthrough is not None:
+        Mw = M[M.shape[0] - m * q2:]
+        S0 = np.eye(m + q2) * float(feedthrough)
+        Sp = np.zeros((pphi, m + q2, m + q2))
+        for i in range(pphi):
+            G = Mw[:, i].reshape((m, q2), order="F")
+            Sp[i, :m, m:], Sp[i, m:, :m] = G, G.T
+        extra.append(Block(S0, np.zeros_like(S0), Sp, "psd", "feedthrough"))
+    previous = None
+    scales: list[float] | None = None
+    status = "max_iter"
+    for _ in range(max_iter):
+        pblocks = [passivity_block(pch, w, osp) for pch, fr in zip(pchs, pass_freqs) for w in fr
+                   if w > 0 or not isinstance(pch, SplitChannel) or osp > 0] + fixed
+        prep = prepare_passivity(pblocks)
+        if prep.worst < -CONSTANT_FAIL_TOL * prep.ref:
+            return VertexSolution("infeasible", None, np.nan)
+        blocks = [norm_block(ch1, w) for w in norm_freqs] + prep.kept + extra
+        sol = solve_sampled(blocks, pphi, start=previous)
+        if sol.status not in OK or sol.phi is None:
+            return VertexSolution(sol.status, None, np.nan)
+        previous = sol
+        status = sol.status
+        if scales is None:
+            scales = [admittance_scale(pch, sol.phi) for pch in pchs]
+        gain = gain_curve(ch1, sol.phi)
+        peaks = local_extrema(gain, fine1, True, lambda v: v > sol.t * (1 + tol))
+        grew = False
+        for i, (pch, fine) in enumerate(zip(pchs, fines)):
+            dips = passivity_violations(pch, sol.phi, fine, PASSIVITY_SCREEN_TOL * scales[i])
+            before = len(pass_freqs[i])
+            pass_freqs[i] = distinct([*pass_freqs[i], *dips], rtol=CUT_MERGE_RTOL)
+            grew = grew or len(pass_freqs[i]) > before
+        before = len(norm_freqs)
+        norm_freqs = distinct([*norm_freqs, *peaks])
+        if not grew and len(norm_freqs) == before:
+            return VertexSolution(status, sol.phi, float(sol.t))
+    return VertexSolution(status, None if previous is None else previous.phi,
+                          np.nan if previous is None else float(previous.t))

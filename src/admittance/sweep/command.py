@@ -55,6 +55,9 @@ def sweep(
     heatmap: Annotated[Optional[str], typer.Option("--heatmap", help="Two parameters X,Y of the heat map.",
                                                    show_default=False)] = None,
     json_out: Annotated[bool, typer.Option("--json", help="Print the summary as JSON on stdout.")] = False,
+    envelope: Annotated[bool, typer.Option("--envelope", help="Design mode: design each case for its grid cell (its "
+                                           "neighbours' plants) at the [deployment] rate with the [environment] box.")
+                        ] = False,
 ) -> None:
     """Sweep operating points and uncertain parameters: passivity, robustness and coupled stability per case."""
     from dataclasses import replace
@@ -100,7 +103,7 @@ def sweep(
     try:
         result = run_sweep(cfg, case_set, mode=mode, design=design_file, out=out, workers=workers,
                            scheduler=scheduler, resume=resume, batch=batch, simulate=simulate_, heatmap=axes_hm,
-                           progress=False if json_out else None)
+                           progress=False if json_out else None, envelope=envelope)
     except KeyboardInterrupt as exc:  # typer would turn it into exit code 130 and lose what the sweep kept
         import signal
 

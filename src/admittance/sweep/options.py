@@ -65,6 +65,8 @@ class SweepOptions:
         Two parameters of the heat map, or ``None``.
     figures
         Write the figures.
+    envelope
+        Design mode: design each case for its grid cell (:class:`~admittance.sweep.schedule.CellEnvelope`).
     """
 
     mode: Mode
@@ -79,3 +81,4 @@ class SweepOptions:
     progress: bool | None
     heatmap: tuple[str, ...] | None
     figures: bool
+    envelope: bool = False

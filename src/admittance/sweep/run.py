@@ -54,6 +54,7 @@ from .local import worker_limit
 from .manifest import RESULTS, OutLock, check_out, check_resumed, fingerprint, kept, manifest, open_manifest
 from .options import DEFAULT_BATCH, Mode, SweepOptions
 from .plant import PlantFamily
+from .schedule import CellEnvelope, cell_ranges
 from .table import TableWriter, columns, parse_value, read_rows
 from .tasks import SweepSpec, run_batch
 
@@ -106,6 +107,7 @@ def run_sweep(
     progress: bool | None = None,
     heatmap: Sequence[str] | None = None,
     figures: bool = True,
+    envelope: bool = False,
 ) -> SweepResult:
     """Run a sweep: every case of ``cases`` against a fixed design (evaluate) or designed for (design).
 
@@ -144,6 +146,12 @@ def run_sweep(
         Two parameters for the heat map (default: the first two grid axes with several values).
     figures
         Write the figures.
+    envelope
+        Design mode on a grid: design each case for its grid cell (the plants of its grid neighbours and of the
+        corners of the box they span, :func:`~admittance.sweep.schedule.cell_plants`) with
+        :func:`admittance.envelope.design_for_envelope`, at the configuration's ``[deployment]`` (default: the
+        case's rate) with its ``[environment]`` (default: none) and ``[uncertainty] passivity_index``, so that
+        each design is certified passive where the schedule switches to its neighbours.
 
     Returns
     -------
@@ -184,6 +192,12 @@ def run_sweep(
         raise InvalidInputError("simulate applies to evaluate mode only")
     if mode is Mode.DESIGN and design is not None:
         raise InvalidInputError("a saved design applies to evaluate mode; design mode designs every case")
+    if envelope and (mode is not Mode.DESIGN or cases.kind != "grid"):
+        raise InvalidInputError("envelope designs each case of a grid for its grid cell: it needs --mode design and "
+                                "--grid axes")
+    if envelope and getattr(getattr(cfg, "envelope", None), "uncertainty", None) is not None:
+        raise InvalidInputError("in a design sweep with envelope each case's uncertainty is its grid cell: give the "
+                                "[uncertainty] ranges as --grid axes (passivity_index alone is kept)")
     from .summary import _axes_for
 
     _axes_for(cases, heatmap)  # a bad --heatmap is an error now, not after the run
@@ -204,7 +218,7 @@ def run_sweep(
         sys.stderr.write(f"warning: {why}\n")
     options = SweepOptions(mode=mode, design=design, out=out, backend=backend_name(scheduler), workers=workers,
                            scheduler=scheduler, resume=resume, batch=size, simulate=simulate, progress=progress,
-                           heatmap=None if heatmap is None else tuple(heatmap), figures=figures)
+                           heatmap=None if heatmap is None else tuple(heatmap), figures=figures, envelope=bool(envelope))
     with OutLock(out, create=not resume):
         check_out(out, resume)  # again, under the lock: a sweep may have written there meanwhile
         backend = get_backend(options)
@@ -252,16 +266,22 @@ def _run_sweep(cfg: Any, cases: CaseSet, options: SweepOptions, backend: Backend
         fixed = None
     scenario = cfg.scenario if options.simulate else None
     spec = SweepSpec(problem, cases.settings, mode, fixed, float(cfg.scenario.rate), scenario, problem.gamma,
-                     float(cfg.gamma_margin))
+                     float(cfg.gamma_margin), envelope=_cell_envelope(cfg) if options.envelope else None)
     spec = replace(spec, token=fingerprint(spec))
-    header = columns(cases, mode, options.simulate)
+    header = columns(cases, mode, options.simulate, envelope=options.envelope)
     manifest_path = open_manifest(out, manifest(cfg, cases, mode, spec.token, header, spec.default_rate),
                                   options.resume)
 
     done_rows = check_resumed(results_path, header, cases)
     done_ids = {r["case_id"] for r in done_rows}
     by_id = {c.case_id: c for c in cases.cases}
-    todo = [(c.case_id, dict(c.params)) for c in cases.cases if c.case_id not in done_ids]
+    todo: list[tuple[str, dict[str, Any]]] = [(c.case_id, dict(c.params)) for c in cases.cases
+                                              if c.case_id not in done_ids]
+    if spec.envelope is not None:  # each case with its grid cell
+        params = {c.case_id: c.params for c in cases.cases}
+        near = cases.neighbours()
+        todo = [(cid, {"params": p, "cell": cell_ranges(p, [(axis, params[nid][axis]) for nid, axis, _ in near[cid]])})
+                for cid, p in todo]
     writer = TableWriter(results_path, header)
 
     def on_rows(rows: list[dict[str, Any]]) -> None:
@@ -295,6 +315,14 @@ def _run_sweep(cfg: Any, cases: CaseSet, options: SweepOptions, backend: Backend
     if options.figures:
         files += _figures(rows, cases, out, options.heatmap, backend)
     return SweepResult(rows, summary, files, len(todo), time.perf_counter() - t_start, times)
+
+
+def _cell_envelope(cfg: Any) -> CellEnvelope:
+    """The configuration's environment, deployment and passivity index for the design of each grid cell."""
+    env = getattr(cfg, "envelope", None)
+    if env is None:
+        return CellEnvelope()
+    return CellEnvelope(env.environment, env.deployment, float(env.passivity_index))
 
 
 def _resolve_design(design: Any, problem: AdmittanceProblem, gamma: Any, gamma_margin: float) -> FixedDesign:

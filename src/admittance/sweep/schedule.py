@@ -14,9 +14,11 @@ passive: per grid axis, the range of neighbouring values (and its own) where it 
 
 from __future__ import annotations
 
+import itertools
 import json
 import math
-from typing import Any, Mapping
+from dataclasses import dataclass
+from typing import TYPE_CHECKING, Any, Mapping
 
 import numpy as np
 
@@ -24,18 +26,117 @@ from .._lti import SS
 from .evaluate import FixedDesign, _drop_desired, evaluate_case, hurwitz
 from .plant import PlantFamily
 
-__all__ = ["design_case", "cross_check", "regions", "DESIGN_COLUMNS", "CROSS_COLUMNS"]
+if TYPE_CHECKING:  # pragma: no cover
+    from ..envelope import Deployment, EnvironmentBox
+    from ..problem import AdmittanceProblem
+
+__all__ = ["design_case", "cross_check", "regions", "cell_ranges", "cell_plants", "CellEnvelope", "DESIGN_COLUMNS",
+           "ENVELOPE_COLUMNS", "CROSS_COLUMNS"]
 
 #: Certificate columns of :func:`design_case` (followed by the evaluate figures and ``gains``).
 DESIGN_COLUMNS = ("gamma", "gamma_opt", "ff_lower_bound", "ff_gap", "theorem2_i", "theorem2_ii", "theorem2_rtol",
                   "riccati_residual", "design_time")
+#: Columns a design sweep with ``envelope`` adds (:func:`design_case` with a cell): the envelope design's
+#: ``||T_z1w2||_inf``, its ratio to the nominal design's, the members certified (``"14/14"``), the worst output
+#: index and the feed-through bound.
+ENVELOPE_COLUMNS = ("envelope_hinf", "envelope_price", "envelope_members", "envelope_worst_index",
+                    "envelope_feedthrough")
 #: Columns of :func:`cross_check`.
 CROSS_COLUMNS = ("stable", "passive", "passivity_margin", "sampled_passive", "sampled_margin")
 
 
+@dataclass(frozen=True)
+class CellEnvelope:
+    """How a design sweep with an envelope designs each case: for its grid cell, the declared environment and rate.
+
+    Each case's design is :func:`admittance.envelope.design_for_envelope` with the plants of its grid cell
+    (:func:`cell_plants`: the grid neighbours and the corners of the box they span, built by the sweep's
+    :class:`~admittance.sweep.plant.PlantFamily`) as its uncertainty, so that the schedule holds where it
+    switches.
+
+    Attributes
+    ----------
+    environment
+        The declared environment box, or ``None`` (no environment: the bare sampled loop at the rate).
+    deployment
+        The declared deployment, or ``None`` (the case's rate, no delay, no filter).
+    index
+        The declared output-strict passivity index.
+    """
+
+    environment: "EnvironmentBox | None" = None
+    deployment: "Deployment | None" = None
+    index: float = 0.0
+
+
+def cell_ranges(params: Mapping[str, float], neighbours: Mapping[str, float] | list[tuple[str, float]]
+                ) -> dict[str, tuple[float, float]]:
+    """Per grid axis, the range from the case's lower neighbour (or itself) to its upper one (or itself).
+
+    Parameters
+    ----------
+    params
+        The case's parameters.
+    neighbours
+        ``(axis, value)`` of each grid neighbour.
+    """
+    items = neighbours.items() if isinstance(neighbours, Mapping) else neighbours
+    out: dict[str, tuple[float, float]] = {}
+    for axis, value in items:
+        lo, hi = out.get(axis, (float(params[axis]), float(params[axis])))
+        out[axis] = (min(lo, float(value)), max(hi, float(value)))
+    return out
+
+
+def cell_plants(family: PlantFamily, params: Mapping[str, float], cell: Mapping[str, tuple[float, float]]
+                ) -> dict[str, "AdmittanceProblem"]:
+    """The plants of a case's grid cell: its neighbours and the corners of the box they span (label -> plant).
+
+    Parameters
+    ----------
+    family
+        The plant family.
+    params
+        The case's parameters.
+    cell
+        :func:`cell_ranges` (axes that do not change the plant, ``rate`` and ``env_*``, are ignored).
+
+    Returns
+    -------
+    dict
+        ``"q2=-0.711, q4=-2.11"`` -> plant; the case's own plant is not among them.
+    """
+    axes = {k: v for k, v in cell.items() if family.plant_key({k: v[0]}) and v[0] < v[1]}
+    own_key = family.plant_key(params)
+    out: dict[str, Any] = {}
+    points = [dict(zip(axes, c)) for c in itertools.product(*axes.values())]
+    points += [{k: v} for k, (lo, hi) in axes.items() for v in (lo, hi) if v != params[k]]
+    for change in points:
+        q = {**params, **change}
+        key = family.plant_key(q)
+        label = ", ".join(f"{k}={v:.6g}" for k, v in change.items() if v != params[k])
+        if key == own_key or label in out:
+            continue
+        out[label] = family.problem(q)
+    return out
+
+
+def _envelope_design(family: PlantFamily, params: Mapping[str, float], problem: "AdmittanceProblem", nominal: Any,
+                     cell: Mapping[str, tuple[float, float]], how: CellEnvelope, rate: float) -> Any:
+    """The envelope design of one case for its grid cell (:class:`CellEnvelope`)."""
+    from ..envelope import Deployment, EnvironmentBox, design_for_envelope
+
+    q2 = problem.plant.q2
+    box = how.environment if how.environment is not None else EnvironmentBox(((0.0, 0.0),) * q2, ((0.0, 0.0),) * q2,
+                                                                             ((0.0, 0.0),) * q2)
+    dep = how.deployment if how.deployment is not None else Deployment(rate)
+    return design_for_envelope(problem, box, dep, cell_plants(family, params, cell), index=how.index, nominal=nominal)
+
+
 def design_case(family: PlantFamily, params: Mapping[str, float], *, gamma: float | str, gamma_margin: float,
-                rate: float) -> dict[str, Any]:
-    """Design for the plant of one case and certify it.
+                rate: float, cell: Mapping[str, tuple[float, float]] | None = None,
+                envelope: CellEnvelope | None = None) -> dict[str, Any]:
+    """Design for the plant of one case and certify it (with ``envelope``: for its grid cell).
 
     Parameters
     ----------
@@ -47,16 +148,24 @@ def design_case(family: PlantFamily, params: Mapping[str, float], *, gamma: floa
         As in :func:`admittance.synthesis.design`.
     rate
         Sampling rate [Hz] of the sampled-data figures.
+    cell
+        The case's grid cell (:func:`cell_ranges`), with ``envelope``.
+    envelope
+        Design for the cell (:class:`CellEnvelope`) instead of the case's plant alone: the certificate columns
+        are the nominal design's, :data:`ENVELOPE_COLUMNS` the envelope design's, and the figures and gains are
+        the envelope design's.
 
     Returns
     -------
     dict
-        :data:`DESIGN_COLUMNS`, the evaluate figures and ``gains`` (JSON of the gains, for the schedule).
+        :data:`DESIGN_COLUMNS` (and :data:`ENVELOPE_COLUMNS`), the evaluate figures and ``gains`` (JSON of the
+        gains, for the schedule).
 
     Raises
     ------
     AdmittanceError
-        Whatever the design raises (an assumption failing at this case, gamma below gamma_opt, ...).
+        Whatever the design raises (an assumption failing at this case, gamma below gamma_opt, an envelope
+        that cannot be certified, ...).
     """
     from ..synthesis import design
 
@@ -71,6 +180,14 @@ def design_case(family: PlantFamily, params: Mapping[str, float], *, gamma: floa
         "theorem2_rtol": float(d.theorem2.rtol), "riccati_residual": float(max(res)),
         "design_time": float(d.timings["total"]),
     }
+    if envelope is not None:
+        ed = _envelope_design(family, params, problem, d, cell or {}, envelope, rate)
+        ok = sum(m.verdict == "certified" for m in ed.members)
+        row.update(envelope_hinf=ed.hinf_envelope, envelope_price=ed.price,
+                   envelope_members=f"{ok}/{len(ed.members)}", envelope_worst_index=ed.worst_index(),
+                   envelope_feedthrough=ed.feedthrough)
+        row["design_time"] = float(d.timings["total"]) + float(ed.timings["total"])
+        d = ed.design
     fixed = FixedDesign.from_design(d)
     row.update(evaluate_case(fixed, family, params, rate=rate))
     row["gains"] = json.dumps(fixed.to_dict(), separators=(",", ":"))

@@ -19,12 +19,12 @@ from ..exceptions import InvalidInputError, OutputError
 from .cases import CaseSet
 from .evaluate import EVALUATE_COLUMNS, SIMULATION_COLUMNS
 from .options import Mode
-from .schedule import CROSS_COLUMNS, DESIGN_COLUMNS
+from .schedule import CROSS_COLUMNS, DESIGN_COLUMNS, ENVELOPE_COLUMNS
 
 __all__ = ["columns", "cross_columns", "cell", "parse_value", "records", "read_rows", "TableWriter", "table_text"]
 
 
-def columns(case_set: CaseSet, mode: Mode | str, simulate: bool = False) -> list[str]:
+def columns(case_set: CaseSet, mode: Mode | str, simulate: bool = False, envelope: bool = False) -> list[str]:
     """The columns of ``results.csv``: ``case_id``, (``grid_index``), parameters, figures, ``wall_time``, ``error``.
 
     Parameters
@@ -36,12 +36,15 @@ def columns(case_set: CaseSet, mode: Mode | str, simulate: bool = False) -> list
         (or their names).
     simulate
         Whether the time-domain metrics are included (evaluate mode).
+    envelope
+        Whether each case is designed for its grid cell (design mode): :data:`~admittance.sweep.schedule.ENVELOPE_COLUMNS`.
     """
     head = ["case_id"] + (["grid_index"] if case_set.kind == "grid" else []) + list(case_set.parameters)
     if Mode(mode) is Mode.EVALUATE:
         figs = list(EVALUATE_COLUMNS) + (list(SIMULATION_COLUMNS) if simulate else [])
     else:
-        figs = list(DESIGN_COLUMNS) + list(EVALUATE_COLUMNS) + ["gains"]
+        figs = (list(DESIGN_COLUMNS) + (list(ENVELOPE_COLUMNS) if envelope else []) + list(EVALUATE_COLUMNS)
+                + ["gains"])
     return head + figs + ["wall_time", "error"]
 
 

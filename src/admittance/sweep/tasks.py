@@ -18,7 +18,7 @@ from ..problem import AdmittanceProblem
 from .evaluate import FixedDesign, evaluate_case
 from .options import Mode
 from .plant import PlantFamily
-from .schedule import cross_check, design_case
+from .schedule import CellEnvelope, cross_check, design_case
 
 __all__ = ["SweepSpec", "run_batch"]
 
@@ -43,6 +43,9 @@ class SweepSpec:
         Time-domain scenario (evaluate with ``simulate``), or ``None``.
     gamma, gamma_margin
         Design options (design mode).
+    envelope
+        Design mode: design each case for its grid cell (:class:`~admittance.sweep.schedule.CellEnvelope`;
+        the task's ``params`` are then ``{"params": ..., "cell": ...}``), or ``None``.
     token
         Fingerprint of all of the above (:func:`admittance.sweep.manifest.fingerprint`), the key of
         the worker's cache.
@@ -56,6 +59,7 @@ class SweepSpec:
     scenario: Any
     gamma: float | str
     gamma_margin: float
+    envelope: CellEnvelope | None = None
     token: str = ""
 
 
@@ -107,7 +111,7 @@ def run_batch(spec: SweepSpec, batch: Sequence[tuple[str, Mapping[str, Any]]]) -
                     row.update(cross_check(params["gains"], family, params["own"], params["at"],
                                            rate=family.rate(params["at"], spec.default_rate)))
                 else:
-                    rate = family.rate(params, spec.default_rate)
+                    rate = family.rate(params.get("params", params), spec.default_rate)
                     if spec.mode is Mode.EVALUATE:
                         fixed = cast(FixedDesign, spec.fixed)  # an evaluate spec carries its design
                         sampled = st["sampled"].get(rate)
@@ -117,6 +121,11 @@ def run_batch(spec: SweepSpec, batch: Sequence[tuple[str, Mapping[str, Any]]]) -
                                 st["sampled"].pop(next(iter(st["sampled"])))
                         row.update(evaluate_case(fixed, family, params, rate=rate, controller=st["controller"],
                                                  sampled=sampled, scenario=spec.scenario))
+                    elif spec.envelope is not None:  # a design for the case's grid cell
+                        own = params["params"]
+                        row.update(design_case(family, own, gamma=spec.gamma, gamma_margin=spec.gamma_margin,
+                                               rate=family.rate(own, spec.default_rate), cell=params["cell"],
+                                               envelope=spec.envelope))
                     else:
                         row.update(design_case(family, params, gamma=spec.gamma, gamma_margin=spec.gamma_margin,
                                                rate=rate))

@@ -1,0 +1,195 @@
+"""A gain schedule designed with an envelope (issue #23): each case for its grid cell, and the pieces that make it run.
+
+* :func:`~admittance.feedforward.vertices.sampled_vertex_program` (frequency cuts) against the KYP program
+  :func:`~admittance.feedforward.vertices.vertex_program` on the paper joint's vertex plants: two formulations of
+  the same program, compared on the exact ``||T_z1w2||_inf`` of their gains and on the exact passivity of every
+  plant (hand-built loop);
+* the member rule for a margin negative only at rounding level (``T_z2w2(0) = 0``) with a positive output index;
+* :func:`~admittance.sweep.schedule.cell_ranges` / :func:`~admittance.sweep.schedule.cell_plants`;
+* ``admittance sweep --mode design --envelope``: on a schedule of the paper joint whose nominal designs fail
+  neighbour checks, every envelope design is passive at every neighbour (the sweep's own cross-check,
+  built independently of the design: :func:`admittance.sweep.schedule.cross_check`).
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import math
+
+import numpy as np
+import pytest
+
+from admittance.controller import assemble_controller
+from admittance.envelope import Deployment, EnvironmentBox, ParameterBox, design_for_envelope
+from admittance.envelope import design as envelope_design
+from admittance.envelope.design import certify_member
+from admittance.examples import paper
+from admittance.exceptions import InvalidInputError
+from admittance.feedforward import vertices
+from admittance.feedforward.channels import lift, theta_to_gains, whitening
+from admittance.feedforward.vertices import (
+    closed_admittance,
+    loop_channel,
+    sampled_vertex_program,
+    transposed_output_index,
+    vertex_program,
+)
+from admittance.sweep import grid_cases, run_sweep
+from admittance.sweep.plant import PlantFamily
+from admittance.sweep.schedule import cell_plants, cell_ranges
+from admittance.synthesis import design
+
+RATE = 1000.0
+UNCERTAINTY = ParameterBox(payload=(-2.0, 2.0), damping_scale=(0.5, 1.5))
+
+
+@pytest.fixture(scope="module")
+def paper_design():
+    return design(paper())
+
+
+def _channels(problem, nom):
+    F, L, Q = nom.nominal.F, nom.nominal.L, nom.robust.Q
+    ch1, ch2 = lift(problem, F)
+    M = whitening(ch1, ch2)
+    plants = [problem] + [p for _, p in UNCERTAINTY.plants(problem, 2)]
+    return ch1.reparametrize(M), [loop_channel(problem, p, F, L, Q).reparametrize(M) for p in plants], M, plants
+
+
+def test_the_sampled_program_agrees_with_the_kyp_program(paper_design):
+    problem = paper()
+    ch1, vch, M, plants = _channels(problem, paper_design)
+    F, L, Q = paper_design.nominal.F, paper_design.nominal.L, paper_design.robust.Q
+    from admittance.analysis import hinf_norm, passivity
+    from admittance.closedloop import nominal_maps
+
+    for c in (None, 2.0):
+        kyp = vertex_program(ch1, vch, M, feedthrough=c)
+        cut = sampled_vertex_program(ch1, vch, M, feedthrough=c)
+        assert kyp.phi is not None and cut.phi is not None
+        norms = []
+        for sol in (kyp, cut):
+            Fd, Fw2 = theta_to_gains(M @ sol.phi, problem.nd, 1, 1)
+            norms.append(float(hinf_norm(nominal_maps(problem, F, Fd, Fw2)[0])[0]))
+            if c is not None:
+                assert abs(Fw2[0, 0]) <= c * (1 + 1e-6)
+            K = assemble_controller(problem, F, L, Fd, Fw2, Q)
+            for p in plants:  # on the passivity boundary of every plant (the cuts' relaxation: off by at most
+                # 1e-6 between them, measured; the envelope design's move towards theta = 0 then certifies it)
+                assert passivity(closed_admittance(problem, p, K)).margin >= -1e-5, (c, sol.status)
+        # The cuts relax the program between frequencies: its value is at most the KYP one (to the solvers'
+        # accuracy), and its gains' exact norm agrees with the KYP gains' to 1 %.
+        assert cut.gamma <= kyp.gamma * (1 + 1e-3)
+        assert norms[1] == pytest.approx(norms[0], rel=1e-3)
+
+
+def test_the_envelope_design_with_frequency_cuts_is_certified_like_the_kyp_one(paper_design, monkeypatch):
+    box = EnvironmentBox(mass=(0.0, 0.3), damping=(0.0, 0.0), stiffness=(0.0, 0.0))
+    ref = design_for_envelope(paper(), box, Deployment(RATE), UNCERTAINTY, nominal=paper_design, max_cells=2000)
+    monkeypatch.setattr(vertices, "KYP_MAX_ENTRIES", 0)  # every program by frequency cuts
+    cut = design_for_envelope(paper(), box, Deployment(RATE), UNCERTAINTY, nominal=paper_design, max_cells=2000)
+    assert "KYP" in ref.design.feedforward.solver and "frequency cuts" in cut.design.feedforward.solver
+    assert cut.certified and ref.certified
+    assert cut.hinf_envelope == pytest.approx(ref.hinf_envelope, rel=2e-2)
+    # Verified on the loops built here: every member passive (exact test on closed_admittance).
+    K = cut.design.controller
+    for _, p in UNCERTAINTY.plants(paper(), 3):
+        assert transposed_output_index(closed_admittance(paper(), p, K))[0]
+
+
+@pytest.mark.slow
+def test_a_margin_at_rounding_with_a_positive_output_index_is_certified(monkeypatch):
+    # The 7-joint arm: T_z2w2(0) = 0 for every gain (a stiffness on every joint), so the exact margin is the
+    # rounding of a vanishing response at DC (about -7e-11, 'passive within tolerance'); the output index, taken
+    # with the Laurent expansion at DC, is 0.8: T + T^H >= 1.6 T T^H >= 0, certified.
+    from admittance.config import load_config
+
+    cfg = load_config("examples/arm7.toml")
+    p = cfg.problem
+    d = design(p)
+    T = closed_admittance(p, p, d.controller)
+    passive, rho, tol, verdict = transposed_output_index(T)
+    assert passive and verdict != "passive" and rho > 0.5
+    assert certify_member(p, p, d.controller, 0.0, "own").verdict == "certified"
+    assert certify_member(p, p, d.controller, 0.9, "own").verdict == "fails"  # the index is checked still
+    monkeypatch.setattr(envelope_design, "ENVELOPE_INDEX_FLOOR", math.inf)  # the rule off: undecided
+    assert certify_member(p, p, d.controller, 0.0, "own").verdict == "undecided"
+
+
+def test_cell_ranges_and_plants():
+    fam = PlantFamily(paper())
+    own = {"payload": 0.0, "damping_scale": 1.0}
+    cell = cell_ranges(own, [("payload", -1.0), ("payload", 1.0), ("damping_scale", 1.25)])
+    assert cell == {"payload": (-1.0, 1.0), "damping_scale": (1.0, 1.25)}
+    plants = cell_plants(fam, own, cell)
+    # corners (-1, 1), (-1, 1.25), (1, 1), (1, 1.25) and the neighbours payload -1, 1 (corners already) and
+    # damping 1.25: five distinct plants besides the own one.
+    assert sorted(plants) == sorted(["payload=-1", "payload=1", "payload=-1, damping_scale=1.25",
+                                     "payload=1, damping_scale=1.25", "damping_scale=1.25"])
+    for lb, p in plants.items():
+        q = dict(own)
+        for part in lb.split(", "):
+            k, v = part.split("=")
+            q[k] = float(v)
+        np.testing.assert_array_equal(p.plant.A, fam.problem(q).plant.A)
+    # Axes that do not change the plant are no cell.
+    assert cell_plants(fam, {"rate": 1000.0}, cell_ranges({"rate": 1000.0}, [("rate", 500.0)])) == {}
+
+
+def _read(path):
+    with open(path, newline="") as fh:
+        return list(csv.DictReader(fh))
+
+
+@pytest.mark.slow
+def test_a_schedule_designed_with_an_envelope_holds_on_its_whole_cell(tmp_path):
+    # The paper joint over payload x friction (3 kg and 0.4 apart): each case designed for its cell; the sweep's own
+    # cross-checks (built apart from the design) pass at every neighbour, and here at every corner of each cell too.
+    from dataclasses import replace
+
+    from admittance.config import load_config
+    from admittance.sweep.schedule import cross_check
+
+    cfg = load_config(None)
+    cfg = replace(cfg, problem=replace(cfg.problem, gamma="optimal"))
+    axes = {"payload": [0.0, 3.0, 6.0], "damping_scale": [0.2, 0.6, 1.0]}
+    cases = grid_cases(axes)
+    env = run_sweep(cfg, cases, mode="design", out=tmp_path / "envelope", workers=1, figures=False, progress=False,
+                    envelope=True)
+    reg = env.summary["regions"]
+    assert reg["neighbour_checks"] == 24 and reg["neighbour_checks_passive"] == 24
+    rows = _read(tmp_path / "envelope" / "results.csv")
+    assert all(not r["error"] for r in rows)
+    for r in rows:
+        ok, total = (int(v) for v in r["envelope_members"].split("/"))
+        assert ok == total >= 4 and float(r["envelope_price"]) >= 1 - 1e-6
+    checks = _read(tmp_path / "envelope" / "crosscheck.csv")
+    assert len(checks) == 24 and all(c["passive"] == "true" for c in checks)
+    sched = json.loads((tmp_path / "envelope" / "schedule.json").read_text())["cases"]
+    fam = PlantFamily(cfg.problem)
+    near = cases.neighbours()
+    params = {c.case_id: c.params for c in cases.cases}
+    for cid, entry in sched.items():
+        cell = cell_ranges(params[cid], [(a, params[n][a]) for n, a, _ in near[cid]])
+        for lo_hi in [(cell["payload"][i], cell["damping_scale"][j]) for i in (0, 1) for j in (0, 1)]:
+            at = {"payload": lo_hi[0], "damping_scale": lo_hi[1]}
+            row = cross_check(entry["gains"], fam, params[cid], at, rate=RATE)
+            assert row["stable"] and row["passive"], (cid, at, row)
+
+
+def test_envelope_needs_a_design_grid_and_no_declared_ranges(tmp_path):
+    cases = grid_cases({"payload": [0.0, 1.0]})
+    with pytest.raises(InvalidInputError, match="--mode design"):
+        run_sweep(None, cases, mode="evaluate", out=tmp_path / "a", envelope=True, figures=False, progress=False)
+    with pytest.raises(InvalidInputError, match="grid cell"):
+        run_sweep("examples/paper_limb_envelope.toml", cases, mode="design", out=tmp_path / "b", envelope=True,
+                  figures=False, progress=False)
+
+
+def test_cli_envelope_without_design_mode_is_one_error_line(capsys, tmp_path):
+    from admittance.cli import main
+
+    assert main(["sweep", "--grid", "payload=0:1:2", "--envelope", "--out", str(tmp_path / "s")]) == 2
+    err = [ln for ln in capsys.readouterr().err.splitlines() if ln.strip()]
+    assert len(err) == 1 and err[0].startswith("error:") and "--mode design" in err[0]
