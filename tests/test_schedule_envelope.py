@@ -193,3 +193,32 @@ def test_cli_envelope_without_design_mode_is_one_error_line(capsys, tmp_path):
     assert main(["sweep", "--grid", "payload=0:1:2", "--envelope", "--out", str(tmp_path / "s")]) == 2
     err = [ln for ln in capsys.readouterr().err.splitlines() if ln.strip()]
     assert len(err) == 1 and err[0].startswith("error:") and "--mode design" in err[0]
+
+
+@pytest.mark.slow
+def test_why_a_coupled_schedule_over_stiffness_cannot_be_passive_with_the_nominal_feedback():
+    # The README's argument, measured: near DC T_z2w2 = jw G1 + O(w^2), passivity needs G1 symmetric; the nominal
+    # feedback's static gain from the angles to u is not symmetric, so a stiffness change leaves G1 skew under the
+    # nominal gains (on the own plant it is symmetric to rounding).
+    from admittance.config import load_config
+
+    cfg = load_config("examples/arm7.toml")
+    fam = PlantFamily(cfg.problem)
+    own = {"stiffness_scale": 5.0 / 6.0}
+    p = fam.problem(own)
+    d = design(p)
+    Ak, Bk, Ck, Dk = d.controller
+    static = (Dk - Ck @ np.linalg.solve(Ak, Bk))[:, :p.plant.p]  # angles -> u at DC
+    skew_k = float(np.abs(static - static.T).max())
+    assert skew_k > 0.01 * float(np.abs(static).max()), skew_k
+
+    def g1_skew(plant):
+        A, B, C, _ = closed_admittance(p, plant, d.controller)
+        G1 = -C @ np.linalg.solve(A, np.linalg.solve(A, B))
+        return float(np.abs(G1 - G1.T).max()), float(np.abs(G1).max())
+
+    own_skew, size = g1_skew(p)
+    other_skew, _ = g1_skew(fam.problem({"stiffness_scale": 0.5}))
+    assert own_skew < 1e-10 * size
+    assert other_skew > 1e-4 * size
+    print(f"static gain skew {skew_k:.3g} of {np.abs(static).max():.3g}; G1 skew {other_skew:.3g} of {size:.3g}")

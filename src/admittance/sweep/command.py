@@ -1,7 +1,7 @@
 """The ``admittance sweep`` command (registered in :mod:`admittance.cli.commands`).
 
 ``admittance sweep [CONFIG] [--cases FILE | --grid NAME=VALUES ... [--random N --seed S]]
-[--mode evaluate|design] [--design FILE] [--out DIR] [--workers N] [--scheduler ADDRESS] [--resume]``
+[--mode evaluate|design] [--design FILE] [--out DIR] [--workers N] [--scheduler ADDRESS] [--resume] [--envelope]``
 
 Everything is validated before any case runs: a bad cases file, parameter, option or output
 directory is one ``error:`` line and exit code 2.
