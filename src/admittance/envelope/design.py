@@ -97,6 +97,10 @@ Matrix = NDArray[np.float64]
 #: Fractions of the way from the program's gains towards ``theta = 0`` tried, in order, when a member's exact
 #: verdict is not "certified" (the optimum on a passivity boundary).
 RESTORE_FRACTIONS = (1e-6, 1e-5, 1e-4, 1e-3, 1e-2, 0.03, 0.05, 0.1, 0.2, 0.3, 0.5)
+#: Output indices the program is tightened to, as fractions of the nominal design's own output index, when no
+#: move towards ``theta = 0`` certifies the members (the 7-joint arm: ``theta = 0`` is not passive on its
+#: neighbours; the tightened optimum is, measured at 1 % of 0.8).
+TIGHTEN_FRACTIONS = (1e-3, 1e-2, 1e-1)
 
 
 @dataclass(frozen=True)
@@ -462,14 +466,19 @@ def design_for_envelope(
     solver = ("clarabel (KYP LMI, one positive-real constraint per plant)" if program is vertex_program else
               "frequency cuts (every plant's passivity sampled, the cuts from a fine grid; exact tests after)")
 
-    def solve(c: float | None) -> tuple[Matrix, Matrix] | None:
-        sol = program(ch1w, vch, M, index=program_index[0], feedthrough=c, m=P.m, q2=P.q2)
+    def solve(c: float | None, tighten: float = 0.0) -> tuple[Matrix, Matrix] | None:
+        carried = max(program_index[0], tighten)
+        sol = program(ch1w, vch, M, index=carried, feedthrough=c, m=P.m, q2=P.q2)
         status.append(sol.status)
-        if sol.phi is None and program is vertex_program and sol.status not in INFEASIBLE:
+        if sol.phi is None and program is vertex_program and sol.status not in INFEASIBLE and (
+                carried == 0 or tighten > 0):
             # The KYP solve failed without proving infeasibility (Clarabel's solver_error on ill-conditioned
-            # channels): the same program by frequency cuts.
-            sol = sampled_vertex_program(ch1w, vch, M, index=program_index[0], feedthrough=c, m=P.m, q2=P.q2)
+            # channels): the same program by frequency cuts (a declared index keeps the path below: plain
+            # passivity, the index bought by the move).
+            sol = sampled_vertex_program(ch1w, vch, M, index=carried, feedthrough=c, m=P.m, q2=P.q2)
             status.append(sol.status)
+        if tighten > 0:
+            return None if sol.phi is None else theta_to_gains(M @ sol.phi, problem.nd, P.m, P.q2)
         if sol.phi is None and program_index[0] > 0 and sol.status not in INFEASIBLE:
             # The output-strict LMIs are ill-conditioned on some vertex channels (the solver fails, it does not
             # prove infeasibility): carry plain passivity and buy the index by moving towards theta = 0 below.
@@ -498,11 +507,24 @@ def design_for_envelope(
                 return ((1 - lam) * fd, (1 - lam) * fw2), trial, lam
         return None
 
+    own_index = certify_member(problem, problem, nom.controller, 0.0, "nominal").output_index
+    tightened = [0.0]  # the largest index the program carried beyond the declared one to certify the members
+
     def candidate(c: float | None) -> tuple[Matrix, Matrix] | None:
         g = solve(c)
         if g is None:
             return None
         r = restored(g, prog)  # the program plants certified (with the index) before the screen judges the gains
+        if r is None and math.isfinite(own_index) and own_index > 0:
+            # No step towards theta = 0 certifies them (on a coupled robot theta = 0 need not be passive on the other
+            # plants): tighten the program to an output index, a fraction of the nominal design's own, so that its
+            # optimum lies inside every plant's passive set rather than on a boundary the cuts only approach.
+            for frac in TIGHTEN_FRACTIONS:
+                gt = solve(c, frac * own_index)
+                rt = None if gt is None else restored(gt, prog)
+                if rt is not None:
+                    tightened[0] = max(tightened[0], frac * own_index)
+                    return rt[0]
         return g if r is None else r[0]
 
     def screen(gains: tuple[Matrix, Matrix]) -> float:
@@ -546,7 +568,7 @@ def design_for_envelope(
     else:  # no fraction certifies them all: the verdicts of the gains as they are, for the refusal
         members, fraction = judged(Fd, Fw2, certs), 0.0
     env_design = _design_with(nom, problem, Fd, Fw2, feedthrough=bound, index=index, programs=len(prog),
-                              fraction=fraction, program_index=program_index[0], solver=solver)
+                              fraction=fraction, program_index=max(program_index[0], tightened[0]), solver=solver)
     t3 = time.perf_counter()
     timings["members_exact"] = t3 - t2
     Kd = sampled_controller(problem, F, L, Fd, Fw2, Q, T)
@@ -595,7 +617,10 @@ def _design_with(nom: Design, problem: AdmittanceProblem, Fd: Matrix, Fw2: Matri
         solver=solver, method="envelope", solver_objective=float(h),
         tightened=False, note=(f"envelope design: {programs} plants, output index >= {index:g}"
                                + ("" if program_index is None or program_index == index else
-                                  f" (the program carried {program_index:g}; the index bought by the move below)")
+                                  f" (the program carried {program_index:g}" + ("; the index bought by the move below)"
+                                                                                if program_index < index else
+                                                                                ", tightened so that every member "
+                                                                                "is certified)"))
                                + ("" if feedthrough is None else f", ||F_w2|| <= {feedthrough:.6g}")
                                + ("" if not fraction else f"; moved a fraction {fraction:g} towards theta = 0 so that "
                                   "every member's exact test certifies it")),
