@@ -221,4 +221,28 @@ def test_why_a_coupled_schedule_over_stiffness_cannot_be_passive_with_the_nomina
     other_skew, _ = g1_skew(fam.problem({"stiffness_scale": 0.5}))
     assert own_skew < 1e-10 * size
     assert other_skew > 1e-4 * size
+    # theta = 0 (the robot under F alone) is not passive on that neighbour: the move towards it cannot help there.
+    F, L, Q = d.nominal.F, d.nominal.L, d.robust.Q
+    K0 = assemble_controller(p, F, L, 0 * d.feedforward.Fd, 0 * d.feedforward.Fw2, Q)
+    assert not transposed_output_index(closed_admittance(p, fam.problem({"stiffness_scale": 0.5}), K0))[0]
     print(f"static gain skew {skew_k:.3g} of {np.abs(static).max():.3g}; G1 skew {other_skew:.3g} of {size:.3g}")
+
+
+def test_without_the_move_the_tightened_program_certifies_the_members(paper_design, monkeypatch):
+    # The program's optimum sits on the passivity boundary of some plant; with no move towards theta = 0 allowed
+    # (as on a coupled robot whose theta = 0 is not passive on the other plants), the program tightened to a small
+    # output index puts every member strictly inside: certified by the exact tests, at a price.
+    box = EnvironmentBox(mass=(0.0, 0.3), damping=(0.0, 0.0), stiffness=(0.0, 0.0))
+    monkeypatch.setattr(envelope_design, "RESTORE_FRACTIONS", ())
+    monkeypatch.setattr(vertices, "KYP_MAX_ENTRIES", 0)  # by cuts: the optimum is off a vertex by -1e-6 between them
+    res = design_for_envelope(paper(), box, Deployment(RATE), UNCERTAINTY, nominal=paper_design, max_cells=2000)
+    assert res.certified and "tightened" in res.design.feedforward.note
+    assert res.worst_index() > 0
+    K = res.design.controller
+    for _, p in UNCERTAINTY.plants(paper(), 3):
+        assert transposed_output_index(closed_admittance(paper(), p, K))[0]
+    monkeypatch.setattr(envelope_design, "TIGHTEN_FRACTIONS", ())  # neither: refused
+    from admittance.exceptions import EnvelopeError
+
+    with pytest.raises(EnvelopeError, match="not certified passive"):
+        design_for_envelope(paper(), box, Deployment(RATE), UNCERTAINTY, nominal=paper_design, max_cells=2000)

@@ -15,7 +15,14 @@ plant is affine in ``(F_d, F_w2)`` for fixed ``F, L, Q``):
   :data:`~admittance.tolerances.ENVELOPE_INDEX_FLOOR`), ``"fails"``. The optimum sits on the passivity boundary of
   some plant; when a member is not certified the gains are moved the smallest fraction
   (:data:`RESTORE_FRACTIONS`) towards ``theta = 0``, the robot under ``F`` alone, strictly passive for every
-  plant here and inside any feed-through bound (the passive sets are convex);
+  plant of the paper's joint and inside any feed-through bound (the passive sets are convex). On a coupled
+  robot ``theta = 0`` need not be passive on the other plants (the 7-joint arm's neighbours: it is not); when
+  no fraction certifies them the program is solved again tightened to an output index
+  (:data:`TIGHTEN_FRACTIONS` of the nominal design's own), whose optimum lies strictly inside every plant's
+  passive set. Large models (more Lyapunov entries than
+  :data:`~admittance.feedforward.vertices.KYP_MAX_ENTRIES`) pose the program by frequency cuts
+  (:func:`~admittance.feedforward.vertices.sampled_vertex_program`), as does a KYP solve of plain passivity that
+  fails without proving infeasibility;
 * **environment box at the rate**: the analysis of item 2 shows what works. A limb of inertia
   ``m_h`` on a port whose sampled force is fed forward by ``F_w2`` closes a sample-late loop of gain
   about ``F_w2 m_h / (m + m_h)``, unstable above ``m_h = m / (F_w2 - 1)`` at every rate (issue #23);
@@ -100,7 +107,7 @@ RESTORE_FRACTIONS = (1e-6, 1e-5, 1e-4, 1e-3, 1e-2, 0.03, 0.05, 0.1, 0.2, 0.3, 0.
 #: Output indices the program is tightened to, as fractions of the nominal design's own output index, when no
 #: move towards ``theta = 0`` certifies the members (the 7-joint arm: ``theta = 0`` is not passive on its
 #: neighbours; the tightened optimum is, measured at 1 % of 0.8).
-TIGHTEN_FRACTIONS = (1e-3, 1e-2, 1e-1)
+TIGHTEN_FRACTIONS = (1e-3, 1e-2, 1e-1, 0.3)
 
 
 @dataclass(frozen=True)
@@ -515,7 +522,7 @@ def design_for_envelope(
         if g is None:
             return None
         r = restored(g, prog)  # the program plants certified (with the index) before the screen judges the gains
-        if r is None and math.isfinite(own_index) and own_index > 0:
+        if r is None and math.isfinite(own_index) and own_index > 0 and status[-1] != "max_iter":
             # No step towards theta = 0 certifies them (on a coupled robot theta = 0 need not be passive on the other
             # plants): tighten the program to an output index, a fraction of the nominal design's own, so that its
             # optimum lies inside every plant's passive set rather than on a boundary the cuts only approach.

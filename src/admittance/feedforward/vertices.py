@@ -292,7 +292,8 @@ def sampled_vertex_program(ch1: Channel, vertices: Sequence[Channel], M: Matrix,
     Returns
     -------
     VertexSolution
-        Status ``"infeasible"`` when a constraint that does not depend on the gains fails.
+        Status ``"infeasible"`` when a constraint that does not depend on the gains fails, ``"max_iter"`` (with
+        the last iterate) when the cuts did not settle.
     """
     from ..tolerances import CONSTANT_FAIL_TOL, CUT_MERGE_RTOL, PASSIVITY_SCREEN_TOL
     from .blocks import (
@@ -330,19 +331,30 @@ def sampled_vertex_program(ch1: Channel, vertices: Sequence[Channel], M: Matrix,
         extra.append(Block(S0, np.zeros_like(S0), Sp, "psd", "feedthrough"))
     previous = None
     scales: list[float] | None = None
-    status = "max_iter"
+    pcache: dict[tuple[int, float], Block] = {}  # each cut's block is built once (a resolvent per plant and frequency)
+    ncache: dict[float, Block] = {}
+
+    def pblock(i: int, w: float) -> Block:
+        if (i, w) not in pcache:
+            pcache[i, w] = passivity_block(pchs[i], w, osp)
+        return pcache[i, w]
+
+    def nblock(w: float) -> Block:
+        if w not in ncache:
+            ncache[w] = norm_block(ch1, w)
+        return ncache[w]
+
     for _ in range(max_iter):
-        pblocks = [passivity_block(pch, w, osp) for pch, fr in zip(pchs, pass_freqs) for w in fr
+        pblocks = [pblock(i, w) for i, (pch, fr) in enumerate(zip(pchs, pass_freqs)) for w in fr
                    if w > 0 or not isinstance(pch, SplitChannel) or osp > 0] + fixed
         prep = prepare_passivity(pblocks)
         if prep.worst < -CONSTANT_FAIL_TOL * prep.ref:
             return VertexSolution("infeasible", None, np.nan)
-        blocks = [norm_block(ch1, w) for w in norm_freqs] + prep.kept + extra
+        blocks = [nblock(w) for w in norm_freqs] + prep.kept + extra
         sol = solve_sampled(blocks, pphi, start=previous)
         if sol.status not in OK or sol.phi is None:
             return VertexSolution(sol.status, None, np.nan)
         previous = sol
-        status = sol.status
         if scales is None:
             scales = [admittance_scale(pch, sol.phi) for pch in pchs]
         gain = gain_curve(ch1, sol.phi)
@@ -356,6 +368,7 @@ def sampled_vertex_program(ch1: Channel, vertices: Sequence[Channel], M: Matrix,
         before = len(norm_freqs)
         norm_freqs = distinct([*norm_freqs, *peaks])
         if not grew and len(norm_freqs) == before:
-            return VertexSolution(status, sol.phi, float(sol.t))
-    return VertexSolution(status, None if previous is None else previous.phi,
+            return VertexSolution(sol.status, sol.phi, float(sol.t))
+    # The cuts did not settle within max_iter programs: the last iterate, marked (the caller's exact tests judge it).
+    return VertexSolution("max_iter", None if previous is None else previous.phi,
                           np.nan if previous is None else float(previous.t))
