@@ -246,3 +246,11 @@ def test_without_the_move_the_tightened_program_certifies_the_members(paper_desi
 
     with pytest.raises(EnvelopeError, match="not certified passive"):
         design_for_envelope(paper(), box, Deployment(RATE), UNCERTAINTY, nominal=paper_design, max_cells=2000)
+
+
+def test_resume_refuses_a_directory_of_the_other_kind_of_schedule(tmp_path):
+    cases = grid_cases({"payload": [0.0, 1.0]})
+    run_sweep(None, cases, mode="design", out=tmp_path / "s", workers=1, figures=False, progress=False)
+    with pytest.raises(InvalidInputError):
+        run_sweep(None, cases, mode="design", out=tmp_path / "s", workers=1, figures=False, progress=False,
+                  resume=True, envelope=True)

@@ -107,7 +107,7 @@ RESTORE_FRACTIONS = (1e-6, 1e-5, 1e-4, 1e-3, 1e-2, 0.03, 0.05, 0.1, 0.2, 0.3, 0.
 #: Output indices the program is tightened to, as fractions of the nominal design's own output index, when no
 #: move towards ``theta = 0`` certifies the members (the 7-joint arm: ``theta = 0`` is not passive on its
 #: neighbours; the tightened optimum is, measured at 1 % of 0.8).
-TIGHTEN_FRACTIONS = (1e-3, 1e-2, 1e-1, 0.3)
+TIGHTEN_FRACTIONS = (1e-3, 1e-2, 1e-1)
 
 
 @dataclass(frozen=True)
