@@ -195,7 +195,10 @@ def run_sweep(
     if envelope and (mode is not Mode.DESIGN or cases.kind != "grid"):
         raise InvalidInputError("envelope designs each case of a grid for its grid cell: it needs --mode design and "
                                 "--grid axes")
-    if envelope and getattr(getattr(cfg, "envelope", None), "uncertainty", None) is not None:
+    declared = getattr(getattr(cfg, "envelope", None), "uncertainty", None)
+    if envelope and declared is not None and any(
+            getattr(declared, k) is not None for k in ("payload", "inertia_scale", "damping_scale", "stiffness_scale",
+                                                       "pose")):
         raise InvalidInputError("in a design sweep with envelope each case's uncertainty is its grid cell: give the "
                                 "[uncertainty] ranges as --grid axes (passivity_index alone is kept)")
     from .summary import _axes_for
