@@ -267,3 +267,31 @@ def test_a_declared_deployment_and_index_are_used_by_each_cell(tmp_path):
     assert all(not r["error"] for r in rows), rows
     assert all(float(r["envelope_worst_index"]) >= 0.5 for r in rows)
     assert res.summary["regions"]["neighbour_checks_passive"] == 2
+
+
+@pytest.mark.slow
+def test_a_coupled_cell_is_certified_only_by_drowning_the_feedback():
+    # The README's figures: the 7-joint arm's stiffness cell (x 0.5 to x 7/6 around x 5/6) is certified after the
+    # program is tightened, at a price of hundreds, with a force feed-through of about 1,500 (nominal 4.2), and
+    # sampled at 1 kHz the design is much further from passive than the nominal one.
+    from admittance._lti import Sampled
+    from admittance.config import load_config
+    from admittance.sampled import sampled_passivity
+
+    fam = PlantFamily(load_config("examples/arm7.toml").problem)
+    own = {"stiffness_scale": 5.0 / 6.0}
+    p = fam.problem(own)
+    nom = design(p)
+    plants = cell_plants(fam, own, cell_ranges(own, [("stiffness_scale", 0.5), ("stiffness_scale", 7.0 / 6.0)]))
+    z = ((0.0, 0.0),) * p.plant.q2
+    ed = design_for_envelope(p, EnvironmentBox(z, z, z), Deployment(RATE), plants, nominal=nom)
+    assert ed.certified and "tightened" in ed.design.feedforward.note
+    fw2, fw2_nom = (float(np.linalg.norm(d.feedforward.Fw2, 2)) for d in (ed.design, nom))
+    assert ed.price > 100 and fw2 > 100 * fw2_nom
+    for _, pl in plants.items():  # the loops built here: passive on every plant of the cell
+        assert transposed_output_index(closed_admittance(p, pl, ed.design.controller))[0]
+    margin = sampled_passivity(p, Sampled(ed.design.sampled_controller(RATE).system, 1 / RATE), RATE).margin
+    margin_nom = sampled_passivity(p, Sampled(nom.sampled_controller(RATE).system, 1 / RATE), RATE).margin
+    assert margin < 10 * margin_nom < 0
+    print(f"price {ed.price:.4g}, ||F_w2|| {fw2:.4g} (nominal {fw2_nom:.3g}); sampled margin {margin:.3g} "
+          f"(nominal {margin_nom:.3g})")
