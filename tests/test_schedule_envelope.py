@@ -271,8 +271,8 @@ def test_a_declared_deployment_and_index_are_used_by_each_cell(tmp_path):
 
 @pytest.mark.slow
 def test_a_coupled_cell_is_certified_only_by_drowning_the_feedback():
-    # The README's figures: the 7-joint arm's stiffness cell (x 0.5 to x 7/6 around x 5/6) is certified after the
-    # program is tightened, at a price of hundreds, with a force feed-through of about 1,500 (nominal 4.2), and
+    # The README's figures: the 7-joint arm's stiffness cell (x 0.5 to x 7/6 around x 5/6) is certified (after the
+    # program is tightened, on this machine's kernel) at a price of hundreds, with a force feed-through of about 1,500 (nominal 4.2), and
     # sampled at 1 kHz the design is much further from passive than the nominal one.
     from admittance._lti import Sampled
     from admittance.config import load_config
@@ -285,7 +285,7 @@ def test_a_coupled_cell_is_certified_only_by_drowning_the_feedback():
     plants = cell_plants(fam, own, cell_ranges(own, [("stiffness_scale", 0.5), ("stiffness_scale", 7.0 / 6.0)]))
     z = ((0.0, 0.0),) * p.plant.q2
     ed = design_for_envelope(p, EnvironmentBox(z, z, z), Deployment(RATE), plants, nominal=nom)
-    assert ed.certified and "tightened" in ed.design.feedforward.note
+    assert ed.certified  # tightened on Haswell/Zen; under Prescott's kernels the plain optimum is certified as it is
     fw2, fw2_nom = (float(np.linalg.norm(d.feedforward.Fw2, 2)) for d in (ed.design, nom))
     assert ed.price > 100 and fw2 > 100 * fw2_nom
     for _, pl in plants.items():  # the loops built here: passive on every plant of the cell
