@@ -258,14 +258,15 @@ def test_resume_refuses_a_directory_of_the_other_kind_of_schedule(tmp_path):
 
 def test_a_declared_deployment_and_index_are_used_by_each_cell(tmp_path):
     text = (open("examples/paper.toml").read().replace("gamma = 11.0", 'gamma = "optimal"')
-            + "\n[deployment]\nrate = 500.0\n\n[uncertainty]\npassivity_index = 0.5\n")
+            + "\n[deployment]\nrate = 500.0\n\n[uncertainty]\npassivity_index = 1.5\n")
     cfg = tmp_path / "c.toml"
     cfg.write_text(text)
     res = run_sweep(str(cfg), grid_cases({"damping_scale": [0.8, 1.2]}), mode="design", out=tmp_path / "s", workers=1,
                     figures=False, progress=False, envelope=True)
     rows = _read(tmp_path / "s" / "results.csv")
     assert all(not r["error"] for r in rows), rows
-    assert all(float(r["envelope_worst_index"]) >= 0.5 for r in rows)
+    # Without the declared index the cells' worst index is 1.25-1.28 (measured): 1.5 is bought.
+    assert all(float(r["envelope_worst_index"]) >= 1.5 for r in rows)
     assert res.summary["regions"]["neighbour_checks_passive"] == 2
 
 

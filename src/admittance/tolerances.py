@@ -336,8 +336,9 @@ ENVELOPE_LIMIT_BACKOFF = 0.01
 
 #: A member whose passivity margin is negative only at rounding level (``T_z2w2(0) = 0`` for every gain on a
 #: model with stiffness: the margin at DC is the rounding of a vanishing response, -7e-11 on the 7-joint arm) is
-#: still certified when its output index ``rho`` (computed with the Laurent expansion at DC, so unaffected by that
-#: rounding) is positive beyond rounding, ``rho * ||T|| >= ENVELOPE_INDEX_FLOOR``: ``T + T^H >= 2 rho T T^H >= 0``.
+#: still certified when that margin is at DC and its output index ``rho`` (computed with the Laurent expansion at DC,
+#: so unaffected by that rounding) is positive beyond rounding, ``rho * ||T|| >= ENVELOPE_INDEX_FLOOR`` (``||T||`` the
+#: largest gain on a frequency grid): ``T + T^H >= 2 rho T T^H >= 0``.
 #: 1e-8 is ten times the level-set test's relative accuracy.
 ENVELOPE_INDEX_FLOOR = 1e-8
 

@@ -21,8 +21,9 @@ plant is affine in ``(F_d, F_w2)`` for fixed ``F, L, Q``):
   (:data:`TIGHTEN_FRACTIONS` of the nominal design's own), whose optimum lies strictly inside every plant's
   passive set. Large models (more Lyapunov entries than
   :data:`~admittance.feedforward.vertices.KYP_MAX_ENTRIES`) pose the program by frequency cuts
-  (:func:`~admittance.feedforward.vertices.sampled_vertex_program`), as does a KYP solve of plain passivity that
-  fails without proving infeasibility;
+  (:func:`~admittance.feedforward.vertices.sampled_vertex_program`), as does a KYP solve that fails without
+  proving infeasibility, except when it carried a declared index (that one is retried as plain passivity in
+  KYP, the index bought by the move, as below);
 * **environment box at the rate**: the analysis of item 2 shows what works. A limb of inertia
   ``m_h`` on a port whose sampled force is fed forward by ``F_w2`` closes a sample-late loop of gain
   about ``F_w2 m_h / (m + m_h)``, unstable above ``m_h = m / (F_w2 - 1)`` at every rate (issue #23);
@@ -89,7 +90,7 @@ from ..controller import assemble_controller, sampled_controller
 from ..exceptions import EnvelopeError, InfeasibleError, InvalidInputError
 from ..problem import AdmittanceProblem
 from ..synthesis import Design, design
-from ..tolerances import ENVELOPE_INDEX_FLOOR, ENVELOPE_INDEX_RTOL, PASSIVITY_RTOL
+from ..tolerances import ENVELOPE_INDEX_FLOOR, ENVELOPE_INDEX_RTOL
 from .box import Deployment, EnvironmentBox
 from .coverage import DEFAULT_MAX_CELLS, BoxStability, box_stability, limit_cells
 from .declared import Uncertainty
@@ -327,6 +328,10 @@ def _members(problem: AdmittanceProblem,
         return prog, prog + [(lb, p) for lb, p in grid if lb not in seen]
     named = (list(uncertainty.items()) if isinstance(uncertainty, Mapping) else
              [(f"plant {i + 1}", p) for i, p in enumerate(uncertainty)])
+    labels = [str(lb) for lb, _ in named]
+    if "nominal" in labels or len(set(labels)) != len(labels):
+        raise InvalidInputError("the labels of the uncertainty's plants must be distinct and not 'nominal' (the "
+                                f"nominal problem's); found {labels!r}")
     if not all(isinstance(p, AdmittanceProblem) for _, p in named):
         raise InvalidInputError("uncertainty must be an Uncertainty or a ParameterBox (parameter ranges), a list of "
                                 "AdmittanceProblem or a mapping label -> AdmittanceProblem")
@@ -353,16 +358,21 @@ def certify_member(problem: AdmittanceProblem, plant: AdmittanceProblem, K: SS, 
     in_program
         Whether it carried a constraint of the program.
     """
-    from ..feedforward.vertices import closed_admittance, transposed_output_index
+    from ..analysis import passivity
+    from ..feedforward.vertices import closed_admittance
 
     T = closed_admittance(problem, plant, K)
     if np.abs(np.linalg.eigvals(T.A)).size and np.linalg.eigvals(T.A).real.max() >= 0:
         return MemberCertificate(label, "fails", False, -math.inf, in_program)
-    passive, rho, tolerance, verdict = transposed_output_index(T)
-    # Passive within the test's tolerance only (a margin at rounding level, e.g. at DC where T_z2w2 vanishes for
-    # every gain) but with an output index clearly positive: T + T^H >= 2 rho T T^H >= 0 decides it.
-    scale = tolerance / PASSIVITY_RTOL if math.isfinite(tolerance) else 0.0
-    strict = verdict == "passive" or (math.isfinite(rho) and rho * scale >= ENVELOPE_INDEX_FLOOR)
+    A, B, C, D = T
+    res = passivity(SS(A.T, C.T, B.T, D.T))  # the transposed map: its output index is the dual LMI's (vertices)
+    passive, rho, verdict = bool(res.passive), float(res.output_index), res.verdict
+    # Passive within the test's tolerance only at DC, where T_z2w2 vanishes for every gain on a model with
+    # stiffness (the margin there is the rounding of a vanishing response), but with an output index clearly
+    # positive against the size of T: T + T^H >= 2 rho T T^H >= 0 decides it.
+    strict = verdict == "passive"
+    if not strict and passive and res.frequency == 0.0 and math.isfinite(rho) and rho > 0:
+        strict = rho * _size(T) >= ENVELOPE_INDEX_FLOOR
     if not passive:
         v = "fails"
     elif not strict or rho < index:
@@ -370,6 +380,17 @@ def certify_member(problem: AdmittanceProblem, plant: AdmittanceProblem, K: SS, 
     else:
         v = "certified"
     return MemberCertificate(label, v, passive, rho, in_program)
+
+
+def _size(T: SS) -> float:
+    """``max sigma(T(j w))`` on a log grid over the poles' range (an estimate of ``||T||_inf``, for a relative floor)."""
+    from .._lti import frequency_response
+
+    mag = np.abs(np.linalg.eigvals(T.A))
+    mag = mag[mag > 0]
+    lo, hi = (float(mag.min()), float(mag.max())) if mag.size else (1.0, 1.0)
+    ws = np.logspace(np.log10(lo) - 2, np.log10(hi) + 2, 120)
+    return float(max(np.linalg.svd(G, compute_uv=False)[0] for G in frequency_response(T, ws)))
 
 
 @with_blas_policy(problem_order)
@@ -470,8 +491,18 @@ def design_for_envelope(
 
     # The KYP program while its Lyapunov variables are few; frequency cuts for large coupled models.
     program = vertex_program if kyp_entries(ch1w, vch) <= KYP_MAX_ENTRIES else sampled_vertex_program
-    solver = ("clarabel (KYP LMI, one positive-real constraint per plant)" if program is vertex_program else
-              "frequency cuts (every plant's passivity sampled, the cuts from a fine grid; exact tests after)")
+    kyp_name = "clarabel (KYP LMI, one positive-real constraint per plant)"
+    cuts_name = "frequency cuts (every plant's passivity sampled, the cuts from a fine grid; exact tests after)"
+    # Per candidate (keyed by its F_d, kept alive here so that an id is never reused): whether frequency cuts
+    # produced it and the index its program was tightened to.
+    made: dict[int, tuple[Matrix, bool, float]] = {}
+
+    def note(fd: Matrix, cuts: bool, tight: float) -> None:
+        made[id(fd)] = (fd, cuts, tight)
+
+    def how(fd: Matrix) -> tuple[bool, float]:
+        rec = made.get(id(fd))
+        return (rec[1], rec[2]) if rec is not None and rec[0] is fd else (program is not vertex_program, 0.0)
 
     def solve(c: float | None, tighten: float = 0.0) -> tuple[Matrix, Matrix] | None:
         carried = max(program_index[0], tighten)
@@ -484,15 +515,24 @@ def design_for_envelope(
             # passivity, the index bought by the move).
             sol = sampled_vertex_program(ch1w, vch, M, index=carried, feedthrough=c, m=P.m, q2=P.q2)
             status.append(sol.status)
+            cuts = True
+        else:
+            cuts = program is not vertex_program
         if tighten > 0:
-            return None if sol.phi is None else theta_to_gains(M @ sol.phi, problem.nd, P.m, P.q2)
+            return None if sol.phi is None else _gains(sol.phi, cuts)
         if sol.phi is None and program_index[0] > 0 and sol.status not in INFEASIBLE:
             # The output-strict LMIs are ill-conditioned on some vertex channels (the solver fails, it does not
             # prove infeasibility): carry plain passivity and buy the index by moving towards theta = 0 below.
             program_index[0] = 0.0
             sol = program(ch1w, vch, M, index=0.0, feedthrough=c, m=P.m, q2=P.q2)
             status.append(sol.status)
-        return None if sol.phi is None else theta_to_gains(M @ sol.phi, problem.nd, P.m, P.q2)
+            cuts = program is not vertex_program
+        return None if sol.phi is None else _gains(sol.phi, cuts)
+
+    def _gains(phi: Matrix, cuts: bool) -> tuple[Matrix, Matrix]:
+        g = theta_to_gains(M @ phi, problem.nd, P.m, P.q2)
+        note(g[0], cuts, 0.0)
+        return g
 
     def judged(fd: Matrix, fw2: Matrix, plants: Sequence[tuple[str, AdmittanceProblem]]
                ) -> tuple[MemberCertificate, ...]:
@@ -511,11 +551,14 @@ def design_for_envelope(
         for lam in (0.0, *RESTORE_FRACTIONS):
             trial = judged((1 - lam) * fd, (1 - lam) * fw2, plants)
             if all(m.verdict == "certified" for m in trial):
-                return ((1 - lam) * fd, (1 - lam) * fw2), trial, lam
+                if lam == 0.0:
+                    return (fd, fw2), trial, lam
+                moved = ((1 - lam) * fd, (1 - lam) * fw2)
+                note(moved[0], *how(fd))
+                return moved, trial, lam
         return None
 
     own_index = certify_member(problem, problem, nom.controller, 0.0, "nominal").output_index
-    tightened = [0.0]  # the largest index the program carried beyond the declared one to certify the members
 
     def candidate(c: float | None) -> tuple[Matrix, Matrix] | None:
         g = solve(c)
@@ -527,10 +570,13 @@ def design_for_envelope(
             # plants): tighten the program to an output index, a fraction of the nominal design's own, so that its
             # optimum lies inside every plant's passive set rather than on a boundary the cuts only approach.
             for frac in TIGHTEN_FRACTIONS:
+                if frac * own_index <= program_index[0]:
+                    continue  # the program carries that index already
                 gt = solve(c, frac * own_index)
+                if gt is not None:
+                    note(gt[0], how(gt[0])[0], frac * own_index)
                 rt = None if gt is None else restored(gt, prog)
                 if rt is not None:
-                    tightened[0] = max(tightened[0], frac * own_index)
                     return rt[0]
         return g if r is None else r[0]
 
@@ -569,13 +615,15 @@ def design_for_envelope(
     t2 = time.perf_counter()
     timings["program_and_screen"] = t2 - t1
     Fd, Fw2 = gains
+    cuts_made, tightened = how(Fd)
+    solver = cuts_name if cuts_made else kyp_name
     moved = restored((Fd, Fw2), certs)  # every member certified as they are (fraction 0) or after the move
     if moved is not None:
         (Fd, Fw2), members, fraction = moved
     else:  # no fraction certifies them all: the verdicts of the gains as they are, for the refusal
         members, fraction = judged(Fd, Fw2, certs), 0.0
     env_design = _design_with(nom, problem, Fd, Fw2, feedthrough=bound, index=index, programs=len(prog),
-                              fraction=fraction, program_index=max(program_index[0], tightened[0]), solver=solver)
+                              fraction=fraction, program_index=max(program_index[0], tightened), solver=solver)
     t3 = time.perf_counter()
     timings["members_exact"] = t3 - t2
     Kd = sampled_controller(problem, F, L, Fd, Fw2, Q, T)

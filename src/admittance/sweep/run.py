@@ -201,6 +201,18 @@ def run_sweep(
                                                        "pose")):
         raise InvalidInputError("in a design sweep with envelope each case's uncertainty is its grid cell: give the "
                                 "[uncertainty] ranges as --grid axes (passivity_index alone is kept)")
+    if envelope:
+        env_cfg = getattr(cfg, "envelope", None)
+        params = set(cases.parameters)
+        if "rate" in params and env_cfg is not None and env_cfg.deployment is not None:
+            sys.stderr.write(f"note: each cell is designed at the [deployment] rate ({env_cfg.deployment.rate:g} Hz); "
+                             "the rate axis sets only the figures' sampling rate\n")
+        if any(p.startswith("env_") for p in params):
+            sys.stderr.write("note: each cell is designed for the [environment] box (none if absent); the env_* axes "
+                             "set only the figures' environment\n")
+        if declared is not None and declared.lever is not None:
+            sys.stderr.write("note: [uncertainty] lever is not used by a design sweep with envelope (the payload "
+                             "geometry is the sweep's, --lever)\n")
     from .summary import _axes_for
 
     _axes_for(cases, heatmap)  # a bad --heatmap is an error now, not after the run

@@ -111,12 +111,16 @@ def cell_plants(family: PlantFamily, params: Mapping[str, float], cell: Mapping[
     out: dict[str, Any] = {}
     points = [dict(zip(axes, c)) for c in itertools.product(*axes.values())]
     points += [{k: v} for k, (lo, hi) in axes.items() for v in (lo, hi) if v != params[k]]
+    seen = {own_key}
     for change in points:
         q = {**params, **change}
         key = family.plant_key(q)
-        label = ", ".join(f"{k}={v:.6g}" for k, v in change.items() if v != params[k])
-        if key == own_key or label in out:
+        if key in seen:  # the own plant, or one already in (a neighbour that is also a corner)
             continue
+        seen.add(key)
+        label = ", ".join(f"{k}={v:.6g}" for k, v in change.items() if v != params[k])
+        if label in out:  # values equal to six digits: the exact ones
+            label = ", ".join(f"{k}={v!r}" for k, v in change.items() if v != params[k])
         out[label] = family.problem(q)
     return out
 
