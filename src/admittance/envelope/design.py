@@ -358,14 +358,12 @@ def certify_member(problem: AdmittanceProblem, plant: AdmittanceProblem, K: SS, 
     in_program
         Whether it carried a constraint of the program.
     """
-    from ..analysis import passivity
-    from ..feedforward.vertices import closed_admittance
+    from ..feedforward.vertices import closed_admittance, transposed_passivity
 
     T = closed_admittance(problem, plant, K)
     if np.abs(np.linalg.eigvals(T.A)).size and np.linalg.eigvals(T.A).real.max() >= 0:
         return MemberCertificate(label, "fails", False, -math.inf, in_program)
-    A, B, C, D = T
-    res = passivity(SS(A.T, C.T, B.T, D.T))  # the transposed map: its output index is the dual LMI's (vertices)
+    res = transposed_passivity(T)
     passive, rho, verdict = bool(res.passive), float(res.output_index), res.verdict
     # Passive within the test's tolerance only at DC, where T_z2w2 vanishes for every gain on a model with
     # stiffness (the margin there is the rounding of a vanishing response), but with an output index clearly

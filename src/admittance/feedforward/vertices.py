@@ -39,7 +39,7 @@ The solution is a candidate: the caller verifies it on each closed loop actually
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Sequence
+from typing import TYPE_CHECKING, Sequence
 
 import numpy as np
 from numpy.typing import NDArray
@@ -51,7 +51,10 @@ from .channels import Channel, kyp_channel, observable_channel
 from .kyp import bounded_real_cone, positive_real_cones
 
 __all__ = ["loop_channel", "closed_admittance", "VertexSolution", "vertex_program", "sampled_vertex_program", "kyp_entries",
-           "KYP_MAX_ENTRIES", "transposed_output_index"]
+           "KYP_MAX_ENTRIES", "feedthrough_lmi", "transposed_output_index", "transposed_passivity"]
+
+if TYPE_CHECKING:  # pragma: no cover
+    from ..analysis.positive_real import PassivityResult
 
 Matrix = NDArray[np.float64]
 
@@ -164,11 +167,22 @@ def transposed_output_index(T: SS) -> tuple[bool, float, float, str]:
     T
         A square stable system.
     """
+    res = transposed_passivity(T)
+    return bool(res.passive), float(res.output_index), float(res.tolerance), res.verdict
+
+
+def transposed_passivity(T: SS) -> "PassivityResult":
+    """:func:`admittance.analysis.passivity` of ``T^T`` (its output index is the one the dual LMIs impose).
+
+    Parameters
+    ----------
+    T
+        A square stable system.
+    """
     from ..analysis import passivity
 
     A, B, C, D = T
-    res = passivity(SS(A.T, C.T, B.T, D.T))
-    return bool(res.passive), float(res.output_index), float(res.tolerance), res.verdict
+    return passivity(SS(A.T, C.T, B.T, D.T))
 
 
 @dataclass(frozen=True)
@@ -178,6 +192,28 @@ class VertexSolution:
     status: str
     phi: NDArray[np.float64] | None
     gamma: float
+
+
+def feedthrough_lmi(M: Matrix, bound: float, m: int, q2: int) -> tuple[Matrix, NDArray[np.float64]]:
+    """``||F_w2||_2 <= bound`` as ``S0 + sum_i phi_i Sp[i] = [[c I, F_w2], [F_w2^T, c I]] >= 0`` (``vec(F_w2) = Mw phi``).
+
+    Parameters
+    ----------
+    M
+        The whitening, ``theta = M phi`` (``vec(F_w2)`` its last ``m q2`` rows, column-major).
+    bound
+        The bound ``c``.
+    m, q2
+        Shape of ``F_w2``.
+    """
+    Mw = M[M.shape[0] - m * q2:]
+    p = M.shape[1]
+    S0 = np.eye(m + q2) * float(bound)
+    Sp = np.zeros((p, m + q2, m + q2))
+    for i in range(p):
+        G = Mw[:, i].reshape((m, q2), order="F")
+        Sp[i, :m, m:], Sp[i, m:, :m] = G, G.T
+    return S0, Sp
 
 
 def vertex_program(ch1: Channel, vertices: Sequence[Channel], M: Matrix, *, index: float = 0.0,
@@ -221,13 +257,7 @@ def vertex_program(ch1: Channel, vertices: Sequence[Channel], M: Matrix, *, inde
     for k, E, c in zip(ks, Es, cols):
         cones += positive_real_cones(k, pcols, c, nvar, E, 2.0 * index)
     if feedthrough is not None:
-        Mw = M[M.shape[0] - m * q2:]  # vec(F_w2) = Mw phi
-        S0 = np.eye(m + q2) * float(feedthrough)
-        Sp = np.zeros((p, m + q2, m + q2))
-        for i in range(p):
-            G = Mw[:, i].reshape((m, q2), order="F")
-            Sp[i, :m, m:], Sp[i, m:, :m] = G, G.T
-        cones.append(make_cone("psd", S0, Sp, pcols, nvar))
+        cones.append(make_cone("psd", *feedthrough_lmi(M, feedthrough, m, q2), pcols, nvar))
     c = np.zeros(nvar)
     c[0] = 1.0
     status, x, _ = conic_solve(c, cones)
@@ -322,12 +352,7 @@ def sampled_vertex_program(ch1: Channel, vertices: Sequence[Channel], M: Matrix,
         fixed += asymptotic_blocks(v, osp) + [b for b in dc_blocks(v) if osp == 0.0 or b.kind == "eq"]
     extra: list[Block] = []
     if feedthrough is not None:
-        Mw = M[M.shape[0] - m * q2:]
-        S0 = np.eye(m + q2) * float(feedthrough)
-        Sp = np.zeros((pphi, m + q2, m + q2))
-        for i in range(pphi):
-            G = Mw[:, i].reshape((m, q2), order="F")
-            Sp[i, :m, m:], Sp[i, m:, :m] = G, G.T
+        S0, Sp = feedthrough_lmi(M, feedthrough, m, q2)
         extra.append(Block(S0, np.zeros_like(S0), Sp, "psd", "feedthrough"))
     previous = None
     scales: list[float] | None = None

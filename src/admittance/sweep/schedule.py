@@ -130,9 +130,7 @@ def _envelope_design(family: PlantFamily, params: Mapping[str, float], problem: 
     """The envelope design of one case for its grid cell (:class:`CellEnvelope`)."""
     from ..envelope import Deployment, EnvironmentBox, design_for_envelope
 
-    q2 = problem.plant.q2
-    box = how.environment if how.environment is not None else EnvironmentBox(((0.0, 0.0),) * q2, ((0.0, 0.0),) * q2,
-                                                                             ((0.0, 0.0),) * q2)
+    box = how.environment if how.environment is not None else EnvironmentBox.uniform(problem.plant.q2)
     dep = how.deployment if how.deployment is not None else Deployment(rate)
     return design_for_envelope(problem, box, dep, cell_plants(family, params, cell), index=how.index, nominal=nominal)
 

@@ -111,7 +111,8 @@ def run_batch(spec: SweepSpec, batch: Sequence[tuple[str, Mapping[str, Any]]]) -
                     row.update(cross_check(params["gains"], family, params["own"], params["at"],
                                            rate=family.rate(params["at"], spec.default_rate)))
                 else:
-                    rate = family.rate(params.get("params", params), spec.default_rate)
+                    own = params["params"] if spec.envelope is not None else params  # a cell task: its case
+                    rate = family.rate(own, spec.default_rate)
                     if spec.mode is Mode.EVALUATE:
                         fixed = cast(FixedDesign, spec.fixed)  # an evaluate spec carries its design
                         sampled = st["sampled"].get(rate)
@@ -122,10 +123,8 @@ def run_batch(spec: SweepSpec, batch: Sequence[tuple[str, Mapping[str, Any]]]) -
                         row.update(evaluate_case(fixed, family, params, rate=rate, controller=st["controller"],
                                                  sampled=sampled, scenario=spec.scenario))
                     elif spec.envelope is not None:  # a design for the case's grid cell
-                        own = params["params"]
                         row.update(design_case(family, own, gamma=spec.gamma, gamma_margin=spec.gamma_margin,
-                                               rate=family.rate(own, spec.default_rate), cell=params["cell"],
-                                               envelope=spec.envelope))
+                                               rate=rate, cell=params["cell"], envelope=spec.envelope))
                     else:
                         row.update(design_case(family, params, gamma=spec.gamma, gamma_margin=spec.gamma_margin,
                                                rate=rate))
