@@ -196,10 +196,11 @@ def test_cli_envelope_without_design_mode_is_one_error_line(capsys, tmp_path):
 
 
 @pytest.mark.slow
-def test_why_a_coupled_schedule_over_stiffness_cannot_be_passive_with_the_nominal_feedback():
-    # The README's argument, measured: near DC T_z2w2 = jw G1 + O(w^2), passivity needs G1 symmetric; the nominal
-    # feedback's static gain from the angles to u is not symmetric, so a stiffness change leaves G1 skew under the
-    # nominal gains (on the own plant it is symmetric to rounding).
+def test_why_a_coupled_cell_moves_the_gains_off_the_nominal_optimum():
+    # The README's argument, measured: near DC T_z2w2 = jw G1 + O(w^2), passivity needs G1 symmetric (an exact
+    # equality of the program); the nominal feedback's static gain from the angles to u is not symmetric, so a
+    # stiffness change leaves G1 skew under the nominal gains (on the own plant it is symmetric to rounding), and the
+    # feed-forward has to move away from the nominal optimum to restore it on every plant of the cell.
     from admittance.config import load_config
 
     cfg = load_config("examples/arm7.toml")
@@ -270,13 +271,41 @@ def test_a_declared_deployment_and_index_are_used_by_each_cell(tmp_path):
     assert res.summary["regions"]["neighbour_checks_passive"] == 2
 
 
+def test_repeated_equalities_of_several_plants_are_merged_into_independent_rows():
+    # Two plants with the same G1 rows (one rounded differently), a third whose rows are combinations of them: the
+    # zero cone the solver gets has the rank of the rows and a right-hand side consistent to rounding.
+    from admittance.feedforward.blocks import Block, independent_equalities
+
+    rng = np.random.default_rng(3)
+    A = rng.standard_normal((3, 5))  # 3 rows in 5 variables (Sphi is (variables, rows))
+    b = rng.standard_normal(3)
+    eqs = [Block(b, np.zeros(3), A.T.copy(), "eq", "a"),
+           Block(b + 1e-16 * rng.standard_normal(3), np.zeros(3), (A + 1e-17 * rng.standard_normal(A.shape)).T, "eq", "b"),
+           Block(np.array([b[0] + b[1]]), np.zeros(1), (A[0] + A[1])[:, None], "eq", "c")]
+    psd = Block(np.eye(2), np.zeros((2, 2)), np.zeros((5, 2, 2)), "psd", "p")
+    out, residual = independent_equalities([psd, *eqs])
+    assert out[0] is psd and len(out) == 2 and out[1].kind == "eq"
+    assert out[1].S0.shape == (3,) and residual < 1e-14
+    x = np.linalg.lstsq(out[1].Sphi.T, -out[1].S0, rcond=None)[0]  # a solution of the merged rows solves every block
+    for e in eqs:
+        assert np.abs(e.S0 + e.Sphi.T @ x).max() < 1e-12
+    # A direction no gain moves, with a constant part: reported, to be judged infeasible as a constant block is.
+    const = Block(np.array([1e-3]), np.zeros(1), np.zeros((5, 1)), "eq", "const")
+    _, residual = independent_equalities([*eqs, const])
+    assert residual > 1e-4
+    assert independent_equalities([psd, eqs[0]]) == ([psd, eqs[0]], 0.0)  # one equality: left as it is
+
+
 @pytest.mark.slow
-def test_a_coupled_cell_is_certified_only_by_drowning_the_feedback():
-    # The README's figures: the 7-joint arm's stiffness cell (x 0.5 to x 7/6 around x 5/6) is certified (after the
-    # program is tightened, on this machine's kernel) at a price of hundreds, with a force feed-through of about 1,500 (nominal 4.2), and
-    # sampled at 1 kHz the design is much further from passive than the nominal one.
+def test_a_coupled_cell_is_certified_without_drowning_the_feedback(monkeypatch):
+    # The README's figures: the 7-joint arm's stiffness cell (x 0.5 to x 7/6 around x 5/6) is certified at a price of
+    # x7.2 with a force feed-through of 26 (nominal 4.2), and sampled at 1 kHz it is closer to passive than the
+    # nominal design. Each of the two rules it needs, taken away, gives the drowning design sessions saw before
+    # (x345 - x348, ||F_w2|| 1,250 - 1,470): the plants' repeated DC equalities merged into independent rows, and a
+    # member's margin at DC to rounding decided by its output index wherever in the DC regime the minimiser lands.
     from admittance._lti import Sampled
     from admittance.config import load_config
+    from admittance.feedforward import blocks
     from admittance.sampled import sampled_passivity
 
     fam = PlantFamily(load_config("examples/arm7.toml").problem)
@@ -286,13 +315,21 @@ def test_a_coupled_cell_is_certified_only_by_drowning_the_feedback():
     plants = cell_plants(fam, own, cell_ranges(own, [("stiffness_scale", 0.5), ("stiffness_scale", 7.0 / 6.0)]))
     z = ((0.0, 0.0),) * p.plant.q2
     ed = design_for_envelope(p, EnvironmentBox(z, z, z), Deployment(RATE), plants, nominal=nom)
-    assert ed.certified  # tightened on Haswell/Zen; under Prescott's kernels the plain optimum is certified as it is
+    assert ed.certified and "tightened" not in ed.design.feedforward.note
     fw2, fw2_nom = (float(np.linalg.norm(d.feedforward.Fw2, 2)) for d in (ed.design, nom))
-    assert ed.price > 100 and fw2 > 100 * fw2_nom
+    assert 2 < ed.price < 10 and fw2 < 10 * fw2_nom
     for _, pl in plants.items():  # the loops built here: passive on every plant of the cell
         assert transposed_output_index(closed_admittance(p, pl, ed.design.controller))[0]
     margin = sampled_passivity(p, Sampled(ed.design.sampled_controller(RATE).system, 1 / RATE), RATE).margin
     margin_nom = sampled_passivity(p, Sampled(nom.sampled_controller(RATE).system, 1 / RATE), RATE).margin
-    assert margin < 10 * margin_nom < 0
+    assert margin_nom < 1000 * margin  # nominal -6.3e-5, the cell's design -6.6e-11 (both negative or rounding)
     print(f"price {ed.price:.4g}, ||F_w2|| {fw2:.4g} (nominal {fw2_nom:.3g}); sampled margin {margin:.3g} "
           f"(nominal {margin_nom:.3g})")
+    with monkeypatch.context() as mp:
+        mp.setattr(blocks, "independent_equalities", lambda bl: (list(bl), 0.0))
+        drowned = design_for_envelope(p, EnvironmentBox(z, z, z), Deployment(RATE), plants, nominal=nom)
+        assert drowned.price > 100
+    with monkeypatch.context() as mp:
+        mp.setattr(envelope_design, "DC_REGIME_RTOL", 0.0)
+        drowned = design_for_envelope(p, EnvironmentBox(z, z, z), Deployment(RATE), plants, nominal=nom)
+        assert drowned.price > 100

@@ -30,6 +30,7 @@ __all__ = [
     "AUTO_KYP_MAX_STATES", "DC_NULL_TOL", "INFEASIBLE_MARGIN_TOL", "CONSTANT_BLOCK_TOL", "VANISHING_TOL",
     "ASSEMBLY_TOL", "RESTORATION_COST_TOL", "NORM_CROSSCHECK_RTOL", "TIGHT_BOUND_RTOL", "PEAK_BAND", "VALLEY_BAND",
     "PINNED_RTOL", "DUAL_SUPPORT_RTOL", "DUAL_PURIFY_LEVELS", "ROUNDING_VERDICT_FACTOR", "CONSTANT_FAIL_TOL", "PASSIVITY_SCREEN_TOL", "CUT_MERGE_RTOL",
+    "EQUALITY_RANK_RTOL",
     "FREQUENCY_MERGE_RTOL", "STALL_MARGIN", "MARGIN_SOLVER_TOL", "RESTORATION_BISECTION_RTOL",
     "IPM_INACCURATE_TOL", "MODAL_COND_MAX",
     # deployment at a rate (admittance.export.rate)
@@ -244,6 +245,9 @@ PASSIVITY_SCREEN_TOL = 1e-9
 #: Passivity cuts closer than this (relative) are merged: the exact test's worst frequency is refined to about
 #: 1e-8, so closer cuts repeat one constraint and upset the solver.
 CUT_MERGE_RTOL = 1e-7
+#: Directions of the stacked exact equalities of several plants (``G1``, ``CB`` symmetric) with singular value below
+#: this, relative to the largest, are rounding of repeated rows, not constraints (7-joint cell: 9e-4, then 7e-12).
+EQUALITY_RANK_RTOL = 1e-8
 #: Default relative distance below which two candidate frequencies are one.
 FREQUENCY_MERGE_RTOL = 1e-9
 #: Exact passivity violations smaller than this (relative to ``||T_z2w2||``) that persist for three iterates
@@ -341,9 +345,13 @@ ENVELOPE_LIMIT_BACKOFF = 0.01
 #: largest gain on a frequency grid): ``T + T^H >= 2 rho T T^H >= 0``.
 #: 1e-8 is ten times the level-set test's relative accuracy.
 ENVELOPE_INDEX_FLOOR = 1e-8
+#: "At DC" for that rule: a worst frequency below this fraction of the slowest pole's magnitude, where
+#: ``T = jw G1 + O(w^2)`` to this order; the minimiser of a margin that is rounding there lands anywhere in it
+#: (measured on a 7-joint cell: 3e-12 to 7e-8 rad/s against a slowest pole of 0.38 rad/s).
+DC_REGIME_RTOL = 1e-4
 
 #: Relative tolerance of the exact passivity verdict (:func:`admittance.analysis.passivity`'s default ``tol``):
 #: the margin may be ``-PASSIVITY_RTOL * ||G||`` (rounding of a response evaluated as ``C (jwI - A)^-1 B``).
 PASSIVITY_RTOL = 1e-9
 
-__all__ += ["ENVELOPE_INDEX_RTOL", "ENVELOPE_LIMIT_BACKOFF", "ENVELOPE_INDEX_FLOOR", "PASSIVITY_RTOL"]
+__all__ += ["ENVELOPE_INDEX_RTOL", "ENVELOPE_LIMIT_BACKOFF", "ENVELOPE_INDEX_FLOOR", "DC_REGIME_RTOL", "PASSIVITY_RTOL"]

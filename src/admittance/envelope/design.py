@@ -90,7 +90,7 @@ from ..controller import assemble_controller, sampled_controller
 from ..exceptions import EnvelopeError, InfeasibleError, InvalidInputError
 from ..problem import AdmittanceProblem
 from ..synthesis import Design, design
-from ..tolerances import ENVELOPE_INDEX_FLOOR, ENVELOPE_INDEX_RTOL
+from ..tolerances import DC_REGIME_RTOL, ENVELOPE_INDEX_FLOOR, ENVELOPE_INDEX_RTOL
 from .box import Deployment, EnvironmentBox
 from .coverage import DEFAULT_MAX_CELLS, BoxStability, box_stability, limit_cells
 from .declared import Uncertainty
@@ -366,10 +366,12 @@ def certify_member(problem: AdmittanceProblem, plant: AdmittanceProblem, K: SS, 
     res = transposed_passivity(T)
     passive, rho, verdict = bool(res.passive), float(res.output_index), res.verdict
     # Passive within the test's tolerance only at DC, where T_z2w2 vanishes for every gain on a model with
-    # stiffness (the margin there is the rounding of a vanishing response), but with an output index clearly
-    # positive against the size of T: T + T^H >= 2 rho T T^H >= 0 decides it.
+    # stiffness (the margin there is the rounding of a vanishing response; its minimiser lands anywhere below
+    # DC_REGIME_RTOL of the slowest pole), but with an output index clearly positive against the size of T:
+    # T + T^H >= 2 rho T T^H >= 0 decides it.
     strict = verdict == "passive"
-    if not strict and passive and res.frequency == 0.0 and math.isfinite(rho) and rho > 0:
+    at_dc = res.frequency <= DC_REGIME_RTOL * float(np.abs(np.linalg.eigvals(T.A)).min(initial=np.inf))
+    if not strict and passive and at_dc and math.isfinite(rho) and rho > 0:
         strict = rho * _size(T) >= ENVELOPE_INDEX_FLOOR
     if not passive:
         v = "fails"

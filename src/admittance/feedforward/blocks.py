@@ -21,7 +21,7 @@ from ..tolerances import CONSTANT_BLOCK_TOL
 from .channels import Channel, SplitChannel, dc_null, hermitian_min_curve, local_extrema
 
 __all__ = ["Block", "norm_block", "frobenius_block", "passivity_block", "asymptotic_blocks", "dc_blocks", "block_size", "cone_slack",
-           "PreparedPassivity", "prepare_passivity", "SampledSolution", "solve_sampled", "passivity_violations"]
+           "PreparedPassivity", "prepare_passivity", "independent_equalities", "SampledSolution", "solve_sampled", "passivity_violations"]
 
 
 def _embed(M: NDArray[Any], real: bool) -> NDArray[np.float64]:
@@ -311,6 +311,52 @@ def prepare_passivity(blocks: list[Block]) -> PreparedPassivity:
         c = 1.0 / block_size(b)
         kept.append(Block(b.S0 * c, b.St * c, b.Sphi * c, b.kind, b.tag))
     return PreparedPassivity(kept, worst, where, ref)
+
+
+def independent_equalities(blocks: list[Block]) -> tuple[list[Block], float]:
+    """The equality blocks of ``blocks`` merged into one of linearly independent rows, and its constant residual.
+
+    The exact equalities of several plants (``G1`` symmetric at DC, ``CB`` symmetric at infinity) repeat one
+    another: plants that differ only in damping or inertia have the same ``G1`` rows, and the rows of
+    neighbouring plants span nearly the same space. Stacked, they form a zero cone of low numerical rank whose
+    right-hand side is inconsistent at rounding, and the interior point satisfies that inconsistency by moving far
+    along the near-null directions (measured on a 7-joint cell: a force feed-through of ~1,500 instead of the nominal
+    ~4). The rows are replaced by their projection on the directions with singular value above
+    :data:`~admittance.tolerances.EQUALITY_RANK_RTOL` of the largest; what the dropped directions leave of the
+    constant part is returned (relative to the rows' scale), to be judged as a constant block is.
+
+    Parameters
+    ----------
+    blocks : list of Block
+        Blocks scaled to unit size (:func:`prepare_passivity`); the equalities must not depend on ``t``.
+
+    Returns
+    -------
+    blocks : list of Block
+        The non-equality blocks, then the merged equality (if any).
+    residual : float
+        Largest entry of the constant part in the dropped directions (0 without equalities).
+    """
+    from ..tolerances import EQUALITY_RANK_RTOL
+
+    eqs = [b for b in blocks if b.kind == "eq"]
+    if len(eqs) < 2:
+        return list(blocks), 0.0
+    rest = [b for b in blocks if b.kind != "eq"]
+    p = eqs[0].Sphi.shape[0]
+    S0 = np.concatenate([b.S0.ravel() for b in eqs])
+    St = np.concatenate([b.St.ravel() for b in eqs])
+    if np.any(St != 0.0):
+        raise ValueError("independent_equalities: an equality depends on t")
+    Sp = np.concatenate([b.Sphi.reshape(p, -1) for b in eqs], axis=1)  # (p, rows)
+    U, s, _ = np.linalg.svd(Sp.T, full_matrices=False)
+    if s.size == 0 or s[0] == 0.0:
+        return rest, float(np.abs(S0).max(initial=0.0))
+    Ur = U[:, s > EQUALITY_RANK_RTOL * s[0]]
+    residual = float(np.abs(S0 - Ur @ (Ur.T @ S0)).max(initial=0.0))
+    c0 = Ur.T @ S0
+    merged = Block(c0, np.zeros_like(c0), Sp @ Ur, "eq", f"{len(eqs)} equalities ({Ur.shape[1]} independent rows)")
+    return rest + [merged], residual
 
 
 @dataclass

@@ -330,6 +330,7 @@ def sampled_vertex_program(ch1: Channel, vertices: Sequence[Channel], M: Matrix,
         Block,
         asymptotic_blocks,
         dc_blocks,
+        independent_equalities,
         norm_block,
         passivity_block,
         passivity_violations,
@@ -375,7 +376,10 @@ def sampled_vertex_program(ch1: Channel, vertices: Sequence[Channel], M: Matrix,
         prep = prepare_passivity(pblocks)
         if prep.worst < -CONSTANT_FAIL_TOL * prep.ref:
             return VertexSolution("infeasible", None, np.nan)
-        blocks = [nblock(w) for w in norm_freqs] + prep.kept + extra
+        kept, residual = independent_equalities(prep.kept)  # the plants' equalities repeat one another
+        if residual > CONSTANT_FAIL_TOL:
+            return VertexSolution("infeasible", None, np.nan)
+        blocks = [nblock(w) for w in norm_freqs] + kept + extra
         sol = solve_sampled(blocks, pphi, start=previous)
         if sol.status not in OK or sol.phi is None:
             return VertexSolution(sol.status, None, np.nan)
