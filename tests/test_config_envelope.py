@@ -153,8 +153,9 @@ def test_lever_per_joint_on_a_joints_model():
 def test_uncertainty_names_are_the_sweeps():
     # One table of parameters: the [uncertainty] keys are the sweep's names, and its ranges are sweep cases.
     assert set(UNCERTAIN_PARAMETERS) <= set(PARAMETERS)
-    # passivity_index is the margin every plant keeps (not a range of the plant): the Envelope's own.
-    assert UNCERTAINTY_KEYS == {*UNCERTAIN_PARAMETERS, "lever", "pose", "passivity_index"}
+    # passivity_index is the margin every plant keeps and align_stiffness how their feedback is built (not ranges
+    # of the plant): the Envelope's own.
+    assert UNCERTAINTY_KEYS == {*UNCERTAIN_PARAMETERS, "lever", "pose", "passivity_index", "align_stiffness"}
     unc = load_config(EXAMPLES / "paper_envelope.toml").envelope.uncertainty
     ranges = unc.ranges()
     assert ranges == {"payload": (-2.0, 2.0), "damping_scale": (0.5, 1.5)}
@@ -332,3 +333,12 @@ def test_the_passivity_index_is_declared_with_the_uncertainty_and_bad_values_are
             parse_config(PAPER + f"\n[uncertainty]\npassivity_index = {bad}\n")
     with pytest.raises(InvalidInputError, match="passivity_index"):
         Envelope(passivity_index=-0.5)
+
+
+def test_align_stiffness_is_a_flag_of_the_envelope():
+    cfg = parse_config(TWO_LINK + "\n[uncertainty]\nalign_stiffness = true\n")
+    assert cfg.envelope.align_stiffness and cfg.envelope.uncertainty is None
+    assert cfg.envelope.to_dict()["uncertainty"] == {"align_stiffness": True}
+    assert not parse_config(TWO_LINK + "\n[uncertainty]\npassivity_index = 1.0\n").envelope.align_stiffness
+    with pytest.raises(ConfigError, match="uncertainty.align_stiffness must be true or false"):
+        parse_config(TWO_LINK + "\n[uncertainty]\nalign_stiffness = 1\n")

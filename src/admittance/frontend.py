@@ -385,7 +385,8 @@ def envelope_design(cfg: DesignConfig, result: Design,
         progress(f"design for the envelope at {env.deployment.rate:g} Hz (every plant of the uncertainty, "
                  "the box verified)")
     return design_for_envelope(cfg.problem, env.environment, env.deployment, env.uncertainty,
-                               index=env.passivity_index, nominal=result, progress=progress)
+                               index=env.passivity_index, nominal=result, align_stiffness=env.align_stiffness,
+                               progress=progress)
 
 
 def scenario_changes(duration: Optional[float], rate: Optional[float], noise: Optional[float]) -> dict[str, float]:

@@ -376,21 +376,23 @@ def robustification_controller(problem: AdmittanceProblem, F: Matrix, L: Matrix,
 
 
 def central_closed_loop(problem: AdmittanceProblem, central: SS) -> SS:
-    """``T_z1w1`` of plant (6), (9) with ``w2 = 0`` under a strictly proper ``y -> u`` controller: (19).
+    """``T_z1w1`` of plant (6), (9) with ``w2 = 0`` under a ``y -> u`` controller: (19).
 
     Parameters
     ----------
     problem : AdmittanceProblem
         The design problem.
     central : SS
-        A strictly proper controller ``y -> u`` (the central controller).
+        A controller ``y -> u``: the central controller (strictly proper), or the feedback of a
+        controller (11) whose ``Q`` has a direct term
+        (:func:`admittance.envelope.alignment.align_static_stiffness`).
     """
     P = problem.plant
-    Ah, Bh, Fh, _ = central
-    A = np.block([[P.A, P.B3 @ Fh], [Bh @ P.C3, Ah]])
-    B = np.vstack([P.B1, Bh @ P.D31])
-    C = np.hstack([P.C1, P.D13 @ Fh])
-    return SS(A, B, C, np.zeros((P.q3, P.q1)))
+    Ah, Bh, Fh, Dh = (np.atleast_2d(np.asarray(X, dtype=float)) for X in central)
+    A = np.block([[P.A + P.B3 @ Dh @ P.C3, P.B3 @ Fh], [Bh @ P.C3, Ah]])
+    B = np.vstack([P.B1 + P.B3 @ Dh @ P.D31, Bh @ P.D31])
+    C = np.hstack([P.C1 + P.D13 @ Dh @ P.C3, P.D13 @ Fh])
+    return SS(A, B, C, P.D13 @ Dh @ P.D31)
 
 
 def w1_loop(problem: AdmittanceProblem, controller: SS) -> SS:

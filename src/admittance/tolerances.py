@@ -355,3 +355,10 @@ DC_REGIME_RTOL = 1e-4
 PASSIVITY_RTOL = 1e-9
 
 __all__ += ["ENVELOPE_INDEX_RTOL", "ENVELOPE_LIMIT_BACKOFF", "ENVELOPE_INDEX_FLOOR", "DC_REGIME_RTOL", "PASSIVITY_RTOL"]
+
+#: The loop built with an aligned ``Q`` (:func:`admittance.envelope.alignment.align_static_stiffness`) must have
+#: the static stiffness ``c K_d`` to this relative error: the correction is computed by solves with the
+#: controller's static map (condition ~1e8 on a 7-joint arm), the loop's stiffness by an independent solve.
+ALIGNMENT_RTOL = 1e-6
+
+__all__ += ["ALIGNMENT_RTOL"]

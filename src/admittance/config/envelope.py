@@ -184,6 +184,13 @@ def envelope_from_tables(data: dict[str, Any], problem: AdmittanceProblem, model
         if index < 0:
             raise ConfigError("uncertainty.passivity_index is the least damping the port renders (output-strict "
                               f"passivity index) and must be >= 0; found {index!r}", "uncertainty.passivity_index")
+    align = False
+    if "align_stiffness" in body:  # how the cell's feedback is built, not a range of the plant: the Envelope's own
+        align = body.pop("align_stiffness")
+        if not isinstance(align, bool):
+            raise ConfigError(f"uncertainty.align_stiffness must be true or false; found {align!r}",
+                              "uncertainty.align_stiffness")
     uncertainty = _uncertainty(body, data, problem, model) if body else None
     deployment = _deployment(data["deployment"]) if "deployment" in data else None
-    return Envelope(environment=environment, uncertainty=uncertainty, deployment=deployment, passivity_index=index)
+    return Envelope(environment=environment, uncertainty=uncertainty, deployment=deployment, passivity_index=index,
+                    align_stiffness=align)

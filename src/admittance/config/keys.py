@@ -72,7 +72,7 @@ URDF_KEYS = {
 ENVIRONMENT_KEYS = {"mass", "damping", "stiffness"}
 #: ``[uncertainty]``: ranges of the sweep's parameters (:data:`~admittance.parameters.UNCERTAIN_PARAMETERS`),
 #: the payload's lever and a pose box (:class:`~admittance.envelope.declared.Uncertainty`).
-UNCERTAINTY_KEYS = {*UNCERTAIN_PARAMETERS, "lever", "pose", "passivity_index"}
+UNCERTAINTY_KEYS = {*UNCERTAIN_PARAMETERS, "lever", "pose", "passivity_index", "align_stiffness"}
 #: ``[deployment]``: how the controller runs (:class:`~admittance.envelope.box.Deployment`).
 DEPLOYMENT_KEYS = {"rate", "delay_samples", "filter_cutoff", "filter_order", "hold"}
 #: The tables of the declared operating envelope (each optional).

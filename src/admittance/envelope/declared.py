@@ -195,6 +195,10 @@ class Envelope:
         The output-strict passivity index every plant of the uncertainty set keeps under the envelope
         design (``[uncertainty] passivity_index``; for one port the least damping the port renders,
         ``min_omega Re Z``, in the port's damping units); 0: plain passivity.
+    align_stiffness
+        ``[uncertainty] align_stiffness``: design with a ``Q`` that aligns the loop's static stiffness with the
+        desired one (:func:`~admittance.envelope.alignment.align_static_stiffness`), so that a cell of plants of a
+        coupled robot shares the feedback; ``||T_z1w1||`` pays, measured and reported.
 
     Examples
     --------
@@ -207,8 +211,11 @@ class Envelope:
     uncertainty: Uncertainty | None = None
     deployment: Deployment | None = None
     passivity_index: float = 0.0
+    align_stiffness: bool = False
 
     def __post_init__(self) -> None:
+        if not isinstance(self.align_stiffness, bool):
+            raise InvalidInputError(f"align_stiffness must be True or False; found {self.align_stiffness!r}")
         for f, kind in zip(fields(self), (EnvironmentBox, Uncertainty, Deployment)):
             value = getattr(self, f.name)
             if value is not None and not isinstance(value, kind):
@@ -229,9 +236,10 @@ class Envelope:
         if self.environment is not None:
             box = self.environment
             out["environment"] = {k: [list(r) for r in getattr(box, k)] for k in ("mass", "damping", "stiffness")}
-        if self.uncertainty is not None or self.passivity_index:
+        if self.uncertainty is not None or self.passivity_index or self.align_stiffness:
             out["uncertainty"] = {**({} if self.uncertainty is None else self.uncertainty.to_dict()),
-                                  **({"passivity_index": self.passivity_index} if self.passivity_index else {})}
+                                  **({"passivity_index": self.passivity_index} if self.passivity_index else {}),
+                                  **({"align_stiffness": True} if self.align_stiffness else {})}
         if self.deployment is not None:
             d = self.deployment
             dep: dict[str, Any] = {"rate": d.rate, "delay_samples": d.delay_samples}

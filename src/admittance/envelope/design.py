@@ -91,6 +91,7 @@ from ..exceptions import EnvelopeError, InfeasibleError, InvalidInputError
 from ..problem import AdmittanceProblem
 from ..synthesis import Design, design
 from ..tolerances import DC_REGIME_RTOL, ENVELOPE_INDEX_FLOOR, ENVELOPE_INDEX_RTOL
+from .alignment import StiffnessAlignment, align_static_stiffness
 from .box import Deployment, EnvironmentBox
 from .coverage import DEFAULT_MAX_CELLS, BoxStability, box_stability, limit_cells
 from .declared import Uncertainty
@@ -168,6 +169,9 @@ class EnvelopeDesign:
         The same for the nominal design.
     timings
         Seconds per step.
+    alignment
+        With ``align_stiffness``: the aligned ``Q`` and the robustness it cost
+        (:class:`~admittance.envelope.alignment.StiffnessAlignment`); ``nominal`` is then the design with that ``Q``.
     """
 
     design: Design
@@ -183,6 +187,7 @@ class EnvelopeDesign:
     screen_radius: float
     nominal_screen_radius: float
     timings: dict[str, float] = field(default_factory=dict)
+    alignment: StiffnessAlignment | None = None
 
     @property
     def hinf_nominal(self) -> float:
@@ -229,7 +234,12 @@ class EnvelopeDesign:
                 f"plants certified passive with output index >= {self.index:g} (worst {self.worst_index():.4g}); "
                 f"screened spectral radius {self.nominal_screen_radius:.6g} (nominal design) -> {self.screen_radius:.6g}; "
                 f"box {boxes}" + ("" if self.port is None else f"; {self.port.describe()}")
-                + f"; environment box {self.environment.describe()}; the loop linear, exactly as modelled")
+                + f"; environment box {self.environment.describe()}; the loop linear, exactly as modelled"
+                + ("" if self.alignment is None else
+                   f"; Q aligned so that the loop's static stiffness is {self.alignment.scale:.4g} K_d: "
+                   f"||T_z1w1||_inf {self.alignment.hinf_z1w1_theorem1:.6g} (Theorem 1's Q) -> "
+                   f"{self.alignment.hinf_z1w1:.6g}, gamma {self.alignment.gamma:.6g} "
+                   f"({'met' if self.alignment.robust else 'not met'})"))
 
     def to_dict(self) -> dict[str, Any]:
         """The JSON ``envelope`` object: rate, delay, filter, environment, uncertainty, verdicts, price."""
@@ -260,6 +270,7 @@ class EnvelopeDesign:
                                                               "describe": self.port.describe()},
             "price": {"hinf_z1w2_nominal": self.hinf_nominal, "hinf_z1w2_envelope": self.hinf_envelope,
                       "ratio": self.price},
+            "stiffness_alignment": None if self.alignment is None else self.alignment.as_dict(),
             "margins": {"worst_output_index": self.worst_index(),
                         "screen_radius_nominal_design": self.nominal_screen_radius,
                         "screen_radius_envelope_design": self.screen_radius},
@@ -408,6 +419,7 @@ def design_for_envelope(
     max_cells: int = DEFAULT_MAX_CELLS,
     bisection_steps: int = 7,
     nominal: Design | None = None,
+    align_stiffness: bool = False,
     progress: Callable[[str], None] | None = None,
 ) -> EnvelopeDesign:
     """Design the controller (11) for the declared envelope and certify it (module docstring).
@@ -441,6 +453,11 @@ def design_for_envelope(
         Steps of the bisection on the feed-through bound.
     nominal
         The nominal design, if already computed (``design(problem, gamma=gamma)``).
+    align_stiffness
+        Replace Theorem 1's ``Q`` by one whose static gain makes the nominal loop's static stiffness a multiple
+        of the desired one (:func:`~admittance.envelope.alignment.align_static_stiffness`): a cell of plants of a
+        coupled robot then shares the feedback at little price in ``||T_z1w2||``, and ``||T_z1w1||`` pays
+        (measured, reported; a joint-space port only).
     progress
         Called with one line as each plant's box is verified (the verification is the long part).
 
@@ -473,6 +490,10 @@ def design_for_envelope(
     timings: dict[str, float] = {}
     t0 = time.perf_counter()
     nom = nominal if nominal is not None else design(problem, gamma=gamma)
+    alignment = None
+    if align_stiffness:  # Q's static gain aligns the loop's static stiffness with the desired one (alignment.py)
+        alignment = align_static_stiffness(problem, nom)
+        nom = alignment.design
     t1 = time.perf_counter()
     timings["nominal_design"] = t1 - t0
     P = problem.plant
@@ -644,7 +665,7 @@ def design_for_envelope(
     timings["total"] = time.perf_counter() - t0
     result = EnvelopeDesign(env_design, nom, environment, deployment,
                             uncertainty if isinstance(uncertainty, ParameterBox) else None, float(index), bound,
-                            members, boxes, port, radius, nominal_screen, timings)
+                            members, boxes, port, radius, nominal_screen, timings, alignment)
     if not result.certified:
         raise _refusal(result, problem, Kd, limit_cells(max_cells))
     return result
@@ -764,6 +785,9 @@ def _refusal(result: EnvelopeDesign, problem: AdmittanceProblem, Kd: SS, max_cel
                       "slow coupled poles off the unit circle)" if result.index == 0 else
                       f"a larger passivity index than {result.index:g}")
                      + f" or a larger cell budget (max_cells; {max_cells} per bisection step here)")
+    if failed and result.alignment is None and len(result.members) > 1 and problem.plant.m > 1:
+        hints.append("a Q that aligns the loop's static stiffness with the desired one, so that the plants share the "
+                     "feedback ([uncertainty] align_stiffness = true, joint-space ports; ||T_z1w1|| pays)")
     if dep.delay_samples:
         hints.append("no computational delay (delay_samples = 0)")
     msg = (f"the envelope cannot be certified at {dep.describe()}: " + "; ".join(what)

@@ -200,7 +200,7 @@ def run_sweep(
             getattr(declared, k) is not None for k in ("payload", "inertia_scale", "damping_scale", "stiffness_scale",
                                                        "pose")):
         raise InvalidInputError("in a design sweep with envelope each case's uncertainty is its grid cell: give the "
-                                "[uncertainty] ranges as --grid axes (passivity_index alone is kept)")
+                                "[uncertainty] ranges as --grid axes (passivity_index and align_stiffness alone are kept)")
     if envelope:
         env_cfg = getattr(cfg, "envelope", None)
         params = set(cases.parameters)
@@ -337,7 +337,7 @@ def _cell_envelope(cfg: Any) -> CellEnvelope:
     env = getattr(cfg, "envelope", None)
     if env is None:
         return CellEnvelope()
-    return CellEnvelope(env.environment, env.deployment, float(env.passivity_index))
+    return CellEnvelope(env.environment, env.deployment, float(env.passivity_index), bool(env.align_stiffness))
 
 
 def _resolve_design(design: Any, problem: AdmittanceProblem, gamma: Any, gamma_margin: float) -> FixedDesign:

@@ -62,11 +62,15 @@ class CellEnvelope:
         The declared deployment, or ``None`` (the case's rate, no delay, no filter).
     index
         The declared output-strict passivity index.
+    align_stiffness
+        ``[uncertainty] align_stiffness``: each case's ``Q`` aligned
+        (:func:`~admittance.envelope.alignment.align_static_stiffness`).
     """
 
     environment: "EnvironmentBox | None" = None
     deployment: "Deployment | None" = None
     index: float = 0.0
+    align_stiffness: bool = False
 
 
 def cell_ranges(params: Mapping[str, float], neighbours: Mapping[str, float] | list[tuple[str, float]]
@@ -132,7 +136,8 @@ def _envelope_design(family: PlantFamily, params: Mapping[str, float], problem: 
 
     box = how.environment if how.environment is not None else EnvironmentBox.uniform(problem.plant.q2)
     dep = how.deployment if how.deployment is not None else Deployment(rate)
-    return design_for_envelope(problem, box, dep, cell_plants(family, params, cell), index=how.index, nominal=nominal)
+    return design_for_envelope(problem, box, dep, cell_plants(family, params, cell), index=how.index, nominal=nominal,
+                               align_stiffness=how.align_stiffness)
 
 
 def design_case(family: PlantFamily, params: Mapping[str, float], *, gamma: float | str, gamma_margin: float,
