@@ -11,6 +11,10 @@ A second row (full runs only): the issue's full box (limb to 1 kg m^2, damping t
 N m/rad) with a passivity index of 1, ``examples/paper_envelope.toml``: certified, and minutes long (the
 box certificates of five plants; they are cached on disk for later commands, not here).
 
+A fourth row (full runs only): the Panda (URDF, joint space) designed for one cell of the README's pose schedule
+with the aligned ``Q`` (``align_stiffness``). Target (issue #23): the Panda envelope design < 60 s; the issue's
+Cartesian Panda with a pose box on 7 joints is not designed (see the README).
+
 A third row: the 50 x 50 Z-width map of the exported paper controller at 1 kHz (limb mass 0-1 kg m^2 x
 contact stiffness 0-1e3 N m/rad, no damping; :func:`admittance.envelope.zwidth_map`). Target (issue #23): < 10 s.
 """
@@ -51,6 +55,38 @@ def _full_box() -> dict:
                     f"verification {res.timings['box_stability']:.1f} s over {cells} cells")
 
 
+def _panda_cell() -> dict:
+    """The Panda (URDF, joint space) designed for one cell of the README's pose schedule, with the aligned Q."""
+    label = "Panda envelope design (pose cell, aligned Q)"
+    size = "Panda URDF joints, q2 -0.844, q4 -2.244, cell +-0.089 rad (8 plants), 1 kHz"
+    try:
+        from admittance.config import load_config
+        from admittance.envelope import Deployment, EnvironmentBox, design_for_envelope
+        from admittance.sweep.plant import PlantFamily
+        from admittance.sweep.schedule import cell_plants, cell_ranges
+
+        fam = PlantFamily(load_config(os.path.join(os.path.dirname(__file__), "..", "examples",
+                                                   "panda_urdf_joints.toml")).problem)
+    except Exception as exc:  # the robots extra or the Panda's URDF missing
+        return row(label, size, float("nan"), {}, target="< 60 s", met=None, note=f"skipped: {exc}")
+    h = 0.8 / 9
+    own = {"q2": -1.2 + 4 * h, "q4": -2.6 + 4 * h}
+    t0 = time.perf_counter()
+    p = fam.problem(own)
+    plants = cell_plants(fam, own, cell_ranges(own, [(k, v + s) for k, v in own.items() for s in (-h, h)]))
+    z = ((0.0, 0.0),) * p.plant.q2
+    res = design_for_envelope(p, EnvironmentBox(z, z, z), Deployment(1000.0), plants, align_stiffness=True)
+    t = time.perf_counter() - t0
+    al = res.alignment
+    return row(label, size, t, {}, accuracy={"price ||T_z1w2||": res.price, "certified": float(res.certified),
+                                             "||T_z1w1|| aligned": al.hinf_z1w1 if al else float("nan")},
+               target="< 60 s", met=t < 60.0,
+               note=f"||T_z1w1|| {al.hinf_z1w1_theorem1:.4g} (Theorem 1's Q) -> {al.hinf_z1w1:.4g}, gamma "
+                    f"{al.gamma:.4g}; the issue's Cartesian Panda with a +-0.1 rad box on 7 joints "
+                    "(examples/panda_envelope.toml) is not designed (a Cartesian port cannot be aligned)"
+               if al else "")
+
+
 def rows(quick: bool) -> list[dict]:
     from admittance.envelope import Deployment, EnvironmentBox, ParameterBox, design_for_envelope
     from admittance.examples import paper
@@ -71,6 +107,7 @@ def rows(quick: bool) -> list[dict]:
                      f"||T_z1w2|| {res.hinf_nominal:.4g} -> {res.hinf_envelope:.4g}")]
     if not quick:
         rows_.append(_full_box())
+        rows_.append(_panda_cell())
     import numpy as np
 
     from admittance._lti import SS

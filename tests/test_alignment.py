@@ -55,8 +55,11 @@ def test_the_aligned_loop_has_the_desired_stiffness_shape_and_theorem2_i(arm7):
     T_al, T_0 = (closed_admittance(p, p, K) for K in (al.design.controller, d.controller))
     diff = control.ss(*T_al) - control.ss(*T_0)
     assert float(hinf_norm(diff)[0]) < 1e-8 * float(hinf_norm(T_0)[0])
-    assert al.design.theorem2.ok
+    assert al.design.theorem2.ok and al.design.theorem2["(ii) T_z1w1 = aligned feedback"].ok
     assert al.design.feedforward is d.feedforward
+    assert al.design.robust.central is d.robust.central and "not Theorem 1's" in al.design.robust.note
+    # The correction rolls off: the controller stays strictly proper (no encoder noise straight to the torque).
+    assert np.abs(np.asarray(al.design.controller.D)[:, :p.plant.p]).max() == 0.0
     # ||T_z1w1|| as reported, rebuilt: the loop w1 -> z1 of the plant under the aligned feedback.
     P = p.plant
     A, B, C, Dk = (np.asarray(X) for X in al.design.controller)
@@ -85,15 +88,19 @@ def test_the_static_map_is_the_linear_fractional_one(arm7):
     assert np.abs(static - lft).max() < 1e-9 * np.abs(static).max()
 
 
-def test_on_one_joint_the_own_scale_leaves_q_as_it_is():
+def test_on_one_joint_any_scale_is_reached_and_the_own_one_leaves_q_as_it_is():
     p = paper()
     d = design(p)
-    J11 = static_lft(p, d)[0]
     Dm = p.desired
     kd = float(np.linalg.inv(-Dm.Cd @ np.linalg.solve(Dm.Ad, np.linalg.solve(Dm.Ad, Dm.Bd)))[0, 0])
     S = float(_loop_stiffness(p, d.controller)[0, 0])
+    sizes = []
+    for c in (2.0 * S / kd, 0.5 * S / kd):  # the loop rebuilt by python-control has the stiffness asked for
+        al = align_static_stiffness(p, d, scale=c)
+        assert abs(float(_loop_stiffness(p, al.design.controller)[0, 0]) - c * kd) < 1e-8 * c * kd
+        sizes.append(float(np.abs(al.correction).max()))
     al = align_static_stiffness(p, d, scale=S / kd)
-    assert np.abs(al.correction).max() < 1e-9 * max(1.0, abs(float(J11[0, 0])))
+    assert np.abs(al.correction).max() < 1e-9 * min(sizes)
     assert abs(al.hinf_z1w1 - d.robust.hinf_z1w1) < 1e-9 * d.robust.hinf_z1w1
 
 
@@ -106,6 +113,17 @@ def test_a_coupled_cell_shares_the_aligned_feedback(arm7):
     assert ed.certified and ed.price < 1.001 and ed.alignment is not None
     for _, pl in plants.items():
         assert transposed_output_index(closed_admittance(p, pl, ed.design.controller))[0]
+    def g1_skew(K):  # the rendered static compliance's skew part on the cell's plants, nominal feed-forward
+        worst = 0.0
+        for _, pl in plants.items():
+            A, B, C, _ = closed_admittance(p, pl, K)
+            G1 = -C @ np.linalg.solve(A, np.linalg.solve(A, B))
+            worst = max(worst, float(np.abs(G1 - G1.T).max() / np.abs(G1).max()))
+        return worst
+
+    aligned_skew, skew = g1_skew(ed.nominal.controller), g1_skew(d.controller)
+    assert aligned_skew < 1e-4 * skew, (aligned_skew, skew)
+    print(f"G1 skew on the cell, relative: {aligned_skew:.2g} aligned, {skew:.2g} with Theorem 1's Q")
     out = ed.to_dict()["stiffness_alignment"]
     assert out["hinf_z1w1"] == ed.alignment.hinf_z1w1 and "Q aligned" in ed.describe()
 
@@ -120,6 +138,18 @@ def test_alignment_refuses_what_it_cannot_align(arm7):
     free = load_config("examples/two_link_free_elbow.toml").problem  # no desired stiffness on the elbow
     with pytest.raises(InvalidInputError, match="free axis"):
         align_static_stiffness(free, design(free))
+
+
+def test_a_config_that_cannot_be_aligned_is_refused_when_read(tmp_path, capsys):
+    from admittance.cli import main
+
+    text = open("examples/planar_arm.toml").read() + "\n[uncertainty]\nalign_stiffness = true\n"
+    cfg = tmp_path / "cart.toml"
+    cfg.write_text(text)
+    assert main(["design", str(cfg)]) == 2
+    err = capsys.readouterr().err
+    assert err.count("error:") == 1 and "uncertainty.align_stiffness" in err and "joint-space port" in err
+    assert "Traceback" not in err
 
 
 @pytest.mark.slow

@@ -378,7 +378,14 @@ def envelope_design(cfg: DesignConfig, result: Design,
         if env is not None and env.environment is not None:
             sys.stderr.write("note: [environment] without [deployment]: the design is not made for the envelope "
                              "(give the rate in [deployment])\n")
+        if env is not None and env.align_stiffness:
+            sys.stderr.write("note: [uncertainty] align_stiffness acts on a design for the envelope (with "
+                             "[environment] and [deployment]) or a design sweep with --envelope: this design "
+                             "keeps Theorem 1's Q\n")
         return None
+    if env.align_stiffness and env.uncertainty is None:
+        sys.stderr.write("note: [uncertainty] align_stiffness without uncertainty ranges: one plant, nothing to "
+                         "share; Theorem 1's Q is kept\n")
     from .envelope import design_for_envelope
 
     if progress is not None:

@@ -441,6 +441,12 @@ class RobustDesign:
         The same with the nominal controller (``Q = None``).
     closed_loop_poles
         Poles of the ``w1`` feedback loop with the complete controller.
+    feedback
+        ``None`` for Theorem 1's ``Q``. For a ``Q`` that is not Theorem 1's (aligned:
+        :func:`admittance.envelope.alignment.align_static_stiffness`) the feedback ``y -> u`` the
+        controller realizes, against which Theorem 2 (ii) is measured (``central`` stays Theorem 1's).
+    note
+        What ``Q`` is when it is not Theorem 1's (``""`` otherwise); ``hinf_z1w1`` may then exceed ``gamma``.
     """
 
     gamma: float
@@ -453,6 +459,8 @@ class RobustDesign:
     hinf_z1w1_without_q: float
     peak_frequency_without_q: float
     closed_loop_poles: NDArray[np.complex128]
+    feedback: SS | None = None
+    note: str = ""
 
     @property
     def P1(self) -> Matrix:

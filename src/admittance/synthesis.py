@@ -195,6 +195,7 @@ class Design:
                 "hinf_z1w1_without_q": R.hinf_z1w1_without_q,
                 "peak_frequency_without_q": R.peak_frequency_without_q,
                 "rho_P1P2": R.rho,
+                **({"note": R.note} if R.note else {}),
             },
             "controller": {
                 "A": _mat(K.A),

@@ -416,7 +416,8 @@ def check_theorem2(
     z1, z2 = slice(0, q3), slice(q3, q3 + P.q2)
     w2 = slice(q1, q1 + P.q2)
     T15_z1w2, T15_z2w2 = nominal_maps(problem, nominal.F, Fd, Fw2)
-    central = central_closed_loop(problem, robust.central)
+    aligned = robust.feedback is not None  # a Q that is not Theorem 1's: (ii) against the feedback it realizes
+    central = central_closed_loop(problem, robust.feedback if aligned else robust.central)
     # Each residual is relative to the norm of the map the statement is about, computed on its smallest
     # realization ((15) on [x; x_d], (19) on the central loop).
     ref1 = float(hinf_norm(T15_z1w2)[0]) if hinf_z1w2 is None else float(hinf_z1w2)
@@ -483,6 +484,9 @@ def check_theorem2(
         pairs["T_z1w2"][0], pairs["T_z2w2"][0], pairs["T_z1w2"][1], pairs["T_z2w2"][1],
         pairs["T_z1w2"][2], pairs["T_z2w2"][2],
         _measure("(ii) T_z1w1 = central", "T_z1w1 under (11) with Q against (19), the central controller alone",
+                 _central_difference(W1, central, n), tolerance(ref3, W1, central), ref3, part="ii") if not aligned else
+        _measure("(ii) T_z1w1 = aligned feedback", "T_z1w1 under (11) with the aligned Q against the plant under the "
+                 "feedback y -> u that controller realizes (T_z1w1 depends on (F, L, Q) only)",
                  _central_difference(W1, central, n), tolerance(ref3, W1, central), ref3, part="ii"),
     )
     report = Theorem2Report(checks=checks, rtol=float(rtol))

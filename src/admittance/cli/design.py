@@ -83,7 +83,9 @@ def print_design(result: Design) -> None:
     gains.add_row("", "||T_z1w2||_inf (exact)", f"{FF.hinf_z1w2:.10g} at {format_frequency(FF.peak_frequency)}")
     gains.add_row("", "certified lower bound", f"{FF.lower_bound:.10g} (gap {FF.gap:.1e}; {FF.lower_bound_source})")
     gains.add_row("", "solver", FF.solver + (f" — {FF.note}" if FF.note else ""))
-    gains.add_row("robust (Theorem 1)", "gamma  (gamma_opt)", f"{R.gamma:.6g}  ({R.gamma_opt:.6g})")
+    gains.add_row("robust (Theorem 1)" if not R.note else "robust (Q aligned: not Theorem 1's)", "gamma  (gamma_opt)",
+                  f"{R.gamma:.6g}  ({R.gamma_opt:.6g})" + ("" if not R.note else
+                                                          f"; {'met' if R.hinf_z1w1 < R.gamma else 'NOT met'}"))
     gains.add_row("", "||T_z1w1||_inf with Q", f"{R.hinf_z1w1:.6g} at {format_frequency(R.peak_frequency)}")
     gains.add_row("", "||T_z1w1||_inf without Q",
                   f"{R.hinf_z1w1_without_q:.6g} at {format_frequency(R.peak_frequency_without_q)}")
@@ -96,7 +98,8 @@ def print_design(result: Design) -> None:
     unchanged, central = result.theorem2_summary()
     tol = result.theorem2.rtol
     gains.add_row("Theorem 2", "(i) nominal maps unchanged by Q", f"{unchanged:.1e} (relative, tol {tol:.0e})")
-    gains.add_row("", "(ii) T_z1w1 equals central loop", f"{central:.1e} (relative, tol {tol:.0e})")
+    gains.add_row("", "(ii) T_z1w1 equals central loop" if not R.note else "(ii) T_z1w1 equals aligned feedback loop",
+                  f"{central:.1e} (relative, tol {tol:.0e})")
     res = [N.control.residual, N.filter.residual, *result.robust.residuals.values()]
     gains.add_row("checks", "largest Riccati residual", f"{max(res):.1e}")
     gains.add_row("", "design time", f"{result.timings['total']:.3f} s")

@@ -190,6 +190,14 @@ def envelope_from_tables(data: dict[str, Any], problem: AdmittanceProblem, model
         if not isinstance(align, bool):
             raise ConfigError(f"uncertainty.align_stiffness must be true or false; found {align!r}",
                               "uncertainty.align_stiffness")
+        if align:
+            from ..envelope.alignment import check_alignable
+            from ..exceptions import InvalidInputError
+
+            try:
+                check_alignable(problem)
+            except InvalidInputError as exc:
+                raise ConfigError(f"uncertainty.align_stiffness: {exc}", "uncertainty.align_stiffness") from exc
     uncertainty = _uncertainty(body, data, problem, model) if body else None
     deployment = _deployment(data["deployment"]) if "deployment" in data else None
     return Envelope(environment=environment, uncertainty=uncertainty, deployment=deployment, passivity_index=index,

@@ -16,8 +16,10 @@ every plant, whatever the cell. The observer-based feedback of (13) and Theorem 
 (7-joint arm: a skew part of 3.37 in a static gain of entries 121), and the feed-forward alone then pays for the
 symmetry with performance (the price of the cell).
 
-:func:`align_static_stiffness` adds to ``Q`` the static gain ``D`` on the residual that makes the loop's static
-stiffness exactly ``c K_d`` (``D`` solves the controller's static linear-fractional map, :func:`static_lft`), with
+:func:`align_static_stiffness` adds to ``Q`` a gain ``D a / (s + a)`` on the residual whose static value makes the
+loop's static stiffness exactly ``c K_d`` (``D`` solves the controller's static linear-fractional map,
+:func:`static_lft`), rolled off above the loop's slowest pole ``a`` so that the controller stays strictly proper
+(a constant ``D`` would pass encoder noise straight to the torque: a gain of ~1,000 on the 7-joint arm), with
 ``c`` chosen to keep ``||T_z1w1||_inf`` smallest. That ``Q`` is not Theorem 1's: ``||T_z1w1||_inf`` is measured on
 the loop built and is in general above Theorem 1's ``gamma`` (the robustness the alignment costs, printed with
 the price); Theorem 2 (i) still holds and is verified, and (ii) is verified against the feedback the aligned
@@ -37,7 +39,8 @@ from ..problem import AdmittanceProblem
 from ..synthesis import Design
 from ..tolerances import ALIGNMENT_RTOL
 
-__all__ = ["StiffnessAlignment", "align_static_stiffness", "static_lft", "static_stiffness"]
+__all__ = ["StiffnessAlignment", "align_static_stiffness", "check_alignable", "joint_port", "static_lft",
+           "static_stiffness"]
 
 
 @dataclass(frozen=True)
@@ -51,7 +54,9 @@ class StiffnessAlignment:
     scale
         ``c``: the nominal loop's static stiffness is ``c K_d``.
     correction
-        The static gain ``D`` added to ``Q`` (on the residual ``f``).
+        The static gain ``D`` added to ``Q`` on the residual ``f`` (as ``D a / (s + a)``).
+    rolloff
+        ``a`` [rad/s].
     hinf_z1w1
         ``||T_z1w1||_inf`` of the loop with the aligned ``Q`` (exact).
     hinf_z1w1_theorem1
@@ -65,6 +70,7 @@ class StiffnessAlignment:
     design: Design
     scale: float
     correction: Matrix
+    rolloff: float
     hinf_z1w1: float
     hinf_z1w1_theorem1: float
     gamma: float
@@ -77,11 +83,38 @@ class StiffnessAlignment:
 
     def as_dict(self) -> dict[str, float | bool]:
         """The JSON record."""
-        return {"scale": self.scale, "hinf_z1w1": self.hinf_z1w1, "hinf_z1w1_theorem1": self.hinf_z1w1_theorem1,
+        return {"scale": self.scale, "rolloff": self.rolloff, "hinf_z1w1": self.hinf_z1w1, "hinf_z1w1_theorem1": self.hinf_z1w1_theorem1,
                 "gamma": self.gamma, "meets_gamma": self.robust, "stiffness_residual": self.residual}
 
 
-def _check_port(problem: AdmittanceProblem) -> None:
+def joint_port(problem: AdmittanceProblem) -> bool:
+    """Whether the problem's port is one the alignment applies to (:func:`check_alignable`).
+
+    Parameters
+    ----------
+    problem
+        The design problem.
+    """
+    try:
+        check_alignable(problem)
+    except InvalidInputError:
+        return False
+    return True
+
+
+def check_alignable(problem: AdmittanceProblem) -> None:
+    """Refuse a problem the alignment does not apply to: a Cartesian port, or a free axis of the desired admittance.
+
+    Parameters
+    ----------
+    problem
+        The design problem.
+
+    Raises
+    ------
+    InvalidInputError
+        Saying what is missing and what to do.
+    """
     P = problem.plant
     if not (P.m == P.p == P.q2):
         raise InvalidInputError(
@@ -158,8 +191,8 @@ def _desired_stiffness(problem: AdmittanceProblem) -> Matrix:
     return np.linalg.inv(G1)
 
 
-def align_static_stiffness(problem: AdmittanceProblem, design: Design, *, scale: float | None = None
-                           ) -> StiffnessAlignment:
+def align_static_stiffness(problem: AdmittanceProblem, design: Design, *, scale: float | None = None,
+                           rolloff: float | None = None) -> StiffnessAlignment:
     """Align the nominal loop's static stiffness with the desired one through ``Q`` (module docstring).
 
     Parameters
@@ -170,6 +203,9 @@ def align_static_stiffness(problem: AdmittanceProblem, design: Design, *, scale:
         Its design (:func:`admittance.synthesis.design`).
     scale
         ``c`` in ``S = c K_d``; default: the ``c`` that keeps ``||T_z1w1||_inf`` smallest (a log search).
+    rolloff
+        The correction's roll-off ``a`` [rad/s] (it enters ``Q`` as ``D a / (s + a)``); default: the slowest
+        pole of the ``w1`` loop under Theorem 1's ``Q``.
 
     Returns
     -------
@@ -178,11 +214,12 @@ def align_static_stiffness(problem: AdmittanceProblem, design: Design, *, scale:
     Raises
     ------
     InvalidInputError
-        If the port is not a joint-space one, the desired admittance has a free axis, or ``scale`` is not positive.
+        If the port is not a joint-space one, the desired admittance has a free axis, or ``scale`` or
+        ``rolloff`` is not positive.
     UnstableSystemError
         If the aligned loop is unstable at ``scale`` (or at every scale searched).
     NumericalError
-        If the loop built does not have the aligned stiffness.
+        If the controller's static map is singular, or the loop built does not have the aligned stiffness.
 
     Examples
     --------
@@ -198,24 +235,41 @@ def align_static_stiffness(problem: AdmittanceProblem, design: Design, *, scale:
     from ..controller import assemble_controller
     from ..robust import w1_loop
 
-    _check_port(problem)
-    if scale is not None and not (isinstance(scale, (int, float)) and math.isfinite(scale) and scale > 0):
-        raise InvalidInputError(f"scale must be a positive number; found {scale!r}")
+    check_alignable(problem)
+    for name, value in (("scale", scale), ("rolloff", rolloff)):
+        if value is not None and (isinstance(value, bool) or not isinstance(value, (int, float, np.floating))
+                                  or not math.isfinite(value) or value <= 0):
+            raise InvalidInputError(f"{name} must be a positive number; found {value!r}")
     F, L, FF, rob = design.nominal.F, design.nominal.L, design.feedforward, design.robust
-    J11, J12, J21, J22 = static_lft(problem, design)
-    K0p = static_stiffness(problem, design.controller) + J11  # the plant's own static stiffness (A may be singular)
-    Kd = _desired_stiffness(problem)
+    try:
+        J11, J12, J21, J22 = static_lft(problem, design)
+        K0p = static_stiffness(problem, design.controller) + J11  # the plant's own static stiffness (A may be singular)
+        Kd = _desired_stiffness(problem)
+        J12i, J21i = np.linalg.inv(J12), np.linalg.inv(J21)
+    except np.linalg.LinAlgError as exc:
+        raise NumericalError(f"the controller's static map cannot be inverted ({exc}): the controller or the loop "
+                             "has a pole at 0; design without align_stiffness") from exc
     Aq, Bq, Cq, Dq = (np.atleast_2d(np.asarray(X, dtype=float)) for X in rob.Q)
-    J12i, J21i = np.linalg.inv(J12), np.linalg.inv(J21)
     I = np.eye(problem.plant.m)
 
     def correction(c: float) -> Matrix:
         X = J12i @ (K0p - c * Kd - J11) @ J21i  # D (I - J22 D)^{-1}
         return np.linalg.solve(I + X @ J22, X)
 
+    nq, ny = Aq.shape[0], problem.plant.p
+    if rolloff is None:  # the w1 loop's slowest pole under Theorem 1's Q: below it the loop is static
+        rolloff = float(np.abs(np.linalg.eigvals(w1_loop(problem, design.controller).A)).min())
+
+    def with_correction(Dc: Matrix) -> SS:
+        # Q + Dc a/(s + a) on the residual: the static gain Dc, rolled off above a (the controller stays
+        # strictly proper: no encoder noise straight to the torque).
+        a = float(rolloff)
+        return SS(np.block([[Aq, np.zeros((nq, ny))], [np.zeros((ny, nq)), -a * np.eye(ny)]]),
+                  np.vstack([Bq, a * np.eye(ny)]), np.hstack([Cq, Dc]), Dq)
+
     def loop(c: float) -> tuple[float, float, SS, Matrix]:
         Dc = correction(c)
-        Q = SS(Aq, Bq, Cq, Dq + Dc)
+        Q = with_correction(Dc)
         K = assemble_controller(problem, F, L, FF.Fd, FF.Fw2, Q)
         W = w1_loop(problem, K)
         if W.A.size and np.linalg.eigvals(W.A).real.max() >= 0:
@@ -259,13 +313,13 @@ def align_static_stiffness(problem: AdmittanceProblem, design: Design, *, scale:
     if not residual <= ALIGNMENT_RTOL:
         raise NumericalError(f"the aligned loop's static stiffness is off c K_d by {residual:.2e} (relative) > "
                              f"{ALIGNMENT_RTOL:g}: the controller's static map is ill-conditioned here")
-    aligned = _aligned_design(problem, design, Q, h, wpk)
-    return StiffnessAlignment(design=aligned, scale=float(scale), correction=Dc, hinf_z1w1=h,
+    aligned = _aligned_design(problem, design, Q, h, wpk, float(scale))
+    return StiffnessAlignment(design=aligned, scale=float(scale), correction=Dc, rolloff=float(rolloff), hinf_z1w1=h,
                               hinf_z1w1_theorem1=float(rob.hinf_z1w1), gamma=float(rob.gamma), residual=residual)
 
 
-def _aligned_design(problem: AdmittanceProblem, design: Design, Q: SS, h: float, wpk: float) -> Design:
-    """``design`` with ``Q`` replaced; the central controller replaced by the feedback it realizes; re-verified."""
+def _aligned_design(problem: AdmittanceProblem, design: Design, Q: SS, h: float, wpk: float, scale: float) -> Design:
+    """``design`` with ``Q`` replaced and the feedback it realizes recorded (Theorem 2 (ii) against it); re-verified."""
     from ..controller import Gains
     from ..robust import w1_loop
     from ..verification import check_theorem2
@@ -281,7 +335,9 @@ def _aligned_design(problem: AdmittanceProblem, design: Design, Q: SS, h: float,
     poles = np.linalg.eigvals(W.A)
     if poles.size and poles.real.max() >= 0:
         raise UnstableSystemError("the aligned loop is unstable")
-    robust = replace(rob, Q=Q, central=feedback, hinf_z1w1=h, peak_frequency=wpk, closed_loop_poles=poles)
+    note = (f"Q aligned (not Theorem 1's): the loop's static stiffness is {scale:.6g} K_d; ||T_z1w1||_inf "
+            f"{h:.6g} against Theorem 1's {rob.hinf_z1w1:.6g} and gamma {rob.gamma:.6g}")
+    robust = replace(rob, Q=Q, feedback=feedback, note=note, hinf_z1w1=h, peak_frequency=wpk, closed_loop_poles=poles)
     report = check_theorem2(problem, design.nominal, FF.Fd, FF.Fw2, robust, controllers=(K, K0),
                             hinf_z1w2=float(FF.hinf_z1w2))
     return replace(design, robust=robust, controller=K, nominal_controller=K0, theorem2=report)

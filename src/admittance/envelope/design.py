@@ -91,7 +91,7 @@ from ..exceptions import EnvelopeError, InfeasibleError, InvalidInputError
 from ..problem import AdmittanceProblem
 from ..synthesis import Design, design
 from ..tolerances import DC_REGIME_RTOL, ENVELOPE_INDEX_FLOOR, ENVELOPE_INDEX_RTOL
-from .alignment import StiffnessAlignment, align_static_stiffness
+from .alignment import StiffnessAlignment, align_static_stiffness, joint_port
 from .box import Deployment, EnvironmentBox
 from .coverage import DEFAULT_MAX_CELLS, BoxStability, box_stability, limit_cells
 from .declared import Uncertainty
@@ -457,7 +457,7 @@ def design_for_envelope(
         Replace Theorem 1's ``Q`` by one whose static gain makes the nominal loop's static stiffness a multiple
         of the desired one (:func:`~admittance.envelope.alignment.align_static_stiffness`): a cell of plants of a
         coupled robot then shares the feedback at little price in ``||T_z1w2||``, and ``||T_z1w1||`` pays
-        (measured, reported; a joint-space port only).
+        (measured, reported; a joint-space port only; not done when the uncertainty has no plant but the nominal).
     progress
         Called with one line as each plant's box is verified (the verification is the long part).
 
@@ -490,17 +490,17 @@ def design_for_envelope(
     timings: dict[str, float] = {}
     t0 = time.perf_counter()
     nom = nominal if nominal is not None else design(problem, gamma=gamma)
+    if isinstance(uncertainty, Uncertainty):  # the declared [uncertainty] table
+        uncertainty = ParameterBox.from_declared(uncertainty)
+    prog, certs = _members(problem, uncertainty, certify_points)
     alignment = None
-    if align_stiffness:  # Q's static gain aligns the loop's static stiffness with the desired one (alignment.py)
-        alignment = align_static_stiffness(problem, nom)
+    if align_stiffness and len(prog) > 1:  # Q aligns the loop's static stiffness with the desired one (alignment.py)
+        alignment = align_static_stiffness(problem, nom)  # (one plant alone: nothing to share, nothing to pay)
         nom = alignment.design
     t1 = time.perf_counter()
     timings["nominal_design"] = t1 - t0
     P = problem.plant
     F, L, Q = nom.nominal.F, nom.nominal.L, nom.robust.Q
-    if isinstance(uncertainty, Uncertainty):  # the declared [uncertainty] table
-        uncertainty = ParameterBox.from_declared(uncertainty)
-    prog, certs = _members(problem, uncertainty, certify_points)
     ch1, ch2 = lift(problem, F)
     M = whitening(ch1, ch2)
     ch1w = ch1.reparametrize(M)
@@ -785,7 +785,7 @@ def _refusal(result: EnvelopeDesign, problem: AdmittanceProblem, Kd: SS, max_cel
                       "slow coupled poles off the unit circle)" if result.index == 0 else
                       f"a larger passivity index than {result.index:g}")
                      + f" or a larger cell budget (max_cells; {max_cells} per bisection step here)")
-    if failed and result.alignment is None and len(result.members) > 1 and problem.plant.m > 1:
+    if failed and result.alignment is None and len(result.members) > 1 and problem.plant.m > 1 and joint_port(problem):
         hints.append("a Q that aligns the loop's static stiffness with the desired one, so that the plants share the "
                      "feedback ([uncertainty] align_stiffness = true, joint-space ports; ||T_z1w1|| pays)")
     if dep.delay_samples:

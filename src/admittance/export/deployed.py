@@ -248,6 +248,7 @@ class DeployedController:
             "gamma": d.robust.gamma,
             "gamma_opt": d.robust.gamma_opt,
             "hinf_z1w1": d.robust.hinf_z1w1,
+            **({"q_note": d.robust.note} if d.robust.note else {}),
             "hinf_z1w2": d.feedforward.hinf_z1w2,
             "hinf_z1w2_continuous_design": rd.hinf_z1w2_continuous_design,
             "continuous_passivity": {"passive": bool(pas.passive), "verdict": pas.verdict, "margin": float(pas.margin),

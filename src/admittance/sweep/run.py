@@ -213,6 +213,9 @@ def run_sweep(
         if declared is not None and declared.lever is not None:
             sys.stderr.write("note: [uncertainty] lever is not used by a design sweep with envelope (the payload "
                              "geometry is the sweep's, --lever)\n")
+    elif getattr(getattr(cfg, "envelope", None), "align_stiffness", False):
+        sys.stderr.write("note: [uncertainty] align_stiffness acts on a design sweep with --envelope only: these "
+                         "cases keep Theorem 1's Q\n")
     from .summary import _axes_for
 
     _axes_for(cases, heatmap)  # a bad --heatmap is an error now, not after the run
