@@ -305,7 +305,10 @@ def render_c(controller: DeployedController, precision: str = "double") -> dict[
         version=__version__, rate=f"{K.rate:g}", period=f"{K.period:g}",
         rate_c=_number(K.rate, "double"), period_c=_number(K.period, "double"),
         sat_formula="sat(C s[k] + D v[k])" if saturated else "C s[k] + D v[k]",
-        gamma=f"{cert['gamma']:.6g}", hinf_z1w1=f"{cert['hinf_z1w1']:.6g}", hinf_z1w2=f"{cert['hinf_z1w2']:.10g}",
+        gamma=f"{cert['gamma']:.6g}" + ("" if "q_note" not in cert else
+                                          " (Q aligned, not Theorem 1's: " + ("met" if cert["hinf_z1w1"] < cert["gamma"]
+                                                                              else "NOT met") + ")"),
+        hinf_z1w1=f"{cert['hinf_z1w1']:.6g}", hinf_z1w2=f"{cert['hinf_z1w2']:.10g}",
         sampled_verdict=sp["verdict"],
         sampled_margin=f"{sp['margin']:.3g}", sampled_frequency=f"{sp['frequency']:.4g}",
         rate_note=" ".join(note.split()).replace("*/", "* /"),
