@@ -417,7 +417,7 @@ def check_theorem2(
     w2 = slice(q1, q1 + P.q2)
     T15_z1w2, T15_z2w2 = nominal_maps(problem, nominal.F, Fd, Fw2)
     aligned = robust.feedback is not None  # a Q that is not Theorem 1's: (ii) against the feedback it realizes
-    central = central_closed_loop(problem, robust.feedback if aligned else robust.central)
+    central = central_closed_loop(problem, robust.feedback if robust.feedback is not None else robust.central)
     # Each residual is relative to the norm of the map the statement is about, computed on its smallest
     # realization ((15) on [x; x_d], (19) on the central loop).
     ref1 = float(hinf_norm(T15_z1w2)[0]) if hinf_z1w2 is None else float(hinf_z1w2)
