@@ -113,6 +113,17 @@ def test_a_margin_at_rounding_with_a_positive_output_index_is_certified(monkeypa
     assert passive and verdict != "passive" and rho > 0.5
     assert certify_member(p, p, d.controller, 0.0, "own").verdict == "certified"
     assert certify_member(p, p, d.controller, 0.9, "own").verdict == "fails"  # the index is checked still
+    # The level-set test's minimiser of that rounding margin lands at w = 0 or anywhere just above it (3e-12 to
+    # 7e-8 rad/s measured on a 7-joint cell, by kernel): in the DC regime the rule holds; well above it, it does not.
+    import dataclasses
+
+    slowest = float(np.abs(np.linalg.eigvals(T.A)).min())
+    real = vertices.transposed_passivity
+    for w, verdict in ((3e-8, "certified"), (0.5 * envelope_design.DC_REGIME_RTOL * slowest, "certified"),
+                       (2.0 * envelope_design.DC_REGIME_RTOL * slowest, "undecided")):
+        with monkeypatch.context() as mp:
+            mp.setattr(vertices, "transposed_passivity", lambda G, w=w: dataclasses.replace(real(G), frequency=w))
+            assert certify_member(p, p, d.controller, 0.0, "own").verdict == verdict, w
     monkeypatch.setattr(envelope_design, "ENVELOPE_INDEX_FLOOR", math.inf)  # the rule off: undecided
     assert certify_member(p, p, d.controller, 0.0, "own").verdict == "undecided"
 
@@ -299,10 +310,9 @@ def test_repeated_equalities_of_several_plants_are_merged_into_independent_rows(
 @pytest.mark.slow
 def test_a_coupled_cell_is_certified_without_drowning_the_feedback(monkeypatch):
     # The README's figures: the 7-joint arm's stiffness cell (x 0.5 to x 7/6 around x 5/6) is certified at a price of
-    # x7.2 with a force feed-through of 26 (nominal 4.2), and sampled at 1 kHz it is closer to passive than the
-    # nominal design. Each of the two rules it needs, taken away, gives the drowning design sessions saw before
-    # (x345 - x348, ||F_w2|| 1,250 - 1,470): the plants' repeated DC equalities merged into independent rows, and a
-    # member's margin at DC to rounding decided by its output index wherever in the DC regime the minimiser lands.
+    # x7.2 with a force feed-through of 26 (nominal 4.2), under both kernels, and sampled at 1 kHz it is closer to
+    # passive than the nominal design. Without the plants' repeated DC equalities merged into independent rows it
+    # is the drowning design sessions saw before (x348, ||F_w2|| 1,470).
     from admittance._lti import Sampled
     from admittance.config import load_config
     from admittance.feedforward import blocks
@@ -329,7 +339,5 @@ def test_a_coupled_cell_is_certified_without_drowning_the_feedback(monkeypatch):
         mp.setattr(blocks, "independent_equalities", lambda bl: (list(bl), 0.0))
         drowned = design_for_envelope(p, EnvironmentBox(z, z, z), Deployment(RATE), plants, nominal=nom)
         assert drowned.price > 100
-    with monkeypatch.context() as mp:
-        mp.setattr(envelope_design, "DC_REGIME_RTOL", 0.0)
-        drowned = design_for_envelope(p, EnvironmentBox(z, z, z), Deployment(RATE), plants, nominal=nom)
-        assert drowned.price > 100
+    # Without the DC-regime rule the outcome depends on the kernel (where the minimiser of a rounding margin lands):
+    # drowned on Haswell/Zen (x345), the same x7.16 under Prescott; test_a_margin_at_rounding_... tests the rule.
