@@ -181,6 +181,7 @@ def test_a_panda_pose_schedule_with_aligned_feedback_passes_every_neighbour_chec
     assert max(prices) < 10 and sorted(prices)[2] < 1.01  # the README's schedule: x1.002 to x1.16 but one x9.1
     assert all(r["envelope_members"].split("/")[0] == r["envelope_members"].split("/")[1] for r in rows)
     assert all(r["robust"] == "false" for r in rows)  # the robustness the alignment costs, said in the table
+    assert all(float(r["envelope_align_scale"]) > 0 for r in rows)
     reg = res.summary["regions"]
     assert reg["neighbour_checks_passive"] == reg["neighbour_checks"] == 8
     with open(tmp_path / "s" / "crosscheck.csv", newline="") as fh:

@@ -279,6 +279,7 @@ def test_a_declared_deployment_and_index_are_used_by_each_cell(tmp_path):
     assert all(not r["error"] for r in rows), rows
     # Without the declared index the cells' worst index is 1.25-1.28 (measured): 1.5 is bought.
     assert all(float(r["envelope_worst_index"]) >= 1.5 for r in rows)
+    assert all(r["envelope_align_scale"] == "" for r in rows)  # Theorem 1's Q: no alignment
     assert res.summary["regions"]["neighbour_checks_passive"] == 2
 
 

@@ -40,7 +40,7 @@ DESIGN_COLUMNS = ("gamma", "gamma_opt", "ff_lower_bound", "ff_gap", "theorem2_i"
 #: ``||T_z1w2||_inf``, its ratio to the nominal design's, the members certified (``"14/14"``), the worst output
 #: index and the feed-through bound.
 ENVELOPE_COLUMNS = ("envelope_hinf", "envelope_price", "envelope_members", "envelope_worst_index",
-                    "envelope_feedthrough")
+                    "envelope_feedthrough", "envelope_align_scale")
 #: Columns of :func:`cross_check`.
 CROSS_COLUMNS = ("stable", "passive", "passivity_margin", "sampled_passive", "sampled_margin")
 
@@ -192,7 +192,8 @@ def design_case(family: PlantFamily, params: Mapping[str, float], *, gamma: floa
         ok = sum(m.verdict == "certified" for m in ed.members)
         row.update(envelope_hinf=ed.hinf_envelope, envelope_price=ed.price,
                    envelope_members=f"{ok}/{len(ed.members)}", envelope_worst_index=ed.worst_index(),
-                   envelope_feedthrough=ed.feedthrough)
+                   envelope_feedthrough=ed.feedthrough,
+                   envelope_align_scale=None if ed.alignment is None else ed.alignment.scale)
         row["design_time"] = float(d.timings["total"]) + float(ed.timings["total"])
         d = ed.design
     fixed = FixedDesign.from_design(d)
