@@ -176,12 +176,13 @@ def static_stiffness(problem: AdmittanceProblem, controller: SS) -> Matrix:
     controller
         A controller ``[y; w2] -> u`` (:func:`~admittance.controller.assemble_controller`).
     """
+    from ..feedforward.vertices import loop_matrix
+
     P = problem.plant
-    Ak, Bk, Ck, Dk = (np.atleast_2d(np.asarray(X, dtype=float)) for X in controller)
-    Bky, Dky = Bk[:, :P.p], Dk[:, :P.p]
-    A = np.block([[P.A + P.B3 @ Dky @ P.C3, P.B3 @ Ck], [Bky @ P.C3, Ak]])
-    B = np.vstack([P.B3, np.zeros((Ak.shape[0], P.m))])
-    C = np.hstack([P.C3, np.zeros((P.p, Ak.shape[0]))])
+    A = loop_matrix(problem, controller)
+    nk = A.shape[0] - P.n
+    B = np.vstack([P.B3, np.zeros((nk, P.m))])
+    C = np.hstack([P.C3, np.zeros((P.p, nk))])
     return np.linalg.inv(-C @ np.linalg.solve(A, B))
 
 
@@ -313,28 +314,24 @@ def align_static_stiffness(problem: AdmittanceProblem, design: Design, *, scale:
     if not residual <= ALIGNMENT_RTOL:
         raise NumericalError(f"the aligned loop's static stiffness is off c K_d by {residual:.2e} (relative) > "
                              f"{ALIGNMENT_RTOL:g}: the controller's static map is ill-conditioned here")
-    aligned = _aligned_design(problem, design, Q, h, wpk, float(scale))
+    aligned = _aligned_design(problem, design, Q, K, h, wpk, float(scale))
     return StiffnessAlignment(design=aligned, scale=float(scale), correction=Dc, rolloff=float(rolloff), hinf_z1w1=h,
                               hinf_z1w1_theorem1=float(rob.hinf_z1w1), gamma=float(rob.gamma), residual=residual)
 
 
-def _aligned_design(problem: AdmittanceProblem, design: Design, Q: SS, h: float, wpk: float, scale: float) -> Design:
-    """``design`` with ``Q`` replaced and the feedback it realizes recorded (Theorem 2 (ii) against it); re-verified."""
-    from ..controller import Gains
+def _aligned_design(problem: AdmittanceProblem, design: Design, Q: SS, K: SS, h: float, wpk: float,
+                    scale: float) -> Design:
+    """``design`` with ``Q`` (controller ``K``) and the feedback it realizes recorded (Theorem 2 (ii) against it)."""
     from ..robust import w1_loop
     from ..verification import check_theorem2
 
     FF, rob = design.feedforward, design.robust
-    gains = Gains(design.nominal.F, design.nominal.L, FF.Fd, FF.Fw2, Q)
-    K, K0 = gains.controller(problem), gains.without_q().controller(problem)
+    K0 = design.nominal_controller  # without Q: unchanged, the feed-forward is
     P, nd = problem.plant, problem.nd
     keep = np.r_[0:P.n, P.n + nd:K.A.shape[0]]  # [x_hat; x_q]: x_d is not reachable from y
     Ak, Bk, Ck, Dk = (np.atleast_2d(np.asarray(X, dtype=float)) for X in K)
     feedback = SS(Ak[np.ix_(keep, keep)], Bk[keep, :P.p], Ck[:, keep], Dk[:, :P.p])
-    W = w1_loop(problem, K)
-    poles = np.linalg.eigvals(W.A)
-    if poles.size and poles.real.max() >= 0:
-        raise UnstableSystemError("the aligned loop is unstable")
+    poles = np.linalg.eigvals(w1_loop(problem, K).A)  # stable: its norm h is finite
     note = (f"Q aligned (not Theorem 1's): the loop's static stiffness is {scale:.6g} K_d; ||T_z1w1||_inf "
             f"{h:.6g} against Theorem 1's {rob.hinf_z1w1:.6g} and gamma {rob.gamma:.6g}")
     robust = replace(rob, Q=Q, feedback=feedback, note=note, hinf_z1w1=h, peak_frequency=wpk, closed_loop_poles=poles)

@@ -134,6 +134,22 @@ def loop_channel(problem: AdmittanceProblem, plant: AdmittanceProblem, F: Matrix
     return observable_channel(A, C, B0, Bt, np.zeros((q2, q2)), np.zeros((pv, q2, q2)))
 
 
+def loop_matrix(plant: AdmittanceProblem, controller: SS) -> Matrix:
+    """The state matrix of ``plant`` under the feedback ``y -> u`` of a controller ``[y; w2] -> u``, states ``[x; x_k]``.
+
+    Parameters
+    ----------
+    plant
+        The plant the controller runs on.
+    controller
+        The controller, e.g. :func:`~admittance.controller.assemble_controller`'s.
+    """
+    Pi = plant.plant
+    Ak, Bk, Ck, Dk = (np.atleast_2d(np.asarray(X, dtype=float)) for X in controller)
+    Bky, Dky = Bk[:, :Pi.p], Dk[:, :Pi.p]
+    return np.block([[Pi.A + Pi.B3 @ Dky @ Pi.C3, Pi.B3 @ Ck], [Bky @ Pi.C3, Ak]])
+
+
 def closed_admittance(problem: AdmittanceProblem, plant: AdmittanceProblem, controller: SS) -> SS:
     """``T_z2w2`` of ``plant`` in feedback with a controller ``[y; w2] -> u`` (the loop actually built, ``w1 = 0``).
 
@@ -149,8 +165,8 @@ def closed_admittance(problem: AdmittanceProblem, plant: AdmittanceProblem, cont
     Pi = plant.plant
     Ak, Bk, Ck, Dk = (np.atleast_2d(np.asarray(X, dtype=float)) for X in controller)
     p = Pi.p
-    Bky, Bkw, Dky, Dkw = Bk[:, :p], Bk[:, p:], Dk[:, :p], Dk[:, p:]
-    A = np.block([[Pi.A + Pi.B3 @ Dky @ Pi.C3, Pi.B3 @ Ck], [Bky @ Pi.C3, Ak]])
+    Bkw, Dkw = Bk[:, p:], Dk[:, p:]
+    A = loop_matrix(plant, controller)
     B = np.vstack([Pi.B2 + Pi.B3 @ Dkw, Bkw])
     C = np.hstack([Pi.Cd, np.zeros((Pi.q2, Ak.shape[0]))])
     return SS(A, B, C, np.zeros((Pi.q2, Pi.q2)))
