@@ -105,6 +105,9 @@ __all__ = [
     "GainMap",
     "gain_map",
     "with_holding_effort",
+    "Drift",
+    "drift_basis",
+    "quotient",
 ]
 
 Matrix = NDArray[np.float64]
@@ -651,3 +654,85 @@ def gain_map(problem: AdmittanceProblem, F: ArrayLike) -> GainMap:
     steady = steady_state(problem, modes)
     fixed = (steady.U - np.asarray(F, dtype=float) @ steady.X) @ modes.L
     return GainMap(P.m, P.q2, modes.Ws, modes.Ls, fixed)
+
+
+@dataclass(frozen=True)
+class Drift:
+    """The drift of a loop that carries the desired model's states (free drive): its eigenvectors.
+
+    Attributes
+    ----------
+    V : (N, r) array
+        ``A V = lam V`` (``lam`` 0 in continuous time, 1 sampled): the loop at rest in the drifted posture, the
+        desired model's states ``W`` and the others ``X_R`` solved from their own rows.
+    residual : float
+        Relative residual of the desired model's rows (rounding when the drift is an exact mode of the loop;
+        not when something acts on the drifted posture, e.g. a spring of the environment).
+    """
+
+    V: Matrix
+    residual: float
+
+
+def drift_basis(A: ArrayLike, idd: NDArray[np.intp], W: ArrayLike, at: float) -> Drift | None:
+    """The drift's eigenvectors of a loop ``A`` whose states ``idd`` are the desired model's (module docstring).
+
+    With ``x_d = W eta`` on the states ``idd`` the other states ``R`` follow from their rows of
+    ``(A - at I) V = 0``: ``X_R = -(A_RR - at I)^{-1} A_Rd W``. The rows of ``idd`` are then a check, not a
+    decision: their residual is rounding when the drift is an exact mode (structure: in a loop that reads the
+    force, the drifted posture is at rest and the force vanishes unless a spring holds it).
+
+    Parameters
+    ----------
+    A : (N, N) array
+        The loop's state matrix (continuous, ``at = 0``) or transition matrix (sampled, ``at = 1``).
+    idd
+        Indices of the desired model's states (the controller's copy ``x_d``).
+    W : (n_d, r) array
+        The free directions (:attr:`AxisModes.W`).
+    at
+        The drift's eigenvalue: 0 or 1.
+
+    Returns
+    -------
+    Drift or None
+        ``None`` if ``A_RR - at I`` is singular (another mode at the drift's eigenvalue).
+    """
+    A = np.asarray(A, dtype=float)
+    W = np.asarray(W, dtype=float)
+    N, r = A.shape[0], W.shape[1]
+    rest = np.setdiff1d(np.arange(N), idd)
+    V = np.zeros((N, r))
+    V[idd] = W
+    ARR = A[np.ix_(rest, rest)] - at * np.eye(rest.size)
+    if rest.size:
+        if np.linalg.cond(ARR) > 1.0 / LEAK_TOL ** 2:
+            return None
+        V[rest] = -np.linalg.solve(ARR, A[np.ix_(rest, idd)] @ W)
+    res = A @ V - at * V
+    scale = max(float(np.linalg.norm(A, 2)) + abs(at), np.finfo(float).tiny) * max(float(np.linalg.norm(V, 2)), 1.0)
+    return Drift(V, float(np.linalg.norm(res[idd], 2) / scale))
+
+
+def quotient(A: ArrayLike, V: ArrayLike) -> tuple[Matrix, Matrix, Matrix]:
+    """The map of ``A`` on the quotient by its invariant subspace ``span V``: ``(Y A E, Y, E)``.
+
+    ``S = [V E]`` with ``E`` an orthonormal basis of ``V``'s orthogonal complement and ``[Z; Y] = S^{-1}``; where
+    ``A V = V Lam`` exactly, ``S^{-1} A S = [[Lam, Z A E], [0, Y A E]]``, so the eigenvalues of ``A`` are those of
+    ``Lam`` and of ``Y A E``; a system ``(A, B, C)`` with ``C V = 0`` has the transfer matrix of
+    ``(Y A E, Y B, C E)``.
+
+    Parameters
+    ----------
+    A : (N, N) array
+        The matrix.
+    V : (N, r) array
+        A basis of the invariant subspace (full column rank).
+    """
+    A, V = np.asarray(A, dtype=float), np.asarray(V, dtype=float)
+    N, r = V.shape
+    Qf, _ = np.linalg.qr(V, mode="complete")
+    E = Qf[:, r:]
+    S = np.hstack([V, E])
+    Y = np.linalg.solve(S, np.eye(N))[r:]
+    return Y @ A @ E, Y, E

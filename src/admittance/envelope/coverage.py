@@ -57,6 +57,17 @@ smaller on the paper's box, 5 times fewer cells). A centre is reported unstable 
 unstable box is named by its centre where that is unstable). Before the exact H-infinity test a cell is
 rejected when the gain at the eigenvalues' angles already reaches 1 (a lower bound of the same maximum).
 
+**Free drive** (Remark 1). For a free-drive design and a box with no spring on a free axis, the loop at rest in
+a drifted posture is an exact eigenvector ``V`` at 1 for every environment of the box
+(:meth:`~admittance.envelope.loop.SampledCoupledLoop.drift`, found at the box's centre and checked at every
+cell's). The cells are then certified on the quotient by it: with ``S = [V E]`` and ``[Z; Y] = S^{-1}``,
+``S^{-1} A(p) S = [[I, *], [0, Y A(p) E]]`` for every ``p`` (``A(p) V = V``, so also ``M_j V = 0``), and
+``Y A(p) E = Y A_0 E + sum_j delta_j Y M_j E + Y R E`` with ``||Y R E|| <= ||Y|| epsilon`` (``E`` orthonormal).
+"Stable" then means: every eigenvalue but the drift's inside the unit circle, the drift's semisimple (the
+robot may rest anywhere along the free axis; its velocity decays). A box whose springs on a free axis start
+at 0 has no such drift (the centre's spring holds it) and its slow pole tends to 1 as the spring does: the
+cells at that face are not certified (undecided).
+
 **What it assumes**: the environment is ``w2 = -(M v' + D v + K p)`` with ``M, D, K`` diagonal
 (per port) and each entry in its range; the plant, the controller, the rate, the delay and the
 filter are exactly the model's; the loop is linear (no saturation, no quantization); floating-point
@@ -88,6 +99,7 @@ from .._lti import SS, Sampled
 from .._threads import problem_order, with_blas_policy
 from ..defaults import DEFAULT_MAX_CELLS
 from ..exceptions import InvalidInputError
+from ..freedrive import LEAK_TOL, quotient
 from ..problem import AdmittanceProblem
 from ..tolerances import ENVELOPE_ROUNDING
 from .box import Deployment, EnvironmentBox
@@ -186,11 +198,16 @@ class _Centre:
     g0: float                        # ||(I + G M0)^{-1}||
     norms: dict = field(default_factory=dict)
     linear: bool = False             # the cell is in the coordinates (a, e, f) where W is linear (module docstring)
+    eps_scale: float = 1.0           # ||Y||: the remainder's bound on the quotient by a free-drive drift (Y R E)
 
 
 def _centre(loop: SampledCoupledLoop, m0: NDArray[np.float64], d0: NDArray[np.float64],
-            k0: NDArray[np.float64], linear: bool = False) -> _Centre:
-    """The centre's data; with ``linear``, ``(m0, d0, k0)`` are the coordinates ``(a, e, f)`` (module docstring)."""
+            k0: NDArray[np.float64], linear: bool = False, drift: Matrix | None = None) -> _Centre:
+    """The centre's data; with ``linear``, ``(m0, d0, k0)`` are the coordinates ``(a, e, f)`` (module docstring).
+
+    With ``drift`` (a free-drive design's exact drift over the whole box, :meth:`SampledCoupledLoop.drift`) the
+    data are those of the quotient by it (module docstring, "Free drive").
+    """
     T = loop.deployment.period
     pc = loop.pieces
     q2, nc, m, nz = loop.ports, loop.nc, loop.m, loop.nz
@@ -260,7 +277,19 @@ def _centre(loop: SampledCoupledLoop, m0: NDArray[np.float64], d0: NDArray[np.fl
              "Bw": two(pc.Bw / c[:, None]),
              "Va_c": two(Vshift * c[None, :]), "Vv_c": two(pc.Vv * c[None, :]), "Vp_c": two(pc.Vp * c[None, :]),
              "Va_w": two(Vshift @ Rws), "Vv_w": two(pc.Vv @ Rws), "Vp_w": two(pc.Vp @ Rws), "T": T}
-    return _Centre(A / s[:, None] * s[None, :], rho, tuple(dirs), mu, float(np.linalg.norm(N0, 2)), g0, norms, linear)
+    As = A / s[:, None] * s[None, :]
+    scale = 1.0
+    if drift is not None:
+        res = float(np.linalg.norm(A @ drift - drift, 2))
+        if res > LEAK_TOL * (float(np.linalg.norm(A, 2)) + 1.0) * max(float(np.linalg.norm(drift, 2)), 1.0):
+            # Not this loop's exact drift here (cannot happen for a box whose drift was found at its centre):
+            # nothing certified, the raw radius reported.
+            return _Centre(As, rho, tuple(dirs), math.inf, math.inf, math.inf, norms, linear, math.inf)
+        As, Y, Eq = quotient(As, drift / s[:, None])
+        dirs = [Y @ d @ Eq for d in dirs]
+        scale = float(np.linalg.norm(Y, 2))
+        rho = float(np.abs(np.linalg.eigvals(As)).max()) if As.size else 0.0
+    return _Centre(As, rho, tuple(dirs), mu, float(np.linalg.norm(N0, 2)), g0, norms, linear, scale)
 
 
 def perturbation_bound(centre: _Centre, dm: float, dd: float, dk: float) -> float:
@@ -404,6 +433,8 @@ class BoxStability:
         Cells neither certified nor shown unstable.
     worst_radius
         Largest spectral radius over the evaluated centres.
+    drift_modes
+        Free drive: the drift directions removed (at rest along a free axis no spring holds; module docstring).
     """
 
     verdict: str
@@ -415,6 +446,7 @@ class BoxStability:
     unstable_radius: float
     undecided: tuple[Cell, ...]
     worst_radius: float
+    drift_modes: int = 0
 
     @property
     def stable(self) -> bool:
@@ -423,9 +455,11 @@ class BoxStability:
 
     def describe(self) -> str:
         """One sentence: the verdict and what it covers."""
+        drift = (f"; free drive: {self.drift_modes} drift direction(s) at rest, their eigenvalue 1 removed"
+                 if self.drift_modes else "")
         if self.verdict == "stable":
             return (f"stable with every environment of the box at {self.deployment.describe()} "
-                    f"({self.certified} cells certified by the small-gain test)")
+                    f"({self.certified} cells certified by the small-gain test{drift})")
         if self.verdict == "unstable":
             m, d, k = self.unstable_point  # type: ignore[misc]
             return (f"unstable with mass {list(m)}, damping {list(d)}, stiffness {list(k)} "
@@ -470,7 +504,8 @@ def _encode(r: BoxStability) -> dict[str, Any]:
     return {"verdict": r.verdict, "certified": r.certified, "evaluated": r.evaluated,
             "unstable_point": None if r.unstable_point is None else [list(x) for x in r.unstable_point],
             "unstable_radius": r.unstable_radius, "worst_radius": r.worst_radius,
-            "undecided": [[list(c.centre), list(c.half), c.spectral_radius] for c in r.undecided]}
+            "undecided": [[list(c.centre), list(c.half), c.spectral_radius] for c in r.undecided],
+            "drift_modes": r.drift_modes}
 
 
 def _decoder(box: EnvironmentBox, deployment: Deployment) -> Callable[[dict[str, Any]], BoxStability]:
@@ -481,7 +516,8 @@ def _decoder(box: EnvironmentBox, deployment: Deployment) -> Callable[[dict[str,
         if d["verdict"] not in ("stable", "unstable", "undecided"):
             raise ValueError("not a verdict")
         return BoxStability(str(d["verdict"]), box, deployment, int(d["certified"]), int(d["evaluated"]),
-                            point, float(d["unstable_radius"]), cells, float(d["worst_radius"]))  # type: ignore[arg-type]
+                            point, float(d["unstable_radius"]), cells, float(d["worst_radius"]),  # type: ignore[arg-type]
+                            int(d.get("drift_modes", 0)))
     return decode
 
 
@@ -548,14 +584,18 @@ def _box_stability(problem: AdmittanceProblem, controller: SS | Sampled, deploym
     def split(p: NDArray[np.float64]) -> tuple[Matrix, Matrix, Matrix]:
         return p[:q2], p[q2:2 * q2], p[2 * q2:]
 
+    # Free drive: the drift exact at the box's centre is exact on the whole box (no spring there acts on it; a port
+    # with a spring range [0, k] has k / 2 at the centre), so every cell is certified on the quotient by it.
+    drift = loop.drift(loop.transition(*split((lo + hi) / 2)))
+    nd = 0 if drift is None else drift.shape[1]
     g = _linear_gains(loop)
     if g is not None:  # the box's own centre first: where it is unstable it is the natural environment to name
         c0 = (lo + hi) / 2
         A0 = loop.transition(*split(c0))
-        r0 = float(np.abs(np.linalg.eigvals(A0)).max()) if A0.size else 0.0
+        r0 = loop.radius(A0)
         if r0 > unit:
             m, d, k = (tuple(float(v) for v in x) for x in split(c0))
-            return BoxStability("unstable", box, deployment, 0, 1, (m, d, k), r0, (), r0)
+            return BoxStability("unstable", box, deployment, 0, 1, (m, d, k), r0, (), r0, nd)
     stack = [((lo + hi) / 2, (hi - lo) / 2, 0)]
     certified = evaluated = 0
     undecided: list[Cell] = []
@@ -568,18 +608,18 @@ def _box_stability(problem: AdmittanceProblem, controller: SS | Sampled, deploym
         else:  # the cell's image in (a, e, f), where W is linear, and the environment at its centre
             cl, hl = _image(c, h, g)
             point = _physical(cl, g)
-        cen = _centre(loop, *split(cl), linear=g is not None)
+        cen = _centre(loop, *split(cl), linear=g is not None, drift=drift)
         worst = max(worst, cen.rho)
         inside = bool(np.all(point >= lo - 1e-12 * np.maximum(1.0, abs(lo)))
                       and np.all(point <= hi + 1e-12 * np.maximum(1.0, abs(hi))))
         if cen.rho > unit and inside:
             m, d, k = (tuple(float(v) for v in x) for x in split(point))
             return BoxStability("unstable", box, deployment, certified, evaluated, (m, d, k), cen.rho,
-                                tuple(undecided), worst)
+                                tuple(undecided), worst, nd)
         hm, hd, hk = (float(x.max(initial=0.0)) for x in split(hl))
         ok = False
         if cen.rho < 1.0 - ENVELOPE_ROUNDING:
-            ok = _certified(cen, hl, perturbation_bound(cen, hm, hd, hk)) if hl.any() else True
+            ok = _certified(cen, hl, perturbation_bound(cen, hm, hd, hk) * cen.eps_scale) if hl.any() else True
         if ok:
             certified += 1
             continue
@@ -597,4 +637,4 @@ def _box_stability(problem: AdmittanceProblem, controller: SS | Sampled, deploym
             c2[j] += sign * h2[j]
             stack.append((c2, h2, depth + 1))
     verdict = "stable" if not undecided else "undecided"
-    return BoxStability(verdict, box, deployment, certified, evaluated, None, math.nan, tuple(undecided), worst)
+    return BoxStability(verdict, box, deployment, certified, evaluated, None, math.nan, tuple(undecided), worst, nd)

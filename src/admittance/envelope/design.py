@@ -88,6 +88,7 @@ from .._lti import SS
 from .._threads import problem_order, with_blas_policy
 from ..controller import assemble_controller, sampled_controller
 from ..exceptions import EnvelopeError, InfeasibleError, InvalidInputError
+from ..freedrive import axis_modes, expand_gains, free_directions, reduced_problem, steady_state
 from ..problem import AdmittanceProblem
 from ..synthesis import Design, design
 from ..tolerances import DC_REGIME_RTOL, ENVELOPE_INDEX_FLOOR, ENVELOPE_INDEX_RTOL
@@ -318,8 +319,7 @@ def screen_radius(problem: AdmittanceProblem, controller: SS, deployment: Deploy
     loop = SampledCoupledLoop(problem, controller, deployment, stiffness=spring, mass=heavy)
     worst = 0.0
     for m, d, k in _screen_points(box):
-        A = loop.transition(m, d, k)
-        worst = max(worst, float(np.abs(np.linalg.eigvals(A)).max()) if A.size else 0.0)
+        worst = max(worst, loop.radius(loop.transition(m, d, k)))  # without a free-drive design's exact drift
     return worst
 
 
@@ -501,7 +501,24 @@ def design_for_envelope(
     timings["nominal_design"] = t1 - t0
     P = problem.plant
     F, L, Q = nom.nominal.F, nom.nominal.L, nom.robust.Q
-    ch1, ch2 = lift(problem, F)
+    # Remark 1 (free drive): (14) on the problem with the desired model's drift removed, as the nominal design does
+    # (admittance.feedforward.free_drive); the program's variables are then (F_ds, Fw2), the drift's gain forced.
+    drift = None
+    if free_directions(problem.desired.Ad):
+        modes = axis_modes(problem.desired)
+        steady = steady_state(problem, modes)
+        drift = (modes, steady)
+    red = problem if drift is None else reduced_problem(problem, *drift)
+
+    def full(fd_s: Matrix) -> Matrix:  # F_d on the whole x_d from the program's gain on its (stable) part
+        return fd_s if drift is None else expand_gains(drift[0], drift[1], F, fd_s)
+
+    def shrink(fd: Matrix, fw2: Matrix, lam: float) -> tuple[Matrix, Matrix]:  # theta -> (1 - lam) theta
+        if drift is None:
+            return (1 - lam) * fd, (1 - lam) * fw2
+        return full((1 - lam) * (fd @ drift[0].Ws)), (1 - lam) * fw2
+
+    ch1, ch2 = lift(red, F)
     M = whitening(ch1, ch2)
     ch1w = ch1.reparametrize(M)
     vch = [loop_channel(problem, pl, F, L, Q).reparametrize(M) for _, pl in prog]
@@ -551,7 +568,8 @@ def design_for_envelope(
         return None if sol.phi is None else _gains(sol.phi, cuts)
 
     def _gains(phi: Matrix, cuts: bool) -> tuple[Matrix, Matrix]:
-        g = theta_to_gains(M @ phi, problem.nd, P.m, P.q2)
+        fd_s, fw2 = theta_to_gains(M @ phi, red.nd, P.m, P.q2)
+        g = (full(fd_s), fw2)
         note(g[0], cuts, 0.0)
         return g
 
@@ -570,11 +588,11 @@ def design_for_envelope(
         # at most that fraction of the gains. The smallest fraction every exact test certifies is taken.
         fd, fw2 = gains
         for lam in (0.0, *RESTORE_FRACTIONS):
-            trial = judged((1 - lam) * fd, (1 - lam) * fw2, plants)
+            trial = judged(*shrink(fd, fw2, lam), plants)
             if all(m.verdict == "certified" for m in trial):
                 if lam == 0.0:
                     return (fd, fw2), trial, lam
-                moved = ((1 - lam) * fd, (1 - lam) * fw2)
+                moved = shrink(fd, fw2, lam)
                 note(moved[0], *how(fd))
                 return moved, trial, lam
         return None

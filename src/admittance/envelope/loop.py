@@ -25,6 +25,14 @@ sample, kept as a state. The state of the discrete loop is ``z = [chi; s; mem]``
 ``a = u[k-1]``, the input applied now, with one sample of delay, and ``b = u[k-2]`` as well without
 a filter and with a mass.
 
+**Free drive** (Remark 1: a desired model without stiffness on some axes). The controller's ``x_d`` then
+integrates the force along ``ker Ad``, and with no spring of the environment on a free axis the loop at rest
+in a drifted posture is an exact eigenvector at 1 (the robot may stay anywhere along that axis).
+:meth:`SampledCoupledLoop.drift` finds it (from the controller's structure, checked; a rounding residual,
+not a rank decision on the loop) and :meth:`SampledCoupledLoop.radius` is the spectral radius of the rest:
+below 1, every motion is bounded and the velocities decay. With a spring on the axis there is no drift, and
+its slow pole (about ``1 - T k / b``) tends to 1 as the spring vanishes.
+
 The same construction with ``M = D = K = 0``, no filter and no delay is the sweep's
 ``sampled_coupled_*`` column (:func:`admittance.sweep.evaluate.sampled_coupled_loop` calls it).
 """
@@ -40,10 +48,12 @@ from numpy.typing import ArrayLike, NDArray
 from .._lti import SS, Sampled, butterworth
 from .._threads import problem_order, with_blas_policy
 from ..exceptions import InvalidInputError
+from ..freedrive import LEAK_TOL, axis_modes, drift_basis, free_directions, quotient
 from ..problem import AdmittanceProblem
 from .box import Deployment
 
-__all__ = ["port_position", "force_filter", "SampledCoupledLoop", "coupled_transition", "spectral_radius"]
+__all__ = ["port_position", "force_filter", "SampledCoupledLoop", "coupled_transition", "spectral_radius",
+           "controller_drift"]
 
 Matrix = NDArray[np.float64]
 
@@ -112,6 +122,44 @@ def _controller(controller: SS | Sampled, deployment: Deployment, p: int, q2: in
         raise InvalidInputError(f"the controller must map [y; w2] ({p} + {q2} signals) to u ({m}); found B {Bk.shape}, "
                                 f"D {Dk.shape}")
     return SS(Ak, Bk, Ck, Dk)
+
+
+def controller_drift(problem: AdmittanceProblem, controller: SS, period: float
+                     ) -> tuple[NDArray[np.intp], Matrix] | None:
+    """Indices of a deployed free-drive controller's ``x_d`` among its states, and the free directions ``W``.
+
+    The deployed controllers of :func:`~admittance.controller.sampled_controller` have the states
+    ``[x_hat; x_d; x_q]`` with ``x_d[k+1] = expm(Ad T) x_d[k] + Gamma w2[k]`` (it reads the force only); checked
+    here, since removing the drift relies on it.
+
+    Parameters
+    ----------
+    problem
+        The problem (its desired model).
+    controller
+        The discrete controller ``[y; w2] -> u``.
+    period
+        Its sampling period ``T``.
+
+    Returns
+    -------
+    tuple or None
+        ``(idd, W)``; ``None`` without free directions or without that structure.
+    """
+    Dm = problem.desired
+    if not free_directions(Dm.Ad):
+        return None
+    n, nd, p = problem.plant.n, problem.nd, problem.plant.p
+    Ak, Bk = (np.atleast_2d(np.asarray(M, dtype=float)) for M in (controller.A, controller.B))
+    if Ak.shape[0] < n + nd:
+        return None
+    idd = np.arange(n, n + nd)
+    Ed = sla.expm(Dm.Ad * period)
+    rows = np.delete(Ak[idd], idd, axis=1)
+    if (np.abs(rows).max(initial=0.0) != 0.0 or np.abs(Bk[idd, :p]).max(initial=0.0) != 0.0
+            or np.abs(Ak[np.ix_(idd, idd)] - Ed).max() > 1e-12 * max(1.0, float(np.abs(Ed).max()))):
+        return None
+    return idd, axis_modes(Dm).W
 
 
 def _matrix(name: str, value: ArrayLike, q2: int) -> Matrix:
@@ -221,12 +269,63 @@ class SampledCoupledLoop:
         else:
             self._Sa = mem[:m]                           # u[k-1], applied now
             self._Sup = mem[m:2 * m] if memory else None  # u[k-2], applied over the last sample
+        dr = controller_drift(problem, K, deployment.period)
+        self._drift = None if dr is None else (nc + dr[0], dr[1])
         Rw = np.vstack([self._Schi, self._Sup if memory else np.zeros((m, nz))])
         Cfix = np.zeros((p + q2, nz))
         Cfix[:p] = P.C3 @ Sx @ self._Schi
         if filt is not None:
             Cfix[p:] = filt.C @ Sf @ self._Schi
         self.pieces = _Pieces(Z0, Bw, Va, Vv, Vp, P.Cd @ P.B2, Rw, Cfix)
+
+    # -- free drive: the drift of the controller's desired model ----------------------------
+    def drift(self, A: Matrix) -> Matrix | None:
+        """The loop's exact drift at this environment: a basis of the drifted postures at rest, or ``None``.
+
+        For a free-drive design (Remark 1) the loop at rest in a drifted posture is an eigenvector of the
+        transition matrix at 1 when no spring of the environment acts on it (the force then vanishes): the
+        robot is free to stay anywhere along a free axis, a bounded motion, not an instability. Of the free
+        directions, those whose residual is rounding (:data:`~admittance.freedrive.LEAK_TOL`) are kept.
+
+        Parameters
+        ----------
+        A
+            A transition matrix of this loop (:meth:`transition`).
+
+        Returns
+        -------
+        ndarray or None
+            ``V`` (``nz x r'``) with ``A V = V`` to rounding, or ``None`` if no drift direction is exact here.
+        """
+        if self._drift is None:
+            return None
+        idd, W = self._drift
+        d = drift_basis(A, idd, W, 1.0)
+        if d is None:
+            return None
+        res = A @ d.V - d.V
+        scale = max(float(np.linalg.norm(A, 2)) + 1.0, 1.0) * max(float(np.linalg.norm(d.V, 2)), 1.0)
+        _, sv, vt = np.linalg.svd(res, full_matrices=True)
+        sv = np.concatenate([sv, np.zeros(vt.shape[0] - sv.size)])
+        keep = sv <= LEAK_TOL * scale
+        if not keep.any():
+            return None
+        return d.V @ vt[keep].T
+
+    def radius(self, A: Matrix) -> float:
+        """Spectral radius of a transition matrix of this loop, without its exact drift (:meth:`drift`).
+
+        Parameters
+        ----------
+        A
+            A transition matrix of this loop.
+        """
+        if not A.size:
+            return 0.0
+        V = self.drift(A)
+        if V is not None:
+            A = quotient(A, V)[0]
+        return float(np.abs(np.linalg.eigvals(A)).max()) if A.size else 0.0
 
     # -- the environment's force -------------------------------------------------------------
     def force_map(self, mass: ArrayLike, damping: ArrayLike, stiffness: ArrayLike) -> Matrix:
@@ -339,7 +438,12 @@ def coupled_transition(problem: AdmittanceProblem, controller: SS | Sampled, dep
 @with_blas_policy(problem_order)
 def spectral_radius(problem: AdmittanceProblem, controller: SS | Sampled, deployment: Deployment,
                     mass: ArrayLike = 0.0, damping: ArrayLike = 0.0, stiffness: ArrayLike = 0.0) -> float:
-    """Spectral radius of the sampled coupled loop (below 1: stable).
+    """Spectral radius of the sampled coupled loop (below 1: stable), without a free-drive design's exact drift.
+
+    For a free-drive design (Remark 1) the loop at rest in a drifted posture along a free axis that no spring
+    holds is an eigenvector at 1 (:meth:`SampledCoupledLoop.drift`): a bounded motion. The radius is that of
+    the rest (:meth:`SampledCoupledLoop.radius`); below 1 the loop is stable and the drift's eigenvalue 1
+    semisimple (the quotient has none).
 
     Parameters
     ----------
@@ -362,5 +466,7 @@ def spectral_radius(problem: AdmittanceProblem, controller: SS | Sampled, deploy
     >>> bool(rho < 1)
     True
     """
-    A = coupled_transition(problem, controller, deployment, mass, damping, stiffness)
-    return float(np.abs(np.linalg.eigvals(A)).max()) if A.size else 0.0
+    spring = bool(np.any(np.asarray(stiffness, dtype=float)))
+    heavy = bool(np.any(np.asarray(mass, dtype=float)))
+    loop = SampledCoupledLoop(problem, controller, deployment, stiffness=spring, mass=heavy)
+    return loop.radius(loop.transition(mass, damping, stiffness))

@@ -49,10 +49,11 @@ import scipy.linalg as sla
 from .._lti import SS, Sampled
 from .._threads import problem_order, with_blas_policy
 from ..exceptions import InvalidInputError
+from ..freedrive import LEAK_TOL, drift_basis, quotient
 from ..problem import AdmittanceProblem
 from ..tolerances import LIFTING_CONVERGENCE_RTOL
 from .box import Deployment
-from .loop import _controller, force_filter
+from .loop import _controller, controller_drift, force_filter
 
 __all__ = ["lifted_port", "PortPassivity", "port_passivity", "DEFAULT_SUBSAMPLES"]
 
@@ -78,7 +79,9 @@ def lifted_port(problem: AdmittanceProblem, controller: SS | Sampled, deployment
     -------
     SS
         The discrete system ``X[k+1] = A X + B W``, ``V = C X + D W`` with state ``[x; x_f; s]``
-        (and the delayed input with one sample of delay).
+        (and the delayed input with one sample of delay); for a free-drive design, on the quotient by the
+        loop's drift (:func:`~admittance.freedrive.quotient`: the robot at rest in a drifted posture, an exact
+        mode at 1 that the velocities do not see).
     """
     if not isinstance(subsamples, (int, np.integer)) or isinstance(subsamples, bool) or subsamples < 1:
         raise InvalidInputError(f"subsamples must be a positive integer; found {subsamples!r}")
@@ -145,6 +148,16 @@ def lifted_port(problem: AdmittanceProblem, controller: SS | Sampled, deployment
     B[nc:nc + ns] = Bk @ Mw
     if delay:
         A[nc + ns:], B[nc + ns:] = Ux, Uw
+    dr = controller_drift(problem, SS(Ak, Bk, Ck, Dk), deployment.period)
+    if dr is not None:
+        # Free drive: the loop at rest in a drifted posture is an exact mode at 1 that the averaged velocities do
+        # not see (the force is the input here); the quotient by it has the same transfer matrix.
+        d = drift_basis(A, nc + dr[0], dr[1], 1.0)
+        if d is not None:
+            leak = float(np.linalg.norm(C @ d.V, 2)) / max(float(np.linalg.norm(C, 2) * np.linalg.norm(d.V, 2)), 1e-300)
+            if max(d.residual, leak) <= LEAK_TOL:
+                Aq, Y, Eq = quotient(A, d.V)
+                return SS(Aq, Y @ B, C @ Eq, D)
     return SS(A, B, C, D)
 
 

@@ -38,6 +38,7 @@ The solution is a candidate: the caller verifies it on each closed loop actually
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Sequence
 
@@ -46,6 +47,8 @@ from numpy.typing import NDArray
 
 from .._conic import OK, conic_solve, make_cone, symmetric_basis
 from .._lti import SS
+from ..exceptions import VerificationError
+from ..freedrive import LEAK_TOL, axis_modes, drift_basis, free_directions, quotient, steady_state
 from ..problem import AdmittanceProblem
 from .channels import Channel, kyp_channel, observable_channel
 from .kyp import bounded_real_cone, positive_real_cones
@@ -92,7 +95,11 @@ def loop_channel(problem: AdmittanceProblem, plant: AdmittanceProblem, F: Matrix
     """``T_z2w2`` of ``plant`` under the controller (11) of ``problem``, the gains ``theta`` in ``(B, D)`` only.
 
     States ``[x; x_hat; x_q; zeta_1; ...; zeta_q2]``, variables ``theta = [vec(Fd); vec(Fw2)]`` as in
-    :func:`~admittance.feedforward.channels.lift` (module docstring); reduced to its observable part.
+    :func:`~admittance.feedforward.channels.lift` (module docstring); reduced to its observable part. For a
+    free-drive desired model (Remark 1) the channel is that of the problem with the drift removed
+    (:func:`admittance.freedrive.reduced_problem`, whose ``lift`` is the nominal channel): the drift's gain is
+    fixed at ``F_d W = U - F X``, the variables are ``[vec(F_ds); vec(Fw2)]`` and
+    :func:`admittance.freedrive.expand_gains` gives ``F_d``.
 
     Parameters
     ----------
@@ -106,8 +113,26 @@ def loop_channel(problem: AdmittanceProblem, plant: AdmittanceProblem, F: Matrix
         The robustification (18), or ``None``.
     """
     P, Dm = problem.plant, problem.desired
-    m, q2, nd = P.m, P.q2, problem.nd
+    m, q2 = P.m, P.q2
     Acl, Bw, Br, Cz = _loop(problem, plant, F, L, Q)
+    Ad, Bd = Dm.Ad, Dm.Bd
+    if free_directions(Ad):
+        # Remark 1 (free drive): the drift's gain is forced, F_d W = U - F X (admittance.freedrive); with the loop at
+        # rest in the posture X_l eta it holds (Acl X_l + Br F_d W = 0), x~ = x - X_l eta takes w2 through
+        # Bw - X_l L Bd, and eta leaves z2 (Cz X_l = 0: the velocity of a loop at rest). The variables are those of
+        # the reduced problem, theta = [vec(F_ds); vec(Fw2)], V = F_ds (sI - As)^-1 Ls Bd + Fw2.
+        modes = axis_modes(Dm)
+        steady = steady_state(problem, modes)
+        Xl = -np.linalg.solve(Acl, Br @ (steady.U - F @ steady.X))
+        leak = float(np.linalg.norm(Cz @ Xl, 2)) / max(float(np.linalg.norm(Cz, 2) * np.linalg.norm(Xl, 2)),
+                                                         np.finfo(float).tiny)
+        if leak > LEAK_TOL:
+            raise VerificationError(
+                f"free drive: the drift of the desired model reaches the port velocity of a plant of the set "
+                f"(relative {leak:.2g}): its loop is not at rest in the drifted posture")
+        Bw = Bw - Xl @ (modes.L @ Bd)
+        Ad, Bd = modes.As, modes.Ls @ Bd
+    nd = Ad.shape[0]
     Nc = Acl.shape[0]
     nz = nd * m
     N = Nc + q2 * nz
@@ -115,9 +140,9 @@ def loop_channel(problem: AdmittanceProblem, plant: AdmittanceProblem, F: Matrix
     A[:Nc, :Nc] = Acl
     C = np.zeros((q2, N))
     C[:, :Nc] = Cz
-    AdTm = np.kron(Dm.Ad.T, np.eye(m))
+    AdTm = np.kron(Ad.T, np.eye(m))
     for j in range(q2):
-        K = np.kron(Dm.Bd[:, j][None, :], np.eye(m))
+        K = np.kron(Bd[:, j][None, :], np.eye(m))
         zj = slice(Nc + j * nz, Nc + (j + 1) * nz)
         A[:Nc, zj] = Br @ K
         A[zj, zj] = AdTm
@@ -153,6 +178,10 @@ def loop_matrix(plant: AdmittanceProblem, controller: SS) -> Matrix:
 def closed_admittance(problem: AdmittanceProblem, plant: AdmittanceProblem, controller: SS) -> SS:
     """``T_z2w2`` of ``plant`` in feedback with a controller ``[y; w2] -> u`` (the loop actually built, ``w1 = 0``).
 
+    For a free-drive desired model (Remark 1) the loop's drift (the controller's ``x_d`` along ``ker Ad``, the
+    plant at rest in the posture it holds: an exact mode at 0, unobserved by the velocity) is removed by
+    :func:`admittance.freedrive.quotient`, after checking it is one (:func:`admittance.freedrive.drift_basis`).
+
     Parameters
     ----------
     problem
@@ -169,7 +198,23 @@ def closed_admittance(problem: AdmittanceProblem, plant: AdmittanceProblem, cont
     A = loop_matrix(plant, controller)
     B = np.vstack([Pi.B2 + Pi.B3 @ Dkw, Bkw])
     C = np.hstack([Pi.Cd, np.zeros((Pi.q2, Ak.shape[0]))])
-    return SS(A, B, C, np.zeros((Pi.q2, Pi.q2)))
+    D = np.zeros((Pi.q2, Pi.q2))
+    if not free_directions(problem.desired.Ad):
+        return SS(A, B, C, D)
+    # Remark 1 (free drive): the controller's x_d (states [x_hat; x_d; x_q]) drifts; the loop at rest in the drifted
+    # posture is an exact mode at 0 that the velocity does not see. Removed (the quotient by it, the same transfer).
+    n, nd = Pi.n, problem.nd
+    idd = np.arange(2 * n, 2 * n + nd)
+    drift = drift_basis(A, idd, axis_modes(problem.desired).W, 0.0) if A.shape[0] >= 2 * n + nd else None
+    leak = (math.inf if drift is None else
+            max(drift.residual, float(np.linalg.norm(C @ drift.V, 2)) / max(float(np.linalg.norm(C, 2)
+                                                                              * np.linalg.norm(drift.V, 2)), 1e-300)))
+    if drift is None or leak > LEAK_TOL:
+        raise VerificationError(
+            "free drive: the loop is not at rest in the drifted posture of the desired model (relative coupling "
+            f"{leak:.2g}): the controller must be (11) with the drift's gain F_d W = U - F X (admittance.freedrive)")
+    Aq, Y, E = quotient(A, drift.V)
+    return SS(Aq, Y @ B, C @ E, D)
 
 
 def transposed_output_index(T: SS) -> tuple[bool, float, float, str]:

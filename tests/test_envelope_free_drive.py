@@ -1,0 +1,217 @@
+"""The envelope design and the deployed-loop analysis of a free-drive design (Remark 1: zero desired stiffness).
+
+A free-drive controller integrates the force along the free axes: the loop at rest in a drifted posture is an
+exact mode (at 0 in continuous time, at 1 sampled), a bounded motion that the port velocity does not see.
+Every check here is against a rebuild that does not use the code that removes it:
+
+* ``T_z2w2`` of a plant of the set: the quotient of :func:`closed_admittance` against the loop solved at
+  ``s = j w`` from the plant's and the controller's own matrices (the drift's pole cancels at every ``w != 0``);
+* the program's channel of a plant (:func:`loop_channel` with the drift's gain forced) against that same
+  loop with the controller of the expanded gains;
+* the sampled loop's radius without its drift against all the eigenvalues of the full transition matrix: ``r``
+  of them at 1 (to rounding), the rest below the radius reported;
+* the envelope design: every member's positive-real condition on a dense grid of the rebuilt loop, and
+  ``||T_z1w2||`` finite (the drift's gain ``F_d W = U - F X``);
+* box certificates against a dense grid of environments, and a time simulation of the coupled loop (the
+  robot with a limb on its free axis: the velocity decays, the position stays bounded).
+
+Tolerances: frequency responses of two realizations of one map to 1e-8 relative (gains ~1e2 to 1e3);
+the eigenvalues at 1 to 1e-9 (their rounding in a 20-state transition matrix).
+"""
+
+import numpy as np
+import pytest
+import scipy.linalg as sla
+
+from _problems import EXAMPLES
+from admittance._lti import SS
+from admittance.builders import joint_problem
+from admittance.config import load_config
+from admittance.controller import assemble_controller, sampled_controller
+from admittance.envelope import Deployment, EnvironmentBox, ParameterBox, box_stability, design_for_envelope
+from admittance.envelope.loop import SampledCoupledLoop, spectral_radius
+from admittance.envelope.port import port_passivity
+from admittance.export import deploy
+from admittance.feedforward.channels import lift, theta_to_gains
+from admittance.feedforward.vertices import closed_admittance, loop_channel
+from admittance.freedrive import axis_modes, expand_gains, reduced_problem, steady_state
+from admittance.synthesis import design
+
+PAPER_FREE = dict(inertia=1.2, damping=7.232, stiffness=10.0, desired_inertia=0.24, desired_damping=1.4464,
+                  desired_stiffness=0.0)
+
+
+@pytest.fixture(scope="module")
+def elbow():
+    """The two-link arm with no desired spring on the elbow (examples/two_link_free_elbow.toml) and its design."""
+    p = load_config(EXAMPLES / "two_link_free_elbow.toml").problem
+    return p, design(p, gamma="optimal")
+
+
+def _loop_response(plant, K, w):
+    """``T_z2w2(j w)`` of ``plant`` under ``K = [y; w2] -> u``, solved from the matrices (no state-space loop)."""
+    P = plant.plant
+    s = 1j * w
+    Ak, Bk, Ck, Dk = K
+    Kf = Ck @ np.linalg.solve(s * np.eye(Ak.shape[0]) - Ak, Bk) + Dk  # u = Ky y + Kw w2
+    Ky, Kw = Kf[:, :P.p], Kf[:, P.p:]
+    R = np.linalg.inv(s * np.eye(P.n) - P.A)
+    # x = R (B2 w2 + B3 (Ky C3 x + Kw w2))  ->  (I - R B3 Ky C3) x = R (B2 + B3 Kw) w2
+    X = np.linalg.solve(np.eye(P.n) - R @ P.B3 @ Ky @ P.C3, R @ (P.B2 + P.B3 @ Kw))
+    return P.Cd @ X
+
+
+def _tf(G, w):
+    A, B, C, D = G
+    return C @ np.linalg.solve(1j * w * np.eye(A.shape[0]) - A, B) + D
+
+
+def _perturbed(p, scale):
+    """The plant with its damping scaled (the set's member), built by ParameterBox."""
+    return ParameterBox(damping_scale=(scale, scale)).plant(p, {"damping_scale": scale})
+
+
+def test_closed_admittance_removes_the_drift_and_keeps_the_map(elbow):
+    p, d = elbow
+    for plant in (p, _perturbed(p, 0.6)):
+        T = closed_admittance(p, plant, d.controller)
+        assert np.linalg.eigvals(T.A).real.max() < 0  # the drift removed: Hurwitz
+        for w in (1e-2, 0.3, 3.0, 40.0):
+            ref = _loop_response(plant, d.controller, w)
+            assert np.allclose(_tf(T, w), ref, rtol=1e-8, atol=1e-10 * np.abs(ref).max())
+
+
+def test_program_channel_of_a_plant_is_its_loop(elbow):
+    p, d = elbow
+    F, L, Q = d.nominal.F, d.nominal.L, d.robust.Q
+    modes = axis_modes(p.desired)
+    steady = steady_state(p, modes)
+    red = reduced_problem(p, modes, steady)
+    rng = np.random.default_rng(4)
+    ch1, _ = lift(red, F)
+    for plant in (p, _perturbed(p, 1.4)):
+        ch = loop_channel(p, plant, F, L, Q)
+        assert ch.Bt.shape[0] == ch1.Bt.shape[0] == red.nd * p.plant.m + p.plant.m * p.plant.q2
+        theta = rng.normal(size=ch.Bt.shape[0])
+        fd_s, fw2 = theta_to_gains(theta, red.nd, p.plant.m, p.plant.q2)
+        K = assemble_controller(p, F, L, expand_gains(modes, steady, F, fd_s), fw2, Q)
+        for w in (0.05, 1.0, 25.0):
+            ref = _loop_response(plant, K, w)
+            got = ch.values(np.array([w]), theta)[0]
+            assert np.allclose(got, ref, rtol=1e-8, atol=1e-9 * np.abs(ref).max())
+
+
+def test_envelope_design_of_a_free_drive_problem_every_member_passive(elbow):
+    p, d = elbow
+    z = ((0.0, 0.0),) * p.plant.q2
+    res = design_for_envelope(p, EnvironmentBox(z, z, z), Deployment(1000.0), ParameterBox(damping_scale=(0.5, 1.5)),
+                              nominal=d)
+    assert res.certified and res.price == pytest.approx(1.0, abs=1e-3)
+    assert all(m.verdict == "certified" for m in res.members)
+    ed = res.design
+    # ||T_z1w2|| finite: the drift's gain forced (F_d W = U - F X).
+    modes = axis_modes(p.desired)
+    steady = steady_state(p, modes)
+    assert np.allclose(ed.feedforward.Fd @ modes.W, steady.U - d.nominal.F @ steady.X, rtol=1e-9, atol=1e-9)
+    assert np.isfinite(res.hinf_envelope)
+    ws = np.logspace(-3, 3, 200)
+    for scale in (0.5, 1.0, 1.5):
+        plant = _perturbed(p, scale)
+        herm = [np.linalg.eigvalsh(H + H.conj().T).min() for H in (_loop_response(plant, ed.controller, w) for w in ws)]
+        size = max(np.abs(_loop_response(plant, ed.controller, w)).max() for w in ws[::20])
+        assert min(herm) >= -1e-9 * size, scale
+    # Every box certified on the bare sampled loop: the drift is not an instability.
+    assert all(b.stable for b in res.box.values())
+
+
+def test_sampled_radius_without_the_drift_is_the_rest_of_the_spectrum(elbow):
+    p, d = elbow
+    dep = deploy(d, 1000.0, measure_float=False)
+    K = SS(dep.A, dep.B, dep.C, dep.D)
+    for delay in (0, 1):
+        dp = Deployment(1000.0, delay_samples=delay)
+        loop = SampledCoupledLoop(p, K, dp)
+        for mass, damping, stiffness, drifts in ((0.0, 0.0, 0.0, 1), ((0.05, 0.02), (0.3, 0.0), (5.0, 0.0), 1),
+                                                 ((0.05, 0.02), 0.0, (0.0, 3.0), 0)):
+            A = loop.transition(mass, damping, stiffness)
+            ev = np.linalg.eigvals(A)
+            near = np.abs(ev - 1.0) < 1e-9
+            assert near.sum() == drifts, (delay, mass, stiffness)  # one free axis: one drift where no spring holds it
+            rho = loop.radius(A)
+            assert rho == pytest.approx(np.abs(ev[~near]).max(), rel=1e-10)
+            assert rho < 1.0
+            assert (loop.drift(A) is not None) == bool(drifts)
+
+
+def test_coupled_free_axis_settles_anywhere_with_bounded_motion(elbow):
+    """Time simulation of the sampled loop from an initial velocity: the velocity decays, the position stays put."""
+    p, d = elbow
+    dep = deploy(d, 1000.0, measure_float=False)
+    K = SS(dep.A, dep.B, dep.C, dep.D)
+    loop = SampledCoupledLoop(p, K, Deployment(1000.0))
+    A = loop.transition((0.05, 0.05), (0.2, 0.2), (0.0, 0.0))
+    z = np.zeros(A.shape[0])
+    P = p.plant
+    # The elbow's velocity state: x = [q; q'] for the joints model; push the elbow.
+    z[P.n - 1] = 0.1
+    pos = []
+    for _ in range(20000):
+        z = A @ z
+        pos.append(z[1])
+    vel = abs(z[P.n - 1])
+    assert vel < 1e-6 and np.isfinite(pos[-1])
+    assert abs(pos[-1] - pos[-2000]) < 1e-6  # at rest, wherever the push left it
+    assert max(abs(v) for v in pos) < 1.0
+
+
+@pytest.mark.slow
+def test_box_certificate_on_a_free_axis_with_a_limb(elbow):
+    p, d = elbow
+    dep = deploy(d, 1000.0, measure_float=False)
+    K = SS(dep.A, dep.B, dep.C, dep.D)
+    # A limb on the free elbow (mass, damping), a spring on the shoulder (its desired spring holds it anyway).
+    box = EnvironmentBox(((0.0, 0.0), (0.0, 0.01)), ((0.0, 0.0), (0.0, 0.5)), ((0.0, 20.0), (0.0, 0.0)))
+    res = box_stability(p, K, Deployment(1000.0), box, max_cells=4000)
+    assert res.verdict == "stable", res.describe()
+    assert res.drift_modes == 1 and "drift" in res.describe()
+    # A dense grid agrees (the full spectrum: one eigenvalue at 1, the drift, and the rest inside).
+    loop = SampledCoupledLoop(p, K, Deployment(1000.0))
+    for m2 in np.linspace(0, 0.01, 4):
+        for d2 in np.linspace(0, 0.5, 3):
+            for k1 in np.linspace(0, 20.0, 4):
+                ev = np.abs(np.linalg.eigvals(loop.transition((0.0, m2), (0.0, d2), (k1, 0.0))))
+                ev.sort()
+                assert ev[-1] == pytest.approx(1.0, abs=1e-9) and ev[-2] < 1.0
+
+
+def test_box_with_a_spring_from_zero_on_the_free_axis_is_not_certified_at_that_face(elbow):
+    """The slow pole of a spring on a free axis tends to 1 with the spring: that face is said undecided."""
+    p, d = elbow
+    dep = deploy(d, 1000.0, measure_float=False)
+    K = SS(dep.A, dep.B, dep.C, dep.D)
+    box = EnvironmentBox(((0.0, 0.0), (0.0, 0.0)), ((0.0, 0.0), (0.0, 0.0)), ((0.0, 0.0), (0.0, 10.0)))
+    res = box_stability(p, K, Deployment(1000.0), box, max_cells=300)
+    assert res.verdict == "undecided"
+    assert spectral_radius(p, K, Deployment(1000.0), stiffness=(0.0, 1e-3)) > 1 - 1e-5  # the slow pole, about 1 - T k / b
+
+
+def test_port_passivity_of_a_free_drive_design_is_not_an_unstable_loop():
+    p = joint_problem(**PAPER_FREE)
+    d = design(p, gamma="optimal")
+    dep = Deployment(1000.0, filter_cutoff=100.0)
+    Kd = sampled_controller(p, d.nominal.F, d.nominal.L, d.feedforward.Fd, d.feedforward.Fw2, d.robust.Q, dep.period)
+    res = port_passivity(p, Kd, dep, subsamples=(4, 8))
+    assert res.stable and res.spectral_radius < 1.0
+    assert np.all(np.isfinite(res.margins))
+
+
+def test_full_transition_has_the_drift_eigenvalue_without_removal():
+    """Without the drift's removal the radius is 1 to rounding: what the analyses reported before."""
+    p = joint_problem(**PAPER_FREE)
+    d = design(p, gamma="optimal")
+    dep = deploy(d, 1000.0, measure_float=False)
+    K = SS(dep.A, dep.B, dep.C, dep.D)
+    A = SampledCoupledLoop(p, K, Deployment(1000.0)).transition(0.3, 0.0, 0.0)
+    assert np.abs(np.linalg.eigvals(A)).max() == pytest.approx(1.0, abs=1e-9)
+    assert spectral_radius(p, K, Deployment(1000.0), mass=0.3) < 1.0
+    assert sla.norm(A) > 0
