@@ -215,3 +215,92 @@ def test_full_transition_has_the_drift_eigenvalue_without_removal():
     assert np.abs(np.linalg.eigvals(A)).max() == pytest.approx(1.0, abs=1e-9)
     assert spectral_radius(p, K, Deployment(1000.0), mass=0.3) < 1.0
     assert sla.norm(A) > 0
+
+
+# -- a URDF model's declared uncertainty (the pose box), the planar arm with a free axis ------------------------
+
+PLANAR_FREE = """
+[plant]
+model = "urdf"
+robot = "planar_arm"
+pose = [0.3, 0.8, -0.5]
+frame = "tool"
+axes = ["x", "z"]
+noise = 0.001
+
+[desired]
+inertia = 1.5
+damping = 15.0
+stiffness = [0.0, 100.0]
+
+[weights]
+position = 1000.0
+velocity = 10.0
+effort = 1.0
+null_position = 100.0
+null_velocity = 10.0
+
+[robust]
+gamma = "optimal"
+gamma_margin = 0.05
+
+[deployment]
+rate = 1000.0
+
+[environment]
+mass = [0.0, 0.0]
+
+[uncertainty]
+{uncertainty}
+"""
+
+
+def _planar(tmp_path, uncertainty):
+    pytest.importorskip("pinocchio", reason="the robots extra (pip install 'admittance[robots]') is not installed")
+    path = tmp_path / "planar_free.toml"
+    path.write_text(PLANAR_FREE.format(uncertainty=uncertainty))
+    return path, load_config(path)
+
+
+def test_declared_pose_box_of_a_urdf_model_as_the_sweep_builds_it(tmp_path):
+    from admittance.sweep.plant import PlantFamily
+    from admittance.sweep.schedule import declared_plants
+
+    _, cfg = _planar(tmp_path, "pose = [-0.05, 0.05]\npayload = [0.0, 0.5]")
+    fam = PlantFamily(cfg.problem)
+    program, members = declared_plants(fam, cfg.envelope.uncertainty)
+    # Program: the payload's other end at the design pose, and each joint at either end (2 N); members: the
+    # 2 ** 4 corners (payload x 3 joints).
+    assert sorted(program) == sorted(["payload=0.5"] + [f"q{i}={q0 + s:.6g}" for i, q0 in zip((1, 2, 3), (0.3, 0.8, -0.5))
+                                                        for s in (-0.05, 0.05)])
+    assert len(members) == 16
+    q = fam.problem({"q2": 0.8 + 0.05})  # the pose plus the offset, as declared
+    assert np.array_equal(program["q2=0.85"].plant.A, q.plant.A)
+
+
+def test_free_axis_with_a_pose_box_is_refused_with_the_proof(tmp_path):
+    from admittance.cli import main
+
+    path, cfg = _planar(tmp_path, "pose = [-0.05, 0.05]")
+    p = cfg.problem
+    d = design(p, gamma="optimal")
+    with pytest.raises(Exception, match="admittance at DC is fixed by the feedback") as info:
+        from admittance.frontend import envelope_design
+
+        envelope_design(cfg, d)
+    assert type(info.value).__name__ == "InfeasibleError"
+    # The proof, rebuilt: near DC the loop of a perturbed pose renders a velocity admittance whose Hermitian part is
+    # indefinite, with any feed-forward (the nominal design's, and none at all).
+    from admittance.sweep.plant import PlantFamily
+
+    plant = PlantFamily(p).problem({"q2": 0.85})
+    for K in (d.controller, assemble_controller(p, d.nominal.F, d.nominal.L, d.feedforward.Fd,
+                                                0 * d.feedforward.Fw2, d.robust.Q)):
+        H = _loop_response(plant, K, 1e-7)
+        lam = np.linalg.eigvalsh(H + H.conj().T)
+        assert lam.min() < -1e-5 * lam.max()
+    # The nominal plant is fine (the drift moves the port along x only).
+    H = _loop_response(p, d.controller, 1e-7)
+    assert np.linalg.eigvalsh(H + H.conj().T).min() > -1e-9
+    # The command line: one error line, exit 2.
+    assert main(["design", str(path)]) == 2

@@ -391,9 +391,20 @@ def envelope_design(cfg: DesignConfig, result: Design,
     if progress is not None:
         progress(f"design for the envelope at {env.deployment.rate:g} Hz (every plant of the uncertainty, "
                  "the box verified)")
-    return design_for_envelope(cfg.problem, env.environment, env.deployment, env.uncertainty,
+    uncertainty: Any = env.uncertainty
+    members = None
+    if uncertainty is not None and cfg.problem.metadata.get("urdf_build") is not None:
+        # A URDF model: the declared ranges (a pose box among them) as the sweep builds them (one meaning).
+        from .sweep.plant import PlantFamily
+        from .sweep.schedule import declared_plants
+
+        uncertainty, members = declared_plants(PlantFamily(cfg.problem), uncertainty)
+        if progress is not None:
+            progress(f"{len(uncertainty)} plants of the declared uncertainty in the program, {len(members)} more "
+                     "certified (the box's corners)")
+    return design_for_envelope(cfg.problem, env.environment, env.deployment, uncertainty,
                                index=env.passivity_index, nominal=result, align_stiffness=env.align_stiffness,
-                               progress=progress)
+                               members=members, progress=progress)
 
 
 def scenario_changes(duration: Optional[float], rate: Optional[float], noise: Optional[float]) -> dict[str, float]:

@@ -354,7 +354,14 @@ DC_REGIME_RTOL = 1e-4
 #: the margin may be ``-PASSIVITY_RTOL * ||G||`` (rounding of a response evaluated as ``C (jwI - A)^-1 B``).
 PASSIVITY_RTOL = 1e-9
 
-__all__ += ["ENVELOPE_INDEX_RTOL", "ENVELOPE_LIMIT_BACKOFF", "ENVELOPE_INDEX_FLOOR", "DC_REGIME_RTOL", "PASSIVITY_RTOL"]
+#: A plant's admittance at DC that no feed-forward reaches (the loop's velocity vanishes at rest, so ``T(0)`` is
+#: fixed by ``F, L, Q``) is proved not passive when its Hermitian part has an eigenvalue below ``-`` this fraction
+#: of its norm: the DC values are solves of a Hurwitz loop, ~1e-12 relative (measured on the planar arm: the
+#: feed-forward's own part at DC 1e-12, the fixed part's eigenvalues 6e-6 to 1.5e-4 below 0 against 0.13).
+DC_FIXED_RTOL = 1e-7
+
+__all__ += ["ENVELOPE_INDEX_RTOL", "ENVELOPE_LIMIT_BACKOFF", "ENVELOPE_INDEX_FLOOR", "DC_REGIME_RTOL", "PASSIVITY_RTOL",
+            "DC_FIXED_RTOL"]
 
 #: The loop built with an aligned ``Q`` (:func:`admittance.envelope.alignment.align_static_stiffness`) must have
 #: the static stiffness ``c K_d`` to this relative error: the correction is computed by solves with the

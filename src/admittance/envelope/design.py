@@ -91,7 +91,7 @@ from ..exceptions import EnvelopeError, InfeasibleError, InvalidInputError
 from ..freedrive import axis_modes, expand_gains, free_directions, reduced_problem, steady_state
 from ..problem import AdmittanceProblem
 from ..synthesis import Design, design
-from ..tolerances import DC_REGIME_RTOL, ENVELOPE_INDEX_FLOOR, ENVELOPE_INDEX_RTOL
+from ..tolerances import DC_FIXED_RTOL, DC_REGIME_RTOL, ENVELOPE_INDEX_FLOOR, ENVELOPE_INDEX_RTOL
 from .alignment import StiffnessAlignment, align_static_stiffness, joint_port
 from .box import Deployment, EnvironmentBox
 from .coverage import DEFAULT_MAX_CELLS, BoxStability, box_stability, limit_cells
@@ -420,6 +420,7 @@ def design_for_envelope(
     bisection_steps: int = 7,
     nominal: Design | None = None,
     align_stiffness: bool = False,
+    members: Mapping[str, AdmittanceProblem] | None = None,
     progress: Callable[[str], None] | None = None,
 ) -> EnvelopeDesign:
     """Design the controller (11) for the declared envelope and certify it (module docstring).
@@ -458,6 +459,9 @@ def design_for_envelope(
         of the desired one (:func:`~admittance.envelope.alignment.align_static_stiffness`): a cell of plants of a
         coupled robot then shares the feedback at little price in ``||T_z1w2||``, and ``||T_z1w1||`` pays
         (measured, reported; a joint-space port only; not done when the uncertainty has no plant but the nominal).
+    members
+        Further plants certified exactly but not carried by the program (label -> plant), e.g. the corners of a
+        pose box (:func:`admittance.sweep.schedule.declared_plants`).
     progress
         Called with one line as each plant's box is verified (the verification is the long part).
 
@@ -493,6 +497,13 @@ def design_for_envelope(
     if isinstance(uncertainty, Uncertainty):  # the declared [uncertainty] table
         uncertainty = ParameterBox.from_declared(uncertainty)
     prog, certs = _members(problem, uncertainty, certify_points)
+    if members:
+        taken = {lb for lb, _ in certs}
+        clash = sorted(str(lb) for lb in members if lb in taken)
+        if clash or not all(isinstance(p, AdmittanceProblem) for p in members.values()):
+            raise InvalidInputError("members must map new labels to AdmittanceProblem"
+                                    + (f"; already used: {clash}" if clash else ""))
+        certs = certs + [(str(lb), p) for lb, p in members.items()]
     alignment = None
     if align_stiffness and len(prog) > 1:  # Q aligns the loop's static stiffness with the desired one (alignment.py)
         alignment = align_static_stiffness(problem, nom)  # (one plant alone: nothing to share, nothing to pay)
@@ -522,6 +533,8 @@ def design_for_envelope(
     M = whitening(ch1, ch2)
     ch1w = ch1.reparametrize(M)
     vch = [loop_channel(problem, pl, F, L, Q).reparametrize(M) for _, pl in prog]
+    if drift is not None:  # with springs on every axis T_i(0) = 0: nothing fixed to check
+        _fixed_dc_check(prog, vch)
     T = deployment.period
 
     status: list[str] = []
@@ -687,6 +700,32 @@ def design_for_envelope(
     if not result.certified:
         raise _refusal(result, problem, Kd, limit_cells(max_cells))
     return result
+
+
+def _fixed_dc_check(prog: Sequence[tuple[str, AdmittanceProblem]], channels: Sequence[Any]) -> None:
+    """Refuse, with the proof, a plant whose admittance at DC is not passive whatever the feed-forward.
+
+    For a free-drive design: ``T_i(0) = G_i(0) + H_i(0) V(0)`` and ``H_i(0)``, the loop's velocity at rest under a
+    constant ``r``, vanishes: the DC value is fixed by ``F, L, Q``. A free axis makes it nonzero (the drift's
+    velocity, ``1 / b_d`` nominally); on another plant the drifted posture the feedback holds can move the port
+    along another axis too, and ``T_i(0) + T_i(0)^T`` is then indefinite (measured on the planar arm's pose box).
+    The check runs where the feed-forward's part at DC is rounding only (else the program decides).
+    """
+    for (label, _), ch in zip(prog, channels):
+        M0, Mt = ch.response(0.0)
+        size = max(float(np.abs(M0).max(initial=0.0)), np.finfo(float).tiny)
+        if np.abs(Mt).max(initial=0.0) > DC_FIXED_RTOL * size:
+            continue  # the feed-forward reaches DC here: the program decides
+        lam = float(np.linalg.eigvalsh(M0 + M0.conj().T).min())
+        scale = float(np.linalg.norm(M0 + M0.conj().T, 2))
+        if lam < -DC_FIXED_RTOL * scale:
+            hint = ("; the drift the free axes integrate moves this plant's port along another axis too (the "
+                    "feedback holds a different posture): narrow the uncertainty, or give the free axes a small "
+                    "desired stiffness (then [uncertainty] align_stiffness can align the loop's static stiffness)")
+            raise InfeasibleError(
+                f"no feed-forward makes the plant {label!r} passive: its admittance at DC is fixed by the feedback "
+                f"(F, L, Q; the feed-forward acts through the loop's velocity, which vanishes at rest) and "
+                f"T(0) + T(0)^T has the eigenvalue {lam:.3g} against {scale:.3g}" + hint)
 
 
 def _design_with(nom: Design, problem: AdmittanceProblem, Fd: Matrix, Fw2: Matrix, *, feedthrough: float | None,

@@ -30,7 +30,8 @@ if TYPE_CHECKING:  # pragma: no cover
     from ..envelope import Deployment, EnvironmentBox
     from ..problem import AdmittanceProblem
 
-__all__ = ["design_case", "cross_check", "regions", "cell_ranges", "cell_plants", "CellEnvelope", "DESIGN_COLUMNS",
+__all__ = ["design_case", "cross_check", "regions", "cell_ranges", "cell_plants", "declared_plants", "CellEnvelope",
+           "MAX_POSE_CORNERS", "DESIGN_COLUMNS",
            "ENVELOPE_COLUMNS", "CROSS_COLUMNS"]
 
 #: Certificate columns of :func:`design_case` (followed by the evaluate figures and ``gains``).
@@ -127,6 +128,67 @@ def cell_plants(family: PlantFamily, params: Mapping[str, float], cell: Mapping[
             label = ", ".join(f"{k}={v!r}" for k, v in change.items() if v != params[k])
         out[label] = family.problem(q)
     return out
+
+
+#: Largest number of pose-box corners :func:`declared_plants` certifies (2**8: a robot of up to 8 joints).
+MAX_POSE_CORNERS = 256
+
+
+def declared_plants(family: PlantFamily, declared: Any) -> tuple[dict[str, "AdmittanceProblem"],
+                                                                dict[str, "AdmittanceProblem"]]:
+    """The plants of a declared ``[uncertainty]`` on a URDF model, built by the sweep's plant family (one meaning).
+
+    The model's plant is not affine in the pose, and a box of ``N`` joints has ``2**N`` corners; the program (14)
+    carries the cheaper set and the exact certificates take the corners too:
+
+    * **program**: the corners of the other ranges (payload, inertia and damping scales) at the design pose,
+      and each joint at either end of its range with the others at the design pose (``2 N`` plants);
+    * **members** (certified, not in the program): every corner of the whole box (at most
+      :data:`MAX_POSE_CORNERS`; beyond that, none, and the certificate covers the program's plants only).
+
+    Neither is a proof over the continuum of poses: the verdicts are the members'.
+
+    Parameters
+    ----------
+    family
+        The plant family of the nominal problem (:class:`~admittance.sweep.plant.PlantFamily`).
+    declared
+        The :class:`~admittance.envelope.declared.Uncertainty`.
+
+    Returns
+    -------
+    (dict, dict)
+        Program plants and further members, label -> plant (the nominal plant in neither).
+    """
+    from ..envelope.uncertainty import PARAMETERS as NOMINAL
+
+    pose = getattr(family, "pose", None)
+    ranges = declared.ranges(None if pose is None else list(pose))
+    own = {k: (float(family.pose[int(k[1:]) - 1]) if k.startswith("q") else NOMINAL[k]) for k in ranges}
+    rs = {k: v for k, v in ranges.items() if v[0] < v[1]}
+    poses = [k for k in rs if k.startswith("q")]
+    other = {k: v for k, v in rs.items() if k not in poses}
+    seen = {family.plant_key(own)}
+    program: dict[str, Any] = {}
+    members: dict[str, Any] = {}
+
+    def add(out: dict[str, Any], change: Mapping[str, float]) -> None:
+        q = {**own, **change}
+        key = family.plant_key(q)
+        if key in seen:
+            return
+        seen.add(key)
+        out[", ".join(f"{k}={v:.6g}" for k, v in change.items())] = family.problem(q)
+
+    for corner in itertools.product(*other.values()):
+        add(program, dict(zip(other, corner)))
+    for k in poses:
+        for v in rs[k]:
+            add(program, {k: v})
+    if 2 ** len(rs) <= MAX_POSE_CORNERS:
+        for corner in itertools.product(*rs.values()):
+            add(members, dict(zip(rs, corner)))
+    return program, members
 
 
 def _envelope_design(family: PlantFamily, params: Mapping[str, float], problem: "AdmittanceProblem", nominal: Any,
