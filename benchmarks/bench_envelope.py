@@ -12,8 +12,10 @@ N m/rad) with a passivity index of 1, ``examples/paper_envelope.toml``: certifie
 box certificates of five plants; they are cached on disk for later commands, not here).
 
 A fourth row (full runs only): the Panda (URDF, joint space) designed for one cell of the README's pose schedule
-with the aligned ``Q`` (``align_stiffness``). Target (issue #23): the Panda envelope design < 60 s; the issue's
-Cartesian Panda with a pose box on 7 joints is not designed (see the README).
+with the aligned ``Q`` (``align_stiffness``); a fifth: ``examples/panda_urdf_joints_envelope.toml``, the same
+robot designed from its configuration for a +-0.1 rad box on all 7 joints (1 kHz, one sample of delay). Target
+(issue #23): the Panda envelope design < 60 s; the issue's Cartesian Panda (``examples/panda_envelope.toml``) is
+refused with the proof (see the README).
 
 A third row: the 50 x 50 Z-width map of the exported paper controller at 1 kHz (limb mass 0-1 kg m^2 x
 contact stiffness 0-1e3 N m/rad, no damping; :func:`admittance.envelope.zwidth_map`). Target (issue #23): < 10 s.
@@ -82,9 +84,33 @@ def _panda_cell() -> dict:
                                              "||T_z1w1|| aligned": al.hinf_z1w1 if al else float("nan")},
                target="< 60 s", met=t < 60.0,
                note=f"||T_z1w1|| {al.hinf_z1w1_theorem1:.4g} (Theorem 1's Q) -> {al.hinf_z1w1:.4g}, gamma "
-                    f"{al.gamma:.4g}; the issue's Cartesian Panda with a +-0.1 rad box on 7 joints "
-                    "(examples/panda_envelope.toml) is not designed (a Cartesian port cannot be aligned)"
+                    f"{al.gamma:.4g}"
                if al else "")
+
+
+def _panda_pose_box() -> dict:
+    """examples/panda_urdf_joints_envelope.toml: the Panda (joint space) for a +-0.1 rad pose box on 7 joints."""
+    label = "Panda envelope design (+-0.1 rad pose box, config)"
+    size = "Panda URDF joints, 7-joint pose box: 15 program plants, 128 corners certified, 1 kHz, 1 sample delay"
+    try:
+        from admittance.config import load_config
+        from admittance.frontend import envelope_design
+        from admittance.synthesis import design
+
+        cfg = load_config(os.path.join(os.path.dirname(__file__), "..", "examples", "panda_urdf_joints_envelope.toml"))
+    except Exception as exc:  # the robots extra or the Panda's URDF missing
+        return row(label, size, float("nan"), {}, target="< 60 s", met=None, note=f"skipped: {exc}")
+    t0 = time.perf_counter()
+    res = envelope_design(cfg, design(cfg.problem, gamma="optimal", gamma_margin=cfg.gamma_margin))
+    t = time.perf_counter() - t0
+    assert res is not None
+    tm = res.timings
+    return row(label, size, t, {}, accuracy={"price ||T_z1w2||": res.price, "certified": float(res.certified),
+                                             "members": float(len(res.members))},
+               target="< 60 s", met=t < 60.0,
+               note=f"program and screen {tm['program_and_screen']:.1f} s, members' exact tests "
+                    f"{tm['members_exact']:.1f} s; the Cartesian Panda (examples/panda_envelope.toml) is refused "
+                    "with the proof at DC (README)")
 
 
 def rows(quick: bool) -> list[dict]:
@@ -108,6 +134,7 @@ def rows(quick: bool) -> list[dict]:
     if not quick:
         rows_.append(_full_box())
         rows_.append(_panda_cell())
+        rows_.append(_panda_pose_box())
     import numpy as np
 
     from admittance._lti import SS

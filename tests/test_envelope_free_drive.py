@@ -304,3 +304,64 @@ def test_free_axis_with_a_pose_box_is_refused_with_the_proof(tmp_path):
     assert np.linalg.eigvalsh(H + H.conj().T).min() > -1e-9
     # The command line: one error line, exit 2.
     assert main(["design", str(path)]) == 2
+
+
+# -- the Panda (example-robot-data): the README's figures ------------------------------------------------------
+
+def _panda(name):
+    pytest.importorskip("pinocchio", reason="the robots extra (pip install 'admittance[robots]') is not installed")
+    from _problems import has_panda
+
+    if not has_panda():
+        pytest.skip("example-robot-data is not installed")
+    return load_config(EXAMPLES / name)
+
+
+def test_cartesian_panda_envelope_is_refused_with_the_proof(capsys):
+    from admittance.cli import main
+
+    _panda("panda_envelope.toml")
+    assert main(["design", str(EXAMPLES / "panda_envelope.toml")]) == 2
+    err = capsys.readouterr().err
+    assert err.count("error:") == 1 and "'q2=-0.885'" in err and "fixed by the feedback" in err
+    lam = float(err.split("has the eigenvalue ")[1].split()[0])
+    assert -3e-4 < lam < -1.5e-4  # the README's -2.3e-4
+
+
+def test_cartesian_panda_trade_off_at_one_sample_of_delay():
+    """The README's numbers: the nominal feed-forward with a 0.5 kg hand, none with a 3 kN/m contact on z."""
+    cfg = _panda("panda_envelope.toml")
+    p = cfg.problem
+    d = design(p, gamma="optimal")
+    dep = Deployment(1000.0, delay_samples=1)
+    K = deploy(d, 1000.0, measure_float=False)
+    K = SS(K.A, K.B, K.C, K.D)
+    assert spectral_radius(p, K, dep) < 1.0  # the robot alone: stable, the drift of x and y removed
+    assert spectral_radius(p, K, dep, mass=0.5) == pytest.approx(1.11, abs=0.01)
+    K0 = sampled_controller(p, d.nominal.F, d.nominal.L, d.feedforward.Fd, 0 * d.feedforward.Fw2, d.robust.Q,
+                            dep.period)
+    assert spectral_radius(p, K0, dep, mass=2.0) < 1.0
+    assert spectral_radius(p, K0, dep, stiffness=(0.0, 0.0, 3000.0)) == pytest.approx(1.0005, abs=2e-4)
+
+
+@pytest.mark.slow
+def test_panda_joint_space_pose_box_envelope_design():
+    """examples/panda_urdf_joints_envelope.toml: 15 program plants, the 128 corners certified too, price ~1."""
+    from admittance.frontend import envelope_design
+
+    cfg = _panda("panda_urdf_joints_envelope.toml")
+    d = design(cfg.problem, gamma="optimal", gamma_margin=cfg.gamma_margin)
+    res = envelope_design(cfg, d)
+    assert res.certified and len(res.members) == 143
+    assert sum(m.in_program for m in res.members) == 15
+    assert res.price < 1.01 and res.worst_index() > 0.01
+    assert res.alignment is not None and not res.alignment.robust  # gamma not met by the aligned Q: said
+    # Rebuilt: a corner's loop passive on a grid (its own loop, from the matrices).
+    from admittance.sweep.plant import PlantFamily
+
+    fam = PlantFamily(cfg.problem)
+    corner = fam.problem({f"q{i + 1}": float(q + (0.1 if i % 2 else -0.1)) for i, q in enumerate(fam.pose)})
+    ws = np.logspace(-2, 3, 60)
+    H = [_loop_response(corner, res.design.controller, w) for w in ws]
+    herm = min(np.linalg.eigvalsh(h + h.conj().T).min() for h in H)
+    assert herm >= -1e-8 * max(np.abs(h).max() for h in H)

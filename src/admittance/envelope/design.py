@@ -534,7 +534,7 @@ def design_for_envelope(
     ch1w = ch1.reparametrize(M)
     vch = [loop_channel(problem, pl, F, L, Q).reparametrize(M) for _, pl in prog]
     if drift is not None:  # with springs on every axis T_i(0) = 0: nothing fixed to check
-        _fixed_dc_check(prog, vch)
+        _fixed_dc_check(prog, vch, P.B2.shape == P.B3.shape and bool(np.array_equal(P.B2, P.B3)))
     T = deployment.period
 
     status: list[str] = []
@@ -702,7 +702,7 @@ def design_for_envelope(
     return result
 
 
-def _fixed_dc_check(prog: Sequence[tuple[str, AdmittanceProblem]], channels: Sequence[Any]) -> None:
+def _fixed_dc_check(prog: Sequence[tuple[str, AdmittanceProblem]], channels: Sequence[Any], joint: bool) -> None:
     """Refuse, with the proof, a plant whose admittance at DC is not passive whatever the feed-forward.
 
     For a free-drive design: ``T_i(0) = G_i(0) + H_i(0) V(0)`` and ``H_i(0)``, the loop's velocity at rest under a
@@ -721,7 +721,10 @@ def _fixed_dc_check(prog: Sequence[tuple[str, AdmittanceProblem]], channels: Seq
         if lam < -DC_FIXED_RTOL * scale:
             hint = ("; the drift the free axes integrate moves this plant's port along another axis too (the "
                     "feedback holds a different posture): narrow the uncertainty, or give the free axes a small "
-                    "desired stiffness (then [uncertainty] align_stiffness can align the loop's static stiffness)")
+                    "desired stiffness" + (" and set [uncertainty] align_stiffness = true (the loop's static "
+                                           "stiffness aligned with the desired one)" if joint else
+                                           " (then the program must make the plants' static compliance symmetric: "
+                                           "the stiffness alignment that helps there is for joint-space ports only)"))
             raise InfeasibleError(
                 f"no feed-forward makes the plant {label!r} passive: its admittance at DC is fixed by the feedback "
                 f"(F, L, Q; the feed-forward acts through the loop's velocity, which vanishes at rest) and "
