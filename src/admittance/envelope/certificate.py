@@ -163,6 +163,7 @@ class EnvelopeCertificate:
                 "certified_cells": c.certified, "evaluated_cells": c.evaluated, "undecided_cells": len(c.undecided),
                 "worst_spectral_radius": c.worst_radius, "unstable_point": point,
                 "unstable_spectral_radius": c.unstable_radius,
+                "drift_modes": c.drift_modes,
                 "limits": {lim.parameter: lim.as_dict() for lim in self.limits},
             },
             "port_passivity": {
@@ -207,6 +208,9 @@ class EnvelopeCertificate:
         c = self.coupled
         if c.verdict == "stable":
             result = f"stable with every environment of the box ({c.certified} cells certified by the small-gain test)"
+            if c.drift_modes:
+                result += (f"; free drive: {c.drift_modes} drift direction(s) at rest anywhere along the free axes "
+                           "(eigenvalue 1, semisimple), every other mode decays")
         elif c.verdict == "unstable":
             m, d, k = c.unstable_point  # type: ignore[misc]
             result = (f"unstable with mass {_values(m)}{u['mass']}, damping {_values(d)}{u['damping']}, stiffness "
@@ -215,7 +219,8 @@ class EnvelopeCertificate:
             result = (f"undecided: {len(c.undecided)} cells neither certified nor shown unstable, {c.certified} "
                       f"certified (largest spectral radius seen {c.worst_radius:.6g}; raise max_cells)")
         rows = [("coupled stability over the box", result,
-                 "every environment of the box on the port; the loop linear, exactly as modelled")]
+                 "every environment of the box on the port; the loop linear, exactly as modelled"
+                 + ("; no spring on a free axis" if c.drift_modes else ""))]
         for lim in self.limits:
             name = {"mass": "largest limb inertia", "stiffness": "largest contact stiffness"}[lim.parameter]
             others = " and ".join(f"{q} {_values(r[0] for r in getattr(self.box, q))}"

@@ -251,6 +251,7 @@ class EnvelopeDesign:
             return {"verdict": b.verdict, "certified_cells": b.certified, "evaluated_cells": b.evaluated,
                     "worst_radius": b.worst_radius, "unstable_point": None if b.unstable_point is None else
                     [list(x) for x in b.unstable_point], "unstable_radius": b.unstable_radius,
+                    "drift_modes": b.drift_modes,
                     "describe": b.describe()}
 
         return {
