@@ -48,6 +48,12 @@ def elbow():
     return p, design(p, gamma="optimal")
 
 
+def _deployed(d, rate=1000.0):
+    """The controller ``admittance export --rate`` writes, as a discrete state-space model."""
+    dep = deploy(d, rate, measure_float=False)
+    return SS(dep.A, dep.B, dep.C, dep.D)
+
+
 def _loop_response(plant, K, w):
     """``T_z2w2(j w)`` of ``plant`` under ``K = [y; w2] -> u``, solved from the matrices (no state-space loop)."""
     P = plant.plant
@@ -126,8 +132,7 @@ def test_envelope_design_of_a_free_drive_problem_every_member_passive(elbow):
 
 def test_sampled_radius_without_the_drift_is_the_rest_of_the_spectrum(elbow):
     p, d = elbow
-    dep = deploy(d, 1000.0, measure_float=False)
-    K = SS(dep.A, dep.B, dep.C, dep.D)
+    K = _deployed(d)
     for delay in (0, 1):
         dp = Deployment(1000.0, delay_samples=delay)
         loop = SampledCoupledLoop(p, K, dp)
@@ -146,8 +151,7 @@ def test_sampled_radius_without_the_drift_is_the_rest_of_the_spectrum(elbow):
 def test_coupled_free_axis_settles_anywhere_with_bounded_motion(elbow):
     """Time simulation of the sampled loop from an initial velocity: the velocity decays, the position stays put."""
     p, d = elbow
-    dep = deploy(d, 1000.0, measure_float=False)
-    K = SS(dep.A, dep.B, dep.C, dep.D)
+    K = _deployed(d)
     loop = SampledCoupledLoop(p, K, Deployment(1000.0))
     A = loop.transition((0.05, 0.05), (0.2, 0.2), (0.0, 0.0))
     z = np.zeros(A.shape[0])
@@ -167,8 +171,7 @@ def test_coupled_free_axis_settles_anywhere_with_bounded_motion(elbow):
 @pytest.mark.slow
 def test_box_certificate_on_a_free_axis_with_a_limb(elbow):
     p, d = elbow
-    dep = deploy(d, 1000.0, measure_float=False)
-    K = SS(dep.A, dep.B, dep.C, dep.D)
+    K = _deployed(d)
     # A limb on the free elbow (mass, damping), a spring on the shoulder (its desired spring holds it anyway).
     box = EnvironmentBox(((0.0, 0.0), (0.0, 0.01)), ((0.0, 0.0), (0.0, 0.5)), ((0.0, 20.0), (0.0, 0.0)))
     res = box_stability(p, K, Deployment(1000.0), box, max_cells=4000)
@@ -187,11 +190,16 @@ def test_box_certificate_on_a_free_axis_with_a_limb(elbow):
 def test_box_with_a_spring_from_zero_on_the_free_axis_is_not_certified_at_that_face(elbow):
     """The slow pole of a spring on a free axis tends to 1 with the spring: that face is said undecided."""
     p, d = elbow
-    dep = deploy(d, 1000.0, measure_float=False)
-    K = SS(dep.A, dep.B, dep.C, dep.D)
+    K = _deployed(d)
     box = EnvironmentBox(((0.0, 0.0), (0.0, 0.0)), ((0.0, 0.0), (0.0, 0.0)), ((0.0, 0.0), (0.0, 10.0)))
     res = box_stability(p, K, Deployment(1000.0), box, max_cells=300)
-    assert res.verdict == "undecided"
+    assert res.verdict == "undecided" and res.evaluated == 0 and "port(s) [1]" in res.describe()
+    # The same spring range on the shoulder (its desired spring holds it: no drift there) is certified.
+    box = EnvironmentBox(((0.0, 0.0), (0.0, 0.0)), ((0.0, 0.0), (0.0, 0.0)), ((0.0, 10.0), (0.0, 0.0)))
+    assert box_stability(p, K, Deployment(1000.0), box, max_cells=300).stable
+    # Started above 0 on the elbow it is certified too (no drift: the spring holds the posture).
+    box = EnvironmentBox(((0.0, 0.0), (0.0, 0.0)), ((0.0, 0.0), (0.0, 0.0)), ((0.0, 0.0), (5.0, 10.0)))
+    assert box_stability(p, K, Deployment(1000.0), box, max_cells=3000).stable
     assert spectral_radius(p, K, Deployment(1000.0), stiffness=(0.0, 1e-3)) > 1 - 1e-5  # the slow pole, about 1 - T k / b
 
 
@@ -209,8 +217,7 @@ def test_full_transition_has_the_drift_eigenvalue_without_removal():
     """Without the drift's removal the radius is 1 to rounding: what the analyses reported before."""
     p = joint_problem(**PAPER_FREE)
     d = design(p, gamma="optimal")
-    dep = deploy(d, 1000.0, measure_float=False)
-    K = SS(dep.A, dep.B, dep.C, dep.D)
+    K = _deployed(d)
     A = SampledCoupledLoop(p, K, Deployment(1000.0)).transition(0.3, 0.0, 0.0)
     assert np.abs(np.linalg.eigvals(A)).max() == pytest.approx(1.0, abs=1e-9)
     assert spectral_radius(p, K, Deployment(1000.0), mass=0.3) < 1.0
@@ -334,8 +341,7 @@ def test_cartesian_panda_trade_off_at_one_sample_of_delay():
     p = cfg.problem
     d = design(p, gamma="optimal")
     dep = Deployment(1000.0, delay_samples=1)
-    K = deploy(d, 1000.0, measure_float=False)
-    K = SS(K.A, K.B, K.C, K.D)
+    K = _deployed(d)
     assert spectral_radius(p, K, dep) < 1.0  # the robot alone: stable, the drift of x and y removed
     assert spectral_radius(p, K, dep, mass=0.5) == pytest.approx(1.11, abs=0.01)
     K0 = sampled_controller(p, d.nominal.F, d.nominal.L, d.feedforward.Fd, 0 * d.feedforward.Fw2, d.robust.Q,

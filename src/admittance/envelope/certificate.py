@@ -163,7 +163,7 @@ class EnvelopeCertificate:
                 "certified_cells": c.certified, "evaluated_cells": c.evaluated, "undecided_cells": len(c.undecided),
                 "worst_spectral_radius": c.worst_radius, "unstable_point": point,
                 "unstable_spectral_radius": c.unstable_radius,
-                "drift_modes": c.drift_modes,
+                "drift_modes": c.drift_modes, "note": c.note,
                 "limits": {lim.parameter: lim.as_dict() for lim in self.limits},
             },
             "port_passivity": {
@@ -215,6 +215,8 @@ class EnvelopeCertificate:
             m, d, k = c.unstable_point  # type: ignore[misc]
             result = (f"unstable with mass {_values(m)}{u['mass']}, damping {_values(d)}{u['damping']}, stiffness "
                       f"{_values(k)}{u['stiffness']} (spectral radius {c.unstable_radius:.6g})")
+        elif c.note:
+            result = f"undecided: {c.note}"
         else:
             result = (f"undecided: {len(c.undecided)} cells neither certified nor shown unstable, {c.certified} "
                       f"certified (largest spectral radius seen {c.worst_radius:.6g}; raise max_cells)")

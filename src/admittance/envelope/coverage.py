@@ -65,8 +65,8 @@ cell's). The cells are then certified on the quotient by it: with ``S = [V E]`` 
 ``Y A(p) E = Y A_0 E + sum_j delta_j Y M_j E + Y R E`` with ``||Y R E|| <= ||Y|| epsilon`` (``E`` orthonormal).
 "Stable" then means: every eigenvalue but the drift's inside the unit circle, the drift's semisimple (the
 robot may rest anywhere along the free axis; its velocity decays). A box whose springs on a free axis start
-at 0 has no such drift (the centre's spring holds it) and its slow pole tends to 1 as the spring does: the
-cells at that face are not certified (undecided).
+at 0 has no such drift (the centre's spring holds it) and its slow pole tends to 1 as the spring does: no cover
+of cells certifies that face, and the verdict is "undecided" at once, with that reason (no cell evaluated).
 
 **What it assumes**: the environment is ``w2 = -(M v' + D v + K p)`` with ``M, D, K`` diagonal
 (per port) and each entry in its range; the plant, the controller, the rate, the delay and the
@@ -435,6 +435,8 @@ class BoxStability:
         Largest spectral radius over the evaluated centres.
     drift_modes
         Free drive: the drift directions removed (at rest along a free axis no spring holds; module docstring).
+    note
+        Why the verdict is what it is when no cell was needed to say so (a free axis whose springs start at 0).
     """
 
     verdict: str
@@ -447,6 +449,7 @@ class BoxStability:
     undecided: tuple[Cell, ...]
     worst_radius: float
     drift_modes: int = 0
+    note: str = ""
 
     @property
     def stable(self) -> bool:
@@ -464,8 +467,29 @@ class BoxStability:
             m, d, k = self.unstable_point  # type: ignore[misc]
             return (f"unstable with mass {list(m)}, damping {list(d)}, stiffness {list(k)} "
                     f"(spectral radius {self.unstable_radius:.6g}) at {self.deployment.describe()}")
+        if self.note:
+            return f"undecided: {self.note}"
         return (f"undecided: {len(self.undecided)} cells neither certified nor shown unstable "
                 f"(largest spectral radius seen {self.worst_radius:.6g})")
+
+
+def _sprung_free_ports(loop: SampledCoupledLoop, lo: NDArray[np.float64], hi: NDArray[np.float64]) -> list[int]:
+    """The ports moved by a free-drive design's drift whose spring range starts at 0 and is not a point.
+
+    With every spring of the box at 0 the drift is exact (:meth:`SampledCoupledLoop.drift`); the ports it
+    moves are the nonzero rows of its port displacement. There the slow pole of a spring ``k`` is about
+    ``1 - T k / b`` and tends to 1 as ``k -> 0``: no cover of cells certifies the face ``k = 0`` (module docstring).
+    """
+    q2 = loop.ports
+    if loop._drift is None or not np.any(hi[2 * q2:] > 0):
+        return []
+    A = loop.transition(lo[:q2], lo[q2:2 * q2], np.zeros(q2))
+    V = loop.drift(A)
+    if V is None:
+        return []
+    P = loop.pieces.Vp @ loop.pieces.Rw @ V
+    moved = np.abs(P).max(axis=1) > LEAK_TOL * max(float(np.abs(P).max()), np.finfo(float).tiny)
+    return [i for i in range(q2) if moved[i] and lo[2 * q2 + i] == 0.0 and hi[2 * q2 + i] > 0.0]
 
 
 def _linear_gains(loop: SampledCoupledLoop) -> NDArray[np.float64] | None:
@@ -505,7 +529,7 @@ def _encode(r: BoxStability) -> dict[str, Any]:
             "unstable_point": None if r.unstable_point is None else [list(x) for x in r.unstable_point],
             "unstable_radius": r.unstable_radius, "worst_radius": r.worst_radius,
             "undecided": [[list(c.centre), list(c.half), c.spectral_radius] for c in r.undecided],
-            "drift_modes": r.drift_modes}
+            "drift_modes": r.drift_modes, "note": r.note}
 
 
 def _decoder(box: EnvironmentBox, deployment: Deployment) -> Callable[[dict[str, Any]], BoxStability]:
@@ -517,7 +541,7 @@ def _decoder(box: EnvironmentBox, deployment: Deployment) -> Callable[[dict[str,
             raise ValueError("not a verdict")
         return BoxStability(str(d["verdict"]), box, deployment, int(d["certified"]), int(d["evaluated"]),
                             point, float(d["unstable_radius"]), cells, float(d["worst_radius"]),  # type: ignore[arg-type]
-                            int(d.get("drift_modes", 0)))
+                            int(d.get("drift_modes", 0)), str(d.get("note", "")))
     return decode
 
 
@@ -588,6 +612,13 @@ def _box_stability(problem: AdmittanceProblem, controller: SS | Sampled, deploym
     # with a spring range [0, k] has k / 2 at the centre), so every cell is certified on the quotient by it.
     drift = loop.drift(loop.transition(*split((lo + hi) / 2)))
     nd = 0 if drift is None else drift.shape[1]
+    sprung = _sprung_free_ports(loop, lo, hi)
+    if sprung:
+        return BoxStability("undecided", box, deployment, 0, 0, None, math.nan, (), math.nan, 0,
+                            f"free drive: a spring from 0 acts on the free axis of port(s) {sprung}; its slow pole "
+                            "(about 1 - T k / b) tends to 1 as the spring vanishes, so no cover of cells certifies that "
+                            "face (with no spring there, the drift is removed and the box can be certified; or start the "
+                            "spring range above 0)")
     g = _linear_gains(loop)
     if g is not None:  # the box's own centre first: where it is unstable it is the natural environment to name
         c0 = (lo + hi) / 2

@@ -87,7 +87,7 @@ from .._conic import INFEASIBLE
 from .._lti import SS
 from .._threads import problem_order, with_blas_policy
 from ..controller import assemble_controller, sampled_controller
-from ..exceptions import EnvelopeError, InfeasibleError, InvalidInputError
+from ..exceptions import EnvelopeError, InfeasibleError, InvalidInputError, VerificationError
 from ..freedrive import axis_modes, expand_gains, free_directions, reduced_problem, steady_state
 from ..problem import AdmittanceProblem
 from ..synthesis import Design, design
@@ -372,7 +372,10 @@ def certify_member(problem: AdmittanceProblem, plant: AdmittanceProblem, K: SS, 
     """
     from ..feedforward.vertices import closed_admittance, transposed_passivity
 
-    T = closed_admittance(problem, plant, K)
+    try:
+        T = closed_admittance(problem, plant, K)
+    except VerificationError:  # free drive: this plant's loop is not at rest in the drifted posture (unstable there)
+        return MemberCertificate(label, "fails", False, -math.inf, in_program)
     if np.abs(np.linalg.eigvals(T.A)).size and np.linalg.eigvals(T.A).real.max() >= 0:
         return MemberCertificate(label, "fails", False, -math.inf, in_program)
     res = transposed_passivity(T)
