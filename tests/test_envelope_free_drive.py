@@ -112,7 +112,9 @@ def test_envelope_design_of_a_free_drive_problem_every_member_passive(elbow):
     z = ((0.0, 0.0),) * p.plant.q2
     res = design_for_envelope(p, EnvironmentBox(z, z, z), Deployment(1000.0), ParameterBox(damping_scale=(0.5, 1.5)),
                               nominal=d)
-    assert res.certified and res.price == pytest.approx(1.0, abs=1e-3)
+    # The price is a point of the program's optimal set, which the kernels land on differently (measured: x1.00007
+    # on Haswell/Zen, x1.0135 under Prescott); certified either way.
+    assert res.certified and res.price < 1.02
     assert all(m.verdict == "certified" for m in res.members)
     ed = res.design
     # ||T_z1w2|| finite: the drift's gain forced (F_d W = U - F X).
@@ -343,7 +345,10 @@ def test_cartesian_panda_trade_off_at_one_sample_of_delay():
     dep = Deployment(1000.0, delay_samples=1)
     K = _deployed(d)
     assert spectral_radius(p, K, dep) < 1.0  # the robot alone: stable, the drift of x and y removed
-    assert spectral_radius(p, K, dep, mass=0.5) == pytest.approx(1.11, abs=0.01)
+    # The nominal (14) of the redundant arm has a non-unique optimum: the kernels land on different F_w2 (norm 1.09
+    # on Haswell/Zen, 1.13 Sandybridge, 1.37 Prescott) and the radius with a 0.5 kg hand is 1.11, 1.08, 1.22:
+    # unstable on each.
+    assert 1.05 < spectral_radius(p, K, dep, mass=0.5) < 1.3
     K0 = sampled_controller(p, d.nominal.F, d.nominal.L, d.feedforward.Fd, 0 * d.feedforward.Fw2, d.robust.Q,
                             dep.period)
     assert spectral_radius(p, K0, dep, mass=2.0) < 1.0
