@@ -21,7 +21,6 @@ the eigenvalues at 1 to 1e-9 (their rounding in a 20-state transition matrix).
 
 import numpy as np
 import pytest
-import scipy.linalg as sla
 
 from _problems import EXAMPLES
 from admittance._lti import SS
@@ -199,6 +198,16 @@ def test_box_with_a_spring_from_zero_on_the_free_axis_is_not_certified_at_that_f
     # The same spring range on the shoulder (its desired spring holds it: no drift there) is certified.
     box = EnvironmentBox(((0.0, 0.0), (0.0, 0.0)), ((0.0, 0.0), (0.0, 0.0)), ((0.0, 10.0), (0.0, 0.0)))
     assert box_stability(p, K, Deployment(1000.0), box, max_cells=300).stable
+    # A tiny spring on the free elbow is a spring: no drift removed (the slow pole, 1 - 1e-9 here, stays in).
+    loop = SampledCoupledLoop(p, K, Deployment(1000.0))
+    A = loop.transition(0.0, 0.0, (0.0, 1e-6))
+    assert loop.drift(A, (0.0, 1e-6)) is None and loop.drift(A) is not None  # a tolerance alone would remove it
+    assert spectral_radius(p, K, Deployment(1000.0), stiffness=(0.0, 1e-6)) == pytest.approx(
+        np.abs(np.linalg.eigvals(A)).max(), abs=1e-15)
+    tiny = box_stability(p, K, Deployment(1000.0), EnvironmentBox(((0.0, 0.0),) * 2, ((0.0, 0.0),) * 2,
+                                                                  ((0.0, 0.0), (1e-7, 1e-6))), max_cells=30)
+    # Certified with the slow pole in the loop (1 - 5e-10 at the centre), nothing removed.
+    assert tiny.stable and tiny.drift_modes == 0 and tiny.worst_radius > 1 - 1e-8
     # Started above 0 on the elbow it is certified too (no drift: the spring holds the posture).
     box = EnvironmentBox(((0.0, 0.0), (0.0, 0.0)), ((0.0, 0.0), (0.0, 0.0)), ((0.0, 0.0), (5.0, 10.0)))
     assert box_stability(p, K, Deployment(1000.0), box, max_cells=3000).stable
@@ -223,7 +232,6 @@ def test_full_transition_has_the_drift_eigenvalue_without_removal():
     A = SampledCoupledLoop(p, K, Deployment(1000.0)).transition(0.3, 0.0, 0.0)
     assert np.abs(np.linalg.eigvals(A)).max() == pytest.approx(1.0, abs=1e-9)
     assert spectral_radius(p, K, Deployment(1000.0), mass=0.3) < 1.0
-    assert sla.norm(A) > 0
 
 
 # -- a URDF model's declared uncertainty (the pose box), the planar arm with a free axis ------------------------
@@ -285,6 +293,11 @@ def test_declared_pose_box_of_a_urdf_model_as_the_sweep_builds_it(tmp_path):
     assert len(members) == 16
     q = fam.problem({"q2": 0.8 + 0.05})  # the pose plus the offset, as declared
     assert np.array_equal(program["q2=0.85"].plant.A, q.plant.A)
+    # A range of one value applies to every plant (here a payload of 0.5 kg on each pose of the box).
+    _, cfg = _planar(tmp_path, "pose = [-0.05, 0.05]\npayload = [0.5, 0.5]")
+    program, members = declared_plants(fam, cfg.envelope.uncertainty)
+    loaded = fam.problem({"payload": 0.5, "q2": 0.8 + 0.05})
+    assert np.array_equal(program["q2=0.85"].plant.A, loaded.plant.A) and len(program) == 6 and len(members) == 8
 
 
 def test_free_axis_with_a_pose_box_is_refused_with_the_proof(tmp_path):

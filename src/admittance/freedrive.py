@@ -666,8 +666,8 @@ class Drift:
         ``A V = lam V`` (``lam`` 0 in continuous time, 1 sampled): the loop at rest in the drifted posture, the
         desired model's states ``W`` and the others ``X_R`` solved from their own rows.
     residual : float
-        Relative residual of the desired model's rows (rounding when the drift is an exact mode of the loop;
-        not when something acts on the drifted posture, e.g. a spring of the environment).
+        Relative residual ``||A V - lam V||`` (rounding when the drift is an exact mode of the loop; not when
+        something acts on the drifted posture, e.g. a spring of the environment).
     """
 
     V: Matrix
@@ -678,9 +678,9 @@ def drift_basis(A: ArrayLike, idd: NDArray[np.intp], W: ArrayLike, at: float) ->
     """The drift's eigenvectors of a loop ``A`` whose states ``idd`` are the desired model's (module docstring).
 
     With ``x_d = W eta`` on the states ``idd`` the other states ``R`` follow from their rows of
-    ``(A - at I) V = 0``: ``X_R = -(A_RR - at I)^{-1} A_Rd W``. The rows of ``idd`` are then a check, not a
-    decision: their residual is rounding when the drift is an exact mode (structure: in a loop that reads the
-    force, the drifted posture is at rest and the force vanishes unless a spring holds it).
+    ``(A - at I) V = 0``: ``X_R = -(A_RR - at I)^{-1} A_Rd W``. The residual of every row is then a check, not a
+    decision: it is rounding when the drift is an exact mode (structure: in a loop that reads the force, the
+    drifted posture is at rest and the force vanishes unless a spring holds it).
 
     Parameters
     ----------
@@ -706,12 +706,12 @@ def drift_basis(A: ArrayLike, idd: NDArray[np.intp], W: ArrayLike, at: float) ->
     V[idd] = W
     ARR = A[np.ix_(rest, rest)] - at * np.eye(rest.size)
     if rest.size:
-        if np.linalg.cond(ARR) > 1.0 / LEAK_TOL ** 2:
+        if np.linalg.cond(ARR) > 1.0 / LEAK_TOL ** 1.5:
             return None
         V[rest] = -np.linalg.solve(ARR, A[np.ix_(rest, idd)] @ W)
-    res = A @ V - at * V
+    res = A @ V - at * V  # every row: the solve's accuracy is checked too, not only the rows of x_d
     scale = max(float(np.linalg.norm(A, 2)) + abs(at), np.finfo(float).tiny) * max(float(np.linalg.norm(V, 2)), 1.0)
-    return Drift(V, float(np.linalg.norm(res[idd], 2) / scale))
+    return Drift(V, float(np.linalg.norm(res, 2) / scale))
 
 
 def quotient(A: ArrayLike, V: ArrayLike) -> tuple[Matrix, Matrix, Matrix]:

@@ -396,9 +396,14 @@ def envelope_design(cfg: DesignConfig, result: Design,
     if uncertainty is not None and cfg.problem.metadata.get("urdf_build") is not None:
         # A URDF model: the declared ranges (a pose box among them) as the sweep builds them (one meaning).
         from .sweep.plant import PlantFamily
-        from .sweep.schedule import declared_plants
+        from .sweep.schedule import MAX_POSE_CORNERS, declared_plants
 
-        uncertainty, members = declared_plants(PlantFamily(cfg.problem), uncertainty)
+        fam = PlantFamily(cfg.problem)
+        declared = uncertainty
+        uncertainty, members = declared_plants(fam, declared)
+        if len(declared.corners(list(fam.pose))) > MAX_POSE_CORNERS:
+            sys.stderr.write(f"note: the declared box has more than {MAX_POSE_CORNERS} corners: they are not "
+                             "certified, only the program's plants (each joint at either end)\n")
         if progress is not None:
             progress(f"{len(uncertainty)} plants of the declared uncertainty in the program, {len(members)} more "
                      "certified (the box's corners)")

@@ -99,7 +99,7 @@ from .._lti import SS, Sampled
 from .._threads import problem_order, with_blas_policy
 from ..defaults import DEFAULT_MAX_CELLS
 from ..exceptions import InvalidInputError
-from ..freedrive import LEAK_TOL, quotient
+from ..freedrive import LEAK_TOL, free_directions, quotient
 from ..problem import AdmittanceProblem
 from ..tolerances import ENVELOPE_ROUNDING
 from .box import Deployment, EnvironmentBox
@@ -484,7 +484,7 @@ def _sprung_free_ports(loop: SampledCoupledLoop, lo: NDArray[np.float64], hi: ND
     if loop._drift is None or not np.any(hi[2 * q2:] > 0):
         return []
     A = loop.transition(lo[:q2], lo[q2:2 * q2], np.zeros(q2))
-    V = loop.drift(A)
+    V = loop.drift(A, np.zeros(q2))
     if V is None:
         return []
     P = loop.pieces.Vp @ loop.pieces.Rw @ V
@@ -610,7 +610,8 @@ def _box_stability(problem: AdmittanceProblem, controller: SS | Sampled, deploym
 
     # Free drive: the drift exact at the box's centre is exact on the whole box (no spring there acts on it; a port
     # with a spring range [0, k] has k / 2 at the centre), so every cell is certified on the quotient by it.
-    drift = loop.drift(loop.transition(*split((lo + hi) / 2)))
+    # (decided by the structure, SampledCoupledLoop.drift: the drift's ports have no spring in the whole box).
+    drift = loop.drift(loop.transition(*split((lo + hi) / 2)), split(hi)[2])
     nd = 0 if drift is None else drift.shape[1]
     sprung = _sprung_free_ports(loop, lo, hi)
     if sprung:
@@ -623,7 +624,7 @@ def _box_stability(problem: AdmittanceProblem, controller: SS | Sampled, deploym
     if g is not None:  # the box's own centre first: where it is unstable it is the natural environment to name
         c0 = (lo + hi) / 2
         A0 = loop.transition(*split(c0))
-        r0 = loop.radius(A0)
+        r0 = loop.radius(A0, split(hi)[2])
         if r0 > unit:
             m, d, k = (tuple(float(v) for v in x) for x in split(c0))
             return BoxStability("unstable", box, deployment, 0, 1, (m, d, k), r0, (), r0, nd)
@@ -668,4 +669,10 @@ def _box_stability(problem: AdmittanceProblem, controller: SS | Sampled, deploym
             c2[j] += sign * h2[j]
             stack.append((c2, h2, depth + 1))
     verdict = "stable" if not undecided else "undecided"
-    return BoxStability(verdict, box, deployment, certified, evaluated, None, math.nan, tuple(undecided), worst, nd)
+    note = ""
+    if undecided and loop._drift is None and free_directions(problem.desired.Ad):
+        note = (f"{len(undecided)} cells neither certified nor shown unstable; free drive, but the controller's drift "
+                "was not recognised (states [x_hat; x_d; x_q] of admittance.controller.sampled_controller expected), "
+                "so its eigenvalue 1 stays in the loop")
+    return BoxStability(verdict, box, deployment, certified, evaluated, None, math.nan, tuple(undecided), worst, nd,
+                        note)

@@ -320,7 +320,7 @@ def screen_radius(problem: AdmittanceProblem, controller: SS, deployment: Deploy
     loop = SampledCoupledLoop(problem, controller, deployment, stiffness=spring, mass=heavy)
     worst = 0.0
     for m, d, k in _screen_points(box):
-        worst = max(worst, loop.radius(loop.transition(m, d, k)))  # without a free-drive design's exact drift
+        worst = max(worst, loop.radius(loop.transition(m, d, k), k))  # without a free-drive design's exact drift
     return worst
 
 

@@ -279,18 +279,21 @@ class SampledCoupledLoop:
         self.pieces = _Pieces(Z0, Bw, Va, Vv, Vp, P.Cd @ P.B2, Rw, Cfix)
 
     # -- free drive: the drift of the controller's desired model ----------------------------
-    def drift(self, A: Matrix) -> Matrix | None:
+    def drift(self, A: Matrix, stiffness: ArrayLike = 0.0) -> Matrix | None:
         """The loop's exact drift at this environment: a basis of the drifted postures at rest, or ``None``.
 
         For a free-drive design (Remark 1) the loop at rest in a drifted posture is an eigenvector of the
         transition matrix at 1 when no spring of the environment acts on it (the force then vanishes): the
-        robot is free to stay anywhere along a free axis, a bounded motion, not an instability. Of the free
-        directions, those whose residual is rounding (:data:`~admittance.freedrive.LEAK_TOL`) are kept.
+        robot is free to stay anywhere along a free axis, a bounded motion, not an instability. Which directions
+        are exact is decided by the structure, not by a tolerance on ``A``: those whose port displacement
+        vanishes on every port with a spring (``stiffness`` exactly nonzero); their residual is then checked.
 
         Parameters
         ----------
         A
             A transition matrix of this loop (:meth:`transition`).
+        stiffness
+            The environment's springs of ``A`` (as :meth:`transition` takes them).
 
         Returns
         -------
@@ -303,26 +306,35 @@ class SampledCoupledLoop:
         d = drift_basis(A, idd, W, 1.0)
         if d is None:
             return None
-        res = A @ d.V - d.V
-        scale = max(float(np.linalg.norm(A, 2)) + 1.0, 1.0) * max(float(np.linalg.norm(d.V, 2)), 1.0)
-        _, sv, vt = np.linalg.svd(res, full_matrices=True)
-        sv = np.concatenate([sv, np.zeros(vt.shape[0] - sv.size)])
-        keep = sv <= LEAK_TOL * scale
-        if not keep.any():
-            return None
-        return d.V @ vt[keep].T
+        V = d.V
+        K = _matrix("stiffness", stiffness, self.ports)
+        sprung = np.flatnonzero(np.abs(K).max(axis=1) > 0)
+        if sprung.size:
+            P = self.pieces.Vp @ self.pieces.Rw @ V  # port displacement of each drift direction
+            Ps = P[sprung]
+            _, sv, vt = np.linalg.svd(Ps, full_matrices=True)
+            sv = np.concatenate([sv, np.zeros(vt.shape[0] - sv.size)])
+            keep = sv <= LEAK_TOL * max(float(np.abs(P).max()), np.finfo(float).tiny)  # structural: ~1 or ~eps
+            if not keep.any():
+                return None
+            V = V @ vt[keep].T
+        res = float(np.linalg.norm(A @ V - V, 2))
+        scale = (float(np.linalg.norm(A, 2)) + 1.0) * max(float(np.linalg.norm(V, 2)), 1.0)
+        return V if res <= LEAK_TOL * scale else None
 
-    def radius(self, A: Matrix) -> float:
+    def radius(self, A: Matrix, stiffness: ArrayLike = 0.0) -> float:
         """Spectral radius of a transition matrix of this loop, without its exact drift (:meth:`drift`).
 
         Parameters
         ----------
         A
             A transition matrix of this loop.
+        stiffness
+            The environment's springs of ``A``.
         """
         if not A.size:
             return 0.0
-        V = self.drift(A)
+        V = self.drift(A, stiffness)
         if V is not None:
             A = quotient(A, V)[0]
         return float(np.abs(np.linalg.eigvals(A)).max()) if A.size else 0.0
@@ -469,4 +481,4 @@ def spectral_radius(problem: AdmittanceProblem, controller: SS | Sampled, deploy
     spring = bool(np.any(np.asarray(stiffness, dtype=float)))
     heavy = bool(np.any(np.asarray(mass, dtype=float)))
     loop = SampledCoupledLoop(problem, controller, deployment, stiffness=spring, mass=heavy)
-    return loop.radius(loop.transition(mass, damping, stiffness))
+    return loop.radius(loop.transition(mass, damping, stiffness), stiffness)

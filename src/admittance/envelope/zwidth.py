@@ -118,7 +118,7 @@ def zwidth_map(problem: AdmittanceProblem, controller: SS | Sampled, deployment:
             for j, k in enumerate(ks):
                 W = loop.force_map(m, d, k)
                 A = loop.closed(sla.expm(loop.generator(W) * T), W)
-                rho[a, i, j] = loop.radius(A)  # without the exact drift of a free-drive design
+                rho[a, i, j] = loop.radius(A, k)  # without the exact drift of a free-drive design
     return ZWidthMap(ms, ks, ds, rho, deployment, box)
 
 
@@ -167,7 +167,7 @@ def stability_limit(problem: AdmittanceProblem, controller: SS | Sampled, deploy
     def rho(v: float) -> float:
         e = dict(env, **{parameter: v})
         W = loop.force_map(e["mass"], e["damping"], e["stiffness"])
-        return loop.radius(loop.closed(sla.expm(loop.generator(W) * T), W))
+        return loop.radius(loop.closed(sla.expm(loop.generator(W) * T), W), e["stiffness"])
 
     grid = np.linspace(0.0, float(upper), int(points))
     if rho(0.0) >= 1.0:

@@ -144,7 +144,11 @@ def declared_plants(family: PlantFamily, declared: Any) -> tuple[dict[str, "Admi
     * **program**: the corners of the other ranges (payload, inertia and damping scales) at the design pose,
       and each joint at either end of its range with the others at the design pose (``2 N`` plants);
     * **members** (certified, not in the program): every corner of the whole box (at most
-      :data:`MAX_POSE_CORNERS`; beyond that, none, and the certificate covers the program's plants only).
+      :data:`MAX_POSE_CORNERS`; beyond that, none, and the certificate covers the program's plants only: the
+      caller says so).
+
+    A range that is one value applies to every plant. ``certify_points`` (the grid of a joint model's
+    :class:`~admittance.envelope.uncertainty.ParameterBox`) does not apply: the corners are the members.
 
     Neither is a proof over the continuum of poses: the verdicts are the members'.
 
@@ -164,7 +168,9 @@ def declared_plants(family: PlantFamily, declared: Any) -> tuple[dict[str, "Admi
 
     pose = getattr(family, "pose", None)
     ranges = declared.ranges(None if pose is None else list(pose))
-    own = {k: (float(family.pose[int(k[1:]) - 1]) if k.startswith("q") else NOMINAL[k]) for k in ranges}
+    # A range that is one value moves every plant there (the nominal included: it is the family's at that value).
+    own = {k: (float(v[0]) if v[0] == v[1] else float(family.pose[int(k[1:]) - 1]) if k.startswith("q")
+               else NOMINAL[k]) for k, v in ranges.items()}
     rs = {k: v for k, v in ranges.items() if v[0] < v[1]}
     poses = [k for k in rs if k.startswith("q")]
     other = {k: v for k, v in rs.items() if k not in poses}
@@ -178,7 +184,10 @@ def declared_plants(family: PlantFamily, declared: Any) -> tuple[dict[str, "Admi
         if key in seen:
             return
         seen.add(key)
-        out[", ".join(f"{k}={v:.6g}" for k, v in change.items())] = family.problem(q)
+        label = ", ".join(f"{k}={v:.6g}" for k, v in change.items())
+        if label in program or label in members:  # ends equal to six digits: the exact values
+            label = ", ".join(f"{k}={v!r}" for k, v in change.items())
+        out[label] = family.problem(q)
 
     for corner in itertools.product(*other.values()):
         add(program, dict(zip(other, corner)))
