@@ -389,3 +389,20 @@ def test_panda_joint_space_pose_box_envelope_design():
     H = [_loop_response(corner, res.design.controller, w) for w in ws]
     herm = min(np.linalg.eigvalsh(h + h.conj().T).min() for h in H)
     assert herm >= -1e-8 * max(np.abs(h).max() for h in H)
+
+
+def test_cartesian_panda_with_soft_springs_on_x_y_is_infeasible_over_the_pose_box(tmp_path):
+    """The README's other measurement: 20 N/m on x and y instead of free drive, the same +-0.1 rad box."""
+    from admittance.exceptions import InfeasibleError
+    from admittance.frontend import envelope_design
+
+    _panda("panda_envelope.toml")
+    text = (EXAMPLES / "panda_envelope.toml").read_text()
+    text = text.replace("stiffness = [0.0, 0.0, 200.0]", "stiffness = [20.0, 20.0, 200.0]")
+    text = text.replace("mass = [0.0, 2.0]", "mass = [0.0, 0.0]").replace("stiffness = [0.0, 3e3]", "stiffness = [0.0, 0.0]")
+    path = tmp_path / "soft.toml"
+    path.write_text(text)
+    cfg = load_config(path)
+    assert not cfg.problem.desired.Ad.size or np.linalg.eigvals(cfg.problem.desired.Ad).real.max() < 0  # no free axis
+    with pytest.raises(InfeasibleError, match="15 program plants"):
+        envelope_design(cfg, design(cfg.problem, gamma="optimal", gamma_margin=cfg.gamma_margin))

@@ -481,13 +481,13 @@ def _sprung_free_ports(loop: SampledCoupledLoop, lo: NDArray[np.float64], hi: ND
     ``1 - T k / b`` and tends to 1 as ``k -> 0``: no cover of cells certifies the face ``k = 0`` (module docstring).
     """
     q2 = loop.ports
-    if loop._drift is None or not np.any(hi[2 * q2:] > 0):
+    if not loop.free_drive or not np.any(hi[2 * q2:] > 0):
         return []
     A = loop.transition(lo[:q2], lo[q2:2 * q2], np.zeros(q2))
     V = loop.drift(A, np.zeros(q2))
     if V is None:
         return []
-    P = loop.pieces.Vp @ loop.pieces.Rw @ V
+    P = loop.port_displacement(V)
     moved = np.abs(P).max(axis=1) > LEAK_TOL * max(float(np.abs(P).max()), np.finfo(float).tiny)
     return [i for i in range(q2) if moved[i] and lo[2 * q2 + i] == 0.0 and hi[2 * q2 + i] > 0.0]
 
@@ -670,7 +670,7 @@ def _box_stability(problem: AdmittanceProblem, controller: SS | Sampled, deploym
             stack.append((c2, h2, depth + 1))
     verdict = "stable" if not undecided else "undecided"
     note = ""
-    if undecided and loop._drift is None and free_directions(problem.desired.Ad):
+    if undecided and not loop.free_drive and free_directions(problem.desired.Ad):
         note = (f"{len(undecided)} cells neither certified nor shown unstable; free drive, but the controller's drift "
                 "was not recognised (states [x_hat; x_d; x_q] of admittance.controller.sampled_controller expected), "
                 "so its eigenvalue 1 stays in the loop")

@@ -279,6 +279,21 @@ class SampledCoupledLoop:
         self.pieces = _Pieces(Z0, Bw, Va, Vv, Vp, P.Cd @ P.B2, Rw, Cfix)
 
     # -- free drive: the drift of the controller's desired model ----------------------------
+    @property
+    def free_drive(self) -> bool:
+        """Whether the controller is a free-drive one whose drift this loop recognises (:func:`controller_drift`)."""
+        return self._drift is not None
+
+    def port_displacement(self, V: Matrix) -> Matrix:
+        """The ports' displacement ``Cp x`` of the loop states ``V`` (columns), ``q2 x r``.
+
+        Parameters
+        ----------
+        V
+            Loop states, e.g. the drift's basis (:meth:`drift`).
+        """
+        return self.pieces.Vp @ self.pieces.Rw @ V
+
     def drift(self, A: Matrix, stiffness: ArrayLike = 0.0) -> Matrix | None:
         """The loop's exact drift at this environment: a basis of the drifted postures at rest, or ``None``.
 
@@ -310,7 +325,7 @@ class SampledCoupledLoop:
         K = _matrix("stiffness", stiffness, self.ports)
         sprung = np.flatnonzero(np.abs(K).max(axis=1) > 0)
         if sprung.size:
-            P = self.pieces.Vp @ self.pieces.Rw @ V  # port displacement of each drift direction
+            P = self.port_displacement(V)
             Ps = P[sprung]
             _, sv, vt = np.linalg.svd(Ps, full_matrices=True)
             sv = np.concatenate([sv, np.zeros(vt.shape[0] - sv.size)])
